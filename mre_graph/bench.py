@@ -1,0 +1,53 @@
+"""``mre bench``: per-node times of a patch with every node dirty each frame."""
+from __future__ import annotations
+
+import json
+
+import sys
+
+from .benchmark import Samples, Table, machine_info, write_report
+
+
+def run_bench(args, open_session) -> int:
+    sizes = args.size or [None]
+    session = open_session(args, size=sizes[0], profile=True)
+    info = machine_info(session.gpu)
+    info["pass_mode"] = session.pass_mode
+    tables, report = [], []
+    for size in sizes:
+        if size is not None:
+            session.size = size
+        per_node: dict[str, Samples] = {}
+        totals, peaks = Samples(), []
+        for i in range(args.warmup + args.frames):
+            session.invalidate()
+            session.gpu.pool.reset_peak()
+            session.images(None, frame=i)
+            stats = session.stats
+            if i < args.warmup:
+                continue
+            totals.values.append(sum(stats.times_ms.values()))
+            peaks.append(stats.texture_bytes["peak"])
+            for nid, ms in stats.times_ms.items():
+                per_node.setdefault(nid, Samples()).values.append(ms)
+        w, h = session.size
+        table = Table(f"{w}x{h}, {args.frames} frames after {args.warmup} warm-up, timing: {stats.timing}",
+                      ["node", "type", "median ms", "min ms", "max ms"])
+        for nid, samples in per_node.items():
+            table.add(nid, session.graph.nodes[nid].cls.type_name, samples.median, samples.min, samples.max)
+        table.add("frame", "(sum of nodes)", totals.median, totals.min, totals.max)
+        table.notes.append(f"peak pooled texture bytes: {max(peaks)}")
+        tables.append(table)
+        report.append({"size": [w, h], "nodes": {k: v.summary() for k, v in per_node.items()},
+                       "frame": totals.summary(), "peak_texture_bytes": max(peaks), "timing": stats.timing})
+    if args.json:
+        print(json.dumps({"machine": info, "results": report}, indent=2))
+    else:
+        for t in tables:
+            sys.stdout.write(t.markdown() + "\n")
+    if args.out:
+        write_report("bench", tables, info, args.out, quiet=True)
+    return 0
+
+
+

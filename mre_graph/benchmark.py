@@ -1,0 +1,134 @@
+"""The shared benchmark harness: warm-up, repeats, median/min/max, machine info, tables.
+
+Every benchmark (``mre bench`` and the scripts in ``benchmarks/``) takes its
+figures through :func:`measure` and writes them with :func:`write_report`, so
+all numbers are taken and reported the same way.
+"""
+from __future__ import annotations
+
+import json
+import os
+import platform
+import statistics
+import time
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any, Callable, Sequence
+
+
+def machine_info(gpu: Any = None) -> dict[str, Any]:
+    """Where the figures were taken: CPU, cores, Python, GL renderer."""
+    info: dict[str, Any] = {
+        "host": platform.node(),
+        "platform": platform.platform(),
+        "python": platform.python_version(),
+        "cpu": _cpu_model(),
+        "cores": os.cpu_count(),
+        "date": time.strftime("%Y-%m-%d %H:%M:%S"),
+    }
+    if gpu is not None:
+        info.update({"gl_renderer": gpu.renderer, "gl_version": gpu.version, "gl_vendor": gpu.vendor,
+                     "pass_mode_auto": gpu.pass_mode, "timing": gpu.timer_kind})
+    return info
+
+
+def _cpu_model() -> str:
+    try:
+        for line in Path("/proc/cpuinfo").read_text().splitlines():
+            if line.startswith("model name"):
+                return line.split(":", 1)[1].strip()
+    except OSError:
+        pass
+    return platform.processor() or "?"
+
+
+@dataclass
+class Samples:
+    """Repeated timings in milliseconds."""
+
+    values: list[float] = field(default_factory=list)
+
+    @property
+    def median(self) -> float:
+        return statistics.median(self.values) if self.values else float("nan")
+
+    @property
+    def min(self) -> float:
+        return min(self.values) if self.values else float("nan")
+
+    @property
+    def max(self) -> float:
+        return max(self.values) if self.values else float("nan")
+
+    def summary(self) -> dict[str, float]:
+        return {"median_ms": self.median, "min_ms": self.min, "max_ms": self.max, "n": len(self.values)}
+
+
+def measure(fn: Callable[[], Any], repeats: int = 10, warmup: int = 2,
+            sync: Callable[[], Any] | None = None, timer: Callable[[], float] | None = None) -> Samples:
+    """Time ``fn`` by wall clock (after ``sync``, e.g. ``ctx.finish``) or by ``timer`` (returns ms).
+
+    ``timer`` is for GPU timer queries: it is called after each run and returns the time it measured.
+    """
+    samples = Samples()
+    for i in range(warmup + repeats):
+        if sync:
+            sync()
+        t0 = time.perf_counter()
+        fn()
+        if sync:
+            sync()
+        elapsed = timer() if timer else (time.perf_counter() - t0) * 1e3
+        if i >= warmup:
+            samples.values.append(elapsed)
+    return samples
+
+
+@dataclass
+class Table:
+    """A result table: named columns, rows of values; printed as Markdown."""
+
+    title: str
+    columns: Sequence[str]
+    rows: list[list[Any]] = field(default_factory=list)
+    notes: list[str] = field(default_factory=list)
+
+    def add(self, *row: Any) -> None:
+        if len(row) != len(self.columns):
+            raise ValueError(f"row has {len(row)} values, table '{self.title}' has {len(self.columns)} columns")
+        self.rows.append(list(row))
+
+    def markdown(self) -> str:
+        lines = [f"### {self.title}", "", "| " + " | ".join(self.columns) + " |",
+                 "|" + "|".join("---" for _ in self.columns) + "|"]
+        lines += ["| " + " | ".join(_cell(v) for v in row) + " |" for row in self.rows]
+        lines += [""] + [f"- {n}" for n in self.notes]
+        return "\n".join(lines).rstrip() + "\n"
+
+    def to_dict(self) -> dict[str, Any]:
+        return {"title": self.title, "columns": list(self.columns),
+                "rows": [dict(zip(self.columns, r)) for r in self.rows], "notes": self.notes}
+
+
+def _cell(v: Any) -> str:
+    if isinstance(v, float):
+        if v != v:
+            return "-"
+        return f"{v:.4g}" if abs(v) < 1e5 else f"{v:.3e}"
+    return str(v)
+
+
+def write_report(name: str, tables: Sequence[Table], info: dict[str, Any], out_dir: str | Path,
+                 quiet: bool = False) -> tuple[Path, Path]:
+    """Write ``name.md`` and ``name.json`` into ``out_dir`` and print the Markdown."""
+    out_dir = Path(out_dir)
+    out_dir.mkdir(parents=True, exist_ok=True)
+    machine = ", ".join(f"{k}: {info[k]}" for k in ("cpu", "cores", "gl_renderer", "date") if k in info)
+    text = f"## {name}\n\nMachine: {machine}\n\n" + "\n".join(t.markdown() for t in tables)
+    md, js = out_dir / f"{name}.md", out_dir / f"{name}.json"
+    md.write_text(text)
+    js.write_text(json.dumps({"name": name, "machine": info, "tables": [t.to_dict() for t in tables]},
+                             indent=2, default=str))
+    if not quiet:
+        print(text)
+    return md, js

@@ -1,0 +1,83 @@
+"""User-facing errors: every one names where it happened (file, line, column, node, pin)."""
+from __future__ import annotations
+
+import os
+from dataclasses import dataclass
+
+
+@dataclass(frozen=True)
+class Location:
+    """A place in a patch file (1-based line and column)."""
+
+    file: str | None = None
+    line: int | None = None
+    col: int | None = None
+
+    def __str__(self) -> str:
+        parts = [display_path(self.file) if self.file else "<patch>"]
+        if self.line is not None:
+            parts.append(str(self.line))
+            if self.col is not None:
+                parts.append(str(self.col))
+        return ":".join(parts)
+
+
+def display_path(path: str | os.PathLike) -> str:
+    """A path relative to the working directory when it lies below it."""
+    path = os.fspath(path)
+    try:
+        rel = os.path.relpath(path)
+    except ValueError:
+        return path
+    return path if rel.startswith("..") else rel
+
+
+@dataclass(frozen=True)
+class Diagnostic:
+    """One problem: where, which node and pin, and what was expected."""
+
+    message: str
+    location: Location | None = None
+    node: str | None = None
+    pin: str | None = None
+
+    def __str__(self) -> str:
+        head = f"{self.location}: " if self.location else ""
+        who = ""
+        if self.node is not None:
+            who = f"node '{self.node}'"
+            if self.pin is not None:
+                who += f" pin '{self.pin}'"
+            who += ": "
+        elif self.pin is not None:
+            who = f"pin '{self.pin}': "
+        return f"{head}{who}{self.message}"
+
+
+class MreError(Exception):
+    """An error caused by the user's input; the CLI prints it in one line per problem."""
+
+    def __init__(self, *diagnostics: Diagnostic | str):
+        self.diagnostics = [d if isinstance(d, Diagnostic) else Diagnostic(d) for d in diagnostics]
+        super().__init__("\n".join(str(d) for d in self.diagnostics))
+
+
+class PatchError(MreError):
+    """A patch (or module) failed to load or validate; holds all problems found."""
+
+
+class NodeError(MreError):
+    """A node failed while evaluating (bad file, bad data), raised with node and pin named."""
+
+
+class PinError(Exception):
+    """Raised by node code about one of its pins; the scheduler adds node and location."""
+
+    def __init__(self, pin: str | None, message: str):
+        self.pin = pin
+        self.message = message
+        super().__init__(message)
+
+
+class ShaderError(MreError):
+    """A GLSL file failed to compile or link; names the file and line."""

@@ -1,0 +1,73 @@
+"""Full-screen passes written once as a GLSL function of the output pixel.
+
+A pass file defines, for one output::
+
+    vec4 mre_pixel(ivec2 pixel);
+
+or, for N outputs, ``void mre_pixel(ivec2 pixel, out vec4 o0, ..., out vec4 oN-1)``.
+The engine wraps it as a fragment shader (GL 3.3, a full-screen triangle) or a
+compute shader (GL 4.3, one invocation per pixel, ``imageStore``). Inside the
+pass, ``mre_size`` is the output size and ``mre_uv(pixel)`` the pixel centre in
+[0, 1]; sample with ``texelFetch`` or ``textureLod`` (compute has no implicit LOD).
+"""
+from __future__ import annotations
+
+from .shaders import split_version
+
+PASS_MODES = ("auto", "compute", "fragment")
+LOCAL_SIZE = (8, 8)
+
+_PRELUDE = """\
+uniform ivec2 mre_size;
+vec2 mre_uv(ivec2 pixel) { return (vec2(pixel) + 0.5) / vec2(mre_size); }
+"""
+
+FULLSCREEN_VS = """\
+#version 330
+void main() {
+    vec2 p = vec2(float((gl_VertexID << 1) & 2), float(gl_VertexID & 2));
+    gl_Position = vec4(p * 2.0 - 1.0, 0.0, 1.0);
+}
+"""
+
+
+def _header(version: int, mode: str, defines: dict[str, object]) -> str:
+    lines = [f"#version {version}", f"#define MRE_{mode.upper()} 1"]
+    lines += [f"#define {k} {_define_value(v)}" for k, v in sorted(defines.items())]
+    return "\n".join(lines) + "\n#line 1 0\n" + _PRELUDE
+
+
+def _define_value(value: object) -> str:
+    if isinstance(value, bool):
+        return "1" if value else "0"
+    if isinstance(value, float):
+        return repr(value)
+    return str(value)
+
+
+def _call(n_outputs: int, prefix: str) -> str:
+    if n_outputs == 1:
+        return f"{prefix}0 = mre_pixel(p);"
+    args = ", ".join(f"{prefix}{i}" for i in range(n_outputs))
+    return f"mre_pixel(p, {args});"
+
+
+def fragment_source(body: str, n_outputs: int, defines: dict[str, object]) -> str:
+    body = split_version(body, 330)[1]
+    outs = "".join(f"layout(location = {i}) out vec4 mre_out{i};\n" for i in range(n_outputs))
+    main = f"\n#line 1 0\n{outs}void main() {{\n    ivec2 p = ivec2(gl_FragCoord.xy);\n    {_call(n_outputs, 'mre_out')}\n}}\n"
+    return _header(330, "fragment", defines) + body + main
+
+
+def compute_source(body: str, image_formats: list[str], defines: dict[str, object]) -> str:
+    body = split_version(body, 430)[1]
+    n = len(image_formats)
+    images = "".join(f"layout({fmt}, binding = {i}) uniform writeonly image2D mre_img{i};\n"
+                     for i, fmt in enumerate(image_formats))
+    locals_ = "".join(f"    vec4 mre_out{i};\n" for i in range(n))
+    stores = "".join(f"    imageStore(mre_img{i}, p, mre_out{i});\n" for i in range(n))
+    main = (f"\n#line 1 0\nlayout(local_size_x = {LOCAL_SIZE[0]}, local_size_y = {LOCAL_SIZE[1]}) in;\n"
+            f"{images}void main() {{\n    ivec2 p = ivec2(gl_GlobalInvocationID.xy);\n"
+            f"    if (p.x >= mre_size.x || p.y >= mre_size.y) return;\n{locals_}"
+            f"    {_call(n, 'mre_out')}\n{stores}}}\n")
+    return _header(430, "compute", defines) + body + main

@@ -1,0 +1,127 @@
+"""GLSL sources: a search path, ``#include`` resolution and error messages mapped to files."""
+from __future__ import annotations
+
+import os
+import re
+from dataclasses import dataclass, field
+from pathlib import Path
+
+from ..errors import Diagnostic, Location, ShaderError
+
+_INCLUDE = re.compile(r'^\s*#\s*include\s+[<"]([^">]+)[">]\s*$')
+# Mesa: "0:12(5): error: ..."   NVIDIA: "0(12) : error C0000: ..."
+_LOG_LINE = re.compile(r"^\s*(?:ERROR:\s*)?(\d+)[:(](\d+)\)?(?:\((\d+)\))?\s*:?\s*(.*)$")
+_VERSION = re.compile(r"^[ \t]*#[ \t]*version[ \t]+(\d+)[^\n]*$", re.MULTILINE)
+
+
+def split_version(text: str, minimum: int) -> tuple[int, str]:
+    """Remove a ``#version`` line (kept blank so line numbers hold); return the version to use."""
+    match = _VERSION.search(text)
+    if not match:
+        return minimum, text
+    return max(minimum, int(match.group(1))), text[:match.start()] + text[match.end():]
+
+
+@dataclass
+class ShaderSource:
+    """GLSL text assembled from files, with ``#line`` markers naming each file by index."""
+
+    text: str
+    files: list[Path] = field(default_factory=list)  # index i+1 in #line directives
+
+    def stamps(self) -> tuple:
+        return tuple(_stamp(f) for f in self.files)
+
+
+def _stamp(path: Path) -> tuple[int, int]:
+    try:
+        st = os.stat(path)
+        return (st.st_mtime_ns, st.st_size)
+    except OSError:
+        return (0, -1)
+
+
+class ShaderLibrary:
+    """Finds shader files by name on a search path (built-in folder first, then plugins)."""
+
+    def __init__(self, search_path: list[Path] | None = None):
+        self.search_path: list[Path] = list(search_path or [])
+
+    def add_path(self, path: Path) -> None:
+        path = Path(path).resolve()
+        if path not in self.search_path:
+            self.search_path.append(path)
+
+    def find(self, name: str | Path, base: Path | None = None) -> Path:
+        name = Path(name)
+        if name.is_absolute():
+            if name.is_file():
+                return name
+        else:
+            candidates = ([base / name] if base else []) + [d / name for d in self.search_path]
+            for candidate in candidates:
+                if candidate.is_file():
+                    return candidate.resolve()
+        where = ", ".join(str(d) for d in self.search_path) or "(empty search path)"
+        raise ShaderError(Diagnostic(f"shader '{name}' not found on the shader path: {where}"))
+
+    def exists(self, name: str) -> bool:
+        try:
+            self.find(name)
+            return True
+        except ShaderError:
+            return False
+
+    def load(self, name: str | Path, base: Path | None = None) -> ShaderSource:
+        """Read a shader and the files it includes (each included once)."""
+        source = ShaderSource("")
+        chunks: list[str] = []
+        self._expand(self.find(name, base), source, chunks, stack=[])
+        source.text = "".join(chunks)
+        return source
+
+    def _expand(self, path: Path, source: ShaderSource, chunks: list[str], stack: list[Path]) -> None:
+        if path in stack:
+            chain = " -> ".join(p.name for p in stack + [path])
+            raise ShaderError(Diagnostic(f"#include cycle: {chain}", Location(str(path))))
+        if path in source.files:
+            return  # included once, like #pragma once
+        source.files.append(path)
+        index = len(source.files)
+        try:
+            lines = path.read_text(encoding="utf-8").splitlines()
+        except OSError as exc:
+            raise ShaderError(Diagnostic(f"cannot read shader: {exc}", Location(str(path)))) from None
+        chunks.append(f"#line 1 {index}\n")
+        for number, line in enumerate(lines, start=1):
+            match = _INCLUDE.match(line)
+            if match:
+                try:
+                    target = self.find(match.group(1), base=path.parent)
+                except ShaderError as exc:
+                    raise ShaderError(Diagnostic(exc.diagnostics[0].message, Location(str(path), number))) from None
+                self._expand(target, source, chunks, stack + [path])
+                chunks.append(f"#line {number + 1} {index}\n")
+            else:
+                chunks.append(line + "\n")
+
+
+def shader_error(log: str, files: list[Path], what: str) -> ShaderError:
+    """Turn a driver's compile/link log into a ShaderError naming file and line."""
+    diagnostics = []
+    for raw in log.splitlines():
+        match = _LOG_LINE.match(raw)
+        if not match:
+            continue
+        index, line, message = int(match.group(1)), int(match.group(2)), match.group(4).strip()
+        if index >= 1 and index <= len(files):
+            loc = Location(str(files[index - 1]), line)
+        else:
+            loc = Location(f"<{what} wrapper>", line)
+        diagnostics.append(Diagnostic(f"GLSL {message}", loc))
+    if not diagnostics:
+        first = next((ln.strip() for ln in log.splitlines() if ln.strip()), "unknown error")
+        loc = Location(str(files[0])) if files else None
+        diagnostics.append(Diagnostic(f"GLSL {what} failed: {first}", loc))
+    errors = [d for d in diagnostics if "error" in d.message.lower()] or diagnostics
+    return ShaderError(*errors[:5])

@@ -1,0 +1,204 @@
+"""Texture formats, reference-counted texture handles and the texture pool."""
+from __future__ import annotations
+
+from collections import defaultdict
+from dataclasses import dataclass
+
+import moderngl
+import numpy as np
+
+
+@dataclass(frozen=True)
+class Format:
+    """A texture storage format."""
+
+    name: str
+    components: int
+    dtype: str  # moderngl dtype: f1, f2, f4, or a depth marker
+    image: str | None  # GLSL image format qualifier for compute writes
+    depth: bool = False
+
+    @property
+    def bytes_per_pixel(self) -> int:
+        size = {"f1": 1, "f2": 2, "f4": 4}[self.dtype]
+        return size * self.components
+
+
+FORMATS: dict[str, Format] = {f.name: f for f in [
+    Format("rgba8", 4, "f1", "rgba8"),
+    Format("r16f", 1, "f2", "r16f"),
+    Format("rg16f", 2, "f2", "rg16f"),
+    Format("rgba16f", 4, "f2", "rgba16f"),
+    Format("r32f", 1, "f4", "r32f"),
+    Format("rg32f", 2, "f4", "rg32f"),
+    Format("rgba32f", 4, "f4", "rgba32f"),
+    Format("depth32f", 1, "f4", None, depth=True),
+]}
+
+
+def get_format(name: str | Format) -> Format:
+    if isinstance(name, Format):
+        return name
+    try:
+        return FORMATS[name]
+    except KeyError:
+        raise ValueError(f"unknown texture format '{name}' (known: {', '.join(FORMATS)})") from None
+
+
+class Texture:
+    """A pooled GPU texture with a reference count.
+
+    ``encoding`` tells writers how to turn values into display pixels:
+    ``linear`` (scene-referred HDR colour), ``display`` (already display-encoded)
+    or ``data`` (positions, normals, moments: previews are range-normalised).
+    Rows are stored bottom-up (OpenGL); :meth:`read` returns them top row first.
+    """
+
+    __slots__ = ("gl", "size", "format", "encoding", "refs", "_pool", "_fbo", "idle")
+
+    def __init__(self, gl: moderngl.Texture, size: tuple[int, int], fmt: Format, pool: "TexturePool"):
+        self.gl = gl
+        self.size = size
+        self.format = fmt
+        self.encoding = "linear"
+        self.refs = 1
+        self._pool = pool
+        self._fbo: moderngl.Framebuffer | None = None
+        self.idle = 0
+
+    @property
+    def width(self) -> int:
+        return self.size[0]
+
+    @property
+    def height(self) -> int:
+        return self.size[1]
+
+    @property
+    def nbytes(self) -> int:
+        return self.size[0] * self.size[1] * self.format.bytes_per_pixel
+
+    def retain(self) -> "Texture":
+        self.refs += 1
+        return self
+
+    def release(self) -> None:
+        self._pool.release(self)
+
+    def framebuffer(self) -> moderngl.Framebuffer:
+        """A framebuffer with this texture as its only colour attachment (cached)."""
+        if self._fbo is None:
+            ctx = self.gl.ctx
+            if self.format.depth:
+                self._fbo = ctx.framebuffer(depth_attachment=self.gl)
+            else:
+                self._fbo = ctx.framebuffer(color_attachments=[self.gl])
+        return self._fbo
+
+    def read(self) -> np.ndarray:
+        """Float32 pixels, shape (height, width, components), top row first."""
+        dtype = {"f1": np.uint8, "f2": np.float16, "f4": np.float32}[self.format.dtype]
+        raw = np.frombuffer(self.gl.read(alignment=1), dtype=dtype)
+        pixels = raw.reshape(self.size[1], self.size[0], self.format.components)
+        pixels = pixels.astype(np.float32) / 255.0 if dtype is np.uint8 else pixels.astype(np.float32)
+        return np.ascontiguousarray(pixels[::-1])
+
+    def write(self, pixels: np.ndarray) -> None:
+        """Upload pixels given top row first, shape (height, width, components)."""
+        pixels = np.asarray(pixels)
+        if pixels.ndim == 2:
+            pixels = pixels[..., None]
+        h, w, c = pixels.shape
+        if (w, h) != self.size or c != self.format.components:
+            raise ValueError(f"pixels of shape {pixels.shape} do not fit a {self.size} {self.format.name} texture")
+        if self.format.dtype == "f1":
+            data = np.clip(np.rint(pixels * 255.0), 0, 255).astype(np.uint8)
+        else:
+            data = pixels.astype({"f2": np.float16, "f4": np.float32}[self.format.dtype])
+        self.gl.write(np.ascontiguousarray(data[::-1]).tobytes(), alignment=1)
+
+    def __repr__(self) -> str:
+        return f"<Texture {self.size[0]}x{self.size[1]} {self.format.name} refs={self.refs}>"
+
+
+class TexturePool:
+    """Hands out textures keyed by (size, format) and reuses released ones.
+
+    ``allocated_bytes`` counts every texture the pool owns (in use or free);
+    ``peak_bytes`` is its high-water mark. Free textures unused for
+    ``keep_idle`` frames are destroyed by :meth:`end_frame`.
+    """
+
+    def __init__(self, ctx: moderngl.Context, keep_idle: int = 2):
+        self.ctx = ctx
+        self.keep_idle = keep_idle
+        self._free: dict[tuple, list[Texture]] = defaultdict(list)
+        self.live_bytes = 0
+        self.allocated_bytes = 0
+        self.peak_bytes = 0
+        self.created = 0
+        self.reused = 0
+
+    def acquire(self, size: tuple[int, int], fmt: str | Format, encoding: str = "linear") -> Texture:
+        fmt = get_format(fmt)
+        size = (int(size[0]), int(size[1]))
+        if size[0] < 1 or size[1] < 1:
+            raise ValueError(f"texture size must be at least 1x1, got {size[0]}x{size[1]}")
+        free = self._free.get((size, fmt.name))
+        if free:
+            tex = free.pop()
+            tex.refs = 1
+            tex.idle = 0
+            self.reused += 1
+        else:
+            if fmt.depth:
+                gl = self.ctx.depth_texture(size)
+            else:
+                gl = self.ctx.texture(size, fmt.components, dtype=fmt.dtype)
+            tex = Texture(gl, size, fmt, self)
+            self.allocated_bytes += tex.nbytes
+            self.peak_bytes = max(self.peak_bytes, self.allocated_bytes)
+            self.created += 1
+        tex.encoding = encoding
+        self.live_bytes += tex.nbytes
+        return tex
+
+    def release(self, tex: Texture) -> None:
+        if tex.refs <= 0:
+            raise RuntimeError(f"{tex!r} released more often than retained")
+        tex.refs -= 1
+        if tex.refs == 0:
+            self.live_bytes -= tex.nbytes
+            self._free[(tex.size, tex.format.name)].append(tex)
+
+    def end_frame(self) -> None:
+        """Age free textures and destroy those idle for longer than ``keep_idle`` frames."""
+        for key, free in self._free.items():
+            keep = []
+            for tex in free:
+                tex.idle += 1
+                if tex.idle > self.keep_idle:
+                    self._destroy(tex)
+                else:
+                    keep.append(tex)
+            free[:] = keep
+
+    def _destroy(self, tex: Texture) -> None:
+        if tex._fbo is not None:
+            tex._fbo.release()
+        tex.gl.release()
+        self.allocated_bytes -= tex.nbytes
+
+    def clear(self) -> None:
+        """Destroy all free textures."""
+        for free in self._free.values():
+            for tex in free:
+                self._destroy(tex)
+            free.clear()
+
+    def reset_peak(self) -> None:
+        self.peak_bytes = self.allocated_bytes
+
+    @property
+    def free_count(self) -> int:
+        return sum(len(v) for v in self._free.values())

@@ -1,0 +1,286 @@
+"""Image files: PNG (8-bit), OpenEXR (half/float, layered) and Radiance HDR.
+
+Arrays are float32, shape (height, width, channels), top row first. Every write
+goes to a temporary file in the target folder and is renamed into place, so a
+failed write never leaves a partial file or clobbers an existing one.
+"""
+from __future__ import annotations
+
+import contextlib
+import os
+import re
+import tempfile
+from pathlib import Path
+from typing import Iterator, Mapping
+
+import numpy as np
+
+PNG_SUFFIXES = (".png",)
+EXR_SUFFIXES = (".exr",)
+HDR_SUFFIXES = (".hdr", ".rgbe", ".pic")
+READABLE = PNG_SUFFIXES + EXR_SUFFIXES + HDR_SUFFIXES + (".jpg", ".jpeg", ".tif", ".tiff", ".bmp", ".tga")
+WRITABLE = PNG_SUFFIXES + EXR_SUFFIXES
+
+
+class ImageError(Exception):
+    """A file could not be read or written (the message says why)."""
+
+
+@contextlib.contextmanager
+def atomic_path(path: str | Path) -> Iterator[Path]:
+    """Yield a temporary path beside ``path``; rename it onto ``path`` only if the block succeeds."""
+    path = Path(path)
+    folder = path.parent if str(path.parent) else Path(".")
+    if not folder.is_dir():
+        raise ImageError(f"output folder does not exist: {folder}")
+    fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp" + path.suffix, dir=folder)
+    os.close(fd)
+    try:
+        yield Path(tmp)
+        os.replace(tmp, path)
+    except BaseException:
+        with contextlib.suppress(OSError):
+            os.unlink(tmp)
+        raise
+
+
+# -- colour ----------------------------------------------------------------------------------------
+def linear_to_srgb(x: np.ndarray) -> np.ndarray:
+    x = np.clip(x, 0.0, 1.0)
+    return np.where(x <= 0.0031308, 12.92 * x, 1.055 * np.power(x, 1.0 / 2.4) - 0.055)
+
+
+def srgb_to_linear(x: np.ndarray) -> np.ndarray:
+    return np.where(x <= 0.04045, x / 12.92, np.power((x + 0.055) / 1.055, 2.4))
+
+
+def to_8bit(pixels: np.ndarray, encoding: str = "linear", dither: bool = True, seed: int = 0) -> np.ndarray:
+    """Quantise to uint8: sRGB-encode linear colour (not alpha), TPDF-dither, clip; NaN -> 0."""
+    pixels = np.nan_to_num(np.asarray(pixels, dtype=np.float64), nan=0.0, posinf=1.0, neginf=0.0)
+    out = np.clip(pixels, 0.0, 1.0)
+    if encoding == "linear":
+        colour = min(out.shape[2], 3)
+        out[..., :colour] = linear_to_srgb(out[..., :colour])
+    scaled = out * 255.0
+    if dither:
+        rng = np.random.default_rng(seed)
+        noise = rng.random(scaled.shape) - rng.random(scaled.shape)  # triangular, +-1 LSB
+        scaled = scaled + noise
+    return np.clip(np.rint(scaled), 0, 255).astype(np.uint8)
+
+
+# -- writing ---------------------------------------------------------------------------------------
+def write_image(path: str | Path, pixels: np.ndarray, encoding: str = "linear", half: bool = True,
+                dither: bool = True) -> None:
+    """Write PNG or EXR chosen by the file suffix."""
+    path = Path(path)
+    suffix = path.suffix.lower()
+    if suffix in EXR_SUFFIXES:
+        write_exr(path, pixels, half=half)
+    elif suffix in PNG_SUFFIXES:
+        write_png(path, pixels, encoding=encoding, dither=dither)
+    else:
+        raise ImageError(f"cannot write '{path.suffix}' files (use .png or .exr): {path}")
+
+
+def _channels(pixels: np.ndarray) -> np.ndarray:
+    pixels = np.asarray(pixels)
+    if pixels.ndim == 2:
+        pixels = pixels[..., None]
+    if pixels.ndim != 3 or pixels.shape[2] < 1:
+        raise ImageError(f"expected an HxWxC image, got shape {pixels.shape}")
+    return pixels
+
+
+def write_png(path: str | Path, pixels: np.ndarray, encoding: str = "linear", dither: bool = True) -> None:
+    from PIL import Image
+
+    pixels = _channels(pixels)
+    c = pixels.shape[2]
+    if c == 2:
+        pixels = np.concatenate([pixels, np.zeros_like(pixels[..., :1])], axis=2)
+    elif c > 4:
+        pixels = pixels[..., :4]
+    if pixels.shape[2] == 4 and np.all(pixels[..., 3] >= 1.0):
+        pixels = pixels[..., :3]
+    data = to_8bit(pixels, encoding, dither)
+    mode = {1: "L", 3: "RGB", 4: "RGBA"}[data.shape[2]]
+    image = Image.fromarray(data[..., 0] if mode == "L" else data, mode)
+    with atomic_path(path) as tmp:
+        image.save(tmp, format="PNG")
+
+
+_CHANNEL_NAMES = {1: ["Y"], 2: ["R", "G"], 3: ["R", "G", "B"], 4: ["R", "G", "B", "A"]}
+
+
+def write_exr(path: str | Path, layers: np.ndarray | Mapping[str, np.ndarray], half: bool = True) -> None:
+    """Write one image, or several named layers (``{"color": ..., "position": ...}``) into one file."""
+    import OpenEXR
+
+    if not isinstance(layers, Mapping):
+        layers = {"": layers}
+    dtype = np.float16 if half else np.float32
+    channels: dict[str, np.ndarray] = {}
+    shape = None
+    for layer, pixels in layers.items():
+        pixels = _channels(pixels)
+        if shape is None:
+            shape = pixels.shape[:2]
+        elif pixels.shape[:2] != shape:
+            raise ImageError("all layers of an EXR file must have the same size")
+        names = _CHANNEL_NAMES.get(pixels.shape[2]) or [f"C{i}" for i in range(pixels.shape[2])]
+        for i, name in enumerate(names):
+            key = f"{layer}.{name}" if layer else name
+            channels[key] = np.ascontiguousarray(pixels[..., i].astype(dtype))
+    header = {"compression": OpenEXR.ZIP_COMPRESSION, "type": OpenEXR.scanlineimage}
+    with atomic_path(path) as tmp:
+        OpenEXR.File(header, channels).write(str(tmp))
+
+
+# -- reading ---------------------------------------------------------------------------------------
+def read_image(path: str | Path) -> tuple[np.ndarray, str]:
+    """Read an image; returns (float32 HxWxC pixels, 'srgb' | 'linear') telling how values are encoded."""
+    path = Path(path)
+    if not path.is_file():
+        raise ImageError(f"file not found: {path}")
+    suffix = path.suffix.lower()
+    try:
+        if suffix in EXR_SUFFIXES:
+            return read_exr(path), "linear"
+        if suffix in HDR_SUFFIXES:
+            return read_hdr(path), "linear"
+        return _read_pillow(path)
+    except ImageError:
+        raise
+    except Exception as exc:
+        raise ImageError(f"cannot read image {path}: {exc}") from None
+
+
+def read_exr(path: str | Path, layer: str = "") -> np.ndarray:
+    import OpenEXR
+
+    with OpenEXR.File(str(path), separate_channels=True) as f:
+        channels = {k: v.pixels for k, v in f.channels().items()}
+    prefix = f"{layer}." if layer else ""
+    found = {k[len(prefix):]: v for k, v in channels.items() if k.startswith(prefix) and "." not in k[len(prefix):]}
+    if not found:
+        raise ImageError(f"{path}: no channels{f' in layer {layer!r}' if layer else ''}")
+    for names in (["R", "G", "B", "A"], ["R", "G", "B"], ["R", "G"], ["Y", "A"], ["Y"]):
+        if all(n in found for n in names):
+            return np.stack([found[n].astype(np.float32) for n in names], axis=2)
+    keys = sorted(found)
+    return np.stack([found[k].astype(np.float32) for k in keys], axis=2)
+
+
+def _read_pillow(path: Path) -> tuple[np.ndarray, str]:
+    from PIL import Image
+
+    with Image.open(path) as image:
+        if image.mode in ("I;16", "I;16B", "I;16L", "I"):
+            data = np.asarray(image, dtype=np.float32) / 65535.0
+            return data[..., None], "srgb"
+        if image.mode not in ("L", "LA", "RGB", "RGBA"):
+            image = image.convert("RGBA" if "A" in image.getbands() or image.mode == "P" else "RGB")
+        data = np.asarray(image, dtype=np.float32) / 255.0
+    if data.ndim == 2:
+        data = data[..., None]
+    return data, "srgb"
+
+
+_HDR_RES = re.compile(rb"^([-+])Y\s+(\d+)\s+([-+])X\s+(\d+)$")
+
+
+def read_hdr(path: str | Path) -> np.ndarray:
+    """Radiance RGBE (.hdr), flat or run-length encoded scanlines; returns HxWx3 float32."""
+    blob = Path(path).read_bytes()
+    pos = 0
+    lines = []
+    while True:
+        end = blob.find(b"\n", pos)
+        if end < 0:
+            raise ImageError(f"{path}: truncated Radiance header")
+        line = blob[pos:end].strip()
+        pos = end + 1
+        if _HDR_RES.match(line):
+            break
+        lines.append(line)
+    if not lines or not lines[0].startswith(b"#?"):
+        raise ImageError(f"{path}: not a Radiance HDR file")
+    if any(ln.startswith(b"FORMAT=") and ln != b"FORMAT=32-bit_rle_rgbe" for ln in lines):
+        raise ImageError(f"{path}: only 32-bit_rle_rgbe Radiance files are supported")
+    ysign, h, xsign, w = _HDR_RES.match(line).groups()
+    h, w = int(h), int(w)
+    data = np.frombuffer(blob, dtype=np.uint8, offset=pos)
+    rgbe = np.empty((h, w, 4), np.uint8)
+    i = 0
+    for y in range(h):
+        if 8 <= w < 32768 and i + 4 <= len(data) and data[i] == 2 and data[i + 1] == 2 and data[i + 2] < 128:
+            if (int(data[i + 2]) << 8 | int(data[i + 3])) != w:
+                raise ImageError(f"{path}: bad scanline width")
+            i += 4
+            for c in range(4):
+                x = 0
+                while x < w:
+                    if i >= len(data):
+                        raise ImageError(f"{path}: truncated pixel data")
+                    count = int(data[i])
+                    i += 1
+                    if count > 128:
+                        count -= 128
+                        rgbe[y, x:x + count, c] = data[i]
+                        i += 1
+                    else:
+                        rgbe[y, x:x + count, c] = data[i:i + count]
+                        i += count
+                    x += count
+        else:
+            n = w * 4
+            if i + n > len(data):
+                raise ImageError(f"{path}: truncated pixel data")
+            rgbe[y] = data[i:i + n].reshape(w, 4)
+            i += n
+    if ysign == b"+":
+        rgbe = rgbe[::-1]
+    if xsign == b"-":
+        rgbe = rgbe[:, ::-1]
+    e = rgbe[..., 3].astype(np.int32)
+    scale = np.where(e > 0, np.ldexp(1.0, e - 136), 0.0).astype(np.float32)
+    return rgbe[..., :3].astype(np.float32) * scale[..., None]
+
+
+def write_hdr(path: str | Path, pixels: np.ndarray) -> None:
+    """Radiance RGBE with run-length encoded scanlines (for tests and tooling)."""
+    pixels = np.nan_to_num(np.clip(_channels(pixels)[..., :3].astype(np.float64), 0, None))
+    h, w = pixels.shape[:2]
+    peak = pixels.max(axis=2)
+    mant, exp = np.frexp(peak)
+    rgbe = np.zeros((h, w, 4), np.uint8)
+    ok = peak > 1e-32
+    scale = np.where(ok, mant * 256.0 / np.where(ok, peak, 1), 0)
+    rgbe[..., :3] = np.clip(pixels * scale[..., None], 0, 255).astype(np.uint8)
+    rgbe[..., 3] = np.where(ok, exp + 128, 0).astype(np.uint8)
+    out = bytearray(b"#?RADIANCE\nFORMAT=32-bit_rle_rgbe\n\n" + f"-Y {h} +X {w}\n".encode())
+    for y in range(h):
+        out += bytes([2, 2, w >> 8, w & 255])
+        for c in range(4):
+            out += _rle(rgbe[y, :, c])
+    with atomic_path(path) as tmp:
+        tmp.write_bytes(bytes(out))
+
+
+def _rle(row: np.ndarray) -> bytes:
+    out = bytearray()
+    i, n = 0, len(row)
+    while i < n:
+        run = 1
+        while i + run < n and run < 127 and row[i + run] == row[i]:
+            run += 1
+        if run >= 3:
+            out += bytes([128 + run, row[i]])
+            i += run
+            continue
+        start = i
+        while i < n and i - start < 128 and not (i + 2 < n and row[i] == row[i + 1] == row[i + 2]):
+            i += 1
+        out += bytes([i - start]) + bytes(row[start:i])
+    return bytes(out)

@@ -1,0 +1,185 @@
+"""The patch file format (version 1): nodes with pin values, links and outputs.
+
+    mre: 1
+    settings: {size: [640, 360], fps: 30}
+    nodes:
+      img: {type: LoadImage, path: photo.exr}
+      exp: {type: Exposure, stops: 1.5}
+    links:
+      - img.output -> exp.input
+    outputs:
+      image: exp.output
+
+A module is a patch that also declares ``inputs`` (exposed input name -> the
+inner pin(s) it feeds) and ``outputs``; it is used as a node type by file path
+or by name.
+"""
+from __future__ import annotations
+
+import re
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Annotated, Any, Literal
+
+from pydantic import BaseModel, ConfigDict, Field, ValidationError
+
+from .errors import Diagnostic, Location, PatchError
+from .yamlsrc import SourceDoc, load_yaml_file, load_yaml_text
+
+FORMAT_VERSION = 1
+ID_PATTERN = r"[A-Za-z_][A-Za-z0-9_\-]*"
+_ID = re.compile(rf"^{ID_PATTERN}$")
+_PIN_REF = re.compile(rf"^\s*({ID_PATTERN})\.([A-Za-z_][A-Za-z0-9_]*)\s*$")
+_LINK = re.compile(rf"^\s*({ID_PATTERN})\.([A-Za-z_][A-Za-z0-9_]*)\s*->\s*({ID_PATTERN})\.([A-Za-z_][A-Za-z0-9_]*)\s*$")
+
+
+Dim = Annotated[int, Field(ge=1, le=16384)]
+
+
+class Settings(BaseModel):
+    """Patch-wide settings."""
+
+    model_config = ConfigDict(extra="forbid")
+    size: tuple[Dim, Dim] = Field((640, 360), description="render size [width, height] in pixels")
+    fps: float = Field(30.0, gt=0, allow_inf_nan=False, description="frames per second (Time, LFO)")
+    frames: int | None = Field(None, ge=1, description="default number of frames for `mre render`")
+
+
+class PatchModel(BaseModel):
+    """The top level of a patch file (for validation and the JSON Schema)."""
+
+    model_config = ConfigDict(extra="forbid")
+    mre: Literal[1] = Field(description="patch format version")
+    description: str = ""
+    settings: Settings = Settings()
+    nodes: dict[str, dict[str, Any]] = Field(default_factory=dict, description="node id -> {type, pin values}")
+    links: list[str] = Field(default_factory=list, description="'src.pin -> dst.pin'")
+    inputs: dict[str, str | list[str]] = Field(default_factory=dict,
+                                               description="(modules) exposed input -> inner node.pin(s)")
+    outputs: dict[str, str] = Field(default_factory=dict, description="output name -> node.pin")
+
+
+@dataclass
+class NodeSpec:
+    id: str
+    type: str
+    values: dict[str, Any]
+    loc: Location
+
+
+@dataclass
+class LinkSpec:
+    src: str
+    src_pin: str
+    dst: str
+    dst_pin: str
+    loc: Location
+
+    def __str__(self) -> str:
+        return f"{self.src}.{self.src_pin} -> {self.dst}.{self.dst_pin}"
+
+
+@dataclass
+class PinRef:
+    node: str
+    pin: str
+    loc: Location
+
+
+@dataclass
+class PatchSpec:
+    """A parsed (not yet type-checked) patch or module."""
+
+    doc: SourceDoc
+    file: Path | None
+    base_dir: Path
+    settings: Settings
+    description: str
+    nodes: dict[str, NodeSpec] = field(default_factory=dict)
+    links: list[LinkSpec] = field(default_factory=list)
+    inputs: dict[str, list[PinRef]] = field(default_factory=dict)
+    outputs: dict[str, PinRef] = field(default_factory=dict)
+
+    def where(self, *path: Any, key: bool = False) -> Location:
+        return self.doc.where(path, key=key)
+
+
+def parse_patch(doc: SourceDoc, base_dir: Path | None = None) -> PatchSpec:
+    """Check the top-level structure of a patch document; all problems are reported together."""
+    errors: list[Diagnostic] = []
+    data = doc.data
+    if not isinstance(data, dict):
+        raise PatchError(Diagnostic("a patch must be a mapping with keys mre, nodes, links, outputs",
+                                    doc.where(())))
+    try:
+        model = PatchModel.model_validate(data)
+    except ValidationError as exc:
+        for err in exc.errors():
+            loc = tuple(err["loc"])
+            is_key = err["type"] == "extra_forbidden"
+            if loc and loc[0] == "mre" and err["type"] in ("missing", "literal_error"):
+                msg = f"the patch must start with 'mre: {FORMAT_VERSION}' (format version)"
+            elif is_key:
+                msg = f"unknown key '{loc[-1]}'"
+            else:
+                msg = f"{'.'.join(str(p) for p in loc) or 'patch'}: {err['msg']}"
+            errors.append(Diagnostic(msg, doc.where(loc, key=is_key)))
+        raise PatchError(*errors) from None
+
+    file = Path(doc.file) if doc.file else None
+    spec = PatchSpec(doc, file, base_dir or (file.parent if file else Path.cwd()),
+                     model.settings, model.description)
+    for node_id, body in model.nodes.items():
+        loc = doc.where(("nodes", node_id), key=True)
+        if not _ID.match(node_id):
+            errors.append(Diagnostic(f"bad node id '{node_id}': use letters, digits, '_' and '-'", loc))
+            continue
+        type_name = body.get("type")
+        if not isinstance(type_name, str) or not type_name:
+            errors.append(Diagnostic("missing 'type' (the node type name or a module path)",
+                                     doc.where(("nodes", node_id)), node=node_id))
+            continue
+        values = {k: v for k, v in body.items() if k != "type"}
+        spec.nodes[node_id] = NodeSpec(node_id, type_name, values, loc)
+
+    for i, text in enumerate(model.links):
+        loc = doc.where(("links", i))
+        match = _LINK.match(text)
+        if not match:
+            errors.append(Diagnostic(f"bad link '{text}': write 'src_node.pin -> dst_node.pin'", loc))
+            continue
+        spec.links.append(LinkSpec(*match.groups(), loc=loc))
+
+    for name, target in model.inputs.items():
+        targets = [target] if isinstance(target, str) else target
+        refs = []
+        for j, t in enumerate(targets):
+            loc = doc.where(("inputs", name) if isinstance(target, str) else ("inputs", name, j))
+            ref = _pin_ref(t, loc, errors, f"exposed input '{name}'")
+            if ref:
+                refs.append(ref)
+        spec.inputs[name] = refs
+
+    for name, target in model.outputs.items():
+        ref = _pin_ref(target, doc.where(("outputs", name)), errors, f"output '{name}'")
+        if ref:
+            spec.outputs[name] = ref
+    if errors:
+        raise PatchError(*errors)
+    return spec
+
+
+def _pin_ref(text: str, loc: Location, errors: list[Diagnostic], what: str) -> PinRef | None:
+    match = _PIN_REF.match(text)
+    if not match:
+        errors.append(Diagnostic(f"{what}: bad pin reference '{text}': write 'node.pin'", loc))
+        return None
+    return PinRef(match.group(1), match.group(2), loc)
+
+
+def load_patch_file(path: str | Path) -> PatchSpec:
+    return parse_patch(load_yaml_file(path))
+
+
+def load_patch_text(text: str, file: str | None = None, base_dir: Path | None = None) -> PatchSpec:
+    return parse_patch(load_yaml_text(text, file), base_dir)

@@ -1,0 +1,411 @@
+"""Pin types and pin declarations.
+
+A pin type knows how to validate a literal value from a patch (with pydantic),
+what JSON Schema describes it, and which other types may be linked into it.
+Link-only types (textures, scenes, cameras, ...) carry GPU or scene objects and
+cannot be written as literals.
+"""
+from __future__ import annotations
+
+import math
+import re
+from dataclasses import dataclass, field
+from functools import cached_property
+from typing import Annotated, Any, Callable
+
+import numpy as np
+from pydantic import Field, StrictBool, StrictInt, StrictStr, TypeAdapter, ValidationError
+
+_FINITE = Field(strict=True, allow_inf_nan=False)
+
+
+class PinType:
+    """Base of all pin types; one instance per type name, registered in TYPES."""
+
+    name: str = "?"
+    literal: bool = True  # may hold a literal value in a patch
+    numeric_vector: int = 0  # component count for vector-like types (spread detection)
+
+    def adapter(self, pin: "Input") -> TypeAdapter | None:
+        return None
+
+    def validate(self, value: Any, pin: "Input") -> Any:
+        """Return the validated Python value or raise ValueError with what was expected."""
+        adapter = pin.adapter
+        if adapter is None:
+            raise ValueError(f"{self.name} pins take links only, not literal values")
+        try:
+            return self.convert(adapter.validate_python(value), pin)
+        except ValidationError as exc:
+            err = exc.errors()[0]
+            raise ValueError(f"expected {self.describe(pin)}, got {_short(value)} ({err['msg'].lower()})") from None
+
+    def convert(self, value: Any, pin: "Input") -> Any:
+        return value
+
+    def describe(self, pin: "Input") -> str:
+        return self.name
+
+    def schema(self, pin: "Input") -> dict:
+        adapter = pin.adapter
+        return adapter.json_schema() if adapter is not None else {}
+
+    def accepts(self, other: "PinType") -> bool:
+        """Whether an output of type ``other`` may be linked into a pin of this type."""
+        return other.name == self.name or other.name == "any" or self.name == "any"
+
+    def coerce(self, value: Any, other: "PinType") -> Any:
+        """Convert a linked value of type ``other`` to this type."""
+        return value
+
+    def __repr__(self) -> str:
+        return f"<pin type {self.name}>"
+
+
+def _short(value: Any) -> str:
+    text = repr(value)
+    return text if len(text) <= 60 else text[:57] + "..."
+
+
+def _range(pin: "Input") -> str:
+    lo, hi = pin.min, pin.max
+    if lo is not None and hi is not None:
+        return f" in [{lo}, {hi}]"
+    if lo is not None:
+        return f" >= {lo}"
+    if hi is not None:
+        return f" <= {hi}"
+    return ""
+
+
+class FloatType(PinType):
+    name = "float"
+
+    def adapter(self, pin):
+        return TypeAdapter(Annotated[float, _FINITE, Field(ge=pin.min, le=pin.max)])
+
+    def describe(self, pin):
+        return "a finite number" + _range(pin)
+
+    def accepts(self, other):
+        return other.name in ("float", "int", "bool") or super().accepts(other)
+
+    def coerce(self, value, other):
+        return float(value)
+
+
+class IntType(PinType):
+    name = "int"
+
+    def adapter(self, pin):
+        return TypeAdapter(Annotated[StrictInt, Field(ge=pin.min, le=pin.max)])
+
+    def describe(self, pin):
+        return "an integer" + _range(pin)
+
+    def accepts(self, other):
+        return other.name in ("int", "bool") or super().accepts(other)
+
+    def coerce(self, value, other):
+        return int(value)
+
+
+class BoolType(PinType):
+    name = "bool"
+
+    def adapter(self, pin):
+        return TypeAdapter(StrictBool)
+
+    def describe(self, pin):
+        return "true or false"
+
+
+class VectorType(PinType):
+    def __init__(self, n: int):
+        self.n = n
+        self.numeric_vector = n
+        self.name = f"vec{n}"
+
+    def adapter(self, pin):
+        item = Annotated[float, _FINITE, Field(ge=pin.min, le=pin.max)]
+        return TypeAdapter(tuple[(item,) * self.n])
+
+    def convert(self, value, pin):
+        return tuple(float(v) for v in value)
+
+    def describe(self, pin):
+        return f"a list of {self.n} finite numbers" + _range(pin)
+
+    def accepts(self, other):
+        return other.name == self.name or (self.n == 4 and other.name == "color") or super().accepts(other)
+
+
+_HEX = re.compile(r"^#?([0-9a-fA-F]{6}|[0-9a-fA-F]{8})$")
+
+
+class ColorType(PinType):
+    """Linear RGBA; written as [r, g, b], [r, g, b, a] or '#rrggbb[aa]' (sRGB-decoded)."""
+
+    name = "color"
+    numeric_vector = 4
+
+    def adapter(self, pin):
+        comp = Annotated[float, _FINITE, Field(ge=0)]
+        return TypeAdapter(tuple[comp, comp, comp] | tuple[comp, comp, comp, comp] | StrictStr)
+
+    def convert(self, value, pin):
+        if isinstance(value, str):
+            match = _HEX.match(value)
+            if not match:
+                raise ValueError(f"expected {self.describe(pin)}, got {_short(value)}")
+            digits = match.group(1)
+            rgba = [int(digits[i:i + 2], 16) / 255.0 for i in range(0, len(digits), 2)]
+            rgb = [_srgb_to_linear(c) for c in rgba[:3]]
+            return tuple(rgb + ([rgba[3]] if len(rgba) == 4 else [1.0]))
+        value = tuple(float(v) for v in value)
+        return value if len(value) == 4 else value + (1.0,)
+
+    def describe(self, pin):
+        return "a color: [r, g, b], [r, g, b, a] (linear, >= 0) or '#rrggbb'"
+
+    def accepts(self, other):
+        return other.name in ("color", "vec3", "vec4") or super().accepts(other)
+
+    def coerce(self, value, other):
+        value = tuple(float(v) for v in value)
+        return value if len(value) == 4 else value + (1.0,)
+
+
+def _srgb_to_linear(c: float) -> float:
+    return c / 12.92 if c <= 0.04045 else ((c + 0.055) / 1.055) ** 2.4
+
+
+class Mat4Type(PinType):
+    """A 4x4 matrix, row-major as written, column-vector convention (translation in the last column)."""
+
+    name = "mat4"
+    numeric_vector = 16
+
+    def adapter(self, pin):
+        num = Annotated[float, _FINITE]
+        row = tuple[num, num, num, num]
+        return TypeAdapter(tuple[row, row, row, row] | tuple[(num,) * 16])
+
+    def convert(self, value, pin):
+        return np.asarray(value, dtype=np.float64).reshape(4, 4)
+
+    def describe(self, pin):
+        return "a 4x4 matrix (4 rows of 4 numbers, or 16 numbers row by row)"
+
+    def schema(self, pin):
+        row = {"type": "array", "items": {"type": "number"}, "minItems": 4, "maxItems": 4}
+        return {"anyOf": [{"type": "array", "items": row, "minItems": 4, "maxItems": 4},
+                          {"type": "array", "items": {"type": "number"}, "minItems": 16, "maxItems": 16}]}
+
+
+class EnumType(PinType):
+    name = "enum"
+
+    def adapter(self, pin):
+        return TypeAdapter(StrictStr)
+
+    def convert(self, value, pin):
+        if value not in pin.choices:
+            raise ValueError(f"expected {self.describe(pin)}, got {_short(value)}")
+        return value
+
+    def describe(self, pin):
+        return "one of " + ", ".join(repr(c) for c in pin.choices)
+
+    def schema(self, pin):
+        return {"enum": list(pin.choices)}
+
+
+class StringType(PinType):
+    name = "string"
+
+    def adapter(self, pin):
+        return TypeAdapter(StrictStr)
+
+    def describe(self, pin):
+        return "a string"
+
+    def accepts(self, other):
+        return other.name in ("string", "path") or super().accepts(other)
+
+
+class PathType(PinType):
+    """A file path, resolved relative to the patch that names it; the file is watched for changes."""
+
+    name = "path"
+
+    def adapter(self, pin):
+        return TypeAdapter(Annotated[StrictStr, Field(min_length=1)])
+
+    def describe(self, pin):
+        return "a file path (relative to the patch)"
+
+    def accepts(self, other):
+        return other.name in ("string", "path") or super().accepts(other)
+
+
+class AnyType(PinType):
+    """Any value; outputs declared ``like`` an input take that input's linked type."""
+
+    name = "any"
+
+    def validate(self, value, pin):
+        if isinstance(value, float) and not math.isfinite(value):
+            raise ValueError("expected a finite value")
+        return value
+
+    def describe(self, pin):
+        return "any value"
+
+    def schema(self, pin):
+        return {}
+
+
+class ObjectType(PinType):
+    """A link-only type carrying an object (texture, scene, camera, light, ...)."""
+
+    literal = False
+
+    def __init__(self, name: str, doc: str = ""):
+        self.name = name
+        self.doc = doc
+
+    def describe(self, pin):
+        return f"a link from a {self.name} output"
+
+
+TYPES: dict[str, PinType] = {}
+
+
+def register_type(pin_type: PinType) -> PinType:
+    """Register a pin type by name (plugins may add their own link-only types)."""
+    existing = TYPES.get(pin_type.name)
+    if existing is not None and type(existing) is not type(pin_type):
+        raise ValueError(f"pin type '{pin_type.name}' is already registered")
+    TYPES.setdefault(pin_type.name, pin_type)
+    return TYPES[pin_type.name]
+
+
+FLOAT = register_type(FloatType())
+INT = register_type(IntType())
+BOOL = register_type(BoolType())
+VEC2 = register_type(VectorType(2))
+VEC3 = register_type(VectorType(3))
+VEC4 = register_type(VectorType(4))
+COLOR = register_type(ColorType())
+MAT4 = register_type(Mat4Type())
+ENUM = register_type(EnumType())
+STRING = register_type(StringType())
+PATH = register_type(PathType())
+ANY = register_type(AnyType())
+TEXTURE = register_type(ObjectType("texture", "a GPU texture"))
+CUBEMAP = register_type(ObjectType("cubemap", "a GPU cube map"))
+SCENE = register_type(ObjectType("scene", "objects to draw"))
+CAMERA = register_type(ObjectType("camera", "a view and projection"))
+LIGHT = register_type(ObjectType("light", "a light source"))
+
+
+def pin_type(spec: PinType | str) -> PinType:
+    if isinstance(spec, PinType):
+        return spec
+    try:
+        return TYPES[spec]
+    except KeyError:
+        raise ValueError(f"unknown pin type '{spec}'") from None
+
+
+_MISSING = object()
+
+
+@dataclass(eq=False)
+class Input:
+    """An input pin declaration: type, default, range, choices and documentation.
+
+    ``spread=True`` hands the node the whole spread (a list) instead of one slice.
+    """
+
+    type: PinType | str
+    default: Any = _MISSING
+    doc: str = ""
+    min: float | None = None
+    max: float | None = None
+    choices: tuple[str, ...] = ()
+    spread: bool = False
+    name: str = ""
+
+    def __post_init__(self):
+        self.type = pin_type(self.type)
+        self.choices = tuple(self.choices)
+        if self.type is ENUM and not self.choices:
+            raise ValueError("an enum pin needs choices")
+        if self.default is not _MISSING and self.default is not None and self.type.literal:
+            self.default = self.type.validate(self.default, self)
+
+    @property
+    def required(self) -> bool:
+        return self.default is _MISSING
+
+    @cached_property
+    def adapter(self) -> TypeAdapter | None:
+        return self.type.adapter(self) if self.type.literal else None
+
+    def validate_spread(self, value: Any) -> list:
+        """Validate a literal: one value or a spread (list) of values. Returns the spread."""
+        if not self.type.literal:
+            raise ValueError(f"{self.type.name} pins take links only, not literal values")
+        if isinstance(value, list) and _is_spread(self.type, value):
+            return [self.type.validate(v, self) for v in value]
+        return [self.type.validate(value, self)]
+
+    def describe(self) -> str:
+        return self.type.describe(self)
+
+    def schema(self) -> dict:
+        one = self.type.schema(self)
+        if self.doc:
+            one = dict(one, description=self.doc)
+        return {"anyOf": [one, {"type": "array", "items": one,
+                                "description": "a spread: one value per slice"}]}
+
+
+def _is_spread(t: PinType, value: list) -> bool:
+    """A list is a spread unless it is itself one vector/color/matrix literal."""
+    if t.numeric_vector:
+        flat = all(isinstance(v, (int, float)) and not isinstance(v, bool) for v in value)
+        if t.name == "mat4":
+            return not (flat and len(value) == 16) and not (
+                len(value) == 4 and all(isinstance(r, list) and len(r) == 4 and
+                                        all(isinstance(x, (int, float)) for x in r) for r in value))
+        return not flat or not value
+    return True
+
+
+@dataclass(eq=False)
+class Output:
+    """An output pin declaration. ``like`` names an input whose linked type this output takes."""
+
+    type: PinType | str
+    doc: str = ""
+    spread: bool = False
+    like: str | None = None
+    name: str = ""
+
+    def __post_init__(self):
+        self.type = pin_type(self.type)
+
+
+@dataclass
+class PinSet:
+    """The ordered pins of a node type."""
+
+    inputs: dict[str, Input] = field(default_factory=dict)
+    outputs: dict[str, Output] = field(default_factory=dict)
+
+
+MISSING = _MISSING
+Converter = Callable[[Any], Any]

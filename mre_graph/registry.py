@@ -1,0 +1,165 @@
+"""Node registry: built-in and third-party nodes arrive the same way.
+
+Sources, in order: the ``mre_graph.nodes`` entry-point group (the built-in nodes
+are one of its entries), then plugin folders (``--plugins DIR`` and the
+``MRE_PLUGIN_PATH`` variable). A plugin folder holds Python files with Node
+subclasses, and may hold GLSL (in the folder or its ``shaders/``) and modules
+(YAML, in the folder or its ``modules/``). Two sources defining one type name is
+an error naming both.
+"""
+from __future__ import annotations
+
+import hashlib
+import importlib
+import importlib.util
+import inspect
+import os
+import pkgutil
+import sys
+import traceback
+from importlib.metadata import entry_points
+from pathlib import Path
+from types import ModuleType
+from typing import Iterable
+
+from .errors import Diagnostic, Location, MreError
+from .node import API_VERSION, Node
+from .resources import resource_dir
+
+ENTRY_POINT_GROUP = "mre_graph.nodes"
+PLUGIN_PATH_ENV = "MRE_PLUGIN_PATH"
+
+
+class Registry:
+    """Node types by name, plus the shader and module search paths their sources bring."""
+
+    def __init__(self) -> None:
+        self.types: dict[str, type[Node]] = {}
+        self.shader_dirs: list[Path] = [resource_dir("shaders")]
+        self.module_dirs: list[Path] = [resource_dir("patches") / "modules"]
+        self.plugin_dirs: list[Path] = []
+
+    def register(self, cls: type[Node], source: str) -> None:
+        name = cls.type_name
+        existing = self.types.get(name)
+        if existing is cls:
+            return
+        if existing is not None:
+            raise MreError(f"node type '{name}' is defined twice: by {existing.source} and by {source}")
+        cls.source = source
+        self.types[name] = cls
+
+    def get(self, name: str) -> type[Node] | None:
+        return self.types.get(name)
+
+    def __contains__(self, name: str) -> bool:
+        return name in self.types
+
+    def names(self) -> list[str]:
+        return sorted(self.types)
+
+    # -- discovery ------------------------------------------------------------------------
+    def load_entry_points(self) -> None:
+        for ep in sorted(entry_points(group=ENTRY_POINT_GROUP), key=lambda e: (e.name != "builtin", e.name)):
+            where = f"entry point '{ep.name} = {ep.value}'"
+            try:
+                obj = ep.load()
+            except Exception as exc:
+                raise MreError(f"cannot load node plugin {where}: {type(exc).__name__}: {exc}") from None
+            for cls in _classes_from(obj):
+                self.register(cls, f"{where} ({cls.__module__})")
+
+    def load_plugin_dir(self, folder: str | Path) -> None:
+        folder = Path(folder)
+        if not folder.is_dir():
+            raise MreError(Diagnostic("plugin folder not found", Location(str(folder))))
+        folder = folder.resolve()
+        if folder in self.plugin_dirs:
+            return
+        self.plugin_dirs.append(folder)
+        for sub in (folder, folder / "shaders"):
+            if sub.is_dir() and sub not in self.shader_dirs:
+                self.shader_dirs.append(sub)
+        for sub in (folder / "modules", folder):
+            if sub.is_dir() and sub not in self.module_dirs:
+                self.module_dirs.append(sub)
+        tag = hashlib.sha1(str(folder).encode()).hexdigest()[:10]
+        for path in sorted(folder.glob("*.py")):
+            if path.name.startswith("_"):
+                continue
+            module = _import_file(path, f"mre_plugin_{tag}_{path.stem}")
+            _check_api(module, str(path))
+            for cls in _classes_from(module):
+                self.register(cls, f"plugin file {path}")
+
+    def find_module(self, name: str) -> Path | None:
+        """A module patch by name (``VSMShadow`` -> ``VSMShadow.yaml`` on the module path)."""
+        for folder in self.module_dirs:
+            for candidate in (folder / f"{name}.yaml", folder / f"{name}.yml"):
+                if candidate.is_file():
+                    return candidate
+        return None
+
+
+def _import_file(path: Path, module_name: str) -> ModuleType:
+    spec = importlib.util.spec_from_file_location(module_name, path)
+    assert spec is not None and spec.loader is not None
+    module = importlib.util.module_from_spec(spec)
+    sys.modules[module_name] = module
+    try:
+        spec.loader.exec_module(module)
+    except SyntaxError as exc:
+        del sys.modules[module_name]
+        raise MreError(Diagnostic(f"cannot load plugin: syntax error: {exc.msg}",
+                                  Location(str(path), exc.lineno, exc.offset))) from None
+    except Exception as exc:
+        del sys.modules[module_name]
+        frame = next((f for f in reversed(traceback.extract_tb(exc.__traceback__))
+                      if Path(f.filename) == path), None)
+        loc = Location(str(path), frame.lineno if frame else None)
+        raise MreError(Diagnostic(f"cannot load plugin: {type(exc).__name__}: {exc}", loc)) from None
+    return module
+
+
+def _check_api(module: ModuleType, where: str) -> None:
+    wanted = getattr(module, "MRE_API", None)
+    if wanted is None:
+        return
+    if str(wanted).split(".")[0] != API_VERSION.split(".")[0]:
+        raise MreError(Diagnostic(f"plugin needs node API {wanted}, this engine has {API_VERSION}",
+                                  Location(where)))
+
+
+def _classes_from(obj: object) -> Iterable[type[Node]]:
+    """Node classes defined in a module (and its sub-modules, for a package) or listed directly."""
+    if isinstance(obj, ModuleType):
+        _check_api(obj, obj.__name__)
+        found = [c for _, c in inspect.getmembers(obj, inspect.isclass)
+                 if issubclass(c, Node) and c is not Node and c.__module__ == obj.__name__
+                 and not c.__dict__.get("abstract", False)]
+        if hasattr(obj, "__path__"):
+            for info in pkgutil.iter_modules(obj.__path__, obj.__name__ + "."):
+                if not info.name.rsplit(".", 1)[-1].startswith("_"):
+                    found += list(_classes_from(importlib.import_module(info.name)))
+        return found
+    if isinstance(obj, (list, tuple)):
+        return [c for c in obj if inspect.isclass(c) and issubclass(c, Node)]
+    if inspect.isclass(obj) and issubclass(obj, Node):
+        return [obj]
+    if callable(obj):
+        return _classes_from(obj())
+    raise MreError(f"node plugin entry point gave {type(obj).__name__}, expected a module or node classes")
+
+
+def build_registry(plugin_dirs: Iterable[str | Path] = ()) -> Registry:
+    """The registry of all installed nodes plus those in the given plugin folders."""
+    registry = Registry()
+    registry.load_entry_points()
+    if "Value" not in registry:  # running from a source checkout that was never installed
+        import mre_graph.nodes as builtin
+        for cls in _classes_from(builtin):
+            registry.register(cls, f"built-in ({cls.__module__})")
+    env = [p for p in os.environ.get(PLUGIN_PATH_ENV, "").split(os.pathsep) if p]
+    for folder in [*env, *plugin_dirs]:
+        registry.load_plugin_dir(folder)
+    return registry

@@ -1,0 +1,53 @@
+"""JSON Schema of the patch format, with one variant per node type (for YAML editors)."""
+from __future__ import annotations
+
+from typing import Any
+
+from .patch import ID_PATTERN, PatchModel
+from .registry import Registry
+from .yamlsrc import load_yaml_file
+from .patch import parse_patch
+
+
+def node_schema(cls) -> dict[str, Any]:
+    props: dict[str, Any] = {"type": {"const": cls.type_name, "description": cls.summary()}}
+    for name, decl in cls.pins.inputs.items():
+        if decl.type.literal:
+            props[name] = decl.schema()
+    return {"title": cls.type_name, "type": "object", "properties": props, "required": ["type"],
+            "additionalProperties": False}
+
+
+def _module_names(registry: Registry) -> list[str]:
+    names = set()
+    for folder in registry.module_dirs:
+        for path in list(folder.glob("*.yaml")) + list(folder.glob("*.yml")):
+            try:
+                spec = parse_patch(load_yaml_file(path))
+            except Exception:
+                continue
+            if spec.inputs or spec.outputs:
+                names.add(path.stem)
+    return sorted(names - set(registry.types))
+
+
+def patch_schema(registry: Registry) -> dict[str, Any]:
+    schema = PatchModel.model_json_schema()
+    schema["$schema"] = "https://json-schema.org/draft/2020-12/schema"
+    schema["title"] = "MRE patch"
+    variants = [node_schema(registry.types[name]) for name in registry.names()]
+    module_types = {"anyOf": [{"pattern": r"(\.ya?ml$)|/"}]}
+    names = _module_names(registry)
+    if names:
+        module_types["anyOf"].append({"enum": names})
+    variants.append({"title": "module", "type": "object", "required": ["type"],
+                     "properties": {"type": dict(type="string", **module_types,
+                                                 description="a module: patch file path or module name")}})
+    schema["properties"]["nodes"] = {
+        "type": "object", "description": "node id -> {type, pin values}",
+        "propertyNames": {"pattern": f"^{ID_PATTERN}$"},
+        "additionalProperties": {"oneOf": variants},
+    }
+    pin = r"[A-Za-z_][A-Za-z0-9_\-]*\.[A-Za-z_][A-Za-z0-9_]*"
+    schema["properties"]["links"]["items"] = {"type": "string", "pattern": rf"^\s*{pin}\s*->\s*{pin}\s*$"}
+    return schema

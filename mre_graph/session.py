@@ -1,0 +1,180 @@
+"""The Python API: open a patch, set pins, render outputs to NumPy, read the stats."""
+from __future__ import annotations
+
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any, Iterable, Sequence
+
+import numpy as np
+import yaml
+
+from .errors import Diagnostic, MreError
+from .gl.gpu import GPU
+from .gl.passes import PASS_MODES
+from .gl.textures import Texture
+from .graph import Graph, build_graph
+from .patch import load_patch_file, load_patch_text
+from .registry import Registry, build_registry
+from .scheduler import FrameStats, Scheduler
+
+_GPUS: dict[str, GPU] = {}
+
+
+def get_gpu(backend: str = "auto") -> GPU:
+    """The process-wide GPU for a backend (one GL context, shared by all sessions)."""
+    gpu = _GPUS.get(backend)
+    if gpu is None:
+        gpu = _GPUS[backend] = GPU(backend=backend)
+    return gpu
+
+
+@dataclass
+class Image:
+    """A texture output read back: pixels plus how to encode them for display."""
+
+    pixels: np.ndarray  # float32 HxWxC, top row first
+    encoding: str  # linear | display | data
+    format: str
+
+
+class Session:
+    """A loaded patch bound to a GPU, evaluated frame by frame with caching."""
+
+    def __init__(self, graph: Graph, registry: Registry, gpu: GPU | None = None,
+                 size: tuple[int, int] | None = None, pass_mode: str = "auto", profile: bool = False):
+        if pass_mode not in PASS_MODES:
+            raise MreError(f"unknown pass mode '{pass_mode}' (choose from {', '.join(PASS_MODES)})")
+        self.registry = registry
+        self.gpu = gpu or get_gpu()
+        for folder in registry.shader_dirs:
+            self.gpu.shaders.add_path(folder)
+        if pass_mode == "compute" and self.gpu.version_code < 430:
+            raise MreError(f"pass mode 'compute' needs OpenGL 4.3; this context is {self.gpu.version}")
+        self.pass_mode = self.gpu.pass_mode if pass_mode == "auto" else pass_mode
+        self.scheduler = Scheduler(graph, self.gpu, size, profile=profile, pass_mode=self.pass_mode)
+
+    @classmethod
+    def open(cls, path: str | Path, size: tuple[int, int] | None = None, plugins: Iterable[str | Path] = (),
+             backend: str = "auto", pass_mode: str = "auto", profile: bool = False,
+             registry: Registry | None = None) -> "Session":
+        """Load, validate and prepare a patch file (raises PatchError listing every problem)."""
+        registry = registry or build_registry(plugins)
+        graph = build_graph(load_patch_file(path), registry)
+        return cls(graph, registry, get_gpu(backend), size, pass_mode, profile)
+
+    @classmethod
+    def from_text(cls, text: str, base_dir: str | Path = ".", size: tuple[int, int] | None = None,
+                  plugins: Iterable[str | Path] = (), **kwargs) -> "Session":
+        """A session from patch text (paths resolve against ``base_dir``)."""
+        registry = kwargs.pop("registry", None) or build_registry(plugins)
+        graph = build_graph(load_patch_text(text, None, Path(base_dir).resolve()), registry)
+        return cls(graph, registry, get_gpu(kwargs.pop("backend", "auto")), size, **kwargs)
+
+    # -- patch ---------------------------------------------------------------------------------
+    @property
+    def graph(self) -> Graph:
+        return self.scheduler.graph
+
+    @property
+    def outputs(self) -> list[str]:
+        return list(self.graph.outputs)
+
+    @property
+    def size(self) -> tuple[int, int]:
+        return self.scheduler.size
+
+    @size.setter
+    def size(self, size: tuple[int, int]) -> None:
+        self.scheduler.set_size(size)
+
+    @property
+    def stats(self) -> FrameStats | None:
+        """What the last evaluation ran, how long each node took and the texture bytes."""
+        return self.scheduler.stats
+
+    def set(self, target: str, value: Any) -> bool:
+        """Set ``'node.pin'`` to a value (validated like a patch value). Returns whether it changed."""
+        node, pin = _split_target(target)
+        return self.scheduler.set_pin(node, pin, value)
+
+    def set_from_text(self, assignment: str) -> None:
+        """Apply a ``node.pin=value`` assignment, the value written in YAML (as ``--set`` does)."""
+        if "=" not in assignment:
+            raise MreError(f"--set '{assignment}': write NODE.PIN=VALUE")
+        target, text = assignment.split("=", 1)
+        try:
+            value = yaml.safe_load(text) if text.strip() else ""
+        except yaml.YAMLError as exc:
+            raise MreError(f"--set '{assignment}': the value is not valid YAML ({_first_line(exc)})") from None
+        try:
+            node, pin = _split_target(target.strip())
+            self.scheduler.set_pin(node, pin, value, where=f"--set {assignment}")
+        except MreError as exc:
+            d = exc.diagnostics[0]
+            message = str(d) if str(d).startswith("--set") else f"--set {assignment}: {d}"
+            raise MreError(message) from None
+
+    def reload(self, path: str | Path | None = None) -> None:
+        """Re-read the patch file; nodes whose type, values and links did not change keep their caches."""
+        path = path or self.graph.spec.file
+        if path is None:
+            raise MreError("this session was not opened from a file")
+        self.scheduler.reload(build_graph(load_patch_file(path), self.registry))
+
+    # -- evaluation ------------------------------------------------------------------------------
+    def _requested(self, outputs: str | Sequence[str] | None) -> tuple[str, ...]:
+        if outputs is None:
+            return tuple(self.outputs)
+        return (outputs,) if isinstance(outputs, str) else tuple(outputs)
+
+    def images(self, outputs: str | Sequence[str] | None = None, frame: int = 0,
+               seconds: float | None = None) -> dict[str, list]:
+        """Evaluate a frame; texture outputs come back as :class:`Image`, other values as they are.
+
+        Each output is a spread (list), one entry per slice.
+        """
+        spreads = self.scheduler.evaluate(self._requested(outputs), frame, seconds)
+        try:
+            return {name: [Image(v.read(), v.encoding, v.format.name) if isinstance(v, Texture) else v
+                           for v in spread] for name, spread in spreads.items()}
+        finally:
+            self.scheduler.finish_frame()
+
+    def render(self, outputs: str | Sequence[str] | None = None, frame: int = 0,
+               seconds: float | None = None) -> dict[str, Any]:
+        """Evaluate a frame. Textures become float32 HxWxC arrays (top row first); a one-slice
+        spread gives its value, a longer one a list."""
+        result = {}
+        for name, spread in self.images(outputs, frame, seconds).items():
+            values = [v.pixels if isinstance(v, Image) else v for v in spread]
+            result[name] = values[0] if len(values) == 1 else values
+        return result
+
+    def invalidate(self) -> None:
+        """Mark every node dirty, so the next frame re-runs everything."""
+        self.scheduler.invalidate()
+
+    def close(self) -> None:
+        self.scheduler.close()
+
+    def __enter__(self) -> "Session":
+        return self
+
+    def __exit__(self, *exc) -> None:
+        self.close()
+
+
+def _split_target(target: str) -> tuple[str, str]:
+    node, dot, pin = target.rpartition(".")
+    if not dot or not node or not pin:
+        raise MreError(Diagnostic(f"'{target}': name a pin as NODE.PIN"))
+    return node, pin
+
+
+def _first_line(exc: Exception) -> str:
+    return str(exc).strip().splitlines()[0] if str(exc).strip() else type(exc).__name__
+
+
+def open_patch(path: str | Path, **kwargs) -> Session:
+    """Open a patch file: ``open_patch("patch.yaml", size=(640, 360), plugins=["my_nodes"])``."""
+    return Session.open(path, **kwargs)

@@ -1,0 +1,14 @@
+// Blend two images; b is sampled by uv so that it may differ in size.
+uniform sampler2D tex_a;
+uniform sampler2D tex_b;
+uniform int mode;      // 0 mix, 1 add, 2 multiply, 3 max
+uniform float amount;
+
+vec4 mre_pixel(ivec2 pixel) {
+    vec4 a = texelFetch(tex_a, pixel, 0);
+    vec4 b = textureLod(tex_b, mre_uv(pixel), 0.0);
+    if (mode == 1) return a + amount * b;
+    if (mode == 2) return a * b;
+    if (mode == 3) return max(a, b);
+    return mix(a, b, amount);
+}
