@@ -124,6 +124,7 @@ class _Builder:
             except PatchError as exc:
                 self.errors.extend(exc.diagnostics)
                 continue
+            self.errors.extend(module.errors)
             iface = self.expand(module, flat + "/", (*stack, module_file))
             local[node.id] = iface
             self.module_inputs[flat] = iface.inputs
@@ -304,6 +305,7 @@ def _converter(dst: PinType, src: PinType) -> Callable[[Any], Any]:
 def build_graph(spec: PatchSpec, registry: Registry) -> Graph:
     """Expand modules, validate pins and links, and order the nodes. Raises PatchError with all problems."""
     builder = _Builder(registry)
+    builder.errors.extend(spec.errors)
     root = builder.expand(spec, "", (spec.file.resolve(),) if spec.file else ())
     probe = Graph(builder.nodes, {}, spec, nx.DiGraph(), nx.DiGraph())
     builder.attach_links(probe.output_type)

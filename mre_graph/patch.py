@@ -99,6 +99,7 @@ class PatchSpec:
     links: list[LinkSpec] = field(default_factory=list)
     inputs: dict[str, list[PinRef]] = field(default_factory=dict)
     outputs: dict[str, PinRef] = field(default_factory=dict)
+    errors: list[Diagnostic] = field(default_factory=list)  # reported with the graph's own
 
     def where(self, *path: Any, key: bool = False) -> Location:
         return self.doc.where(path, key=key)
@@ -164,8 +165,7 @@ def parse_patch(doc: SourceDoc, base_dir: Path | None = None) -> PatchSpec:
         ref = _pin_ref(target, doc.where(("outputs", name)), errors, f"output '{name}'")
         if ref:
             spec.outputs[name] = ref
-    if errors:
-        raise PatchError(*errors)
+    spec.errors = errors
     return spec
 
 

@@ -235,7 +235,7 @@ class Scheduler:
             for _, src, _ in plan.inputs[nid]:
                 remaining[src] -= 1
                 if remaining[src] == 0 and src in plan.volatile and src not in plan.held:
-                    self._release_outputs(self.states[src])
+                    self._release_transient(self.states[src])
         results = {name: self.states[nid].outputs[pin] for name, (nid, pin) in plan.requested.items()}
         self._pending = (plan, changed)
         self.stats = FrameStats(frame, ran, len(plan.order) - len(ran), times,
@@ -259,7 +259,7 @@ class Scheduler:
             if any(src in changed for _, src, _ in late):
                 st.dirty = True
         for nid in plan.volatile:
-            self._release_outputs(self.states[nid])
+            self._release_transient(self.states[nid])
         self.gpu.pool.end_frame()
 
     def _run_node(self, st: NodeState, plan: Plan, frame: int, seconds: float, fps: float,
@@ -347,6 +347,11 @@ class Scheduler:
             elif count and not results[name]:
                 raise TypeError(f"evaluate did not produce output '{name}'")
         return results
+
+    def _release_transient(self, st: NodeState) -> None:
+        """Give a re-run-every-frame node's textures back; small value outputs stay cached."""
+        if st.outputs is not None and any(isinstance(v, Texture) for s in st.outputs.values() for v in s):
+            self._release_outputs(st)
 
     def _release_outputs(self, st: NodeState) -> None:
         if st.outputs is None:

@@ -141,14 +141,18 @@ class Session:
             self.scheduler.finish_frame()
 
     def render(self, outputs: str | Sequence[str] | None = None, frame: int = 0,
-               seconds: float | None = None) -> dict[str, Any]:
+               seconds: float | None = None) -> Any:
         """Evaluate a frame. Textures become float32 HxWxC arrays (top row first); a one-slice
-        spread gives its value, a longer one a list."""
+        spread gives its value, a longer one a list.
+
+        Returns ``{name: value}`` for a list of names (default: all outputs), or the value
+        itself when ``outputs`` is one name.
+        """
         result = {}
         for name, spread in self.images(outputs, frame, seconds).items():
             values = [v.pixels if isinstance(v, Image) else v for v in spread]
             result[name] = values[0] if len(values) == 1 else values
-        return result
+        return result[outputs] if isinstance(outputs, str) else result
 
     def invalidate(self) -> None:
         """Mark every node dirty, so the next frame re-runs everything."""

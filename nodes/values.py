@@ -20,6 +20,36 @@ class Value(Node):
         return value
 
 
+class Math(Node):
+    """Arithmetic on two numbers (spreads slice by slice), like vvvv's + - * / (Value) nodes."""
+
+    category = "Value"
+    a = Input("float", 0.0)
+    b = Input("float", 0.0)
+    op = Input("enum", "add", choices=("add", "subtract", "multiply", "divide", "min", "max", "power"),
+               doc="power uses |a|; results that are not finite (x/0, overflow) give 0")
+    output = Output("float")
+
+    def evaluate(self, ctx, a, b, op):
+        if op == "add":
+            return a + b
+        if op == "subtract":
+            return a - b
+        if op == "multiply":
+            return a * b
+        if op == "divide":
+            return a / b if b != 0.0 else 0.0
+        if op == "min":
+            return min(a, b)
+        if op == "max":
+            return max(a, b)
+        try:
+            result = math.pow(abs(a), b)
+        except (OverflowError, ValueError):
+            result = math.inf
+        return result if math.isfinite(result) else 0.0
+
+
 class Vector(Node):
     """Joins components into vectors: x, y, z, w -> vec2, vec3, vec4."""
 

@@ -1,0 +1,73 @@
+"""Shared fixtures: a real GL context (EGL; Mesa llvmpipe on CPU machines), patch files, the CLI."""
+from __future__ import annotations
+
+import os
+import subprocess
+import sys
+import textwrap
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from mre_graph.session import Session, get_gpu
+
+
+@pytest.fixture(scope="session")
+def gpu():
+    return get_gpu()
+
+
+@pytest.fixture
+def write_patch(tmp_path):
+    """Write a dedented patch text to a file in the test's folder and return its path."""
+    def write(text: str, name: str = "patch.yaml") -> Path:
+        path = tmp_path / name
+        path.parent.mkdir(parents=True, exist_ok=True)
+        path.write_text(textwrap.dedent(text).lstrip("\n"))
+        return path
+    return write
+
+
+@pytest.fixture
+def open_text(tmp_path, gpu):
+    """Open a session from patch text (paths resolve against the test's folder)."""
+    sessions = []
+
+    def open_(text: str, **kwargs) -> Session:
+        s = Session.from_text(textwrap.dedent(text).lstrip("\n"), base_dir=tmp_path, **kwargs)
+        sessions.append(s)
+        return s
+    yield open_
+    for s in sessions:
+        s.close()
+
+
+def mre_command() -> list[str]:
+    script = Path(sys.executable).parent / "mre"
+    return [str(script)] if script.exists() else [sys.executable, "-m", "mre_graph.cli"]
+
+
+@pytest.fixture
+def mre(tmp_path):
+    """Run the real `mre` command in a subprocess (working directory: the test's folder)."""
+    def run(*args: str, cwd: Path | None = None, env: dict | None = None) -> subprocess.CompletedProcess:
+        full_env = dict(os.environ, **(env or {}))
+        return subprocess.run(mre_command() + [str(a) for a in args], cwd=cwd or tmp_path, env=full_env,
+                              capture_output=True, text=True, timeout=300)
+    return run
+
+
+def assert_one_line_error(result: subprocess.CompletedProcess, *needles: str) -> str:
+    """A user error: exit 1, a message on stderr without traceback, containing every needle."""
+    assert result.returncode == 1, (result.returncode, result.stdout, result.stderr)
+    err = result.stderr.strip()
+    assert "Traceback" not in err, err
+    assert err.startswith("mre: error: "), err
+    for needle in needles:
+        assert needle in err, (needle, err)
+    return err
+
+
+def rng(seed: int = 0) -> np.random.Generator:
+    return np.random.default_rng(seed)
