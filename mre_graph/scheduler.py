@@ -290,7 +290,7 @@ class Scheduler:
                 self.gpu.finish()
                 t0 = _time.perf_counter()
         try:
-            outputs = self._evaluate_slices(st, ctx, args)
+            outputs = self._evaluate_tracked(st, ctx, args)
         except PinError as exc:
             loc = g.link_locs.get(exc.pin) or g.pin_locs.get(exc.pin) or g.loc
             raise NodeError(Diagnostic(exc.message, loc, node=g.id, pin=exc.pin)) from exc
@@ -317,6 +317,21 @@ class Scheduler:
         st.outputs = outputs
         st.dirty = False
         return changed
+
+    def _evaluate_tracked(self, st: NodeState, ctx: EvalContext, args: dict[str, list]) -> dict[str, list]:
+        """Evaluate; if the node fails, hand back every texture it acquired (no leaks)."""
+        acquired: list[Texture] = []
+        self.gpu.pool.tracking = acquired
+        try:
+            return self._evaluate_slices(st, ctx, args)
+        except BaseException:
+            for tex in {id(t): t for t in acquired}.values():
+                if tex.refs > 0:
+                    tex.refs = 1
+                    tex.release()
+            raise
+        finally:
+            self.gpu.pool.tracking = None
 
     def _evaluate_slices(self, st: NodeState, ctx: EvalContext, args: dict[str, list]) -> dict[str, list]:
         g = st.g

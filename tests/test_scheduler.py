@@ -167,26 +167,22 @@ def test_texture_feedback_converges_like_the_float64_recurrence(open_text, gpu):
         settings: {size: [5, 3]}
         nodes:
           src: {type: Pattern, kind: solid, color_a: [0.8, 0.4, 0.2, 1]}
-          mix: {type: Blend, mode: mix, amount: 0.25}
+          mix: {type: Blend, mode: mix, amount: 0.75}
           fd: {type: FrameDelay, initial: 0.1}
         links:
-          - fd.output -> mix.a
-          - src.output -> mix.b
+          - src.output -> mix.a
+          - fd.output -> mix.b
           - mix.output -> fd.input
         outputs: {image: mix.output}
         """)
-    # mix.a is fd (1x1 on the first frame: sampled by texelFetch at pixel 0 only), so make a full-size
-    # start by checking from frame 1 on, where fd holds last frame's full-size image.
     target = np.array([0.8, 0.4, 0.2, 1.0])
-    ref = None
+    ref = np.full(4, 0.1)  # frame 0 mixes with the 1x1 initial texture
     live = []
     for frame in range(12):
         img = s.render(frame=frame)["image"]
-        if frame == 0:
-            ref = img[0, 0].astype(np.float64)
-        else:
-            ref = 0.75 * ref + 0.25 * target
-            np.testing.assert_allclose(img, np.broadcast_to(ref, img.shape), rtol=2e-3, atol=1e-3)
+        ref = 0.25 * target + 0.75 * ref
+        assert img.shape == (3, 5, 4)
+        np.testing.assert_allclose(img, np.broadcast_to(ref, img.shape), rtol=2e-3, atol=1e-3)
         live.append(gpu.pool.live_bytes)
     assert live[-1] == live[-2]  # feedback does not leak textures
 

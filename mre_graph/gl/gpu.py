@@ -12,7 +12,7 @@ import numpy as np
 
 from ..errors import MreError
 from .passes import FULLSCREEN_VS, LOCAL_SIZE, PASS_MODES, compute_source, fragment_source
-from .shaders import ShaderLibrary, ShaderSource, shader_error, split_version
+from .shaders import LINE_BASE, ShaderLibrary, ShaderSource, line_directive, shader_error, split_version
 from .textures import Format, Texture, TexturePool, get_format
 
 BACKENDS = ("auto", "egl", "x11", "wgl", "darwin")
@@ -246,10 +246,10 @@ def _with_version(source: ShaderSource, defines: Mapping[str, Any], offset: int)
 def _renumber(text: str, offset: int) -> str:
     out = []
     for line in text.splitlines(keepends=True):
-        if line.startswith("#line "):
-            parts = line.split()
-            if len(parts) == 3:
-                line = f"#line {parts[1]} {int(parts[2]) + offset}\n"
+        parts = line.split()
+        if len(parts) == 3 and parts[0] == "#line":
+            index = int(parts[2])
+            line = line_directive(index + offset, int(parts[1]) - index * LINE_BASE)
         out.append(line)
     return "".join(out)
 

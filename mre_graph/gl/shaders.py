@@ -11,6 +11,9 @@ from ..errors import Diagnostic, Location, ShaderError
 _INCLUDE = re.compile(r'^\s*#\s*include\s+[<"]([^">]+)[">]\s*$')
 # Mesa: "0:12(5): error: ..."   NVIDIA: "0(12) : error C0000: ..."
 _LOG_LINE = re.compile(r"^\s*(?:ERROR:\s*)?(\d+)[:(](\d+)\)?(?:\((\d+)\))?\s*:?\s*(.*)$")
+# Each file's lines are numbered from index * LINE_BASE, so that a driver's line number alone
+# names the file (drivers disagree on, and sometimes misreport, #line source-string numbers).
+LINE_BASE = 100000
 _VERSION = re.compile(r"^[ \t]*#[ \t]*version[ \t]+(\d+)[^\n]*$", re.MULTILINE)
 
 
@@ -92,7 +95,7 @@ class ShaderLibrary:
             lines = path.read_text(encoding="utf-8").splitlines()
         except OSError as exc:
             raise ShaderError(Diagnostic(f"cannot read shader: {exc}", Location(str(path)))) from None
-        chunks.append(f"#line 1 {index}\n")
+        chunks.append(line_directive(index, 1))
         for number, line in enumerate(lines, start=1):
             match = _INCLUDE.match(line)
             if match:
@@ -101,9 +104,13 @@ class ShaderLibrary:
                 except ShaderError as exc:
                     raise ShaderError(Diagnostic(exc.diagnostics[0].message, Location(str(path), number))) from None
                 self._expand(target, source, chunks, stack + [path])
-                chunks.append(f"#line {number + 1} {index}\n")
+                chunks.append(line_directive(index, number + 1))
             else:
                 chunks.append(line + "\n")
+
+
+def line_directive(index: int, line: int) -> str:
+    return f"#line {index * LINE_BASE + line} {index}\n"
 
 
 def shader_error(log: str, files: list[Path], what: str) -> ShaderError:
@@ -113,8 +120,9 @@ def shader_error(log: str, files: list[Path], what: str) -> ShaderError:
         match = _LOG_LINE.match(raw)
         if not match:
             continue
-        index, line, message = int(match.group(1)), int(match.group(2)), match.group(4).strip()
-        if index >= 1 and index <= len(files):
+        number, message = int(match.group(2)), match.group(4).strip()
+        index, line = divmod(number, LINE_BASE)
+        if 1 <= index <= len(files):
             loc = Location(str(files[index - 1]), line)
         else:
             loc = Location(f"<{what} wrapper>", line)

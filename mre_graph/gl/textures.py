@@ -138,6 +138,7 @@ class TexturePool:
         self.peak_bytes = 0
         self.created = 0
         self.reused = 0
+        self.tracking: list[Texture] | None = None  # acquisitions of the node being evaluated
 
     def acquire(self, size: tuple[int, int], fmt: str | Format, encoding: str = "linear") -> Texture:
         fmt = get_format(fmt)
@@ -161,6 +162,8 @@ class TexturePool:
             self.created += 1
         tex.encoding = encoding
         self.live_bytes += tex.nbytes
+        if self.tracking is not None:
+            self.tracking.append(tex)
         return tex
 
     def release(self, tex: Texture) -> None:

@@ -1,0 +1,4 @@
+from mre_graph import Node
+
+def oops(:
+    pass

@@ -1,0 +1,17 @@
+"""A third-party node used by the tests: Invert, with its own shader in this folder."""
+from mre_graph import Input, Node, Output
+
+MRE_API = "1"
+
+
+class Invert(Node):
+    """1 - colour (alpha kept)."""
+
+    category = "Filter"
+    input = Input("texture")
+    output = Output("texture")
+
+    def evaluate(self, ctx, input):
+        out = ctx.texture(input.size, input.format, input.encoding)
+        ctx.run_pass("invert.glsl", out, inputs={"src": input})
+        return out
