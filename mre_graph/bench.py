@@ -21,7 +21,6 @@ def run_bench(args, open_session) -> int:
         totals, peaks = Samples(), []
         for i in range(args.warmup + args.frames):
             session.invalidate()
-            session.gpu.pool.reset_peak()
             session.images(None, frame=i)
             stats = session.stats
             if i < args.warmup:

@@ -21,7 +21,7 @@ import numpy as np
 
 from .errors import Diagnostic, MreError, NodeError, PinError
 from .gl.gpu import GPU
-from .gl.textures import Texture
+from .gl.textures import Texture, TexturePool
 from .graph import GNode, Graph
 from .node import EvalContext, Node
 
@@ -76,6 +76,7 @@ class Scheduler:
                  pass_mode: str | None = None):
         self.gpu = gpu
         self.pass_mode = pass_mode or gpu.pass_mode
+        self.pool = TexturePool(gpu.ctx)  # this session's textures (its stats count only these)
         self.size = tuple(size or graph.spec.settings.size)
         self.profile = profile
         self.graph = graph
@@ -215,7 +216,7 @@ class Scheduler:
         times: dict[str, float] = {}
         remaining = dict(plan.consumers)
         stamps: dict[Path, tuple[int, int]] = {}
-        pool = self.gpu.pool
+        pool = self.gpu.pool = self.pool  # nodes allocate through the GPU: point it at this session's pool
         allocated_before = pool.allocated_bytes
         pool.reset_peak()
         for nid in plan.order:
@@ -260,7 +261,7 @@ class Scheduler:
                 st.dirty = True
         for nid in plan.volatile:
             self._release_transient(self.states[nid])
-        self.gpu.pool.end_frame()
+        self.pool.end_frame()
 
     def _run_node(self, st: NodeState, plan: Plan, frame: int, seconds: float, fps: float,
                   times: dict[str, float]) -> bool:
@@ -321,7 +322,7 @@ class Scheduler:
     def _evaluate_tracked(self, st: NodeState, ctx: EvalContext, args: dict[str, list]) -> dict[str, list]:
         """Evaluate; if the node fails, hand back every texture it acquired (no leaks)."""
         acquired: list[Texture] = []
-        self.gpu.pool.tracking = acquired
+        self.pool.tracking = acquired
         try:
             return self._evaluate_slices(st, ctx, args)
         except BaseException:
@@ -331,7 +332,7 @@ class Scheduler:
                     tex.release()
             raise
         finally:
-            self.gpu.pool.tracking = None
+            self.pool.tracking = None
 
     def _evaluate_slices(self, st: NodeState, ctx: EvalContext, args: dict[str, list]) -> dict[str, list]:
         g = st.g
@@ -381,6 +382,7 @@ class Scheduler:
         for st in self.states.values():
             self._drop(st)
         self.states.clear()
+        self.pool.clear()
 
 
 def _class_dir(cls: type) -> Path | None:

@@ -183,7 +183,7 @@ def test_texture_feedback_converges_like_the_float64_recurrence(open_text, gpu):
         ref = 0.25 * target + 0.75 * ref
         assert img.shape == (3, 5, 4)
         np.testing.assert_allclose(img, np.broadcast_to(ref, img.shape), rtol=2e-3, atol=1e-3)
-        live.append(gpu.pool.live_bytes)
+        live.append(s.scheduler.pool.live_bytes)
     assert live[-1] == live[-2]  # feedback does not leak textures
 
 

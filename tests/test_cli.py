@@ -1,0 +1,235 @@
+"""The `mre` command, run for real in a subprocess: every command and every error path."""
+from __future__ import annotations
+
+import json
+import shutil
+import textwrap
+
+import numpy as np
+import pytest
+from PIL import Image
+
+from mre_graph.imageio import read_exr
+
+from conftest import assert_one_line_error
+
+SIMPLE = """\
+mre: 1
+settings: {size: [24, 16]}
+nodes:
+  pat: {type: Pattern, kind: solid, color_a: [0.25, 0.5, 1.0]}
+  exp: {type: Exposure, stops: 1}
+  lfo: {type: LFO, period: 1}
+links:
+  - pat.output -> exp.input
+outputs:
+  image: exp.output
+  raw: pat.output
+  wave: lfo.output
+"""
+
+
+@pytest.fixture
+def simple(tmp_path):
+    path = tmp_path / "simple.yaml"
+    path.write_text(SIMPLE)
+    return path
+
+
+def test_render_default_patch(mre, tmp_path):
+    r = mre("render")
+    assert r.returncode == 0, r.stderr
+    img = Image.open(tmp_path / "mre.png")
+    assert img.size[0] > 0 and img.mode in ("RGB", "RGBA")
+
+
+def test_render_png_and_exr_with_size_set_and_output(mre, simple, tmp_path):
+    r = mre("render", simple, "-o", "a.png")
+    assert r.returncode == 0, r.stderr
+    png = np.asarray(Image.open(tmp_path / "a.png"), dtype=np.float64) / 255
+    assert png.shape == (16, 24, 3)
+    # linear 0.5 -> sRGB 0.7354 (dithered by at most one step)
+    assert abs(png[..., 0].mean() - 0.7354) < 1.5 / 255
+    r = mre("render", simple, "-o", "b.exr", "--size", "10x6", "--set", "exp.stops=2", "--output", "image")
+    assert r.returncode == 0, r.stderr
+    exr = read_exr(tmp_path / "b.exr")
+    assert exr.shape == (6, 10, 4)
+    np.testing.assert_allclose(exr[..., :3], np.broadcast_to([1.0, 2.0, 4.0], (6, 10, 3)), rtol=1e-3)
+
+
+def test_render_several_outputs(mre, simple, tmp_path):
+    r = mre("render", simple, "-o", "o.exr", "--output", "image", "--output", "raw")
+    assert r.returncode == 0, r.stderr
+    np.testing.assert_allclose(read_exr(tmp_path / "o_raw.exr")[0, 0, :3], [0.25, 0.5, 1.0], rtol=1e-3)
+    np.testing.assert_allclose(read_exr(tmp_path / "o_image.exr")[0, 0, :3], [0.5, 1.0, 2.0], rtol=1e-3)
+
+
+def test_render_sequence_with_stats(mre, simple, tmp_path):
+    r = mre("render", simple, "-o", "seq.png", "--frames", "3:5", "--stats")
+    assert r.returncode == 0, r.stderr
+    assert sorted(p.name for p in tmp_path.glob("seq_*.png")) == ["seq_0003.png", "seq_0004.png", "seq_0005.png"]
+    lines = [json.loads(line) for line in r.stdout.splitlines()]
+    assert [s["frame"] for s in lines] == [3, 4, 5]
+    assert lines[0]["ran"] == ["pat", "exp"] and lines[1]["ran"] == []
+    assert lines[0]["texture_bytes"]["live"] > 0
+    r = mre("render", simple, "-o", "f_###.exr", "--frames", "2")
+    assert r.returncode == 0, r.stderr
+    assert sorted(p.name for p in tmp_path.glob("f_*.exr")) == ["f_000.exr", "f_001.exr"]
+
+
+def test_render_dump(mre, simple, tmp_path):
+    r = mre("render", simple, "-o", "x.png", "--dump", "dump")
+    assert r.returncode == 0, r.stderr
+    names = sorted(p.name for p in (tmp_path / "dump").iterdir())
+    assert names == ["000_pat.output.exr", "000_pat.output.png", "001_exp.output.exr", "001_exp.output.png",
+                     "contact_sheet.png"]
+    np.testing.assert_allclose(read_exr(tmp_path / "dump" / "001_exp.output.exr")[0, 0, :3], [0.5, 1, 2], rtol=1e-3)
+    assert Image.open(tmp_path / "dump" / "contact_sheet.png").size[0] > 256
+
+
+def test_value_output_cannot_be_written(mre, simple, tmp_path):
+    assert_one_line_error(mre("render", simple, "--output", "wave"), "output 'wave' is a value")
+
+
+def test_validate_nodes_graph_schema(mre, simple, tmp_path):
+    r = mre("validate", simple)
+    assert r.returncode == 0 and "ok (3 nodes" in r.stdout
+    r = mre("nodes")
+    assert r.returncode == 0 and "Exposure" in r.stdout and "FrameDelay" in r.stdout
+    r = mre("nodes", "Exposure")
+    assert r.returncode == 0 and "stops" in r.stdout and "[-64.0, 64.0]" in r.stdout
+    info = json.loads(mre("nodes", "Exposure", "--json").stdout)
+    assert info["inputs"][1] == {"name": "stops", "type": "float", "doc": "exposure change in stops",
+                                 "spread": False, "required": False, "default": 0.0, "min": -64.0,
+                                 "max": 64.0, "link_only": False}
+    r = mre("graph", simple, "-o", "g.dot")
+    assert r.returncode == 0, r.stderr
+    dot = (tmp_path / "g.dot").read_text()
+    assert '"pat":o_output -> "exp":i_input' in dot and "digraph" in dot
+    r = mre("schema")
+    schema = json.loads(r.stdout)
+    variants = schema["properties"]["nodes"]["additionalProperties"]["oneOf"]
+    exposure = next(v for v in variants if v["title"] == "Exposure")
+    assert exposure["properties"]["stops"]["anyOf"][0]["maximum"] == 64.0
+
+
+def test_schema_accepts_shipped_patches_and_rejects_bad_ones(mre, simple):
+    jsonschema = pytest.importorskip("jsonschema")
+    import yaml
+
+    schema = json.loads(mre("schema").stdout)
+    jsonschema.validate(yaml.safe_load(SIMPLE), schema)
+    from mre_graph.resources import resource_dir
+    for patch in resource_dir("patches").glob("*.yaml"):
+        jsonschema.validate(yaml.safe_load(patch.read_text()), schema)
+    bad = yaml.safe_load(SIMPLE.replace("stops: 1", "stops: loud"))
+    with pytest.raises(jsonschema.ValidationError):
+        jsonschema.validate(bad, schema)
+
+
+@pytest.mark.skipif(shutil.which("dot") is None, reason="Graphviz is not installed")
+def test_graph_svg(mre, simple, tmp_path):
+    assert mre("graph", simple, "-o", "g.svg").returncode == 0
+    assert "<svg" in (tmp_path / "g.svg").read_text()
+
+
+@pytest.mark.skipif(shutil.which("dot") is not None, reason="Graphviz is installed")
+def test_graph_svg_without_graphviz_is_a_clear_error(mre, simple, tmp_path):
+    assert_one_line_error(mre("graph", simple, "-o", "g.svg"), "Graphviz")
+    assert not (tmp_path / "g.svg").exists()
+
+
+def test_bench(mre, simple, tmp_path):
+    r = mre("bench", simple, "--size", "16x8", "--size", "32x16", "--frames", "3", "--warmup", "1",
+            "-o", "report")
+    assert r.returncode == 0, r.stderr
+    assert "| exp | Exposure |" in r.stdout and "32x16" in r.stdout
+    report = json.loads((tmp_path / "report" / "bench.json").read_text())
+    assert report["machine"]["gl_renderer"] and len(report["tables"]) == 2
+    r = mre("bench", simple, "--frames", "2", "--warmup", "0", "--json")
+    data = json.loads(r.stdout)
+    assert data["results"][0]["nodes"]["exp"]["n"] == 2
+
+
+# -- errors: one line, exit 1, no traceback, no output file --------------------------------------------
+
+ERRORS = {
+    "broken_yaml": ("mre: 1\nnodes: {a: {type: Value\n", ["bad.yaml:3", "YAML syntax error"]),
+    "unknown_node": (SIMPLE.replace("type: Exposure", "type: Exposur"), ["bad.yaml:5:", "node 'exp'",
+                                                                       "unknown node type 'Exposur'"]),
+    "unknown_pin": (SIMPLE.replace("stops: 1", "stop: 1"), ["bad.yaml:5:", "node 'exp' pin 'stop'"]),
+    "wrong_type": (SIMPLE.replace("stops: 1", "stops: [1, 2, x]"), ["bad.yaml:5:", "pin 'stops'", "finite number"]),
+    "nan_parameter": (SIMPLE.replace("stops: 1", "stops: .nan"), ["bad.yaml:5:", "pin 'stops'", "finite"]),
+    "type_mismatch": (SIMPLE.replace("pat.output -> exp.input", "lfo.output -> exp.input"),
+                      ["bad.yaml:8:", "type mismatch", "float", "texture"]),
+    "cycle": ("mre: 1\nnodes:\n  a: {type: Math}\n  b: {type: Math}\nlinks: [a.output -> b.a, b.output -> a.a]\n"
+              "outputs: {x: a.output}\n", ["bad.yaml:5:", "cycle", "FrameDelay"]),
+    "missing_image": ("mre: 1\nnodes:\n  img: {type: LoadImage, path: nowhere.exr}\noutputs: {x: img.output}\n",
+                      ["bad.yaml:3:", "node 'img' pin 'path'", "file not found", "nowhere.exr"]),
+}
+
+
+@pytest.mark.parametrize("case", sorted(ERRORS))
+def test_patch_errors(mre, tmp_path, case):
+    text, needles = ERRORS[case]
+    (tmp_path / "bad.yaml").write_text(text)
+    (tmp_path / "out.png").write_bytes(b"previous render")
+    err = assert_one_line_error(mre("render", "bad.yaml", "-o", "out.png"), *needles)
+    assert len(err.splitlines()) == 1, err
+    assert (tmp_path / "out.png").read_bytes() == b"previous render"
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["bad.yaml", "out.png"]
+    if case != "missing_image":
+        assert_one_line_error(mre("validate", "bad.yaml"), *needles)
+
+
+def test_several_errors_one_line_each(mre, tmp_path):
+    (tmp_path / "bad.yaml").write_text(SIMPLE.replace("stops: 1", "stops: x").replace("period: 1", "period: -1"))
+    r = mre("validate", "bad.yaml")
+    assert r.returncode == 1 and "Traceback" not in r.stderr
+    lines = r.stderr.strip().splitlines()
+    assert len(lines) == 2 and all(ln.startswith("mre: error: bad.yaml:") for ln in lines)
+
+
+@pytest.mark.parametrize("args, needles", [
+    (["render", "missing.yaml"], ["missing.yaml", "file not found"]),
+    (["render", "{p}", "--set", "exp.stops=.nan"], ["--set exp.stops=.nan", "finite"]),
+    (["render", "{p}", "--set", "exp.stops"], ["NODE.PIN=VALUE"]),
+    (["render", "{p}", "--set", "nope.stops=1"], ["no node 'nope'"]),
+    (["render", "{p}", "--set", "exp.stop=1"], ["no input pin 'stop'"]),
+    (["render", "{p}", "--set", "exp.stops=[1, "], ["not valid YAML"]),
+    (["render", "{p}", "--size", "0x10"], ["bad size '0x10'"]),
+    (["render", "{p}", "--size", "big"], ["bad size 'big'"]),
+    (["render", "{p}", "--frames", "5:2"], ["bad frames"]),
+    (["render", "{p}", "-o", "nodir/x.png"], ["does not exist"]),
+    (["render", "{p}", "-o", "x.jpg"], ["use .png or .exr"]),
+    (["render", "{p}", "--output", "nope"], ["no output 'nope'"]),
+    (["render", "{p}", "--plugins", "nodir"], ["plugin folder not found"]),
+    (["render", "{p}", "--backend", "vulkan"], ["invalid choice"]),
+    (["frobnicate"], ["invalid choice"]),
+    (["nodes", "Exposur"], ["unknown node type 'Exposur'", "Exposure"]),
+    (["graph", "{p}", "-o", "g.txt"], ["use .dot"]),
+])
+def test_argument_errors(mre, simple, tmp_path, args, needles):
+    args = [a.replace("{p}", str(simple)) for a in args]
+    before = sorted(p.name for p in tmp_path.iterdir())
+    assert_one_line_error(mre(*args), *needles)
+    assert sorted(p.name for p in tmp_path.iterdir()) == before
+
+
+def test_debug_shows_the_traceback(mre, tmp_path):
+    (tmp_path / "bad.yaml").write_text(ERRORS["missing_image"][0])
+    r = mre("--debug", "render", "bad.yaml")
+    assert r.returncode == 1 and "Traceback" in r.stderr
+
+
+def test_failed_frame_of_a_sequence_leaves_no_partial_file(mre, tmp_path):
+    (tmp_path / "seq.yaml").write_text(textwrap.dedent("""\
+        mre: 1
+        settings: {size: [8, 8]}
+        nodes:
+          img: {type: LoadImage, path: frame.exr}
+        outputs: {x: img.output}
+        """))
+    r = mre("render", "seq.yaml", "-o", "s.png", "--frames", "2")
+    assert_one_line_error(r, "frame.exr")
+    assert not list(tmp_path.glob("s_*")) and not list(tmp_path.glob(".s*"))

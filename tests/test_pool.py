@@ -1,0 +1,76 @@
+"""Texture pool: textures are reused, and peak bytes stay at the live set over many frames."""
+from __future__ import annotations
+
+import numpy as np
+
+
+def _chain(n: int) -> str:
+    nodes = "\n".join(f"  e{i}: {{type: Exposure, stops: 0}}" for i in range(n))
+    links = "\n".join(f"  - e{i}.output -> e{i + 1}.input" for i in range(n - 1))
+    stops = "\n".join(f"  - lfo.output -> e{i}.stops" for i in range(n))
+    return f"""
+mre: 1
+settings: {{size: [64, 32]}}
+nodes:
+  pat: {{type: Pattern, kind: solid, color_a: [0.5, 0.5, 0.5]}}
+  lfo: {{type: LFO, period: 2}}
+{nodes}
+links:
+  - pat.output -> e0.input
+{links}
+{stops}
+outputs: {{image: e{n - 1}.output}}
+"""
+
+
+def test_animated_chain_ping_pongs_two_textures_over_100_frames(open_text, gpu):
+    tex_bytes = 64 * 32 * 8
+    s = open_text(_chain(10))
+    pool = s.scheduler.pool
+    created0 = pool.created
+    live_set = 3 * tex_bytes  # the cached pattern + the two textures a chain step reads and writes
+    peaks = []
+    for frame in range(100):
+        img = s.render("image", frame=frame)
+        lfo = (frame / 30.0) / 2.0 % 1.0
+        np.testing.assert_allclose(img[0, 0, 0], 0.5 * 2 ** (10 * lfo), rtol=10 * 2 ** -11)  # 10 fp16 roundings
+        peaks.append(s.stats.texture_bytes["peak"])
+        assert s.stats.texture_bytes["live"] <= live_set
+    assert max(peaks) <= live_set, peaks[:3]
+    assert pool.created - created0 == 3  # all later frames reuse pooled textures
+    assert s.stats.texture_bytes["pooled"] <= live_set
+
+
+def test_rerunning_a_static_node_reuses_its_texture(open_text, gpu):
+    s = open_text("""
+        mre: 1
+        settings: {size: [16, 16]}
+        nodes:
+          p: {type: Pattern}
+          e: {type: Exposure}
+        links: [p.output -> e.input]
+        outputs: {x: e.output}
+        """)
+    s.render()
+    created = s.scheduler.pool.created
+    for stops in range(1, 20):
+        s.set("e.stops", float(stops))
+        s.render()
+        assert s.stats.ran == ["e"]
+    assert s.scheduler.pool.created == created
+    assert s.stats.texture_bytes["new"] == 0
+
+
+def test_idle_free_textures_are_destroyed_after_a_resize(open_text, gpu):
+    s = open_text("""
+        mre: 1
+        nodes:
+          p: {type: Pattern}
+        outputs: {x: p.output}
+        """)
+    s.size = (32, 32)
+    s.render()
+    s.size = (8, 8)
+    for _ in range(4):
+        s.render()
+    assert not s.scheduler.pool._free.get(((32, 32), "rgba16f"))
