@@ -19,7 +19,6 @@ from typing import Any, Callable, Sequence
 def machine_info(gpu: Any = None) -> dict[str, Any]:
     """Where the figures were taken: CPU, cores, Python, GL renderer."""
     info: dict[str, Any] = {
-        "host": platform.node(),
         "platform": platform.platform(),
         "python": platform.python_version(),
         "cpu": _cpu_model(),
@@ -30,6 +29,17 @@ def machine_info(gpu: Any = None) -> dict[str, Any]:
         info.update({"gl_renderer": gpu.renderer, "gl_version": gpu.version, "gl_vendor": gpu.vendor,
                      "pass_mode_auto": gpu.pass_mode, "timing": gpu.timer_kind})
     return info
+
+
+def machine_tag(info: dict[str, Any]) -> str:
+    """A short file-name tag for the machine: 'llvmpipe', 'nvidia-h100', ..."""
+    renderer = str(info.get("gl_renderer", "")).lower()
+    if "llvmpipe" in renderer:
+        return "cpu-llvmpipe"
+    for name in ("h200", "h100", "a100", "l40", "rtx"):
+        if name in renderer:
+            return f"gpu-{name}"
+    return "".join(c if c.isalnum() else "-" for c in renderer.split("/")[0]).strip("-")[:24] or "unknown"
 
 
 def _cpu_model() -> str:

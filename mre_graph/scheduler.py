@@ -124,6 +124,10 @@ class Scheduler:
         changed = False
         for nid, inner_pin in targets:
             st = self.states[nid]
+            if inner_pin in st.g.sources:
+                src, src_pin = st.g.sources[inner_pin]
+                raise MreError(f"{where + ': ' if where else ''}pin '{node_id}.{pin}' is linked from "
+                               f"{src}.{src_pin}; the link wins over a value")
             decl = st.g.cls.pins.inputs[inner_pin]
             try:
                 spread = decl.validate_spread(value)

@@ -83,6 +83,8 @@ def test_set_validates_values(open_text):
         s.set("e1.stop", 1)
     with pytest.raises(MreError, match="no node 'e9'"):
         s.set("e9.stops", 1)
+    with pytest.raises(MreError, match="linked from pat.output; the link wins"):
+        s.set("e1.input", 1)
 
 
 TIMED = """

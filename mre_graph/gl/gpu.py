@@ -105,7 +105,7 @@ class GPU:
         stages = {"vertex": vertex, "fragment": fragment, "geometry": geometry}
         sources = {k: self.load_source(v, base) for k, v in stages.items() if v is not None}
         key = ("draw", tuple((k, tuple(s.files)) for k, s in sources.items()), tuple(sorted(defines.items())))
-        stamps = tuple(s.stamps() for s in sources.values())
+        stamps = tuple(s.loaded_stamps for s in sources.values())
 
         def build():
             texts, files = {}, []
@@ -144,7 +144,7 @@ class GPU:
             text = fragment_source(source.text, len(formats), defines)
             return self._compile(lambda: self.ctx.program(vertex_shader=FULLSCREEN_VS, fragment_shader=text),
                                  source.files, "fragment pass")
-        return self._cached(key, source.stamps(), build)
+        return self._cached(key, source.loaded_stamps, build)
 
     # -- textures and samplers ----------------------------------------------------------------
     def texture(self, size: tuple[int, int], fmt: str | Format = "rgba16f", encoding: str = "linear") -> Texture:

@@ -31,6 +31,7 @@ class ShaderSource:
 
     text: str
     files: list[Path] = field(default_factory=list)  # index i+1 in #line directives
+    loaded_stamps: tuple = ()
 
     def stamps(self) -> tuple:
         return tuple(_stamp(f) for f in self.files)
@@ -49,11 +50,13 @@ class ShaderLibrary:
 
     def __init__(self, search_path: list[Path] | None = None):
         self.search_path: list[Path] = list(search_path or [])
+        self._cache: dict[tuple, ShaderSource] = {}
 
     def add_path(self, path: Path) -> None:
         path = Path(path).resolve()
         if path not in self.search_path:
             self.search_path.append(path)
+            self._cache.clear()
 
     def find(self, name: str | Path, base: Path | None = None) -> Path:
         name = Path(name)
@@ -76,7 +79,17 @@ class ShaderLibrary:
             return False
 
     def load(self, name: str | Path, base: Path | None = None) -> ShaderSource:
-        """Read a shader and the files it includes (each included once)."""
+        """Read a shader and the files it includes (each included once); cached until a file changes."""
+        key = (str(name), base)
+        cached = self._cache.get(key)
+        if cached is not None and cached.stamps() == cached.loaded_stamps:
+            return cached
+        source = self._read(name, base)
+        source.loaded_stamps = source.stamps()
+        self._cache[key] = source
+        return source
+
+    def _read(self, name: str | Path, base: Path | None) -> ShaderSource:
         source = ShaderSource("")
         chunks: list[str] = []
         self._expand(self.find(name, base), source, chunks, stack=[])
