@@ -39,7 +39,6 @@ class Node:
     category: ClassVar[str] = "Misc"
     time_dependent: ClassVar[bool] = False
     delayed_inputs: ClassVar[tuple[str, ...]] = ()  # read on the next frame (FrameDelay)
-    help_patch: ClassVar[str | None] = None
     pins: ClassVar[PinSet] = PinSet()
     source: ClassVar[str] = ""  # where the registry found it
 

@@ -3,10 +3,9 @@ from __future__ import annotations
 
 from typing import Any
 
-from .patch import ID_PATTERN, PatchModel
+from .patch import ID_PATTERN, PatchModel, parse_patch
 from .registry import Registry
 from .yamlsrc import load_yaml_file
-from .patch import parse_patch
 
 
 def node_schema(cls) -> dict[str, Any]:
