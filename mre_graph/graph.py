@@ -169,19 +169,24 @@ class _Builder:
                 self.errors.append(Diagnostic(self._unknown_pin(cls, pin), spec.where("nodes", local_id, pin, key=True),
                                               node=flat, pin=pin))
                 continue
-            spread = self._validate(decl, value, spec.base_dir, where, flat, pin)
+            spread = self._validate(decl, value, spec.base_dir, where, flat, pin,
+                                    lambda inner, p=pin: spec.where("nodes", local_id, p, *inner))
             if spread is not None:
                 values[pin] = spread
                 pin_locs[pin] = where
         for pin, decl in cls.pins.inputs.items():
             if pin not in values and not decl.required:
-                values[pin] = [decl.default]
+                values[pin] = decl.default_spread
         self.nodes[flat] = GNode(flat, cls, values, {}, loc, pin_locs, spec.base_dir)
 
-    def _validate(self, decl: Input, value: Any, base_dir: Path, where: Location, node: str, pin: str) -> list | None:
+    def _validate(self, decl: Input, value: Any, base_dir: Path, where: Location, node: str, pin: str,
+                  where_path: Callable[[tuple], Location] | None = None) -> list | None:
         try:
             spread = decl.validate_spread(value)
         except ValueError as exc:
+            inner = getattr(exc, "path", ())
+            if inner and where_path is not None:
+                where = where_path(inner)
             self.errors.append(Diagnostic(str(exc), where, node=node, pin=pin))
             return None
         if decl.type.name == "path":  # paths resolve against the file that wrote them

@@ -19,6 +19,14 @@ from pydantic import Field, StrictBool, StrictInt, StrictStr, TypeAdapter, Valid
 _FINITE = Field(strict=True, allow_inf_nan=False)
 
 
+class PinValueError(ValueError):
+    """A literal value is invalid; ``path`` locates the bad part inside it (list index, key)."""
+
+    def __init__(self, message: str, path: tuple = ()):
+        super().__init__(message)
+        self.path = tuple(path)
+
+
 class PinType:
     """Base of all pin types; one instance per type name, registered in TYPES."""
 
@@ -344,7 +352,13 @@ class Input:
         if self.type is ENUM and not self.choices:
             raise ValueError("an enum pin needs choices")
         if self.default is not _MISSING and self.default is not None and self.type.literal:
-            self.default = self.type.validate(self.default, self)
+            self.default = self.validate_spread(self.default) if self.spread and isinstance(self.default, list) \
+                else self.type.validate(self.default, self)
+
+    @property
+    def default_spread(self) -> list:
+        """The default as a spread (a spread pin's list default is the spread itself)."""
+        return list(self.default) if isinstance(self.default, list) else [self.default]
 
     @property
     def required(self) -> bool:
@@ -359,7 +373,15 @@ class Input:
         if not self.type.literal:
             raise ValueError(f"{self.type.name} pins take links only, not literal values")
         if isinstance(value, list) and _is_spread(self.type, value):
-            return [self.type.validate(v, self) for v in value]
+            out = []
+            for i, v in enumerate(value):
+                try:
+                    out.append(self.type.validate(v, self))
+                except PinValueError as exc:
+                    raise PinValueError(str(exc), (i,) + exc.path) from None
+                except ValueError as exc:
+                    raise PinValueError(str(exc), (i,)) from None
+            return out
         return [self.type.validate(value, self)]
 
     def describe(self) -> str:

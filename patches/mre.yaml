@@ -1,10 +1,18 @@
 mre: 1
-description: Placeholder default patch (a test pattern through Exposure).
-settings: {size: [320, 180]}
+description: >
+  The default patch: the demo scene through the front pass. Later passes of the
+  engine (shadows, SSAO, fog, DoF, glare, tone mapping, FXAA) build on this.
+settings: {size: [640, 360]}
 nodes:
-  pattern: {type: Pattern, kind: checker, cells: 12}
-  exposure: {type: Exposure, stops: 0.5}
+  scene: {type: DemoScene}
+  camera: {type: Camera, position: [7, 4.5, 9], target: [0, 0.8, 0], fov: 38}
+  sun: {type: DirectionalLight, direction: [-0.45, -1, -0.35], intensity: 1.1, ambient: [0.12, 0.12, 0.14]}
+  front: {type: FillFront, shader: PhongDirectional_MRT, background: [0.02, 0.025, 0.035]}
 links:
-  - pattern.output -> exposure.input
+  - scene.scene -> front.scene
+  - camera.camera -> front.camera
+  - sun.light -> front.light
 outputs:
-  image: exposure.output
+  image: front.color
+  position: front.position
+  normal: front.normal

@@ -99,8 +99,10 @@ class GPU:
 
     def program(self, vertex: str | Path | None = None, fragment: str | Path | None = None,
                 geometry: str | Path | None = None, defines: Mapping[str, Any] | None = None,
-                base: Path | None = None, fragment_outputs: int | None = None) -> moderngl.Program:
-        """A cached draw program from shader files; recompiled when a file changes."""
+                base: Path | None = None) -> moderngl.Program:
+        """A cached draw program from shader files (one file may serve several stages: each is
+        compiled with ``MRE_VERTEX``, ``MRE_FRAGMENT`` or ``MRE_GEOMETRY`` defined); recompiled
+        when a file changes."""
         defines = dict(defines or {})
         stages = {"vertex": vertex, "fragment": fragment, "geometry": geometry}
         sources = {k: self.load_source(v, base) for k, v in stages.items() if v is not None}
@@ -110,7 +112,8 @@ class GPU:
         def build():
             texts, files = {}, []
             for stage, src in sources.items():
-                texts[stage + "_shader"] = _with_version(src, defines, len(files))
+                stage_defines = dict(defines, **{f"MRE_{stage.upper()}": 1})
+                texts[stage + "_shader"] = _with_version(src, stage_defines, len(files))
                 files += src.files
             return self._compile(lambda: self.ctx.program(**texts), files, "program")
         return self._cached(key, stamps, build)

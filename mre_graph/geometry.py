@@ -1,0 +1,233 @@
+"""CPU geometry: procedural primitives, mesh files (via trimesh), normals and texture coordinates.
+
+Everything here is float64 NumPy, so tests can use the same data for ray-cast
+ground truth. Meshes are indexed triangle lists with per-vertex normals and uvs.
+"""
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+
+PRIMITIVES = ("plane", "box", "sphere", "cylinder", "torus", "capsule")
+CREASE_DEGREES = 30.0
+
+
+@dataclass
+class MeshData:
+    """An indexed triangle mesh in object space."""
+
+    positions: np.ndarray  # (n, 3) float64
+    normals: np.ndarray  # (n, 3) float64, unit length
+    uvs: np.ndarray  # (n, 2) float64
+    faces: np.ndarray  # (m, 3) int64, counter-clockwise seen from outside
+    name: str = ""
+    color: tuple[float, float, float, float] | None = None  # base colour from the file's material
+    texture: np.ndarray | None = None  # (h, w, 4) uint8 sRGB, top row first, from the file's material
+
+    @property
+    def bounds(self) -> np.ndarray:
+        return np.array([self.positions.min(axis=0), self.positions.max(axis=0)])
+
+    def triangles(self) -> np.ndarray:
+        return self.positions[self.faces]
+
+
+def face_normals(positions: np.ndarray, faces: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Unit face normals and face areas (degenerate faces: zero normal, zero area)."""
+    tri = positions[faces]
+    cross = np.cross(tri[:, 1] - tri[:, 0], tri[:, 2] - tri[:, 0])
+    length = np.linalg.norm(cross, axis=1)
+    normals = np.divide(cross, length[:, None], out=np.zeros_like(cross), where=length[:, None] > 0)
+    return normals, 0.5 * length
+
+
+def crease_split(positions: np.ndarray, faces: np.ndarray,
+                 crease_degrees: float = CREASE_DEGREES) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Per-vertex normals that stay smooth across edges flatter than the crease angle and
+    split the vertex where the surface folds more sharply (boxes get flat faces, spheres
+    stay smooth). Returns (positions, normals, faces) of the split mesh."""
+    faces = np.asarray(faces, dtype=np.int64)
+    fn, area = face_normals(positions, faces)
+    corner_vertex = faces.ravel()
+    corner_face = np.repeat(np.arange(len(faces)), 3)
+    order = np.argsort(corner_vertex, kind="stable")
+    vertex_sorted = corner_vertex[order]
+    starts = np.flatnonzero(np.r_[True, vertex_sorted[1:] != vertex_sorted[:-1]])
+    sizes = np.diff(np.r_[starts, len(order)])
+    group = np.repeat(np.arange(len(starts)), sizes)
+    reps = sizes[group]
+    i = np.repeat(np.arange(len(order)), reps)
+    offset = np.arange(len(i)) - np.repeat(np.cumsum(reps) - reps, reps)
+    j = starts[group[i]] + offset
+    fi, fj = corner_face[order[i]], corner_face[order[j]]
+    keep = np.einsum("ij,ij->i", fn[fi], fn[fj]) >= math.cos(math.radians(crease_degrees)) - 1e-9
+    weighted = fn * area[:, None]
+    normals = np.zeros((len(order), 3))
+    for axis in range(3):
+        normals[:, axis] = np.bincount(i[keep], weights=weighted[fj[keep], axis], minlength=len(order))
+    length = np.linalg.norm(normals, axis=1)
+    fallback = fn[corner_face[order]]
+    normals = np.where(length[:, None] > 1e-300, normals / np.maximum(length, 1e-300)[:, None], fallback)
+    corner_normals = np.empty_like(normals)
+    corner_normals[order] = normals
+    # merge corners that share a vertex and (almost) the same normal
+    key = np.c_[corner_vertex, np.round(corner_normals * 1e6)].astype(np.int64)
+    unique, first, inverse = np.unique(key, axis=0, return_index=True, return_inverse=True)
+    return positions[corner_vertex[first]], corner_normals[first], inverse.reshape(-1, 3)
+
+
+def box_uvs(positions: np.ndarray, normals: np.ndarray) -> np.ndarray:
+    """Box mapping: each vertex projects along its normal's dominant axis onto [0, 1]²
+    of the mesh bounds (exact for planes and boxes)."""
+    lo, hi = positions.min(axis=0), positions.max(axis=0)
+    extent = np.where(hi - lo > 0, hi - lo, 1.0)
+    unit = (positions - lo) / extent
+    axis = np.argmax(np.abs(normals), axis=1)
+    sign = np.sign(normals[np.arange(len(normals)), axis])
+    sign[sign == 0] = 1
+    u = np.where(axis == 0, np.where(sign > 0, 1 - unit[:, 2], unit[:, 2]),
+                 np.where(axis == 1, unit[:, 0], np.where(sign > 0, unit[:, 0], 1 - unit[:, 0])))
+    v = np.where(axis == 1, np.where(sign > 0, 1 - unit[:, 2], unit[:, 2]), unit[:, 1])
+    return np.c_[u, v]
+
+
+def _finish(positions, faces, name, smooth_normals=None) -> MeshData:
+    if smooth_normals is not None:
+        normals = smooth_normals / np.linalg.norm(smooth_normals, axis=1, keepdims=True)
+    else:
+        positions, normals, faces = crease_split(positions, faces)
+    return MeshData(positions, normals, box_uvs(positions, normals), np.asarray(faces, np.int64), name)
+
+
+def plane(size=(1.0, 1.0), segments: int = 1) -> MeshData:
+    """A plane in xz facing +y, centred on the origin; uv (0, 0) at the (-x, +z) corner."""
+    n = max(1, int(segments))
+    xs = np.linspace(-size[0] / 2, size[0] / 2, n + 1)
+    zs = np.linspace(-size[1] / 2, size[1] / 2, n + 1)
+    gx, gz = np.meshgrid(xs, zs, indexing="xy")
+    positions = np.c_[gx.ravel(), np.zeros(gx.size), gz.ravel()]
+    idx = np.arange((n + 1) ** 2).reshape(n + 1, n + 1)
+    a, b, c, d = idx[:-1, :-1].ravel(), idx[:-1, 1:].ravel(), idx[1:, :-1].ravel(), idx[1:, 1:].ravel()
+    faces = np.r_[np.c_[a, c, b], np.c_[b, c, d]]
+    normals = np.tile([0.0, 1.0, 0.0], (len(positions), 1))
+    uvs = np.c_[(positions[:, 0] + size[0] / 2) / size[0], (positions[:, 2] + size[1] / 2) / size[1]]
+    uvs[:, 1] = 1.0 - uvs[:, 1]
+    return MeshData(positions, normals, uvs, faces, "plane")
+
+
+def uv_sphere(radius: float = 0.5, segments: int = 32) -> np.ndarray:
+    """Sphere vertices and faces from latitude/longitude rings (exact radius at vertices)."""
+    rings, sectors = max(3, segments // 2), max(3, segments)
+    theta = np.linspace(0, math.pi, rings + 1)
+    phi = np.linspace(0, 2 * math.pi, sectors + 1)
+    t, p = np.meshgrid(theta, phi, indexing="ij")
+    unit = np.c_[(np.sin(t) * np.cos(p)).ravel(), np.cos(t).ravel(), (-np.sin(t) * np.sin(p)).ravel()]
+    idx = np.arange((rings + 1) * (sectors + 1)).reshape(rings + 1, sectors + 1)
+    a, b, c, d = idx[:-1, :-1].ravel(), idx[:-1, 1:].ravel(), idx[1:, :-1].ravel(), idx[1:, 1:].ravel()
+    faces = np.r_[np.c_[a, c, b], np.c_[b, c, d]]
+    tri = unit[faces]
+    area = np.linalg.norm(np.cross(tri[:, 1] - tri[:, 0], tri[:, 2] - tri[:, 0]), axis=1)
+    faces = faces[area > 1e-12]  # drop the degenerate triangles at the poles
+    uvs = np.c_[(p / (2 * math.pi)).ravel(), 1.0 - (t / math.pi).ravel()]
+    return unit * radius, unit, uvs, faces
+
+
+def primitive(kind: str, size=(1.0, 1.0, 1.0), radius: float = 0.5, height: float = 1.0,
+              tube: float = 0.2, segments: int = 32) -> MeshData:
+    """A procedural primitive centred on the origin (y up)."""
+    import trimesh
+
+    segments = max(3, int(segments))
+    if kind == "plane":
+        return plane((size[0], size[2]), 1)
+    if kind == "box":
+        mesh = trimesh.creation.box(extents=size)
+        return _finish(mesh.vertices, mesh.faces, "box")
+    if kind == "sphere":
+        positions, normals, uvs, faces = uv_sphere(radius, segments)
+        return MeshData(positions, normals, uvs, faces, "sphere")
+    if kind == "cylinder":
+        mesh = trimesh.creation.cylinder(radius=radius, height=height, sections=segments)
+        return _finish(_y_up(mesh.vertices), mesh.faces, "cylinder")
+    if kind == "torus":
+        mesh = trimesh.creation.torus(major_radius=radius, minor_radius=tube,
+                                      major_sections=segments, minor_sections=max(3, segments // 2))
+        return _finish(_y_up(mesh.vertices), mesh.faces, "torus")
+    if kind == "capsule":
+        mesh = trimesh.creation.capsule(height=height, radius=radius, count=[segments, segments])
+        return _finish(_y_up(mesh.vertices), mesh.faces, "capsule")
+    raise ValueError(f"unknown primitive '{kind}' (choose from {', '.join(PRIMITIVES)})")
+
+
+def _y_up(vertices: np.ndarray) -> np.ndarray:
+    """trimesh builds round primitives around z; ours stand on y."""
+    v = np.asarray(vertices, dtype=np.float64)
+    return np.c_[v[:, 0], v[:, 2], -v[:, 1]]
+
+
+class MeshFileError(Exception):
+    """A mesh file could not be read (the message says why)."""
+
+
+def load_mesh_file(path: str | Path) -> list[MeshData]:
+    """All meshes of a file trimesh reads (glTF/GLB, OBJ, PLY, STL, OFF), node transforms
+    applied, with uvs, base colour and base-colour texture where the file has them."""
+    import trimesh
+
+    path = Path(path)
+    if not path.is_file():
+        raise MeshFileError(f"file not found: {path}")
+    try:
+        loaded = trimesh.load(str(path), force="scene", process=False)
+        meshes = loaded.dump(concatenate=False) if hasattr(loaded, "dump") else [loaded]
+    except Exception as exc:
+        raise MeshFileError(f"cannot load mesh {path}: {type(exc).__name__}: {exc}") from None
+    out = [_from_trimesh(m, f"{path.name}:{i}") for i, m in enumerate(meshes)
+           if isinstance(m, trimesh.Trimesh) and len(m.faces)]
+    if not out:
+        raise MeshFileError(f"no triangles in {path}")
+    return out
+
+
+def _from_trimesh(mesh, name: str) -> MeshData:
+    positions = np.asarray(mesh.vertices, dtype=np.float64)
+    faces = np.asarray(mesh.faces, dtype=np.int64)
+    uv = getattr(mesh.visual, "uv", None)
+    has_normals = "vertex_normals" in mesh._cache
+    if uv is not None and len(uv) == len(positions):
+        normals = np.asarray(mesh.vertex_normals, np.float64) if has_normals else _smooth(positions, faces)
+        data = MeshData(positions, normals, np.asarray(uv, np.float64), faces, name)
+    elif has_normals:
+        normals = np.asarray(mesh.vertex_normals, np.float64)
+        data = MeshData(positions, normals, box_uvs(positions, normals), faces, name)
+    else:
+        data = _finish(positions, faces, name)
+    data.normals = _unit_or_up(data.normals)
+    material = getattr(mesh.visual, "material", None)
+    if material is not None:
+        factor = getattr(material, "baseColorFactor", None)
+        if factor is not None:
+            data.color = tuple(float(c) / (255.0 if np.asarray(factor).dtype == np.uint8 else 1.0) for c in factor)
+        image = getattr(material, "baseColorTexture", None) or getattr(material, "image", None)
+        if image is not None:
+            data.texture = np.asarray(image.convert("RGBA"), dtype=np.uint8)
+    return data
+
+
+def _smooth(positions: np.ndarray, faces: np.ndarray) -> np.ndarray:
+    fn, area = face_normals(positions, faces)
+    normals = np.zeros_like(positions)
+    for k in range(3):
+        np.add.at(normals, faces[:, k], fn * area[:, None])
+    return normals
+
+
+def _unit_or_up(normals: np.ndarray) -> np.ndarray:
+    """Normalise; zero-length normals become +y rather than NaN."""
+    length = np.linalg.norm(normals, axis=1, keepdims=True)
+    up = np.zeros_like(normals)
+    up[:, 1] = 1.0
+    return np.where(length > 1e-12, normals / np.maximum(length, 1e-300), up)

@@ -1,0 +1,377 @@
+"""Scene description: meshes and primitives with materials, groups, cameras and lights."""
+from __future__ import annotations
+
+import math
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from mre_graph import Input, Node, Output
+from mre_graph.geometry import PRIMITIVES, MeshFileError, load_mesh_file, primitive
+from mre_graph.imageio import ImageError, read_image
+from mre_graph.pins import PinType, PinValueError, register_type
+from mre_graph.scene import (Camera as CameraValue, GPUMesh, Light, Material, Scene as SceneValue, SceneObject,
+                             look_at, rotate_euler, scale, translate)
+
+SRGB8_ALPHA8 = 0x8C43
+
+
+class Mesh(Node):
+    """One object: a mesh file (glTF/GLB, OBJ, PLY, STL, OFF) or a primitive, with a material.
+
+    The transform pins take spreads: N transforms draw N instances in one instanced
+    draw (shorter spreads repeat). ``matrix``, when given, replaces translate/rotate/scale.
+    """
+
+    category = "Scene"
+    file = Input("path", None, doc="mesh file, relative to the patch (overrides primitive)")
+    primitive = Input("enum", "box", choices=PRIMITIVES, doc="procedural shape when no file is given")
+    size = Input("vec3", (1.0, 1.0, 1.0), min=0.0, doc="box extents; plane uses x and z")
+    radius = Input("float", 0.5, min=1e-6, doc="sphere, cylinder, capsule radius; torus major radius")
+    height = Input("float", 1.0, min=0.0, doc="cylinder height, capsule straight part")
+    tube = Input("float", 0.2, min=1e-6, doc="torus tube radius")
+    segments = Input("int", 32, min=3, max=1024, doc="tessellation of round primitives")
+    translate = Input("vec3", (0.0, 0.0, 0.0), spread=True, doc="position(s), one per instance")
+    rotate = Input("vec3", (0.0, 0.0, 0.0), spread=True, doc="rotation(s) in degrees: x, then y, then z")
+    scale = Input("vec3", (1.0, 1.0, 1.0), spread=True, doc="scale(s) per axis (non-uniform allowed)")
+    matrix = Input("mat4", None, spread=True, doc="object -> world matrices; replace translate/rotate/scale")
+    shader = Input("string", "", doc="MRT shader name (empty: the FillFront's default)")
+    color = Input("color", None, doc="albedo cAmb (empty: the file's base colour, else 0.8 grey)")
+    specular = Input("color", (0.35, 0.35, 0.35, 1.0), doc="specular colour cSpc")
+    power = Input("float", 25.0, min=0.01, max=10000.0, doc="Phong exponent")
+    gi = Input("float", 1.0, min=0.0, max=1.0, doc="GI flag: 0 switches SSAO and cube-map light off")
+    texture = Input("path", None, doc="colour texture (sRGB), overrides the file's")
+    tex_scale = Input("vec2", (1.0, 1.0), doc="texture coordinate scale (tTex)")
+    tex_offset = Input("vec2", (0.0, 0.0), doc="texture coordinate offset (tTex)")
+    tex_rotate = Input("float", 0.0, doc="texture coordinate rotation in degrees (tTex)")
+    cull = Input("enum", "back", choices=("back", "front", "none"), doc="faces not drawn")
+    double_sided = Input("bool", False, doc="light back faces with the flipped normal")
+    scene = Output("scene")
+
+    def __init__(self, node_id: str = ""):
+        super().__init__(node_id)
+        self.cache = GPUCache()
+
+    def evaluate(self, ctx, **pins):
+        self.cache.begin()
+        try:
+            return SceneValue(tuple(build_objects(ctx, self.cache, pins, "")))
+        finally:
+            self.cache.end()
+
+    def release(self):
+        self.cache.clear()
+
+
+OBJECT_FIELDS = Mesh.pins.inputs
+
+
+class ObjectSpecType(PinType):
+    """A mapping of Mesh pins (``{primitive: box, translate: [0, 1, 0], color: '#ff0000'}``)."""
+
+    name = "object"
+
+    def validate(self, value, pin):
+        if not isinstance(value, dict):
+            raise PinValueError(f"expected a mapping of Mesh pins, got {type(value).__name__}")
+        out = {}
+        for key, raw in value.items():
+            decl = OBJECT_FIELDS.get(key) if key != "name" else None
+            if key == "name":
+                out["name"] = str(raw)
+                continue
+            if decl is None:
+                raise PinValueError(f"unknown object key '{key}' (keys: name, {', '.join(OBJECT_FIELDS)})", (key,))
+            try:
+                spread = decl.validate_spread(raw) if decl.spread else [decl.type.validate(raw, decl)]
+            except ValueError as exc:
+                raise PinValueError(f"'{key}': {exc}", (key,) + getattr(exc, "path", ())) from None
+            out[key] = spread if decl.spread else spread[0]
+        if "file" not in out and "primitive" not in out:
+            raise PinValueError("an object needs 'primitive' or 'file'")
+        return out
+
+    def describe(self, pin):
+        return "a mapping of Mesh pins"
+
+    def schema(self, pin):
+        props = {"name": {"type": "string"}}
+        props.update({k: (d.schema() if d.spread else d.type.schema(d)) for k, d in OBJECT_FIELDS.items()})
+        return {"type": "object", "properties": props, "additionalProperties": False}
+
+
+OBJECT = register_type(ObjectSpecType())
+
+
+class Scene(Node):
+    """Several objects written inline, each a mapping of Mesh pins (see `mre nodes Mesh`)::
+
+        objects:
+          - {primitive: plane, size: [20, 0, 20], color: [0.6, 0.6, 0.6]}
+          - {file: bunny.glb, translate: [0, 0, 1], scale: [2, 2, 2]}
+    """
+
+    category = "Scene"
+    objects = Input("object", [], spread=True, doc="the objects (Mesh pins as keys)")
+    scene = Output("scene")
+
+    def __init__(self, node_id: str = ""):
+        super().__init__(node_id)
+        self.cache = GPUCache()
+
+    def evaluate(self, ctx, objects):
+        self.cache.begin()
+        try:
+            built = []
+            for i, spec in enumerate(objects):
+                pins = {k: (d.default_spread if d.spread else d.default) for k, d in OBJECT_FIELDS.items()}
+                pins.update({k: v for k, v in spec.items() if k != "name"})
+                built += build_objects(ctx, self.cache, pins, spec.get("name", f"object{i}"), pin=f"objects")
+            return SceneValue(tuple(built))
+        finally:
+            self.cache.end()
+
+    def release(self):
+        self.cache.clear()
+
+
+class Group(Node):
+    """Joins up to four scenes into one (as vvvv's Group)."""
+
+    category = "Scene"
+    input1 = Input("scene", None)
+    input2 = Input("scene", None)
+    input3 = Input("scene", None)
+    input4 = Input("scene", None)
+    scene = Output("scene")
+
+    def evaluate(self, ctx, input1, input2, input3, input4):
+        objects = []
+        for part in (input1, input2, input3, input4):
+            if part is not None:
+                objects += part.objects
+        return SceneValue(tuple(objects))
+
+
+class Camera(Node):
+    """A perspective camera: position / target / up, or a camera -> world matrix, or the
+    first camera of a glTF file. The aspect ratio comes from the render size."""
+
+    category = "Scene"
+    position = Input("vec3", (6.0, 4.0, 8.0), doc="eye position")
+    target = Input("vec3", (0.0, 1.0, 0.0), doc="point looked at")
+    up = Input("vec3", (0.0, 1.0, 0.0), doc="up direction")
+    fov = Input("float", 40.0, min=0.1, max=179.0, doc="vertical field of view in degrees")
+    near = Input("float", 0.1, min=1e-6, doc="near clipping distance")
+    far = Input("float", 1000.0, min=1e-5, doc="far clipping distance")
+    matrix = Input("mat4", None, doc="camera -> world matrix (overrides position/target/up)")
+    file = Input("path", None, doc="glTF file whose first camera to use (overrides the rest)")
+    camera = Output("camera")
+
+    def evaluate(self, ctx, position, target, up, fov, near, far, matrix, file):
+        if far <= near:
+            raise ctx.error("far", f"far ({far}) must be greater than near ({near})")
+        if file:
+            return _gltf_camera(ctx, file)
+        if matrix is not None:
+            try:
+                view = np.linalg.inv(matrix)
+            except np.linalg.LinAlgError:
+                raise ctx.error("matrix", "the camera matrix is not invertible") from None
+            return CameraValue(view, fov, near, far)
+        try:
+            view = look_at(position, target, up)
+        except ValueError as exc:
+            raise ctx.error("target", str(exc)) from None
+        return CameraValue(view, fov, near, far)
+
+
+def _gltf_camera(ctx, file) -> CameraValue:
+    import trimesh
+
+    path = ctx.path(file)
+    try:
+        scene = trimesh.load(str(path), force="scene")
+        if not getattr(scene, "has_camera", False) or scene.camera is None:
+            raise ctx.error("file", f"{path} has no camera")
+        cam = scene.camera
+        world = np.asarray(scene.camera_transform, np.float64)
+    except Exception as exc:
+        if hasattr(exc, "pin"):
+            raise
+        raise ctx.error("file", f"cannot read a camera from {path}: {exc}") from None
+    fov = float(cam.fov[1]) if cam.fov is not None else 40.0
+    near = float(cam.z_near or 0.1)
+    far = float(cam.z_far or 1000.0)
+    return CameraValue(np.linalg.inv(world), fov, near, far)
+
+
+class DirectionalLight(Node):
+    """A light from one direction (the sun), with an ambient term."""
+
+    category = "Scene"
+    direction = Input("vec3", (-0.5, -1.0, -0.3), doc="the way the light travels (world space)")
+    color = Input("color", (1.0, 1.0, 1.0, 1.0))
+    intensity = Input("float", 3.0, min=0.0)
+    ambient = Input("color", (0.05, 0.05, 0.06, 1.0), doc="ambient light colour (lAmb)")
+    light = Output("light")
+
+    def evaluate(self, ctx, direction, color, intensity, ambient):
+        d = np.asarray(direction, np.float64)
+        if np.linalg.norm(d) < 1e-12:
+            raise ctx.error("direction", "the light direction must not be zero")
+        d = d / np.linalg.norm(d)
+        return Light("directional", tuple(c * intensity for c in color[:3]), tuple(ambient[:3]), direction=tuple(d))
+
+
+class PointLight(Node):
+    """A light at a point with attenuation 1 / (a0 + a1 d + a2 d^2)."""
+
+    category = "Scene"
+    position = Input("vec3", (2.0, 4.0, 2.0))
+    color = Input("color", (1.0, 1.0, 1.0, 1.0))
+    intensity = Input("float", 10.0, min=0.0)
+    attenuation = Input("vec3", (1.0, 0.0, 1.0), min=0.0, doc="a0, a1, a2")
+    ambient = Input("color", (0.05, 0.05, 0.06, 1.0), doc="ambient light colour (lAmb)")
+    light = Output("light")
+
+    def evaluate(self, ctx, position, color, intensity, attenuation, ambient):
+        if sum(attenuation) <= 0:
+            raise ctx.error("attenuation", "at least one attenuation term must be positive")
+        return Light("point", tuple(c * intensity for c in color[:3]), tuple(ambient[:3]),
+                     position=tuple(position), attenuation=tuple(attenuation))
+
+
+# -- building objects -------------------------------------------------------------------------------
+class GPUCache:
+    """GPU meshes and textures a node keeps between evaluations, keyed by what made them;
+    entries not used by an evaluation are released at its end."""
+
+    def __init__(self):
+        self.items: dict[Any, Any] = {}
+        self.used: set = set()
+        self.transient: list = []
+
+    def begin(self) -> None:
+        self.used = set()
+        for buffer in self.transient:  # instance buffers of the previous evaluation
+            buffer.release()
+        self.transient = []
+
+    def get(self, key, make):
+        if key not in self.items:
+            self.items[key] = make()
+        self.used.add(key)
+        return self.items[key]
+
+    def end(self) -> None:
+        for key in [k for k in self.items if k not in self.used]:
+            _release(self.items.pop(key))
+
+    def clear(self) -> None:
+        self.begin()
+        for item in self.items.values():
+            _release(item)
+        self.items.clear()
+
+
+def _release(item) -> None:
+    for part in item if isinstance(item, list) else [item]:
+        part.release()
+
+
+def _stamp(path: Path) -> tuple:
+    st = path.stat()
+    return (str(path), st.st_mtime_ns, st.st_size)
+
+
+def instance_transforms(translate_, rotate_, scale_, matrix_) -> np.ndarray:
+    """Per-instance object -> world matrices; spreads repeat to the longest (vvvv slicing)."""
+    if matrix_ and matrix_[0] is not None:
+        return np.array([np.asarray(m, np.float64) for m in matrix_])
+    count = max(len(translate_), len(rotate_), len(scale_)) if translate_ and rotate_ and scale_ else 0
+    return np.array([translate(translate_[i % len(translate_)]) @ rotate_euler(rotate_[i % len(rotate_)])
+                     @ scale(scale_[i % len(scale_)]) for i in range(count)]).reshape(-1, 4, 4)
+
+
+def tex_matrix(scale_uv, offset, degrees) -> np.ndarray:
+    c, s = math.cos(math.radians(degrees)), math.sin(math.radians(degrees))
+    return np.array([[c * scale_uv[0], -s * scale_uv[1], offset[0]],
+                     [s * scale_uv[0], c * scale_uv[1], offset[1]],
+                     [0.0, 0.0, 1.0]])
+
+
+def build_objects(ctx, cache: GPUCache, pins: dict, name: str, pin: str | None = None) -> list[SceneObject]:
+    """SceneObjects for one mesh/primitive description (a file may hold several meshes)."""
+    gl = ctx.gl
+    if pins.get("file"):
+        path = ctx.path(pins["file"])
+        try:
+            key = ("file",) + _stamp(path)
+        except OSError:
+            raise ctx.error(pin or "file", f"mesh file not found: {path}") from None
+
+        def load():
+            try:
+                return [GPUMesh.upload(gl, m) for m in load_mesh_file(path)]
+            except MeshFileError as exc:
+                raise ctx.error(pin or "file", str(exc)) from None
+        meshes = cache.get(key, load)
+    else:
+        params = dict(size=tuple(pins["size"]), radius=pins["radius"], height=pins["height"],
+                      tube=pins["tube"], segments=pins["segments"])
+        key = ("primitive", pins["primitive"], tuple(sorted(params.items())))
+        meshes = cache.get(key, lambda: [GPUMesh.upload(gl, primitive(pins["primitive"], **params))])
+    transforms = instance_transforms(pins["translate"], pins["rotate"], pins["scale"], pins["matrix"])
+    texture = _texture(ctx, cache, pins.get("texture"), pin or "texture")
+    objects = []
+    for gpu_mesh in meshes:
+        data = gpu_mesh.data
+        own_texture = texture
+        if own_texture is None and data.texture is not None:
+            own_texture = cache.get(("embedded", id(data)), lambda d=data: _upload_texture(gl, d.texture))
+        color = pins["color"] if pins["color"] is not None else (data.color or (0.8, 0.8, 0.8, 1.0))
+        material = Material(pins["shader"] or None, tuple(color), tuple(pins["specular"]), pins["power"],
+                            pins["gi"], own_texture,
+                            tex_matrix(pins["tex_scale"], pins["tex_offset"], pins["tex_rotate"]),
+                            pins["cull"], pins["double_sided"])
+        obj = SceneObject.create(gl, gpu_mesh, transforms, material, name or data.name)
+        cache.transient.append(obj.instances)
+        objects.append(obj)
+    return objects
+
+
+def _texture(ctx, cache: GPUCache, file, pin: str):
+    if not file:
+        return None
+    path = ctx.path(file)
+    try:
+        key = ("texture",) + _stamp(path)
+    except OSError:
+        raise ctx.error(pin, f"texture file not found: {path}") from None
+
+    def load():
+        try:
+            pixels, encoding = read_image(path)
+        except ImageError as exc:
+            raise ctx.error(pin, str(exc)) from None
+        if encoding == "linear":  # HDR textures: store sRGB-encoded 8-bit like the others
+            from mre_graph.imageio import linear_to_srgb
+            pixels = pixels.copy()
+            pixels[..., :3] = linear_to_srgb(pixels[..., :3])
+        rgba = np.ones(pixels.shape[:2] + (4,), np.float32)
+        rgba[..., :min(3, pixels.shape[2])] = pixels[..., :3] if pixels.shape[2] >= 3 else pixels[..., :1]
+        if pixels.shape[2] == 4:
+            rgba[..., 3] = pixels[..., 3]
+        return _upload_texture(ctx.gl, np.clip(np.rint(rgba * 255), 0, 255).astype(np.uint8))
+    return cache.get(key, load)
+
+
+def _upload_texture(gl, rgba8: np.ndarray):
+    """An sRGB8_ALPHA8 texture with mipmaps from uint8 RGBA, top row first."""
+    h, w = rgba8.shape[:2]
+    tex = gl.texture((w, h), 4, np.ascontiguousarray(rgba8[::-1]).tobytes(), internal_format=SRGB8_ALPHA8)
+    tex.build_mipmaps()
+    return tex
+

@@ -1,0 +1,8 @@
+// Constant (MRT): colour = cAmb * texture, no lighting.
+#include "front.glsl"
+
+#ifdef MRE_FRAGMENT
+void main() {
+    mre_write(cAmb * mre_texture());
+}
+#endif

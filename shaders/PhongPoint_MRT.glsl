@@ -1,0 +1,15 @@
+// PhongPoint (MRT): per-pixel Phong lit by a point light with attenuation.
+#include "front.glsl"
+#include "phong.glsl"
+
+#ifdef MRE_FRAGMENT
+void main() {
+    vec3 N = mre_normal_world();
+    vec3 toLight = lPos - PosW;
+    float d = length(toLight);
+    vec3 L = d > 0.0 ? toLight / d : N;
+    vec3 V = mre_safe_normalize(camPos - PosW);
+    vec3 albedo = (cAmb * mre_texture()).rgb;
+    mre_write(vec4(mre_phong(albedo, N, L, V, mre_attenuation(d)), 1.0));
+}
+#endif

@@ -1,0 +1,105 @@
+// The MRT front-pass contract (FillFront). A material shader includes this file and,
+// in its fragment stage, calls mre_write(color): one draw writes the three targets
+//   color    (location MRE_LOC_COLOR)    linear HDR colour, alpha 1
+//   position (location MRE_LOC_POSITION) view-space xyz, w = 1 on geometry
+//   normal   (location MRE_LOC_NORMAL)   view-space unit normal, alpha = GI flag
+// Only the targets some node reads are bound; mre_write skips the others.
+// Uniform names follow vvvv: tW (per instance), tV, tP, tWV, tWVP, tTex, cAmb, GI.
+
+uniform mat4 tV;        // world -> view
+uniform mat4 tP;        // view -> clip
+uniform mat4 tVI;       // view -> world
+uniform mat3 tTex;      // texture transform, applied to (u, v, 1)
+uniform vec3 camPos;    // camera position, world space
+uniform vec4 cAmb;      // material colour (albedo; Constant: the colour)
+uniform vec4 cSpc;      // specular colour
+uniform float lPower;   // Phong exponent
+uniform float GI;       // 0 switches SSAO and cube-map illumination off
+uniform int doubleSided;
+uniform sampler2D tex0; // material texture (1x1 white when the material has none)
+
+// the light (FillFront's light pin)
+uniform vec3 lDir;      // directional: unit direction the light travels, world space
+uniform vec3 lPos;      // point: position, world space
+uniform vec3 lAtt;      // point: attenuation 1 / (a0 + a1 d + a2 d^2)
+uniform vec3 lCol;      // colour x intensity
+uniform vec3 lAmb;      // ambient light colour
+
+vec3 mre_safe_normalize(vec3 v) {
+    float len = length(v);
+    return len > 1e-20 ? v / len : vec3(0.0, 0.0, 1.0);
+}
+
+#ifdef MRE_VERTEX
+layout(location = 0) in vec3 PosO;
+layout(location = 1) in vec3 NormO;
+layout(location = 2) in vec2 TexCdO;
+// per instance: tW as four columns, its normal matrix (inverse transpose) as three
+layout(location = 3) in vec4 tW0;
+layout(location = 4) in vec4 tW1;
+layout(location = 5) in vec4 tW2;
+layout(location = 6) in vec4 tW3;
+layout(location = 7) in vec3 tN0;
+layout(location = 8) in vec3 tN1;
+layout(location = 9) in vec3 tN2;
+
+out vec3 PosW;
+out vec3 NormW;
+out vec3 PosWV;
+out vec3 NormWV;
+out vec2 TexCd;
+
+void mre_front_vertex(vec3 pos, vec3 normal) {
+    mat4 tW = mat4(tW0, tW1, tW2, tW3);
+    vec4 world = tW * vec4(pos, 1.0);
+    PosW = world.xyz;
+    NormW = mat3(tN0, tN1, tN2) * normal;
+    vec4 view = tV * world;
+    PosWV = view.xyz;
+    NormWV = mat3(tV) * NormW;
+    TexCd = (tTex * vec3(TexCdO, 1.0)).xy;
+    gl_Position = tP * view;
+}
+
+#ifndef MRE_CUSTOM_VERTEX
+void main() { mre_front_vertex(PosO, NormO); }
+#endif
+#endif
+
+#ifdef MRE_FRAGMENT
+in vec3 PosW;
+in vec3 NormW;
+in vec3 PosWV;
+in vec3 NormWV;
+in vec2 TexCd;
+
+#ifdef MRE_LOC_COLOR
+layout(location = MRE_LOC_COLOR) out vec4 mre_out_color;
+#endif
+#ifdef MRE_LOC_POSITION
+layout(location = MRE_LOC_POSITION) out vec4 mre_out_position;
+#endif
+#ifdef MRE_LOC_NORMAL
+layout(location = MRE_LOC_NORMAL) out vec4 mre_out_normal;
+#endif
+
+float mre_facing() { return (doubleSided == 1 && !gl_FrontFacing) ? -1.0 : 1.0; }
+
+// unit world-space normal (flipped on back faces of double-sided materials)
+vec3 mre_normal_world() { return mre_safe_normalize(NormW) * mre_facing(); }
+
+// the material texture at TexCd (white without one)
+vec4 mre_texture() { return texture(tex0, TexCd); }
+
+void mre_write(vec4 color) {
+#ifdef MRE_LOC_COLOR
+    mre_out_color = vec4(color.rgb, 1.0);
+#endif
+#ifdef MRE_LOC_POSITION
+    mre_out_position = vec4(PosWV, 1.0);
+#endif
+#ifdef MRE_LOC_NORMAL
+    mre_out_normal = vec4(mre_safe_normalize(NormWV) * mre_facing(), GI);
+#endif
+}
+#endif

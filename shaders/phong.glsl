@@ -1,0 +1,14 @@
+// Per-pixel Phong as in vvvv's Phong shaders, in world space:
+//   albedo * (lAmb + lCol * max(N.L, 0) * att) + cSpc * lCol * max(R.V, 0)^lPower * att
+// with R = reflect(-L, N); no specular where N.L <= 0.
+vec3 mre_phong(vec3 albedo, vec3 N, vec3 L, vec3 V, float att) {
+    float nl = max(dot(N, L), 0.0);
+    vec3 R = reflect(-L, N);
+    float spec = nl > 0.0 ? pow(max(dot(R, V), 0.0), lPower) : 0.0;
+    return albedo * (lAmb + lCol * nl * att) + cSpc.rgb * lCol * spec * att;
+}
+
+// Point light attenuation 1 / (a0 + a1 d + a2 d^2).
+float mre_attenuation(float d) {
+    return 1.0 / max(lAtt.x + lAtt.y * d + lAtt.z * d * d, 1e-6);
+}

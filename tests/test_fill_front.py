@@ -1,0 +1,387 @@
+"""FillFront (MRT) against analytic geometry and float64 NumPy shading."""
+from __future__ import annotations
+
+import math
+import textwrap
+
+import numpy as np
+import pytest
+from PIL import Image
+
+from mre_graph.errors import NodeError
+from mre_graph.imageio import srgb_to_linear
+from mre_graph.scene import look_at
+from mre_graph.session import Session
+
+W, H = 96, 64
+FOV = 50.0
+EYE, TARGET = np.array([0.3, 2.5, 4.0]), np.array([0.0, 0.5, 0.0])
+
+
+def open_front(tmp_path, objects: str, shader="Constant_MRT", light="", extra_links="", size=(W, H),
+               camera=f"position: {EYE.tolist()}, target: {TARGET.tolist()}, fov: {FOV}", **kw):
+    text = textwrap.dedent(f"""\
+        mre: 1
+        settings: {{size: [{size[0]}, {size[1]}]}}
+        nodes:
+          cam: {{type: Camera, {camera}}}
+          scene:
+            type: Scene
+            objects:
+        """) + textwrap.indent(textwrap.dedent(objects).strip() + "\n", "      ") + textwrap.dedent(f"""\
+          front: {{type: FillFront, shader: {shader}, background: [0.1, 0.2, 0.3, 1]}}
+        {textwrap.indent(light, '  ')}
+        links:
+          - scene.scene -> front.scene
+          - cam.camera -> front.camera
+        {extra_links}
+        outputs: {{color: front.color, position: front.position, normal: front.normal, depth: front.depth}}
+        """)
+    return Session.from_text(text, base_dir=tmp_path, **kw)
+
+
+def view_rays(w=W, h=H, fov=FOV):
+    """Unnormalised view-space ray directions through pixel centres (row 0 = top), z = -1."""
+    t = math.tan(math.radians(fov) / 2)
+    x = ((np.arange(w) + 0.5) / w * 2 - 1) * t * w / h
+    y = (1 - (np.arange(h) + 0.5) / h * 2) * t
+    gx, gy = np.meshgrid(x, y)
+    return np.stack([gx, gy, -np.ones_like(gx)], axis=2)
+
+
+def to_view(points, view):
+    return points @ view[:3, :3].T + view[:3, 3]
+
+
+def test_plane_and_sphere_positions_match_ray_intersections(tmp_path, gpu):
+    segments = 128
+    s = open_front(tmp_path, f"""
+        - {{primitive: plane, size: [40, 0, 40]}}
+        - {{primitive: sphere, radius: 0.7, segments: {segments}, translate: [0.2, 0.7, 0.1]}}
+        """)
+    out = s.render()
+    view = look_at(EYE, TARGET)
+    d = view_rays()
+    # plane y = 0 and sphere, in view space (float64)
+    n_plane = view[:3, :3] @ [0, 1, 0]
+    p0 = view[:3, 3]  # world origin in view space
+    t_plane = (p0 @ n_plane) / (d @ n_plane)
+    centre = to_view(np.array([0.2, 0.7, 0.1]), view)
+    r = 0.7
+    b = d @ centre
+    a = np.einsum("ijk,ijk->ij", d, d)
+    disc = b * b - a * (centre @ centre - r * r)
+    t_sphere = np.where(disc >= 0, (b - np.sqrt(np.maximum(disc, 0))) / a, np.inf)
+    hit_world = EYE + (d * t_plane[..., None]) @ view[:3, :3]  # view -> world (rotation part)
+    t_plane = np.where((t_plane > 0) & np.all(np.abs(hit_world[..., [0, 2]]) < 19.5, axis=-1), t_plane, np.inf)
+    t = np.minimum(t_plane, t_sphere)
+    expected = d * t[..., None]
+    pos = out["position"].astype(np.float64)
+    hit_sphere = t_sphere < t_plane
+    # at the sphere's silhouette the tessellated mesh and the true sphere cover different pixels
+    margin = disc / (a * r * r) > 0.05
+    plane_px = (~hit_sphere) & np.isfinite(t_plane) & (np.abs(disc) / (a * r * r) > 0.05)
+    assert plane_px.sum() > 1000 and np.all(pos[plane_px, 3] == 1.0)
+    rel = np.linalg.norm(pos[plane_px, :3] - expected[plane_px], axis=1) / np.linalg.norm(expected[plane_px], axis=1)
+    assert rel.max() < 2e-5  # float32 interpolation only
+    # sphere: the mesh lies within the sagitta of the true sphere; along the ray that grows as 1/cos
+    normal = (expected - centre) / r
+    cos = np.abs(np.einsum("ijk,ijk->ij", normal, -d / np.sqrt(a)[..., None]))
+    sphere_px = hit_sphere & margin & (cos > 0.3)
+    sagitta = r * (1 - math.cos(math.pi / (segments // 2)))
+    err = np.linalg.norm(pos[..., :3] - expected, axis=2)
+    assert sphere_px.sum() > 300
+    assert np.all(err[sphere_px] <= sagitta / cos[sphere_px] + 1e-5)
+
+
+def test_background_is_exactly_zero(tmp_path, gpu):
+    s = open_front(tmp_path, "- {primitive: sphere, radius: 0.5, translate: [0, 0.5, 0]}")
+    out = s.render()
+    bg = out["position"][..., 3] == 0
+    assert 0.3 < bg.mean() < 0.99
+    assert np.all(out["position"][bg] == 0) and np.all(out["normal"][bg] == 0)
+    np.testing.assert_allclose(out["color"][bg], np.broadcast_to([0.1, 0.2, 0.3, 1], (bg.sum(), 4)), rtol=1e-3)
+    assert np.all(out["depth"][bg] == 1.0) and np.all(out["depth"][~bg] < 1.0)
+    assert set(np.unique(out["position"][..., 3])) == {0.0, 1.0}
+
+
+def _ellipsoid_normals(points_world, centre, radii):
+    g = (points_world - centre) / np.asarray(radii) ** 2
+    return g / np.linalg.norm(g, axis=-1, keepdims=True)
+
+
+def test_normals_under_non_uniform_scale_and_instancing(tmp_path, gpu):
+    segments = 128
+    s = open_front(tmp_path, f"""
+        - primitive: sphere
+          radius: 1
+          segments: {segments}
+          translate: [[-1.1, 0.5, 0], [0.9, 0.6, -0.3]]
+          scale: [[0.5, 0.5, 0.5], [1.0, 0.35, 0.6]]
+        """, size=(128, 96))
+    out = s.render()
+    view = look_at(EYE, TARGET)
+    world = np.linalg.inv(view)
+    pos = out["position"].astype(np.float64)
+    nrm = out["normal"].astype(np.float64)
+    hit = pos[..., 3] == 1
+    pw = pos[..., :3] @ world[:3, :3].T + world[:3, 3]
+    errors = []
+    for centre, radii in (([-1.1, 0.5, 0], [0.5] * 3), ([0.9, 0.6, -0.3], [1.0, 0.35, 0.6])):
+        centre = np.array(centre)
+        inside = np.sum(((pw - centre) / radii) ** 2, axis=-1)
+        mine = hit & (np.abs(inside - 1) < 0.01)
+        true_world = _ellipsoid_normals(pw[mine], centre, radii)
+        true_view = true_world @ view[:3, :3].T
+        got = nrm[mine][:, :3] / np.linalg.norm(nrm[mine][:, :3], axis=1, keepdims=True)
+        angle = np.degrees(np.arccos(np.clip(np.sum(got * true_view, axis=1), -1, 1)))
+        assert mine.sum() > 200
+        errors.append(angle)
+    # interpolated vertex normals of a 128-sector sphere: within about one sector step (2.8 deg)
+    # even after squashing; the object's own matrix instead of its inverse transpose would be off by >10 deg
+    assert max(e.max() for e in errors) < 360 / segments
+    assert np.percentile(np.concatenate(errors), 50) < 0.5
+
+
+def test_gi_flag_in_normal_alpha(tmp_path, gpu):
+    s = open_front(tmp_path, """
+        - {primitive: box, translate: [-0.8, 0.5, 0], gi: 0}
+        - {primitive: box, translate: [0.8, 0.5, 0], gi: 1}
+        """)
+    out = s.render()
+    view = look_at(EYE, TARGET)
+    world = np.linalg.inv(view)
+    pw = out["position"][..., :3].astype(np.float64) @ world[:3, :3].T + world[:3, 3]
+    hit = out["position"][..., 3] == 1
+    left, right = hit & (pw[..., 0] < -0.2), hit & (pw[..., 0] > 0.2)
+    assert left.sum() > 100 and right.sum() > 100
+    assert np.all(out["normal"][left, 3] == 0.0) and np.all(out["normal"][right, 3] == 1.0)
+
+
+def _shade_phong(albedo, n, l, v, light_col, ambient, spec, power, att):
+    nl = np.maximum(np.sum(n * l, axis=-1), 0)
+    r = 2 * np.sum(n * l, axis=-1, keepdims=True) * n - l
+    s = np.where(nl > 0, np.maximum(np.sum(r * v, axis=-1), 0) ** power, 0)
+    return albedo * (ambient + light_col * (nl * att)[..., None]) + spec * light_col * (s * att)[..., None]
+
+
+BOXES = """
+- {primitive: plane, size: [10, 0, 10], color: [0.6, 0.5, 0.4], specular: [0.3, 0.3, 0.3], power: 12}
+- {primitive: box, size: [1, 1, 1], translate: [-0.7, 0.5, 0], rotate: [0, 30, 0], color: [0.2, 0.5, 0.9], specular: [0.8, 0.8, 0.8], power: 40}
+- {primitive: box, size: [0.8, 1.4, 0.8], translate: [0.9, 0.7, -0.4], rotate: [10, -20, 5], color: [0.9, 0.3, 0.2], specular: [0.5, 0.5, 0.5], power: 8}
+"""
+# exact normals everywhere (planes and boxes): the only error left is the fp16 colour target
+MATERIALS = [((0.6, 0.5, 0.4), (0.3,) * 3, 12.0), ((0.2, 0.5, 0.9), (0.8,) * 3, 40.0), ((0.9, 0.3, 0.2), (0.5,) * 3, 8.0)]
+
+
+def _material_ids(pw):
+    """Which object each world point lies on: 0 plane, 1 first box, 2 second box."""
+    from mre_graph.scene import trs
+    ids = np.zeros(pw.shape[:-1], int)
+    for k, (t, r, size) in enumerate((([-0.7, 0.5, 0], [0, 30, 0], [1, 1, 1]),
+                                      ([0.9, 0.7, -0.4], [10, -20, 5], [0.8, 1.4, 0.8])), start=1):
+        inv = np.linalg.inv(trs(t, r))
+        local = pw @ inv[:3, :3].T + inv[:3, 3]
+        ids[np.all(np.abs(local) <= np.array(size) / 2 + 1e-3, axis=-1)] = k
+    return ids
+
+
+@pytest.mark.parametrize("kind", ["directional", "point"])
+def test_phong_shading_matches_float64(tmp_path, gpu, kind):
+    if kind == "directional":
+        light = "sun: {type: DirectionalLight, direction: [-0.4, -1, -0.6], color: [1, 0.9, 0.8], intensity: 2.5, ambient: [0.1, 0.12, 0.15]}"
+        shader, link = "PhongDirectional_MRT", "  - sun.light -> front.light"
+    else:
+        light = "lamp: {type: PointLight, position: [0.5, 2.2, 1.5], color: [1, 0.9, 0.8], intensity: 6, attenuation: [1, 0.4, 0.6], ambient: [0.1, 0.12, 0.15]}"
+        shader, link = "PhongPoint_MRT", "  - lamp.light -> front.light"
+    s = open_front(tmp_path, BOXES, shader=shader, light=light, extra_links=link, size=(128, 96))
+    out = s.render()
+    view = look_at(EYE, TARGET)
+    world = np.linalg.inv(view)
+    hit = out["position"][..., 3] == 1
+    pw = out["position"][..., :3].astype(np.float64) @ world[:3, :3].T + world[:3, 3]
+    ids = _material_ids(pw)
+    from mre_graph.scene import trs
+    normals = np.zeros_like(pw)
+    normals[ids == 0] = [0, 1, 0]
+    for k, (t, r) in enumerate(((([-0.7, 0.5, 0]), [0, 30, 0]), (([0.9, 0.7, -0.4]), [10, -20, 5])), start=1):
+        m = trs(t, r)
+        inv = np.linalg.inv(m)
+        local = pw[ids == k] @ inv[:3, :3].T + inv[:3, 3]
+        half = np.array([[0.5, 0.5, 0.5], [0.4, 0.7, 0.4]][k - 1])
+        face = np.argmax(np.abs(local) / half, axis=1)
+        n_local = np.zeros_like(local)
+        n_local[np.arange(len(local)), face] = np.sign(local[np.arange(len(local)), face])
+        normals[ids == k] = n_local @ m[:3, :3].T
+    # skip pixels on box edges (the face is ambiguous there) and silhouettes
+    gl_normals_world = out["normal"][..., :3].astype(np.float64) @ world[:3, :3].T
+    agree = np.sum(gl_normals_world * normals, axis=-1) > 0.999
+    sample = hit & agree
+    assert sample.sum() > 3000
+    albedo = np.array([m[0] for m in MATERIALS])[ids]
+    spec = np.array([m[1] for m in MATERIALS])[ids]
+    power = np.array([m[2] for m in MATERIALS])[ids]
+    v = EYE - pw
+    v /= np.linalg.norm(v, axis=-1, keepdims=True)
+    col = np.array([1, 0.9, 0.8])
+    if kind == "directional":
+        col = col * 2.5
+        l = -np.array([-0.4, -1, -0.6]) / np.linalg.norm([-0.4, -1, -0.6])
+        l = np.broadcast_to(l, pw.shape)
+        att = np.ones(pw.shape[:-1])
+    else:
+        col = col * 6
+        to_light = np.array([0.5, 2.2, 1.5]) - pw
+        dist = np.linalg.norm(to_light, axis=-1)
+        l = to_light / dist[..., None]
+        att = 1 / (1 + 0.4 * dist + 0.6 * dist ** 2)
+    ref = _shade_phong(albedo, normals, l, v, col, np.array([0.1, 0.12, 0.15]), spec, power, att)
+    got = out["color"][..., :3].astype(np.float64)
+    err = np.abs(got[sample] - ref[sample]) / (np.abs(ref[sample]) + 1e-3)
+    assert err.max() < 3 * 2 ** -11, err.max()  # a few fp16 roundings (colour target and inputs)
+
+
+def _checker_png(path, n=8, size=64):
+    cells = (np.indices((size, size)) // (size // n)).sum(axis=0) % 2
+    rgb = np.where(cells[..., None] == 1, [230, 40, 40], [20, 200, 60]).astype(np.uint8)
+    rgb[: size // n, : size // n] = [255, 255, 0]  # top-left cell marks orientation
+    Image.fromarray(rgb).save(path)
+    return rgb
+
+
+def _plane_uv_lookup(rgb, u, v):
+    """Nearest texel at (u, v) with v = 1 at the image's top row (OpenGL convention)."""
+    size = rgb.shape[0]
+    col = np.clip((u % 1.0) * size, 0, size - 1).astype(int)
+    row = np.clip((1 - v % 1.0) * size, 0, size - 1).astype(int)
+    return srgb_to_linear(rgb[row, col] / 255.0)
+
+
+@pytest.mark.parametrize("tex", [dict(scale=(1, 1), offset=(0, 0)), dict(scale=(2, 3), offset=(0.25, 0.5))])
+def test_texture_mapping_and_tex_transform(tmp_path, gpu, tex):
+    rgb = _checker_png(tmp_path / "checker.png")
+    cam = "position: [0, 6, 0.001], target: [0, 0, 0], fov: 60"
+    s = open_front(tmp_path, f"""
+        - {{primitive: plane, size: [4, 0, 4], color: [1, 1, 1], texture: checker.png, tex_scale: {list(tex['scale'])}, tex_offset: {list(tex['offset'])}}}
+        """, camera=cam, size=(160, 160))
+    out = s.render()
+    view = look_at([0, 6, 0.001], [0, 0, 0])
+    world = np.linalg.inv(view)
+    pw = out["position"][..., :3].astype(np.float64) @ world[:3, :3].T + world[:3, 3]
+    hit = out["position"][..., 3] == 1
+    u0, v0 = (pw[..., 0] + 2) / 4, 1 - (pw[..., 2] + 2) / 4  # the plane's uv layout
+    u = u0 * tex["scale"][0] + tex["offset"][0]
+    v = v0 * tex["scale"][1] + tex["offset"][1]
+    # stay away from cell borders, where (trilinear) filtering mixes neighbours
+    fu, fv = (u * 8) % 1.0, (v * 8) % 1.0
+    inner = hit & (np.abs(fu - 0.5) < 0.15) & (np.abs(fv - 0.5) < 0.15)
+    assert inner.sum() > 500
+    ref = _plane_uv_lookup(rgb, u, v)
+    np.testing.assert_allclose(out["color"][inner][:, :3], ref[inner], rtol=3e-3, atol=2e-3)
+
+
+def test_gltf_with_texture(tmp_path, gpu):
+    import trimesh
+    from trimesh.visual import TextureVisuals
+    from trimesh.visual.material import PBRMaterial
+
+    rgb = _checker_png(tmp_path / "tex.png", n=4, size=32)
+    verts = np.array([[-1, 0, 1], [1, 0, 1], [1, 0, -1], [-1, 0, -1]], float)
+    faces = np.array([[0, 1, 2], [0, 2, 3]])
+    uv = np.array([[0, 0], [1, 0], [1, 1], [0, 1]], float)
+    material = PBRMaterial(baseColorTexture=Image.fromarray(rgb), baseColorFactor=[255, 255, 255, 255])
+    mesh = trimesh.Trimesh(verts, faces, visual=TextureVisuals(uv=uv, material=material), process=False)
+    mesh.export(tmp_path / "quad.glb")
+    cam = "position: [0, 3, 0.001], target: [0, 0, 0], fov: 60"
+    s = open_front(tmp_path, "- {file: quad.glb}", camera=cam, size=(96, 96))
+    out = s.render()
+    view = look_at([0, 3, 0.001], [0, 0, 0])
+    world = np.linalg.inv(view)
+    pw = out["position"][..., :3].astype(np.float64) @ world[:3, :3].T + world[:3, 3]
+    hit = out["position"][..., 3] == 1
+    u, v = (pw[..., 0] + 1) / 2, (1 - pw[..., 2]) / 2  # uv of the quad above: (0,0) at x=-1, z=+1
+    inner = hit & (np.abs((u * 4) % 1 - 0.5) < 0.3) & (np.abs((v * 4) % 1 - 0.5) < 0.3)
+    assert inner.sum() > 500
+    np.testing.assert_allclose(out["color"][inner][:, :3], _plane_uv_lookup(rgb, u, v)[inner], rtol=3e-3, atol=2e-3)
+
+
+def test_back_face_culling_and_double_sided(tmp_path, gpu):
+    cam = "position: [0, 0, 0], target: [0, 0, -1], fov: 60"
+    inside = open_front(tmp_path, "- {primitive: box, size: [4, 4, 4]}", camera=cam, size=(32, 32))
+    assert np.all(inside.render()["position"][..., 3] == 0)  # all faces point away: culled
+    both = open_front(tmp_path, "- {primitive: box, size: [4, 4, 4], cull: none, double_sided: true}",
+                      camera=cam, size=(32, 32))
+    out = both.render()
+    assert np.all(out["position"][..., 3] == 1)
+    centre = out["normal"][16, 16, :3]
+    np.testing.assert_allclose(centre, [0, 0, 1], atol=2e-3)  # flipped to face the camera
+
+
+def test_camera_move_leaves_scene_and_light_clean(tmp_path, gpu):
+    s = open_front(tmp_path, BOXES, shader="PhongDirectional_MRT",
+                   light="sun: {type: DirectionalLight}", extra_links="  - sun.light -> front.light")
+    s.render()
+    s.set("cam.position", [2, 3, 4])
+    s.render()
+    assert s.stats.ran == ["cam", "front"]
+
+
+def test_missing_and_broken_mesh_files(tmp_path, gpu):
+    s = open_front(tmp_path, "- {file: nowhere.glb}")
+    with pytest.raises(NodeError) as info:
+        s.render()
+    d = info.value.diagnostics[0]
+    assert d.node == "scene" and "nowhere.glb" in d.message and "not found" in d.message
+    (tmp_path / "broken.obj").write_text("v 1 2\nf 1 2 9\nthis is not obj\n")
+    s = open_front(tmp_path, "- {file: broken.obj}")
+    with pytest.raises(NodeError) as info:
+        s.render()
+    assert "broken.obj" in str(info.value) and info.value.diagnostics[0].node == "scene"
+
+
+def test_bad_object_key_is_located(tmp_path, gpu):
+    from mre_graph.errors import PatchError
+    with pytest.raises(PatchError) as info:
+        open_front(tmp_path, """
+            - {primitive: box}
+            - {primitive: box, colour: [1, 0, 0]}
+            """)
+    d = info.value.diagnostics[0]
+    assert "unknown object key 'colour'" in d.message and d.location.line == 9 and d.pin == "objects"
+
+
+def test_user_mrt_shader_without_python(tmp_path, gpu):
+    shaders = tmp_path / "my_shaders"
+    shaders.mkdir()
+    (shaders / "Stripes_MRT.glsl").write_text(textwrap.dedent("""\
+        #include "front.glsl"
+        #ifdef MRE_FRAGMENT
+        void main() {
+            float stripe = step(0.5, fract(PosW.x * 2.0));
+            mre_write(vec4(mix(vec3(0.0), cAmb.rgb, stripe), 1.0));
+        }
+        #endif
+        """))
+    s = open_front(tmp_path, "- {primitive: plane, size: [6, 0, 6], color: [0.2, 0.6, 1.0], shader: Stripes_MRT}",
+                   camera="position: [0, 5, 0.001], target: [0, 0, 0], fov: 60", plugins=[shaders])
+    out = s.render()
+    view = look_at([0, 5, 0.001], [0, 0, 0])
+    pw = out["position"][..., :3].astype(np.float64) @ np.linalg.inv(view)[:3, :3].T + np.linalg.inv(view)[:3, 3]
+    hit = out["position"][..., 3] == 1
+    f = (pw[..., 0] * 2) % 1
+    on, off = hit & (np.abs(f - 0.75) < 0.2), hit & (np.abs(f - 0.25) < 0.2)
+    np.testing.assert_allclose(out["color"][on][:, :3], np.broadcast_to([0.2, 0.6, 1.0], (on.sum(), 3)), rtol=2e-3)
+    assert np.all(out["color"][off][:, :3] == 0)
+
+
+def test_light_kind_mismatch_is_an_error(tmp_path, gpu):
+    s = open_front(tmp_path, "- {primitive: box}", shader="PhongPoint_MRT",
+                   light="sun: {type: DirectionalLight}", extra_links="  - sun.light -> front.light")
+    with pytest.raises(NodeError, match="needs a point light, got a directional light"):
+        s.render()
+
+
+def test_unwanted_buffers_are_not_allocated(tmp_path, gpu):
+    s = open_front(tmp_path, "- {primitive: box}")
+    s.render("color")
+    assert s.stats.texture_bytes["live"] == W * H * 8  # colour only; position, normal, depth not kept
