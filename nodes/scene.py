@@ -202,9 +202,26 @@ def _gltf_camera(ctx, file) -> CameraValue:
             raise
         raise ctx.error("file", f"cannot read a camera from {path}: {exc}") from None
     fov = float(cam.fov[1]) if cam.fov is not None else 40.0
-    near = float(cam.z_near or 0.1)
-    far = float(cam.z_far or 1000.0)
-    return CameraValue(np.linalg.inv(world), fov, near, far)
+    clip = _gltf_clip_planes(path)  # trimesh does not read znear/zfar back
+    near, far = clip.get("znear", 0.1), clip.get("zfar", 1000.0)  # glTF: no zfar = infinite
+    return CameraValue(np.linalg.inv(world), fov, near, max(far, near * 1.0001))
+
+
+def _gltf_clip_planes(path: Path) -> dict:
+    import json
+    import struct
+
+    try:
+        blob = path.read_bytes()
+        if blob[:4] == b"glTF":
+            length = struct.unpack("<I", blob[12:16])[0]
+            doc = json.loads(blob[20:20 + length])
+        else:
+            doc = json.loads(blob)
+        perspective = doc["cameras"][0]["perspective"]
+        return {k: float(perspective[k]) for k in ("znear", "zfar") if k in perspective}
+    except (OSError, ValueError, KeyError, IndexError, struct.error):
+        return {}
 
 
 class DirectionalLight(Node):

@@ -385,3 +385,109 @@ def test_unwanted_buffers_are_not_allocated(tmp_path, gpu):
     s = open_front(tmp_path, "- {primitive: box}")
     s.render("color")
     assert s.stats.texture_bytes["live"] == W * H * 8  # colour only; position, normal, depth not kept
+
+
+@pytest.mark.parametrize("suffix", ["obj", "ply", "stl", "off", "glb"])
+def test_mesh_file_formats_draw_like_the_primitive(tmp_path, gpu, suffix):
+    import trimesh
+
+    box = trimesh.creation.box(extents=(1.0, 0.6, 0.8))
+    box.apply_translation([0.2, 0.3, -0.1])
+    box.export(tmp_path / f"box.{suffix}")
+    from_file = open_front(tmp_path, f"- {{file: box.{suffix}}}").render()
+    primitive = open_front(tmp_path, "- {primitive: box, size: [1, 0.6, 0.8], translate: [0.2, 0.3, -0.1]}").render()
+    a, b = from_file["position"], primitive["position"]
+    assert (a[..., 3] == 1).sum() > 150
+    np.testing.assert_array_equal(a[..., 3], b[..., 3])
+    np.testing.assert_allclose(a, b, atol=1e-5)
+
+
+def test_gltf_camera(tmp_path, gpu):
+    import trimesh
+
+    scene = trimesh.Scene(trimesh.creation.box())
+    scene.camera = trimesh.scene.Camera(fov=(60, 45), z_near=0.05, z_far=50)
+    world = np.linalg.inv(look_at([0, 0, 5], [0, 0, 0]))
+    scene.graph[scene.camera.name] = world
+    scene.export(tmp_path / "cam.glb")
+    s = open_front(tmp_path, "- {primitive: box}", camera="file: cam.glb")
+    s.render()
+    cam = s.scheduler.states["cam"].outputs["camera"][0]
+    np.testing.assert_allclose(cam.view, look_at([0, 0, 5], [0, 0, 0]), atol=1e-6)
+    # trimesh writes no zfar: a glTF camera without one is infinite, we clip at the default 1000
+    assert cam.fov == pytest.approx(45) and cam.near == pytest.approx(0.05) and cam.far == pytest.approx(1000)
+
+
+def test_mesh_and_group_nodes_with_animated_instances(tmp_path, gpu):
+    s = Session.from_text(textwrap.dedent("""\
+        mre: 1
+        settings: {size: [64, 48], fps: 10}
+        nodes:
+          cam: {type: Camera, position: [0, 2, 6], target: [0, 0.5, 0]}
+          lfo: {type: LFO, period: 1}
+          x: {type: Math, op: multiply, b: 2}
+          v: {type: Vector, y: 0.5}
+          mover: {type: Mesh, primitive: sphere, radius: 0.3}
+          floor: {type: Mesh, primitive: plane, size: [8, 0, 8]}
+          both: {type: Group}
+          front: {type: FillFront, shader: Constant_MRT}
+        links:
+          - lfo.output -> x.a
+          - x.output -> v.x
+          - v.xyz -> mover.translate
+          - mover.scene -> both.input1
+          - floor.scene -> both.input2
+          - both.scene -> front.scene
+          - cam.camera -> front.camera
+        outputs: {position: front.position}
+        """), base_dir=tmp_path)
+    centres = []
+    for frame in range(3):
+        pos = s.render("position", frame=frame)
+        if frame:
+            assert s.stats.ran == ["lfo", "x", "v", "mover", "both", "front"]  # the floor stays cached
+        world = np.linalg.inv(look_at([0, 2, 6], [0, 0.5, 0]))
+        pw = pos[..., :3].astype(np.float64) @ world[:3, :3].T + world[:3, 3]
+        on_sphere = (pos[..., 3] == 1) & (pw[..., 1] > 0.05)
+        centres.append(pw[on_sphere, 0].mean())
+    assert centres[0] == pytest.approx(0.0, abs=0.05)
+    assert centres[1] == pytest.approx(0.2, abs=0.05) and centres[2] == pytest.approx(0.4, abs=0.05)
+    mover = s.scheduler.states["mover"].node
+    assert len(mover.cache.items) == 1  # the sphere's buffers were reused every frame
+    s.close()
+
+
+def test_half_float_position_buffer(tmp_path, gpu):
+    text = textwrap.dedent("""\
+        mre: 1
+        settings: {size: [32, 32]}
+        nodes:
+          cam: {type: Camera, position: [0, 1, 3], target: [0, 0, 0]}
+          scene: {type: Mesh, primitive: sphere}
+          front: {type: FillFront, shader: Constant_MRT, position_format: FMT}
+        links: [scene.scene -> front.scene, cam.camera -> front.camera]
+        outputs: {position: front.position}
+        """)
+    full = Session.from_text(text.replace("FMT", "rgba32f"), base_dir=tmp_path)
+    half = Session.from_text(text.replace("FMT", "rgba16f"), base_dir=tmp_path)
+    a, b = full.render("position"), half.render("position")
+    assert half.stats.texture_bytes["live"] < full.stats.texture_bytes["live"]
+    np.testing.assert_allclose(b, a, rtol=2 ** -10, atol=1e-4)
+    full.close(), half.close()
+
+
+def test_front_patch_writes_each_buffer(mre, tmp_path):
+    from mre_graph.imageio import read_exr
+    from mre_graph.resources import resource_dir
+
+    patch = resource_dir("patches") / "front.yaml"
+    for name in ("color", "position", "normal"):
+        r = mre("render", patch, "--output", name, "-o", f"{name}.exr", "--size", "64x36")
+        assert r.returncode == 0, r.stderr
+    position = read_exr(tmp_path / "position.exr")
+    normal = read_exr(tmp_path / "normal.exr")
+    color = read_exr(tmp_path / "color.exr")
+    hit = position[..., 3] == 1
+    assert 0.3 < hit.mean() < 1 and np.all(position[hit, 2] < 0)  # in front of the camera: z < 0
+    np.testing.assert_allclose(np.linalg.norm(normal[hit, :3], axis=1), 1, atol=2e-3)
+    assert np.all(color[hit, :3] > 0) and np.all(np.isfinite(color))
