@@ -4,7 +4,10 @@
 //   position (location MRE_LOC_POSITION) view-space xyz, w = 1 on geometry
 //   normal   (location MRE_LOC_NORMAL)   view-space unit normal, alpha = GI flag
 // Only the targets some node reads are bound; mre_write skips the others.
-// Uniform names follow vvvv: tW (per instance), tV, tP, tWV, tWVP, tTex, cAmb, GI.
+// Uniform names follow vvvv: tW (per instance), tV, tP, tTex, cAmb, GI.
+// The vertex stage hands on PosWV, NormWV (view space) and TexCd; in the fragment
+// stage PosW and NormW (world space) are expressions rebuilt from them (two fewer
+// varyings: the vertex/setup cost dominates dense meshes on software rasterisers).
 
 uniform mat4 tV;        // world -> view
 uniform mat4 tP;        // view -> clip
@@ -43,8 +46,6 @@ layout(location = 7) in vec3 tN0;
 layout(location = 8) in vec3 tN1;
 layout(location = 9) in vec3 tN2;
 
-out vec3 PosW;
-out vec3 NormW;
 out vec3 PosWV;
 out vec3 NormWV;
 out vec2 TexCd;
@@ -52,11 +53,9 @@ out vec2 TexCd;
 void mre_front_vertex(vec3 pos, vec3 normal) {
     mat4 tW = mat4(tW0, tW1, tW2, tW3);
     vec4 world = tW * vec4(pos, 1.0);
-    PosW = world.xyz;
-    NormW = mat3(tN0, tN1, tN2) * normal;
     vec4 view = tV * world;
     PosWV = view.xyz;
-    NormWV = mat3(tV) * NormW;
+    NormWV = mat3(tV) * (mat3(tN0, tN1, tN2) * normal);
     TexCd = (tTex * vec3(TexCdO, 1.0)).xy;
     gl_Position = tP * view;
 }
@@ -67,8 +66,6 @@ void main() { mre_front_vertex(PosO, NormO); }
 #endif
 
 #ifdef MRE_FRAGMENT
-in vec3 PosW;
-in vec3 NormW;
 in vec3 PosWV;
 in vec3 NormWV;
 in vec2 TexCd;
@@ -82,6 +79,10 @@ layout(location = MRE_LOC_POSITION) out vec4 mre_out_position;
 #ifdef MRE_LOC_NORMAL
 layout(location = MRE_LOC_NORMAL) out vec4 mre_out_normal;
 #endif
+
+// world-space position and normal, reconstructed from the view-space ones
+#define PosW ((tVI * vec4(PosWV, 1.0)).xyz)
+#define NormW (mat3(tVI) * NormWV)
 
 float mre_facing() { return (doubleSided == 1 && !gl_FrontFacing) ? -1.0 : 1.0; }
 

@@ -1,0 +1,217 @@
+"""FillFront against the no-framework floor and pyrender, on a ~100k-triangle mesh.
+
+    python benchmarks/bench_fill_front.py [--repeats 15] [--sizes 512x512,1920x1080]
+
+Three renderers draw the same PLY file from the same camera:
+- FillFront (MRT: colour RGBA16F, position RGBA32F, normal RGBA16F, depth), one node
+  re-run per sample, timed as the scheduler times nodes (timer queries on GPUs,
+  wall clock after glFinish on llvmpipe);
+- a hand-written moderngl MRT draw: the same three targets, one program, one draw;
+- pyrender's OffscreenRenderer (always 4x MSAA, always reads the images back), colour and
+  the depth-only path, in a subprocess (it owns its own EGL context).
+FillFront is also timed with a read-back of its colour target, to compare like with like.
+"""
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import subprocess
+import sys
+import tempfile
+import textwrap
+import time
+from pathlib import Path
+
+import numpy as np
+
+from mre_graph.benchmark import Samples, Table, machine_info, machine_tag, measure, write_report
+from mre_graph.geometry import uv_sphere
+from mre_graph.session import Session
+
+EYE, TARGET, FOV = (0.0, 0.6, 3.2), (0.0, 0.0, 0.0), 40.0
+
+
+def make_mesh(path: Path, segments: int = 316) -> int:
+    import trimesh
+
+    positions, normals, _, faces = uv_sphere(1.0, segments)
+    bumps = 1.0 + 0.03 * np.sin(9 * positions[:, 0]) * np.sin(7 * positions[:, 1])
+    mesh = trimesh.Trimesh(positions * bumps[:, None], faces, vertex_normals=normals, process=False)
+    mesh.export(path)
+    return len(faces)
+
+
+PATCH = """\
+mre: 1
+settings: {{size: [{w}, {h}]}}
+nodes:
+  cam: {{type: Camera, position: {eye}, target: {target}, fov: {fov}}}
+  sun: {{type: DirectionalLight, direction: [-0.4, -1, -0.5]}}
+  mesh: {{type: Mesh, file: {mesh}}}
+  front: {{type: FillFront, shader: PhongDirectional_MRT}}
+links: [mesh.scene -> front.scene, cam.camera -> front.camera, sun.light -> front.light]
+outputs: {{color: front.color, position: front.position, normal: front.normal, depth: front.depth}}
+"""
+
+PLAIN_VS = """
+#version 330
+uniform mat4 mvp; uniform mat4 mv;
+in vec3 in_pos; in vec3 in_nrm;
+out vec3 v_pos; out vec3 v_nrm;
+void main() { v_pos = (mv * vec4(in_pos, 1.0)).xyz; v_nrm = mat3(mv) * in_nrm; gl_Position = mvp * vec4(in_pos, 1.0); }
+"""
+PLAIN_FS = """
+#version 330
+uniform vec3 light_dir;
+in vec3 v_pos; in vec3 v_nrm;
+layout(location = 0) out vec4 color; layout(location = 1) out vec4 position; layout(location = 2) out vec4 normal;
+void main() {
+    vec3 n = normalize(v_nrm);
+    color = vec4(vec3(0.1) + vec3(max(dot(n, -light_dir), 0.0)), 1.0);
+    position = vec4(v_pos, 1.0);
+    normal = vec4(n, 1.0);
+}
+"""
+
+PYRENDER_WORKER = r"""
+import json, sys, time
+import numpy as np
+np.infty = np.inf  # pyrender 0.1.45 still uses the NumPy 1 name
+import pyrender, trimesh
+mesh_file, w, h, repeats, eye, target, fov = sys.argv[1], int(sys.argv[2]), int(sys.argv[3]), int(sys.argv[4]), json.loads(sys.argv[5]), json.loads(sys.argv[6]), float(sys.argv[7])
+sys.path.insert(0, sys.argv[8])
+from mre_graph.scene import look_at
+tm = trimesh.load(mesh_file, process=False)
+scene = pyrender.Scene(ambient_light=[0.1, 0.1, 0.1])
+scene.add(pyrender.Mesh.from_trimesh(tm, smooth=True))
+pose = np.linalg.inv(look_at(eye, target))
+scene.add(pyrender.PerspectiveCamera(yfov=np.radians(fov), aspectRatio=w / h), pose=pose)
+scene.add(pyrender.DirectionalLight(intensity=3.0), pose=pose)
+r = pyrender.OffscreenRenderer(w, h)
+out = {}
+for name, flags in (("color", pyrender.RenderFlags.NONE), ("depth", pyrender.RenderFlags.DEPTH_ONLY)):
+    times = []
+    for i in range(repeats + 3):
+        t0 = time.perf_counter()
+        r.render(scene, flags=flags)
+        if i >= 3:
+            times.append((time.perf_counter() - t0) * 1e3)
+    out[name] = times
+out["renderer"] = __import__("OpenGL.GL", fromlist=["glGetString"]).glGetString(0x1F01).decode()
+print(json.dumps(out))
+"""
+
+
+def plain_mrt(gpu, mesh_file: Path, w: int, h: int, repeats: int) -> Samples:
+    import moderngl
+    import trimesh
+
+    from mre_graph.scene import look_at, perspective
+
+    ctx = gpu.ctx
+    tm = trimesh.load(mesh_file, process=False)
+    data = np.hstack([tm.vertices, tm.vertex_normals]).astype("f4")
+    vbo, ibo = ctx.buffer(data.tobytes()), ctx.buffer(np.asarray(tm.faces, "u4").tobytes())
+    prog = ctx.program(vertex_shader=PLAIN_VS, fragment_shader=PLAIN_FS)
+    vao = ctx.vertex_array(prog, [(vbo, "3f 3f", "in_pos", "in_nrm")], index_buffer=ibo, index_element_size=4)
+    targets = [ctx.texture((w, h), 4, dtype=d) for d in ("f2", "f4", "f2")]
+    depth = ctx.depth_texture((w, h))
+    fbo = ctx.framebuffer(targets, depth)
+    view = look_at(EYE, TARGET)
+    prog["mv"].write(view.T.astype("f4").tobytes())
+    prog["mvp"].write((perspective(FOV, w / h, 0.1, 100) @ view).T.astype("f4").tobytes())
+    prog["light_dir"].value = (-0.4, -1.0, -0.5)
+
+    def draw():
+        fbo.use()
+        fbo.clear(depth=1.0)
+        ctx.enable(moderngl.DEPTH_TEST | moderngl.CULL_FACE)
+        vao.render()
+        ctx.disable(moderngl.DEPTH_TEST | moderngl.CULL_FACE)
+    if gpu.timer_kind == "gpu-query":
+        query = ctx.query(time=True)
+
+        def timed():
+            with query:
+                draw()
+        samples = measure(timed, repeats=repeats, warmup=3, sync=ctx.finish, timer=lambda: query.elapsed / 1e6)
+    else:
+        samples = measure(draw, repeats=repeats, warmup=3, sync=ctx.finish)
+    for obj in (vao, prog, vbo, ibo, fbo, depth, *targets):
+        obj.release()
+    return samples
+
+
+def fill_front(mesh_file: Path, w: int, h: int, repeats: int) -> tuple[Samples, Samples, Session]:
+    text = PATCH.format(w=w, h=h, eye=list(EYE), target=list(TARGET), fov=FOV, mesh=mesh_file.name)
+    session = Session.from_text(text, base_dir=mesh_file.parent, profile=True)
+    names = ["color", "position", "normal", "depth"]
+    session.images(names)
+    gpu_only = Samples()
+    for i in range(repeats + 3):
+        session.scheduler.states["front"].dirty = True
+        session.scheduler.evaluate(tuple(names))
+        session.scheduler.finish_frame()
+        if i >= 3:
+            gpu_only.values.append(session.stats.times_ms["front"])
+    with_readback = Samples()
+    for i in range(repeats + 3):
+        session.scheduler.states["front"].dirty = True
+        session.gpu.finish()
+        t0 = time.perf_counter()
+        session.images(["color"])
+        if i >= 3:
+            with_readback.values.append((time.perf_counter() - t0) * 1e3)
+    return gpu_only, with_readback, session
+
+
+def pyrender_times(mesh_file: Path, w: int, h: int, repeats: int) -> dict | None:
+    env = dict(os.environ, PYOPENGL_PLATFORM="egl")
+    root = str(Path(__file__).resolve().parents[1])
+    cmd = [sys.executable, "-c", PYRENDER_WORKER, str(mesh_file), str(w), str(h), str(repeats),
+           json.dumps(list(EYE)), json.dumps(list(TARGET)), str(FOV), root]
+    result = subprocess.run(cmd, capture_output=True, text=True, env=env, timeout=900)
+    if result.returncode != 0:
+        print(f"pyrender did not run: {result.stderr.strip().splitlines()[-1:]}", file=sys.stderr)
+        return None
+    return json.loads(result.stdout.strip().splitlines()[-1])
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    ap.add_argument("--repeats", type=int, default=15)
+    ap.add_argument("--sizes", default="512x512,1920x1080")
+    ap.add_argument("--out", default=str(Path(__file__).parent / "results"))
+    args = ap.parse_args()
+    sizes = [tuple(int(v) for v in s.split("x")) for s in args.sizes.split(",")]
+    with tempfile.TemporaryDirectory() as tmp:
+        mesh_file = Path(tmp) / "mesh.ply"
+        triangles = make_mesh(mesh_file)
+        table = Table(f"Front pass of a {triangles}-triangle mesh, median of {args.repeats}",
+                      ["size", "renderer", "median ms", "min ms", "max ms", "x plain MRT"])
+        gpu = None
+        for w, h in sizes:
+            front, front_read, session = fill_front(mesh_file, w, h, args.repeats)
+            gpu = session.gpu
+            plain = plain_mrt(gpu, mesh_file, w, h, args.repeats)
+            session.close()
+            base = plain.median
+            rows = [("plain moderngl MRT draw (floor)", plain), ("FillFront (MRT, 3 targets + depth)", front),
+                    ("FillFront + colour read-back", front_read)]
+            py = pyrender_times(mesh_file, w, h, args.repeats)
+            if py:
+                rows += [("pyrender colour (4x MSAA, reads back colour+depth)", Samples(py["color"])),
+                         ("pyrender depth only (reads back depth)", Samples(py["depth"]))]
+            for name, samples in rows:
+                table.add(f"{w}x{h}", name, samples.median, samples.min, samples.max, samples.median / base)
+        info = machine_info(gpu)
+        table.notes.append(f"timing: {gpu.timer_kind} for the moderngl rows; wall clock for pyrender "
+                           "(its render call includes the read-back)")
+        if py:
+            table.notes.append(f"pyrender GL renderer: {py['renderer']}")
+        write_report(f"fill-front-{machine_tag(info)}", [table], info, args.out)
+
+
+if __name__ == "__main__":
+    main()
