@@ -65,6 +65,11 @@ class Node:
     def evaluate(self, ctx: "EvalContext", **inputs: Any) -> Any:
         raise NotImplementedError(f"{type(self).__name__}.evaluate")
 
+    def needs(self, ctx: "EvalContext", inputs: dict[str, list]) -> set[str]:
+        """Which ``lazy`` inputs to evaluate this frame, given the other inputs' spreads
+        (default: all). Lazy inputs not returned read None and their upstream does not run."""
+        return {name for name, pin in self.pins.inputs.items() if pin.lazy}
+
     def latch(self, **delayed: list) -> None:
         """Called at the end of each frame with the spreads of ``delayed_inputs`` (FrameDelay)."""
 

@@ -335,6 +335,8 @@ class Input:
     """An input pin declaration: type, default, range, choices and documentation.
 
     ``spread=True`` hands the node the whole spread (a list) instead of one slice.
+    ``lazy=True`` (link-only pins): the linked upstream is evaluated only when the
+    node's ``needs`` asks for it; otherwise the pin reads None.
     """
 
     type: PinType | str
@@ -344,6 +346,7 @@ class Input:
     max: float | None = None
     choices: tuple[str, ...] = ()
     spread: bool = False
+    lazy: bool = False
     name: str = ""
 
     def __post_init__(self):

@@ -34,6 +34,7 @@ class NodeState:
     dirty: bool = True
     files: dict[Path, tuple[int, int]] = field(default_factory=dict)
     shader_base: Path | None = None
+    lazy_pulled: frozenset = frozenset()  # lazy inputs the last run read
 
 
 @dataclass
@@ -41,7 +42,8 @@ class Plan:
     """What one set of requested outputs needs, in order (cached per request)."""
 
     order: list[str]
-    inputs: dict[str, list[tuple[str, str, str]]]  # node -> [(pin, src node, src pin)] undelayed
+    inputs: dict[str, list[tuple[str, str, str]]]  # node -> [(pin, src node, src pin)] pulled first
+    lazy: dict[str, list[tuple[str, str, str]]]  # node -> inputs pulled only if node.needs() says so
     delayed: dict[str, list[tuple[str, str, str]]]  # node -> delayed inputs
     wanted: dict[str, frozenset[str]]
     consumers: dict[str, int]  # undelayed consumer edges per node in this plan
@@ -49,6 +51,23 @@ class Plan:
     volatile: set[str]
     requested: dict[str, tuple[str, str]]
     linked_types: dict[str, dict[str, str]]
+
+
+@dataclass
+class _Frame:
+    """Book-keeping of one evaluation."""
+
+    plan: Plan
+    frame: int
+    seconds: float
+    fps: float
+    remaining: dict[str, int]  # readers of each node still to run this frame
+    done: set[str] = field(default_factory=set)
+    changed: set[str] = field(default_factory=set)
+    ran: list[str] = field(default_factory=list)
+    times: dict[str, float] = field(default_factory=dict)
+    stamps: dict[Path, tuple[int, int]] = field(default_factory=dict)
+    lazy_pulled: dict[str, frozenset] = field(default_factory=dict)
 
 
 @dataclass
@@ -177,22 +196,22 @@ class Scheduler:
         for nid in sinks:
             demand |= nx.ancestors(self.graph.full, nid)
         order = [n for n in nx.lexicographical_topological_sort(self.graph.dag) if n in demand]
-        inputs, delayed = {}, {}
+        inputs, lazy, delayed = {}, {}, {}
         wanted: dict[str, set[str]] = {n: set() for n in demand}
         consumers = dict.fromkeys(demand, 0)
         held = set(sinks)
         for nid in order:
             g = self.graph.nodes[nid]
-            undelayed, late = [], []
+            eager, maybe, late = [], [], []
             for pin, (src, src_pin) in g.sources.items():
                 wanted[src].add(src_pin)
                 if pin in g.cls.delayed_inputs:
                     late.append((pin, src, src_pin))
                     held.add(src)
                 else:
-                    undelayed.append((pin, src, src_pin))
+                    (maybe if g.cls.pins.inputs[pin].lazy else eager).append((pin, src, src_pin))
                     consumers[src] += 1
-            inputs[nid], delayed[nid] = undelayed, late
+            inputs[nid], lazy[nid], delayed[nid] = eager, maybe, late
         for nid, pin in outs.values():
             wanted[nid].add(pin)
         volatile = {n for n in demand if self.graph.nodes[n].cls.time_dependent}
@@ -200,7 +219,7 @@ class Scheduler:
             volatile |= nx.descendants(self.graph.full, nid) & demand
         linked = {nid: {pin: self.graph.output_type(*src).name for pin, src in self.graph.nodes[nid].sources.items()}
                   for nid in order}
-        plan = Plan(order, inputs, delayed, {k: frozenset(v) for k, v in wanted.items()},
+        plan = Plan(order, inputs, lazy, delayed, {k: frozenset(v) for k, v in wanted.items()},
                     consumers, held, volatile, outs, linked)
         self._plans[requested] = plan
         return plan
@@ -209,41 +228,25 @@ class Scheduler:
     def evaluate(self, requested: tuple[str, ...], frame: int = 0, seconds: float | None = None) -> dict[str, list]:
         """Run one frame; returns each requested output's spread (textures stay owned by the cache).
 
+        Nodes are pulled from the requested outputs, inputs first (as vvvv evaluates);
+        lazy inputs are pulled only when their node's ``needs`` asks for them.
         Call :meth:`finish_frame` once the caller is done with the returned values.
         """
         plan = self.plan(tuple(requested))
         fps = self.graph.spec.settings.fps
-        seconds = frame / fps if seconds is None else seconds
+        f = _Frame(plan, frame, frame / fps if seconds is None else seconds, fps, dict(plan.consumers))
         start = _time.perf_counter()
-        changed: set[str] = set()
-        ran: list[str] = []
-        times: dict[str, float] = {}
-        remaining = dict(plan.consumers)
-        stamps: dict[Path, tuple[int, int]] = {}
         pool = self.gpu.pool = self.pool  # nodes allocate through the GPU: point it at this session's pool
         allocated_before = pool.allocated_bytes
         pool.reset_peak()
-        for nid in plan.order:
-            st = self.states[nid]
-            if (st.dirty or st.outputs is None or st.g.cls.time_dependent
-                    or not plan.wanted[nid] <= st.outputs.keys()
-                    or any(src in changed for _, src, _ in plan.inputs[nid])
-                    or (st.files and _files_changed(st.files, stamps))):
-                t0 = _time.perf_counter()
-                if self._run_node(st, plan, frame, seconds, fps, times):
-                    changed.add(nid)
-                ran.append(nid)
-                if self.observer is not None:
-                    self.observer(nid, st.outputs)
-                if nid not in times:
-                    times[nid] = (_time.perf_counter() - t0) * 1e3
-            for _, src, _ in plan.inputs[nid]:
-                remaining[src] -= 1
-                if remaining[src] == 0 and src in plan.volatile and src not in plan.held:
-                    self._release_transient(self.states[src])
+        for nid, _ in plan.requested.values():
+            self._pull(nid, f)
+        for nid in [n for n in plan.order if n in f.done and plan.delayed[n]]:
+            for _, src, _ in plan.delayed[nid]:  # what FrameDelays latch at the end of the frame
+                self._pull(src, f)
         results = {name: self.states[nid].outputs[pin] for name, (nid, pin) in plan.requested.items()}
-        self._pending = (plan, changed)
-        self.stats = FrameStats(frame, ran, len(plan.order) - len(ran), times,
+        self._pending = f
+        self.stats = FrameStats(frame, f.ran, len(plan.order) - len(f.ran), f.times,
                                 self.gpu.timer_kind if self.profile else "cpu-submit",
                                 (_time.perf_counter() - start) * 1e3,
                                 {"live": pool.live_bytes, "pooled": pool.allocated_bytes,
@@ -251,35 +254,110 @@ class Scheduler:
                                  "new": max(0, pool.allocated_bytes - allocated_before)})
         return results
 
+    def _pull(self, root: str, f: "_Frame") -> None:
+        """Evaluate ``root`` and what it needs, depth first without recursion."""
+        plan = f.plan
+        stack = [(root, 0)]
+        while stack:
+            nid, phase = stack.pop()
+            if phase == 0:  # first visit: its eager inputs go first
+                if nid in f.done:
+                    continue
+                f.done.add(nid)
+                stack.append((nid, 1))
+                stack += [(src, 0) for _, src, _ in reversed(plan.inputs[nid]) if src not in f.done]
+            elif phase == 1:  # eager inputs are ready: decide which lazy inputs to pull
+                pulled = self._needed_lazy(nid, f) if plan.lazy[nid] else ()
+                f.lazy_pulled[nid] = pulled
+                stack.append((nid, 2))
+                stack += [(src, 0) for pin, src, _ in plan.lazy[nid] if pin in pulled and src not in f.done]
+            else:
+                self._visit(nid, f)
+
+    def _needed_lazy(self, nid: str, f: "_Frame") -> frozenset[str]:
+        st = self.states[nid]
+        args = self._args(st, f.plan, frozenset())
+        ctx = self._context(st, f, set())
+        try:
+            needed = frozenset(st.node.needs(ctx, args))
+        except PinError as exc:
+            raise NodeError(Diagnostic(exc.message, st.g.pin_locs.get(exc.pin) or st.g.loc, node=nid,
+                                       pin=exc.pin)) from exc
+        for pin, src, _ in f.plan.lazy[nid]:
+            if pin not in needed:
+                self._consumed(src, f)  # this link is not read this frame
+        return needed
+
+    def _visit(self, nid: str, f: "_Frame") -> None:
+        plan, st = f.plan, self.states[nid]
+        pulled = f.lazy_pulled.get(nid, ())
+        sources = [src for _, src, _ in plan.inputs[nid]] + \
+                  [src for pin, src, _ in plan.lazy[nid] if pin in pulled]
+        if (st.dirty or st.outputs is None or st.g.cls.time_dependent or st.lazy_pulled != pulled
+                or not plan.wanted[nid] <= st.outputs.keys()
+                or any(src in f.changed for src in sources)
+                or (st.files and _files_changed(st.files, f.stamps))):
+            t0 = _time.perf_counter()
+            if self._run_node(st, f, pulled):
+                f.changed.add(nid)
+            st.lazy_pulled = pulled
+            f.ran.append(nid)
+            if self.observer is not None:
+                self.observer(nid, st.outputs)
+            if nid not in f.times:
+                f.times[nid] = (_time.perf_counter() - t0) * 1e3
+        for src in sources:
+            self._consumed(src, f)
+
+    def _consumed(self, src: str, f: "_Frame") -> None:
+        """One reader of ``src`` is done; transient outputs go back to the pool after the last."""
+        f.remaining[src] -= 1
+        if f.remaining[src] == 0 and src in f.plan.volatile and src not in f.plan.held:
+            self._release_transient(self.states[src])
+
     def finish_frame(self) -> None:
         """Latch delayed inputs (FrameDelay), drop transient outputs and age the pool."""
-        plan, changed = self._pending
+        f = self._pending
+        plan = f.plan
         for nid in plan.order:
             late = plan.delayed[nid]
-            if not late:
+            if not late or nid not in f.done:
                 continue
             st = self.states[nid]
             values = {pin: self.states[src].outputs[src_pin] for pin, src, src_pin in late}
             st.node.latch(**values)
-            if any(src in changed for _, src, _ in late):
+            if any(src in f.changed for _, src, _ in late):
                 st.dirty = True
         for nid in plan.volatile:
             self._release_transient(self.states[nid])
         self.pool.end_frame()
 
-    def _run_node(self, st: NodeState, plan: Plan, frame: int, seconds: float, fps: float,
-                  times: dict[str, float]) -> bool:
+    def _args(self, st: NodeState, plan: Plan, lazy_pulled) -> dict[str, list]:
+        """Each input pin's spread: linked values (converted) or literals; unpulled lazy links give None."""
         g = st.g
-        files: set[Path] = set()
-        ctx = EvalContext(self.gpu, g.id, g.base_dir, frame, seconds, fps, self.size,
-                          plan.wanted[g.id], files, st.shader_base, plan.linked_types[g.id], self.pass_mode)
         args: dict[str, list] = dict(g.values)
-        for pin, src, src_pin in plan.inputs[g.id]:
+        for pin, src, src_pin in plan.inputs[g.id] + [x for x in plan.lazy[g.id] if x[0] in lazy_pulled]:
             spread = self.states[src].outputs[src_pin]
             conv = g.converters.get(pin)
             args[pin] = [conv(v) for v in spread] if conv else spread
+        for pin, _, _ in plan.lazy[g.id]:
+            if pin not in lazy_pulled:
+                args[pin] = [None]
         for pin in g.cls.delayed_inputs:
             args.pop(pin, None)
+        return args
+
+    def _context(self, st: NodeState, f: "_Frame", files: set[Path]) -> EvalContext:
+        g = st.g
+        return EvalContext(self.gpu, g.id, g.base_dir, f.frame, f.seconds, f.fps, self.size,
+                           f.plan.wanted[g.id], files, st.shader_base, f.plan.linked_types[g.id], self.pass_mode)
+
+    def _run_node(self, st: NodeState, f: "_Frame", lazy_pulled) -> bool:
+        g = st.g
+        times = f.times
+        files: set[Path] = set()
+        ctx = self._context(st, f, files)
+        args = self._args(st, f.plan, lazy_pulled)
         for pin, decl in g.cls.pins.inputs.items():
             if decl.type.name == "path" and pin in args:
                 files.update(Path(p) for p in args[pin] if p)

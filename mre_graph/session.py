@@ -16,6 +16,7 @@ from .graph import Graph, build_graph
 from .patch import load_patch_file, load_patch_text
 from .registry import Registry, build_registry
 from .scheduler import FrameStats, Scheduler
+from .yamlsrc import parse_value
 
 _GPUS: dict[str, GPU] = {}
 
@@ -103,7 +104,7 @@ class Session:
             raise MreError(f"--set '{assignment}': write NODE.PIN=VALUE")
         target, text = assignment.split("=", 1)
         try:
-            value = yaml.safe_load(text) if text.strip() else ""
+            value = parse_value(text) if text.strip() else ""
         except yaml.YAMLError as exc:
             raise MreError(f"--set '{assignment}': the value is not valid YAML ({_first_line(exc)})") from None
         try:

@@ -1,6 +1,7 @@
 """Safe YAML loading that keeps where every value came from."""
 from __future__ import annotations
 
+import re
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -10,6 +11,19 @@ import yaml
 from .errors import Diagnostic, Location, PatchError
 
 KeyPath = tuple  # ("nodes", "cam", "fov") or ("links", 3)
+
+
+class Loader(yaml.SafeLoader):
+    """The safe loader, also reading YAML 1.2 floats without a dot (``1e-6``) as numbers."""
+
+
+Loader.add_implicit_resolver("tag:yaml.org,2002:float", re.compile(r"^[-+]?[0-9][0-9_]*[eE][-+]?[0-9]+$"),
+                             list("-+0123456789"))
+
+
+def parse_value(text: str):
+    """A single YAML value (for ``--set NODE.PIN=VALUE``)."""
+    return yaml.load(text, Loader=Loader)
 
 
 @dataclass
@@ -43,7 +57,7 @@ def _loc(file: str | None, mark: yaml.Mark | None) -> Location:
 def load_yaml_text(text: str, file: str | None = None) -> SourceDoc:
     """Parse YAML text with the safe loader, recording marks; duplicate keys are errors."""
     try:
-        root = yaml.compose(text, Loader=yaml.SafeLoader)
+        root = yaml.compose(text, Loader=Loader)
     except yaml.MarkedYAMLError as exc:
         mark = exc.problem_mark or exc.context_mark
         problem = exc.problem or exc.context or "invalid YAML"
@@ -52,7 +66,7 @@ def load_yaml_text(text: str, file: str | None = None) -> SourceDoc:
         raise PatchError(Diagnostic(f"YAML error: {exc}", Location(file))) from None
     doc = SourceDoc(None, file)
     errors: list[Diagnostic] = []
-    constructor = yaml.SafeLoader("")
+    constructor = Loader("")
 
     def build(node: yaml.Node, path: KeyPath) -> Any:
         doc.marks[path] = _loc(file, node.start_mark)

@@ -5,7 +5,7 @@ import moderngl
 import numpy as np
 
 from mre_graph import Input, Node, Output
-from mre_graph.gl.gpu import set_uniforms
+from mre_graph.render import SceneDrawer
 
 LIGHT_UNIFORMS = {"lDir": "directional", "lPos": "point"}
 
@@ -20,16 +20,26 @@ class FillFront(Node):
     depth buffer (DEPTH32F, window depth in [0, 1], 1 on the background).
     Objects use their material's shader, else ``shader``: any ``NAME.glsl`` on
     the shader path that follows the contract in ``shaders/front.glsl``.
+    ``*_MRT_VSM`` shaders read the ``shadow`` map (a blurred VSMShadowMap); when
+    no object's shader does, the shadow map is not rendered at all.
     """
 
     category = "Render"
     scene = Input("scene", doc="what to draw")
     camera = Input("camera", doc="the view; projection aspect = render size")
     light = Input("light", None, doc="the light Phong shaders use")
+    shadow = Input("texture", None, lazy=True, doc="VSM moments (a VSMShadowMap, blurred) for *_VSM shaders")
     shader = Input("string", "PhongDirectional_MRT", doc="MRT shader for objects whose material names none")
     background = Input("color", (0.0, 0.0, 0.0, 1.0), doc="colour where nothing is drawn")
     position_format = Input("enum", "rgba32f", choices=("rgba32f", "rgba16f"),
                             doc="precision of the position buffer")
+    min_variance = Input("float", 1e-9, min=0.0, max=1.0,
+                         doc="VSM: variance floor in normalised depth squared (a floor for the storage "
+                             "precision is added)")
+    bleed_reduction = Input("float", 0.3, min=0.0, max=0.99,
+                            doc="VSM: visibility below this is cut to 0 (light-bleeding reduction)")
+    shadow_strength = Input("float", 1.0, min=0.0, max=1.0, doc="VSM: 0 ignores the shadow")
+    shadow_color = Input("color", (0.0, 0.0, 0.0, 1.0), doc="VSM: what direct light turns into in shadow")
     color = Output("texture", doc="linear HDR colour")
     position = Output("texture", doc="view-space position, w = 1 on geometry")
     normal = Output("texture", doc="view-space normal, alpha = GI flag")
@@ -38,28 +48,65 @@ class FillFront(Node):
     def __init__(self, node_id: str = ""):
         super().__init__(node_id)
         self._white: moderngl.Texture | None = None
-        self._vaos: dict = {}
-        self._vao_scene = None
+        self.drawer = SceneDrawer()
 
-    def evaluate(self, ctx, scene, camera, light, shader, background, position_format):
-        gl = ctx.gl
-        w, h = ctx.size
+    def needs(self, ctx, inputs):
+        """The shadow map only when some object's shader samples it."""
+        default = inputs["shader"][0]
+        names = {o.material.shader or default for scene in inputs["scene"] for o in scene.objects}
+        defines = self._defines(ctx, inputs["position_format"][0])[1]
+        return {"shadow"} if any("shadowMap" in self._program(ctx, n, defines) for n in names) else set()
+
+    @staticmethod
+    def _defines(ctx, position_format: str) -> tuple[dict, dict]:
+        """The wanted colour targets {name: (format, encoding)} and their location defines."""
         targets = {"color": ("rgba16f", "linear"), "position": (position_format, "data"),
                    "normal": ("rgba16f", "data")}
-        outputs, defines = {}, {}
-        for name, (fmt, encoding) in targets.items():
-            if ctx.wants(name):
-                defines[f"MRE_LOC_{name.upper()}"] = len(outputs)
-                outputs[name] = ctx.texture((w, h), fmt, encoding)
+        wanted = {k: v for k, v in targets.items() if ctx.wants(k)}
+        return wanted, {f"MRE_LOC_{name.upper()}": i for i, name in enumerate(wanted)}
+
+    def evaluate(self, ctx, scene, camera, light, shadow, shader, background, position_format,
+                 min_variance, bleed_reduction, shadow_strength, shadow_color):
+        gl = ctx.gl
+        w, h = ctx.size
+        targets, defines = self._defines(ctx, position_format)
+        outputs = {name: ctx.texture((w, h), fmt, encoding) for name, (fmt, encoding) in targets.items()}
         depth = ctx.texture((w, h), "depth32f", "data")
         fbo = gl.framebuffer(color_attachments=[t.gl for t in outputs.values()], depth_attachment=depth.gl)
+        common = self._common_uniforms(ctx, camera, light, shadow, w / h)
+        common.update(vsmMinVariance=min_variance, vsmBleed=bleed_reduction, shadowStrength=shadow_strength,
+                      shadowColor=tuple(shadow_color[:3]), tex0=0, shadowMap=1)
         try:
             fbo.use()
-            fbo.clear(0.0, 0.0, 0.0, 0.0, depth=1.0)
+            fbo.clear(0.0, 0.0, 0.0, 0.0, depth=1.0)  # position, normal: 0 where nothing is drawn
             if "color" in outputs:
                 outputs["color"].framebuffer().clear(*background)
                 fbo.use()
-            self._draw(ctx, scene, camera, light, shader, defines, w / h)
+            gl.enable(moderngl.DEPTH_TEST)
+            gl.depth_func = "<"
+            if shadow is not None:
+                shadow.gl.use(location=1)
+                ctx.gpu.sampler("linear", "clamp").use(location=1)
+
+            def program_for(obj):
+                name = obj.material.shader or shader
+                program = self._program(ctx, name, defines)
+                self._check_inputs(ctx, program, name, light, shadow)
+                return program
+
+            def uniforms_for(obj):
+                m = obj.material
+                return dict(common, tTex=m.tex_transform, cAmb=m.color, cSpc=m.specular, lPower=m.power,
+                            GI=m.gi, doubleSided=int(m.double_sided))
+
+            def bind_for(obj):
+                if obj.material.texture is not None:
+                    obj.material.texture.use(location=0)
+                    ctx.gpu.sampler("mipmap", "repeat").use(location=0)
+                else:
+                    self._white_texture(gl).use(location=0)
+                    ctx.gpu.sampler("nearest", "repeat").use(location=0)
+            self.drawer.draw(gl, scene, program_for, uniforms_for, bind_for)
         finally:
             gl.disable(moderngl.DEPTH_TEST | moderngl.CULL_FACE)
             fbo.release()
@@ -69,13 +116,8 @@ class FillFront(Node):
             depth.release()
         return outputs
 
-    def _draw(self, ctx, scene, camera, light, default_shader, defines, aspect):
-        gl = ctx.gl
-        gl.enable(moderngl.DEPTH_TEST)
-        gl.depth_func = "<"
-        if self._vao_scene is not scene:
-            self._release_vaos()
-            self._vao_scene = scene
+    @staticmethod
+    def _common_uniforms(ctx, camera, light, shadow, aspect) -> dict:
         view = camera.view
         common = {"tV": view, "tP": camera.projection(aspect), "tVI": np.linalg.inv(view),
                   "camPos": tuple(camera.position)}
@@ -83,65 +125,38 @@ class FillFront(Node):
             common.update({"lDir": tuple(light.direction), "lPos": tuple(light.position),
                            "lAtt": tuple(light.attenuation), "lCol": tuple(light.color),
                            "lAmb": tuple(light.ambient)})
-        for obj in scene.objects:
-            name = obj.material.shader or default_shader
-            program = self._program(ctx, name, defines)
-            self._check_light(ctx, program, name, light)
-            material = obj.material
-            uniforms = dict(common, tTex=material.tex_transform, cAmb=material.color, cSpc=material.specular,
-                            lPower=material.power, GI=material.gi, doubleSided=int(material.double_sided), tex0=0)
-            set_uniforms(program, uniforms)
-            if material.texture is not None:
-                material.texture.use(location=0)
-                ctx.gpu.sampler("mipmap", "repeat").use(location=0)
-            else:
-                self._white_texture(gl).use(location=0)
-                ctx.gpu.sampler("nearest", "repeat").use(location=0)
-            if material.cull == "none":
-                gl.disable(moderngl.CULL_FACE)
-            else:
-                gl.enable(moderngl.CULL_FACE)
-                gl.cull_face = material.cull
-            self._vao(gl, program, obj).render(moderngl.TRIANGLES, instances=obj.count)
+        if shadow is not None:
+            space = shadow.meta.get("shadow")
+            if space is None:
+                raise ctx.error("shadow", "this texture is not a shadow map: link a VSMShadowMap's moments "
+                                          "(blurred or not)")
+            common.update(space.uniforms())
+            common["vsmPrecision"] = 2.0 ** -10 if shadow.format.dtype == "f2" else 2.0 ** -23
+        return common
 
     def _program(self, ctx, name: str, defines: dict):
         file = f"{name}.glsl"
         if not ctx.gpu.shaders.exists(file):
             raise ctx.error("shader", f"no MRT shader '{name}': {file} is not on the shader path "
-                                 f"({', '.join(str(p) for p in ctx.gpu.shaders.search_path)})")
+                                      f"({', '.join(str(p) for p in ctx.gpu.shaders.search_path)})")
         return ctx.gpu.program(vertex=file, fragment=file, defines=defines)
 
     @staticmethod
-    def _check_light(ctx, program, name: str, light) -> None:
+    def _check_inputs(ctx, program, name: str, light, shadow) -> None:
         for uniform, kind in LIGHT_UNIFORMS.items():
             if uniform in program and (light is None or light.kind != kind):
                 got = "no light" if light is None else f"a {light.kind} light"
                 raise ctx.error("light", f"shader {name} needs a {kind} light, got {got}")
-
-    def _vao(self, gl, program, obj):
-        key = (program.glo, id(obj))
-        vao = self._vaos.get(key)
-        if vao is None:
-            vao = gl.vertex_array(program, [
-                (obj.mesh.vbo, "3f 3f 2f", "PosO", "NormO", "TexCdO"),
-                (obj.instances, "4f 4f 4f 4f 3f 3f 3f/i", "tW0", "tW1", "tW2", "tW3", "tN0", "tN1", "tN2"),
-            ], index_buffer=obj.mesh.ibo, index_element_size=4, skip_errors=True)
-            self._vaos[key] = vao
-        return vao
+        if "shadowMap" in program and shadow is None:
+            raise ctx.error("shadow", f"shader {name} samples a shadow map: link one into 'shadow'")
 
     def _white_texture(self, gl) -> moderngl.Texture:
         if self._white is None:
             self._white = gl.texture((1, 1), 4, bytes([255, 255, 255, 255]))
         return self._white
 
-    def _release_vaos(self) -> None:
-        for vao in self._vaos.values():
-            vao.release()
-        self._vaos.clear()
-
     def release(self):
-        self._release_vaos()
+        self.drawer.release()
         if self._white is not None:
             self._white.release()
             self._white = None
-

@@ -1,8 +1,17 @@
 // PhongPoint (MRT): per-pixel Phong lit by a point light with attenuation.
 #include "front.glsl"
 #include "phong.glsl"
+#ifdef MRE_SHADOW
+#include "vsm.glsl"
+#endif
 
 #ifdef MRE_FRAGMENT
+#ifdef MRE_SHADOW
+vec3 mre_direct() { return mre_shadow_factor(PosW); }
+#else
+vec3 mre_direct() { return vec3(1.0); }
+#endif
+
 void main() {
     vec3 N = mre_normal_world();
     vec3 toLight = lPos - PosW;
@@ -10,6 +19,6 @@ void main() {
     vec3 L = d > 0.0 ? toLight / d : N;
     vec3 V = mre_safe_normalize(camPos - PosW);
     vec3 albedo = (cAmb * mre_texture()).rgb;
-    mre_write(vec4(mre_phong(albedo, N, L, V, mre_attenuation(d)), 1.0));
+    mre_write(vec4(mre_phong(albedo, N, L, V, mre_attenuation(d), mre_direct()), 1.0));
 }
 #endif

@@ -54,13 +54,14 @@ class Texture:
     Rows are stored bottom-up (OpenGL); :meth:`read` returns them top row first.
     """
 
-    __slots__ = ("gl", "size", "format", "encoding", "refs", "_pool", "_fbo", "idle")
+    __slots__ = ("gl", "size", "format", "encoding", "meta", "refs", "_pool", "_fbo", "idle")
 
     def __init__(self, gl: moderngl.Texture, size: tuple[int, int], fmt: Format, pool: "TexturePool"):
         self.gl = gl
         self.size = size
         self.format = fmt
         self.encoding = "linear"
+        self.meta: dict = {}
         self.refs = 1
         self._pool = pool
         self._fbo: moderngl.Framebuffer | None = None
@@ -161,6 +162,7 @@ class TexturePool:
             self.peak_bytes = max(self.peak_bytes, self.allocated_bytes)
             self.created += 1
         tex.encoding = encoding
+        tex.meta = {}
         self.live_bytes += tex.nbytes
         if self.tracking is not None:
             self.tracking.append(tex)

@@ -1,0 +1,73 @@
+"""Blur: separable gaussian and box filters for any texture (colour, moments, masks)."""
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+from mre_graph import Input, Node, Output
+
+MAX_RADIUS = 4096
+
+
+def gaussian_weights(sigma: float, radius: int) -> np.ndarray:
+    """Normalised float64 gaussian taps -radius..radius (sigma 0: the identity)."""
+    if sigma <= 0.0 or radius == 0:
+        w = np.zeros(2 * radius + 1)
+        w[radius] = 1.0
+        return w
+    x = np.arange(-radius, radius + 1, dtype=np.float64)
+    w = np.exp(-0.5 * (x / sigma) ** 2)
+    return w / w.sum()
+
+
+def box_weights(radius: float) -> tuple[np.ndarray, int]:
+    """Normalised box taps for a (possibly fractional) half-width: whole taps within
+    floor(radius), the two end taps weighted by the fraction left over."""
+    whole = math.floor(radius)
+    frac = radius - whole
+    taps = whole + (1 if frac > 1e-9 else 0)
+    w = np.ones(2 * taps + 1)
+    if frac > 1e-9:
+        w[0] = w[-1] = frac
+    return w / w.sum(), taps
+
+
+def blur_kernel(technique: str, radius: float, sigma: float) -> tuple[np.ndarray, int]:
+    """The 1D kernel of a Blur node's pins: (weights, taps on each side)."""
+    if technique == "box":
+        return box_weights(radius)
+    sigma = sigma if sigma > 0.0 else radius / 3.0  # radius is the 3-sigma support
+    taps = min(MAX_RADIUS, math.ceil(3.0 * sigma - 1e-9)) if sigma > 0.0 else 0
+    return gaussian_weights(sigma, taps), taps
+
+
+class Blur(Node):
+    """Separable blur with clamped (replicated) edges. ``gaussian``: sigma in pixels
+    (0: radius / 3, so that radius is the 3-sigma support); ``box``: the mean over
+    [-radius, radius], fractional radii weighting the end taps. Works on any format."""
+
+    category = "Filter"
+    input = Input("texture", doc="texture to blur (any format, any size)")
+    technique = Input("enum", "gaussian", choices=("gaussian", "box"))
+    radius = Input("float", 3.0, min=0.0, max=float(MAX_RADIUS), doc="half-width in pixels")
+    sigma = Input("float", 0.0, min=0.0, max=MAX_RADIUS / 3.0, doc="gaussian sigma in pixels (0: radius / 3)")
+    output = Output("texture")
+
+    def evaluate(self, ctx, input, technique, radius, sigma):
+        weights, taps = blur_kernel(technique, radius, sigma)
+        out = ctx.texture(input.size, input.format, input.encoding)
+        out.meta = dict(input.meta)
+        if taps == 0:
+            ctx.run_pass("copy.glsl", out, inputs={"src": input})
+            return out
+        kernel = ctx.gpu.upload(weights.reshape(1, -1, 1), "r32f")
+        middle = ctx.texture(input.size, input.format, input.encoding)
+        try:
+            for src, dst, step in ((input, middle, (1, 0)), (middle, out, (0, 1))):
+                ctx.run_pass("blur.glsl", dst, inputs={"src": src, "weights": kernel},
+                             uniforms={"stepdir": step, "radius": taps})
+        finally:
+            kernel.release()
+            middle.release()
+        return out

@@ -1,0 +1,3 @@
+// Constant (MRT) with variance shadow map lookup (see vsm.glsl).
+#define MRE_SHADOW 1
+#include "Constant_MRT.glsl"

@@ -1,0 +1,3 @@
+// PhongDirectional (MRT) with variance shadow map lookup (see vsm.glsl).
+#define MRE_SHADOW 1
+#include "PhongDirectional_MRT.glsl"

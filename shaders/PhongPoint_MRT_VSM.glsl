@@ -1,0 +1,3 @@
+// PhongPoint (MRT) with variance shadow map lookup (see vsm.glsl).
+#define MRE_SHADOW 1
+#include "PhongPoint_MRT.glsl"

@@ -1,0 +1,36 @@
+// Variance shadow map lookup (VSM): the Chebyshev upper bound of the fraction of
+// light reaching a point, from the blurred moments (E[d], E[d^2]) of a VSMShadowMap.
+uniform sampler2D shadowMap;
+uniform mat4 tLV;              // world -> light view
+uniform mat4 tLP;              // light view -> clip
+uniform int lightKind;         // 0 orthographic (directional light), 1 perspective (point light)
+uniform float depthNear;       // stored depth d = (z - near) / (far - near)
+uniform float depthFar;
+uniform float vsmMinVariance;  // variance floor, normalised depth squared
+uniform float vsmPrecision;    // relative precision of the moments (float32 or float16 storage)
+uniform float vsmBleed;        // light-bleeding reduction: visibility below this becomes 0
+uniform float shadowStrength;
+uniform vec3 shadowColor;
+
+float mre_vsm_visibility(vec3 posW) {
+    vec4 v = tLV * vec4(posW, 1.0);
+    vec4 clip = tLP * v;
+    if (clip.w <= 0.0) return 1.0;                 // behind a point light's frustum
+    vec2 uv = clip.xy / clip.w * 0.5 + 0.5;
+    if (any(lessThan(uv, vec2(0.0))) || any(greaterThan(uv, vec2(1.0)))) return 1.0;  // outside the map
+    float z = lightKind == 0 ? -v.z : length(v.xyz);
+    float d = (z - depthNear) / (depthFar - depthNear);
+    vec2 m = textureLod(shadowMap, uv, 0.0).xy;
+    if (d <= m.x) return 1.0;
+    // E[d^2] - E[d]^2 cancels: its rounding noise scales with E[d^2] and the storage precision
+    float variance = max(m.y - m.x * m.x, max(vsmMinVariance, 4.0 * vsmPrecision * m.y));
+    float delta = d - m.x;
+    float p = variance / (variance + delta * delta);
+    return clamp((p - vsmBleed) / (1.0 - vsmBleed), 0.0, 1.0);
+}
+
+// What direct light is multiplied by: 1 when lit, shadowColor in full shadow (by strength).
+vec3 mre_shadow_factor(vec3 posW) {
+    float visibility = mre_vsm_visibility(posW);
+    return mix(vec3(1.0), shadowColor, shadowStrength * (1.0 - visibility));
+}

@@ -1,0 +1,68 @@
+"""Independent ground truth by ray casting (Embree through embreex when installed, else NumPy)."""
+from __future__ import annotations
+
+import numpy as np
+
+try:
+    from embreex import rtcore_scene as _rtcs
+    from embreex.mesh_construction import TriangleMesh as _TriangleMesh
+except ImportError:  # the NumPy fallback is slow: keep scenes small
+    _rtcs = None
+
+
+class RayCaster:
+    def __init__(self, triangles: np.ndarray):
+        self.triangles = np.asarray(triangles, np.float64)
+        if _rtcs is not None:
+            self.scene = _rtcs.EmbreeScene()
+            _TriangleMesh(self.scene, self.triangles.astype(np.float32))
+
+    def occluded(self, origins: np.ndarray, directions: np.ndarray, max_dist=None) -> np.ndarray:
+        """Whether each ray hits a triangle before ``max_dist`` (scalar or per ray; None: any distance)."""
+        origins = np.asarray(origins, np.float64).reshape(-1, 3)
+        directions = np.asarray(directions, np.float64).reshape(-1, 3)
+        directions = directions / np.linalg.norm(directions, axis=1, keepdims=True)
+        if max_dist is None:
+            dist = np.full(len(origins), np.inf)
+        else:
+            dist = np.broadcast_to(np.asarray(max_dist, np.float64), (len(origins),)).copy()
+        if _rtcs is not None:
+            capped = np.minimum(dist, 1e30).astype(np.float32)
+            hit = self.scene.run(origins.astype(np.float32), directions.astype(np.float32),
+                                 query="OCCLUDED", dists=capped)
+            return np.asarray(hit) != -1
+        return self._numpy_occluded(origins, directions, dist)
+
+    def _numpy_occluded(self, o, d, dist, chunk=2048) -> np.ndarray:
+        """Moller-Trumbore against every triangle, in chunks of rays."""
+        v0, v1, v2 = self.triangles[:, 0], self.triangles[:, 1], self.triangles[:, 2]
+        e1, e2 = v1 - v0, v2 - v0
+        out = np.zeros(len(o), bool)
+        for start in range(0, len(o), chunk):
+            oo, dd, mx = o[start:start + chunk, None], d[start:start + chunk, None], dist[start:start + chunk, None]
+            p = np.cross(dd, e2)
+            det = np.sum(e1 * p, axis=-1)
+            ok = np.abs(det) > 1e-12
+            inv = np.where(ok, 1.0 / np.where(ok, det, 1.0), 0.0)
+            t_vec = oo - v0
+            u = np.sum(t_vec * p, axis=-1) * inv
+            q = np.cross(t_vec, e1)
+            v = np.sum(dd * q, axis=-1) * inv
+            t = np.sum(e2 * q, axis=-1) * inv
+            hit = ok & (u >= 0) & (v >= 0) & (u + v <= 1) & (t > 1e-9) & (t < mx)
+            out[start:start + chunk] = hit.any(axis=1)
+        return out
+
+
+def world_points(session, output_position: np.ndarray, camera_node: str = "cam") -> np.ndarray:
+    """World-space points of a FillFront position buffer (float64)."""
+    cam = session.scheduler.states[camera_node].outputs["camera"][0]
+    world = np.linalg.inv(cam.view)
+    return output_position[..., :3].astype(np.float64) @ world[:3, :3].T + world[:3, 3]
+
+
+def world_normals(session, output_normal: np.ndarray, camera_node: str = "cam") -> np.ndarray:
+    cam = session.scheduler.states[camera_node].outputs["camera"][0]
+    world = np.linalg.inv(cam.view)
+    n = output_normal[..., :3].astype(np.float64) @ world[:3, :3].T
+    return n / np.maximum(np.linalg.norm(n, axis=-1, keepdims=True), 1e-12)

@@ -1,0 +1,268 @@
+"""VSM shadows: moments against float64 light-space depth, visibility against ray casting."""
+from __future__ import annotations
+
+import textwrap
+
+import numpy as np
+import pytest
+
+from mre_graph.session import Session
+from raycast import RayCaster, world_normals, world_points
+
+SUN = (-0.7, -0.8, -0.35)
+OBJECTS = """
+- {primitive: plane, size: [8, 0, 8], color: [1, 1, 1]}
+- {primitive: box, size: [1, 1.2, 1], translate: [-0.8, 0.6, 0.2], rotate: [0, 20, 0], color: [1, 1, 1]}
+- {primitive: sphere, radius: 0.5, segments: 48, translate: [1.0, 1.4, -0.3], color: [1, 1, 1]}
+- {primitive: cylinder, radius: 0.08, height: 2.0, segments: 16, translate: [0.5, 1.0, 1.2], color: [1, 1, 1]}
+"""
+
+
+def shadow_patch(objects=OBJECTS, size=1024, fmt="rg32f", radius=2.0, shader="Constant_MRT_VSM",
+                 light=f"{{type: DirectionalLight, direction: {list(SUN)}}}",
+                 camera="position: [-1.5, 4.5, 4.0], target: [-0.8, 0, -0.6], fov: 55", image=(256, 192), extra=""):
+    objects = textwrap.indent(textwrap.dedent(objects).strip(), "      ")
+    return f"""
+mre: 1
+settings: {{size: [{image[0]}, {image[1]}]}}
+nodes:
+  cam: {{type: Camera, {camera}}}
+  sun: {light}
+  scene:
+    type: Scene
+    objects:
+{objects}
+  shadowmap: {{type: VSMShadowMap, size: {size}, format: {fmt}}}
+  blur: {{type: Blur, technique: gaussian, radius: {radius}}}
+  front: {{type: FillFront, shader: {shader}{extra}}}
+links:
+  - scene.scene -> shadowmap.scene
+  - sun.light -> shadowmap.light
+  - shadowmap.moments -> blur.input
+  - blur.output -> front.shadow
+  - scene.scene -> front.scene
+  - cam.camera -> front.camera
+  - sun.light -> front.light
+outputs: {{color: front.color, position: front.position, normal: front.normal, moments: shadowmap.moments}}
+"""
+
+
+def neighbourhood(mask: np.ndarray, r: int, op) -> np.ndarray:
+    padded = np.pad(mask, r, mode="edge")
+    out = mask.copy()
+    h, w = mask.shape
+    for dy in range(-r, r + 1):
+        for dx in range(-r, r + 1):
+            out = op(out, padded[r + dy:r + dy + h, r + dx:r + dx + w])
+    return out
+
+
+def ground_truth(session, out, light_dir=None, light_pos=None):
+    """Ray-cast visibility (1 lit, 0 shadowed) of every pixel with geometry."""
+    hit = out["position"][..., 3] == 1
+    p = world_points(session, out["position"])[hit]
+    n = world_normals(session, out["normal"])[hit]
+    scene = session.scheduler.states["scene"].outputs["scene"][0]
+    caster = RayCaster(scene.world_triangles())
+    origins = p + n * 2e-3
+    if light_dir is not None:
+        occluded = caster.occluded(origins, -np.asarray(light_dir) * np.ones_like(p))
+    else:
+        to_light = np.asarray(light_pos) - origins
+        occluded = caster.occluded(origins, to_light, np.linalg.norm(to_light, axis=1))
+    vis = np.full(hit.shape, np.nan)
+    vis[hit] = np.where(occluded, 0.0, 1.0)
+    return hit, vis
+
+
+def compare(out, hit, truth, band_px=3):
+    """Wrongly lit/shadowed fraction outside a band of ``band_px`` around every shadow edge."""
+    vsm = out["color"][..., 0].astype(np.float64)
+    lit = np.where(hit, truth, 0.5)
+    edge = neighbourhood(lit, band_px, np.maximum) != neighbourhood(lit, band_px, np.minimum)
+    inside = hit & ~edge
+    wrong = (vsm[inside] > 0.5) != (truth[inside] > 0.5)
+    shadowed = inside & (truth == 0)
+    return wrong.mean(), inside.sum(), shadowed.sum(), vsm[shadowed]
+
+
+def test_moments_match_float64_light_space_depth(tmp_path, gpu):
+    s = Session.from_text(shadow_patch(objects="""
+        - {primitive: plane, size: [4, 0, 4], rotate: [15, 0, 10]}
+        """, size=256), base_dir=tmp_path)
+    out = s.render(["moments"])["moments"]
+    space = s.scheduler.states["shadowmap"].outputs["moments"][0].meta["shadow"]
+    # texel centres -> light view rays (orthographic: along -z) -> intersect the tilted plane (float64)
+    inv_proj = np.linalg.inv(space.projection)
+    n = 256
+    c = (np.arange(n) + 0.5) / n * 2 - 1
+    gx, gy = np.meshgrid(c, -c)  # row 0 of the array is the top (v = 1)
+    near_pts = np.stack([gx, gy, -np.ones_like(gx), np.ones_like(gx)], -1) @ inv_proj.T
+    origin_view = near_pts[..., :3] / near_pts[..., 3:]
+    view_inv = np.linalg.inv(space.view)
+    origin = origin_view @ view_inv[:3, :3].T + view_inv[:3, 3]
+    direction = -space.view[2, :3]  # the light's forward axis in world space
+    normal = _rot(15, 0, 10)[:3, :3] @ [0, 1, 0]
+    t = -(origin @ normal) / (direction @ normal)
+    hit_pts = origin + t[..., None] * direction
+    inside = np.all(np.abs((hit_pts @ _rot(15, 0, 10)[:3, :3])[..., [0, 2]]) < 1.95, axis=-1)
+    d = space.depth(hit_pts)  # the default bias is 0
+    m = out[..., :2].astype(np.float64)
+    assert inside.sum() > 20000
+    np.testing.assert_allclose(m[inside, 0], d[inside], atol=2e-6)
+    variance = m[inside, 1] - m[inside, 0] ** 2
+    # the plane's depth gradient is constant: d^2 + 0.25 |grad d|^2 per texel
+    gy_, gx_ = np.gradient(d)
+    expected = 0.25 * (gx_ ** 2 + gy_ ** 2)
+    np.testing.assert_allclose(variance, expected[inside], atol=5e-7)
+    local = (hit_pts @ _rot(15, 0, 10)[:3, :3])[..., [0, 2]]
+    off_plane = np.any(np.abs(local) > 2.05, axis=-1)  # texels that see no geometry: the clear value
+    assert off_plane.sum() > 1000 and np.all(m[off_plane] == 1.0)
+    s.close()
+
+
+def _rot(x, y, z):
+    from mre_graph.scene import rotate_euler
+    return rotate_euler((x, y, z))
+
+
+def test_visibility_matches_ray_casting(tmp_path, gpu):
+    s = Session.from_text(shadow_patch(), base_dir=tmp_path)
+    out = s.render(["color", "position", "normal"])
+    hit, truth = ground_truth(s, out, light_dir=np.array(SUN) / np.linalg.norm(SUN))
+    wrong, counted, shadowed, vis_in_shadow = compare(out, hit, truth)
+    assert counted > 8000 and shadowed > 500
+    assert wrong < 0.005, wrong
+    assert vis_in_shadow.mean() < 0.02
+    s.close()
+
+
+def visibility_errors(tmp_path, patch, light_dir=None, light_pos=None, band_px=3, frustum=None):
+    s = Session.from_text(patch, base_dir=tmp_path)
+    out = s.render(["color", "position", "normal"])
+    hit, truth = ground_truth(s, out, light_dir=light_dir, light_pos=light_pos)
+    if frustum is not None:  # compare only where the (point light's) shadow frustum reaches
+        hit &= frustum(world_points(s, out["position"]))
+        truth = np.where(hit, truth, np.nan)
+    result = compare(out, hit, truth, band_px)
+    s.close()
+    return result
+
+
+PLATE_SCENE = """
+- {primitive: plane, size: [6, 0, 6], color: [1, 1, 1]}
+- {primitive: box, size: [1.2, 0.1, 1.2], translate: [0.3, 1.0, 0.2], color: [1, 1, 1]}
+"""
+
+
+@pytest.mark.parametrize("fmt", ["rg32f", "rg16f"])
+def test_large_depth_range_rg32f_is_safe_and_rg16f_fails(tmp_path, gpu, fmt):
+    """A point light 76 units away with near 0.1 and far 10^4: receivers sit at d ~ 0.008 and the
+    plate 1 unit above them differs by ~1e-4 in d. float32 moments keep that; in float16 the
+    second moment (~4e-5) is a subnormal with steps of 6e-8, its variance is noise, and the
+    Chebyshev bound lights the umbra (the failure documented in VSMShadowMap's format pin)."""
+    pos = np.array([60.0, 45.0, 15.0])
+    fov = 2 * np.degrees(np.arctan(4.5 / np.linalg.norm(pos)))
+    light = f"{{type: PointLight, position: {pos.tolist()}, attenuation: [1, 0, 0]}}"
+    patch = shadow_patch(objects=PLATE_SCENE, fmt=fmt, light=light, camera="position: [0, 6, 3], target: [0, 0, 0], fov: 55")
+    patch = patch.replace("format: " + fmt, f"format: {fmt}, near: 0.1, far: 10000, target: [0, 0, 0], fov: {fov}")
+    wrong, counted, shadowed, vis = visibility_errors(tmp_path, patch, light_pos=pos)
+    assert counted > 10000 and shadowed > 500
+    missed = np.mean(vis > 0.5)  # umbra pixels that come out lit
+    if fmt == "rg32f":
+        assert wrong < 0.005 and missed < 0.01
+    else:
+        assert missed > 0.5
+
+
+def test_grazing_receiver_has_no_acne(tmp_path, gpu):
+    for direction in ([1, -0.05, 0.3], [-0.2, -0.02, -1]):
+        light = f"{{type: DirectionalLight, direction: {direction}}}"
+        patch = shadow_patch(objects="""
+            - {primitive: plane, size: [6, 0, 6], color: [1, 1, 1]}
+            - {primitive: plane, size: [3, 0, 3], translate: [0, 0.5, 0], rotate: [0, 0, 8], color: [1, 1, 1]}
+            """, light=light, camera="position: [0, 5, 4], target: [0, 0, 0], fov: 50")
+        s = Session.from_text(patch, base_dir=tmp_path)
+        out = s.render(["color", "position", "normal"])
+        hit, truth = ground_truth(s, out, light_dir=np.array(direction) / np.linalg.norm(direction))
+        vsm = out["color"][..., 0]
+        lit = hit & (truth == 1)
+        assert lit.sum() > 10000
+        assert (vsm[lit] < 0.5).mean() < 0.002 and vsm[lit].mean() > 0.99
+        s.close()
+
+
+BLEED_CAMERA = "position: [-6, 5, 3], target: [-2, 0, -0.5], fov: 55"
+BLEED_SCENE = """
+- {primitive: plane, size: [8, 0, 8], color: [1, 1, 1]}
+- {primitive: box, size: [2.4, 0.05, 2.4], translate: [0, 1.0, 0], color: [1, 1, 1]}
+- {primitive: box, size: [0.8, 0.05, 0.8], translate: [3.6, 2.6, 1.26], color: [1, 1, 1]}
+"""
+
+
+@pytest.mark.parametrize("reduction", [0.0, None])
+def test_overlapping_occluders_light_bleeding(tmp_path, gpu, reduction):
+    extra = "" if reduction is None else f", bleed_reduction: {reduction}"
+    direction = np.array([-1.0, -0.5, -0.3])
+    patch = shadow_patch(objects=BLEED_SCENE, radius=6, extra=extra,
+                         light=f"{{type: DirectionalLight, direction: {direction.tolist()}}}", camera=BLEED_CAMERA)
+    wrong, counted, shadowed, vis = visibility_errors(tmp_path, patch, light_dir=direction / np.linalg.norm(direction),
+                                                      band_px=4)
+    assert shadowed > 1000
+    if reduction is None:  # the default reduction keeps fully shadowed ground dark
+        assert np.percentile(vis, 99) < 0.05 and wrong < 0.005
+    else:  # without it the inner occluder's edge bleeds light into the umbra
+        assert np.percentile(vis, 99) > 0.1
+
+
+def test_point_light_inside_the_scene_bounds(tmp_path, gpu):
+    objects = """
+        - {primitive: plane, size: [8, 0, 8], color: [1, 1, 1]}
+        - {primitive: box, size: [0.3, 4, 8], translate: [-4, 2, 0], color: [1, 1, 1]}
+        - {primitive: box, size: [0.6, 0.6, 0.6], translate: [0.8, 0.3, 0.4], color: [1, 1, 1]}
+        - {primitive: sphere, radius: 0.35, translate: [-0.7, 1.2, -0.2], color: [1, 1, 1]}
+        """
+    pos = np.array([0.2, 2.2, 0.1])
+    light = f"{{type: PointLight, position: {pos.tolist()}}}"
+    patch = shadow_patch(objects=objects, light=light, camera="position: [0, 6, 4.5], target: [0, 0, 0], fov: 55")
+    patch = patch.replace("format: rg32f", "format: rg32f, fov: 120, target: [0.2, 0, 0.1]")
+
+    def in_frustum(points):  # the 120-degree frustum straight down from the light
+        v = points - pos
+        cos = -v[..., 1] / np.linalg.norm(v, axis=-1)
+        return np.maximum(np.abs(v[..., 0]), np.abs(v[..., 2])) < np.tan(np.radians(58)) * -v[..., 1]
+    wrong, counted, shadowed, vis = visibility_errors(tmp_path, patch, light_pos=pos, frustum=in_frustum)
+    assert counted > 8000 and shadowed > 500 and wrong < 0.005
+
+
+def test_no_shadowing_shader_no_shadow_pass_and_camera_moves_keep_it(tmp_path, gpu):
+    s = Session.from_text(shadow_patch(shader="Constant_MRT"), base_dir=tmp_path)
+    s.render(["color"])
+    assert "shadowmap" not in s.stats.ran and "blur" not in s.stats.ran
+    s.close()
+    s = Session.from_text(shadow_patch(), base_dir=tmp_path)
+    s.render(["color"])
+    assert {"shadowmap", "blur", "front"} <= set(s.stats.ran)
+    s.set("cam.position", [-2, 4, 4])
+    s.render(["color"])
+    assert s.stats.ran == ["cam", "front"]  # the shadow map is neither re-rendered nor re-blurred
+    s.set("sun.direction", [-0.6, -1, -0.2])
+    s.render(["color"])
+    assert s.stats.ran == ["sun", "shadowmap", "blur", "front"]
+    s.close()
+
+
+def test_shadow_module_and_patch(mre, tmp_path):
+    from mre_graph.resources import resource_dir
+    r = mre("render", resource_dir("patches") / "shadows.yaml", "-o", "s.png", "--size", "96x54", "--stats")
+    assert r.returncode == 0, r.stderr
+    import json
+    ran = json.loads(r.stdout)["ran"]
+    assert "shadow/render" in ran and "shadow/blur" in ran
+    r = mre("render", resource_dir("patches") / "shadows.yaml", "-o", "m.exr", "--output", "shadow_map",
+            "--set", "shadow.size=64")
+    assert r.returncode == 0, r.stderr
+    from mre_graph.imageio import read_exr
+    moments = read_exr(tmp_path / "m.exr")
+    assert moments.shape[:2] == (64, 64)
+    assert np.all(moments[..., 1] >= moments[..., 0] ** 2 - 1e-6)
