@@ -56,11 +56,10 @@ class Blur(Node):
 
     def evaluate(self, ctx, input, technique, radius, sigma):
         weights, taps = blur_kernel(technique, radius, sigma)
+        if taps == 0:  # the identity: hand on the input itself
+            return input.retain()
         out = ctx.texture(input.size, input.format, input.encoding)
         out.meta = dict(input.meta)
-        if taps == 0:
-            ctx.run_pass("copy.glsl", out, inputs={"src": input})
-            return out
         kernel = ctx.gpu.upload(weights.reshape(1, -1, 1), "r32f")
         middle = ctx.texture(input.size, input.format, input.encoding)
         try:

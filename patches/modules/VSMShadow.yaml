@@ -5,7 +5,7 @@ description: >
   FillFront's shadow pin and give the objects *_MRT_VSM shaders.
 nodes:
   render: {type: VSMShadowMap, size: 1024, format: rg32f}
-  blur: {type: Blur, technique: gaussian, radius: 3}
+  blur: {type: Blur, technique: gaussian, radius: 2}
 links:
   - render.moments -> blur.input
 inputs:
