@@ -66,3 +66,29 @@ def world_normals(session, output_normal: np.ndarray, camera_node: str = "cam") 
     world = np.linalg.inv(cam.view)
     n = output_normal[..., :3].astype(np.float64) @ world[:3, :3].T
     return n / np.maximum(np.linalg.norm(n, axis=-1, keepdims=True), 1e-12)
+
+
+def cosine_directions(normals: np.ndarray, count: int, seed: int = 0) -> np.ndarray:
+    """``count`` cosine-weighted unit directions around each normal, stratified (n, count, 3)."""
+    rng = np.random.default_rng(seed)
+    n = len(normals)
+    k = np.arange(count)
+    u = (k[None, :] + rng.random((n, count))) / count  # stratified in the radial coordinate
+    phi = 2.399963229728653 * k[None, :] + rng.random((n, 1)) * 2 * np.pi  # golden-angle spiral
+    r = np.sqrt(u)
+    local = np.stack([r * np.cos(phi), r * np.sin(phi), np.sqrt(np.maximum(1 - u, 0))], -1)
+    nz = normals / np.linalg.norm(normals, axis=1, keepdims=True)
+    helper = np.where(np.abs(nz[:, 2:3]) < 0.999, [[0.0, 0.0, 1.0]], [[1.0, 0.0, 0.0]])
+    t = np.cross(nz, helper)
+    t /= np.linalg.norm(t, axis=1, keepdims=True)
+    b = np.cross(nz, t)
+    return local[..., 0:1] * t[:, None] + local[..., 1:2] * b[:, None] + local[..., 2:3] * nz[:, None]
+
+
+def ambient_occlusion(caster: RayCaster, points: np.ndarray, normals: np.ndarray, radius: float,
+                      count: int = 256, offset: float = 1e-4, seed: int = 0) -> np.ndarray:
+    """Ray-traced AO: 1 - the cosine-weighted fraction of directions blocked within ``radius``."""
+    dirs = cosine_directions(normals, count, seed)
+    origins = np.repeat(points + normals * offset, count, axis=0)
+    blocked = caster.occluded(origins, dirs.reshape(-1, 3), radius - offset)
+    return 1.0 - blocked.reshape(len(points), count).mean(axis=1)

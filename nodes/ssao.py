@@ -1,0 +1,107 @@
+"""SSAO (hemisphere and horizon techniques) and CubemapIllumination."""
+from __future__ import annotations
+
+import math
+
+from mre_graph import Input, Node, Output
+from mre_graph.gl.gpu import Sample
+
+
+class SSAO(Node):
+    """Screen-space ambient occlusion from FillFront's position and normal buffers.
+
+    ``hemisphere``: point samples in the normal's hemisphere out to ``radius`` (the
+    seed's interleaved SSAO family; ``steps`` > 1 marches each direction instead, which
+    is costlier and more accurate). ``horizon``: horizon-based
+    cosine-weighted visibility per screen slice (GTAO class). Both rotate their samples
+    per pixel in a 4x4 interleave that the depth- and normal-aware blur removes.
+    Output: AO in [0, 1] (1 = open), full resolution; 1 on the background and where
+    the GI flag is 0. Samples leaving the screen count as open (no dark border).
+    """
+
+    category = "Lighting"
+    position = Input("texture", doc="FillFront position (view space)")
+    normal = Input("texture", doc="FillFront normal (view space, alpha = GI flag)")
+    camera = Input("camera", doc="the camera FillFront used")
+    technique = Input("enum", "horizon", choices=("horizon", "hemisphere"))
+    radius = Input("float", 0.5, min=1e-9, doc="occlusion radius in world units")
+    directions = Input("int", 4, min=1, max=256, doc="hemisphere: samples (directions); horizon: slices")
+    steps = Input("int", 4, min=1, max=64,
+                  doc="horizon: steps per side; hemisphere: samples along each direction (1: the "
+                      "classic point-sampled SSAO)")
+    bias = Input("float", 0.06, min=0.0, max=1.0,
+                 doc="hemisphere: depth tolerance and origin lift, as a fraction of the radius")
+    falloff = Input("float", 1.0, min=0.0, max=1.0,
+                    doc="horizon: fade from falloff * radius to radius (1: a hard cut at the radius)")
+    intensity = Input("float", 1.0, min=0.0, max=4.0, doc="ao' = 1 - intensity * (1 - ao)")
+    power = Input("float", 1.0, min=0.01, max=16.0, doc="ao' = ao' ^ power")
+    resolution = Input("enum", "full", choices=("full", "half"), doc="resolution of the AO samples")
+    blur = Input("bool", True, doc="depth- and normal-aware blur (removes the interleave pattern)")
+    blur_radius = Input("int", 2, min=0, max=8, doc="blur window half-width in AO pixels")
+    depth_tolerance = Input("float", 0.03, min=1e-6, max=10.0,
+                            doc="blur: relative depth difference that halves a tap's weight")
+    ao = Output("texture", doc="ambient occlusion, 1 = unoccluded")
+
+    def evaluate(self, ctx, position, normal, camera, technique, radius, directions, steps, bias, falloff,
+                 intensity, power, resolution, blur, blur_radius, depth_tolerance):
+        w, h = position.size
+        scale = 2 if resolution == "half" else 1
+        raw = ctx.texture(((w + scale - 1) // scale, (h + scale - 1) // scale), "rg32f", "data")  # (ao, z)
+        inputs = {"positions": Sample(position, "nearest"), "normals": Sample(normal, "nearest")}
+        common = {"tP": camera.projection(w / h), "scale": scale, "intensity": intensity, "power": power}
+        out = ctx.texture((w, h), "r16f", "data")
+        try:
+            ctx.run_pass(f"ssao_{technique}.glsl", raw, inputs=inputs,
+                         uniforms=dict(common, radius=radius, bias=bias, falloff=falloff,
+                                       directions=directions, steps=steps))
+            if blur and blur_radius > 0:
+                ctx.run_pass("ssao_blur.glsl", out, inputs=dict(inputs, ao=Sample(raw, "nearest")),
+                             uniforms=dict(common, radius=blur_radius, depthTolerance=depth_tolerance))
+            else:
+                ctx.run_pass("ssao_finish.glsl", out, inputs=dict(inputs, ao=Sample(raw, "nearest")),
+                             uniforms=common)
+        finally:
+            raw.release()
+        return out
+
+
+class CubemapIllumination(Node):
+    """Ambient light from a cube map, by the world-space normal, scaled by AO.
+
+    out = color * mix(1, ao, ao_strength)
+          + ao * (diffuse * E(n) / pi + specular * L(reflect(-v, n)))
+    E(n) is the cube map's irradiance (order-2 spherical harmonics, exact for
+    constant and linear environments), L the radiance seen in the mirror direction
+    (``roughness`` picks a blurrier mip level). The front pass stores lit colour, not
+    albedo, so ``diffuse`` plays the albedo's part. Background and GI = 0 pixels keep
+    their colour.
+    """
+
+    category = "Lighting"
+    color = Input("texture", doc="FillFront color")
+    position = Input("texture", doc="FillFront position")
+    normal = Input("texture", doc="FillFront normal (alpha = GI flag)")
+    cubemap = Input("cubemap", doc="the environment")
+    camera = Input("camera", doc="the camera FillFront used (normals back to world space)")
+    ao = Input("texture", None, doc="SSAO output (none: no occlusion)")
+    diffuse = Input("color", (0.5, 0.5, 0.5, 1.0), doc="irradiance multiplier (the albedo's part)")
+    specular = Input("float", 0.0, min=0.0, doc="mirror reflection strength")
+    roughness = Input("float", 0.0, min=0.0, max=1.0, doc="0 sharp .. 1 the coarsest mip level")
+    ao_strength = Input("float", 1.0, min=0.0, max=1.0, doc="how much AO darkens the existing colour")
+    output = Output("texture")
+
+    def evaluate(self, ctx, color, position, normal, cubemap, camera, ao, diffuse, specular, roughness,
+                 ao_strength):
+        out = ctx.texture(color.size, color.format, color.encoding)
+        lod = roughness * math.log2(max(cubemap.size, 1))
+        cubemap.texture.use(location=4)
+        ctx.gpu.sampler("mipmap", "clamp").use(location=4)
+        inputs = {"colors": Sample(color, "nearest"), "positions": Sample(position, "nearest"),
+                  "normals": Sample(normal, "nearest")}
+        if ao is not None:
+            inputs["aos"] = Sample(ao, "nearest")
+        uniforms = {"tVI": camera.world, "sh": [tuple(c) for c in cubemap.sh], "hasAO": int(ao is not None),
+                    "diffuse": tuple(diffuse[:3]), "specular": specular, "lod": lod, "aoStrength": ao_strength,
+                    "environment": 4}
+        ctx.run_pass("cubemap_illumination.glsl", out, inputs=inputs, uniforms=uniforms)
+        return out

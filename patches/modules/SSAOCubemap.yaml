@@ -1,0 +1,30 @@
+mre: 1
+description: >
+  The seed's "SSAO and Cubemap Illumination" module: ambient occlusion from the
+  position and normal buffers, then ambient light from a cube map by the normal,
+  scaled by the occlusion. Pixels whose GI flag is 0 are left alone.
+nodes:
+  ssao: {type: SSAO, technique: horizon}
+  light: {type: CubemapIllumination}
+links:
+  - ssao.ao -> light.ao
+inputs:
+  color: light.color
+  position: [ssao.position, light.position]
+  normal: [ssao.normal, light.normal]
+  camera: [ssao.camera, light.camera]
+  cubemap: light.cubemap
+  technique: ssao.technique
+  radius: ssao.radius
+  directions: ssao.directions
+  steps: ssao.steps
+  resolution: ssao.resolution
+  blur: ssao.blur
+  intensity: ssao.intensity
+  diffuse: light.diffuse
+  specular: light.specular
+  roughness: light.roughness
+  ao_strength: light.ao_strength
+outputs:
+  color: light.output
+  ao: ssao.ao

@@ -1,0 +1,47 @@
+// SSAO, technique "hemisphere": cosine-weighted directions in the normal's hemisphere
+// (view space), each marched in steps out to the radius; a direction is occluded when
+// a step lands behind the depth buffer's surface by more than the bias but less than
+// the radius (the thickness guess that keeps thin foreground objects from casting
+// halos). Directions and step offsets rotate per pixel in a 4x4 interleave.
+#include "ssao_common.glsl"
+uniform float radius;
+uniform float bias;      // fraction of the radius: origin lift and depth tolerance
+uniform int directions;
+uniform int steps;
+
+vec4 mre_pixel(ivec2 pixel) {
+    ivec2 src = ssao_source(pixel);
+    vec4 P = texelFetch(positions, src, 0);
+    vec4 Nn = texelFetch(normals, src, 0);
+    if (!ssao_active(P, Nn)) return vec4(1.0, 0.0, 0.0, 0.0);
+    vec3 N = normalize(Nn.xyz);
+    vec3 T = normalize(abs(N.z) < 0.999 ? cross(N, vec3(0.0, 0.0, 1.0)) : cross(N, vec3(1.0, 0.0, 0.0)));
+    vec3 B = cross(N, T);
+    float jitter = ssao_interleave(pixel);
+    float tolerance = bias * radius;  // absorbs the depth buffer's per-pixel discretisation
+    // a radius under a pixel is below what the depth buffer resolves
+    if (radius * tP[1][1] * 0.5 * float(ssao_full_size().y) / max(-P.z, 1e-30) < 1.0)
+        return vec4(1.0, P.z, 0.0, 0.0);
+    vec3 origin = P.xyz + N * tolerance;
+    float occluded = 0.0;
+    for (int i = 0; i < directions; ++i) {
+        // stratified cosine-weighted directions (Fibonacci spiral), rotated per pixel
+        float u = (float(i) + fract(jitter + 0.618034 * float(i))) / float(directions);
+        float phi = 2.399963 * float(i) + 2.0 * MRE_PI * jitter;
+        float r = sqrt(u);
+        vec3 dir = T * (r * cos(phi)) + B * (r * sin(phi)) + N * sqrt(max(1.0 - u, 0.0));
+        for (int j = 0; j < steps; ++j) {
+            float t = radius * (float(j) + fract(jitter * 7.0 + 0.5)) / float(steps);
+            vec3 S = origin + dir * t;
+            vec2 px = ssao_project(S);
+            if (!ssao_on_screen(px) || S.z >= 0.0) break;  // off screen: counts as open
+            if (ivec2(px) == src) continue;                // the pixel itself tells nothing
+            vec4 Q = texelFetch(positions, ivec2(px), 0);
+            if (Q.w <= 0.0) continue;
+            // the surface on the ray through S (see ssao_surface): in front of S, it occludes
+            float depth = length(S) - length(ssao_surface(px, Q));
+            if (depth > tolerance && depth < radius) { occluded += 1.0; break; }
+        }
+    }
+    return vec4(1.0 - occluded / float(directions), P.z, 0.0, 0.0);
+}

@@ -1,0 +1,65 @@
+// SSAO, technique "horizon" (GTAO class): per slice through the view vector, march
+// both ways in screen space for the highest horizon within the radius, clamp the
+// horizons to the normal's hemisphere and integrate cosine-weighted visibility over
+// the slice in closed form (Jimenez et al. 2016); the slices' sum is normalised by
+// what they give an open surface, and they rotate per pixel.
+#include "ssao_common.glsl"
+uniform float radius;
+uniform float falloff;   // horizons fade out from falloff * radius to radius
+uniform int directions;  // slices
+uniform int steps;       // per side
+
+vec4 mre_pixel(ivec2 pixel) {
+    ivec2 src = ssao_source(pixel);
+    vec4 P = texelFetch(positions, src, 0);
+    vec4 Nn = texelFetch(normals, src, 0);
+    if (!ssao_active(P, Nn)) return vec4(1.0, 0.0, 0.0, 0.0);
+    vec3 N = normalize(Nn.xyz);
+    vec3 V = normalize(-P.xyz);
+    vec2 here = vec2(src) + 0.5;
+    // the radius in pixels at this depth
+    float pixels = radius * tP[1][1] * 0.5 * float(ssao_full_size().y) / max(-P.z, 1e-30);
+    if (pixels < 1.0) return vec4(1.0, P.z, 0.0, 0.0);
+    float jitter = ssao_interleave(pixel);
+    float visibility = 0.0;
+    float open = 0.0;  // what the same slices give an unoccluded surface
+    for (int s = 0; s < directions; ++s) {
+        float phi = (float(s) + jitter) * MRE_PI / float(directions);
+        vec2 dir = vec2(cos(phi), sin(phi));
+        vec3 sliceDir = vec3(dir, 0.0);
+        vec3 ortho = normalize(sliceDir - dot(sliceDir, V) * V);
+        vec3 axis = normalize(cross(ortho, V));
+        vec3 projN = N - axis * dot(N, axis);
+        float projLen = length(projN);
+        if (projLen < 1e-6) continue;
+        float n = sign(dot(projN, ortho)) * acos(clamp(dot(projN / projLen, V), -1.0, 1.0));
+        float h[2];
+        for (int side = 0; side < 2; ++side) {
+            float sgn = side == 0 ? -1.0 : 1.0;
+            float best = -1.0;  // cosine of the horizon angle from V
+            for (int j = 0; j < steps; ++j) {
+                float offset = max(1.0, pixels * (float(j) + fract(jitter * 5.0 + 0.25)) / float(steps));
+                vec2 px = here + sgn * dir * offset;
+                if (!ssao_on_screen(px)) break;
+                vec4 Q = texelFetch(positions, ivec2(px), 0);
+                if (Q.w <= 0.0) continue;
+                vec3 w = ssao_surface(px, Q) - P.xyz;  // on the slice's line, not at the texel centre
+                float len = length(w);
+                if (!(len > 1e-30 && len <= radius)) continue;  // (written so that NaN is skipped)
+                float c = dot(w, V) / len;
+                float fade = clamp((len - falloff * radius) / max((1.0 - falloff) * radius, 1e-30), 0.0, 1.0);
+                best = max(best, mix(c, -1.0, fade));
+            }
+            h[side] = sgn * acos(clamp(best, -1.0, 1.0));
+        }
+        float h1 = n + max(h[0] - n, -0.5 * MRE_PI);
+        float h2 = n + min(h[1] - n, 0.5 * MRE_PI);
+        float a = 0.25 * (-cos(2.0 * h1 - n) + cos(n) + 2.0 * h1 * sin(n))
+                + 0.25 * (-cos(2.0 * h2 - n) + cos(n) + 2.0 * h2 * sin(n));
+        visibility += projLen * a;
+        open += projLen * (cos(n) + n * sin(n));  // the slice integral with h = n -+ pi/2
+    }
+    // dividing by the slices' own unoccluded value (its expectation is 1) keeps open
+    // surfaces at exactly 1 with few slices, even at grazing views
+    return vec4(open > 0.0 ? clamp(visibility / open, 0.0, 1.0) : 1.0, P.z, 0.0, 0.0);
+}

@@ -1,0 +1,353 @@
+"""SSAO against ray-traced ambient occlusion; cube-map illumination against closed forms."""
+from __future__ import annotations
+
+import textwrap
+
+import numpy as np
+import pytest
+
+from mre_graph.session import Session
+from raycast import RayCaster, ambient_occlusion, world_normals, world_points
+
+pytest.importorskip("embreex", reason="ray-traced AO ground truth needs embreex (the test extra)")
+
+CAMERA = "position: [7, 4.5, 9], target: [0, 0.8, 0], fov: 38"
+
+
+def ao_patch(technique="horizon", size=(192, 108), objects=None, camera=CAMERA, extra="", scene_node=None):
+    scene = scene_node or "scene: {type: DemoScene}"
+    if objects is not None:
+        scene = "scene:\n    type: Scene\n    objects:\n" + textwrap.indent(textwrap.dedent(objects).strip(), "      ")
+    return f"""
+mre: 1
+settings: {{size: [{size[0]}, {size[1]}]}}
+nodes:
+  cam: {{type: Camera, {camera}}}
+  {scene}
+  front: {{type: FillFront, shader: Constant_MRT}}
+  ssao: {{type: SSAO, technique: {technique}{extra}}}
+links:
+  - scene.scene -> front.scene
+  - cam.camera -> front.camera
+  - front.position -> ssao.position
+  - front.normal -> ssao.normal
+  - cam.camera -> ssao.camera
+outputs: {{ao: ssao.ao, position: front.position, normal: front.normal}}
+"""
+
+
+def reference(session, out, radius, count=128):
+    hit = (out["position"][..., 3] == 1) & (out["normal"][..., 3] > 0)
+    p = world_points(session, out["position"])[hit]
+    n = world_normals(session, out["normal"])[hit]
+    scene = session.scheduler.states["scene" if "scene" in session.scheduler.states else "scene/objects"]
+    caster = RayCaster(scene.outputs["scene"][0].world_triangles())
+    gt = np.ones(hit.shape)
+    gt[hit] = ambient_occlusion(caster, p, n, radius, count)
+    return hit, gt
+
+
+def run(tmp_path, patch, radius=0.5):
+    s = Session.from_text(patch, base_dir=tmp_path)
+    out = s.render(["ao", "position", "normal"])
+    hit, gt = reference(s, out, radius)
+    s.close()
+    return out["ao"][..., 0].astype(np.float64), hit, gt
+
+
+def rmse(ao, hit, gt):
+    return float(np.sqrt(np.mean((ao[hit] - gt[hit]) ** 2)))
+
+
+@pytest.fixture(scope="module")
+def demo_errors(tmp_path_factory):
+    """RMSE of each technique at its defaults, and of hemisphere at the horizon's cost."""
+    tmp = tmp_path_factory.mktemp("ao")
+    errors = {}
+    for name, technique, extra in (("horizon", "horizon", ""), ("hemisphere", "hemisphere", ""),
+                                   ("hemisphere_equal_cost", "hemisphere", ", directions: 32, steps: 1")):
+        ao, hit, gt = run(tmp, ao_patch(technique, extra=extra))
+        errors[name] = rmse(ao, hit, gt)
+        errors[name + "_max_pixels"] = int(hit.sum())
+    return errors
+
+
+def test_rmse_against_ray_traced_ao_on_the_demo_scene(demo_errors):
+    # measured here: horizon 0.045, hemisphere 0.043 (defaults, 192x108, 128 reference rays,
+    # whose own noise is part of it); the bounds leave a third on top
+    assert demo_errors["horizon"] < 0.06, demo_errors
+    assert demo_errors["hemisphere"] < 0.06, demo_errors
+    assert demo_errors["horizon_max_pixels"] > 5000
+
+
+def test_horizon_at_least_as_accurate_as_hemisphere_at_equal_cost(demo_errors):
+    # horizon's defaults: 4 slices x 4 steps x 2 sides = 32 taps; the seed's point-sampled
+    # hemisphere with 32 samples (steps 1) costs the same
+    assert demo_errors["horizon"] <= demo_errors["hemisphere_equal_cost"], demo_errors
+
+
+def test_background_and_gi_off_pixels_are_untouched(tmp_path, gpu):
+    s = Session.from_text(ao_patch(objects="""
+        - {primitive: plane, size: [6, 0, 6]}
+        - {primitive: box, translate: [0, 0.5, 0], gi: 0}
+        """, camera="position: [2, 2.5, 3], target: [0, 0.3, 0], fov: 50"), base_dir=tmp_path)
+    out = s.render(["ao", "position", "normal"])
+    ao = out["ao"][..., 0]
+    background = out["position"][..., 3] == 0
+    gi_off = (out["position"][..., 3] == 1) & (out["normal"][..., 3] == 0)
+    assert background.sum() > 100 and gi_off.sum() > 100
+    assert np.all(ao[background] == 1.0) and np.all(ao[gi_off] == 1.0)
+    ground = (out["position"][..., 3] == 1) & (out["normal"][..., 3] == 1)
+    assert ao[ground].min() < 0.8  # the box still occludes the ground around it
+    s.close()
+
+
+@pytest.mark.parametrize("technique", ["horizon", "hemisphere"])
+def test_thin_object_in_front_of_a_far_wall_casts_no_halo(tmp_path, gpu, technique):
+    patch = ao_patch(technique, size=(160, 120), objects="""
+        - {primitive: box, size: [30, 30, 0.5], translate: [0, 0, -12]}
+        - {primitive: cylinder, radius: 0.04, height: 3, segments: 16, translate: [0.2, 0, -1.5]}
+        """, camera="position: [0, 0, 2], target: [0, 0, -1], fov: 50")
+    ao, hit, gt = run(tmp_path, patch)
+    s = Session.from_text(patch, base_dir=tmp_path)
+    out = s.render(["position"])
+    s.close()
+    wall = hit & (out["position"][..., 2] < -10)
+    pole = hit & ~wall
+    near_pole = wall & _dilate(pole, 6)
+    assert near_pole.sum() > 200 and np.all(gt[near_pole] == 1.0)
+    assert ao[near_pole].min() > 0.98, ao[near_pole].min()
+
+
+def _dilate(mask, r):
+    out = mask.copy()
+    for dy in range(-r, r + 1):
+        for dx in range(-r, r + 1):
+            out |= np.roll(np.roll(mask, dy, 0), dx, 1)
+    return out
+
+
+@pytest.mark.parametrize("technique", ["horizon", "hemisphere"])
+def test_grazing_ground_plane_has_no_self_occlusion(tmp_path, gpu, technique):
+    ao, hit, gt = run(tmp_path, ao_patch(technique, size=(200, 100), objects="""
+        - {primitive: plane, size: [400, 0, 400]}
+        """, camera="position: [0, 0.3, 5], target: [0, 0.25, -5], fov: 50"))
+    assert hit.sum() > 5000 and np.all(gt[hit] == 1.0)
+    assert ao[hit].min() > 0.97 and ao[hit].mean() > 0.995, (ao[hit].min(), ao[hit].mean())
+
+
+@pytest.mark.parametrize("technique", ["horizon", "hemisphere"])
+def test_no_dark_frame_border_and_edge_objects(tmp_path, gpu, technique):
+    ao, hit, gt = run(tmp_path, ao_patch(technique, size=(160, 120), objects="""
+        - {primitive: plane, size: [40, 0, 40]}
+        - {primitive: box, size: [1, 1, 1], translate: [-2.1, 0.5, 0]}
+        """, camera="position: [0, 4, 3], target: [0, 0, 0], fov: 60"))
+    border = np.zeros_like(hit)
+    border[:3], border[-3:], border[:, :3], border[:, -3:] = True, True, True, True
+    open_border = border & hit & (gt > 0.999)
+    assert open_border.sum() > 300 and ao[open_border].min() > 0.97
+    edge = border & hit
+    assert rmse(ao, edge, gt) < 0.08  # the box cut by the frame: no worse than the demo scene overall
+
+
+def _scaled_scene(k):
+    return f"""
+        - {{primitive: plane, size: [{8 * k}, 0, {8 * k}]}}
+        - {{primitive: box, size: [{k}, {k}, {k}], translate: [0, {0.5 * k}, 0], rotate: [0, 30, 0]}}
+        - {{primitive: sphere, radius: {0.4 * k}, translate: [{1.2 * k}, {0.4 * k}, {0.6 * k}]}}
+        """
+
+
+@pytest.mark.parametrize("technique", ["horizon", "hemisphere"])
+@pytest.mark.parametrize("k", [0.01, 1e4])
+def test_very_near_and_very_far_geometry_give_the_same_ao(tmp_path, gpu, technique, k):
+    def render(scale):
+        cam = (f"position: [{2.5 * scale}, {2.2 * scale}, {3 * scale}], target: [0, {0.3 * scale}, 0], "
+               f"fov: 45, near: {0.05 * scale}, far: {100 * scale}")
+        s = Session.from_text(ao_patch(technique, size=(128, 96), objects=_scaled_scene(scale), camera=cam,
+                                       extra=f", radius: {0.5 * scale}"), base_dir=tmp_path)
+        out = s.render(["ao", "position"])
+        s.close()
+        return out["ao"][..., 0], out["position"][..., 3] == 1
+    base, hit = render(1.0)
+    scaled, hit_k = render(k)
+    assert np.all(np.isfinite(scaled)) and scaled.min() >= 0 and scaled.max() <= 1
+    same = hit & hit_k
+    assert same.sum() > 0.95 * hit.sum()
+    assert np.mean(np.abs(scaled[same] - base[same])) < 0.01
+    assert np.percentile(np.abs(scaled[same] - base[same]), 99) < 0.1
+
+
+def test_zero_length_normals_and_nan_positions_do_not_spread(tmp_path, gpu):
+    from mre_graph.imageio import write_exr
+    h, w = 40, 60
+    y, x = np.mgrid[0:h, 0:w]
+    t = np.tan(np.radians(30))
+    position = np.zeros((h, w, 4), np.float32)  # a wall 3 units in front of the camera below
+    position[..., 0] = ((x + 0.5) / w * 2 - 1) * t * w / h * 3
+    position[..., 1] = (1 - (y + 0.5) / h * 2) * t * 3
+    position[..., 2] = -3.0
+    position[..., 3] = 1.0
+    normal = np.zeros((h, w, 4), np.float32)
+    normal[..., 2] = 1.0
+    normal[..., 3] = 1.0
+    normal[10:14, 10:14, :3] = 0.0  # zero-length normals
+    position[25, 30, :3] = np.nan  # a NaN in the position buffer
+    write_exr(tmp_path / "p.exr", position, half=False)
+    write_exr(tmp_path / "n.exr", normal, half=False)
+    for technique in ("horizon", "hemisphere"):
+        s = Session.from_text(f"""
+mre: 1
+settings: {{size: [{w}, {h}]}}
+nodes:
+  cam: {{type: Camera, position: [0, 0, 0], target: [0, 0, -1], fov: 60}}
+  p: {{type: LoadImage, path: p.exr, format: rgba32f}}
+  n: {{type: LoadImage, path: n.exr, format: rgba32f}}
+  ssao: {{type: SSAO, technique: {technique}}}
+links: [p.output -> ssao.position, n.output -> ssao.normal, cam.camera -> ssao.camera]
+outputs: {{ao: ssao.ao}}
+""", base_dir=tmp_path)
+        ao = s.render("ao")[..., 0]
+        s.close()
+        assert np.all(ao[10:14, 10:14] == 1.0)  # no usable normal: left alone
+        assert ao[25, 30] == 1.0  # the NaN pixel is left alone too
+        assert np.all(np.isfinite(ao)) and np.all(ao > 0.999)  # nothing spread; a flat wall is open
+
+
+# -- cube-map illumination ---------------------------------------------------------------------------
+
+def _equirect(path, fn, w=256, h=128):
+    """Write a latitude-longitude EXR of the radiance fn(direction) (the Cubemap node's layout)."""
+    from mre_graph.imageio import write_exr
+    v, u = (np.arange(h) + 0.5) / h, (np.arange(w) + 0.5) / w
+    theta, phi = np.meshgrid(v * np.pi, (u - 0.5) * 2 * np.pi, indexing="ij")
+    d = np.stack([np.sin(theta) * np.sin(phi), np.cos(theta), -np.sin(theta) * np.cos(phi)], -1)
+    write_exr(path, fn(d).astype(np.float32), half=False)
+
+
+ILLUM = """
+mre: 1
+settings: {{size: [96, 72]}}
+nodes:
+  cam: {{type: Camera, position: [0.3, 1.8, 3.2], target: [0, 0.2, 0], fov: 45}}
+  env: {{type: Cubemap, source: equirect, file: env.exr, size: 64}}
+  scene:
+    type: Scene
+    objects:
+      - {{primitive: sphere, radius: 0.8, segments: 64, color: [0, 0, 0]}}
+      - {{primitive: box, size: [0.4, 0.4, 0.4], translate: [1.0, 0.2, 0.4], color: [0, 0, 0], gi: 0}}
+  front: {{type: FillFront, shader: Constant_MRT, background: [0.2, 0.3, 0.4]}}
+  light: {{type: CubemapIllumination, diffuse: [1, 1, 1], specular: {specular}, roughness: 0}}
+links:
+  - scene.scene -> front.scene
+  - cam.camera -> front.camera
+  - front.color -> light.color
+  - front.position -> light.position
+  - front.normal -> light.normal
+  - env.cubemap -> light.cubemap
+  - cam.camera -> light.camera
+outputs: {{color: light.output, position: front.position, normal: front.normal}}
+"""
+
+
+def _illuminate(tmp_path, fn, specular=0.0, diffuse=True):
+    _equirect(tmp_path / "env.exr", fn)
+    text = ILLUM.format(specular=specular)
+    if not diffuse:
+        text = text.replace("diffuse: [1, 1, 1]", "diffuse: [0, 0, 0]")
+    s = Session.from_text(text, base_dir=tmp_path)
+    out = s.render()
+    n = world_normals(s, out["normal"])
+    p = world_points(s, out["position"])
+    cam = s.scheduler.states["cam"].outputs["camera"][0]
+    s.close()
+    gi = (out["position"][..., 3] == 1) & (out["normal"][..., 3] == 1)
+    return out, n, p, cam, gi
+
+
+def test_constant_environment_lights_like_its_radiance(tmp_path, gpu):
+    out, n, p, cam, gi = _illuminate(tmp_path, lambda d: np.broadcast_to([0.7, 0.5, 0.3], d.shape))
+    assert gi.sum() > 1000
+    np.testing.assert_allclose(out["color"][gi][:, :3], np.broadcast_to([0.7, 0.5, 0.3], (gi.sum(), 3)), rtol=2e-3)
+    off = (out["position"][..., 3] == 1) & (out["normal"][..., 3] == 0)
+    assert off.sum() > 30 and np.all(out["color"][off][:, :3] == 0)  # GI = 0: colour kept (black)
+    background = out["position"][..., 3] == 0
+    np.testing.assert_allclose(out["color"][background][:, :3], np.broadcast_to([0.2, 0.3, 0.4],
+                                                                                  (background.sum(), 3)), rtol=1e-3)
+
+
+def test_gradient_environment_matches_the_closed_form(tmp_path, gpu):
+    a, b = np.array([0.4, 0.5, 0.6]), np.array([0.3, 0.2, -0.1])
+    out, n, p, cam, gi = _illuminate(tmp_path, lambda d: a + b * d[..., 1:2])
+    expected = a + (2.0 / 3.0) * b * n[..., 1:2]  # E(n) / pi of L = a + b y
+    np.testing.assert_allclose(out["color"][gi][:, :3], expected[gi], rtol=3e-3, atol=2e-3)
+
+
+def test_mirror_reflection_of_a_direction_dependent_environment(tmp_path, gpu):
+    fn = lambda d: 0.5 + 0.4 * d  # noqa: E731  (x, y, z each map to a channel: orientation is checked)
+    out, n, p, cam, gi = _illuminate(tmp_path, fn, specular=1.0, diffuse=False)
+    v = cam.position - p[gi]
+    v /= np.linalg.norm(v, axis=-1, keepdims=True)
+    r = 2 * np.sum(n[gi] * v, axis=-1, keepdims=True) * n[gi] - v
+    # cube-map texels (64 per face) interpolate the environment: allow a texel's worth
+    np.testing.assert_allclose(out["color"][gi][:, :3], fn(r), atol=0.02)
+
+
+def test_irradiance_harmonics_are_exact_for_low_order_environments():
+    from mre_graph.environment import eval_sh, face_directions, irradiance_sh, texel_solid_angles
+    n = 24
+    d = face_directions(n)
+    env = 0.3 + 0.2 * d[..., 0:1] - 0.1 * d[..., 2:3] + 0.4 * d[..., 0:1] * d[..., 1:2]  # bands 0..2
+    env = np.broadcast_to(env, d.shape[:-1] + (3,))
+    coeffs = irradiance_sh(env)
+    normals = np.random.default_rng(0).normal(size=(50, 3))
+    normals /= np.linalg.norm(normals, axis=1, keepdims=True)
+    w = texel_solid_angles(n)[..., None]
+    brute = np.stack([np.sum(w * np.maximum(d @ m, 0)[..., None] * env, axis=(0, 1, 2)) / np.pi for m in normals])
+    # E of a band <= 2 environment is exact in 9 coefficients; the brute force integral converges as n^-2
+    np.testing.assert_allclose(eval_sh(coeffs, normals), brute, atol=3e-3)
+
+
+def test_six_faces_and_equirect_sources_agree(tmp_path, gpu):
+    from mre_graph.environment import face_directions
+    from mre_graph.imageio import write_exr
+    fn = lambda d: 0.5 + 0.4 * d  # noqa: E731
+    faces = fn(face_directions(32))
+    for name, face in zip(("px", "nx", "py", "ny", "pz", "nz"), faces):
+        write_exr(tmp_path / f"{name}.exr", face.astype(np.float32), half=False)
+    _equirect(tmp_path / "env.exr", fn, 512, 256)
+    s = Session.from_text("""
+mre: 1
+nodes:
+  a: {type: Cubemap, source: faces, px: px.exr, nx: nx.exr, py: py.exr, ny: ny.exr, pz: pz.exr, nz: nz.exr}
+  b: {type: Cubemap, source: equirect, file: env.exr, size: 32}
+outputs: {a: a.cubemap, b: b.cubemap}
+""", base_dir=tmp_path)
+    out = s.render()
+    np.testing.assert_allclose(out["a"].faces, out["b"].faces, atol=0.01)
+    s.close()
+
+
+def test_procedural_sky_and_bad_sources(tmp_path, gpu):
+    from mre_graph.errors import NodeError
+    s = Session.from_text("""
+mre: 1
+nodes:
+  sky: {type: Cubemap, size: 16, sun_intensity: 0}
+outputs: {sky: sky.cubemap}
+""", base_dir=tmp_path)
+    env = s.render("sky")
+    up = env.faces[2]  # +y face: the zenith colour at its centre
+    np.testing.assert_allclose(up[8, 8], [0.25, 0.45, 0.9], atol=0.05)
+    below = env.faces[3]
+    np.testing.assert_allclose(below, np.broadcast_to([0.3, 0.27, 0.24], below.shape), atol=1e-6)
+    s.close()
+    s = Session.from_text("""
+mre: 1
+nodes:
+  sky: {type: Cubemap, source: faces, px: a.exr}
+outputs: {sky: sky.cubemap}
+""", base_dir=tmp_path)
+    with pytest.raises(NodeError, match="file not found|needs all six"):
+        s.render()
+    s.close()
