@@ -73,8 +73,9 @@ def main() -> None:
     for technique, grid in GRID.items():
         for directions, steps, resolution, blur in itertools.product(grid["directions"], grid["steps"],
                                                                     ("full", "half"), (True, False)):
-            for pin, value in (("technique", technique), ("directions", directions), ("steps", steps),
-                               ("resolution", resolution), ("blur", blur)):
+            counts = (("directions", directions), ("steps", steps)) if technique == "horizon" else \
+                (("samples", directions), ("sample_steps", steps))
+            for pin, value in (("technique", technique), *counts, ("resolution", resolution), ("blur", blur)):
                 session.set(f"ssao.{pin}", value)
             times = Samples()
             for i in range(args.repeats + 1):
@@ -88,7 +89,8 @@ def main() -> None:
     front = pareto([(r[6], r[7]) for r in results])
     table = Table(f"SSAO at {w}x{h}: time and RMSE against ray-traced AO ({args.rays} rays/pixel, radius "
                   f"{RADIUS}), median of {args.repeats}",
-                  ["technique", "directions", "steps", "resolution", "blur", "taps", "ms", "RMSE", "Pareto"])
+                  ["technique", "directions or samples", "steps", "resolution", "blur", "taps", "ms", "RMSE",
+                   "Pareto"])
     for r, on_front in sorted(zip(results, front), key=lambda x: x[0][6]):
         table.add(*r, "*" if on_front else "")
     info = machine_info(session.gpu)

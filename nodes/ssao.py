@@ -11,10 +11,12 @@ class SSAO(Node):
     """Screen-space ambient occlusion from FillFront's position and normal buffers.
 
     ``hemisphere``: point samples in the normal's hemisphere out to ``radius`` (the
-    seed's interleaved SSAO family; ``steps`` > 1 marches each direction instead, which
-    is costlier and more accurate). ``horizon``: horizon-based
+    seed's interleaved SSAO family; ``sample_steps`` > 1 marches each direction instead,
+    costlier and more accurate). ``horizon`` (the default): horizon-based
     cosine-weighted visibility per screen slice (GTAO class). Both rotate their samples
-    per pixel in a 4x4 interleave that the depth- and normal-aware blur removes.
+    per pixel in a 4x4 interleave that the depth-aware blur removes. The defaults (horizon,
+    2 slices x 8 steps, half resolution, blurred) sit at the knee of the speed/error
+    Pareto front measured by benchmarks/bench_ssao.py.
     Output: AO in [0, 1] (1 = open), full resolution; 1 on the background and where
     the GI flag is 0. Samples leaving the screen count as open (no dark border).
     """
@@ -25,25 +27,26 @@ class SSAO(Node):
     camera = Input("camera", doc="the camera FillFront used")
     technique = Input("enum", "horizon", choices=("horizon", "hemisphere"))
     radius = Input("float", 0.5, min=1e-9, doc="occlusion radius in world units")
-    directions = Input("int", 4, min=1, max=256, doc="hemisphere: samples (directions); horizon: slices")
-    steps = Input("int", 4, min=1, max=64,
-                  doc="horizon: steps per side; hemisphere: samples along each direction (1: the "
-                      "classic point-sampled SSAO)")
+    directions = Input("int", 2, min=1, max=64, doc="horizon: slices through the view vector")
+    steps = Input("int", 8, min=1, max=64, doc="horizon: steps per side of a slice")
+    samples = Input("int", 16, min=1, max=256, doc="hemisphere: sample directions")
+    sample_steps = Input("int", 1, min=1, max=64,
+                         doc="hemisphere: samples along each direction (1: the classic point-sampled SSAO)")
     bias = Input("float", 0.06, min=0.0, max=1.0,
                  doc="hemisphere: depth tolerance and origin lift, as a fraction of the radius")
     falloff = Input("float", 1.0, min=0.0, max=1.0,
                     doc="horizon: fade from falloff * radius to radius (1: a hard cut at the radius)")
     intensity = Input("float", 1.0, min=0.0, max=4.0, doc="ao' = 1 - intensity * (1 - ao)")
     power = Input("float", 1.0, min=0.01, max=16.0, doc="ao' = ao' ^ power")
-    resolution = Input("enum", "full", choices=("full", "half"), doc="resolution of the AO samples")
+    resolution = Input("enum", "half", choices=("half", "full"), doc="resolution of the AO samples")
     blur = Input("bool", True, doc="depth- and normal-aware blur (removes the interleave pattern)")
     blur_radius = Input("int", 2, min=0, max=8, doc="blur window half-width in AO pixels")
     depth_tolerance = Input("float", 0.03, min=1e-6, max=10.0,
                             doc="blur: relative depth difference that halves a tap's weight")
     ao = Output("texture", doc="ambient occlusion, 1 = unoccluded")
 
-    def evaluate(self, ctx, position, normal, camera, technique, radius, directions, steps, bias, falloff,
-                 intensity, power, resolution, blur, blur_radius, depth_tolerance):
+    def evaluate(self, ctx, position, normal, camera, technique, radius, directions, steps, samples, sample_steps,
+                 bias, falloff, intensity, power, resolution, blur, blur_radius, depth_tolerance):
         w, h = position.size
         scale = 2 if resolution == "half" else 1
         raw = ctx.texture(((w + scale - 1) // scale, (h + scale - 1) // scale), "rg32f", "data")  # (ao, z)
@@ -51,9 +54,12 @@ class SSAO(Node):
         common = {"tP": camera.projection(w / h), "scale": scale, "intensity": intensity, "power": power}
         out = ctx.texture((w, h), "r16f", "data")
         try:
+            if technique == "horizon":
+                counts = {"directions": directions, "steps": steps}
+            else:
+                counts = {"directions": samples, "steps": sample_steps}
             ctx.run_pass(f"ssao_{technique}.glsl", raw, inputs=inputs,
-                         uniforms=dict(common, radius=radius, bias=bias, falloff=falloff,
-                                       directions=directions, steps=steps))
+                         uniforms=dict(common, radius=radius, bias=bias, falloff=falloff, **counts))
             if blur and blur_radius > 0:
                 ctx.run_pass("ssao_blur.glsl", out, inputs=dict(inputs, ao=Sample(raw, "nearest")),
                              uniforms=dict(common, radius=blur_radius, depthTolerance=depth_tolerance))

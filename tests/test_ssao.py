@@ -64,26 +64,28 @@ def demo_errors(tmp_path_factory):
     """RMSE of each technique at its defaults, and of hemisphere at the horizon's cost."""
     tmp = tmp_path_factory.mktemp("ao")
     errors = {}
+    # horizon's defaults: 2 slices x 8 steps x 2 sides = 32 taps per AO pixel, half resolution, blurred;
+    # at the same cost: the seed's point-sampled hemisphere with 32 samples, and 8 marched directions x 4
     for name, technique, extra in (("horizon", "horizon", ""), ("hemisphere", "hemisphere", ""),
-                                   ("hemisphere_equal_cost", "hemisphere", ", directions: 32, steps: 1")):
+                                   ("hemisphere_32_points", "hemisphere", ", samples: 32, sample_steps: 1"),
+                                   ("hemisphere_8x4_marched", "hemisphere", ", samples: 8, sample_steps: 4")):
         ao, hit, gt = run(tmp, ao_patch(technique, extra=extra))
         errors[name] = rmse(ao, hit, gt)
-        errors[name + "_max_pixels"] = int(hit.sum())
+        errors[name + "_pixels"] = int(hit.sum())
     return errors
 
 
 def test_rmse_against_ray_traced_ao_on_the_demo_scene(demo_errors):
-    # measured here: horizon 0.045, hemisphere 0.043 (defaults, 192x108, 128 reference rays,
-    # whose own noise is part of it); the bounds leave a third on top
-    assert demo_errors["horizon"] < 0.06, demo_errors
-    assert demo_errors["hemisphere"] < 0.06, demo_errors
-    assert demo_errors["horizon_max_pixels"] > 5000
+    # measured here: horizon 0.058, hemisphere 0.083 (defaults, 192x108, 128 reference
+    # rays, whose own noise is part of it); the bounds leave about a third on top
+    assert demo_errors["horizon"] < 0.075, demo_errors
+    assert demo_errors["hemisphere"] < 0.11, demo_errors
+    assert demo_errors["horizon_pixels"] > 5000
 
 
 def test_horizon_at_least_as_accurate_as_hemisphere_at_equal_cost(demo_errors):
-    # horizon's defaults: 4 slices x 4 steps x 2 sides = 32 taps; the seed's point-sampled
-    # hemisphere with 32 samples (steps 1) costs the same
-    assert demo_errors["horizon"] <= demo_errors["hemisphere_equal_cost"], demo_errors
+    assert demo_errors["horizon"] <= demo_errors["hemisphere_32_points"], demo_errors
+    assert demo_errors["horizon"] <= demo_errors["hemisphere_8x4_marched"], demo_errors
 
 
 def test_background_and_gi_off_pixels_are_untouched(tmp_path, gpu):

@@ -18,6 +18,7 @@ inputs:
   radius: ssao.radius
   directions: ssao.directions
   steps: ssao.steps
+  samples: ssao.samples
   resolution: ssao.resolution
   blur: ssao.blur
   intensity: ssao.intensity
