@@ -167,7 +167,7 @@ def fill_front(mesh_file: Path, w: int, h: int, repeats: int) -> tuple[Samples, 
 
 
 def pyrender_times(mesh_file: Path, w: int, h: int, repeats: int) -> dict | None:
-    env = dict(os.environ, PYOPENGL_PLATFORM="egl")
+    env = dict(os.environ, PYOPENGL_PLATFORM="egl", PYGLET_HEADLESS="true")  # no X server on GPU machines
     root = str(Path(__file__).resolve().parents[1])
     cmd = [sys.executable, "-c", PYRENDER_WORKER, str(mesh_file), str(w), str(h), str(repeats),
            json.dumps(list(EYE)), json.dumps(list(TARGET)), str(FOV), root]

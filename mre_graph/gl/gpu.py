@@ -12,7 +12,7 @@ import numpy as np
 
 from ..errors import MreError
 from .passes import FULLSCREEN_VS, LOCAL_SIZE, PASS_MODES, compute_source, fragment_source
-from .shaders import LINE_BASE, ShaderLibrary, ShaderSource, line_directive, shader_error, split_version
+from .shaders import ShaderLibrary, ShaderSource, line_base, shader_error, split_version
 from .textures import Format, Texture, TexturePool, get_format
 
 BACKENDS = ("auto", "egl", "x11", "wgl", "darwin")
@@ -51,10 +51,15 @@ def create_context(backend: str = "auto") -> moderngl.Context:
             kwargs["backend"] = "egl"
     else:
         kwargs["backend"] = backend
-    try:
-        return moderngl.create_standalone_context(require=330, **kwargs)
-    except Exception as exc:  # the driver's own message is the useful part
-        raise MreError(f"cannot create an OpenGL 3.3 context with backend '{backend}': {exc}") from None
+    # ask for the newest core profile first: some drivers (NVIDIA) hand out exactly the
+    # version required, and 3.3 has no compute shaders
+    error = None
+    for version in (460, 450, 430, 330):
+        try:
+            return moderngl.create_standalone_context(require=version, **kwargs)
+        except Exception as exc:  # the driver's own message is the useful part
+            error = exc
+    raise MreError(f"cannot create an OpenGL 3.3 context with backend '{backend}': {error}") from None
 
 
 class GPU:
@@ -111,11 +116,12 @@ class GPU:
 
         def build():
             texts, files = {}, []
+            base = line_base(max(s.max_lines for s in sources.values()))
             for stage, src in sources.items():
                 stage_defines = dict(defines, **{f"MRE_{stage.upper()}": 1})
-                texts[stage + "_shader"] = _with_version(src, stage_defines, len(files))
+                texts[stage + "_shader"] = _with_version(src.text(base, len(files)), stage_defines)
                 files += src.files
-            return self._compile(lambda: self.ctx.program(**texts), files, "program")
+            return self._compile(lambda: self.ctx.program(**texts), files, "program", base)
         return self._cached(key, stamps, build)
 
     def _cached(self, key: tuple, stamps: tuple, build):
@@ -128,11 +134,11 @@ class GPU:
         self._programs[key] = (stamps, program)
         return program
 
-    def _compile(self, make, files: list[Path], what: str):
+    def _compile(self, make, files: list[Path], what: str, base: int):
         try:
             return make()
         except moderngl.Error as exc:
-            raise shader_error(str(exc), files, what) from None
+            raise shader_error(str(exc), files, what, base) from None
 
     def pass_program(self, shader: str | Path, formats: list[Format], defines: Mapping[str, Any] | None,
                      base: Path | None, mode: str):
@@ -141,12 +147,13 @@ class GPU:
         key = ("pass", mode, tuple(source.files), tuple(f.name for f in formats), tuple(sorted(defines.items())))
 
         def build():
+            base = source.base  # the generated wrapper is file 0, well under base lines
             if mode == "compute":
-                text = compute_source(source.text, [f.image for f in formats], defines)
-                return self._compile(lambda: self.ctx.compute_shader(text), source.files, "compute pass")
-            text = fragment_source(source.text, len(formats), defines)
+                text = compute_source(source.text(base), [f.image for f in formats], defines)
+                return self._compile(lambda: self.ctx.compute_shader(text), source.files, "compute pass", base)
+            text = fragment_source(source.text(base), len(formats), defines)
             return self._compile(lambda: self.ctx.program(vertex_shader=FULLSCREEN_VS, fragment_shader=text),
-                                 source.files, "fragment pass")
+                                 source.files, "fragment pass", base)
         return self._cached(key, source.loaded_stamps, build)
 
     # -- textures and samplers ----------------------------------------------------------------
@@ -237,24 +244,11 @@ class GPU:
         self.ctx.release()
 
 
-def _with_version(source: ShaderSource, defines: Mapping[str, Any], offset: int) -> str:
-    """Prefix a draw-stage source (which must not carry #version) with version and defines."""
-    version, text = split_version(source.text, 330)
-    if offset:  # renumber #line file indices so that all stages index one file list
-        text = _renumber(text, offset)
+def _with_version(text: str, defines: Mapping[str, Any]) -> str:
+    """Prefix a draw-stage source with its #version (at least 330) and the defines."""
+    version, text = split_version(text, 330)
     header = f"#version {version}\n" + "".join(f"#define {k} {_fmt(v)}\n" for k, v in sorted(defines.items()))
     return header + text
-
-
-def _renumber(text: str, offset: int) -> str:
-    out = []
-    for line in text.splitlines(keepends=True):
-        parts = line.split()
-        if len(parts) == 3 and parts[0] == "#line":
-            index = int(parts[2])
-            line = line_directive(index + offset, int(parts[1]) - index * LINE_BASE)
-        out.append(line)
-    return "".join(out)
 
 
 def _fmt(v: Any) -> str:

@@ -34,7 +34,7 @@ void main() {
 def _header(version: int, mode: str, defines: dict[str, object]) -> str:
     lines = [f"#version {version}", f"#define MRE_{mode.upper()} 1"]
     lines += [f"#define {k} {_define_value(v)}" for k, v in sorted(defines.items())]
-    return "\n".join(lines) + "\n#line 1 0\n" + _PRELUDE
+    return "\n".join(lines) + "\n#line 1\n" + _PRELUDE
 
 
 def _define_value(value: object) -> str:
@@ -55,7 +55,7 @@ def _call(n_outputs: int, prefix: str) -> str:
 def fragment_source(body: str, n_outputs: int, defines: dict[str, object]) -> str:
     body = split_version(body, 330)[1]
     outs = "".join(f"layout(location = {i}) out vec4 mre_out{i};\n" for i in range(n_outputs))
-    main = f"\n#line 1 0\n{outs}void main() {{\n    ivec2 p = ivec2(gl_FragCoord.xy);\n    {_call(n_outputs, 'mre_out')}\n}}\n"
+    main = f"\n#line 1\n{outs}void main() {{\n    ivec2 p = ivec2(gl_FragCoord.xy);\n    {_call(n_outputs, 'mre_out')}\n}}\n"
     return _header(330, "fragment", defines) + body + main
 
 
@@ -66,7 +66,7 @@ def compute_source(body: str, image_formats: list[str], defines: dict[str, objec
                      for i, fmt in enumerate(image_formats))
     locals_ = "".join(f"    vec4 mre_out{i};\n" for i in range(n))
     stores = "".join(f"    imageStore(mre_img{i}, p, mre_out{i});\n" for i in range(n))
-    main = (f"\n#line 1 0\nlayout(local_size_x = {LOCAL_SIZE[0]}, local_size_y = {LOCAL_SIZE[1]}) in;\n"
+    main = (f"\n#line 1\nlayout(local_size_x = {LOCAL_SIZE[0]}, local_size_y = {LOCAL_SIZE[1]}) in;\n"
             f"{images}void main() {{\n    ivec2 p = ivec2(gl_GlobalInvocationID.xy);\n"
             f"    if (p.x >= mre_size.x || p.y >= mre_size.y) return;\n{locals_}"
             f"    {_call(n, 'mre_out')}\n{stores}}}\n")

@@ -11,9 +11,10 @@ from ..errors import Diagnostic, Location, ShaderError
 _INCLUDE = re.compile(r'^\s*#\s*include\s+[<"]([^">]+)[">]\s*$')
 # Mesa: "0:12(5): error: ..."   NVIDIA: "0(12) : error C0000: ..."
 _LOG_LINE = re.compile(r"^\s*(?:ERROR:\s*)?(\d+)[:(](\d+)\)?(?:\((\d+)\))?\s*:?\s*(.*)$")
-# Each file's lines are numbered from index * LINE_BASE, so that a driver's line number alone
-# names the file (drivers disagree on, and sometimes misreport, #line source-string numbers).
-LINE_BASE = 100000
+# Each file's lines are numbered from index * base (base: a power of ten above the longest
+# file's length), so that a driver's line number alone names the file: drivers disagree on
+# #line source-string numbers (NVIDIA refuses them, Mesa sometimes misreports them) and
+# NVIDIA refuses large line numbers.
 _VERSION = re.compile(r"^[ \t]*#[ \t]*version[ \t]+(\d+)[^\n]*$", re.MULTILINE)
 
 
@@ -27,14 +28,29 @@ def split_version(text: str, minimum: int) -> tuple[int, str]:
 
 @dataclass
 class ShaderSource:
-    """GLSL text assembled from files, with ``#line`` markers naming each file by index."""
+    """GLSL assembled from files: text chunks and (file index, line) markers for ``#line``."""
 
-    text: str
-    files: list[Path] = field(default_factory=list)  # index i+1 in #line directives
+    chunks: list = field(default_factory=list)  # str, or (file index 1.., line) markers
+    files: list[Path] = field(default_factory=list)
+    max_lines: int = 0
     loaded_stamps: tuple = ()
 
     def stamps(self) -> tuple:
         return tuple(_stamp(f) for f in self.files)
+
+    @property
+    def base(self) -> int:
+        return line_base(self.max_lines)
+
+    def text(self, base: int | None = None, offset: int = 0) -> str:
+        """The source with ``#line`` numbers (index + offset) * base + line."""
+        base = base or self.base
+        return "".join(c if isinstance(c, str) else f"#line {(c[0] + offset) * base + c[1]}\n"
+                       for c in self.chunks)
+
+
+def line_base(max_lines: int) -> int:
+    return 10 ** len(str(max(max_lines, 99) + 1))
 
 
 def _stamp(path: Path) -> tuple[int, int]:
@@ -90,13 +106,11 @@ class ShaderLibrary:
         return source
 
     def _read(self, name: str | Path, base: Path | None) -> ShaderSource:
-        source = ShaderSource("")
-        chunks: list[str] = []
-        self._expand(self.find(name, base), source, chunks, stack=[])
-        source.text = "".join(chunks)
+        source = ShaderSource()
+        self._expand(self.find(name, base), source, source.chunks, stack=[])
         return source
 
-    def _expand(self, path: Path, source: ShaderSource, chunks: list[str], stack: list[Path]) -> None:
+    def _expand(self, path: Path, source: ShaderSource, chunks: list, stack: list[Path]) -> None:
         if path in stack:
             chain = " -> ".join(p.name for p in stack + [path])
             raise ShaderError(Diagnostic(f"#include cycle: {chain}", Location(str(path))))
@@ -108,7 +122,8 @@ class ShaderLibrary:
             lines = path.read_text(encoding="utf-8").splitlines()
         except OSError as exc:
             raise ShaderError(Diagnostic(f"cannot read shader: {exc}", Location(str(path)))) from None
-        chunks.append(line_directive(index, 1))
+        source.max_lines = max(source.max_lines, len(lines) + 1)
+        chunks.append((index, 1))
         for number, line in enumerate(lines, start=1):
             match = _INCLUDE.match(line)
             if match:
@@ -117,16 +132,12 @@ class ShaderLibrary:
                 except ShaderError as exc:
                     raise ShaderError(Diagnostic(exc.diagnostics[0].message, Location(str(path), number))) from None
                 self._expand(target, source, chunks, stack + [path])
-                chunks.append(line_directive(index, number + 1))
+                chunks.append((index, number + 1))
             else:
                 chunks.append(line + "\n")
 
 
-def line_directive(index: int, line: int) -> str:
-    return f"#line {index * LINE_BASE + line} {index}\n"
-
-
-def shader_error(log: str, files: list[Path], what: str) -> ShaderError:
+def shader_error(log: str, files: list[Path], what: str, base: int) -> ShaderError:
     """Turn a driver's compile/link log into a ShaderError naming file and line."""
     diagnostics = []
     for raw in log.splitlines():
@@ -134,7 +145,7 @@ def shader_error(log: str, files: list[Path], what: str) -> ShaderError:
         if not match:
             continue
         number, message = int(match.group(2)), match.group(4).strip()
-        index, line = divmod(number, LINE_BASE)
+        index, line = divmod(number, base)
         if 1 <= index <= len(files):
             loc = Location(str(files[index - 1]), line)
         else:

@@ -100,9 +100,11 @@ class Texture:
         """Float32 pixels, shape (height, width, components), top row first."""
         dtype = {"f1": np.uint8, "f2": np.float16, "f4": np.float32}[self.format.dtype]
         raw = np.frombuffer(self.gl.read(alignment=1), dtype=dtype)
-        pixels = raw.reshape(self.size[1], self.size[0], self.format.components)
-        pixels = pixels.astype(np.float32) / 255.0 if dtype is np.uint8 else pixels.astype(np.float32)
-        return np.ascontiguousarray(pixels[::-1])
+        rows = raw.reshape(self.size[1], self.size[0], self.format.components)[::-1]
+        pixels = rows.astype(np.float32)  # one copy: flips and converts together
+        if dtype is np.uint8:
+            pixels *= 1.0 / 255.0
+        return pixels
 
     def write(self, pixels: np.ndarray) -> None:
         """Upload pixels given top row first, shape (height, width, components)."""
