@@ -233,3 +233,19 @@ def test_failed_frame_of_a_sequence_leaves_no_partial_file(mre, tmp_path):
     r = mre("render", "seq.yaml", "-o", "s.png", "--frames", "2")
     assert_one_line_error(r, "frame.exr")
     assert not list(tmp_path.glob("s_*")) and not list(tmp_path.glob(".s*"))
+
+
+def _shipped_patches():
+    from mre_graph.resources import resource_dir
+    return sorted(p.name for p in resource_dir("patches").glob("*.yaml"))
+
+
+@pytest.mark.parametrize("name", _shipped_patches())
+def test_every_shipped_patch_renders(mre, tmp_path, name):
+    from mre_graph.resources import resource_dir
+    patch = resource_dir("patches") / name
+    assert mre("validate", patch).returncode == 0
+    r = mre("render", patch, "-o", "out.exr", "--size", "64x36")
+    assert r.returncode == 0, r.stderr
+    image = read_exr(tmp_path / "out.exr")
+    assert image.shape[:2] == (36, 64) and np.all(np.isfinite(image)) and image[..., :3].max() > 0
