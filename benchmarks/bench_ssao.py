@@ -22,28 +22,12 @@ HERE = Path(__file__).parent
 sys.path.insert(0, str(HERE.parent / "tests"))
 
 from raycast import RayCaster, ambient_occlusion, world_normals, world_points  # noqa: E402
+from test_ssao import ao_patch  # noqa: E402  (the scene the tests check)
 
-from mre_graph.benchmark import Samples, Table, machine_info, machine_tag, write_report  # noqa: E402
+from mre_graph.benchmark import Samples, Table, machine_info, machine_tag, plot_tradeoff, write_report  # noqa: E402
 from mre_graph.session import Session  # noqa: E402
 
 RADIUS = 0.5
-PATCH = """
-mre: 1
-settings: {{size: [{w}, {h}]}}
-nodes:
-  cam: {{type: Camera, position: [7, 4.5, 9], target: [0, 0.8, 0], fov: 38}}
-  scene: {{type: DemoScene}}
-  front: {{type: FillFront, shader: Constant_MRT}}
-  ssao: {{type: SSAO, radius: {radius}}}
-links:
-  - scene.scene -> front.scene
-  - cam.camera -> front.camera
-  - front.position -> ssao.position
-  - front.normal -> ssao.normal
-  - cam.camera -> ssao.camera
-outputs: {{ao: ssao.ao, position: front.position, normal: front.normal}}
-"""
-
 GRID = {
     "horizon": {"directions": [2, 4, 8], "steps": [2, 4, 8]},
     "hemisphere": {"directions": [8, 16, 32], "steps": [1, 2, 4]},
@@ -62,7 +46,7 @@ def main() -> None:
     ap.add_argument("--out", default=str(HERE / "results"))
     args = ap.parse_args()
     w, h = (int(v) for v in args.size.split("x"))
-    session = Session.from_text(PATCH.format(w=w, h=h, radius=RADIUS), base_dir=HERE, profile=True)
+    session = Session.from_text(ao_patch(size=(w, h), extra=f", radius: {RADIUS}"), base_dir=HERE, profile=True)
     out = session.render(["position", "normal"])
     hit = (out["position"][..., 3] == 1) & (out["normal"][..., 3] > 0)
     points = world_points(session, out["position"])[hit]
@@ -102,26 +86,9 @@ def main() -> None:
 
 
 def plot(results, front, path: Path) -> None:
-    try:
-        import matplotlib
-        matplotlib.use("Agg")
-        import matplotlib.pyplot as plt
-    except ImportError:
-        print("matplotlib not installed: no plot")
-        return
-    fig, ax = plt.subplots(figsize=(7, 4.5))
-    for technique, marker in (("horizon", "o"), ("hemisphere", "^")):
-        pts = [(r[6], r[7]) for r in results if r[0] == technique]
-        ax.scatter(*zip(*pts), marker=marker, label=technique, alpha=0.7)
-    best = sorted((r[6], r[7]) for r, f in zip(results, front) if f)
-    ax.plot(*zip(*best), "k--", linewidth=1, label="Pareto front")
-    ax.set_xscale("log")
-    ax.set_xlabel("SSAO time (ms)")
-    ax.set_ylabel("RMSE against ray-traced AO")
-    ax.legend()
-    fig.tight_layout()
-    fig.savefig(path, dpi=120)
-    print(f"wrote {path}")
+    series = {t: [(r[6], r[7], "") for r in results if r[0] == t] for t in ("horizon", "hemisphere")}
+    plot_tradeoff(series, path, "SSAO time (ms)", "RMSE against ray-traced AO", "SSAO: speed against error",
+                  front=[(r[6], r[7]) for r, on in zip(results, front) if on])
 
 
 if __name__ == "__main__":

@@ -23,38 +23,10 @@ HERE = Path(__file__).parent
 sys.path.insert(0, str(HERE.parent / "tests"))
 
 from raycast import RayCaster, world_normals, world_points  # noqa: E402
+from test_vsm import SUN, shadow_patch  # noqa: E402  (the scene the tests check)
 
-from mre_graph.benchmark import Samples, Table, machine_info, machine_tag, write_report  # noqa: E402
+from mre_graph.benchmark import Samples, Table, machine_info, machine_tag, plot_tradeoff, write_report  # noqa: E402
 from mre_graph.session import Session  # noqa: E402
-
-SUN = np.array([-0.7, -0.8, -0.35])
-PATCH = """
-mre: 1
-settings: {size: [480, 360]}
-nodes:
-  cam: {type: Camera, position: [-1.5, 4.5, 4.0], target: [-0.8, 0, -0.6], fov: 55}
-  sun: {type: DirectionalLight, direction: [-0.7, -0.8, -0.35]}
-  scene:
-    type: Scene
-    objects:
-      - {primitive: plane, size: [8, 0, 8], color: [1, 1, 1]}
-      - {primitive: box, size: [1, 1.2, 1], translate: [-0.8, 0.6, 0.2], rotate: [0, 20, 0], color: [1, 1, 1]}
-      - {primitive: sphere, radius: 0.5, segments: 48, translate: [1.0, 1.4, -0.3], color: [1, 1, 1]}
-      - {primitive: cylinder, radius: 0.08, height: 2.0, segments: 16, translate: [0.5, 1.0, 1.2], color: [1, 1, 1]}
-  shadowmap: {type: VSMShadowMap}
-  blur: {type: Blur, technique: gaussian}
-  front: {type: FillFront, shader: Constant_MRT_VSM}
-links:
-  - scene.scene -> shadowmap.scene
-  - sun.light -> shadowmap.light
-  - shadowmap.moments -> blur.input
-  - blur.output -> front.shadow
-  - scene.scene -> front.scene
-  - cam.camera -> front.camera
-  - sun.light -> front.light
-outputs: {color: front.color, position: front.position, normal: front.normal}
-"""
-
 
 def band(truth: np.ndarray, hit: np.ndarray, r: int = 3) -> np.ndarray:
     lit = np.where(hit, truth, 0.5)
@@ -76,13 +48,13 @@ def main() -> None:
     ap.add_argument("--repeats", type=int, default=3)
     ap.add_argument("--out", default=str(HERE / "results"))
     args = ap.parse_args()
-    session = Session.from_text(PATCH, base_dir=HERE, profile=True)
+    session = Session.from_text(shadow_patch(image=(480, 360)), base_dir=HERE, profile=True)
     out = session.render(["position", "normal"])
     hit = out["position"][..., 3] == 1
     points = world_points(session, out["position"])[hit]
     normals = world_normals(session, out["normal"])[hit]
     scene = session.scheduler.states["scene"].outputs["scene"][0]
-    direction = SUN / np.linalg.norm(SUN)
+    direction = np.array(SUN) / np.linalg.norm(SUN)
     occluded = RayCaster(scene.world_triangles()).occluded(points + normals * 2e-3, -direction * np.ones_like(points))
     truth = np.full(hit.shape, np.nan)
     truth[hit] = np.where(occluded, 0.0, 1.0)
@@ -119,28 +91,10 @@ def main() -> None:
 
 
 def plot(rows, path: Path) -> None:
-    try:
-        import matplotlib
-        matplotlib.use("Agg")
-        import matplotlib.pyplot as plt
-    except ImportError:
-        print("matplotlib not installed: no plot")
-        return
-    fig, ax = plt.subplots(figsize=(7, 4.5))
-    for fmt, marker in (("rg32f", "o"), ("rg16f", "x")):
-        pts = [(t, mae, s, r) for s, r, f, t, w, mae in rows if f == fmt]
-        if pts:
-            ax.scatter([p[0] for p in pts], [p[1] for p in pts], marker=marker, label=fmt)
-            for t, mae, s, r in pts:
-                ax.annotate(f"{s}/{r:g}", (t, mae), fontsize=6)
-    ax.set_xscale("log")
-    ax.set_xlabel("shadow + blur time (ms)")
-    ax.set_ylabel("mean abs visibility error")
-    ax.legend()
-    ax.set_title("VSM: speed against error (labels: map size / blur radius)")
-    fig.tight_layout()
-    fig.savefig(path, dpi=120)
-    print(f"wrote {path}")
+    series = {fmt: [(t, mae, f"{size}/{radius:g}") for size, radius, f, t, wrong, mae in rows if f == fmt]
+              for fmt in ("rg32f", "rg16f")}
+    plot_tradeoff(series, path, "shadow + blur time (ms)", "mean abs visibility error",
+                  "VSM: speed against error (labels: map size / blur radius)")
 
 
 if __name__ == "__main__":

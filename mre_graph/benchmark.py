@@ -142,3 +142,38 @@ def write_report(name: str, tables: Sequence[Table], info: dict[str, Any], out_d
     if not quiet:
         print(text)
     return md, js
+
+
+def plot_tradeoff(series: dict[str, list[tuple[float, float, str]]], path: str | Path, xlabel: str, ylabel: str,
+                  title: str, front: list[tuple[float, float]] | None = None) -> Path | None:
+    """A speed/error scatter (log time axis), one marker per series, optional Pareto line.
+
+    Needs matplotlib; without it nothing is written and None is returned.
+    """
+    try:
+        import matplotlib
+        matplotlib.use("Agg")
+        import matplotlib.pyplot as plt
+    except ImportError:
+        print("matplotlib not installed: no plot")
+        return None
+    fig, ax = plt.subplots(figsize=(7, 4.5))
+    for (label, points), marker in zip(series.items(), "o^xsd"):
+        if not points:
+            continue
+        ax.scatter([p[0] for p in points], [p[1] for p in points], marker=marker, label=label, alpha=0.75)
+        for x, y, note in points:
+            if note:
+                ax.annotate(note, (x, y), fontsize=6)
+    if front:
+        ax.plot(*zip(*sorted(front)), "k--", linewidth=1, label="Pareto front")
+    ax.set_xscale("log")
+    ax.set_xlabel(xlabel)
+    ax.set_ylabel(ylabel)
+    ax.set_title(title)
+    ax.legend()
+    fig.tight_layout()
+    fig.savefig(path, dpi=120)
+    plt.close(fig)
+    print(f"wrote {path}")
+    return Path(path)

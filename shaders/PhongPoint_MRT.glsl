@@ -1,17 +1,8 @@
 // PhongPoint (MRT): per-pixel Phong lit by a point light with attenuation.
 #include "front.glsl"
 #include "phong.glsl"
-#ifdef MRE_SHADOW
-#include "vsm.glsl"
-#endif
 
 #ifdef MRE_FRAGMENT
-#ifdef MRE_SHADOW
-vec3 mre_direct() { return mre_shadow_factor(PosW); }
-#else
-vec3 mre_direct() { return vec3(1.0); }
-#endif
-
 void main() {
     vec3 N = mre_normal_world();
     vec3 toLight = lPos - PosW;

@@ -57,3 +57,18 @@ bool ssao_active(vec4 position, vec4 normal) {
     return position.w > 0.0 && normal.a > 0.0 && dot(normal.xyz, normal.xyz) > 1e-12
         && !any(isnan(position.xyz)) && !any(isinf(position.xyz)) && !any(isnan(normal.xyz));
 }
+
+// The G-buffer at a full-resolution texel: false where SSAO does not apply.
+bool ssao_load(ivec2 texel, out vec4 position, out vec3 normal) {
+    position = texelFetch(positions, texel, 0);
+    vec4 n = texelFetch(normals, texel, 0);
+    normal = vec3(0.0, 0.0, 1.0);
+    if (!ssao_active(position, n)) return false;
+    normal = normalize(n.xyz);
+    return true;
+}
+
+// the occlusion radius in pixels at a view-space depth
+float ssao_pixels(float radius, float z) {
+    return radius * tP[1][1] * 0.5 * float(ssao_full_size().y) / max(-z, 1e-30);
+}

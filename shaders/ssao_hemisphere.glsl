@@ -11,17 +11,15 @@ uniform int steps;
 
 vec4 mre_pixel(ivec2 pixel) {
     ivec2 src = ssao_source(pixel);
-    vec4 P = texelFetch(positions, src, 0);
-    vec4 Nn = texelFetch(normals, src, 0);
-    if (!ssao_active(P, Nn)) return vec4(1.0, 0.0, 0.0, 0.0);
-    vec3 N = normalize(Nn.xyz);
+    vec4 P;
+    vec3 N;
+    if (!ssao_load(src, P, N)) return vec4(1.0, 0.0, 0.0, 0.0);
     vec3 T = normalize(abs(N.z) < 0.999 ? cross(N, vec3(0.0, 0.0, 1.0)) : cross(N, vec3(1.0, 0.0, 0.0)));
     vec3 B = cross(N, T);
     float jitter = ssao_interleave(pixel);
     float tolerance = bias * radius;  // absorbs the depth buffer's per-pixel discretisation
     // a radius under a pixel is below what the depth buffer resolves
-    if (radius * tP[1][1] * 0.5 * float(ssao_full_size().y) / max(-P.z, 1e-30) < 1.0)
-        return vec4(1.0, P.z, 0.0, 0.0);
+    if (ssao_pixels(radius, P.z) < 1.0) return vec4(1.0, P.z, 0.0, 0.0);
     vec3 origin = P.xyz + N * tolerance;
     float occluded = 0.0;
     for (int i = 0; i < directions; ++i) {

@@ -11,14 +11,13 @@ uniform int steps;       // per side
 
 vec4 mre_pixel(ivec2 pixel) {
     ivec2 src = ssao_source(pixel);
-    vec4 P = texelFetch(positions, src, 0);
-    vec4 Nn = texelFetch(normals, src, 0);
-    if (!ssao_active(P, Nn)) return vec4(1.0, 0.0, 0.0, 0.0);
-    vec3 N = normalize(Nn.xyz);
+    vec4 P;
+    vec3 N;
+    if (!ssao_load(src, P, N)) return vec4(1.0, 0.0, 0.0, 0.0);
     vec3 V = normalize(-P.xyz);
     vec2 here = vec2(src) + 0.5;
     // the radius in pixels at this depth
-    float pixels = radius * tP[1][1] * 0.5 * float(ssao_full_size().y) / max(-P.z, 1e-30);
+    float pixels = ssao_pixels(radius, P.z);
     if (pixels < 1.0) return vec4(1.0, P.z, 0.0, 0.0);
     float jitter = ssao_interleave(pixel);
     float visibility = 0.0;
