@@ -249,3 +249,35 @@ def test_every_shipped_patch_renders(mre, tmp_path, name):
     assert r.returncode == 0, r.stderr
     image = read_exr(tmp_path / "out.exr")
     assert image.shape[:2] == (36, 64) and np.all(np.isfinite(image)) and image[..., :3].max() > 0
+
+
+def test_sequence_progress_bar_on_a_terminal(tmp_path, simple):
+    import os
+    import pty
+    import subprocess
+
+    from conftest import mre_command
+
+    master, slave = pty.openpty()
+    try:
+        r = subprocess.run(mre_command() + ["render", str(simple), "-o", "p.png", "--frames", "3"], cwd=tmp_path,
+                           stdout=subprocess.PIPE, stderr=slave, timeout=120)
+        os.close(slave)
+        slave = None
+        chunks = []
+        while True:
+            try:
+                data = os.read(master, 4096)
+            except OSError:
+                break
+            if not data:
+                break
+            chunks.append(data)
+    finally:
+        if slave is not None:
+            os.close(slave)
+        os.close(master)
+    text = b"".join(chunks).decode()
+    assert r.returncode == 0
+    assert "3/3 frames" in text and "[" in text and "#" in text
+    assert sorted(p.name for p in tmp_path.glob("p_*.png")) == ["p_0000.png", "p_0001.png", "p_0002.png"]
