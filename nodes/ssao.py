@@ -14,7 +14,7 @@ class SSAO(Node):
     seed's interleaved SSAO family; ``sample_steps`` > 1 marches each direction instead,
     costlier and more accurate). ``horizon`` (the default): horizon-based
     cosine-weighted visibility per screen slice (GTAO class). Both rotate their samples
-    per pixel in a 4x4 interleave that the depth-aware blur removes. The defaults (horizon,
+    per pixel in a 4x4 interleave that the depth- and normal-aware blur removes. The defaults (horizon,
     2 slices x 8 steps, half resolution, blurred) sit at the knee of the speed/error
     Pareto front measured by benchmarks/bench_ssao.py.
     Output: AO in [0, 1] (1 = open), full resolution; 1 on the background and where
@@ -49,7 +49,8 @@ class SSAO(Node):
                  bias, falloff, intensity, power, resolution, blur, blur_radius, depth_tolerance):
         w, h = position.size
         scale = 2 if resolution == "half" else 1
-        raw = ctx.texture(((w + scale - 1) // scale, (h + scale - 1) // scale), "rg32f", "data")  # (ao, z)
+        # (ao, view z, octahedral normal): the blur reads one texel per tap
+        raw = ctx.texture(((w + scale - 1) // scale, (h + scale - 1) // scale), "rgba32f", "data")
         inputs = {"positions": Sample(position, "nearest"), "normals": Sample(normal, "nearest")}
         common = {"tP": camera.projection(w / h), "scale": scale, "intensity": intensity, "power": power}
         out = ctx.texture((w, h), "r16f", "data")

@@ -49,7 +49,24 @@ uniform float intensity;
 uniform float power;
 float ssao_shape(float a) { return pow(clamp(1.0 - intensity * (1.0 - clamp(a, 0.0, 1.0)), 0.0, 1.0), power); }
 
-// The technique passes write (ao, view-space z) per AO pixel; z = 0 marks inactive pixels.
+// The technique passes write (ao, view-space z, octahedral normal) per AO pixel, so that
+// the blur reads one texel per tap; z = 0 marks inactive pixels.
+vec2 ssao_encode_normal(vec3 n) {
+    n /= abs(n.x) + abs(n.y) + abs(n.z);
+    vec2 e = n.xy;
+    if (n.z < 0.0) e = (1.0 - abs(n.yx)) * vec2(n.x >= 0.0 ? 1.0 : -1.0, n.y >= 0.0 ? 1.0 : -1.0);
+    return e;
+}
+
+vec3 ssao_decode_normal(vec2 e) {
+    vec3 n = vec3(e, 1.0 - abs(e.x) - abs(e.y));
+    if (n.z < 0.0) n.xy = (1.0 - abs(n.yx)) * vec2(n.x >= 0.0 ? 1.0 : -1.0, n.y >= 0.0 ? 1.0 : -1.0);
+    return normalize(n);
+}
+
+vec4 ssao_result(float ao, vec4 position, vec3 normal) {
+    return vec4(ao, position.z, ssao_encode_normal(normal));
+}
 
 // 1 where the pixel takes part in SSAO: geometry with the GI flag on and a usable normal
 // (NaN or infinite positions and normals count as inactive: garbage must not spread)

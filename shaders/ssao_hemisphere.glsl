@@ -19,7 +19,7 @@ vec4 mre_pixel(ivec2 pixel) {
     float jitter = ssao_interleave(pixel);
     float tolerance = bias * radius;  // absorbs the depth buffer's per-pixel discretisation
     // a radius under a pixel is below what the depth buffer resolves
-    if (ssao_pixels(radius, P.z) < 1.0) return vec4(1.0, P.z, 0.0, 0.0);
+    if (ssao_pixels(radius, P.z) < 1.0) return ssao_result(1.0, P, N);
     vec3 origin = P.xyz + N * tolerance;
     float occluded = 0.0;
     for (int i = 0; i < directions; ++i) {
@@ -41,5 +41,5 @@ vec4 mre_pixel(ivec2 pixel) {
             if (depth > tolerance && depth < radius) { occluded += 1.0; break; }
         }
     }
-    return vec4(1.0 - occluded / float(directions), P.z, 0.0, 0.0);
+    return ssao_result(1.0 - occluded / float(directions), P, N);
 }

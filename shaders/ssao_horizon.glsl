@@ -18,7 +18,7 @@ vec4 mre_pixel(ivec2 pixel) {
     vec2 here = vec2(src) + 0.5;
     // the radius in pixels at this depth
     float pixels = ssao_pixels(radius, P.z);
-    if (pixels < 1.0) return vec4(1.0, P.z, 0.0, 0.0);
+    if (pixels < 1.0) return ssao_result(1.0, P, N);
     float jitter = ssao_interleave(pixel);
     float visibility = 0.0;
     float open = 0.0;  // what the same slices give an unoccluded surface
@@ -60,5 +60,5 @@ vec4 mre_pixel(ivec2 pixel) {
     }
     // dividing by the slices' own unoccluded value (its expectation is 1) keeps open
     // surfaces at exactly 1 with few slices, even at grazing views
-    return vec4(open > 0.0 ? clamp(visibility / open, 0.0, 1.0) : 1.0, P.z, 0.0, 0.0);
+    return ssao_result(open > 0.0 ? clamp(visibility / open, 0.0, 1.0) : 1.0, P, N);
 }

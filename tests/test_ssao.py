@@ -76,7 +76,7 @@ def demo_errors(tmp_path_factory):
 
 
 def test_rmse_against_ray_traced_ao_on_the_demo_scene(demo_errors):
-    # measured here: horizon 0.058, hemisphere 0.083 (defaults, 192x108, 128 reference
+    # measured here: horizon 0.054, hemisphere 0.082 (defaults, 192x108, 128 reference
     # rays, whose own noise is part of it); the bounds leave about a third on top
     assert demo_errors["horizon"] < 0.075, demo_errors
     assert demo_errors["hemisphere"] < 0.11, demo_errors
