@@ -83,7 +83,8 @@ def test_plane_and_sphere_positions_match_ray_intersections(tmp_path, gpu):
     plane_px = (~hit_sphere) & np.isfinite(t_plane) & (np.abs(disc) / (a * r * r) > 0.05)
     assert plane_px.sum() > 1000 and np.all(pos[plane_px, 3] == 1.0)
     rel = np.linalg.norm(pos[plane_px, :3] - expected[plane_px], axis=1) / np.linalg.norm(expected[plane_px], axis=1)
-    assert rel.max() < 2e-5  # float32 interpolation only
+    # only the rasteriser's interpolation is left: ~1e-6 on llvmpipe, ~1e-4 measured on NVIDIA
+    assert rel.max() < 2e-4
     # sphere: the mesh lies within the sagitta of the true sphere; along the ray that grows as 1/cos
     normal = (expected - centre) / r
     cos = np.abs(np.einsum("ijk,ijk->ij", normal, -d / np.sqrt(a)[..., None]))

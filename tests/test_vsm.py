@@ -109,12 +109,13 @@ def test_moments_match_float64_light_space_depth(tmp_path, gpu):
     d = space.depth(hit_pts)  # the default bias is 0
     m = out[..., :2].astype(np.float64)
     assert inside.sum() > 20000
-    np.testing.assert_allclose(m[inside, 0], d[inside], atol=2e-6)
+    # interpolated depth: ~1e-7 off on llvmpipe, up to 2.5e-6 measured on NVIDIA
+    np.testing.assert_allclose(m[inside, 0], d[inside], atol=1e-5)
     variance = m[inside, 1] - m[inside, 0] ** 2
     # the plane's depth gradient is constant: d^2 + 0.25 |grad d|^2 per texel
     gy_, gx_ = np.gradient(d)
     expected = 0.25 * (gx_ ** 2 + gy_ ** 2)
-    np.testing.assert_allclose(variance, expected[inside], atol=5e-7)
+    np.testing.assert_allclose(variance, expected[inside], atol=2e-6)
     local = (hit_pts @ _rot(15, 0, 10)[:3, :3])[..., [0, 2]]
     off_plane = np.any(np.abs(local) > 2.05, axis=-1)  # texels that see no geometry: the clear value
     assert off_plane.sum() > 1000 and np.all(m[off_plane] == 1.0)

@@ -11,8 +11,8 @@ import moderngl
 import numpy as np
 
 from ..errors import MreError
-from .passes import FULLSCREEN_VS, LOCAL_SIZE, PASS_MODES, compute_source, fragment_source
-from .shaders import ShaderLibrary, ShaderSource, line_base, shader_error, split_version
+from .passes import FULLSCREEN_VS, LOCAL_SIZE, PASS_MODES, compute_source, draw_stage_source, fragment_source
+from .shaders import ShaderLibrary, ShaderSource
 from .textures import Format, Texture, TexturePool, get_format
 
 BACKENDS = ("auto", "egl", "x11", "wgl", "darwin")
@@ -115,13 +115,11 @@ class GPU:
         stamps = tuple(s.loaded_stamps for s in sources.values())
 
         def build():
-            texts, files = {}, []
-            base = line_base(max(s.max_lines for s in sources.values()))
-            for stage, src in sources.items():
-                stage_defines = dict(defines, **{f"MRE_{stage.upper()}": 1})
-                texts[stage + "_shader"] = _with_version(src.text(base, len(files)), stage_defines)
-                files += src.files
-            return self._compile(lambda: self.ctx.program(**texts), files, "program", base)
+            stages_src = {stage: draw_stage_source(src, stage, defines) for stage, src in sources.items()}
+            try:
+                return self.ctx.program(**{f"{stage}_shader": a.text for stage, a in stages_src.items()})
+            except moderngl.Error as exc:
+                raise _stage_error(str(exc), stages_src) from None
         return self._cached(key, stamps, build)
 
     def _cached(self, key: tuple, stamps: tuple, build):
@@ -134,11 +132,12 @@ class GPU:
         self._programs[key] = (stamps, program)
         return program
 
-    def _compile(self, make, files: list[Path], what: str, base: int):
+    @staticmethod
+    def _compile(make, assembly, what: str):
         try:
             return make()
         except moderngl.Error as exc:
-            raise shader_error(str(exc), files, what, base) from None
+            raise assembly.error(str(exc), what) from None
 
     def pass_program(self, shader: str | Path, formats: list[Format], defines: Mapping[str, Any] | None,
                      base: Path | None, mode: str):
@@ -147,13 +146,12 @@ class GPU:
         key = ("pass", mode, tuple(source.files), tuple(f.name for f in formats), tuple(sorted(defines.items())))
 
         def build():
-            base = source.base  # the generated wrapper is file 0, well under base lines
             if mode == "compute":
-                text = compute_source(source.text(base), [f.image for f in formats], defines)
-                return self._compile(lambda: self.ctx.compute_shader(text), source.files, "compute pass", base)
-            text = fragment_source(source.text(base), len(formats), defines)
-            return self._compile(lambda: self.ctx.program(vertex_shader=FULLSCREEN_VS, fragment_shader=text),
-                                 source.files, "fragment pass", base)
+                text = compute_source(source, [f.image for f in formats], defines)
+                return self._compile(lambda: self.ctx.compute_shader(text.text), text, "compute pass")
+            text = fragment_source(source, len(formats), defines)
+            return self._compile(lambda: self.ctx.program(vertex_shader=FULLSCREEN_VS, fragment_shader=text.text),
+                                 text, "fragment pass")
         return self._cached(key, source.loaded_stamps, build)
 
     # -- textures and samplers ----------------------------------------------------------------
@@ -244,15 +242,20 @@ class GPU:
         self.ctx.release()
 
 
-def _with_version(text: str, defines: Mapping[str, Any]) -> str:
-    """Prefix a draw-stage source with its #version (at least 330) and the defines."""
-    version, text = split_version(text, 330)
-    header = f"#version {version}\n" + "".join(f"#define {k} {_fmt(v)}\n" for k, v in sorted(defines.items()))
-    return header + text
-
-
-def _fmt(v: Any) -> str:
-    return ("1" if v else "0") if isinstance(v, bool) else (repr(v) if isinstance(v, float) else str(v))
+def _stage_error(log: str, stages: dict) -> Exception:
+    """Map a program's log to files: moderngl prints each failing stage under its name."""
+    sections, current = {}, None
+    for line in log.splitlines():
+        name = line.strip().removesuffix("_shader")
+        if name in stages:
+            current = name
+        elif current is not None:
+            sections.setdefault(current, []).append(line)
+    for stage, lines in sections.items():
+        if any(line.strip() for line in lines):
+            return stages[stage].error("\n".join(lines), f"{stage} shader")
+    first = next(iter(stages.values()))
+    return first.error(log, "program")
 
 
 def set_uniforms(program, uniforms: Mapping[str, Any]) -> None:

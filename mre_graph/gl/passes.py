@@ -12,7 +12,7 @@ pass, ``mre_size`` is the output size and ``mre_uv(pixel)`` the pixel centre in
 """
 from __future__ import annotations
 
-from .shaders import split_version
+from .shaders import Assembly, ShaderSource
 
 PASS_MODES = ("auto", "compute", "fragment")
 LOCAL_SIZE = (8, 8)
@@ -31,10 +31,8 @@ void main() {
 """
 
 
-def _header(version: int, mode: str, defines: dict[str, object]) -> str:
-    lines = [f"#version {version}", f"#define MRE_{mode.upper()} 1"]
-    lines += [f"#define {k} {_define_value(v)}" for k, v in sorted(defines.items())]
-    return "\n".join(lines) + "\n#line 1\n" + _PRELUDE
+def _defines(defines: dict[str, object]) -> str:
+    return "".join(f"#define {k} {_define_value(v)}\n" for k, v in sorted(defines.items()))
 
 
 def _define_value(value: object) -> str:
@@ -52,22 +50,33 @@ def _call(n_outputs: int, prefix: str) -> str:
     return f"mre_pixel(p, {args});"
 
 
-def fragment_source(body: str, n_outputs: int, defines: dict[str, object]) -> str:
-    body = split_version(body, 330)[1]
+def fragment_source(body: ShaderSource, n_outputs: int, defines: dict[str, object]) -> Assembly:
+    out = Assembly().generated(f"#version 330\n#define MRE_FRAGMENT 1\n{_defines(defines)}{_PRELUDE}")
+    out.source(body)
     outs = "".join(f"layout(location = {i}) out vec4 mre_out{i};\n" for i in range(n_outputs))
-    main = f"\n#line 1\n{outs}void main() {{\n    ivec2 p = ivec2(gl_FragCoord.xy);\n    {_call(n_outputs, 'mre_out')}\n}}\n"
-    return _header(330, "fragment", defines) + body + main
+    return out.generated(f"{outs}void main() {{\n    ivec2 p = ivec2(gl_FragCoord.xy);\n"
+                         f"    {_call(n_outputs, 'mre_out')}\n}}\n")
 
 
-def compute_source(body: str, image_formats: list[str], defines: dict[str, object]) -> str:
-    body = split_version(body, 430)[1]
+def compute_source(body: ShaderSource, image_formats: list[str], defines: dict[str, object]) -> Assembly:
     n = len(image_formats)
+    out = Assembly().generated(f"#version 430\n#define MRE_COMPUTE 1\n{_defines(defines)}{_PRELUDE}")
+    out.source(body)
     images = "".join(f"layout({fmt}, binding = {i}) uniform writeonly image2D mre_img{i};\n"
                      for i, fmt in enumerate(image_formats))
     locals_ = "".join(f"    vec4 mre_out{i};\n" for i in range(n))
     stores = "".join(f"    imageStore(mre_img{i}, p, mre_out{i});\n" for i in range(n))
-    main = (f"\n#line 1\nlayout(local_size_x = {LOCAL_SIZE[0]}, local_size_y = {LOCAL_SIZE[1]}) in;\n"
-            f"{images}void main() {{\n    ivec2 p = ivec2(gl_GlobalInvocationID.xy);\n"
-            f"    if (p.x >= mre_size.x || p.y >= mre_size.y) return;\n{locals_}"
-            f"    {_call(n, 'mre_out')}\n{stores}}}\n")
-    return _header(430, "compute", defines) + body + main
+    return out.generated(
+        f"layout(local_size_x = {LOCAL_SIZE[0]}, local_size_y = {LOCAL_SIZE[1]}) in;\n"
+        f"{images}void main() {{\n    ivec2 p = ivec2(gl_GlobalInvocationID.xy);\n"
+        f"    if (p.x >= mre_size.x || p.y >= mre_size.y) return;\n{locals_}"
+        f"    {_call(n, 'mre_out')}\n{stores}}}\n")
+
+
+def draw_stage_source(body: ShaderSource, stage: str, defines: dict[str, object]) -> Assembly:
+    """One stage of a draw program: #version (the file's, at least 330), defines, the file."""
+    probe = Assembly()
+    version = max(330, probe.source(body))
+    out = Assembly().generated(f"#version {version}\n#define MRE_{stage.upper()} 1\n{_defines(defines)}")
+    out.source(body)
+    return out

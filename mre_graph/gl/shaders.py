@@ -11,46 +11,66 @@ from ..errors import Diagnostic, Location, ShaderError
 _INCLUDE = re.compile(r'^\s*#\s*include\s+[<"]([^">]+)[">]\s*$')
 # Mesa: "0:12(5): error: ..."   NVIDIA: "0(12) : error C0000: ..."
 _LOG_LINE = re.compile(r"^\s*(?:ERROR:\s*)?(\d+)[:(](\d+)\)?(?:\((\d+)\))?\s*:?\s*(.*)$")
-# Each file's lines are numbered from index * base (base: a power of ten above the longest
-# file's length), so that a driver's line number alone names the file: drivers disagree on
-# #line source-string numbers (NVIDIA refuses them, Mesa sometimes misreports them) and
-# NVIDIA refuses large line numbers.
-_VERSION = re.compile(r"^[ \t]*#[ \t]*version[ \t]+(\d+)[^\n]*$", re.MULTILINE)
+# No #line directives: drivers disagree on them (NVIDIA refuses source-string numbers and
+# some line numbers, Mesa misreports source strings). Instead every assembled line keeps
+# its origin (file index, line), and a driver's line number is looked up there.
+_VERSION = re.compile(r"^[ \t]*#[ \t]*version[ \t]+(\d+)[^\n]*$")
 
 
-def split_version(text: str, minimum: int) -> tuple[int, str]:
-    """Remove a ``#version`` line (kept blank so line numbers hold); return the version to use."""
-    match = _VERSION.search(text)
-    if not match:
-        return minimum, text
-    return max(minimum, int(match.group(1))), text[:match.start()] + text[match.end():]
+Origin = tuple  # (file index: 1.. for files, 0 for generated code, line number)
 
 
 @dataclass
 class ShaderSource:
-    """GLSL assembled from files: text chunks and (file index, line) markers for ``#line``."""
+    """GLSL assembled from files: text lines and where each came from."""
 
-    chunks: list = field(default_factory=list)  # str, or (file index 1.., line) markers
+    lines: list[str] = field(default_factory=list)
+    origins: list[Origin] = field(default_factory=list)
     files: list[Path] = field(default_factory=list)
-    max_lines: int = 0
     loaded_stamps: tuple = ()
 
     def stamps(self) -> tuple:
         return tuple(_stamp(f) for f in self.files)
 
     @property
-    def base(self) -> int:
-        return line_base(self.max_lines)
-
-    def text(self, base: int | None = None, offset: int = 0) -> str:
-        """The source with ``#line`` numbers (index + offset) * base + line."""
-        base = base or self.base
-        return "".join(c if isinstance(c, str) else f"#line {(c[0] + offset) * base + c[1]}\n"
-                       for c in self.chunks)
+    def text(self) -> str:
+        return "".join(line + "\n" for line in self.lines)
 
 
-def line_base(max_lines: int) -> int:
-    return 10 ** len(str(max(max_lines, 99) + 1))
+class Assembly:
+    """Generated code and shader sources joined into one string, origins kept per line."""
+
+    def __init__(self) -> None:
+        self.lines: list[str] = []
+        self.origins: list[Origin] = []
+        self.files: list[Path] = []
+
+    def generated(self, text: str) -> "Assembly":
+        for line in text.splitlines():
+            self.lines.append(line)
+            self.origins.append((0, len(self.lines)))
+        return self
+
+    def source(self, src: ShaderSource, strip_version: bool = True) -> int:
+        """Append a source; returns the #version it asked for (0: none)."""
+        offset = len(self.files)
+        self.files += src.files
+        version = 0
+        for line, (index, number) in zip(src.lines, src.origins):
+            match = _VERSION.match(line) if strip_version else None
+            if match:
+                version = max(version, int(match.group(1)))
+                line = ""
+            self.lines.append(line)
+            self.origins.append((index + offset, number))
+        return version
+
+    @property
+    def text(self) -> str:
+        return "".join(line + "\n" for line in self.lines)
+
+    def error(self, log: str, what: str) -> "ShaderError":
+        return shader_error(log, self.files, self.origins, what)
 
 
 def _stamp(path: Path) -> tuple[int, int]:
@@ -107,10 +127,10 @@ class ShaderLibrary:
 
     def _read(self, name: str | Path, base: Path | None) -> ShaderSource:
         source = ShaderSource()
-        self._expand(self.find(name, base), source, source.chunks, stack=[])
+        self._expand(self.find(name, base), source, stack=[])
         return source
 
-    def _expand(self, path: Path, source: ShaderSource, chunks: list, stack: list[Path]) -> None:
+    def _expand(self, path: Path, source: ShaderSource, stack: list[Path]) -> None:
         if path in stack:
             chain = " -> ".join(p.name for p in stack + [path])
             raise ShaderError(Diagnostic(f"#include cycle: {chain}", Location(str(path))))
@@ -122,8 +142,6 @@ class ShaderLibrary:
             lines = path.read_text(encoding="utf-8").splitlines()
         except OSError as exc:
             raise ShaderError(Diagnostic(f"cannot read shader: {exc}", Location(str(path)))) from None
-        source.max_lines = max(source.max_lines, len(lines) + 1)
-        chunks.append((index, 1))
         for number, line in enumerate(lines, start=1):
             match = _INCLUDE.match(line)
             if match:
@@ -131,13 +149,13 @@ class ShaderLibrary:
                     target = self.find(match.group(1), base=path.parent)
                 except ShaderError as exc:
                     raise ShaderError(Diagnostic(exc.diagnostics[0].message, Location(str(path), number))) from None
-                self._expand(target, source, chunks, stack + [path])
-                chunks.append((index, number + 1))
+                self._expand(target, source, stack + [path])
             else:
-                chunks.append(line + "\n")
+                source.lines.append(line)
+                source.origins.append((index, number))
 
 
-def shader_error(log: str, files: list[Path], what: str, base: int) -> ShaderError:
+def shader_error(log: str, files: list[Path], origins: list[Origin], what: str) -> ShaderError:
     """Turn a driver's compile/link log into a ShaderError naming file and line."""
     diagnostics = []
     for raw in log.splitlines():
@@ -145,7 +163,7 @@ def shader_error(log: str, files: list[Path], what: str, base: int) -> ShaderErr
         if not match:
             continue
         number, message = int(match.group(2)), match.group(4).strip()
-        index, line = divmod(number, base)
+        index, line = origins[number - 1] if 1 <= number <= len(origins) else (0, number)
         if 1 <= index <= len(files):
             loc = Location(str(files[index - 1]), line)
         else:
