@@ -127,7 +127,7 @@ class Scene(Node):
             for i, spec in enumerate(objects):
                 pins = {k: (d.default_spread if d.spread else d.default) for k, d in OBJECT_FIELDS.items()}
                 pins.update({k: v for k, v in spec.items() if k != "name"})
-                built += build_objects(ctx, self.cache, pins, spec.get("name", f"object{i}"), pin=f"objects")
+                built += build_objects(ctx, self.cache, pins, spec.get("name", f"object{i}"), pin="objects")
             return SceneValue(tuple(built))
         finally:
             self.cache.end()

@@ -230,7 +230,6 @@ def test_point_light_inside_the_scene_bounds(tmp_path, gpu):
 
     def in_frustum(points):  # the 120-degree frustum straight down from the light
         v = points - pos
-        cos = -v[..., 1] / np.linalg.norm(v, axis=-1)
         return np.maximum(np.abs(v[..., 0]), np.abs(v[..., 2])) < np.tan(np.radians(58)) * -v[..., 1]
     wrong, counted, shadowed, vis = visibility_errors(tmp_path, patch, light_pos=pos, frustum=in_frustum)
     assert counted > 8000 and shadowed > 500 and wrong < 0.005
