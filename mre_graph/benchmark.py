@@ -19,7 +19,7 @@ from typing import Any, Callable, Sequence
 def machine_info(gpu: Any = None) -> dict[str, Any]:
     """Where the figures were taken: CPU, cores, Python, GL renderer."""
     info: dict[str, Any] = {
-        "platform": platform.platform(),
+        "platform": f"{platform.system()} {platform.machine()}",
         "python": platform.python_version(),
         "cpu": _cpu_model(),
         "cores": os.cpu_count(),
