@@ -19,12 +19,13 @@ if not (_Path(__file__).parent / "nodes").is_dir() and (_checkout / "nodes" / "_
 from .errors import MreError, NodeError, PatchError, PinError, ShaderError  # noqa: E402
 from .node import API_VERSION, EvalContext, Node  # noqa: E402
 from .pins import Input, Output, register_type  # noqa: E402
+from .gl.sample import Sample  # noqa: E402
 
 __version__ = "0.1.0"
 
 __all__ = [
     "API_VERSION", "EvalContext", "Input", "MreError", "Node", "NodeError", "Output", "PatchError",
-    "PinError", "ShaderError", "register_type", "open_patch", "Session",
+    "PinError", "Sample", "ShaderError", "register_type", "open_patch", "Session",
 ]
 
 

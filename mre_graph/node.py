@@ -124,6 +124,10 @@ class EvalContext:
         """A pooled texture (the render size by default); hand it out as an output."""
         return self.gpu.texture(size or self.size, fmt, encoding)
 
+    def upload(self, pixels, fmt: "str | Format" = "rgba32f", encoding: str = "linear") -> "Texture":
+        """A pooled texture holding ``pixels`` (float HxWxC, top row first)."""
+        return self.gpu.upload(pixels, fmt, encoding)
+
     def run_pass(self, shader: str | Path, outputs: "Texture | list[Texture]",
                  inputs: "Mapping[str, Texture | Sample] | None" = None,
                  uniforms: Mapping[str, Any] | None = None, defines: Mapping[str, Any] | None = None) -> None:

@@ -390,6 +390,10 @@ class Input:
     def describe(self) -> str:
         return self.type.describe(self)
 
+    def index(self, value: str) -> int:
+        """An enum value's position in ``choices``: what a shader receives for it."""
+        return self.choices.index(value)
+
     def schema(self) -> dict:
         one = self.type.schema(self)
         if self.doc:

@@ -92,6 +92,7 @@ class Camera:
     fov: float = 40.0  # vertical, degrees
     near: float = 0.1
     far: float = 1000.0
+    shift: tuple[float, float] = (0.0, 0.0)  # lens shift in NDC units (1 = half the image)
 
     @property
     def world(self) -> np.ndarray:
@@ -103,7 +104,11 @@ class Camera:
         return self.world[:3, 3]
 
     def projection(self, aspect: float) -> np.ndarray:
-        return perspective(self.fov, aspect, self.near, self.far)
+        """Perspective projection; a lens shift moves the image by ``shift`` NDC units
+        (an off-axis frustum: the view direction stays, the image plane slides)."""
+        p = perspective(self.fov, aspect, self.near, self.far)
+        p[0, 2], p[1, 2] = -self.shift[0], -self.shift[1]
+        return p
 
 
 @dataclass(eq=False)

@@ -167,9 +167,11 @@ class Camera(Node):
     far = Input("float", 1000.0, min=1e-5, doc="far clipping distance")
     matrix = Input("mat4", None, doc="camera -> world matrix (overrides position/target/up)")
     file = Input("path", None, doc="glTF file whose first camera to use (overrides the rest)")
+    shift = Input("vec2", (0.0, 0.0), min=-10.0, max=10.0,
+                  doc="lens shift in NDC units (1 = half the image): an off-axis frustum")
     camera = Output("camera")
 
-    def evaluate(self, ctx, position, target, up, fov, near, far, matrix, file):
+    def evaluate(self, ctx, position, target, up, fov, near, far, matrix, file, shift):
         if far <= near:
             raise ctx.error("far", f"far ({far}) must be greater than near ({near})")
         if file:
@@ -179,12 +181,12 @@ class Camera(Node):
                 view = np.linalg.inv(matrix)
             except np.linalg.LinAlgError:
                 raise ctx.error("matrix", "the camera matrix is not invertible") from None
-            return CameraValue(view, fov, near, far)
+            return CameraValue(view, fov, near, far, tuple(shift))
         try:
             view = look_at(position, target, up)
         except ValueError as exc:
             raise ctx.error("target", str(exc)) from None
-        return CameraValue(view, fov, near, far)
+        return CameraValue(view, fov, near, far, tuple(shift))
 
 
 def _gltf_camera(ctx, file) -> CameraValue:

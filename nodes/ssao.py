@@ -4,7 +4,7 @@ from __future__ import annotations
 import math
 
 from mre_graph import Input, Node, Output
-from mre_graph.gl.gpu import Sample
+from mre_graph import Sample
 
 
 class SSAO(Node):

@@ -3,7 +3,6 @@ from __future__ import annotations
 
 import math
 import sys
-from dataclasses import dataclass
 from pathlib import Path
 from typing import Any, Iterable, Mapping
 
@@ -11,6 +10,7 @@ import moderngl
 import numpy as np
 
 from ..errors import MreError
+from .sample import Sample
 from .passes import FULLSCREEN_VS, LOCAL_SIZE, PASS_MODES, compute_source, draw_stage_source, fragment_source
 from .shaders import ShaderLibrary, ShaderSource
 from .textures import Format, Texture, TexturePool, get_format
@@ -19,15 +19,6 @@ BACKENDS = ("auto", "egl", "x11", "wgl", "darwin")
 SOFTWARE_RENDERERS = ("llvmpipe", "softpipe", "swrast", "lavapipe", "swiftshader")
 # Data-centre GPUs whose graphics pipeline runs on a few SMs (few ROPs): compute wins there.
 DATACENTRE_GPUS = ("H100", "H200", "H800", "GH200", "A100", "A800", "A30", "B100", "B200", "GB200")
-
-
-@dataclass(frozen=True)
-class Sample:
-    """A texture bound with an explicit sampler state."""
-
-    texture: Texture
-    filter: str = "linear"  # linear | nearest | mipmap
-    wrap: str = "clamp"  # clamp | repeat | mirror | border
 
 
 def choose_pass_mode(renderer: str, version_code: int) -> str:
