@@ -25,7 +25,7 @@ from pathlib import Path
 import numpy as np
 
 from mre_graph.benchmark import Samples, Table, machine_info, machine_tag, measure, write_report
-from mre_graph.geometry import uv_sphere
+from mre_graph.render.geometry import uv_sphere
 from mre_graph.session import Session
 
 EYE, TARGET, FOV = (0.0, 0.6, 3.2), (0.0, 0.0, 0.0), 40.0
@@ -80,7 +80,7 @@ np.infty = np.inf  # pyrender 0.1.45 still uses the NumPy 1 name
 import pyrender, trimesh
 mesh_file, w, h, repeats, eye, target, fov = sys.argv[1], int(sys.argv[2]), int(sys.argv[3]), int(sys.argv[4]), json.loads(sys.argv[5]), json.loads(sys.argv[6]), float(sys.argv[7])
 sys.path.insert(0, sys.argv[8])
-from mre_graph.scene import look_at
+from mre_graph.render.transforms import look_at
 tm = trimesh.load(mesh_file, process=False)
 scene = pyrender.Scene(ambient_light=[0.1, 0.1, 0.1])
 scene.add(pyrender.Mesh.from_trimesh(tm, smooth=True))
@@ -106,7 +106,7 @@ def plain_mrt(gpu, mesh_file: Path, w: int, h: int, repeats: int) -> Samples:
     import moderngl
     import trimesh
 
-    from mre_graph.scene import look_at, perspective
+    from mre_graph.render.transforms import look_at, perspective
 
     ctx = gpu.ctx
     tm = trimesh.load(mesh_file, process=False)
@@ -149,14 +149,14 @@ def fill_front(mesh_file: Path, w: int, h: int, repeats: int) -> tuple[Samples, 
     session.images(names)
     gpu_only = Samples()
     for i in range(repeats + 3):
-        session.scheduler.states["front"].dirty = True
+        session.invalidate("front")
         session.scheduler.evaluate(tuple(names))
         session.scheduler.finish_frame()
         if i >= 3:
             gpu_only.values.append(session.stats.times_ms["front"])
     with_readback = Samples()
     for i in range(repeats + 3):
-        session.scheduler.states["front"].dirty = True
+        session.invalidate("front")
         session.gpu.finish()
         t0 = time.perf_counter()
         session.images(["color"])

@@ -13,6 +13,8 @@ from pathlib import Path
 import numpy as np
 
 from mre_graph.benchmark import Table, machine_info, machine_tag, measure, write_report
+from mre_graph.context import EvalContext
+from mre_graph.gl.context import choose_pass_mode
 from mre_graph.gl.gpu import GPU
 
 HERE = Path(__file__).parent
@@ -24,22 +26,24 @@ def main() -> None:
     ap.add_argument("--sizes", default="512x512,1920x1080,3840x2160")
     ap.add_argument("--out", default=str(HERE / "results"))
     args = ap.parse_args()
-    gpu = GPU(shader_path=[HERE / "shaders"])
+    gpu = GPU()
+    gpu.shaders.add_path(HERE / "shaders")
     sizes = [tuple(int(v) for v in s.split("x")) for s in args.sizes.split(",")]
     modes = ["fragment", "compute"] if gpu.version_code >= 430 else ["fragment"]
     use_queries = gpu.timer_kind == "gpu-query"
     table = Table(f"Full-screen pass, rgba16f in/out, timing: {gpu.timer_kind}, median of {args.repeats}",
                   ["size", "taps", "fragment ms", "compute ms", "compute / fragment", "max |diff|"])
     rng = np.random.default_rng(0)
+    contexts = {mode: EvalContext.standalone(gpu, mode) for mode in modes}
     for w, h in sizes:
-        src = gpu.upload(rng.random((h, w, 4), np.float32), "rgba16f")
+        src = contexts["fragment"].upload(rng.random((h, w, 4), np.float32), "rgba16f")
         for taps in (1, 16):
             times, images = {}, {}
-            for mode in modes:
-                out = gpu.texture((w, h), "rgba16f")
+            for mode, ctx in contexts.items():
+                out = ctx.texture((w, h), "rgba16f")
 
-                def run(mode=mode, out=out):
-                    gpu.run_pass("gather16.glsl", out, inputs={"src": src}, defines={"TAPS": taps}, mode=mode)
+                def run(ctx=ctx, out=out):
+                    ctx.run_pass("gather16.glsl", out, inputs={"src": src}, defines={"TAPS": taps})
                 if use_queries:
                     query = gpu.ctx.query(time=True)
 
@@ -58,7 +62,8 @@ def main() -> None:
             table.add(f"{w}x{h}", taps, times["fragment"], times.get("compute", float("nan")), ratio, diff)
         src.release()
     info = machine_info(gpu)
-    table.notes.append(f"auto picks '{gpu.pass_mode}' on this device ({gpu.renderer})")
+    table.notes.append(f"auto picks '{choose_pass_mode(gpu.renderer, gpu.version_code)}' on this device "
+                       f"({gpu.renderer})")
     write_report(f"pass-mode-{machine_tag(info)}", [table], info, args.out)
 
 

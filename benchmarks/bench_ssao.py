@@ -63,7 +63,7 @@ def main() -> None:
                 session.set(f"ssao.{pin}", value)
             times = Samples()
             for i in range(args.repeats + 1):
-                session.scheduler.states["ssao"].dirty = True
+                session.invalidate("ssao")
                 ao = session.render("ao")
                 if i:
                     times.values.append(session.stats.times_ms["ssao"])

@@ -71,7 +71,7 @@ def main() -> None:
                 session.set("blur.radius", radius)
                 shadow_t, blur_t = Samples(), Samples()
                 for i in range(args.repeats + 1):
-                    session.scheduler.states["shadowmap"].dirty = True
+                    session.invalidate("shadowmap")
                     color = session.render("color")
                     if i:  # the first run compiles and allocates
                         shadow_t.values.append(session.stats.times_ms["shadowmap"])

@@ -8,18 +8,11 @@ Typical use::
     images = session.render()          # {output name: float32 HxWxC array, top row first}
     print(session.stats)               # which nodes ran, their times, texture bytes
 """
-from pathlib import Path as _Path
-
-# In a source checkout the built-in nodes/, shaders/ and patches/ sit beside this
-# package (installed, they are its sub-packages); let imports find them there too.
-_checkout = _Path(__file__).resolve().parent.parent
-if not (_Path(__file__).parent / "nodes").is_dir() and (_checkout / "nodes" / "__init__.py").is_file():
-    __path__.append(str(_checkout))  # type: ignore[name-defined]
-
-from .errors import MreError, NodeError, PatchError, PinError, ShaderError  # noqa: E402
-from .node import API_VERSION, EvalContext, Node  # noqa: E402
-from .pins import Input, Output, register_type  # noqa: E402
-from .gl.sample import Sample  # noqa: E402
+from .context import EvalContext
+from .errors import MreError, NodeError, PatchError, PinError, ShaderError
+from .gl.sample import Sample
+from .node import API_VERSION, Node
+from .pins import Input, Output, register_type
 
 __version__ = "0.1.0"
 

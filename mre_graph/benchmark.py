@@ -26,8 +26,9 @@ def machine_info(gpu: Any = None) -> dict[str, Any]:
         "date": time.strftime("%Y-%m-%d %H:%M:%S"),
     }
     if gpu is not None:
+        from .gl.context import choose_pass_mode
         info.update({"gl_renderer": gpu.renderer, "gl_version": gpu.version, "gl_vendor": gpu.vendor,
-                     "pass_mode_auto": gpu.pass_mode, "timing": gpu.timer_kind})
+                     "pass_mode_auto": choose_pass_mode(gpu.renderer, gpu.version_code), "timing": gpu.timer_kind})
     return info
 
 

@@ -11,8 +11,7 @@ from pathlib import Path
 from typing import Sequence
 
 from .errors import MreError
-from .gl.gpu import BACKENDS
-from .gl.passes import PASS_MODES
+from .gl.context import BACKENDS, PASS_MODES
 from .imageio import ImageError, WRITABLE, write_image
 from .resources import default_patch
 

@@ -34,12 +34,19 @@ def display_path(path: str | os.PathLike) -> str:
 
 @dataclass(frozen=True)
 class Diagnostic:
-    """One problem: where, which node and pin, and what was expected."""
+    """One problem: where, which node and pin, what was expected, and a machine-readable
+    ``code`` (``unknown-node-type``, ``type-mismatch``, ``cycle``, ...; see ``mre validate --json``)."""
 
     message: str
     location: Location | None = None
     node: str | None = None
     pin: str | None = None
+    code: str = "error"
+
+    def to_dict(self) -> dict:
+        loc = self.location or Location()
+        return {"code": self.code, "message": self.message, "file": loc.file, "line": loc.line,
+                "column": loc.col, "node": self.node, "pin": self.pin, "text": str(self)}
 
     def __str__(self) -> str:
         head = f"{self.location}: " if self.location else ""
@@ -57,9 +64,13 @@ class Diagnostic:
 class MreError(Exception):
     """An error caused by the user's input; the CLI prints it in one line per problem."""
 
-    def __init__(self, *diagnostics: Diagnostic | str):
-        self.diagnostics = [d if isinstance(d, Diagnostic) else Diagnostic(d) for d in diagnostics]
+    def __init__(self, *diagnostics: Diagnostic | str, code: str = "error"):
+        self.diagnostics = [d if isinstance(d, Diagnostic) else Diagnostic(d, code=code) for d in diagnostics]
         super().__init__("\n".join(str(d) for d in self.diagnostics))
+
+    @property
+    def codes(self) -> list[str]:
+        return [d.code for d in self.diagnostics]
 
 
 class PatchError(MreError):
@@ -73,9 +84,10 @@ class NodeError(MreError):
 class PinError(Exception):
     """Raised by node code about one of its pins; the scheduler adds node and location."""
 
-    def __init__(self, pin: str | None, message: str):
+    def __init__(self, pin: str | None, message: str, code: str = "bad-input"):
         self.pin = pin
         self.message = message
+        self.code = code
         super().__init__(message)
 
 

@@ -13,6 +13,7 @@ from typing import Any, Callable
 
 import networkx as nx
 
+from .cache import freeze
 from .errors import Diagnostic, Location, PatchError
 from .node import Node
 from .patch import LinkSpec, PatchSpec, load_patch_file
@@ -36,17 +37,20 @@ class GNode:
 
     def signature(self) -> tuple:
         """Everything that defines what this node computes, for diffing reloaded patches."""
-        return (self.cls, _freeze(self.values), tuple(sorted(self.sources.items())))
+        return (self.cls, freeze(self.values), tuple(sorted(self.sources.items())))
 
 
-def _freeze(value: Any) -> Any:
-    if isinstance(value, dict):
-        return tuple(sorted((k, _freeze(v)) for k, v in value.items()))
-    if isinstance(value, (list, tuple)):
-        return tuple(_freeze(v) for v in value)
-    if hasattr(value, "tobytes"):
-        return (getattr(value, "shape", None), value.tobytes())
-    return value
+def output_type(nodes: dict[str, GNode], node_id: str, pin: str, _seen: frozenset = frozenset()) -> PinType:
+    """The type an output pin gives: its declared type, or for ``like`` outputs the type of
+    what is linked into the named input (``any`` when nothing is)."""
+    node = nodes[node_id]
+    decl = node.cls.pins.outputs[pin]
+    if decl.like is None:
+        return decl.type
+    src = node.sources.get(decl.like)
+    if src is None or (node_id, pin) in _seen:
+        return ANY
+    return output_type(nodes, src[0], src[1], _seen | {(node_id, pin)})
 
 
 @dataclass
@@ -60,15 +64,8 @@ class Graph:
     full: nx.DiGraph  # all links, delayed included: demand
     module_inputs: dict[str, dict[str, list[tuple[str, str]]]] = field(default_factory=dict)
 
-    def output_type(self, node_id: str, pin: str, _seen: frozenset = frozenset()) -> PinType:
-        node = self.nodes[node_id]
-        decl = node.cls.pins.outputs[pin]
-        if decl.like is None:
-            return decl.type
-        src = node.sources.get(decl.like)
-        if src is None or (node_id, pin) in _seen:
-            return ANY
-        return self.output_type(src[0], src[1], _seen | {(node_id, pin)})
+    def output_type(self, node_id: str, pin: str) -> PinType:
+        return output_type(self.nodes, node_id, pin)
 
 
 @dataclass
@@ -112,12 +109,14 @@ class _Builder:
                 hint = difflib.get_close_matches(node.type, self.registry.names(), n=1)
                 more = f" (did you mean '{hint[0]}'?)" if hint else " (see `mre nodes`)"
                 self.errors.append(Diagnostic(f"unknown node type '{node.type}'{more}",
-                                              spec.where("nodes", node.id, "type"), node=node.id))
+                                              spec.where("nodes", node.id, "type"), node=node.id,
+                                              code="unknown-node-type"))
                 continue
             if module_file in stack:
                 chain = " -> ".join(p.name for p in (*stack, module_file))
                 self.errors.append(Diagnostic(f"module includes itself: {chain}",
-                                              spec.where("nodes", node.id, "type"), node=node.id))
+                                              spec.where("nodes", node.id, "type"), node=node.id,
+                                              code="module-recursion"))
                 continue
             try:
                 module = load_patch_file(module_file)
@@ -167,7 +166,7 @@ class _Builder:
             decl = cls.pins.inputs.get(pin)
             if decl is None:
                 self.errors.append(Diagnostic(self._unknown_pin(cls, pin), spec.where("nodes", local_id, pin, key=True),
-                                              node=flat, pin=pin))
+                                              node=flat, pin=pin, code="unknown-pin"))
                 continue
             spread = self._validate(decl, value, spec.base_dir, where, flat, pin,
                                     lambda inner, p=pin: spec.where("nodes", local_id, p, *inner))
@@ -182,16 +181,13 @@ class _Builder:
     def _validate(self, decl: Input, value: Any, base_dir: Path, where: Location, node: str, pin: str,
                   where_path: Callable[[tuple], Location] | None = None) -> list | None:
         try:
-            spread = decl.validate_spread(value)
+            return decl.validate_literal(value, base_dir)
         except ValueError as exc:
             inner = getattr(exc, "path", ())
             if inner and where_path is not None:
                 where = where_path(inner)
-            self.errors.append(Diagnostic(str(exc), where, node=node, pin=pin))
+            self.errors.append(Diagnostic(str(exc), where, node=node, pin=pin, code="bad-value"))
             return None
-        if decl.type.name == "path":  # paths resolve against the file that wrote them
-            spread = [str((base_dir / v).resolve()) for v in spread]
-        return spread
 
     def _unknown_pin(self, cls: type[Node], pin: str) -> str:
         names = list(cls.pins.inputs)
@@ -206,7 +202,8 @@ class _Builder:
                 names = ", ".join(iface.inputs) or "none"
                 self.errors.append(Diagnostic(f"module {iface.file.name if iface.file else ''} has no exposed input "
                                               f"'{pin}' (exposed: {names})",
-                                              spec.where("nodes", local_id, pin, key=True), node=local_id, pin=pin))
+                                              spec.where("nodes", local_id, pin, key=True), node=local_id, pin=pin,
+                                              code="unknown-pin"))
                 continue
             where = spec.where("nodes", local_id, pin)
             for flat, inner_pin in targets:
@@ -231,7 +228,7 @@ class _Builder:
             if pin not in target.outputs:
                 self.errors.append(Diagnostic(f"{what}: module has no output '{pin}' "
                                               f"(outputs: {', '.join(target.outputs) or 'none'})", loc,
-                                              node=node_id, pin=pin))
+                                              node=node_id, pin=pin, code="unknown-pin"))
                 return None
             return target.outputs[pin]
         cls = self.nodes[target].cls
@@ -239,7 +236,8 @@ class _Builder:
             names = ", ".join(cls.pins.outputs) or "none"
             kind = " (that is an input pin)" if pin in cls.pins.inputs else ""
             self.errors.append(Diagnostic(f"{what}: {cls.type_name} has no output pin '{pin}'{kind} "
-                                          f"(outputs: {names})", loc, node=node_id, pin=pin))
+                                          f"(outputs: {names})", loc, node=node_id, pin=pin,
+                                          code="unknown-pin"))
             return None
         return (target, pin)
 
@@ -251,13 +249,14 @@ class _Builder:
             if pin not in target.inputs:
                 self.errors.append(Diagnostic(f"{what}: module has no exposed input '{pin}' "
                                               f"(exposed: {', '.join(target.inputs) or 'none'})", loc,
-                                              node=node_id, pin=pin))
+                                              node=node_id, pin=pin, code="unknown-pin"))
                 return []
             return target.inputs[pin]
         cls = self.nodes[target].cls
         if pin not in cls.pins.inputs:
             kind = " (that is an output pin)" if pin in cls.pins.outputs else ""
-            self.errors.append(Diagnostic(f"{what}: {self._unknown_pin(cls, pin)}{kind}", loc, node=node_id, pin=pin))
+            self.errors.append(Diagnostic(f"{what}: {self._unknown_pin(cls, pin)}{kind}", loc, node=node_id, pin=pin,
+                                          code="unknown-pin"))
             return []
         return [(target, pin)]
 
@@ -268,11 +267,11 @@ class _Builder:
             return None  # the node itself failed; its error is already reported
         hint = difflib.get_close_matches(node_id, list(spec.nodes), n=1)
         more = f" (did you mean '{hint[0]}'?)" if hint else ""
-        self.errors.append(Diagnostic(f"{what}: no node '{node_id}' in this patch{more}", loc))
+        self.errors.append(Diagnostic(f"{what}: no node '{node_id}' in this patch{more}", loc, code="unknown-node"))
         return None
 
     # -- checks -------------------------------------------------------------------------------
-    def attach_links(self, graph_output_type) -> None:
+    def attach_links(self) -> None:
         chosen: dict[tuple[str, str], _FlatLink] = {}
         for link in self.links:
             prev = chosen.get(link.dst)
@@ -281,17 +280,18 @@ class _Builder:
             elif link.depth == prev.depth:
                 self.errors.append(Diagnostic(
                     f"input '{link.dst[1]}' of '{link.dst[0]}' is linked twice: '{prev.text}' "
-                    f"(line {prev.loc.line}) and '{link.text}'", link.loc, node=link.dst[0], pin=link.dst[1]))
+                    f"(line {prev.loc.line}) and '{link.text}'", link.loc, node=link.dst[0], pin=link.dst[1],
+                    code="linked-twice"))
         for (dst, pin), link in chosen.items():
             self.nodes[dst].sources[pin] = link.src
             self.nodes[dst].link_locs[pin] = link.loc
         for (dst, pin), link in chosen.items():
             decl = self.nodes[dst].cls.pins.inputs[pin]
-            src_type = graph_output_type(*link.src)
+            src_type = output_type(self.nodes, *link.src)
             if not decl.type.accepts(src_type):
                 self.errors.append(Diagnostic(
                     f"type mismatch in link '{link.text}': {link.src[0]}.{link.src[1]} gives {src_type.name}, "
-                    f"{dst}.{pin} takes {decl.type.name}", link.loc, node=dst, pin=pin))
+                    f"{dst}.{pin} takes {decl.type.name}", link.loc, node=dst, pin=pin, code="type-mismatch"))
             elif src_type.name != decl.type.name and src_type is not ANY and decl.type is not ANY:
                 self.nodes[dst].converters[pin] = _converter(decl.type, src_type)
 
@@ -300,7 +300,7 @@ class _Builder:
             for pin, decl in node.cls.pins.inputs.items():
                 if decl.required and pin not in node.values and pin not in node.sources:
                     self.errors.append(Diagnostic(f"required input has no value and no link ({decl.describe()})",
-                                                  node.loc, node=node.id, pin=pin))
+                                                  node.loc, node=node.id, pin=pin, code="missing-input"))
 
 
 def _converter(dst: PinType, src: PinType) -> Callable[[Any], Any]:
@@ -312,12 +312,11 @@ def build_graph(spec: PatchSpec, registry: Registry) -> Graph:
     builder = _Builder(registry)
     builder.errors.extend(spec.errors)
     root = builder.expand(spec, "", (spec.file.resolve(),) if spec.file else ())
-    probe = Graph(builder.nodes, {}, spec, nx.DiGraph(), nx.DiGraph())
-    builder.attach_links(probe.output_type)
+    builder.attach_links()
     builder.check_required()
     if not spec.outputs:
         builder.errors.append(Diagnostic("the patch has no outputs: add 'outputs: {image: node.pin}'",
-                                         spec.where(())))
+                                         spec.where(()), code="no-outputs"))
     if builder.errors:
         raise PatchError(*builder.errors)
 
@@ -339,5 +338,5 @@ def build_graph(spec: PatchSpec, registry: Registry) -> Graph:
         first = builder.nodes[cycle[0][1]]
         pin = next(p for p, (s, _) in first.sources.items() if s == cycle[0][0])
         raise PatchError(Diagnostic(f"cycle: {path} (break feedback loops with a FrameDelay node)",
-                                    first.link_locs[pin], node=first.id, pin=pin))
+                                    first.link_locs[pin], node=first.id, pin=pin, code="cycle"))
     return Graph(builder.nodes, root.outputs, spec, dag, full, builder.module_inputs)

@@ -19,15 +19,12 @@ the value of the only output. It must be deterministic in its inputs, pins and
 """
 from __future__ import annotations
 
-from pathlib import Path
-from typing import TYPE_CHECKING, Any, ClassVar, Mapping
+from typing import TYPE_CHECKING, Any, ClassVar
 
-from .errors import PinError
 from .pins import Input, Output, PinSet
 
 if TYPE_CHECKING:
-    from .gl.gpu import GPU, Sample
-    from .gl.textures import Format, Texture
+    from .context import EvalContext
 
 API_VERSION = "1.0"
 
@@ -74,7 +71,8 @@ class Node:
         """Called at the end of each frame with the spreads of ``delayed_inputs`` (FrameDelay)."""
 
     def release(self) -> None:
-        """Free GL objects the node keeps between frames (pooled outputs are freed by the engine)."""
+        """Free what the node keeps between frames itself. GL objects made through the context
+        (textures, buffers, cube maps, cached objects) are freed by the engine."""
 
     @classmethod
     def doc(cls) -> str:
@@ -85,64 +83,3 @@ class Node:
     def summary(cls) -> str:
         """The first paragraph of the docstring, on one line."""
         return " ".join(cls.doc().split("\n\n")[0].split())
-
-
-class EvalContext:
-    """What a node may use while it evaluates: the GPU, frame/time, paths and errors."""
-
-    def __init__(self, gpu: "GPU", node_id: str, base_dir: Path, frame: int, time: float, fps: float,
-                 size: tuple[int, int], wanted: frozenset[str], files: set[Path], shader_base: Path | None = None,
-                 linked_types: Mapping[str, str] | None = None, pass_mode: str | None = None):
-        self.gpu = gpu
-        self.node_id = node_id
-        self.base_dir = base_dir
-        self.frame = frame
-        self.time = time
-        self.fps = fps
-        self.size = size
-        self.wanted = wanted
-        self.files = files
-        self.shader_base = shader_base
-        self.linked_types = linked_types or {}
-        self.pass_mode = pass_mode or gpu.pass_mode
-
-    @property
-    def gl(self):
-        """The moderngl context (for draws the pass helper does not cover)."""
-        return self.gpu.ctx
-
-    def linked_type(self, pin: str) -> str | None:
-        """The type name of the output linked into ``pin`` (None when the pin holds a value)."""
-        return self.linked_types.get(pin)
-
-    def wants(self, output: str) -> bool:
-        """Whether an output pin is consumed this frame (skip work for the others)."""
-        return output in self.wanted
-
-    def texture(self, size: tuple[int, int] | None = None, fmt: "str | Format" = "rgba16f",
-                encoding: str = "linear") -> "Texture":
-        """A pooled texture (the render size by default); hand it out as an output."""
-        return self.gpu.texture(size or self.size, fmt, encoding)
-
-    def upload(self, pixels, fmt: "str | Format" = "rgba32f", encoding: str = "linear") -> "Texture":
-        """A pooled texture holding ``pixels`` (float HxWxC, top row first)."""
-        return self.gpu.upload(pixels, fmt, encoding)
-
-    def run_pass(self, shader: str | Path, outputs: "Texture | list[Texture]",
-                 inputs: "Mapping[str, Texture | Sample] | None" = None,
-                 uniforms: Mapping[str, Any] | None = None, defines: Mapping[str, Any] | None = None) -> None:
-        """Run a full-screen pass (see :mod:`mre_graph.gl.passes`) into ``outputs``."""
-        self.gpu.run_pass(shader, outputs, inputs, uniforms, defines, base=self.shader_base, mode=self.pass_mode)
-
-    def path(self, value: str | Path) -> Path:
-        """Resolve a file path relative to the patch and watch it for changes."""
-        path = Path(value)
-        if not path.is_absolute():
-            path = self.base_dir / path
-        path = path.resolve()
-        self.files.add(path)
-        return path
-
-    def error(self, pin: str | None, message: str) -> PinError:
-        """An error about one of this node's pins: ``raise ctx.error('path', 'not found')``."""
-        return PinError(pin, message)

@@ -111,7 +111,7 @@ def parse_patch(doc: SourceDoc, base_dir: Path | None = None) -> PatchSpec:
     data = doc.data
     if not isinstance(data, dict):
         raise PatchError(Diagnostic("a patch must be a mapping with keys mre, nodes, links, outputs",
-                                    doc.where(())))
+                                    doc.where(()), code="bad-structure"))
     try:
         model = PatchModel.model_validate(data)
     except ValidationError as exc:
@@ -124,7 +124,8 @@ def parse_patch(doc: SourceDoc, base_dir: Path | None = None) -> PatchSpec:
                 msg = f"unknown key '{loc[-1]}'"
             else:
                 msg = f"{'.'.join(str(p) for p in loc) or 'patch'}: {err['msg']}"
-            errors.append(Diagnostic(msg, doc.where(loc, key=is_key)))
+            code = "format-version" if loc and loc[0] == "mre" else "unknown-key" if is_key else "bad-structure"
+            errors.append(Diagnostic(msg, doc.where(loc, key=is_key), code=code))
         raise PatchError(*errors) from None
 
     file = Path(doc.file) if doc.file else None
@@ -133,12 +134,13 @@ def parse_patch(doc: SourceDoc, base_dir: Path | None = None) -> PatchSpec:
     for node_id, body in model.nodes.items():
         loc = doc.where(("nodes", node_id), key=True)
         if not _ID.match(node_id):
-            errors.append(Diagnostic(f"bad node id '{node_id}': use letters, digits, '_' and '-'", loc))
+            errors.append(Diagnostic(f"bad node id '{node_id}': use letters, digits, '_' and '-'", loc,
+                                     code="bad-node-id"))
             continue
         type_name = body.get("type")
         if not isinstance(type_name, str) or not type_name:
             errors.append(Diagnostic("missing 'type' (the node type name or a module path)",
-                                     doc.where(("nodes", node_id)), node=node_id))
+                                     doc.where(("nodes", node_id)), node=node_id, code="missing-type"))
             continue
         values = {k: v for k, v in body.items() if k != "type"}
         spec.nodes[node_id] = NodeSpec(node_id, type_name, values, loc)
@@ -147,7 +149,8 @@ def parse_patch(doc: SourceDoc, base_dir: Path | None = None) -> PatchSpec:
         loc = doc.where(("links", i))
         match = _LINK.match(text)
         if not match:
-            errors.append(Diagnostic(f"bad link '{text}': write 'src_node.pin -> dst_node.pin'", loc))
+            errors.append(Diagnostic(f"bad link '{text}': write 'src_node.pin -> dst_node.pin'", loc,
+                                     code="bad-link"))
             continue
         spec.links.append(LinkSpec(*match.groups(), loc=loc))
 
@@ -172,7 +175,8 @@ def parse_patch(doc: SourceDoc, base_dir: Path | None = None) -> PatchSpec:
 def _pin_ref(text: str, loc: Location, errors: list[Diagnostic], what: str) -> PinRef | None:
     match = _PIN_REF.match(text)
     if not match:
-        errors.append(Diagnostic(f"{what}: bad pin reference '{text}': write 'node.pin'", loc))
+        errors.append(Diagnostic(f"{what}: bad pin reference '{text}': write 'node.pin'", loc,
+                                 code="bad-pin-ref"))
         return None
     return PinRef(match.group(1), match.group(2), loc)
 

@@ -1,7 +1,10 @@
 """Pin types and pin declarations.
 
-A pin type knows how to validate a literal value from a patch (with pydantic),
+A pin type owns everything that depends on it: how a literal from a patch is
+validated (with pydantic) and resolved (paths against the patch's folder), which
+files it makes a node watch, whether a list literal is one value or a spread,
 what JSON Schema describes it, and which other types may be linked into it.
+Adding a pin type touches this file (or one ``register_type`` call) only.
 Link-only types (textures, scenes, cameras, ...) carry GPU or scene objects and
 cannot be written as literals.
 """
@@ -11,7 +14,8 @@ import math
 import re
 from dataclasses import dataclass, field
 from functools import cached_property
-from typing import Annotated, Any
+from pathlib import Path
+from typing import Annotated, Any, Iterable
 
 import numpy as np
 from pydantic import Field, StrictBool, StrictInt, StrictStr, TypeAdapter, ValidationError
@@ -32,7 +36,6 @@ class PinType:
 
     name: str = "?"
     literal: bool = True  # may hold a literal value in a patch
-    numeric_vector: int = 0  # component count for vector-like types (spread detection)
 
     def adapter(self, pin: "Input") -> TypeAdapter | None:
         return None
@@ -50,6 +53,18 @@ class PinType:
 
     def convert(self, value: Any, pin: "Input") -> Any:
         return value
+
+    def is_single(self, value: list) -> bool:
+        """Whether a list literal is one value of this type (a vector) rather than a spread."""
+        return False
+
+    def resolve(self, value: Any, base_dir: Path) -> Any:
+        """A validated value made independent of where the patch lies (paths become absolute)."""
+        return value
+
+    def watched_files(self, value: Any) -> Iterable[Path]:
+        """Files a node reading this value depends on (it re-runs when they change)."""
+        return ()
 
     def describe(self, pin: "Input") -> str:
         return self.name
@@ -128,11 +143,17 @@ class BoolType(PinType):
         return "true or false"
 
 
+def _numbers(value: list) -> bool:
+    return bool(value) and all(isinstance(v, (int, float)) and not isinstance(v, bool) for v in value)
+
+
 class VectorType(PinType):
     def __init__(self, n: int):
         self.n = n
-        self.numeric_vector = n
         self.name = f"vec{n}"
+
+    def is_single(self, value):
+        return _numbers(value)
 
     def adapter(self, pin):
         item = Annotated[float, _FINITE, Field(ge=pin.min, le=pin.max)]
@@ -155,7 +176,9 @@ class ColorType(PinType):
     """Linear RGBA; written as [r, g, b], [r, g, b, a] or '#rrggbb[aa]' (sRGB-decoded)."""
 
     name = "color"
-    numeric_vector = 4
+
+    def is_single(self, value):
+        return _numbers(value)
 
     def adapter(self, pin):
         comp = Annotated[float, _FINITE, Field(ge=0)]
@@ -192,7 +215,10 @@ class Mat4Type(PinType):
     """A 4x4 matrix, row-major as written, column-vector convention (translation in the last column)."""
 
     name = "mat4"
-    numeric_vector = 16
+
+    def is_single(self, value):
+        return (_numbers(value) and len(value) == 16) or (
+            len(value) == 4 and all(isinstance(r, list) and len(r) == 4 and _numbers(r) for r in value))
 
     def adapter(self, pin):
         num = Annotated[float, _FINITE]
@@ -249,6 +275,12 @@ class PathType(PinType):
 
     def adapter(self, pin):
         return TypeAdapter(Annotated[StrictStr, Field(min_length=1)])
+
+    def resolve(self, value, base_dir):
+        return str((Path(base_dir) / value).resolve()) if value else value
+
+    def watched_files(self, value):
+        return (Path(value),) if value else ()
 
     def describe(self, pin):
         return "a file path (relative to the patch)"
@@ -375,7 +407,7 @@ class Input:
         """Validate a literal: one value or a spread (list) of values. Returns the spread."""
         if not self.type.literal:
             raise ValueError(f"{self.type.name} pins take links only, not literal values")
-        if isinstance(value, list) and _is_spread(self.type, value):
+        if isinstance(value, list) and not self.type.is_single(value):
             out = []
             for i, v in enumerate(value):
                 try:
@@ -386,6 +418,14 @@ class Input:
                     raise PinValueError(str(exc), (i,)) from None
             return out
         return [self.type.validate(value, self)]
+
+    def validate_literal(self, value: Any, base_dir: Path) -> list:
+        """A literal from a patch, ``--set`` or the API: validated, resolved against the folder
+        of the file that wrote it, as a spread. Raises ValueError (PinValueError) with what was expected."""
+        return [self.type.resolve(v, base_dir) for v in self.validate_spread(value)]
+
+    def watched_files(self, spread: list) -> list[Path]:
+        return [f for v in spread for f in self.type.watched_files(v)]
 
     def describe(self) -> str:
         return self.type.describe(self)
@@ -400,18 +440,6 @@ class Input:
             one = dict(one, description=self.doc)
         return {"anyOf": [one, {"type": "array", "items": one,
                                 "description": "a spread: one value per slice"}]}
-
-
-def _is_spread(t: PinType, value: list) -> bool:
-    """A list is a spread unless it is itself one vector/color/matrix literal."""
-    if t.numeric_vector:
-        flat = all(isinstance(v, (int, float)) and not isinstance(v, bool) for v in value)
-        if t.name == "mat4":
-            return not (flat and len(value) == 16) and not (
-                len(value) == 4 and all(isinstance(r, list) and len(r) == 4 and
-                                        all(isinstance(x, (int, float)) for x in r) for r in value))
-        return not flat or not value
-    return True
 
 
 @dataclass(eq=False)

@@ -45,7 +45,8 @@ class Registry:
         if existing is cls:
             return
         if existing is not None:
-            raise MreError(f"node type '{name}' is defined twice: by {existing.source} and by {source}")
+            raise MreError(f"node type '{name}' is defined twice: by {existing.source} and by {source}",
+                           code="duplicate-type")
         cls.source = source
         self.types[name] = cls
 
@@ -72,7 +73,7 @@ class Registry:
     def load_plugin_dir(self, folder: str | Path) -> None:
         folder = Path(folder)
         if not folder.is_dir():
-            raise MreError(Diagnostic("plugin folder not found", Location(str(folder))))
+            raise MreError(Diagnostic("plugin folder not found", Location(str(folder)), code="file-not-found"))
         folder = folder.resolve()
         if folder in self.plugin_dirs:
             return
@@ -111,13 +112,13 @@ def _import_file(path: Path, module_name: str) -> ModuleType:
     except SyntaxError as exc:
         del sys.modules[module_name]
         raise MreError(Diagnostic(f"cannot load plugin: syntax error: {exc.msg}",
-                                  Location(str(path), exc.lineno, exc.offset))) from None
+                                  Location(str(path), exc.lineno, exc.offset), code="plugin-error")) from None
     except Exception as exc:
         del sys.modules[module_name]
         frame = next((f for f in reversed(traceback.extract_tb(exc.__traceback__))
                       if Path(f.filename) == path), None)
         loc = Location(str(path), frame.lineno if frame else None)
-        raise MreError(Diagnostic(f"cannot load plugin: {type(exc).__name__}: {exc}", loc)) from None
+        raise MreError(Diagnostic(f"cannot load plugin: {type(exc).__name__}: {exc}", loc, code="plugin-error")) from None
     return module
 
 
@@ -127,7 +128,7 @@ def _check_api(module: ModuleType, where: str) -> None:
         return
     if str(wanted).split(".")[0] != API_VERSION.split(".")[0]:
         raise MreError(Diagnostic(f"plugin needs node API {wanted}, this engine has {API_VERSION}",
-                                  Location(where)))
+                                  Location(where), code="plugin-api"))
 
 
 def _classes_from(obj: object) -> Iterable[type[Node]]:

@@ -1,17 +1,20 @@
-"""Where the built-in shaders, patches and nodes live (installed or in a source checkout)."""
+"""Where the built-in shaders, patches and nodes live: the ``mre_graph.shaders``,
+``mre_graph.patches`` and ``mre_graph.nodes`` sub-packages, wherever the installation
+(a wheel, or an editable install of a source checkout) put them."""
 from __future__ import annotations
 
+import importlib.util
+from functools import lru_cache
 from pathlib import Path
 
-import mre_graph
 
-
+@lru_cache(maxsize=None)
 def resource_dir(name: str) -> Path:
-    """The folder ``shaders``, ``patches`` or ``nodes`` of this installation."""
-    for entry in mre_graph.__path__:
-        candidate = Path(entry) / name
-        if candidate.is_dir():
-            return candidate
+    """The folder of the sub-package ``mre_graph.<name>`` (``shaders``, ``patches``, ``nodes``)."""
+    spec = importlib.util.find_spec(f"mre_graph.{name}")
+    for entry in (spec.submodule_search_locations or []) if spec else []:
+        if Path(entry).is_dir():
+            return Path(entry)
     raise FileNotFoundError(f"mre_graph resource folder '{name}' is missing from this installation")
 
 

@@ -9,8 +9,8 @@ import numpy as np
 import yaml
 
 from .errors import Diagnostic, MreError
+from .gl.context import resolve_pass_mode
 from .gl.gpu import GPU
-from .gl.passes import PASS_MODES
 from .gl.textures import Texture
 from .graph import Graph, build_graph
 from .patch import load_patch_file, load_patch_text
@@ -43,16 +43,12 @@ class Session:
 
     def __init__(self, graph: Graph, registry: Registry, gpu: GPU | None = None,
                  size: tuple[int, int] | None = None, pass_mode: str = "auto", profile: bool = False):
-        if pass_mode not in PASS_MODES:
-            raise MreError(f"unknown pass mode '{pass_mode}' (choose from {', '.join(PASS_MODES)})")
         self.registry = registry
         self.gpu = gpu or get_gpu()
+        self.pass_mode = resolve_pass_mode(pass_mode, self.gpu.renderer, self.gpu.version_code, self.gpu.version)
         for folder in registry.shader_dirs:
             self.gpu.shaders.add_path(folder)
-        if pass_mode == "compute" and self.gpu.version_code < 430:
-            raise MreError(f"pass mode 'compute' needs OpenGL 4.3; this context is {self.gpu.version}")
-        self.pass_mode = self.gpu.pass_mode if pass_mode == "auto" else pass_mode
-        self.scheduler = Scheduler(graph, self.gpu, size, profile=profile, pass_mode=self.pass_mode)
+        self.scheduler = Scheduler(graph, self.gpu, self.pass_mode, size, profile=profile)
 
     @classmethod
     def open(cls, path: str | Path, size: tuple[int, int] | None = None, plugins: Iterable[str | Path] = (),
@@ -92,6 +88,15 @@ class Session:
     def stats(self) -> FrameStats | None:
         """What the last evaluation ran, how long each node took and the texture bytes."""
         return self.scheduler.stats
+
+    def value(self, target: str) -> list:
+        """The spread a node's output held after the last evaluation (``'node.pin'``), for
+        inspection and tests; None when the node has not run or the output was not wanted."""
+        node, pin = _split_target(target)
+        st = self.scheduler.states.get(node)
+        if st is None:
+            raise MreError(f"no node '{node}' in the patch", code="unknown-node")
+        return None if st.outputs is None else st.outputs.get(pin)
 
     def set(self, target: str, value: Any) -> bool:
         """Set ``'node.pin'`` to a value (validated like a patch value). Returns whether it changed."""
@@ -155,9 +160,9 @@ class Session:
             result[name] = values[0] if len(values) == 1 else values
         return result[outputs] if isinstance(outputs, str) else result
 
-    def invalidate(self) -> None:
-        """Mark every node dirty, so the next frame re-runs everything."""
-        self.scheduler.invalidate()
+    def invalidate(self, nodes: str | list[str] | None = None) -> None:
+        """Make nodes (default: every node) re-run on the next frame."""
+        self.scheduler.invalidate(nodes)
 
     def close(self) -> None:
         self.scheduler.close()

@@ -61,9 +61,9 @@ def load_yaml_text(text: str, file: str | None = None) -> SourceDoc:
     except yaml.MarkedYAMLError as exc:
         mark = exc.problem_mark or exc.context_mark
         problem = exc.problem or exc.context or "invalid YAML"
-        raise PatchError(Diagnostic(f"YAML syntax error: {problem}", _loc(file, mark))) from None
+        raise PatchError(Diagnostic(f"YAML syntax error: {problem}", _loc(file, mark), code="yaml-syntax")) from None
     except yaml.YAMLError as exc:
-        raise PatchError(Diagnostic(f"YAML error: {exc}", Location(file))) from None
+        raise PatchError(Diagnostic(f"YAML error: {exc}", Location(file), code="yaml-syntax")) from None
     doc = SourceDoc(None, file)
     errors: list[Diagnostic] = []
     constructor = Loader("")
@@ -77,14 +77,14 @@ def load_yaml_text(text: str, file: str | None = None) -> SourceDoc:
                 key = constructor.construct_object(key_node, deep=True)
                 if not isinstance(key, (str, int, float, bool)) or key is None:
                     errors.append(Diagnostic(f"mapping key must be a string, got {key!r}",
-                                             _loc(file, key_node.start_mark)))
+                                             _loc(file, key_node.start_mark), code="bad-key"))
                     continue
                 key = str(key) if not isinstance(key, str) else key
                 child = path + (key,)
                 if key in out:
                     first = doc.key_marks[child]
                     errors.append(Diagnostic(f"duplicate key '{key}' (first defined at line {first.line})",
-                                             _loc(file, key_node.start_mark)))
+                                             _loc(file, key_node.start_mark), code="duplicate-key"))
                     continue
                 doc.key_marks[child] = _loc(file, key_node.start_mark)
                 out[key] = build(value_node, child)
@@ -94,7 +94,7 @@ def load_yaml_text(text: str, file: str | None = None) -> SourceDoc:
         try:
             return constructor.construct_object(node, deep=True)
         except yaml.YAMLError as exc:
-            errors.append(Diagnostic(f"bad value: {exc}", _loc(file, node.start_mark)))
+            errors.append(Diagnostic(f"bad value: {exc}", _loc(file, node.start_mark), code="bad-value"))
             return None
 
     doc.data = build(root, ()) if root is not None else None
@@ -109,7 +109,7 @@ def load_yaml_file(path: str | Path) -> SourceDoc:
     try:
         text = path.read_text(encoding="utf-8")
     except FileNotFoundError:
-        raise PatchError(Diagnostic("file not found", Location(str(path)))) from None
+        raise PatchError(Diagnostic("file not found", Location(str(path)), code="file-not-found")) from None
     except (OSError, UnicodeDecodeError) as exc:
-        raise PatchError(Diagnostic(f"cannot read file: {exc}", Location(str(path)))) from None
+        raise PatchError(Diagnostic(f"cannot read file: {exc}", Location(str(path)), code="unreadable-file")) from None
     return load_yaml_text(text, str(path))

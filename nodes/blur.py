@@ -60,7 +60,7 @@ class Blur(Node):
             return input.retain()
         out = ctx.texture(input.size, input.format, input.encoding)
         out.meta = dict(input.meta)
-        kernel = ctx.gpu.upload(weights.reshape(1, -1, 1), "r32f")
+        kernel = ctx.upload(weights.reshape(1, -1, 1), "r32f")
         middle = ctx.texture(input.size, input.format, input.encoding)
         try:
             for src, dst, step in ((input, middle, (1, 0)), (middle, out, (0, 1))):

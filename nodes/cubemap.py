@@ -4,10 +4,9 @@ from __future__ import annotations
 import numpy as np
 
 from mre_graph import Input, Node, Output
-from mre_graph.environment import Environment, face_directions, procedural_sky, sample_equirect
 from mre_graph.imageio import ImageError, read_image, srgb_to_linear
+from mre_graph.render.environment import Environment, face_directions, procedural_sky, sample_equirect
 
-SEAMLESS = 0x884F  # GL_TEXTURE_CUBE_MAP_SEAMLESS
 FACES = ("px", "nx", "py", "ny", "pz", "nz")
 
 
@@ -42,10 +41,6 @@ class Cubemap(Node):
     intensity = Input("float", 1.0, min=0.0, doc="multiplies the whole environment")
     cubemap = Output("cubemap")
 
-    def __init__(self, node_id: str = ""):
-        super().__init__(node_id)
-        self.texture = None
-
     def evaluate(self, ctx, source, size, file, px, nx, py, ny, pz, nz, zenith, horizon, ground,
                  sun_direction, sun_color, sun_intensity, sun_size, intensity):
         if source == "sky":
@@ -64,19 +59,8 @@ class Cubemap(Node):
                 raise ctx.error("px", f"the six faces must be square and of one size, got {sorted(sizes)}")
             faces = np.stack(images)
         faces = (faces * intensity).astype(np.float32)
-        if self.texture is not None:
-            self.texture.release()
-        n = faces.shape[1]
         rgba = np.concatenate([faces, np.ones(faces.shape[:3] + (1,), np.float32)], axis=-1)
-        self.texture = ctx.gl.texture_cube((n, n), 4, rgba.astype(np.float16).tobytes(), dtype="f2")
-        self.texture.build_mipmaps()
-        ctx.gl.enable_direct(SEAMLESS)
-        return Environment(self.texture, faces)
-
-    def release(self):
-        if self.texture is not None:
-            self.texture.release()
-            self.texture = None
+        return Environment(ctx.cube_texture(rgba), faces)
 
 
 def _read(ctx, pin: str, path) -> np.ndarray:

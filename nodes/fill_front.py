@@ -1,11 +1,12 @@
 """FillFront: the MRT front pass (colour, view-space position, normal + GI flag, depth)."""
 from __future__ import annotations
 
-import moderngl
 import numpy as np
 
-from mre_graph import Input, Node, Output
-from mre_graph.render import SceneDrawer
+from mre_graph import Input, Node, Output, Sample
+from mre_graph.render.drawing import draw_scene
+
+WHITE = np.full((1, 1, 4), 255, np.uint8)
 
 LIGHT_UNIFORMS = {"lDir": "directional", "lPos": "point"}
 
@@ -45,11 +46,6 @@ class FillFront(Node):
     normal = Output("texture", doc="view-space normal, alpha = GI flag")
     depth = Output("texture", doc="depth buffer")
 
-    def __init__(self, node_id: str = ""):
-        super().__init__(node_id)
-        self._white: moderngl.Texture | None = None
-        self.drawer = SceneDrawer()
-
     def needs(self, ctx, inputs):
         """The shadow map only when some object's shader samples it."""
         default = inputs["shader"][0]
@@ -67,49 +63,36 @@ class FillFront(Node):
 
     def evaluate(self, ctx, scene, camera, light, shadow, shader, background, position_format,
                  min_variance, bleed_reduction, shadow_strength, shadow_color):
-        gl = ctx.gl
         w, h = ctx.size
         targets, defines = self._defines(ctx, position_format)
         outputs = {name: ctx.texture((w, h), fmt, encoding) for name, (fmt, encoding) in targets.items()}
         depth = ctx.texture((w, h), "depth32f", "data")
-        fbo = gl.framebuffer(color_attachments=[t.gl for t in outputs.values()], depth_attachment=depth.gl)
+        target = ctx.render_target(list(outputs.values()), depth)
+        target.clear((0.0, 0.0, 0.0, 0.0), depth=1.0)  # position, normal: 0 where nothing is drawn
+        if "color" in outputs:
+            target.clear(background, only=outputs["color"])
         common = self._common_uniforms(ctx, camera, light, shadow, w / h)
         common.update(vsmMinVariance=min_variance, vsmBleed=bleed_reduction, shadowStrength=shadow_strength,
-                      shadowColor=tuple(shadow_color[:3]), tex0=0, shadowMap=1)
-        try:
-            fbo.use()
-            fbo.clear(0.0, 0.0, 0.0, 0.0, depth=1.0)  # position, normal: 0 where nothing is drawn
-            if "color" in outputs:
-                outputs["color"].framebuffer().clear(*background)
-                fbo.use()
-            gl.enable(moderngl.DEPTH_TEST)
-            gl.depth_func = "<"
-            if shadow is not None:
-                shadow.gl.use(location=1)
-                ctx.gpu.sampler("linear", "clamp").use(location=1)
+                      shadowColor=tuple(shadow_color[:3]))
+        shadow_sample = {"shadowMap": Sample(shadow, "linear")} if shadow is not None else {}
+        white = ctx.cached("white", lambda: ctx.image_texture(WHITE, srgb=False, mipmaps=False))
 
-            def program_for(obj):
-                name = obj.material.shader or shader
-                program = self._program(ctx, name, defines)
-                self._check_inputs(ctx, program, name, light, shadow)
-                return program
+        def program_for(obj):
+            name = obj.material.shader or shader
+            program = self._program(ctx, name, defines)
+            self._check_inputs(ctx, program, name, light, shadow)
+            return program
 
-            def uniforms_for(obj):
-                m = obj.material
-                return dict(common, tTex=m.tex_transform, cAmb=m.color, cSpc=m.specular, lPower=m.power,
-                            GI=m.gi, doubleSided=int(m.double_sided))
+        def uniforms_for(obj):
+            m = obj.material
+            return dict(common, tTex=m.tex_transform, cAmb=m.color, cSpc=m.specular, lPower=m.power,
+                        GI=m.gi, doubleSided=int(m.double_sided))
 
-            def bind_for(obj):
-                if obj.material.texture is not None:
-                    obj.material.texture.use(location=0)
-                    ctx.gpu.sampler("mipmap", "repeat").use(location=0)
-                else:
-                    self._white_texture(gl).use(location=0)
-                    ctx.gpu.sampler("nearest", "repeat").use(location=0)
-            self.drawer.draw(gl, scene, program_for, uniforms_for, bind_for)
-        finally:
-            gl.disable(moderngl.DEPTH_TEST | moderngl.CULL_FACE)
-            fbo.release()
+        def textures_for(obj):
+            texture = obj.material.texture
+            tex0 = Sample(texture, "mipmap", "repeat") if texture is not None else Sample(white, "nearest", "repeat")
+            return {"tex0": tex0, **shadow_sample}
+        draw_scene(ctx, target, scene, program_for, uniforms_for, textures_for)
         if ctx.wants("depth"):
             outputs["depth"] = depth
         else:
@@ -134,12 +117,13 @@ class FillFront(Node):
             common["vsmPrecision"] = 2.0 ** -10 if shadow.format.dtype == "f2" else 2.0 ** -23
         return common
 
-    def _program(self, ctx, name: str, defines: dict):
+    @staticmethod
+    def _program(ctx, name: str, defines: dict):
         file = f"{name}.glsl"
-        if not ctx.gpu.shaders.exists(file):
+        if not ctx.has_shader(file):
             raise ctx.error("shader", f"no MRT shader '{name}': {file} is not on the shader path "
-                                      f"({', '.join(str(p) for p in ctx.gpu.shaders.search_path)})")
-        return ctx.gpu.program(vertex=file, fragment=file, defines=defines)
+                                      f"({', '.join(str(p) for p in ctx.shader_path)})")
+        return ctx.program(vertex=file, fragment=file, defines=defines)
 
     @staticmethod
     def _check_inputs(ctx, program, name: str, light, shadow) -> None:
@@ -149,14 +133,3 @@ class FillFront(Node):
                 raise ctx.error("light", f"shader {name} needs a {kind} light, got {got}")
         if "shadowMap" in program and shadow is None:
             raise ctx.error("shadow", f"shader {name} samples a shadow map: link one into 'shadow'")
-
-    def _white_texture(self, gl) -> moderngl.Texture:
-        if self._white is None:
-            self._white = gl.texture((1, 1), 4, bytes([255, 255, 255, 255]))
-        return self._white
-
-    def release(self):
-        self.drawer.release()
-        if self._white is not None:
-            self._white.release()
-            self._white = None

@@ -35,7 +35,7 @@ class LoadImage(Node):
             pixels = pixels.copy()
             pixels[..., :colour] = srgb_to_linear(pixels[..., :colour])
         rgba = _to_rgba(pixels)
-        tex = ctx.gpu.upload(rgba, format)
+        tex = ctx.upload(rgba, format)
         return {"output": tex, "size": (float(tex.width), float(tex.height))}
 
 

@@ -22,7 +22,7 @@ class Pipet(Node):
         xy = np.floor(np.asarray(pixels, np.float64))
         xy[:, 0] = np.clip(xy[:, 0], 0, w - 1)
         xy[:, 1] = np.clip(h - 1 - xy[:, 1], 0, h - 1)  # to OpenGL's bottom-up rows
-        coords = ctx.gpu.upload(xy.reshape(1, -1, 2).astype(np.float32), "rg32f")
+        coords = ctx.upload(xy.reshape(1, -1, 2).astype(np.float32), "rg32f")
         out = ctx.texture((len(pixels), 1), "rgba32f")
         try:
             ctx.run_pass("pipet.glsl", out, inputs={"src": input, "coords": coords})

@@ -3,18 +3,17 @@ from __future__ import annotations
 
 import math
 from pathlib import Path
-from typing import Any
 
 import numpy as np
 
 from mre_graph import Input, Node, Output
-from mre_graph.geometry import PRIMITIVES, MeshFileError, load_mesh_file, primitive
+from mre_graph.cache import file_stamp
 from mre_graph.imageio import ImageError, read_image
 from mre_graph.pins import PinType, PinValueError, register_type
-from mre_graph.scene import (Camera as CameraValue, GPUMesh, Light, Material, Scene as SceneValue, SceneObject,
-                             look_at, rotate_euler, scale, translate)
-
-SRGB8_ALPHA8 = 0x8C43
+from mre_graph.render.geometry import PRIMITIVES, MeshFileError, load_mesh_file, primitive
+from mre_graph.render.scene import (Camera as CameraValue, GPUMesh, Light, Material, Scene as SceneValue,
+                                    SceneObject)
+from mre_graph.render.transforms import look_at, rotate_euler, scale, translate
 
 
 class Mesh(Node):
@@ -49,19 +48,8 @@ class Mesh(Node):
     double_sided = Input("bool", False, doc="light back faces with the flipped normal")
     scene = Output("scene")
 
-    def __init__(self, node_id: str = ""):
-        super().__init__(node_id)
-        self.cache = GPUCache()
-
     def evaluate(self, ctx, **pins):
-        self.cache.begin()
-        try:
-            return SceneValue(tuple(build_objects(ctx, self.cache, pins, "")))
-        finally:
-            self.cache.end()
-
-    def release(self):
-        self.cache.clear()
+        return SceneValue(tuple(build_objects(ctx, pins, "")))
 
 
 OBJECT_FIELDS = Mesh.pins.inputs
@@ -92,6 +80,21 @@ class ObjectSpecType(PinType):
             raise PinValueError("an object needs 'primitive' or 'file'")
         return out
 
+    def resolve(self, value, base_dir):
+        return {k: self._each(k, v, lambda d, x: d.type.resolve(x, base_dir)) for k, v in value.items()}
+
+    def watched_files(self, value):
+        return [f for k, v in value.items() for fs in _listed(self._each(k, v, lambda d, x: d.type.watched_files(x)))
+                for f in fs]
+
+    @staticmethod
+    def _each(key, value, fn):
+        """``fn(decl, v)`` on a field's value (on each value of a spread field)."""
+        decl = OBJECT_FIELDS.get(key)
+        if decl is None:
+            return value
+        return [fn(decl, v) for v in value] if decl.spread else fn(decl, value)
+
     def describe(self, pin):
         return "a mapping of Mesh pins"
 
@@ -99,6 +102,10 @@ class ObjectSpecType(PinType):
         props = {"name": {"type": "string"}}
         props.update({k: (d.schema() if d.spread else d.type.schema(d)) for k, d in OBJECT_FIELDS.items()})
         return {"type": "object", "properties": props, "additionalProperties": False}
+
+
+def _listed(value) -> list:
+    return value if isinstance(value, list) else [value]
 
 
 OBJECT = register_type(ObjectSpecType())
@@ -116,24 +123,13 @@ class Scene(Node):
     objects = Input("object", [], spread=True, doc="the objects (Mesh pins as keys)")
     scene = Output("scene")
 
-    def __init__(self, node_id: str = ""):
-        super().__init__(node_id)
-        self.cache = GPUCache()
-
     def evaluate(self, ctx, objects):
-        self.cache.begin()
-        try:
-            built = []
-            for i, spec in enumerate(objects):
-                pins = {k: (d.default_spread if d.spread else d.default) for k, d in OBJECT_FIELDS.items()}
-                pins.update({k: v for k, v in spec.items() if k != "name"})
-                built += build_objects(ctx, self.cache, pins, spec.get("name", f"object{i}"), pin="objects")
-            return SceneValue(tuple(built))
-        finally:
-            self.cache.end()
-
-    def release(self):
-        self.cache.clear()
+        built = []
+        for i, spec in enumerate(objects):
+            pins = {k: (d.default_spread if d.spread else d.default) for k, d in OBJECT_FIELDS.items()}
+            pins.update({k: v for k, v in spec.items() if k != "name"})
+            built += build_objects(ctx, pins, spec.get("name", f"object{i}"), pin="objects")
+        return SceneValue(tuple(built))
 
 
 class Group(Node):
@@ -263,48 +259,6 @@ class PointLight(Node):
 
 
 # -- building objects -------------------------------------------------------------------------------
-class GPUCache:
-    """GPU meshes and textures a node keeps between evaluations, keyed by what made them;
-    entries not used by an evaluation are released at its end."""
-
-    def __init__(self):
-        self.items: dict[Any, Any] = {}
-        self.used: set = set()
-        self.transient: list = []
-
-    def begin(self) -> None:
-        self.used = set()
-        for buffer in self.transient:  # instance buffers of the previous evaluation
-            buffer.release()
-        self.transient = []
-
-    def get(self, key, make):
-        if key not in self.items:
-            self.items[key] = make()
-        self.used.add(key)
-        return self.items[key]
-
-    def end(self) -> None:
-        for key in [k for k in self.items if k not in self.used]:
-            _release(self.items.pop(key))
-
-    def clear(self) -> None:
-        self.begin()
-        for item in self.items.values():
-            _release(item)
-        self.items.clear()
-
-
-def _release(item) -> None:
-    for part in item if isinstance(item, list) else [item]:
-        part.release()
-
-
-def _stamp(path: Path) -> tuple:
-    st = path.stat()
-    return (str(path), st.st_mtime_ns, st.st_size)
-
-
 def instance_transforms(translate_, rotate_, scale_, matrix_) -> np.ndarray:
     """Per-instance object -> world matrices; spreads repeat to the longest (vvvv slicing)."""
     if matrix_ and matrix_[0] is not None:
@@ -321,54 +275,50 @@ def tex_matrix(scale_uv, offset, degrees) -> np.ndarray:
                      [0.0, 0.0, 1.0]])
 
 
-def build_objects(ctx, cache: GPUCache, pins: dict, name: str, pin: str | None = None) -> list[SceneObject]:
-    """SceneObjects for one mesh/primitive description (a file may hold several meshes)."""
-    gl = ctx.gl
+def build_objects(ctx, pins: dict, name: str, pin: str | None = None) -> list[SceneObject]:
+    """SceneObjects for one mesh/primitive description (a file may hold several meshes). Meshes
+    and textures are uploaded once and cached by what made them (file stamps, parameters)."""
     if pins.get("file"):
         path = ctx.path(pins["file"])
-        try:
-            key = ("file",) + _stamp(path)
-        except OSError:
-            raise ctx.error(pin or "file", f"mesh file not found: {path}") from None
+        key = ("file", str(path), file_stamp(path))
+        if key[2][1] < 0:
+            raise ctx.error(pin or "file", f"mesh file not found: {path}")
 
         def load():
             try:
-                return [GPUMesh.upload(gl, m) for m in load_mesh_file(path)]
+                return [GPUMesh.upload(ctx, m) for m in load_mesh_file(path)]
             except MeshFileError as exc:
                 raise ctx.error(pin or "file", str(exc)) from None
-        meshes = cache.get(key, load)
+        meshes = ctx.cached(key, load)
     else:
         params = dict(size=tuple(pins["size"]), radius=pins["radius"], height=pins["height"],
                       tube=pins["tube"], segments=pins["segments"])
         key = ("primitive", pins["primitive"], tuple(sorted(params.items())))
-        meshes = cache.get(key, lambda: [GPUMesh.upload(gl, primitive(pins["primitive"], **params))])
+        meshes = ctx.cached(key, lambda: [GPUMesh.upload(ctx, primitive(pins["primitive"], **params))])
     transforms = instance_transforms(pins["translate"], pins["rotate"], pins["scale"], pins["matrix"])
-    texture = _texture(ctx, cache, pins.get("texture"), pin or "texture")
+    texture = _texture(ctx, pins.get("texture"), pin or "texture")
     objects = []
-    for gpu_mesh in meshes:
+    for index, gpu_mesh in enumerate(meshes):
         data = gpu_mesh.data
         own_texture = texture
         if own_texture is None and data.texture is not None:
-            own_texture = cache.get(("embedded", id(data)), lambda d=data: _upload_texture(gl, d.texture))
+            own_texture = ctx.cached(("embedded", key, index), lambda d=data: ctx.image_texture(d.texture))
         color = pins["color"] if pins["color"] is not None else (data.color or (0.8, 0.8, 0.8, 1.0))
         material = Material(pins["shader"] or None, tuple(color), tuple(pins["specular"]), pins["power"],
                             pins["gi"], own_texture,
                             tex_matrix(pins["tex_scale"], pins["tex_offset"], pins["tex_rotate"]),
                             pins["cull"], pins["double_sided"])
-        obj = SceneObject.create(gl, gpu_mesh, transforms, material, name or data.name)
-        cache.transient.append(obj.instances)
-        objects.append(obj)
+        objects.append(SceneObject.create(ctx, gpu_mesh, transforms, material, name or data.name))
     return objects
 
 
-def _texture(ctx, cache: GPUCache, file, pin: str):
+def _texture(ctx, file, pin: str):
     if not file:
         return None
     path = ctx.path(file)
-    try:
-        key = ("texture",) + _stamp(path)
-    except OSError:
-        raise ctx.error(pin, f"texture file not found: {path}") from None
+    key = ("texture", str(path), file_stamp(path))
+    if key[2][1] < 0:
+        raise ctx.error(pin, f"texture file not found: {path}")
 
     def load():
         try:
@@ -383,14 +333,6 @@ def _texture(ctx, cache: GPUCache, file, pin: str):
         rgba[..., :min(3, pixels.shape[2])] = pixels[..., :3] if pixels.shape[2] >= 3 else pixels[..., :1]
         if pixels.shape[2] == 4:
             rgba[..., 3] = pixels[..., 3]
-        return _upload_texture(ctx.gl, np.clip(np.rint(rgba * 255), 0, 255).astype(np.uint8))
-    return cache.get(key, load)
-
-
-def _upload_texture(gl, rgba8: np.ndarray):
-    """An sRGB8_ALPHA8 texture with mipmaps from uint8 RGBA, top row first."""
-    h, w = rgba8.shape[:2]
-    tex = gl.texture((w, h), 4, np.ascontiguousarray(rgba8[::-1]).tobytes(), internal_format=SRGB8_ALPHA8)
-    tex.build_mipmaps()
-    return tex
+        return ctx.image_texture(np.clip(np.rint(rgba * 255), 0, 255).astype(np.uint8))
+    return ctx.cached(key, load)
 

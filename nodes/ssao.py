@@ -3,8 +3,7 @@ from __future__ import annotations
 
 import math
 
-from mre_graph import Input, Node, Output
-from mre_graph import Sample
+from mre_graph import Input, Node, Output, Sample
 
 
 class SSAO(Node):
@@ -56,11 +55,10 @@ class SSAO(Node):
         out = ctx.texture((w, h), "r16f", "data")
         try:
             if technique == "horizon":
-                counts = {"directions": directions, "steps": steps}
+                own = {"directions": directions, "steps": steps, "falloff": falloff}
             else:
-                counts = {"directions": samples, "steps": sample_steps}
-            ctx.run_pass(f"ssao_{technique}.glsl", raw, inputs=inputs,
-                         uniforms=dict(common, radius=radius, bias=bias, falloff=falloff, **counts))
+                own = {"directions": samples, "steps": sample_steps, "bias": bias}
+            ctx.run_pass(f"ssao_{technique}.glsl", raw, inputs=inputs, uniforms=dict(common, radius=radius, **own))
             if blur and blur_radius > 0:
                 ctx.run_pass("ssao_blur.glsl", out, inputs=dict(inputs, ao=Sample(raw, "nearest")),
                              uniforms=dict(common, radius=blur_radius, depthTolerance=depth_tolerance))
@@ -101,14 +99,11 @@ class CubemapIllumination(Node):
                  ao_strength):
         out = ctx.texture(color.size, color.format, color.encoding)
         lod = roughness * math.log2(max(cubemap.size, 1))
-        cubemap.texture.use(location=4)
-        ctx.gpu.sampler("mipmap", "clamp").use(location=4)
         inputs = {"colors": Sample(color, "nearest"), "positions": Sample(position, "nearest"),
-                  "normals": Sample(normal, "nearest")}
+                  "normals": Sample(normal, "nearest"), "environment": Sample(cubemap.texture, "mipmap")}
         if ao is not None:
             inputs["aos"] = Sample(ao, "nearest")
         uniforms = {"tVI": camera.world, "sh": [tuple(c) for c in cubemap.sh], "hasAO": int(ao is not None),
-                    "diffuse": tuple(diffuse[:3]), "specular": specular, "lod": lod, "aoStrength": ao_strength,
-                    "environment": 4}
+                    "diffuse": tuple(diffuse[:3]), "specular": specular, "lod": lod, "aoStrength": ao_strength}
         ctx.run_pass("cubemap_illumination.glsl", out, inputs=inputs, uniforms=uniforms)
         return out

@@ -165,4 +165,4 @@ def _filled(ctx, value) -> Texture:
     if v.size > 1:
         rgba[:] = (0.0, 0.0, 0.0, 1.0)
         rgba[:v.size] = v
-    return ctx.gpu.upload(rgba.reshape(1, 1, 4), "rgba16f")
+    return ctx.upload(rgba.reshape(1, 1, 4), "rgba16f")

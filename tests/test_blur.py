@@ -4,6 +4,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
+from mre_graph.context import EvalContext
 from mre_graph.imageio import write_exr
 from mre_graph.session import Session
 
@@ -81,39 +82,29 @@ def test_large_sigma_converges_to_the_mean_and_stays_normalised(tmp_path, gpu):
 
 @pytest.mark.parametrize("mode", ["fragment", "compute"])
 def test_two_channel_moments_texture(tmp_path, gpu, mode):
-    from mre_graph.session import get_gpu
-    g = get_gpu()
+    ctx = EvalContext.standalone(gpu, mode)
     moments = rng(7).uniform(0, 1, (11, 15, 2)).astype(np.float32)
     for fmt in ("rg32f", "rg16f"):
-        tex = g.upload(moments, fmt)
-        out = g.texture(tex.size, fmt)
-        mid = g.texture(tex.size, fmt)
+        tex = ctx.upload(moments, fmt)
+        out = ctx.texture(tex.size, fmt)
+        mid = ctx.texture(tex.size, fmt)
         weights, taps = blur_module.blur_kernel("gaussian", 3, 0)
-        kernel = g.upload(weights.reshape(1, -1, 1), "r32f")
-        g.run_pass("blur.glsl", mid, {"src": tex, "weights": kernel}, {"stepdir": (1, 0), "radius": taps}, mode=mode)
-        g.run_pass("blur.glsl", out, {"src": mid, "weights": kernel}, {"stepdir": (0, 1), "radius": taps}, mode=mode)
+        kernel = ctx.upload(weights.reshape(1, -1, 1), "r32f")
+        ctx.run_pass("blur.glsl", mid, {"src": tex, "weights": kernel}, {"stepdir": (1, 0), "radius": taps})
+        ctx.run_pass("blur.glsl", out, {"src": mid, "weights": kernel}, {"stepdir": (0, 1), "radius": taps})
         src = moments.astype(np.float16 if fmt == "rg16f" else np.float32).astype(np.float64)
         ref = reference(src, weights)
         tol = 3 * 2 ** -11 if fmt == "rg16f" else 1e-6
         np.testing.assert_allclose(out.read(), ref, rtol=tol, atol=tol)
         for t in (tex, out, mid, kernel):
             t.release()
+    ctx.close()
 
 
 def test_blur_keeps_metadata(tmp_path, gpu):
-    from mre_graph.session import get_gpu
-    g = get_gpu()
-    tex = g.upload(np.zeros((4, 4, 4), np.float32), "rgba16f")
+    ctx = EvalContext.standalone(gpu, "fragment")
+    tex = ctx.upload(np.zeros((4, 4, 4), np.float32), "rgba16f")
     tex.meta["shadow"] = "light space"
-    node = blur_module.Blur("b")
-
-    class Ctx:
-        gpu = g
-
-        def texture(self, size, fmt, encoding="linear"):
-            return g.texture(size, fmt, encoding)
-
-        def run_pass(self, shader, outputs, inputs=None, uniforms=None, defines=None):
-            g.run_pass(shader, outputs, inputs, uniforms, defines)
-    out = node.evaluate(Ctx(), tex, "gaussian", 2.0, 0.0)
+    out = blur_module.Blur("b").evaluate(ctx, tex, "gaussian", 2.0, 0.0)
     assert out.meta == {"shadow": "light space"}
+    ctx.close()

@@ -10,7 +10,7 @@ from PIL import Image
 
 from mre_graph.errors import NodeError
 from mre_graph.imageio import srgb_to_linear
-from mre_graph.scene import look_at
+from mre_graph.render.transforms import look_at
 from mre_graph.session import Session
 
 W, H = 96, 64
@@ -177,7 +177,7 @@ MATERIALS = [((0.6, 0.5, 0.4), (0.3,) * 3, 12.0), ((0.2, 0.5, 0.9), (0.8,) * 3, 
 
 def _material_ids(pw):
     """Which object each world point lies on: 0 plane, 1 first box, 2 second box."""
-    from mre_graph.scene import trs
+    from mre_graph.render.transforms import trs
     ids = np.zeros(pw.shape[:-1], int)
     for k, (t, r, size) in enumerate((([-0.7, 0.5, 0], [0, 30, 0], [1, 1, 1]),
                                       ([0.9, 0.7, -0.4], [10, -20, 5], [0.8, 1.4, 0.8])), start=1):
@@ -202,7 +202,7 @@ def test_phong_shading_matches_float64(tmp_path, gpu, kind):
     hit = out["position"][..., 3] == 1
     pw = out["position"][..., :3].astype(np.float64) @ world[:3, :3].T + world[:3, 3]
     ids = _material_ids(pw)
-    from mre_graph.scene import trs
+    from mre_graph.render.transforms import trs
     normals = np.zeros_like(pw)
     normals[ids == 0] = [0, 1, 0]
     for k, (t, r) in enumerate(((([-0.7, 0.5, 0]), [0, 30, 0]), (([0.9, 0.7, -0.4]), [10, -20, 5])), start=1):
@@ -453,8 +453,8 @@ def test_mesh_and_group_nodes_with_animated_instances(tmp_path, gpu):
         centres.append(pw[on_sphere, 0].mean())
     assert centres[0] == pytest.approx(0.0, abs=0.05)
     assert centres[1] == pytest.approx(0.2, abs=0.05) and centres[2] == pytest.approx(0.4, abs=0.05)
-    mover = s.scheduler.states["mover"].node
-    assert len(mover.cache.items) == 1  # the sphere's buffers were reused every frame
+    cache = s.scheduler.states["mover"].resources.cache
+    assert [k[0] for k in cache] == ["primitive"]  # the sphere's buffers were reused every frame
     s.close()
 
 

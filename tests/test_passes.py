@@ -5,7 +5,7 @@ import numpy as np
 import pytest
 
 from mre_graph.errors import ShaderError
-from mre_graph.gl.gpu import choose_pass_mode
+from mre_graph.gl.context import choose_pass_mode
 from mre_graph.gl.shaders import ShaderLibrary
 from mre_graph.imageio import write_exr
 from mre_graph.session import Session
@@ -35,7 +35,7 @@ def test_auto_pass_mode_rules():
 def test_auto_picks_fragment_on_llvmpipe(gpu):
     if "llvmpipe" not in gpu.renderer:
         pytest.skip("not running on Mesa llvmpipe")
-    assert gpu.pass_mode == "fragment"
+    assert Session.from_text("mre: 1\nnodes: {v: {type: Value}}\noutputs: {x: v.output}\n").pass_mode == "fragment"
 
 
 @pytest.mark.parametrize("size", SIZES)

@@ -296,7 +296,7 @@ def test_mirror_reflection_of_a_direction_dependent_environment(tmp_path, gpu):
 
 
 def test_irradiance_harmonics_are_exact_for_low_order_environments():
-    from mre_graph.environment import eval_sh, face_directions, irradiance_sh, texel_solid_angles
+    from mre_graph.render.environment import eval_sh, face_directions, irradiance_sh, texel_solid_angles
     n = 24
     d = face_directions(n)
     env = 0.3 + 0.2 * d[..., 0:1] - 0.1 * d[..., 2:3] + 0.4 * d[..., 0:1] * d[..., 1:2]  # bands 0..2
@@ -311,7 +311,7 @@ def test_irradiance_harmonics_are_exact_for_low_order_environments():
 
 
 def test_six_faces_and_equirect_sources_agree(tmp_path, gpu):
-    from mre_graph.environment import face_directions
+    from mre_graph.render.environment import face_directions
     from mre_graph.imageio import write_exr
     fn = lambda d: 0.5 + 0.4 * d  # noqa: E731
     faces = fn(face_directions(32))

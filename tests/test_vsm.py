@@ -123,7 +123,7 @@ def test_moments_match_float64_light_space_depth(tmp_path, gpu):
 
 
 def _rot(x, y, z):
-    from mre_graph.scene import rotate_euler
+    from mre_graph.render.transforms import rotate_euler
     return rotate_euler((x, y, z))
 
 

@@ -1,81 +1,67 @@
-"""The GPU: one moderngl context with its texture pool, program cache and pass runner."""
+"""The GPU: one moderngl context with its program and sampler caches, passes and draws.
+
+Nodes never call this directly: :class:`mre_graph.context.EvalContext` is their one
+door, and it records what each node acquired and read. The GPU holds no per-node or
+per-session state.
+"""
 from __future__ import annotations
 
+import itertools
 import math
-import sys
+from dataclasses import dataclass
 from pathlib import Path
-from typing import Any, Iterable, Mapping
+from typing import Any, Literal, Mapping, Sequence
 
 import moderngl
 import numpy as np
 
-from ..errors import MreError
+from ..errors import Diagnostic, MreError
+from .context import create_context, is_software
+from .passes import FULLSCREEN_VS, LOCAL_SIZE, compute_source, draw_stage_source, fragment_source
 from .sample import Sample
-from .passes import FULLSCREEN_VS, LOCAL_SIZE, PASS_MODES, compute_source, draw_stage_source, fragment_source
-from .shaders import ShaderLibrary, ShaderSource
-from .textures import Format, Texture, TexturePool, get_format
+from .shaders import ShaderLibrary
+from .targets import RenderTarget
+from .textures import Format, OwnedTexture, Texture
 
-BACKENDS = ("auto", "egl", "x11", "wgl", "darwin")
-SOFTWARE_RENDERERS = ("llvmpipe", "softpipe", "swrast", "lavapipe", "swiftshader")
-# Data-centre GPUs whose graphics pipeline runs on a few SMs (few ROPs): compute wins there.
-DATACENTRE_GPUS = ("H100", "H200", "H800", "GH200", "A100", "A800", "A30", "B100", "B200", "GB200")
-
-
-def choose_pass_mode(renderer: str, version_code: int) -> str:
-    """Compute on data-centre NVIDIA GPUs, fragment on software rasterisers and elsewhere."""
-    if version_code < 430:
-        return "fragment"
-    lowered = renderer.lower()
-    if any(name in lowered for name in SOFTWARE_RENDERERS):
-        return "fragment"
-    if any(name.lower() in lowered for name in DATACENTRE_GPUS):
-        return "compute"
-    return "fragment"
+Cull = Literal["back", "front", "none"]
+_FILTERS = {"linear": (moderngl.LINEAR, moderngl.LINEAR), "nearest": (moderngl.NEAREST, moderngl.NEAREST),
+            "mipmap": (moderngl.LINEAR_MIPMAP_LINEAR, moderngl.LINEAR)}
+_serials = itertools.count(1)
+SRGB8_ALPHA8 = 0x8C43
 
 
-def create_context(backend: str = "auto") -> moderngl.Context:
-    if backend not in BACKENDS:
-        raise MreError(f"unknown GL backend '{backend}' (choose from {', '.join(BACKENDS)})")
-    kwargs = {}
-    if backend == "auto":
-        if sys.platform.startswith("linux"):
-            kwargs["backend"] = "egl"
-    else:
-        kwargs["backend"] = backend
-    # ask for the newest core profile first: some drivers (NVIDIA) hand out exactly the
-    # version required, and 3.3 has no compute shaders
-    error = None
-    for version in (460, 450, 430, 330):
-        try:
-            return moderngl.create_standalone_context(require=version, **kwargs)
-        except Exception as exc:  # the driver's own message is the useful part
-            error = exc
-    raise MreError(f"cannot create an OpenGL 3.3 context with backend '{backend}': {error}") from None
+@dataclass(eq=False)
+class Program:
+    """A compiled program, the shader files it came from and the uniform names its source
+    declares (active or not). ``serial`` is unique for the process: caches key on it."""
+
+    gl: Any  # moderngl.Program or moderngl.ComputeShader
+    files: tuple[Path, ...]
+    declared: frozenset[str]
+    serial: int
+
+    def __contains__(self, name: str) -> bool:
+        """Whether the driver kept the uniform (it drops unused ones)."""
+        return name in self.gl
+
+    def release(self) -> None:
+        self.gl.release()
 
 
 class GPU:
-    """Owns the GL context and everything allocated on it."""
+    """Owns the GL context and what is shared by every session on it (programs, samplers)."""
 
-    def __init__(self, ctx: moderngl.Context | None = None, backend: str = "auto",
-                 pass_mode: str = "auto", shader_path: Iterable[Path] = ()):
-        if pass_mode not in PASS_MODES:
-            raise MreError(f"unknown pass mode '{pass_mode}' (choose from {', '.join(PASS_MODES)})")
+    def __init__(self, ctx: moderngl.Context | None = None, backend: str = "auto"):
         self.ctx = ctx or create_context(backend)
         self.renderer = self.ctx.info.get("GL_RENDERER", "?")
         self.vendor = self.ctx.info.get("GL_VENDOR", "?")
         self.version = self.ctx.info.get("GL_VERSION", "?")
         self.version_code = self.ctx.version_code
-        self.software = any(s in self.renderer.lower() for s in SOFTWARE_RENDERERS)
-        auto = choose_pass_mode(self.renderer, self.version_code)
-        if pass_mode == "compute" and self.version_code < 430:
-            raise MreError(f"--pass-mode compute needs OpenGL 4.3, this context is {self.version}")
-        self.pass_mode = auto if pass_mode == "auto" else pass_mode
-        self.pool = TexturePool(self.ctx)
-        self.shaders = ShaderLibrary(list(shader_path))
-        self._programs: dict[tuple, tuple[tuple, moderngl.Program | moderngl.ComputeShader]] = {}
+        self.software = is_software(self.renderer)
+        self.shaders = ShaderLibrary()
+        self._programs: dict[tuple, tuple[tuple, Program]] = {}
         self._samplers: dict[tuple, moderngl.Sampler] = {}
-        self._empty_vao: dict[int, moderngl.VertexArray] = {}
-        self.recording: set[Path] | None = None  # files read by the node being evaluated
+        self._fullscreen: dict[int, moderngl.VertexArray] = {}
 
     # -- timing ---------------------------------------------------------------------------
     @property
@@ -87,33 +73,50 @@ class GPU:
         self.ctx.finish()
 
     # -- programs -------------------------------------------------------------------------
-    def load_source(self, name: str | Path, base: Path | None = None) -> ShaderSource:
-        source = self.shaders.load(name, base)
-        if self.recording is not None:
-            self.recording.update(source.files)
-        return source
-
     def program(self, vertex: str | Path | None = None, fragment: str | Path | None = None,
                 geometry: str | Path | None = None, defines: Mapping[str, Any] | None = None,
-                base: Path | None = None) -> moderngl.Program:
+                base: Path | None = None) -> Program:
         """A cached draw program from shader files (one file may serve several stages: each is
         compiled with ``MRE_VERTEX``, ``MRE_FRAGMENT`` or ``MRE_GEOMETRY`` defined); recompiled
         when a file changes."""
         defines = dict(defines or {})
         stages = {"vertex": vertex, "fragment": fragment, "geometry": geometry}
-        sources = {k: self.load_source(v, base) for k, v in stages.items() if v is not None}
+        sources = {k: self.shaders.load(v, base) for k, v in stages.items() if v is not None}
         key = ("draw", tuple((k, tuple(s.files)) for k, s in sources.items()), tuple(sorted(defines.items())))
         stamps = tuple(s.loaded_stamps for s in sources.values())
 
-        def build():
-            stages_src = {stage: draw_stage_source(src, stage, defines) for stage, src in sources.items()}
+        def build() -> Program:
+            assembled = {stage: draw_stage_source(src, stage, defines) for stage, src in sources.items()}
             try:
-                return self.ctx.program(**{f"{stage}_shader": a.text for stage, a in stages_src.items()})
+                gl = self.ctx.program(**{f"{stage}_shader": a.text for stage, a in assembled.items()})
             except moderngl.Error as exc:
-                raise _stage_error(str(exc), stages_src) from None
+                raise _stage_error(str(exc), assembled) from None
+            declared = frozenset().union(*(a.declared_uniforms() for a in assembled.values()))
+            return Program(gl, _files(sources.values()), declared, next(_serials))
         return self._cached(key, stamps, build)
 
-    def _cached(self, key: tuple, stamps: tuple, build):
+    def pass_program(self, shader: str | Path, formats: Sequence[Format], defines: Mapping[str, Any] | None,
+                     base: Path | None, mode: str) -> Program:
+        """A full-screen pass (see :mod:`.passes`) compiled as a compute or a fragment shader."""
+        source = self.shaders.load(shader, base)
+        defines = dict(defines or {})
+        key = ("pass", mode, tuple(source.files), tuple(f.name for f in formats), tuple(sorted(defines.items())))
+
+        def build() -> Program:
+            if mode == "compute":
+                text = compute_source(source, [f.image for f in formats], defines)
+                make = lambda: self.ctx.compute_shader(text.text)  # noqa: E731
+            else:
+                text = fragment_source(source, len(formats), defines)
+                make = lambda: self.ctx.program(vertex_shader=FULLSCREEN_VS, fragment_shader=text.text)  # noqa: E731
+            try:
+                gl = make()
+            except moderngl.Error as exc:
+                raise text.error(str(exc), f"{mode} pass") from None
+            return Program(gl, _files([source]), text.declared_uniforms(), next(_serials))
+        return self._cached(key, source.loaded_stamps, build)
+
+    def _cached(self, key: tuple, stamps: tuple, build) -> Program:
         hit = self._programs.get(key)
         if hit is not None and hit[0] == stamps:
             return hit[1]
@@ -123,114 +126,142 @@ class GPU:
         self._programs[key] = (stamps, program)
         return program
 
-    @staticmethod
-    def _compile(make, assembly, what: str):
-        try:
-            return make()
-        except moderngl.Error as exc:
-            raise assembly.error(str(exc), what) from None
-
-    def pass_program(self, shader: str | Path, formats: list[Format], defines: Mapping[str, Any] | None,
-                     base: Path | None, mode: str):
-        source = self.load_source(shader, base)
-        defines = dict(defines or {})
-        key = ("pass", mode, tuple(source.files), tuple(f.name for f in formats), tuple(sorted(defines.items())))
-
-        def build():
-            if mode == "compute":
-                text = compute_source(source, [f.image for f in formats], defines)
-                return self._compile(lambda: self.ctx.compute_shader(text.text), text, "compute pass")
-            text = fragment_source(source, len(formats), defines)
-            return self._compile(lambda: self.ctx.program(vertex_shader=FULLSCREEN_VS, fragment_shader=text.text),
-                                 text, "fragment pass")
-        return self._cached(key, source.loaded_stamps, build)
-
-    # -- textures and samplers ----------------------------------------------------------------
-    def texture(self, size: tuple[int, int], fmt: str | Format = "rgba16f", encoding: str = "linear") -> Texture:
-        return self.pool.acquire(size, fmt, encoding)
-
-    def upload(self, pixels: np.ndarray, fmt: str | Format = "rgba32f", encoding: str = "linear") -> Texture:
-        """A pooled texture holding ``pixels`` (top row first, HxWxC)."""
-        pixels = np.asarray(pixels, dtype=np.float32)
-        if pixels.ndim == 2:
-            pixels = pixels[..., None]
-        fmt = get_format(fmt)
-        if pixels.shape[2] != fmt.components:
-            padded = np.zeros(pixels.shape[:2] + (fmt.components,), np.float32)
-            padded[..., 3:] = 1.0
-            n = min(fmt.components, pixels.shape[2])
-            padded[..., :n] = pixels[..., :n]
-            pixels = padded
-        tex = self.texture((pixels.shape[1], pixels.shape[0]), fmt, encoding)
-        tex.write(pixels)
-        return tex
-
+    # -- samplers and binding ---------------------------------------------------------------
     def sampler(self, filter: str = "linear", wrap: str = "clamp") -> moderngl.Sampler:
         key = (filter, wrap)
         sampler = self._samplers.get(key)
         if sampler is None:
-            filters = {"linear": (moderngl.LINEAR, moderngl.LINEAR),
-                       "nearest": (moderngl.NEAREST, moderngl.NEAREST),
-                       "mipmap": (moderngl.LINEAR_MIPMAP_LINEAR, moderngl.LINEAR)}
-            if filter not in filters:
+            if filter not in _FILTERS:
                 raise ValueError(f"unknown filter '{filter}'")
             repeat = wrap == "repeat"
-            sampler = self.ctx.sampler(filter=filters[filter], repeat_x=repeat, repeat_y=repeat)
+            sampler = self.ctx.sampler(filter=_FILTERS[filter], repeat_x=repeat, repeat_y=repeat)
             if wrap == "border":
                 sampler.border_color = (0.0, 0.0, 0.0, 0.0)
             self._samplers[key] = sampler
         return sampler
 
-    def bind_textures(self, program, inputs: Mapping[str, Texture | Sample]) -> None:
-        for unit, (name, value) in enumerate(inputs.items()):
+    def bind(self, program: Program, textures: Mapping[str, Any]) -> None:
+        """Bind textures (Texture, OwnedTexture or Sample) to units and point samplers at them."""
+        for unit, (name, value) in enumerate(textures.items()):
             sample = value if isinstance(value, Sample) else Sample(value)
             sample.texture.gl.use(location=unit)
             self.sampler(sample.filter, sample.wrap).use(location=unit)
-            if name in program:
-                program[name].value = unit
+            if name in program.gl:
+                program.gl[name].value = unit
 
-    # -- passes ---------------------------------------------------------------------------
-    def run_pass(self, shader: str | Path, outputs: Texture | list[Texture],
-                 inputs: Mapping[str, Texture | Sample] | None = None,
-                 uniforms: Mapping[str, Any] | None = None, defines: Mapping[str, Any] | None = None,
-                 base: Path | None = None, mode: str | None = None) -> None:
-        """Run a full-screen pass writing every pixel of ``outputs`` (all the same size)."""
-        targets = outputs if isinstance(outputs, list) else [outputs]
+    # -- passes and draws --------------------------------------------------------------------
+    def run_pass(self, program: Program, targets: Sequence[Texture], textures: Mapping[str, Any],
+                 uniforms: Mapping[str, Any], mode: str, shader: str | Path = "") -> None:
+        """Run a full-screen pass writing every pixel of ``targets`` (all the same size).
+
+        Every uniform and texture name must be declared by the pass's source: a name it does
+        not declare is a misspelling, and would otherwise vanish without a trace."""
         size = targets[0].size
         if any(t.size != size for t in targets):
             raise ValueError("all outputs of a pass must have the same size")
-        mode = mode or self.pass_mode
-        program = self.pass_program(shader, [t.format for t in targets], defines, base, mode)
-        inputs = inputs or {}
-        self.bind_textures(program, inputs)
-        set_uniforms(program, dict(uniforms or {}, mre_size=size))
+        undeclared = [n for n in (*textures, *uniforms) if n not in program.declared]
+        if undeclared:
+            raise MreError(Diagnostic(
+                f"{Path(shader).name or 'pass'} declares no uniform {', '.join(repr(n) for n in undeclared)} "
+                f"(declared: {', '.join(sorted(program.declared - {'mre_size'})) or 'none'})",
+                code="undeclared-uniform"))
+        self.bind(program, textures)
+        set_uniforms(program.gl, uniforms)
+        set_uniforms(program.gl, {"mre_size": size})
         if mode == "compute":
             for i, tex in enumerate(targets):
                 tex.gl.bind_to_image(i, read=False, write=True)
-            program.run(math.ceil(size[0] / LOCAL_SIZE[0]), math.ceil(size[1] / LOCAL_SIZE[1]))
+            program.gl.run(math.ceil(size[0] / LOCAL_SIZE[0]), math.ceil(size[1] / LOCAL_SIZE[1]))
             self.ctx.memory_barrier()
-        else:
-            fbo = targets[0].framebuffer() if len(targets) == 1 else \
-                self.ctx.framebuffer(color_attachments=[t.gl for t in targets])
-            fbo.use()
-            self.ctx.disable(moderngl.DEPTH_TEST | moderngl.BLEND | moderngl.CULL_FACE)
-            self._vao(program).render(moderngl.TRIANGLES, vertices=3)
-            if len(targets) > 1:
-                fbo.release()
+            return
+        target = RenderTarget(self.ctx, list(targets)) if len(targets) > 1 else None
+        fbo = target.fbo if target else targets[0].framebuffer()
+        fbo.use()
+        self.ctx.disable(moderngl.DEPTH_TEST | moderngl.BLEND | moderngl.CULL_FACE)
+        self._fullscreen_vao(program.gl).render(moderngl.TRIANGLES, vertices=3)
+        if target is not None:
+            target.release()
 
-    def _vao(self, program) -> moderngl.VertexArray:
-        vao = self._empty_vao.get(program.glo)
+    def _fullscreen_vao(self, program) -> moderngl.VertexArray:
+        vao = self._fullscreen.get(program.glo)
         if vao is None or vao.program is not program:
             vao = self.ctx.vertex_array(program, [])
-            self._empty_vao[program.glo] = vao
+            self._fullscreen[program.glo] = vao
         return vao
 
+    def draw(self, target: RenderTarget, program: Program, vao: moderngl.VertexArray,
+             uniforms: Mapping[str, Any], textures: Mapping[str, Any], instances: int = 1,
+             cull: Cull = "back", depth_test: bool = True) -> None:
+        """One (instanced) indexed draw into a render target; unknown uniforms are skipped
+        (material shaders share one uniform set and use what they need)."""
+        target.fbo.use()
+        self.bind(program, textures)
+        set_uniforms(program.gl, uniforms)
+        if depth_test:
+            self.ctx.enable(moderngl.DEPTH_TEST)
+            self.ctx.depth_func = "<"
+        else:
+            self.ctx.disable(moderngl.DEPTH_TEST)
+        if cull == "none":
+            self.ctx.disable(moderngl.CULL_FACE)
+        else:
+            self.ctx.enable(moderngl.CULL_FACE)
+            self.ctx.cull_face = cull
+        vao.render(moderngl.TRIANGLES, instances=instances)
+        self.ctx.disable(moderngl.DEPTH_TEST | moderngl.CULL_FACE)
+
+    # -- objects nodes own -------------------------------------------------------------------
+    def buffer(self, data: bytes | np.ndarray) -> moderngl.Buffer:
+        return self.ctx.buffer(data if isinstance(data, bytes) else np.ascontiguousarray(data).tobytes())
+
+    def vertex_array(self, program: Program, content: list, index_buffer: moderngl.Buffer | None = None,
+                     index_element_size: int = 4) -> moderngl.VertexArray:
+        return self.ctx.vertex_array(program.gl, content, index_buffer=index_buffer,
+                                     index_element_size=index_element_size, skip_errors=True)
+
+    def cube_texture(self, faces: np.ndarray, mipmaps: bool = True) -> OwnedTexture:
+        """An RGBA16F cube map from (6, n, n, 4) float faces (+X, -X, +Y, -Y, +Z, -Z)."""
+        n = faces.shape[1]
+        gl = self.ctx.texture_cube((n, n), 4, np.ascontiguousarray(faces, np.float16).tobytes(), dtype="f2")
+        if mipmaps:
+            gl.build_mipmaps()
+        return OwnedTexture(gl, (n, n))
+
+    def empty_cube_texture(self, n: int, levels: bool = True) -> OwnedTexture:
+        """An RGBA16F cube map to be filled by passes (one per face), mip levels allocated."""
+        gl = self.ctx.texture_cube((n, n), 4, None, dtype="f2")
+        if levels:
+            gl.build_mipmaps()
+        return OwnedTexture(gl, (n, n))
+
+    def image_texture(self, rgba8: np.ndarray, srgb: bool = True, mipmaps: bool = True) -> OwnedTexture:
+        """A mip-mapped 8-bit RGBA texture (sRGB-decoded on sampling) from uint8 pixels, top row first."""
+        h, w = rgba8.shape[:2]
+        data = np.ascontiguousarray(rgba8[::-1]).tobytes()
+        gl = self.ctx.texture((w, h), 4, data, internal_format=SRGB8_ALPHA8 if srgb else None)
+        if mipmaps:
+            gl.build_mipmaps()
+        return OwnedTexture(gl, (w, h))
+
+    def render_target(self, colors: Sequence[Texture], depth: Texture | None = None) -> RenderTarget:
+        return RenderTarget(self.ctx, list(colors), depth)
+
     def release(self) -> None:
-        self.pool.clear()
+        """Free the programs, samplers and the context itself."""
         for _, program in self._programs.values():
             program.release()
+        for sampler in self._samplers.values():
+            sampler.release()
+        for vao in self._fullscreen.values():
+            vao.release()
         self._programs.clear()
+        self._samplers.clear()
+        self._fullscreen.clear()
         self.ctx.release()
+
+
+def _files(sources) -> tuple[Path, ...]:
+    return tuple(dict.fromkeys(f for s in sources for f in s.files))
 
 
 def _stage_error(log: str, stages: dict) -> Exception:

@@ -14,7 +14,6 @@ from __future__ import annotations
 
 from .shaders import Assembly, ShaderSource
 
-PASS_MODES = ("auto", "compute", "fragment")
 LOCAL_SIZE = (8, 8)
 
 _PRELUDE = """\

@@ -1,11 +1,11 @@
 """GLSL sources: a search path, ``#include`` resolution and error messages mapped to files."""
 from __future__ import annotations
 
-import os
 import re
 from dataclasses import dataclass, field
 from pathlib import Path
 
+from ..cache import file_stamp
 from ..errors import Diagnostic, Location, ShaderError
 
 _INCLUDE = re.compile(r'^\s*#\s*include\s+[<"]([^">]+)[">]\s*$')
@@ -30,7 +30,7 @@ class ShaderSource:
     loaded_stamps: tuple = ()
 
     def stamps(self) -> tuple:
-        return tuple(_stamp(f) for f in self.files)
+        return tuple(file_stamp(f) for f in self.files)
 
     @property
     def text(self) -> str:
@@ -72,13 +72,28 @@ class Assembly:
     def error(self, log: str, what: str) -> "ShaderError":
         return shader_error(log, self.files, self.origins, what)
 
+    def declared_uniforms(self) -> frozenset[str]:
+        return declared_uniforms(self.text)
 
-def _stamp(path: Path) -> tuple[int, int]:
-    try:
-        st = os.stat(path)
-        return (st.st_mtime_ns, st.st_size)
-    except OSError:
-        return (0, -1)
+
+_COMMENTS = re.compile(r"//[^\n]*|/\*.*?\*/", re.S)
+_UNIFORM = re.compile(r"\buniform\b([^;{}]*);")
+_QUALIFIERS = {"highp", "mediump", "lowp", "readonly", "writeonly", "coherent", "volatile", "restrict",
+               "flat", "smooth", "noperspective", "invariant", "precise"}
+
+
+def declared_uniforms(text: str) -> frozenset[str]:
+    """Names of the plain uniforms (and samplers, images) a GLSL source declares, active or not:
+    drivers drop unused ones from the program, but a name set that the source does not
+    declare at all is a mistake (a misspelling) that would otherwise pass silently."""
+    names = set()
+    for match in _UNIFORM.finditer(_COMMENTS.sub(" ", text)):
+        words = [w for w in match.group(1).replace(",", " , ").split() if w not in _QUALIFIERS]
+        for part in " ".join(words[1:]).split(","):  # words[0] is the type
+            name = part.split("=")[0].split("[")[0].strip()
+            if name:
+                names.add(name)
+    return frozenset(names)
 
 
 class ShaderLibrary:

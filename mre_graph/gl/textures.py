@@ -1,4 +1,4 @@
-"""Texture formats, reference-counted texture handles and the texture pool."""
+"""Texture formats, pooled reference-counted textures, node-owned textures, and the pool."""
 from __future__ import annotations
 
 from collections import defaultdict
@@ -141,7 +141,6 @@ class TexturePool:
         self.peak_bytes = 0
         self.created = 0
         self.reused = 0
-        self.tracking: list[Texture] | None = None  # acquisitions of the node being evaluated
 
     def acquire(self, size: tuple[int, int], fmt: str | Format, encoding: str = "linear") -> Texture:
         fmt = get_format(fmt)
@@ -166,8 +165,6 @@ class TexturePool:
         tex.encoding = encoding
         tex.meta = {}
         self.live_bytes += tex.nbytes
-        if self.tracking is not None:
-            self.tracking.append(tex)
         return tex
 
     def release(self, tex: Texture) -> None:
@@ -206,6 +203,33 @@ class TexturePool:
     def reset_peak(self) -> None:
         self.peak_bytes = self.allocated_bytes
 
-    @property
-    def free_count(self) -> int:
-        return sum(len(v) for v in self._free.values())
+
+def fit_components(pixels: np.ndarray, fmt: Format) -> np.ndarray:
+    """HxWxC float32 pixels with the format's channel count (missing colour 0, missing alpha 1)."""
+    pixels = np.asarray(pixels, dtype=np.float32)
+    if pixels.ndim == 2:
+        pixels = pixels[..., None]
+    if pixels.shape[2] == fmt.components:
+        return pixels
+    padded = np.zeros(pixels.shape[:2] + (fmt.components,), np.float32)
+    padded[..., 3:] = 1.0
+    n = min(fmt.components, pixels.shape[2])
+    padded[..., :n] = pixels[..., :n]
+    return padded
+
+
+class OwnedTexture:
+    """A texture a node owns outside the pool (cube maps, mip-mapped material images);
+    the engine frees it with the node's other GL objects."""
+
+    __slots__ = ("gl", "size")
+
+    def __init__(self, gl, size: tuple[int, int]):
+        self.gl = gl
+        self.size = size
+
+    def release(self) -> None:
+        self.gl.release()
+
+    def __repr__(self) -> str:
+        return f"<{type(self.gl).__name__} {self.size[0]}x{self.size[1]}>"

@@ -1,0 +1,250 @@
+"""EvalContext: a node's one door to the GPU, files and errors while it evaluates.
+
+Everything a node acquires comes from the context, which records it:
+
+- pooled textures (``texture``, ``upload``): outputs or released by the node;
+  the engine hands back whatever a failing node still holds;
+- objects the node owns (``buffer``, ``cube_texture``, ``image_texture``,
+  ``vertex_array``): kept until the node runs again or is dropped;
+- cached objects (``cached(key, make)``): kept across evaluations while each
+  evaluation uses the key (meshes uploaded once, VAOs, material textures);
+- render targets (``render_target``): released when the evaluation ends;
+- programs and samplers: shared by the session's GPU, compiled once;
+- files (``path``, shader sources): the node re-runs when one changes.
+
+The scheduler reads the :class:`NodeRecord` of the context it created; nothing
+is swapped onto the GPU object around the call.
+"""
+from __future__ import annotations
+
+import contextlib
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import TYPE_CHECKING, Any, Hashable, Iterator, Mapping, Sequence
+
+import numpy as np
+
+from .errors import PinError
+from .gl.textures import fit_components, get_format
+
+if TYPE_CHECKING:
+    import moderngl
+
+    from .gl.gpu import GPU, Cull, Program
+    from .gl.sample import Sample
+    from .gl.targets import RenderTarget
+    from .gl.textures import Format, OwnedTexture, Texture, TexturePool
+
+
+def _release_all(objects) -> None:
+    for obj in reversed(objects):
+        obj.release()
+
+
+@dataclass
+class _Entry:
+    value: Any
+    owned: list
+
+
+class NodeResources:
+    """GL objects one node owns across frames (the engine frees them; the node need not)."""
+
+    def __init__(self) -> None:
+        self.held: list = []  # made by the last evaluation
+        self.cache: dict[Hashable, _Entry] = {}
+
+    def replace_held(self, held: list) -> None:
+        _release_all(self.held)
+        self.held = held
+
+    def prune(self, used: set) -> None:
+        """Free cache entries the last evaluation did not use."""
+        for key in [k for k in self.cache if k not in used]:
+            _release_all(self.cache.pop(key).owned)
+
+    def release(self) -> None:
+        self.replace_held([])
+        self.prune(set())
+
+
+@dataclass
+class NodeRecord:
+    """What one evaluation of a node acquired and read."""
+
+    acquired: list = field(default_factory=list)  # pooled textures
+    held: list = field(default_factory=list)  # objects owned until the next evaluation
+    transient: list = field(default_factory=list)  # released when the evaluation ends
+    used: set = field(default_factory=set)  # cache keys used
+    files: set[Path] = field(default_factory=set)  # files read (watched)
+
+
+class EvalContext:
+    """What a node may use while it evaluates: GPU resources, frame and time, paths, errors."""
+
+    __slots__ = ("gpu", "pool", "node_id", "base_dir", "frame", "time", "fps", "size", "wanted",
+                 "shader_base", "linked_types", "pass_mode", "resources", "record", "_owner")
+
+    def __init__(self, gpu: "GPU", pool: "TexturePool", node_id: str, base_dir: Path, frame: int,
+                 time: float, fps: float, size: tuple[int, int], wanted: frozenset[str],
+                 shader_base: Path | None, linked_types: Mapping[str, str], pass_mode: str,
+                 resources: NodeResources, record: NodeRecord):
+        self.gpu = gpu
+        self.pool = pool
+        self.node_id = node_id
+        self.base_dir = base_dir
+        self.frame = frame
+        self.time = time
+        self.fps = fps
+        self.size = size
+        self.wanted = wanted
+        self.shader_base = shader_base
+        self.linked_types = linked_types
+        self.pass_mode = pass_mode
+        self.resources = resources
+        self.record = record
+        self._owner = record.held
+
+    @classmethod
+    def standalone(cls, gpu: "GPU", pass_mode: str, size: tuple[int, int] = (1, 1),
+                   base_dir: Path | None = None) -> "EvalContext":
+        """A context outside any patch (tests, tools, benchmarks), with its own texture pool;
+        ``close()`` frees what it made."""
+        from .gl.textures import TexturePool
+        return cls(gpu, TexturePool(gpu.ctx), "standalone", base_dir or Path.cwd(), 0, 0.0, 30.0, size,
+                   frozenset(), None, {}, pass_mode, NodeResources(), NodeRecord())
+
+    def close(self) -> None:
+        """Free what a standalone context made (a node's context is cleaned up by the engine)."""
+        _release_all(self.record.transient)
+        _release_all(self.record.held)
+        self.record.transient.clear()
+        self.record.held.clear()
+        self.resources.release()
+        self.pool.clear()
+
+    # -- about this evaluation ------------------------------------------------------------
+    @property
+    def gl(self) -> "moderngl.Context":
+        """Escape hatch for plugins: the raw moderngl context. What is made through it is
+        neither recorded nor freed by the engine; no built-in node uses it."""
+        return self.gpu.ctx
+
+    def linked_type(self, pin: str) -> str | None:
+        """The type name of the output linked into ``pin`` (None when the pin holds a value)."""
+        return self.linked_types.get(pin)
+
+    def wants(self, output: str) -> bool:
+        """Whether an output pin is consumed this frame (skip work for the others)."""
+        return output in self.wanted
+
+    def error(self, pin: str | None, message: str, code: str = "bad-input") -> PinError:
+        """An error about one of this node's pins: ``raise ctx.error('path', 'not found')``."""
+        return PinError(pin, message, code)
+
+    def path(self, value: str | Path) -> Path:
+        """Resolve a file path relative to the patch and watch it for changes."""
+        path = Path(value)
+        if not path.is_absolute():
+            path = self.base_dir / path
+        path = path.resolve()
+        self.record.files.add(path)
+        return path
+
+    # -- pooled textures --------------------------------------------------------------------
+    def texture(self, size: tuple[int, int] | None = None, fmt: "str | Format" = "rgba16f",
+                encoding: str = "linear") -> "Texture":
+        """A pooled texture (the render size by default); hand it out as an output or release it."""
+        tex = self.pool.acquire(size or self.size, fmt, encoding)
+        self.record.acquired.append(tex)
+        return tex
+
+    def upload(self, pixels: np.ndarray, fmt: "str | Format" = "rgba32f", encoding: str = "linear") -> "Texture":
+        """A pooled texture holding ``pixels`` (float HxWxC, top row first; channels padded to the format)."""
+        fmt = get_format(fmt)
+        pixels = fit_components(pixels, fmt)
+        tex = self.texture((pixels.shape[1], pixels.shape[0]), fmt, encoding)
+        tex.write(pixels)
+        return tex
+
+    # -- objects the node owns ----------------------------------------------------------------
+    def _own(self, obj):
+        self._owner.append(obj)
+        return obj
+
+    def buffer(self, data: bytes | np.ndarray) -> "moderngl.Buffer":
+        """A GPU buffer holding ``data`` (owned by the node)."""
+        return self._own(self.gpu.buffer(data))
+
+    def cube_texture(self, faces: np.ndarray, mipmaps: bool = True) -> "OwnedTexture":
+        """An RGBA16F cube map from (6, n, n, 4) faces +X, -X, +Y, -Y, +Z, -Z (owned by the node)."""
+        return self._own(self.gpu.cube_texture(faces, mipmaps))
+
+    def image_texture(self, rgba8: np.ndarray, srgb: bool = True, mipmaps: bool = True) -> "OwnedTexture":
+        """A mip-mapped 8-bit texture from uint8 RGBA pixels, top row first (owned by the node)."""
+        return self._own(self.gpu.image_texture(rgba8, srgb, mipmaps))
+
+    def vertex_array(self, program: "Program", content: list, index_buffer=None) -> "moderngl.VertexArray":
+        """A vertex array binding buffers to a program's attributes (owned by the node)."""
+        return self._own(self.gpu.vertex_array(program, content, index_buffer))
+
+    def cached(self, key: Hashable, make):
+        """``make()``'s value, kept across evaluations while each one asks for ``key``; the GL
+        objects made inside ``make`` (through this context) belong to the entry."""
+        entry = self.resources.cache.get(key)
+        if entry is None:
+            owned: list = []
+            with self._owning(owned):
+                value = make()
+            entry = self.resources.cache[key] = _Entry(value, owned)
+        self.record.used.add(key)
+        return entry.value
+
+    @contextlib.contextmanager
+    def _owning(self, owner: list) -> Iterator[None]:
+        previous, self._owner = self._owner, owner
+        try:
+            yield
+        except BaseException:
+            _release_all(owner)
+            raise
+        finally:
+            self._owner = previous
+
+    # -- programs, passes and draws --------------------------------------------------------
+    def has_shader(self, name: str | Path) -> bool:
+        return self.gpu.shaders.exists(name)
+
+    @property
+    def shader_path(self) -> list[Path]:
+        return list(self.gpu.shaders.search_path)
+
+    def program(self, vertex: str | Path | None = None, fragment: str | Path | None = None,
+                defines: Mapping[str, Any] | None = None) -> "Program":
+        """A compiled draw program from shader files (cached by the GPU; its files are watched)."""
+        program = self.gpu.program(vertex=vertex, fragment=fragment, defines=defines, base=self.shader_base)
+        self.record.files.update(program.files)
+        return program
+
+    def run_pass(self, shader: str | Path, outputs: "Texture | Sequence[Texture]",
+                 inputs: "Mapping[str, Texture | OwnedTexture | Sample] | None" = None,
+                 uniforms: Mapping[str, Any] | None = None, defines: Mapping[str, Any] | None = None) -> None:
+        """Run a full-screen pass (see :mod:`mre_graph.gl.passes`) into ``outputs``. Every uniform
+        and input name must be declared by the shader."""
+        targets = list(outputs) if isinstance(outputs, (list, tuple)) else [outputs]
+        program = self.gpu.pass_program(shader, [t.format for t in targets], defines, self.shader_base,
+                                        self.pass_mode)
+        self.record.files.update(program.files)
+        self.gpu.run_pass(program, targets, inputs or {}, uniforms or {}, self.pass_mode, shader)
+
+    def render_target(self, colors: "Sequence[Texture]", depth: "Texture | None" = None) -> "RenderTarget":
+        """A framebuffer over textures (MRT colours plus depth), released when the evaluation ends."""
+        target = self.gpu.render_target(colors, depth)
+        self.record.transient.append(target)
+        return target
+
+    def draw(self, target: "RenderTarget", program: "Program", vao: "moderngl.VertexArray",
+             uniforms: Mapping[str, Any], textures: Mapping[str, Any] | None = None, instances: int = 1,
+             cull: "Cull" = "back", depth_test: bool = True) -> None:
+        """One (instanced) draw into a render target with depth test and face culling."""
+        self.gpu.draw(target, program, vao, uniforms, textures or {}, instances, cull, depth_test)

@@ -1,0 +1,64 @@
+"""Creating the OpenGL context and deciding, once per session, how full-screen passes run."""
+from __future__ import annotations
+
+import sys
+from typing import Literal
+
+import moderngl
+
+from ..errors import MreError
+
+BACKENDS = ("auto", "egl", "x11", "wgl", "darwin")
+PASS_MODES = ("auto", "compute", "fragment")
+PassMode = Literal["compute", "fragment"]
+SOFTWARE_RENDERERS = ("llvmpipe", "softpipe", "swrast", "lavapipe", "swiftshader")
+# Data-centre GPUs whose graphics pipeline runs on a few SMs (few ROPs): compute wins there.
+DATACENTRE_GPUS = ("H100", "H200", "H800", "GH200", "A100", "A800", "A30", "B100", "B200", "GB200")
+TEXTURE_CUBE_MAP_SEAMLESS = 0x884F
+
+
+def create_context(backend: str = "auto") -> moderngl.Context:
+    """A standalone context (headless EGL on Linux by default), the newest core profile first:
+    some drivers (NVIDIA) hand out exactly the version required, and 3.3 has no compute shaders.
+    Cube maps filter seamlessly across faces for the context's whole life."""
+    if backend not in BACKENDS:
+        raise MreError(f"unknown GL backend '{backend}' (choose from {', '.join(BACKENDS)})")
+    kwargs = {}
+    if backend == "auto":
+        if sys.platform.startswith("linux"):
+            kwargs["backend"] = "egl"
+    else:
+        kwargs["backend"] = backend
+    error = None
+    for version in (460, 450, 430, 330):
+        try:
+            ctx = moderngl.create_standalone_context(require=version, **kwargs)
+        except Exception as exc:  # the driver's own message is the useful part
+            error = exc
+            continue
+        ctx.enable_direct(TEXTURE_CUBE_MAP_SEAMLESS)
+        return ctx
+    raise MreError(f"cannot create an OpenGL 3.3 context with backend '{backend}': {error}") from None
+
+
+def is_software(renderer: str) -> bool:
+    return any(name in renderer.lower() for name in SOFTWARE_RENDERERS)
+
+
+def choose_pass_mode(renderer: str, version_code: int) -> PassMode:
+    """What ``auto`` means on a device: compute on data-centre NVIDIA GPUs, fragment on
+    software rasterisers and elsewhere (measured: benchmarks/bench_pass_mode.py)."""
+    if version_code < 430 or is_software(renderer):
+        return "fragment"
+    if any(name.lower() in renderer.lower() for name in DATACENTRE_GPUS):
+        return "compute"
+    return "fragment"
+
+
+def resolve_pass_mode(requested: str, renderer: str, version_code: int, version: str = "") -> PassMode:
+    """The pass mode a session runs with: ``auto`` resolved for the device, a forced mode checked."""
+    if requested not in PASS_MODES:
+        raise MreError(f"unknown pass mode '{requested}' (choose from {', '.join(PASS_MODES)})")
+    if requested == "compute" and version_code < 430:
+        raise MreError(f"pass mode 'compute' needs OpenGL 4.3; this context is {version or version_code}")
+    return choose_pass_mode(renderer, version_code) if requested == "auto" else requested  # type: ignore[return-value]

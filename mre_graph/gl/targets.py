@@ -1,0 +1,34 @@
+"""Render targets: colour textures (MRT) and an optional depth texture, drawn into together."""
+from __future__ import annotations
+
+from typing import Sequence
+
+import moderngl
+
+from .textures import Texture
+
+
+class RenderTarget:
+    """A framebuffer over pooled textures. The textures stay the caller's; the framebuffer is
+    released with :meth:`release` (the evaluation context does it after the node ran)."""
+
+    def __init__(self, ctx: moderngl.Context, colors: Sequence[Texture], depth: Texture | None = None):
+        self.colors = list(colors)
+        self.depth = depth
+        self.fbo = ctx.framebuffer(color_attachments=[t.gl for t in self.colors],
+                                   depth_attachment=depth.gl if depth is not None else None)
+
+    @property
+    def size(self) -> tuple[int, int]:
+        return (self.colors[0] if self.colors else self.depth).size
+
+    def clear(self, color: Sequence[float] = (0.0, 0.0, 0.0, 0.0), depth: float = 1.0,
+              only: Texture | None = None) -> None:
+        """Clear every attachment (colour and depth), or only the colour texture ``only``."""
+        if only is not None:
+            only.framebuffer().clear(*color)
+        else:
+            self.fbo.clear(*color, depth=depth)
+
+    def release(self) -> None:
+        self.fbo.release()

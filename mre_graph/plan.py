@@ -1,0 +1,72 @@
+"""Planning: which nodes a set of requested outputs needs, in which order, and who reads what.
+
+A pure function of the graph and the request (no GL): the executor walks the plan,
+as Filament's FrameGraph compiles before it executes.
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import networkx as nx
+
+from .errors import MreError
+from .graph import Graph, output_type
+
+Link = tuple[str, str, str]  # (input pin, source node, source output pin)
+
+
+@dataclass(frozen=True)
+class Plan:
+    """What one set of requested outputs needs."""
+
+    order: tuple[str, ...]  # every needed node, inputs first (topological)
+    inputs: dict[str, list[Link]]  # node -> links pulled before it runs
+    lazy: dict[str, list[Link]]  # node -> links pulled only when the node's needs() asks
+    delayed: dict[str, list[Link]]  # node -> links read at the end of the frame (FrameDelay)
+    wanted: dict[str, frozenset[str]]  # node -> its outputs someone reads
+    readers: dict[str, int]  # node -> how many undelayed links read it (its last reader frees it)
+    held: frozenset[str]  # nodes whose outputs must outlive the frame (requested, delayed-read)
+    volatile: frozenset[str]  # nodes that re-run every frame (time-dependent and downstream)
+    requested: dict[str, tuple[str, str]]  # output name -> (node, pin)
+    linked_types: dict[str, dict[str, str]]  # node -> input pin -> type name of what is linked
+
+
+def make_plan(graph: Graph, requested: tuple[str, ...]) -> Plan:
+    outs = {}
+    for name in requested:
+        if name not in graph.outputs:
+            raise MreError(f"the patch has no output '{name}' (outputs: {', '.join(graph.outputs)})",
+                           code="unknown-output")
+        outs[name] = graph.outputs[name]
+    sinks = {nid for nid, _ in outs.values()}
+    demand = set(sinks)
+    for nid in sinks:
+        demand |= nx.ancestors(graph.full, nid)
+    order = tuple(n for n in nx.lexicographical_topological_sort(graph.dag) if n in demand)
+    inputs: dict[str, list[Link]] = {}
+    lazy: dict[str, list[Link]] = {}
+    delayed: dict[str, list[Link]] = {}
+    wanted: dict[str, set[str]] = {n: set() for n in demand}
+    readers = dict.fromkeys(demand, 0)
+    held = set(sinks)
+    for nid in order:
+        node = graph.nodes[nid]
+        eager, maybe, late = [], [], []
+        for pin, (src, src_pin) in node.sources.items():
+            wanted[src].add(src_pin)
+            if pin in node.cls.delayed_inputs:
+                late.append((pin, src, src_pin))
+                held.add(src)
+            else:
+                (maybe if node.cls.pins.inputs[pin].lazy else eager).append((pin, src, src_pin))
+                readers[src] += 1
+        inputs[nid], lazy[nid], delayed[nid] = eager, maybe, late
+    for nid, pin in outs.values():
+        wanted[nid].add(pin)
+    volatile = {n for n in demand if graph.nodes[n].cls.time_dependent}
+    for nid in list(volatile):
+        volatile |= nx.descendants(graph.full, nid) & demand
+    linked = {nid: {pin: output_type(graph.nodes, *src).name for pin, src in graph.nodes[nid].sources.items()}
+              for nid in order}
+    return Plan(order, inputs, lazy, delayed, {k: frozenset(v) for k, v in wanted.items()}, readers,
+                frozenset(held), frozenset(volatile), outs, linked)

@@ -1,0 +1,75 @@
+"""Transforms: float64 4x4 NumPy matrices, column-vector convention (``p_world = W @ p_object``).
+
+Right-handed world, y up; cameras look down their -z axis (OpenGL).
+"""
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+
+def translate(t) -> np.ndarray:
+    m = np.eye(4)
+    m[:3, 3] = t
+    return m
+
+
+def scale(s) -> np.ndarray:
+    return np.diag([*np.broadcast_to(np.asarray(s, np.float64), (3,)), 1.0])
+
+
+def rotate_euler(degrees) -> np.ndarray:
+    """Rotation by x, then y, then z degrees (applied in that order to the object)."""
+    rx, ry, rz = np.radians(np.asarray(degrees, np.float64))
+    cx, sx, cy, sy, cz, sz = math.cos(rx), math.sin(rx), math.cos(ry), math.sin(ry), math.cos(rz), math.sin(rz)
+    x = np.array([[1, 0, 0, 0], [0, cx, -sx, 0], [0, sx, cx, 0], [0, 0, 0, 1]])
+    y = np.array([[cy, 0, sy, 0], [0, 1, 0, 0], [-sy, 0, cy, 0], [0, 0, 0, 1]])
+    z = np.array([[cz, -sz, 0, 0], [sz, cz, 0, 0], [0, 0, 1, 0], [0, 0, 0, 1]])
+    return z @ y @ x
+
+
+def trs(translation=(0, 0, 0), rotation=(0, 0, 0), scaling=(1, 1, 1)) -> np.ndarray:
+    """translate @ rotate @ scale."""
+    return translate(translation) @ rotate_euler(rotation) @ scale(scaling)
+
+
+def look_at(eye, target, up=(0.0, 1.0, 0.0)) -> np.ndarray:
+    """The view matrix (world -> camera) of a camera at ``eye`` looking at ``target``."""
+    eye, target, up = (np.asarray(v, np.float64) for v in (eye, target, up))
+    forward = target - eye
+    if np.linalg.norm(forward) < 1e-12:
+        raise ValueError("camera position and target coincide")
+    forward /= np.linalg.norm(forward)
+    side = np.cross(forward, up)
+    if np.linalg.norm(side) < 1e-9:  # looking along up: pick another up
+        side = np.cross(forward, [1.0, 0.0, 0.0] if abs(forward[0]) < 0.9 else [0.0, 0.0, 1.0])
+    side /= np.linalg.norm(side)
+    true_up = np.cross(side, forward)
+    view = np.eye(4)
+    view[0, :3], view[1, :3], view[2, :3] = side, true_up, -forward
+    view[:3, 3] = -view[:3, :3] @ eye
+    return view
+
+
+def perspective(fov_y_degrees: float, aspect: float, near: float, far: float) -> np.ndarray:
+    """OpenGL projection (clip z in [-w, w])."""
+    f = 1.0 / math.tan(math.radians(fov_y_degrees) / 2.0)
+    p = np.zeros((4, 4))
+    p[0, 0], p[1, 1] = f / aspect, f
+    p[2, 2] = (far + near) / (near - far)
+    p[2, 3] = 2.0 * far * near / (near - far)
+    p[3, 2] = -1.0
+    return p
+
+
+def orthographic(left, right, bottom, top, near, far) -> np.ndarray:
+    p = np.eye(4)
+    p[0, 0], p[1, 1], p[2, 2] = 2 / (right - left), 2 / (top - bottom), -2 / (far - near)
+    p[:3, 3] = -(right + left) / (right - left), -(top + bottom) / (top - bottom), -(far + near) / (far - near)
+    return p
+
+
+def normal_matrix(m: np.ndarray) -> np.ndarray:
+    """Inverse transpose of the upper 3x3: transforms normals correctly under non-uniform scale."""
+    return np.linalg.inv(m[:3, :3]).T

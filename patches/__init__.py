@@ -1,0 +1,1 @@
+"""Shipped patches: the default mre.yaml and examples (package data)."""

@@ -1,0 +1,1 @@
+"""Shipped module patches, usable as node types by name (package data)."""

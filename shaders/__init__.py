@@ -1,0 +1,1 @@
+"""Built-in GLSL shaders (package data)."""
