@@ -51,7 +51,7 @@ def main() -> None:
     hit = (out["position"][..., 3] == 1) & (out["normal"][..., 3] > 0)
     points = world_points(session, out["position"])[hit]
     normals = world_normals(session, out["normal"])[hit]
-    scene = session.scheduler.states["scene/objects"].outputs["scene"][0]
+    scene = session.value("scene/objects.scene")[0]
     truth = ambient_occlusion(RayCaster(scene.world_triangles()), points, normals, RADIUS, args.rays)
     results = []
     for technique, grid in GRID.items():

@@ -53,7 +53,7 @@ def main() -> None:
     hit = out["position"][..., 3] == 1
     points = world_points(session, out["position"])[hit]
     normals = world_normals(session, out["normal"])[hit]
-    scene = session.scheduler.states["scene"].outputs["scene"][0]
+    scene = session.value("scene.scene")[0]
     direction = np.array(SUN) / np.linalg.norm(SUN)
     occluded = RayCaster(scene.world_triangles()).occluded(points + normals * 2e-3, -direction * np.ones_like(points))
     truth = np.full(hit.shape, np.nan)

@@ -8,7 +8,7 @@ from __future__ import annotations
 
 import os
 from pathlib import Path
-from typing import Any, Iterable, Mapping
+from typing import Any, Mapping
 
 import numpy as np
 
@@ -72,10 +72,11 @@ def outputs_unchanged(previous: Mapping[str, list] | None, outputs: Mapping[str,
             and all(values_equal(previous[k], v) for k, v in outputs.items()))
 
 
-def stale_reason(*, has_outputs: bool, edited: bool, time_dependent: bool, lazy_changed: bool,
-                 new_outputs_wanted: bool, upstream_changed: Iterable[bool], files: Mapping[Path, Stamp],
+def stale_reason(has_outputs: bool, edited: bool, time_dependent: bool, lazy_changed: bool,
+                 new_outputs_wanted: bool, upstream_changed: bool, files: Mapping[Path, Stamp],
                  stamps: dict[Path, Stamp]) -> str | None:
-    """Why a node must re-run this frame, or None when its cached outputs still hold."""
+    """Why a node must re-run this frame, or None when its cached outputs still hold
+    (``stamps`` caches file stamps for one frame)."""
     if not has_outputs:
         return "not evaluated yet"
     if edited:
@@ -86,7 +87,7 @@ def stale_reason(*, has_outputs: bool, edited: bool, time_dependent: bool, lazy_
         return "reads other lazy inputs"
     if new_outputs_wanted:
         return "an output is newly wanted"
-    if any(upstream_changed):
+    if upstream_changed:
         return "an input changed"
     if files and files_changed(files, stamps):
         return "a file changed"

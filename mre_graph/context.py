@@ -18,7 +18,7 @@ is swapped onto the GPU object around the call.
 from __future__ import annotations
 
 import contextlib
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 from pathlib import Path
 from typing import TYPE_CHECKING, Any, Hashable, Iterator, Mapping, Sequence
 
@@ -68,15 +68,17 @@ class NodeResources:
         self.prune(set())
 
 
-@dataclass
 class NodeRecord:
     """What one evaluation of a node acquired and read."""
 
-    acquired: list = field(default_factory=list)  # pooled textures
-    held: list = field(default_factory=list)  # objects owned until the next evaluation
-    transient: list = field(default_factory=list)  # released when the evaluation ends
-    used: set = field(default_factory=set)  # cache keys used
-    files: set[Path] = field(default_factory=set)  # files read (watched)
+    __slots__ = ("acquired", "held", "transient", "used", "files")
+
+    def __init__(self) -> None:
+        self.acquired: list = []  # pooled textures
+        self.held: list = []  # objects owned until the next evaluation
+        self.transient: list = []  # released when the evaluation ends
+        self.used: set = set()  # cache keys used
+        self.files: set[Path] = set()  # files read (watched)
 
 
 class EvalContext:

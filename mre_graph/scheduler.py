@@ -22,8 +22,9 @@ from .gl.textures import Texture, TexturePool
 from .gl.timing import gpu_timer
 from .graph import GNode, Graph
 from .node import Node
+from .pins import PinType
 from .plan import Plan, make_plan
-from .spreads import evaluate_spread, slice_count
+from .spreads import evaluate_spread
 
 
 @dataclass
@@ -242,11 +243,9 @@ class Scheduler:
         if pulled:
             sources += [src for pin, src, _ in plan.lazy[nid] if pin in pulled]
         outputs = st.outputs
-        reason = stale_reason(
-            has_outputs=outputs is not None, edited=st.edited, time_dependent=st.g.cls.time_dependent,
-            lazy_changed=st.lazy_pulled != pulled,
-            new_outputs_wanted=outputs is not None and not plan.wanted[nid] <= outputs.keys(),
-            upstream_changed=(src in f.changed for src in sources), files=st.files, stamps=f.stamps)
+        reason = stale_reason(outputs is not None, st.edited, st.g.cls.time_dependent, st.lazy_pulled != pulled,
+                              outputs is not None and not plan.wanted[nid] <= outputs.keys(),
+                              not f.changed.isdisjoint(sources), st.files, f.stamps)
         if reason is not None:
             t0 = _time.perf_counter()
             if self._run_node(st, f, pulled):
@@ -315,11 +314,13 @@ class Scheduler:
         args = self._args(st, f.plan, lazy_pulled)
         previous = st.outputs
         self._release_outputs(st)  # before evaluating, so that the pool can hand the textures back
-        st.resources.replace_held([])  # what the last run made goes with its outputs
+        resources = st.resources
+        if resources.held:
+            resources.replace_held([])  # what the last run made goes with its outputs
         ctx, record = self._context(st, f)
-        for pin, decl in g.cls.pins.inputs.items():
+        for pin in _watching(g.cls):
             if pin in args:
-                record.files.update(decl.watched_files(args[pin]))
+                record.files.update(g.cls.pins.inputs[pin].watched_files(args[pin]))
         try:
             if self.profile:
                 with gpu_timer(self.gpu) as timing:
@@ -332,24 +333,24 @@ class Scheduler:
             raise _located(exc, g) from exc
         finally:
             _release_transient(record)
-        st.resources.replace_held(record.held)
-        st.resources.prune(record.used)
-        st.files = {p: file_stamp(p) for p in record.files}
+        resources.held = record.held
+        if resources.cache:
+            resources.prune(record.used)
+        st.files = {p: file_stamp(p) for p in record.files} if record.files else {}
         st.outputs = outputs
         st.edited = False
         return not outputs_unchanged(previous, outputs)
 
     def _evaluate(self, st: NodeState, ctx: EvalContext, args: dict[str, list]) -> dict[str, list]:
         cls = st.g.cls
-        results = evaluate_spread(lambda **kw: st.node.evaluate(ctx, **kw), args, cls.pins.inputs,
-                                  cls.pins.outputs)
-        ran = slice_count(args, cls.pins.inputs) > 0
+        results, count = evaluate_spread(lambda **kw: st.node.evaluate(ctx, **kw), args, cls.pins.inputs,
+                                         cls.pins.outputs)
         for name in list(results):
             if name not in ctx.wanted:
                 for v in results.pop(name):
                     if isinstance(v, Texture):
                         v.release()
-            elif ran and not results[name] and not cls.pins.outputs[name].spread:
+            elif count and not results[name] and not cls.pins.outputs[name].spread:
                 raise TypeError(f"evaluate did not produce output '{name}'")
         return results
 
@@ -380,6 +381,18 @@ def _class_dir(cls: type) -> Path | None:
     return Path(file).parent if file else None
 
 
+_WATCHING: dict[type, tuple[str, ...]] = {}
+
+
+def _watching(cls: type[Node]) -> tuple[str, ...]:
+    """The input pins whose type can make a node watch files (paths, objects naming files)."""
+    pins = _WATCHING.get(cls)
+    if pins is None:
+        pins = _WATCHING[cls] = tuple(n for n, d in cls.pins.inputs.items()
+                                      if type(d.type).watched_files is not PinType.watched_files)
+    return pins
+
+
 def _release_transient(record: NodeRecord) -> None:
     for obj in record.transient:
         obj.release()
@@ -403,8 +416,9 @@ def _located(exc: BaseException, g: GNode) -> BaseException:
         loc = g.link_locs.get(exc.pin) or g.pin_locs.get(exc.pin) or g.loc
         return NodeError(Diagnostic(exc.message, loc, node=g.id, pin=exc.pin, code=exc.code))
     if isinstance(exc, MreError):
-        return type(exc)(*[replace(d, node=g.id, location=d.location or g.loc) if d.node is None else d
-                           for d in exc.diagnostics])
+        kind = NodeError if type(exc) is MreError else type(exc)
+        return kind(*[replace(d, node=g.id, location=d.location or g.loc) if d.node is None else d
+                      for d in exc.diagnostics])
     if isinstance(exc, Exception):
         return NodeError(Diagnostic(f"internal error in {g.cls.type_name}: {type(exc).__name__}: {exc}",
                                     g.loc, node=g.id, code="node-exception"))

@@ -6,7 +6,7 @@ Pins declared ``spread=True`` receive their whole spread in every slice.
 """
 from __future__ import annotations
 
-from typing import Any, Callable, Iterator, Mapping
+from typing import Any, Callable, Mapping
 
 from .pins import Input, Output
 
@@ -18,19 +18,16 @@ def slice_count(args: Mapping[str, list], decls: Mapping[str, Input]) -> int:
     return 0 if min(lengths) == 0 else max(lengths)
 
 
-def slices(args: Mapping[str, list], decls: Mapping[str, Input]) -> Iterator[dict[str, Any]]:
-    """The keyword arguments of each call of ``evaluate``."""
-    for i in range(slice_count(args, decls)):
-        yield {k: (v if decls[k].spread else v[i % len(v)]) for k, v in args.items()}
-
-
 def evaluate_spread(evaluate: Callable[..., Any], args: Mapping[str, list], decls: Mapping[str, Input],
-                    outputs: Mapping[str, Output]) -> dict[str, list]:
+                    outputs: Mapping[str, Output]) -> tuple[dict[str, list], int]:
     """Call ``evaluate`` per slice and gather each output's spread (``spread=True`` outputs are
-    concatenated). A single-output node may return the value instead of a dict."""
+    concatenated); returns them and the slice count. A single-output node may return the value
+    instead of a dict."""
     results: dict[str, list] = {name: [] for name in outputs}
     only = next(iter(outputs)) if len(outputs) == 1 else None
-    for kwargs in slices(args, decls):
+    count = slice_count(args, decls)
+    for i in range(count):
+        kwargs = {k: (v if decls[k].spread else v[i % len(v)]) for k, v in args.items()}
         value = evaluate(**kwargs)
         if not isinstance(value, dict):
             if only is None:
@@ -43,4 +40,4 @@ def evaluate_spread(evaluate: Callable[..., Any], args: Mapping[str, list], decl
                 results[name].extend(v)
             else:
                 results[name].append(v)
-    return results
+    return results, count

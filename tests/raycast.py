@@ -56,13 +56,13 @@ class RayCaster:
 
 def world_points(session, output_position: np.ndarray, camera_node: str = "cam") -> np.ndarray:
     """World-space points of a FillFront position buffer (float64)."""
-    cam = session.scheduler.states[camera_node].outputs["camera"][0]
+    cam = session.value(f"{camera_node}.camera")[0]
     world = np.linalg.inv(cam.view)
     return output_position[..., :3].astype(np.float64) @ world[:3, :3].T + world[:3, 3]
 
 
 def world_normals(session, output_normal: np.ndarray, camera_node: str = "cam") -> np.ndarray:
-    cam = session.scheduler.states[camera_node].outputs["camera"][0]
+    cam = session.value(f"{camera_node}.camera")[0]
     world = np.linalg.inv(cam.view)
     n = output_normal[..., :3].astype(np.float64) @ world[:3, :3].T
     return n / np.maximum(np.linalg.norm(n, axis=-1, keepdims=True), 1e-12)

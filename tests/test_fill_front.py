@@ -413,7 +413,7 @@ def test_gltf_camera(tmp_path, gpu):
     scene.export(tmp_path / "cam.glb")
     s = open_front(tmp_path, "- {primitive: box}", camera="file: cam.glb")
     s.render()
-    cam = s.scheduler.states["cam"].outputs["camera"][0]
+    cam = s.value("cam.camera")[0]
     np.testing.assert_allclose(cam.view, look_at([0, 0, 5], [0, 0, 0]), atol=1e-6)
     # trimesh writes no zfar: a glTF camera without one is infinite, we clip at the default 1000
     assert cam.fov == pytest.approx(45) and cam.near == pytest.approx(0.05) and cam.far == pytest.approx(1000)

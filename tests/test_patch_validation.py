@@ -56,7 +56,7 @@ def test_yaml_syntax_error_has_line_and_column():
           a: {type: Value, value: [1, 2}
         outputs: {x: a.output}
         """)
-    assert "YAML syntax error" in d.message
+    assert d.code == "yaml-syntax"
     assert d.location.file == "p.yaml" and d.location.line == 3 and d.location.col is not None
 
 
@@ -65,7 +65,7 @@ def test_missing_version():
         nodes: {a: {type: Value}}
         outputs: {x: a.output}
         """)
-    assert "mre: 1" in d.message
+    assert d.code == "format-version" and "mre: 1" in d.message
 
 
 def test_unknown_top_level_key():
@@ -74,7 +74,7 @@ def test_unknown_top_level_key():
         nodse: {}
         outputs: {}
         """)
-    assert "unknown key 'nodse'" in d.message and d.location.line == 2
+    assert d.code == "unknown-key" and "'nodse'" in d.message and d.location.line == 2
 
 
 def test_unknown_node_type_with_suggestion():
@@ -84,7 +84,7 @@ def test_unknown_node_type_with_suggestion():
           a: {type: Valeu}
         outputs: {x: a.output}
         """)
-    assert d.node == "a" and "unknown node type 'Valeu'" in d.message and "Value" in d.message
+    assert d.code == "unknown-node-type" and d.node == "a" and "did you mean 'Value'" in d.message
     assert d.location.line == 3
 
 
@@ -102,7 +102,7 @@ def test_unknown_pin():
     assert len(diags) == 1
     d = diags[0]
     assert (d.node, d.pin, d.location.line, d.location.col) == ("a", "stop", 6, 5)
-    assert "did you mean 'stops'" in d.message
+    assert d.code == "unknown-pin" and "did you mean 'stops'" in d.message
 
 
 @pytest.mark.parametrize("value, needle", [
@@ -122,7 +122,7 @@ def test_bad_float_values(value, needle):
         outputs: {{x: e.output}}
         """)
     assert (d.node, d.pin, d.location.line) == ("e", "stops", 4)
-    assert needle in d.message
+    assert d.code == "bad-value" and needle in d.message
 
 
 def test_bad_enum_and_vector():
@@ -135,6 +135,7 @@ def test_bad_enum_and_vector():
         outputs: {x: px.color}
         """)
     by_pin = {d.pin: d for d in diags}
+    assert {d.code for d in diags} == {"bad-value"}
     assert "one of 'checker'" in by_pin["kind"].message and by_pin["kind"].location.line == 3
     assert "2 finite numbers" in by_pin["pixels"].message and by_pin["pixels"].location.line == 4
 
@@ -153,12 +154,11 @@ def test_link_errors():
           - not a link
         outputs: {x: e.output}
         """)
-    text = [str(d) for d in diags]
-    assert any("p.yaml:6:5" in t and "no node 'q'" in t for t in text), text
-    assert any("p.yaml:7:5" in t and "no output pin 'outptu'" in t for t in text), text
-    assert any("p.yaml:8:5" in t and "no input pin 'stops2'" in t for t in text), text
-    assert any("p.yaml:9:5" in t and "that is an input pin" in t for t in text), text
-    assert any("p.yaml:10:5" in t and "bad link" in t for t in text), text
+    found = sorted((d.location.line, d.code) for d in diags)
+    assert found == [(4, "missing-input"), (6, "unknown-node"), (7, "unknown-pin"), (8, "unknown-pin"),
+                     (9, "unknown-pin"), (10, "bad-link")], found  # e.input ends up without a valid link
+    assert all(d.location.file == "p.yaml" and d.location.col == 5 for d in diags if d.location.line > 4)
+    assert "that is an input pin" in next(d.message for d in diags if d.location.line == 9)
 
 
 def test_type_mismatch_across_link():
@@ -170,7 +170,7 @@ def test_type_mismatch_across_link():
         links: [v.output -> e.input]
         outputs: {x: e.output}
         """)
-    assert "type mismatch" in d.message and "float" in d.message and "texture" in d.message
+    assert d.code == "type-mismatch" and "float" in d.message and "texture" in d.message
     assert (d.node, d.pin, d.location.line) == ("e", "input", 5)
 
 
@@ -194,7 +194,7 @@ def test_duplicate_node_id():
           a: {type: Value}
         outputs: {x: a.output}
         """)
-    assert "duplicate key 'a'" in d.message and d.location.line == 4 and "line 3" in d.message
+    assert d.code == "duplicate-key" and d.location.line == 4 and "line 3" in d.message
 
 
 def test_output_naming_nothing():
@@ -207,14 +207,12 @@ def test_output_naming_nothing():
           y: a.nothing
           z: nodot
         """)
-    text = [str(d) for d in diags]
-    assert any(":5:" in t and "no node 'b'" in t for t in text), text
-    assert any(":6:" in t and "no output pin 'nothing'" in t for t in text), text
-    assert any(":7:" in t and "bad pin reference" in t for t in text), text
+    found = sorted((d.location.line, d.code) for d in diags)
+    assert found == [(5, "unknown-node"), (6, "unknown-pin"), (7, "bad-pin-ref")], found
 
 
 def test_no_outputs():
-    assert "no outputs" in only("mre: 1\nnodes: {a: {type: Value}}\n").message
+    assert only("mre: 1\nnodes: {a: {type: Value}}\n").code == "no-outputs"
 
 
 def test_cycle_is_an_error():
@@ -231,7 +229,7 @@ def test_cycle_is_an_error():
           - p.output -> b.b
         outputs: {x: b.output}
         """)
-    assert "cycle" in d.message and "FrameDelay" in d.message
+    assert d.code == "cycle" and "FrameDelay" in d.message
     assert d.location.line in (8, 9)  # one of the two links that close the loop
 
 
@@ -261,7 +259,7 @@ def test_input_linked_twice():
         links: [p.output -> e.input, q.output -> e.input]
         outputs: {x: e.output}
         """)
-    assert "linked twice" in d.message and d.node == "e" and d.pin == "input"
+    assert d.code == "linked-twice" and d.node == "e" and d.pin == "input"
 
 
 def test_required_input_missing():
@@ -271,7 +269,7 @@ def test_required_input_missing():
           e: {type: Exposure}
         outputs: {x: e.output}
         """)
-    assert (d.node, d.pin) == ("e", "input") and "no value and no link" in d.message
+    assert (d.node, d.pin, d.code) == ("e", "input", "missing-input")
 
 
 def test_texture_pin_takes_no_literal():
@@ -281,7 +279,7 @@ def test_texture_pin_takes_no_literal():
           e: {type: Exposure, input: 3}
         outputs: {x: e.output}
         """)
-    assert any(d.pin == "input" and "links only" in d.message for d in diags)
+    assert any(d.pin == "input" and d.code == "bad-value" and "links only" in d.message for d in diags)
 
 
 def test_link_wins_over_value():
@@ -303,7 +301,7 @@ def test_bad_node_id():
           "a.b": {type: Value}
         outputs: {}
         """)
-    assert any("bad node id 'a.b'" in d.message and d.location.line == 3 for d in diags)
+    assert any(d.code == "bad-node-id" and d.location.line == 3 for d in diags)
 
 
 def test_all_errors_reported_together():
@@ -391,10 +389,10 @@ def test_module_including_itself(write_patch):
         """, "loop.yaml")
     with pytest.raises(PatchError) as info:
         build_graph(load_patch_file(path), REGISTRY)
-    assert "includes itself" in str(info.value)
+    assert "module-recursion" in info.value.codes
 
 
 def test_missing_patch_file(tmp_path):
     with pytest.raises(PatchError) as info:
         load_patch_file(tmp_path / "nope.yaml")
-    assert "file not found" in str(info.value) and "nope.yaml" in str(info.value)
+    assert info.value.codes == ["file-not-found"] and "nope.yaml" in str(info.value)

@@ -261,7 +261,7 @@ def _illuminate(tmp_path, fn, specular=0.0, diffuse=True):
     out = s.render()
     n = world_normals(s, out["normal"])
     p = world_points(s, out["position"])
-    cam = s.scheduler.states["cam"].outputs["camera"][0]
+    cam = s.value("cam.camera")[0]
     s.close()
     gi = (out["position"][..., 3] == 1) & (out["normal"][..., 3] == 1)
     return out, n, p, cam, gi

@@ -62,7 +62,7 @@ def ground_truth(session, out, light_dir=None, light_pos=None):
     hit = out["position"][..., 3] == 1
     p = world_points(session, out["position"])[hit]
     n = world_normals(session, out["normal"])[hit]
-    scene = session.scheduler.states["scene"].outputs["scene"][0]
+    scene = session.value("scene.scene")[0]
     caster = RayCaster(scene.world_triangles())
     origins = p + n * 2e-3
     if light_dir is not None:
@@ -91,7 +91,7 @@ def test_moments_match_float64_light_space_depth(tmp_path, gpu):
         - {primitive: plane, size: [4, 0, 4], rotate: [15, 0, 10]}
         """, size=256), base_dir=tmp_path)
     out = s.render(["moments"])["moments"]
-    space = s.scheduler.states["shadowmap"].outputs["moments"][0].meta["shadow"]
+    space = s.value("shadowmap.moments")[0].meta["shadow"]
     # texel centres -> light view rays (orthographic: along -z) -> intersect the tilted plane (float64)
     inv_proj = np.linalg.inv(space.projection)
     n = 256

@@ -163,7 +163,7 @@ class GPU:
         if undeclared:
             raise MreError(Diagnostic(
                 f"{Path(shader).name or 'pass'} declares no uniform {', '.join(repr(n) for n in undeclared)} "
-                f"(declared: {', '.join(sorted(program.declared - {'mre_size'})) or 'none'})",
+                f"(declared: {', '.join(sorted(n for n in program.declared if not n.startswith('mre_'))) or 'none'})",
                 code="undeclared-uniform"))
         self.bind(program, textures)
         set_uniforms(program.gl, uniforms)

@@ -1,14 +1,28 @@
-"""``mre bench``: per-node times of a patch with every node dirty each frame."""
+"""``mre bench``: per-node times of a patch with every node dirty each frame, taken and
+reported with the shared benchmark harness (:mod:`mre_graph.benchmark`)."""
 from __future__ import annotations
 
 import json
-
 import sys
 
-from .benchmark import Samples, Table, machine_info, write_report
+from ..benchmark import Samples, Table, machine_info, write_report
+from .options import open_session, size
+
+NAME = "bench"
+HELP = "time each node of a patch (all nodes dirty every frame)"
 
 
-def run_bench(args, open_session) -> int:
+def configure(b) -> None:
+    b.add_argument("patch", nargs="?")
+    b.add_argument("--size", type=size, action="append", default=[], help="WxH (repeatable)")
+    b.add_argument("--frames", type=int, default=20, help="timed frames per size (default 20)")
+    b.add_argument("--warmup", type=int, default=3, help="untimed frames first (default 3)")
+    b.add_argument("--set", action="append", default=[], metavar="NODE.PIN=VALUE")
+    b.add_argument("--json", action="store_true", help="print JSON instead of a table")
+    b.add_argument("-o", "--out", metavar="DIR", help="also write the report (.md and .json) into DIR")
+
+
+def run(args) -> int:
     sizes = args.size or [None]
     session = open_session(args, size=sizes[0], profile=True)
     info = machine_info(session.gpu)
@@ -47,6 +61,3 @@ def run_bench(args, open_session) -> int:
     if args.out:
         write_report("bench", tables, info, args.out, quiet=True)
     return 0
-
-
-

@@ -1,0 +1,57 @@
+"""The ``mre`` command. Each sub-command is one module of this package with ``NAME``,
+``HELP``, ``configure(parser)`` and ``run(args) -> exit code``; a new command is a new
+module listed in ``COMMANDS``.
+
+Exit codes: 0 success, 1 a user error (one line per problem on stderr), 2 an
+internal error (a bug; ``--debug`` shows the traceback), 130 interrupted.
+"""
+from __future__ import annotations
+
+import argparse
+import sys
+import traceback
+from typing import Sequence
+
+from ..errors import MreError
+from . import bench, graph, nodes, render, schema, validate
+from .options import Parser, add_common
+
+COMMANDS = [render, validate, nodes, graph, schema, bench]
+
+
+def build_parser() -> argparse.ArgumentParser:
+    parser = Parser(prog="mre", description="Render and inspect MRE node patches.")
+    parser.add_argument("--debug", action="store_true", help="show tracebacks for errors")
+    sub = parser.add_subparsers(dest="command", metavar="COMMAND", parser_class=Parser)
+    for command in COMMANDS:
+        p = sub.add_parser(command.NAME, help=command.HELP, description=command.HELP)
+        command.configure(p)
+        add_common(p, gl=getattr(command, "USES_GL", True))
+        p.set_defaults(run=command.run)
+    return parser
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    argv = list(sys.argv[1:] if argv is None else argv)
+    debug = "--debug" in argv
+    try:
+        args = build_parser().parse_args(argv)
+        if args.command is None:
+            build_parser().print_help()
+            return 1
+        return args.run(args)
+    except MreError as exc:
+        if debug:
+            traceback.print_exc()
+        for d in exc.diagnostics:
+            print(f"mre: error: {d}", file=sys.stderr)
+        return 1
+    except KeyboardInterrupt:
+        print("mre: interrupted", file=sys.stderr)
+        return 130
+    except Exception as exc:  # a bug: still one line, the traceback on request
+        if debug:
+            traceback.print_exc()
+        print(f"mre: internal error: {type(exc).__name__}: {exc} (rerun with --debug for the traceback)",
+              file=sys.stderr)
+        return 2

@@ -1,0 +1,61 @@
+"""Argument types and the options every command shares."""
+from __future__ import annotations
+
+import argparse
+import re
+
+from ..errors import MreError
+from ..gl.context import BACKENDS, PASS_MODES
+
+MAX_SIZE = 16384
+
+
+class Parser(argparse.ArgumentParser):
+    def error(self, message: str):  # one line, exit 1, like every other user error
+        raise MreError(f"{message} (see `{self.prog} --help`)", code="bad-argument")
+
+
+def size(text: str) -> tuple[int, int]:
+    match = re.fullmatch(r"\s*(\d+)\s*[xX]\s*(\d+)\s*", text)
+    if not match:
+        raise argparse.ArgumentTypeError(f"bad size '{text}': write WIDTHxHEIGHT, e.g. 640x360")
+    w, h = int(match.group(1)), int(match.group(2))
+    if not (1 <= w <= MAX_SIZE and 1 <= h <= MAX_SIZE):
+        raise argparse.ArgumentTypeError(f"bad size '{text}': width and height must be 1..{MAX_SIZE}")
+    return w, h
+
+
+def frames(text: str) -> range:
+    match = re.fullmatch(r"\s*(\d+)\s*(?::\s*(\d+)\s*)?", text)
+    if not match:
+        raise argparse.ArgumentTypeError(f"bad frames '{text}': write N (frames 0..N-1) or A:B (A to B inclusive)")
+    if match.group(2) is None:
+        n = int(match.group(1))
+        if n < 1:
+            raise argparse.ArgumentTypeError("--frames N needs N >= 1")
+        return range(n)
+    a, b = int(match.group(1)), int(match.group(2))
+    if b < a:
+        raise argparse.ArgumentTypeError(f"bad frames '{text}': B must not be below A")
+    return range(a, b + 1)
+
+
+def add_common(p: argparse.ArgumentParser, gl: bool = True) -> None:
+    p.add_argument("--plugins", action="append", default=[], metavar="DIR", help="folder of plugin nodes (repeatable)")
+    p.add_argument("--debug", action="store_true", default=argparse.SUPPRESS, help="show tracebacks for errors")
+    if gl:
+        p.add_argument("--backend", choices=BACKENDS, default="auto", help="OpenGL context backend (default: EGL)")
+        p.add_argument("--pass-mode", choices=PASS_MODES, default="auto",
+                       help="full-screen passes as compute or fragment shaders (auto: by device)")
+
+
+def open_session(args, size=None, profile=False):
+    """The session a GL command works on: the patch (or the default one) with ``--set`` applied."""
+    from ..resources import default_patch
+    from ..session import Session
+
+    session = Session.open(args.patch or str(default_patch()), size=size, plugins=args.plugins,
+                           backend=args.backend, pass_mode=args.pass_mode, profile=profile)
+    for assignment in getattr(args, "set", []):
+        session.set_from_text(assignment)
+    return session
