@@ -101,13 +101,13 @@ def test_stale_reason_is_one_decision(tmp_path):
     f.write_text("a")
     from mre_graph.cache import file_stamp
     fresh = dict(has_outputs=True, edited=False, time_dependent=False, lazy_changed=False, new_outputs_wanted=False,
-                 upstream_changed=[False], files={f: file_stamp(f)}, stamps={})
+                 upstream_changed=False, files={f: file_stamp(f)}, stamps={})
     assert stale_reason(**fresh) is None
     for key, value, reason in [("has_outputs", False, "not evaluated yet"), ("edited", True, "a pin changed"),
                                ("time_dependent", True, "depends on time"),
                                ("lazy_changed", True, "reads other lazy inputs"),
                                ("new_outputs_wanted", True, "an output is newly wanted"),
-                               ("upstream_changed", [False, True], "an input changed")]:
+                               ("upstream_changed", True, "an input changed")]:
         assert stale_reason(**dict(fresh, **{key: value})) == reason
     f.write_text("changed")
     assert stale_reason(**dict(fresh, stamps={})) == "a file changed"  # stamps are cached per frame
