@@ -21,6 +21,9 @@ import numpy as np
 from pydantic import Field, StrictBool, StrictInt, StrictStr, TypeAdapter, ValidationError
 
 _FINITE = Field(strict=True, allow_inf_nan=False)
+FLOAT_MAX = 3.4028234663852886e38  # float pins stay finite in float32 (what shaders see)
+INT_MIN, INT_MAX = -2 ** 31, 2 ** 31 - 1  # int pins fit a GLSL int
+_CONTROL = re.compile(r"[\x00-\x1f\x7f]")
 
 
 class PinValueError(ValueError):
@@ -81,6 +84,13 @@ class PinType:
         """Convert a linked value of type ``other`` to this type."""
         return value
 
+    checks_links = False  # whether check_link does anything (the scheduler skips it otherwise)
+
+    def check_link(self, value: Any, pin: "Input") -> Any:
+        """A value arriving over a link, made to fit the pin: numeric types clamp into the pin's
+        range and refuse non-finite values (ValueError), as literals are refused."""
+        return value
+
     def __repr__(self) -> str:
         return f"<pin type {self.name}>"
 
@@ -101,11 +111,28 @@ def _range(pin: "Input") -> str:
     return ""
 
 
+def _bounds(pin: "Input", lo: float, hi: float) -> tuple[float, float]:
+    return (lo if pin.min is None else pin.min, hi if pin.max is None else pin.max)
+
+
+def _clamp_float(value: float, lo: float, hi: float) -> float:
+    if lo <= value <= hi:
+        return value
+    if value != value or value in (math.inf, -math.inf):
+        raise ValueError(f"got {value} (values must be finite)")
+    return min(max(value, lo), hi)
+
+
 class FloatType(PinType):
     name = "float"
+    checks_links = True
 
     def adapter(self, pin):
-        return TypeAdapter(Annotated[float, _FINITE, Field(ge=pin.min, le=pin.max)])
+        return TypeAdapter(Annotated[float, _FINITE, Field(ge=_bounds(pin, -FLOAT_MAX, FLOAT_MAX)[0],
+                                                           le=_bounds(pin, -FLOAT_MAX, FLOAT_MAX)[1])])
+
+    def check_link(self, value, pin):
+        return _clamp_float(float(value), *_bounds(pin, -FLOAT_MAX, FLOAT_MAX))
 
     def describe(self, pin):
         return "a finite number" + _range(pin)
@@ -119,9 +146,15 @@ class FloatType(PinType):
 
 class IntType(PinType):
     name = "int"
+    checks_links = True
 
     def adapter(self, pin):
-        return TypeAdapter(Annotated[StrictInt, Field(ge=pin.min, le=pin.max)])
+        lo, hi = _bounds(pin, INT_MIN, INT_MAX)
+        return TypeAdapter(Annotated[StrictInt, Field(ge=lo, le=hi)])
+
+    def check_link(self, value, pin):
+        lo, hi = _bounds(pin, INT_MIN, INT_MAX)
+        return min(max(int(value), math.ceil(lo)), math.floor(hi))
 
     def describe(self, pin):
         return "an integer" + _range(pin)
@@ -148,6 +181,8 @@ def _numbers(value: list) -> bool:
 
 
 class VectorType(PinType):
+    checks_links = True
+
     def __init__(self, n: int):
         self.n = n
         self.name = f"vec{n}"
@@ -156,8 +191,13 @@ class VectorType(PinType):
         return _numbers(value)
 
     def adapter(self, pin):
-        item = Annotated[float, _FINITE, Field(ge=pin.min, le=pin.max)]
+        lo, hi = _bounds(pin, -FLOAT_MAX, FLOAT_MAX)
+        item = Annotated[float, _FINITE, Field(ge=lo, le=hi)]
         return TypeAdapter(tuple[(item,) * self.n])
+
+    def check_link(self, value, pin):
+        lo, hi = _bounds(pin, -FLOAT_MAX, FLOAT_MAX)
+        return tuple(_clamp_float(float(v), lo, hi) for v in value)
 
     def convert(self, value, pin):
         return tuple(float(v) for v in value)
@@ -176,12 +216,16 @@ class ColorType(PinType):
     """Linear RGBA; written as [r, g, b], [r, g, b, a] or '#rrggbb[aa]' (sRGB-decoded)."""
 
     name = "color"
+    checks_links = True
 
     def is_single(self, value):
         return _numbers(value)
 
+    def check_link(self, value, pin):
+        return tuple(_clamp_float(float(v), 0.0, FLOAT_MAX) for v in value)
+
     def adapter(self, pin):
-        comp = Annotated[float, _FINITE, Field(ge=0)]
+        comp = Annotated[float, _FINITE, Field(ge=0, le=FLOAT_MAX)]
         return TypeAdapter(tuple[comp, comp, comp] | tuple[comp, comp, comp, comp] | StrictStr)
 
     def convert(self, value, pin):
@@ -221,12 +265,20 @@ class Mat4Type(PinType):
             len(value) == 4 and all(isinstance(r, list) and len(r) == 4 and _numbers(r) for r in value))
 
     def adapter(self, pin):
-        num = Annotated[float, _FINITE]
+        num = Annotated[float, _FINITE, Field(ge=-FLOAT_MAX, le=FLOAT_MAX)]
         row = tuple[num, num, num, num]
         return TypeAdapter(tuple[row, row, row, row] | tuple[(num,) * 16])
 
+    checks_links = True
+
     def convert(self, value, pin):
         return np.asarray(value, dtype=np.float64).reshape(4, 4)
+
+    def check_link(self, value, pin):
+        matrix = np.asarray(value, dtype=np.float64).reshape(4, 4)
+        if not np.all(np.isfinite(matrix)):
+            raise ValueError("the matrix has non-finite entries")
+        return matrix
 
     def describe(self, pin):
         return "a 4x4 matrix (4 rows of 4 numbers, or 16 numbers row by row)"
@@ -276,8 +328,22 @@ class PathType(PinType):
     def adapter(self, pin):
         return TypeAdapter(Annotated[StrictStr, Field(min_length=1)])
 
+    def convert(self, value, pin):
+        if _CONTROL.search(value):
+            raise ValueError(f"expected {self.describe(pin)}, got {_short(value)} (control characters in a path)")
+        return value
+
     def resolve(self, value, base_dir):
-        return str((Path(base_dir) / value).resolve()) if value else value
+        """Absolute, symlinks resolved; an existing path must be a regular file (not a device or FIFO)."""
+        if not value:
+            return value
+        try:
+            path = (Path(base_dir) / value).resolve()
+        except (OSError, RuntimeError) as exc:
+            raise ValueError(f"cannot resolve path {_short(value)}: {exc}") from None
+        if path.exists() and not path.is_file():
+            raise ValueError(f"{_short(str(path))} is not a regular file (folders, devices and FIFOs are refused)")
+        return str(path)
 
     def watched_files(self, value):
         return (Path(value),) if value else ()

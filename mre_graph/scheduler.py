@@ -289,10 +289,16 @@ class Scheduler:
         g = st.g
         args: dict[str, list] = dict(g.values)
         links = plan.inputs[g.id] + [x for x in plan.lazy[g.id] if x[0] in lazy_pulled]
+        decls = g.cls.pins.inputs
         for pin, src, src_pin in links:
             spread = self.states[src].outputs[src_pin]
             conv = g.converters.get(pin)
-            args[pin] = [conv(v) for v in spread] if conv else spread
+            if conv:
+                spread = [conv(v) for v in spread]
+            decl = decls[pin]
+            if decl.type.checks_links:  # linked values obey the pin's range, as literals do
+                spread = _checked(decl, spread, f"{src}.{src_pin}")
+            args[pin] = spread
         for pin, _, _ in plan.lazy[g.id]:
             if pin not in lazy_pulled:
                 args[pin] = [None]
@@ -311,7 +317,10 @@ class Scheduler:
     def _run_node(self, st: NodeState, f: _Frame, lazy_pulled) -> bool:
         """Evaluate a node; returns whether its outputs changed."""
         g = st.g
-        args = self._args(st, f.plan, lazy_pulled)
+        try:
+            args = self._args(st, f.plan, lazy_pulled)
+        except PinError as exc:
+            raise _located(exc, g) from exc
         previous = st.outputs
         self._release_outputs(st)  # before evaluating, so that the pool can hand the textures back
         resources = st.resources
@@ -379,6 +388,13 @@ def _class_dir(cls: type) -> Path | None:
     module = sys.modules.get(cls.__module__)
     file = getattr(module, "__file__", None)
     return Path(file).parent if file else None
+
+
+def _checked(decl, spread: list, source: str) -> list:
+    try:
+        return [decl.type.check_link(v, decl) for v in spread]
+    except ValueError as exc:
+        raise PinError(decl.name, f"the value linked from {source} does not fit: {exc}", "bad-linked-value") from None
 
 
 _WATCHING: dict[type, tuple[str, ...]] = {}

@@ -6,7 +6,6 @@ from pathlib import Path
 from typing import Any, Iterable, Sequence
 
 import numpy as np
-import yaml
 
 from .errors import Diagnostic, MreError
 from .gl.context import resolve_pass_mode
@@ -106,19 +105,21 @@ class Session:
     def set_from_text(self, assignment: str) -> None:
         """Apply a ``node.pin=value`` assignment, the value written in YAML (as ``--set`` does)."""
         if "=" not in assignment:
-            raise MreError(f"--set '{assignment}': write NODE.PIN=VALUE")
+            raise MreError(f"--set '{assignment}': write NODE.PIN=VALUE", code="bad-argument")
         target, text = assignment.split("=", 1)
         try:
             value = parse_value(text) if text.strip() else ""
-        except yaml.YAMLError as exc:
-            raise MreError(f"--set '{assignment}': the value is not valid YAML ({_first_line(exc)})") from None
+        except MreError as exc:
+            d = exc.diagnostics[0]
+            raise MreError(Diagnostic(f"--set '{assignment}': the value is not valid: {d.message}",
+                                      code=d.code)) from None
         try:
             node, pin = _split_target(target.strip())
             self.scheduler.set_pin(node, pin, value, where=f"--set {assignment}")
         except MreError as exc:
             d = exc.diagnostics[0]
             message = str(d) if str(d).startswith("--set") else f"--set {assignment}: {d}"
-            raise MreError(message) from None
+            raise MreError(Diagnostic(message, code=d.code)) from None
 
     def reload(self, path: str | Path | None = None) -> None:
         """Re-read the patch file; nodes whose type, values and links did not change keep their caches."""
@@ -179,10 +180,6 @@ def _split_target(target: str) -> tuple[str, str]:
     if not dot or not node or not pin:
         raise MreError(Diagnostic(f"'{target}': name a pin as NODE.PIN"))
     return node, pin
-
-
-def _first_line(exc: Exception) -> str:
-    return str(exc).strip().splitlines()[0] if str(exc).strip() else type(exc).__name__
 
 
 def open_patch(path: str | Path, **kwargs) -> Session:

@@ -196,7 +196,7 @@ def test_several_errors_one_line_each(mre, tmp_path):
     (["render", "{p}", "--set", "exp.stops"], ["NODE.PIN=VALUE"]),
     (["render", "{p}", "--set", "nope.stops=1"], ["no node 'nope'"]),
     (["render", "{p}", "--set", "exp.stop=1"], ["no input pin 'stop'"]),
-    (["render", "{p}", "--set", "exp.stops=[1, "], ["not valid YAML"]),
+    (["render", "{p}", "--set", "exp.stops=[1, "], ["not valid: YAML syntax error"]),
     (["render", "{p}", "--size", "0x10"], ["bad size '0x10'"]),
     (["render", "{p}", "--size", "big"], ["bad size 'big'"]),
     (["render", "{p}", "--frames", "5:2"], ["bad frames"]),
