@@ -2,7 +2,18 @@
 from __future__ import annotations
 
 import os
+import re
 from dataclasses import dataclass
+
+MAX_MESSAGE = 400  # characters of one printed problem
+_UNSAFE = re.compile(r"[\x00-\x1f\x7f-\x9f\u2028\u2029\u202a-\u202e\u2066-\u2069]")
+
+
+def sanitize(text: str, limit: int = MAX_MESSAGE) -> str:
+    """One safe line: control characters (newlines, ESC, line separators, bidi overrides)
+    escaped, and at most ``limit`` characters."""
+    text = _UNSAFE.sub(lambda m: m.group(0).encode("unicode_escape").decode("ascii"), str(text))
+    return text if len(text) <= limit else text[:limit - 3] + "..."
 
 
 @dataclass(frozen=True)
@@ -14,7 +25,7 @@ class Location:
     col: int | None = None
 
     def __str__(self) -> str:
-        parts = [display_path(self.file) if self.file else "<patch>"]
+        parts = [sanitize(display_path(self.file), 200) if self.file else "<patch>"]
         if self.line is not None:
             parts.append(str(self.line))
             if self.col is not None:
@@ -45,20 +56,20 @@ class Diagnostic:
 
     def to_dict(self) -> dict:
         loc = self.location or Location()
-        return {"code": self.code, "message": self.message, "file": loc.file, "line": loc.line,
+        return {"code": self.code, "message": sanitize(self.message), "file": loc.file, "line": loc.line,
                 "column": loc.col, "node": self.node, "pin": self.pin, "text": str(self)}
 
     def __str__(self) -> str:
         head = f"{self.location}: " if self.location else ""
         who = ""
         if self.node is not None:
-            who = f"node '{self.node}'"
+            who = f"node '{sanitize(self.node, 80)}'"
             if self.pin is not None:
-                who += f" pin '{self.pin}'"
+                who += f" pin '{sanitize(self.pin, 80)}'"
             who += ": "
         elif self.pin is not None:
             who = f"pin '{self.pin}': "
-        return f"{head}{who}{self.message}"
+        return sanitize(f"{head}{who}{self.message}")
 
 
 class MreError(Exception):

@@ -308,7 +308,8 @@ def _converter(dst: PinType, src: PinType) -> Callable[[Any], Any]:
 
 
 def build_graph(spec: PatchSpec, registry: Registry) -> Graph:
-    """Expand modules, validate pins and links, and order the nodes. Raises PatchError with all problems."""
+    """Expand modules, validate pins and links, and order the nodes. Raises PatchError with all
+    problems at once (a cycle among them)."""
     builder = _Builder(registry)
     builder.errors.extend(spec.errors)
     root = builder.expand(spec, "", (spec.file.resolve(),) if spec.file else ())
@@ -317,26 +318,36 @@ def build_graph(spec: PatchSpec, registry: Registry) -> Graph:
     if not spec.outputs:
         builder.errors.append(Diagnostic("the patch has no outputs: add 'outputs: {image: node.pin}'",
                                          spec.where(()), code="no-outputs"))
+    dag, full = _order_graphs(builder.nodes)
+    builder.errors += _cycles(dag, builder.nodes)
     if builder.errors:
         raise PatchError(*builder.errors)
+    return Graph(builder.nodes, root.outputs, spec, dag, full, builder.module_inputs)
 
+
+def _order_graphs(nodes: dict[str, GNode]) -> tuple[nx.DiGraph, nx.DiGraph]:
+    """The evaluation-order graph (undelayed links) and the demand graph (all links)."""
     dag, full = nx.DiGraph(), nx.DiGraph()
-    for node in builder.nodes.values():
-        dag.add_node(node.id)
-        full.add_node(node.id)
-    for node in builder.nodes.values():
+    dag.add_nodes_from(nodes)
+    full.add_nodes_from(nodes)
+    for node in nodes.values():
         for pin, (src, _) in node.sources.items():
             full.add_edge(src, node.id)
             if pin not in node.cls.delayed_inputs:
                 dag.add_edge(src, node.id)
-    try:
-        cycle = nx.find_cycle(dag)
-    except nx.NetworkXNoCycle:
-        cycle = None
-    if cycle:
-        path = " -> ".join(f"{a}" for a, _ in cycle) + f" -> {cycle[0][0]}"
-        first = builder.nodes[cycle[0][1]]
-        pin = next(p for p, (s, _) in first.sources.items() if s == cycle[0][0])
-        raise PatchError(Diagnostic(f"cycle: {path} (break feedback loops with a FrameDelay node)",
-                                    first.link_locs[pin], node=first.id, pin=pin, code="cycle"))
-    return Graph(builder.nodes, root.outputs, spec, dag, full, builder.module_inputs)
+    return dag, full
+
+
+def _cycles(dag: nx.DiGraph, nodes: dict[str, GNode]) -> list[Diagnostic]:
+    """One problem per cycle that does not pass through a FrameDelay."""
+    problems = []
+    for component in nx.strongly_connected_components(dag):
+        if len(component) == 1 and not dag.has_edge(*(2 * tuple(component))):
+            continue
+        cycle = nx.find_cycle(dag.subgraph(component))
+        path = " -> ".join(a for a, _ in cycle) + f" -> {cycle[0][0]}"
+        first = nodes[cycle[0][1]]
+        pin = next(p for p, (src, _) in first.sources.items() if src == cycle[0][0])
+        problems.append(Diagnostic(f"cycle: {path} (break feedback loops with a FrameDelay node)",
+                                   first.link_locs[pin], node=first.id, pin=pin, code="cycle"))
+    return problems

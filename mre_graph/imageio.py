@@ -7,13 +7,13 @@ failed write never leaves a partial file or clobbers an existing one.
 from __future__ import annotations
 
 import contextlib
-import os
 import re
-import tempfile
 from pathlib import Path
-from typing import Iterator, Mapping
+from typing import Mapping
 
 import numpy as np
+
+from .files import atomic_path
 
 PNG_SUFFIXES = (".png",)
 EXR_SUFFIXES = (".exr",)
@@ -24,31 +24,6 @@ WRITABLE = PNG_SUFFIXES + EXR_SUFFIXES
 
 class ImageError(Exception):
     """A file could not be read or written (the message says why)."""
-
-
-@contextlib.contextmanager
-def atomic_path(path: str | Path) -> Iterator[Path]:
-    """Yield a temporary path beside ``path``; rename it onto ``path`` only if the block succeeds."""
-    path = Path(path)
-    folder = path.parent if str(path.parent) else Path(".")
-    if not folder.is_dir():
-        raise ImageError(f"output folder does not exist: {folder}")
-    fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp" + path.suffix, dir=folder)
-    os.close(fd)
-    try:
-        yield Path(tmp)
-        os.chmod(tmp, 0o666 & ~_umask())
-        os.replace(tmp, path)
-    except BaseException:
-        with contextlib.suppress(OSError):
-            os.unlink(tmp)
-        raise
-
-
-def _umask() -> int:
-    mask = os.umask(0)
-    os.umask(mask)
-    return mask
 
 
 # -- colour ----------------------------------------------------------------------------------------
@@ -78,14 +53,17 @@ def to_8bit(pixels: np.ndarray, encoding: str = "linear", dither: bool = True, s
 
 # -- writing ---------------------------------------------------------------------------------------
 def write_image(path: str | Path, pixels: np.ndarray, encoding: str = "linear", half: bool = True,
-                dither: bool = True) -> None:
-    """Write PNG or EXR chosen by the file suffix."""
+                dither: bool = True, alpha: bool = True, atomic: bool = True) -> None:
+    """Write PNG or EXR chosen by the file suffix (``alpha=False`` drops a fourth channel that is
+    not opacity, such as the luma a tone mapper leaves for FXAA)."""
     path = Path(path)
+    if not alpha and pixels.ndim == 3 and pixels.shape[2] == 4:
+        pixels = pixels[..., :3]
     suffix = path.suffix.lower()
     if suffix in EXR_SUFFIXES:
-        write_exr(path, pixels, half=half)
+        write_exr(path, pixels, half=half, atomic=atomic)
     elif suffix in PNG_SUFFIXES:
-        write_png(path, pixels, encoding=encoding, dither=dither)
+        write_png(path, pixels, encoding=encoding, dither=dither, atomic=atomic)
     else:
         raise ImageError(f"cannot write '{path.suffix}' files (use .png or .exr): {path}")
 
@@ -99,7 +77,14 @@ def _channels(pixels: np.ndarray) -> np.ndarray:
     return pixels
 
 
-def write_png(path: str | Path, pixels: np.ndarray, encoding: str = "linear", dither: bool = True) -> None:
+def _target(path: str | Path, atomic: bool):
+    """Where a writer writes: a temporary renamed into place (atomic), or the path itself (the
+    caller made it a temporary already)."""
+    return atomic_path(path) if atomic else contextlib.nullcontext(Path(path))
+
+
+def write_png(path: str | Path, pixels: np.ndarray, encoding: str = "linear", dither: bool = True,
+              atomic: bool = True) -> None:
     from PIL import Image
 
     pixels = _channels(pixels)
@@ -113,14 +98,15 @@ def write_png(path: str | Path, pixels: np.ndarray, encoding: str = "linear", di
     data = to_8bit(pixels, encoding, dither)
     mode = {1: "L", 3: "RGB", 4: "RGBA"}[data.shape[2]]
     image = Image.fromarray(data[..., 0] if mode == "L" else data, mode)
-    with atomic_path(path) as tmp:
+    with _target(path, atomic) as tmp:
         image.save(tmp, format="PNG")
 
 
 _CHANNEL_NAMES = {1: ["Y"], 2: ["R", "G"], 3: ["R", "G", "B"], 4: ["R", "G", "B", "A"]}
 
 
-def write_exr(path: str | Path, layers: np.ndarray | Mapping[str, np.ndarray], half: bool = True) -> None:
+def write_exr(path: str | Path, layers: np.ndarray | Mapping[str, np.ndarray], half: bool = True,
+              atomic: bool = True) -> None:
     """Write one image, or several named layers (``{"color": ..., "position": ...}``) into one file."""
     import OpenEXR
 
@@ -140,8 +126,28 @@ def write_exr(path: str | Path, layers: np.ndarray | Mapping[str, np.ndarray], h
             key = f"{layer}.{name}" if layer else name
             channels[key] = np.ascontiguousarray(pixels[..., i].astype(dtype))
     header = {"compression": OpenEXR.ZIP_COMPRESSION, "type": OpenEXR.scanlineimage}
-    with atomic_path(path) as tmp:
-        OpenEXR.File(header, channels).write(str(tmp))
+    with _target(path, atomic) as tmp:
+        try:
+            OpenEXR.File(header, channels).write(str(tmp))
+        except OSError:
+            raise
+        except Exception as exc:  # the OpenEXR binding reports I/O failures as plain exceptions
+            raise ImageError(f"cannot write {path}: {exc}") from None
+
+
+def is_readable_image(path: str | Path) -> bool:
+    """Whether a written image is complete and readable (``--resume`` keeps such frames)."""
+    path = Path(path)
+    try:
+        if path.suffix.lower() in EXR_SUFFIXES:
+            read_exr(path)
+            return True
+        from PIL import Image
+        with Image.open(path) as image:
+            image.load()
+        return True
+    except Exception:
+        return False
 
 
 # -- reading ---------------------------------------------------------------------------------------

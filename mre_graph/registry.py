@@ -65,7 +65,7 @@ class Registry:
             where = f"entry point '{ep.name} = {ep.value}'"
             try:
                 obj = ep.load()
-            except Exception as exc:
+            except (Exception, SystemExit) as exc:
                 raise MreError(f"cannot load node plugin {where}: {type(exc).__name__}: {exc}") from None
             for cls in _classes_from(obj):
                 self.register(cls, f"{where} ({cls.__module__})")
@@ -113,12 +113,15 @@ def _import_file(path: Path, module_name: str) -> ModuleType:
         del sys.modules[module_name]
         raise MreError(Diagnostic(f"cannot load plugin: syntax error: {exc.msg}",
                                   Location(str(path), exc.lineno, exc.offset), code="plugin-error")) from None
-    except Exception as exc:
+    except BaseException as exc:  # SystemExit and KeyboardInterrupt at import time too
         del sys.modules[module_name]
+        if isinstance(exc, KeyboardInterrupt):
+            raise
         frame = next((f for f in reversed(traceback.extract_tb(exc.__traceback__))
                       if Path(f.filename) == path), None)
         loc = Location(str(path), frame.lineno if frame else None)
-        raise MreError(Diagnostic(f"cannot load plugin: {type(exc).__name__}: {exc}", loc, code="plugin-error")) from None
+        what = f"it called sys.exit({exc.code!r})" if isinstance(exc, SystemExit) else f"{type(exc).__name__}: {exc}"
+        raise MreError(Diagnostic(f"cannot load plugin: {what}", loc, code="plugin-error")) from None
     return module
 
 

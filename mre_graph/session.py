@@ -35,6 +35,7 @@ class Image:
     pixels: np.ndarray  # float32 HxWxC, top row first
     encoding: str  # linear | display | data
     format: str
+    alpha: str = "alpha"  # what a fourth channel holds: "alpha" (opacity) or "luma" (for FXAA)
 
 
 class Session:
@@ -142,7 +143,8 @@ class Session:
         """
         spreads = self.scheduler.evaluate(self._requested(outputs), frame, seconds)
         try:
-            return {name: [Image(v.read(), v.encoding, v.format.name) if isinstance(v, Texture) else v
+            return {name: [Image(v.read(), v.encoding, v.format.name, v.meta.get("alpha", "alpha"))
+                           if isinstance(v, Texture) else v
                            for v in spread] for name, spread in spreads.items()}
         finally:
             self.scheduler.finish_frame()

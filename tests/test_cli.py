@@ -88,7 +88,9 @@ def test_render_dump(mre, simple, tmp_path):
 
 
 def test_value_output_cannot_be_written(mre, simple, tmp_path):
-    assert_one_line_error(mre("render", simple, "--output", "wave"), "output 'wave' is a value")
+    r = mre("render", simple, "--output", "all", "-o", "out.png")  # 'image' is a texture, 'wave' is not
+    assert_one_line_error(r, "output 'wave' gives a float, not an image")
+    assert list(tmp_path.glob("out*")) == []  # checked before anything was written
 
 
 def test_validate_nodes_graph_schema(mre, simple, tmp_path):

@@ -12,7 +12,7 @@ import sys
 import traceback
 from typing import Sequence
 
-from ..errors import MreError
+from ..errors import MreError, sanitize
 from . import bench, graph, nodes, render, schema, validate
 from .options import Parser, add_common
 
@@ -46,12 +46,32 @@ def main(argv: Sequence[str] | None = None) -> int:
         for d in exc.diagnostics:
             print(f"mre: error: {d}", file=sys.stderr)
         return 1
+    except BrokenPipeError:  # the reader of our output went away (`mre render --stats | head -c1`)
+        _silence_stdout()
+        print("mre: error: output stream closed (broken pipe)", file=sys.stderr)
+        return 1
+    except OSError as exc:  # the environment refused: disk full, permissions, file size limit
+        if debug:
+            traceback.print_exc()
+        where = f"{exc.filename}: " if exc.filename else ""
+        print(f"mre: error: {sanitize(where + (exc.strerror or str(exc)))}", file=sys.stderr)
+        return 1
     except KeyboardInterrupt:
         print("mre: interrupted", file=sys.stderr)
         return 130
     except Exception as exc:  # a bug: still one line, the traceback on request
         if debug:
             traceback.print_exc()
-        print(f"mre: internal error: {type(exc).__name__}: {exc} (rerun with --debug for the traceback)",
-              file=sys.stderr)
+        print(sanitize(f"mre: internal error: {type(exc).__name__}: {exc} (rerun with --debug for the traceback)",
+                       600), file=sys.stderr)
         return 2
+
+
+def _silence_stdout() -> None:
+    """Point stdout at /dev/null so that the interpreter's final flush does not fail again."""
+    import os
+    try:
+        devnull = os.open(os.devnull, os.O_WRONLY)
+        os.dup2(devnull, sys.stdout.fileno())
+    except (OSError, ValueError):
+        pass

@@ -1,6 +1,8 @@
 """``mre graph``: a patch as a Graphviz graph."""
 from __future__ import annotations
 
+import sys
+
 NAME = "graph"
 HELP = "export a patch graph (.dot; .svg/.png with Graphviz)"
 USES_GL = False
@@ -22,5 +24,5 @@ def run(args) -> int:
     for nid, _ in graph.outputs.values():
         demanded |= {nid} | nx.ancestors(graph.full, nid)
     write_graph(graph, args.out, demanded)
-    print(f"wrote {args.out}")
+    print(f"mre: wrote {args.out}", file=sys.stderr)
     return 0

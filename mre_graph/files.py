@@ -1,0 +1,99 @@
+"""Writing files so that nothing half-written is ever seen, and cleaning up after crashes.
+
+Every write goes to a temporary file beside its target, named
+``.NAME.PID.RANDOM.tmp.SUFFIX``, and is renamed into place only once complete; a
+group of files (one frame's outputs) is renamed together after all were written.
+A process killed mid-write leaves its temporary file behind; the next run removes
+temporary files of this naming whose process is gone.
+"""
+from __future__ import annotations
+
+import contextlib
+import os
+import re
+import secrets
+from pathlib import Path
+from typing import Iterator
+
+_TEMP = re.compile(r"^\.(?P<name>.+)\.(?P<pid>\d+)\.[0-9a-f]{8}\.tmp(\.[^.]*)?$")
+
+
+def _umask() -> int:
+    mask = os.umask(0)
+    os.umask(mask)
+    return mask
+
+
+def temp_path(path: Path) -> Path:
+    return path.with_name(f".{path.name}.{os.getpid()}.{secrets.token_hex(4)}.tmp{path.suffix}")
+
+
+def _folder(path: Path) -> Path:
+    folder = path.parent if str(path.parent) else Path(".")
+    if not folder.is_dir():
+        raise FileNotFoundError(2, "output folder does not exist", str(folder))
+    return folder
+
+
+@contextlib.contextmanager
+def atomic_path(path: str | os.PathLike) -> Iterator[Path]:
+    """Yield a temporary path beside ``path``; rename it onto ``path`` only if the block succeeds."""
+    with atomic_group() as group:
+        yield group.temp(path)
+
+
+class _Group:
+    def __init__(self) -> None:
+        self.pending: list[tuple[Path, Path]] = []
+
+    def temp(self, path: str | os.PathLike) -> Path:
+        path = Path(path)
+        _folder(path)
+        tmp = temp_path(path)
+        self.pending.append((tmp, path))
+        return tmp
+
+
+@contextlib.contextmanager
+def atomic_group() -> Iterator[_Group]:
+    """Several files written to temporaries and renamed into place together, or not at all."""
+    group = _Group()
+    try:
+        yield group
+        mode = 0o666 & ~_umask()
+        for tmp, _ in group.pending:
+            if tmp.exists():
+                os.chmod(tmp, mode)
+        for tmp, path in group.pending:
+            if tmp.exists():
+                os.replace(tmp, path)
+    except BaseException:
+        for tmp, _ in group.pending:
+            with contextlib.suppress(OSError):
+                os.unlink(tmp)
+        raise
+
+
+def _alive(pid: int) -> bool:
+    if pid == os.getpid():
+        return True
+    try:
+        os.kill(pid, 0)
+    except ProcessLookupError:
+        return False
+    except PermissionError:
+        return True
+    return True
+
+
+def remove_stale_temps(folder: str | os.PathLike) -> list[Path]:
+    """Delete temporary files of our naming left by processes that no longer run."""
+    removed = []
+    with contextlib.suppress(OSError):
+        for entry in os.scandir(folder):
+            match = _TEMP.match(entry.name)
+            if match and entry.is_file(follow_symlinks=False) and not _alive(int(match.group("pid"))):
+                with contextlib.suppress(OSError):
+                    os.unlink(entry.path)
+                    removed.append(Path(entry.path))
+    return removed
