@@ -5,6 +5,8 @@ from typing import Sequence
 
 import moderngl
 
+from ..errors import MreError
+
 from .textures import Texture
 
 
@@ -15,8 +17,13 @@ class RenderTarget:
     def __init__(self, ctx: moderngl.Context, colors: Sequence[Texture], depth: Texture | None = None):
         self.colors = list(colors)
         self.depth = depth
-        self.fbo = ctx.framebuffer(color_attachments=[t.gl for t in self.colors],
-                                   depth_attachment=depth.gl if depth is not None else None)
+        try:
+            self.fbo = ctx.framebuffer(color_attachments=[t.gl for t in self.colors],
+                                       depth_attachment=depth.gl if depth is not None else None)
+        except moderngl.Error as exc:
+            first = (self.colors or [depth])[0]
+            raise MreError(f"the device cannot render into {first.size[0]}x{first.size[1]} "
+                           f"{first.format.name} textures: {exc}", code="device-limit") from None
 
     @property
     def size(self) -> tuple[int, int]:

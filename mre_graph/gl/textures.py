@@ -3,9 +3,14 @@ from __future__ import annotations
 
 from collections import defaultdict
 from dataclasses import dataclass
+from typing import Literal
 
 import moderngl
 import numpy as np
+
+from ..errors import MreError
+
+Encoding = Literal["linear", "display", "data"]
 
 
 @dataclass(frozen=True)
@@ -90,10 +95,12 @@ class Texture:
         """A framebuffer with this texture as its only colour attachment (cached)."""
         if self._fbo is None:
             ctx = self.gl.ctx
-            if self.format.depth:
-                self._fbo = ctx.framebuffer(depth_attachment=self.gl)
-            else:
-                self._fbo = ctx.framebuffer(color_attachments=[self.gl])
+            try:
+                self._fbo = ctx.framebuffer(depth_attachment=self.gl) if self.format.depth else \
+                    ctx.framebuffer(color_attachments=[self.gl])
+            except moderngl.Error as exc:
+                raise MreError(f"the device cannot render into a {self.size[0]}x{self.size[1]} {self.format.name} "
+                               f"texture: {exc}", code="device-limit") from None
         return self._fbo
 
     def read(self) -> np.ndarray:
@@ -124,6 +131,30 @@ class Texture:
         return f"<Texture {self.size[0]}x{self.size[1]} {self.format.name} refs={self.refs}>"
 
 
+@dataclass(frozen=True)
+class Limits:
+    """What the device can allocate and render into: the largest texture side, and the largest
+    texture in bytes (Mesa llvmpipe refuses to render into textures over 1 GiB)."""
+
+    max_size: int
+    max_bytes: int
+
+    @classmethod
+    def of(cls, ctx: moderngl.Context) -> "Limits":
+        info = ctx.info
+        max_size = int(min(info.get("GL_MAX_TEXTURE_SIZE", 16384), *info.get("GL_MAX_VIEWPORT_DIMS", (16384,)),
+                           info.get("GL_MAX_FRAMEBUFFER_WIDTH", 16384), info.get("GL_MAX_FRAMEBUFFER_HEIGHT", 16384)))
+        software = "llvmpipe" in str(info.get("GL_RENDERER", "")).lower()
+        return cls(max_size, 2 ** 30 if software else 2 ** 40)
+
+    def check(self, size: tuple[int, int], fmt: Format) -> None:
+        nbytes = size[0] * size[1] * fmt.bytes_per_pixel
+        if max(size) > self.max_size or nbytes > self.max_bytes:
+            raise MreError(f"a {size[0]}x{size[1]} {fmt.name} texture ({nbytes / 2 ** 30:.2f} GiB) is over this "
+                           f"device's limits ({self.max_size} pixels a side, {self.max_bytes / 2 ** 30:.0f} GiB a "
+                           "texture): render smaller", code="device-limit")
+
+
 class TexturePool:
     """Hands out textures keyed by (size, format) and reuses released ones.
 
@@ -132,8 +163,9 @@ class TexturePool:
     ``keep_idle`` frames are destroyed by :meth:`end_frame`.
     """
 
-    def __init__(self, ctx: moderngl.Context, keep_idle: int = 2):
+    def __init__(self, ctx: moderngl.Context, keep_idle: int = 2, limits: "Limits | None" = None):
         self.ctx = ctx
+        self.limits = limits or Limits.of(ctx)
         self.keep_idle = keep_idle
         self._free: dict[tuple, list[Texture]] = defaultdict(list)
         self.live_bytes = 0
@@ -142,7 +174,7 @@ class TexturePool:
         self.created = 0
         self.reused = 0
 
-    def acquire(self, size: tuple[int, int], fmt: str | Format, encoding: str = "linear") -> Texture:
+    def acquire(self, size: tuple[int, int], fmt: str | Format, encoding: Encoding = "linear") -> Texture:
         fmt = get_format(fmt)
         size = (int(size[0]), int(size[1]))
         if size[0] < 1 or size[1] < 1:
@@ -154,10 +186,13 @@ class TexturePool:
             tex.idle = 0
             self.reused += 1
         else:
-            if fmt.depth:
-                gl = self.ctx.depth_texture(size)
-            else:
-                gl = self.ctx.texture(size, fmt.components, dtype=fmt.dtype)
+            self.limits.check(size, fmt)
+            try:
+                gl = self.ctx.depth_texture(size) if fmt.depth else \
+                    self.ctx.texture(size, fmt.components, dtype=fmt.dtype)
+            except moderngl.Error as exc:
+                raise MreError(f"cannot allocate a {size[0]}x{size[1]} {fmt.name} texture: {exc}",
+                               code="device-limit") from None
             tex = Texture(gl, size, fmt, self)
             self.allocated_bytes += tex.nbytes
             self.peak_bytes = max(self.peak_bytes, self.allocated_bytes)

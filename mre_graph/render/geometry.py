@@ -6,6 +6,7 @@ ground truth. Meshes are indexed triangle lists with per-vertex normals and uvs.
 from __future__ import annotations
 
 import math
+import re
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -172,6 +173,47 @@ class MeshFileError(Exception):
     """A mesh file could not be read (the message says why)."""
 
 
+MAX_TRIANGLES = 8_000_000  # per file: more is refused before it is read
+
+
+def check_mesh_claims(path: Path) -> None:
+    """Refuse files whose headers claim more elements than the limit or than their size can hold
+    (a tiny file claiming ten million faces must not make the loader allocate for them)."""
+    size = path.stat().st_size
+    suffix = path.suffix.lower()
+    with open(path, "rb") as fh:
+        head = fh.read(65536)
+    if suffix == ".stl" and not head[:5].lower() == b"solid" and len(head) >= 84:
+        count = int.from_bytes(head[80:84], "little")
+        if 84 + 50 * count != size:
+            raise MeshFileError(f"{path.name}: binary STL claims {count} triangles, which needs {84 + 50 * count} "
+                                f"bytes; the file has {size}")
+        _check_count(path, count)
+    elif suffix == ".ply" and head.startswith(b"ply"):
+        text = head.split(b"end_header", 1)[0].decode("latin-1")
+        counts = {m.group(1): int(m.group(2)) for m in re.finditer(r"element\s+(\w+)\s+(\d+)", text)}
+        binary = "binary" in text.split("\n", 2)[1] if "\n" in text else False
+        vertices, faces = counts.get("vertex", 0), counts.get("face", 0)
+        least = vertices * (12 if binary else 6) + faces * (13 if binary else 8)
+        if least > size:
+            raise MeshFileError(f"{path.name}: PLY header claims {vertices} vertices and {faces} faces, which need "
+                                f"at least {least} bytes; the file has {size}")
+        _check_count(path, faces)
+    elif suffix == ".off":
+        numbers = re.findall(rb"\d+", head.split(b"\n", 2)[0][3:] or head.split(b"\n", 2)[1])[:2]
+        if len(numbers) == 2:
+            vertices, faces = int(numbers[0]), int(numbers[1])
+            if vertices * 6 + faces * 8 > size:
+                raise MeshFileError(f"{path.name}: OFF header claims {vertices} vertices and {faces} faces; "
+                                    f"the file has only {size} bytes")
+            _check_count(path, faces)
+
+
+def _check_count(path: Path, triangles: int) -> None:
+    if triangles > MAX_TRIANGLES:
+        raise MeshFileError(f"{path.name}: {triangles} triangles is over the limit of {MAX_TRIANGLES} per file")
+
+
 def load_mesh_file(path: str | Path) -> list[MeshData]:
     """All meshes of a file trimesh reads (glTF/GLB, OBJ, PLY, STL, OFF), node transforms
     applied, with uvs, base colour and base-colour texture where the file has them."""
@@ -180,6 +222,7 @@ def load_mesh_file(path: str | Path) -> list[MeshData]:
     path = Path(path)
     if not path.is_file():
         raise MeshFileError(f"file not found: {path}")
+    check_mesh_claims(path)
     try:
         loaded = trimesh.load(str(path), force="scene", process=False)
         meshes = loaded.dump(concatenate=False) if hasattr(loaded, "dump") else [loaded]
@@ -189,6 +232,9 @@ def load_mesh_file(path: str | Path) -> list[MeshData]:
            if isinstance(m, trimesh.Trimesh) and len(m.faces)]
     if not out:
         raise MeshFileError(f"no triangles in {path}")
+    _check_count(path, sum(len(m.faces) for m in out))
+    if not all(np.all(np.isfinite(m.positions)) for m in out):
+        raise MeshFileError(f"{path.name}: non-finite (NaN or infinite) vertex positions")
     return out
 
 
