@@ -136,7 +136,8 @@ def test_physical_scale_matches_the_accumulation_aperture():
 
 # -- images against the accumulation reference ------------------------------------------------------------
 
-CHECKER_WALL = "{primitive: box, size: [40, 40, 0.2], translate: [0, 0, %s], color: [0.1, 0.3, 0.9], texture: checker.png}"
+CHECKER_WALL = ("{primitive: box, size: [40, 40, 0.2], translate: [0, 0, %s], color: [0.1, 0.3, 0.9], "
+                "texture: checker.png}")
 
 
 @pytest.fixture
@@ -147,11 +148,12 @@ def checker(tmp_path):
 
 
 def test_in_focus_plane_stays_sharp(tmp_path, gpu, checker):
-    objects = f"- {CHECKER_WALL % -4.1}\n- {{primitive: box, size: [0.5, 0.5, 0.5], translate: [1, 0, -9], color: [1, 1, 1]}}"
+    objects = (f"- {CHECKER_WALL % -4.1}\n"
+               "- {primitive: box, size: [0.5, 0.5, 0.5], translate: [1, 0, -9], color: [1, 1, 1]}")
     for mode in MODES:
         for resolution in ("half", "full", "quarter"):
-            s = Session.from_text(scene_patch(objects, f"focus_distance: 4.0, max_radius: 12, resolution: {resolution}"),
-                                  base_dir=tmp_path, pass_mode=mode)
+            pins = f"focus_distance: 4.0, max_radius: 12, resolution: {resolution}"
+            s = Session.from_text(scene_patch(objects, pins), base_dir=tmp_path, pass_mode=mode)
             out = s.render()
             s.close()
             wall = out["position"][..., 3] > 0
@@ -238,7 +240,8 @@ def test_a_bright_highlight_becomes_a_disc(tmp_path, gpu, resolution):
     s.close()
     radius = 9.0 * (1 - 2.5 / 25)  # 8.1 px
     total_in, total_out = out["color"][..., :3].sum(), out["image"][..., :3].sum()
-    assert total_in > 1000 and total_out == pytest.approx(total_in, rel=0.1)  # energy is kept (the reference keeps it exactly)
+    # energy is kept (the reference keeps it exactly)
+    assert total_in > 1000 and total_out == pytest.approx(total_in, rel=0.1)
     radii = [radius * 0.5, radius * 0.75, radius + 1.5]
     got, want = _radial_energy(out["image"], (31, 32), radii), _radial_energy(ref, (31, 32), radii)
     # a uniform disc holds (r / R)^2 of its energy within r: 0.25 at half the radius (a gaussian of the
