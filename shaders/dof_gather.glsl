@@ -1,12 +1,13 @@
 // DoF gather at the setup's resolution: `samples` taps on a golden-angle spiral over a disc
 // of radius R = max(own |CoC|, the largest near CoC around), split into two layers:
-// - background (o0): taps behind the near field whose disc reaches this pixel, but never more
-//   blurred than the pixel itself (a sharp foreground does not bleed into a blurred
-//   background, a blurred background does not spread over a sharper object in front of it);
-//   in the near field it is the background that the foreground hides, filled from around.
-//   alpha = the pixel's own CoC, for the composite's depth-aware upsampling.
-// - near field (o1, premultiplied): foreground taps whose disc reaches this pixel, each
-//   spreading its colour over its own disc (weight R^2 / CoC^2), alpha = the coverage.
+// - background (o0), from the taps outside the near field: taps behind this pixel are seen
+//   only through its own blur (a sharp pixel takes none of a blurred background), taps in
+//   front of it scatter over it by their own CoC (coverage over it, energy-weighted by
+//   1 / CoC^2) and are laid over the rest. For a pixel in the near field it is the
+//   background the foreground hides, filled from around. alpha = the pixel's own CoC, for
+//   the composite's depth-aware upsampling.
+// - near field (o1, premultiplied): near taps whose disc reaches this pixel, each spreading
+//   its colour over its own disc (weight 1 / CoC^2), alpha = the coverage.
 uniform sampler2D setup;     // rgb colour, a = signed CoC in setup pixels
 uniform sampler2D tiles;     // r = the largest near CoC radius around the tile
 uniform int samples;
