@@ -79,7 +79,7 @@ outputs: {{image: dof.output, color: front.color, position: front.position}}
 def node_time(session: Session, repeats: int) -> tuple[Samples, np.ndarray]:
     times = Samples()
     for i in range(repeats + 1):
-        session.scheduler.states["dof"].dirty = True
+        session.invalidate("dof")
         image = session.render("image")
         if i:
             times.values.append(session.stats.times_ms["dof"])
@@ -164,7 +164,7 @@ def speed(size, repeats: int) -> tuple[Table, object]:
     run, read, release = plain_dof(session, buffers["color"], buffers["position"], scene["focus"], max_radius)
     node, plain = Samples(), Samples()
     for i in range(repeats + 2):  # in turn: a busy machine slows both alike
-        session.scheduler.states["dof"].dirty = True
+        session.invalidate("dof")
         image = session.render("image")
         t = run()
         if i >= 2:

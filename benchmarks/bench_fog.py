@@ -32,7 +32,7 @@ def interleaved(session: Session, plain_run, repeats: int) -> tuple[Samples, Sam
     """Node and plain runs taken in turn (a busy machine slows both alike)."""
     node, plain = Samples(), Samples()
     for i in range(repeats + 2):
-        session.scheduler.states["fog"].dirty = True
+        session.invalidate("fog")
         image = session.render("image")
         t = plain_run()
         if i >= 2:
@@ -48,8 +48,8 @@ def plain_runner(session: Session, technique: str, color: np.ndarray, position: 
     h, w = color.shape[:2]
     pins = {k: v for k, v in (p.split(":") for p in PINS[technique].replace(" ", "").split(","))}
     pins = {k: float(v) for k, v in pins.items()}
-    cam = session.scheduler.states["cam"].outputs["camera"][0]
-    sun = session.scheduler.states["sun"].outputs["light"][0]
+    cam = session.value("cam.camera")[0]
+    sun = session.value("sun.light")[0]
     uniforms = {"density": pins["density"], "fogColor": (0.5, 0.55, 0.6), "start": pins.get("start", 0.0),
                 "maxOpacity": pins.get("max_opacity", 1.0), "fogBackground": 1,
                 "falloff": pins.get("height_falloff", 0.5), "sunPower": pins.get("sun_power", 8.0)}

@@ -106,11 +106,11 @@ def fog_reference(technique, pins, cam, color, position, fog_color, sun=None, ba
 
 
 def camera_of(session, node="cam"):
-    return session.scheduler.states[node].outputs["camera"][0]
+    return session.value(f"{node}.camera")[0]
 
 
 def sun_of(session):
-    light = session.scheduler.states["sun"].outputs["light"][0]
+    light = session.value("sun.light")[0]
     return light.direction, light.color
 
 
@@ -238,7 +238,8 @@ def test_hard_cases_match_float64(tmp_path, gpu, view, technique):
 def _camera_from_text(text: str):
     import yaml
 
-    from mre_graph.scene import Camera, look_at
+    from mre_graph.render.scene import Camera
+    from mre_graph.render.transforms import look_at
     pins = yaml.safe_load("{" + text + "}")
     return Camera(look_at(pins["position"], pins["target"], pins.get("up", (0, 1, 0))), pins["fov"])
 

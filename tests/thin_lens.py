@@ -35,9 +35,8 @@ def accumulate(session, output: str, camera_node: str, diameter: float, focus: f
     The camera node must be a plain Camera (position/target/up, fov); the session's size
     gives the aspect. Afterwards the camera is the one it was (as a matrix).
     """
-    state = session.scheduler.states[camera_node]
     session.render(output)
-    base = state.outputs["camera"][0]
+    base = session.value(f"{camera_node}.camera")[0]
     world = base.world
     w, h = session.size
     projection = base.projection(w / h)
