@@ -9,6 +9,7 @@ is an error. Only regular files are read (no devices, no FIFOs).
 """
 from __future__ import annotations
 
+import functools
 import os
 import re
 import stat
@@ -30,7 +31,7 @@ _CORE = "tag:yaml.org,2002:"
 ALLOWED_TAGS = {_CORE + t for t in ("str", "int", "float", "bool", "null", "seq", "map", "merge")}
 
 
-class LimitError(yaml.YAMLError):
+class LimitError(Exception):
     """A bound on the document was exceeded (located at ``mark``)."""
 
     def __init__(self, message: str, mark: yaml.Mark | None):
@@ -39,31 +40,14 @@ class LimitError(yaml.YAMLError):
         self.mark = mark
 
 
-class Loader(yaml.SafeLoader):
-    """The safe loader with depth and alias bounds, also reading YAML 1.2 floats without a dot
-    (``1e-6``) as numbers."""
-
-    def __init__(self, stream):
-        super().__init__(stream)
-        self._depth = 0
-        self._aliases = 0
-
-    def compose_node(self, parent, index):
-        if self.check_event(yaml.AliasEvent):
-            self._aliases += 1
-            if self._aliases > MAX_ALIASES:
-                raise LimitError(f"more than {MAX_ALIASES} alias uses", self.peek_event().start_mark)
-        self._depth += 1
-        try:
-            if self._depth > MAX_DEPTH:
-                raise LimitError(f"values nested deeper than {MAX_DEPTH} levels", self.peek_event().start_mark)
-            return super().compose_node(parent, index)
-        finally:
-            self._depth -= 1
+class Resolver(yaml.resolver.Resolver):
+    """YAML 1.1 implicit tags, also reading YAML 1.2 floats without a dot (``1e-6``) as numbers."""
 
 
-Loader.add_implicit_resolver("tag:yaml.org,2002:float", re.compile(r"^[-+]?[0-9][0-9_]*[eE][-+]?[0-9]+$"),
-                             list("-+0123456789"))
+Resolver.add_implicit_resolver("tag:yaml.org,2002:float", re.compile(r"^[-+]?[0-9][0-9_]*[eE][-+]?[0-9]+$"),
+                               list("-+0123456789"))
+# libyaml's event parser when PyYAML has it (about 10x faster than PyYAML's own), else PyYAML's
+_PARSER = getattr(yaml, "CSafeLoader", yaml.SafeLoader)
 
 
 @dataclass
@@ -98,10 +82,200 @@ def _tag_name(tag: str) -> str:
     return "!!" + tag[len(_CORE):] if tag.startswith(_CORE) else tag
 
 
-def _compose(text: str, file: str | None) -> yaml.Node | None:
-    loader = Loader(text)
+_NO_KEY = object()
+
+
+@dataclass
+class _Open:
+    """A collection being built."""
+
+    value: Any  # the dict or list
+    path: KeyPath
+    mark: yaml.Mark
+    anchor: str | None
+    count: int = 1  # values inside, aliases expanded
+    key: Any = _NO_KEY  # mappings: the key whose value comes next (_NO_KEY: a key comes next)
+    explicit: set = field(default_factory=set)  # mappings: keys written out (merged ones may be overridden)
+    merge: bool = False  # mappings: the next value is merged in (<<)
+    skip: bool = False  # mappings: drop the next value (its key was bad); collections: drop this
+
+
+class _Builder:
+    """Builds plain data from the parser's events without recursion, recording marks. Aliases
+    share the anchored value but count its full size against the budget; an alias to a value
+    still being built (a recursive alias) is refused."""
+
+    def __init__(self, file: str | None, doc: SourceDoc):
+        self.file = file
+        self.doc = doc
+        self.errors: list[Diagnostic] = []
+        self.values = 0
+        self.aliases = 0
+        self.documents = 0
+        self.stack: list[_Open] = []
+        self.anchors: dict[str, tuple[Any, int]] = {}
+
+    def error(self, message: str, mark: yaml.Mark | None, code: str) -> None:
+        self.errors.append(Diagnostic(message, _loc(self.file, mark), code=code))
+
+    def feed(self, event: yaml.Event) -> None:
+        if isinstance(event, yaml.ScalarEvent):
+            self.scalar(event)
+        elif isinstance(event, (yaml.MappingStartEvent, yaml.SequenceStartEvent)):
+            self.start(event)
+        elif isinstance(event, (yaml.MappingEndEvent, yaml.SequenceEndEvent)):
+            done = self.stack.pop()
+            value = None if done.skip else done.value
+            if done.anchor is not None:
+                self.anchors[done.anchor] = (value, done.count)
+            self.deliver(value, done.count, done.mark, collection=True)
+        elif isinstance(event, yaml.AliasEvent):
+            self.alias(event)
+        elif isinstance(event, yaml.DocumentStartEvent):
+            self.documents += 1
+            if self.documents > 1:
+                raise LimitError("a patch is one YAML document; this file holds several", event.start_mark)
+
+    def _refuse_tag(self, tag: str, mark) -> None:
+        self.error(f"unsupported YAML tag '{_tag_name(tag)}' (patches hold plain values: strings, numbers, "
+                   "booleans, null, lists and mappings)", mark, "yaml-tag")
+
+    def start(self, event) -> None:
+        if len(self.stack) >= MAX_DEPTH:
+            raise LimitError(f"values nested deeper than {MAX_DEPTH} levels", event.start_mark)
+        mapping = isinstance(event, yaml.MappingStartEvent)
+        expected = _CORE + ("map" if mapping else "seq")
+        skip = event.tag not in (None, "!", expected)
+        if skip:
+            self._refuse_tag(event.tag, event.start_mark)
+        path = ()
+        if self.stack:
+            top = self.stack[-1]
+            if isinstance(top.value, list):
+                path = top.path + (len(top.value),)
+            elif top.key is _NO_KEY:
+                self.error("mapping keys must be plain strings, got a collection", event.start_mark, "bad-key")
+                skip = True
+                path = top.path + ("?",)
+            else:
+                path = top.path + (top.key,)
+        self.doc.marks.setdefault(path, _loc(self.file, event.start_mark))
+        self.stack.append(_Open({} if mapping else [], path, event.start_mark, event.anchor, skip=skip))
+
+    def scalar(self, event: yaml.ScalarEvent) -> None:
+        tag, value, problem = _scalar(event.value, event.tag, event.implicit)
+        if problem is not None:
+            self.error(problem, event.start_mark, "yaml-tag" if problem.startswith("unsupported") else "bad-value")
+        if event.anchor is not None:
+            self.anchors[event.anchor] = (value, 1)
+        self.deliver(value, 1, event.start_mark, merge_key=tag == _CORE + "merge")
+
+    def alias(self, event: yaml.AliasEvent) -> None:
+        self.aliases += 1
+        if self.aliases > MAX_ALIASES:
+            raise LimitError(f"more than {MAX_ALIASES} alias uses", event.start_mark)
+        if any(f.anchor == event.anchor for f in self.stack):
+            self.error("recursive alias: a value contains itself", event.start_mark, "yaml-recursion")
+            value, count = None, 1
+        elif event.anchor not in self.anchors:
+            self.error(f"unknown alias '*{event.anchor}'", event.start_mark, "yaml-syntax")
+            value, count = None, 1
+        else:
+            value, count = self.anchors[event.anchor]
+        self.deliver(value, count, event.start_mark)
+
+    def deliver(self, value: Any, count: int, mark, collection: bool = False, merge_key: bool = False) -> None:
+        """Put a finished value into its parent, or make it the document (``count``: the values it
+        holds, aliases expanded; a collection's children were counted as they came)."""
+        self.values += 1 if collection else count
+        if self.values > MAX_VALUES:
+            raise LimitError(f"more than {MAX_VALUES} values after expanding aliases", mark)
+        if not self.stack:
+            self.doc.data = value
+            return
+        top = self.stack[-1]
+        top.count += count
+        if isinstance(top.value, list):
+            if not collection:
+                self.doc.marks[top.path + (len(top.value),)] = _loc(self.file, mark)
+            top.value.append(value)
+        elif top.key is _NO_KEY:
+            self._take_key(top, value, mark, merge_key, collection)
+        else:
+            if top.merge:
+                self._merge(top, value, mark)
+            elif not top.skip:
+                if not collection:
+                    self.doc.marks[top.path + (top.key,)] = _loc(self.file, mark)
+                top.value[top.key] = value
+            top.key, top.skip, top.merge = _NO_KEY, False, False
+
+    def _take_key(self, top: _Open, key: Any, mark, merge_key: bool, collection: bool) -> None:
+        if merge_key:
+            top.key, top.merge = "<<", True
+            return
+        if collection:  # already reported when it started
+            top.key, top.skip = "?", True
+            return
+        if key is None or not isinstance(key, (str, int, float, bool)):
+            self.error(f"mapping keys must be plain strings, got {key!r}", mark, "bad-key")
+            top.key, top.skip = "?", True
+            return
+        key = key if isinstance(key, str) else str(key)
+        child = top.path + (key,)
+        if key in top.explicit:
+            first = self.doc.key_marks[child]
+            self.error(f"duplicate key '{key}' (first defined at line {first.line})", mark, "duplicate-key")
+            top.key, top.skip = key, True
+            return
+        top.explicit.add(key)
+        self.doc.key_marks[child] = _loc(self.file, mark)
+        top.key = key
+
+    def _merge(self, top: _Open, value: Any, mark) -> None:
+        sources = value if isinstance(value, list) else [value]
+        if not all(isinstance(v, dict) for v in sources):
+            self.error("'<<' merges mappings only", mark, "bad-value")
+            return
+        for source in sources:
+            for k, v in source.items():
+                if k not in top.explicit:
+                    top.value.setdefault(k, v)
+
+
+_RESOLVER = Resolver()
+_CONSTRUCTOR = yaml.constructor.SafeConstructor()
+
+
+@functools.lru_cache(maxsize=65536)
+def _scalar(text: str, tag: str | None, implicit: tuple[bool, bool]) -> tuple[str, Any, str | None]:
+    """(tag, value, problem) of a scalar; cached, since patches repeat their numbers and names and
+    scalar values are immutable."""
+    if tag is None:
+        tag = _RESOLVER.resolve(yaml.ScalarNode, text, implicit)
+    elif tag == "!":
+        tag = _CORE + "str"
+    if tag not in ALLOWED_TAGS or tag in (_CORE + "seq", _CORE + "map"):
+        return tag, None, (f"unsupported YAML tag '{_tag_name(tag)}' (patches hold plain values: strings, numbers, "
+                           "booleans, null, lists and mappings)")
+    if tag == _CORE + "merge":
+        return tag, None, None
     try:
-        return loader.get_single_node()
+        return tag, _CONSTRUCTOR.yaml_constructors[tag](_CONSTRUCTOR, yaml.ScalarNode(tag, text)), None
+    except (yaml.YAMLError, ValueError, TypeError, KeyError, AttributeError, OverflowError):
+        return tag, None, f"bad value {text[:60]!r} for tag '{_tag_name(tag)}'"
+
+
+def load_yaml_text(text: str, file: str | None = None) -> SourceDoc:
+    """Parse YAML text with the bounded safe loader, recording marks; every problem is a PatchError."""
+    if len(text) > MAX_FILE_BYTES:
+        raise PatchError(Diagnostic(f"YAML too large: over {MAX_FILE_BYTES // 2**20} MiB", Location(file),
+                                    code="yaml-limit"))
+    doc = SourceDoc(None, file)
+    builder = _Builder(file, doc)
+    try:
+        for event in yaml.parse(text, Loader=_PARSER):
+            builder.feed(event)
     except LimitError as exc:
         raise PatchError(Diagnostic(f"YAML too large: {exc.message}", _loc(file, exc.mark), code="yaml-limit")) from None
     except yaml.MarkedYAMLError as exc:
@@ -110,99 +284,6 @@ def _compose(text: str, file: str | None) -> yaml.Node | None:
         raise PatchError(Diagnostic(f"YAML syntax error: {problem}", _loc(file, mark), code="yaml-syntax")) from None
     except yaml.YAMLError as exc:
         raise PatchError(Diagnostic(f"YAML error: {exc}", Location(file), code="yaml-syntax")) from None
-    except RecursionError:
-        raise PatchError(Diagnostic("YAML too large: values nested too deeply", Location(file),
-                                    code="yaml-limit")) from None
-    finally:
-        loader.dispose()
-
-
-class _Builder:
-    """Turns composed nodes into plain data, recording marks; aliases are expanded with a
-    budget, and an alias inside itself is refused."""
-
-    def __init__(self, file: str | None, doc: SourceDoc):
-        self.file = file
-        self.doc = doc
-        self.errors: list[Diagnostic] = []
-        self.values = 0
-        self.open: set[int] = set()  # collection nodes being built (cycle detection)
-        self.constructor = yaml.constructor.SafeConstructor()
-
-    def error(self, message: str, node: yaml.Node, code: str) -> None:
-        self.errors.append(Diagnostic(message, _loc(self.file, node.start_mark), code=code))
-
-    def build(self, node: yaml.Node, path: KeyPath) -> Any:
-        self.values += 1
-        if self.values > MAX_VALUES:
-            raise LimitError(f"more than {MAX_VALUES} values after expanding aliases", node.start_mark)
-        self.doc.marks[path] = _loc(self.file, node.start_mark)
-        if node.tag not in ALLOWED_TAGS:
-            self.error(f"unsupported YAML tag '{_tag_name(node.tag)}' (patches hold plain values: strings, "
-                       "numbers, booleans, null, lists and mappings)", node, "yaml-tag")
-            return None
-        if isinstance(node, yaml.ScalarNode):
-            return self.scalar(node)
-        if id(node) in self.open:
-            self.error("recursive alias: a value contains itself", node, "yaml-recursion")
-            return None
-        self.open.add(id(node))
-        try:
-            if isinstance(node, yaml.MappingNode):
-                return self.mapping(node, path)
-            return [self.build(item, path + (i,)) for i, item in enumerate(node.value)]
-        finally:
-            self.open.discard(id(node))
-
-    def scalar(self, node: yaml.ScalarNode) -> Any:
-        try:
-            return self.constructor.construct_object(node, deep=True)
-        except (yaml.YAMLError, ValueError, TypeError, KeyError, AttributeError, OverflowError):
-            self.error(f"bad value {node.value[:60]!r} for tag '{_tag_name(node.tag)}'", node, "bad-value")
-            return None
-
-    def mapping(self, node: yaml.MappingNode, path: KeyPath) -> dict:
-        try:
-            self.constructor.flatten_mapping(node)
-        except yaml.YAMLError as exc:
-            self.error(f"bad merge: {getattr(exc, 'problem', exc)}", node, "bad-value")
-            return {}
-        out: dict[str, Any] = {}
-        for key_node, value_node in node.value:
-            if not isinstance(key_node, yaml.ScalarNode) or key_node.tag not in ALLOWED_TAGS:
-                what = _tag_name(key_node.tag) if isinstance(key_node, yaml.ScalarNode) else "a collection"
-                self.error(f"mapping keys must be plain strings, got {what}", key_node, "bad-key")
-                continue
-            key = self.scalar(key_node)
-            if key is None or not isinstance(key, (str, int, float, bool)):
-                self.error(f"mapping keys must be plain strings, got {key!r}", key_node, "bad-key")
-                continue
-            key = key if isinstance(key, str) else str(key)
-            child = path + (key,)
-            if key in out:
-                first = self.doc.key_marks[child]
-                self.error(f"duplicate key '{key}' (first defined at line {first.line})", key_node, "duplicate-key")
-                continue
-            self.doc.key_marks[child] = _loc(self.file, key_node.start_mark)
-            out[key] = self.build(value_node, child)
-        return out
-
-
-def load_yaml_text(text: str, file: str | None = None) -> SourceDoc:
-    """Parse YAML text with the bounded safe loader, recording marks; every problem is a PatchError."""
-    if len(text) > MAX_FILE_BYTES:
-        raise PatchError(Diagnostic(f"YAML too large: over {MAX_FILE_BYTES // 2**20} MiB", Location(file),
-                                    code="yaml-limit"))
-    root = _compose(text, file)
-    doc = SourceDoc(None, file)
-    builder = _Builder(file, doc)
-    try:
-        doc.data = builder.build(root, ()) if root is not None else None
-    except LimitError as exc:
-        raise PatchError(Diagnostic(f"YAML too large: {exc.message}", _loc(file, exc.mark), code="yaml-limit")) from None
-    except RecursionError:
-        raise PatchError(Diagnostic("YAML too large: values nested too deeply", Location(file),
-                                    code="yaml-limit")) from None
     if builder.errors:
         raise PatchError(*builder.errors)
     return doc
