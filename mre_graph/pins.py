@@ -52,7 +52,8 @@ class PinType:
             return self.convert(adapter.validate_python(value), pin)
         except ValidationError as exc:
             err = exc.errors()[0]
-            raise ValueError(f"expected {self.describe(pin)}, got {_short(value)} ({err['msg'].lower()})") from None
+            why = "" if err["type"] in _RANGE_ERRORS else f" ({err['msg'].lower()})"
+            raise ValueError(f"expected {self.describe(pin)}, got {_short(value)}{why}") from None
 
     def convert(self, value: Any, pin: "Input") -> Any:
         return value
@@ -95,13 +96,18 @@ class PinType:
         return f"<pin type {self.name}>"
 
 
+_RANGE_ERRORS = {"less_than_equal", "greater_than_equal", "less_than", "greater_than"}
+
+
 def _short(value: Any) -> str:
     text = repr(value)
     return text if len(text) <= 60 else text[:57] + "..."
 
 
-def _range(pin: "Input") -> str:
+def _range(pin: "Input", limit: float | None = None) -> str:
     lo, hi = pin.min, pin.max
+    if limit is not None and lo is None and hi is None:
+        return f" (within +-{limit:.3g})"
     if lo is not None and hi is not None:
         return f" in [{lo}, {hi}]"
     if lo is not None:
@@ -135,7 +141,7 @@ class FloatType(PinType):
         return _clamp_float(float(value), *_bounds(pin, -FLOAT_MAX, FLOAT_MAX))
 
     def describe(self, pin):
-        return "a finite number" + _range(pin)
+        return "a finite number" + _range(pin, FLOAT_MAX)
 
     def accepts(self, other):
         return other.name in ("float", "int", "bool") or super().accepts(other)
@@ -157,7 +163,7 @@ class IntType(PinType):
         return min(max(int(value), math.ceil(lo)), math.floor(hi))
 
     def describe(self, pin):
-        return "an integer" + _range(pin)
+        return "an integer" + (_range(pin) or f" in [{INT_MIN}, {INT_MAX}]")
 
     def accepts(self, other):
         return other.name in ("int", "bool") or super().accepts(other)

@@ -31,23 +31,15 @@ class Math(Node):
     output = Output("float")
 
     def evaluate(self, ctx, a, b, op):
-        if op == "add":
-            return a + b
-        if op == "subtract":
-            return a - b
-        if op == "multiply":
-            return a * b
-        if op == "divide":
-            return a / b if b != 0.0 else 0.0
-        if op == "min":
-            return min(a, b)
-        if op == "max":
-            return max(a, b)
         try:
-            result = math.pow(abs(a), b)
-        except (OverflowError, ValueError):
+            result = _OPS[op](a, b)
+        except (OverflowError, ValueError, ZeroDivisionError):
             result = math.inf
         return result if math.isfinite(result) else 0.0
+
+
+_OPS = {"add": lambda a, b: a + b, "subtract": lambda a, b: a - b, "multiply": lambda a, b: a * b,
+        "divide": lambda a, b: a / b, "min": min, "max": max, "power": lambda a, b: math.pow(abs(a), b)}
 
 
 class Vector(Node):

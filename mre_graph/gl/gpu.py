@@ -28,6 +28,7 @@ _FILTERS = {"linear": (moderngl.LINEAR, moderngl.LINEAR), "nearest": (moderngl.N
             "mipmap": (moderngl.LINEAR_MIPMAP_LINEAR, moderngl.LINEAR)}
 _serials = itertools.count(1)
 SRGB8_ALPHA8 = 0x8C43
+HALF_MAX = 65504.0
 
 
 @dataclass(eq=False)
@@ -220,9 +221,11 @@ class GPU:
                                      index_element_size=index_element_size, skip_errors=True)
 
     def cube_texture(self, faces: np.ndarray, mipmaps: bool = True) -> OwnedTexture:
-        """An RGBA16F cube map from (6, n, n, 4) float faces (+X, -X, +Y, -Y, +Z, -Z)."""
+        """An RGBA16F cube map from (6, n, n, 4) float faces (+X, -X, +Y, -Y, +Z, -Z); values are
+        clamped to the half-float range (65504) and NaN stored as 0."""
         n = faces.shape[1]
-        gl = self.ctx.texture_cube((n, n), 4, np.ascontiguousarray(faces, np.float16).tobytes(), dtype="f2")
+        half = np.nan_to_num(np.clip(faces, -HALF_MAX, HALF_MAX), nan=0.0).astype(np.float16)
+        gl = self.ctx.texture_cube((n, n), 4, half.tobytes(), dtype="f2")
         if mipmaps:
             gl.build_mipmaps()
         return OwnedTexture(gl, (n, n))
