@@ -262,7 +262,7 @@ def _scalar(text: str, tag: str | None, implicit: tuple[bool, bool]) -> tuple[st
         return tag, None, None
     try:
         return tag, _CONSTRUCTOR.yaml_constructors[tag](_CONSTRUCTOR, yaml.ScalarNode(tag, text)), None
-    except (yaml.YAMLError, ValueError, TypeError, KeyError, AttributeError, OverflowError):
+    except Exception:  # PyYAML's core constructors fail in many ways on bad text (IndexError on '' ...)
         return tag, None, f"bad value {text[:60]!r} for tag '{_tag_name(tag)}'"
 
 

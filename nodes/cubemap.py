@@ -7,6 +7,7 @@ from mre_graph import Input, Node, Output
 from mre_graph.imageio import ImageError, read_image, srgb_to_linear
 from mre_graph.render.environment import Environment, face_directions, procedural_sky, sample_equirect
 
+HALF_MAX = 65504.0
 FACES = ("px", "nx", "py", "ny", "pz", "nz")
 
 
@@ -58,7 +59,8 @@ class Cubemap(Node):
             if len(sizes) != 1 or images[0].shape[0] != images[0].shape[1]:
                 raise ctx.error("px", f"the six faces must be square and of one size, got {sorted(sizes)}")
             faces = np.stack(images)
-        faces = (faces * intensity).astype(np.float32)
+        # stored as half floats: radiance beyond 65504 is clamped (and counted so in the irradiance)
+        faces = np.clip(np.nan_to_num(faces * intensity, nan=0.0), 0.0, HALF_MAX).astype(np.float32)
         rgba = np.concatenate([faces, np.ones(faces.shape[:3] + (1,), np.float32)], axis=-1)
         return Environment(ctx.cube_texture(rgba), faces)
 

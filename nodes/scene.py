@@ -268,6 +268,13 @@ def instance_transforms(translate_, rotate_, scale_, matrix_) -> np.ndarray:
                      @ scale(scale_[i % len(scale_)]) for i in range(count)]).reshape(-1, 4, 4)
 
 
+def _invertible(m: np.ndarray) -> bool:
+    """Whether a 3x3 transform keeps volume (relative to its size): zero scales and singular
+    matrices do not."""
+    size = float(np.abs(m).max())
+    return size > 0 and abs(float(np.linalg.det(m / size))) > 1e-12
+
+
 def tex_matrix(scale_uv, offset, degrees) -> np.ndarray:
     c, s = math.cos(math.radians(degrees)), math.sin(math.radians(degrees))
     return np.array([[c * scale_uv[0], -s * scale_uv[1], offset[0]],
@@ -296,6 +303,12 @@ def build_objects(ctx, pins: dict, name: str, pin: str | None = None) -> list[Sc
         key = ("primitive", pins["primitive"], tuple(sorted(params.items())))
         meshes = ctx.cached(key, lambda: [GPUMesh.upload(ctx, primitive(pins["primitive"], **params))])
     transforms = instance_transforms(pins["translate"], pins["rotate"], pins["scale"], pins["matrix"])
+    flat = [i for i, t in enumerate(transforms) if not _invertible(t[:3, :3])]
+    if flat:
+        by_matrix = bool(pins["matrix"]) and pins["matrix"][0] is not None
+        raise ctx.error(pin or ("matrix" if by_matrix else "scale"),
+                        f"instance {flat[0]}'s transform squashes the object flat (its 3x3 part is not invertible: "
+                        "a zero scale or a singular matrix); normals cannot be transformed")
     texture = _texture(ctx, pins.get("texture"), pin or "texture")
     objects = []
     for index, gpu_mesh in enumerate(meshes):
