@@ -1,0 +1,56 @@
+"""FXAA: fast approximate anti-aliasing on display-referred colour, the last pass of a frame."""
+from __future__ import annotations
+
+from mre_graph import Input, Node, Output, Sample
+
+# Search step lengths in texels along an edge, per preset; the last one is also the guess
+# taken when the search finds no end. More steps find the ends of longer, flatter edges.
+PRESETS: dict[str, tuple[float, ...]] = {
+    "low": (1.5, 3.0, 12.0),
+    "medium": (1.0, 1.5, 2.0, 4.0, 12.0),
+    "high": (1.0, 1.5, 2.0, 2.0, 2.0, 2.0, 4.0, 8.0),
+    "ultra": (1.0, 1.0, 1.0, 1.0, 1.0, 1.5, 2.0, 2.0, 2.0, 2.0, 4.0, 8.0),
+}
+
+
+def search_reach(preset: str) -> float:
+    """How far (texels) the edge search of a preset can look from a pixel."""
+    return sum(PRESETS[preset])
+
+
+class FXAA(Node):
+    """Anti-aliases a display-referred image in one pass (FXAA 3.11 class).
+
+    Per pixel: the luma contrast of the 4 neighbours against ``edge_threshold`` (relative
+    to the brightest) and ``edge_threshold_min`` (absolute) decides whether there is an edge;
+    the 3x3 second differences give its direction; a search along it (``preset``: the step
+    lengths) finds its ends, and the pixel blends with its neighbour across the edge by how
+    near the nearer end is (up to half a pixel). A pixel standing out of its neighbourhood
+    (sub-pixel aliasing) blends by up to ``subpix`` instead, whichever is more.
+    Luma comes from the input's alpha when the input says so (``meta["alpha"] == "luma"``,
+    as ToneMap's output does), else Rec. 709 weights on the encoded rgb. Values are
+    treated as display-referred and clamped to [0, 1]; flat areas pass unchanged.
+    Output: encoding ``display``, alpha 1.
+    """
+
+    category = "Filter"
+    input = Input("texture", doc="display-referred colour (ToneMap's output: luma in alpha)")
+    preset = Input("enum", "high", choices=tuple(PRESETS), doc="edge search quality: more steps, longer edges")
+    edge_threshold = Input("float", 0.125, min=0.0, max=1.0,
+                           doc="local luma contrast, relative to the brightest, below which a pixel is left alone")
+    edge_threshold_min = Input("float", 0.0625, min=0.0, max=1.0,
+                               doc="absolute local luma contrast below which a pixel is left alone")
+    subpix = Input("float", 0.75, min=0.0, max=1.0, doc="sub-pixel aliasing removal (0: off; 1: softest)")
+    output = Output("texture", doc="anti-aliased display colour, alpha 1")
+
+    def evaluate(self, ctx, input, preset, edge_threshold, edge_threshold_min, subpix):
+        fmt = input.format if input.format.components == 4 else "rgba16f"
+        out = ctx.texture(input.size, fmt, "display")
+        steps = PRESETS[preset]
+        defines = {"FXAA_LUMA_IN_ALPHA": input.meta.get("alpha") == "luma", "FXAA_STEP_COUNT": len(steps),
+                   "FXAA_STEPS": ", ".join(repr(float(s)) for s in steps)}
+        ctx.run_pass("fxaa.glsl", out, inputs={"src": Sample(input, "linear", "clamp")},
+                     uniforms={"edgeThreshold": edge_threshold, "edgeThresholdMin": edge_threshold_min,
+                               "subpix": subpix}, defines=defines)
+        out.meta = {k: v for k, v in input.meta.items() if k != "alpha"}
+        return out
