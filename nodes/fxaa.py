@@ -36,11 +36,12 @@ class FXAA(Node):
     category = "Filter"
     input = Input("texture", doc="display-referred colour (ToneMap's output: luma in alpha)")
     preset = Input("enum", "high", choices=tuple(PRESETS), doc="edge search quality: more steps, longer edges")
-    edge_threshold = Input("float", 0.125, min=0.0, max=1.0,
+    edge_threshold = Input("float", 0.063, min=0.0, max=1.0,
                            doc="local luma contrast, relative to the brightest, below which a pixel is left alone")
-    edge_threshold_min = Input("float", 0.0625, min=0.0, max=1.0,
+    edge_threshold_min = Input("float", 0.0312, min=0.0, max=1.0,
                                doc="absolute local luma contrast below which a pixel is left alone")
-    subpix = Input("float", 0.75, min=0.0, max=1.0, doc="sub-pixel aliasing removal (0: off; 1: softest)")
+    subpix = Input("float", 0.5, min=0.0, max=1.0,
+                   doc="sub-pixel blend: fixes near-45-degree edges and thin detail (0: off; 1: softest)")
     output = Output("texture", doc="anti-aliased display colour, alpha 1")
 
     def evaluate(self, ctx, input, preset, edge_threshold, edge_threshold_min, subpix):

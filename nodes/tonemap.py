@@ -113,14 +113,13 @@ class ToneMap(Node):
         else:
             uniforms["luminance"] = adapted_luminance(luminance, key) if auto_exposure else 1.0
         uniforms.update(curve_uniforms(ctx, curve, pins))
-        grading = needs_color_correction(pins)
-        if grading:
-            uniforms.update(color_correction_uniforms(pins))
+        steps = color_correction_steps(pins)
+        uniforms.update(color_correction_uniforms(pins, steps))
         vignetting = pins["vignette_amount"] > 0.0
         if vignetting:
             uniforms.update(vignette_uniforms(pins, input.size))
-        defines = {"TONEMAP_CURVE": CURVES.index(curve), "TONEMAP_LUMINANCE_TEXTURE": use_texture,
-                   "TONEMAP_COLOR_CORRECTION": grading, "TONEMAP_VIGNETTE": vignetting}
+        defines = {"TONEMAP_CURVE": ToneMap.curve.index(curve), "TONEMAP_LUMINANCE_TEXTURE": use_texture,
+                   "TONEMAP_VIGNETTE": vignetting, **{f"TONEMAP_{step.upper()}": on for step, on in steps.items()}}
         out = ctx.texture(input.size, "rgba16f", "display")
         ctx.run_pass("tonemap.glsl", out, inputs=inputs, uniforms=uniforms, defines=defines)
         out.meta = {"alpha": "luma"}
@@ -142,20 +141,29 @@ def curve_uniforms(ctx, curve: str, pins: dict) -> dict:
     return {}
 
 
-def needs_color_correction(pins: dict) -> bool:
-    neutral = {"hue_shift": 0.0, "saturation": 1.0, "value": 1.0, "contrast": 1.0,
-               "levels_in_black": (0.0,) * 3, "levels_in_white": (1.0,) * 3, "levels_gamma": (1.0,) * 3,
-               "levels_out_black": (0.0,) * 3, "levels_out_white": (1.0,) * 3}
-    return any(tuple(pins[k]) != v if isinstance(v, tuple) else pins[k] != v for k, v in neutral.items())
+def color_correction_steps(pins: dict) -> dict[str, bool]:
+    """Which colour-correction steps are not neutral (the others are not compiled in)."""
+    levels = {"levels_in_black": 0.0, "levels_in_white": 1.0, "levels_gamma": 1.0, "levels_out_black": 0.0,
+              "levels_out_white": 1.0}
+    return {"hsv": (pins["hue_shift"], pins["saturation"], pins["value"]) != (0.0, 1.0, 1.0),
+            "contrast": pins["contrast"] != 1.0,
+            "levels": any(tuple(pins[k]) != (v,) * 3 for k, v in levels.items())}
 
 
-def color_correction_uniforms(pins: dict) -> dict:
-    black, white = pins["levels_in_black"], pins["levels_in_white"]
-    return {"hueShift": pins["hue_shift"] / 360.0, "saturation": pins["saturation"], "value": pins["value"],
-            "contrast": pins["contrast"], "levelsInBlack": tuple(black),
-            "levelsInRange": tuple(max(w - b, 1e-5) for b, w in zip(black, white)),
-            "levelsInvGamma": tuple(1.0 / g for g in pins["levels_gamma"]),
-            "levelsOutBlack": tuple(pins["levels_out_black"]), "levelsOutWhite": tuple(pins["levels_out_white"])}
+def color_correction_uniforms(pins: dict, steps: dict[str, bool]) -> dict:
+    uniforms = {}
+    if steps["hsv"]:
+        uniforms.update(hueShift=pins["hue_shift"] / 360.0, saturation=pins["saturation"], value=pins["value"])
+    if steps["contrast"]:
+        uniforms["contrast"] = pins["contrast"]
+    if steps["levels"]:
+        black, white = pins["levels_in_black"], pins["levels_in_white"]
+        uniforms.update(levelsInBlack=tuple(black),
+                        levelsInRange=tuple(max(w - b, 1e-5) for b, w in zip(black, white)),
+                        levelsInvGamma=tuple(1.0 / g for g in pins["levels_gamma"]),
+                        levelsOutBlack=tuple(pins["levels_out_black"]),
+                        levelsOutWhite=tuple(pins["levels_out_white"]))
+    return uniforms
 
 
 def vignette_uniforms(pins: dict, size: tuple[int, int]) -> dict:

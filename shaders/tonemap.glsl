@@ -39,9 +39,7 @@ vec4 mre_pixel(ivec2 pixel) {
     float exposure = exposureScale / adapted_luminance();
     vec3 scene = min(max(hdr * exposure, 0.0), SCENE_MAX);
     vec3 encoded = srgb_encode(mre_display_clamp(tone_curve(scene)));
-#if TONEMAP_COLOR_CORRECTION
     encoded = color_correct(encoded);
-#endif
 #if TONEMAP_VIGNETTE
     encoded = vignette(encoded, mre_uv(pixel));
 #endif

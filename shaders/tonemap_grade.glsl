@@ -1,15 +1,10 @@
 // Colour correction and vignette on display-encoded colour in [0, 1] (as an image
 // editor's adjustments work on the encoded picture). Each step clamps to [0, 1].
-#if TONEMAP_COLOR_CORRECTION
+// Colour correction runs as three steps, each compiled in only when its pins are not neutral.
+#if TONEMAP_HSV
 uniform float hueShift;     // in turns (degrees / 360)
 uniform float saturation;   // multiplies HSV saturation
 uniform float value;        // multiplies HSV value
-uniform float contrast;     // around 0.5
-uniform vec3 levelsInBlack;
-uniform vec3 levelsInRange;  // max(in white - in black, 1e-5)
-uniform vec3 levelsInvGamma; // 1 / gamma
-uniform vec3 levelsOutBlack;
-uniform vec3 levelsOutWhite;
 
 vec3 rgb_to_hsv(vec3 c) {
     float hi = max(c.r, max(c.g, c.b));
@@ -31,13 +26,29 @@ vec3 hsv_to_rgb(vec3 hsv) {
     return hsv.z * mix(vec3(1.0), shape, hsv.y);
 }
 
-vec3 color_correct(vec3 c) {
+vec3 adjust_hsv(vec3 c) {
     vec3 hsv = rgb_to_hsv(c);
     hsv.x = fract(hsv.x + hueShift);
     hsv.y = clamp(hsv.y * saturation, 0.0, 1.0);
     hsv.z *= value;
-    c = clamp(hsv_to_rgb(hsv), 0.0, 1.0);
-    c = clamp((c - 0.5) * contrast + 0.5, 0.0, 1.0);
+    return clamp(hsv_to_rgb(hsv), 0.0, 1.0);
+}
+#endif
+
+#if TONEMAP_CONTRAST
+uniform float contrast;     // around 0.5
+
+vec3 adjust_contrast(vec3 c) { return clamp((c - 0.5) * contrast + 0.5, 0.0, 1.0); }
+#endif
+
+#if TONEMAP_LEVELS
+uniform vec3 levelsInBlack;
+uniform vec3 levelsInRange;   // max(in white - in black, 1e-5)
+uniform vec3 levelsInvGamma;  // 1 / gamma
+uniform vec3 levelsOutBlack;
+uniform vec3 levelsOutWhite;
+
+vec3 adjust_levels(vec3 c) {
     vec3 x = clamp((c - levelsInBlack) / levelsInRange, 0.0, 1.0);
     x = vec3(x.r > 0.0 ? pow(x.r, levelsInvGamma.r) : 0.0,
              x.g > 0.0 ? pow(x.g, levelsInvGamma.g) : 0.0,
@@ -45,6 +56,19 @@ vec3 color_correct(vec3 c) {
     return clamp(mix(levelsOutBlack, levelsOutWhite, x), 0.0, 1.0);
 }
 #endif
+
+vec3 color_correct(vec3 c) {
+#if TONEMAP_HSV
+    c = adjust_hsv(c);
+#endif
+#if TONEMAP_CONTRAST
+    c = adjust_contrast(c);
+#endif
+#if TONEMAP_LEVELS
+    c = adjust_levels(c);
+#endif
+    return c;
+}
 
 #if TONEMAP_VIGNETTE
 uniform float vignetteAmount;

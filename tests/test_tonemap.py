@@ -227,6 +227,8 @@ def test_luminance_texture_must_be_1x1(tmp_path, gpu):
 
 GRADES = [
     {"hue_shift": 37.0},
+    {"contrast": 2.5},
+    {"levels_gamma": (0.5, 1.0, 2.0)},
     {"hue_shift": -150.0, "saturation": 1.7, "value": 0.8},
     {"saturation": 0.0, "contrast": 1.6},
     {"contrast": 0.4, "levels_in_black": (0.1, 0.05, 0.0), "levels_in_white": (0.9, 0.8, 1.0),
