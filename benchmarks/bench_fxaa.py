@@ -14,7 +14,7 @@ degree edges as they were, which few edges of a scene show). The defaults are tu
 demo scene: among those configurations, the ones within 0.01 of the lowest band error; of
 these the fastest preset, and in it the lowest band error. The poles scene (thin bars, a
 torus, spheres) is held out. FXAA is timed at --size like every node (timer queries on GPUs,
-wall clock after glFinish on llvmpipe), median of --repeats.
+wall clock after glFinish on llvmpipe), median of --repeats rounds over all configurations.
 """
 from __future__ import annotations
 
@@ -29,7 +29,7 @@ import numpy as np
 HERE = Path(__file__).parent
 sys.path.insert(0, str(HERE.parent / "tests"))
 
-from test_fxaa import SCENES, StraightEdges, edge_errors, scene_patch, supersampled, tent_blur  # noqa: E402
+from test_fxaa import StraightEdges, edge_errors, scene_patch, supersampled, tent_blur  # noqa: E402
 
 from mre_graph.benchmark import Samples, Table, machine_info, machine_tag, plot_tradeoff, write_report  # noqa: E402
 from mre_graph.nodes.fxaa import FXAA, PRESETS  # noqa: E402
@@ -69,18 +69,19 @@ class ErrorProbe:
 
 
 def time_configs(configs: list[dict], size: tuple[int, int], repeats: int) -> tuple[list[float], Session]:
+    """Median FXAA node time per configuration, timed in rounds over all configurations (the load
+    of a shared machine falls on all alike); nothing is read back."""
     session = Session.from_text(scene_patch(TUNE, size, tonemap=True), profile=True)
-    times = []
-    for config in configs:
-        set_pins(session, config)
-        samples = Samples()
-        for i in range(repeats + 1):
+    samples = [Samples() for _ in configs]
+    for round_ in range(repeats + 1):
+        for config, times in zip(configs, samples):
+            set_pins(session, config)
             session.scheduler.states["aa"].dirty = True
-            session.render("aa")
-            if i:
-                samples.values.append(session.stats.times_ms["aa"])
-        times.append(samples.median)
-    return times, session
+            session.scheduler.evaluate(("aa",))
+            session.scheduler.finish_frame()
+            if round_:
+                times.values.append(session.stats.times_ms["aa"])
+    return [t.median for t in samples], session
 
 
 def tune(configs: list[dict], times: list[float], errors: list[dict], straight: list[float]) -> int:

@@ -8,7 +8,8 @@ same run replays the node's pass in a plain moderngl runner: the GLSL the node's
 compiled to (recorded from its run_pass call), its uniforms and textures, one program,
 one draw (fragment) or dispatch (compute), no engine in between. The bandwidth floor is
 a plain moderngl copy pass (texelFetch -> RGBA16F, 16 bytes a pixel moved) measured the
-same way, and, on GPUs whose memory bandwidth is listed, bytes / peak bandwidth.
+same way, and, on GPUs whose memory bandwidth is listed, bytes / peak bandwidth. The
+three are timed in turn, round after round (a shared machine's load falls on all alike).
 """
 from __future__ import annotations
 
@@ -19,7 +20,7 @@ from pathlib import Path
 import moderngl
 import numpy as np
 
-from mre_graph.benchmark import Table, machine_info, machine_tag, measure, write_report
+from mre_graph.benchmark import Samples, Table, machine_info, machine_tag, measure, write_report
 from mre_graph.gl.passes import FULLSCREEN_VS, LOCAL_SIZE, compute_source, fragment_source
 from mre_graph.gl.sample import Sample
 from mre_graph.session import Session
@@ -119,26 +120,38 @@ def plain_textures(ctx, recorded_inputs: dict) -> dict[str, moderngl.Texture]:
     return out
 
 
-def timed(ctx, gpu, fn, repeats: int) -> float:
+def sampler(ctx, gpu, fn):
+    """One timing of ``fn`` (ms): a timer query on GPUs, wall clock after glFinish on llvmpipe."""
     if gpu.timer_kind == "gpu-query":
         query = ctx.query(time=True)
 
         def run():
             with query:
                 fn()
-        return measure(run, repeats=repeats, warmup=3, sync=ctx.finish, timer=lambda: query.elapsed / 1e6).median
-    return measure(fn, repeats=repeats, warmup=3, sync=ctx.finish).median
+        return lambda: measure(run, repeats=1, warmup=0, sync=ctx.finish, timer=lambda: query.elapsed / 1e6).min
+    return lambda: measure(fn, repeats=1, warmup=0, sync=ctx.finish).min
 
 
-def node_time(session: Session, repeats: int) -> float:
-    times = []
-    for i in range(repeats + 2):
+def node_sampler(session: Session):
+    """One timing of the ToneMap node (ms), as the scheduler times nodes."""
+    def sample():
         session.scheduler.states["tone"].dirty = True
         session.scheduler.evaluate(("x",))
         session.scheduler.finish_frame()
-        if i >= 2:
-            times.append(session.stats.times_ms["tone"])
-    return float(np.median(times))
+        return session.stats.times_ms["tone"]
+    return sample
+
+
+def interleaved(samplers: dict, repeats: int, warmup: int = 3) -> dict[str, float]:
+    """Medians of samplers run in turn, round after round, so that load on a shared machine
+    falls on all of them alike."""
+    values: dict[str, Samples] = {name: Samples() for name in samplers}
+    for i in range(warmup + repeats):
+        for name, sample in samplers.items():
+            t = sample()
+            if i >= warmup:
+                values[name].values.append(t)
+    return {name: v.median for name, v in values.items()}
 
 
 def peak_bandwidth(renderer: str) -> float:
@@ -170,15 +183,15 @@ def main() -> None:
             text = (compute_source(source, ["rgba16f"], defines) if mode == "compute"
                     else fragment_source(source, 1, defines)).text
             session.scheduler.finish_frame()
-            t_node = node_time(session, args.repeats)
             textures = plain_textures(ctx, inputs)
             plain = PlainPass(ctx, text, mode, (w, h), textures, uniforms)
-            t_plain = timed(ctx, gpu, plain.run, args.repeats)
             copy_source = gpu.load_source(HERE / "shaders" / "copy.glsl")
             copy_text = (compute_source(copy_source, ["rgba16f"], {}) if mode == "compute"
                          else fragment_source(copy_source, 1, {})).text
             copy = PlainPass(ctx, copy_text, mode, (w, h), {"src": textures["src"]}, {})
-            t_copy = timed(ctx, gpu, copy.run, args.repeats)
+            t = interleaved({"node": node_sampler(session), "plain": sampler(ctx, gpu, plain.run),
+                             "copy": sampler(ctx, gpu, copy.run)}, args.repeats)
+            t_node, t_plain, t_copy = t["node"], t["plain"], t["copy"]
             peak = peak_bandwidth(gpu.renderer)
             t_peak = w * h * BYTES_PER_PIXEL / peak * 1e3
             table.add(variant, t_node, t_plain, t_node / t_plain, t_copy, t_node / t_copy, t_peak, t_node / t_peak)

@@ -1,21 +1,39 @@
 """FXAA: fast approximate anti-aliasing on display-referred colour, the last pass of a frame."""
 from __future__ import annotations
 
+from dataclasses import dataclass
+
 from mre_graph import Input, Node, Output, Sample
 
-# Search step lengths in texels along an edge, per preset; the last one is also the guess
-# taken when the search finds no end. More steps find the ends of longer, flatter edges.
-PRESETS: dict[str, tuple[float, ...]] = {
-    "low": (1.5, 3.0, 12.0),
-    "medium": (1.0, 1.5, 2.0, 4.0, 12.0),
-    "high": (1.0, 1.5, 2.0, 2.0, 2.0, 2.0, 4.0, 8.0),
-    "ultra": (1.0, 1.0, 1.0, 1.0, 1.0, 1.5, 2.0, 2.0, 2.0, 2.0, 4.0, 8.0),
+@dataclass(frozen=True)
+class SearchSchedule:
+    """Step lengths (texels) of the search along an edge: ``ones`` steps of 1, one of 1.5, ``twos``
+    of 2, one of 4 and ``final``, which is also the guess taken when the search finds no end.
+    More steps find the ends of longer, flatter edges."""
+
+    ones: int
+    twos: int
+    final: float
+
+    @property
+    def steps(self) -> tuple[float, ...]:
+        return (1.0,) * self.ones + (1.5,) + (2.0,) * self.twos + (4.0, self.final)
+
+    def defines(self) -> dict[str, object]:
+        return {"FXAA_ONES": self.ones, "FXAA_TWOS": self.twos, "FXAA_FINAL": float(self.final)}
+
+
+PRESETS: dict[str, SearchSchedule] = {
+    "low": SearchSchedule(0, 0, 12.0),     # 1.5 4 12
+    "medium": SearchSchedule(1, 1, 12.0),  # 1 1.5 2 4 12
+    "high": SearchSchedule(1, 4, 8.0),     # 1 1.5 2 2 2 2 4 8
+    "ultra": SearchSchedule(5, 4, 8.0),    # 1 1 1 1 1 1.5 2 2 2 2 4 8
 }
 
 
 def search_reach(preset: str) -> float:
     """How far (texels) the edge search of a preset can look from a pixel."""
-    return sum(PRESETS[preset])
+    return sum(PRESETS[preset].steps)
 
 
 class FXAA(Node):
@@ -47,11 +65,10 @@ class FXAA(Node):
     def evaluate(self, ctx, input, preset, edge_threshold, edge_threshold_min, subpix):
         fmt = input.format if input.format.components == 4 else "rgba16f"
         out = ctx.texture(input.size, fmt, "display")
-        steps = PRESETS[preset]
-        defines = {"FXAA_LUMA_IN_ALPHA": input.meta.get("alpha") == "luma", "FXAA_STEP_COUNT": len(steps),
-                   "FXAA_STEPS": ", ".join(repr(float(s)) for s in steps)}
+        schedule = PRESETS[preset]
+        defines = {"FXAA_LUMA_IN_ALPHA": input.meta.get("alpha") == "luma", **schedule.defines()}
         ctx.run_pass("fxaa.glsl", out, inputs={"src": Sample(input, "linear", "clamp")},
                      uniforms={"edgeThreshold": edge_threshold, "edgeThresholdMin": edge_threshold_min,
-                               "subpix": subpix}, defines=defines)
+                               "subpix": subpix, "searchSteps": len(schedule.steps)}, defines=defines)
         out.meta = {k: v for k, v in input.meta.items() if k != "alpha"}
         return out

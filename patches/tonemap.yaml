@@ -7,12 +7,12 @@ settings: {size: [640, 360]}
 nodes:
   scene: {type: DemoScene}
   camera: {type: Camera, position: [7, 4.5, 9], target: [0, 0.8, 0], fov: 38}
-  sun: {type: DirectionalLight, direction: [-0.45, -1, -0.35], intensity: 3.0, ambient: [0.25, 0.27, 0.32]}
+  sun: {type: DirectionalLight, direction: [-0.45, -1, -0.35], intensity: 2.5, ambient: [0.1, 0.1, 0.12]}
   front: {type: FillFront, shader: PhongDirectional_MRT, background: [0.45, 0.6, 0.9]}
   tone:
     type: ToneMap
     curve: hable
-    ev: 0.5
+    ev: 0.0
     saturation: 1.1
     contrast: 1.05
     levels_out_black: [0.01, 0.01, 0.02]

@@ -1,15 +1,28 @@
 // FXAA (3.11 class): luma edge detection, a search along the edge for its ends, and a
 // sub-pixel blend, all in one pass on display-referred colour. The input is sampled with
-// linear filtering and clamped edges; FXAA_STEPS lists the search step lengths in texels
-// (the last one doubles as the guess when no end is found).
+// linear filtering and clamped edges.
 #include "display_luma.glsl"
 
 uniform sampler2D src;
 uniform float edgeThreshold;     // local contrast needed, relative to the brightest luma
 uniform float edgeThresholdMin;  // local contrast needed, absolute (keeps dark areas untouched)
 uniform float subpix;            // strength of the sub-pixel blend, 0..1
+// The number of search steps. A uniform, not a constant, so that compilers do not unroll the
+// search: SIMD rasterisers such as llvmpipe mask branches instead of taking them, and run
+// every step of an unrolled search on every pixel, where a loop stops once all lanes are done.
+uniform int searchSteps;
 
-const float SEARCH_STEPS[FXAA_STEP_COUNT] = float[](FXAA_STEPS);
+// Search step lengths in texels: FXAA_ONES of 1, one of 1.5, FXAA_TWOS of 2, one of 4 and
+// FXAA_FINAL, the guess taken when no end was found. Arithmetic, not a constant array: a
+// dynamically indexed array is rebuilt per pixel on llvmpipe.
+float search_step(int i) {
+    if (i < FXAA_ONES) return 1.0;
+    i -= FXAA_ONES;
+    if (i == 0) return 1.5;
+    i -= 1;
+    if (i < FXAA_TWOS) return 2.0;
+    return i == FXAA_TWOS ? 4.0 : FXAA_FINAL;
+}
 
 float luma_of(vec4 c) {
 #if FXAA_LUMA_IN_ALPHA
@@ -64,18 +77,18 @@ vec4 mre_pixel(ivec2 pixel) {
     // there leaves the edge's average by a quarter of the gradient
     vec2 uv = (vec2(pixel) + 0.5) * texel;
     vec2 start = uv + 0.5 * perpendicular;
-    float reachNeg = SEARCH_STEPS[0], reachPos = SEARCH_STEPS[0];
+    float reachNeg = search_step(0), reachPos = search_step(0);
     float endNeg = luma_at(start - along * reachNeg) - edgeLuma;
     float endPos = luma_at(start + along * reachPos) - edgeLuma;
     bool doneNeg = abs(endNeg) >= threshold, donePos = abs(endPos) >= threshold;
-    for (int i = 1; i < FXAA_STEP_COUNT && !(doneNeg && donePos); ++i) {
+    for (int i = 1; i < searchSteps && !(doneNeg && donePos); ++i) {
         if (!doneNeg) {
-            reachNeg += SEARCH_STEPS[i];
+            reachNeg += search_step(i);
             endNeg = luma_at(start - along * reachNeg) - edgeLuma;
             doneNeg = abs(endNeg) >= threshold;
         }
         if (!donePos) {
-            reachPos += SEARCH_STEPS[i];
+            reachPos += search_step(i);
             endPos = luma_at(start + along * reachPos) - edgeLuma;
             donePos = abs(endPos) >= threshold;
         }

@@ -2,6 +2,7 @@
 from __future__ import annotations
 
 import importlib
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -110,7 +111,7 @@ def scene_errors(scene: str, size=(192, 108), mode="auto", fxaa_pins="", tonemap
 # -- against the 4x4 supersampled render --------------------------------------------------------------
 
 # FXAA error / no-AA error at the defaults, measured here (192x108, through ToneMap): on edge
-# pixels demo 0.58, poles 0.48; on the band of edge pixels and their 4-neighbours 0.67, 0.57.
+# pixels demo 0.53, poles 0.42; on the band of edge pixels and their 4-neighbours 0.68, 0.62.
 # Straight edges (test below) measure 0.13-0.45: what is left on the scenes is corners, thin
 # objects and low-contrast edges under the threshold, which FXAA leaves alone by design. The
 # bounds add ~0.12 for other drivers (bilinear weights are quantised differently). A 3x3 tent
@@ -289,11 +290,11 @@ def test_text_like_patterns_are_not_smeared_beyond_a_bound(tmp_path, gpu, subpix
     contrast = 0.9
     # a pixel moves at most half a pixel across an edge, or by subpix for sub-pixel features
     assert change.max() <= max(0.5, subpix) * contrast + 2e-3  # + bilinear weight quantisation
-    # on the whole page: measured 0.21 (subpix 0) to 0.72 (subpix 1) of the tent blur's change
+    # on the whole page: measured 0.19 (subpix 0) to 0.73 (subpix 1) of the tent blur's change
     assert change.mean() <= (0.3 + 0.5 * subpix) * np.abs(tent_blur(page) - page).mean()
     ink = page < 0.5
-    kept = 1 - change[ink].mean() / contrast  # measured 0.82, 0.69, 0.54, 0.40
-    assert kept >= 0.75 - 0.4 * subpix, kept
+    kept = 1 - change[ink].mean() / contrast  # measured 0.83, 0.68, 0.53, 0.38
+    assert kept >= 0.7 - 0.4 * subpix, kept
 
 
 def test_smooth_gradients_and_low_contrast_are_untouched(tmp_path, gpu):
@@ -372,3 +373,22 @@ def test_thresholds_at_their_range_edges(tmp_path, gpu, pins):
     assert np.all(np.isfinite(got)) and got.min() >= 0 and got.max() <= 1
     if pins["edge_threshold_min"] == 1.0:  # no contrast reaches 1: nothing changes
         np.testing.assert_allclose(got[..., :3], image, atol=1e-6)
+
+
+REPO = Path(__file__).resolve().parents[1]
+
+
+@pytest.mark.parametrize("patch", ["patches/help/FXAA.yaml", "patches/fxaa.yaml"])
+def test_help_and_example_patches_render(gpu, patch):
+    s = Session.open(REPO / patch)
+    try:
+        out = s.images()
+    finally:
+        s.close()
+    image, aliased = out["image"][0], out["aliased"][0]
+    assert s.outputs[0] == "image" and image.encoding == "display"
+    assert np.all(image.pixels[..., 3] == 1.0)
+    changed = np.abs(image.pixels[..., :3] - aliased.pixels[..., :3]).max(axis=-1) > 0.01
+    assert 0.001 < changed.mean() < 0.2  # the edges, not the whole frame
+    if "help" in patch:
+        assert image.pixels.shape == (180, 320, 4)

@@ -3,6 +3,7 @@ from __future__ import annotations
 
 import colorsys
 import importlib
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -220,7 +221,8 @@ def test_luminance_texture_is_read_in_the_pass_and_wins(tmp_path, gpu, mode):
 def test_luminance_texture_must_be_1x1(tmp_path, gpu):
     nodes = "  lum: {type: Pattern, kind: solid, width: 2, height: 1}"
     with pytest.raises(NodeError, match="1x1"):
-        run_tonemap(tmp_path, np.ones((2, 2, 4)), extra_nodes=nodes, extra_links=", lum.output -> tone.luminance_texture")
+        run_tonemap(tmp_path, np.ones((2, 2, 4)), extra_nodes=nodes,
+                    extra_links=", lum.output -> tone.luminance_texture")
 
 
 # -- colour correction and vignette ----------------------------------------------------------------
@@ -311,6 +313,19 @@ def test_nan_luminance_texture_means_no_auto_exposure(tmp_path, gpu):
     assert_within_one_lsb(got, reference(img, "hable", 2.0))
 
 
+@pytest.mark.parametrize("curve", CURVES)
+@pytest.mark.parametrize("edge", ["min", "max"])
+def test_every_numeric_pin_at_its_range_edge(tmp_path, gpu, curve, edge):
+    pins = {}
+    for name, decl in tonemap.ToneMap.pins.inputs.items():
+        bound = getattr(decl, edge)
+        if bound is None or name.startswith("hable_") or decl.type.name not in ("float", "vec3"):
+            continue
+        pins[name] = (bound,) * 3 if decl.type.name == "vec3" else bound
+    got, _, _ = run_tonemap(tmp_path, hdr_image(12, (7, 13)), curve=curve, **pins)
+    assert np.all(np.isfinite(got)) and got.min() >= 0 and got.max() <= 1
+
+
 def test_black_frame_stays_black(tmp_path, gpu):
     for curve in CURVES:
         got, _, _ = run_tonemap(tmp_path, np.zeros((4, 3, 4)), curve=curve, luminance=0.0)
@@ -339,3 +354,20 @@ outputs: {x: aa.output}
     assert set(s.stats.ran) == {"tone", "aa"}
     assert second[..., :3].mean() > first[..., :3].mean()
     s.close()
+
+
+REPO = Path(__file__).resolve().parents[1]
+
+
+@pytest.mark.parametrize("patch", ["patches/help/ToneMap.yaml", "patches/tonemap.yaml"])
+def test_help_and_example_patches_render(gpu, patch):
+    s = Session.open(REPO / patch)
+    try:
+        first = s.outputs[0]
+        image = s.images(first)[first][0]
+    finally:
+        s.close()
+    assert image.encoding == "display" and np.all(np.isfinite(image.pixels))
+    assert image.pixels[..., :3].std() > 0.05  # a picture, not a flat frame
+    if "help" in patch:
+        assert image.pixels.shape == (180, 320, 4)
