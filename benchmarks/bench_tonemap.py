@@ -170,13 +170,14 @@ def main() -> None:
         w, h = (int(v) for v in size_text.split("x"))
         table = Table(f"ToneMap at {w}x{h}, RGBA16F in and out, median of {args.repeats}",
                       ["variant", "node ms", "plain moderngl ms", "node / plain", "copy floor ms",
-                       "node / copy floor", "peak-bandwidth floor ms", "node / peak floor"])
+                       "node / copy floor", "peak-bandwidth floor ms", "node / peak floor",
+                       "max |node - plain| pixel"])
         for variant, pins in VARIANTS.items():
             links = ", lum.output -> tone.luminance_texture" if variant == LUMINANCE_VARIANT else ""
             session = Session.from_text(PATCH.format(w=w, h=h, pins=pins, links=links), profile=True)
             gpu, ctx = session.gpu, session.gpu.ctx
             with Recorder(gpu, "tonemap.glsl") as recorder:
-                session.scheduler.evaluate(("x",))
+                node_pixels = session.scheduler.evaluate(("x",))["x"][0].read()
                 shader, inputs, uniforms, defines, mode = recorder.call
             mode = mode or session.pass_mode
             source = gpu.load_source(shader)
@@ -185,6 +186,9 @@ def main() -> None:
             session.scheduler.finish_frame()
             textures = plain_textures(ctx, inputs)
             plain = PlainPass(ctx, text, mode, (w, h), textures, uniforms)
+            plain.run()
+            plain_pixels = np.frombuffer(plain.out.read(), np.float16).reshape(h, w, 4)[::-1]
+            same = float(np.abs(plain_pixels.astype(np.float32) - node_pixels).max())
             copy_source = gpu.load_source(HERE / "shaders" / "copy.glsl")
             copy_text = (compute_source(copy_source, ["rgba16f"], {}) if mode == "compute"
                          else fragment_source(copy_source, 1, {})).text
@@ -194,7 +198,8 @@ def main() -> None:
             t_node, t_plain, t_copy = t["node"], t["plain"], t["copy"]
             peak = peak_bandwidth(gpu.renderer)
             t_peak = w * h * BYTES_PER_PIXEL / peak * 1e3
-            table.add(variant, t_node, t_plain, t_node / t_plain, t_copy, t_node / t_copy, t_peak, t_node / t_peak)
+            table.add(variant, t_node, t_plain, t_node / t_plain, t_copy, t_node / t_copy, t_peak, t_node / t_peak,
+                      same)
             for obj in (plain, copy):
                 obj.release()
             for tex in textures.values():
