@@ -72,6 +72,13 @@ class Diagnostic:
         return sanitize(f"{head}{who}{self.message}")
 
 
+def did_you_mean(name: str, choices) -> str:
+    """' (did you mean 'x'?)' for the closest choice, or ''."""
+    import difflib
+    hint = difflib.get_close_matches(name, list(choices), n=1)
+    return f" (did you mean '{hint[0]}'?)" if hint else ""
+
+
 class MreError(Exception):
     """An error caused by the user's input; the CLI prints it in one line per problem."""
 
@@ -90,6 +97,12 @@ class PatchError(MreError):
 
 class NodeError(MreError):
     """A node failed while evaluating (bad file, bad data), raised with node and pin named."""
+
+
+class NodeBug(MreError):
+    """A node's code raised an exception (a bug in a built-in node or a plugin, not in the patch):
+    reported with the node and the code's file:line; the command exits 2, ``--debug`` shows
+    the traceback."""
 
 
 class PinError(Exception):

@@ -40,6 +40,19 @@ class GNode:
         return (self.cls, freeze(self.values), tuple(sorted(self.sources.items())))
 
 
+def is_module_path(type_name: str) -> bool:
+    """Whether a node's ``type`` names a module file (rather than a type or module name)."""
+    return type_name.endswith((".yaml", ".yml")) or "/" in type_name
+
+
+def unknown_pin_message(cls: type[Node], pin: str) -> str:
+    """The one wording of 'no such input pin', with the closest name and the list."""
+    names = list(cls.pins.inputs)
+    hint = difflib.get_close_matches(pin, names, n=1)
+    more = f"did you mean '{hint[0]}'? " if hint else ""
+    return f"{cls.type_name} has no input pin '{pin}' ({more}inputs: {', '.join(names) or 'none'})"
+
+
 def output_type(nodes: dict[str, GNode], node_id: str, pin: str, _seen: frozenset = frozenset()) -> PinType:
     """The type an output pin gives: its declared type, or for ``like`` outputs the type of
     what is linked into the named input (``any`` when nothing is)."""
@@ -105,6 +118,11 @@ class _Builder:
                 self._add_node(spec, node.id, flat, cls, node.values, node.loc)
                 continue
             module_file = self._find_module(node.type, spec.base_dir)
+            if module_file is None and is_module_path(node.type):
+                self.errors.append(Diagnostic(f"module file not found: {node.type} (relative to {spec.base_dir})",
+                                              spec.where("nodes", node.id, "type"), node=node.id,
+                                              code="file-not-found"))
+                continue
             if module_file is None:
                 hint = difflib.get_close_matches(node.type, self.registry.names(), n=1)
                 more = f" (did you mean '{hint[0]}'?)" if hint else " (see `mre nodes`)"
@@ -151,7 +169,7 @@ class _Builder:
         return _Interface(inputs, outputs, spec.file)
 
     def _find_module(self, type_name: str, base_dir: Path) -> Path | None:
-        if type_name.endswith((".yaml", ".yml")) or "/" in type_name:
+        if is_module_path(type_name):
             candidate = (base_dir / type_name)
             return candidate.resolve() if candidate.is_file() else None
         found = self.registry.find_module(type_name)
@@ -190,10 +208,7 @@ class _Builder:
             return None
 
     def _unknown_pin(self, cls: type[Node], pin: str) -> str:
-        names = list(cls.pins.inputs)
-        hint = difflib.get_close_matches(pin, names, n=1)
-        more = f"did you mean '{hint[0]}'? " if hint else ""
-        return f"{cls.type_name} has no input pin '{pin}' ({more}inputs: {', '.join(names) or 'none'})"
+        return unknown_pin_message(cls, pin)
 
     def _set_module_values(self, spec: PatchSpec, local_id: str, iface: _Interface, raw: dict[str, Any]) -> None:
         for pin, value in raw.items():

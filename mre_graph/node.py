@@ -81,5 +81,6 @@ class Node:
 
     @classmethod
     def summary(cls) -> str:
-        """The first paragraph of the docstring, on one line."""
-        return " ".join(cls.doc().split("\n\n")[0].split())
+        """The first paragraph of the docstring, on one line (a reST ``::`` ends it as ``:``)."""
+        text = " ".join(cls.doc().split("\n\n")[0].split())
+        return text[:-1] if text.endswith("::") else text

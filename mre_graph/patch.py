@@ -123,7 +123,7 @@ def parse_patch(doc: SourceDoc, base_dir: Path | None = None) -> PatchSpec:
             elif is_key:
                 msg = f"unknown key '{loc[-1]}'"
             else:
-                msg = f"{'.'.join(str(p) for p in loc) or 'patch'}: {err['msg']}"
+                msg = _expected(loc, data)
             code = "format-version" if loc and loc[0] == "mre" else "unknown-key" if is_key else "bad-structure"
             errors.append(Diagnostic(msg, doc.where(loc, key=is_key), code=code))
         raise PatchError(*errors) from None
@@ -170,6 +170,30 @@ def parse_patch(doc: SourceDoc, base_dir: Path | None = None) -> PatchSpec:
             spec.outputs[name] = ref
     spec.errors = errors
     return spec
+
+
+EXPECTED = {  # what each top-level field takes, said the way pin errors say it
+    ("settings",): "a mapping of settings (size, fps, frames)",
+    ("settings", "size"): "[width, height]: two whole numbers of pixels in 1..16384",
+    ("settings", "fps"): "a finite number of frames per second > 0",
+    ("settings", "frames"): "a whole number of frames >= 1",
+    ("nodes",): "a mapping of node id -> {type: ..., pin: value}",
+    ("links",): "a list of 'src_node.pin -> dst_node.pin' strings",
+    ("inputs",): "a mapping of exposed input name -> 'node.pin' (or a list of them)",
+    ("outputs",): "a mapping of output name -> 'node.pin'",
+    ("description",): "a string",
+}
+
+
+def _expected(loc: tuple, data: dict) -> str:
+    """A structure error in the voice of pin errors: field, what it takes, what it got."""
+    keys = tuple(p for p in loc if isinstance(p, str))
+    what = EXPECTED.get(keys[:2]) or EXPECTED.get(keys[:1]) or "another value"
+    got = data
+    for part in keys[:2]:
+        got = got.get(part) if isinstance(got, dict) else None
+    shown = repr(got)
+    return f"{'.'.join(keys[:2]) or 'patch'}: expected {what}, got {shown if len(shown) <= 60 else shown[:57] + '...'}"
 
 
 def _pin_ref(text: str, loc: Location, errors: list[Diagnostic], what: str) -> PinRef | None:

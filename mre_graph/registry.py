@@ -93,6 +93,31 @@ class Registry:
             for cls in _classes_from(module):
                 self.register(cls, f"plugin file {path}")
 
+    def modules(self) -> dict[str, Path]:
+        """Module patches usable by name (a patch that exposes inputs or outputs), first found wins."""
+        from .patch import load_patch_file
+        found: dict[str, Path] = {}
+        for folder in self.module_dirs:
+            for path in sorted([*folder.glob("*.yaml"), *folder.glob("*.yml")]):
+                if path.stem in found or path.stem in self.types:
+                    continue
+                try:
+                    spec = load_patch_file(path)
+                except MreError:
+                    continue
+                if spec.inputs or spec.outputs:
+                    found[path.stem] = path
+        return found
+
+    def help_patch(self, name: str) -> Path | None:
+        """The help patch of a node type or module: ``help/NAME.yaml`` beside the shipped patches
+        or in a plugin folder."""
+        for folder in [resource_dir("patches"), *self.plugin_dirs]:
+            candidate = folder / "help" / f"{name}.yaml"
+            if candidate.is_file():
+                return candidate
+        return None
+
     def find_module(self, name: str) -> Path | None:
         """A module patch by name (``VSMShadow`` -> ``VSMShadow.yaml`` on the module path)."""
         for folder in self.module_dirs:

@@ -16,11 +16,11 @@ from typing import Any
 
 from .cache import Stamp, file_stamp, outputs_unchanged, stale_reason, values_equal
 from .context import EvalContext, NodeRecord, NodeResources
-from .errors import Diagnostic, MreError, NodeError, PinError
+from .errors import Diagnostic, MreError, NodeBug, NodeError, PinError, did_you_mean
 from .gl.gpu import GPU
 from .gl.textures import Texture, TexturePool
 from .gl.timing import gpu_timer
-from .graph import GNode, Graph
+from .graph import GNode, Graph, unknown_pin_message
 from .node import Node
 from .pins import PinType
 from .plan import Plan, make_plan
@@ -151,15 +151,17 @@ class Scheduler:
         if node_id in self.graph.module_inputs:
             exposed = self.graph.module_inputs[node_id]
             if pin not in exposed:
-                raise MreError(f"{prefix}module '{node_id}' has no exposed input '{pin}' "
+                raise MreError(f"{prefix}module '{node_id}' has no exposed input '{pin}'{did_you_mean(pin, exposed)} "
                                f"(exposed: {', '.join(exposed) or 'none'})", code="unknown-pin")
             return exposed[pin]
         st = self.states.get(node_id)
         if st is None:
-            raise MreError(f"{prefix}no node '{node_id}' in the patch", code="unknown-node")
+            known = [*self.states, *self.graph.module_inputs]
+            raise MreError(f"{prefix}no node '{node_id}' in the patch{did_you_mean(node_id, known)}",
+                           code="unknown-node")
         if pin not in st.g.cls.pins.inputs:
-            raise MreError(f"{prefix}node '{node_id}' ({st.g.cls.type_name}) has no input pin '{pin}' "
-                           f"(inputs: {', '.join(st.g.cls.pins.inputs)})", code="unknown-pin")
+            raise MreError(Diagnostic(unknown_pin_message(st.g.cls, pin), node=node_id, pin=pin,
+                                      code="unknown-pin"))
         return [(node_id, pin)]
 
     def invalidate(self, nodes: str | list[str] | None = None) -> None:
@@ -436,6 +438,18 @@ def _located(exc: BaseException, g: GNode) -> BaseException:
         return kind(*[replace(d, node=g.id, location=d.location or g.loc) if d.node is None else d
                       for d in exc.diagnostics])
     if isinstance(exc, Exception):
-        return NodeError(Diagnostic(f"internal error in {g.cls.type_name}: {type(exc).__name__}: {exc}",
-                                    g.loc, node=g.id, code="node-exception"))
+        return NodeBug(Diagnostic(f"error in {g.cls.type_name} ({_code_location(exc, g.cls)}): "
+                                  f"{type(exc).__name__}: {exc}; run with --debug for the traceback",
+                                  g.loc, node=g.id, code="node-exception"))
     return exc
+
+
+def _code_location(exc: BaseException, cls: type) -> str:
+    """Where in the node's code the exception came from: the deepest frame in the node's own
+    module file (else the deepest frame of all)."""
+    import traceback
+    frames = traceback.extract_tb(exc.__traceback__)
+    own = getattr(sys.modules.get(cls.__module__), "__file__", None)
+    mine = [f for f in frames if own and Path(f.filename) == Path(own)]
+    frame = (mine or frames or [None])[-1]
+    return f"{Path(frame.filename).name}:{frame.lineno}" if frame else cls.__module__

@@ -3,9 +3,8 @@ from __future__ import annotations
 
 from typing import Any
 
-from .patch import ID_PATTERN, PatchModel, parse_patch
+from .patch import ID_PATTERN, PatchModel
 from .registry import Registry
-from .yamlsrc import load_yaml_file
 
 
 def node_schema(cls) -> dict[str, Any]:
@@ -17,26 +16,13 @@ def node_schema(cls) -> dict[str, Any]:
             "additionalProperties": False}
 
 
-def _module_names(registry: Registry) -> list[str]:
-    names = set()
-    for folder in registry.module_dirs:
-        for path in list(folder.glob("*.yaml")) + list(folder.glob("*.yml")):
-            try:
-                spec = parse_patch(load_yaml_file(path))
-            except Exception:
-                continue
-            if spec.inputs or spec.outputs:
-                names.add(path.stem)
-    return sorted(names - set(registry.types))
-
-
 def patch_schema(registry: Registry) -> dict[str, Any]:
     schema = PatchModel.model_json_schema()
     schema["$schema"] = "https://json-schema.org/draft/2020-12/schema"
     schema["title"] = "MRE patch"
     variants = [node_schema(registry.types[name]) for name in registry.names()]
     module_types = {"anyOf": [{"pattern": r"(\.ya?ml$)|/"}]}
-    names = _module_names(registry)
+    names = sorted(registry.modules())
     if names:
         module_types["anyOf"].append({"enum": names})
     variants.append({"title": "module", "type": "object", "required": ["type"],

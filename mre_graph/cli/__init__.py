@@ -2,8 +2,8 @@
 ``HELP``, ``configure(parser)`` and ``run(args) -> exit code``; a new command is a new
 module listed in ``COMMANDS``.
 
-Exit codes: 0 success, 1 a user error (one line per problem on stderr), 2 an
-internal error (a bug; ``--debug`` shows the traceback), 130 interrupted.
+Exit codes: 0 success, 1 a user error (one line per problem on stderr), 2 a bug,
+in MRE or in a node's code (a plugin's): ``--debug`` shows the traceback; 130 interrupted.
 """
 from __future__ import annotations
 
@@ -12,15 +12,17 @@ import sys
 import traceback
 from typing import Sequence
 
-from ..errors import MreError, sanitize
+from ..errors import MreError, NodeBug, sanitize
 from . import bench, graph, nodes, render, schema, validate
-from .options import Parser, add_common
+from .options import Parser, add_common, glue_negative_values
 
 COMMANDS = [render, validate, nodes, graph, schema, bench]
 
 
 def build_parser() -> argparse.ArgumentParser:
+    from .. import __version__
     parser = Parser(prog="mre", description="Render and inspect MRE node patches.")
+    parser.add_argument("--version", action="version", version=f"mre {__version__}")
     parser.add_argument("--debug", action="store_true", help="show tracebacks for errors")
     sub = parser.add_subparsers(dest="command", metavar="COMMAND", parser_class=Parser)
     for command in COMMANDS:
@@ -32,7 +34,7 @@ def build_parser() -> argparse.ArgumentParser:
 
 
 def main(argv: Sequence[str] | None = None) -> int:
-    argv = list(sys.argv[1:] if argv is None else argv)
+    argv = glue_negative_values(list(sys.argv[1:] if argv is None else argv))
     debug = "--debug" in argv
     try:
         args = build_parser().parse_args(argv)
@@ -42,10 +44,10 @@ def main(argv: Sequence[str] | None = None) -> int:
         return args.run(args)
     except MreError as exc:
         if debug:
-            traceback.print_exc()
+            traceback.print_exception(exc.__cause__ or exc)
         for d in exc.diagnostics:
             print(f"mre: error: {d}", file=sys.stderr)
-        return 1
+        return 2 if isinstance(exc, NodeBug) else 1
     except BrokenPipeError:  # the reader of our output went away (`mre render --stats | head -c1`)
         _silence_stdout()
         print("mre: error: output stream closed (broken pipe)", file=sys.stderr)

@@ -1,13 +1,12 @@
-"""``mre nodes``: list node types, or one node's pins and docs."""
+"""``mre nodes``: list node types and modules, or one's pins, docs and help patch."""
 from __future__ import annotations
 
-import difflib
 import json
 
-from ..errors import MreError
+from ..errors import MreError, did_you_mean
 
 NAME = "nodes"
-HELP = "list node types, or show one node's help"
+HELP = "list node types and modules, or show one's help"
 USES_GL = False
 
 
@@ -17,26 +16,38 @@ def configure(p) -> None:
 
 
 def run(args) -> int:
-    from ..help import node_help, node_info
+    from ..help import module_help, module_info, node_help, node_info
     from ..registry import build_registry
 
     registry = build_registry(args.plugins)
+    modules = registry.modules()
     if args.type:
         cls = registry.get(args.type)
-        if cls is None:
-            hint = difflib.get_close_matches(args.type, registry.names(), n=1)
-            raise MreError(f"unknown node type '{args.type}'" + (f" (did you mean '{hint[0]}'?)" if hint else ""),
-                           code="unknown-node-type")
-        print(json.dumps(node_info(cls), indent=2) if args.json else node_help(cls))
-        return 0
+        if cls is not None:
+            print(json.dumps(node_info(cls, registry), indent=2) if args.json else node_help(cls, registry))
+            return 0
+        if args.type in modules:
+            info = module_info(args.type, modules[args.type], registry)
+            print(json.dumps(info, indent=2) if args.json else module_help(info))
+            return 0
+        raise MreError(f"unknown node type '{args.type}'{did_you_mean(args.type, [*registry.names(), *modules])}",
+                       code="unknown-node-type")
     if args.json:
-        print(json.dumps([node_info(registry.types[n]) for n in registry.names()], indent=2))
+        print(json.dumps([node_info(registry.types[n], registry) for n in registry.names()]
+                         + [module_info(n, p, registry) for n, p in modules.items()], indent=2))
         return 0
     rows = [(registry.types[n].category, n, registry.types[n].summary()) for n in registry.names()]
+    rows += [("Modules", name, _first_sentence(module_info(name, path, registry)["doc"]))
+             for name, path in modules.items()]
     width = max(len(n) for _, n, _ in rows)
-    for category in sorted({c for c, _, _ in rows}):
+    for category in sorted({c for c, _, _ in rows}, key=lambda c: (c == "Modules", c)):
         print(f"{category}:")
         for c, name, summary in rows:
             if c == category:
                 print(f"  {name:<{width}}  {summary}")
     return 0
+
+
+def _first_sentence(text: str) -> str:
+    text = " ".join(text.split())
+    return text.split(". ")[0].rstrip(".") + "." if text else ""

@@ -15,10 +15,30 @@ class Parser(argparse.ArgumentParser):
         raise MreError(f"{message} (see `{self.prog} --help`)", code="bad-argument")
 
 
+VALUE_OPTIONS = ("--size", "--frames", "--set", "-o", "--out", "--output")
+
+
+def glue_negative_values(argv: list[str]) -> list[str]:
+    """``--size -5x10`` as ``--size=-5x10``: argparse would take the value for an option and say
+    'expected one argument' instead of what is wrong with the value."""
+    out: list[str] = []
+    i = 0
+    while i < len(argv):
+        arg = argv[i]
+        if arg in VALUE_OPTIONS and i + 1 < len(argv) and argv[i + 1].startswith("-") and len(argv[i + 1]) > 1 \
+                and not argv[i + 1].startswith("--"):
+            out.append(f"{arg}={argv[i + 1]}")
+            i += 2
+            continue
+        out.append(arg)
+        i += 1
+    return out
+
+
 def size(text: str) -> tuple[int, int]:
     match = re.fullmatch(r"\s*(\d+)\s*[xX]\s*(\d+)\s*", text)
     if not match:
-        raise argparse.ArgumentTypeError(f"bad size '{text}': write WIDTHxHEIGHT, e.g. 640x360")
+        raise argparse.ArgumentTypeError(f"bad size '{text}': write WIDTHxHEIGHT with positive numbers, e.g. 640x360")
     w, h = int(match.group(1)), int(match.group(2))
     if not (1 <= w <= MAX_SIZE and 1 <= h <= MAX_SIZE):
         raise argparse.ArgumentTypeError(f"bad size '{text}': width and height must be 1..{MAX_SIZE}")
