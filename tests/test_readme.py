@@ -1,33 +1,109 @@
-"""The README's examples work as written (tutorial patch, plugin, MRT shader)."""
+"""Every code block of the README that is meant to run, runs, verbatim.
+
+- ``sh`` blocks: each command, in order, in a scratch folder holding the tutorial's
+  ``hello.yaml`` (and ``patches/`` of this checkout), must exit 0;
+- ``python`` blocks run in that folder; the plugin example's files are loaded as a plugin;
+- ``yaml`` blocks that are whole patches (``mre: 1``) validate; the MRT shader example compiles
+  and renders.
+A block preceded by ``<!-- readme-test: skip (reason) -->`` is not run (the two set-up
+commands are what CI itself runs).
+"""
 from __future__ import annotations
 
+import os
 import re
+import subprocess
 from pathlib import Path
 
 import numpy as np
+import pytest
 
+from conftest import mre_command
 from mre_graph.session import Session
 
-README = Path(__file__).resolve().parents[1] / "README.md"
+ROOT = Path(__file__).resolve().parents[1]
+README = ROOT / "README.md"
+_BLOCK = re.compile(r"(<!-- readme-test: skip[^>]*-->\s*\n)?```(\w+)\n(.*?)```", re.S)
 
 
-def blocks(lang: str) -> list[str]:
-    return re.findall(rf"```{lang}\n(.*?)```", README.read_text(), flags=re.S)
+def blocks(lang: str, runnable: bool = True) -> list[str]:
+    found = []
+    for skip, fence, body in _BLOCK.findall(README.read_text()):
+        if fence == lang and not (runnable and skip):
+            found.append(body)
+    return found
 
 
 def block_starting(lang: str, first_line: str) -> str:
-    found = [b for b in blocks(lang) if b.startswith(first_line)]
+    found = [b for b in blocks(lang, runnable=False) if b.startswith(first_line)]
     assert found, f"no {lang} block starting with {first_line!r} in the README"
     return found[0]
 
 
-def test_tutorial_patch_renders(tmp_path, mre):
-    patch = next(b for b in blocks("yaml") if "checker: {type: Pattern" in b)
-    (tmp_path / "hello.yaml").write_text(patch)
-    assert mre("validate", "hello.yaml").returncode == 0
-    r = mre("render", "hello.yaml", "-o", "anim.png", "--frames", "2", "--stats")
-    assert r.returncode == 0, r.stderr
-    assert (tmp_path / "anim_0001.png").exists()
+@pytest.fixture
+def workspace(tmp_path):
+    (tmp_path / "hello.yaml").write_text(tutorial_patch())
+    (tmp_path / "patches").symlink_to(ROOT / "patches")
+    (tmp_path / "frames").mkdir()
+    return tmp_path
+
+
+def tutorial_patch() -> str:
+    return next(b for b in blocks("yaml") if "checker: {type: Pattern" in b)
+
+
+def commands() -> list[str]:
+    lines = []
+    for block in blocks("sh"):
+        for line in block.splitlines():
+            line = re.sub(r"\s+#.*$", "", line).strip()
+            if line and not line.startswith("#"):
+                lines.append(line)
+    return lines
+
+
+def test_the_readme_has_commands_to_run():
+    assert len(commands()) >= 8 and any("--set" in c for c in commands())
+
+
+@pytest.mark.parametrize("command", commands())
+def test_readme_command_runs(workspace, command):
+    env = dict(os.environ, PATH=f"{Path(mre_command()[0]).parent}{os.pathsep}{os.environ['PATH']}")
+    r = subprocess.run(command, shell=True, cwd=workspace, capture_output=True, text=True, timeout=600, env=env)
+    assert r.returncode == 0, (command, r.stdout[-2000:], r.stderr[-2000:])
+
+
+def test_tutorial_steps_show_what_they_say(workspace):
+    """The --set step changes the image, and frame 1 re-runs only the animated nodes."""
+    s = Session.open(workspace / "hello.yaml", size=(32, 18))
+    base = s.render("image", frame=0)
+    assert s.value("wave.output") == [pytest.approx(0.5)]
+    s.set("depth.b", -4.0)
+    darker = s.render("image", frame=0)
+    assert np.all(darker[..., :3] < base[..., :3] * 0.3)
+    s.render("image", frame=1)
+    assert s.stats.ran == ["wave", "depth", "bright"]
+    with pytest.raises(Exception, match="linked"):
+        s.set("bright.stops", 1.0)
+    s.close()
+
+
+@pytest.mark.parametrize("index", range(len(blocks("python"))))
+def test_readme_python_runs(workspace, index, monkeypatch):
+    code = blocks("python")[index]
+    if code.startswith("# my_nodes/"):
+        pytest.skip("a plugin file: loaded as a plugin by test_plugin_example")
+    monkeypatch.chdir(workspace)
+    exec(compile(code, f"README python block {index}", "exec"), {"__name__": "readme"})
+
+
+def test_whole_yaml_patches_validate(workspace, mre):
+    patches = [b for b in blocks("yaml") if b.startswith("mre: 1")]
+    assert patches
+    for i, text in enumerate(patches):
+        (workspace / f"readme_{i}.yaml").write_text(text)
+        r = mre("validate", workspace / f"readme_{i}.yaml")
+        assert r.returncode == 0, (text, r.stderr)
 
 
 def test_plugin_example(tmp_path, gpu):
