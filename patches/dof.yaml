@@ -1,3 +1,4 @@
+# yaml-language-server: $schema=mre-patch.schema.json
 mre: 1
 description: >
   The demo scene through a physical lens: 135 mm at f/1.2 focused on the sphere

@@ -1,3 +1,4 @@
+# yaml-language-server: $schema=mre-patch.schema.json
 mre: 1
 description: >
   The demo scene in height fog lit by the sun: exp_sun glow towards the sun is

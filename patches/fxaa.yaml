@@ -1,3 +1,4 @@
+# yaml-language-server: $schema=mre-patch.schema.json
 mre: 1
 description: >
   The demo scene through ToneMap and FXAA, the engine's last two passes: ToneMap

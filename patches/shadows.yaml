@@ -1,3 +1,4 @@
+# yaml-language-server: $schema=mre-patch.schema.json
 mre: 1
 description: >
   The demo scene with variance shadow maps from the sun (the VSMShadow module:

@@ -1,3 +1,4 @@
+# yaml-language-server: $schema=mre-patch.schema.json
 mre: 1
 description: >
   The demo scene with SSAO and cube-map illumination (the SSAOCubemap module):

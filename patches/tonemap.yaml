@@ -1,3 +1,4 @@
+# yaml-language-server: $schema=mre-patch.schema.json
 mre: 1
 description: >
   The demo scene under a bright sun (HDR highlights well above 1) through ToneMap:

@@ -1,3 +1,4 @@
+# yaml-language-server: $schema=../mre-patch.schema.json
 mre: 1
 description: >
   DoF: depth of field from FillFront's colour and position buffers. A row of

@@ -1,3 +1,4 @@
+# yaml-language-server: $schema=../mre-patch.schema.json
 mre: 1
 description: >
   FXAA: flat-coloured objects (hard, aliased edges) through ToneMap, which puts

@@ -1,3 +1,4 @@
+# yaml-language-server: $schema=../mre-patch.schema.json
 mre: 1
 description: >
   Fog: exponential distance fog from FillFront's colour and position buffers.

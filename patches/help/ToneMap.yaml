@@ -1,3 +1,4 @@
+# yaml-language-server: $schema=../mre-patch.schema.json
 mre: 1
 description: >
   ToneMap: a sphere and a box under a sun three times brighter than white, mapped

@@ -1,3 +1,4 @@
+# yaml-language-server: $schema=../mre-patch.schema.json
 mre: 1
 description: >
   The demo scene: a ground plane, a corner of two walls with steps in it (concave

@@ -1,3 +1,4 @@
+# yaml-language-server: $schema=../mre-patch.schema.json
 mre: 1
 description: >
   The seed's "SSAO and Cubemap Illumination" module: ambient occlusion from the

@@ -1,3 +1,4 @@
+# yaml-language-server: $schema=../mre-patch.schema.json
 mre: 1
 description: >
   The seed's "VSM ShadowMap" module: the scene's depth moments rendered from the

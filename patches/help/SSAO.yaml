@@ -1,0 +1,27 @@
+# yaml-language-server: $schema=../mre-patch.schema.json
+mre: 1
+description: >
+  SSAO: ambient occlusion from the position and normal buffers (1 = open). Try
+  technique: hemisphere, radius, directions, steps.
+settings: {size: [320, 180]}
+nodes:
+  scene:
+    type: Scene
+    objects:
+      - {primitive: plane, size: [12, 0, 12], color: [0.5, 0.5, 0.48]}
+      - {primitive: sphere, radius: 0.7, segments: 48, translate: [-0.7, 0.7, 0], color: [0.85, 0.45, 0.3], power: 40}
+      - {primitive: box, size: [0.9, 0.9, 0.9], translate: [0.9, 0.45, -0.5], rotate: [0, 30, 0], color: [0.3, 0.45, 0.85]}
+  camera: {type: Camera, position: [2.5, 2.2, 4], target: [0, 0.5, 0], fov: 45}
+  sun: {type: DirectionalLight, direction: [-0.5, -1, -0.4], intensity: 1.2, ambient: [0.15, 0.15, 0.18]}
+  front: {type: FillFront}
+  ao: {type: SSAO, radius: 0.6}
+links:
+  - scene.scene -> front.scene
+  - camera.camera -> front.camera
+  - sun.light -> front.light
+  - front.position -> ao.position
+  - front.normal -> ao.normal
+  - camera.camera -> ao.camera
+outputs:
+  ao: ao.ao
+  color: front.color

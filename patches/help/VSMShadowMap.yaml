@@ -1,0 +1,29 @@
+# yaml-language-server: $schema=../mre-patch.schema.json
+mre: 1
+description: >
+  VSMShadowMap: depth moments of the scene from the sun, blurred, read by a
+  PhongDirectional_MRT_VSM front pass. Output moments shows the map itself.
+settings: {size: [320, 180]}
+nodes:
+  scene:
+    type: Scene
+    objects:
+      - {primitive: plane, size: [12, 0, 12], color: [0.5, 0.5, 0.48]}
+      - {primitive: sphere, radius: 0.7, segments: 48, translate: [-0.7, 0.7, 0], color: [0.85, 0.45, 0.3], power: 40}
+      - {primitive: box, size: [0.9, 0.9, 0.9], translate: [0.9, 0.45, -0.5], rotate: [0, 30, 0], color: [0.3, 0.45, 0.85]}
+  camera: {type: Camera, position: [2.5, 2.2, 4], target: [0, 0.5, 0], fov: 45}
+  sun: {type: DirectionalLight, direction: [-0.5, -1, -0.4], intensity: 1.2, ambient: [0.15, 0.15, 0.18]}
+  map: {type: VSMShadowMap, size: 512}
+  blur: {type: Blur, radius: 2}
+  front: {type: FillFront, shader: PhongDirectional_MRT_VSM}
+links:
+  - scene.scene -> front.scene
+  - camera.camera -> front.camera
+  - sun.light -> front.light
+  - scene.scene -> map.scene
+  - sun.light -> map.light
+  - map.moments -> blur.input
+  - blur.output -> front.shadow
+outputs:
+  image: front.color
+  moments: map.moments
