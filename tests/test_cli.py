@@ -9,6 +9,7 @@ import numpy as np
 import pytest
 from PIL import Image
 
+from mre_graph.errors import MreError
 from mre_graph.imageio import read_exr
 
 from conftest import assert_one_line_error
@@ -283,3 +284,45 @@ def test_sequence_progress_bar_on_a_terminal(tmp_path, simple):
     assert r.returncode == 0
     assert "3/3 frames" in text and "[" in text and "#" in text
     assert sorted(p.name for p in tmp_path.glob("p_*.png")) == ["p_0000.png", "p_0001.png", "p_0002.png"]
+
+
+def test_version_and_debug_in_either_place(mre, simple):
+    r = mre("--version")
+    assert r.returncode == 0 and r.stdout.startswith("mre ")
+    for args in (["--debug", "render", simple, "--size", "0x1"], ["render", simple, "--size", "0x1", "--debug"]):
+        r = mre(*args)
+        assert r.returncode == 1 and "unrecognized" not in r.stderr and "bad size '0x1'" in r.stderr
+    r = mre("render", simple, "--size", "-5x10")  # a value that looks like an option
+    assert_one_line_error(r, "bad size '-5x10'")
+
+
+def test_an_exception_in_a_plugin_node_names_node_and_line_and_exits_2(mre, tmp_path):
+    plugin = tmp_path / "plug"
+    plugin.mkdir()
+    (plugin / "boom.py").write_text(
+        "from mre_graph import Node, Output\n\n\nclass Boom(Node):\n    output = Output('float')\n\n"
+        "    def evaluate(self, ctx):\n        return 1 / 0\n")
+    (tmp_path / "p.yaml").write_text("mre: 1\nnodes: {b: {type: Boom}, p: {type: Pattern}}\n"
+                                     "outputs: {x: p.output, v: b.output}\n")
+    r = mre("render", "p.yaml", "--plugins", plugin, "--output", "x", "--set", "b.nothing=1")
+    assert r.returncode == 1  # a bad --set is the user's error
+    (tmp_path / "p2.yaml").write_text("mre: 1\nnodes: {b: {type: Boom}, e: {type: Exposure}, p: {type: Pattern}}\n"
+                                      "links: [b.output -> e.stops, p.output -> e.input]\noutputs: {x: e.output}\n")
+    r = mre("render", "p2.yaml", "--plugins", plugin)
+    assert r.returncode == 2, r.stderr
+    err = r.stderr.strip()
+    assert err.count("\n") == 0 and "node 'b'" in err and "boom.py:8" in err and "ZeroDivisionError" in err
+    assert "--debug" in err and "Traceback" not in err
+    r = mre("render", "p2.yaml", "--plugins", plugin, "--debug")
+    assert r.returncode == 2 and "Traceback" in r.stderr and "1 / 0" in r.stderr
+
+
+def test_unknown_names_suggest_the_closest_everywhere(open_text, mre, tmp_path):
+    s = open_text("mre: 1\nnodes: {bright: {type: Exposure}, p: {type: Pattern}}\n"
+                  "links: [p.output -> bright.input]\noutputs: {x: bright.output}\n")
+    with pytest.raises(MreError, match="did you mean 'stops'"):
+        s.set("bright.stop", 1.0)
+    with pytest.raises(MreError, match="did you mean 'bright'"):
+        s.set("brigth.stops", 1.0)
+    (tmp_path / "m.yaml").write_text("mre: 1\nnodes: {a: {type: modules/nothere.yaml}}\noutputs: {x: a.y}\n")
+    assert_one_line_error(mre("validate", "m.yaml"), "module file not found: modules/nothere.yaml")

@@ -44,7 +44,7 @@ def main(argv: Sequence[str] | None = None) -> int:
         return args.run(args)
     except MreError as exc:
         if debug:
-            traceback.print_exception(exc.__cause__ or exc)
+            traceback.print_exception(exc)  # with the chain: a node's own exception comes first
         for d in exc.diagnostics:
             print(f"mre: error: {d}", file=sys.stderr)
         return 2 if isinstance(exc, NodeBug) else 1

@@ -78,7 +78,10 @@ def run(args) -> int:
             try:
                 _render_frame(session, args, wanted, targets, frame, dump_root, sequence)
             except MreError as exc:
-                raise _with_progress_note(exc, written, frame_range, frame) from None
+                noted = _with_progress_note(exc, written, frame_range, frame)
+                if noted is exc:
+                    raise
+                raise noted from exc
             written.append(frame)
         if progress:
             progress.step(index + 1)
