@@ -461,3 +461,21 @@ def test_a_thousand_frames_keep_resources_flat(open_text):
     after = footprint()
     assert after[:3] == before[:3]
     assert after[3] - before[3] < 64 * 2 ** 20, (before, after)
+
+
+def test_shader_includes_stay_on_the_shader_path(tmp_path, gpu):
+    from mre_graph.errors import ShaderError
+    from mre_graph.gl.shaders import ShaderLibrary
+    secret = tmp_path / "secret.glsl"
+    secret.write_text("// not a shader of ours\n")
+    shaders = tmp_path / "shaders"
+    shaders.mkdir()
+    library = ShaderLibrary([shaders])
+    for include in (str(secret), "../secret.glsl"):
+        (shaders / "evil.glsl").write_text(f'#include "{include}"\nvec4 mre_pixel(ivec2 p) {{ return vec4(0); }}\n')
+        with pytest.raises(ShaderError, match="shader path"):
+            library.load("evil.glsl")
+    (shaders / "sub").mkdir()
+    (shaders / "sub" / "a.glsl").write_text('#include "../common.glsl"\n')
+    (shaders / "common.glsl").write_text("float x;\n")
+    assert library.load("sub/a.glsl").lines == ["float x;"]  # climbing within the path is fine

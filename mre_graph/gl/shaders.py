@@ -122,6 +122,18 @@ class ShaderLibrary:
         where = ", ".join(str(d) for d in self.search_path) or "(empty search path)"
         raise ShaderError(Diagnostic(f"shader '{name}' not found on the shader path: {where}"))
 
+    def find_include(self, name: str, including: Path) -> Path:
+        """An ``#include``: relative, found beside the including file or on the search path, and
+        never outside those folders (no absolute paths, no climbing out with ``..``)."""
+        if Path(name).is_absolute():
+            raise ShaderError(Diagnostic(f"#include \"{name}\": includes are relative to the shader path",
+                                         code="bad-include"))
+        found = self.find(name, base=including.parent)
+        roots = [including.parent.resolve(), *(d.resolve() for d in self.search_path)]
+        if not any(found.is_relative_to(root) for root in roots):
+            raise ShaderError(Diagnostic(f"#include \"{name}\" leads outside the shader path", code="bad-include"))
+        return found
+
     def exists(self, name: str) -> bool:
         try:
             self.find(name)
@@ -161,7 +173,7 @@ class ShaderLibrary:
             match = _INCLUDE.match(line)
             if match:
                 try:
-                    target = self.find(match.group(1), base=path.parent)
+                    target = self.find_include(match.group(1), path)
                 except ShaderError as exc:
                     raise ShaderError(Diagnostic(exc.diagnostics[0].message, Location(str(path), number))) from None
                 self._expand(target, source, stack + [path])
