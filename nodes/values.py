@@ -66,6 +66,23 @@ class Vector(Node):
         return {"xy": (x, y), "xyz": (x, y, z), "xyzw": (x, y, z, w)}
 
 
+class Split(Node):
+    """Splits a vector into its components, vec4 -> x, y, z, w (the opposite of Vector).
+
+    Feeds one channel of a Pipet's colour into a float pin; colours link in as r, g, b, a."""
+
+    category = "Value"
+    input = Input("vec4", (0.0, 0.0, 0.0, 0.0), doc="the vector (a spread splits slice by slice)")
+    x = Output("float", doc="first component (r)")
+    y = Output("float", doc="second component (g)")
+    z = Output("float", doc="third component (b)")
+    w = Output("float", doc="fourth component (a)")
+
+    def evaluate(self, ctx, input):
+        x, y, z, w = input
+        return {"x": x, "y": y, "z": z, "w": w}
+
+
 class Color(Node):
     """A linear RGBA colour scaled by an intensity (alpha is not scaled)."""
 
