@@ -74,7 +74,7 @@ def ray(src: np.ndarray, size: tuple[int, int], step: np.ndarray, samples: int, 
 def run_pass(p, textures: dict[str, np.ndarray]) -> dict[str, np.ndarray]:
     """One pass of a Glare plan on float64 images (GL orientation); returns its targets."""
     size, uni, defs = p.size, p.uniforms, p.defines
-    src = textures[p.inputs.get("src", "input")]
+    src = textures.get(p.inputs.get("src"))
     if p.shader == "glare_bright.glsl":
         b = bright(src, uni["threshold"], uni["knee"], uni["ceiling"])
         out = tent_decimate(b, defs["FACTOR"], size)

@@ -11,8 +11,10 @@ from mre_graph.imageio import write_exr
 from mre_graph.resources import resource_dir
 from mre_graph.session import Session
 
+from mre_graph import Sample
+
 from conftest import rng
-from glare_reference import bright, reference_glare
+from glare_reference import bright, reference_glare, run_pass
 
 glare_module = importlib.import_module("mre_graph.nodes.glare")
 Glare, plan_glare = glare_module.Glare, glare_module.plan_glare
@@ -77,6 +79,35 @@ def test_matches_float64_reference(tmp_path, gpu, mode, size, pins):
     assert scale > 0
     assert np.abs(got["glare"] - ref["glare"]).max() <= LEVEL_TOLERANCE * scale
     assert np.all(np.abs(got["output"] - ref["output"]) <= LEVEL_TOLERANCE * scale + 1e-6 * np.abs(ref["output"]))
+
+
+@pytest.mark.parametrize("mode", ["fragment", "compute"])
+@pytest.mark.parametrize("size, pins", [CASES[0], CASES[1], CASES[5]])
+def test_each_pass_matches_its_reference(gpu, mode, size, pins):
+    """Pass by pass, from the GPU's own inputs: each RGBA16F level within one storage rounding
+    (2^-10 relative, pointwise) of float64. Bilinear weights are exact on llvmpipe; GPUs that
+    filter with 8-bit weights (NVIDIA) may add 2^-8 of the level's largest value."""
+    w, h = size
+    img = hdr_image(size, 11).astype(np.float32)
+    plan = plan_glare(size, **dict(DEFAULTS, threshold=0.2, intensity=0.5, streak_intensity=0.5, **pins),
+                      glare_output=True)
+    filtering = 1e-6 if gpu.software else 2 ** -8
+    textures = {"input": gpu.upload(img, "rgba32f")}
+    try:
+        for p in plan:
+            for name in p.targets:
+                textures[name] = gpu.texture(p.size, "rgba32f" if name in ("output", "glare") else "rgba16f")
+            gpu.run_pass(p.shader, [textures[n] for n in p.targets],
+                         {k: Sample(textures[v]) for k, v in p.inputs.items()}, p.uniforms, p.defines, mode=mode)
+            seen = {v: textures[v].read()[::-1, :, :3].astype(np.float64) for v in p.inputs.values()}
+            for name, ref in run_pass(p, seen).items():
+                got = textures[name].read()[::-1, :, :3]
+                rounding = 2 ** -10 if textures[name].format.name == "rgba16f" else 2 ** -22
+                bound = rounding * np.abs(ref) + filtering * np.abs(ref).max() + 1e-30
+                assert np.all(np.abs(got - ref) <= bound), (p.shader, name, np.abs(got - ref).max())
+    finally:
+        for tex in textures.values():
+            tex.release()
 
 
 def test_compute_and_fragment_agree(tmp_path, gpu):
