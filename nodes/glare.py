@@ -58,17 +58,24 @@ def plan_glare(size: tuple[int, int], *, threshold: float, knee: float, clamp: f
                glare_output: bool = False) -> list[GlarePass]:
     """The passes of a Glare node on an image of ``size``, in order. Textures are named:
     ``input``, ``level{i}`` (bright part at 1/(factor 2^i)), ``up{i}`` (bloom up to level i),
-    ``rays`` and ``streaks``, ``output`` and ``glare``."""
+    ``rays`` and ``streaks``, ``output`` and ``glare``.
+
+    Levels count from half resolution whatever ``resolution`` says: ``quarter`` skips the
+    half-resolution level and gives its share to the next, so both resolutions show the
+    same spread and differ only in the finest detail."""
     factor = RESOLUTIONS[resolution]
-    sizes = level_sizes(size, factor, levels)
+    skipped = int(math.log2(factor)) - 1  # half-resolution levels not computed
+    sizes = level_sizes(size, factor, max(levels - skipped, 1))
     plan = [GlarePass("glare_bright.glsl", ("level0",), sizes[0], {"src": INPUT},
                       {"threshold": threshold, "knee": knee * threshold, "ceiling": clamp}, {"FACTOR": factor})]
     for i in range(1, len(sizes)):
         plan.append(GlarePass("glare_down.glsl", (f"level{i}",), sizes[i], {"src": f"level{i - 1}"}))
     coarse = f"level{len(sizes) - 1}"
     for i in range(len(sizes) - 2, -1, -1):
+        # the finest level also carries the skipped levels' shares: (1 - r) (1 + r + ...) = 1 - r^(skipped + 1)
+        mix = radius ** (skipped + 1) if i == 0 else radius
         plan.append(GlarePass("glare_up.glsl", (f"up{i}",), sizes[i], {"fine": f"level{i}", "coarse": coarse},
-                              {"radius": radius}))
+                              {"radius": mix}))
         coarse = f"up{i}"
     gain = tuple(c * intensity for c in tint[:3])
     composite = {"bloomGain": gain, "bloomScale": float(factor), "streakGain": (0.0, 0.0, 0.0),
@@ -99,10 +106,11 @@ class Glare(Node):
     """Bloom and light streaks added to an HDR image (the seed's glare by unc).
 
     The bright part (max channel above ``threshold``, a soft ``knee`` around it, scaled
-    down to at most ``clamp``; NaN and infinite pixels add nothing) is reduced to
-    ``resolution`` and blurred over ``levels`` levels, each half the size of the one
-    before; going back up, each level keeps (1 - ``radius``) of itself and ``radius`` of
-    the wider result. ``streaks`` > 0 adds that many rays from each bright spot
+    down to at most ``clamp``; NaN and infinite pixels add nothing) is blurred over
+    ``levels`` levels from half resolution down, each half the size of the one before;
+    going back up, each level keeps (1 - ``radius``) of itself and ``radius`` of the wider
+    result. ``resolution: quarter`` skips the half-resolution level (its share goes to the
+    next): the same spread, less fine detail, about half the cost. ``streaks`` > 0 adds that many rays from each bright spot
     (``streak_angle``, ``streak_length`` as a fraction of the image height,
     ``streak_attenuation`` the weight at a ray's end relative to its start), two passes
     of ``streak_samples`` taps each. output = input + tint * (intensity * bloom +
@@ -119,8 +127,10 @@ class Glare(Node):
     knee = Input("float", 0.5, min=0.0, max=1.0, doc="soft knee half-width, a fraction of the threshold (0: hard)")
     clamp = Input("float", 1000.0, min=1e-3, max=65504.0,
                   doc="brightest value (max channel) entering the glare: bounds fireflies")
-    resolution = Input("enum", "quarter", choices=tuple(RESOLUTIONS), doc="size of the first bloom level")
-    levels = Input("int", 6, min=1, max=16, doc="bloom levels, each half the size of the one before")
+    resolution = Input("enum", "quarter", choices=tuple(RESOLUTIONS),
+                       doc="size of the first level computed (quarter: the half-size level is skipped)")
+    levels = Input("int", 6, min=1, max=16,
+                   doc="bloom levels from half size down, each half the size of the one before")
     radius = Input("float", 0.7, min=0.0, max=1.0,
                    doc="spread: the share of the wider levels at each level (0: only the first level)")
     intensity = Input("float", 0.05, min=0.0, max=100.0, doc="bloom strength")
