@@ -51,7 +51,7 @@ def main() -> None:
     hit = (out["position"][..., 3] == 1) & (out["normal"][..., 3] > 0)
     points = world_points(session, out["position"])[hit]
     normals = world_normals(session, out["normal"])[hit]
-    scene = session.scheduler.states["scene/objects"].outputs["scene"][0]
+    scene = session.value("scene/objects.scene")[0]
     truth = ambient_occlusion(RayCaster(scene.world_triangles()), points, normals, RADIUS, args.rays)
     results = []
     for technique, grid in GRID.items():
@@ -63,7 +63,7 @@ def main() -> None:
                 session.set(f"ssao.{pin}", value)
             times = Samples()
             for i in range(args.repeats + 1):
-                session.scheduler.states["ssao"].dirty = True
+                session.invalidate("ssao")
                 ao = session.render("ao")
                 if i:
                     times.values.append(session.stats.times_ms["ssao"])

@@ -53,7 +53,7 @@ def main() -> None:
     hit = out["position"][..., 3] == 1
     points = world_points(session, out["position"])[hit]
     normals = world_normals(session, out["normal"])[hit]
-    scene = session.scheduler.states["scene"].outputs["scene"][0]
+    scene = session.value("scene.scene")[0]
     direction = np.array(SUN) / np.linalg.norm(SUN)
     occluded = RayCaster(scene.world_triangles()).occluded(points + normals * 2e-3, -direction * np.ones_like(points))
     truth = np.full(hit.shape, np.nan)
@@ -71,7 +71,7 @@ def main() -> None:
                 session.set("blur.radius", radius)
                 shadow_t, blur_t = Samples(), Samples()
                 for i in range(args.repeats + 1):
-                    session.scheduler.states["shadowmap"].dirty = True
+                    session.invalidate("shadowmap")
                     color = session.render("color")
                     if i:  # the first run compiles and allocates
                         shadow_t.values.append(session.stats.times_ms["shadowmap"])
