@@ -38,6 +38,7 @@ sys.path.insert(0, str(ROOT / "tests"))
 
 from glare_reference import bright  # noqa: E402
 
+from mre_graph.context import EvalContext  # noqa: E402
 from mre_graph.benchmark import Samples, Table, machine_info, machine_tag, measure, plot_tradeoff, write_report  # noqa: E402,E501
 from mre_graph.imageio import write_exr  # noqa: E402
 from mre_graph.resources import resource_dir  # noqa: E402
@@ -142,7 +143,7 @@ def relative_rmse(got: np.ndarray, ideal: np.ndarray) -> float:
 def node_times(session: Session, repeats: int) -> Samples:
     times = Samples()
     for i in range(repeats + 2):
-        session.scheduler.states["glare"].dirty = True
+        session.invalidate("glare")
         session.render("output")
         if i >= 2:
             times.values.append(session.stats.times_ms["glare"])
@@ -161,15 +162,16 @@ def timed(gpu, fn, repeats: int) -> Samples:
     return measure(fn, repeats=repeats, warmup=2, sync=gpu.finish)
 
 
-def copy_floor(gpu, image: np.ndarray, repeats: int) -> Samples:
-    src = gpu.upload(image.astype(np.float32), "rgba16f")
-    dst = gpu.texture(src.size, "rgba16f")
+def copy_floor(gpu, mode: str, image: np.ndarray, repeats: int) -> Samples:
+    gpu.shaders.add_path(HERE / "shaders")
+    ctx = EvalContext.standalone(gpu, mode)
+    src = ctx.upload(image.astype(np.float32), "rgba16f")
+    dst = ctx.texture(src.size, "rgba16f")
     try:
-        return timed(gpu, lambda: gpu.run_pass("gather16.glsl", dst, inputs={"src": src}, defines={"TAPS": 1},
-                                               base=HERE / "shaders"), repeats)
+        return timed(gpu, lambda: ctx.run_pass("gather16.glsl", dst, inputs={"src": src}, defines={"TAPS": 1}),
+                     repeats)
     finally:
-        src.release()
-        dst.release()
+        ctx.close()
 
 
 # -- the plain moderngl runner ----------------------------------------------------------------------------
@@ -279,18 +281,18 @@ def main() -> None:
             times = node_times(sessions["demo"], args.repeats)
             passes = len(glare.plan_glare((w, h), **dict(DEFAULTS, **config)))
             results.append((config, passes, times.median, errors["demo"], errors["lights"]))
-        gpu = sessions["demo"].gpu
+        gpu, sessions_mode = sessions["demo"].gpu, sessions["demo"].pass_mode
         info = machine_info(gpu)
         for pin in GRID:
             sessions["demo"].set(f"glare.{pin}", DEFAULTS[pin])
         default_time = node_times(sessions["demo"], args.repeats)
-        floor = copy_floor(gpu, scenes["demo"], args.repeats)
+        floor = copy_floor(gpu, sessions_mode, scenes["demo"], args.repeats)
         plain_table = plain_comparison(gpu, scenes["demo"], Path(tmp), w, h, args.repeats)
         for s in sessions.values():
             s.close()
     front = pareto([(r[2], r[3]) for r in results])
     is_default = [all(DEFAULTS[k] == v for k, v in r[0].items()) for r in results]
-    table = Table(f"Glare at {w}x{h} ({gpu.pass_mode} passes): time and relative RMSE against the ideal glare, "
+    table = Table(f"Glare at {w}x{h} ({sessions_mode} passes): time and relative RMSE against the ideal glare, "
                   f"median of {args.repeats}",
                   ["resolution", "levels", "streak samples", "passes", "ms", "RMSE demo (tuned)",
                    "RMSE lights (held out)", "Pareto (demo)", "default"])

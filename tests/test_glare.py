@@ -12,6 +12,7 @@ from mre_graph.resources import resource_dir
 from mre_graph.session import Session
 
 from mre_graph import Sample
+from mre_graph.context import EvalContext
 
 from conftest import rng
 from glare_reference import bright, reference_glare, run_pass
@@ -92,13 +93,14 @@ def test_each_pass_matches_its_reference(gpu, mode, size, pins):
     plan = plan_glare(size, **dict(DEFAULTS, threshold=0.2, intensity=0.5, streak_intensity=0.5, **pins),
                       glare_output=True)
     filtering = 1e-6 if gpu.software else 2 ** -8
-    textures = {"input": gpu.upload(img, "rgba32f")}
+    ctx = EvalContext.standalone(gpu, mode)
+    textures = {"input": ctx.upload(img, "rgba32f")}
     try:
         for p in plan:
             for name in p.targets:
-                textures[name] = gpu.texture(p.size, "rgba32f" if name in ("output", "glare") else "rgba16f")
-            gpu.run_pass(p.shader, [textures[n] for n in p.targets],
-                         {k: Sample(textures[v]) for k, v in p.inputs.items()}, p.uniforms, p.defines, mode=mode)
+                textures[name] = ctx.texture(p.size, "rgba32f" if name in ("output", "glare") else "rgba16f")
+            ctx.run_pass(p.shader, [textures[n] for n in p.targets],
+                         {k: Sample(textures[v]) for k, v in p.inputs.items()}, p.uniforms, p.defines)
             seen = {v: textures[v].read()[::-1, :, :3].astype(np.float64) for v in p.inputs.values()}
             for name, ref in run_pass(p, seen).items():
                 got = textures[name].read()[::-1, :, :3]
@@ -106,8 +108,7 @@ def test_each_pass_matches_its_reference(gpu, mode, size, pins):
                 bound = rounding * np.abs(ref) + filtering * np.abs(ref).max() + 1e-30
                 assert np.all(np.abs(got - ref) <= bound), (p.shader, name, np.abs(got - ref).max())
     finally:
-        for tex in textures.values():
-            tex.release()
+        ctx.close()
 
 
 def test_compute_and_fragment_agree(tmp_path, gpu):
