@@ -140,14 +140,53 @@ def relative_rmse(got: np.ndarray, ideal: np.ndarray) -> float:
 
 # -- timing ---------------------------------------------------------------------------------------------
 
-def node_times(session: Session, repeats: int) -> Samples:
+def node_times(session: Session, repeats: int, warmup: int = 1) -> Samples:
     times = Samples()
-    for i in range(repeats + 2):
+    for i in range(repeats + warmup):
         session.invalidate("glare")
         session.render("output")
-        if i >= 2:
+        if i >= warmup:
             times.values.append(session.stats.times_ms["glare"])
     return times
+
+
+def set_config(session: Session, config: dict) -> None:
+    for pin, value in config.items():
+        session.set(f"glare.{pin}", value)
+
+
+def config_error(session: Session, config: dict, ideal: np.ndarray) -> float:
+    set_config(session, config)
+    return relative_rmse(session.render("glare")[..., :3].astype(np.float64), ideal)
+
+
+def round_robin(session: Session, configs: list[dict], repeats: int) -> list[Samples]:
+    """Each round times every configuration once (after an untimed run that settles its
+    textures): on a shared machine a burst of load then hits all configurations alike."""
+    times = [Samples() for _ in configs]
+    for _ in range(repeats):
+        for config, samples in zip(configs, times):
+            set_config(session, config)
+            samples.values += node_times(session, 1).values
+    return times
+
+
+def plan_cost(size: tuple[int, int], config: dict) -> tuple[int, float]:
+    """Passes and texture reads (millions) of a configuration: a device-independent cost."""
+    taps = {"glare_down.glsl": 4, "glare_up.glsl": 10}
+    reads = 0
+    plan = glare.plan_glare(size, **dict(DEFAULTS, **config))
+    for p in plan:
+        if p.shader == "glare_bright.glsl":
+            per_pixel = (2 * p.defines["FACTOR"]) ** 2
+        elif p.shader == "glare_streak.glsl":
+            per_pixel = p.defines["SAMPLES"] * (p.defines["COUNT"] if p.defines["STAGE"] == 2 else 1)
+        elif p.shader == "glare_composite.glsl":
+            per_pixel = 2 + int(p.defines["HAS_STREAKS"])
+        else:
+            per_pixel = taps[p.shader]
+        reads += per_pixel * p.size[0] * p.size[1]
+    return len(plan), reads / 1e6
 
 
 def timed(gpu, fn, repeats: int) -> Samples:
@@ -162,16 +201,23 @@ def timed(gpu, fn, repeats: int) -> Samples:
     return measure(fn, repeats=repeats, warmup=2, sync=gpu.finish)
 
 
-def copy_floor(gpu, mode: str, image: np.ndarray, repeats: int) -> Samples:
+def against_floor(session: Session, image: np.ndarray, repeats: int) -> tuple[Samples, Samples]:
+    """The node at its current pins and the bandwidth floor (a one-tap copy of the same image
+    on the same pass mode), interleaved."""
+    gpu = session.gpu
     gpu.shaders.add_path(HERE / "shaders")
-    ctx = EvalContext.standalone(gpu, mode)
+    ctx = EvalContext.standalone(gpu, session.pass_mode)
     src = ctx.upload(image.astype(np.float32), "rgba16f")
     dst = ctx.texture(src.size, "rgba16f")
+    node, floor = Samples(), Samples()
     try:
-        return timed(gpu, lambda: ctx.run_pass("gather16.glsl", dst, inputs={"src": src}, defines={"TAPS": 1}),
-                     repeats)
+        for _ in range(repeats):
+            node.values += node_times(session, 1).values
+            floor.values += timed(gpu, lambda: ctx.run_pass("gather16.glsl", dst, inputs={"src": src},
+                                                            defines={"TAPS": 1}), 1).values
     finally:
         ctx.close()
+    return node, floor
 
 
 # -- the plain moderngl runner ----------------------------------------------------------------------------
@@ -270,37 +316,31 @@ def main() -> None:
             write_exr(Path(tmp) / f"{name}.exr", img.astype(np.float32), half=True)
             sessions[name] = Session.from_text(PATCH.format(w=w, h=h, file=f"{name}.exr"), base_dir=Path(tmp),
                                                profile=True)
-        results = []
-        for values in itertools.product(*GRID.values()):
-            config = dict(zip(GRID, values))
-            errors = {}
-            for name, s in sessions.items():
-                for pin, value in config.items():
-                    s.set(f"glare.{pin}", value)
-                errors[name] = relative_rmse(s.render("glare")[..., :3].astype(np.float64), ideals[name])
-            times = node_times(sessions["demo"], args.repeats)
-            passes = len(glare.plan_glare((w, h), **dict(DEFAULTS, **config)))
-            results.append((config, passes, times.median, errors["demo"], errors["lights"]))
+        configs = [dict(zip(GRID, values)) for values in itertools.product(*GRID.values())]
+        errors = [{name: config_error(s, config, ideals[name]) for name, s in sessions.items()} for config in configs]
+        times = round_robin(sessions["demo"], configs, args.repeats)
+        results = [(c, *plan_cost((w, h), c), t.median, e["demo"], e["lights"])
+                   for c, t, e in zip(configs, times, errors)]
         gpu, sessions_mode = sessions["demo"].gpu, sessions["demo"].pass_mode
         info = machine_info(gpu)
         for pin in GRID:
             sessions["demo"].set(f"glare.{pin}", DEFAULTS[pin])
-        default_time = node_times(sessions["demo"], args.repeats)
-        floor = copy_floor(gpu, sessions_mode, scenes["demo"], args.repeats)
+        default_time, floor = against_floor(sessions["demo"], scenes["demo"], args.repeats)
         plain_table = plain_comparison(gpu, scenes["demo"], Path(tmp), w, h, args.repeats)
         for s in sessions.values():
             s.close()
-    front = pareto([(r[2], r[3]) for r in results])
+    front = pareto([(r[3], r[4]) for r in results])
     is_default = [all(DEFAULTS[k] == v for k, v in r[0].items()) for r in results]
     table = Table(f"Glare at {w}x{h} ({sessions_mode} passes): time and relative RMSE against the ideal glare, "
                   f"median of {args.repeats}",
-                  ["resolution", "levels", "streak samples", "passes", "ms", "RMSE demo (tuned)",
+                  ["resolution", "levels", "streak samples", "passes", "M reads", "ms", "RMSE demo (tuned)",
                    "RMSE lights (held out)", "Pareto (demo)", "default"])
-    for r, on_front, default in sorted(zip(results, front, is_default), key=lambda x: x[0][2]):
+    for r, on_front, default in sorted(zip(results, front, is_default), key=lambda x: x[0][3]):
         c = r[0]
-        table.add(c["resolution"], c["levels"], c["streak_samples"], r[1], r[2], r[3], r[4],
+        table.add(c["resolution"], c["levels"], c["streak_samples"], r[1], r[2], r[3], r[4], r[5],
                   "*" if on_front else "", "default" if default else "")
-    table.notes.append(f"timing: {gpu.timer_kind}; other pins at their defaults ({DEFAULTS['streaks']} streaks)")
+    table.notes.append(f"timing: {gpu.timer_kind}, configurations timed round-robin; other pins at their defaults "
+                       f"({DEFAULTS['streaks']} streaks); M reads: texels read by all passes, millions")
     speed = Table(f"Glare defaults at {w}x{h} against the bandwidth floor",
                   ["what", "median ms", "min ms", "max ms", "x floor"])
     speed.add("Glare node, defaults", default_time.median, default_time.min, default_time.max,
@@ -342,10 +382,10 @@ def plain_glare_image(plain: PlainGlare) -> np.ndarray:
 
 
 def plot(results, front, is_default, path: Path) -> None:
-    series = {res: [(r[2], r[3], "default" if d else "") for r, d in zip(results, is_default)
+    series = {res: [(r[3], r[4], "default" if d else "") for r, d in zip(results, is_default)
                     if r[0]["resolution"] == res] for res in GRID["resolution"]}
     plot_tradeoff(series, path, "Glare time (ms)", "relative RMSE against the ideal glare (demo scene)",
-                  "Glare: speed against error", front=[(r[2], r[3]) for r, on in zip(results, front) if on])
+                  "Glare: speed against error", front=[(r[3], r[4]) for r, on in zip(results, front) if on])
 
 
 if __name__ == "__main__":
