@@ -319,7 +319,7 @@ def main() -> None:
         configs = [dict(zip(GRID, values)) for values in itertools.product(*GRID.values())]
         errors = [{name: config_error(s, config, ideals[name]) for name, s in sessions.items()} for config in configs]
         times = round_robin(sessions["demo"], configs, args.repeats)
-        results = [(c, *plan_cost((w, h), c), t.median, e["demo"], e["lights"])
+        results = [(c, *plan_cost((w, h), c), t.min, t.median, e["demo"], e["lights"])
                    for c, t, e in zip(configs, times, errors)]
         gpu, sessions_mode = sessions["demo"].gpu, sessions["demo"].pass_mode
         info = machine_info(gpu)
@@ -329,18 +329,21 @@ def main() -> None:
         plain_table = plain_comparison(gpu, scenes["demo"], Path(tmp), w, h, args.repeats)
         for s in sessions.values():
             s.close()
-    front = pareto([(r[3], r[4]) for r in results])
+    front = pareto([(r[3], r[5]) for r in results])
     is_default = [all(DEFAULTS[k] == v for k, v in r[0].items()) for r in results]
     table = Table(f"Glare at {w}x{h} ({sessions_mode} passes): time and relative RMSE against the ideal glare, "
                   f"median of {args.repeats}",
-                  ["resolution", "levels", "streak samples", "passes", "M reads", "ms", "RMSE demo (tuned)",
+                  ["resolution", "levels", "streak samples", "passes", "M reads", "min ms", "median ms",
+                   "RMSE demo (tuned)",
                    "RMSE lights (held out)", "Pareto (demo)", "default"])
     for r, on_front, default in sorted(zip(results, front, is_default), key=lambda x: x[0][3]):
         c = r[0]
-        table.add(c["resolution"], c["levels"], c["streak_samples"], r[1], r[2], r[3], r[4], r[5],
+        table.add(c["resolution"], c["levels"], c["streak_samples"], r[1], r[2], r[3], r[4], r[5], r[6],
                   "*" if on_front else "", "default" if default else "")
-    table.notes.append(f"timing: {gpu.timer_kind}, configurations timed round-robin; other pins at their defaults "
-                       f"({DEFAULTS['streaks']} streaks); M reads: texels read by all passes, millions")
+    table.notes.append(f"timing: {gpu.timer_kind}, configurations timed round-robin; the Pareto front is taken on "
+                       f"the min (the run least disturbed by other load on a shared machine) and the demo RMSE")
+    table.notes.append(f"other pins at their defaults ({DEFAULTS['streaks']} streaks); M reads: texels read by "
+                       f"all passes, in millions (a device-independent cost)")
     speed = Table(f"Glare defaults at {w}x{h} against the bandwidth floor",
                   ["what", "median ms", "min ms", "max ms", "x floor"])
     speed.add("Glare node, defaults", default_time.median, default_time.min, default_time.max,
@@ -382,10 +385,10 @@ def plain_glare_image(plain: PlainGlare) -> np.ndarray:
 
 
 def plot(results, front, is_default, path: Path) -> None:
-    series = {res: [(r[3], r[4], "default" if d else "") for r, d in zip(results, is_default)
+    series = {res: [(r[3], r[5], "default" if d else "") for r, d in zip(results, is_default)
                     if r[0]["resolution"] == res] for res in GRID["resolution"]}
-    plot_tradeoff(series, path, "Glare time (ms)", "relative RMSE against the ideal glare (demo scene)",
-                  "Glare: speed against error", front=[(r[3], r[4]) for r, on in zip(results, front) if on])
+    plot_tradeoff(series, path, "Glare time, min of the runs (ms)", "relative RMSE against the ideal glare (demo)",
+                  "Glare: speed against error", front=[(r[3], r[5]) for r, on in zip(results, front) if on])
 
 
 if __name__ == "__main__":

@@ -9,9 +9,10 @@ queued in front of the luminance nodes, as a render would queue it). Per path:
   median over --repeats frames: Luminance (the reduction chain to 1x1) and Adaptation
   (one 1x1 pass) on the GPU path; Luminance, Pipet (a gather and a read-back), Split and
   Adaptation (float maths) on the Pipet path; also Luminance in `percentile` mode.
-- CPU time of the frame without profiling: how long the scheduler takes to return. The
-  GPU path only submits; the Pipet read-back waits for everything queued before it (the
-  stall), which is reported separately as the Pipet node's CPU time.
+- CPU time of the frame without profiling: how long the scheduler takes to return. On a
+  GPU the GPU-resident path only submits; the Pipet read-back waits for everything queued
+  before it (the stall), reported separately as the Pipet node's CPU time. (On llvmpipe
+  the driver renders during the calls, so there both frames include the rendering.)
 """
 from __future__ import annotations
 
@@ -111,8 +112,10 @@ def main() -> None:
     info = machine_info(gpu)
     gpu_table.notes.append(f"timing: {gpu.timer_kind}; the Exposure node in front is not counted")
     gpu_table.notes.append("goal on an H100 at 1920x1080: Luminance + Adaptation <= 0.05 ms on the GPU-resident path")
-    cpu_table.notes.append("frame: the scheduler's evaluate() call, which returns once the GPU-resident path is "
-                           "submitted; the Pipet read-back waits for the GPU to finish what was queued")
+    cpu_table.notes.append("frame: the scheduler's evaluate() call. On a GPU it returns once the GPU-resident path "
+                           "is submitted, while the Pipet read-back waits for the GPU to finish what was queued; "
+                           "on llvmpipe the driver renders while the calls are made, so both paths pay the "
+                           "rendering in the frame and the stall is only the read-back itself")
     write_report(f"luminance-{machine_tag(info)}", [gpu_table, cpu_table], info, args.out)
 
 

@@ -43,7 +43,7 @@ def level_sizes(size: tuple[int, int], factor: int, levels: int) -> list[tuple[i
 def streak_level(length_px: float, factor: int, samples: int) -> int:
     """The finest level whose texels are no smaller than the streak's tap spacing."""
     spacing = length_px / (factor * samples * samples)
-    return max(0, math.ceil(math.log2(spacing))) if spacing > 1.0 else 0
+    return math.ceil(math.log2(spacing)) if spacing > 1.0 else 0
 
 
 def streak_directions(count: int, angle: float) -> list[tuple[float, float]]:
@@ -110,11 +110,11 @@ class Glare(Node):
     ``levels`` levels from half resolution down, each half the size of the one before;
     going back up, each level keeps (1 - ``radius``) of itself and ``radius`` of the wider
     result. ``resolution: quarter`` skips the half-resolution level (its share goes to the
-    next): the same spread, less fine detail, about half the cost. ``streaks`` > 0 adds that many rays from each bright spot
-    (``streak_angle``, ``streak_length`` as a fraction of the image height,
-    ``streak_attenuation`` the weight at a ray's end relative to its start), two passes
-    of ``streak_samples`` taps each. output = input + tint * (intensity * bloom +
-    streak_intensity * streaks).
+    next): the same spread, less fine detail, about half the cost. ``streaks`` > 0 adds
+    that many rays from each bright spot (``streak_angle``, ``streak_length`` as a
+    fraction of the image height, ``streak_attenuation`` the weight at a ray's end
+    relative to its start), two passes of ``streak_samples`` taps each.
+    output = input + tint * (intensity * bloom + streak_intensity * streaks).
 
     Every filter is a normalised non-negative kernel, so the added light is bounded:
     per pixel, glare <= (intensity + streak_intensity) * max(tint) * clamp, and its mean
@@ -129,7 +129,7 @@ class Glare(Node):
                   doc="brightest value (max channel) entering the glare: bounds fireflies")
     resolution = Input("enum", "quarter", choices=tuple(RESOLUTIONS),
                        doc="size of the first level computed (quarter: the half-size level is skipped)")
-    levels = Input("int", 6, min=1, max=16,
+    levels = Input("int", 8, min=1, max=16,
                    doc="bloom levels from half size down, each half the size of the one before")
     radius = Input("float", 0.7, min=0.0, max=1.0,
                    doc="spread: the share of the wider levels at each level (0: only the first level)")
