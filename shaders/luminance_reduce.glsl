@@ -14,21 +14,23 @@ const float MRE_NO_MIN = 3.0e38;
 vec4 reduce_block(ivec2 pixel) {
     ivec2 size = textureSize(src, 0);
     ivec2 origin = pixel * BLOCK;
-    ivec2 end = min(origin + BLOCK, size);
     float logSum = 0.0, count = 0.0, lo = MRE_NO_MIN, hi = 0.0;
-    for (int y = origin.y; y < end.y; ++y) {
-        for (int x = origin.x; x < end.x; ++x) {
-            vec4 t = texelFetch(src, ivec2(x, y), 0);
+    // constant bounds (unrolled); texels past the right and top edges count for nothing
+    for (int y = 0; y < BLOCK; ++y) {
+        for (int x = 0; x < BLOCK; ++x) {
+            ivec2 p = origin + ivec2(x, y);
+            bool inside = p.x < size.x && p.y < size.y;
+            vec4 t = texelFetch(src, min(p, size - 1), 0);
 #if FROM_IMAGE
             float L = mre_luminance(t.rgb);
-            if (!mre_finite(L)) continue;
+            if (!inside || !mre_finite(L)) continue;
             L = max(L, 0.0);
             logSum += log(L + epsilon);
             count += 1.0;
             lo = min(lo, L);
             hi = max(hi, L);
 #else
-            if (t.y == 0.0) continue;  // an empty block (all of it skipped)
+            if (!inside || t.y == 0.0) continue;  // outside, or an empty block (all of it skipped)
             logSum += t.x * t.y;
             count += t.y;
             lo = min(lo, t.z);
