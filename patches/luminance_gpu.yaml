@@ -4,8 +4,9 @@ description: >
   (a 1x1 texture) is adapted by one tiny pass, and a FrameDelay carries the 1x1
   texture to the next frame; nothing is read back, nothing stalls. The sun brightens
   and dims over four seconds; `luminance` (1x1, value in .r) is what a tone mapper's
-  `luminance_texture` pin takes.
-settings: {size: [640, 360], fps: 30, frames: 120}
+  `luminance_texture` pin takes. See it over four seconds:
+  mre render luminance_gpu.yaml --frames 120 --output luminance -o lum.exr
+settings: {size: [640, 360], fps: 30}
 nodes:
   scene: {type: DemoScene}
   camera: {type: Camera, position: [7, 4.5, 9], target: [0, 0.8, 0], fov: 38}

@@ -4,8 +4,9 @@ description: >
   reduced to 1x1 on the GPU, read back by a Pipet (a stall each frame), split to a
   float and adapted; a FrameDelay carries last frame's value. The sun brightens and
   dims over four seconds; `luminance` follows it with eye-like lag. The adapted value
-  is what a tone mapper's `luminance` pin takes.
-settings: {size: [640, 360], fps: 30, frames: 120}
+  is what a tone mapper's `luminance` pin takes. See it over four seconds:
+  mre render luminance_pipet.yaml --frames 120 --output luminance -o lum.exr
+settings: {size: [640, 360], fps: 30}
 nodes:
   scene: {type: DemoScene}
   camera: {type: Camera, position: [7, 4.5, 9], target: [0, 0.8, 0], fov: 38}

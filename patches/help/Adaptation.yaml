@@ -4,7 +4,7 @@ description: >
   the adapted luminance (shown as a flat swatch) catches up with a brightening in about
   a second and with a darkening in about three. Render a sequence to see it:
   mre render Adaptation.yaml -o a.png --frames 120.
-settings: {size: [320, 180], fps: 30, frames: 120}
+settings: {size: [320, 180], fps: 30}
 nodes:
   wave: {type: LFO, period: 4, shape: square}
   scale: {type: Math, op: multiply, b: 0.95}
