@@ -88,7 +88,9 @@ def test_render_dump(mre, simple, tmp_path):
 
 
 def test_value_output_cannot_be_written(mre, simple, tmp_path):
-    assert_one_line_error(mre("render", simple, "--output", "wave"), "output 'wave' is a value")
+    r = mre("render", simple, "--output", "all", "-o", "out.png")  # 'image' is a texture, 'wave' is not
+    assert_one_line_error(r, "output 'wave' gives a float, not an image")
+    assert list(tmp_path.glob("out*")) == []  # checked before anything was written
 
 
 def test_validate_nodes_graph_schema(mre, simple, tmp_path):
@@ -196,7 +198,7 @@ def test_several_errors_one_line_each(mre, tmp_path):
     (["render", "{p}", "--set", "exp.stops"], ["NODE.PIN=VALUE"]),
     (["render", "{p}", "--set", "nope.stops=1"], ["no node 'nope'"]),
     (["render", "{p}", "--set", "exp.stop=1"], ["no input pin 'stop'"]),
-    (["render", "{p}", "--set", "exp.stops=[1, "], ["not valid YAML"]),
+    (["render", "{p}", "--set", "exp.stops=[1, "], ["not valid: YAML syntax error"]),
     (["render", "{p}", "--size", "0x10"], ["bad size '0x10'"]),
     (["render", "{p}", "--size", "big"], ["bad size 'big'"]),
     (["render", "{p}", "--frames", "5:2"], ["bad frames"]),
