@@ -15,16 +15,15 @@ of the Glare node's added light. Times: the Glare node as the scheduler times no
 (timer queries on GPUs, wall clock after glFinish on llvmpipe), median of --repeats.
 
 Also measured at --size: the bandwidth floor (a one-tap copy pass of the same image: any
-additive full-resolution effect must read and write that much) and, on the same context,
-a plain moderngl script running the node's shaders through its own minimal wrapper
-(fragment passes, textures made once, no pool, no scheduler).
+additive full-resolution effect must read and write that much) and, on the same context
+and in the same pass mode, a plain moderngl script running the node's plan of shaders
+(benchmarks/plain_moderngl.py: textures made once, no pool, no scheduler).
 """
 from __future__ import annotations
 
 import argparse
 import importlib
 import itertools
-import re
 import sys
 import tempfile
 import time
@@ -35,8 +34,10 @@ import numpy as np
 HERE = Path(__file__).parent
 ROOT = HERE.parent
 sys.path.insert(0, str(ROOT / "tests"))
+sys.path.insert(0, str(HERE))
 
 from glare_reference import bright  # noqa: E402
+from plain_moderngl import PlainPass, texture  # noqa: E402
 
 from mre_graph.context import EvalContext  # noqa: E402
 from mre_graph.benchmark import Samples, Table, machine_info, machine_tag, measure, plot_tradeoff, write_report  # noqa: E402,E501
@@ -222,77 +223,38 @@ def against_floor(session: Session, image: np.ndarray, repeats: int) -> tuple[Sa
 
 # -- the plain moderngl runner ----------------------------------------------------------------------------
 
-PLAIN_VERTEX = """#version 330
-void main() {
-    gl_Position = vec4(float((gl_VertexID & 1) * 4 - 1), float((gl_VertexID >> 1) * 4 - 1), 0.0, 1.0);
-}
-"""
-
-
-def plain_fragment(name: str, defines: dict, outputs: int) -> str:
-    """#version, defines, the pass file with its includes pasted in, and a main() writing its outputs."""
-    def expand(path: Path) -> str:
-        return re.sub(r'^#include "([^"]+)"', lambda m: expand(path.parent / m.group(1)), path.read_text(),
-                      flags=re.M)
-    head = "#version 330\n" + "".join(f"#define {k} {int(v) if isinstance(v, bool) else v}\n"
-                                      for k, v in defines.items())
-    outs = "".join(f"layout(location = {i}) out vec4 o{i};\n" for i in range(outputs))
-    call = "o0 = mre_pixel(p);" if outputs == 1 else f"mre_pixel(p, {', '.join(f'o{i}' for i in range(outputs))});"
-    return (f"{head}uniform ivec2 mre_size;\n{expand(ROOT / 'shaders' / name)}\n{outs}"
-            f"void main() {{ ivec2 p = ivec2(gl_FragCoord.xy); {call} }}\n")
-
-
 class PlainGlare:
-    """The node's plan on bare moderngl: programs, textures and framebuffers made once."""
+    """The node's plan on bare moderngl (benchmarks/plain_moderngl.py): programs, textures
+    and framebuffers made once, bilinear textures, no pool and no scheduler."""
 
-    def __init__(self, ctx, image: np.ndarray, pins: dict):
-        import moderngl
-        self.ctx = ctx
+    def __init__(self, ctx, image: np.ndarray, pins: dict, mode: str):
         h, w = image.shape[:2]
-        self.plan = glare.plan_glare((w, h), **pins)
-        self.textures = {"input": ctx.texture((w, h), 4, np.ascontiguousarray(image[::-1], "f2").tobytes(),
-                                              dtype="f2")}
-        self.sampler = ctx.sampler(filter=(moderngl.LINEAR, moderngl.LINEAR), repeat_x=False, repeat_y=False)
+        self.ctx = ctx
+        self.textures = {"input": texture(ctx, (w, h), 4, "f2", "linear", image.astype(np.float32))}
         self.steps = []
-        for p in self.plan:
+        for p in glare.plan_glare((w, h), **pins):
             for name in p.targets:
-                self.textures[name] = ctx.texture(p.size, 4, dtype="f2")
-            prog = ctx.program(vertex_shader=PLAIN_VERTEX, fragment_shader=plain_fragment(p.shader, p.defines,
-                                                                                         len(p.targets)))
-            fbo = ctx.framebuffer([self.textures[n] for n in p.targets])
-            for name, value in dict(p.uniforms, mre_size=p.size).items():
-                if name not in prog:
-                    continue
-                if isinstance(value, list):
-                    prog[name].write(np.asarray(value, "f4").tobytes())
-                else:
-                    prog[name].value = value
-            units = []
-            for unit, (sampler, tex) in enumerate(p.inputs.items()):
-                if sampler in prog:
-                    prog[sampler].value = unit
-                units.append(self.textures[tex])
-            self.steps.append((fbo, units, ctx.vertex_array(prog, [])))
+                self.textures[name] = texture(ctx, p.size, 4, "f2", "linear")
+            defines = {k: int(v) if isinstance(v, bool) else v for k, v in p.defines.items()}
+            program = PlainPass(ctx, p.shader, len(p.targets), mode, defines, ["rgba16f"] * len(p.targets))
+            self.steps.append((program, [self.textures[n] for n in p.targets],
+                               {sampler: self.textures[name] for sampler, name in p.inputs.items()}, p.uniforms))
 
     def run(self) -> None:
-        for fbo, units, vao in self.steps:
-            fbo.use()
-            for unit, tex in enumerate(units):
-                tex.use(location=unit)
-                self.sampler.use(location=unit)
-            vao.render(vertices=3)
+        for program, outputs, inputs, uniforms in self.steps:
+            program.run(outputs, inputs, uniforms)
 
-    def read_output(self) -> np.ndarray:
-        out = np.frombuffer(self.textures["output"].read(), "f2").reshape(self.textures["output"].height, -1, 4)
-        return out[::-1].astype(np.float64)
+    def output(self) -> np.ndarray:
+        tex = self.textures["output"]
+        return np.frombuffer(tex.read(), "f2").reshape(tex.height, tex.width, 4)[::-1, :, :3].astype(np.float32)
 
     def release(self) -> None:
-        for fbo, _, vao in self.steps:
-            fbo.release()
-            vao.release()
+        for program, _, _, _ in self.steps:
+            for obj in (program.program, getattr(program, "vao", None), program.fbo):
+                if obj is not None:
+                    obj.release()
         for tex in self.textures.values():
             tex.release()
-        self.sampler.release()
 
 
 # -- the run ------------------------------------------------------------------------------------------------
@@ -326,7 +288,7 @@ def main() -> None:
         for pin in GRID:
             sessions["demo"].set(f"glare.{pin}", DEFAULTS[pin])
         default_time, floor = against_floor(sessions["demo"], scenes["demo"], args.repeats)
-        plain_table = plain_comparison(gpu, scenes["demo"], Path(tmp), w, h, args.repeats)
+        plain_table = plain_comparison(gpu, scenes["demo"], Path(tmp), w, h, sessions_mode, args.repeats)
         for s in sessions.values():
             s.close()
     front = pareto([(r[3], r[5]) for r in results])
@@ -355,33 +317,28 @@ def main() -> None:
     plot(results, front, is_default, Path(args.out) / f"{name}.png")
 
 
-def plain_comparison(gpu, image: np.ndarray, tmp: Path, w: int, h: int, repeats: int) -> Table:
-    """The node (fragment passes) and the plain moderngl runner, interleaved on one context."""
+def plain_comparison(gpu, image: np.ndarray, tmp: Path, w: int, h: int, mode: str, repeats: int) -> Table:
+    """The node and the plain moderngl runner in the same pass mode, interleaved on one context."""
     session = Session.from_text(PATCH.format(w=w, h=h, file="demo.exr"), base_dir=tmp, profile=True,
-                                pass_mode="fragment")
-    plain = PlainGlare(gpu.ctx, image, DEFAULTS)
+                                pass_mode=mode)
+    plain = PlainGlare(gpu.ctx, image, DEFAULTS, mode)
     node, bare = Samples(), Samples()
     try:
-        agreement = float(np.abs(plain_glare_image(plain) - session.render("output")[..., :3]).max())
+        plain.run()
+        agreement = float(np.abs(plain.output() - session.render("output")[..., :3]).max())
         for _ in range(repeats):
             node.values += node_times(session, 1).values
             bare.values += timed(gpu, plain.run, 1).values
     finally:
         plain.release()
         session.close()
-    table = Table(f"Glare defaults at {w}x{h}, fragment passes: the node against a plain moderngl script",
-                  ["runner", "median ms", "min ms", "max ms", "x plain"])
-    table.add("plain moderngl (same shaders and plan)", bare.median, bare.min, bare.max, 1.0)
-    table.add("Glare node", node.median, node.min, node.max, node.median / bare.median)
+    table = Table(f"Glare defaults at {w}x{h}, {mode} passes: the node against a plain moderngl script",
+                  ["runner", "median ms", "min ms", "max ms", "x plain (median)", "x plain (min)"])
+    table.add("plain moderngl (same shaders and plan)", bare.median, bare.min, bare.max, 1.0, 1.0)
+    table.add("Glare node", node.median, node.min, node.max, node.median / bare.median, node.min / bare.min)
     table.notes.append(f"interleaved, {repeats} samples each; largest difference between their images: {agreement:.3g}")
     table.notes.append("goal on the CPU (llvmpipe): <= 1.5x the plain script")
     return table
-
-
-def plain_glare_image(plain: PlainGlare) -> np.ndarray:
-    plain.run()
-    plain.ctx.finish()
-    return plain.read_output()[..., :3]
 
 
 def plot(results, front, is_default, path: Path) -> None:
