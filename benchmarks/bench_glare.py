@@ -162,13 +162,15 @@ def config_error(session: Session, config: dict, ideal: np.ndarray) -> float:
 
 
 def round_robin(session: Session, configs: list[dict], repeats: int) -> list[Samples]:
-    """Each round times every configuration once (after an untimed run that settles its
-    textures): on a shared machine a burst of load then hits all configurations alike."""
+    """Each round times every configuration once, in a shuffled order (after an untimed run
+    that settles its textures): on a shared machine a burst of load then hits all
+    configurations alike, and each one's least-disturbed run is comparable."""
     times = [Samples() for _ in configs]
+    order = np.random.default_rng(0)
     for _ in range(repeats):
-        for config, samples in zip(configs, times):
-            set_config(session, config)
-            samples.values += node_times(session, 1).values
+        for i in order.permutation(len(configs)):  # a fresh order each round: no config always follows another
+            set_config(session, configs[i])
+            times[i].values += node_times(session, 1).values
     return times
 
 

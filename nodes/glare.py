@@ -129,7 +129,7 @@ class Glare(Node):
                   doc="brightest value (max channel) entering the glare: bounds fireflies")
     resolution = Input("enum", "quarter", choices=tuple(RESOLUTIONS),
                        doc="size of the first level computed (quarter: the half-size level is skipped)")
-    levels = Input("int", 8, min=1, max=16,
+    levels = Input("int", 6, min=1, max=16,
                    doc="bloom levels from half size down, each half the size of the one before")
     radius = Input("float", 0.7, min=0.0, max=1.0,
                    doc="spread: the share of the wider levels at each level (0: only the first level)")

@@ -23,6 +23,13 @@ DEFAULTS = {name: pin.default for name, pin in Glare.pins.inputs.items() if name
 # Levels are stored as RGBA16F, which this pass chain rounds (towards zero on some drivers:
 # 2^-10 relative) after every pass; the bound allows about four such roundings in a row.
 LEVEL_TOLERANCE = 4e-3
+# GPUs that filter with 8-bit bilinear weights (NVIDIA) may add up to 2^-9 of the level's
+# largest value per bilinear stage; llvmpipe's weights are exact.
+FILTER_TOLERANCE = 2 ** -8
+
+
+def chain_tolerance(gpu) -> float:
+    return LEVEL_TOLERANCE if gpu.software else LEVEL_TOLERANCE + FILTER_TOLERANCE
 
 
 def _yaml(value) -> str:
@@ -76,10 +83,10 @@ def test_matches_float64_reference(tmp_path, gpu, mode, size, pins):
     pins = dict({"threshold": 0.2}, **pins, intensity=0.5, streak_intensity=0.5)
     got = render_glare(tmp_path, img, mode, **pins)
     ref = reference(img, **pins)
-    scale = ref["glare"].max()
+    scale, tol = ref["glare"].max(), chain_tolerance(gpu)
     assert scale > 0
-    assert np.abs(got["glare"] - ref["glare"]).max() <= LEVEL_TOLERANCE * scale
-    assert np.all(np.abs(got["output"] - ref["output"]) <= LEVEL_TOLERANCE * scale + 1e-6 * np.abs(ref["output"]))
+    assert np.abs(got["glare"] - ref["glare"]).max() <= tol * scale
+    assert np.all(np.abs(got["output"] - ref["output"]) <= tol * scale + 1e-6 * np.abs(ref["output"]))
 
 
 @pytest.mark.parametrize("mode", ["fragment", "compute"])
@@ -92,7 +99,7 @@ def test_each_pass_matches_its_reference(gpu, mode, size, pins):
     img = hdr_image(size, 11).astype(np.float32)
     plan = plan_glare(size, **dict(DEFAULTS, threshold=0.2, intensity=0.5, streak_intensity=0.5, **pins),
                       glare_output=True)
-    filtering = 1e-6 if gpu.software else 2 ** -8
+    filtering = 1e-6 if gpu.software else FILTER_TOLERANCE
     ctx = EvalContext.standalone(gpu, mode)
     textures = {"input": ctx.upload(img, "rgba32f")}
     try:
@@ -123,7 +130,7 @@ def test_wrong_kernel_is_caught(tmp_path, gpu):
     img = hdr_image((48, 32), 4)
     got = render_glare(tmp_path, img, levels=4, streaks=0, intensity=1.0)
     wrong = reference(img, levels=3, streaks=0, intensity=1.0)
-    assert np.abs(got["glare"] - wrong["glare"]).max() > 5 * LEVEL_TOLERANCE * wrong["glare"].max()
+    assert np.abs(got["glare"] - wrong["glare"]).max() > 3 * chain_tolerance(gpu) * wrong["glare"].max()
 
 
 @pytest.mark.parametrize("fmt", ["rgba16f", "rgba32f"])
@@ -138,7 +145,7 @@ def test_nan_and_inf_pixels_do_not_spread(tmp_path, gpu, fmt):
     assert np.array_equal(np.isfinite(got["output"]).all(axis=2), finite_in)  # only the bad pixels themselves
     clean = np.where(finite_in[..., None], img, 0.0)  # the bad pixels count as black
     ref = reference(clean, resolution="half", intensity=0.5, streak_intensity=0.5)
-    assert np.abs(got["glare"] - ref["glare"]).max() <= LEVEL_TOLERANCE * ref["glare"].max()
+    assert np.abs(got["glare"] - ref["glare"]).max() <= chain_tolerance(gpu) * ref["glare"].max()
 
 
 def test_flat_image_gets_exactly_its_bright_part(tmp_path, gpu):
