@@ -1,3 +1,4 @@
+# yaml-language-server: $schema=mre-patch.schema.json
 mre: 1
 description: >
   Glare on the demo scene: a glowing sphere (Constant_MRT, colour 20) and the sun's

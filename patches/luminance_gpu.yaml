@@ -1,3 +1,4 @@
+# yaml-language-server: $schema=mre-patch.schema.json
 mre: 1
 description: >
   Luminance adaptation that stays on the GPU: the demo scene's log-average luminance

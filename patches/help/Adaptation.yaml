@@ -1,3 +1,4 @@
+# yaml-language-server: $schema=../mre-patch.schema.json
 mre: 1
 description: >
   Adaptation: a grey that jumps between dark (0.05) and bright (1.0) every two seconds;

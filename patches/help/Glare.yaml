@@ -1,3 +1,4 @@
+# yaml-language-server: $schema=../mre-patch.schema.json
 mre: 1
 description: >
   Glare: three small lights on a dim checker floor bloom and streak; the red one is a

@@ -1,3 +1,4 @@
+# yaml-language-server: $schema=../mre-patch.schema.json
 mre: 1
 description: >
   Luminance: the log-average luminance of an HDR noise image (about 0.37 here) as a

@@ -1,3 +1,4 @@
+# yaml-language-server: $schema=../mre-patch.schema.json
 mre: 1
 description: >
   Split: a Pipet reads one pixel of a uv pattern (a vec4), Split takes its red
