@@ -182,6 +182,17 @@ class EvalContext:
         """An RGBA16F cube map from (6, n, n, 4) faces +X, -X, +Y, -Y, +Z, -Z (owned by the node)."""
         return self._own(self.gpu.cube_texture(faces, mipmaps))
 
+    def cube_texture_from(self, atlas: "Texture", mipmaps: bool = True) -> "OwnedTexture":
+        """A cube map from an n x 6n RGBA16F atlas of its faces, copied on the GPU (owned by the node)."""
+        return self._own(self.gpu.cube_texture_from(atlas, mipmaps))
+
+    def keep(self, texture: "Texture") -> "Texture":
+        """Keep a pooled texture as part of a value the node outputs (a cube map's harmonics, say):
+        it goes back to the pool when the node runs again or is dropped."""
+        if texture in self.record.acquired:
+            self.record.acquired.remove(texture)
+        return self._own(texture)
+
     def image_texture(self, rgba8: np.ndarray, srgb: bool = True, mipmaps: bool = True) -> "OwnedTexture":
         """A mip-mapped 8-bit texture from uint8 RGBA pixels, top row first (owned by the node)."""
         return self._own(self.gpu.image_texture(rgba8, srgb, mipmaps))

@@ -3,23 +3,26 @@ from __future__ import annotations
 
 import numpy as np
 
-from mre_graph import Input, Node, Output
+from mre_graph import Input, Node, Output, Sample
 from mre_graph.imageio import ImageError, read_image, srgb_to_linear
-from mre_graph.render.environment import Environment, face_directions, procedural_sky, sample_equirect
+from mre_graph.render.environment import Environment, face_directions, sample_equirect
 
 HALF_MAX = 65504.0
+SKY_EXPONENT = 0.6  # the gradient's horizon -> zenith shape: (up)^0.6
 FACES = ("px", "nx", "py", "ny", "pz", "nz")
 
 
 class Cubemap(Node):
     """An environment cube map for CubemapIllumination (and reflections).
 
-    ``source: sky`` builds a procedural sky: a horizon -> zenith gradient, a flat
-    ground colour below the horizon and a sun disc. ``equirect`` resamples one
+    ``source: sky`` builds a procedural sky on the GPU: a horizon -> zenith gradient, a
+    flat ground colour below the horizon and a sun disc. ``equirect`` resamples one
     latitude-longitude image (EXR/HDR/PNG; the centre column looks down -z, the top
     row straight up). ``faces`` reads six images px, nx, py, ny, pz, nz (OpenGL cube
     layout, each seen from inside with its top row up). Files resolve relative to the
-    patch; 8-bit images are sRGB-decoded.
+    patch; 8-bit images are sRGB-decoded. The irradiance (order-2 spherical harmonics, for
+    CubemapIllumination's diffuse term) is projected on the GPU too: nothing is read back.
+    Radiance is stored as half floats (clamped to 65504).
     """
 
     category = "Source"
@@ -45,24 +48,68 @@ class Cubemap(Node):
     def evaluate(self, ctx, source, size, file, px, nx, py, ny, pz, nz, zenith, horizon, ground,
                  sun_direction, sun_color, sun_intensity, sun_size, intensity):
         if source == "sky":
-            if np.linalg.norm(sun_direction) < 1e-12:
-                raise ctx.error("sun_direction", "the sun direction must not be zero")
-            faces = procedural_sky(face_directions(size), zenith[:3], horizon[:3], ground[:3], sun_direction,
-                                   sun_color[:3], sun_intensity, sun_size)
-        elif source == "equirect":
+            atlas = self._sky(ctx, size, zenith, horizon, ground, sun_direction, sun_color, sun_intensity, sun_size,
+                              intensity)
+        else:
+            atlas = ctx.upload(_atlas_rows(self._file_faces(ctx, source, size, file, (px, nx, py, ny, pz, nz))
+                                           * intensity), "rgba16f")
+        try:
+            cube = ctx.cube_texture_from(atlas)
+            return Environment(cube, ctx.keep(irradiance(ctx, atlas)))
+        finally:
+            atlas.release()
+
+    @staticmethod
+    def _sky(ctx, size, zenith, horizon, ground, sun_direction, sun_color, sun_intensity, sun_size, intensity):
+        """The procedural sky, evaluated on the GPU straight into the face atlas."""
+        d = np.asarray(sun_direction, np.float64)
+        length = float(np.linalg.norm(d))
+        if not length > 1e-12:
+            raise ctx.error("sun_direction", "the sun direction must not be zero")
+        atlas = ctx.texture((size, 6 * size), "rgba16f")
+        ctx.run_pass("sky.glsl", atlas, uniforms={
+            "faceSize": size, "zenith": tuple(zenith[:3]), "horizon": tuple(horizon[:3]), "ground": tuple(ground[:3]),
+            "toSun": tuple(-d / length), "sunRadiance": tuple(np.minimum(np.asarray(sun_color[:3]) * sun_intensity,
+                                                                          HALF_MAX)),
+            "sunRadius": max(sun_size / 2, 1e-6), "exponent": SKY_EXPONENT, "intensity": min(intensity, HALF_MAX)})
+        return atlas
+
+    @staticmethod
+    def _file_faces(ctx, source, size, file, paths) -> np.ndarray:
+        if source == "equirect":
             if not file:
                 raise ctx.error("file", "source 'equirect' needs a file")
-            faces = sample_equirect(_read(ctx, "file", file), face_directions(size))
-        else:
-            images = [_read(ctx, name, path) for name, path in zip(FACES, (px, nx, py, ny, pz, nz))]
-            sizes = {im.shape[:2] for im in images}
-            if len(sizes) != 1 or images[0].shape[0] != images[0].shape[1]:
-                raise ctx.error("px", f"the six faces must be square and of one size, got {sorted(sizes)}")
-            faces = np.stack(images)
-        # stored as half floats: radiance beyond 65504 is clamped (and counted so in the irradiance)
-        faces = np.clip(np.nan_to_num(faces * intensity, nan=0.0), 0.0, HALF_MAX).astype(np.float32)
-        rgba = np.concatenate([faces, np.ones(faces.shape[:3] + (1,), np.float32)], axis=-1)
-        return Environment(ctx.cube_texture(rgba), faces)
+            return sample_equirect(_read(ctx, "file", file), face_directions(size))
+        images = [_read(ctx, name, path) for name, path in zip(FACES, paths)]
+        sizes = {im.shape[:2] for im in images}
+        if len(sizes) != 1 or images[0].shape[0] != images[0].shape[1]:
+            raise ctx.error("px", f"the six faces must be square and of one size, got {sorted(sizes)}")
+        return np.stack(images)
+
+
+def _atlas_rows(faces: np.ndarray) -> np.ndarray:
+    """(6, n, n, 3) faces as the n x 6n atlas the GPU passes use (face f's row j at atlas row f*n+j,
+    counted from the bottom as GL does; ``upload`` takes top row first, hence the flip). Radiance
+    is stored as half floats: beyond 65504 it is clamped, NaN becomes 0."""
+    n = faces.shape[1]
+    rgb = np.clip(np.nan_to_num(faces, nan=0.0, posinf=HALF_MAX), 0.0, HALF_MAX).reshape(6 * n, n, 3)
+    return np.concatenate([rgb, np.ones((6 * n, n, 1))], axis=-1)[::-1].astype(np.float32)
+
+
+def irradiance(ctx, atlas):
+    """E(n) / pi of the environment in the atlas as 9 spherical-harmonic coefficients (9 x 1
+    RGBA32F), projected on the GPU in two passes (8 x 8 tiles, then their sum)."""
+    n = atlas.size[0]
+    tiles_x, tiles_y = -(-n // 8), -(-atlas.size[1] // 8)
+    tiles = ctx.texture((9 * tiles_x, tiles_y), "rgba32f", "data")
+    try:
+        ctx.run_pass("sh_project.glsl", tiles, inputs={"atlas": Sample(atlas, "nearest")},
+                     uniforms={"faceSize": n, "tilesX": tiles_x})
+        sh = ctx.texture((9, 1), "rgba32f", "data")
+        ctx.run_pass("sh_sum.glsl", sh, inputs={"tiles": Sample(tiles, "nearest")}, uniforms={"tilesX": tiles_x})
+    finally:
+        tiles.release()
+    return sh
 
 
 def _read(ctx, pin: str, path) -> np.ndarray:

@@ -100,10 +100,11 @@ class CubemapIllumination(Node):
         out = ctx.texture(color.size, color.format, color.encoding)
         lod = roughness * math.log2(max(cubemap.size, 1))
         inputs = {"colors": Sample(color, "nearest"), "positions": Sample(position, "nearest"),
-                  "normals": Sample(normal, "nearest"), "environment": Sample(cubemap.texture, "mipmap")}
+                  "normals": Sample(normal, "nearest"), "environment": Sample(cubemap.texture, "mipmap"),
+                  "shTable": Sample(cubemap.sh_texture, "nearest")}
         if ao is not None:
             inputs["aos"] = Sample(ao, "nearest")
-        uniforms = {"tVI": camera.world, "sh": [tuple(c) for c in cubemap.sh], "hasAO": int(ao is not None),
+        uniforms = {"tVI": camera.world, "hasAO": int(ao is not None),
                     "diffuse": tuple(diffuse[:3]), "specular": specular, "lod": lod, "aoStrength": ao_strength}
         ctx.run_pass("cubemap_illumination.glsl", out, inputs=inputs, uniforms=uniforms)
         return out

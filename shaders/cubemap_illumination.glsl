@@ -5,19 +5,21 @@ uniform sampler2D normals;
 uniform sampler2D aos;
 uniform samplerCube environment;
 uniform mat4 tVI;          // view -> world
-uniform vec3 sh[9];        // irradiance / pi as order-2 spherical harmonics
+uniform sampler2D shTable; // irradiance / pi as order-2 spherical harmonics: coefficient k in texel k
 uniform int hasAO;
 uniform vec3 diffuse;
 uniform float specular;
 uniform float lod;
 uniform float aoStrength;
 
+vec3 sh(int k) { return texelFetch(shTable, ivec2(k, 0), 0).rgb; }
+
 vec3 irradiance_over_pi(vec3 n) {
-    return sh[0] * 0.282095
-         + sh[1] * (0.488603 * n.y) + sh[2] * (0.488603 * n.z) + sh[3] * (0.488603 * n.x)
-         + sh[4] * (1.092548 * n.x * n.y) + sh[5] * (1.092548 * n.y * n.z)
-         + sh[6] * (0.315392 * (3.0 * n.z * n.z - 1.0)) + sh[7] * (1.092548 * n.x * n.z)
-         + sh[8] * (0.546274 * (n.x * n.x - n.y * n.y));
+    return sh(0) * 0.282095
+         + sh(1) * (0.488603 * n.y) + sh(2) * (0.488603 * n.z) + sh(3) * (0.488603 * n.x)
+         + sh(4) * (1.092548 * n.x * n.y) + sh(5) * (1.092548 * n.y * n.z)
+         + sh(6) * (0.315392 * (3.0 * n.z * n.z - 1.0)) + sh(7) * (1.092548 * n.x * n.z)
+         + sh(8) * (0.546274 * (n.x * n.x - n.y * n.y));
 }
 
 vec4 mre_pixel(ivec2 pixel) {

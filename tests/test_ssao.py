@@ -330,6 +330,30 @@ outputs: {a: a.cubemap, b: b.cubemap}
     s.close()
 
 
+@pytest.mark.parametrize("mode", ["fragment", "compute"])
+def test_gpu_sky_and_its_harmonics_match_float64(tmp_path, gpu, mode):
+    """The sky is generated, copied into the cube map and projected to harmonics on the GPU."""
+    from mre_graph.render.environment import face_directions, irradiance_sh, procedural_sky
+    n = 24
+    s = Session.from_text(f"""
+mre: 1
+nodes:
+  sky: {{type: Cubemap, size: {n}, sun_direction: [0.3, -0.5, -0.8], sun_size: 12, sun_intensity: 5,
+        intensity: 0.7}}
+outputs: {{sky: sky.cubemap}}
+""", base_dir=tmp_path, pass_mode=mode)
+    env = s.render("sky")
+    d = face_directions(n)
+    ref = 0.7 * procedural_sky(d, (0.25, 0.45, 0.9), (0.8, 0.85, 0.9), (0.3, 0.27, 0.24), (0.3, -0.5, -0.8),
+                               (1.0, 0.95, 0.85), 5.0, 12.0)
+    sun = np.degrees(np.arccos(np.clip(d @ -np.array([0.3, -0.5, -0.8]) / np.linalg.norm([0.3, -0.5, -0.8]),
+                                       -1, 1)))
+    away = np.abs(sun - 6.0) > 0.4  # the disc edge ramps over 5.7..6.3 degrees: float32-sensitive
+    np.testing.assert_allclose(env.faces[away], ref[away], rtol=2 ** -10, atol=1e-4)
+    np.testing.assert_allclose(env.sh, irradiance_sh(ref), rtol=2e-3, atol=2e-4)
+    s.close()
+
+
 def test_procedural_sky_and_bad_sources(tmp_path, gpu):
     from mre_graph.errors import NodeError
     s = Session.from_text("""
@@ -342,7 +366,7 @@ outputs: {sky: sky.cubemap}
     up = env.faces[2]  # +y face: the zenith colour at its centre
     np.testing.assert_allclose(up[8, 8], [0.25, 0.45, 0.9], atol=0.05)
     below = env.faces[3]
-    np.testing.assert_allclose(below, np.broadcast_to([0.3, 0.27, 0.24], below.shape), atol=1e-6)
+    np.testing.assert_allclose(below, np.broadcast_to([0.3, 0.27, 0.24], below.shape), rtol=2 ** -10)  # half floats, rounded or truncated
     s.close()
     s = Session.from_text("""
 mre: 1

@@ -230,10 +230,22 @@ class GPU:
             gl.build_mipmaps()
         return OwnedTexture(gl, (n, n))
 
-    def empty_cube_texture(self, n: int, levels: bool = True) -> OwnedTexture:
-        """An RGBA16F cube map to be filled by passes (one per face), mip levels allocated."""
+    def cube_texture_from(self, atlas: Texture, mipmaps: bool = True) -> OwnedTexture:
+        """An RGBA16F cube map from an n x 6n RGBA16F atlas of its faces (face f in rows f*n..),
+        copied on the GPU (through a pixel buffer: no read-back)."""
+        n = atlas.size[0]
+        face_bytes = n * n * atlas.format.bytes_per_pixel
         gl = self.ctx.texture_cube((n, n), 4, None, dtype="f2")
-        if levels:
+        whole, face = self.ctx.buffer(reserve=6 * face_bytes), self.ctx.buffer(reserve=face_bytes)
+        try:
+            atlas.gl.read_into(whole, alignment=1)
+            for f in range(6):
+                self.ctx.copy_buffer(face, whole, size=face_bytes, read_offset=f * face_bytes)
+                gl.write(f, face, alignment=1)
+        finally:
+            whole.release()
+            face.release()
+        if mipmaps:
             gl.build_mipmaps()
         return OwnedTexture(gl, (n, n))
 

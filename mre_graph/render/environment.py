@@ -26,12 +26,15 @@ def face_directions(n: int) -> np.ndarray:
 
 
 def texel_solid_angles(n: int) -> np.ndarray:
-    """Solid angle of every texel, shape (6, n, n); they sum to 4 pi exactly."""
-    c = (np.arange(n) + 0.5) / n * 2 - 1
-    sc, tc = np.meshgrid(c, c)
-    w = (2.0 / n) ** 2 / (1 + sc ** 2 + tc ** 2) ** 1.5
-    w = np.broadcast_to(w, (6, n, n))
-    return w * (4 * math.pi / w.sum())
+    """The exact solid angle of every texel, shape (6, n, n); they sum to 4 pi."""
+    edges = np.arange(n + 1) / n * 2 - 1
+
+    def area(x, y):
+        return np.arctan2(x * y, np.sqrt(x * x + y * y + 1))
+    x0, y0 = np.meshgrid(edges[:-1], edges[:-1])
+    x1, y1 = np.meshgrid(edges[1:], edges[1:])
+    w = area(x0, y0) - area(x0, y1) - area(x1, y0) + area(x1, y1)
+    return np.broadcast_to(w, (6, n, n))
 
 
 def sh9(d: np.ndarray) -> np.ndarray:
@@ -88,13 +91,25 @@ def sample_equirect(image: np.ndarray, d: np.ndarray) -> np.ndarray:
 
 
 class Environment:
-    """A cube map on the GPU with its CPU radiance and irradiance coefficients."""
+    """A cube map on the GPU with its irradiance (order-2 spherical harmonics of E(n) / pi in a
+    9 x 1 RGBA32F texture); both computed on the GPU, read back on request."""
 
-    def __init__(self, texture, faces: np.ndarray):
-        self.texture = texture  # moderngl.TextureCube, RGBA16F, mip-mapped
-        self.faces = faces  # (6, n, n, 3) float32 radiance
-        self.sh = irradiance_sh(faces)  # (9, 3): E(n) / pi
+    def __init__(self, texture, sh_texture):
+        self.texture = texture  # OwnedTexture over a moderngl.TextureCube, RGBA16F, mip-mapped
+        self.sh_texture = sh_texture  # pooled Texture, 9 x 1: coefficient k in texel k
 
     @property
     def size(self) -> int:
-        return self.faces.shape[1]
+        return self.texture.size[0]
+
+    @property
+    def faces(self) -> np.ndarray:
+        """(6, n, n, 3) float32 radiance read back from the GPU (tests and tools)."""
+        n = self.size
+        return np.stack([np.frombuffer(self.texture.gl.read(f, alignment=1), np.float16).reshape(n, n, 4)[..., :3]
+                         for f in range(6)]).astype(np.float32)
+
+    @property
+    def sh(self) -> np.ndarray:
+        """(9, 3) float64 coefficients such that sum_k c_k Y_k(n) = E(n) / pi."""
+        return self.sh_texture.read()[0, :, :3].astype(np.float64)
