@@ -1,5 +1,7 @@
-"""``--dump DIR``: every evaluated node's texture outputs as EXR plus a PNG preview,
-and a contact sheet of all of them in evaluation order."""
+"""``--dump DIR``: every evaluated node's texture outputs as EXR plus a PNG preview, a
+contact sheet of all of them in evaluation order, and ``steps.png``: the patch's own
+outputs side by side in the order the patch lists them (for patches/mre.yaml, the seed's
+step-by-step sheet: MRT buffers, SSAO + cube map, fog, DoF, glare, tone map, FXAA)."""
 from __future__ import annotations
 
 import math
@@ -8,16 +10,23 @@ from pathlib import Path
 import numpy as np
 
 from .gl.textures import Texture
-from .imageio import atomic_path, to_8bit, write_exr
+from .files import atomic_path
+from .imageio import to_8bit, write_exr
 
 THUMB = 256
 
 
 def preview(pixels: np.ndarray, encoding: str) -> np.ndarray:
-    """8-bit RGB preview: colour sRGB-encoded, data (positions, normals) range-normalised."""
+    """8-bit RGB preview: HDR colour exposed so that its 99th luminance percentile is white and
+    sRGB-encoded, display colour as it is, data (positions, normals) range-normalised."""
     rgb = pixels[..., :3] if pixels.shape[2] >= 3 else np.repeat(pixels[..., :1], 3, axis=2)
     if pixels.shape[2] == 2:
         rgb = np.concatenate([pixels, np.zeros_like(pixels[..., :1])], axis=2)
+    if encoding == "linear":
+        luma = rgb @ np.array([0.2126, 0.7152, 0.0722], np.float32)
+        finite = luma[np.isfinite(luma) & (luma > 0)]
+        white = float(np.percentile(finite, 99)) if finite.size else 1.0
+        rgb = rgb / max(white, 1e-30)
     if encoding == "data":
         finite = rgb[np.isfinite(rgb)]
         lo, hi = (float(finite.min()), float(finite.max())) if finite.size else (0.0, 1.0)
@@ -27,11 +36,14 @@ def preview(pixels: np.ndarray, encoding: str) -> np.ndarray:
 
 
 class Dumper:
-    """Collects node outputs as they are evaluated (``scheduler.observer``)."""
+    """Collects node outputs as they are evaluated (``scheduler.observer``); ``steps`` names the
+    patch outputs for the steps sheet (output name -> (node, pin))."""
 
-    def __init__(self, folder: Path):
+    def __init__(self, folder: Path, steps: dict[str, tuple[str, str]] | None = None):
         self.folder = folder
         self.entries: list[tuple[str, np.ndarray]] = []
+        self.steps = {target: name for name, target in (steps or {}).items()}
+        self.step_images: dict[str, np.ndarray] = {}
 
     def __call__(self, node_id: str, outputs: dict[str, list]) -> None:
         for pin, spread in outputs.items():
@@ -45,29 +57,42 @@ class Dumper:
                 thumb = preview(pixels, value.encoding)
                 _save_png(self.folder / f"{stem}.png", thumb)
                 self.entries.append((label, thumb))
+                if (node_id, pin) in self.steps and i == 0:
+                    self.step_images[self.steps[(node_id, pin)]] = thumb
 
     def contact_sheet(self) -> Path | None:
-        """One image of all previews in evaluation order, labelled ``node.pin``."""
+        """``contact_sheet.png`` (everything, in evaluation order) and ``steps.png`` (the patch's
+        outputs, in its order); returns the first."""
         if not self.entries:
             return None
-        from PIL import Image, ImageDraw
+        order = [name for name in self.steps.values() if name in self.step_images]
+        order = order[1:] + order[:1]  # the first output (the final image) ends the sheet
+        if order:
+            _save_sheet(self.folder / "steps.png", [(n, self.step_images[n]) for n in order], columns=4)
+        return _save_sheet(self.folder / "contact_sheet.png",
+                           [(f"{k}: {label}", thumb) for k, (label, thumb) in enumerate(self.entries)])
 
-        cols = math.ceil(math.sqrt(len(self.entries)))
-        rows = math.ceil(len(self.entries) / cols)
-        label_h = 14
-        sheet = Image.new("RGB", (cols * (THUMB + 8) + 8, rows * (THUMB + label_h + 8) + 8), (32, 32, 32))
-        draw = ImageDraw.Draw(sheet)
-        for k, (label, pixels) in enumerate(self.entries):
-            image = Image.fromarray(pixels)
-            image.thumbnail((THUMB, THUMB), Image.Resampling.BOX)
-            x = 8 + (k % cols) * (THUMB + 8)
-            y = 8 + (k // cols) * (THUMB + label_h + 8)
-            sheet.paste(image, (x + (THUMB - image.width) // 2, y + (THUMB - image.height) // 2))
-            draw.text((x, y + THUMB + 2), f"{k}: {label}"[:40], fill=(230, 230, 230))
-        path = self.folder / "contact_sheet.png"
-        with atomic_path(path) as tmp:
-            sheet.save(tmp, format="PNG")
-        return path
+
+def _save_sheet(path: Path, entries: list[tuple[str, np.ndarray]], columns: int | None = None) -> Path:
+    """A grid of labelled previews."""
+    from PIL import Image, ImageDraw
+
+    cols = columns or math.ceil(math.sqrt(len(entries)))
+    cols = min(cols, len(entries))
+    rows = math.ceil(len(entries) / cols)
+    label_h = 14
+    sheet = Image.new("RGB", (cols * (THUMB + 8) + 8, rows * (THUMB + label_h + 8) + 8), (32, 32, 32))
+    draw = ImageDraw.Draw(sheet)
+    for k, (label, pixels) in enumerate(entries):
+        image = Image.fromarray(pixels)
+        image.thumbnail((THUMB, THUMB), Image.Resampling.BOX)
+        x = 8 + (k % cols) * (THUMB + 8)
+        y = 8 + (k // cols) * (THUMB + label_h + 8)
+        sheet.paste(image, (x + (THUMB - image.width) // 2, y + (THUMB - image.height) // 2))
+        draw.text((x, y + THUMB + 2), label[:40], fill=(230, 230, 230))
+    with atomic_path(path) as tmp:
+        sheet.save(tmp, format="PNG")
+    return path
 
 
 def _save_png(path: Path, pixels: np.ndarray) -> None:

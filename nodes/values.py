@@ -26,8 +26,9 @@ class Math(Node):
     category = "Value"
     a = Input("float", 0.0)
     b = Input("float", 0.0)
-    op = Input("enum", "add", choices=("add", "subtract", "multiply", "divide", "min", "max", "power"),
-               doc="power uses |a|; results that are not finite (x/0, overflow) give 0")
+    op = Input("enum", "add", choices=("add", "subtract", "multiply", "divide", "min", "max", "power", "sin", "cos"),
+               doc="power uses |a|; sin and cos take a in cycles (1 = a full turn, as vvvv's Sine) and "
+                   "ignore b; results that are not finite (x/0, overflow) give 0")
     output = Output("float")
 
     def evaluate(self, ctx, a, b, op):
@@ -39,7 +40,8 @@ class Math(Node):
 
 
 _OPS = {"add": lambda a, b: a + b, "subtract": lambda a, b: a - b, "multiply": lambda a, b: a * b,
-        "divide": lambda a, b: a / b, "min": min, "max": max, "power": lambda a, b: math.pow(abs(a), b)}
+        "divide": lambda a, b: a / b, "min": min, "max": max, "power": lambda a, b: math.pow(abs(a), b),
+        "sin": lambda a, b: math.sin(2.0 * math.pi * a), "cos": lambda a, b: math.cos(2.0 * math.pi * a)}
 
 
 class Vector(Node):

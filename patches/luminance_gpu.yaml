@@ -5,7 +5,7 @@ description: >
   (a 1x1 texture) is adapted by one tiny pass, and a FrameDelay carries the 1x1
   texture to the next frame; nothing is read back, nothing stalls. The sun brightens
   and dims over four seconds; `luminance` (1x1, value in .r) is what a tone mapper's
-  `luminance_texture` pin takes. See it over four seconds:
+  `luminance_texture` pin samples. See it over four seconds:
   mre render luminance_gpu.yaml --frames 120 --output luminance -o lum.exr
 settings: {size: [640, 360], fps: 30}
 nodes:
@@ -18,6 +18,7 @@ nodes:
   average: {type: Luminance}
   adapt: {type: Adaptation, speed_up: 3, speed_down: 1}
   last: {type: FrameDelay, initial: -1}
+  tone: {type: ToneMap}
 links:
   - wave.output -> brightness.a
   - brightness.output -> sun.intensity
@@ -28,7 +29,10 @@ links:
   - average.output -> adapt.target
   - adapt.output -> last.input
   - last.output -> adapt.previous
+  - front.color -> tone.input
+  - adapt.output -> tone.luminance_texture
 outputs:
-  image: front.color
+  image: tone.output
+  hdr: front.color
   luminance: adapt.output
   average: average.output

@@ -5,7 +5,7 @@ description: >
   reduced to 1x1 on the GPU, read back by a Pipet (a stall each frame), split to a
   float and adapted; a FrameDelay carries last frame's value. The sun brightens and
   dims over four seconds; `luminance` follows it with eye-like lag. The adapted value
-  is what a tone mapper's `luminance` pin takes. See it over four seconds:
+  drives the tone mapper's exposure (its `luminance` pin). See it over four seconds:
   mre render luminance_pipet.yaml --frames 120 --output luminance -o lum.exr
 settings: {size: [640, 360], fps: 30}
 nodes:
@@ -20,6 +20,7 @@ nodes:
   split: {type: Split}
   adapt: {type: Adaptation, speed_up: 3, speed_down: 1}
   last: {type: FrameDelay, initial: -1}
+  tone: {type: ToneMap}
 links:
   - wave.output -> brightness.a
   - brightness.output -> sun.intensity
@@ -32,7 +33,10 @@ links:
   - split.x -> adapt.target
   - adapt.output -> last.input
   - last.output -> adapt.previous
+  - front.color -> tone.input
+  - adapt.output -> tone.luminance
 outputs:
-  image: front.color
+  image: tone.output
+  hdr: front.color
   luminance: adapt.output
   average: split.x

@@ -123,7 +123,7 @@ def _render_frame(session, args, wanted, targets, frame, dump_root, sequence) ->
         from ..dump import Dumper
         dump_folder = dump_root / f"{frame:04d}" if sequence else dump_root
         dump_folder.mkdir(parents=True, exist_ok=True)
-        dumper = session.scheduler.observer = Dumper(dump_folder)
+        dumper = session.scheduler.observer = Dumper(dump_folder, session.graph.outputs)
     result = session.images(wanted, frame)
     with atomic_group() as group:  # one frame's outputs appear together or not at all
         for name in wanted:
