@@ -83,7 +83,7 @@ def test_render_dump(mre, simple, tmp_path):
     assert r.returncode == 0, r.stderr
     names = sorted(p.name for p in (tmp_path / "dump").iterdir())
     assert names == ["000_pat.output.exr", "000_pat.output.png", "001_exp.output.exr", "001_exp.output.png",
-                     "contact_sheet.png"]
+                     "contact_sheet.png", "steps.png"]
     np.testing.assert_allclose(read_exr(tmp_path / "dump" / "001_exp.output.exr")[0, 0, :3], [0.5, 1, 2], rtol=1e-3)
     assert Image.open(tmp_path / "dump" / "contact_sheet.png").size[0] > 256
 
