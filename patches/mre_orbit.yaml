@@ -6,7 +6,7 @@ description: >
   the scene's brightness, and the luminance adaptation follows it with an eye's lag;
   the shadow map and the sky render once, on frame 0 (the camera is all that moves).
   mre render patches/mre_orbit.yaml --frames 0:60 -o frames/out_####.png
-settings: {size: [640, 360], fps: 30, frames: 60}
+settings: {size: [640, 360], fps: 30}
 nodes:
   turn: {type: LFO, period: 8, shape: ramp, phase: 0.11}
   cos: {type: Math, op: cos}
