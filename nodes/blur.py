@@ -45,7 +45,9 @@ def blur_kernel(technique: str, radius: float, sigma: float) -> tuple[np.ndarray
 class Blur(Node):
     """Separable blur with clamped (replicated) edges. ``gaussian``: sigma in pixels
     (0: radius / 3, so that radius is the 3-sigma support); ``box``: the mean over
-    [-radius, radius], fractional radii weighting the end taps. Works on any format."""
+    [-radius, radius], fractional radii weighting the end taps. Works on any format. A
+    texture whose ``meta['tiles']`` gives a tile size (a cube shadow map's faces) is
+    blurred tile by tile, clamped at each tile's edge."""
 
     category = "Filter"
     input = Input("texture", doc="texture to blur (any format, any size)")
@@ -61,11 +63,12 @@ class Blur(Node):
         out = ctx.texture(input.size, input.format, input.encoding)
         out.meta = dict(input.meta)
         kernel = ctx.upload(weights.reshape(1, -1, 1), "r32f")
+        tile = tuple(int(t) for t in input.meta.get("tiles", (0, 0)))
         middle = ctx.texture(input.size, input.format, input.encoding)
         try:
             for src, dst, step in ((input, middle, (1, 0)), (middle, out, (0, 1))):
                 ctx.run_pass("blur.glsl", dst, inputs={"src": src, "weights": kernel},
-                             uniforms={"stepdir": step, "radius": taps})
+                             uniforms={"stepdir": step, "radius": taps, "tile": tile})
         finally:
             kernel.release()
             middle.release()

@@ -4,7 +4,7 @@ from __future__ import annotations
 import numpy as np
 
 from mre_graph import Input, Node, Output, Sample
-from mre_graph.render.drawing import draw_scene
+from mre_graph.render.drawing import draw_scene, relative_view
 
 WHITE = np.full((1, 1, 4), 255, np.uint8)
 
@@ -92,7 +92,7 @@ class FillFront(Node):
             texture = obj.material.texture
             tex0 = Sample(texture, "mipmap", "repeat") if texture is not None else Sample(white, "nearest", "repeat")
             return {"tex0": tex0, **shadow_sample}
-        draw_scene(ctx, target, scene, program_for, uniforms_for, textures_for)
+        draw_scene(ctx, target, scene, program_for, uniforms_for, textures_for, origin=camera.position)
         if ctx.wants("depth"):
             outputs["depth"] = depth
         else:
@@ -101,11 +101,14 @@ class FillFront(Node):
 
     @staticmethod
     def _common_uniforms(ctx, camera, light, shadow, aspect) -> dict:
-        view = camera.view
+        """Uniforms in camera-relative world space: the world translated so that the camera
+        sits at the origin (composed in float64; ``worldOrigin`` is the camera position)."""
+        origin = np.asarray(camera.position, np.float64)
+        view = relative_view(camera.view, origin)
         common = {"tV": view, "tP": camera.projection(aspect), "tVI": np.linalg.inv(view),
-                  "camPos": tuple(camera.position)}
+                  "camPos": (0.0, 0.0, 0.0), "worldOrigin": tuple(origin)}
         if light is not None:
-            common.update({"lDir": tuple(light.direction), "lPos": tuple(light.position),
+            common.update({"lDir": tuple(light.direction), "lPos": tuple(np.asarray(light.position) - origin),
                            "lAtt": tuple(light.attenuation), "lCol": tuple(light.color),
                            "lAmb": tuple(light.ambient)})
         if shadow is not None:
@@ -113,7 +116,7 @@ class FillFront(Node):
             if space is None:
                 raise ctx.error("shadow", "this texture is not a shadow map: link a VSMShadowMap's moments "
                                           "(blurred or not)")
-            common.update(space.uniforms())
+            common.update(space.uniforms(origin))
             common["vsmPrecision"] = 2.0 ** -10 if shadow.format.dtype == "f2" else 2.0 ** -23
         return common
 

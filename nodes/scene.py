@@ -10,7 +10,7 @@ from mre_graph import Input, Node, Output
 from mre_graph.cache import file_stamp
 from mre_graph.imageio import ImageError, read_image
 from mre_graph.pins import PinType, PinValueError, register_type
-from mre_graph.render.geometry import PRIMITIVES, MeshFileError, load_mesh_file, primitive
+from mre_graph.render.geometry import CREASE_DEGREES, PRIMITIVES, MeshFileError, load_mesh_file, primitive
 from mre_graph.render.scene import (Camera as CameraValue, GPUMesh, Light, Material, Scene as SceneValue,
                                     SceneObject)
 from mre_graph.render.transforms import look_at, rotate_euler, scale, translate
@@ -21,6 +21,9 @@ class Mesh(Node):
 
     The transform pins take spreads: N transforms draw N instances in one instanced
     draw (shorter spreads repeat). ``matrix``, when given, replaces translate/rotate/scale.
+    A file's own vertex normals and uvs are used where it has them (OBJ vn/vt, PLY
+    nx ny nz, glTF NORMAL/TEXCOORD_0); normals are computed, split at ``crease``
+    degrees, only for meshes that carry none.
     """
 
     category = "Scene"
@@ -31,6 +34,10 @@ class Mesh(Node):
     height = Input("float", 1.0, min=0.0, doc="cylinder height, capsule straight part")
     tube = Input("float", 0.2, min=1e-6, doc="torus tube radius")
     segments = Input("int", 32, min=3, max=1024, doc="tessellation of round primitives")
+    crease = Input("float", CREASE_DEGREES, min=0.0, max=180.0,
+                   doc="crease angle in degrees for normals the engine computes (files without normals; "
+                       "box, cylinder, torus, capsule): edges folding more sharply are hard. Files that "
+                       "carry normals keep them")
     translate = Input("vec3", (0.0, 0.0, 0.0), spread=True, doc="position(s), one per instance")
     rotate = Input("vec3", (0.0, 0.0, 0.0), spread=True, doc="rotation(s) in degrees: x, then y, then z")
     scale = Input("vec3", (1.0, 1.0, 1.0), spread=True, doc="scale(s) per axis (non-uniform allowed)")
@@ -280,19 +287,19 @@ def build_objects(ctx, pins: dict, name: str, pin: str | None = None) -> list[Sc
     and textures are uploaded once and cached by what made them (file stamps, parameters)."""
     if pins.get("file"):
         path = ctx.path(pins["file"])
-        key = ("file", str(path), file_stamp(path))
+        key = ("file", str(path), file_stamp(path), pins["crease"])
         if key[2][1] < 0:
             raise ctx.error(pin or "file", f"mesh file not found: {path}")
 
         def load():
             try:
-                return [GPUMesh.upload(ctx, m) for m in load_mesh_file(path)]
+                return [GPUMesh.upload(ctx, m) for m in load_mesh_file(path, pins["crease"])]
             except MeshFileError as exc:
                 raise ctx.error(pin or "file", str(exc)) from None
         meshes = ctx.cached(key, load)
     else:
         params = dict(size=tuple(pins["size"]), radius=pins["radius"], height=pins["height"],
-                      tube=pins["tube"], segments=pins["segments"])
+                      tube=pins["tube"], segments=pins["segments"], crease=pins["crease"])
         key = ("primitive", pins["primitive"], tuple(sorted(params.items())))
         meshes = ctx.cached(key, lambda: [GPUMesh.upload(ctx, primitive(pins["primitive"], **params))])
     transforms = instance_transforms(pins["translate"], pins["rotate"], pins["scale"], pins["matrix"])
@@ -308,7 +315,7 @@ def build_objects(ctx, pins: dict, name: str, pin: str | None = None) -> list[Sc
                             pins["gi"], own_texture,
                             tex_matrix(pins["tex_scale"], pins["tex_offset"], pins["tex_rotate"]),
                             pins["cull"], pins["double_sided"])
-        objects.append(SceneObject.create(ctx, gpu_mesh, transforms, material, name or data.name))
+        objects.append(SceneObject.create(gpu_mesh, transforms, material, name or data.name))
     return objects
 
 

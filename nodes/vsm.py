@@ -3,55 +3,98 @@ from __future__ import annotations
 
 import numpy as np
 
-from mre_graph import Input, Node, Output
-from mre_graph.render.drawing import draw_scene
-from mre_graph.render.shadows import fit_directional, fit_point
+from mre_graph import Input, Node, Output, Sample
+from mre_graph.render.drawing import draw_scene, relative_view
+from mre_graph.render.shadows import CUBE_COLUMNS, fit_cube, fit_directional, fit_point, frustum_holds
+
+MAX_ATLAS = 16384  # texels: a cube atlas is 3 x 2 faces (and their guard bands)
 
 
 class VSMShadowMap(Node):
     """Renders depth moments (E[d], E[d^2]) of the scene from a light: a variance shadow map.
 
-    Directional lights get an orthographic frustum fitted to the scene's bounds; point
-    lights one perspective frustum of ``fov`` degrees looking at ``target`` (default: the
-    scene's centre) — points outside it count as lit. d is linear in [0, 1] over the
-    frustum's depth range. Blur the moments (Blur node) before FillFront reads them.
+    Directional lights get an orthographic frustum fitted to the scene's bounds. Point
+    lights get, by default (``projection: auto``), a cube map (six 90-degree faces in a
+    3 x 2 atlas, each with a ``guard`` band so that filtering and blurring near a face's
+    edge stay correct) wherever one frustum cannot hold the whole scene — always when the
+    light is inside it — and otherwise one perspective frustum of ``fov`` degrees looking
+    at ``target`` (default: the scene's centre); with ``projection: frustum`` (spot-like
+    use) points outside it count as lit. d is linear in [0, 1] over the depth range,
+    fitted to the geometry in view so that no caster near the light is clipped. Blur the
+    moments (Blur node) before FillFront reads them.
     """
 
     category = "Shadow"
     scene = Input("scene", doc="shadow casters")
     light = Input("light", doc="directional or point light")
-    size = Input("int", 1024, min=16, max=8192, doc="shadow map width and height in texels")
+    size = Input("int", 1024, min=16, max=8192, doc="shadow map width and height in texels (cube: per face)")
     format = Input("enum", "rg32f", choices=("rg32f", "rg16f"),
                    doc="moment precision: rg16f halves memory but fails on large depth ranges")
     bias = Input("float", 0.0, min=0.0, doc="depth bias in world units, pushed away from the light "
                                          "(VSM rarely needs one: sloped receivers are covered by the "
                                          "moments' derivative term)")
+    projection = Input("enum", "auto", choices=("auto", "cube", "frustum"),
+                       doc="point lights: cube (omnidirectional), frustum (one, spot-like), or auto: the "
+                           "frustum where it holds the whole scene, else the cube")
     fov = Input("float", 90.0, min=1.0, max=170.0, doc="point lights: field of view of the frustum")
     target = Input("vec3", None, doc="point lights: where the frustum looks (default: the scene centre)")
-    near = Input("float", 0.0, min=0.0, doc="depth range start (0 and 0: fitted to the scene's bounds)")
+    guard = Input("int", 8, min=1, max=256,
+                  doc="cube maps: guard band in texels around each face; keep it above the blur radius")
+    near = Input("float", 0.0, min=0.0, doc="depth range start (0 and 0: fitted to the geometry in view)")
     far = Input("float", 0.0, min=0.0, doc="depth range end; directional lights measure both from the "
                                            "frustum's start")
     moments = Output("texture", doc="RG: E[d], E[d^2]; meta['shadow'] holds the light-space transform")
 
-    def evaluate(self, ctx, scene, light, size, format, bias, fov, target, near, far):
-        bounds = scene.bounds()
-        if bounds is None:
-            bounds = np.zeros((2, 3))
+    def evaluate(self, ctx, scene, light, size, format, bias, projection, fov, target, guard, near, far):
         if (near or far) and far <= near:
             raise ctx.error("far", f"far ({far}) must be greater than near ({near})")
         if light.kind == "directional":
-            space = fit_directional(bounds, light.direction, (near, far))
-        else:
-            space = fit_point(bounds, light.position, target, fov, (near, far))
-        out = ctx.texture((size, size), format, "data")
+            bounds = scene.bounds()
+            space = fit_directional(np.zeros((2, 3)) if bounds is None else bounds, light.direction, (near, far))
+            return self._render_single(ctx, scene, space, size, format, bias)
+        frustum = fit_point(scene, light.position, target, fov, (near, far))
+        if projection == "frustum" or (projection == "auto" and frustum_holds(frustum, scene)):
+            return self._render_single(ctx, scene, frustum, size, format, bias)
+        if CUBE_COLUMNS * (size + 2 * guard) > MAX_ATLAS:
+            raise ctx.error("size", f"a cube map of {size} texels a face (+{guard} guard) needs an atlas wider "
+                                    f"than {MAX_ATLAS} texels: use size <= {MAX_ATLAS // CUBE_COLUMNS - 2 * guard}")
+        return self._render_cube(ctx, scene, fit_cube(scene, light.position, size, guard, (near, far)), format,
+                                 bias)
+
+    @staticmethod
+    def _draw(ctx, scene, space, view, target, bias) -> None:
+        """Draw the moments with a view matrix (absolute world -> light view), relative to the light."""
+        target.clear((1.0, 1.0, 0.0, 0.0), depth=1.0)  # nothing in the way: d = 1, d^2 = 1
+        program = ctx.program(vertex="vsm_moments.glsl", fragment="vsm_moments.glsl")
+        uniforms = dict(space.uniforms(), tV=relative_view(view, space.origin), tP=space.projection,
+                        depthBias=bias, tTex=np.eye(3))
+        draw_scene(ctx, target, scene, lambda obj: program, lambda obj: uniforms, cull="none", origin=space.origin)
+
+    def _render_single(self, ctx, scene, space, size, fmt, bias):
+        out = ctx.texture((size, size), fmt, "data")
         out.meta["shadow"] = space
         depth = ctx.texture((size, size), "depth32f", "data")
         try:
-            target = ctx.render_target([out], depth)
-            target.clear((1.0, 1.0, 0.0, 0.0), depth=1.0)  # nothing in the way: d = 1, d^2 = 1
-            program = ctx.program(vertex="vsm_moments.glsl", fragment="vsm_moments.glsl")
-            uniforms = dict(space.uniforms(), tV=space.view, tP=space.projection, depthBias=bias, tTex=np.eye(3))
-            draw_scene(ctx, target, scene, lambda obj: program, lambda obj: uniforms, cull="none")
+            self._draw(ctx, scene, space, space.view, ctx.render_target([out], depth), bias)
         finally:
             depth.release()
+        return out
+
+    def _render_cube(self, ctx, scene, space, fmt, bias):
+        tile = space.tile
+        depth = ctx.texture((tile, tile), "depth32f", "data")
+        faces = []
+        try:
+            for view in space.face_views():
+                faces.append(ctx.texture((tile, tile), fmt, "data"))
+                self._draw(ctx, scene, space, view, ctx.render_target([faces[-1]], depth), bias)
+            out = ctx.texture(space.atlas_size, fmt, "data")
+            ctx.run_pass("vsm_cube_pack.glsl", out, inputs={f"face{k}": Sample(f, "nearest") for k, f in enumerate(faces)},
+                         uniforms={"tile": tile})
+        finally:
+            depth.release()
+            for face in faces:
+                face.release()
+        out.meta["shadow"] = space
+        out.meta["tiles"] = (tile, tile)  # Blur keeps its taps inside a face's tile
         return out

@@ -1,17 +1,21 @@
 // One direction of a separable blur: sum of weights[i] * src[pixel + (i - R) * step],
 // edges clamped (replicated). Weights come normalised from the CPU (float64) in an
-// N x 1 R32F texture, so any radius works and sigma -> 0 or huge stays exact.
+// N x 1 R32F texture, so any radius works and sigma -> 0 or huge stays exact. A texture
+// made of tiles (a cube shadow map's faces) is blurred tile by tile, each edge clamped.
 uniform sampler2D src;
 uniform sampler2D weights;
 uniform ivec2 stepdir;   // (1, 0) or (0, 1)
 uniform int radius;
+uniform ivec2 tile;      // tile size in texels; (0, 0): the whole texture is one tile
 
 vec4 mre_pixel(ivec2 pixel) {
-    ivec2 last = textureSize(src, 0) - 1;
+    ivec2 size = textureSize(src, 0);
+    ivec2 first = tile.x > 0 ? (pixel / tile) * tile : ivec2(0);
+    ivec2 last = tile.x > 0 ? min(first + tile, size) - 1 : size - 1;
     vec4 sum = vec4(0.0);
     for (int i = -radius; i <= radius; ++i) {
         float w = texelFetch(weights, ivec2(i + radius, 0), 0).r;
-        sum += w * texelFetch(src, clamp(pixel + i * stepdir, ivec2(0), last), 0);
+        sum += w * texelFetch(src, clamp(pixel + i * stepdir, first, last), 0);
     }
     return sum;
 }

@@ -8,12 +8,20 @@
 // The vertex stage hands on PosWV, NormWV (view space) and TexCd; in the fragment
 // stage PosW and NormW (world space) are expressions rebuilt from them (two fewer
 // varyings: the vertex/setup cost dominates dense meshes on software rasterisers).
+//
+// World space here is camera-relative: the world translated so that the camera sits at
+// the origin (composed in float64 on the CPU), so that float32 only ever holds
+// coordinates near the viewer. tW, tV, tVI, camPos (= 0), lPos, tLV, PosW all use it;
+// directions (lDir, NormW) are unchanged. Lighting, which only takes differences, reads
+// as before; a shader that needs absolute world coordinates (world-space patterns, height
+// fog) adds worldOrigin: mre_position_absolute().
 
-uniform mat4 tV;        // world -> view
+uniform mat4 tV;        // camera-relative world -> view (tV * tW is the model-view matrix)
 uniform mat4 tP;        // view -> clip
-uniform mat4 tVI;       // view -> world
+uniform mat4 tVI;       // view -> camera-relative world
 uniform mat3 tTex;      // texture transform, applied to (u, v, 1)
-uniform vec3 camPos;    // camera position, world space
+uniform vec3 camPos;    // camera position, camera-relative world space: (0, 0, 0)
+uniform vec3 worldOrigin; // world position of the camera-relative origin (the camera)
 uniform vec4 cAmb;      // material colour (albedo; Constant: the colour)
 uniform vec4 cSpc;      // specular colour
 uniform float lPower;   // Phong exponent
@@ -23,7 +31,7 @@ uniform sampler2D tex0; // material texture (1x1 white when the material has non
 
 // the light (FillFront's light pin)
 uniform vec3 lDir;      // directional: unit direction the light travels, world space
-uniform vec3 lPos;      // point: position, world space
+uniform vec3 lPos;      // point: position, camera-relative world space
 uniform vec3 lAtt;      // point: attenuation 1 / (a0 + a1 d + a2 d^2)
 uniform vec3 lCol;      // colour x intensity
 uniform vec3 lAmb;      // ambient light colour
@@ -37,7 +45,8 @@ vec3 mre_safe_normalize(vec3 v) {
 layout(location = 0) in vec3 PosO;
 layout(location = 1) in vec3 NormO;
 layout(location = 2) in vec2 TexCdO;
-// per instance: tW as four columns, its normal matrix (inverse transpose) as three
+// per instance: tW (object -> camera-relative world) as four columns, the normal matrix
+// (inverse transpose) as three
 layout(location = 3) in vec4 tW0;
 layout(location = 4) in vec4 tW1;
 layout(location = 5) in vec4 tW2;
@@ -80,9 +89,12 @@ layout(location = MRE_LOC_POSITION) out vec4 mre_out_position;
 layout(location = MRE_LOC_NORMAL) out vec4 mre_out_normal;
 #endif
 
-// world-space position and normal, reconstructed from the view-space ones
+// world-space (camera-relative) position and normal, reconstructed from the view-space ones
 #define PosW ((tVI * vec4(PosWV, 1.0)).xyz)
 #define NormW (mat3(tVI) * NormWV)
+
+// the absolute world position (float32: as precise as coordinates of that size allow)
+vec3 mre_position_absolute() { return PosW + worldOrigin; }
 
 float mre_facing() { return (doubleSided == 1 && !gl_FrontFacing) ? -1.0 : 1.0; }
 

@@ -1,10 +1,12 @@
 // VSMShadowMap: depth moments (d, d^2) of the scene seen from a light, d linear in
 // [0, 1] over the shadow frustum; the derivative term biases d^2 by the depth spread
-// across the pixel, which keeps sloped receivers from self-shadowing.
+// across the pixel, which keeps sloped receivers from self-shadowing. The depth test
+// runs on the same linear d (gl_FragDepth), so its precision does not depend on how
+// close the near plane comes to the light.
 #include "front.glsl"
 
 #ifdef MRE_FRAGMENT
-uniform int lightKind;   // 0 orthographic (distance along the view axis), 1 perspective (distance)
+uniform int lightKind;   // 0 orthographic (distance along the view axis), 1 perspective and 2 cube (distance)
 uniform float depthNear;
 uniform float depthFar;
 uniform float depthBias; // added to the depth, in world units
@@ -16,5 +18,6 @@ void main() {
     float dx = dFdx(d);
     float dy = dFdy(d);
     moments = vec4(d, d * d + 0.25 * (dx * dx + dy * dy), 0.0, 1.0);
+    gl_FragDepth = clamp(d, 0.0, 1.0);
 }
 #endif

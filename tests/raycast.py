@@ -11,15 +11,32 @@ except ImportError:  # the NumPy fallback is slow: keep scenes small
 
 
 class RayCaster:
-    def __init__(self, triangles: np.ndarray):
-        self.triangles = np.asarray(triangles, np.float64)
+    """Rays against triangles. ``origin`` (float64) is subtracted from the triangles and from
+    every ray origin before Embree's float32 sees them: ground truth far from the world's
+    origin stays as precise as near it."""
+
+    def __init__(self, triangles: np.ndarray, origin=(0.0, 0.0, 0.0)):
+        self.origin = np.asarray(origin, np.float64)
+        self.triangles = np.asarray(triangles, np.float64) - self.origin
         if _rtcs is not None:
             self.scene = _rtcs.EmbreeScene()
             _TriangleMesh(self.scene, self.triangles.astype(np.float32))
 
+    def intersect(self, origins: np.ndarray, directions: np.ndarray):
+        """The first hit of each ray: (triangle index or -1, barycentric u, v, distance), with the
+        hit point (1 - u - v) a + u b + v c of triangle (a, b, c)."""
+        origins = np.asarray(origins, np.float64).reshape(-1, 3) - self.origin
+        directions = np.asarray(directions, np.float64).reshape(-1, 3)
+        directions = directions / np.linalg.norm(directions, axis=1, keepdims=True)
+        if _rtcs is not None:
+            res = self.scene.run(origins.astype(np.float32), directions.astype(np.float32), output=1)
+            return (np.asarray(res["primID"]), np.asarray(res["u"], np.float64), np.asarray(res["v"], np.float64),
+                    np.asarray(res["tfar"], np.float64))
+        return self._numpy_intersect(origins, directions)
+
     def occluded(self, origins: np.ndarray, directions: np.ndarray, max_dist=None) -> np.ndarray:
         """Whether each ray hits a triangle before ``max_dist`` (scalar or per ray; None: any distance)."""
-        origins = np.asarray(origins, np.float64).reshape(-1, 3)
+        origins = np.asarray(origins, np.float64).reshape(-1, 3) - self.origin
         directions = np.asarray(directions, np.float64).reshape(-1, 3)
         directions = directions / np.linalg.norm(directions, axis=1, keepdims=True)
         if max_dist is None:
@@ -33,13 +50,12 @@ class RayCaster:
             return np.asarray(hit) != -1
         return self._numpy_occluded(origins, directions, dist)
 
-    def _numpy_occluded(self, o, d, dist, chunk=2048) -> np.ndarray:
-        """Moller-Trumbore against every triangle, in chunks of rays."""
+    def _moller_trumbore(self, o, d, chunk=2048):
+        """(u, v, t) of every ray against every triangle, t = inf where it misses, in chunks."""
         v0, v1, v2 = self.triangles[:, 0], self.triangles[:, 1], self.triangles[:, 2]
         e1, e2 = v1 - v0, v2 - v0
-        out = np.zeros(len(o), bool)
         for start in range(0, len(o), chunk):
-            oo, dd, mx = o[start:start + chunk, None], d[start:start + chunk, None], dist[start:start + chunk, None]
+            oo, dd = o[start:start + chunk, None], d[start:start + chunk, None]
             p = np.cross(dd, e2)
             det = np.sum(e1 * p, axis=-1)
             ok = np.abs(det) > 1e-12
@@ -49,9 +65,40 @@ class RayCaster:
             q = np.cross(t_vec, e1)
             v = np.sum(dd * q, axis=-1) * inv
             t = np.sum(e2 * q, axis=-1) * inv
-            hit = ok & (u >= 0) & (v >= 0) & (u + v <= 1) & (t > 1e-9) & (t < mx)
-            out[start:start + chunk] = hit.any(axis=1)
+            hit = ok & (u >= 0) & (v >= 0) & (u + v <= 1) & (t > 1e-9)
+            yield start, u, v, np.where(hit, t, np.inf)
+
+    def _numpy_occluded(self, o, d, dist) -> np.ndarray:
+        out = np.zeros(len(o), bool)
+        for start, _, _, t in self._moller_trumbore(o, d):
+            out[start:start + len(t)] = (t < dist[start:start + len(t), None]).any(axis=1)
         return out
+
+    def _numpy_intersect(self, o, d):
+        prim, uu, vv, tt = (np.full(len(o), -1), np.zeros(len(o)), np.zeros(len(o)), np.full(len(o), np.inf))
+        for start, u, v, t in self._moller_trumbore(o, d):
+            k = np.argmin(t, axis=1)
+            rows = np.arange(len(t))
+            sl = slice(start, start + len(t))
+            hit = np.isfinite(t[rows, k])
+            prim[sl] = np.where(hit, k, -1)
+            uu[sl], vv[sl], tt[sl] = u[rows, k], v[rows, k], t[rows, k]
+        return prim, uu, vv, tt
+
+
+def camera_rays(camera, size: tuple[int, int]) -> tuple[np.ndarray, np.ndarray]:
+    """World-space (origin, unit direction) of the ray through every pixel centre (h, w, 3),
+    row 0 at the top, for a camera value rendering at ``size`` (lens shift included)."""
+    w, h = size
+    proj = camera.projection(w / h)
+    x = (np.arange(w) + 0.5) / w * 2 - 1
+    y = 1 - (np.arange(h) + 0.5) / h * 2
+    gx, gy = np.meshgrid(x, y)
+    view_dir = np.stack([(gx + proj[0, 2]) / proj[0, 0], (gy + proj[1, 2]) / proj[1, 1], -np.ones_like(gx)], -1)
+    world = camera.world
+    d = view_dir @ world[:3, :3].T
+    d /= np.linalg.norm(d, axis=-1, keepdims=True)
+    return np.broadcast_to(world[:3, 3], d.shape).copy(), d
 
 
 def world_points(session, output_position: np.ndarray, camera_node: str = "cam") -> np.ndarray:

@@ -44,18 +44,22 @@ def face_normals(positions: np.ndarray, faces: np.ndarray) -> tuple[np.ndarray, 
     return normals, 0.5 * length
 
 
-def crease_split(positions: np.ndarray, faces: np.ndarray,
-                 crease_degrees: float = CREASE_DEGREES) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+def crease_normals(positions: np.ndarray, faces: np.ndarray, crease_degrees: float = CREASE_DEGREES
+                   ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """Per-vertex normals that stay smooth across edges flatter than the crease angle and
     split the vertex where the surface folds more sharply (boxes get flat faces, spheres
-    stay smooth). Returns (positions, normals, faces) of the split mesh."""
+    stay smooth). Corners are smoothed across vertices at the same position, so a seam of
+    duplicated vertices (a uv seam) stays invisible. Returns (source, normals, faces): the
+    split mesh's vertex ``i`` is a copy of input vertex ``source[i]`` with ``normals[i]``."""
     faces = np.asarray(faces, dtype=np.int64)
     fn, area = face_normals(positions, faces)
     corner_vertex = faces.ravel()
+    _, welded = np.unique(np.asarray(positions, np.float64), axis=0, return_inverse=True)
+    corner_point = welded.reshape(-1)[corner_vertex]
     corner_face = np.repeat(np.arange(len(faces)), 3)
-    order = np.argsort(corner_vertex, kind="stable")
-    vertex_sorted = corner_vertex[order]
-    starts = np.flatnonzero(np.r_[True, vertex_sorted[1:] != vertex_sorted[:-1]])
+    order = np.argsort(corner_point, kind="stable")
+    point_sorted = corner_point[order]
+    starts = np.flatnonzero(np.r_[True, point_sorted[1:] != point_sorted[:-1]])
     sizes = np.diff(np.r_[starts, len(order)])
     group = np.repeat(np.arange(len(starts)), sizes)
     reps = sizes[group]
@@ -76,7 +80,14 @@ def crease_split(positions: np.ndarray, faces: np.ndarray,
     # merge corners that share a vertex and (almost) the same normal
     key = np.c_[corner_vertex, np.round(corner_normals * 1e6)].astype(np.int64)
     unique, first, inverse = np.unique(key, axis=0, return_index=True, return_inverse=True)
-    return positions[corner_vertex[first]], corner_normals[first], inverse.reshape(-1, 3)
+    return corner_vertex[first], corner_normals[first], inverse.reshape(-1, 3)
+
+
+def crease_split(positions: np.ndarray, faces: np.ndarray,
+                 crease_degrees: float = CREASE_DEGREES) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """:func:`crease_normals` as (positions, normals, faces) of the split mesh."""
+    source, normals, faces = crease_normals(positions, faces, crease_degrees)
+    return np.asarray(positions)[source], normals, faces
 
 
 def box_uvs(positions: np.ndarray, normals: np.ndarray) -> np.ndarray:
@@ -94,11 +105,8 @@ def box_uvs(positions: np.ndarray, normals: np.ndarray) -> np.ndarray:
     return np.c_[u, v]
 
 
-def _finish(positions, faces, name, smooth_normals=None) -> MeshData:
-    if smooth_normals is not None:
-        normals = smooth_normals / np.linalg.norm(smooth_normals, axis=1, keepdims=True)
-    else:
-        positions, normals, faces = crease_split(positions, faces)
+def _finish(positions, faces, name, crease_degrees: float = CREASE_DEGREES) -> MeshData:
+    positions, normals, faces = crease_split(positions, faces, crease_degrees)
     return MeshData(positions, normals, box_uvs(positions, normals), np.asarray(faces, np.int64), name)
 
 
@@ -136,8 +144,9 @@ def uv_sphere(radius: float = 0.5, segments: int = 32) -> np.ndarray:
 
 
 def primitive(kind: str, size=(1.0, 1.0, 1.0), radius: float = 0.5, height: float = 1.0,
-              tube: float = 0.2, segments: int = 32) -> MeshData:
-    """A procedural primitive centred on the origin (y up)."""
+              tube: float = 0.2, segments: int = 32, crease: float = CREASE_DEGREES) -> MeshData:
+    """A procedural primitive centred on the origin (y up). Planes and spheres get exact
+    normals; the others crease-split normals (``crease`` degrees)."""
     import trimesh
 
     segments = max(3, int(segments))
@@ -145,20 +154,20 @@ def primitive(kind: str, size=(1.0, 1.0, 1.0), radius: float = 0.5, height: floa
         return plane((size[0], size[2]), 1)
     if kind == "box":
         mesh = trimesh.creation.box(extents=size)
-        return _finish(mesh.vertices, mesh.faces, "box")
+        return _finish(mesh.vertices, mesh.faces, "box", crease)
     if kind == "sphere":
         positions, normals, uvs, faces = uv_sphere(radius, segments)
         return MeshData(positions, normals, uvs, faces, "sphere")
     if kind == "cylinder":
         mesh = trimesh.creation.cylinder(radius=radius, height=height, sections=segments)
-        return _finish(_y_up(mesh.vertices), mesh.faces, "cylinder")
+        return _finish(_y_up(mesh.vertices), mesh.faces, "cylinder", crease)
     if kind == "torus":
         mesh = trimesh.creation.torus(major_radius=radius, minor_radius=tube,
                                       major_sections=segments, minor_sections=max(3, segments // 2))
-        return _finish(_y_up(mesh.vertices), mesh.faces, "torus")
+        return _finish(_y_up(mesh.vertices), mesh.faces, "torus", crease)
     if kind == "capsule":
         mesh = trimesh.creation.capsule(height=height, radius=radius, count=[segments, segments])
-        return _finish(_y_up(mesh.vertices), mesh.faces, "capsule")
+        return _finish(_y_up(mesh.vertices), mesh.faces, "capsule", crease)
     raise ValueError(f"unknown primitive '{kind}' (choose from {', '.join(PRIMITIVES)})")
 
 
@@ -172,9 +181,11 @@ class MeshFileError(Exception):
     """A mesh file could not be read (the message says why)."""
 
 
-def load_mesh_file(path: str | Path) -> list[MeshData]:
+def load_mesh_file(path: str | Path, crease: float = CREASE_DEGREES) -> list[MeshData]:
     """All meshes of a file trimesh reads (glTF/GLB, OBJ, PLY, STL, OFF), node transforms
-    applied, with uvs, base colour and base-colour texture where the file has them."""
+    applied (float64), with the file's vertex normals and uvs where it has them, base colour
+    and base-colour texture. Normals are computed (crease-split at ``crease`` degrees) only
+    for meshes whose file carries none."""
     import trimesh
 
     path = Path(path)
@@ -182,30 +193,44 @@ def load_mesh_file(path: str | Path) -> list[MeshData]:
         raise MeshFileError(f"file not found: {path}")
     try:
         loaded = trimesh.load(str(path), force="scene", process=False)
-        meshes = loaded.dump(concatenate=False) if hasattr(loaded, "dump") else [loaded]
+        # Scene.dump() would copy each mesh and drop the normals the file carried
+        placed = [(loaded.geometry[name], np.asarray(matrix, np.float64))
+                  for matrix, name in (loaded.graph[node] for node in loaded.graph.nodes_geometry)]
     except Exception as exc:
         raise MeshFileError(f"cannot load mesh {path}: {type(exc).__name__}: {exc}") from None
-    out = [_from_trimesh(m, f"{path.name}:{i}") for i, m in enumerate(meshes)
+    out = [_from_trimesh(m, matrix, f"{path.name}:{i}", crease) for i, (m, matrix) in enumerate(placed)
            if isinstance(m, trimesh.Trimesh) and len(m.faces)]
     if not out:
         raise MeshFileError(f"no triangles in {path}")
     return out
 
 
-def _from_trimesh(mesh, name: str) -> MeshData:
+def file_normals(mesh) -> np.ndarray | None:
+    """The vertex normals a loaded file carried (OBJ vn, PLY nx ny nz, glTF NORMAL), or None.
+    trimesh keeps them in its cache; asking ``vertex_normals`` otherwise computes some."""
+    if "vertex_normals" not in mesh._cache:
+        return None
+    normals = np.asarray(mesh.vertex_normals, np.float64)
+    return normals if normals.shape == (len(mesh.vertices), 3) else None
+
+
+def _from_trimesh(mesh, matrix: np.ndarray, name: str, crease: float) -> MeshData:
     positions = np.asarray(mesh.vertices, dtype=np.float64)
     faces = np.asarray(mesh.faces, dtype=np.int64)
+    normals = file_normals(mesh)
     uv = getattr(mesh.visual, "uv", None)
-    has_normals = "vertex_normals" in mesh._cache
-    if uv is not None and len(uv) == len(positions):
-        normals = np.asarray(mesh.vertex_normals, np.float64) if has_normals else _smooth(positions, faces)
-        data = MeshData(positions, normals, np.asarray(uv, np.float64), faces, name)
-    elif has_normals:
-        normals = np.asarray(mesh.vertex_normals, np.float64)
-        data = MeshData(positions, normals, box_uvs(positions, normals), faces, name)
+    uv = np.asarray(uv, np.float64) if uv is not None and len(uv) == len(positions) else None
+    # the node transform, applied here in float64 (normals by the inverse transpose)
+    positions = positions @ matrix[:3, :3].T + matrix[:3, 3]
+    if np.linalg.det(matrix[:3, :3]) < 0:  # a mirroring transform turns the winding over
+        faces = faces[:, ::-1].copy()
+    if normals is not None:
+        normals = _usable_normals(normals @ np.linalg.inv(matrix[:3, :3]), positions, faces)
+        data = MeshData(positions, normals, uv if uv is not None else box_uvs(positions, normals), faces, name)
     else:
-        data = _finish(positions, faces, name)
-    data.normals = _unit_or_up(data.normals)
+        source, normals, split_faces = crease_normals(positions, faces, crease)
+        uvs = uv[source] if uv is not None else box_uvs(positions[source], normals)
+        data = MeshData(positions[source], normals, uvs, split_faces, name)
     material = getattr(mesh.visual, "material", None)
     if material is not None:
         factor = getattr(material, "baseColorFactor", None)
@@ -217,17 +242,18 @@ def _from_trimesh(mesh, name: str) -> MeshData:
     return data
 
 
-def _smooth(positions: np.ndarray, faces: np.ndarray) -> np.ndarray:
-    fn, area = face_normals(positions, faces)
-    normals = np.zeros_like(positions)
-    for k in range(3):
-        np.add.at(normals, faces[:, k], fn * area[:, None])
-    return normals
-
-
-def _unit_or_up(normals: np.ndarray) -> np.ndarray:
-    """Normalise; zero-length normals become +y rather than NaN."""
-    length = np.linalg.norm(normals, axis=1, keepdims=True)
-    up = np.zeros_like(normals)
-    up[:, 1] = 1.0
-    return np.where(length > 1e-12, normals / np.maximum(length, 1e-300), up)
+def _usable_normals(normals: np.ndarray, positions: np.ndarray, faces: np.ndarray) -> np.ndarray:
+    """Unit normals; zero-length or non-finite ones become the area-weighted mean of the
+    faces around the vertex (+y where there is none) rather than NaN."""
+    length = np.linalg.norm(normals, axis=1)
+    bad = ~(np.isfinite(length) & (length > 1e-12))
+    out = np.where(bad[:, None], 0.0, normals) / np.where(bad, 1.0, length)[:, None]
+    if bad.any():
+        fn, area = face_normals(positions, faces)
+        smooth = np.zeros_like(positions)
+        for k in range(3):
+            np.add.at(smooth, faces[:, k], fn * area[:, None])
+        size = np.linalg.norm(smooth, axis=1)
+        smooth = np.where(size[:, None] > 1e-300, smooth / np.maximum(size, 1e-300)[:, None], [0.0, 1.0, 0.0])
+        out[bad] = smooth[bad]
+    return out

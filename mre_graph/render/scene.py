@@ -77,16 +77,20 @@ class Material:
 @dataclass(eq=False)
 class GPUMesh:
     """Vertex and index buffers of one MeshData (interleaved position, normal, uv as float32);
-    the buffers belong to the node that uploaded them."""
+    the buffers belong to the node that uploaded them. Positions are stored relative to the
+    mesh's bounds centre ``offset`` (float64, object space), so that a mesh modelled far from
+    its origin keeps float32 precision on the GPU."""
 
     data: MeshData
     vbo: Any  # moderngl.Buffer
     ibo: Any
+    offset: np.ndarray = field(default_factory=lambda: np.zeros(3))
 
     @classmethod
     def upload(cls, ctx: "EvalContext", data: MeshData) -> "GPUMesh":
-        interleaved = np.hstack([data.positions, data.normals, data.uvs]).astype("f4")
-        return cls(data, ctx.buffer(interleaved), ctx.buffer(data.faces.astype("u4")))
+        offset = data.bounds.mean(axis=0) if len(data.positions) else np.zeros(3)
+        interleaved = np.hstack([data.positions - offset, data.normals, data.uvs]).astype("f4")
+        return cls(data, ctx.buffer(interleaved), ctx.buffer(data.faces.astype("u4")), offset)
 
 
 INSTANCE_FLOATS = 16 + 9  # tW (column-major mat4) + normal matrix (column-major mat3)
@@ -95,32 +99,52 @@ INSTANCE_FLOATS = 16 + 9  # tW (column-major mat4) + normal matrix (column-major
 @dataclass(eq=False)
 class SceneObject:
     """A mesh drawn once per transform (one instanced draw) with one material. ``serial`` is
-    unique for the process (drawers cache vertex arrays by it)."""
+    unique for the process (drawers cache vertex arrays and instance buffers by it).
+
+    Transforms stay float64 here; a drawer uploads them relative to an origin of its own
+    (the camera, the light) with :meth:`instance_rows`, so float32 on the GPU only sees
+    coordinates near that origin."""
 
     mesh: GPUMesh
     transforms: np.ndarray  # (n, 4, 4) float64 object -> world
     material: Material
-    instances: Any  # moderngl.Buffer: per instance tW and its normal matrix
     name: str = ""
     serial: int = field(default_factory=lambda: next(_serials))
+    normal_matrices: np.ndarray = field(init=False, repr=False)
+
+    def __post_init__(self) -> None:
+        self.transforms = np.asarray(self.transforms, np.float64).reshape(-1, 4, 4)
+        self.normal_matrices = np.array([normal_matrix(t) for t in self.transforms]).reshape(-1, 3, 3)
 
     @classmethod
-    def create(cls, ctx: "EvalContext", mesh: GPUMesh, transforms: np.ndarray, material: Material,
-               name: str = "") -> "SceneObject":
-        transforms = np.asarray(transforms, np.float64).reshape(-1, 4, 4)
-        rows = [np.r_[t.T.ravel(), normal_matrix(t).T.ravel()] for t in transforms]
-        return cls(mesh, transforms, material, ctx.buffer(np.asarray(rows, "f4")), name)
+    def create(cls, mesh: GPUMesh, transforms: np.ndarray, material: Material, name: str = "") -> "SceneObject":
+        return cls(mesh, transforms, material, name)
 
     @property
     def count(self) -> int:
         return len(self.transforms)
 
-    def world_bounds(self) -> np.ndarray:
-        """Axis-aligned bounds of all instances in world space, shape (2, 3)."""
+    def instance_rows(self, origin=(0.0, 0.0, 0.0)) -> np.ndarray:
+        """Per-instance vertex attributes (n, 25) float32: tW, mapping the vertex buffer's
+        coordinates to world minus ``origin`` (composed in float64, then rounded), and the
+        normal matrix, both column-major."""
+        model = self.transforms.copy()
+        model[:, :3, 3] += model[:, :3, :3] @ self.mesh.offset - np.asarray(origin, np.float64)
+        rows = np.concatenate([model.transpose(0, 2, 1).reshape(-1, 16),
+                               self.normal_matrices.transpose(0, 2, 1).reshape(-1, 9)], axis=1)
+        return rows.astype("f4")
+
+    def instance_bounds(self) -> np.ndarray:
+        """Axis-aligned world bounds of each instance, shape (n, 2, 3)."""
         lo, hi = self.mesh.data.bounds
         corners = np.array([[x, y, z, 1.0] for x in (lo[0], hi[0]) for y in (lo[1], hi[1]) for z in (lo[2], hi[2])])
-        world = np.einsum("nij,cj->nci", self.transforms, corners)[..., :3].reshape(-1, 3)
-        return np.array([world.min(axis=0), world.max(axis=0)])
+        world = np.einsum("nij,cj->nci", self.transforms, corners)[..., :3]
+        return np.stack([world.min(axis=1), world.max(axis=1)], axis=1)
+
+    def world_bounds(self) -> np.ndarray:
+        """Axis-aligned bounds of all instances in world space, shape (2, 3)."""
+        boxes = self.instance_bounds()
+        return np.array([boxes[:, 0].min(axis=0), boxes[:, 1].max(axis=0)])
 
     def world_triangles(self) -> np.ndarray:
         """All instances' triangles in world space, shape (n * m, 3, 3) float64 (for ray casting)."""
