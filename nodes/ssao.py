@@ -9,13 +9,15 @@ from mre_graph import Input, Node, Output, Sample
 class SSAO(Node):
     """Screen-space ambient occlusion from FillFront's position and normal buffers.
 
-    ``hemisphere``: point samples in the normal's hemisphere out to ``radius`` (the
-    seed's interleaved SSAO family; ``sample_steps`` > 1 marches each direction instead,
-    costlier and more accurate). ``horizon`` (the default): horizon-based
-    cosine-weighted visibility per screen slice (GTAO class). Both rotate their samples
-    per pixel in a 4x4 interleave that the depth- and normal-aware blur removes. The defaults (horizon,
-    2 slices x 8 steps, half resolution, blurred) sit at the knee of the speed/error
-    Pareto front measured by benchmarks/bench_ssao.py.
+    ``hemisphere`` (the default): cosine-weighted directions in the normal's hemisphere,
+    each marched in ``sample_steps`` steps out to ``radius`` (the seed's interleaved SSAO
+    family; ``sample_steps: 1`` is the classic one point per direction, biased towards
+    open because a point only finds occluders nearer than itself). ``horizon``:
+    horizon-based cosine-weighted visibility per screen slice (GTAO class). Both rotate
+    their samples per pixel in a 4x4 interleave that the depth- and normal-aware blur
+    removes. The defaults (hemisphere, 8 directions x 4 steps, half resolution, blurred)
+    sit on the speed/error Pareto front of both scenes of benchmarks/bench_ssao.py
+    (error: RMSE on occluded and on open pixels, weighted alike).
     Output: AO in [0, 1] (1 = open), full resolution; 1 on the background and where
     the GI flag is 0. Samples leaving the screen count as open (no dark border).
     """
@@ -24,15 +26,20 @@ class SSAO(Node):
     position = Input("texture", doc="FillFront position (view space)")
     normal = Input("texture", doc="FillFront normal (view space, alpha = GI flag)")
     camera = Input("camera", doc="the camera FillFront used")
-    technique = Input("enum", "horizon", choices=("horizon", "hemisphere"))
+    technique = Input("enum", "hemisphere", choices=("horizon", "hemisphere"))
     radius = Input("float", 0.5, min=1e-9, doc="occlusion radius in world units")
     directions = Input("int", 2, min=1, max=64, doc="horizon: slices through the view vector")
     steps = Input("int", 8, min=1, max=64, doc="horizon: steps per side of a slice")
-    samples = Input("int", 16, min=1, max=256, doc="hemisphere: sample directions")
-    sample_steps = Input("int", 1, min=1, max=64,
-                         doc="hemisphere: samples along each direction (1: the classic point-sampled SSAO)")
-    bias = Input("float", 0.06, min=0.0, max=1.0,
+    samples = Input("int", 8, min=1, max=256, doc="hemisphere: sample directions")
+    sample_steps = Input("int", 4, min=1, max=64,
+                         doc="hemisphere: samples along each direction (1: the classic point-sampled SSAO, "
+                             "cheaper and biased towards open)")
+    bias = Input("float", 0.02, min=0.0, max=1.0,
                  doc="hemisphere: depth tolerance and origin lift, as a fraction of the radius")
+    thickness = Input("float", 2.0, min=0.01, max=1000.0,
+                      doc="hemisphere: how far behind the depth buffer's surface (in radii) a sample still "
+                          "counts as inside, fading out from half of it: larger finds big occluders, smaller "
+                          "keeps thin foreground objects from casting halos")
     falloff = Input("float", 1.0, min=0.0, max=1.0,
                     doc="horizon: fade from falloff * radius to radius (1: a hard cut at the radius)")
     intensity = Input("float", 1.0, min=0.0, max=4.0, doc="ao' = 1 - intensity * (1 - ao)")
@@ -44,12 +51,21 @@ class SSAO(Node):
                             doc="blur: relative depth difference that halves a tap's weight")
     ao = Output("texture", doc="ambient occlusion, 1 = unoccluded")
 
+    # How the technique passes' threads map to AO pixels (a diagnostic switch for benchmarks,
+    # not a pin: both give the same AO). "deinterleaved": each 4x4 interleave phase is one
+    # block of the raw texture, so neighbouring threads sample alike (cache-friendly).
+    thread_layout = "deinterleaved"
+
     def evaluate(self, ctx, position, normal, camera, technique, radius, directions, steps, samples, sample_steps,
-                 bias, falloff, intensity, power, resolution, blur, blur_radius, depth_tolerance):
+                 bias, thickness, falloff, intensity, power, resolution, blur, blur_radius, depth_tolerance):
         w, h = position.size
         scale = 2 if resolution == "half" else 1
+        aw, ah = (w + scale - 1) // scale, (h + scale - 1) // scale
+        deinterleaved = self.thread_layout == "deinterleaved"
+        defines = {"MRE_SSAO_DEINTERLEAVED": 1} if deinterleaved else {}
         # (ao, view z, octahedral normal): the blur reads one texel per tap
-        raw = ctx.texture(((w + scale - 1) // scale, (h + scale - 1) // scale), "rgba32f", "data")
+        size = (4 * -(-aw // 4), 4 * -(-ah // 4)) if deinterleaved else (aw, ah)
+        raw = ctx.texture(size, "rgba32f", "data")
         inputs = {"positions": Sample(position, "nearest"), "normals": Sample(normal, "nearest")}
         common = {"tP": camera.projection(w / h), "scale": scale, "intensity": intensity, "power": power}
         out = ctx.texture((w, h), "r16f", "data")
@@ -57,14 +73,16 @@ class SSAO(Node):
             if technique == "horizon":
                 own = {"directions": directions, "steps": steps, "falloff": falloff}
             else:
-                own = {"directions": samples, "steps": sample_steps, "bias": bias}
-            ctx.run_pass(f"ssao_{technique}.glsl", raw, inputs=inputs, uniforms=dict(common, radius=radius, **own))
+                own = {"directions": samples, "steps": sample_steps, "bias": bias, "thickness": thickness}
+            ctx.run_pass(f"ssao_{technique}.glsl", raw, inputs=inputs, uniforms=dict(common, radius=radius, **own),
+                         defines=defines)
             if blur and blur_radius > 0:
                 ctx.run_pass("ssao_blur.glsl", out, inputs=dict(inputs, ao=Sample(raw, "nearest")),
-                             uniforms=dict(common, radius=blur_radius, depthTolerance=depth_tolerance))
+                             uniforms=dict(common, radius=blur_radius, depthTolerance=depth_tolerance),
+                             defines=defines)
             else:
                 ctx.run_pass("ssao_finish.glsl", out, inputs=dict(inputs, ao=Sample(raw, "nearest")),
-                             uniforms=common)
+                             uniforms=common, defines=defines)
         finally:
             raw.release()
         return out

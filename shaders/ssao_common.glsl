@@ -37,6 +37,35 @@ bool ssao_on_screen(vec2 px) {
 // the full-resolution texel an AO pixel stands for
 ivec2 ssao_source(ivec2 pixel) { return min(pixel * scale, ssao_full_size() - 1); }
 
+// The AO size (full or half resolution) and the layout of the technique passes' output.
+// Deinterleaved (the default): the raw texture holds 4 x 4 blocks, block (i, j) the AO
+// pixels whose interleave phase is (i, j), so neighbouring threads take the same sample
+// directions and offsets and their fetches stay together in the caches, whatever the image
+// width (with pixel-interleaved threads a warp fetches along up to 16 directions at once).
+ivec2 ssao_ao_size() { return (ssao_full_size() + scale - 1) / scale; }
+
+ivec2 ssao_block() { return (ssao_ao_size() + 3) / 4; }
+
+// the AO pixel a technique pass computes for its output texel (inverse of ssao_raw_texel)
+ivec2 ssao_ao_pixel(ivec2 texel) {
+#ifdef MRE_SSAO_DEINTERLEAVED
+    ivec2 block = ssao_block();
+    ivec2 phase = texel / block;
+    return (texel - phase * block) * 4 + phase;
+#else
+    return texel;
+#endif
+}
+
+// where the technique passes stored an AO pixel's result
+ivec2 ssao_raw_texel(ivec2 pixel) {
+#ifdef MRE_SSAO_DEINTERLEAVED
+    return (pixel & 3) * ssao_block() + (pixel >> 2);
+#else
+    return pixel;
+#endif
+}
+
 // a 4x4 interleave pattern: 16 different offsets in [0, 1), blurred away afterwards
 float ssao_interleave(ivec2 pixel) {
     const float order[16] = float[16](0.0, 8.0, 2.0, 10.0, 12.0, 4.0, 14.0, 6.0,

@@ -6,5 +6,5 @@ vec4 mre_pixel(ivec2 pixel) {
     vec4 P = texelFetch(positions, pixel, 0);
     vec4 Nn = texelFetch(normals, pixel, 0);
     if (!ssao_active(P, Nn)) return vec4(1.0);
-    return vec4(ssao_shape(texelFetch(ao, min(pixel / scale, textureSize(ao, 0) - 1), 0).r));
+    return vec4(ssao_shape(texelFetch(ao, ssao_raw_texel(min(pixel / scale, ssao_ao_size() - 1)), 0).r));
 }

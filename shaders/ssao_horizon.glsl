@@ -9,7 +9,13 @@ uniform float falloff;   // horizons fade out from falloff * radius to radius
 uniform int directions;  // slices
 uniform int steps;       // per side
 
-vec4 mre_pixel(ivec2 pixel) {
+// the largest step (in radii) between the samples inside and outside the radius that still
+// counts as one surface crossing it
+const float CROSSING_GAP = 0.5;
+
+vec4 mre_pixel(ivec2 texel) {
+    ivec2 pixel = ssao_ao_pixel(texel);
+    if (any(greaterThanEqual(pixel, ssao_ao_size()))) return vec4(1.0, 0.0, 0.0, 0.0);
     ivec2 src = ssao_source(pixel);
     vec4 P;
     vec3 N;
@@ -36,6 +42,8 @@ vec4 mre_pixel(ivec2 pixel) {
         for (int side = 0; side < 2; ++side) {
             float sgn = side == 0 ? -1.0 : 1.0;
             float best = -1.0;  // cosine of the horizon angle from V
+            vec3 inner = vec3(0.0);  // the last sample inside the radius (P itself to begin with)
+            bool crossed = false;
             for (int j = 0; j < steps; ++j) {
                 float offset = max(1.0, pixels * (float(j) + fract(jitter * 5.0 + 0.25)) / float(steps));
                 vec2 px = here + sgn * dir * offset;
@@ -44,7 +52,21 @@ vec4 mre_pixel(ivec2 pixel) {
                 if (Q.w <= 0.0) continue;
                 vec3 w = ssao_surface(px, Q) - P.xyz;  // on the slice's line, not at the texel centre
                 float len = length(w);
-                if (!(len > 1e-30 && len <= radius)) continue;  // (written so that NaN is skipped)
+                if (!(len > 1e-30)) continue;  // (written so that NaN is skipped)
+                if (len > radius) {
+                    if (!crossed && falloff >= 1.0 && distance(w, inner) < CROSSING_GAP * radius) {
+                        // |inner + s (w - inner)| = radius, s in [0, 1]
+                        vec3 e = w - inner;
+                        float b = dot(inner, e);
+                        float s = (-b + sqrt(max(b * b - dot(e, e) * (dot(inner, inner) - radius * radius), 0.0)))
+                                / max(dot(e, e), 1e-30);
+                        best = max(best, dot(inner + clamp(s, 0.0, 1.0) * e, V) / radius);
+                    }
+                    crossed = true;
+                    continue;
+                }
+                inner = w;
+                crossed = false;
                 float c = dot(w, V) / len;
                 float fade = clamp((len - falloff * radius) / max((1.0 - falloff) * radius, 1e-30), 0.0, 1.0);
                 best = max(best, mix(c, -1.0, fade));

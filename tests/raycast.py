@@ -139,3 +139,35 @@ def ambient_occlusion(caster: RayCaster, points: np.ndarray, normals: np.ndarray
     origins = np.repeat(points + normals * offset, count, axis=0)
     blocked = caster.occluded(origins, dirs.reshape(-1, 3), radius - offset)
     return 1.0 - blocked.reshape(len(points), count).mean(axis=1)
+
+
+def corner_normals(scene) -> np.ndarray:
+    """The world-space vertex normals at the corners of every triangle, in the order of
+    ``scene.world_triangles()``: shape (n, 3, 3) (inverse transpose per instance, unnormalised)."""
+    parts = []
+    for obj in scene.objects:
+        corners = obj.mesh.data.normals[obj.mesh.data.faces]  # (m, 3, 3)
+        inverse_transpose = np.linalg.inv(obj.transforms[:, :3, :3]).transpose(0, 2, 1)
+        parts.append(np.einsum("nij,mkj->nmki", inverse_transpose, corners).reshape(-1, 3, 3))
+    return np.concatenate(parts) if parts else np.zeros((0, 3, 3))
+
+
+def gbuffer_reference(scene, camera, size, origin=None):
+    """What FillFront should write, by ray casting through every pixel centre (float64 rays,
+    Embree relative to ``origin``, default the camera): (hit mask, view-space position,
+    view-space unit normal interpolated from the vertex normals), each (h, w, ...)."""
+    eye = camera.position if origin is None else np.asarray(origin, np.float64)
+    caster = RayCaster(scene.world_triangles(), eye)
+    o, d = camera_rays(camera, size)
+    prim, u, v, t = caster.intersect(o.reshape(-1, 3), d.reshape(-1, 3))
+    hit = prim >= 0
+    k = np.where(hit, prim, 0)
+    normals = corner_normals(scene)[k]
+    n = (1 - u - v)[:, None] * normals[:, 0] + u[:, None] * normals[:, 1] + v[:, None] * normals[:, 2]
+    # positions relative to the eye first, then rotated: no large coordinates on the way
+    rel = (o.reshape(-1, 3) - camera.position) + d.reshape(-1, 3) * np.where(hit, t, 0)[:, None]
+    pos = rel @ camera.view[:3, :3].T
+    n = n @ camera.view[:3, :3].T
+    n /= np.maximum(np.linalg.norm(n, axis=1, keepdims=True), 1e-300)
+    h, w = size[1], size[0]
+    return hit.reshape(h, w), pos.reshape(h, w, 3), n.reshape(h, w, 3)

@@ -492,3 +492,224 @@ def test_front_patch_writes_each_buffer(mre, tmp_path):
     assert 0.3 < hit.mean() < 1 and np.all(position[hit, 2] < 0)  # in front of the camera: z < 0
     np.testing.assert_allclose(np.linalg.norm(normal[hit, :3], axis=1), 1, atol=2e-3)
     assert np.all(color[hit, :3] > 0) and np.all(np.isfinite(color))
+
+
+# -- accuracy: file normals, crease angle, a second scene, large world coordinates -------------------
+def _coarse_sphere_file(path):
+    """A 6 x 12 UV sphere with its analytic (smooth) normals, written by trimesh."""
+    import trimesh
+
+    from mre_graph.render.geometry import uv_sphere
+    positions, normals, _, faces = uv_sphere(1.0, 12)
+    trimesh.Trimesh(positions, faces, vertex_normals=normals, process=False).export(path)
+
+
+def _front_of_mesh(tmp_path, pins: str, size=(128, 96)):
+    s = Session.from_text(textwrap.dedent(f"""\
+        mre: 1
+        settings: {{size: [{size[0]}, {size[1]}]}}
+        nodes:
+          cam: {{type: Camera, position: [1.2, 1.5, 3.2], target: [0.1, 0.2, 0], fov: 45}}
+          mesh: {{type: Mesh, {pins}, translate: [0.1, 0.2, 0], rotate: [10, 20, 0], scale: [1, 0.8, 1.1]}}
+          front: {{type: FillFront, shader: Constant_MRT}}
+        links: [mesh.scene -> front.scene, cam.camera -> front.camera]
+        outputs: {{normal: front.normal, position: front.position}}
+        """), base_dir=tmp_path)
+    out = s.render()
+    scene, cam = s.value("mesh.scene")[0], s.value("cam.camera")[0]
+    s.close()
+    return out, scene, cam
+
+
+def _angles(a, b):
+    """Angles in degrees between unit-ish vectors (robust near 0)."""
+    return np.degrees(np.arctan2(np.linalg.norm(np.cross(a, b), axis=-1), np.sum(a * b, axis=-1)))
+
+
+@pytest.mark.parametrize("suffix", ["obj", "ply", "glb"])
+def test_file_normals_are_used(tmp_path, gpu, suffix):
+    """OBJ vn, PLY nx ny nz and glTF NORMAL reach the normal buffer: at every covered pixel it is
+    the file's normals interpolated over the triangle the pixel's ray hits (ray-cast barycentrics),
+    within fp16 precision. Recomputed crease-split normals were up to 17 degrees off here."""
+    from raycast import gbuffer_reference
+    _coarse_sphere_file(tmp_path / f"sphere.{suffix}")
+    out, scene, cam = _front_of_mesh(tmp_path, f"file: sphere.{suffix}")
+    data = scene.objects[0].mesh.data
+    # the file's normals are the analytic ones: the unit sphere's positions
+    np.testing.assert_allclose(data.normals, data.positions / np.linalg.norm(data.positions, axis=1)[:, None],
+                               atol=1e-6)
+    hit, _, normal = gbuffer_reference(scene, cam, (128, 96))
+    covered = hit & (out["position"][..., 3] == 1)
+    assert covered.sum() > 2000 and np.array_equal(hit, out["position"][..., 3] == 1)
+    got = out["normal"][..., :3].astype(np.float64)
+    assert np.abs(got[covered] - normal[covered]).max() < 2 * 2 ** -11  # fp16 storage of components < 1
+    assert _angles(got[covered], normal[covered]).max() < 0.1
+
+
+def test_crease_angle_for_files_without_normals(tmp_path, gpu):
+    """STL carries no vertex normals: they are computed, split where faces fold more than the
+    ``crease`` pin. crease 0 shades every triangle flat; 180 smooths the whole sphere."""
+    import trimesh
+
+    from mre_graph.render.geometry import uv_sphere
+    from raycast import gbuffer_reference
+    positions, _, _, faces = uv_sphere(1.0, 12)
+    trimesh.Trimesh(positions, faces, process=False).export(tmp_path / "sphere.stl")
+    flat, scene, cam = _front_of_mesh(tmp_path, "file: sphere.stl, crease: 0")
+    hit, _, face_interp = gbuffer_reference(scene, cam, (128, 96))
+    got = flat["normal"][..., :3].astype(np.float64)
+    covered = hit & (flat["position"][..., 3] == 1)
+    # crease 0: the vertex normals of each triangle are its face normal
+    tri = scene.objects[0].world_triangles()
+    assert len(scene.objects[0].mesh.data.positions) == 3 * len(tri)
+    assert _angles(got[covered], face_interp[covered]).max() < 0.1
+    smooth, scene, _ = _front_of_mesh(tmp_path, "file: sphere.stl, crease: 180")
+    hit, _, interp = gbuffer_reference(scene, cam, (128, 96))
+    data = scene.objects[0].mesh.data  # STL is a triangle soup: smoothing works across equal positions
+    _, point = np.unique(data.positions, axis=0, return_inverse=True)
+    for k in np.unique(point.ravel())[:20]:
+        same = data.normals[point.ravel() == k]
+        assert len(same) > 1 and np.ptp(same, axis=0).max() < 1e-9
+    got = smooth["normal"][..., :3].astype(np.float64)
+    assert _angles(got[covered], interp[covered]).max() < 0.1
+    assert _angles(got[covered], face_interp[covered]).max() > 10  # and it is not flat
+
+
+def test_uv_seams_are_not_creases(tmp_path, gpu):
+    """A UV sphere file with uvs and no normals has its seam vertices duplicated; computed
+    normals are smoothed across positions, so the seam shades like the rest of the sphere."""
+    import trimesh
+    from trimesh.visual import TextureVisuals
+
+    from mre_graph.render.geometry import uv_sphere
+    positions, _, uvs, faces = uv_sphere(1.0, 48)
+    trimesh.Trimesh(positions, faces, visual=TextureVisuals(uv=uvs), process=False).export(
+        tmp_path / "sphere.obj", include_normals=False)
+    out, scene, cam = _front_of_mesh(tmp_path, "file: sphere.obj")
+    data = scene.objects[0].mesh.data
+    assert data.uvs.shape == (len(data.positions), 2)
+    # every sector of the sphere is the same, so the normals on the seam meridian (phi = 0, where
+    # the vertices are duplicated) are those of the next meridian rotated back by one sector
+    phi = np.arctan2(-data.positions[:, 2], data.positions[:, 0]) % (2 * np.pi)
+    ring = np.round(data.positions[:, 1], 9)
+    step = 2 * np.pi / 48
+    seam = (np.minimum(phi, 2 * np.pi - phi) < 1e-6) & (np.abs(ring) < 0.999)
+    c, s_ = math.cos(-step), math.sin(-step)
+    back = np.array([[c, 0, s_], [0, 1, 0], [-s_, 0, c]])
+    errors = []
+    for k in np.flatnonzero(seam):
+        nxt = np.flatnonzero((np.abs(phi - step) < 1e-6) & (np.abs(ring - ring[k]) < 1e-7))
+        errors.append(_angles(data.normals[k], data.normals[nxt[0]] @ back.T))
+    assert len(errors) >= 2 * 20
+    assert max(errors) < 1e-3, max(errors)  # ~2 degrees when each copy was smoothed on its own side
+    got = out["normal"][..., :3].astype(np.float64)
+    assert np.all(np.isfinite(got))
+
+
+def _courtyard():
+    from test_ssao import COURTYARD
+    return COURTYARD
+
+
+def test_gbuffer_matches_ray_casting_on_a_second_scene(tmp_path, gpu):
+    """The courtyard scene (stairs, tori, capsule, touching spheres, instanced boxes): position and
+    normal buffers against ray casting through every pixel centre, and the same coverage."""
+    from raycast import gbuffer_reference
+    size = (160, 96)
+    s = open_front(tmp_path, _courtyard(), size=size, camera="position: [5.5, 3.2, 6.5], target: [0, 0.6, -0.3], fov: 45")
+    out = s.render()
+    scene, cam = s.value("scene.scene")[0], s.value("cam.camera")[0]
+    s.close()
+    hit, pos, normal = gbuffer_reference(scene, cam, size)
+    drawn = out["position"][..., 3] == 1
+    assert hit.sum() > 0.6 * hit.size
+    assert np.mean(hit != drawn) < 0.002  # silhouette pixels whose centre lies within float error of an edge
+    both = hit & drawn
+    got = out["position"][..., :3].astype(np.float64)
+    rel = np.linalg.norm(got[both] - pos[both], axis=1) / np.linalg.norm(pos[both], axis=1)
+    # a pixel whose centre lies right on an edge between two surfaces at different depths may take
+    # either: look at the rest
+    assert np.percentile(rel, 99) < 1e-5 and np.mean(rel > 1e-3) < 0.002, (np.percentile(rel, 99), rel.max())
+    nrm = out["normal"][..., :3].astype(np.float64)
+    same_surface = both & (np.linalg.norm(got - pos, axis=-1) < 1e-4 * np.linalg.norm(pos, axis=-1))
+    angle = _angles(nrm[same_surface], normal[same_surface])
+    # on a box's edge the ray and the rasteriser may pick different faces at the same point
+    assert np.percentile(angle, 99) < 0.1 and np.mean(angle > 0.1) < 0.003, (np.percentile(angle, 99),
+                                                                            np.mean(angle > 0.1))
+
+
+def _far_patch(offset, size=(160, 120)):
+    o = np.array([offset, 0.0, offset])
+    eye, target = np.array([0.3, 2.5, 4.0]) + o, np.array([0.0, 0.5, 0.0]) + o
+    return textwrap.dedent(f"""\
+        mre: 1
+        settings: {{size: [{size[0]}, {size[1]}]}}
+        nodes:
+          cam: {{type: Camera, position: {eye.tolist()}, target: {target.tolist()}, fov: 50}}
+          scene:
+            type: Scene
+            objects:
+              - {{primitive: plane, size: [40, 0, 40], translate: {o.tolist()}}}
+              - {{primitive: sphere, radius: 0.7, segments: 64, translate: {(o + [0.2, 0.7, 0.1]).tolist()}}}
+              - {{primitive: box, size: [0.6, 0.6, 0.6], translate: {(o + [-1.2, 0.3, 0.4]).tolist()}, rotate: [0, 30, 0]}}
+          front: {{type: FillFront, shader: Constant_MRT}}
+        links: [scene.scene -> front.scene, cam.camera -> front.camera]
+        outputs: {{position: front.position, normal: front.normal}}
+        """)
+
+
+def _gbuffer_errors(tmp_path, offset):
+    from raycast import gbuffer_reference
+    s = Session.from_text(_far_patch(offset), base_dir=tmp_path)
+    out = s.render()
+    scene, cam = s.value("scene.scene")[0], s.value("cam.camera")[0]
+    s.close()
+    hit, pos, normal = gbuffer_reference(scene, cam, (160, 120))
+    both = hit & (out["position"][..., 3] == 1)
+    got = out["position"][..., :3].astype(np.float64)
+    rel = np.linalg.norm(got - pos, axis=-1) / np.maximum(np.linalg.norm(pos, axis=-1), 1e-30)
+    on_surface = both & (rel < 1e-2)  # leave out pixels whose centre is on an edge between surfaces
+    angle = _angles(out["normal"][..., :3].astype(np.float64), normal)
+    return rel[on_surface], angle[on_surface], both.sum(), out
+
+
+@pytest.mark.parametrize("offset", [1e4, 1e5])
+def test_far_from_the_origin_the_gbuffer_keeps_its_precision(tmp_path, gpu, offset):
+    """Scene and camera moved to (offset, 0, offset): the draws are camera-relative (model-view
+    composed in float64), so positions and normals stay within 2x of the same scene at the origin
+    (with world transforms in float32 they were 6e-3 relative and 5 degrees off at 1e5)."""
+    rel0, ang0, n0, out0 = _gbuffer_errors(tmp_path, 0.0)
+    rel, ang, n, out = _gbuffer_errors(tmp_path, offset)
+    assert abs(n - n0) <= 2 and len(rel) > 0.95 * n0
+    assert rel.max() <= 2 * rel0.max() + 1e-7, (rel.max(), rel0.max())
+    assert np.percentile(rel, 99) <= 2 * np.percentile(rel0, 99) + 1e-7
+    assert ang.max() <= 2 * ang0.max() + 0.01, (ang.max(), ang0.max())
+
+
+def test_absolute_world_position_for_material_shaders(tmp_path, gpu):
+    """World space in material shaders is camera-relative; mre_position_absolute() (PosW +
+    worldOrigin) gives absolute coordinates: stripes at absolute x stay put when the camera moves."""
+    shaders = tmp_path / "my_shaders"
+    shaders.mkdir()
+    (shaders / "WorldStripes_MRT.glsl").write_text(textwrap.dedent("""\
+        #include "front.glsl"
+        #ifdef MRE_FRAGMENT
+        void main() {
+            float stripe = step(0.5, fract(mre_position_absolute().x * 2.0));
+            mre_write(vec4(vec3(stripe) + 0.0 * camPos, 1.0));
+        }
+        #endif
+        """))
+    for x in (0.0, 1000.3):
+        cam = f"position: [{x}, 5, 0.001], target: [{x}, 0, 0], fov: 60"
+        s = open_front(tmp_path, f"- {{primitive: plane, size: [6, 0, 6], translate: [{x}, 0, 0], shader: WorldStripes_MRT}}",
+                       camera=cam, plugins=[shaders])
+        out = s.render()
+        cam_value = s.value("cam.camera")[0]
+        s.close()
+        pw = out["position"][..., :3].astype(np.float64) @ cam_value.world[:3, :3].T + cam_value.world[:3, 3]
+        f = (pw[..., 0] * 2) % 1
+        hit = out["position"][..., 3] == 1
+        on, off = hit & (np.abs(f - 0.75) < 0.2), hit & (np.abs(f - 0.25) < 0.2)
+        assert on.sum() > 300 and off.sum() > 300
+        assert np.all(out["color"][on][:, 0] == 1) and np.all(out["color"][off][:, 0] == 0)

@@ -13,8 +13,29 @@ pytest.importorskip("embreex", reason="ray-traced AO ground truth needs embreex 
 
 CAMERA = "position: [7, 4.5, 9], target: [0, 0.8, 0], fov: 38"
 
+# A second scene, so that defaults are not tuned to one picture: a courtyard corner turned
+# 35 degrees, with stairs, a lintel on two posts, an upright and a lying torus, a capsule on
+# its side, touching spheres and a box on a box (creases, overhangs, contact shadows).
+COURTYARD = """
+- {primitive: plane, size: [16, 0, 16], color: [0.6, 0.6, 0.6]}
+- {primitive: box, size: [7, 2.5, 0.25], translate: [0.5, 1.25, -3.2], rotate: [0, -35, 0]}
+- {primitive: box, size: [0.25, 2.5, 5], translate: [-2.6, 1.25, -0.6], rotate: [0, -35, 0]}
+- {primitive: box, size: [1.2, 0.3, 0.5], translate: [[1.4, 0.15, -1.6], [1.4, 0.45, -1.9], [1.4, 0.75, -2.2], [1.4, 1.05, -2.5]], rotate: [0, -35, 0]}
+- {primitive: torus, radius: 0.55, tube: 0.18, segments: 48, translate: [-0.9, 0.73, 0.9], rotate: [90, 20, 0]}
+- {primitive: torus, radius: 0.45, tube: 0.15, segments: 48, translate: [1.9, 0.15, 1.3]}
+- {primitive: capsule, radius: 0.25, height: 1.2, segments: 32, translate: [0.4, 0.25, 1.9], rotate: [0, 60, 90]}
+- {primitive: box, size: [0.35, 1.4, 0.35], translate: [[-1.2, 0.7, -1.2], [0.0, 0.7, -2.0]], rotate: [0, -35, 0]}
+- {primitive: box, size: [1.9, 0.3, 0.5], translate: [-0.6, 1.55, -1.6], rotate: [0, -35, 0]}
+- {primitive: sphere, radius: 0.35, segments: 40, translate: [[2.6, 0.35, -0.2], [2.95, 0.25, 0.35], [2.3, 0.22, 0.3]], scale: [[1, 1, 1], [0.7, 0.7, 0.7], [0.63, 0.63, 0.63]]}
+- {primitive: box, size: [0.9, 0.9, 0.9], translate: [-2.0, 0.45, 2.0], rotate: [0, 15, 0]}
+- {primitive: box, size: [0.4, 0.4, 0.4], translate: [-2.0, 1.1, 2.0], rotate: [0, 50, 0]}
+"""
+COURTYARD_CAMERA = "position: [5.5, 3.2, 6.5], target: [0, 0.6, -0.3], fov: 45"
+SCENES = {"demo": {}, "courtyard": {"objects": COURTYARD, "camera": COURTYARD_CAMERA}}
+OCCLUDED = 0.9  # pixels whose ray-traced AO is below this count as occluded
 
-def ao_patch(technique="horizon", size=(192, 108), objects=None, camera=CAMERA, extra="", scene_node=None):
+
+def ao_patch(technique="hemisphere", size=(192, 108), objects=None, camera=CAMERA, extra="", scene_node=None):
     scene = scene_node or "scene: {type: DemoScene}"
     if objects is not None:
         scene = "scene:\n    type: Scene\n    objects:\n" + textwrap.indent(textwrap.dedent(objects).strip(), "      ")
@@ -59,33 +80,54 @@ def rmse(ao, hit, gt):
     return float(np.sqrt(np.mean((ao[hit] - gt[hit]) ** 2)))
 
 
+def split_errors(ao, hit, gt) -> dict:
+    """Bias and RMSE on occluded pixels (ray-traced AO < OCCLUDED) and on open ones."""
+    occ, opened = hit & (gt < OCCLUDED), hit & (gt >= OCCLUDED)
+    err = ao - gt
+    return {"occ_bias": float(err[occ].mean()), "occ_rmse": rmse(ao, occ, gt), "open_bias": float(err[opened].mean()),
+            "open_rmse": rmse(ao, opened, gt), "rmse": rmse(ao, hit, gt), "pixels": int(hit.sum()),
+            "occluded": int(occ.sum())}
+
+
+# each technique at its defaults, and at the other's cost (32 taps per AO pixel): horizon 2 slices x 8
+# steps x 2 sides, hemisphere 8 directions x 4 steps; and the classic one point per direction
+CONFIGS = {"horizon": ("horizon", ""), "hemisphere": ("hemisphere", ""),
+           "hemisphere_32_points": ("hemisphere", ", samples: 32, sample_steps: 1")}
+
+
 @pytest.fixture(scope="module")
-def demo_errors(tmp_path_factory):
-    """RMSE of each technique at its defaults, and of hemisphere at the horizon's cost."""
+def errors(tmp_path_factory):
+    """Error figures of each configuration on each scene (192x108, 128 reference rays)."""
     tmp = tmp_path_factory.mktemp("ao")
-    errors = {}
-    # horizon's defaults: 2 slices x 8 steps x 2 sides = 32 taps per AO pixel, half resolution, blurred;
-    # at the same cost: the seed's point-sampled hemisphere with 32 samples, and 8 marched directions x 4
-    for name, technique, extra in (("horizon", "horizon", ""), ("hemisphere", "hemisphere", ""),
-                                   ("hemisphere_32_points", "hemisphere", ", samples: 32, sample_steps: 1"),
-                                   ("hemisphere_8x4_marched", "hemisphere", ", samples: 8, sample_steps: 4")):
-        ao, hit, gt = run(tmp, ao_patch(technique, extra=extra))
-        errors[name] = rmse(ao, hit, gt)
-        errors[name + "_pixels"] = int(hit.sum())
-    return errors
+    return {(scene, name): split_errors(*run(tmp, ao_patch(technique, extra=extra, **SCENES[scene])))
+            for scene in SCENES for name, (technique, extra) in CONFIGS.items()}
 
 
-def test_rmse_against_ray_traced_ao_on_the_demo_scene(demo_errors):
-    # measured here: horizon 0.054, hemisphere 0.082 (defaults, 192x108, 128 reference
-    # rays, whose own noise is part of it); the bounds leave about a third on top
-    assert demo_errors["horizon"] < 0.075, demo_errors
-    assert demo_errors["hemisphere"] < 0.11, demo_errors
-    assert demo_errors["horizon_pixels"] > 5000
+@pytest.mark.parametrize("scene", list(SCENES))
+def test_rmse_against_ray_traced_ao(errors, scene):
+    # measured here (192x108, 128 reference rays, whose own noise is part of it), demo / courtyard:
+    # RMSE horizon 0.044 / 0.054, hemisphere 0.039 / 0.060; on open pixels horizon 0.022 / 0.023,
+    # hemisphere 0.025 / 0.042 (its thickness guess darkens some open ground behind objects);
+    # the bounds leave about a fifth on top
+    horizon, hemisphere = errors[(scene, "horizon")], errors[(scene, "hemisphere")]
+    assert horizon["pixels"] > 5000 and horizon["occluded"] > 500
+    assert horizon["rmse"] < 0.066 and hemisphere["rmse"] < 0.072, (horizon, hemisphere)
+    assert horizon["open_rmse"] < 0.03 and hemisphere["open_rmse"] < 0.051, (horizon, hemisphere)
 
 
-def test_horizon_at_least_as_accurate_as_hemisphere_at_equal_cost(demo_errors):
-    assert demo_errors["horizon"] <= demo_errors["hemisphere_32_points"], demo_errors
-    assert demo_errors["horizon"] <= demo_errors["hemisphere_8x4_marched"], demo_errors
+@pytest.mark.parametrize("scene", list(SCENES))
+def test_occluded_pixels_are_not_biased_towards_open(errors, scene):
+    """Where ray-traced AO is below 0.9 the defaults stay within a few hundredths of it on average
+    (measured: horizon +0.023 / +0.032, hemisphere +0.002 / +0.004; the hemisphere's one point
+    per direction at a uniform distance was +0.2 too bright, since a point finds only occluders
+    nearer than itself, and the blur's one-sided windows at creases added +0.03 to both); on
+    open pixels neither darkens by more than a hundredth or so."""
+    for name in ("horizon", "hemisphere"):
+        e = errors[(scene, name)]
+        assert abs(e["occ_bias"]) < 0.05 and abs(e["open_bias"]) < 0.02, (name, e)
+    assert errors[(scene, "hemisphere")]["occ_bias"] < errors[(scene, "horizon")]["occ_bias"]
+    # the point-sampled variant at the same cost is still the most biased: steps matter more than directions
+    assert errors[(scene, "hemisphere_32_points")]["occ_bias"] > errors[(scene, "hemisphere")]["occ_bias"] + 0.03
 
 
 def test_background_and_gi_off_pixels_are_untouched(tmp_path, gpu):
@@ -353,3 +395,32 @@ outputs: {sky: sky.cubemap}
     with pytest.raises(NodeError, match="file not found|needs all six"):
         s.render()
     s.close()
+
+
+@pytest.mark.parametrize("technique", ["horizon", "hemisphere"])
+@pytest.mark.parametrize("size", [(1, 1), (1, 9), (13, 5), (97, 61)])
+def test_thread_layouts_and_pass_modes_give_the_same_ao(tmp_path, gpu, technique, size):
+    """The deinterleaved thread layout (each 4x4 phase one block of the raw texture) only moves
+    work between threads: the AO is bit for bit that of one thread per pixel, at any size, in
+    compute and fragment passes, at full and half resolution."""
+    from mre_graph.nodes.ssao import SSAO
+    results = []
+    try:
+        for layout, mode in (("interleaved", "fragment"), ("deinterleaved", "fragment"), ("deinterleaved", "compute")):
+            SSAO.thread_layout = layout
+            for resolution in ("full", "half"):
+                s = Session.from_text(ao_patch(technique, size=size, extra=f", resolution: {resolution}"),
+                                      base_dir=tmp_path, pass_mode=mode)
+                results.append((resolution, s.render("ao")))
+                s.close()
+    finally:
+        SSAO.thread_layout = "deinterleaved"
+    for k in range(2, len(results)):
+        np.testing.assert_array_equal(results[k][1], results[k % 2][1])
+    assert all(np.all(np.isfinite(r[1])) and r[1].min() >= 0 and r[1].max() <= 1 for r in results)
+
+
+@pytest.mark.parametrize("pins", [", thickness: 0.01, bias: 0", ", thickness: 1000, bias: 1", ", sample_steps: 64, samples: 1"])
+def test_hemisphere_pins_at_their_range_edges(tmp_path, gpu, pins):
+    ao, hit, gt = run(tmp_path, ao_patch("hemisphere", size=(64, 36), extra=pins))
+    assert np.all(np.isfinite(ao)) and ao.min() >= 0 and ao.max() <= 1 and np.all(ao[~hit] == 1)

@@ -7,6 +7,7 @@ import numpy as np
 import pytest
 
 from mre_graph.session import Session
+from mre_graph.render.shadows import PADDING
 from raycast import RayCaster, world_normals, world_points
 
 SUN = (-0.7, -0.8, -0.35)
@@ -57,13 +58,14 @@ def neighbourhood(mask: np.ndarray, r: int, op) -> np.ndarray:
     return out
 
 
-def ground_truth(session, out, light_dir=None, light_pos=None):
-    """Ray-cast visibility (1 lit, 0 shadowed) of every pixel with geometry."""
+def ground_truth(session, out, light_dir=None, light_pos=None, origin=(0.0, 0.0, 0.0)):
+    """Ray-cast visibility (1 lit, 0 shadowed) of every pixel with geometry (Embree relative to
+    ``origin``, for scenes far from the world's origin)."""
     hit = out["position"][..., 3] == 1
     p = world_points(session, out["position"])[hit]
     n = world_normals(session, out["normal"])[hit]
     scene = session.value("scene.scene")[0]
-    caster = RayCaster(scene.world_triangles())
+    caster = RayCaster(scene.world_triangles(), origin)
     origins = p + n * 2e-3
     if light_dir is not None:
         occluded = caster.occluded(origins, -np.asarray(light_dir) * np.ones_like(p))
@@ -138,10 +140,10 @@ def test_visibility_matches_ray_casting(tmp_path, gpu):
     s.close()
 
 
-def visibility_errors(tmp_path, patch, light_dir=None, light_pos=None, band_px=3, frustum=None):
+def visibility_errors(tmp_path, patch, light_dir=None, light_pos=None, band_px=3, frustum=None, origin=(0, 0, 0)):
     s = Session.from_text(patch, base_dir=tmp_path)
     out = s.render(["color", "position", "normal"])
-    hit, truth = ground_truth(s, out, light_dir=light_dir, light_pos=light_pos)
+    hit, truth = ground_truth(s, out, light_dir=light_dir, light_pos=light_pos, origin=origin)
     if frustum is not None:  # compare only where the (point light's) shadow frustum reaches
         hit &= frustum(world_points(s, out["position"]))
         truth = np.where(hit, truth, np.nan)
@@ -226,7 +228,7 @@ def test_point_light_inside_the_scene_bounds(tmp_path, gpu):
     pos = np.array([0.2, 2.2, 0.1])
     light = f"{{type: PointLight, position: {pos.tolist()}}}"
     patch = shadow_patch(objects=objects, light=light, camera="position: [0, 6, 4.5], target: [0, 0, 0], fov: 55")
-    patch = patch.replace("format: rg32f", "format: rg32f, fov: 120, target: [0.2, 0, 0.1]")
+    patch = patch.replace("format: rg32f", "format: rg32f, fov: 120, target: [0.2, 0, 0.1], projection: frustum")
 
     def in_frustum(points):  # the 120-degree frustum straight down from the light
         v = points - pos
@@ -266,3 +268,167 @@ def test_shadow_module_and_patch(mre, tmp_path):
     moments = read_exr(tmp_path / "m.exr")
     assert moments.shape[:2] == (64, 64)
     assert np.all(moments[..., 1] >= moments[..., 0] ** 2 - 1e-6)
+
+
+# -- point lights: fitted depth ranges, cube maps; a second scene; far from the origin -------------------
+SLAB_SCENE = """
+- {primitive: plane, size: [10, 0, 10], color: [1, 1, 1]}
+- {primitive: box, size: [2, 0.1, 2], translate: [0, 2, 0], color: [1, 1, 1]}
+"""
+
+
+def shadow_space(tmp_path, patch):
+    s = Session.from_text(patch, base_dir=tmp_path)
+    moments = s.render(["moments"])["moments"]
+    space = s.value("shadowmap.moments")[0].meta["shadow"]
+    s.close()
+    assert np.all(np.isfinite(moments))
+    return space
+
+
+def point_patch(objects, pos, projection="auto", size=512, camera="position: [0, 9, 7], target: [0, 0, 0], fov: 60",
+                extra="", image=(256, 192), radius=2.0):
+    light = f"{{type: PointLight, position: {list(map(float, pos))}}}"
+    patch = shadow_patch(objects=objects, light=light, size=size, camera=camera, image=image, radius=radius)
+    return patch.replace("format: rg32f", f"format: rg32f, projection: {projection}{extra}")
+
+
+@pytest.mark.parametrize("projection", ["frustum", "cube"])
+def test_casters_close_to_a_point_light_are_not_clipped(tmp_path, gpu, projection):
+    """A slab 2 units below the light over a floor: the near plane used to sit at half the
+    distance to the scene bounds' nearest corner (3.3 units) and the slab cast no shadow at all."""
+    pos = np.array([0.5, 4.0, 0.5])
+    wrong, counted, shadowed, vis = visibility_errors(tmp_path, point_patch(SLAB_SCENE, pos, projection), light_pos=pos)
+    assert counted > 10000 and shadowed > 800
+    assert wrong < 0.002 and vis.mean() < 0.02, (wrong, vis.mean())
+    space = shadow_space(tmp_path, point_patch(SLAB_SCENE, pos, projection))
+    assert space.kind == ("perspective" if projection == "frustum" else "cube")
+    assert 0 < space.near < 1.9 / PADDING  # below the slab's top (1.95 below the light)
+
+
+# stairs against a wall, boxes and a post around a point light that sits inside the scene's bounds
+STAIRS_SCENE = """
+- {primitive: plane, size: [10, 0, 10], color: [1, 1, 1]}
+- {primitive: box, size: [10, 3, 0.3], translate: [0, 1.5, -3], color: [1, 1, 1]}
+- {primitive: box, size: [2, 0.4, 0.6], translate: [[-1.5, 0.2, -2.5], [-1.5, 0.6, -2.1], [-1.5, 1.0, -1.7], [-1.5, 1.4, -1.3]], color: [1, 1, 1]}
+- {primitive: box, size: [0.7, 0.7, 0.7], translate: [[1.2, 0.35, 0.4], [2.4, 0.35, -1.2]], rotate: [[0, 20, 0], [0, -35, 0]], color: [1, 1, 1]}
+- {primitive: box, size: [0.5, 0.5, 0.5], translate: [0.2, 1.6, -0.6], rotate: [20, 30, 10], color: [1, 1, 1]}
+- {primitive: cylinder, radius: 0.15, height: 2.6, segments: 24, translate: [-0.3, 1.3, 1.2], color: [1, 1, 1]}
+"""
+STAIRS_LIGHT = np.array([0.3, 2.2, -0.2])
+STAIRS_CAMERA = "position: [3.5, 5.5, 6.5], target: [0, 0.5, -0.8], fov: 55"
+
+
+def test_point_light_inside_the_scene_gets_a_cube_map(tmp_path, gpu):
+    """Against ray-cast visibility on every pixel (no frustum to hide behind): the default cube map
+    is right outside a band around shadow edges; one 90-degree frustum counts much of the scene
+    as lit (the stairs, the wall behind) and is measured worse."""
+    errors = {}
+    for projection in ("auto", "frustum"):
+        patch = point_patch(STAIRS_SCENE, STAIRS_LIGHT, projection, camera=STAIRS_CAMERA)
+        errors[projection] = visibility_errors(tmp_path, patch, light_pos=STAIRS_LIGHT)
+        kind = shadow_space(tmp_path, patch).kind
+        assert kind == ("cube" if projection == "auto" else "perspective")
+    wrong, counted, shadowed, vis = errors["auto"]
+    assert counted > 20000 and shadowed > 1500
+    assert wrong < 0.005 and np.percentile(vis, 99) < 0.05, (wrong, np.percentile(vis, 99))
+    assert errors["frustum"][0] > 10 * max(wrong, 1e-3)
+
+
+def test_cube_map_moments_match_float64_distances(tmp_path, gpu):
+    """A light inside a closed box: every texel of the atlas, guard bands included, holds the
+    normalised distance to the wall along its own direction (float64 intersection)."""
+    from mre_graph.render.shadows import CUBE_COLUMNS, cube_face_rotation
+    pos = np.array([0.3, -0.2, 0.5])
+    objects = "- {primitive: box, size: [4, 3, 5], translate: [0.1, 0.2, -0.1], cull: none}"
+    s = Session.from_text(point_patch(objects, pos, "cube", size=48, extra=", guard: 5"), base_dir=tmp_path)
+    out = s.render(["moments"])["moments"][::-1]  # rows bottom-up, as the GL texture stores them
+    space = s.value("shadowmap.moments")[0].meta["shadow"]
+    s.close()
+    tile = space.tile
+    assert out.shape[:2] == (2 * tile, CUBE_COLUMNS * tile) and space.kind == "cube"
+    lo, hi = np.array([-1.9, -1.3, -2.6]), np.array([2.1, 1.7, 2.4])
+    for face in range(6):
+        row, col = divmod(face, CUBE_COLUMNS)
+        block = out[row * tile:(row + 1) * tile, col * tile:(col + 1) * tile, :2].astype(np.float64)
+        c = ((np.arange(tile) + 0.5) - space.guard) / space.face_size * 2 - 1  # face coordinates, guard beyond +-1
+        gx, gy = np.meshgrid(c, c)  # [row j (up), column i (right)]
+        rotation = cube_face_rotation(face)  # rows: right, up, -forward
+        d = gx[..., None] * rotation[0] + gy[..., None] * rotation[1] - rotation[2]
+        d /= np.linalg.norm(d, axis=-1, keepdims=True)
+        with np.errstate(divide="ignore"):
+            t = np.min(np.where(d > 0, (hi - pos) / d, np.where(d < 0, (lo - pos) / d, np.inf)), axis=-1)
+        expected = (t - space.near) / (space.far - space.near)
+        # texels whose footprint straddles a corner of the box see two walls: leave a texel's margin
+        edge = np.zeros_like(t, bool)
+        grad = np.abs(np.gradient(expected))
+        edge |= (grad[0] > 10 * np.median(grad[0])) | (grad[1] > 10 * np.median(grad[1]))
+        np.testing.assert_allclose(block[~edge, 0], expected[~edge], atol=2e-5)
+        assert (~edge).mean() > 0.9
+
+
+def test_blur_stays_inside_each_cube_face(tmp_path, gpu):
+    """A blur wider than the guard band clamps at the face's tile instead of reading the
+    neighbouring face: visibility stays in [0, 1], finite, and mostly right."""
+    patch = point_patch(STAIRS_SCENE, STAIRS_LIGHT, "cube", size=256, camera=STAIRS_CAMERA, extra=", guard: 1",
+                        radius=6.0)
+    wrong, counted, shadowed, vis = visibility_errors(tmp_path, patch, light_pos=STAIRS_LIGHT, band_px=5)
+    assert np.all(np.isfinite(vis)) and wrong < 0.02
+
+
+def test_cube_map_pass_modes_agree(tmp_path, gpu):
+    """The atlas packing pass (and the tile-aware blur) give the same texels as compute and fragment passes."""
+    text = point_patch(STAIRS_SCENE, STAIRS_LIGHT, "cube", size=32, extra=", guard: 2").replace(
+        "outputs: {", "outputs: {blurred: blur.output, ")
+    out = {}
+    for mode in ("compute", "fragment"):
+        s = Session.from_text(text, base_dir=tmp_path, pass_mode=mode)
+        out[mode] = s.render(["moments", "blurred"])
+        s.close()
+    for name in ("moments", "blurred"):
+        np.testing.assert_array_equal(out["compute"][name], out["fragment"][name])
+    a = out["compute"]["moments"]
+    assert a.shape == (2 * 36, 3 * 36, 2) and np.all(np.isfinite(a)) and a[..., 0].min() < 0.5
+
+
+def test_visibility_on_a_second_scene(tmp_path, gpu):
+    """The SSAO tests' courtyard (stairs, lintel, tori, capsule, spheres) under a low sun."""
+    from test_ssao import COURTYARD, COURTYARD_CAMERA
+    sun = np.array([-0.6, -0.7, 0.4])
+    patch = shadow_patch(objects=COURTYARD, light=f"{{type: DirectionalLight, direction: {sun.tolist()}}}",
+                         camera=COURTYARD_CAMERA, image=(256, 160))
+    wrong, counted, shadowed, vis = visibility_errors(tmp_path, patch, light_dir=sun / np.linalg.norm(sun))
+    assert counted > 20000 and shadowed > 2000
+    assert wrong < 0.005 and np.percentile(vis, 99) < 0.05, (wrong, np.percentile(vis, 99))
+
+
+def _moved(objects: str, offset: np.ndarray) -> str:
+    """The objects' YAML with ``offset`` added to every translate (one level of lists)."""
+    import yaml
+    items = yaml.safe_load(textwrap.dedent(objects))
+    for item in items:
+        t = np.asarray(item.get("translate", [0, 0, 0]), np.float64)
+        item["translate"] = (t + offset).tolist()
+    return "\n".join("- " + yaml.safe_dump(item, default_flow_style=True, width=1000).strip() for item in items)
+
+
+@pytest.mark.parametrize("light", ["directional", "point"])
+def test_far_from_the_origin_shadows_keep_their_precision(tmp_path, gpu, light):
+    """The test scene moved to (1e5, 0, 1e5) with its camera and light: wrongly lit or shadowed
+    pixels stay within 2x of the scene at the origin (with float32 world transforms the sun's
+    shadows showed acne on ~2 % of the pixels there)."""
+    results = []
+    for offset in (np.zeros(3), np.array([1e5, 0.0, 1e5])):
+        eye, target = np.array([-1.5, 4.5, 4.0]) + offset, np.array([-0.8, 0.0, -0.6]) + offset
+        camera = f"position: {eye.tolist()}, target: {target.tolist()}, fov: 55"
+        if light == "directional":
+            patch = shadow_patch(objects=_moved(OBJECTS, offset), camera=camera)
+            kw = dict(light_dir=np.array(SUN) / np.linalg.norm(SUN))
+        else:
+            pos = np.array([0.4, 3.2, 0.8]) + offset
+            patch = point_patch(_moved(OBJECTS, offset), pos, "cube", camera=camera)
+            kw = dict(light_pos=pos)
+        results.append(visibility_errors(tmp_path, patch, origin=offset, **kw))
+    (wrong0, counted0, shadowed0, _), (wrong, counted, shadowed, vis) = results
+    assert abs(counted - counted0) < 0.01 * counted0 and shadowed > 500
+    assert wrong <= 2 * wrong0 + 5e-4, (wrong, wrong0)
