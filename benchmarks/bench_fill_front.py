@@ -10,6 +10,12 @@ Three renderers draw the same PLY file from the same camera:
 - pyrender's OffscreenRenderer (always 4x MSAA, always reads the images back), colour and
   the depth-only path, in a subprocess (it owns its own EGL context).
 FillFront is also timed with a read-back of its colour target, to compare like with like.
+
+Accuracy (second table, not timed): the G-buffer against ray casting through every pixel
+centre (tests/raycast.py), on the tests' plane + sphere + box scene at the origin and moved
+with its camera to (d, 0, d) for d = 1e4 and 1e5 (camera-relative draws: the errors should not
+move), and on the courtyard scene; and a coarse 6 x 12 sphere whose OBJ / PLY / GLB file
+carries analytic normals (the normal buffer should be the file's normals interpolated).
 """
 from __future__ import annotations
 
@@ -209,7 +215,55 @@ def main() -> None:
                            "(its render call includes the read-back)")
         if py:
             table.notes.append(f"pyrender GL renderer: {py['renderer']}")
-        write_report(f"fill-front-{machine_tag(info)}", [table], info, args.out)
+        write_report(f"fill-front-{machine_tag(info)}", [table, accuracy_table()], info, args.out)
+
+
+def accuracy_table() -> Table:
+    sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "tests"))
+    from raycast import gbuffer_reference
+    from test_fill_front import _angles, _coarse_sphere_file, _far_patch, _front_of_mesh, _gbuffer_errors
+    from test_ssao import COURTYARD, COURTYARD_CAMERA
+
+    table = Table("G-buffer against ray casting through pixel centres (positions relative, normals in degrees)",
+                  ["scene", "size", "pixels compared", "position error max", "position error p99",
+                   "normal error max (deg)", "normal error p99 (deg)"])
+    with tempfile.TemporaryDirectory() as tmp:
+        tmp = Path(tmp)
+        for offset in (0.0, 1e4, 1e5):
+            rel, angle, n, _ = _gbuffer_errors(tmp, offset)
+            table.add(f"plane, sphere, box at ({offset:g}, 0, {offset:g})", "160x120", int(n), float(rel.max()),
+                      float(np.percentile(rel, 99)), float(angle.max()), float(np.percentile(angle, 99)))
+        text = _far_patch(0.0).replace("size: [160, 120]", "size: [320, 192]")
+        objects = "\n".join("      " + line for line in COURTYARD.strip().splitlines())
+        text = text[:text.index("    objects:\n") + len("    objects:\n")] + objects + "\n" + text[text.index("  front:"):]
+        text = text.replace(text[text.index("  cam: {type: Camera, "):text.index("}", text.index("  cam:")) + 1],
+                            "  cam: {type: Camera, " + COURTYARD_CAMERA + "}")
+        session = Session.from_text(text, base_dir=tmp)
+        out = session.render()
+        scene, cam = session.value("scene.scene")[0], session.value("cam.camera")[0]
+        session.close()
+        hit, pos, normal = gbuffer_reference(scene, cam, (320, 192))
+        both = hit & (out["position"][..., 3] == 1)
+        got = out["position"][..., :3].astype(np.float64)
+        rel = np.linalg.norm(got - pos, axis=-1) / np.maximum(np.linalg.norm(pos, axis=-1), 1e-30)
+        same = both & (rel < 1e-2)
+        angle = _angles(out["normal"][..., :3].astype(np.float64), normal)[same]
+        table.add("courtyard (pixels on one surface)", "320x192", int(same.sum()), float(rel[same].max()),
+                  float(np.percentile(rel[same], 99)), float(angle.max()), float(np.percentile(angle, 99)))
+        for suffix in ("obj", "ply", "glb"):
+            _coarse_sphere_file(tmp / f"sphere.{suffix}")
+            out, scene, cam = _front_of_mesh(tmp, f"file: sphere.{suffix}")
+            hit, pos, normal = gbuffer_reference(scene, cam, (128, 96))
+            both = hit & (out["position"][..., 3] == 1)
+            got = out["position"][..., :3].astype(np.float64)
+            rel = np.linalg.norm(got - pos, axis=-1)[both] / np.linalg.norm(pos, axis=-1)[both]
+            angle = _angles(out["normal"][..., :3].astype(np.float64), normal)[both]
+            table.add(f"6x12 sphere, {suffix.upper()} with analytic normals", "128x96", int(both.sum()),
+                      float(rel.max()), float(np.percentile(rel, 99)), float(angle.max()), float(np.percentile(angle, 99)))
+    table.notes.append("pixels whose centre lies on an edge between two surfaces are left out (relative position "
+                       "error above 1e-2: the ray and the rasteriser may take either side); the courtyard's box "
+                       "edges can still pick different faces at one point, which shows in its normal maximum")
+    return table
 
 
 if __name__ == "__main__":

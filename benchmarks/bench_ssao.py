@@ -13,8 +13,9 @@ like every node (median), and scored on each scene separately:
   ones (truth >= 0.9): a technique that is right on the open majority and too bright
   in the creases looks fine in an all-pixel RMSE;
 - the balanced error sqrt((RMSE_occluded^2 + RMSE_open^2) / 2), which the Pareto fronts
-  (nothing else both faster and more accurate, per scene) are taken on. The defaults are
-  a configuration on the front of both scenes.
+  (nothing else both faster and more accurate, per scene) are taken on, against the
+  fastest of the repeats (the least disturbed one where other work shares the machine; the
+  median is shown too). The defaults are a configuration on the front of both scenes.
 
 High-quality timing (--highq-sizes): horizon with 16 slices x 32 steps at full resolution,
 timed at each size in turn (sizes alternate within every repeat, so clock changes hit
@@ -122,21 +123,22 @@ def accuracy_tables(args, size) -> tuple[list[Table], dict]:
         for name, (session, hit, truth) in prepared.items():
             configure(session, pins)
             ao, times = timed_render(session, args.repeats)
-            results[name].append((key, times.median, scores(ao[..., 0][hit].astype(np.float64), truth)))
-    fronts = {name: pareto([(ms, s["balanced"]) for _, ms, s in rows]) for name, rows in results.items()}
+            results[name].append((key, times.min, scores(ao[..., 0][hit].astype(np.float64), truth), times.median))
+    fronts = {name: pareto([(ms, s["balanced"]) for _, ms, s, _ in rows]) for name, rows in results.items()}
     on_both = [all(fronts[name][i] for name in SCENES) for i in range(len(results["demo"]))]
     tables = []
     for name, rows in results.items():
         session, hit, truth = prepared[name]
         table = Table(f"{name} scene, {w}x{h}: time and error against ray-traced AO ({args.rays} rays/pixel, radius "
-                      f"{RADIUS}), median of {args.repeats}",
-                      ["technique", "directions or samples", "steps", "resolution", "blur", "taps", "ms",
-                       "occluded bias", "occluded RMSE", "open bias", "open RMSE", "balanced", "RMSE", "Pareto"])
+                      f"{RADIUS}), {args.repeats} repeats",
+                      ["technique", "directions or samples", "steps", "resolution", "blur", "taps", "ms (min)",
+                       "ms (median)", "occluded bias", "occluded RMSE", "open bias", "open RMSE", "balanced", "RMSE",
+                       "Pareto"])
         order = sorted(range(len(rows)), key=lambda i: rows[i][1])
         for i in order:
-            key, ms, s = rows[i]
+            key, ms, s, median = rows[i]
             mark = ("**" if on_both[i] else "*") if fronts[name][i] else ""
-            table.add(*key, ms, s["occ_bias"], s["occ_rmse"], s["open_bias"], s["open_rmse"], s["balanced"],
+            table.add(*key, ms, median, s["occ_bias"], s["occ_rmse"], s["open_bias"], s["open_rmse"], s["balanced"],
                       s["rmse"], mark)
         occluded = int((truth < OCCLUDED).sum())
         table.notes.append(f"timing: {session.gpu.timer_kind}; {int(hit.sum())} pixels with geometry, {occluded} "
@@ -213,9 +215,9 @@ def main() -> None:
 
 
 def plot(results, path: Path) -> None:
-    series = {f"{t} ({scene})": [(ms, s["balanced"], "") for key, ms, s in rows if key[0] == t]
+    series = {f"{t} ({scene})": [(ms, s["balanced"], "") for key, ms, s, _ in rows if key[0] == t]
               for scene, rows in results.items() for t in ("horizon", "hemisphere")}
-    plot_tradeoff(series, path, "SSAO time (ms)", "balanced RMSE against ray-traced AO (occluded and open pixels)",
+    plot_tradeoff(series, path, "SSAO time (ms, fastest repeat)", "balanced RMSE against ray-traced AO (occluded and open pixels)",
                   "SSAO: speed against error on two scenes")
 
 

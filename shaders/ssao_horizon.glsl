@@ -42,7 +42,8 @@ vec4 mre_pixel(ivec2 texel) {
         for (int side = 0; side < 2; ++side) {
             float sgn = side == 0 ? -1.0 : 1.0;
             float best = -1.0;  // cosine of the horizon angle from V
-            vec3 inner = vec3(0.0);  // the last sample inside the radius (P itself to begin with)
+            vec3 inner = vec3(0.0);  // the last sample inside the radius before the first outside (P to begin with)
+            vec3 outer = vec3(0.0);  // the first sample outside the radius
             bool crossed = false;
             for (int j = 0; j < steps; ++j) {
                 float offset = max(1.0, pixels * (float(j) + fract(jitter * 5.0 + 0.25)) / float(steps));
@@ -54,22 +55,22 @@ vec4 mre_pixel(ivec2 texel) {
                 float len = length(w);
                 if (!(len > 1e-30)) continue;  // (written so that NaN is skipped)
                 if (len > radius) {
-                    if (!crossed && falloff >= 1.0 && distance(w, inner) < CROSSING_GAP * radius) {
-                        // |inner + s (w - inner)| = radius, s in [0, 1]
-                        vec3 e = w - inner;
-                        float b = dot(inner, e);
-                        float s = (-b + sqrt(max(b * b - dot(e, e) * (dot(inner, inner) - radius * radius), 0.0)))
-                                / max(dot(e, e), 1e-30);
-                        best = max(best, dot(inner + clamp(s, 0.0, 1.0) * e, V) / radius);
-                    }
+                    if (!crossed) outer = w;
                     crossed = true;
                     continue;
                 }
-                inner = w;
-                crossed = false;
+                if (!crossed) inner = w;
                 float c = dot(w, V) / len;
                 float fade = clamp((len - falloff * radius) / max((1.0 - falloff) * radius, 1e-30), 0.0, 1.0);
                 best = max(best, mix(c, -1.0, fade));
+            }
+            if (crossed && falloff >= 1.0 && distance(outer, inner) < CROSSING_GAP * radius) {
+                // |inner + s (outer - inner)| = radius, s in [0, 1]: the surface leaving the radius
+                vec3 e = outer - inner;
+                float b = dot(inner, e);
+                float s = (-b + sqrt(max(b * b - dot(e, e) * (dot(inner, inner) - radius * radius), 0.0)))
+                        / max(dot(e, e), 1e-30);
+                best = max(best, dot(inner + clamp(s, 0.0, 1.0) * e, V) / radius);
             }
             h[side] = sgn * acos(clamp(best, -1.0, 1.0));
         }

@@ -157,8 +157,8 @@ def point_triangle_distances(point: np.ndarray, triangles: np.ndarray) -> np.nda
 
 def nearest_caster(scene: "Scene", point: np.ndarray, keep=None) -> float:
     """The distance from ``point`` to the nearest geometry: per instance box, and per
-    triangle for instances whose box holds the point. ``keep(obj, boxes)`` may select the
-    instances to consider (a boolean per instance). inf without geometry."""
+    triangle for instances whose box holds the point. ``keep(boxes)`` may select the
+    instances to consider (a boolean per instance box). inf without geometry."""
     best = math.inf
     for obj, boxes in instance_boxes(scene):
         chosen = np.ones(len(boxes), bool) if keep is None else keep(boxes)
