@@ -15,7 +15,8 @@ like every node (median), and scored on each scene separately:
 - the balanced error sqrt((RMSE_occluded^2 + RMSE_open^2) / 2), which the Pareto fronts
   (nothing else both faster and more accurate, per scene) are taken on, against the
   fastest of the repeats (the least disturbed one where other work shares the machine; the
-  median is shown too). The defaults are a configuration on the front of both scenes.
+  median is shown too). The repeats go round all configurations in turn, so that a change
+  in the machine's load hits them alike; the scoring render before them compiles. The defaults are a configuration on the front of both scenes.
 
 High-quality timing (--highq-sizes): horizon with 16 slices x 32 steps at full resolution,
 timed at each size in turn (sizes alternate within every repeat, so clock changes hit
@@ -94,16 +95,6 @@ def configure(session: Session, pins: dict) -> None:
         session.set(f"ssao.{pin}", value)
 
 
-def timed_render(session: Session, repeats: int) -> tuple[np.ndarray, Samples]:
-    times = Samples()
-    for i in range(repeats + 1):
-        session.invalidate("ssao")
-        ao = session.render("ao")
-        if i:  # the first run compiles and allocates
-            times.values.append(session.stats.times_ms["ssao"])
-    return ao, times
-
-
 def configurations():
     for technique, grid in GRID.items():
         for directions, steps, resolution, blur in itertools.product(grid["directions"], grid["steps"],
@@ -118,12 +109,24 @@ def configurations():
 def accuracy_tables(args, size) -> tuple[list[Table], dict]:
     w, h = size
     prepared = {name: prepare(name, size, args.rays) for name in SCENES}
-    results = {name: [] for name in SCENES}
-    for key, pins in configurations():
-        for name, (session, hit, truth) in prepared.items():
+    configs = list(configurations())
+    score = {}
+    for name, (session, hit, truth) in prepared.items():
+        for key, pins in configs:
             configure(session, pins)
-            ao, times = timed_render(session, args.repeats)
-            results[name].append((key, times.min, scores(ao[..., 0][hit].astype(np.float64), truth), times.median))
+            ao = session.render("ao")
+            score[(name, key)] = scores(ao[..., 0][hit].astype(np.float64), truth)
+    # timing round-robin over all configurations (other work on the machine then hits all alike)
+    times = {(name, key): Samples() for name in SCENES for key, _ in configs}
+    for _ in range(args.repeats):
+        for name, (session, _, _) in prepared.items():
+            for key, pins in configs:
+                configure(session, pins)
+                session.invalidate("ssao")
+                session.render("ao")
+                times[(name, key)].values.append(session.stats.times_ms["ssao"])
+    results = {name: [(key, times[(name, key)].min, score[(name, key)], times[(name, key)].median)
+                      for key, _ in configs] for name in SCENES}
     fronts = {name: pareto([(ms, s["balanced"]) for _, ms, s, _ in rows]) for name, rows in results.items()}
     on_both = [all(fronts[name][i] for name in SCENES) for i in range(len(results["demo"]))]
     tables = []
