@@ -1,6 +1,6 @@
 """FillFront against the no-framework floor and pyrender, on a ~100k-triangle mesh.
 
-    python benchmarks/bench_fill_front.py [--repeats 15] [--sizes 512x512,1920x1080]
+    python benchmarks/bench_fill_front.py [--repeats 15] [--sizes 512x512,1920x1080] [--accuracy-only]
 
 Three renderers draw the same PLY file from the same camera:
 - FillFront (MRT: colour RGBA16F, position RGBA32F, normal RGBA16F, depth), one node
@@ -11,7 +11,7 @@ Three renderers draw the same PLY file from the same camera:
   the depth-only path, in a subprocess (it owns its own EGL context).
 FillFront is also timed with a read-back of its colour target, to compare like with like.
 
-Accuracy (second table, not timed): the G-buffer against ray casting through every pixel
+Accuracy (a report of its own, fill-front-accuracy-*, not timed): the G-buffer against ray casting through every pixel
 centre (tests/raycast.py), on the tests' plane + sphere + box scene at the origin and moved
 with its camera to (d, 0, d) for d = 1e4 and 1e5 (camera-relative draws: the errors should not
 move), and on the courtyard scene; and a coarse 6 x 12 sphere whose OBJ / PLY / GLB file
@@ -188,7 +188,13 @@ def main() -> None:
     ap.add_argument("--repeats", type=int, default=15)
     ap.add_argument("--sizes", default="512x512,1920x1080")
     ap.add_argument("--out", default=str(Path(__file__).parent / "results"))
+    ap.add_argument("--accuracy-only", action="store_true", help="only the G-buffer accuracy report")
     args = ap.parse_args()
+    if args.accuracy_only:
+        from mre_graph.session import get_gpu
+        info = machine_info(get_gpu())
+        write_report(f"fill-front-accuracy-{machine_tag(info)}", [accuracy_table()], info, args.out)
+        return
     sizes = [tuple(int(v) for v in s.split("x")) for s in args.sizes.split(",")]
     with tempfile.TemporaryDirectory() as tmp:
         mesh_file = Path(tmp) / "mesh.ply"
@@ -215,7 +221,8 @@ def main() -> None:
                            "(its render call includes the read-back)")
         if py:
             table.notes.append(f"pyrender GL renderer: {py['renderer']}")
-        write_report(f"fill-front-{machine_tag(info)}", [table, accuracy_table()], info, args.out)
+        write_report(f"fill-front-{machine_tag(info)}", [table], info, args.out)
+        write_report(f"fill-front-accuracy-{machine_tag(info)}", [accuracy_table()], info, args.out)
 
 
 def accuracy_table() -> Table:

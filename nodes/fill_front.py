@@ -22,7 +22,9 @@ class FillFront(Node):
     Objects use their material's shader, else ``shader``: any ``NAME.glsl`` on
     the shader path that follows the contract in ``shaders/front.glsl``.
     ``*_MRT_VSM`` shaders read the ``shadow`` map (a blurred VSMShadowMap); when
-    no object's shader does, the shadow map is not rendered at all.
+    no object's shader does, the shadow map is not rendered at all. Draws are
+    camera-relative (model-view composed in float64): material shaders see world space
+    translated so that the camera sits at the origin (``worldOrigin`` holds where it is).
     """
 
     category = "Render"

@@ -315,7 +315,7 @@ def build_objects(ctx, pins: dict, name: str, pin: str | None = None) -> list[Sc
                             pins["gi"], own_texture,
                             tex_matrix(pins["tex_scale"], pins["tex_offset"], pins["tex_rotate"]),
                             pins["cull"], pins["double_sided"])
-        objects.append(SceneObject.create(gpu_mesh, transforms, material, name or data.name))
+        objects.append(SceneObject.create(ctx, gpu_mesh, transforms, material, name or data.name))
     return objects
 
 

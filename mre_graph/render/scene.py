@@ -117,7 +117,10 @@ class SceneObject:
         self.normal_matrices = np.array([normal_matrix(t) for t in self.transforms]).reshape(-1, 3, 3)
 
     @classmethod
-    def create(cls, mesh: GPUMesh, transforms: np.ndarray, material: Material, name: str = "") -> "SceneObject":
+    def create(cls, ctx: "EvalContext | None", mesh: GPUMesh, transforms: np.ndarray, material: Material,
+               name: str = "") -> "SceneObject":
+        """An object; ``ctx`` is not used any more (drawers upload the instance data), kept so
+        that callers need not change."""
         return cls(mesh, transforms, material, name)
 
     @property
