@@ -40,6 +40,19 @@ class GNode:
         return (self.cls, freeze(self.values), tuple(sorted(self.sources.items())))
 
 
+def is_module_path(type_name: str) -> bool:
+    """Whether a node's ``type`` names a module file (rather than a type or module name)."""
+    return type_name.endswith((".yaml", ".yml")) or "/" in type_name
+
+
+def unknown_pin_message(cls: type[Node], pin: str) -> str:
+    """The one wording of 'no such input pin', with the closest name and the list."""
+    names = list(cls.pins.inputs)
+    hint = difflib.get_close_matches(pin, names, n=1)
+    more = f"did you mean '{hint[0]}'? " if hint else ""
+    return f"{cls.type_name} has no input pin '{pin}' ({more}inputs: {', '.join(names) or 'none'})"
+
+
 def output_type(nodes: dict[str, GNode], node_id: str, pin: str, _seen: frozenset = frozenset()) -> PinType:
     """The type an output pin gives: its declared type, or for ``like`` outputs the type of
     what is linked into the named input (``any`` when nothing is)."""
@@ -105,6 +118,11 @@ class _Builder:
                 self._add_node(spec, node.id, flat, cls, node.values, node.loc)
                 continue
             module_file = self._find_module(node.type, spec.base_dir)
+            if module_file is None and is_module_path(node.type):
+                self.errors.append(Diagnostic(f"module file not found: {node.type} (relative to {spec.base_dir})",
+                                              spec.where("nodes", node.id, "type"), node=node.id,
+                                              code="file-not-found"))
+                continue
             if module_file is None:
                 hint = difflib.get_close_matches(node.type, self.registry.names(), n=1)
                 more = f" (did you mean '{hint[0]}'?)" if hint else " (see `mre nodes`)"
@@ -151,7 +169,7 @@ class _Builder:
         return _Interface(inputs, outputs, spec.file)
 
     def _find_module(self, type_name: str, base_dir: Path) -> Path | None:
-        if type_name.endswith((".yaml", ".yml")) or "/" in type_name:
+        if is_module_path(type_name):
             candidate = (base_dir / type_name)
             return candidate.resolve() if candidate.is_file() else None
         found = self.registry.find_module(type_name)
@@ -190,10 +208,7 @@ class _Builder:
             return None
 
     def _unknown_pin(self, cls: type[Node], pin: str) -> str:
-        names = list(cls.pins.inputs)
-        hint = difflib.get_close_matches(pin, names, n=1)
-        more = f"did you mean '{hint[0]}'? " if hint else ""
-        return f"{cls.type_name} has no input pin '{pin}' ({more}inputs: {', '.join(names) or 'none'})"
+        return unknown_pin_message(cls, pin)
 
     def _set_module_values(self, spec: PatchSpec, local_id: str, iface: _Interface, raw: dict[str, Any]) -> None:
         for pin, value in raw.items():
@@ -308,7 +323,8 @@ def _converter(dst: PinType, src: PinType) -> Callable[[Any], Any]:
 
 
 def build_graph(spec: PatchSpec, registry: Registry) -> Graph:
-    """Expand modules, validate pins and links, and order the nodes. Raises PatchError with all problems."""
+    """Expand modules, validate pins and links, and order the nodes. Raises PatchError with all
+    problems at once (a cycle among them)."""
     builder = _Builder(registry)
     builder.errors.extend(spec.errors)
     root = builder.expand(spec, "", (spec.file.resolve(),) if spec.file else ())
@@ -317,26 +333,36 @@ def build_graph(spec: PatchSpec, registry: Registry) -> Graph:
     if not spec.outputs:
         builder.errors.append(Diagnostic("the patch has no outputs: add 'outputs: {image: node.pin}'",
                                          spec.where(()), code="no-outputs"))
+    dag, full = _order_graphs(builder.nodes)
+    builder.errors += _cycles(dag, builder.nodes)
     if builder.errors:
         raise PatchError(*builder.errors)
+    return Graph(builder.nodes, root.outputs, spec, dag, full, builder.module_inputs)
 
+
+def _order_graphs(nodes: dict[str, GNode]) -> tuple[nx.DiGraph, nx.DiGraph]:
+    """The evaluation-order graph (undelayed links) and the demand graph (all links)."""
     dag, full = nx.DiGraph(), nx.DiGraph()
-    for node in builder.nodes.values():
-        dag.add_node(node.id)
-        full.add_node(node.id)
-    for node in builder.nodes.values():
+    dag.add_nodes_from(nodes)
+    full.add_nodes_from(nodes)
+    for node in nodes.values():
         for pin, (src, _) in node.sources.items():
             full.add_edge(src, node.id)
             if pin not in node.cls.delayed_inputs:
                 dag.add_edge(src, node.id)
-    try:
-        cycle = nx.find_cycle(dag)
-    except nx.NetworkXNoCycle:
-        cycle = None
-    if cycle:
-        path = " -> ".join(f"{a}" for a, _ in cycle) + f" -> {cycle[0][0]}"
-        first = builder.nodes[cycle[0][1]]
-        pin = next(p for p, (s, _) in first.sources.items() if s == cycle[0][0])
-        raise PatchError(Diagnostic(f"cycle: {path} (break feedback loops with a FrameDelay node)",
-                                    first.link_locs[pin], node=first.id, pin=pin, code="cycle"))
-    return Graph(builder.nodes, root.outputs, spec, dag, full, builder.module_inputs)
+    return dag, full
+
+
+def _cycles(dag: nx.DiGraph, nodes: dict[str, GNode]) -> list[Diagnostic]:
+    """One problem per cycle that does not pass through a FrameDelay."""
+    problems = []
+    for component in nx.strongly_connected_components(dag):
+        if len(component) == 1 and not dag.has_edge(*(2 * tuple(component))):
+            continue
+        cycle = nx.find_cycle(dag.subgraph(component))
+        path = " -> ".join(a for a, _ in cycle) + f" -> {cycle[0][0]}"
+        first = nodes[cycle[0][1]]
+        pin = next(p for p, (src, _) in first.sources.items() if src == cycle[0][0])
+        problems.append(Diagnostic(f"cycle: {path} (break feedback loops with a FrameDelay node)",
+                                   first.link_locs[pin], node=first.id, pin=pin, code="cycle"))
+    return problems

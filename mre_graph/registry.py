@@ -65,7 +65,7 @@ class Registry:
             where = f"entry point '{ep.name} = {ep.value}'"
             try:
                 obj = ep.load()
-            except Exception as exc:
+            except (Exception, SystemExit) as exc:
                 raise MreError(f"cannot load node plugin {where}: {type(exc).__name__}: {exc}") from None
             for cls in _classes_from(obj):
                 self.register(cls, f"{where} ({cls.__module__})")
@@ -93,6 +93,31 @@ class Registry:
             for cls in _classes_from(module):
                 self.register(cls, f"plugin file {path}")
 
+    def modules(self) -> dict[str, Path]:
+        """Module patches usable by name (a patch that exposes inputs or outputs), first found wins."""
+        from .patch import load_patch_file
+        found: dict[str, Path] = {}
+        for folder in self.module_dirs:
+            for path in sorted([*folder.glob("*.yaml"), *folder.glob("*.yml")]):
+                if path.stem in found or path.stem in self.types:
+                    continue
+                try:
+                    spec = load_patch_file(path)
+                except MreError:
+                    continue
+                if spec.inputs or spec.outputs:
+                    found[path.stem] = path
+        return found
+
+    def help_patch(self, name: str) -> Path | None:
+        """The help patch of a node type or module: ``help/NAME.yaml`` beside the shipped patches
+        or in a plugin folder."""
+        for folder in [resource_dir("patches"), *self.plugin_dirs]:
+            candidate = folder / "help" / f"{name}.yaml"
+            if candidate.is_file():
+                return candidate
+        return None
+
     def find_module(self, name: str) -> Path | None:
         """A module patch by name (``VSMShadow`` -> ``VSMShadow.yaml`` on the module path)."""
         for folder in self.module_dirs:
@@ -113,12 +138,15 @@ def _import_file(path: Path, module_name: str) -> ModuleType:
         del sys.modules[module_name]
         raise MreError(Diagnostic(f"cannot load plugin: syntax error: {exc.msg}",
                                   Location(str(path), exc.lineno, exc.offset), code="plugin-error")) from None
-    except Exception as exc:
+    except BaseException as exc:  # SystemExit and KeyboardInterrupt at import time too
         del sys.modules[module_name]
+        if isinstance(exc, KeyboardInterrupt):
+            raise
         frame = next((f for f in reversed(traceback.extract_tb(exc.__traceback__))
                       if Path(f.filename) == path), None)
         loc = Location(str(path), frame.lineno if frame else None)
-        raise MreError(Diagnostic(f"cannot load plugin: {type(exc).__name__}: {exc}", loc, code="plugin-error")) from None
+        what = f"it called sys.exit({exc.code!r})" if isinstance(exc, SystemExit) else f"{type(exc).__name__}: {exc}"
+        raise MreError(Diagnostic(f"cannot load plugin: {what}", loc, code="plugin-error")) from None
     return module
 
 

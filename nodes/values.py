@@ -31,23 +31,15 @@ class Math(Node):
     output = Output("float")
 
     def evaluate(self, ctx, a, b, op):
-        if op == "add":
-            return a + b
-        if op == "subtract":
-            return a - b
-        if op == "multiply":
-            return a * b
-        if op == "divide":
-            return a / b if b != 0.0 else 0.0
-        if op == "min":
-            return min(a, b)
-        if op == "max":
-            return max(a, b)
         try:
-            result = math.pow(abs(a), b)
-        except (OverflowError, ValueError):
+            result = _OPS[op](a, b)
+        except (OverflowError, ValueError, ZeroDivisionError):
             result = math.inf
         return result if math.isfinite(result) else 0.0
+
+
+_OPS = {"add": lambda a, b: a + b, "subtract": lambda a, b: a - b, "multiply": lambda a, b: a * b,
+        "divide": lambda a, b: a / b, "min": min, "max": max, "power": lambda a, b: math.pow(abs(a), b)}
 
 
 class Vector(Node):
@@ -64,6 +56,23 @@ class Vector(Node):
 
     def evaluate(self, ctx, x, y, z, w):
         return {"xy": (x, y), "xyz": (x, y, z), "xyzw": (x, y, z, w)}
+
+
+class Split(Node):
+    """Splits a vector into its components, vec4 -> x, y, z, w (the opposite of Vector).
+
+    Feeds one channel of a Pipet's colour into a float pin; colours link in as r, g, b, a."""
+
+    category = "Value"
+    input = Input("vec4", (0.0, 0.0, 0.0, 0.0), doc="the vector (a spread splits slice by slice)")
+    x = Output("float", doc="first component (r)")
+    y = Output("float", doc="second component (g)")
+    z = Output("float", doc="third component (b)")
+    w = Output("float", doc="fourth component (a)")
+
+    def evaluate(self, ctx, input):
+        x, y, z, w = input
+        return {"x": x, "y": y, "z": z, "w": w}
 
 
 class Color(Node):
