@@ -13,10 +13,10 @@ import traceback
 from typing import Sequence
 
 from ..errors import MreError, sanitize
-from . import bench, graph, nodes, render, schema, validate
+from . import bench, graph, nodes, render, schema, validate, watch
 from .options import Parser, add_common
 
-COMMANDS = [render, validate, nodes, graph, schema, bench]
+COMMANDS = [render, validate, nodes, graph, schema, bench, watch]
 
 
 def build_parser() -> argparse.ArgumentParser:

@@ -1,0 +1,103 @@
+"""What the render loop publishes and the web server reads: immutable snapshots, handed
+from the render thread to any number of listeners on the server's event loop."""
+from __future__ import annotations
+
+import asyncio
+import threading
+from dataclasses import dataclass, field
+
+from .buffers import Buffer
+
+
+@dataclass(frozen=True)
+class NodeTime:
+    """One node of the last frame: whether it ran, and its time (ms) if it did."""
+
+    id: str
+    ran: bool
+    ms: float | None
+
+
+@dataclass(frozen=True)
+class Snapshot:
+    """The state of a live patch after one render (or failed render)."""
+
+    version: int  # grows with every publication
+    render: int  # the render count printed on the command line
+    patch: str  # the patch's file name (no folder)
+    image: str | None  # the buffer the first output shows
+    buffers: tuple[Buffer, ...] = ()
+    nodes: tuple[NodeTime, ...] = ()
+    total_ms: float = 0.0
+    error: tuple[str, ...] = ()  # the current problems, one line each (empty: none)
+    _index: dict = field(default_factory=dict, compare=False, repr=False)
+
+    def __post_init__(self) -> None:
+        self._index.update({b.name: b for b in self.buffers})
+
+    def buffer(self, name: str) -> Buffer | None:
+        """A buffer by name: a dictionary look-up, never a path."""
+        return self._index.get(name)
+
+    def to_dict(self) -> dict:
+        return {"version": self.version, "render": self.render, "patch": self.patch, "image": self.image,
+                "buffers": [b.describe() for b in self.buffers],
+                "nodes": [{"id": n.id, "ran": n.ran, "ms": None if n.ms is None else round(n.ms, 3)}
+                          for n in self.nodes],
+                "total_ms": round(self.total_ms, 3), "error": list(self.error)}
+
+
+class Hub:
+    """The latest snapshot, and a wake-up for every listener when a new one arrives."""
+
+    def __init__(self) -> None:
+        self._lock = threading.Lock()
+        self._snapshot: Snapshot | None = None
+        self._listeners: set[tuple[asyncio.AbstractEventLoop, asyncio.Queue]] = set()
+        self.closed = False
+
+    @property
+    def snapshot(self) -> Snapshot | None:
+        return self._snapshot
+
+    def publish(self, snapshot: Snapshot) -> None:
+        """Called by the render loop (any thread)."""
+        with self._lock:
+            self._snapshot = snapshot
+            listeners = list(self._listeners)
+        for loop, queue in listeners:
+            _notify(loop, queue, snapshot.version)
+
+    def close(self) -> None:
+        """Ends every listener's stream."""
+        with self._lock:
+            self.closed = True
+            listeners = list(self._listeners)
+        for loop, queue in listeners:
+            _notify(loop, queue, None)
+
+    def listen(self) -> asyncio.Queue:
+        """A queue (on the running event loop) that receives each new version, None at the end."""
+        queue: asyncio.Queue = asyncio.Queue(maxsize=1)
+        with self._lock:
+            self._listeners.add((asyncio.get_running_loop(), queue))
+            if self.closed:
+                queue.put_nowait(None)
+        return queue
+
+    def unlisten(self, queue: asyncio.Queue) -> None:
+        with self._lock:
+            self._listeners = {(lp, q) for lp, q in self._listeners if q is not queue}
+
+
+def _notify(loop: asyncio.AbstractEventLoop, queue: asyncio.Queue, value) -> None:
+    def put() -> None:  # only the newest matters (a slow listener skips versions); the end stays
+        latest = value
+        while not queue.empty():
+            if queue.get_nowait() is None:
+                latest = None
+        queue.put_nowait(latest)
+    try:
+        loop.call_soon_threadsafe(put)
+    except RuntimeError:  # that loop is closed
+        pass

@@ -1,0 +1,282 @@
+"""The render loop of ``mre watch``: one session, one GL context, one thread.
+
+On every change of a watched file the patch is reloaded (when the patch or one of
+its modules changed) and the outputs are evaluated again: the scheduler re-runs only
+the nodes whose pins, inputs or files changed. A failed reload or render prints its
+problems and keeps the last good output on disk and on the page.
+"""
+from __future__ import annotations
+
+import sys
+import threading
+import time
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Callable, Iterable
+
+from ..cache import Stamp, file_stamp
+from ..errors import Diagnostic, MreError, sanitize
+from ..files import atomic_group, remove_stale_temps
+from ..registry import Registry
+from ..session import Session
+from .buffers import Buffer, BufferCollector, BufferStore
+from .dumpdir import DumpFolder
+from .hub import NodeTime, Snapshot
+
+
+@dataclass
+class WatchOptions:
+    """What ``mre watch`` was asked for."""
+
+    patch: Path
+    outputs: list[str]  # output names to write ('all' for every one; empty: the first)
+    out: Path | None  # where the first output goes (several: OUT_name.ext); None: write nothing
+    dump: Path | None = None
+    size: tuple[int, int] | None = None  # None: the patch's own (followed on reload)
+    frame: int = 0
+    backend: str = "auto"
+    pass_mode: str = "auto"
+
+
+class LivePatch:
+    """A patch kept open: reload, re-render, write and publish on request."""
+
+    def __init__(self, options: WatchOptions, registry: Registry,
+                 publish: Callable[[Snapshot], None] | None = None,
+                 echo: Callable[[str], None] | None = None, report: Callable[[str], None] | None = None):
+        self.options = options
+        self.registry = registry
+        self.publish = publish
+        self.echo = echo or (lambda line: print(line, flush=True))
+        self.report = report or (lambda line: print(line, file=sys.stderr, flush=True))
+        self.session: Session | None = None
+        self.store = BufferStore()
+        self.dump = DumpFolder(options.dump) if options.dump else None
+        self.renders = 0
+        self.version = 0
+        self.errors: list[Diagnostic] = []
+        self.good: Snapshot | None = None  # the last successful render's snapshot
+        self.stamps: dict[Path, Stamp] = {}  # the watched files as the last update saw them
+        self._watched: frozenset[Path] = frozenset()
+        self._sources: frozenset[Path] = frozenset()  # the patch and its modules
+        self._ours = {p.resolve() for p in self._written_paths()}
+        for folder in {p.parent for p in self._ours} | ({options.dump} if options.dump else set()):
+            if folder.is_dir():
+                remove_stale_temps(folder)
+
+    # -- what to watch ----------------------------------------------------------------------------
+    @property
+    def failed(self) -> bool:
+        return bool(self.errors)
+
+    def watched(self) -> frozenset[Path]:
+        """The patch, its module files, every file a node read or names in a pin, the shader files
+        the nodes' programs came from, and the files the current problems name."""
+        return self._watched
+
+    def watched_dirs(self) -> frozenset[Path]:
+        return frozenset(p.parent for p in self._watched)
+
+    def relevant(self, path: str | Path, created: bool = False) -> bool:
+        """Whether a changed path should wake the loop: a watched file; while a problem stands,
+        also a file newly created in a watched folder (an image the patch names, say) that is
+        still there, unless this loop wrote it (files only appended to, such as a log, and an
+        editor's temporary files renamed away at once never count)."""
+        path = Path(path)
+        if path in self._watched:
+            return True
+        if not (created and self.failed) or path.parent not in self.watched_dirs():
+            return False
+        in_dump = self.dump is not None and path.parent == self.dump.folder
+        return not in_dump and path not in self._ours and not _is_temp(path) and path.is_file()
+
+    def _compute_watched(self) -> None:
+        patch = self.options.patch.resolve()
+        sources = {patch}
+        files: set[Path] = set()
+        if self.session is not None:
+            graph = self.session.graph
+            for g in graph.nodes.values():
+                if g.loc.file:
+                    sources.add(Path(g.loc.file).resolve())
+                for pin, decl in g.cls.pins.inputs.items():
+                    if pin not in g.sources and pin in g.values:
+                        files.update(Path(f) for f in decl.watched_files(g.values[pin]))
+            for st in self.session.scheduler.states.values():
+                files.update(Path(f) for f in st.files)
+        for d in self.errors:
+            if d.location is not None and d.location.file:
+                files.add(Path(d.location.file))
+        self._sources = frozenset(sources)
+        self._watched = frozenset({p.resolve() for p in files} | sources) - self._ours
+
+    def _recorded_stamps(self) -> dict[Path, Stamp]:
+        found: dict[Path, Stamp] = {}
+        if self.session is not None:
+            for st in self.session.scheduler.states.values():
+                found.update({Path(p).resolve(): s for p, s in st.files.items()})
+        return found
+
+    def changed(self) -> list[Path]:
+        """Watched files whose stamp differs from what the last update saw."""
+        return [p for p in self._watched if file_stamp(p) != self.stamps.get(p)]
+
+    # -- updating -------------------------------------------------------------------------------
+    def on_change(self, woken: bool = True) -> None:
+        """Check the watched files (``woken``: a relevant change was reported; else a periodic
+        check) and update when one changed, or, while a problem stands, when a file appeared."""
+        changed = self.changed()
+        if changed:
+            self.update(reload=self.failed or any(p in self._sources for p in changed))
+        elif woken and self.failed:
+            self.update(reload=True)
+
+    def update(self, reload: bool = True) -> bool:
+        """Reload (if asked) and render; print one line; returns whether it succeeded."""
+        self.renders += 1
+        before = {p: file_stamp(p) for p in self._watched}
+        start = time.perf_counter()
+        collector = BufferCollector()
+        try:
+            try:
+                self._load(reload)
+                wanted = self._wanted()
+                self.session.scheduler.observer = collector
+                try:
+                    images = self.session.images(wanted, self.options.frame)
+                finally:
+                    self.session.scheduler.observer = None
+                elapsed = (time.perf_counter() - start) * 1e3
+                stats = self.session.stats
+                plan = self.session.scheduler.plan(tuple(wanted))
+                self.store.update(collector.take(), stats.ran, plan.order)
+                if stats.ran or self.good is None or self.errors:
+                    self._write(wanted, images)
+                self.errors = []
+            except MreError as exc:
+                self._keep_what_ran(collector)
+                self._fail(exc.diagnostics)
+                return False
+            except OSError as exc:  # the disk refused an output
+                self._keep_what_ran(collector)
+                where = f"{exc.filename}: " if exc.filename else ""
+                self._fail([Diagnostic(where + (exc.strerror or str(exc)), code="write-failed")])
+                return False
+        finally:
+            collector.discard()
+            self._compute_watched()
+            recorded = self._recorded_stamps()
+            self.stamps = {p: before.get(p) or recorded.get(p) or file_stamp(p) for p in self._watched}
+        nodes = tuple(NodeTime(n, n in stats.ran, stats.times_ms.get(n)) for n in plan.order)
+        first = self.session.graph.outputs[wanted[0]]
+        self.good = self._snapshot(first, nodes, elapsed, ())
+        if self.publish:
+            self.publish(self.good)
+        if self.dump and stats.ran:
+            self.dump.write(self.store.ordered())
+        ran = ", ".join(stats.ran) if stats.ran else None
+        self.echo(f"render {self.renders}: " + (f"ran {ran}" if ran else "nothing to re-run") + f" ({elapsed:.1f} ms)")
+        return True
+
+    def _load(self, reload: bool) -> None:
+        opts = self.options
+        if self.session is None:
+            self.session = Session.open(opts.patch, size=opts.size, registry=self.registry, backend=opts.backend,
+                                        pass_mode=opts.pass_mode)
+        elif reload:
+            self.session.reload(opts.patch)
+            if opts.size is None:
+                self.session.size = tuple(self.session.graph.spec.settings.size)
+
+    def _wanted(self) -> list[str]:
+        from ..cli.render import _wanted_outputs
+        return _wanted_outputs(self.session, self.options.outputs)
+
+    def _keep_what_ran(self, collector: BufferCollector) -> None:
+        """Nodes that ran before a failure keep their new outputs in the cache: so must the store
+        (they will not run again once the failure is fixed)."""
+        try:
+            self.store.merge(collector.take())
+        except Exception:  # a read-back failing too: the next good render brings them
+            collector.discard()
+
+    def _fail(self, diagnostics: list[Diagnostic]) -> None:
+        self.errors = list(diagnostics)
+        lines = tuple(str(d) for d in diagnostics)
+        for line in lines:
+            self.report(f"mre: error: {line}")
+        kept = "kept the last good output" if self.good is not None else "nothing rendered yet"
+        self.echo(f"render {self.renders}: failed ({len(lines)} problem{'s' if len(lines) != 1 else ''}); {kept}")
+        if self.publish:
+            base = self.good
+            self.publish(self._snapshot(base.image if base else None, base.nodes if base else (),
+                                        base.total_ms if base else 0.0, lines, buffers=base.buffers if base else ()))
+
+    def _snapshot(self, image, nodes, total_ms: float, error: tuple[str, ...],
+                  buffers: Iterable[Buffer] | None = None) -> Snapshot:
+        self.version += 1
+        if isinstance(image, tuple):
+            image = f"{image[0]}.{image[1]}"
+        buffers = tuple(self.store.ordered() if buffers is None else buffers)
+        if image is not None and not any(b.name == image for b in buffers):
+            image = next((b.name for b in buffers if b.name.startswith(image + "[")), image)
+        return Snapshot(self.version, self.renders, sanitize(self.options.patch.name, 200), image, buffers,
+                        tuple(nodes), total_ms, error)
+
+    # -- outputs ---------------------------------------------------------------------------------
+    def _written_paths(self) -> list[Path]:
+        out = self.options.out
+        return [] if out is None else [out.with_name(f"{out.stem}_{n}{out.suffix}") for n in self.options.outputs
+                                       if n != "all"] + [out]
+
+    def _write(self, wanted: list[str], images: dict[str, list]) -> None:
+        from ..cli.render import _output_path, write_output
+
+        out = self.options.out
+        if out is None:
+            return
+        several = len(wanted) > 1
+        targets = {name: _output_path(out, name, several) for name in wanted}
+        self._ours |= {p.resolve() for p in targets.values()}
+        with atomic_group() as group:  # the outputs of one render appear together
+            for name in wanted:
+                write_output(images[name], targets[name], name, group)
+
+    def close(self) -> None:
+        if self.session is not None:
+            self.session.close()
+            self.session = None
+
+
+def _is_temp(path: Path) -> bool:
+    from ..files import _TEMP
+    return bool(_TEMP.match(path.name))
+
+
+def watch_loop(live: LivePatch, stop: threading.Event, step_ms: int = 50, check_ms: int = 500) -> None:
+    """Update on every relevant change until ``stop`` is set. The watched folders follow the
+    patch (a new module or image folder); every ``check_ms`` the stamps of the watched files
+    are compared too, which catches what changed while the watch was being (re-)armed."""
+    import watchfiles
+
+    default = watchfiles.DefaultFilter()
+
+    def keep(change, path: str) -> bool:
+        return default(change, path) and live.relevant(path, created=change == watchfiles.Change.added)
+
+    while not stop.is_set():
+        dirs = sorted(d for d in live.watched_dirs() if d.is_dir())
+        if not dirs:
+            stop.wait(check_ms / 1e3)
+            live.on_change(woken=False)
+            continue
+        for changes in watchfiles.watch(*dirs, watch_filter=keep, stop_event=stop, step=step_ms,
+                                        rust_timeout=check_ms, yield_on_timeout=True, recursive=False,
+                                        raise_interrupt=False):
+            if stop.is_set():
+                return
+            live.on_change(woken=bool(changes))
+            if sorted(d for d in live.watched_dirs() if d.is_dir()) != dirs:
+                break  # re-arm on the new folders
+        else:
+            return

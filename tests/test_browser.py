@@ -1,0 +1,160 @@
+"""The live page of ``mre watch --serve`` in a real browser: headless Chromium (the OS package)
+driven by Playwright. The image appears and follows edits of the patch without a page reload,
+the buffer picker shows any buffer, the pixel inspector reads the same float values as
+``Session.render``, and a broken save shows the error in place of the image."""
+from __future__ import annotations
+
+import os
+import textwrap
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from mre_graph.live.view import display_view
+from mre_graph.session import Session
+from watching import WatchProcess, edit
+
+CHROMIUM = Path(os.environ.get("MRE_CHROMIUM", "/usr/bin/chromium"))
+if not CHROMIUM.exists():
+    pytest.skip(f"no Chromium at {CHROMIUM}: apt-get install chromium (or set MRE_CHROMIUM)",
+                allow_module_level=True)
+for _module in ("watchfiles", "starlette", "uvicorn"):
+    pytest.importorskip(_module, reason="mre watch --serve needs the serve extra: pip install '.[serve]'")
+sync_api = pytest.importorskip("playwright.sync_api", reason="the browser test needs playwright: pip install '.[test]'")
+
+FLAGS = ["--no-sandbox", "--disable-gpu", "--disable-background-networking", "--disable-component-update",
+         "--disable-sync", "--no-first-run", "--disable-quic", "--disable-default-apps", "--mute-audio"]
+W, H = 40, 23
+PATCH = f"""
+mre: 1
+settings: {{size: [{W}, {H}]}}
+nodes:
+  checker: {{type: Pattern, kind: checker, cells: 5, color_a: [0.05, 0.1, 0.2], color_b: [0.9, 0.5, 0.25]}}
+  ramp: {{type: Pattern, kind: gradient}}
+  bright: {{type: Exposure, stops: 0.5}}
+  mix: {{type: Blend, mode: mix, amount: 0.3}}
+links:
+  - checker.output -> bright.input
+  - bright.output -> mix.a
+  - ramp.output -> mix.b
+outputs:
+  image: mix.output
+"""
+# Pixels of the image as the page reads them back from its <img> (through a canvas).
+READ_IMAGE = """() => {
+  const img = document.getElementById('view');
+  const canvas = document.createElement('canvas');
+  canvas.width = img.naturalWidth; canvas.height = img.naturalHeight;
+  const g = canvas.getContext('2d');
+  g.drawImage(img, 0, 0);
+  return Array.from(g.getImageData(0, 0, canvas.width, canvas.height).data);
+}"""
+SHOWN = """([name, serial]) => {
+  const img = document.getElementById('view');
+  return !document.getElementById('frame').hidden && img.complete && img.naturalWidth > 0
+    && img.dataset.name === name && (serial === null || img.dataset.serial !== serial);
+}"""
+
+
+@pytest.fixture
+def live(tmp_path):
+    (tmp_path / "patch.yaml").write_text(textwrap.dedent(PATCH).lstrip())
+    process = WatchProcess(["patch.yaml", "--serve", "127.0.0.1:0", "-o", "out.png"], tmp_path)
+    try:
+        url = process.until(r"^mre: serving (http://127\.0\.0\.1:\d+/)").group(1)
+        assert not process.render().failed
+        yield process, url, tmp_path
+    finally:
+        process.kill()
+
+
+@pytest.fixture
+def page():
+    with sync_api.sync_playwright() as p:
+        browser = p.chromium.launch(executable_path=str(CHROMIUM), headless=True, args=FLAGS)
+        try:
+            tab = browser.new_page(viewport={"width": 1200, "height": 800})
+            tab.set_default_timeout(60_000)
+            yield tab
+        finally:
+            browser.close()
+
+
+def render(folder: Path, target: str) -> np.ndarray:
+    """``target`` (node.pin) of the patch as it is on disk, rendered by a session of its own."""
+    text = (folder / "patch.yaml").read_text().replace("image: mix.output", f"image: {target}")
+    with Session.from_text(text, base_dir=folder) as s:
+        return s.render("image")
+
+
+def shown(page) -> np.ndarray:
+    return np.array(page.evaluate(READ_IMAGE), np.uint8).reshape(H, W, 4)[..., :3]
+
+
+def hover(page, x: int, y: int, buffer: str) -> list[float]:
+    """Move the pointer over pixel (x, y) and return the inspector's values."""
+    box = page.locator("#view").bounding_box()
+    page.mouse.move(box["x"] + (x + 0.5) * box["width"] / W, box["y"] + (y + 0.5) * box["height"] / H)
+    table = page.locator("#inspect-values")
+    page.wait_for_function("""([pixel, buffer]) => {
+        const t = document.getElementById('inspect-values');
+        return t.dataset.pixel === pixel && t.dataset.buffer === buffer && t.dataset.values !== undefined;
+    }""", arg=[f"{x},{y}", buffer])
+    assert table.locator("tr").count() == 4
+    return [float(v) for v in __import__("json").loads(table.get_attribute("data-values"))]
+
+
+def test_live_page_follows_edits_and_inspects_pixels(live, page, gpu):
+    process, url, folder = live
+    requests: list[str] = []
+    page.on("request", lambda request: requests.append(request.url))
+    page.goto(url)
+    page.wait_for_function(SHOWN, arg=["mix.output", None])
+    assert page.locator("#title").inner_text() == "patch.yaml"
+    options = page.locator("#buffer option").all_inner_texts()
+    assert options == ["checker.output", "bright.output", "ramp.output", "mix.output (output)"]
+    image = render(folder, "mix.output")
+    np.testing.assert_array_equal(shown(page), display_view(image, "linear"))
+    assert page.locator("#nodes tbody tr.ran").count() == 4
+
+    # An edit re-renders; the page follows without reloading (the marker survives).
+    page.evaluate("() => { window.__marker = 42; }")
+    serial = page.locator("#view").get_attribute("data-serial")
+    edit(folder / "patch.yaml", "amount: 0.3", "amount: 0.7")
+    r = process.render()
+    assert sorted(r.ran) == ["mix"], r
+    page.wait_for_function(SHOWN, arg=["mix.output", serial])
+    assert page.evaluate("() => window.__marker") == 42
+    image = render(folder, "mix.output")
+    np.testing.assert_array_equal(shown(page), display_view(image, "linear"))
+    page.wait_for_function("() => document.querySelectorAll('#nodes tbody tr.ran').length === 1")
+    assert page.locator("#nodes tbody tr.ran td").first.inner_text() == "mix"
+
+    # The inspector shows the linear float values of the buffer under the pointer.
+    for x, y in ((W - 3, 4), (0, H - 1), (17, 11)):
+        np.testing.assert_allclose(hover(page, x, y, "mix.output"), image[y, x], rtol=1e-6, atol=1e-7)
+    page.select_option("#buffer", "bright.output")
+    page.wait_for_function(SHOWN, arg=["bright.output", None])
+    bright = render(folder, "bright.output")
+    np.testing.assert_array_equal(shown(page), display_view(bright, "linear"))
+    values = hover(page, 17, 11, "bright.output")
+    np.testing.assert_allclose(values, bright[11, 17], rtol=1e-6, atol=1e-7)
+    assert not np.allclose(values, image[11, 17])
+
+    # A broken save: the error stands in place of the image; the fix brings the image back.
+    edit(folder / "patch.yaml", "stops: 0.5", "stops: [")
+    assert process.render().failed
+    page.wait_for_function("() => !document.getElementById('error').hidden")
+    assert page.locator("#frame").is_hidden()
+    assert "patch.yaml:" in page.locator("#error-lines").inner_text()
+    edit(folder / "patch.yaml", "stops: [", "stops: -1")
+    r = process.render()
+    assert sorted(r.ran) == ["bright", "mix"], r
+    page.wait_for_function("() => document.getElementById('error').hidden")
+    page.wait_for_function(SHOWN, arg=["bright.output", None])
+    np.testing.assert_array_equal(shown(page), display_view(render(folder, "bright.output"), "linear"))
+    assert page.evaluate("() => window.__marker") == 42
+    assert requests and all(u.startswith(url) for u in requests), requests  # nothing from elsewhere
+    rc, rest = process.stop()
+    assert rc == 0 and rest[-1] == "mre: stopped", rest
