@@ -89,7 +89,7 @@ def run(args) -> int:
         except OSError as exc:
             raise MreError(f"--serve {host}:{port}: cannot listen there: {exc.strerror or exc}",
                            code="bad-argument") from None
-    live = LivePatch(options, registry, publish=hub.publish)
+    live = LivePatch(options, registry, publish=hub.publish if server else None)
     previous = _on_signals(stop)
     try:
         if server:

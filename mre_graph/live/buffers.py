@@ -53,11 +53,9 @@ class Buffer:
         with self._lock:
             return png_bytes(display_view(self.pixels, self.encoding))
 
-    @cached_property
     def raw(self) -> bytes:
         """The linear values: little-endian float32, rows top first, channels interleaved."""
-        with self._lock:
-            return np.ascontiguousarray(self.pixels, dtype="<f4").tobytes()
+        return np.ascontiguousarray(self.pixels, dtype="<f4").tobytes()
 
 
 def buffer_name(node: str, pin: str, index: int, count: int) -> str:

@@ -52,6 +52,7 @@ class LivePatch:
         self.session: Session | None = None
         self.store = BufferStore()
         self.dump = DumpFolder(options.dump) if options.dump else None
+        self.collect = publish is not None or self.dump is not None  # read back every buffer
         self.renders = 0
         self.version = 0
         self.errors: list[Diagnostic] = []
@@ -141,7 +142,7 @@ class LivePatch:
             try:
                 self._load(reload)
                 wanted = self._wanted()
-                self.session.scheduler.observer = collector
+                self.session.scheduler.observer = collector if self.collect else None
                 try:
                     images = self.session.images(wanted, self.options.frame)
                 finally:

@@ -100,7 +100,7 @@ def make_app(hub: Hub, loopback_only: bool = True):
         buffer, missing = _buffer(request)
         if missing:
             return missing
-        body = await asyncio.to_thread(lambda: buffer.raw)
+        body = await asyncio.to_thread(buffer.raw)
         return Response(body, media_type="application/octet-stream",
                         headers=dict(HEADERS, **{"X-MRE-Width": str(buffer.width), "X-MRE-Height": str(buffer.height),
                                                  "X-MRE-Channels": str(buffer.channels),
