@@ -61,6 +61,7 @@ class LivePatch:
         self._watched: frozenset[Path] = frozenset()
         self._sources: frozenset[Path] = frozenset()  # the patch and its modules
         self._ours = {p.resolve() for p in self._written_paths()}
+        self._compute_watched()
         for folder in {p.parent for p in self._ours} | ({options.dump} if options.dump else set()):
             if folder.is_dir():
                 remove_stale_temps(folder)
@@ -133,51 +134,60 @@ class LivePatch:
             self.update(reload=True)
 
     def update(self, reload: bool = True) -> bool:
-        """Reload (if asked) and render; print one line; returns whether it succeeded."""
+        """Reload (if asked) and render; print one line; returns whether it succeeded. The line
+        comes once the watched files' stamps are taken: a save after it is always seen."""
         self.renders += 1
-        before = {p: file_stamp(p) for p in self._watched}
-        start = time.perf_counter()
+        before = {p: file_stamp(p) for p in self._watched}  # before anything is read
         collector = BufferCollector()
         try:
-            try:
-                self._load(reload)
-                wanted = self._wanted()
-                self.session.scheduler.observer = collector if self.collect else None
-                try:
-                    images = self.session.images(wanted, self.options.frame)
-                finally:
-                    self.session.scheduler.observer = None
-                elapsed = (time.perf_counter() - start) * 1e3
-                stats = self.session.stats
-                plan = self.session.scheduler.plan(tuple(wanted))
-                self.store.update(collector.take(), stats.ran, plan.order)
-                if stats.ran or self.good is None or self.errors:
-                    self._write(wanted, images)
-                self.errors = []
-            except MreError as exc:
-                self._keep_what_ran(collector)
-                self._fail(exc.diagnostics)
-                return False
-            except OSError as exc:  # the disk refused an output
-                self._keep_what_ran(collector)
-                where = f"{exc.filename}: " if exc.filename else ""
-                self._fail([Diagnostic(where + (exc.strerror or str(exc)), code="write-failed")])
-                return False
+            done = self._attempt(reload, collector)
         finally:
             collector.discard()
             self._compute_watched()
             recorded = self._recorded_stamps()
             self.stamps = {p: before.get(p) or recorded.get(p) or file_stamp(p) for p in self._watched}
+        if done is None:
+            self._report_failure()
+            return False
+        wanted, plan, stats, elapsed = done
         nodes = tuple(NodeTime(n, n in stats.ran, stats.times_ms.get(n)) for n in plan.order)
-        first = self.session.graph.outputs[wanted[0]]
-        self.good = self._snapshot(first, nodes, elapsed, ())
+        self.good = self._snapshot(self.session.graph.outputs[wanted[0]], nodes, elapsed, ())
         if self.publish:
             self.publish(self.good)
-        if self.dump and stats.ran:
-            self.dump.write(self.store.ordered())
         ran = ", ".join(stats.ran) if stats.ran else None
         self.echo(f"render {self.renders}: " + (f"ran {ran}" if ran else "nothing to re-run") + f" ({elapsed:.1f} ms)")
         return True
+
+    def _attempt(self, reload: bool, collector: BufferCollector) -> tuple | None:
+        """Reload, render, write: (wanted outputs, plan, stats, ms) or None with ``errors`` set."""
+        start = time.perf_counter()
+        try:
+            self._load(reload)
+            wanted = self._wanted()
+            self.session.scheduler.observer = collector if self.collect else None
+            try:
+                images = self.session.images(wanted, self.options.frame)
+            finally:
+                self.session.scheduler.observer = None
+            elapsed = (time.perf_counter() - start) * 1e3
+            stats = self.session.stats
+            plan = self.session.scheduler.plan(tuple(wanted))
+            self.store.update(collector.take(), stats.ran, plan.order)
+            if stats.ran or self.good is None or self.errors:
+                self._write(wanted, images)
+            if self.dump and stats.ran:
+                self.dump.write(self.store.ordered())
+        except MreError as exc:
+            self._keep_what_ran(collector)
+            self.errors = list(exc.diagnostics)
+            return None
+        except OSError as exc:  # the disk refused an output
+            self._keep_what_ran(collector)
+            where = f"{exc.filename}: " if exc.filename else ""
+            self.errors = [Diagnostic(where + (exc.strerror or str(exc)), code="write-failed")]
+            return None
+        self.errors = []
+        return wanted, plan, stats, elapsed
 
     def _load(self, reload: bool) -> None:
         opts = self.options
@@ -201,9 +211,8 @@ class LivePatch:
         except Exception:  # a read-back failing too: the next good render brings them
             collector.discard()
 
-    def _fail(self, diagnostics: list[Diagnostic]) -> None:
-        self.errors = list(diagnostics)
-        lines = tuple(str(d) for d in diagnostics)
+    def _report_failure(self) -> None:
+        lines = tuple(str(d) for d in self.errors)
         for line in lines:
             self.report(f"mre: error: {line}")
         kept = "kept the last good output" if self.good is not None else "nothing rendered yet"
