@@ -251,14 +251,16 @@ def test_the_buffer_store_keeps_what_ran_before_a_failure(project, gpu):
         live.on_change()
         assert lines[-1].startswith("render 2: failed") and hub.snapshot.error
         assert hub.snapshot.buffers == tuple(first.values())  # the page keeps the last good render
+        count = len(lines)
+        live.update(reload=True)  # the same problems again (a save seen half-written): not repeated
+        assert len(lines) == count + 1 and lines[-1].startswith("render 3: failed (the same "), lines
         edit(project / "plug" / "tint.glsl", "return vec5", "return vec4")
         live.on_change()
-        assert lines[-1].startswith("render 3: ran tint, mix"), lines
+        assert lines[-1].startswith("render 4: ran tint, mix"), lines
         now = {b.name: b for b in hub.snapshot.buffers}
         assert now["checker.output"] is first["checker.output"] and now["img.output"] is first["img.output"]
         for name in ("bright.output", "tint.output", "mix.output"):
             assert now[name].serial > first[name].serial
-            node, pin = name.split(".")
             np.testing.assert_array_equal(now[name].pixels, live.session.value(name)[0].read())
         np.testing.assert_allclose(now["bright.output"].pixels[..., :3], first["checker.output"].pixels[..., :3] / 2,
                                    rtol=2e-3)

@@ -73,7 +73,8 @@ def run(args) -> int:
     if args.serve:
         _require(["starlette", "uvicorn"], "mre watch --serve")
     from ..live.hub import Hub
-    from ..live.loop import LivePatch, watch_loop
+    from ..live.loop import LivePatch
+    from ..live.watcher import watch_loop
     from ..registry import build_registry
 
     options = _options(args)

@@ -8,7 +8,6 @@ problems and keeps the last good output on disk and on the page.
 from __future__ import annotations
 
 import sys
-import threading
 import time
 from dataclasses import dataclass
 from pathlib import Path
@@ -56,6 +55,7 @@ class LivePatch:
         self.renders = 0
         self.version = 0
         self.errors: list[Diagnostic] = []
+        self._reported: tuple[str, ...] = ()  # the problems the last failure printed
         self.good: Snapshot | None = None  # the last successful render's snapshot
         self.stamps: dict[Path, Stamp] = {}  # the watched files as the last update saw them
         self._watched: frozenset[Path] = frozenset()
@@ -187,6 +187,7 @@ class LivePatch:
             self.errors = [Diagnostic(where + (exc.strerror or str(exc)), code="write-failed")]
             return None
         self.errors = []
+        self._reported = ()
         return wanted, plan, stats, elapsed
 
     def _load(self, reload: bool) -> None:
@@ -212,11 +213,17 @@ class LivePatch:
             collector.discard()
 
     def _report_failure(self) -> None:
+        """Each problem on a line, then the render's line; the same problems as the failure just
+        before (a save seen half-written, then whole) are not repeated."""
         lines = tuple(str(d) for d in self.errors)
-        for line in lines:
-            self.report(f"mre: error: {line}")
+        same = lines == self._reported
+        self._reported = lines
+        if not same:
+            for line in lines:
+                self.report(f"mre: error: {line}")
+        count = f"{'the same ' if same else ''}{len(lines)} problem{'s' if len(lines) != 1 else ''}"
         kept = "kept the last good output" if self.good is not None else "nothing rendered yet"
-        self.echo(f"render {self.renders}: failed ({len(lines)} problem{'s' if len(lines) != 1 else ''}); {kept}")
+        self.echo(f"render {self.renders}: failed ({count}); {kept}")
         if self.publish:
             base = self.good
             self.publish(self._snapshot(base.image if base else None, base.nodes if base else (),
@@ -261,32 +268,3 @@ class LivePatch:
 def _is_temp(path: Path) -> bool:
     from ..files import _TEMP
     return bool(_TEMP.match(path.name))
-
-
-def watch_loop(live: LivePatch, stop: threading.Event, step_ms: int = 50, check_ms: int = 500) -> None:
-    """Update on every relevant change until ``stop`` is set. The watched folders follow the
-    patch (a new module or image folder); every ``check_ms`` the stamps of the watched files
-    are compared too, which catches what changed while the watch was being (re-)armed."""
-    import watchfiles
-
-    default = watchfiles.DefaultFilter()
-
-    def keep(change, path: str) -> bool:
-        return default(change, path) and live.relevant(path, created=change == watchfiles.Change.added)
-
-    while not stop.is_set():
-        dirs = sorted(d for d in live.watched_dirs() if d.is_dir())
-        if not dirs:
-            stop.wait(check_ms / 1e3)
-            live.on_change(woken=False)
-            continue
-        for changes in watchfiles.watch(*dirs, watch_filter=keep, stop_event=stop, step=step_ms,
-                                        rust_timeout=check_ms, yield_on_timeout=True, recursive=False,
-                                        raise_interrupt=False):
-            if stop.is_set():
-                return
-            live.on_change(woken=bool(changes))
-            if sorted(d for d in live.watched_dirs() if d.is_dir()) != dirs:
-                break  # re-arm on the new folders
-        else:
-            return
