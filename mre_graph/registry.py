@@ -180,15 +180,17 @@ def _classes_from(obj: object) -> Iterable[type[Node]]:
     raise MreError(f"node plugin entry point gave {type(obj).__name__}, expected a module or node classes")
 
 
-def build_registry(plugin_dirs: Iterable[str | Path] = ()) -> Registry:
-    """The registry of all installed nodes plus those in the given plugin folders."""
+def build_registry(plugin_dirs: Iterable[str | Path] = (), installed: bool = True) -> Registry:
+    """The registry of all installed nodes plus those in the given plugin folders
+    (``installed=False``: the built-in nodes only, no entry points, no MRE_PLUGIN_PATH)."""
     registry = Registry()
-    registry.load_entry_points()
-    if "Value" not in registry:  # running from a source checkout that was never installed
+    if installed:
+        registry.load_entry_points()
+    if "Value" not in registry:  # built-ins only, or a source checkout that was never installed
         import mre_graph.nodes as builtin
         for cls in _classes_from(builtin):
             registry.register(cls, f"built-in ({cls.__module__})")
-    env = [p for p in os.environ.get(PLUGIN_PATH_ENV, "").split(os.pathsep) if p]
+    env = [p for p in os.environ.get(PLUGIN_PATH_ENV, "").split(os.pathsep) if p] if installed else []
     for folder in [*env, *plugin_dirs]:
         registry.load_plugin_dir(folder)
     return registry

@@ -8,7 +8,7 @@ from mre_graph.registry import build_registry
 from mre_graph.resources import resource_dir
 from mre_graph.session import Session
 
-REGISTRY = build_registry()
+REGISTRY = build_registry(installed=False)  # the built-in nodes (an installed plugin has its own help)
 HELP = resource_dir("patches") / "help"
 NAMES = sorted([*REGISTRY.types, *REGISTRY.modules()])
 
@@ -55,7 +55,7 @@ def test_every_shipped_patch_names_the_shipped_schema_and_it_is_current():
     root = resource_dir("patches")
     schema = root / "mre-patch.schema.json"
     assert json.loads(schema.read_text()) == patch_schema(REGISTRY), \
-        "regenerate it: mre schema -o patches/mre-patch.schema.json"
+        "regenerate it: mre schema --builtin -o patches/mre-patch.schema.json"
     for patch in root.rglob("*.yaml"):
         first = patch.read_text().split("\n", 1)[0]
         assert first.startswith("# yaml-language-server: $schema="), patch

@@ -10,6 +10,8 @@ USES_GL = False
 
 def configure(p) -> None:
     p.add_argument("-o", "--out")
+    p.add_argument("--builtin", action="store_true",
+                   help="the built-in nodes only (the schema shipped with the patches), no installed plugins")
 
 
 def run(args) -> int:
@@ -17,7 +19,7 @@ def run(args) -> int:
     from ..registry import build_registry
     from ..schema import patch_schema
 
-    text = json.dumps(patch_schema(build_registry(args.plugins)), indent=2)
+    text = json.dumps(patch_schema(build_registry(args.plugins, installed=not args.builtin)), indent=2)
     if args.out:
         with atomic_path(args.out) as tmp:
             tmp.write_text(text + "\n")
