@@ -207,8 +207,7 @@ def against_floor(session: Session, image: np.ndarray, repeats: int) -> tuple[Sa
     """The node at its current pins and the bandwidth floor (a one-tap copy of the same image
     on the same pass mode), interleaved."""
     gpu = session.gpu
-    gpu.shaders.add_path(HERE / "shaders")
-    ctx = EvalContext.standalone(gpu, session.pass_mode)
+    ctx = EvalContext.standalone(gpu, session.pass_mode, shader_path=[HERE / "shaders"])
     src = ctx.upload(image.astype(np.float32), "rgba16f")
     dst = ctx.texture(src.size, "rgba16f")
     node, floor = Samples(), Samples()

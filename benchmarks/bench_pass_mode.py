@@ -27,14 +27,13 @@ def main() -> None:
     ap.add_argument("--out", default=str(HERE / "results"))
     args = ap.parse_args()
     gpu = GPU()
-    gpu.shaders.add_path(HERE / "shaders")
     sizes = [tuple(int(v) for v in s.split("x")) for s in args.sizes.split(",")]
     modes = ["fragment", "compute"] if gpu.version_code >= 430 else ["fragment"]
     use_queries = gpu.timer_kind == "gpu-query"
     table = Table(f"Full-screen pass, rgba16f in/out, timing: {gpu.timer_kind}, median of {args.repeats}",
                   ["size", "taps", "fragment ms", "compute ms", "compute / fragment", "max |diff|"])
     rng = np.random.default_rng(0)
-    contexts = {mode: EvalContext.standalone(gpu, mode) for mode in modes}
+    contexts = {mode: EvalContext.standalone(gpu, mode, shader_path=[HERE / "shaders"]) for mode in modes}
     for w, h in sizes:
         src = contexts["fragment"].upload(rng.random((h, w, 4), np.float32), "rgba16f")
         for taps in (1, 16):

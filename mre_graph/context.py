@@ -31,6 +31,7 @@ if TYPE_CHECKING:
     import moderngl
 
     from .gl.gpu import GPU, Cull, Program
+    from .gl.shaders import ShaderLibrary
     from .gl.sample import Sample
     from .gl.targets import RenderTarget
     from .gl.textures import Format, OwnedTexture, Texture, TexturePool
@@ -84,15 +85,16 @@ class NodeRecord:
 class EvalContext:
     """What a node may use while it evaluates: GPU resources, frame and time, paths, errors."""
 
-    __slots__ = ("gpu", "pool", "node_id", "base_dir", "frame", "time", "fps", "size", "wanted",
+    __slots__ = ("gpu", "pool", "shaders", "node_id", "base_dir", "frame", "time", "fps", "size", "wanted",
                  "shader_base", "linked_types", "pass_mode", "resources", "record", "_owner")
 
-    def __init__(self, gpu: "GPU", pool: "TexturePool", node_id: str, base_dir: Path, frame: int,
-                 time: float, fps: float, size: tuple[int, int], wanted: frozenset[str],
+    def __init__(self, gpu: "GPU", pool: "TexturePool", shaders: "ShaderLibrary", node_id: str, base_dir: Path,
+                 frame: int, time: float, fps: float, size: tuple[int, int], wanted: frozenset[str],
                  shader_base: Path | None, linked_types: Mapping[str, str], pass_mode: str,
                  resources: NodeResources, record: NodeRecord):
         self.gpu = gpu
         self.pool = pool
+        self.shaders = shaders
         self.node_id = node_id
         self.base_dir = base_dir
         self.frame = frame
@@ -109,11 +111,14 @@ class EvalContext:
 
     @classmethod
     def standalone(cls, gpu: "GPU", pass_mode: str, size: tuple[int, int] = (1, 1),
-                   base_dir: Path | None = None) -> "EvalContext":
-        """A context outside any patch (tests, tools, benchmarks), with its own texture pool;
-        ``close()`` frees what it made."""
+                   base_dir: Path | None = None, shader_path: Sequence[Path] = ()) -> "EvalContext":
+        """A context outside any patch (tests, tools, benchmarks), with its own texture pool and the
+        built-in shaders (plus ``shader_path``); ``close()`` frees what it made."""
+        from .gl.shaders import ShaderLibrary
         from .gl.textures import TexturePool
-        return cls(gpu, TexturePool(gpu.ctx), "standalone", base_dir or Path.cwd(), 0, 0.0, 30.0, size,
+        from .resources import resource_dir
+        library = ShaderLibrary([resource_dir("shaders"), *shader_path])
+        return cls(gpu, TexturePool(gpu.ctx), library, "standalone", base_dir or Path.cwd(), 0, 0.0, 30.0, size,
                    frozenset(), None, {}, pass_mode, NodeResources(), NodeRecord())
 
     def close(self) -> None:
@@ -226,16 +231,17 @@ class EvalContext:
 
     # -- programs, passes and draws --------------------------------------------------------
     def has_shader(self, name: str | Path) -> bool:
-        return self.gpu.shaders.exists(name)
+        return self.shaders.exists(name)
 
     @property
     def shader_path(self) -> list[Path]:
-        return list(self.gpu.shaders.search_path)
+        return list(self.shaders.search_path)
 
     def program(self, vertex: str | Path | None = None, fragment: str | Path | None = None,
                 defines: Mapping[str, Any] | None = None) -> "Program":
         """A compiled draw program from shader files (cached by the GPU; its files are watched)."""
-        program = self.gpu.program(vertex=vertex, fragment=fragment, defines=defines, base=self.shader_base)
+        program = self.gpu.program(self.shaders, vertex=vertex, fragment=fragment, defines=defines,
+                                   base=self.shader_base)
         self.record.files.update(program.files)
         return program
 
@@ -245,8 +251,8 @@ class EvalContext:
         """Run a full-screen pass (see :mod:`mre_graph.gl.passes`) into ``outputs``. Every uniform
         and input name must be declared by the shader."""
         targets = list(outputs) if isinstance(outputs, (list, tuple)) else [outputs]
-        program = self.gpu.pass_program(shader, [t.format for t in targets], defines, self.shader_base,
-                                        self.pass_mode)
+        program = self.gpu.pass_program(self.shaders, shader, [t.format for t in targets], defines,
+                                        self.shader_base, self.pass_mode)
         self.record.files.update(program.files)
         self.gpu.run_pass(program, targets, inputs or {}, uniforms or {}, self.pass_mode, shader)
 

@@ -18,12 +18,14 @@ from .cache import Stamp, file_stamp, outputs_unchanged, stale_reason, values_eq
 from .context import EvalContext, NodeRecord, NodeResources
 from .errors import Diagnostic, MreError, NodeBug, NodeError, PinError, did_you_mean
 from .gl.gpu import GPU
+from .gl.shaders import ShaderLibrary
 from .gl.textures import Texture, TexturePool
 from .gl.timing import gpu_timer
 from .graph import GNode, Graph, unknown_pin_message
 from .node import Node
 from .pins import PinType
 from .plan import Plan, make_plan
+from .resources import resource_dir
 from .spreads import evaluate_spread
 
 
@@ -80,8 +82,9 @@ class Scheduler:
     """Evaluates a Graph frame by frame on one GPU with one texture pool."""
 
     def __init__(self, graph: Graph, gpu: GPU, pass_mode: str, size: tuple[int, int] | None = None,
-                 profile: bool = False):
+                 profile: bool = False, shaders: ShaderLibrary | None = None):
         self.gpu = gpu
+        self.shaders = shaders or ShaderLibrary([resource_dir("shaders")])  # this session's shader path
         self.pass_mode = pass_mode
         self.pool = TexturePool(gpu.ctx)  # this session's textures (its stats count only these)
         self.size = tuple(size or graph.spec.settings.size)
@@ -311,7 +314,7 @@ class Scheduler:
     def _context(self, st: NodeState, f: _Frame) -> tuple[EvalContext, NodeRecord]:
         g = st.g
         record = NodeRecord()
-        ctx = EvalContext(self.gpu, self.pool, g.id, g.base_dir, f.frame, f.seconds, f.fps, self.size,
+        ctx = EvalContext(self.gpu, self.pool, self.shaders, g.id, g.base_dir, f.frame, f.seconds, f.fps, self.size,
                           f.plan.wanted[g.id], st.shader_base, f.plan.linked_types[g.id], self.pass_mode,
                           st.resources, record)
         return ctx, record

@@ -10,6 +10,7 @@ import numpy as np
 from .errors import Diagnostic, MreError
 from .gl.context import resolve_pass_mode
 from .gl.gpu import GPU
+from .gl.shaders import ShaderLibrary
 from .gl.textures import Texture
 from .graph import Graph, build_graph
 from .patch import load_patch_file, load_patch_text
@@ -46,9 +47,8 @@ class Session:
         self.registry = registry
         self.gpu = gpu or get_gpu()
         self.pass_mode = resolve_pass_mode(pass_mode, self.gpu.renderer, self.gpu.version_code, self.gpu.version)
-        for folder in registry.shader_dirs:
-            self.gpu.shaders.add_path(folder)
-        self.scheduler = Scheduler(graph, self.gpu, self.pass_mode, size, profile=profile)
+        shaders = ShaderLibrary(registry.shader_dirs)  # this session's: plugin folders do not leak into others
+        self.scheduler = Scheduler(graph, self.gpu, self.pass_mode, size, profile=profile, shaders=shaders)
 
     @classmethod
     def open(cls, path: str | Path, size: tuple[int, int] | None = None, plugins: Iterable[str | Path] = (),

@@ -68,8 +68,8 @@ class Pattern(Node):
     def evaluate(self, ctx, kind, color_a, color_b, cells, seed, width, height, format):
         size = (width or ctx.size[0], height or ctx.size[1])
         out = ctx.texture(size, format)
-        kinds = {"checker": 0, "gradient": 1, "uv": 2, "noise": 3, "solid": 4}
-        ctx.run_pass("pattern.glsl", out, uniforms={"kind": kinds[kind], "color_a": color_a, "color_b": color_b,
+        ctx.run_pass("pattern.glsl", out, uniforms={"kind": Pattern.kind.index(kind), "color_a": color_a,
+                                                   "color_b": color_b,
                                                    "cells": cells, "seed": seed})
         return out
 
@@ -101,7 +101,6 @@ class Blend(Node):
 
     def evaluate(self, ctx, a, b, mode, amount):
         out = ctx.texture(a.size, a.format, a.encoding)
-        modes = {"mix": 0, "add": 1, "multiply": 2, "max": 3}
         ctx.run_pass("blend.glsl", out, inputs={"tex_a": a, "tex_b": b},
-                     uniforms={"mode": modes[mode], "amount": amount})
+                     uniforms={"mode": Blend.mode.index(mode), "amount": amount})
         return out

@@ -1,4 +1,5 @@
-// Blend two images; b is sampled by uv so that it may differ in size.
+// Blend two images; b is read texel for texel when the sizes match (exact, and a NaN stays in
+// its pixel), else sampled bilinearly by uv so that it may differ in size.
 uniform sampler2D tex_a;
 uniform sampler2D tex_b;
 uniform int mode;      // 0 mix, 1 add, 2 multiply, 3 max
@@ -6,7 +7,7 @@ uniform float amount;
 
 vec4 mre_pixel(ivec2 pixel) {
     vec4 a = texelFetch(tex_a, pixel, 0);
-    vec4 b = textureLod(tex_b, mre_uv(pixel), 0.0);
+    vec4 b = textureSize(tex_b, 0) == mre_size ? texelFetch(tex_b, pixel, 0) : textureLod(tex_b, mre_uv(pixel), 0.0);
     if (mode == 1) return a + amount * b;
     if (mode == 2) return a * b;
     if (mode == 3) return max(a, b);

@@ -104,9 +104,13 @@ vec3 mre_normal_world() { return mre_safe_normalize(NormW) * mre_facing(); }
 // the material texture at TexCd (white without one)
 vec4 mre_texture() { return texture(tex0, TexCd); }
 
+// colour as the RGBA16F target can hold it: NaN -> 0, beyond +-65504 clamped (not Inf), so
+// a material's NaN never reaches the passes after the front pass
+vec3 mre_storable(vec3 c) { return clamp(mix(vec3(0.0), c, equal(c, c)), -65504.0, 65504.0); }
+
 void mre_write(vec4 color) {
 #ifdef MRE_LOC_COLOR
-    mre_out_color = vec4(color.rgb, 1.0);
+    mre_out_color = vec4(mre_storable(color.rgb), 1.0);
 #endif
 #ifdef MRE_LOC_POSITION
     mre_out_position = vec4(PosWV, 1.0);

@@ -59,7 +59,6 @@ class GPU:
         self.version = self.ctx.info.get("GL_VERSION", "?")
         self.version_code = self.ctx.version_code
         self.software = is_software(self.renderer)
-        self.shaders = ShaderLibrary()
         self._programs: dict[tuple, tuple[tuple, Program]] = {}
         self._samplers: dict[tuple, moderngl.Sampler] = {}
         self._fullscreen: dict[int, moderngl.VertexArray] = {}
@@ -74,15 +73,16 @@ class GPU:
         self.ctx.finish()
 
     # -- programs -------------------------------------------------------------------------
-    def program(self, vertex: str | Path | None = None, fragment: str | Path | None = None,
+    def program(self, library: ShaderLibrary, vertex: str | Path | None = None, fragment: str | Path | None = None,
                 geometry: str | Path | None = None, defines: Mapping[str, Any] | None = None,
                 base: Path | None = None) -> Program:
-        """A cached draw program from shader files (one file may serve several stages: each is
-        compiled with ``MRE_VERTEX``, ``MRE_FRAGMENT`` or ``MRE_GEOMETRY`` defined); recompiled
-        when a file changes."""
+        """A cached draw program from shader files found on ``library``'s path (one file may serve
+        several stages: each is compiled with ``MRE_VERTEX``, ``MRE_FRAGMENT`` or ``MRE_GEOMETRY``
+        defined); recompiled when a file changes. Programs are cached by the files they came from,
+        so sessions with different shader paths share what they have in common."""
         defines = dict(defines or {})
         stages = {"vertex": vertex, "fragment": fragment, "geometry": geometry}
-        sources = {k: self.shaders.load(v, base) for k, v in stages.items() if v is not None}
+        sources = {k: library.load(v, base) for k, v in stages.items() if v is not None}
         key = ("draw", tuple((k, tuple(s.files)) for k, s in sources.items()), tuple(sorted(defines.items())))
         stamps = tuple(s.loaded_stamps for s in sources.values())
 
@@ -96,10 +96,10 @@ class GPU:
             return Program(gl, _files(sources.values()), declared, next(_serials))
         return self._cached(key, stamps, build)
 
-    def pass_program(self, shader: str | Path, formats: Sequence[Format], defines: Mapping[str, Any] | None,
-                     base: Path | None, mode: str) -> Program:
+    def pass_program(self, library: ShaderLibrary, shader: str | Path, formats: Sequence[Format],
+                     defines: Mapping[str, Any] | None, base: Path | None, mode: str) -> Program:
         """A full-screen pass (see :mod:`.passes`) compiled as a compute or a fragment shader."""
-        source = self.shaders.load(shader, base)
+        source = library.load(shader, base)
         defines = dict(defines or {})
         key = ("pass", mode, tuple(source.files), tuple(f.name for f in formats), tuple(sorted(defines.items())))
 
