@@ -46,8 +46,9 @@ class VSMShadowMap(Node):
     moments = Output("texture", doc="RG: E[d], E[d^2]; meta['shadow'] holds the light-space transform")
 
     def evaluate(self, ctx, scene, light, size, format, bias, projection, fov, target, guard, near, far):
-        if (near or far) and far <= near:
-            raise ctx.error("far", f"far ({far}) must be greater than near ({near})")
+        if (near or far) and not far - near > 1e-6 * max(far, 1.0):
+            raise ctx.error("far", f"far ({far:g}) must lie beyond near ({near:g}) by more than 1e-6 of it "
+                                   "(a thinner depth range resolves nothing)")
         if light.kind == "directional":
             bounds = scene.bounds()
             space = fit_directional(np.zeros((2, 3)) if bounds is None else bounds, light.direction, (near, far))

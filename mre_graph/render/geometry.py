@@ -122,7 +122,8 @@ def plane(size=(1.0, 1.0), segments: int = 1) -> MeshData:
     a, b, c, d = idx[:-1, :-1].ravel(), idx[:-1, 1:].ravel(), idx[1:, :-1].ravel(), idx[1:, 1:].ravel()
     faces = np.r_[np.c_[a, c, b], np.c_[b, c, d]]
     normals = np.tile([0.0, 1.0, 0.0], (len(positions), 1))
-    uvs = np.c_[(positions[:, 0] + size[0] / 2) / size[0], (positions[:, 2] + size[1] / 2) / size[1]]
+    extent = np.maximum(np.asarray(size[:2], np.float64), 1e-300)  # a plane of size 0 draws nothing
+    uvs = np.c_[(positions[:, 0] + size[0] / 2) / extent[0], (positions[:, 2] + size[1] / 2) / extent[1]]
     uvs[:, 1] = 1.0 - uvs[:, 1]
     return MeshData(positions, normals, uvs, faces, "plane")
 
