@@ -19,7 +19,7 @@ from .context import EvalContext, NodeRecord, NodeResources
 from .errors import Diagnostic, MreError, NodeBug, NodeError, PinError, did_you_mean
 from .gl.gpu import GPU
 from .gl.shaders import ShaderLibrary
-from .gl.textures import Texture, TexturePool
+from .gl.textures import MemoryPolicy, Texture, TexturePool
 from .gl.timing import gpu_timer
 from .graph import GNode, Graph, unknown_pin_message
 from .node import Node
@@ -82,11 +82,11 @@ class Scheduler:
     """Evaluates a Graph frame by frame on one GPU with one texture pool."""
 
     def __init__(self, graph: Graph, gpu: GPU, pass_mode: str, size: tuple[int, int] | None = None,
-                 profile: bool = False, shaders: ShaderLibrary | None = None):
+                 profile: bool = False, shaders: ShaderLibrary | None = None, memory: MemoryPolicy = "reuse"):
         self.gpu = gpu
         self.shaders = shaders or ShaderLibrary([resource_dir("shaders")])  # this session's shader path
         self.pass_mode = pass_mode
-        self.pool = TexturePool(gpu.ctx)  # this session's textures (its stats count only these)
+        self.pool = TexturePool(gpu.ctx, policy=memory)  # this session's textures (its stats count only these)
         self.size = tuple(size or graph.spec.settings.size)
         self.profile = profile
         self.graph = graph

@@ -43,21 +43,27 @@ class Session:
     """A loaded patch bound to a GPU, evaluated frame by frame with caching."""
 
     def __init__(self, graph: Graph, registry: Registry, gpu: GPU | None = None,
-                 size: tuple[int, int] | None = None, pass_mode: str = "auto", profile: bool = False):
+                 size: tuple[int, int] | None = None, pass_mode: str = "auto", profile: bool = False,
+                 memory: str = "reuse"):
         self.registry = registry
         self.gpu = gpu or get_gpu()
         self.pass_mode = resolve_pass_mode(pass_mode, self.gpu.renderer, self.gpu.version_code, self.gpu.version)
         shaders = ShaderLibrary(registry.shader_dirs)  # this session's: plugin folders do not leak into others
-        self.scheduler = Scheduler(graph, self.gpu, self.pass_mode, size, profile=profile, shaders=shaders)
+        if memory not in ("reuse", "lean"):
+            raise MreError(f"unknown memory policy '{memory}' (choose from reuse, lean)", code="bad-argument")
+        self.scheduler = Scheduler(graph, self.gpu, self.pass_mode, size, profile=profile, shaders=shaders,
+                                   memory=memory)
 
     @classmethod
     def open(cls, path: str | Path, size: tuple[int, int] | None = None, plugins: Iterable[str | Path] = (),
              backend: str = "auto", pass_mode: str = "auto", profile: bool = False,
-             registry: Registry | None = None) -> "Session":
-        """Load, validate and prepare a patch file (raises PatchError listing every problem)."""
+             registry: Registry | None = None, memory: str = "reuse") -> "Session":
+        """Load, validate and prepare a patch file (raises PatchError listing every problem).
+        ``memory``: the texture pool's policy, ``reuse`` (no allocation in steady frames) or
+        ``lean`` (peak memory near the live set, an allocation per frame)."""
         registry = registry or build_registry(plugins)
         graph = build_graph(load_patch_file(path), registry)
-        return cls(graph, registry, get_gpu(backend), size, pass_mode, profile)
+        return cls(graph, registry, get_gpu(backend), size, pass_mode, profile, memory)
 
     @classmethod
     def from_text(cls, text: str, base_dir: str | Path = ".", size: tuple[int, int] | None = None,

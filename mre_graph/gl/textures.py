@@ -155,18 +155,33 @@ class Limits:
                            "texture): render smaller", code="device-limit")
 
 
+MemoryPolicy = Literal["reuse", "lean"]
+
+
 class TexturePool:
     """Hands out textures keyed by (size, format) and reuses released ones.
 
     ``allocated_bytes`` counts every texture the pool owns (in use or free);
     ``peak_bytes`` is its high-water mark. Free textures unused for
     ``keep_idle`` frames are destroyed by :meth:`end_frame`.
+
+    Policy ``reuse`` (the default) keeps every released texture for the next request of its
+    size and format, so steady frames allocate nothing; but textures of different sizes or
+    formats cannot share memory in OpenGL, so what a frame released earlier sits idle while
+    later passes allocate their own. Policy ``lean`` destroys a released texture when the last
+    frame asked for its size and format no more after this point, trading an allocation per
+    frame for a peak near the live set.
     """
 
-    def __init__(self, ctx: moderngl.Context, keep_idle: int = 2, limits: "Limits | None" = None):
+    def __init__(self, ctx: moderngl.Context, keep_idle: int = 2, limits: "Limits | None" = None,
+                 policy: MemoryPolicy = "reuse"):
         self.ctx = ctx
         self.limits = limits or Limits.of(ctx)
         self.keep_idle = keep_idle
+        self.policy = policy
+        self._requests = 0  # acquisitions this frame
+        self._last_request: dict[tuple, int] = {}  # last frame: the index of each key's last acquisition
+        self._this_frame: dict[tuple, int] = {}
         self._free: dict[tuple, list[Texture]] = defaultdict(list)
         self.live_bytes = 0
         self.allocated_bytes = 0
@@ -179,7 +194,10 @@ class TexturePool:
         size = (int(size[0]), int(size[1]))
         if size[0] < 1 or size[1] < 1:
             raise ValueError(f"texture size must be at least 1x1, got {size[0]}x{size[1]}")
-        free = self._free.get((size, fmt.name))
+        key = (size, fmt.name)
+        self._this_frame[key] = self._requests
+        self._requests += 1
+        free = self._free.get(key)
         if free:
             tex = free.pop()
             tex.refs = 1
@@ -208,10 +226,15 @@ class TexturePool:
         tex.refs -= 1
         if tex.refs == 0:
             self.live_bytes -= tex.nbytes
-            self._free[(tex.size, tex.format.name)].append(tex)
+            key = (tex.size, tex.format.name)
+            if self.policy == "lean" and self._requests > self._last_request.get(key, -1):
+                self._destroy(tex)  # nothing later in the frame wants this shape: free its memory now
+            else:
+                self._free[key].append(tex)
 
     def end_frame(self) -> None:
         """Age free textures and destroy those idle for longer than ``keep_idle`` frames."""
+        self._last_request, self._this_frame, self._requests = self._this_frame, {}, 0
         for key, free in self._free.items():
             keep = []
             for tex in free:

@@ -1,0 +1,209 @@
+"""The whole pipeline (patches/mre.yaml): frame and per-node times at three sizes with every
+node dirty and with only the camera moving; re-evaluation after small edits; peak pooled
+texture memory against the minimal live set; and the spread of FillFront's time.
+
+    python benchmarks/bench_pipeline.py [--sizes 512x512,1920x1080,3840x2160] [--repeats 7]
+
+Frame times are wall clock from the first node to glFinish (no read-back), medians of
+``--repeats``; per-node times come from separate profiled frames (timer queries on GPUs,
+wall clock after glFinish on llvmpipe).
+"""
+from __future__ import annotations
+
+import argparse
+import statistics
+import time
+from pathlib import Path
+
+from mre_graph.benchmark import Samples, Table, machine_info, machine_tag, write_report
+from mre_graph.gl.textures import Texture
+from mre_graph.resources import resource_dir
+from mre_graph.session import Session
+
+PATCH = resource_dir("patches") / "mre.yaml"
+EDITS = {  # what a user changes between frames, and the pin that carries it
+    "nothing": None,
+    "camera only": ("camera.position", lambda i: [7.0 + 0.01 * (i % 7), 4.5, 9.0]),
+    "a fog pin": ("fog_density.value", lambda i: 0.012 + 0.001 * (i % 5)),
+    "a tone-map pin": ("exposure.value", lambda i: 0.1 * (i % 5)),
+}
+
+
+def frame_ms(session: Session, before=None) -> float:
+    gpu = session.gpu
+    if before:
+        before()
+    gpu.finish()
+    t0 = time.perf_counter()
+    session.scheduler.evaluate(("image",), 0)
+    session.scheduler.finish_frame()
+    gpu.finish()
+    return (time.perf_counter() - t0) * 1e3
+
+
+def frames(session: Session, repeats: int, before) -> Samples:
+    return Samples([frame_ms(session, lambda i=i: before(i)) for i in range(repeats)])
+
+
+def node_times(session: Session, repeats: int) -> dict[str, Samples]:
+    profiled = Session.open(PATCH, size=session.size, pass_mode=session.pass_mode, profile=True)
+    per: dict[str, Samples] = {}
+    try:
+        for i in range(repeats + 1):
+            profiled.invalidate()
+            profiled.scheduler.evaluate(("image",), 0)
+            profiled.scheduler.finish_frame()
+            if i:
+                for nid, ms in profiled.stats.times_ms.items():
+                    per.setdefault(nid, Samples()).values.append(ms)
+    finally:
+        profiled.close()
+    return per
+
+
+def live_set(session: Session) -> tuple[int, int, str]:
+    """(peak pooled bytes, minimal live bytes, what sits idle at the peak) of one all-dirty frame.
+    The minimal live set is the largest, over the nodes in evaluation order, of what must exist
+    while a node runs: the outputs produced so far that a later node still reads, that the frame
+    returns, or that the cache keeps for the next frame (outputs of nodes that do not depend on
+    time), plus the node's own scratch textures at their peak."""
+    scheduler, pool = session.scheduler, session.scheduler.pool
+    plan = scheduler.plan(("image",))
+    last_reader = {n: i for i, n in enumerate(plan.order)}
+    for i, nid in enumerate(plan.order):
+        for _, src, _ in plan.inputs[nid] + plan.lazy[nid]:
+            last_reader[src] = max(last_reader[src], i)
+    for nid in plan.order:
+        if nid in plan.held or nid not in plan.volatile:  # returned, or kept by the cache
+            last_reader[nid] = len(plan.order)
+    output_bytes: dict[str, int] = {}
+    scratch: dict[str, int] = {}
+    live = {"now": 0, "peak": 0, "node": None, "allocated": 0, "idle": ""}
+    acquire, release = pool.acquire, pool.release
+
+    def tracked_acquire(*args, **kwargs):
+        tex = acquire(*args, **kwargs)
+        live["now"] += tex.nbytes
+        live["peak"] = max(live["peak"], live["now"])
+        if pool.allocated_bytes > live["allocated"]:  # a new high-water mark: what sits idle in the pool
+            live["allocated"] = pool.allocated_bytes
+            idle = {f"{k[0][0]}x{k[0][1]} {k[1]}": sum(t.nbytes for t in v) for k, v in pool._free.items() if v}
+            live["idle"] = ", ".join(f"{k} {b / 2 ** 20:.1f} MB" for k, b in sorted(idle.items(), key=lambda kv: -kv[1])
+                                     [:4]) or "nothing"
+        return tex
+
+    def tracked_release(tex):
+        release(tex)
+        if tex.refs == 0:
+            live["now"] -= tex.nbytes
+
+    evaluate = scheduler._evaluate
+
+    def per_node(st, ctx, args):
+        live["peak"] = live["now"] = 0
+        out = evaluate(st, ctx, args)
+        made = sum(v.nbytes for spread in out.values() for v in spread if isinstance(v, Texture))
+        output_bytes[st.g.id] = made
+        scratch[st.g.id] = max(0, live["peak"] - made)
+        return out
+    pool.acquire, pool.release, scheduler._evaluate = tracked_acquire, tracked_release, per_node
+    try:
+        session.invalidate()
+        scheduler.evaluate(("image",), 0)
+        peak = session.stats.texture_bytes["peak"]
+        scheduler.finish_frame()
+    finally:
+        del pool.acquire, pool.release, scheduler._evaluate
+    order = [n for n in plan.order if n in output_bytes]
+    minimal = 0
+    for i, nid in enumerate(order):
+        alive = sum(output_bytes[m] for j, m in enumerate(order[:i + 1]) if last_reader[m] >= plan.order.index(nid))
+        minimal = max(minimal, alive + scratch[nid])
+    return peak, minimal, live["idle"]
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__)
+    ap.add_argument("--sizes", default="512x512,1920x1080,3840x2160")
+    ap.add_argument("--repeats", type=int, default=7)
+    ap.add_argument("--out", default=str(Path(__file__).parent / "results"))
+    args = ap.parse_args()
+    sizes = [tuple(int(v) for v in s.split("x")) for s in args.sizes.split(",")]
+    session = Session.open(PATCH, size=sizes[0])
+    info = machine_info(session.gpu)
+    info["pass_mode"] = session.pass_mode
+    totals = Table("Whole pipeline, patches/mre.yaml: frame time (ms), wall clock to glFinish, no read-back",
+                   ["size", "all dirty median", "min", "max", "camera only median", "min", "max",
+                    "camera / all"])
+    per_node_tables, dirty, memory = [], [], Table(
+        "Memory: peak pooled texture bytes against the minimal live set, per pool policy",
+        ["size", "policy", "peak pooled MB", "minimal live MB", "ratio", "all-dirty frame ms",
+         "idle in the pool at the peak (largest)"])
+    fill_front = Table("FillFront's spread, all-dirty frames (ms)", ["size", "first frame", "min", "median", "p90",
+                                                                     "max", "samples"])
+    for w, h in sizes:
+        session.size = (w, h)
+        session.render("image")  # warm: programs compiled, pool filled
+        reps = args.repeats if w * h <= 1920 * 1080 else max(3, args.repeats // 2)
+        cam = EDITS["camera only"]
+        all_dirty = frames(session, reps, lambda i: session.invalidate())
+        camera = frames(session, reps, lambda i: session.set(cam[0], cam[1](i)))
+        totals.add(f"{w}x{h}", all_dirty.median, all_dirty.min, all_dirty.max, camera.median, camera.min, camera.max,
+                   camera.median / all_dirty.median)
+        per = node_times(session, reps)
+        t = Table(f"Per node at {w}x{h}, every node dirty, timing: {session.gpu.timer_kind} (median of {reps})",
+                  ["node", "type", "median ms", "min ms", "max ms", "share of the sum"])
+        total = sum(s.median for s in per.values())
+        for nid, s in sorted(per.items(), key=lambda kv: -kv[1].median):
+            t.add(nid, session.graph.nodes[nid].cls.type_name, s.median, s.min, s.max, s.median / total)
+        t.notes.append(f"sum of node medians: {total:.4g} ms")
+        per_node_tables.append(t)
+        if (w, h) == (1920, 1080) or (w, h) == sizes[min(1, len(sizes) - 1)]:
+            d = Table(f"Re-evaluation at {w}x{h} after an edit (median of {reps} frames)",
+                      ["edit", "frame ms", "vs all dirty", "nodes that ran"])
+            for name, edit in EDITS.items():
+                before = (lambda i: None) if edit is None else (lambda i, e=edit: session.set(e[0], e[1](i)))
+                s = frames(session, reps, before)
+                d.add(name, s.median, s.median / all_dirty.median, ", ".join(session.stats.ran) or "-")
+            d.add("everything", all_dirty.median, 1.0, f"all {len(session.graph.nodes)} nodes")
+            dirty.append(d)
+        peak, minimal, idle = live_set(session)
+        memory.add(f"{w}x{h}", "reuse", peak / 2 ** 20, minimal / 2 ** 20, peak / minimal, all_dirty.median, idle)
+        lean = Session.open(PATCH, size=(w, h), pass_mode=session.pass_mode, memory="lean")
+        lean.render("image")
+        lean.render("image")
+        lean_frames = frames(lean, reps, lambda i: lean.invalidate())
+        peak, minimal, idle = live_set(lean)
+        memory.add(f"{w}x{h}", "lean", peak / 2 ** 20, minimal / 2 ** 20, peak / minimal, lean_frames.median, idle)
+        lean.close()
+        first, later = spread(w, h, session.pass_mode, 60 if w * h <= 1920 * 1080 else 15)
+        fill_front.add(f"{w}x{h}", first, min(later), statistics.median(later),
+                       sorted(later)[int(0.9 * (len(later) - 1))], max(later), len(later))
+    fill_front.notes.append("each sample re-runs FillFront alone (profiled: timer query on GPUs, wall clock after "
+                            "glFinish on llvmpipe); 'first frame' includes allocating its targets and compiling")
+    memory.notes.append("minimal live set: for each node in order, the outputs still to be read (or returned, or "
+                        "cached for the next frame) plus the node's own scratch textures at their peak; the goal: "
+                        "peak <= 1.25 x minimal. reuse keeps released textures for later requests of their size and "
+                        "format (OpenGL textures of other sizes or formats cannot share memory); lean frees them "
+                        "when the last frame asked for that shape no more")
+    session.close()
+    write_report(f"pipeline-{machine_tag(info)}", [totals, *per_node_tables, *dirty, memory, fill_front], info,
+                 args.out)
+
+
+def spread(w: int, h: int, pass_mode: str, samples: int) -> tuple[float, list[float]]:
+    """FillFront alone, many times, from a fresh session: its first run and the rest."""
+    s = Session.open(PATCH, size=(w, h), pass_mode=pass_mode, profile=True)
+    try:
+        times = []
+        for i in range(samples + 1):
+            s.invalidate("front")
+            s.render("color")
+            times.append(s.stats.times_ms["front"])
+        return times[0], times[1:]
+    finally:
+        s.close()
+
+
+if __name__ == "__main__":
+    main()
