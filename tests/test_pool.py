@@ -74,3 +74,32 @@ def test_idle_free_textures_are_destroyed_after_a_resize(open_text, gpu):
     for _ in range(4):
         s.render()
     assert not s.scheduler.pool._free.get(((32, 32), "rgba16f"))
+
+
+def test_lean_policy_frees_shapes_the_frame_asks_for_no_more(gpu):
+    """Two blurs of different sizes: each allocates a scratch texture of its own size. Reuse keeps
+    the first scratch allocated while the second blur runs; lean frees it after its last use
+    (learned from the previous frame), so the peak drops by its size and the pixels stay the same."""
+    from mre_graph.session import Session
+    text = """
+mre: 1
+settings: {size: [64, 64]}
+nodes:
+  a: {type: Pattern, kind: noise, width: 64, height: 64}
+  big: {type: Blur, radius: 2}
+  c: {type: Pattern, kind: noise, width: 16, height: 16}
+  small: {type: Blur, radius: 2}
+links: [a.output -> big.input, c.output -> small.input]
+outputs: {x: big.output, y: small.output}
+"""
+    results, peaks = {}, {}
+    for policy in ("reuse", "lean"):
+        s = Session.from_text(text, memory=policy)
+        for frame in range(3):
+            s.invalidate()
+            results[policy] = s.render(["x", "y"], frame=frame)
+        peaks[policy] = s.stats.texture_bytes["peak"]
+        s.close()
+    for name in ("x", "y"):
+        np.testing.assert_array_equal(results["reuse"][name], results["lean"][name])
+    assert peaks["reuse"] - peaks["lean"] in (64 * 64 * 8, 16 * 16 * 8)  # the earlier blur's scratch texture
