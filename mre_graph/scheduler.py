@@ -189,6 +189,7 @@ class Scheduler:
         fps = self.graph.spec.settings.fps
         f = _Frame(plan, frame, frame / fps if seconds is None else seconds, fps, dict(plan.readers))
         start = _time.perf_counter()
+        self.shaders.begin_frame()
         pool = self.pool
         allocated_before = pool.allocated_bytes
         pool.reset_peak()

@@ -8,7 +8,7 @@ from __future__ import annotations
 
 import itertools
 import math
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any, Literal, Mapping, Sequence
 
@@ -40,10 +40,15 @@ class Program:
     files: tuple[Path, ...]
     declared: frozenset[str]
     serial: int
+    members: dict[str, Any] = field(init=False, repr=False)  # active uniform name -> moderngl member
+
+    def __post_init__(self) -> None:
+        # looked up once: moderngl answers `name in program` by walking all its members
+        self.members = {name: self.gl[name] for name in self.gl}
 
     def __contains__(self, name: str) -> bool:
         """Whether the driver kept the uniform (it drops unused ones)."""
-        return name in self.gl
+        return name in self.members
 
     def release(self) -> None:
         self.gl.release()
@@ -147,8 +152,9 @@ class GPU:
             sample = value if isinstance(value, Sample) else Sample(value)
             sample.texture.gl.use(location=unit)
             self.sampler(sample.filter, sample.wrap).use(location=unit)
-            if name in program.gl:
-                program.gl[name].value = unit
+            member = program.members.get(name)
+            if member is not None:
+                member.value = unit
 
     # -- passes and draws --------------------------------------------------------------------
     def run_pass(self, program: Program, targets: Sequence[Texture], textures: Mapping[str, Any],
@@ -167,8 +173,8 @@ class GPU:
                 f"(declared: {', '.join(sorted(n for n in program.declared if not n.startswith('mre_'))) or 'none'})",
                 code="undeclared-uniform"))
         self.bind(program, textures)
-        set_uniforms(program.gl, uniforms)
-        set_uniforms(program.gl, {"mre_size": size})
+        set_uniforms(program, uniforms)
+        set_uniforms(program, {"mre_size": size})
         if mode == "compute":
             for i, tex in enumerate(targets):
                 tex.gl.bind_to_image(i, read=False, write=True)
@@ -197,7 +203,7 @@ class GPU:
         (material shaders share one uniform set and use what they need)."""
         target.fbo.use()
         self.bind(program, textures)
-        set_uniforms(program.gl, uniforms)
+        set_uniforms(program, uniforms)
         if depth_test:
             self.ctx.enable(moderngl.DEPTH_TEST)
             self.ctx.depth_func = "<"
@@ -295,12 +301,13 @@ def _stage_error(log: str, stages: dict) -> Exception:
     return first.error(log, "program")
 
 
-def set_uniforms(program, uniforms: Mapping[str, Any]) -> None:
+def set_uniforms(program: Program, uniforms: Mapping[str, Any]) -> None:
     """Set uniforms by name; names the driver optimised away are skipped."""
+    members = program.members
     for name, value in uniforms.items():
-        if name not in program:
+        member = members.get(name)
+        if member is None:
             continue
-        member = program[name]
         if isinstance(value, np.ndarray):
             if value.shape == (4, 4) or value.shape == (3, 3):
                 value = value.T  # numpy is row-major, GLSL matrices column-major

@@ -102,12 +102,21 @@ class ShaderLibrary:
     def __init__(self, search_path: list[Path] | None = None):
         self.search_path: list[Path] = list(search_path or [])
         self._cache: dict[tuple, ShaderSource] = {}
+        self._checked: set[tuple] = set()  # sources whose files were stamped since begin_frame()
+        self._exists: dict[str, bool] = {}
+
+    def begin_frame(self) -> None:
+        """Look at the files again: within a frame a shader's stamps are checked once (editing a
+        shader re-runs its nodes from the next frame on)."""
+        self._checked.clear()
+        self._exists.clear()
 
     def add_path(self, path: Path) -> None:
         path = Path(path).resolve()
         if path not in self.search_path:
             self.search_path.append(path)
             self._cache.clear()
+            self._exists.clear()
 
     def find(self, name: str | Path, base: Path | None = None) -> Path:
         name = Path(name)
@@ -135,21 +144,27 @@ class ShaderLibrary:
         return found
 
     def exists(self, name: str) -> bool:
-        try:
-            self.find(name)
-            return True
-        except ShaderError:
-            return False
+        found = self._exists.get(str(name))
+        if found is None:
+            try:
+                self.find(name)
+                found = True
+            except ShaderError:
+                found = False
+            self._exists[str(name)] = found
+        return found
 
     def load(self, name: str | Path, base: Path | None = None) -> ShaderSource:
         """Read a shader and the files it includes (each included once); cached until a file changes."""
         key = (str(name), base)
         cached = self._cache.get(key)
-        if cached is not None and cached.stamps() == cached.loaded_stamps:
+        if cached is not None and (key in self._checked or cached.stamps() == cached.loaded_stamps):
+            self._checked.add(key)
             return cached
         source = self._read(name, base)
         source.loaded_stamps = source.stamps()
         self._cache[key] = source
+        self._checked.add(key)
         return source
 
     def _read(self, name: str | Path, base: Path | None) -> ShaderSource:

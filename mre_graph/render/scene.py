@@ -5,6 +5,7 @@ and benchmarks can ray-cast exactly what is drawn.
 """
 from __future__ import annotations
 
+import functools
 import itertools
 from dataclasses import dataclass, field
 from typing import TYPE_CHECKING, Any
@@ -30,9 +31,9 @@ class Camera:
     far: float = 1000.0
     shift: tuple[float, float] = (0.0, 0.0)  # lens shift in NDC units (1 = half the image)
 
-    @property
+    @functools.cached_property
     def world(self) -> np.ndarray:
-        """camera -> world"""
+        """camera -> world (a camera value is not changed once made: computed once)"""
         return np.linalg.inv(self.view)
 
     @property

@@ -1,0 +1,211 @@
+"""Framework overhead and each pass's distance from the limit, for the whole pipeline.
+
+    python benchmarks/bench_overhead.py [--sizes 1920x1080] [--repeats 7]
+
+The floor is the same frame replayed with plain moderngl (benchmarks/replay.py): the same
+programs, textures, uniforms and order, no scheduler, no node code. Blocks of engine
+frames (every node dirty) and replayed frames alternate, and the replay is checked to give
+the engine's pixels. Per pass, the replayed operations of one node are timed on their own
+and set against the bytes they must read and write over the device's copy bandwidth,
+measured in the same run by a plain copy pass; draws (FillFront, shadow maps) are set
+against the same meshes drawn into the same targets by a trivial MRT program.
+"""
+from __future__ import annotations
+
+import argparse
+import time
+from pathlib import Path
+
+import numpy as np
+
+from mre_graph.benchmark import Samples, Table, machine_info, machine_tag, write_report
+from mre_graph.context import EvalContext
+from mre_graph.resources import resource_dir
+from mre_graph.session import Session
+from replay import Recording, record
+
+HERE = Path(__file__).parent
+PATCH = resource_dir("patches") / "mre.yaml"
+
+
+def wall(gpu, fn) -> float:
+    gpu.finish()
+    t0 = time.perf_counter()
+    fn()
+    gpu.finish()
+    return (time.perf_counter() - t0) * 1e3
+
+
+def gpu_ms(gpu, fn, repeats: int) -> Samples:
+    """GPU time of ``fn``: timer queries on GPUs, wall clock after glFinish on llvmpipe."""
+    out = Samples()
+    query = gpu.ctx.query(time=True) if gpu.timer_kind == "gpu-query" else None
+    for i in range(repeats + 1):
+        if query is not None:
+            gpu.finish()
+            with query:
+                fn()
+            ms = query.elapsed / 1e6
+        else:
+            ms = wall(gpu, fn)
+        if i:
+            out.values.append(ms)
+    return out
+
+
+def engine_frame(session: Session) -> None:
+    session.invalidate()
+    session.scheduler.evaluate(("image",), 0)
+    session.scheduler.finish_frame()
+
+
+def overhead(session: Session, repeats: int, blocks: int) -> tuple[Samples, Samples, float]:
+    """(engine frame ms, replayed frame ms, max |replay - engine| of the final image)."""
+    engine, floor = Samples(), Samples()
+    diff = 0.0
+    for _ in range(blocks):
+        engine.values += [wall(session.gpu, lambda: engine_frame(session)) for _ in range(repeats)]
+        expected = session.render("image", frame=0)
+        rec = record(session)
+        floor.values += [wall(session.gpu, rec.replay) for _ in range(repeats)]
+        final = session.value("fxaa.output")[0]
+        diff = max(diff, float(np.abs(final.read() - expected).max()))
+        rec.release()
+    return engine, floor, diff
+
+
+def copy_bandwidth(gpu, pass_mode: str, repeats: int) -> float:
+    """Bytes per millisecond of a plain copy pass over a 4096x4096 RGBA16F texture."""
+    ctx = EvalContext.standalone(gpu, pass_mode, shader_path=[HERE / "shaders"])
+    try:
+        src = ctx.upload(np.random.default_rng(0).random((4096, 4096, 4), np.float32), "rgba16f")
+        dst = ctx.texture(src.size, "rgba16f")
+        t = gpu_ms(gpu, lambda: ctx.run_pass("gather16.glsl", dst, inputs={"src": src}, defines={"TAPS": 1}),
+                   repeats)
+        return 2 * src.nbytes / t.median
+    finally:
+        ctx.close()
+
+
+def per_pass(session: Session, rec: Recording, repeats: int, bandwidth: float) -> Table:
+    gpu = session.gpu
+    table = Table("Each node's GL work replayed alone against its floor",
+                  ["node", "type", "passes", "draws", "ms (median)", "MB moved", "floor ms", "x floor"])
+    for nid in rec.nodes():
+        ops = [op for op in rec.ops if op.node == nid]
+        t = gpu_ms(gpu, lambda n=nid: rec.replay(n), repeats)
+        read, written = rec.bytes(nid)
+        floor = (read + written) / bandwidth
+        table.add(nid, session.graph.nodes[nid].cls.type_name, sum(o.kind == "pass" for o in ops),
+                  sum(o.kind == "draw" for o in ops), t.median, (read + written) / 2 ** 20, floor,
+                  t.median / floor if floor > 0 else float("nan"))
+    table.notes.append(f"copy bandwidth measured in this run: {bandwidth * 1e3 / 2 ** 30:.1f} GiB/s (a plain copy "
+                       "pass, bytes read + written); bytes moved: every texture a pass samples read once, every "
+                       "target written once (the fewest bytes the pass could move)")
+    return table
+
+
+TRIVIAL_VS = """#version 330
+uniform mat4 tV; uniform mat4 tP;
+layout(location = 0) in vec3 PosO;
+layout(location = 3) in vec4 tW0; layout(location = 4) in vec4 tW1; layout(location = 5) in vec4 tW2;
+layout(location = 6) in vec4 tW3;
+void main() { gl_Position = tP * (tV * (mat4(tW0, tW1, tW2, tW3) * vec4(PosO, 1.0))); }
+"""
+TRIVIAL_FS = """#version 330
+layout(location = 0) out vec4 a; layout(location = 1) out vec4 b; layout(location = 2) out vec4 c;
+void main() { a = vec4(1.0); b = vec4(0.5); c = vec4(0.25); }
+"""
+
+
+def draws_against_trivial(session: Session, rec: Recording, repeats: int) -> Table:
+    """Each draw node: its own program against a trivial MRT program drawing the same meshes
+    (the node's own vertex and instance buffers) into targets of the same size and format:
+    what the raster pipe costs with no shading."""
+    import moderngl
+
+    from mre_graph.render.drawing import relative_view
+
+    gpu, ctx = session.gpu, session.gpu.ctx
+    table = Table("Draws: the node's own program against a trivial one, same meshes, same target formats",
+                  ["node", "draws", "own program ms", "trivial program ms", "own / trivial"])
+    scene = (session.value("scene/objects.scene") or session.value("scene.scene"))[0]
+    camera = session.value("camera.camera")[0]
+    shadow = session.value("shadow/render.moments")
+    cases = {"front": (session.value("front.color")[0].size, ("f2", "f4", "f2"), True,
+                       relative_view(camera.view, camera.position),
+                       camera.projection(session.size[0] / session.size[1]))}
+    if shadow:
+        space = shadow[0].meta["shadow"]
+        origin = getattr(space, "origin", (0.0, 0.0, 0.0))
+        cases["shadow/render"] = (shadow[0].size, ("f4",), False, relative_view(space.view, origin), space.projection)
+    for nid, (size, dtypes, color_formats, view, projection) in cases.items():
+        st = session.scheduler.states[nid]
+        buffers = [st.resources.cache[("instances", o.serial)].value.buffer for o in scene.objects]
+        own = gpu_ms(gpu, lambda n=nid: rec.replay(n), repeats)
+        prog = ctx.program(vertex_shader=TRIVIAL_VS, fragment_shader=TRIVIAL_FS if color_formats else
+                           TRIVIAL_FS.replace("layout(location = 1) out vec4 b; layout(location = 2) out vec4 c;",
+                                              "").replace(" b = vec4(0.5); c = vec4(0.25);", ""))
+        targets = [ctx.texture(size, 4 if color_formats else 2, dtype=d) for d in dtypes]
+        depth = ctx.depth_texture(size)
+        fbo = ctx.framebuffer(targets, depth)
+        vaos = [ctx.vertex_array(prog, [(o.mesh.vbo, "3f 12x 8x", "PosO"), (b, "4f 4f 4f 4f 36x/i", "tW0", "tW1",
+                                                                             "tW2", "tW3")],
+                                 index_buffer=o.mesh.ibo, index_element_size=4) for o, b in zip(scene.objects, buffers)]
+        prog["tV"].write(np.asarray(view, np.float64).T.astype("f4").tobytes())
+        prog["tP"].write(np.asarray(projection, np.float64).T.astype("f4").tobytes())
+
+        def trivial():
+            fbo.use()
+            fbo.clear(depth=1.0)
+            ctx.enable(moderngl.DEPTH_TEST)
+            for vao, obj in zip(vaos, scene.objects):
+                vao.render(moderngl.TRIANGLES, instances=obj.count)
+            ctx.disable(moderngl.DEPTH_TEST)
+        base = gpu_ms(gpu, trivial, repeats)
+        table.add(nid, sum(op.kind == "draw" for op in rec.ops if op.node == nid), own.median, base.median,
+                  own.median / base.median)
+        for obj in (*vaos, fbo, depth, *targets, prog):
+            obj.release()
+    return table
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__)
+    ap.add_argument("--sizes", default="1920x1080")
+    ap.add_argument("--repeats", type=int, default=5)
+    ap.add_argument("--blocks", type=int, default=3)
+    ap.add_argument("--out", default=str(HERE / "results"))
+    args = ap.parse_args()
+    sizes = [tuple(int(v) for v in s.split("x")) for s in args.sizes.split(",")]
+    session = Session.open(PATCH, size=sizes[0])
+    info = machine_info(session.gpu)
+    info["pass_mode"] = session.pass_mode
+    summary = Table("Framework overhead: the engine's frame against the same frame replayed with plain moderngl "
+                    "(every node dirty, wall clock to glFinish, no read-back)",
+                    ["size", "engine ms", "min", "plain moderngl ms", "min", "engine / plain", "max |diff|"])
+    tables = []
+    bandwidth = copy_bandwidth(session.gpu, session.pass_mode, args.repeats)
+    for w, h in sizes:
+        session.size = (w, h)
+        session.render("image")
+        engine, floor, diff = overhead(session, args.repeats, args.blocks)
+        summary.add(f"{w}x{h}", engine.median, engine.min, floor.median, floor.min, engine.median / floor.median,
+                    diff)
+        rec = record(session)
+        try:
+            t = per_pass(session, rec, args.repeats, bandwidth)
+            t.title += f" ({w}x{h})"
+            d = draws_against_trivial(session, rec, args.repeats)
+            d.title += f" ({w}x{h})"
+            tables += [t, d]
+        finally:
+            rec.release()
+    summary.notes.append("the replay issues the same GL calls with the same objects in the same order; 'max |diff|' "
+                         "compares its final image with the engine's (0: the replay is the same frame)")
+    session.close()
+    write_report(f"overhead-{machine_tag(info)}", [summary, *tables], info, args.out)
+
+
+if __name__ == "__main__":
+    main()
