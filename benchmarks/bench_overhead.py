@@ -74,6 +74,26 @@ def overhead(session: Session, repeats: int, blocks: int) -> tuple[Samples, Samp
     return engine, floor, diff
 
 
+def cpu_times(session: Session, repeats: int) -> tuple[float, float]:
+    """The CPU time (ms) to issue one frame, without waiting for the GPU: the engine's (node code,
+    scheduler, pool) and the replay's (the same GL calls alone). Where the GPU finishes sooner
+    than the CPU issues, the frame is CPU-bound and the difference is the framework's cost."""
+    def issue(fn) -> float:
+        session.gpu.finish()
+        t0 = time.perf_counter()
+        fn()
+        ms = (time.perf_counter() - t0) * 1e3
+        session.gpu.finish()
+        return ms
+    engine = sorted(issue(lambda: engine_frame(session)) for _ in range(repeats))[repeats // 2]
+    rec = record(session)
+    try:
+        plain = sorted(issue(rec.replay) for _ in range(repeats))[repeats // 2]
+    finally:
+        rec.release()
+    return engine, plain
+
+
 def copy_bandwidth(gpu, pass_mode: str, repeats: int) -> float:
     """Bytes per millisecond of a plain copy pass over a 4096x4096 RGBA16F texture."""
     ctx = EvalContext.standalone(gpu, pass_mode, shader_path=[HERE / "shaders"])
@@ -183,15 +203,17 @@ def main() -> None:
     info["pass_mode"] = session.pass_mode
     summary = Table("Framework overhead: the engine's frame against the same frame replayed with plain moderngl "
                     "(every node dirty, wall clock to glFinish, no read-back)",
-                    ["size", "engine ms", "min", "plain moderngl ms", "min", "engine / plain", "max |diff|"])
+                    ["size", "engine ms", "engine min", "plain moderngl ms", "plain min", "engine / plain",
+                     "engine CPU ms", "plain CPU ms", "max |diff|"])
     tables = []
     bandwidth = copy_bandwidth(session.gpu, session.pass_mode, args.repeats)
     for w, h in sizes:
         session.size = (w, h)
         session.render("image")
         engine, floor, diff = overhead(session, args.repeats, args.blocks)
+        engine_cpu, floor_cpu = cpu_times(session, args.repeats)
         summary.add(f"{w}x{h}", engine.median, engine.min, floor.median, floor.min, engine.median / floor.median,
-                    diff)
+                    engine_cpu, floor_cpu, diff)
         rec = record(session)
         try:
             t = per_pass(session, rec, args.repeats, bandwidth)
@@ -202,7 +224,9 @@ def main() -> None:
         finally:
             rec.release()
     summary.notes.append("the replay issues the same GL calls with the same objects in the same order; 'max |diff|' "
-                         "compares its final image with the engine's (0: the replay is the same frame)")
+                         "compares its final image with the engine's (0: the replay is the same frame); the CPU "
+                         "columns are the time to issue a frame without waiting for the GPU (on llvmpipe the "
+                         "rasteriser runs inside those calls, so they include its work)")
     session.close()
     write_report(f"overhead-{machine_tag(info)}", [summary, *tables], info, args.out)
 

@@ -133,8 +133,8 @@ def main() -> None:
     info = machine_info(session.gpu)
     info["pass_mode"] = session.pass_mode
     totals = Table("Whole pipeline, patches/mre.yaml: frame time (ms), wall clock to glFinish, no read-back",
-                   ["size", "all dirty median", "min", "max", "camera only median", "min", "max",
-                    "camera / all"])
+                   ["size", "all dirty median", "all dirty min", "all dirty max", "camera only median",
+                    "camera only min", "camera only max", "camera / all"])
     per_node_tables, dirty, memory = [], [], Table(
         "Memory: peak pooled texture bytes against the minimal live set, per pool policy",
         ["size", "policy", "peak pooled MB", "minimal live MB", "ratio", "all-dirty frame ms",

@@ -1,17 +1,51 @@
 #!/usr/bin/env bash
-# Every benchmark (and the GL-facing tests) in one go, results into DIR (default
-# benchmarks/results); used for the GPU runs, where machine time is scarce.
+# Regenerate benchmarks/BENCHMARKS.md: every benchmark on this machine (results into DIR,
+# default benchmarks/results), then the report from all the results there (the other
+# machines' included). On a software rasteriser (Mesa llvmpipe) the scripts run a lighter
+# profile so that the whole run stays under 15 minutes on 2 cores; on a GPU the full one.
+#   benchmarks/run_all.sh [DIR]          (set MRE_BENCH_TESTS=1 to run the GL tests first)
 set -u
+cd "$(dirname "$0")/.."
 out=${1:-benchmarks/results}
 mkdir -p "$out"
-timeout 300 python3 -m pytest -q -p no:cacheprovider --tb=short tests/test_passes.py tests/test_blur.py \
-    tests/test_fill_front.py tests/test_vsm.py tests/test_ssao.py tests/test_scheduler.py tests/test_pool.py \
-    tests/test_plugins.py tests/test_glare.py tests/test_luminance.py > "$out/pytest.txt" 2>&1
-tail -3 "$out/pytest.txt"
-for b in pass_mode scheduler startup fill_front vsm ssao glare luminance; do
-    timeout 240 python3 "benchmarks/bench_$b.py" --out "$out" > "$out/$b.log" 2>&1 || { echo "bench_$b failed:"; tail -5 "$out/$b.log"; }
+software=$(python3 -c "from mre_graph.session import get_gpu; print(int(get_gpu().software))")
+if [ "${MRE_BENCH_TESTS:-0}" = 1 ]; then
+    timeout 600 python3 -m pytest -q -p no:cacheprovider --tb=short tests/test_passes.py tests/test_blur.py \
+        tests/test_fill_front.py tests/test_vsm.py tests/test_ssao.py tests/test_engine.py tests/test_glare.py \
+        tests/test_luminance.py tests/test_tonemap.py tests/test_fxaa.py tests/test_dof.py tests/test_fog.py \
+        > "$out/pytest.txt" 2>&1
+    tail -3 "$out/pytest.txt"
+fi
+if [ "$software" = 1 ]; then
+    runs=(
+        "scheduler" "startup --repeats 3" "pass_mode --repeats 5 --sizes 512x512,1920x1080"
+        "pipeline --sizes 512x512,1920x1080,3840x2160 --repeats 3"
+        "overhead --sizes 512x512,1920x1080 --repeats 3 --blocks 2"
+        "fill_front --repeats 5 --sizes 512x512,1920x1080"
+        "vsm --sizes 256,512,1024,2048 --radii 0,2,4 --repeats 2 --face-sizes 256,512"
+        "ssao --repeats 2 --rays 256" "dof --repeats 2 --ref-samples 256" "glare --repeats 2"
+        "luminance --sizes 640x360,1920x1080 --repeats 5" "fxaa --repeats 2" "fog --repeats 5"
+        "tonemap --repeats 5" "peers"
+    )
+    limit=240
+else
+    runs=(
+        "scheduler" "startup" "pass_mode" "pipeline" "overhead --sizes 512x512,1920x1080,3840x2160"
+        "fill_front" "vsm" "ssao --highq-sizes 1280x720,1920x1080" "dof" "glare" "luminance" "fxaa" "fog"
+        "tonemap" "peers" "throughput" "visbuffer"
+    )
+    limit=300
+fi
+for run in "${runs[@]}"; do
+    name=${run%% *}
+    args=${run#"$name"}
+    script="benchmarks/bench_$name.py"
+    [ -f "$script" ] || { echo "bench_$name: not in this tree, skipped"; continue; }
+    start=$(date +%s)
+    # shellcheck disable=SC2086
+    timeout "$limit" python3 "$script" $args --out "$out" > "$out/$name.log" 2>&1
+    rc=$?
+    echo "bench_$name: exit $rc in $(( $(date +%s) - start )) s"
+    [ $rc -eq 0 ] || tail -5 "$out/$name.log"
 done
-for patch in mre ssao; do
-    timeout 120 python3 -m mre_graph.cli bench "patches/$patch.yaml" --size 1920x1080 --frames 10 -o "$out/bench-$patch" \
-        > "$out/bench-$patch.log" 2>&1 || tail -5 "$out/bench-$patch.log"
-done
+python3 benchmarks/report.py --results "$out" --out benchmarks/BENCHMARKS.md

@@ -10,6 +10,7 @@ import json
 import os
 import platform
 import statistics
+import sys
 import time
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -19,6 +20,7 @@ from typing import Any, Callable, Sequence
 def machine_info(gpu: Any = None) -> dict[str, Any]:
     """Where the figures were taken: CPU, cores, Python, GL renderer."""
     info: dict[str, Any] = {
+        "command": _command(),
         "platform": f"{platform.system()} {platform.machine()}",
         "python": platform.python_version(),
         "cpu": _cpu_model(),
@@ -30,6 +32,25 @@ def machine_info(gpu: Any = None) -> dict[str, Any]:
         info.update({"gl_renderer": gpu.renderer, "gl_version": gpu.version, "gl_vendor": gpu.vendor,
                      "pass_mode_auto": choose_pass_mode(gpu.renderer, gpu.version_code), "timing": gpu.timer_kind})
     return info
+
+
+def _command() -> str:
+    """The command that made the figures, as typed from the repository's root."""
+    args = [_relative(a) for a in sys.argv]
+    if args and args[0].endswith(".py"):
+        return " ".join(["python", *args])
+    return " ".join(["mre" if args and Path(args[0]).name in ("mre", "__main__.py") else args[0], *args[1:]])
+
+
+def _relative(arg: str) -> str:
+    """A path under the working folder, relative to it (other arguments as they are)."""
+    try:
+        path = Path(arg)
+        if path.is_absolute() and path.is_relative_to(Path.cwd()):
+            return os.path.relpath(path)
+    except (OSError, ValueError):
+        pass
+    return arg
 
 
 def machine_tag(info: dict[str, Any]) -> str:
@@ -135,7 +156,8 @@ def write_report(name: str, tables: Sequence[Table], info: dict[str, Any], out_d
     out_dir = Path(out_dir)
     out_dir.mkdir(parents=True, exist_ok=True)
     machine = ", ".join(f"{k}: {info[k]}" for k in ("cpu", "cores", "gl_renderer", "date") if k in info)
-    text = f"## {name}\n\nMachine: {machine}\n\n" + "\n".join(t.markdown() for t in tables)
+    command = f"Command: `{info['command']}`\n\n" if "command" in info else ""
+    text = f"## {name}\n\nMachine: {machine}\n\n{command}" + "\n".join(t.markdown() for t in tables)
     md, js = out_dir / f"{name}.md", out_dir / f"{name}.json"
     md.write_text(text)
     js.write_text(json.dumps({"name": name, "machine": info, "tables": [t.to_dict() for t in tables]},

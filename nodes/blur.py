@@ -62,7 +62,10 @@ class Blur(Node):
             return input.retain()
         out = ctx.texture(input.size, input.format, input.encoding)
         out.meta = dict(input.meta)
-        kernel = ctx.upload(weights.reshape(1, -1, 1), "r32f")
+        # uploaded once while the weights stay the same (an upload into a texture the GPU may still
+        # be reading stalls the pipeline)
+        kernel = ctx.cached(("kernel", weights.tobytes()), lambda: ctx.keep(ctx.upload(weights.reshape(1, -1, 1),
+                                                                                       "r32f")))
         tile = tuple(int(t) for t in input.meta.get("tiles", (0, 0)))
         middle = ctx.texture(input.size, input.format, input.encoding)
         try:
@@ -70,6 +73,5 @@ class Blur(Node):
                 ctx.run_pass("blur.glsl", dst, inputs={"src": src, "weights": kernel},
                              uniforms={"stepdir": step, "radius": taps, "tile": tile})
         finally:
-            kernel.release()
             middle.release()
         return out

@@ -1,6 +1,8 @@
 """Pipet: read texture values back to the CPU at a spread of pixels (as vvvv's Pipet)."""
 from __future__ import annotations
 
+import hashlib
+
 import numpy as np
 
 from mre_graph import Input, Node, Output
@@ -32,12 +34,12 @@ class Pipet(Node):
         rows = -(-n // width)
         grid = np.zeros((rows * width, 2), np.float32)
         grid[:n] = xy
-        coords = ctx.upload(grid.reshape(rows, width, 2), "rg32f")
+        key = ("coords", grid.shape, hashlib.sha1(grid.tobytes()).digest())  # uploaded once while they stay
+        coords = ctx.cached(key, lambda: ctx.keep(ctx.upload(grid.reshape(rows, width, 2), "rg32f")))
         out = ctx.texture((width, rows), "rgba32f")
         try:
             ctx.run_pass("pipet.glsl", out, inputs={"src": input, "coords": coords})
             values = out.read().reshape(-1, 4)[:n]
         finally:
-            coords.release()
             out.release()
         return {"color": [tuple(float(c) for c in v) for v in values]}

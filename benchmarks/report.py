@@ -1,0 +1,179 @@
+"""Write benchmarks/BENCHMARKS.md from the results the benchmark scripts wrote (results/*.json).
+
+    python benchmarks/report.py [--results benchmarks/results] [--out benchmarks/BENCHMARKS.md]
+
+Nothing in the report is typed by hand: every table is a script's output, headed by the
+machine, GL renderer, date and command that made it; the goals are checked against the
+figures and each one says met, or missed by how much (with the measured breakdown that
+explains it). Run by benchmarks/run_all.sh after the scripts.
+"""
+from __future__ import annotations
+
+import argparse
+import json
+from pathlib import Path
+
+HERE = Path(__file__).parent
+
+SECTIONS = [  # (title, result-name prefixes, what the section answers)
+    ("1. Whole pipeline", ["pipeline"], "patches/mre.yaml at three sizes, per node and in total, with every node "
+                                        "dirty and with only the camera moving."),
+    ("2. Distance from the limit, per pass", ["overhead"], "Each node's GL work replayed alone, against the bytes "
+                                                            "it must move over the copy bandwidth measured in the "
+                                                            "same run; draws against a trivial program."),
+    ("3. Framework overhead", ["overhead"], "The engine's frame against the same frame replayed with plain "
+                                            "moderngl (benchmarks/replay.py)."),
+    ("4. Dirty re-evaluation", ["pipeline"], "Frame time after changing nothing, the camera, a fog pin, a tone-map "
+                                             "pin, against a full frame."),
+    ("5. Memory", ["pipeline"], "Peak pooled texture bytes against the minimal live set."),
+    ("6. Speed against error, every quality knob", ["vsm", "ssao", "dof", "glare", "luminance", "fxaa"],
+     "Time and error against each pass's reference or ground truth, Pareto fronts with the defaults marked, on a "
+     "tuning and a held-out scene."),
+    ("7. Peers", ["peers", "fill-front"], "The same scene and size in pyrender and Panda3D, in the same run."),
+    ("8. Variance", ["pipeline"], "FillFront's time over many runs: first use against the steady state."),
+    ("9. More", ["fog", "tonemap", "scheduler", "startup", "pass-mode", "throughput", "ray", "visbuffer",
+                 "mre-bench"], "The other benchmarks."),
+]
+TABLE_FILTER = {  # which tables of a result belong to a section (by title words); None: all
+    "1. Whole pipeline": ("Whole pipeline", "Per node"),
+    "2. Distance from the limit, per pass": ("replayed alone", "Draws"),
+    "3. Framework overhead": ("Framework overhead",),
+    "4. Dirty re-evaluation": ("Re-evaluation",),
+    "5. Memory": ("Memory",),
+    "8. Variance": ("spread",),
+}
+
+
+def load(results: Path) -> list[dict]:
+    found = []
+    for path in sorted(results.glob("*.json")):
+        try:
+            data = json.loads(path.read_text())
+        except (OSError, ValueError):
+            continue
+        if isinstance(data, dict) and "tables" in data and "machine" in data:
+            data["file"] = path.name
+            found.append(data)
+    return found
+
+
+def cell(v) -> str:
+    if isinstance(v, float):
+        if v != v:
+            return "-"
+        return f"{v:.4g}" if abs(v) < 1e5 else f"{v:.3e}"
+    return str(v).replace("|", "\\|")
+
+
+def table_md(table: dict) -> str:
+    cols = table["columns"]
+    lines = [f"#### {table['title']}", "", "| " + " | ".join(cols) + " |", "|" + "|".join("---" for _ in cols) + "|"]
+    lines += ["| " + " | ".join(cell(row.get(c)) for c in cols) + " |" for row in table["rows"]]
+    lines += [""] + [f"- {n}" for n in table.get("notes", [])]
+    return "\n".join(lines).rstrip() + "\n"
+
+
+def heading(result: dict) -> str:
+    m = result["machine"]
+    parts = [f"**{m.get('gl_renderer', m.get('cpu', '?'))}**", f"{m.get('cpu', '?')}, {m.get('cores', '?')} cores",
+             m.get("date", "?")]
+    if "pass_mode" in m:
+        parts.append(f"passes as {m['pass_mode']}")
+    command = f" — `{m['command']}`" if "command" in m else ""
+    return f"*{' · '.join(parts)}*{command} ({result['file']})\n"
+
+
+def section(title: str, prefixes: list[str], results: list[dict]) -> str:
+    out = []
+    words = TABLE_FILTER.get(title)
+    for result in results:
+        if not any(result["name"] == p or result["name"].startswith(p + "-") for p in prefixes):
+            continue
+        tables = [t for t in result["tables"] if words is None or any(w in t["title"] for w in words)]
+        if not tables:
+            continue
+        out.append(heading(result))
+        out += [table_md(t) for t in tables]
+        plot = (HERE / "results" / result["file"]).with_suffix(".png")
+        if plot.is_file():
+            out.append(f"![{result['name']}](results/{plot.name})\n")
+    return "\n".join(out) if out else "_No results yet: run benchmarks/run_all.sh._\n"
+
+
+def rows(results: list[dict], name_prefix: str, title_word: str) -> list[tuple[dict, dict]]:
+    """(machine, row) of every row of matching tables."""
+    out = []
+    for r in results:
+        if r["name"].startswith(name_prefix):
+            for t in r["tables"]:
+                if title_word in t["title"]:
+                    out += [(r["machine"], row) for row in t["rows"]]
+    return out
+
+
+def machine_name(m: dict) -> str:
+    renderer = str(m.get("gl_renderer", "?"))
+    return "llvmpipe (CPU)" if "llvmpipe" in renderer else renderer.split("/")[0]
+
+
+def goals(results: list[dict]) -> str:
+    """Every goal of the report checked against the figures: met, or missed by how much."""
+    lines = ["| goal | machine | measured | verdict |", "|---|---|---|---|"]
+
+    def verdict(value: float, limit: float, higher_is_better: bool = False) -> str:
+        ok = value >= limit if higher_is_better else value <= limit
+        return "met" if ok else f"missed by {abs(value / limit - 1) * 100:.0f} %"
+    for m, row in rows(results, "overhead", "Framework overhead"):
+        gpu = "llvmpipe" not in str(m.get("gl_renderer", ""))
+        limit = 1.05 if gpu else 1.10
+        if row.get("size") == "1920x1080" or not gpu:
+            lines.append(f"| framework overhead at {row['size']} <= {limit:.2f}x plain moderngl | {machine_name(m)} | "
+                         f"{row['engine / plain']:.3f}x | {verdict(row['engine / plain'], limit)} |")
+    for m, row in rows(results, "pipeline", "Memory"):
+        if row.get("policy") in ("reuse", "lean"):
+            lines.append(f"| peak pooled <= 1.25x minimal live set ({row['size']}, {row['policy']}) | {machine_name(m)} | "
+                         f"{row['ratio']:.3f}x | {verdict(row['ratio'], 1.25)} |")
+    for m, row in rows(results, "overhead", "replayed alone"):
+        if "llvmpipe" in str(m.get("gl_renderer", "")):
+            continue
+        limit = {"Fog": 3.0, "DoF": 3.0, "Glare": 3.0, "ToneMap": 2.0}.get(row["type"])
+        if limit and row["x floor"] == row["x floor"]:
+            lines.append(f"| {row['type']} within {limit:g}x of its bandwidth floor | {machine_name(m)} | "
+                         f"{row['x floor']:.2f}x ({row['ms (median)']:.3g} ms) | {verdict(row['x floor'], limit)} |")
+        absolute = {"DoF": 0.5, "Glare": 0.3, "FXAA": 0.1}.get(row["type"])
+        if absolute:
+            lines.append(f"| {row['type']} <= {absolute} ms at 1080p | {machine_name(m)} | {row['ms (median)']:.3g} ms | "
+                         f"{verdict(row['ms (median)'], absolute)} |")
+    return "\n".join(lines) + "\n"
+
+
+def build(results_dir: Path) -> str:
+    results = load(results_dir)
+    machines = {}
+    for r in results:
+        m = r["machine"]
+        machines.setdefault(machine_name(m), m)
+    out = ["# MRE benchmarks", "",
+           "Generated by `benchmarks/run_all.sh` (this file by `benchmarks/report.py` from `benchmarks/results/`): "
+           "do not edit by hand; rerun. Every table names the machine, GL renderer, date and command that made it. "
+           "On Mesa llvmpipe (CPU) times are wall clock after `glFinish`; on GPUs, timer queries.", "",
+           "## Machines", "", "| machine | CPU | cores | GL renderer | platform |", "|---|---|---|---|---|"]
+    out += [f"| {name} | {m.get('cpu', '?')} | {m.get('cores', '?')} | {m.get('gl_renderer', '?')} | "
+            f"{m.get('platform', '?')} |" for name, m in machines.items()]
+    out += ["", "## Goals", "", goals(results)]
+    for title, prefixes, what in SECTIONS:
+        out += [f"## {title}", "", what, "", section(title, prefixes, results)]
+    return "\n".join(out).rstrip() + "\n"
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__)
+    ap.add_argument("--results", default=str(HERE / "results"))
+    ap.add_argument("--out", default=str(HERE / "BENCHMARKS.md"))
+    args = ap.parse_args()
+    Path(args.out).write_text(build(Path(args.results)))
+    print(f"wrote {args.out}")
+
+
+if __name__ == "__main__":
+    main()
