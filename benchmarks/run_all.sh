@@ -3,14 +3,16 @@
 # default benchmarks/results), then the report from all the results there (the other
 # machines' included). On a software rasteriser (Mesa llvmpipe) the scripts run a lighter
 # profile so that the whole run stays under 15 minutes on 2 cores; on a GPU the full one.
-#   benchmarks/run_all.sh [DIR]          (set MRE_BENCH_TESTS=1 to run the GL tests first)
+#   benchmarks/run_all.sh [DIR]
+# MRE_BENCH_TESTS=1 runs the GL tests first; MRE_BENCH_ONLY="fog dof" runs only those
+# benchmarks; MRE_BENCH_LIMIT sets each one's time limit in seconds.
 set -u
 cd "$(dirname "$0")/.."
 out=${1:-benchmarks/results}
 mkdir -p "$out"
 software=$(python3 -c "from mre_graph.session import get_gpu; print(int(get_gpu().software))")
 if [ "${MRE_BENCH_TESTS:-0}" = 1 ]; then
-    timeout 600 python3 -m pytest -q -p no:cacheprovider --tb=short tests/test_passes.py tests/test_blur.py \
+    timeout "${MRE_BENCH_LIMIT:-600}" python3 -m pytest -q -p no:cacheprovider --tb=short tests/test_passes.py tests/test_blur.py \
         tests/test_fill_front.py tests/test_vsm.py tests/test_ssao.py tests/test_engine.py tests/test_glare.py \
         tests/test_luminance.py tests/test_tonemap.py tests/test_fxaa.py tests/test_dof.py tests/test_fog.py \
         > "$out/pytest.txt" 2>&1
@@ -36,9 +38,11 @@ else
     )
     limit=300
 fi
+limit=${MRE_BENCH_LIMIT:-$limit}
 for run in "${runs[@]}"; do
     name=${run%% *}
     args=${run#"$name"}
+    if [ -n "${MRE_BENCH_ONLY:-}" ] && [[ " $MRE_BENCH_ONLY " != *" $name "* ]]; then continue; fi
     script="benchmarks/bench_$name.py"
     [ -f "$script" ] || { echo "bench_$name: not in this tree, skipped"; continue; }
     start=$(date +%s)
