@@ -179,9 +179,8 @@ class TexturePool:
         self.limits = limits or Limits.of(ctx)
         self.keep_idle = keep_idle
         self.policy = policy
-        self._requests = 0  # acquisitions this frame
-        self._last_request: dict[tuple, int] = {}  # last frame: the index of each key's last acquisition
-        self._this_frame: dict[tuple, int] = {}
+        self._last_frame: dict[tuple, int] = {}  # acquisitions of each key in the last frame
+        self._this_frame: dict[tuple, int] = defaultdict(int)  # ... and so far in this one
         self._free: dict[tuple, list[Texture]] = defaultdict(list)
         self.live_bytes = 0
         self.allocated_bytes = 0
@@ -195,8 +194,7 @@ class TexturePool:
         if size[0] < 1 or size[1] < 1:
             raise ValueError(f"texture size must be at least 1x1, got {size[0]}x{size[1]}")
         key = (size, fmt.name)
-        self._this_frame[key] = self._requests
-        self._requests += 1
+        self._this_frame[key] += 1
         free = self._free.get(key)
         if free:
             tex = free.pop()
@@ -227,14 +225,14 @@ class TexturePool:
         if tex.refs == 0:
             self.live_bytes -= tex.nbytes
             key = (tex.size, tex.format.name)
-            if self.policy == "lean" and self._requests > self._last_request.get(key, -1):
+            if self.policy == "lean" and self._this_frame[key] >= self._last_frame.get(key, 0):
                 self._destroy(tex)  # nothing later in the frame wants this shape: free its memory now
             else:
                 self._free[key].append(tex)
 
     def end_frame(self) -> None:
         """Age free textures and destroy those idle for longer than ``keep_idle`` frames."""
-        self._last_request, self._this_frame, self._requests = self._this_frame, {}, 0
+        self._last_frame, self._this_frame = self._this_frame, defaultdict(int)
         for key, free in self._free.items():
             keep = []
             for tex in free:
