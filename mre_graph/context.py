@@ -9,7 +9,11 @@ Everything a node acquires comes from the context, which records it:
 - cached objects (``cached(key, make)``): kept across evaluations while each
   evaluation uses the key (meshes uploaded once, VAOs, material textures);
 - render targets (``render_target``): released when the evaluation ends;
+- storage buffers (``storage_buffer``) for compute shaders, owned like ``buffer``;
+- compute dispatches (``compute``): storage buffers, images, textures and uniforms bound
+  by the context, the program compiled once by the GPU;
 - programs and samplers: shared by the session's GPU, compiled once;
+- notes (``note``): facts about how the node ran (the algorithm it picked), in the stats;
 - files (``path``, shader sources): the node re-runs when one changes.
 
 The scheduler reads the :class:`NodeRecord` of the context it created; nothing
@@ -30,7 +34,7 @@ from .gl.textures import fit_components, get_format
 if TYPE_CHECKING:
     import moderngl
 
-    from .gl.gpu import GPU, Cull, Program
+    from .gl.gpu import GPU, Cull, DeviceInfo, ImageAccess, Indirect, Program
     from .gl.sample import Sample
     from .gl.targets import RenderTarget
     from .gl.textures import Format, OwnedTexture, Texture, TexturePool
@@ -71,9 +75,10 @@ class NodeResources:
 class NodeRecord:
     """What one evaluation of a node acquired and read."""
 
-    __slots__ = ("acquired", "held", "transient", "used", "files")
+    __slots__ = ("acquired", "held", "transient", "used", "files", "notes")
 
     def __init__(self) -> None:
+        self.notes: dict[str, Any] = {}  # how the node ran (FrameStats.notes)
         self.acquired: list = []  # pooled textures
         self.held: list = []  # objects owned until the next evaluation
         self.transient: list = []  # released when the evaluation ends
@@ -132,6 +137,17 @@ class EvalContext:
         neither recorded nor freed by the engine; no built-in node uses it."""
         return self.gpu.ctx
 
+    @property
+    def device(self) -> "DeviceInfo":
+        """What the device can do: ``extensions``, ``has_compute``, ``has_int64_atomics``,
+        ``datacentre`` (pick an algorithm by it; the GL context itself stays out of reach)."""
+        return self.gpu.device
+
+    def note(self, key: str, value: Any) -> None:
+        """Record a fact about how this evaluation ran (e.g. ``note("raster", "compute")``): it
+        appears under the node's id in the frame's stats (``--stats``, ``session.stats.notes``)."""
+        self.record.notes[key] = value
+
     def linked_type(self, pin: str) -> str | None:
         """The type name of the output linked into ``pin`` (None when the pin holds a value)."""
         return self.linked_types.get(pin)
@@ -177,6 +193,11 @@ class EvalContext:
     def buffer(self, data: bytes | np.ndarray) -> "moderngl.Buffer":
         """A GPU buffer holding ``data`` (owned by the node)."""
         return self._own(self.gpu.buffer(data))
+
+    def storage_buffer(self, size: int) -> "moderngl.Buffer":
+        """A zero-filled GPU buffer of ``size`` bytes for ``compute`` to read and write (owned by
+        the node; wrap in ``cached`` to keep it across evaluations)."""
+        return self._own(self.gpu.storage_buffer(size))
 
     def cube_texture(self, faces: np.ndarray, mipmaps: bool = True) -> "OwnedTexture":
         """An RGBA16F cube map from (6, n, n, 4) faces +X, -X, +Y, -Y, +Z, -Z (owned by the node)."""
@@ -249,6 +270,33 @@ class EvalContext:
                                         self.pass_mode)
         self.record.files.update(program.files)
         self.gpu.run_pass(program, targets, inputs or {}, uniforms or {}, self.pass_mode, shader)
+
+    def compute(self, shader: str | Path, groups: "Sequence[int] | Indirect",
+                buffers: "Mapping[int, moderngl.Buffer | tuple[moderngl.Buffer, int, int]] | None" = None,
+                images: "Mapping[int, tuple[Texture | OwnedTexture, ImageAccess]] | None" = None,
+                inputs: "Mapping[str, Texture | OwnedTexture | Sample] | None" = None,
+                uniforms: Mapping[str, Any] | None = None, defines: Mapping[str, Any] | None = None,
+                barrier: bool = True) -> None:
+        """Dispatch a compute shader file: ``groups`` work groups (x[, y[, z]]), or an
+        ``Indirect(buffer, offset)`` whose three uints an earlier dispatch wrote. The file is
+        compiled as ``#version 430`` (or its own, if higher) with ``MRE_COMPUTE`` and ``defines``
+        and declares its own ``local_size``, buffer blocks (``layout(std430, binding = N)``)
+        and images (``layout(FORMAT, binding = N)``). ``buffers`` and ``images`` map those
+        binding points to storage buffers and to (texture, ``read`` | ``write`` |
+        ``read_write``); ``inputs`` are sampled textures by uniform name. Every uniform and
+        input name must be declared by the source. ``barrier`` (default) makes what it wrote
+        visible to every later command (passes, draws, read-backs, indirect counts)."""
+        program = self.gpu.compute_program(shader, defines, self.shader_base)
+        self.record.files.update(program.files)
+        self.gpu.compute(program, groups, buffers or {}, images or {}, inputs or {}, uniforms or {}, shader,
+                         barrier)
+
+    def compute_program(self, shader: str | Path, defines: Mapping[str, Any] | None = None) -> "Program":
+        """The compiled compute program ``compute`` would run (to ask which uniforms it declares:
+        ``name in program.declared``); compile errors are raised here."""
+        program = self.gpu.compute_program(shader, defines, self.shader_base)
+        self.record.files.update(program.files)
+        return program
 
     def render_target(self, colors: "Sequence[Texture]", depth: "Texture | None" = None) -> "RenderTarget":
         """A framebuffer over textures (MRT colours plus depth), released when the evaluation ends."""

@@ -56,6 +56,7 @@ class _Frame:
     times: dict[str, float] = field(default_factory=dict)
     stamps: dict[Path, Stamp] = field(default_factory=dict)
     lazy_pulled: dict[str, frozenset] = field(default_factory=dict)
+    notes: dict[str, dict[str, Any]] = field(default_factory=dict)
 
 
 @dataclass
@@ -69,11 +70,15 @@ class FrameStats:
     timing: str
     total_ms: float
     texture_bytes: dict[str, int]
+    notes: dict[str, dict[str, Any]] = field(default_factory=dict)  # what nodes that ran noted (ctx.note)
 
     def to_dict(self) -> dict:
-        return {"frame": self.frame, "ran": self.ran, "cached": self.cached,
-                "times_ms": {k: round(v, 4) for k, v in self.times_ms.items()},
-                "timing": self.timing, "total_ms": round(self.total_ms, 4), "texture_bytes": self.texture_bytes}
+        out = {"frame": self.frame, "ran": self.ran, "cached": self.cached,
+               "times_ms": {k: round(v, 4) for k, v in self.times_ms.items()},
+               "timing": self.timing, "total_ms": round(self.total_ms, 4), "texture_bytes": self.texture_bytes}
+        if self.notes:
+            out["notes"] = self.notes
+        return out
 
 
 class Scheduler:
@@ -200,7 +205,7 @@ class Scheduler:
                                 self.gpu.timer_kind if self.profile else "cpu-submit",
                                 (_time.perf_counter() - start) * 1e3,
                                 {"live": pool.live_bytes, "pooled": pool.allocated_bytes, "peak": pool.peak_bytes,
-                                 "new": max(0, pool.allocated_bytes - allocated_before)})
+                                 "new": max(0, pool.allocated_bytes - allocated_before)}, f.notes)
         return results
 
     def _pull(self, root: str, f: _Frame) -> None:
@@ -345,6 +350,8 @@ class Scheduler:
         finally:
             _release_transient(record)
         resources.held = record.held
+        if record.notes:
+            f.notes[g.id] = dict(record.notes)
         if resources.cache:
             resources.prune(record.used)
         st.files = {p: file_stamp(p) for p in record.files} if record.files else {}

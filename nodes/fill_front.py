@@ -4,7 +4,10 @@ from __future__ import annotations
 import numpy as np
 
 from mre_graph import Input, Node, Output, Sample
-from mre_graph.render.drawing import draw_scene, relative_view
+from mre_graph.errors import ShaderError
+from mre_graph.gl.context import choose_raster
+from mre_graph.render import visbuffer
+from mre_graph.render.drawing import draw_scene, instance_buffer, relative_view
 
 WHITE = np.full((1, 1, 4), 255, np.uint8)
 
@@ -25,6 +28,13 @@ class FillFront(Node):
     no object's shader does, the shadow map is not rendered at all. Draws are
     camera-relative (model-view composed in float64): material shaders see world space
     translated so that the camera sits at the origin (``worldOrigin`` holds where it is).
+
+    ``raster: compute`` rasterises in compute shaders into a visibility buffer (depth and
+    triangle id per pixel) and runs each material's fragment code in a compute resolve over
+    the pixels its object shows: the same coverage rule and outputs as the hardware draw, and
+    faster where the graphics pipeline is the bottleneck (data-centre GPUs, which ``auto``
+    picks). A material using fragment-only features is drawn by the hardware raster under
+    ``auto`` (``--stats`` notes which raster ran and why).
     """
 
     category = "Render"
@@ -43,6 +53,12 @@ class FillFront(Node):
                             doc="VSM: visibility below this is cut to 0 (light-bleeding reduction)")
     shadow_strength = Input("float", 1.0, min=0.0, max=1.0, doc="VSM: 0 ignores the shadow")
     shadow_color = Input("color", (0.0, 0.0, 0.0, 1.0), doc="VSM: what direct light turns into in shadow")
+    raster = Input("enum", "auto", choices=("auto", "hardware", "compute"),
+                   doc="hardware: draws; compute: a visibility buffer rasterised in compute shaders; "
+                       "auto: compute on data-centre GPUs, hardware elsewhere")
+    visibility = Input("enum", "auto", choices=("auto", "atomic64", "two_pass"),
+                       doc="compute raster: one 64-bit atomic per pixel (needs GL_NV_shader_atomic_int64) "
+                           "or two passes of 32-bit atomics; auto: 64-bit where the device has it")
     color = Output("texture", doc="linear HDR colour")
     position = Output("texture", doc="view-space position, w = 1 on geometry")
     normal = Output("texture", doc="view-space normal, alpha = GI flag")
@@ -64,15 +80,9 @@ class FillFront(Node):
         return wanted, {f"MRE_LOC_{name.upper()}": i for i, name in enumerate(wanted)}
 
     def evaluate(self, ctx, scene, camera, light, shadow, shader, background, position_format,
-                 min_variance, bleed_reduction, shadow_strength, shadow_color):
+                 min_variance, bleed_reduction, shadow_strength, shadow_color, raster, visibility):
         w, h = ctx.size
         targets, defines = self._defines(ctx, position_format)
-        outputs = {name: ctx.texture((w, h), fmt, encoding) for name, (fmt, encoding) in targets.items()}
-        depth = ctx.texture((w, h), "depth32f", "data")
-        target = ctx.render_target(list(outputs.values()), depth)
-        target.clear((0.0, 0.0, 0.0, 0.0), depth=1.0)  # position, normal: 0 where nothing is drawn
-        if "color" in outputs:
-            target.clear(background, only=outputs["color"])
         common = self._common_uniforms(ctx, camera, light, shadow, w / h)
         common.update(vsmMinVariance=min_variance, vsmBleed=bleed_reduction, shadowStrength=shadow_strength,
                       shadowColor=tuple(shadow_color[:3]))
@@ -94,12 +104,112 @@ class FillFront(Node):
             texture = obj.material.texture
             tex0 = Sample(texture, "mipmap", "repeat") if texture is not None else Sample(white, "nearest", "repeat")
             return {"tex0": tex0, **shadow_sample}
+
+        chosen = self._raster(ctx, raster)
+        if chosen == "compute":
+            resolve_defines = dict(defines, MRE_RESOLVE=1, MRE_FRAGMENT=1, MRE_POSITION_FORMAT=position_format)
+            failure = self._resolve_failure(ctx, scene, shader, resolve_defines, forced=raster == "compute")
+            if failure is None:
+                for obj in scene.objects:
+                    program_for(obj)  # the light and shadow checks, as the draws make them
+                mode = self._visibility(ctx, visibility)
+                ctx.note("raster", "compute")
+                ctx.note("visibility", mode)
+                return self._compute(ctx, scene, camera, targets, common["tV"], common["tP"], background, mode,
+                                     lambda obj: visbuffer.Material(f"{obj.material.shader or shader}.glsl",
+                                                                    resolve_defines, uniforms_for(obj),
+                                                                    textures_for(obj)))
+            ctx.note("raster_fallback", failure)
+            chosen = "hardware"
+        ctx.note("raster", chosen)
+        outputs = {name: ctx.texture((w, h), fmt, encoding) for name, (fmt, encoding) in targets.items()}
+        depth = ctx.texture((w, h), "depth32f", "data")
+        target = ctx.render_target(list(outputs.values()), depth)
+        target.clear((0.0, 0.0, 0.0, 0.0), depth=1.0)  # position, normal: 0 where nothing is drawn
+        if "color" in outputs:
+            target.clear(background, only=outputs["color"])
         draw_scene(ctx, target, scene, program_for, uniforms_for, textures_for, origin=camera.position)
         if ctx.wants("depth"):
             outputs["depth"] = depth
         else:
             depth.release()
         return outputs
+
+    @staticmethod
+    def _raster(ctx, raster: str) -> str:
+        device = ctx.device
+        if raster == "auto":
+            return choose_raster(device.renderer, device.version_code)
+        if raster == "compute" and not device.has_compute:
+            raise ctx.error("raster", f"the compute raster needs OpenGL 4.3 compute shaders; this device has "
+                                      f"{device.version_code // 100}.{device.version_code % 100 // 10}",
+                            code="device-limit")
+        return raster
+
+    @staticmethod
+    def _visibility(ctx, visibility: str) -> str:
+        has64 = ctx.device.has_int64_atomics
+        if visibility == "atomic64" and not has64:
+            raise ctx.error("visibility", "atomic64 needs 64-bit atomics (GL_NV_shader_atomic_int64), which this "
+                                          "device lacks: use two_pass (or auto)", code="device-limit")
+        if visibility == "auto":
+            return "atomic64" if has64 else "two_pass"
+        return visibility
+
+    @staticmethod
+    def _resolve_failure(ctx, scene, default: str, defines: dict, forced: bool) -> str | None:
+        """Why some object's material cannot run in the compute resolve (None: all can). A
+        forced compute raster raises the compile error itself."""
+        for name in dict.fromkeys(o.material.shader or default for o in scene.objects):
+            try:
+                ctx.compute_program(f"{name}.glsl", defines)
+            except ShaderError as exc:
+                if forced:
+                    raise
+                return f"{name}: {exc.diagnostics[0].message}"
+        return None
+
+    @staticmethod
+    def _compute(ctx, scene, camera, targets: dict, view, projection, background, mode: str, material_for):
+        """The compute raster: visibility buffer, then each material's resolve; outputs as the draws'."""
+        w, h = ctx.size
+        origin = np.asarray(camera.position, np.float64)
+        buffers = {obj.serial: instance_buffer(ctx, obj, origin).buffer for obj in scene.objects}
+        try:
+            draws = visbuffer.plan_draws(scene.objects, buffers)
+        except ValueError as exc:
+            raise ctx.error("scene", str(exc)) from None
+        vis = visbuffer.rasterise(ctx, draws, (w, h), view, projection, mode)
+        outputs = {name: ctx.texture((w, h), fmt, encoding) for name, (fmt, encoding) in targets.items()}
+        if outputs:
+            target = ctx.render_target(list(outputs.values()))
+            target.clear((0.0, 0.0, 0.0, 0.0))
+            if "color" in outputs:
+                target.clear(background, only=outputs["color"])
+            images = {i: tex for i, tex in enumerate(outputs.values())}  # the MRE_LOC_* bindings
+            visbuffer.resolve(ctx, vis, images, material_for)
+        if ctx.wants("depth"):
+            outputs["depth"] = FillFront._depth(ctx, vis)
+        return outputs
+
+    @staticmethod
+    def _depth(ctx, vis):
+        """The visibility buffer's depth as a DEPTH32F texture (one compute pass, one draw)."""
+        w, h = vis.size
+        image = ctx.texture((w, h), "r32f", "data")
+        try:
+            ctx.compute("visbuffer_depth.glsl", visbuffer.groups_for_grid((w, h), 8), buffers={0: vis.vis},
+                        images={0: (image, "write")}, uniforms={"mre_size": (w, h)})
+            depth = ctx.texture((w, h), "depth32f", "data")
+            target = ctx.render_target([], depth)
+            target.clear(depth=1.0)
+            program = ctx.program(vertex="visbuffer_depth.glsl", fragment="visbuffer_depth.glsl")
+            vao = ctx.cached(("depth-vao", program.serial), lambda: ctx.vertex_array(
+                program, [], ctx.buffer(np.arange(3, dtype=np.uint32))))
+            ctx.draw(target, program, vao, {}, {"depthImage": Sample(image, "nearest")}, cull="none")
+        finally:
+            image.release()
+        return depth
 
     @staticmethod
     def _common_uniforms(ctx, camera, light, shadow, aspect) -> dict:

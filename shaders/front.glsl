@@ -15,6 +15,14 @@
 // directions (lDir, NormW) are unchanged. Lighting, which only takes differences, reads
 // as before; a shader that needs absolute world coordinates (world-space patterns, height
 // fog) adds worldOrigin: mre_position_absolute().
+//
+// FillFront's compute raster (raster: compute) compiles the same file a third time, as a compute
+// shader with MRE_RESOLVE and MRE_FRAGMENT defined: visbuffer_resolve.glsl then provides PosWV,
+// NormWV and TexCd (rebuilt from the visible triangle's id with perspective-correct barycentrics),
+// mre_front_facing(), mre_texture() (textureGrad with the derivatives a 2x2 quad would see) and a
+// mre_write() that stores to images; the material's main() is renamed mre_material_main and called
+// once per covered pixel. Fragment-only features (gl_FrontFacing, gl_FragCoord, dFdx, discard,
+// custom vertex stages) do not compile there: such a material is drawn by the hardware raster.
 
 uniform mat4 tV;        // camera-relative world -> view (tV * tW is the model-view matrix)
 uniform mat4 tP;        // view -> clip
@@ -74,7 +82,7 @@ void main() { mre_front_vertex(PosO, NormO); }
 #endif
 #endif
 
-#ifdef MRE_FRAGMENT
+#if defined(MRE_FRAGMENT) && !defined(MRE_RESOLVE)
 in vec3 PosWV;
 in vec3 NormWV;
 in vec2 TexCd;
@@ -88,7 +96,13 @@ layout(location = MRE_LOC_POSITION) out vec4 mre_out_position;
 #ifdef MRE_LOC_NORMAL
 layout(location = MRE_LOC_NORMAL) out vec4 mre_out_normal;
 #endif
+#endif
 
+#ifdef MRE_RESOLVE
+#include "visbuffer_resolve.glsl"
+#endif
+
+#ifdef MRE_FRAGMENT
 // world-space (camera-relative) position and normal, reconstructed from the view-space ones
 #define PosW ((tVI * vec4(PosWV, 1.0)).xyz)
 #define NormW (mat3(tVI) * NormWV)
@@ -96,15 +110,29 @@ layout(location = MRE_LOC_NORMAL) out vec4 mre_out_normal;
 // the absolute world position (float32: as precise as coordinates of that size allow)
 vec3 mre_position_absolute() { return PosW + worldOrigin; }
 
-float mre_facing() { return (doubleSided == 1 && !gl_FrontFacing) ? -1.0 : 1.0; }
+// whether the pixel shows the triangle's front (counter-clockwise) face: use it for gl_FrontFacing
+#ifdef MRE_RESOLVE
+bool mre_front_facing() { return mre_resolve_front; }
+#else
+bool mre_front_facing() { return gl_FrontFacing; }
+#endif
+
+float mre_facing() { return (doubleSided == 1 && !mre_front_facing()) ? -1.0 : 1.0; }
 
 // unit world-space normal (flipped on back faces of double-sided materials)
 vec3 mre_normal_world() { return mre_safe_normalize(NormW) * mre_facing(); }
 
 // the material texture at TexCd (white without one)
+#ifdef MRE_RESOLVE
+vec4 mre_texture() { return textureGrad(tex0, TexCd, mre_dTexCd_dx, mre_dTexCd_dy); }
+#else
 vec4 mre_texture() { return texture(tex0, TexCd); }
+#endif
 
 void mre_write(vec4 color) {
+#ifdef MRE_RESOLVE
+    mre_resolve_write(color.rgb, PosWV, mre_safe_normalize(NormWV) * mre_facing(), GI);
+#else
 #ifdef MRE_LOC_COLOR
     mre_out_color = vec4(color.rgb, 1.0);
 #endif
@@ -114,5 +142,10 @@ void mre_write(vec4 color) {
 #ifdef MRE_LOC_NORMAL
     mre_out_normal = vec4(mre_safe_normalize(NormWV) * mre_facing(), GI);
 #endif
+#endif
 }
+#endif
+
+#ifdef MRE_RESOLVE
+#define main mre_material_main  // the material's main() below: the resolve's shading, once per pixel
 #endif

@@ -11,6 +11,8 @@ from ..errors import MreError
 BACKENDS = ("auto", "egl", "x11", "wgl", "darwin")
 PASS_MODES = ("auto", "compute", "fragment")
 PassMode = Literal["compute", "fragment"]
+RASTER_MODES = ("auto", "hardware", "compute")
+Raster = Literal["hardware", "compute"]
 SOFTWARE_RENDERERS = ("llvmpipe", "softpipe", "swrast", "lavapipe", "swiftshader")
 # Data-centre GPUs whose graphics pipeline runs on a few SMs (few ROPs): compute wins there.
 DATACENTRE_GPUS = ("H100", "H200", "H800", "GH200", "A100", "A800", "A30", "B100", "B200", "GB200")
@@ -45,14 +47,24 @@ def is_software(renderer: str) -> bool:
     return any(name in renderer.lower() for name in SOFTWARE_RENDERERS)
 
 
+def is_datacentre(renderer: str) -> bool:
+    """An NVIDIA data-centre GPU (few SMs and ROPs run the graphics pipeline)."""
+    return not is_software(renderer) and any(name.lower() in renderer.lower() for name in DATACENTRE_GPUS)
+
+
 def choose_pass_mode(renderer: str, version_code: int) -> PassMode:
     """What ``auto`` means on a device: compute on data-centre NVIDIA GPUs, fragment on
     software rasterisers and elsewhere (measured: benchmarks/bench_pass_mode.py)."""
     if version_code < 430 or is_software(renderer):
         return "fragment"
-    if any(name.lower() in renderer.lower() for name in DATACENTRE_GPUS):
-        return "compute"
-    return "fragment"
+    return "compute" if is_datacentre(renderer) else "fragment"
+
+
+def choose_raster(renderer: str, version_code: int) -> Raster:
+    """What FillFront's ``raster: auto`` means on a device: the compute rasteriser (a visibility
+    buffer) on data-centre NVIDIA GPUs, whose graphics pipeline runs on a few SMs and ROPs, the
+    hardware rasteriser elsewhere (measured: benchmarks/bench_visbuffer.py)."""
+    return "compute" if version_code >= 430 and is_datacentre(renderer) else "hardware"
 
 
 def resolve_pass_mode(requested: str, renderer: str, version_code: int, version: str = "") -> PassMode:

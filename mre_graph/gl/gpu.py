@@ -16,14 +16,16 @@ import moderngl
 import numpy as np
 
 from ..errors import Diagnostic, MreError
-from .context import create_context, is_software
-from .passes import FULLSCREEN_VS, LOCAL_SIZE, compute_source, draw_stage_source, fragment_source
+from .context import create_context, is_datacentre, is_software
+from .passes import FULLSCREEN_VS, LOCAL_SIZE, compute_source, compute_stage_source, draw_stage_source, fragment_source
 from .sample import Sample
 from .shaders import ShaderLibrary
 from .targets import RenderTarget
 from .textures import Format, OwnedTexture, Texture
 
 Cull = Literal["back", "front", "none"]
+ImageAccess = Literal["read", "write", "read_write"]
+_IMAGE_ACCESS = {"read": (True, False), "write": (False, True), "read_write": (True, True)}
 _FILTERS = {"linear": (moderngl.LINEAR, moderngl.LINEAR), "nearest": (moderngl.NEAREST, moderngl.NEAREST),
             "mipmap": (moderngl.LINEAR_MIPMAP_LINEAR, moderngl.LINEAR)}
 _serials = itertools.count(1)
@@ -49,6 +51,45 @@ class Program:
         self.gl.release()
 
 
+@dataclass(frozen=True)
+class DeviceInfo:
+    """What the device can do, for nodes that pick an algorithm by it (``ctx.device``).
+
+    ``has_int64_atomics``: 64-bit integer atomics on buffers (``GL_NV_shader_atomic_int64``,
+    with the ``uint64_t`` type of ``GL_ARB_gpu_shader_int64``); Mesa llvmpipe has the type but
+    not the atomics. ``datacentre``: an NVIDIA data-centre GPU (H100, A100, ...), whose graphics
+    pipeline runs on a few SMs and ROPs, so compute work beats rasterisation there."""
+
+    renderer: str
+    version_code: int
+    extensions: frozenset[str]
+    software: bool
+    datacentre: bool
+    max_work_groups: tuple[int, int, int]
+
+    @property
+    def has_compute(self) -> bool:
+        return self.version_code >= 430
+
+    @property
+    def has_int64(self) -> bool:
+        return "GL_ARB_gpu_shader_int64" in self.extensions
+
+    @property
+    def has_int64_atomics(self) -> bool:
+        return self.has_int64 and "GL_NV_shader_atomic_int64" in self.extensions
+
+
+@dataclass(frozen=True)
+class Indirect:
+    """Work-group counts read by the GPU from a buffer (three uints at ``offset``, a multiple
+    of 4), for ``compute(..., groups=Indirect(buffer, offset))``: counts that earlier passes
+    computed never travel back to the CPU."""
+
+    buffer: Any  # moderngl.Buffer
+    offset: int = 0
+
+
 class GPU:
     """Owns the GL context and what is shared by every session on it (programs, samplers)."""
 
@@ -63,6 +104,26 @@ class GPU:
         self._programs: dict[tuple, tuple[tuple, Program]] = {}
         self._samplers: dict[tuple, moderngl.Sampler] = {}
         self._fullscreen: dict[int, moderngl.VertexArray] = {}
+        self._device: DeviceInfo | None = None
+
+    @property
+    def extensions(self) -> frozenset[str]:
+        """The GL extensions the context reports."""
+        return self.device.extensions
+
+    @property
+    def has_int64_atomics(self) -> bool:
+        return self.device.has_int64_atomics
+
+    @property
+    def device(self) -> DeviceInfo:
+        """What the device can do (extensions, compute, 64-bit atomics), queried once."""
+        if self._device is None:
+            info = self.ctx.info
+            groups = tuple(int(v) for v in info.get("GL_MAX_COMPUTE_WORK_GROUP_COUNT", (65535,) * 3))
+            self._device = DeviceInfo(self.renderer, self.version_code, frozenset(self.ctx.extensions),
+                                      self.software, is_datacentre(self.renderer), groups)  # type: ignore[arg-type]
+        return self._device
 
     # -- timing ---------------------------------------------------------------------------
     @property
@@ -114,6 +175,25 @@ class GPU:
                 gl = make()
             except moderngl.Error as exc:
                 raise text.error(str(exc), f"{mode} pass") from None
+            return Program(gl, _files([source]), text.declared_uniforms(), next(_serials))
+        return self._cached(key, source.loaded_stamps, build)
+
+    def compute_program(self, shader: str | Path, defines: Mapping[str, Any] | None = None,
+                        base: Path | None = None) -> Program:
+        """A cached general compute program from one shader file (see
+        :func:`.passes.compute_stage_source`); recompiled when a file changes."""
+        if self.version_code < 430:
+            raise MreError(f"compute shaders need OpenGL 4.3; this context is {self.version}", code="device-limit")
+        source = self.shaders.load(shader, base)
+        defines = dict(defines or {})
+        key = ("compute", tuple(source.files), tuple(sorted(defines.items())))
+
+        def build() -> Program:
+            text = compute_stage_source(source, defines)
+            try:
+                gl = self.ctx.compute_shader(text.text)
+            except moderngl.Error as exc:
+                raise text.error(str(exc), "compute shader") from None
             return Program(gl, _files([source]), text.declared_uniforms(), next(_serials))
         return self._cached(key, source.loaded_stamps, build)
 
@@ -183,6 +263,44 @@ class GPU:
         if target is not None:
             target.release()
 
+    def compute(self, program: Program, groups: "Sequence[int] | Indirect", buffers: Mapping[int, Any],
+                images: Mapping[int, tuple[Any, ImageAccess]], textures: Mapping[str, Any],
+                uniforms: Mapping[str, Any], shader: str | Path = "", barrier: bool = True) -> None:
+        """Dispatch a compute program: ``groups`` work groups (x[, y[, z]]) or an :class:`Indirect`
+        count; storage buffers bound at their ``binding`` points (a buffer, or (buffer, offset,
+        size)), images at theirs with an access of ``read``, ``write`` or ``read_write``, sampled
+        textures by uniform name. Every uniform and texture name must be declared by the source.
+        ``barrier`` (default) makes what it wrote visible to every later GL command."""
+        undeclared = [n for n in (*textures, *uniforms) if n not in program.declared]
+        if undeclared:
+            raise MreError(Diagnostic(
+                f"{Path(shader).name or 'compute shader'} declares no uniform "
+                f"{', '.join(repr(n) for n in undeclared)}", code="undeclared-uniform"))
+        if not isinstance(groups, Indirect):
+            counts = (tuple(int(g) for g in groups) + (1, 1))[:3]
+            limit = self.device.max_work_groups
+            if any(g < 0 for g in counts) or any(g > m for g, m in zip(counts, limit)):
+                raise MreError(f"{Path(shader).name or 'compute shader'}: {counts} work groups are over this "
+                               f"device's limits {limit}", code="device-limit")
+            if 0 in counts:
+                return
+        for binding, value in buffers.items():
+            buffer, offset, size = value if isinstance(value, tuple) else (value, 0, -1)
+            buffer.bind_to_storage_buffer(binding, offset=offset, size=size)
+        for binding, (texture, access) in images.items():
+            if access not in _IMAGE_ACCESS:
+                raise ValueError(f"image access must be one of {', '.join(_IMAGE_ACCESS)}, got {access!r}")
+            read, write = _IMAGE_ACCESS[access]
+            texture.gl.bind_to_image(binding, read=read, write=write)
+        self.bind(program, textures)
+        set_uniforms(program.gl, uniforms)
+        if isinstance(groups, Indirect):
+            program.gl.run_indirect(groups.buffer, groups.offset)
+        else:
+            program.gl.run(*counts)
+        if barrier:
+            self.ctx.memory_barrier()
+
     def _fullscreen_vao(self, program) -> moderngl.VertexArray:
         vao = self._fullscreen.get(program.glo)
         if vao is None or vao.program is not program:
@@ -214,6 +332,14 @@ class GPU:
     # -- objects nodes own -------------------------------------------------------------------
     def buffer(self, data: bytes | np.ndarray) -> moderngl.Buffer:
         return self.ctx.buffer(data if isinstance(data, bytes) else np.ascontiguousarray(data).tobytes())
+
+    def storage_buffer(self, size: int) -> moderngl.Buffer:
+        """A zero-filled GPU buffer of ``size`` bytes for compute shaders to read and write."""
+        if size < 1:
+            raise ValueError(f"a storage buffer needs at least 1 byte, got {size}")
+        buffer = self.ctx.buffer(reserve=int(size))
+        buffer.clear()
+        return buffer
 
     def vertex_array(self, program: Program, content: list, index_buffer: moderngl.Buffer | None = None,
                      index_element_size: int = 4) -> moderngl.VertexArray:

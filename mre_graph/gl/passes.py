@@ -72,6 +72,18 @@ def compute_source(body: ShaderSource, image_formats: list[str], defines: dict[s
         f"    {_call(n, 'mre_out')}\n{stores}}}\n")
 
 
+def compute_stage_source(body: ShaderSource, defines: dict[str, object]) -> Assembly:
+    """A general compute program (:meth:`GPU.compute_program`): #version (the file's, at least
+    430), ``MRE_COMPUTE`` and the defines, then the file, which declares its own
+    ``layout(local_size_x = ...) in;``, buffers, images and ``main``. ``#extension`` lines may
+    open the file: only preprocessor lines come before it."""
+    probe = Assembly()
+    version = max(430, probe.source(body))
+    out = Assembly().generated(f"#version {version}\n#define MRE_COMPUTE 1\n{_defines(defines)}")
+    out.source(body)
+    return out
+
+
 def draw_stage_source(body: ShaderSource, stage: str, defines: dict[str, object]) -> Assembly:
     """One stage of a draw program: #version (the file's, at least 330), defines, the file."""
     probe = Assembly()

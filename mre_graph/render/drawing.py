@@ -37,6 +37,14 @@ class InstanceBuffer:
             self.origin = origin.copy()
 
 
+def instance_buffer(ctx: "EvalContext", obj: "SceneObject", origin: np.ndarray) -> InstanceBuffer:
+    """The object's instance buffer relative to ``origin``, cached by the drawing node."""
+    instances = ctx.cached(("instances", obj.serial),
+                           lambda: InstanceBuffer(ctx.buffer(bytes(obj.count * 4 * INSTANCE_FLOATS))))
+    instances.update(obj, origin)
+    return instances
+
+
 def relative_view(view: np.ndarray, origin) -> np.ndarray:
     """A world -> view matrix for coordinates given relative to ``origin`` (float64)."""
     return np.asarray(view, np.float64) @ translate(np.asarray(origin, np.float64))
@@ -53,9 +61,7 @@ def draw_scene(ctx: "EvalContext", target: "RenderTarget", scene: "Scene",
     origin = np.asarray(origin, np.float64)
     for obj in scene.objects:
         program = program_for(obj)
-        instances = ctx.cached(("instances", obj.serial),
-                               lambda: InstanceBuffer(ctx.buffer(bytes(obj.count * 4 * INSTANCE_FLOATS))))
-        instances.update(obj, origin)
+        instances = instance_buffer(ctx, obj, origin)
         vao = ctx.cached(("vao", program.serial, obj.serial), lambda: ctx.vertex_array(
             program, [(obj.mesh.vbo, *VERTEX_LAYOUT), (instances.buffer, *INSTANCE_LAYOUT)], obj.mesh.ibo))
         ctx.draw(target, program, vao, uniforms_for(obj), textures_for(obj) if textures_for else None,
