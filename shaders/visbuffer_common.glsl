@@ -20,7 +20,7 @@
 #define MRE_OVERFLOW_BINDING 9   // two-pass scheme: one bit per triangle whose large parts did not fit
 
 #define MRE_VIS_EMPTY 0xFFFFFFFFu
-#define MRE_BIG_WORDS 16u
+#define MRE_BIG_WORDS 20u
 #define MRE_OBJECT_WORDS 8u
 #define MRE_GROUPS_X 32768u      // indirect dispatches lay their groups out as (32768, n) rows
 

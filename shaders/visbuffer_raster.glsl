@@ -33,10 +33,12 @@ uniform int mre_vis_pass;   // mode 1: 0 depth, 1 id
 #define MRE_SUBPIXEL 256.0
 #define MRE_HALF_PIXEL 128.0
 
-// One triangle ready to rasterise: snapped vertices (1/256 pixel), counter-clockwise, window depths.
+// One triangle ready to rasterise: snapped vertices (1/256 pixel), counter-clockwise, and the plane
+// of its NDC depth over NDC x, y (z/w is affine in screen space: the plane of the whole original
+// triangle, so the parts a clipped triangle is cut into share it).
 struct MreTri {
     dvec2 v[3];
-    float z[3];
+    dvec3 depth;       // z_ndc = dot(depth, (x_ndc, y_ndc, 1))
     double area;       // twice the signed area, > 0
     double bias[3];    // 0 for top-left edges, -1 else: E + bias >= 0 is "covered"
     ivec4 box;         // covered pixel range: x0, y0, x1, y1 (inclusive)
@@ -53,37 +55,42 @@ double mre_edge(dvec2 a, dvec2 b, dvec2 p) {
     return (b.x - a.x) * (p.y - a.y) - (b.y - a.y) * (p.x - a.x);
 }
 
-// Snap a clip-space vertex (inside the guard band, w > 0) to fixed point; its window depth.
-void mre_snap(vec4 clip, out dvec2 s, out float z) {
+// Snap a clip-space vertex (inside the guard band, w > 0) to fixed point.
+dvec2 mre_snap(vec4 clip) {
     precise vec2 ndc = clip.xy / clip.w;
     precise vec2 window = (ndc * 0.5 + 0.5) * vec2(mre_size) * MRE_SUBPIXEL;
-    s = dvec2(roundEven(window));
-    precise float d = clip.z / clip.w * 0.5 + 0.5;
-    z = d;
+    return dvec2(roundEven(window));
 }
 
-// Set a triangle up from three clip-space vertices; false when culled, degenerate or covering no
-// pixel centre. cull: 0 none, 1 back faces, 2 front faces (front = counter-clockwise).
-bool mre_setup(vec4 c0, vec4 c1, vec4 c2, int cull, uint id, out MreTri t) {
+// The depth plane of a triangle from its three clip-space vertices (x, y, w as the columns of M:
+// for a point of the triangle's plane, z_ndc = z^T M^-1 (x_ndc, y_ndc, 1)); false when its plane
+// passes through the eye (it projects to a line).
+bool mre_depth_plane(vec4 c0, vec4 c1, vec4 c2, out dvec3 plane) {
+    dmat3 m = dmat3(dvec3(c0.xyw), dvec3(c1.xyw), dvec3(c2.xyw));
+    double det = determinant(m);
+    if (det == 0.0lf) return false;
+    precise dvec3 p = dvec3(c0.z, c1.z, c2.z) * inverse(m);
+    plane = p;
+    return true;
+}
+
+// Set a triangle up from three clip-space vertices (inside the clip volume and guard band) and
+// its depth plane; false when culled, degenerate or covering no pixel centre. cull: 0 none, 1
+// back faces, 2 front faces (front = counter-clockwise).
+bool mre_setup(vec4 c0, vec4 c1, vec4 c2, dvec3 depth, int cull, uint id, out MreTri t) {
     dvec2 s[3];
-    float z[3];
-    mre_snap(c0, s[0], z[0]);
-    mre_snap(c1, s[1], z[1]);
-    mre_snap(c2, s[2], z[2]);
+    s[0] = mre_snap(c0);
+    s[1] = mre_snap(c1);
+    s[2] = mre_snap(c2);
     double area = mre_edge(s[0], s[1], s[2]);
     if (area == 0.0lf) return false;
     bool front = area > 0.0lf;
     if ((cull == 1 && !front) || (cull == 2 && front)) return false;
     t.v[0] = s[0];
-    t.z[0] = z[0];
-    if (front) {
-        t.v[1] = s[1]; t.z[1] = z[1];
-        t.v[2] = s[2]; t.z[2] = z[2];
-    } else {
-        t.v[1] = s[2]; t.z[1] = z[2];
-        t.v[2] = s[1]; t.z[2] = z[1];
-        area = -area;
-    }
+    t.v[1] = front ? s[1] : s[2];
+    t.v[2] = front ? s[2] : s[1];
+    t.depth = depth;
+    if (!front) area = -area;
     t.area = area;
     for (int k = 0; k < 3; k++) {
         t.bias[k] = mre_top_left(t.v[(k + 1) % 3], t.v[(k + 2) % 3]) ? 0.0lf : -1.0lf;
@@ -111,13 +118,12 @@ bool mre_covered(MreTri t, dvec3 e) {
     return e.x + t.bias[0] >= 0.0lf && e.y + t.bias[1] >= 0.0lf && e.z + t.bias[2] >= 0.0lf;
 }
 
-// The window depth at a covered pixel (the plane through the snapped vertices), as float bits;
-// MRE_VIS_EMPTY when it lies on or beyond the far plane (a cleared depth of 1 wins there, as the
-// hardware test "<" decides).
-uint mre_depth_bits(MreTri t, dvec3 e) {
-    precise vec3 b = vec3(e / t.area);
-    precise float d = b.x * t.z[0] + b.y * t.z[1] + b.z * t.z[2];
-    d = clamp(d, 0.0, 1.0);
+// The window depth at a pixel's centre, as float bits; MRE_VIS_EMPTY on or beyond the far plane
+// (a cleared depth of 1 wins there, as the hardware test "<" decides).
+uint mre_depth_bits(MreTri t, ivec2 pixel) {
+    precise dvec2 ndc = (dvec2(pixel) + 0.5lf) / dvec2(mre_size) * 2.0lf - 1.0lf;
+    precise double z = dot(t.depth, dvec3(ndc, 1.0lf));
+    float d = clamp(float(z * 0.5lf + 0.5lf), 0.0, 1.0);
     if (d >= 1.0) return MRE_VIS_EMPTY;
     uint bits = floatBitsToUint(d);
     return bits == 0x80000000u ? 0u : bits;  // -0 is 0
@@ -148,7 +154,7 @@ void mre_vis_write(ivec2 pixel, uint depth, uint id) {
 void mre_raster_pixel(MreTri t, ivec2 pixel) {
     dvec3 e = mre_edges(t, mre_sample(pixel));
     if (!mre_covered(t, e)) return;
-    uint depth = mre_depth_bits(t, e);
+    uint depth = mre_depth_bits(t, pixel);
     if (depth != MRE_VIS_EMPTY) mre_vis_write(pixel, depth, t.id);
 }
 
@@ -161,8 +167,10 @@ void mre_raster_box(MreTri t) {
     }
 }
 
-// Large triangles travel to the tile stage as MRE_BIG_WORDS uints: snapped vertices, depths, id,
-// pixel box (the area and edge biases are recomputed from the vertices: exact, so the same).
+// Large triangles travel to the tile stage as MRE_BIG_WORDS uints: snapped vertices, depth plane,
+// pixel box, id (the area and edge biases are recomputed from the vertices: exact, so the same).
+#define MRE_BIG_BOX 12u
+#define MRE_BIG_ID 16u
 layout(std430, binding = MRE_BIG_BINDING) buffer MreBig { uint mre_big[]; };
 
 void mre_store_big(uint k, MreTri t) {
@@ -170,13 +178,15 @@ void mre_store_big(uint k, MreTri t) {
     for (int j = 0; j < 3; j++) {
         mre_big[at + uint(2 * j)] = uint(int(t.v[j].x));
         mre_big[at + uint(2 * j + 1)] = uint(int(t.v[j].y));
-        mre_big[at + 6u + uint(j)] = floatBitsToUint(t.z[j]);
+        uvec2 plane = unpackDouble2x32(t.depth[j]);
+        mre_big[at + 6u + uint(2 * j)] = plane.x;
+        mre_big[at + 7u + uint(2 * j)] = plane.y;
     }
-    mre_big[at + 9u] = t.id;
-    mre_big[at + 10u] = uint(t.box.x);
-    mre_big[at + 11u] = uint(t.box.y);
-    mre_big[at + 12u] = uint(t.box.z);
-    mre_big[at + 13u] = uint(t.box.w);
+    mre_big[at + MRE_BIG_BOX] = uint(t.box.x);
+    mre_big[at + MRE_BIG_BOX + 1u] = uint(t.box.y);
+    mre_big[at + MRE_BIG_BOX + 2u] = uint(t.box.z);
+    mre_big[at + MRE_BIG_BOX + 3u] = uint(t.box.w);
+    mre_big[at + MRE_BIG_ID] = t.id;
 }
 
 MreTri mre_load_big(uint k) {
@@ -184,13 +194,14 @@ MreTri mre_load_big(uint k) {
     MreTri t;
     for (int j = 0; j < 3; j++) {
         t.v[j] = dvec2(double(int(mre_big[at + uint(2 * j)])), double(int(mre_big[at + uint(2 * j + 1)])));
-        t.z[j] = uintBitsToFloat(mre_big[at + 6u + uint(j)]);
+        t.depth[j] = packDouble2x32(uvec2(mre_big[at + 6u + uint(2 * j)], mre_big[at + 7u + uint(2 * j)]));
     }
     t.area = mre_edge(t.v[0], t.v[1], t.v[2]);
     for (int j = 0; j < 3; j++) {
         t.bias[j] = mre_top_left(t.v[(j + 1) % 3], t.v[(j + 2) % 3]) ? 0.0lf : -1.0lf;
     }
-    t.id = mre_big[at + 9u];
-    t.box = ivec4(int(mre_big[at + 10u]), int(mre_big[at + 11u]), int(mre_big[at + 12u]), int(mre_big[at + 13u]));
+    t.box = ivec4(int(mre_big[at + MRE_BIG_BOX]), int(mre_big[at + MRE_BIG_BOX + 1u]),
+                  int(mre_big[at + MRE_BIG_BOX + 2u]), int(mre_big[at + MRE_BIG_BOX + 3u]));
+    t.id = mre_big[at + MRE_BIG_ID];
     return t;
 }

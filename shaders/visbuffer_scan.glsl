@@ -11,9 +11,9 @@ uniform uint mre_big_capacity;
 
 shared uint mre_sums[256];
 
-uint mre_tiles_of(uint k) {
+uint mre_tiles_of(uint k) {  // the box: words 12..15 (visbuffer_raster.glsl)
     uint at = k * MRE_BIG_WORDS;
-    ivec4 box = ivec4(int(mre_big[at + 10u]), int(mre_big[at + 11u]), int(mre_big[at + 12u]), int(mre_big[at + 13u]));
+    ivec4 box = ivec4(int(mre_big[at + 12u]), int(mre_big[at + 13u]), int(mre_big[at + 14u]), int(mre_big[at + 15u]));
     if (box.x > box.z || box.y > box.w) return 0u;  // an empty record (an overflow's leftover)
     ivec2 a = box.xy / MRE_RASTER_TILE, b = box.zw / MRE_RASTER_TILE;
     return uint((b.x - a.x + 1) * (b.y - a.y + 1));

@@ -97,6 +97,8 @@ void main() {
     if (!mre_finite(poly[0]) || !mre_finite(poly[1]) || !mre_finite(poly[2])) return;
     uint c0 = mre_outcode(poly[0]), c1 = mre_outcode(poly[1]), c2 = mre_outcode(poly[2]);
     if ((c0 & c1 & c2) != 0u) return;  // wholly outside one plane
+    dvec3 depth;
+    if (!mre_depth_plane(poly[0], poly[1], poly[2], depth)) return;
     int n = 3;
     uint crossed = c0 | c1 | c2;
     for (int k = 0; k < 6 && n >= 3; k++) {
@@ -117,7 +119,7 @@ void main() {
     uint large = 0u;
     for (int i = 1; i + 1 < n; i++) {
         MreTri t;
-        if (mre_setup(poly[0], poly[i], poly[i + 1], mre_cull, id, t) && !mre_small(t)) large++;
+        if (mre_setup(poly[0], poly[i], poly[i + 1], depth, mre_cull, id, t) && !mre_small(t)) large++;
     }
     uint first = 0u;
     bool overflow = false;
@@ -131,10 +133,10 @@ void main() {
         overflow = first + large > mre_big_capacity;
         if (overflow) {  // no room: rasterise them here (slow, still right); leave empty records
             for (uint k = first; k < min(first + large, mre_big_capacity); k++) {
-                mre_big[k * MRE_BIG_WORDS + 10u] = 1u;
-                mre_big[k * MRE_BIG_WORDS + 11u] = 1u;
-                mre_big[k * MRE_BIG_WORDS + 12u] = 0u;
-                mre_big[k * MRE_BIG_WORDS + 13u] = 0u;
+                mre_big[k * MRE_BIG_WORDS + MRE_BIG_BOX] = 1u;
+                mre_big[k * MRE_BIG_WORDS + MRE_BIG_BOX + 1u] = 1u;
+                mre_big[k * MRE_BIG_WORDS + MRE_BIG_BOX + 2u] = 0u;
+                mre_big[k * MRE_BIG_WORDS + MRE_BIG_BOX + 3u] = 0u;
             }
 #if MRE_VIS_MODE == 1
             atomicOr(mre_overflow[id / 32u], 1u << (id % 32u));
@@ -147,7 +149,7 @@ void main() {
     uint next = first;
     for (int i = 1; i + 1 < n; i++) {
         MreTri t;
-        if (!mre_setup(poly[0], poly[i], poly[i + 1], mre_cull, id, t)) continue;
+        if (!mre_setup(poly[0], poly[i], poly[i + 1], depth, mre_cull, id, t)) continue;
         if (mre_small(t) || overflow) {
             mre_raster_box(t);
         } else if (append) {
