@@ -90,7 +90,7 @@ class EvalContext:
     """What a node may use while it evaluates: GPU resources, frame and time, paths, errors."""
 
     __slots__ = ("gpu", "pool", "node_id", "base_dir", "frame", "time", "fps", "size", "wanted",
-                 "shader_base", "linked_types", "pass_mode", "resources", "record", "_owner")
+                 "shader_base", "linked_types", "pass_mode", "resources", "record", "_owner", "_compute_programs")
 
     def __init__(self, gpu: "GPU", pool: "TexturePool", node_id: str, base_dir: Path, frame: int,
                  time: float, fps: float, size: tuple[int, int], wanted: frozenset[str],
@@ -111,6 +111,7 @@ class EvalContext:
         self.resources = resources
         self.record = record
         self._owner = record.held
+        self._compute_programs: dict[tuple, "Program"] = {}  # this evaluation's: files checked once
 
     @classmethod
     def standalone(cls, gpu: "GPU", pass_mode: str, size: tuple[int, int] = (1, 1),
@@ -286,16 +287,18 @@ class EvalContext:
         ``read_write``); ``inputs`` are sampled textures by uniform name. Every uniform and
         input name must be declared by the source. ``barrier`` (default) makes what it wrote
         visible to every later command (passes, draws, read-backs, indirect counts)."""
-        program = self.gpu.compute_program(shader, defines, self.shader_base)
-        self.record.files.update(program.files)
+        program = self.compute_program(shader, defines)
         self.gpu.compute(program, groups, buffers or {}, images or {}, inputs or {}, uniforms or {}, shader,
                          barrier)
 
     def compute_program(self, shader: str | Path, defines: Mapping[str, Any] | None = None) -> "Program":
         """The compiled compute program ``compute`` would run (to ask which uniforms it declares:
         ``name in program.declared``); compile errors are raised here."""
-        program = self.gpu.compute_program(shader, defines, self.shader_base)
-        self.record.files.update(program.files)
+        key = (str(shader), tuple(sorted((defines or {}).items())))
+        program = self._compute_programs.get(key)
+        if program is None:  # once per evaluation: a node dispatching one program often stats its files once
+            program = self._compute_programs[key] = self.gpu.compute_program(shader, defines, self.shader_base)
+            self.record.files.update(program.files)
         return program
 
     def render_target(self, colors: "Sequence[Texture]", depth: "Texture | None" = None) -> "RenderTarget":

@@ -110,8 +110,8 @@ class FillFront(Node):
             resolve_defines = dict(defines, MRE_RESOLVE=1, MRE_FRAGMENT=1, MRE_POSITION_FORMAT=position_format)
             failure = self._resolve_failure(ctx, scene, shader, resolve_defines, forced=raster == "compute")
             if failure is None:
-                for obj in scene.objects:
-                    program_for(obj)  # the light and shadow checks, as the draws make them
+                for name in dict.fromkeys(o.material.shader or shader for o in scene.objects):
+                    self._check_inputs(ctx, self._program(ctx, name, defines), name, light, shadow)
                 mode = self._visibility(ctx, visibility)
                 ctx.note("raster", "compute")
                 ctx.note("visibility", mode)

@@ -132,7 +132,7 @@ uint mre_depth_bits(MreTri t, ivec2 pixel) {
 void mre_vis_write(ivec2 pixel, uint depth, uint id) {
     uint i = uint(pixel.y) * uint(mre_size.x) + uint(pixel.x);
 #if MRE_VIS_MODE == 0
-    atomicMin(mre_vis64[i], packUint2x32(uvec2(id, depth)));
+    atomicMin(mre_vis64[i], (uint64_t(depth) << 32) | uint64_t(id));
 #elif MRE_VIS_MODE == 1
     if (mre_vis_pass == 0) {
         atomicMin(mre_vis[2u * i + 1u], depth);

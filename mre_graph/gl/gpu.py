@@ -45,7 +45,7 @@ class Program:
 
     def __contains__(self, name: str) -> bool:
         """Whether the driver kept the uniform (it drops unused ones)."""
-        return name in self.gl
+        return self.gl.get(name, None) is not None
 
     def release(self) -> None:
         self.gl.release()
@@ -227,8 +227,9 @@ class GPU:
             sample = value if isinstance(value, Sample) else Sample(value)
             sample.texture.gl.use(location=unit)
             self.sampler(sample.filter, sample.wrap).use(location=unit)
-            if name in program.gl:
-                program.gl[name].value = unit
+            member = program.gl.get(name, None)
+            if member is not None:
+                member.value = unit
 
     # -- passes and draws --------------------------------------------------------------------
     def run_pass(self, program: Program, targets: Sequence[Texture], textures: Mapping[str, Any],
@@ -424,9 +425,9 @@ def _stage_error(log: str, stages: dict) -> Exception:
 def set_uniforms(program, uniforms: Mapping[str, Any]) -> None:
     """Set uniforms by name; names the driver optimised away are skipped."""
     for name, value in uniforms.items():
-        if name not in program:
+        member = program.get(name, None)  # a dict lookup (``in`` scans every member)
+        if member is None:
             continue
-        member = program[name]
         if isinstance(value, np.ndarray):
             if value.shape == (4, 4) or value.shape == (3, 3):
                 value = value.T  # numpy is row-major, GLSL matrices column-major
