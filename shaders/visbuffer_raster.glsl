@@ -158,12 +158,22 @@ void mre_raster_pixel(MreTri t, ivec2 pixel) {
     if (depth != MRE_VIS_EMPTY) mre_vis_write(pixel, depth, t.id);
 }
 
-// Every pixel of the triangle's box, by one invocation (small triangles; the rare overflow).
+// Every pixel of the triangle's box, by one invocation (small triangles; the rare overflow): the
+// edge functions stepped exactly (integers in doubles), the depth plane stepped per pixel.
 void mre_raster_box(MreTri t) {
+    dvec3 step_x = dvec3(t.v[1].y - t.v[2].y, t.v[2].y - t.v[0].y, t.v[0].y - t.v[1].y) * MRE_SUBPIXEL;
+    dvec3 row = mre_edges(t, mre_sample(t.box.xy));
+    dvec3 step_y = dvec3(t.v[2].x - t.v[1].x, t.v[0].x - t.v[2].x, t.v[1].x - t.v[0].x) * MRE_SUBPIXEL;
     for (int y = t.box.y; y <= t.box.w; y++) {
+        dvec3 e = row;
         for (int x = t.box.x; x <= t.box.z; x++) {
-            mre_raster_pixel(t, ivec2(x, y));
+            if (mre_covered(t, e)) {
+                uint depth = mre_depth_bits(t, ivec2(x, y));
+                if (depth != MRE_VIS_EMPTY) mre_vis_write(ivec2(x, y), depth, t.id);
+            }
+            e += step_x;
         }
+        row += step_y;
     }
 }
 

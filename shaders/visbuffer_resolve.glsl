@@ -63,9 +63,9 @@ float mre_instance_float(uint instance, uint k) { return mre_instances[25u * ins
 
 // Perspective-correct barycentrics at a point of the window (pixels): the clip-space (x, y, w)
 // of the three vertices as columns, inverted once per pixel.
-vec3 mre_barycentrics(mat3 inverse_clip, vec2 window) {
-    vec3 b = inverse_clip * vec3(window / vec2(mre_size) * 2.0 - 1.0, 1.0);
-    return b / (b.x + b.y + b.z);
+vec3 mre_barycentrics(dmat3 inverse_clip, vec2 window) {
+    dvec3 b = inverse_clip * dvec3(dvec2(window) / dvec2(mre_size) * 2.0lf - 1.0lf, 1.0lf);
+    return vec3(b / (b.x + b.y + b.z));
 }
 
 void mre_material_main();
@@ -106,7 +106,7 @@ void main() {
         vec4 c = tP * p;
         clip[k] = c.xyw;
     }
-    mat3 inverse_clip = inverse(clip);
+    dmat3 inverse_clip = inverse(dmat3(clip));
     vec3 b = mre_barycentrics(inverse_clip, vec2(pixel) + 0.5);
     PosWV = b.x * view[0] + b.y * view[1] + b.z * view[2];
     NormWV = b.x * normal[0] + b.y * normal[1] + b.z * normal[2];

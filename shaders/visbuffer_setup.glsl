@@ -83,24 +83,43 @@ bool mre_small(MreTri t) {
 
 bool mre_finite(vec4 c) { return !any(isnan(c)) && !any(isinf(c)); }
 
-void main() {
-    uint local = (gl_WorkGroupID.y * gl_NumWorkGroups.x + gl_WorkGroupID.x) * 64u + gl_LocalInvocationID.x;
-    if (local >= mre_triangles * mre_instance_count) return;
-    uint instance = local / mre_triangles;
-    uint tri = local - instance * mre_triangles;
-    uint id = mre_id_base + local;
-    mat4 tW = mre_instance(instance);
+// Reserve room for a triangle's large parts (or, in the 32-bit scheme's second pass, learn
+// whether the first pass found none): false when they must be rasterised here.
+bool mre_reserve(uint large, uint id, out uint first) {
+    first = 0u;
+#if MRE_VIS_MODE == 1
+    if (mre_vis_pass == 1) return (mre_overflow[id / 32u] & (1u << (id % 32u))) == 0u;
+#endif
+    first = atomicAdd(mre_state[MRE_STATE_BIG], large);
+    if (first + large <= mre_big_capacity) return true;
+    // no room: they are rasterised here (slow, still right); the records reserved stay empty
+    for (uint k = first; k < min(first + large, mre_big_capacity); k++) {
+        mre_big[k * MRE_BIG_WORDS + MRE_BIG_BOX] = 1u;
+        mre_big[k * MRE_BIG_WORDS + MRE_BIG_BOX + 1u] = 1u;
+        mre_big[k * MRE_BIG_WORDS + MRE_BIG_BOX + 2u] = 0u;
+        mre_big[k * MRE_BIG_WORDS + MRE_BIG_BOX + 3u] = 0u;
+    }
+#if MRE_VIS_MODE == 1
+    atomicOr(mre_overflow[id / 32u], 1u << (id % 32u));
+#endif
+    return false;
+}
+
+bool mre_appending() {
+#if MRE_VIS_MODE == 1
+    return mre_vis_pass == 0;
+#else
+    return true;
+#endif
+}
+
+// A triangle crossing a clip plane: clipped to a polygon, fanned, each part rasterised or sent on.
+void mre_clipped(vec4 c0, vec4 c1, vec4 c2, uint crossed, dvec3 depth, uint id) {
     vec4 poly[9];
-    poly[0] = mre_clip_vertex(mre_indices[3u * tri], tW);
-    poly[1] = mre_clip_vertex(mre_indices[3u * tri + 1u], tW);
-    poly[2] = mre_clip_vertex(mre_indices[3u * tri + 2u], tW);
-    if (!mre_finite(poly[0]) || !mre_finite(poly[1]) || !mre_finite(poly[2])) return;
-    uint c0 = mre_outcode(poly[0]), c1 = mre_outcode(poly[1]), c2 = mre_outcode(poly[2]);
-    if ((c0 & c1 & c2) != 0u) return;  // wholly outside one plane
-    dvec3 depth;
-    if (!mre_depth_plane(poly[0], poly[1], poly[2], depth)) return;
+    poly[0] = c0;
+    poly[1] = c1;
+    poly[2] = c2;
     int n = 3;
-    uint crossed = c0 | c1 | c2;
     for (int k = 0; k < 6 && n >= 3; k++) {
         if ((crossed & (1u << uint(k))) == 0u) continue;
         vec4 kept[9];
@@ -115,45 +134,48 @@ void main() {
         for (int i = 0; i < m; i++) poly[i] = kept[i];
         n = m;
     }
-    // the fan (poly[0], poly[i], poly[i + 1]): how many of its triangles go to the tile stage
     uint large = 0u;
     for (int i = 1; i + 1 < n; i++) {
         MreTri t;
         if (mre_setup(poly[0], poly[i], poly[i + 1], depth, mre_cull, id, t) && !mre_small(t)) large++;
     }
-    uint first = 0u;
-    bool overflow = false;
-#if MRE_VIS_MODE == 1
-    bool append = mre_vis_pass == 0;
-#else
-    bool append = true;
-#endif
-    if (large > 0u && append) {
-        first = atomicAdd(mre_state[MRE_STATE_BIG], large);
-        overflow = first + large > mre_big_capacity;
-        if (overflow) {  // no room: rasterise them here (slow, still right); leave empty records
-            for (uint k = first; k < min(first + large, mre_big_capacity); k++) {
-                mre_big[k * MRE_BIG_WORDS + MRE_BIG_BOX] = 1u;
-                mre_big[k * MRE_BIG_WORDS + MRE_BIG_BOX + 1u] = 1u;
-                mre_big[k * MRE_BIG_WORDS + MRE_BIG_BOX + 2u] = 0u;
-                mre_big[k * MRE_BIG_WORDS + MRE_BIG_BOX + 3u] = 0u;
-            }
-#if MRE_VIS_MODE == 1
-            atomicOr(mre_overflow[id / 32u], 1u << (id % 32u));
-#endif
-        }
-    }
-#if MRE_VIS_MODE == 1
-    if (large > 0u && !append) overflow = (mre_overflow[id / 32u] & (1u << (id % 32u))) != 0u;
-#endif
-    uint next = first;
+    uint next = 0u;
+    bool sent = large > 0u && mre_reserve(large, id, next);
     for (int i = 1; i + 1 < n; i++) {
         MreTri t;
         if (!mre_setup(poly[0], poly[i], poly[i + 1], depth, mre_cull, id, t)) continue;
-        if (mre_small(t) || overflow) {
-            mre_raster_box(t);
-        } else if (append) {
-            mre_store_big(next++, t);
-        }
+        if (mre_small(t) || !sent) mre_raster_box(t);
+        else if (mre_appending()) mre_store_big(next++, t);
     }
+}
+
+void main() {
+    uint local = (gl_WorkGroupID.y * gl_NumWorkGroups.x + gl_WorkGroupID.x) * 64u + gl_LocalInvocationID.x;
+    if (local >= mre_triangles * mre_instance_count) return;
+    uint instance = local / mre_triangles;
+    uint tri = local - instance * mre_triangles;
+    uint id = mre_id_base + local;
+    mat4 tW = mre_instance(instance);
+    vec4 c0 = mre_clip_vertex(mre_indices[3u * tri], tW);
+    vec4 c1 = mre_clip_vertex(mre_indices[3u * tri + 1u], tW);
+    vec4 c2 = mre_clip_vertex(mre_indices[3u * tri + 2u], tW);
+    if (!mre_finite(c0) || !mre_finite(c1) || !mre_finite(c2)) return;
+    uint o0 = mre_outcode(c0), o1 = mre_outcode(c1), o2 = mre_outcode(c2);
+    if ((o0 & o1 & o2) != 0u) return;  // wholly outside one plane
+    dvec3 depth;
+    if (!mre_depth_plane(c0, c1, c2, depth)) return;
+    uint crossed = o0 | o1 | o2;
+    if (crossed != 0u) {
+        mre_clipped(c0, c1, c2, crossed, depth, id);
+        return;
+    }
+    MreTri t;  // the common case: inside the clip volume and guard band, one triangle
+    if (!mre_setup(c0, c1, c2, depth, mre_cull, id, t)) return;
+    if (mre_small(t)) {
+        mre_raster_box(t);
+        return;
+    }
+    uint first;
+    if (!mre_reserve(1u, id, first)) mre_raster_box(t);
+    else if (mre_appending()) mre_store_big(first, t);
 }

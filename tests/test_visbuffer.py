@@ -303,6 +303,15 @@ def test_coverage_matches_the_hardware_raster_on_a_dense_mesh(open_text, write_p
     size = (192, 128)
     hw, cp, scene, cam = both(open_text, objects, size=size, camera="position: [0.4, 0.9, 3.0], target: [0, 0, 0], fov: 45")
     assert_same_gbuffer(hw, cp, scene, cam, size)
+    # and against ray casting: at least as precise as the draws (barycentrics solved in double)
+    from raycast import gbuffer_reference
+    hit, pos, _ = gbuffer_reference(scene, cam, size)
+    errors = {}
+    for name, out in (("hardware", hw), ("compute", cp)):
+        on = hit & (out["position"][..., 3] == 1)
+        rel = np.linalg.norm(out["position"][..., :3] - pos, axis=-1)[on] / np.linalg.norm(pos, axis=-1)[on]
+        errors[name] = np.percentile(rel, 99)
+    assert errors["compute"] <= 2 * errors["hardware"] + 1e-7, errors
 
 
 def test_demo_scene_matches_the_hardware_raster(open_text):
@@ -432,6 +441,25 @@ def test_fragment_only_materials_fall_back_to_the_hardware_raster(open_text, tmp
     s.render()
     notes = s.stats.notes["front"]
     assert notes["raster"] == "hardware" and notes["raster_fallback"].startswith("Slope_MRT: ")
+
+
+def test_the_64_bit_path_is_valid_glsl():
+    """The atomic64 shaders cannot compile on devices without GL_NV_shader_atomic_int64 (llvmpipe):
+    glslang checks them (its GL front end knows 64-bit atomics from GLSL 4.50 on)."""
+    import shutil
+    import subprocess
+    validator = shutil.which("glslangValidator")
+    if validator is None:
+        pytest.skip("glslangValidator (apt-get install glslang-tools) is not installed")
+    from mre_graph.gl.passes import compute_stage_source
+    from mre_graph.gl.shaders import ShaderLibrary
+    from mre_graph.resources import resource_dir
+    library = ShaderLibrary([resource_dir("shaders")])
+    for name in ("visbuffer_setup.glsl", "visbuffer_tiles.glsl"):
+        text = compute_stage_source(library.load(name), {"MRE_VIS_MODE": 0}).text.replace("#version 430", "#version 450")
+        assert "atomicMin(mre_vis64" in text
+        result = subprocess.run([validator, "-G", "--auto-map-locations", "--stdin", "-S", "comp"], input=text, capture_output=True, text=True)
+        assert result.returncode == 0, result.stdout
 
 
 # -- the visibility paths -------------------------------------------------------------------------------
