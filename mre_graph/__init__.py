@@ -10,6 +10,7 @@ Typical use::
 """
 from .context import EvalContext
 from .errors import MreError, NodeError, PatchError, PinError, ShaderError
+from .gl.gpu import Indirect
 from .gl.sample import Sample
 from .node import API_VERSION, Node
 from .pins import Input, Output, register_type
@@ -17,7 +18,7 @@ from .pins import Input, Output, register_type
 __version__ = "0.1.0"
 
 __all__ = [
-    "API_VERSION", "EvalContext", "Input", "MreError", "Node", "NodeError", "Output", "PatchError",
+    "API_VERSION", "EvalContext", "Indirect", "Input", "MreError", "Node", "NodeError", "Output", "PatchError",
     "PinError", "Sample", "ShaderError", "register_type", "open_patch", "Session",
 ]
 

@@ -26,7 +26,7 @@ from .pins import Input, Output, PinSet
 if TYPE_CHECKING:
     from .context import EvalContext
 
-API_VERSION = "1.0"
+API_VERSION = "1.1"
 
 
 class Node:
