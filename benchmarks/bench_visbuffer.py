@@ -16,7 +16,7 @@ time without waiting for the GPU (what Python costs; on a fast GPU the node cann
 Scenes: the demo scene (PhongDirectional_MRT), a bumpy sphere of ~100k and of ~1M triangles.
 The whole ``patches/mre.yaml`` frame (every node dirty) is timed with each raster too.
 
-Accuracy (not timed): compute against hardware on the demo scene, the 100k mesh and a room of
+Accuracy (not timed; a report of its own, visbuffer-accuracy-*; ``--accuracy-only``): compute against hardware on the demo scene, the 100k mesh and a room of
 large triangles (camera inside a box, a point light): coverage mismatches (all must lie within
 1/32 px of a projected triangle edge), and on the other pixels the position, normal and colour
 differences.
@@ -212,12 +212,12 @@ def accuracy_rows(size, tmp: Path) -> list[list]:
         rel = (np.linalg.norm(hw["position"][..., :3].astype(np.float64) - cp["position"][..., :3], axis=-1)
                / np.maximum(np.linalg.norm(hw["position"][..., :3], axis=-1), 1e-30))
         near_edge = np.zeros(rel.shape, bool)  # pixels that took another surface: judged by distance
-        suspects = np.argwhere(on & (rel > 1e-4))
+        nrm = np.abs(hw["normal"][..., :3].astype(np.float64) - cp["normal"][..., :3]).max(axis=-1)
+        suspects = np.argwhere(on & ((rel > 1e-4) | (nrm > 1e-2)))
         if len(suspects):
             close = edge_distance(suspects, edges, size) <= EDGE
             near_edge[tuple(suspects[close].T)] = True
         keep = on & ~near_edge
-        nrm = np.abs(hw["normal"][..., :3].astype(np.float64) - cp["normal"][..., :3]).max(axis=-1)
         c_hw = hw["color"][..., :3].astype(np.float64)
         crel = np.abs(c_hw - cp["color"][..., :3]).max(axis=-1) / np.maximum(np.abs(c_hw).max(axis=-1), 1e-3)
         rows.append([name, f"{size[0]}x{size[1]}", int(on.sum()), len(mismatch), far, int(near_edge.sum()),
@@ -233,6 +233,7 @@ def main() -> None:
     ap.add_argument("--scenes", default="demo,100k,1m")
     ap.add_argument("--accuracy-size", default="640x360")
     ap.add_argument("--no-accuracy", action="store_true")
+    ap.add_argument("--accuracy-only", action="store_true", help="only the accuracy report")
     ap.add_argument("--out", default=str(HERE / "results"))
     args = ap.parse_args()
     gpu = get_gpu()
@@ -248,8 +249,15 @@ def main() -> None:
                   ["scene", "triangles", "size", "renderer", "median ms", "min ms", "CPU ms", "x hardware"])
     frame = Table(f"patches/mre.yaml, whole frame (every node dirty), median of {repeats}",
                   ["size", "raster", "visibility", "frame ms (sum of nodes)", "FillFront ms"])
+    info = machine_info(gpu)
+    info.update(visibility_paths=paths, raster_auto=choose_raster(gpu.renderer, gpu.version_code))
     with tempfile.TemporaryDirectory() as tmp:
         tmp = Path(tmp)
+        if not args.no_accuracy:
+            write_report(f"visbuffer-accuracy-{machine_tag(info)}", [accuracy_table(args.accuracy_size, tmp)],
+                         info, args.out)
+        if args.accuracy_only:
+            return
         for scene in args.scenes.split(","):
             for size in sizes:
                 hw = open_scene(scene, "hardware", size, tmp)
@@ -284,22 +292,20 @@ def main() -> None:
                         "x hardware: median over the hardware FillFront's median (below 1: faster)",
                         "CPU ms: the node's evaluation without waiting for the GPU; a GPU time near it means "
                         "the node is bound by Python's submission, not by the GPU"]
-        tables = [speed, frame]
-        if not args.no_accuracy:
-            acc_size = tuple(int(v) for v in args.accuracy_size.split("x"))
-            accuracy = Table("compute vs hardware raster (pixels both cover; 'other surface': pixels within 1/32 px "
-                             "of a triangle edge where the two took different triangles)",
-                             ["scene", "size", "pixels", "coverage mismatches", "of them off edges",
-                              "other surface", "position rel max", "normal max", "colour rel p99.9",
-                              "colour rel max", "colour within 1e-3"])
-            for row in accuracy_rows(acc_size, tmp):
-                accuracy.add(*row)
-            accuracy.notes.append("colour: Phong with specular powers up to 80, whose highlights follow the "
-                                  "normals' last float32 bits; position and normal maxima exclude 'other surface'")
-            tables.append(accuracy)
-    info = machine_info(gpu)
-    info.update(visibility_paths=paths, raster_auto=choose_raster(gpu.renderer, gpu.version_code))
-    write_report(f"visbuffer-{machine_tag(info)}", tables, info, args.out)
+    write_report(f"visbuffer-{machine_tag(info)}", [speed, frame], info, args.out)
+
+
+def accuracy_table(size_text: str, tmp: Path) -> Table:
+    size = tuple(int(v) for v in size_text.split("x"))
+    accuracy = Table("compute vs hardware raster (pixels both cover; 'other surface': pixels within 1/32 px of a "
+                     "triangle edge where the two took different triangles or faces)",
+                     ["scene", "size", "pixels", "coverage mismatches", "of them off edges", "other surface",
+                      "position rel max", "normal max", "colour rel p99.9", "colour rel max", "colour within 1e-3"])
+    for row in accuracy_rows(size, tmp):
+        accuracy.add(*row)
+    accuracy.notes.append("colour: Phong with specular powers up to 80, whose highlights follow the normals' last "
+                          "float32 bits; position, normal and colour columns exclude 'other surface'")
+    return accuracy
 
 
 if __name__ == "__main__":
