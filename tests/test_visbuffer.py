@@ -497,20 +497,23 @@ def test_overflowing_the_large_triangle_list_changes_nothing(open_text, monkeypa
         np.testing.assert_array_equal(full[name], tight[name])
 
 
-def test_visibility_pin_and_stats_line(mre, write_patch):
+def test_visibility_pin_and_stats_line(mre, write_patch, open_text):
     patch = write_patch(front_patch("- {primitive: box}", "compute", size=(32, 24), shader="Constant_MRT"))
     r = mre("render", patch, "-o", "out.png", "--stats")
     assert r.returncode == 0, r.stderr
     notes = json.loads(r.stdout.strip().splitlines()[-1])["notes"]["front"]
     assert notes["raster"] == "compute" and notes["visibility"] in ("atomic64", "two_pass")
-    r = mre("render", patch, "-o", "out.png", "--stats", "--set", "front.visibility=two_pass")
-    assert json.loads(r.stdout.strip().splitlines()[-1])["notes"]["front"]["visibility"] == "two_pass"
-    r = mre("render", patch, "-o", "out.png", "--set", "front.visibility=atomic64")
     from mre_graph.session import get_gpu
     if not get_gpu().has_int64_atomics:
+        r = mre("render", patch, "-o", "out.png", "--set", "front.visibility=atomic64")
         assert r.returncode == 1 and "GL_NV_shader_atomic_int64" in r.stderr and "visibility" in r.stderr
-    r = mre("render", patch, "-o", "out.png", "--stats", "--set", "front.raster=auto")
-    assert json.loads(r.stdout.strip().splitlines()[-1])["notes"]["front"]["raster"] in ("compute", "hardware")
+    s = open_text(front_patch("- {primitive: box}", "compute", size=(32, 24), shader="Constant_MRT"))
+    s.set("front.visibility", "two_pass")
+    s.render()
+    assert s.stats.notes["front"] == {"raster": "compute", "visibility": "two_pass"}
+    s.set("front.raster", "auto")
+    s.render()
+    assert s.stats.notes["front"]["raster"] == ("compute" if get_gpu().device.datacentre else "hardware")
 
 
 def test_empty_scene_tiny_images_and_unwanted_outputs(open_text):
