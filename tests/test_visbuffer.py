@@ -443,7 +443,7 @@ def test_fragment_only_materials_fall_back_to_the_hardware_raster(open_text, tmp
     assert notes["raster"] == "hardware" and notes["raster_fallback"].startswith("Slope_MRT: ")
 
 
-def test_the_64_bit_path_is_valid_glsl():
+def test_the_64_bit_path_is_valid_glsl(tmp_path):
     """The atomic64 shaders cannot compile on devices without GL_NV_shader_atomic_int64 (llvmpipe):
     glslang checks them (its GL front end knows 64-bit atomics from GLSL 4.50 on)."""
     import shutil
@@ -458,7 +458,7 @@ def test_the_64_bit_path_is_valid_glsl():
     for name in ("visbuffer_setup.glsl", "visbuffer_tiles.glsl"):
         text = compute_stage_source(library.load(name), {"MRE_VIS_MODE": 0}).text.replace("#version 430", "#version 450")
         assert "atomicMin(mre_vis64" in text
-        result = subprocess.run([validator, "-G", "--auto-map-locations", "--stdin", "-S", "comp"], input=text, capture_output=True, text=True)
+        result = subprocess.run([validator, "-G", "--auto-map-locations", "--stdin", "-S", "comp", "-o", str(tmp_path / "out.spv")], input=text, capture_output=True, text=True)
         assert result.returncode == 0, result.stdout
 
 
