@@ -129,12 +129,16 @@ vec4 mre_texture() { return textureGrad(tex0, TexCd, mre_dTexCd_dx, mre_dTexCd_d
 vec4 mre_texture() { return texture(tex0, TexCd); }
 #endif
 
+// colour as the RGBA16F target can hold it: NaN -> 0, beyond +-65504 clamped (not Inf), so
+// a material's NaN never reaches the passes after the front pass
+vec3 mre_storable(vec3 c) { return clamp(mix(vec3(0.0), c, equal(c, c)), -65504.0, 65504.0); }
+
 void mre_write(vec4 color) {
 #ifdef MRE_RESOLVE
     mre_resolve_write(color.rgb, PosWV, mre_safe_normalize(NormWV) * mre_facing(), GI);
 #else
 #ifdef MRE_LOC_COLOR
-    mre_out_color = vec4(color.rgb, 1.0);
+    mre_out_color = vec4(mre_storable(color.rgb), 1.0);
 #endif
 #ifdef MRE_LOC_POSITION
     mre_out_position = vec4(PosWV, 1.0);

@@ -234,8 +234,6 @@ def _grid(n: int, jitter: float, seed: int, z=0.0) -> MeshData:
 
 def _coverage(gpu, mesh: MeshData, transform: np.ndarray, view: np.ndarray, size, fov=90.0, cull="back",
               mode="count"):
-    from mre_graph.resources import resource_dir
-    gpu.shaders.add_path(resource_dir("shaders"))  # as a session does
     ctx = EvalContext.standalone(gpu, "fragment", size)
     try:
         obj = SceneObject(GPUMesh.upload(ctx, mesh), transform, Material(cull=cull))

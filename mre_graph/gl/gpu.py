@@ -8,7 +8,7 @@ from __future__ import annotations
 
 import itertools
 import math
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any, Literal, Mapping, Sequence
 
@@ -42,10 +42,15 @@ class Program:
     files: tuple[Path, ...]
     declared: frozenset[str]
     serial: int
+    members: dict[str, Any] = field(init=False, repr=False)  # active uniform name -> moderngl member
+
+    def __post_init__(self) -> None:
+        # looked up once: moderngl answers `name in program` by walking all its members
+        self.members = {name: self.gl[name] for name in self.gl}
 
     def __contains__(self, name: str) -> bool:
         """Whether the driver kept the uniform (it drops unused ones)."""
-        return self.gl.get(name, None) is not None
+        return name in self.members
 
     def release(self) -> None:
         self.gl.release()
@@ -100,7 +105,6 @@ class GPU:
         self.version = self.ctx.info.get("GL_VERSION", "?")
         self.version_code = self.ctx.version_code
         self.software = is_software(self.renderer)
-        self.shaders = ShaderLibrary()
         self._programs: dict[tuple, tuple[tuple, Program]] = {}
         self._samplers: dict[tuple, moderngl.Sampler] = {}
         self._fullscreen: dict[int, moderngl.VertexArray] = {}
@@ -135,15 +139,16 @@ class GPU:
         self.ctx.finish()
 
     # -- programs -------------------------------------------------------------------------
-    def program(self, vertex: str | Path | None = None, fragment: str | Path | None = None,
+    def program(self, library: ShaderLibrary, vertex: str | Path | None = None, fragment: str | Path | None = None,
                 geometry: str | Path | None = None, defines: Mapping[str, Any] | None = None,
                 base: Path | None = None) -> Program:
-        """A cached draw program from shader files (one file may serve several stages: each is
-        compiled with ``MRE_VERTEX``, ``MRE_FRAGMENT`` or ``MRE_GEOMETRY`` defined); recompiled
-        when a file changes."""
+        """A cached draw program from shader files found on ``library``'s path (one file may serve
+        several stages: each is compiled with ``MRE_VERTEX``, ``MRE_FRAGMENT`` or ``MRE_GEOMETRY``
+        defined); recompiled when a file changes. Programs are cached by the files they came from,
+        so sessions with different shader paths share what they have in common."""
         defines = dict(defines or {})
         stages = {"vertex": vertex, "fragment": fragment, "geometry": geometry}
-        sources = {k: self.shaders.load(v, base) for k, v in stages.items() if v is not None}
+        sources = {k: library.load(v, base) for k, v in stages.items() if v is not None}
         key = ("draw", tuple((k, tuple(s.files)) for k, s in sources.items()), tuple(sorted(defines.items())))
         stamps = tuple(s.loaded_stamps for s in sources.values())
 
@@ -157,10 +162,10 @@ class GPU:
             return Program(gl, _files(sources.values()), declared, next(_serials))
         return self._cached(key, stamps, build)
 
-    def pass_program(self, shader: str | Path, formats: Sequence[Format], defines: Mapping[str, Any] | None,
-                     base: Path | None, mode: str) -> Program:
+    def pass_program(self, library: ShaderLibrary, shader: str | Path, formats: Sequence[Format],
+                     defines: Mapping[str, Any] | None, base: Path | None, mode: str) -> Program:
         """A full-screen pass (see :mod:`.passes`) compiled as a compute or a fragment shader."""
-        source = self.shaders.load(shader, base)
+        source = library.load(shader, base)
         defines = dict(defines or {})
         key = ("pass", mode, tuple(source.files), tuple(f.name for f in formats), tuple(sorted(defines.items())))
 
@@ -178,13 +183,13 @@ class GPU:
             return Program(gl, _files([source]), text.declared_uniforms(), next(_serials))
         return self._cached(key, source.loaded_stamps, build)
 
-    def compute_program(self, shader: str | Path, defines: Mapping[str, Any] | None = None,
+    def compute_program(self, library: ShaderLibrary, shader: str | Path, defines: Mapping[str, Any] | None = None,
                         base: Path | None = None) -> Program:
-        """A cached general compute program from one shader file (see
+        """A cached general compute program from one shader file found on ``library``'s path (see
         :func:`.passes.compute_stage_source`); recompiled when a file changes."""
         if self.version_code < 430:
             raise MreError(f"compute shaders need OpenGL 4.3; this context is {self.version}", code="device-limit")
-        source = self.shaders.load(shader, base)
+        source = library.load(shader, base)
         defines = dict(defines or {})
         key = ("compute", tuple(source.files), tuple(sorted(defines.items())))
 
@@ -227,7 +232,7 @@ class GPU:
             sample = value if isinstance(value, Sample) else Sample(value)
             sample.texture.gl.use(location=unit)
             self.sampler(sample.filter, sample.wrap).use(location=unit)
-            member = program.gl.get(name, None)
+            member = program.members.get(name)
             if member is not None:
                 member.value = unit
 
@@ -248,8 +253,8 @@ class GPU:
                 f"(declared: {', '.join(sorted(n for n in program.declared if not n.startswith('mre_'))) or 'none'})",
                 code="undeclared-uniform"))
         self.bind(program, textures)
-        set_uniforms(program.gl, uniforms)
-        set_uniforms(program.gl, {"mre_size": size})
+        set_uniforms(program, uniforms)
+        set_uniforms(program, {"mre_size": size})
         if mode == "compute":
             for i, tex in enumerate(targets):
                 tex.gl.bind_to_image(i, read=False, write=True)
@@ -294,7 +299,7 @@ class GPU:
             read, write = _IMAGE_ACCESS[access]
             texture.gl.bind_to_image(binding, read=read, write=write)
         self.bind(program, textures)
-        set_uniforms(program.gl, uniforms)
+        set_uniforms(program, uniforms)
         if isinstance(groups, Indirect):
             program.gl.run_indirect(groups.buffer, groups.offset)
         else:
@@ -316,7 +321,7 @@ class GPU:
         (material shaders share one uniform set and use what they need)."""
         target.fbo.use()
         self.bind(program, textures)
-        set_uniforms(program.gl, uniforms)
+        set_uniforms(program, uniforms)
         if depth_test:
             self.ctx.enable(moderngl.DEPTH_TEST)
             self.ctx.depth_func = "<"
@@ -422,10 +427,11 @@ def _stage_error(log: str, stages: dict) -> Exception:
     return first.error(log, "program")
 
 
-def set_uniforms(program, uniforms: Mapping[str, Any]) -> None:
+def set_uniforms(program: Program, uniforms: Mapping[str, Any]) -> None:
     """Set uniforms by name; names the driver optimised away are skipped."""
+    members = program.members
     for name, value in uniforms.items():
-        member = program.get(name, None)  # a dict lookup (``in`` scans every member)
+        member = members.get(name)
         if member is None:
             continue
         if isinstance(value, np.ndarray):
