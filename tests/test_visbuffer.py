@@ -365,7 +365,8 @@ def test_every_builtin_material_with_instances_and_shadows(open_text, kind):
 @pytest.mark.parametrize("tex", [dict(scale=(1, 1), offset=(0, 0)), dict(scale=(3, 2), offset=(0.25, 0.5))])
 def test_textured_materials_match(open_text, tmp_path, tex):
     """mre_texture() with textureGrad and the quad's derivatives: the same texels and mip levels
-    as the draws (colours within 1e-3 away from texel and triangle edges)."""
+    as the draws (on llvmpipe every pixel within 5e-4; the bound leaves room for another
+    GPU's implicit LOD: 99 % within 1e-3, 99.9 % within 0.02)."""
     from PIL import Image
     rng = np.random.default_rng(3)
     Image.fromarray((rng.random((64, 64, 3)) * 255).astype(np.uint8)).save(tmp_path / "noise.png")
@@ -378,8 +379,8 @@ def test_textured_materials_match(open_text, tmp_path, tex):
                               camera="position: [2.5, 2.5, 3.5], target: [0, 0, 0], fov: 50")
     on = (hw["position"][..., 3] == 1) & (cp["position"][..., 3] == 1)
     crel = np.abs(hw["color"][..., :3] - cp["color"][..., :3]).max(axis=-1)
-    assert np.mean(crel[on] <= 1e-3) > 0.97, np.mean(crel[on] <= 1e-3)  # trilinear: neighbours, LOD rounding
-    assert np.percentile(crel[on], 99.5) < 0.05
+    assert np.mean(crel[on] <= 1e-3) > 0.99, np.mean(crel[on] <= 1e-3)
+    assert np.percentile(crel[on], 99.9) < 0.02
 
 
 def test_double_sided_back_faces_and_front_culling(open_text):
