@@ -108,11 +108,14 @@ class FillFront(Node):
         chosen = self._raster(ctx, raster)
         if chosen == "compute":
             resolve_defines = dict(defines, MRE_RESOLVE=1, MRE_FRAGMENT=1, MRE_POSITION_FORMAT=position_format)
-            failure = self._resolve_failure(ctx, scene, shader, resolve_defines, forced=raster == "compute")
+            forced = raster == "compute"
+            failure = self._resolve_failure(ctx, scene, shader, resolve_defines, forced)
+            mode = self._visibility(ctx, visibility)
+            if failure is None:
+                mode, failure = self._raster_programs(ctx, mode, auto_mode=visibility == "auto", forced=forced)
             if failure is None:
                 for name in dict.fromkeys(o.material.shader or shader for o in scene.objects):
                     self._check_inputs(ctx, self._program(ctx, name, defines), name, light, shadow)
-                mode = self._visibility(ctx, visibility)
                 ctx.note("raster", "compute")
                 ctx.note("visibility", mode)
                 return self._compute(ctx, scene, camera, targets, common["tV"], common["tP"], background, mode,
@@ -155,6 +158,22 @@ class FillFront(Node):
         if visibility == "auto":
             return "atomic64" if has64 else "two_pass"
         return visibility
+
+    @staticmethod
+    def _raster_programs(ctx, mode: str, auto_mode: bool, forced: bool) -> tuple[str, str | None]:
+        """Compile the raster stages for a visibility path: (the path, why none compiles or None).
+        Under ``visibility: auto`` a 64-bit path that does not compile falls back to two passes;
+        under ``raster: auto`` a raster that does not compile falls back to the draws."""
+        try:
+            visbuffer.compile_raster(ctx, mode)
+            return mode, None
+        except ShaderError as exc:
+            if auto_mode and mode == "atomic64":
+                ctx.note("visibility_fallback", f"atomic64: {exc.diagnostics[0].message}")
+                return FillFront._raster_programs(ctx, "two_pass", False, forced)
+            if forced:
+                raise
+            return mode, f"{mode} raster: {exc.diagnostics[0].message}"
 
     @staticmethod
     def _resolve_failure(ctx, scene, default: str, defines: dict, forced: bool) -> str | None:

@@ -528,3 +528,20 @@ def test_empty_scene_tiny_images_and_unwanted_outputs(open_text):
     s = open_text(front_patch("- {primitive: box}", "compute", size=(16, 16)))
     s.render("color")
     assert s.stats.texture_bytes["live"] == 16 * 16 * 8  # colour only
+
+
+def test_a_visibility_path_that_does_not_compile_falls_back(open_text, gpu, monkeypatch):
+    """visibility: auto on a device that claims 64-bit atomics but cannot compile them (llvmpipe
+    told it has them): two passes, and the stats say why; forced atomic64 is the compile error."""
+    if gpu.has_int64_atomics:
+        pytest.skip("the device compiles the 64-bit path")
+    from mre_graph.gl.gpu import DeviceInfo
+    monkeypatch.setattr(DeviceInfo, "has_int64_atomics", property(lambda self: True))
+    s = open_text(front_patch("- {primitive: box}", "compute", size=(16, 16), shader="Constant_MRT"))
+    out = s.render()
+    notes = s.stats.notes["front"]
+    assert notes["visibility"] == "two_pass" and "atomic64" in notes["visibility_fallback"]
+    assert (out["position"][..., 3] == 1).any()
+    s.set("front.visibility", "atomic64")
+    with pytest.raises(ShaderError, match="visbuffer_setup.glsl"):
+        s.render()

@@ -102,6 +102,17 @@ class UniformDelta:
 _UNSET = object()
 
 
+RASTER_STAGES = ("visbuffer_clear.glsl", "visbuffer_setup.glsl", "visbuffer_scan.glsl", "visbuffer_tiles.glsl",
+                 "visbuffer_classify.glsl", "visbuffer_objects.glsl")
+MODE_STAGES = ("visbuffer_setup.glsl", "visbuffer_tiles.glsl")  # compiled per visibility path
+
+
+def compile_raster(ctx: "EvalContext", mode: Visibility) -> None:
+    """Compile every raster stage for a visibility path (raises the first compile error)."""
+    for shader in RASTER_STAGES:
+        ctx.compute_program(shader, {"MRE_VIS_MODE": VIS_MODES[mode]} if shader in MODE_STAGES else None)
+
+
 def groups_for(count: int, local: int) -> tuple[int, int]:
     """Work groups for ``count`` invocations of ``local`` each, laid out as (x <= 32768, y) rows."""
     n = max(0, math.ceil(count / local))
