@@ -144,6 +144,18 @@ def goals(results: list[dict]) -> str:
         if absolute:
             lines.append(f"| {row['type']} <= {absolute} ms at 1080p | {machine_name(m)} | {row['ms (median)']:.3g} ms | "
                          f"{verdict(row['ms (median)'], absolute)} |")
+    for m, row in rows(results, "visbuffer", "FillFront raster"):
+        gpu = "llvmpipe" not in str(m.get("gl_renderer", ""))
+        if row["renderer"].startswith("FillFront raster: compute") and row["size"] == "1920x1080" \
+                and row["scene"] in ("demo", "100k"):
+            speedup = 1 / row["x hardware"]
+            what = f"compute FillFront >= 3x faster than hardware ({row['scene']}, 1080p, {row['renderer'][27:-1]})"
+            lines.append(f"| {what} | {machine_name(m)} | {speedup:.2f}x | "
+                         f"{verdict(speedup, 3.0, higher_is_better=True) if gpu else 'no goal on CPU (auto keeps hardware)'} |")
+    for m, row in rows(results, "visbuffer", "whole frame"):
+        if row["raster"] == "compute" and "llvmpipe" not in str(m.get("gl_renderer", "")):
+            lines.append(f"| patches/mre.yaml frame < 2 ms at {row['size']} (compute raster) | {machine_name(m)} | "
+                         f"{row['frame ms (sum of nodes)']:.3g} ms | {verdict(row['frame ms (sum of nodes)'], 2.0)} |")
     return "\n".join(lines) + "\n"
 
 

@@ -14,7 +14,7 @@ software=$(python3 -c "from mre_graph.session import get_gpu; print(int(get_gpu(
 if [ "${MRE_BENCH_TESTS:-0}" = 1 ]; then
     timeout "${MRE_BENCH_LIMIT:-600}" python3 -m pytest -q -p no:cacheprovider --tb=short tests/test_passes.py tests/test_blur.py \
         tests/test_fill_front.py tests/test_vsm.py tests/test_ssao.py tests/test_engine.py tests/test_glare.py \
-        tests/test_luminance.py tests/test_tonemap.py tests/test_fxaa.py tests/test_dof.py tests/test_fog.py \
+        tests/test_luminance.py tests/test_tonemap.py tests/test_fxaa.py tests/test_dof.py tests/test_fog.py tests/test_visbuffer.py \
         > "$out/pytest.txt" 2>&1
     tail -3 "$out/pytest.txt"
 fi
@@ -27,7 +27,7 @@ if [ "$software" = 1 ]; then
         "vsm --sizes 256,512,1024,2048 --radii 0,2,4 --repeats 2 --face-sizes 256,512"
         "ssao --repeats 2 --rays 256" "dof --repeats 2 --ref-samples 256" "glare --repeats 2"
         "luminance --sizes 640x360,1920x1080 --repeats 5" "fxaa --repeats 2" "fog --repeats 5"
-        "tonemap --repeats 5" "peers"
+        "tonemap --repeats 5" "peers" "visbuffer --sizes 1920x1080 --scenes demo,100k --repeats 2"
     )
     limit=240
 else
