@@ -38,6 +38,7 @@ from __future__ import annotations
 import argparse
 import itertools
 import math
+import os
 import sys
 import tempfile
 import time
@@ -224,16 +225,19 @@ def panda_frames(worker: PandaWorker, filters: dict[str, tuple[str, dict]], repe
                  rounds: int = 2) -> dict[str, Samples]:
     """Panda's frame time per filter configuration, in ``rounds`` interleaved blocks."""
     times = {name: Samples() for name in filters}
-    per_round = max(1, math.ceil(repeats / rounds))
-    for _ in range(rounds):
+    for r in range(rounds):
+        count = repeats // rounds + (r < repeats % rounds)
         for name, (kind, params) in filters.items():
-            reply = worker.request("time", filter=kind, params=params, repeats=per_round, warmup=1)
+            if not count:
+                continue
+            reply = worker.request("time", filter=kind, params=params, repeats=count, warmup=1)
             times[name].values += reply["gpu" if gpu_timing else "wall"]
     return times
 
 
-def difference(a: Samples, b: Samples) -> float:
-    return a.median - b.median
+def difference(a: Samples, b: Samples) -> tuple[float, float]:
+    """What a filter adds to a frame: the difference of the medians and of the fastest frames."""
+    return a.median - b.median, a.min - b.min
 
 
 # -- the run -----------------------------------------------------------------------------------
@@ -264,7 +268,7 @@ def main() -> None:
     args = ap.parse_args()
     size = parse_size(args.size)
     timing_sizes = [parse_size(s) for s in args.timing_sizes.split(",") if s]
-    started = time.perf_counter()
+    started, load_at_start = time.perf_counter(), os.getloadavg()[0]
     with tempfile.TemporaryDirectory() as tmp:
         tmp = Path(tmp)
         session, hit, truth = prepare("demo", size, args.rays)
@@ -275,6 +279,7 @@ def main() -> None:
         peer = export_scene(session.value("scene/objects.scene")[0], camera, scene_file, SUN)
         grid = mre_ssao_grid(session, hit, truth, args.repeats)
         report = Report(size, timing_sizes, args, peer.triangles, session.gpu.timer_kind)
+        report.mre_renderer = session.gpu.renderer
         report.mre_grid = grid
         report.notes_ao.append(world_radius_in_panda_units(session, hit, camera))
         run_panda(report, scene_file, hit, truth, tmp, nvidia)
@@ -296,6 +301,7 @@ def main() -> None:
             except PeerUnavailable as exc:
                 report.pyrender[s] = str(exc)
     report.elapsed = time.perf_counter() - started
+    report.load = (load_at_start, os.getloadavg()[0])
     name = f"peers-{machine_tag(info)}"
     write_report(name, report.tables(), info, args.out)
     report.plot(Path(args.out) / f"{name}.png")
@@ -336,6 +342,8 @@ def panda_at_size(report: "Report", worker: PandaWorker, s, hit, truth, tmp: Pat
         worker.request("coverage", out=str(cover))
         report.coverage_mismatch = int((np.load(cover).astype(bool) != hit).sum())
         search = PandaSearch(worker, hit, truth, tmp)
+        if (search.image(PANDA_DEFAULTS)[hit] == 1.0).all():
+            raise PeerUnavailable("Panda3D's AO filter left the frame unchanged (its Cg shaders did not run)")
         report.panda_best = search.run()
         report.panda_default = search.scored[setting_key(PANDA_DEFAULTS)]
         report.panda_scored = search.scored
@@ -349,8 +357,8 @@ class Report:
     """What the run measured, and its tables."""
 
     def __init__(self, size, timing_sizes, args, triangles: int, timer_kind: str):
-        self.size, self.timing_sizes, self.args, self.triangles, self.timer_kind = size, timing_sizes, args, triangles, \
-            timer_kind
+        self.size, self.timing_sizes, self.args = size, timing_sizes, args
+        self.triangles, self.timer_kind = triangles, timer_kind
         self.mre_grid: list[dict] = []
         self.front: dict = {}
         self.ssao_at: dict = {}
@@ -366,18 +374,21 @@ class Report:
         self.notes_panda: list[str] = []
         self.hit = self.truth_image = self.panda_image = None
         self.mre_images: dict[str, np.ndarray] = {}
+        self.mre_renderer = "?"
+        self.load = (float("nan"), float("nan"))
         self.elapsed = 0.0
 
-    def panda_ao_cost(self, s) -> float | None:
+    def panda_ao_cost(self, s) -> tuple[float, float] | None:
         frames = self.panda_frames.get(s)
         return difference(frames["ao_best"], frames["none"]) if frames else None
 
     def matched_row(self) -> dict | None:
-        """The most accurate MRE configuration whose SSAO median is not above Panda's AO cost."""
+        """The most accurate MRE configuration not slower than Panda's AO, both by their fastest repeat
+        (the least disturbed where other work shares the machine, as bench_ssao.py's fronts)."""
         cost = self.panda_ao_cost(self.size)
         if cost is None:
             return None
-        fits = [r for r in self.mre_grid if r["times"].median <= cost]
+        fits = [r for r in self.mre_grid if r["times"].min <= cost[1]]
         return min(fits, key=lambda r: r["scores"]["balanced"]) if fits else None
 
     # -- tables ------------------------------------------------------------------------------
@@ -409,14 +420,18 @@ class Report:
                 table.add(f"{s[0]}x{s[1]}", f"pyrender: skipped ({py})", "-", "-", "-", "-", "-")
         if self.panda_problem:
             self._panda_missing_row(table, "frame")
+        table.notes.append(self.renderers_note())
         table.notes.append("MRE rows are the FillFront node as the scheduler times it (PhongDirectional_MRT); "
                            "pyrender's render() always includes its read-back (colour: 4x MSAA resolve, then colour "
                            "and depth read back; depth only: depth read back), timed by wall clock in its own "
                            "process and EGL context; pyrender shades with its metallic-roughness shader")
-        py = next((v for v in self.pyrender.values() if isinstance(v, dict)), None)
-        if py:
-            table.notes.append(f"pyrender GL renderer: {py['renderer']}")
         return table
+
+    def renderers_note(self) -> str:
+        py = next((v for v in self.pyrender.values() if isinstance(v, dict)), None)
+        panda = self.panda_info.get("renderer") if self.panda_info else None
+        return (f"GL renderers: MRE {self.mre_renderer} (EGL); pyrender {py['renderer'] if py else '-'} (EGL); "
+                f"Panda3D {panda or '-'} (GLX on Xvfb, {self.panda_info.get('window', '-')} window)")
 
     def _score_cells(self, s: dict) -> list:
         return [s["occ_bias"], s["occ_rmse"], s["open_bias"], s["open_rmse"], s["balanced"], s["rmse"]]
@@ -425,37 +440,39 @@ class Report:
         w, h = self.size
         table = Table(f"Ambient occlusion at {w}x{h} against ray-traced AO ({self.args.rays} rays a pixel, radius "
                       f"{RADIUS} world units, cosine-weighted)",
-                      ["renderer", "setting", "ms (median)", "occluded bias", "occluded RMSE", "open bias",
+                      ["renderer", "setting", "ms (median)", "ms (min)", "occluded bias", "occluded RMSE", "open bias",
                        "open RMSE", "balanced", "RMSE"])
         cost = self.panda_ao_cost(self.size)
         if self.panda_best:
             frames = self.panda_frames[self.size]
             table.add("Panda3D CommonFilters AO, defaults", _panda_label(self.panda_default[0]),
-                      difference(frames["ao_default"], frames["none"]), *self._score_cells(self.panda_default[1]))
-            table.add("Panda3D CommonFilters AO, best setting found", _panda_label(self.panda_best[0]), cost,
+                      *difference(frames["ao_default"], frames["none"]), *self._score_cells(self.panda_default[1]))
+            table.add("Panda3D CommonFilters AO, best setting found", _panda_label(self.panda_best[0]), *cost,
                       *self._score_cells(self.panda_best[1]))
         else:
             self._panda_missing_row(table, "AO")
         default = next(r for r in self.mre_grid if r["default"])
-        table.add("MRE SSAO, defaults", _mre_label(default["pins"]), default["times"].median,
+        table.add("MRE SSAO, defaults", _mre_label(default["pins"]), default["times"].median, default["times"].min,
                   *self._score_cells(default["scores"]))
         matched = self.matched_row()
         if matched:
-            table.add("MRE SSAO at matched time (most accurate not slower than Panda's AO)", _mre_label(matched["pins"]),
-                      matched["times"].median, *self._score_cells(matched["scores"]))
+            table.add("MRE SSAO at matched time (most accurate not slower than Panda's AO)",
+                      _mre_label(matched["pins"]),
+                      matched["times"].median, matched["times"].min, *self._score_cells(matched["scores"]))
         elif cost is not None:
-            table.add("MRE SSAO at matched time: no configuration as fast as Panda's AO", "-", cost, *["-"] * 6)
+            table.add("MRE SSAO at matched time: no configuration as fast as Panda's AO", "-", *cost, *["-"] * 6)
         best = min(self.mre_grid, key=lambda r: r["scores"]["balanced"])
         table.add("MRE SSAO, most accurate of the grid", _mre_label(best["pins"]), best["times"].median,
-                  *self._score_cells(best["scores"]))
+                  best["times"].min, *self._score_cells(best["scores"]))
         occluded = int((self.truth_image[self.hit] < OCCLUDED).sum())
         table.notes += [
             f"scored on the {int(self.hit.sum())} pixels MRE's FillFront covers ({occluded} occluded: ray-traced AO < "
             f"{OCCLUDED}); balanced = sqrt((occluded RMSE^2 + open RMSE^2) / 2), the measure every choice here is made "
             "on",
-            f"ms: Panda3D's AO cost is its frame with the filter minus without ({self.panda_timing}, median of "
-            f"{self.args.repeats}); MRE's is the SSAO node ({self.timer_kind}, median of {self.args.repeats}, round "
-            "robin over bench_ssao.py's grid); neither includes the front pass",
+            f"ms: Panda3D's AO cost is its frame with the filter minus without ({self.panda_timing}; medians and "
+            f"fastest frames of {self.args.repeats}); MRE's is the SSAO node ({self.timer_kind}, {self.args.repeats} "
+            "repeats, round robin over bench_ssao.py's grid); neither includes the front pass; matched time compares "
+            "the fastest repeats (the least disturbed where other work shares the machine)",
             "Panda3D's frame is read back in 8 bits (its AO factor quantised to 1/255); drawn white and unlit through "
             "the shader generator, whose normal bitplane the filter reads; its drawn pixels differ from FillFront's in "
             f"{self.coverage_mismatch} pixels (same camera: y-up turned z-up on scene and camera alike, same vertical "
@@ -474,11 +491,12 @@ class Report:
             frames = self.panda_frames.get(s)
             label = f"{s[0]}x{s[1]}"
             if frames:
-                for name, what in (("none", "Panda3D frame, no filter"), ("ao_best", "Panda3D frame, AO (best setting)"),
+                for name, what in (("none", "Panda3D frame, no filter"),
+                                   ("ao_best", "Panda3D frame, AO (best setting)"),
                                    ("ao_default", "Panda3D frame, AO (defaults)")):
                     table.add(label, what, frames[name].median, frames[name].min, self.panda_timing)
                 table.add(label, "Panda3D AO cost (best setting): the difference",
-                          difference(frames["ao_best"], frames["none"]), "-", self.panda_timing)
+                          *difference(frames["ao_best"], frames["none"]), self.panda_timing)
             ssao = self.ssao_at.get(s) or [next(r for r in self.mre_grid if r["default"])["times"]] + \
                 ([matched["times"]] if matched else [])
             table.add(label, "MRE SSAO, defaults", ssao[0].median, ssao[0].min, self.timer_kind)
@@ -501,7 +519,7 @@ class Report:
                 table.add(label, "Panda3D frame, bloom (defaults: medium, quarter resolution)", frames["bloom"].median,
                           frames["bloom"].min, self.panda_timing)
                 table.add(label, "Panda3D bloom cost: frame with bloom minus without",
-                          difference(frames["bloom"], frames["none"]), "-", self.panda_timing)
+                          *difference(frames["bloom"], frames["none"]), self.panda_timing)
             f = self.front[s]
             table.add(label, "MRE Glare, defaults (bloom + 4 streaks, quarter resolution)", f["glare"].median,
                       f["glare"].min, self.timer_kind)
@@ -531,7 +549,8 @@ class Report:
             f"Panda3D GL: {self.panda_info.get('renderer', '?')} {self.panda_info.get('version', '')} "
             f"({self.panda_info.get('window', '?')} window on Xvfb, GLX)" if self.panda_info else
             f"Panda3D: {self.panda_problem}",
-            f"the whole run took {self.elapsed:.0f} s",
+            f"the whole run took {self.elapsed:.0f} s; load average {self.load[0]:.1f} at its start and "
+            f"{self.load[1]:.1f} at its end on {os.cpu_count()} cores (other work on the machine moves medians)",
         ] + self.notes_panda
         if self.panda_info and is_software(self.panda_info.get("renderer", "")) and self.timer_kind == "gpu-query":
             table.notes.append("Panda3D ran on a software renderer while MRE ran on the GPU: its times are not "
@@ -551,7 +570,8 @@ class Report:
             panels.append((f"Panda3D AO, best setting ({self.panda_best[1]['balanced']:.3f})", self.panda_image))
         matched = self.matched_row()
         if matched:
-            panels.append((f"MRE SSAO at matched time ({matched['scores']['balanced']:.3f})", self.mre_images["matched"]))
+            panels.append((f"MRE SSAO at matched time ({matched['scores']['balanced']:.3f})",
+                           self.mre_images["matched"]))
         default = next(r for r in self.mre_grid if r["default"])
         panels.append((f"MRE SSAO defaults ({default['scores']['balanced']:.3f})", self.mre_images["defaults"]))
         rows = math.ceil(len(panels) / 2)
@@ -579,7 +599,8 @@ def _panda_label(s: dict) -> str:
 def _mre_label(pins: dict) -> str:
     counts = (pins["samples"], pins["sample_steps"]) if pins["technique"] == "hemisphere" else \
         (pins["directions"], pins["steps"])
-    return f"{pins['technique']} {counts[0]} x {counts[1]}, {pins['resolution']}, {'blur' if pins['blur'] else 'no blur'}"
+    blur = "blur" if pins["blur"] else "no blur"
+    return f"{pins['technique']} {counts[0]} x {counts[1]}, {pins['resolution']}, {blur}"
 
 
 if __name__ == "__main__":

@@ -47,6 +47,9 @@ def open_base(width: int, height: int):
     base = ShowBase(windowType="none")
     for kind in ("offscreen", "onscreen"):
         if base.openDefaultWindow(type=kind, size=(width, height)):
+            pipe = base.pipe.getType().getName()
+            if pipe != "glxGraphicsPipe":  # no X display: Panda3D falls back to EGL, where Cg does not compile
+                raise RuntimeError(f"Panda3D opened {pipe}, not GLX: its Cg filters need an X display")
             return base, kind
     raise RuntimeError("Panda3D could not open an offscreen buffer or a window on this display")
 

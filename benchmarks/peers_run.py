@@ -65,7 +65,7 @@ class PandaWorker:
     """peers_panda.py in a subprocess: one JSON command a line, one JSON reply a line."""
 
     def __init__(self, scene_file: Path, size: tuple[int, int], display: str, nvidia: bool, timeout: float = 120):
-        reason = missing("panda3d")
+        reason = missing("panda3d") or missing("OpenGL")  # PyOpenGL (pyrender's) for glFinish and timer queries
         if reason:
             raise PeerUnavailable(reason)
         self.timeout = timeout
