@@ -90,6 +90,9 @@ class MreError(Exception):
     def codes(self) -> list[str]:
         return [d.code for d in self.diagnostics]
 
+    def __reduce__(self):  # pickled whole (diagnostics and type), as worker processes send it back
+        return (type(self), tuple(self.diagnostics))
+
 
 class PatchError(MreError):
     """A patch (or module) failed to load or validate; holds all problems found."""

@@ -32,12 +32,14 @@ class Plan:
 
 
 def make_plan(graph: Graph, requested: tuple[str, ...]) -> Plan:
+    """The plan for the patch outputs named in ``requested`` (or ``NODE.PIN``: any node's output)."""
     outs = {}
     for name in requested:
-        if name not in graph.outputs:
+        target = graph.outputs.get(name) or _node_output(graph, name)
+        if target is None:
             raise MreError(f"the patch has no output '{name}' (outputs: {', '.join(graph.outputs)})",
                            code="unknown-output")
-        outs[name] = graph.outputs[name]
+        outs[name] = target
     sinks = {nid for nid, _ in outs.values()}
     demand = set(sinks)
     for nid in sinks:
@@ -70,3 +72,11 @@ def make_plan(graph: Graph, requested: tuple[str, ...]) -> Plan:
               for nid in order}
     return Plan(order, inputs, lazy, delayed, {k: frozenset(v) for k, v in wanted.items()}, readers,
                 frozenset(held), frozenset(volatile), outs, linked)
+
+
+def _node_output(graph: Graph, name: str) -> tuple[str, str] | None:
+    """A request for any node's output written ``NODE.PIN`` (a module's inner nodes as
+    ``instance/inner.pin``): how the sequence renderer asks for what feeds a node."""
+    node, dot, pin = name.rpartition(".")
+    g = graph.nodes.get(node) if dot else None
+    return (node, pin) if g is not None and pin in g.cls.pins.outputs else None

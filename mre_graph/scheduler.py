@@ -172,6 +172,48 @@ class Scheduler:
                 raise MreError(f"no node '{nid}' in the patch", code="unknown-node")
             self.states[nid].edited = True
 
+    def set_delayed(self, node_id: str, spread: list | None) -> None:
+        """What a node with delayed inputs (FrameDelay) outputs on the next frame: ``spread`` is
+        latched as if its delayed input had held it at the end of the last frame; ``None``
+        forgets the state (the node's ``release``), so the next frame is a first frame for it.
+        Call it between frames."""
+        st = self.states.get(node_id)
+        if st is None:
+            raise MreError(f"no node '{node_id}' in the patch", code="unknown-node")
+        late = st.g.cls.delayed_inputs
+        if not late:
+            raise MreError(Diagnostic(f"{st.g.cls.type_name} has no delayed input: only a FrameDelay carries "
+                                      "state to the next frame", st.g.loc, node=node_id, code="not-delayed"))
+        if self._pending is not None:
+            self.finish_frame()
+        if spread is None:
+            st.node.release()
+        else:
+            st.node.latch(**{pin: list(spread) for pin in late})
+        st.edited = True
+
+    def input_spreads(self, node_ids: list[str], frame: int) -> dict[str, dict[str, list]]:
+        """Evaluate a frame up to what ``node_ids`` read, not the nodes themselves, and return the
+        spread each of their (eager) input pins would receive: literals, and linked values
+        converted and range-checked as :meth:`evaluate` gives them (the sequence renderer's first
+        pass). Values only: a texture an input reads is released with the frame."""
+        links = {nid: {pin: f"{src}.{src_pin}" for pin, (src, src_pin) in self.states[nid].g.sources.items()
+                       if pin not in self.states[nid].g.cls.delayed_inputs} for nid in node_ids}
+        spreads = self.evaluate(tuple(dict.fromkeys(n for pins in links.values() for n in pins.values())), frame)
+        try:
+            result = {}
+            for nid, pins in links.items():
+                g = self.states[nid].g
+                args = {pin: list(v) for pin, v in g.values.items() if pin not in g.cls.delayed_inputs}
+                try:
+                    args.update({pin: linked_spread(g, pin, spreads[name], name) for pin, name in pins.items()})
+                except PinError as exc:
+                    raise _located(exc, g) from exc
+                result[nid] = args
+            return result
+        finally:
+            self.finish_frame()
+
     def plan(self, requested: tuple[str, ...]) -> Plan:
         plan = self._plans.get(requested)
         if plan is None:
@@ -291,16 +333,8 @@ class Scheduler:
         g = st.g
         args: dict[str, list] = dict(g.values)
         links = plan.inputs[g.id] + [x for x in plan.lazy[g.id] if x[0] in lazy_pulled]
-        decls = g.cls.pins.inputs
         for pin, src, src_pin in links:
-            spread = self.states[src].outputs[src_pin]
-            conv = g.converters.get(pin)
-            if conv:
-                spread = [conv(v) for v in spread]
-            decl = decls[pin]
-            if decl.type.checks_links:  # linked values obey the pin's range, as literals do
-                spread = _checked(decl, spread, f"{src}.{src_pin}")
-            args[pin] = spread
+            args[pin] = linked_spread(g, pin, self.states[src].outputs[src_pin], f"{src}.{src_pin}")
         for pin, _, _ in plan.lazy[g.id]:
             if pin not in lazy_pulled:
                 args[pin] = [None]
@@ -390,6 +424,16 @@ def _class_dir(cls: type) -> Path | None:
     module = sys.modules.get(cls.__module__)
     file = getattr(module, "__file__", None)
     return Path(file).parent if file else None
+
+
+def linked_spread(g: GNode, pin: str, spread: list, source: str) -> list:
+    """A linked spread as the input pin receives it: converted (int -> float, ...) and, where the
+    pin's type checks links, within the pin's range as literals are."""
+    conv = g.converters.get(pin)
+    if conv:
+        spread = [conv(v) for v in spread]
+    decl = g.cls.pins.inputs[pin]
+    return _checked(decl, spread, source) if decl.type.checks_links else spread
 
 
 def _checked(decl, spread: list, source: str) -> list:

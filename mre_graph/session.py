@@ -8,7 +8,7 @@ from typing import Any, Iterable, Sequence
 import numpy as np
 
 from .errors import Diagnostic, MreError
-from .gl.context import resolve_pass_mode
+from .gl.context import create_context, resolve_pass_mode
 from .gl.gpu import GPU
 from .gl.textures import Texture
 from .graph import Graph, build_graph
@@ -17,14 +17,15 @@ from .registry import Registry, build_registry
 from .scheduler import FrameStats, Scheduler
 from .yamlsrc import parse_value
 
-_GPUS: dict[str, GPU] = {}
+_GPUS: dict[tuple[str, int | None], GPU] = {}
 
 
-def get_gpu(backend: str = "auto") -> GPU:
-    """The process-wide GPU for a backend (one GL context, shared by all sessions)."""
-    gpu = _GPUS.get(backend)
+def get_gpu(backend: str = "auto", device: int | None = None) -> GPU:
+    """The process-wide GPU for a backend and EGL device index (one GL context, shared by all
+    sessions on it); ``device=None`` is the driver's default device."""
+    gpu = _GPUS.get((backend, device))
     if gpu is None:
-        gpu = _GPUS[backend] = GPU(backend=backend)
+        gpu = _GPUS[backend, device] = GPU(create_context(backend, device))
     return gpu
 
 
@@ -53,11 +54,12 @@ class Session:
     @classmethod
     def open(cls, path: str | Path, size: tuple[int, int] | None = None, plugins: Iterable[str | Path] = (),
              backend: str = "auto", pass_mode: str = "auto", profile: bool = False,
-             registry: Registry | None = None) -> "Session":
-        """Load, validate and prepare a patch file (raises PatchError listing every problem)."""
+             registry: Registry | None = None, device: int | None = None) -> "Session":
+        """Load, validate and prepare a patch file (raises PatchError listing every problem).
+        ``device`` is an EGL device index (None: the default device)."""
         registry = registry or build_registry(plugins)
         graph = build_graph(load_patch_file(path), registry)
-        return cls(graph, registry, get_gpu(backend), size, pass_mode, profile)
+        return cls(graph, registry, get_gpu(backend, device), size, pass_mode, profile)
 
     @classmethod
     def from_text(cls, text: str, base_dir: str | Path = ".", size: tuple[int, int] | None = None,
@@ -65,7 +67,8 @@ class Session:
         """A session from patch text (paths resolve against ``base_dir``)."""
         registry = kwargs.pop("registry", None) or build_registry(plugins)
         graph = build_graph(load_patch_text(text, None, Path(base_dir).resolve()), registry)
-        return cls(graph, registry, get_gpu(kwargs.pop("backend", "auto")), size, **kwargs)
+        gpu = get_gpu(kwargs.pop("backend", "auto"), kwargs.pop("device", None))
+        return cls(graph, registry, gpu, size, **kwargs)
 
     # -- patch ---------------------------------------------------------------------------------
     @property
@@ -121,6 +124,13 @@ class Session:
             d = exc.diagnostics[0]
             message = str(d) if str(d).startswith("--set") else f"--set {assignment}: {d}"
             raise MreError(Diagnostic(message, code=d.code)) from None
+
+    def set_delayed(self, node_id: str, spread: list | None) -> None:
+        """Set what a FrameDelay outputs on the next frame: ``spread`` (a list, one entry a slice),
+        as if its input had held it at the end of the last frame; ``None`` forgets the state, so
+        the next frame outputs ``initial`` as a first frame does. Sequences rendered in pieces
+        (``mre render --ray``) inject each frame's state this way."""
+        self.scheduler.set_delayed(node_id, spread)
 
     def reload(self, path: str | Path | None = None) -> None:
         """Re-read the patch file; nodes whose type, values and links did not change keep their caches."""

@@ -17,18 +17,26 @@ DATACENTRE_GPUS = ("H100", "H200", "H800", "GH200", "A100", "A800", "A30", "B100
 TEXTURE_CUBE_MAP_SEAMLESS = 0x884F
 
 
-def create_context(backend: str = "auto") -> moderngl.Context:
+def create_context(backend: str = "auto", device: int | None = None) -> moderngl.Context:
     """A standalone context (headless EGL on Linux by default), the newest core profile first:
     some drivers (NVIDIA) hand out exactly the version required, and 3.3 has no compute shaders.
-    Cube maps filter seamlessly across faces for the context's whole life."""
+    Cube maps filter seamlessly across faces for the context's whole life.
+
+    ``device`` picks the EGL device by its index in ``eglQueryDevicesEXT``'s list (NVIDIA lists
+    its GPUs in PCI order; Mesa's software device comes after them where both are installed);
+    None is the driver's default (the first device)."""
     if backend not in BACKENDS:
         raise MreError(f"unknown GL backend '{backend}' (choose from {', '.join(BACKENDS)})")
-    kwargs = {}
+    kwargs: dict = {}
     if backend == "auto":
         if sys.platform.startswith("linux"):
             kwargs["backend"] = "egl"
     else:
         kwargs["backend"] = backend
+    if device is not None:
+        if kwargs.get("backend") != "egl":
+            raise MreError(f"a GL device index needs the EGL backend (backend '{backend}')", code="bad-argument")
+        kwargs["device_index"] = device
     error = None
     for version in (460, 450, 430, 330):
         try:
@@ -38,7 +46,8 @@ def create_context(backend: str = "auto") -> moderngl.Context:
             continue
         ctx.enable_direct(TEXTURE_CUBE_MAP_SEAMLESS)
         return ctx
-    raise MreError(f"cannot create an OpenGL 3.3 context with backend '{backend}': {error}") from None
+    on = f" on EGL device {device}" if device is not None else ""
+    raise MreError(f"cannot create an OpenGL 3.3 context with backend '{backend}'{on}: {error}") from None
 
 
 def is_software(renderer: str) -> bool:

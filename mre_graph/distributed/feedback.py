@@ -1,0 +1,150 @@
+"""The state a sequence carries from frame to frame, and how to reproduce it in pieces.
+
+The only state between frames is what FrameDelays latch. A sequence split into chunks
+gets it one of two ways:
+
+- ``exact``: the FrameDelay must carry the number an ``Adaptation`` computes from a value
+  target (the ToneMapping module: Luminance -> Pipet -> Split -> Adaptation). The target
+  depends on the frame's HDR image only, so a first pass collects every frame's inputs of
+  the Adaptation; the recurrence is then solved here, serially, by the node's own
+  ``evaluate`` on those inputs (bit for bit what a serial run computes), and each frame is
+  rendered with its FrameDelay set to the value it would hold.
+- ``preroll``: each chunk starts from a first frame K frames early and renders them without
+  writing (any state, textures too). For an Adaptation the difference from a serial run
+  shrinks by exp(-dt * min(speed_up, speed_down)) each frame with a finite target
+  (:func:`preroll_bound`).
+
+Nothing here needs GL or Ray: it reads the graph and the plan.
+"""
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+from typing import Mapping
+
+import networkx as nx
+
+from ..context import EvalContext, NodeRecord, NodeResources
+from ..errors import Diagnostic, MreError, PinError
+from ..graph import Graph
+from ..plan import Plan
+from ..scheduler import linked_spread
+from ..spreads import evaluate_spread
+from ..nodes.luminance import Adaptation
+from ..nodes.values import FrameDelay
+
+Spread = list
+Args = dict[str, Spread]  # an Adaptation's input pins -> spreads, as the scheduler gives them
+
+
+@dataclass(frozen=True)
+class Loop:
+    """A FrameDelay carrying an Adaptation's value back into its ``previous`` pin."""
+
+    delay: str  # the FrameDelay's node id
+    update: str  # the Adaptation's node id
+
+
+def delayed_nodes(plan: Plan) -> list[str]:
+    """The nodes of a plan that latch state at the end of a frame (FrameDelays)."""
+    return [n for n in plan.order if plan.delayed[n]]
+
+
+def latched_sources(plan: Plan) -> list[str]:
+    """What the delayed nodes latch, as ``NODE.PIN`` requests: evaluating these advances the
+    state by one frame (a preroll's warm-up frames) without rendering anything else."""
+    return list(dict.fromkeys(f"{src}.{pin}" for n in delayed_nodes(plan) for _, src, pin in plan.delayed[n]))
+
+
+def exact_loops(graph: Graph, plan: Plan) -> list[Loop]:
+    """Every FrameDelay of the plan as a :class:`Loop`, or an error naming the first one whose
+    state ``exact`` mode cannot solve (a texture, anything but an Adaptation's value)."""
+    delays = delayed_nodes(plan)
+    loops = []
+    for nid in delays:
+        g = graph.nodes[nid]
+        src, src_pin = g.sources.get("input", (None, None))
+        update = graph.nodes.get(src) if src else None
+        if not issubclass(g.cls, FrameDelay):
+            why = f"{g.cls.type_name} carries state to the next frame"
+        elif plan.linked_types[nid].get("input") == "texture":
+            why = f"this FrameDelay carries a texture (from {src}.{src_pin})"
+        elif update is None or not issubclass(update.cls, Adaptation) or src_pin != "output" \
+                or update.sources.get("previous") != (nid, "output"):
+            why = f"this FrameDelay carries {src}.{src_pin}, not an Adaptation's output fed back into its 'previous'"
+        else:
+            why = _depends_on_state(graph, update.sources, delays, src)
+        if why:
+            raise MreError(Diagnostic(f"--ray-mode exact: {why}; exact mode reproduces only the number an "
+                                      "Adaptation carries (the ToneMapping module, not ToneMappingGPU); use "
+                                      "--ray-mode preroll", g.loc, node=nid, code="ray-exact-state"))
+        loops.append(Loop(nid, src))
+    return loops
+
+
+def _depends_on_state(graph: Graph, sources: Mapping[str, tuple[str, str]], delays: list[str], update: str) -> str:
+    for pin, (src, _) in sources.items():
+        if pin == "previous":
+            continue
+        upstream = nx.ancestors(graph.dag, src) | {src}
+        stateful = [d for d in delays if d in upstream]
+        if stateful:
+            return f"the target of {update} ('{pin}') depends on frame state ({stateful[0]})"
+    return ""
+
+
+def solve(graph: Graph, plan: Plan, loops: list[Loop], inputs: Mapping[int, Mapping[str, Args]],
+          frames: range) -> tuple[dict[int, dict[str, Spread | None]], dict[int, dict[str, Spread]]]:
+    """The serial recurrence over ``frames``, from each frame's Adaptation inputs (first pass,
+    taken with every FrameDelay on its first frame, so ``previous`` holds its ``initial``).
+
+    Returns what each FrameDelay outputs on each frame (None on the range's first frame: its
+    ``initial``) and each Adaptation's output on each frame."""
+    fps = graph.spec.settings.fps
+    injected: dict[int, dict[str, Spread | None]] = {}
+    values: dict[int, dict[str, Spread]] = {}
+    last: dict[str, Spread] = {}
+    for frame in frames:
+        injected[frame], values[frame] = {}, {}
+        for loop in loops:
+            g = graph.nodes[loop.update]
+            args = dict(inputs[frame][loop.update])
+            if frame != frames[0]:
+                args["previous"] = linked_spread(g, "previous", last[loop.delay], f"{loop.delay}.output")
+            injected[frame][loop.delay] = last.get(loop.delay)
+            out = step(graph, plan, loop.update, args, frame, fps)
+            values[frame][loop.update] = last[loop.delay] = out
+    return injected, values
+
+
+def step(graph: Graph, plan: Plan, node_id: str, args: Args, frame: int, fps: float) -> Spread:
+    """One frame of an Adaptation, by the node's own code (slice by slice, as the scheduler
+    runs it), without a GPU: its value path needs none."""
+    g = graph.nodes[node_id]
+    node = g.cls(node_id)
+    ctx = EvalContext(None, None, node_id, g.base_dir, frame, frame / fps, fps, (1, 1),  # type: ignore[arg-type]
+                      plan.wanted[node_id], None, plan.linked_types[node_id], "fragment", NodeResources(),
+                      NodeRecord())
+    try:
+        results, _ = evaluate_spread(lambda **kw: node.evaluate(ctx, **kw), args, g.cls.pins.inputs,
+                                     g.cls.pins.outputs)
+    except PinError as exc:
+        raise MreError(Diagnostic(exc.message, g.pin_locs.get(exc.pin) or g.loc, node=node_id, pin=exc.pin,
+                                  code=exc.code)) from None
+    return results["output"]
+
+
+def contraction(speed_up: float, speed_down: float, dt: float) -> float:
+    """How much of a difference in the adapted value survives one frame with a finite target:
+    exp(-dt * min(speed_up, speed_down)). The step P -> P + (T - P) r is continuous and piecewise
+    linear in P with slopes 1 - r_up and 1 - r_down, and the clamps are 1-Lipschitz."""
+    return math.exp(-dt * min(speed_up, speed_down))
+
+
+def preroll_bound(speed_up: float, speed_down: float, dt: float, frames: int, spread: float) -> float:
+    """A bound on |preroll value - serial value| ``frames`` frames after a chunk's warm-up began
+    (K warm-up frames, then the chunk's own): every adapted value is a convex combination of
+    clamped targets, so the two runs start at most ``spread`` (the range of the clamped targets
+    seen so far) apart and contract each frame. A frame whose target is not finite holds the
+    value and does not contract: count only frames with finite targets."""
+    return contraction(speed_up, speed_down, dt) ** max(frames, 0) * spread

@@ -1,0 +1,183 @@
+"""A sequence worker: one process, one GL context on one device, one session of the patch.
+
+The driver wraps :class:`FrameWorker` as a Ray actor. Each ``render`` call is one frame:
+the frame's state is injected (exact mode) or warmed up (preroll), the outputs are
+rendered and written straight into the output folder, atomically (a frame's files appear
+together or not at all), so a worker that dies loses at most the frame it was on and Ray's
+retry renders that frame again. Writing from the workers keeps the driver off the data
+path: on a cluster the folder must be shared (the same path on every machine), which the
+worker checks when it starts.
+"""
+from __future__ import annotations
+
+import os
+import socket
+from dataclasses import dataclass, field
+from pathlib import Path
+
+from ..errors import MreError
+from ..files import atomic_group
+
+EGL_DEVICE_VARIABLE = "MRE_EGL_DEVICE"
+
+
+@dataclass(frozen=True)
+class Fault:
+    """For tests: the worker's process exits while writing ``frame`` (its temporary files
+    written, none renamed), once: ``marker`` is created first, and a worker that finds it
+    carries on."""
+
+    frame: int
+    marker: str
+
+
+@dataclass(frozen=True)
+class Job:
+    """What every worker needs to open the same session and render its frames."""
+
+    patch: str
+    outputs: tuple[str, ...]
+    size: tuple[int, int] | None = None
+    sets: tuple[str, ...] = ()
+    plugins: tuple[str, ...] = ()
+    backend: str = "auto"
+    pass_mode: str = "auto"
+    delays: tuple[str, ...] = ()  # the FrameDelays of the plan
+    latched: tuple[str, ...] = ()  # NODE.PIN of what they latch (a preroll's warm-up frames)
+    updates: tuple[str, ...] = ()  # exact mode: the Adaptations whose inputs the first pass collects
+    first: int = 0  # the range's first frame: every FrameDelay starts there
+    preroll: int = 0
+    stats: bool = False
+    folder_marker: str | None = None  # a file in the output folder that every worker must see
+    threads: int = 1  # llvmpipe threads of a worker without a GPU
+    fault: Fault | None = field(default=None, compare=False)
+
+
+def egl_device(gpu_ids: list) -> int | None:
+    """The EGL device of a worker: ``MRE_EGL_DEVICE`` if set, else its first Ray GPU id (Ray's
+    ids are the machine's GPU indices, which NVIDIA's EGL lists in the same, PCI, order on
+    machines of one GPU model), else None: the default device (llvmpipe without a GPU)."""
+    override = os.environ.get(EGL_DEVICE_VARIABLE, "").strip()
+    if override:
+        return int(override)
+    for gid in gpu_ids:
+        try:
+            return int(gid)
+        except (TypeError, ValueError):  # a GPU named by UUID: leave the choice to the driver
+            return None
+    return None
+
+
+class FrameWorker:
+    """One session on one device; renders frames of a sequence one call at a time."""
+
+    def __init__(self, job: Job, gpu_ids: list | None = None):
+        self.job = job
+        self.error: BaseException | None = None
+        self.warm: tuple[int, int] | None = None  # (chunk start, next frame whose state is ready)
+        self.device = egl_device(gpu_ids or [])
+        if not gpu_ids:
+            os.environ.setdefault("LP_NUM_THREADS", str(job.threads))
+        try:
+            self.session = self._open()
+        except MreError as exc:  # kept and raised by every call, so the driver gets the user error
+            self.error = exc
+
+    def _open(self):
+        from ..session import Session
+        job = self.job
+        if job.folder_marker and not Path(job.folder_marker).exists():
+            folder = Path(job.folder_marker).parent
+            raise MreError(f"the output folder {folder} is not visible from the worker on {socket.gethostname()}: "
+                           "--ray writes frames from the workers, so the folder must be shared (the same path on "
+                           "every machine)", code="folder-not-shared")
+        session = Session.open(job.patch, size=job.size, plugins=job.plugins, backend=job.backend,
+                               pass_mode=job.pass_mode, device=self.device)
+        for assignment in job.sets:
+            session.set_from_text(assignment)
+        return session
+
+    def _check(self) -> None:
+        if self.error is not None:
+            raise self.error
+
+    def describe(self) -> dict:
+        """Where this worker runs: host, process, EGL device and GL renderer."""
+        self._check()
+        gpu = self.session.gpu
+        return {"host": socket.gethostname(), "pid": os.getpid(), "device": self.device,
+                "renderer": gpu.renderer, "pass_mode": self.session.pass_mode}
+
+    def probe(self, frames: list[int]) -> dict[int, dict[str, dict[str, list]]]:
+        """Exact mode's first pass: each frame's Adaptation inputs, every FrameDelay on its
+        first frame (``previous`` is its ``initial``). Renders only what those inputs need."""
+        self._check()
+        self.warm = None
+        result = {}
+        for frame in frames:
+            self._reset()
+            result[frame] = self.session.scheduler.input_spreads(list(self.job.updates), frame)
+        return result
+
+    def render(self, frame: int, targets: dict[str, str], inject: dict[str, list | None] | None,
+               chunk_start: int) -> dict:
+        """Render one frame and write its outputs. ``inject`` (exact mode) gives what each
+        FrameDelay outputs on this frame; None (preroll) warms the state up from
+        ``chunk_start - preroll`` (or the range's first frame) unless it is ready."""
+        from ..cli.render import write_output
+        self._check()
+        session = self.session
+        if inject is None:
+            self._warm_up(chunk_start, frame)
+        else:
+            for delay, spread in inject.items():
+                session.set_delayed(delay, spread)
+        result = session.images(list(self.job.outputs), frame)
+        with atomic_group() as group:
+            for name in self.job.outputs:
+                write_output(result[name], Path(targets[name]), name, group)
+            self._maybe_fail(frame)
+        self.warm = (chunk_start, frame + 1)
+        return {"frame": frame, "state": self._state(), "pid": os.getpid(),
+                "stats": session.stats.to_dict() if self.job.stats and session.stats else None}
+
+    def _reset(self) -> None:
+        for delay in self.job.delays:
+            self.session.set_delayed(delay, None)
+
+    def _warm_up(self, chunk_start: int, frame: int) -> None:
+        """Evaluate only what the FrameDelays latch over the frames before ``frame`` that this
+        session has not seen: from the warm-up's start after a reset, else from where it is."""
+        if not self.job.delays:
+            return
+        if self.warm is not None and self.warm[0] == chunk_start and self.warm[1] <= frame:
+            start = self.warm[1]
+        else:
+            self._reset()
+            start = max(self.job.first, chunk_start - self.job.preroll)
+        scheduler = self.session.scheduler
+        for f in range(start, frame):
+            scheduler.evaluate(self.job.latched, f)
+            scheduler.finish_frame()
+
+    def _state(self) -> dict[str, list]:
+        """What each FrameDelay latched at the end of the frame, where it is a number (or a
+        list of numbers), for the driver's check and report."""
+        state = {}
+        for name in self.job.latched:
+            spread = self.session.value(name)
+            if spread is not None and all(_is_plain(v) for v in spread):
+                state[name] = list(spread)
+        return state
+
+    def _maybe_fail(self, frame: int) -> None:
+        fault = self.job.fault
+        if fault is not None and fault.frame == frame and not os.path.exists(fault.marker):
+            Path(fault.marker).touch()
+            os._exit(17)  # as a machine that goes away: no clean-up, temporary files left behind
+
+
+def _is_plain(value) -> bool:
+    if isinstance(value, (list, tuple)):
+        return all(_is_plain(v) for v in value)
+    return isinstance(value, (int, float)) and not isinstance(value, bool)
