@@ -74,7 +74,8 @@ def atomic_group() -> Iterator[_Group]:
         raise
 
 
-def _alive(pid: int) -> bool:
+def process_alive(pid: int) -> bool:
+    """Whether a process of this machine still runs (this one does; a zombie does not)."""
     if pid == os.getpid():
         return True
     try:
@@ -83,7 +84,16 @@ def _alive(pid: int) -> bool:
         return False
     except PermissionError:
         return True
-    return True
+    return not _zombie(pid)
+
+
+def _zombie(pid: int) -> bool:
+    """A process that has exited but not been waited for yet (Linux): it writes nothing more."""
+    try:
+        stat = Path(f"/proc/{pid}/stat").read_text()
+    except OSError:
+        return False
+    return stat.rpartition(")")[2].split()[:1] == ["Z"]
 
 
 def remove_stale_temps(folder: str | os.PathLike) -> list[Path]:
@@ -92,7 +102,7 @@ def remove_stale_temps(folder: str | os.PathLike) -> list[Path]:
     with contextlib.suppress(OSError):
         for entry in os.scandir(folder):
             match = _TEMP.match(entry.name)
-            if match and entry.is_file(follow_symlinks=False) and not _alive(int(match.group("pid"))):
+            if match and entry.is_file(follow_symlinks=False) and not process_alive(int(match.group("pid"))):
                 with contextlib.suppress(OSError):
                     os.unlink(entry.path)
                     removed.append(Path(entry.path))

@@ -11,6 +11,7 @@ from pathlib import Path
 from ..errors import MreError
 from ..files import atomic_group, remove_stale_temps
 from ..imageio import WRITABLE, ImageError, is_readable_image, write_image
+from ..distributed.cli import add_options as add_ray_options, render_on_ray, wants_ray
 from .options import frames, open_session, size
 
 NAME = "render"
@@ -32,6 +33,7 @@ def configure(p) -> None:
     p.add_argument("--resume", action="store_true",
                    help="skip frames whose files are already written and readable")
     p.add_argument("-q", "--quiet", action="store_true", help="print nothing but errors (and --stats)")
+    add_ray_options(p)
 
 
 def frame_path(out: Path, frame: int, sequence: bool) -> Path:
@@ -49,6 +51,7 @@ def _output_path(base: Path, name: str, several: bool) -> Path:
 
 
 def run(args) -> int:
+    on_ray = wants_ray(args)
     session = open_session(args, size=args.size, profile=args.profile)
     wanted = _wanted_outputs(session, args.output)
     patch_stem = Path(args.patch).stem if args.patch else "mre"
@@ -61,6 +64,9 @@ def run(args) -> int:
         raise MreError(f"-o {out}: the folder {folder} does not exist", code="file-not-found")
     frame_range = args.frames or range(session.graph.spec.settings.frames or 1)
     sequence = len(frame_range) > 1
+    if on_ray:  # the frames go to Ray workers, written by the same helpers
+        return render_on_ray(args, session, wanted, lambda frame: {
+            name: frame_path(_output_path(out, name, len(wanted) > 1), frame, sequence) for name in wanted}, frame_range)
     dump_root = Path(args.dump) if args.dump else None
     for place in [folder] + ([dump_root] if dump_root else []):
         if place.is_dir():

@@ -9,6 +9,8 @@ that frame (``max_restarts`` / ``max_task_retries``). Frames are written by the 
 from __future__ import annotations
 
 import logging
+import os
+import socket
 import time
 from collections import deque
 from dataclasses import dataclass, field, replace
@@ -16,7 +18,7 @@ from pathlib import Path
 from typing import Callable, Mapping, Sequence
 
 from ..errors import MreError
-from ..files import remove_stale_temps, temp_path
+from ..files import process_alive, remove_stale_temps, temp_path
 from ..imageio import is_readable_image
 from . import chunks as chunking
 from .feedback import Loop, delayed_nodes, exact_loops, latched_sources, solve
@@ -42,6 +44,7 @@ class SequenceReport:
     solved: dict[int, dict[str, list]] = field(default_factory=dict)  # exact: frame -> Adaptation output
     mismatched: list[int] = field(default_factory=list)  # exact: frames a worker adapted otherwise
     writers: dict[int, int] = field(default_factory=dict)  # frame -> process id of the worker that wrote it
+    processes: set[tuple[str, int]] = field(default_factory=set)  # (host, process id) of every worker seen
 
 
 @dataclass(frozen=True)
@@ -86,14 +89,16 @@ def render_frames(job: Job, graph, plan, frames: range, targets: Callable[[int],
     started = _connect(ray, cluster)
     marker = temp_path(sorted(folders)[0] / "mre-ray-check")
     marker.touch()
+    actors: list = []
     try:
         res = ray.cluster_resources()
         share = chunking.share(res.get("CPU", 1.0), res.get("GPU", 0.0), cluster.workers)
         report.chunk = cluster.chunk or chunking.default_chunk(len(frames), share.workers, mode == "preroll")
         job = replace(job, folder_marker=str(marker), threads=share.threads)
-        actors = _start(ray, job, share, cluster.retries)
+        actors += _start(ray, job, share, cluster.retries)
         report.workers = _get(ray, [a.describe.remote() for a in actors], "starting the workers",
                               timeout=START_TIMEOUT_S)
+        report.processes |= {(w["host"], w["pid"]) for w in report.workers}
         report.timings["start_s"] = time.perf_counter() - t0
         injected = None
         if loops:
@@ -104,13 +109,30 @@ def render_frames(job: Job, graph, plan, frames: range, targets: Callable[[int],
         _second_pass(ray, actors, frames, todo, paths, injected, report, loops, progress, on_stats)
         report.timings["render_s"] = time.perf_counter() - t2
     finally:
+        for actor in actors:  # a Ray that outlives this call gets its CPUs and GPUs back
+            ray.kill(actor, no_restart=True)
         marker.unlink(missing_ok=True)
+        _wait_for_exit({pid for host, pid in report.processes if host == socket.gethostname()})
         for folder in folders:  # what a worker that died mid-frame left behind
             remove_stale_temps(folder)
         if started:
             ray.shutdown()
     report.timings["total_s"] = time.perf_counter() - t0
     return report
+
+
+def _wait_for_exit(pids: set[int], timeout: float = 10.0) -> None:
+    """Wait (a little) for this machine's workers to be gone, so that no temporary file of
+    theirs appears after the clean-up."""
+    deadline = time.monotonic() + timeout
+    while pids and time.monotonic() < deadline:
+        pids = {p for p in pids if _running(p)}
+        if pids:
+            time.sleep(0.05)
+
+
+def _running(pid: int) -> bool:
+    return pid != os.getpid() and process_alive(pid)
 
 
 def _import_ray():
@@ -176,6 +198,7 @@ def _second_pass(ray, actors, frames: range, todo: list[int], paths, injected, r
         report.written.append(frame)
         report.states[frame] = result["state"]
         report.writers[frame] = result["pid"]
+        report.processes.add((result["host"], result["pid"]))
         for loop in loops:
             solved = report.solved.get(frame, {}).get(loop.update)
             if result["state"].get(f"{loop.update}.output") != solved:

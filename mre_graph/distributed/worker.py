@@ -138,7 +138,7 @@ class FrameWorker:
                 write_output(result[name], Path(targets[name]), name, group)
             self._maybe_fail(frame)
         self.warm = (chunk_start, frame + 1)
-        return {"frame": frame, "state": self._state(), "pid": os.getpid(),
+        return {"frame": frame, "state": self._state(), "pid": os.getpid(), "host": socket.gethostname(),
                 "stats": session.stats.to_dict() if self.job.stats and session.stats else None}
 
     def _reset(self) -> None:

@@ -1,0 +1,97 @@
+"""``mre render --ray``: the options, and the hand-off from the render command to the driver."""
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+from pathlib import Path
+from typing import Callable, Mapping
+
+from ..errors import MreError
+from . import DEFAULT_PREROLL, MODES
+from .driver import Cluster, render_frames
+from .worker import Job
+
+RAY_ONLY = ("ray_mode", "preroll", "workers", "chunk")
+
+
+def add_options(p: argparse.ArgumentParser) -> None:
+    g = p.add_argument_group("sequences on Ray (pip install 'mre-graph[ray]')")
+    g.add_argument("--ray", nargs="?", const="local", metavar="ADDRESS",
+                   help="render the frames on Ray workers: a local instance, or the cluster at ADDRESS "
+                        "('auto', host:port, ray://...); put it after the patch")
+    g.add_argument("--ray-mode", choices=MODES, help="how frame state (luminance adaptation) crosses chunks: "
+                                                      "exact (default: identical to a serial run) or preroll")
+    g.add_argument("--preroll", type=_count, metavar="K",
+                   help=f"preroll mode: warm-up frames before each chunk (default {DEFAULT_PREROLL})")
+    g.add_argument("--workers", type=_positive, metavar="N",
+                   help="Ray workers (default: one a GPU, or one a CPU where there is none)")
+    g.add_argument("--chunk", type=_positive, metavar="N", help="frames a chunk (default: chosen from the range)")
+
+
+def wants_ray(args) -> bool:
+    """Whether ``--ray`` was given; the Ray-only options without it are an error."""
+    if getattr(args, "ray", None) is not None:
+        if args.patch is None and args.ray.lower().endswith((".yaml", ".yml")):  # `mre render --ray patch.yaml`
+            args.patch, args.ray = args.ray, "local"
+        return True
+    used = [name for name in RAY_ONLY if getattr(args, name, None) is not None]
+    if used:
+        raise MreError(f"--{used[0].replace('_', '-')} needs --ray", code="bad-argument")
+    return False
+
+
+def render_on_ray(args, session, wanted: list[str], targets: Callable[[int], Mapping[str, Path]],
+                  frame_range: range) -> int:
+    """Render the command's frame range on Ray with its options; ``session`` (the command's,
+    --set applied) gives the driver its view of the patch; the workers open their own."""
+    from ..resources import default_patch
+    from .feedback import delayed_nodes
+    for flag, value in (("--dump", args.dump), ("--profile", args.profile)):
+        if value:
+            raise MreError(f"{flag} does not go with --ray (render without --ray for it)", code="bad-argument")
+    mode = args.ray_mode or ("preroll" if args.preroll is not None else "exact")
+    if args.preroll is not None and mode != "preroll":
+        raise MreError("--preroll goes with --ray-mode preroll", code="bad-argument")
+    plan = session.scheduler.plan(tuple(wanted))
+    job = Job(str(args.patch or default_patch()), tuple(wanted), args.size, tuple(args.set), tuple(args.plugins),
+              args.backend, args.pass_mode, preroll=DEFAULT_PREROLL if args.preroll is None else args.preroll,
+              stats=args.stats)
+    session.close()
+    from ..cli.render import Progress
+    bar = Progress(len(frame_range)) if len(frame_range) > 1 and sys.stderr.isatty() and not args.quiet else None
+    report = render_frames(job, session.graph, plan, frame_range, targets, mode,
+                           Cluster(args.ray, args.workers, args.chunk), args.resume,
+                           (lambda done, total: bar.step(done)) if bar else None,
+                           (lambda stats: print(json.dumps(stats), flush=True)) if args.stats else None)
+    if bar:
+        bar.done()
+    if not args.quiet:
+        how = f"{len(report.workers)} worker(s), {mode} mode" if report.workers else "nothing to render"
+        if mode == "exact" and delayed_nodes(plan) and report.workers:
+            how += f", first pass {report.timings.get('first_pass_s', 0.0):.1f} s"
+        kept = f", {len(report.skipped)} already there" if report.skipped else ""
+        print(f"mre: wrote {len(report.written)} frames of {len(wanted)} output(s) on Ray ({how}{kept})",
+              file=sys.stderr)
+        if report.mismatched:
+            print(f"mre: warning: on {len(report.mismatched)} frame(s) (first {report.mismatched[0]}) a worker's "
+                  "adapted luminance differed from the first pass: the workers' devices do not render alike",
+                  file=sys.stderr)
+    return 0
+
+
+def _positive(text: str) -> int:
+    value = _count(text)
+    if value < 1:
+        raise argparse.ArgumentTypeError(f"expected a whole number >= 1, got '{text}'")
+    return value
+
+
+def _count(text: str) -> int:
+    try:
+        value = int(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected a whole number, got '{text}'") from None
+    if value < 0:
+        raise argparse.ArgumentTypeError(f"expected a whole number >= 0, got '{text}'")
+    return value

@@ -1,0 +1,261 @@
+"""Sequences on Ray (mre_graph.distributed): the same files as a serial run, state carried
+exactly or within the preroll bound, workers that die, --resume.
+
+Ray tests run a local instance (``ray.init(num_cpus=2)``) with CPU workers on llvmpipe at
+48x27. Passes run as compute shaders here: on llvmpipe the fragment-shader SSAO blur of
+mre_orbit.yaml does not give the same pixels twice (two serial runs differ by 1 LSB on some
+frames), so only compute passes give a serial reference to compare bit for bit with.
+"""
+from __future__ import annotations
+
+import logging
+import math
+import os
+import subprocess
+import textwrap
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from mre_graph.distributed import Cluster, Fault, preroll_bound, render_sequence
+from mre_graph.distributed.chunks import default_chunk, share, split
+from mre_graph.distributed.feedback import exact_loops, solve
+from mre_graph.distributed.worker import EGL_DEVICE_VARIABLE, egl_device
+from mre_graph.errors import MreError
+from mre_graph.gl.context import create_context
+from mre_graph.nodes.luminance import adapt, adaptation_rate
+from mre_graph.resources import resource_dir
+from mre_graph.session import Session
+
+from conftest import assert_one_line_error, mre_command
+
+ORBIT = resource_dir("patches") / "mre_orbit.yaml"
+SIZE = (48, 27)
+FRAMES = range(24)
+ADAPT, LAST = "engine/tonemap/adapt", "engine/tonemap/last"
+COUNTER = """
+mre: 1
+nodes:
+  add: {type: Math, op: add, b: 1}
+  last: {type: FrameDelay, initial: 0}
+  out: {type: Value}
+links:
+  - last.output -> add.a
+  - add.output -> last.input
+outputs:
+  count: add.output
+"""
+
+
+def files(folder: Path) -> dict[str, bytes]:
+    """Every entry of a folder (hidden temporaries included) and its bytes."""
+    return {p.name: p.read_bytes() for p in sorted(folder.iterdir())}
+
+
+@pytest.fixture(scope="module")
+def serial(tmp_path_factory):
+    """The serial run: `mre render` writes the folder; a session records each frame's
+    Luminance target and adapted value."""
+    folder = tmp_path_factory.mktemp("serial")
+    subprocess.run(mre_command() + ["render", str(ORBIT), "--size", "48x27", "--frames", "24", "-o",
+                                    str(folder / "f.png"), "--pass-mode", "compute", "-q"], check=True, timeout=300)
+    targets, values = [], []
+    with Session.open(ORBIT, size=SIZE, pass_mode="compute") as session:
+        for frame in FRAMES:
+            session.render("image", frame)
+            targets.append(session.value("engine/tonemap/split.x")[0])
+            values.append(session.value(f"{ADAPT}.output")[0])
+    return folder, targets, values
+
+
+# -- the engine's part: Session.set_delayed, NODE.PIN requests, the serial solve ---------------
+def test_set_delayed_sets_what_a_frame_delay_outputs_next(open_text):
+    s = open_text(COUNTER)
+    assert [s.render("count", f) for f in range(3)] == [1.0, 2.0, 3.0]
+    s.set_delayed("last", [10.0])
+    assert s.render("count", 3) == 11.0
+    s.set_delayed("last", None)  # forgotten: the next frame is a first frame
+    assert s.render("count", 4) == 1.0
+    with pytest.raises(MreError, match="only a FrameDelay carries state"):
+        s.set_delayed("add", [1.0])
+    with pytest.raises(MreError, match="no node 'nope'"):
+        s.set_delayed("nope", [1.0])
+
+
+def test_any_node_output_can_be_requested_as_node_pin(open_text):
+    s = open_text(COUNTER)
+    assert s.render("last.output", 0) == 0.0 and s.render("add.output", 1) == 2.0
+    with pytest.raises(MreError, match="no output 'add.nope'"):
+        s.render("add.nope")
+
+
+def test_the_serial_solve_gives_the_serial_values_bit_for_bit(serial):
+    """First pass (each frame's Adaptation inputs, state on its first frame), then the
+    recurrence by the node's own code: == the adapted values a serial run computed."""
+    _, _, values = serial
+    with Session.open(ORBIT, size=SIZE, pass_mode="compute") as session:
+        plan = session.scheduler.plan(("image",))
+        loops = exact_loops(session.graph, plan)
+        assert [(lp.delay, lp.update) for lp in loops] == [(LAST, ADAPT)]
+        inputs = {}
+        for frame in reversed(FRAMES):  # any order: each frame's inputs stand alone
+            session.set_delayed(LAST, None)
+            inputs[frame] = session.scheduler.input_spreads([ADAPT], frame)
+        injected, solved = solve(session.graph, plan, loops, inputs, FRAMES)
+    assert [solved[f][ADAPT][0] for f in FRAMES] == values
+    assert injected[0][LAST] is None and all(injected[f][LAST] == [values[f - 1]] for f in FRAMES[1:])
+
+
+def test_exact_mode_refuses_a_texture_feedback_naming_the_node(mre):
+    result = mre("render", resource_dir("patches") / "luminance_gpu.yaml", "--frames", "3", "--ray", "-o", "x.png")
+    err = assert_one_line_error(result, "luminance_gpu.yaml:", "node 'last'", "carries a texture", "preroll")
+    assert "Traceback" not in err
+
+
+def test_preroll_bound_holds_on_random_targets():
+    """Serial against restarted-K-frames-early on random (log-uniform, adversarial) targets
+    and speeds: the difference obeys the bound at every frame, and the bound is not loose by
+    more than the spread."""
+    rng = np.random.default_rng(7)
+    for _ in range(200):
+        up, down = rng.uniform(0.0, 20.0, 2)
+        dt, lo, hi = 1 / rng.choice([24, 30, 120]), 1e-3, 1e4
+        targets = np.exp(rng.uniform(-8, 8, 60))
+        start, k = int(rng.integers(0, 40)), int(rng.integers(0, 20))
+        ru, rd = adaptation_rate(up, dt), adaptation_rate(down, dt)
+        serial, prev = [], -1.0
+        for t in targets:
+            prev = adapt(t, prev, ru, rd, lo, hi)
+            serial.append(prev)
+        w0 = max(0, start - k)
+        prev = -1.0
+        spread = float(np.ptp(np.clip(targets[:w0 + 1], lo, hi)))
+        for f in range(w0, len(targets)):
+            prev = adapt(targets[f], prev, ru, rd, lo, hi)
+            spread = max(spread, float(np.ptp(np.clip(targets[:f + 1], lo, hi))))
+            bound = preroll_bound(up, down, dt, f - w0, spread)
+            assert abs(prev - serial[f]) <= bound * (1 + 1e-9) + 1e-12 * hi
+            if w0 == 0:
+                assert prev == serial[f]
+
+
+def test_chunks_and_shares():
+    assert [list(c) for c in split(range(3, 10), 3)] == [[3, 4, 5], [6, 7, 8], [9]]
+    assert default_chunk(24, 2, preroll=False) == 3 and default_chunk(24, 2, preroll=True) == 12
+    assert share(16, 1, 4).num_gpus == 0.25 and share(16, 1, None).workers == 1
+    assert share(64, 8, 12).num_gpus == 0.5  # two a GPU: all twelve fit at once
+    cpu = share(2, 0, None)
+    assert (cpu.workers, cpu.num_cpus, cpu.num_gpus, cpu.threads) == (2, 1.0, 0.0, 1)
+    assert share(2, 0, 4).num_cpus == 0.5
+
+
+def test_egl_device_follows_ray_gpu_ids(monkeypatch):
+    monkeypatch.delenv(EGL_DEVICE_VARIABLE, raising=False)
+    assert egl_device([]) is None and egl_device([3]) == 3 and egl_device(["2"]) == 2
+    monkeypatch.setenv(EGL_DEVICE_VARIABLE, "1")
+    assert egl_device([3]) == 1
+
+
+def test_create_context_takes_an_egl_device_index():
+    ctx = create_context("auto", 0)
+    assert ctx.info["GL_RENDERER"]
+    ctx.release()
+    with pytest.raises(MreError, match="EGL device 64"):
+        create_context("auto", 64)
+
+
+# -- on Ray ----------------------------------------------------------------------------------
+@pytest.fixture(scope="module")
+def local_ray():
+    ray = pytest.importorskip("ray", reason="Ray is not installed (pip install 'mre-graph[ray]'): Ray tests skipped")
+    ray.init(num_cpus=2, include_dashboard=False, log_to_driver=False, logging_level=logging.WARNING)
+    yield ray
+    ray.shutdown()
+
+
+def _render(tmp_path, name, **kwargs):
+    folder = tmp_path / name
+    folder.mkdir()
+    report = render_sequence(ORBIT, FRAMES, folder / "f.png", size=SIZE, pass_mode="compute", **kwargs)
+    return folder, report
+
+
+@pytest.mark.parametrize("workers", [1, 2])
+def test_exact_mode_equals_the_serial_run_bit_for_bit(local_ray, serial, tmp_path, workers):
+    folder, report = _render(tmp_path, "ray", cluster=Cluster(workers=workers))
+    assert files(folder) == files(serial[0])
+    assert report.written == list(FRAMES) and report.mismatched == [] and len(report.workers) == workers
+    assert [report.solved[f][ADAPT][0] for f in FRAMES] == serial[2]
+    assert all(w["device"] is None and "llvmpipe" in w["renderer"] for w in report.workers)
+
+
+def test_preroll_mode_stays_within_its_bound(local_ray, serial, tmp_path):
+    ref, targets, values = serial
+    k, chunk = 2, 6
+    folder, report = _render(tmp_path, "preroll", mode="preroll", preroll=k, cluster=Cluster(workers=2, chunk=chunk))
+    assert report.written == list(FRAMES)
+    adapted = [report.states[f][f"{ADAPT}.output"][0] for f in FRAMES]
+    errors = []
+    for f in FRAMES:
+        w0 = max(0, (f // chunk) * chunk - k)
+        spread = float(np.ptp(np.clip(targets[:f + 1], 1e-3, 1e4)))
+        bound = preroll_bound(3.0, 1.5, 1 / 30, f - w0, spread)
+        errors.append(abs(adapted[f] - values[f]))
+        assert errors[-1] <= bound + 1e-12, (f, errors[-1], bound)
+    assert adapted[:chunk] == values[:chunk] and max(errors) > 0  # the first chunk is serial; later ones not
+    first = [f"f_{f:04d}.png" for f in range(chunk)]
+    assert {n: b for n, b in files(folder).items() if n in first} == {n: files(ref)[n] for n in first}
+    # a preroll reaching back to the range's start is the serial run again
+    whole, _ = _render(tmp_path, "preroll_all", mode="preroll", preroll=len(FRAMES), cluster=Cluster(workers=2, chunk=12))
+    assert files(whole) == files(ref)
+
+
+def test_a_killed_worker_is_retried_and_nothing_is_lost(local_ray, serial, tmp_path):
+    marker = tmp_path / "died"
+    folder, report = _render(tmp_path, "ray", cluster=Cluster(workers=2, chunk=4),
+                             fault=Fault(frame=9, marker=str(marker)))
+    assert marker.exists()  # the worker did die, mid-frame, its temporary file written
+    assert len(set(report.writers.values())) == 3  # two workers and the one restarted
+    assert files(folder) == files(serial[0])  # every frame, no temporary left, as the serial run
+
+
+def test_resume_after_a_kill_finishes_the_set(local_ray, serial, tmp_path):
+    marker = tmp_path / "died"
+    folder = tmp_path / "ray"
+    folder.mkdir()
+    common = dict(size=SIZE, pass_mode="compute")
+    with pytest.raises(MreError, match=r"frame \d+: its worker died and Ray's retries are used up") as info:
+        render_sequence(ORBIT, FRAMES, folder / "f.png", cluster=Cluster(workers=2, chunk=4, retries=0),
+                        fault=Fault(frame=9, marker=str(marker)), **common)
+    assert info.value.codes == ["worker-lost"]
+    kept = files(folder)
+    assert kept and all(not n.startswith(".") for n in kept), list(kept)  # whole frames only
+    assert all(kept[n] == files(serial[0])[n] for n in kept)
+    report = render_sequence(ORBIT, FRAMES, folder / "f.png", cluster=Cluster(workers=2), resume=True, **common)
+    assert sorted(report.skipped + report.written) == list(FRAMES) and len(report.skipped) == len(kept)
+    assert files(folder) == files(serial[0])
+
+
+def test_cli_resume_renders_missing_and_broken_frames(local_ray, serial, tmp_path, mre):
+    """`mre render --ray --resume` on a folder with frames missing and one cut short: the
+    command (its own local Ray) writes what is missing or unreadable, and the folder is the
+    serial run's."""
+    folder = tmp_path / "out"
+    folder.mkdir()
+    for name, data in files(serial[0]).items():
+        (folder / name).write_bytes(data)
+    for f in (0, 5, 6, 23):
+        (folder / f"f_{f:04d}.png").unlink()
+    (folder / "f_0011.png").write_bytes(files(serial[0])["f_0011.png"][:100])
+    result = mre("render", ORBIT, "--size", "48x27", "--frames", "24", "-o", folder / "f.png", "--pass-mode",
+                 "compute", "--ray", "--resume", "--workers", "2", env={"RAY_ADDRESS": ""})
+    assert result.returncode == 0, result.stderr
+    assert "wrote 5 frames of 1 output(s) on Ray" in result.stderr and "19 already there" in result.stderr
+    assert files(folder) == files(serial[0])
+
+
+def test_cli_ray_options_need_ray(mre):
+    assert_one_line_error(mre("render", "--frames", "2", "--workers", "2"), "--workers needs --ray")
+    assert_one_line_error(mre("render", "--frames", "2", "--ray", "--preroll", "3", "--ray-mode", "exact"),
+                          "--preroll goes with --ray-mode preroll")
