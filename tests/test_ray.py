@@ -238,8 +238,8 @@ def test_resume_after_a_kill_finishes_the_set(local_ray, serial, tmp_path):
 
 
 def test_cli_resume_renders_missing_and_broken_frames(local_ray, serial, tmp_path, mre):
-    """`mre render --ray --resume` on a folder with frames missing and one cut short: the
-    command (its own local Ray) writes what is missing or unreadable, and the folder is the
+    """`mre render --ray auto --resume` on a folder with frames missing and one cut short: the
+    command joins the running Ray, writes what is missing or unreadable, and the folder is the
     serial run's."""
     folder = tmp_path / "out"
     folder.mkdir()
@@ -249,7 +249,7 @@ def test_cli_resume_renders_missing_and_broken_frames(local_ray, serial, tmp_pat
         (folder / f"f_{f:04d}.png").unlink()
     (folder / "f_0011.png").write_bytes(files(serial[0])["f_0011.png"][:100])
     result = mre("render", ORBIT, "--size", "48x27", "--frames", "24", "-o", folder / "f.png", "--pass-mode",
-                 "compute", "--ray", "--resume", "--workers", "2", env={"RAY_ADDRESS": ""})
+                 "compute", "--resume", "--workers", "2", "--ray", "auto")
     assert result.returncode == 0, result.stderr
     assert "wrote 5 frames of 1 output(s) on Ray" in result.stderr and "19 already there" in result.stderr
     assert files(folder) == files(serial[0])

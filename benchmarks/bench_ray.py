@@ -1,0 +1,137 @@
+"""Sequences on Ray: speed-up against workers, exact mode's first pass, preroll's error.
+
+    python benchmarks/bench_ray.py [--size 320x180] [--frames 48] [--workers 1,2] [--repeats 2] [--out DIR]
+
+A sequence of patches/mre_orbit.yaml written as PNG frames, on this machine:
+
+- serial: one session rendering and writing the frames in order (what `mre render
+  --frames` does, without the process start);
+- Ray, exact mode, with each worker count: the time to start the workers (one process,
+  GL context and session each), the first pass (each frame's luminance target, rendered
+  as far as the luminance needs) and the distributed render, the speed-up against serial
+  (steady: first pass + render; total: with the start), the first pass as a fraction of
+  first pass + render, and whether the folder is byte-identical to the serial one;
+- Ray, preroll mode (K warm-up frames a chunk, no first pass) with the most workers: the
+  same times and the largest relative difference of the adapted luminance from serial.
+
+Where the machine has GPUs (Ray detects them), workers share them: with one GPU, 2 workers
+ask 0.5 GPU each, so the rows compare several actors on one GPU with one. A local Ray
+instance is started once; its start is reported apart. Passes run as compute shaders by
+default (on llvmpipe fragment passes are not reproducible run to run: see tests/test_ray.py).
+"""
+from __future__ import annotations
+
+import argparse
+import logging
+import shutil
+import tempfile
+import time
+from pathlib import Path
+
+HERE = Path(__file__).parent
+
+from mre_graph.benchmark import Table, machine_info, machine_tag, measure, write_report  # noqa: E402
+from mre_graph.cli.render import frame_path, write_output  # noqa: E402
+from mre_graph.distributed import Cluster, render_sequence  # noqa: E402
+from mre_graph.files import atomic_group  # noqa: E402
+from mre_graph.resources import resource_dir  # noqa: E402
+from mre_graph.session import Session  # noqa: E402
+
+PATCH = resource_dir("patches") / "mre_orbit.yaml"
+ADAPTED = "engine/tonemap/adapt.output"
+
+
+def serial(folder: Path, frames: range, size, pass_mode: str) -> list[float]:
+    """Render and write in order, as `mre render --frames` does; returns the adapted values."""
+    values = []
+    with Session.open(PATCH, size=size, pass_mode=pass_mode) as session:
+        for frame in frames:
+            result = session.images(["image"], frame)
+            with atomic_group() as group:
+                write_output(result["image"], frame_path(folder / "f.png", frame, True), "image", group)
+            values.append(session.value(ADAPTED)[0])
+    return values
+
+
+def folder_bytes(folder: Path) -> dict[str, bytes]:
+    return {p.name: p.read_bytes() for p in sorted(folder.iterdir())}
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--size", default=None, help="WxH (default 320x180 on llvmpipe, 1280x720 on a GPU)")
+    ap.add_argument("--frames", type=int, default=None, help="frames (default 48 on llvmpipe, 240 on a GPU)")
+    ap.add_argument("--workers", default=None, help="worker counts (default 1,2 on llvmpipe, 1,2,4 on a GPU)")
+    ap.add_argument("--preroll", type=int, default=30)
+    ap.add_argument("--repeats", type=int, default=2)
+    ap.add_argument("--pass-mode", default="compute")
+    ap.add_argument("--out", default=str(HERE / "results"))
+    args = ap.parse_args()
+    import ray
+
+    with Session.open(PATCH, size=(16, 16)) as probe:
+        info = machine_info(probe.gpu)
+    software = "llvmpipe" in info.get("gl_renderer", "")
+    size = tuple(int(v) for v in (args.size or ("320x180" if software else "1280x720")).lower().split("x"))
+    frames = range(args.frames or (48 if software else 240))
+    counts = [int(v) for v in (args.workers or ("1,2" if software else "1,2,4")).split(",")]
+    work = Path(tempfile.mkdtemp(prefix="bench_ray_"))
+    try:
+        tables = run(ray, work, size, frames, counts, args)
+    finally:
+        shutil.rmtree(work, ignore_errors=True)
+    info["ray"] = ray.__version__
+    write_report(f"ray-{machine_tag(info)}", tables, info, args.out)
+
+
+def run(ray, work: Path, size, frames: range, counts: list[int], args) -> list[Table]:
+    ref = work / "serial"
+    ref.mkdir()
+    values: list[float] = []
+    serial_s = measure(lambda: values.__setitem__(slice(None), serial(ref, frames, size, args.pass_mode)),
+                       repeats=args.repeats, warmup=1).median / 1e3
+    t0 = time.perf_counter()
+    ray.init(include_dashboard=False, log_to_driver=False, logging_level=logging.WARNING)
+    init_s = time.perf_counter() - t0
+    res = ray.cluster_resources()
+    table = Table(f"mre_orbit.yaml, {len(frames)} frames at {size[0]}x{size[1]} to PNG "
+                  f"(Ray {ray.__version__}; {res.get('CPU', 0):g} CPUs, {res.get('GPU', 0):g} GPUs)",
+                  ["run", "workers", "start s", "first pass s", "render s", "total s", "fps (steady)",
+                   "speed-up steady", "speed-up total", "first pass share", "identical", "max rel. dL"])
+    table.add("serial", 1, 0.0, 0.0, serial_s, serial_s, len(frames) / serial_s, 1.0, 1.0, 0.0, "yes", 0.0)
+    try:
+        for mode, workers in [("exact", n) for n in counts] + [("preroll", max(counts))]:
+            row = best_of(ray, work, size, frames, mode, workers, args)
+            steady = row["first_pass_s"] + row["render_s"]
+            identical = folder_bytes(row["folder"]) == folder_bytes(ref)
+            dl = max(abs(row["states"][f][ADAPTED][0] - values[i]) / values[i] for i, f in enumerate(frames))
+            table.add(f"ray {mode}" + (f" K={args.preroll}" if mode == "preroll" else ""), workers,
+                      row["start_s"], row["first_pass_s"], row["render_s"], row["total_s"], len(frames) / steady,
+                      serial_s / steady, serial_s / row["total_s"], row["first_pass_s"] / steady,
+                      "yes" if identical else "no", dl)
+    finally:
+        ray.shutdown()
+    table.notes += [f"local Ray instance started in {init_s:.1f} s (not in the rows); times are the best of "
+                    f"{args.repeats} runs (serial: the median)",
+                    "steady = first pass + render (workers already started); total includes starting the workers",
+                    "first pass share = first pass / steady: exact mode's price for being identical to serial",
+                    "max rel. dL: the largest relative difference of the adapted luminance from the serial run",
+                    f"pass mode {args.pass_mode}"]
+    return [table]
+
+
+def best_of(ray, work: Path, size, frames: range, mode: str, workers: int, args) -> dict:
+    best = None
+    for i in range(args.repeats):
+        folder = work / f"{mode}-{workers}-{i}"
+        folder.mkdir()
+        report = render_sequence(PATCH, frames, folder / "f.png", size=size, pass_mode=args.pass_mode, mode=mode,
+                                 preroll=args.preroll, cluster=Cluster(workers=workers))
+        row = {"folder": folder, "states": report.states, "first_pass_s": 0.0, **report.timings}
+        if best is None or row["total_s"] < best["total_s"]:
+            best = row
+    return best
+
+
+if __name__ == "__main__":
+    main()
