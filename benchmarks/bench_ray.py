@@ -11,8 +11,9 @@ A sequence of patches/mre_orbit.yaml written as PNG frames, on this machine:
   as far as the luminance needs) and the distributed render, the speed-up against serial
   (steady: first pass + render; total: with the start), the first pass as a fraction of
   first pass + render, and whether the folder is byte-identical to the serial one;
-- Ray, preroll mode (K warm-up frames a chunk, no first pass) with the most workers: the
-  same times and the largest relative difference of the adapted luminance from serial.
+- exact mode with the first pass at --first-pass-scale of the size, and preroll mode (K
+  warm-up frames a chunk, no first pass), with the most workers: the same times and the
+  largest relative difference of the adapted luminance from serial.
 
 Where the machine has GPUs (Ray detects them), workers share them: with one GPU, 2 workers
 ask 0.5 GPU each, so the rows compare several actors on one GPU with one. A local Ray
@@ -63,6 +64,7 @@ def main() -> None:
     ap.add_argument("--frames", type=int, default=None, help="frames (default 48 on llvmpipe, 240 on a GPU)")
     ap.add_argument("--workers", default=None, help="worker counts (default 1,2 on llvmpipe, 1,2,4 on a GPU)")
     ap.add_argument("--preroll", type=int, default=30)
+    ap.add_argument("--first-pass-scale", type=float, default=0.25)
     ap.add_argument("--repeats", type=int, default=2)
     ap.add_argument("--pass-mode", default="compute")
     ap.add_argument("--out", default=str(HERE / "results"))
@@ -100,12 +102,15 @@ def run(ray, work: Path, size, frames: range, counts: list[int], args) -> list[T
                    "speed-up steady", "speed-up total", "first pass share", "identical", "max rel. dL"])
     table.add("serial", 1, 0.0, 0.0, serial_s, serial_s, len(frames) / serial_s, 1.0, 1.0, 0.0, "yes", 0.0)
     try:
-        for mode, workers in [("exact", n) for n in counts] + [("preroll", max(counts))]:
-            row = best_of(ray, work, size, frames, mode, workers, args)
+        configs = [("exact", n, None) for n in counts] + [("exact", max(counts), args.first_pass_scale),
+                                                           ("preroll", max(counts), None)]
+        for mode, workers, scale in configs:
+            row = best_of(ray, work, size, frames, mode, workers, scale, args)
             steady = row["first_pass_s"] + row["render_s"]
             identical = folder_bytes(row["folder"]) == folder_bytes(ref)
             dl = max(abs(row["states"][f][ADAPTED][0] - values[i]) / values[i] for i, f in enumerate(frames))
-            table.add(f"ray {mode}" + (f" K={args.preroll}" if mode == "preroll" else ""), workers,
+            label = f" K={args.preroll}" if mode == "preroll" else f" first pass x{scale}" if scale else ""
+            table.add(f"ray {mode}{label}", workers,
                       row["start_s"], row["first_pass_s"], row["render_s"], row["total_s"], len(frames) / steady,
                       serial_s / steady, serial_s / row["total_s"], row["first_pass_s"] / steady,
                       "yes" if identical else "no", dl)
@@ -120,13 +125,13 @@ def run(ray, work: Path, size, frames: range, counts: list[int], args) -> list[T
     return [table]
 
 
-def best_of(ray, work: Path, size, frames: range, mode: str, workers: int, args) -> dict:
+def best_of(ray, work: Path, size, frames: range, mode: str, workers: int, scale, args) -> dict:
     best = None
     for i in range(args.repeats):
-        folder = work / f"{mode}-{workers}-{i}"
+        folder = work / f"{mode}-{workers}-{scale}-{i}"
         folder.mkdir()
         report = render_sequence(PATCH, frames, folder / "f.png", size=size, pass_mode=args.pass_mode, mode=mode,
-                                 preroll=args.preroll, cluster=Cluster(workers=workers))
+                                 preroll=args.preroll, first_pass_scale=scale, cluster=Cluster(workers=workers))
         row = {"folder": folder, "states": report.states, "first_pass_s": 0.0, **report.timings}
         if best is None or row["total_s"] < best["total_s"]:
             best = row

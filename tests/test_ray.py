@@ -18,7 +18,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from mre_graph.distributed import Cluster, Fault, preroll_bound, render_sequence
+from mre_graph.distributed import Cluster, Fault, first_pass_bound, preroll_bound, render_sequence
 from mre_graph.distributed.chunks import default_chunk, share, split
 from mre_graph.distributed.feedback import exact_loops, solve
 from mre_graph.distributed.worker import EGL_DEVICE_VARIABLE, egl_device
@@ -209,6 +209,19 @@ def test_preroll_mode_stays_within_its_bound(local_ray, serial, tmp_path):
     # a preroll reaching back to the range's start is the serial run again
     whole, _ = _render(tmp_path, "preroll_all", mode="preroll", preroll=len(FRAMES), cluster=Cluster(workers=2, chunk=12))
     assert files(whole) == files(ref)
+
+
+def test_a_low_resolution_first_pass_stays_within_its_bound(local_ray, serial, tmp_path):
+    """The first pass at half size: its targets differ from the render's by delta; the value
+    each frame is tone-mapped with stays within first_pass_bound(delta) of the serial one."""
+    _, targets, values = serial
+    _, report = _render(tmp_path, "half", first_pass_scale=0.5, cluster=Cluster(workers=2))
+    low = [report.targets[f][ADAPT][0] for f in FRAMES]
+    delta = max(abs(min(max(a, 1e-3), 1e4) - min(max(b, 1e-3), 1e4)) for a, b in zip(low, targets))
+    assert 0 < delta < 0.1 * min(targets)  # a real difference, small next to the targets
+    bound = first_pass_bound(3.0, 1.5, 1 / 30, delta)
+    errors = [abs(report.states[f][f"{ADAPT}.output"][0] - values[f]) for f in FRAMES]
+    assert max(errors) <= bound + 1e-12 and max(errors) > 0, (max(errors), bound)
 
 
 def test_a_killed_worker_is_retried_and_nothing_is_lost(local_ray, serial, tmp_path):

@@ -42,6 +42,7 @@ class SequenceReport:
     timings: dict[str, float] = field(default_factory=dict)  # start_s, first_pass_s, render_s, total_s
     states: dict[int, dict[str, list]] = field(default_factory=dict)  # frame -> what its FrameDelays latched
     solved: dict[int, dict[str, list]] = field(default_factory=dict)  # exact: frame -> Adaptation output
+    targets: dict[int, dict[str, list]] = field(default_factory=dict)  # exact: frame -> first-pass target
     mismatched: list[int] = field(default_factory=list)  # exact: frames a worker adapted otherwise
     writers: dict[int, int] = field(default_factory=dict)  # frame -> process id of the worker that wrote it
     processes: set[tuple[str, int]] = field(default_factory=set)  # (host, process id) of every worker seen
@@ -106,7 +107,8 @@ def render_frames(job: Job, graph, plan, frames: range, targets: Callable[[int],
             injected = _first_pass(ray, actors, graph, plan, loops, frames, report)
             report.timings["first_pass_s"] = time.perf_counter() - t1
         t2 = time.perf_counter()
-        _second_pass(ray, actors, frames, todo, paths, injected, report, loops, progress, on_stats)
+        _second_pass(ray, actors, frames, todo, paths, injected, report, loops, progress, on_stats,
+                     job.first_pass_size is not None)
         report.timings["render_s"] = time.perf_counter() - t2
     finally:
         for actor in actors:  # a Ray that outlives this call gets its CPUs and GPUs back
@@ -180,11 +182,12 @@ def _first_pass(ray, actors, graph, plan, loops: list[Loop], frames: range, repo
     _dispatch(ray, actors, pieces, lambda actor, piece: [actor.probe.remote(list(piece))],
               lambda piece, result: inputs.update(result), "first pass")
     injected, report.solved = solve(graph, plan, loops, inputs, frames)
+    report.targets = {f: {u: args["target"] for u, args in inputs[f].items()} for f in frames}
     return injected
 
 
 def _second_pass(ray, actors, frames: range, todo: list[int], paths, injected, report: SequenceReport,
-                 loops: list[Loop], progress: Progress | None, on_stats) -> None:
+                 loops: list[Loop], progress: Progress | None, on_stats, approximate: bool) -> None:
     wanted = set(todo)
     pieces = [[f for f in piece if f in wanted] for piece in chunking.split(frames, report.chunk)]
     starts = {f: piece[0] for piece in chunking.split(frames, report.chunk) for f in piece}
@@ -201,7 +204,7 @@ def _second_pass(ray, actors, frames: range, todo: list[int], paths, injected, r
         report.processes.add((result["host"], result["pid"]))
         for loop in loops:
             solved = report.solved.get(frame, {}).get(loop.update)
-            if result["state"].get(f"{loop.update}.output") != solved:
+            if result["state"].get(f"{loop.update}.output") != solved and not approximate:
                 report.mismatched.append(frame)
         if on_stats and result["stats"]:
             on_stats(result["stats"])

@@ -8,7 +8,8 @@ gets it one of two ways:
   depends on the frame's HDR image only, so a first pass collects every frame's inputs of
   the Adaptation; the recurrence is then solved here, serially, by the node's own
   ``evaluate`` on those inputs (bit for bit what a serial run computes), and each frame is
-  rendered with its FrameDelay set to the value it would hold.
+  rendered with its FrameDelay set to the value it would hold. A first pass at a lower
+  resolution is cheaper but no longer exact: :func:`first_pass_bound`.
 - ``preroll``: each chunk starts from a first frame K frames early and renders them without
   writing (any state, textures too). For an Adaptation the difference from a serial run
   shrinks by exp(-dt * min(speed_up, speed_down)) each frame with a finite target
@@ -148,3 +149,15 @@ def preroll_bound(speed_up: float, speed_down: float, dt: float, frames: int, sp
     seen so far) apart and contract each frame. A frame whose target is not finite holds the
     value and does not contract: count only frames with finite targets."""
     return contraction(speed_up, speed_down, dt) ** max(frames, 0) * spread
+
+
+def first_pass_bound(speed_up: float, speed_down: float, dt: float, delta: float) -> float:
+    """A bound on |adapted value a frame is tone-mapped with - serial value| when the first pass
+    ran at a lower resolution and its clamped targets are at most ``delta`` off the render's.
+    The solved values obey e_k <= (1 - r_min) e_(k-1) + r_max delta, so e <= r_max / r_min delta;
+    a frame's own step uses its own (full-size) target: (1 - r_min) r_max / r_min delta."""
+    r_up, r_down = -math.expm1(-speed_up * dt), -math.expm1(-speed_down * dt)
+    r_min, r_max = min(r_up, r_down), max(r_up, r_down)
+    if r_min <= 0.0:
+        return math.inf if delta > 0 else 0.0
+    return (1.0 - r_min) * r_max / r_min * delta

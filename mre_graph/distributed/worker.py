@@ -46,6 +46,7 @@ class Job:
     latched: tuple[str, ...] = ()  # NODE.PIN of what they latch (a preroll's warm-up frames)
     updates: tuple[str, ...] = ()  # exact mode: the Adaptations whose inputs the first pass collects
     first: int = 0  # the range's first frame: every FrameDelay starts there
+    first_pass_size: tuple[int, int] | None = None  # exact mode: the first pass's size (None: the render's)
     preroll: int = 0
     stats: bool = False
     folder_marker: str | None = None  # a file in the output folder that every worker must see
@@ -75,6 +76,7 @@ class FrameWorker:
         self.job = job
         self.error: BaseException | None = None
         self.warm: tuple[int, int] | None = None  # (chunk start, next frame whose state is ready)
+        self.first_pass = None  # the session of a first pass at another size
         self.device = egl_device(gpu_ids or [])
         if not gpu_ids:
             os.environ.setdefault("LP_NUM_THREADS", str(job.threads))
@@ -84,14 +86,18 @@ class FrameWorker:
             self.error = exc
 
     def _open(self):
-        from ..session import Session
         job = self.job
         if job.folder_marker and not Path(job.folder_marker).exists():
             folder = Path(job.folder_marker).parent
             raise MreError(f"the output folder {folder} is not visible from the worker on {socket.gethostname()}: "
                            "--ray writes frames from the workers, so the folder must be shared (the same path on "
                            "every machine)", code="folder-not-shared")
-        session = Session.open(job.patch, size=job.size, plugins=job.plugins, backend=job.backend,
+        return self._session(job.size)
+
+    def _session(self, size):
+        from ..session import Session
+        job = self.job
+        session = Session.open(job.patch, size=size, plugins=job.plugins, backend=job.backend,
                                pass_mode=job.pass_mode, device=self.device)
         for assignment in job.sets:
             session.set_from_text(assignment)
@@ -110,13 +116,18 @@ class FrameWorker:
 
     def probe(self, frames: list[int]) -> dict[int, dict[str, dict[str, list]]]:
         """Exact mode's first pass: each frame's Adaptation inputs, every FrameDelay on its
-        first frame (``previous`` is its ``initial``). Renders only what those inputs need."""
+        first frame (``previous`` is its ``initial``). Renders only what those inputs need, at
+        the render's size or at ``first_pass_size`` (a session of its own)."""
         self._check()
         self.warm = None
+        if self.job.first_pass_size and self.first_pass is None:
+            self.first_pass = self._session(self.job.first_pass_size)
+        session = self.first_pass or self.session
         result = {}
         for frame in frames:
-            self._reset()
-            result[frame] = self.session.scheduler.input_spreads(list(self.job.updates), frame)
+            for delay in self.job.delays:
+                session.set_delayed(delay, None)
+            result[frame] = session.scheduler.input_spreads(list(self.job.updates), frame)
         return result
 
     def render(self, frame: int, targets: dict[str, str], inject: dict[str, list | None] | None,
