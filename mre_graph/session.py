@@ -22,7 +22,8 @@ _GPUS: dict[tuple[str, int | None], GPU] = {}
 
 def get_gpu(backend: str = "auto", device: int | None = None) -> GPU:
     """The process-wide GPU for a backend and EGL device index (one GL context, shared by all
-    sessions on it); ``device=None`` is the driver's default device."""
+    sessions on it); ``device=None`` is the driver's default device. A process renders on one
+    device: the engine does not switch the current context between them."""
     gpu = _GPUS.get((backend, device))
     if gpu is None:
         gpu = _GPUS[backend, device] = GPU(create_context(backend, device))

@@ -9,9 +9,8 @@ frames), so only compute passes give a serial reference to compare bit for bit w
 from __future__ import annotations
 
 import logging
-import math
-import os
 import subprocess
+import sys
 import textwrap
 from pathlib import Path
 
@@ -23,7 +22,6 @@ from mre_graph.distributed.chunks import default_chunk, share, split
 from mre_graph.distributed.feedback import exact_loops, solve
 from mre_graph.distributed.worker import EGL_DEVICE_VARIABLE, egl_device
 from mre_graph.errors import MreError
-from mre_graph.gl.context import create_context
 from mre_graph.nodes.luminance import adapt, adaptation_rate
 from mre_graph.resources import resource_dir
 from mre_graph.session import Session
@@ -158,11 +156,20 @@ def test_egl_device_follows_ray_gpu_ids(monkeypatch):
 
 
 def test_create_context_takes_an_egl_device_index():
-    ctx = create_context("auto", 0)
-    assert ctx.info["GL_RENDERER"]
-    ctx.release()
-    with pytest.raises(MreError, match="EGL device 64"):
-        create_context("auto", 64)
+    """In a process of its own: a second context made current here would leave the tests'
+    shared one without a current context (one process renders on one device)."""
+    code = textwrap.dedent("""
+        from mre_graph.errors import MreError
+        from mre_graph.session import get_gpu
+        print(get_gpu("auto", 0).renderer)
+        try:
+            get_gpu("auto", 64)
+        except MreError as exc:
+            print(exc)
+    """)
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=120, check=True).stdout
+    renderer, error = out.strip().splitlines()
+    assert renderer and "on EGL device 64" in error and "found 1 devices" in error
 
 
 # -- on Ray ----------------------------------------------------------------------------------

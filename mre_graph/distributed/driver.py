@@ -79,7 +79,8 @@ def render_frames(job: Job, graph, plan, frames: range, targets: Callable[[int],
     for folder in folders:
         remove_stale_temps(folder)
     skipped = [f for f in frames if resume and all(is_readable_image(p) for p in paths[f].values())]
-    todo = [f for f in frames if f not in set(skipped)]
+    done = set(skipped)
+    todo = [f for f in frames if f not in done]
     report = SequenceReport([], skipped, mode, [], 0)
     if progress:
         progress(len(skipped), len(frames))
@@ -104,7 +105,8 @@ def render_frames(job: Job, graph, plan, frames: range, targets: Callable[[int],
         injected = None
         if loops:
             t1 = time.perf_counter()
-            injected = _first_pass(ray, actors, graph, plan, loops, frames, report)
+            # a frame's state needs the targets of the frames before it: none after the last to render
+            injected = _first_pass(ray, actors, graph, plan, loops, frames[:frames.index(todo[-1]) + 1], report)
             report.timings["first_pass_s"] = time.perf_counter() - t1
         t2 = time.perf_counter()
         _second_pass(ray, actors, frames, todo, paths, injected, report, loops, progress, on_stats,
