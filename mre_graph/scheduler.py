@@ -12,7 +12,7 @@ import sys
 import time as _time
 from dataclasses import dataclass, field, replace
 from pathlib import Path
-from typing import Any
+from typing import Any, Mapping
 
 from .cache import Stamp, file_stamp, outputs_unchanged, stale_reason, values_equal
 from .context import EvalContext, NodeRecord, NodeResources
@@ -56,6 +56,7 @@ class _Frame:
     times: dict[str, float] = field(default_factory=dict)
     stamps: dict[Path, Stamp] = field(default_factory=dict)
     lazy_pulled: dict[str, frozenset] = field(default_factory=dict)
+    pinned: dict[str, Mapping[str, list]] = field(default_factory=dict)  # node -> outputs given for this frame
 
 
 @dataclass
@@ -192,14 +193,21 @@ class Scheduler:
             st.node.latch(**{pin: list(spread) for pin in late})
         st.edited = True
 
-    def input_spreads(self, node_ids: list[str], frame: int) -> dict[str, dict[str, list]]:
+    def input_spreads(self, node_ids: list[str], frame: int, keep: tuple[str, ...] = ()
+                      ) -> tuple[dict[str, dict[str, list]], dict[str, list]]:
         """Evaluate a frame up to what ``node_ids`` read, not the nodes themselves, and return the
         spread each of their (eager) input pins would receive: literals, and linked values
         converted and range-checked as :meth:`evaluate` gives them (the sequence renderer's first
-        pass). Values only: a texture an input reads is released with the frame."""
+        pass). Values only: a texture an input reads is released with the frame.
+
+        ``keep`` names more outputs (``NODE.PIN``) to evaluate in the same frame and return, their
+        textures retained for the caller (who releases them, or pins them into a later
+        :meth:`evaluate` of this frame)."""
         links = {nid: {pin: f"{src}.{src_pin}" for pin, (src, src_pin) in self.states[nid].g.sources.items()
                        if pin not in self.states[nid].g.cls.delayed_inputs} for nid in node_ids}
-        spreads = self.evaluate(tuple(dict.fromkeys(n for pins in links.values() for n in pins.values())), frame)
+        names = tuple(dict.fromkeys([*(n for pins in links.values() for n in pins.values()), *keep]))
+        spreads = self.evaluate(names, frame)
+        kept = {name: [v.retain() if isinstance(v, Texture) else v for v in spreads[name]] for name in keep}
         try:
             result = {}
             for nid, pins in links.items():
@@ -210,7 +218,7 @@ class Scheduler:
                 except PinError as exc:
                     raise _located(exc, g) from exc
                 result[nid] = args
-            return result
+            return result, kept
         finally:
             self.finish_frame()
 
@@ -221,12 +229,18 @@ class Scheduler:
         return plan
 
     # -- evaluation -------------------------------------------------------------------------------
-    def evaluate(self, requested: tuple[str, ...], frame: int = 0, seconds: float | None = None) -> dict[str, list]:
+    def evaluate(self, requested: tuple[str, ...], frame: int = 0, seconds: float | None = None,
+                 pinned: Mapping[str, Mapping[str, list]] | None = None) -> dict[str, list]:
         """Run one frame; returns each requested output's spread (textures stay owned by the cache).
-        Call :meth:`finish_frame` once the caller is done with the returned values."""
+        Call :meth:`finish_frame` once the caller is done with the returned values.
+
+        ``pinned`` gives nodes' outputs for this frame ({node: {pin: spread}}, taken from an
+        earlier evaluation of the same frame, see :meth:`input_spreads`' ``keep``): those nodes
+        and what only they need are not evaluated, their readers run on the pinned values."""
         plan = self.plan(tuple(requested))
         fps = self.graph.spec.settings.fps
-        f = _Frame(plan, frame, frame / fps if seconds is None else seconds, fps, dict(plan.readers))
+        f = _Frame(plan, frame, frame / fps if seconds is None else seconds, fps, dict(plan.readers),
+                   pinned=dict(pinned or {}))
         start = _time.perf_counter()
         pool = self.pool
         allocated_before = pool.allocated_bytes
@@ -255,6 +269,9 @@ class Scheduler:
                 if nid in f.done:
                     continue
                 f.done.add(nid)
+                if nid in f.pinned:
+                    self._pin(self.states[nid], f)
+                    continue
                 stack.append((nid, 1))
                 stack += [(src, 0) for _, src, _ in reversed(plan.inputs[nid]) if src not in f.done]
             elif phase == 1:  # eager inputs are ready: decide which lazy inputs to pull
@@ -264,6 +281,14 @@ class Scheduler:
                 stack += [(src, 0) for pin, src, _ in plan.lazy[nid] if pin in pulled and src not in f.done]
             else:
                 self._visit(nid, f)
+
+    def _pin(self, st: NodeState, f: _Frame) -> None:
+        """A pinned node's outputs for this frame, as if it had run and they had changed."""
+        outputs = {pin: [v.retain() if isinstance(v, Texture) else v for v in spread]
+                   for pin, spread in f.pinned[st.g.id].items()}
+        self._release_outputs(st)
+        st.outputs = outputs
+        f.changed.add(st.g.id)
 
     def _needed_lazy(self, nid: str, f: _Frame) -> frozenset[str]:
         st = self.states[nid]

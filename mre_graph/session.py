@@ -147,12 +147,13 @@ class Session:
         return (outputs,) if isinstance(outputs, str) else tuple(outputs)
 
     def images(self, outputs: str | Sequence[str] | None = None, frame: int = 0,
-               seconds: float | None = None) -> dict[str, list]:
+               seconds: float | None = None, pinned: dict | None = None) -> dict[str, list]:
         """Evaluate a frame; texture outputs come back as :class:`Image`, other values as they are.
 
-        Each output is a spread (list), one entry per slice.
+        Each output is a spread (list), one entry per slice. ``pinned``: nodes' outputs to use
+        as they are on this frame (see :meth:`Scheduler.evaluate`).
         """
-        spreads = self.scheduler.evaluate(self._requested(outputs), frame, seconds)
+        spreads = self.scheduler.evaluate(self._requested(outputs), frame, seconds, pinned)
         try:
             return {name: [Image(v.read(), v.encoding, v.format.name, v.meta.get("alpha", "alpha"))
                            if isinstance(v, Texture) else v

@@ -17,11 +17,14 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from mre_graph.distributed import Cluster, Fault, first_pass_bound, preroll_bound, render_sequence
+from mre_graph.distributed import Cluster, Fault, preroll_bound, render_sequence
 from mre_graph.distributed.chunks import default_chunk, share, split
-from mre_graph.distributed.feedback import exact_loops, solve
+from mre_graph.cli.render import write_output
+from mre_graph.distributed.feedback import exact_loops, frontier, solve
 from mre_graph.distributed.worker import EGL_DEVICE_VARIABLE, egl_device
 from mre_graph.errors import MreError
+from mre_graph.files import atomic_group
+from mre_graph.gl.textures import Texture
 from mre_graph.nodes.luminance import adapt, adaptation_rate
 from mre_graph.resources import resource_dir
 from mre_graph.session import Session
@@ -99,10 +102,43 @@ def test_the_serial_solve_gives_the_serial_values_bit_for_bit(serial):
         inputs = {}
         for frame in reversed(FRAMES):  # any order: each frame's inputs stand alone
             session.set_delayed(LAST, None)
-            inputs[frame] = session.scheduler.input_spreads([ADAPT], frame)
+            inputs[frame], _ = session.scheduler.input_spreads([ADAPT], frame)
         injected, solved = solve(session.graph, plan, loops, inputs, FRAMES)
     assert [solved[f][ADAPT][0] for f in FRAMES] == values
     assert injected[0][LAST] is None and all(injected[f][LAST] == [values[f - 1]] for f in FRAMES[1:])
+
+
+def test_held_outputs_leave_only_the_state_dependent_part_to_render(serial, tmp_path):
+    """Exact mode's two phases on one session: the first evaluates a frame up to the
+    Adaptation's inputs and holds the frontier (what the tone mapping reads); the second, with
+    the state injected and the frontier pinned, runs only the FrameDelay, the Adaptation, the
+    tone map and FXAA, and gives the serial run's pixels. Held textures go back to the pool."""
+    folder, _, values = serial
+    with Session.open(ORBIT, size=SIZE, pass_mode="compute") as session:
+        plan = session.scheduler.plan(("image",))
+        keep = tuple(frontier(session.graph, plan))
+        assert set(keep) == {"engine/tonemap/split.x", "engine/glare.output", "engine/exposure.output",
+                             "engine/vignette.output"}
+        for frame in (7, 3):
+            session.set_delayed(LAST, None)
+            _, kept = session.scheduler.input_spreads([ADAPT], frame, keep)
+            live = session.scheduler.pool.live_bytes
+            pinned = {}
+            for name, spread in kept.items():
+                node, _, pin = name.rpartition(".")
+                pinned.setdefault(node, {})[pin] = spread
+            session.set_delayed(LAST, [values[frame - 1]])
+            result = session.images(["image"], frame, pinned=pinned)
+            assert session.stats.ran == [LAST, ADAPT, "engine/tonemap/tone", "engine/fxaa"]
+            path = tmp_path / f"pinned_{frame}.png"
+            with atomic_group() as group:
+                write_output(result["image"], path, "image", group)
+            assert path.read_bytes() == (folder / f"f_{frame:04d}.png").read_bytes()
+            for spread in kept.values():
+                for v in spread:
+                    if isinstance(v, Texture):
+                        v.release()
+            assert session.scheduler.pool.live_bytes < live
 
 
 def test_exact_mode_refuses_a_texture_feedback_naming_the_node(mre):
@@ -141,6 +177,7 @@ def test_preroll_bound_holds_on_random_targets():
 def test_chunks_and_shares():
     assert [list(c) for c in split(range(3, 10), 3)] == [[3, 4, 5], [6, 7, 8], [9]]
     assert default_chunk(24, 2, preroll=False) == 3 and default_chunk(24, 2, preroll=True) == 12
+    assert default_chunk(10_000, 8, preroll=False) == 16  # what a worker holds stays bounded
     assert share(16, 1, 4).num_gpus == 0.25 and share(16, 1, None).workers == 1
     assert share(64, 8, 12).num_gpus == 0.5  # two a GPU: all twelve fit at once
     cpu = share(2, 0, None)
@@ -160,6 +197,8 @@ def test_create_context_takes_an_egl_device_index():
     shared one without a current context (one process renders on one device)."""
     code = textwrap.dedent("""
         from mre_graph.errors import MreError
+from mre_graph.files import atomic_group
+from mre_graph.gl.textures import Texture
         from mre_graph.session import get_gpu
         print(get_gpu("auto", 0).renderer)
         try:
@@ -216,19 +255,6 @@ def test_preroll_mode_stays_within_its_bound(local_ray, serial, tmp_path):
     # a preroll reaching back to the range's start is the serial run again
     whole, _ = _render(tmp_path, "preroll_all", mode="preroll", preroll=len(FRAMES), cluster=Cluster(workers=2, chunk=12))
     assert files(whole) == files(ref)
-
-
-def test_a_low_resolution_first_pass_stays_within_its_bound(local_ray, serial, tmp_path):
-    """The first pass at half size: its targets differ from the render's by delta; the value
-    each frame is tone-mapped with stays within first_pass_bound(delta) of the serial one."""
-    _, targets, values = serial
-    _, report = _render(tmp_path, "half", first_pass_scale=0.5, cluster=Cluster(workers=2))
-    low = [report.targets[f][ADAPT][0] for f in FRAMES]
-    delta = max(abs(min(max(a, 1e-3), 1e4) - min(max(b, 1e-3), 1e4)) for a, b in zip(low, targets))
-    assert 0 < delta < 0.1 * min(targets)  # a real difference, small next to the targets
-    bound = first_pass_bound(3.0, 1.5, 1 / 30, delta)
-    errors = [abs(report.states[f][f"{ADAPT}.output"][0] - values[f]) for f in FRAMES]
-    assert max(errors) <= bound + 1e-12 and max(errors) > 0, (max(errors), bound)
 
 
 def test_a_killed_worker_is_retried_and_nothing_is_lost(local_ray, serial, tmp_path):

@@ -16,21 +16,20 @@ from ..graph import build_graph
 from ..patch import load_patch_file
 from ..registry import build_registry
 from .driver import MODES, Cluster, Progress, SequenceReport, render_frames
-from .feedback import contraction, first_pass_bound, preroll_bound
+from .feedback import contraction, preroll_bound
 from .worker import Fault, Job
 
 DEFAULT_PREROLL = 30
 
 __all__ = ["render_sequence", "render_frames", "sequence_targets", "Cluster", "SequenceReport", "Job", "Fault",
-           "MODES", "DEFAULT_PREROLL", "contraction", "preroll_bound", "first_pass_bound", "scaled_size"]
+           "MODES", "DEFAULT_PREROLL", "contraction", "preroll_bound"]
 
 
 def render_sequence(patch: str | Path, frames: range, out: str | Path, *, outputs: Sequence[str] | None = None,
                     size: tuple[int, int] | None = None, sets: Iterable[str] = (), plugins: Iterable[str | Path] = (),
                     backend: str = "auto", pass_mode: str = "auto", mode: str = "exact",
-                    preroll: int = DEFAULT_PREROLL, first_pass_scale: float | None = None,
-                    cluster: Cluster = Cluster(), resume: bool = False, progress: Progress | None = None,
-                    fault: Fault | None = None) -> SequenceReport:
+                    preroll: int = DEFAULT_PREROLL, cluster: Cluster = Cluster(), resume: bool = False,
+                    progress: Progress | None = None, fault: Fault | None = None) -> SequenceReport:
     """Render ``frames`` of a patch file on Ray and write them as ``mre render --frames`` names
     them from ``out`` (``out_####.png``, or ``#`` runs in the name; ``OUT_name`` per output
     when several are written). ``sets`` are ``NODE.PIN=VALUE`` assignments (``--set``).
@@ -50,8 +49,7 @@ def render_sequence(patch: str | Path, frames: range, out: str | Path, *, output
             raise MreError(f"output '{name}' gives a {kind}, not an image (nothing was written)", code="not-a-texture")
     from ..plan import make_plan
     job = Job(str(patch), wanted, size, tuple(sets), tuple(str(p) for p in plugins), backend, pass_mode,
-              preroll=preroll, fault=fault,
-              first_pass_size=scaled_size(size or graph.spec.settings.size, first_pass_scale))
+              preroll=preroll, fault=fault)
     return render_frames(job, graph, make_plan(graph, wanted), frames, sequence_targets(Path(out), wanted,
                          len(frames) > 1), mode, cluster, resume, progress)
 
@@ -66,11 +64,3 @@ def sequence_targets(out: Path, outputs: Sequence[str], sequence: bool):
                 for name in outputs}
     return targets
 
-
-def scaled_size(size, scale: float | None) -> tuple[int, int] | None:
-    """The first pass's size at ``scale`` of ``size`` (None: the render's own size)."""
-    if scale is None or scale == 1:
-        return None
-    if not 0 < scale <= 1:
-        raise MreError(f"--first-pass-scale {scale}: expected a fraction in (0, 1]", code="bad-argument")
-    return max(1, round(size[0] * scale)), max(1, round(size[1] * scale))

@@ -12,11 +12,16 @@ def split(frames: range, size: int) -> list[range]:
     return [frames[i:i + size] for i in range(0, len(frames), size)]
 
 
+HELD = 16  # exact mode: most frames a chunk, each holding its frame's inputs to the tone mapping
+
+
 def default_chunk(count: int, workers: int, preroll: bool) -> int:
     """Chunk size when none is given: with a preroll, one chunk a worker (each chunk pays K
-    warm-up frames); otherwise four a worker, so that a slow worker holds back little."""
-    per = 1 if preroll else 4
-    return max(1, math.ceil(count / (max(workers, 1) * per)))
+    warm-up frames); otherwise four a worker, so that a slow worker holds back little, and at
+    most ``HELD`` frames (a worker holds up to two chunks' frames between the two phases)."""
+    if preroll:
+        return max(1, math.ceil(count / max(workers, 1)))
+    return max(1, min(HELD, math.ceil(count / (max(workers, 1) * 4))))
 
 
 @dataclass(frozen=True)

@@ -8,11 +8,11 @@ from pathlib import Path
 from typing import Callable, Mapping
 
 from ..errors import MreError
-from . import DEFAULT_PREROLL, MODES, scaled_size
+from . import DEFAULT_PREROLL, MODES
 from .driver import Cluster, render_frames
 from .worker import Job
 
-RAY_ONLY = ("ray_mode", "preroll", "first_pass_scale", "workers", "chunk")
+RAY_ONLY = ("ray_mode", "preroll", "workers", "chunk")
 
 
 def add_options(p: argparse.ArgumentParser) -> None:
@@ -24,9 +24,6 @@ def add_options(p: argparse.ArgumentParser) -> None:
                                                       "exact (default: identical to a serial run) or preroll")
     g.add_argument("--preroll", type=_count, metavar="K",
                    help=f"preroll mode: warm-up frames before each chunk (default {DEFAULT_PREROLL})")
-    g.add_argument("--first-pass-scale", type=float, metavar="S",
-                   help="exact mode: the first pass (luminance targets) at S x the size: cheaper, no longer "
-                        "bit for bit (see the README for the bound)")
     g.add_argument("--workers", type=_positive, metavar="N",
                    help="Ray workers (default: one a GPU, or one a CPU where there is none)")
     g.add_argument("--chunk", type=_positive, metavar="N", help="frames a chunk (default: chosen from the range)")
@@ -49,19 +46,16 @@ def render_on_ray(args, session, wanted: list[str], targets: Callable[[int], Map
     """Render the command's frame range on Ray with its options; ``session`` (the command's,
     --set applied) gives the driver its view of the patch; the workers open their own."""
     from ..resources import default_patch
-    from .feedback import delayed_nodes
     for flag, value in (("--dump", args.dump), ("--profile", args.profile)):
         if value:
             raise MreError(f"{flag} does not go with --ray (render without --ray for it)", code="bad-argument")
     mode = args.ray_mode or ("preroll" if args.preroll is not None else "exact")
     if args.preroll is not None and mode != "preroll":
         raise MreError("--preroll goes with --ray-mode preroll", code="bad-argument")
-    if args.first_pass_scale is not None and mode != "exact":
-        raise MreError("--first-pass-scale goes with --ray-mode exact", code="bad-argument")
     plan = session.scheduler.plan(tuple(wanted))
     job = Job(str(args.patch or default_patch()), tuple(wanted), args.size, tuple(args.set), tuple(args.plugins),
               args.backend, args.pass_mode, preroll=DEFAULT_PREROLL if args.preroll is None else args.preroll,
-              stats=args.stats, first_pass_size=scaled_size(session.size, args.first_pass_scale))
+              stats=args.stats)
     session.close()
     from ..cli.render import Progress
     bar = Progress(len(frame_range)) if len(frame_range) > 1 and sys.stderr.isatty() and not args.quiet else None
@@ -73,8 +67,6 @@ def render_on_ray(args, session, wanted: list[str], targets: Callable[[int], Map
         bar.done()
     if not args.quiet:
         how = f"{len(report.workers)} worker(s), {mode} mode" if report.workers else "nothing to render"
-        if mode == "exact" and delayed_nodes(plan) and report.workers:
-            how += f", first pass {report.timings.get('first_pass_s', 0.0):.1f} s"
         kept = f", {len(report.skipped)} already there" if report.skipped else ""
         print(f"mre: wrote {len(report.written)} frames of {len(wanted)} output(s) on Ray ({how}{kept})",
               file=sys.stderr)

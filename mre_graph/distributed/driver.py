@@ -1,10 +1,12 @@
 """Rendering a frame range on Ray: chunks of frames on workers, one progress count, nothing lost.
 
 The driver plans (which FrameDelays, which mode), starts one :class:`FrameWorker` actor a
-share of the cluster, runs exact mode's first pass and solves the state serially, then
-hands out chunks of frames: each actor gets up to two chunks at a time, one task a frame,
-so a worker that dies loses only its unfinished frame; Ray restarts the actor and retries
-that frame (``max_restarts`` / ``max_task_retries``). Frames are written by the workers.
+share of the cluster and hands out chunks of frames: each actor gets up to two chunks at a
+time, one task a frame, so a worker that dies loses only its unfinished frame; Ray restarts
+the actor and retries that frame (``max_restarts`` / ``max_task_retries``). In exact mode
+a chunk is first prepared (its frames' luminance targets, the rest of each frame held) and
+rendered once the serial recurrence, solved here, reaches it. Frames are written by the
+workers.
 """
 from __future__ import annotations
 
@@ -15,13 +17,13 @@ import time
 from collections import deque
 from dataclasses import dataclass, field, replace
 from pathlib import Path
-from typing import Callable, Mapping, Sequence
+from typing import Callable, Mapping
 
 from ..errors import MreError
 from ..files import process_alive, remove_stale_temps, temp_path
 from ..imageio import is_readable_image
 from . import chunks as chunking
-from .feedback import Loop, delayed_nodes, exact_loops, latched_sources, solve
+from .feedback import Loop, Recurrence, delayed_nodes, exact_loops, frontier, latched_sources
 from .worker import FrameWorker, Job
 
 MODES = ("exact", "preroll")
@@ -39,7 +41,7 @@ class SequenceReport:
     mode: str
     workers: list[dict]  # host, pid, EGL device, GL renderer of each worker
     chunk: int
-    timings: dict[str, float] = field(default_factory=dict)  # start_s, first_pass_s, render_s, total_s
+    timings: dict[str, float] = field(default_factory=dict)  # start_s, render_s, total_s
     states: dict[int, dict[str, list]] = field(default_factory=dict)  # frame -> what its FrameDelays latched
     solved: dict[int, dict[str, list]] = field(default_factory=dict)  # exact: frame -> Adaptation output
     targets: dict[int, dict[str, list]] = field(default_factory=dict)  # exact: frame -> first-pass target
@@ -73,7 +75,8 @@ def render_frames(job: Job, graph, plan, frames: range, targets: Callable[[int],
     t0 = time.perf_counter()
     loops = exact_loops(graph, plan) if mode == "exact" else []
     job = replace(job, delays=tuple(delayed_nodes(plan)), latched=tuple(latched_sources(plan)),
-                  updates=tuple(loop.update for loop in loops), first=frames[0])
+                  updates=tuple(loop.update for loop in loops), first=frames[0],
+                  frontier=tuple(frontier(graph, plan)) if loops else ())
     paths = {f: {name: Path(p) for name, p in targets(f).items()} for f in frames}
     folders = {p.parent for t in paths.values() for p in t.values()}
     for folder in folders:
@@ -102,16 +105,14 @@ def render_frames(job: Job, graph, plan, frames: range, targets: Callable[[int],
                               timeout=START_TIMEOUT_S)
         report.processes |= {(w["host"], w["pid"]) for w in report.workers}
         report.timings["start_s"] = time.perf_counter() - t0
-        injected = None
+        t1 = time.perf_counter()
+        run = _Run(ray, actors, report, frames, paths, loops, progress, on_stats)
         if loops:
-            t1 = time.perf_counter()
             # a frame's state needs the targets of the frames before it: none after the last to render
-            injected = _first_pass(ray, actors, graph, plan, loops, frames[:frames.index(todo[-1]) + 1], report)
-            report.timings["first_pass_s"] = time.perf_counter() - t1
-        t2 = time.perf_counter()
-        _second_pass(ray, actors, frames, todo, paths, injected, report, loops, progress, on_stats,
-                     job.first_pass_size is not None)
-        report.timings["render_s"] = time.perf_counter() - t2
+            run.exact(graph, plan, frames[:frames.index(todo[-1]) + 1], set(todo))
+        else:
+            run.independent(todo)
+        report.timings["render_s"] = time.perf_counter() - t1
     finally:
         for actor in actors:  # a Ray that outlives this call gets its CPUs and GPUs back
             ray.kill(actor, no_restart=True)
@@ -121,6 +122,8 @@ def render_frames(job: Job, graph, plan, frames: range, targets: Callable[[int],
             remove_stale_temps(folder)
         if started:
             ray.shutdown()
+    report.written.sort()
+    report.mismatched = sorted(set(report.mismatched))
     report.timings["total_s"] = time.perf_counter() - t0
     return report
 
@@ -177,79 +180,112 @@ def _start(ray, job: Job, share: chunking.Share, retries: int) -> list:
     return [actor.remote(job) for _ in range(share.workers)]
 
 
-def _first_pass(ray, actors, graph, plan, loops: list[Loop], frames: range, report: SequenceReport):
-    """Every frame's Adaptation inputs (chunks on the workers), then the serial recurrence."""
-    inputs: dict = {}
-    pieces = chunking.split(frames, report.chunk)
-    _dispatch(ray, actors, pieces, lambda actor, piece: [actor.probe.remote(list(piece))],
-              lambda piece, result: inputs.update(result), "first pass")
-    injected, report.solved = solve(graph, plan, loops, inputs, frames)
-    report.targets = {f: {u: args["target"] for u, args in inputs[f].items()} for f in frames}
-    return injected
+class _Run:
+    """Handing out chunks: up to two a worker, the next to whichever finishes one first, one
+    task a frame; each frame's result goes into the report as it arrives."""
 
+    def __init__(self, ray, actors, report: SequenceReport, frames: range, paths, loops: list[Loop],
+                 progress: Progress | None, on_stats):
+        self.ray, self.actors, self.report, self.frames, self.paths = ray, actors, report, frames, paths
+        self.loops, self.progress, self.on_stats = loops, progress, on_stats
+        self.starts = {f: piece[0] for piece in chunking.split(frames, report.chunk) for f in piece}
+        self.tasks: dict = {}  # ref -> (piece index, frame, or None for a first phase)
+        self.load = [0] * len(actors)
 
-def _second_pass(ray, actors, frames: range, todo: list[int], paths, injected, report: SequenceReport,
-                 loops: list[Loop], progress: Progress | None, on_stats, approximate: bool) -> None:
-    wanted = set(todo)
-    pieces = [[f for f in piece if f in wanted] for piece in chunking.split(frames, report.chunk)]
-    starts = {f: piece[0] for piece in chunking.split(frames, report.chunk) for f in piece}
+    def independent(self, todo: list[int]) -> None:
+        """Frames whose state needs no first phase (none, or preroll's warm-up on the worker)."""
+        wanted = set(todo)
+        pieces = [p for p in ([f for f in piece if f in wanted] for piece in chunking.split(self.frames,
+                  self.report.chunk)) if p]
+        queue, owner, left = deque(range(len(pieces))), {}, {}
 
-    def submit(actor, piece):
-        return [actor.render.remote(f, {n: str(p) for n, p in paths[f].items()},
-                                    None if injected is None else injected[f], starts[f]) for f in piece]
+        def assign(i: int) -> None:
+            while queue and self.load[i] < 2:
+                k = queue.popleft()
+                owner[k], left[k] = i, len(pieces[k])
+                self.load[i] += 1
+                for f in pieces[k]:
+                    self._render(i, k, f, None)
 
-    def done(piece, result):
-        frame = result["frame"]
+        for i in range(len(self.actors)):
+            assign(i)
+        for k, _, result in self._results():
+            self._record(result)
+            left[k] -= 1
+            if left[k] == 0:
+                self.load[owner[k]] -= 1
+                assign(owner[k])
+
+    def exact(self, graph, plan, span: range, wanted: set[int]) -> None:
+        """Exact mode, chunk by chunk: a worker prepares a chunk (its frames' Adaptation inputs,
+        holding what the rest of each frame reads), the recurrence advances, and the chunk's
+        frames are rendered on the same worker once their state is known. Chunks are handed out
+        in order and a first phase never waits, so every chunk's state comes."""
+        recurrence = Recurrence(graph, plan, self.loops, span)
+        pieces = chunking.split(span, self.report.chunk)
+        queue, owner, left, waiting = deque(range(len(pieces))), {}, {}, []
+
+        def assign(i: int) -> None:
+            while queue and self.load[i] < 2:
+                k = queue.popleft()
+                owner[k] = i
+                self.load[i] += 1
+                ref = self.actors[i].prepare.remote(list(pieces[k]), [f for f in pieces[k] if f in wanted])
+                self.tasks[ref] = (k, None)
+
+        def finished(k: int) -> None:
+            self.load[owner[k]] -= 1
+            assign(owner[k])
+
+        def release() -> None:
+            for k in [k for k in waiting if all(recurrence.ready(f) for f in pieces[k])]:
+                waiting.remove(k)
+                mine = [f for f in pieces[k] if f in wanted]
+                left[k] = len(mine)
+                for f in mine:
+                    self._render(owner[k], k, f, recurrence.injected[f])
+                if not mine:
+                    finished(k)
+
+        for i in range(len(self.actors)):
+            assign(i)
+        for k, frame, result in self._results():
+            if frame is None:
+                recurrence.add(result)
+                self.report.targets.update({f: {u: a["target"] for u, a in result[f].items()} for f in result})
+                waiting.append(k)
+                release()
+                continue
+            self._record(result, recurrence.values.get(frame, {}))
+            left[k] -= 1
+            if left[k] == 0:
+                finished(k)
+        self.report.solved = recurrence.values
+
+    def _render(self, i: int, k: int, frame: int, inject) -> None:
+        targets = {n: str(p) for n, p in self.paths[frame].items()}
+        self.tasks[self.actors[i].render.remote(frame, targets, inject, self.starts[frame])] = (k, frame)
+
+    def _results(self):
+        """(piece, frame or None, result) as tasks finish, while any runs."""
+        while self.tasks:
+            ready, _ = self.ray.wait(list(self.tasks), num_returns=1)
+            for ref in ready:
+                k, frame = self.tasks.pop(ref)
+                yield k, frame, _get(self.ray, ref, f"frame {frame}" if frame is not None else "first phase")
+
+    def _record(self, result: dict, solved: Mapping[str, list] | None = None) -> None:
+        report, frame = self.report, result["frame"]
         report.written.append(frame)
         report.states[frame] = result["state"]
         report.writers[frame] = result["pid"]
         report.processes.add((result["host"], result["pid"]))
-        for loop in loops:
-            solved = report.solved.get(frame, {}).get(loop.update)
-            if result["state"].get(f"{loop.update}.output") != solved and not approximate:
-                report.mismatched.append(frame)
-        if on_stats and result["stats"]:
-            on_stats(result["stats"])
-        if progress:
-            progress(len(report.skipped) + len(report.written), len(frames))
-
-    _dispatch(ray, actors, [p for p in pieces if p], submit, done, "frame", per_task=True)
-    report.written.sort()
-    report.mismatched = sorted(set(report.mismatched))
-
-
-def _dispatch(ray, actors, pieces: Sequence, submit, done, what: str, per_task: bool = False) -> None:
-    """Hand out pieces of work, up to two per actor, the next to whichever finishes first.
-    ``submit(actor, piece)`` returns the piece's task refs; ``done(piece, result)`` takes each
-    result as it arrives."""
-    queue = deque(pieces)
-    owner: dict = {}  # ref -> (actor index, piece index, frame or None)
-    left: dict[int, int] = {}  # piece index -> tasks still running
-    load = [0] * len(actors)
-    order = {id(p): i for i, p in enumerate(pieces)}
-
-    def feed(i: int) -> None:
-        while queue and load[i] < 2:
-            piece = queue.popleft()
-            k = order[id(piece)]
-            refs = submit(actors[i], piece)
-            left[k] = len(refs)
-            load[i] += 1
-            for j, ref in enumerate(refs):
-                owner[ref] = (i, k, piece[j] if per_task else None)
-
-    for i in range(len(actors)):
-        feed(i)
-    while owner:
-        ready, _ = ray.wait(list(owner), num_returns=1)
-        for ref in ready:
-            i, k, frame = owner.pop(ref)
-            result = _get(ray, ref, f"{what} {frame}" if frame is not None else what)
-            done(pieces[k], result)
-            left[k] -= 1
-            if left[k] == 0:
-                load[i] -= 1
-                feed(i)
+        if solved is not None and any(result["state"].get(f"{u}.output") != v for u, v in solved.items()):
+            report.mismatched.append(frame)
+        if self.on_stats and result["stats"]:
+            self.on_stats(result["stats"])
+        if self.progress:
+            self.progress(len(report.skipped) + len(report.written), len(self.frames))
 
 
 def _get(ray, refs, what: str, timeout: float | None = None):

@@ -8,8 +8,9 @@ gets it one of two ways:
   depends on the frame's HDR image only, so a first pass collects every frame's inputs of
   the Adaptation; the recurrence is then solved here, serially, by the node's own
   ``evaluate`` on those inputs (bit for bit what a serial run computes), and each frame is
-  rendered with its FrameDelay set to the value it would hold. A first pass at a lower
-  resolution is cheaper but no longer exact: :func:`first_pass_bound`.
+  rendered with its FrameDelay set to the value it would hold. The first pass keeps what
+  the state-dependent rest of the frame reads (:func:`frontier`), so that rest is all the
+  second pass renders.
 - ``preroll``: each chunk starts from a first frame K frames early and renders them without
   writing (any state, textures too). For an Adaptation the difference from a serial run
   shrinks by exp(-dt * min(speed_up, speed_down)) each frame with a finite target
@@ -96,26 +97,66 @@ def _depends_on_state(graph: Graph, sources: Mapping[str, tuple[str, str]], dela
 
 def solve(graph: Graph, plan: Plan, loops: list[Loop], inputs: Mapping[int, Mapping[str, Args]],
           frames: range) -> tuple[dict[int, dict[str, Spread | None]], dict[int, dict[str, Spread]]]:
-    """The serial recurrence over ``frames``, from each frame's Adaptation inputs (first pass,
-    taken with every FrameDelay on its first frame, so ``previous`` holds its ``initial``).
+    """The serial recurrence over ``frames`` from each frame's Adaptation inputs (see
+    :class:`Recurrence`): what each FrameDelay outputs on each frame, and each Adaptation's output."""
+    recurrence = Recurrence(graph, plan, loops, frames)
+    recurrence.add(inputs)
+    return recurrence.injected, recurrence.values
 
-    Returns what each FrameDelay outputs on each frame (None on the range's first frame: its
-    ``initial``) and each Adaptation's output on each frame."""
-    fps = graph.spec.settings.fps
-    injected: dict[int, dict[str, Spread | None]] = {}
-    values: dict[int, dict[str, Spread]] = {}
-    last: dict[str, Spread] = {}
-    for frame in frames:
-        injected[frame], values[frame] = {}, {}
-        for loop in loops:
-            g = graph.nodes[loop.update]
-            args = dict(inputs[frame][loop.update])
-            if frame != frames[0]:
-                args["previous"] = linked_spread(g, "previous", last[loop.delay], f"{loop.delay}.output")
-            injected[frame][loop.delay] = last.get(loop.delay)
-            out = step(graph, plan, loop.update, args, frame, fps)
-            values[frame][loop.update] = last[loop.delay] = out
-    return injected, values
+
+class Recurrence:
+    """The serial recurrence over a frame range, advanced as frames' Adaptation inputs arrive
+    (in any order; it moves on while the next frame's are known).
+
+    The inputs are taken with every FrameDelay on its first frame, so ``previous`` holds its
+    ``initial``; after the range's first frame it is replaced by the last output. ``injected``
+    holds what each FrameDelay outputs on a frame (None on the range's first frame: its
+    ``initial``), known once the frames before it are solved."""
+
+    def __init__(self, graph: Graph, plan: Plan, loops: list[Loop], frames: range):
+        self.graph, self.plan, self.loops, self.frames = graph, plan, loops, frames
+        self.fps = graph.spec.settings.fps
+        self.injected: dict[int, dict[str, Spread | None]] = {}
+        self.values: dict[int, dict[str, Spread]] = {}
+        self._inputs: dict[int, Mapping[str, Args]] = {}
+        self._last: dict[str, Spread] = {}
+        self._next = 0
+        if frames:
+            self.injected[frames[0]] = {loop.delay: None for loop in loops}
+
+    def add(self, inputs: Mapping[int, Mapping[str, Args]]) -> None:
+        self._inputs.update(inputs)
+        while self._next < len(self.frames) and self.frames[self._next] in self._inputs:
+            frame = self.frames[self._next]
+            self.values[frame] = {}
+            for loop in self.loops:
+                g = self.graph.nodes[loop.update]
+                args = dict(self._inputs[frame][loop.update])
+                if frame != self.frames[0]:
+                    args["previous"] = linked_spread(g, "previous", self._last[loop.delay], f"{loop.delay}.output")
+                out = step(self.graph, self.plan, loop.update, args, frame, self.fps)
+                self.values[frame][loop.update] = self._last[loop.delay] = out
+            self._inputs.pop(frame, None)
+            self._next += 1
+            if self._next < len(self.frames):
+                self.injected[self.frames[self._next]] = {lp.delay: self._last[lp.delay] for lp in self.loops}
+
+    def ready(self, frame: int) -> bool:
+        """Whether what the FrameDelays output on ``frame`` is known."""
+        return frame in self.injected
+
+
+def frontier(graph: Graph, plan: Plan) -> list[str]:
+    """What the state-dependent part of a frame (the FrameDelays and everything after them)
+    reads from the rest, and the requested outputs that do not depend on the state, as
+    ``NODE.PIN``: exact mode's first phase evaluates and holds these, its second phase pins
+    them and renders only the state-dependent part, so no node runs twice for a frame."""
+    delays = delayed_nodes(plan)
+    dependent = set(delays).union(*(nx.descendants(graph.dag, d) for d in delays)) & set(plan.order)
+    names = [f"{src}.{pin}" for nid in plan.order if nid in dependent
+             for _, src, pin in plan.inputs[nid] + plan.lazy[nid] if src not in dependent]
+    names += [f"{nid}.{pin}" for nid, pin in plan.requested.values() if nid not in dependent]
+    return list(dict.fromkeys(names))
 
 
 def step(graph: Graph, plan: Plan, node_id: str, args: Args, frame: int, fps: float) -> Spread:
@@ -150,14 +191,3 @@ def preroll_bound(speed_up: float, speed_down: float, dt: float, frames: int, sp
     value and does not contract: count only frames with finite targets."""
     return contraction(speed_up, speed_down, dt) ** max(frames, 0) * spread
 
-
-def first_pass_bound(speed_up: float, speed_down: float, dt: float, delta: float) -> float:
-    """A bound on |adapted value a frame is tone-mapped with - serial value| when the first pass
-    ran at a lower resolution and its clamped targets are at most ``delta`` off the render's.
-    The solved values obey e_k <= (1 - r_min) e_(k-1) + r_max delta, so e <= r_max / r_min delta;
-    a frame's own step uses its own (full-size) target: (1 - r_min) r_max / r_min delta."""
-    r_up, r_down = -math.expm1(-speed_up * dt), -math.expm1(-speed_down * dt)
-    r_min, r_max = min(r_up, r_down), max(r_up, r_down)
-    if r_min <= 0.0:
-        return math.inf if delta > 0 else 0.0
-    return (1.0 - r_min) * r_max / r_min * delta

@@ -46,7 +46,7 @@ class Job:
     latched: tuple[str, ...] = ()  # NODE.PIN of what they latch (a preroll's warm-up frames)
     updates: tuple[str, ...] = ()  # exact mode: the Adaptations whose inputs the first pass collects
     first: int = 0  # the range's first frame: every FrameDelay starts there
-    first_pass_size: tuple[int, int] | None = None  # exact mode: the first pass's size (None: the render's)
+    frontier: tuple[str, ...] = ()  # exact mode: NODE.PIN the first phase holds for the second
     preroll: int = 0
     stats: bool = False
     folder_marker: str | None = None  # a file in the output folder that every worker must see
@@ -76,7 +76,7 @@ class FrameWorker:
         self.job = job
         self.error: BaseException | None = None
         self.warm: tuple[int, int] | None = None  # (chunk start, next frame whose state is ready)
-        self.first_pass = None  # the session of a first pass at another size
+        self.held: dict[int, dict[str, list]] = {}  # exact mode: frame -> the frontier's outputs (first phase)
         self.device = egl_device(gpu_ids or [])
         if not gpu_ids:
             os.environ.setdefault("LP_NUM_THREADS", str(job.threads))
@@ -92,12 +92,8 @@ class FrameWorker:
             raise MreError(f"the output folder {folder} is not visible from the worker on {socket.gethostname()}: "
                            "--ray writes frames from the workers, so the folder must be shared (the same path on "
                            "every machine)", code="folder-not-shared")
-        return self._session(job.size)
-
-    def _session(self, size):
         from ..session import Session
-        job = self.job
-        session = Session.open(job.patch, size=size, plugins=job.plugins, backend=job.backend,
+        session = Session.open(job.patch, size=job.size, plugins=job.plugins, backend=job.backend,
                                pass_mode=job.pass_mode, device=self.device)
         for assignment in job.sets:
             session.set_from_text(assignment)
@@ -114,20 +110,22 @@ class FrameWorker:
         return {"host": socket.gethostname(), "pid": os.getpid(), "device": self.device,
                 "renderer": gpu.renderer, "pass_mode": self.session.pass_mode}
 
-    def probe(self, frames: list[int]) -> dict[int, dict[str, dict[str, list]]]:
-        """Exact mode's first pass: each frame's Adaptation inputs, every FrameDelay on its
-        first frame (``previous`` is its ``initial``). Renders only what those inputs need, at
-        the render's size or at ``first_pass_size`` (a session of its own)."""
+    def prepare(self, frames: list[int], hold: list[int]) -> dict[int, dict[str, dict[str, list]]]:
+        """Exact mode's first phase: each frame's Adaptation inputs, every FrameDelay on its first
+        frame (``previous`` is its ``initial``), rendering only what does not depend on the state;
+        for the frames in ``hold`` the frontier's outputs are kept for :meth:`render`."""
         self._check()
         self.warm = None
-        if self.job.first_pass_size and self.first_pass is None:
-            self.first_pass = self._session(self.job.first_pass_size)
-        session = self.first_pass or self.session
+        session, keep = self.session, set(hold)
         result = {}
         for frame in frames:
             for delay in self.job.delays:
                 session.set_delayed(delay, None)
-            result[frame] = session.scheduler.input_spreads(list(self.job.updates), frame)
+            result[frame], kept = session.scheduler.input_spreads(
+                list(self.job.updates), frame, self.job.frontier if frame in keep else ())
+            if kept:
+                self._drop(frame)
+                self.held[frame] = kept
         return result
 
     def render(self, frame: int, targets: dict[str, str], inject: dict[str, list | None] | None,
@@ -143,7 +141,10 @@ class FrameWorker:
         else:
             for delay, spread in inject.items():
                 session.set_delayed(delay, spread)
-        result = session.images(list(self.job.outputs), frame)
+        try:  # after a restart nothing is held: the whole frame is rendered, to the same pixels
+            result = session.images(list(self.job.outputs), frame, pinned=self._pinned(frame))
+        finally:
+            self._drop(frame)
         with atomic_group() as group:
             for name in self.job.outputs:
                 write_output(result[name], Path(targets[name]), name, group)
@@ -151,6 +152,22 @@ class FrameWorker:
         self.warm = (chunk_start, frame + 1)
         return {"frame": frame, "state": self._state(), "pid": os.getpid(), "host": socket.gethostname(),
                 "stats": session.stats.to_dict() if self.job.stats and session.stats else None}
+
+    def _pinned(self, frame: int) -> dict[str, dict[str, list]] | None:
+        held = self.held.get(frame)
+        if held is None:
+            return None
+        pinned: dict[str, dict[str, list]] = {}
+        for name, spread in held.items():
+            node, _, pin = name.rpartition(".")
+            pinned.setdefault(node, {})[pin] = spread
+        return pinned
+
+    def _drop(self, frame: int) -> None:
+        for spread in self.held.pop(frame, {}).values():
+            for value in spread:
+                if hasattr(value, "retain"):  # a held texture
+                    value.release()
 
     def _reset(self) -> None:
         for delay in self.job.delays:
