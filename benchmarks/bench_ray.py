@@ -1,4 +1,4 @@
-"""Sequences on Ray: speed-up against workers, exact mode's first pass, preroll's error.
+"""Sequences on Ray: speed-up against workers, exact mode's overhead, preroll's error.
 
     python benchmarks/bench_ray.py [--size 320x180] [--frames 48] [--workers 1,2] [--repeats 2] [--out DIR]
 
@@ -6,14 +6,16 @@ A sequence of patches/mre_orbit.yaml written as PNG frames, on this machine:
 
 - serial: one session rendering and writing the frames in order (what `mre render
   --frames` does, without the process start);
-- Ray, exact mode, with each worker count: the time to start the workers (one process,
-  GL context and session each), the first pass (each frame's luminance target, rendered
-  as far as the luminance needs) and the distributed render, the speed-up against serial
-  (steady: first pass + render; total: with the start), the first pass as a fraction of
-  first pass + render, and whether the folder is byte-identical to the serial one;
-- exact mode with the first pass at --first-pass-scale of the size, and preroll mode (K
-  warm-up frames a chunk, no first pass), with the most workers: the same times and the
-  largest relative difference of the adapted luminance from serial.
+- preroll mode with K = 0 at each worker count: the frames with no state carried across
+  chunks (each adapts from its own start), the baseline of a distributed render;
+- exact mode at each worker count: both phases (each chunk prepared: its frames' luminance
+  targets, the rest held; then only the state-dependent part rendered once the serial
+  recurrence reaches it), its overhead against that baseline, and whether the folder is
+  byte-identical to the serial one;
+- preroll mode with K = --preroll and the most workers;
+- for each: the time to start the workers (one process, GL context and session each), the
+  render, the speed-up against serial (steady, and counting the start), and the largest
+  relative difference of the adapted luminance from serial.
 
 Where the machine has GPUs (Ray detects them), workers share them: with one GPU, 2 workers
 ask 0.5 GPU each, so the rows compare several actors on one GPU with one. A local Ray
@@ -64,7 +66,6 @@ def main() -> None:
     ap.add_argument("--frames", type=int, default=None, help="frames (default 48 on llvmpipe, 240 on a GPU)")
     ap.add_argument("--workers", default=None, help="worker counts (default 1,2 on llvmpipe, 1,2,4 on a GPU)")
     ap.add_argument("--preroll", type=int, default=30)
-    ap.add_argument("--first-pass-scale", type=float, default=0.25)
     ap.add_argument("--repeats", type=int, default=2)
     ap.add_argument("--pass-mode", default="compute")
     ap.add_argument("--out", default=str(HERE / "results"))
@@ -98,41 +99,46 @@ def run(ray, work: Path, size, frames: range, counts: list[int], args) -> list[T
     res = ray.cluster_resources()
     table = Table(f"mre_orbit.yaml, {len(frames)} frames at {size[0]}x{size[1]} to PNG "
                   f"(Ray {ray.__version__}; {res.get('CPU', 0):g} CPUs, {res.get('GPU', 0):g} GPUs)",
-                  ["run", "workers", "start s", "first pass s", "render s", "total s", "fps (steady)",
-                   "speed-up steady", "speed-up total", "first pass share", "identical", "max rel. dL"])
-    table.add("serial", 1, 0.0, 0.0, serial_s, serial_s, len(frames) / serial_s, 1.0, 1.0, 0.0, "yes", 0.0)
+                  ["run", "workers", "start s", "render s", "total s", "fps (steady)", "speed-up steady",
+                   "speed-up total", "exact's overhead", "identical", "max rel. dL"])
+    table.add("serial", 1, 0.0, serial_s, serial_s, len(frames) / serial_s, 1.0, 1.0, "-", "yes", 0.0)
+    configs = [("preroll", n, 0) for n in counts] + [("exact", n, None) for n in counts] + \
+              [("preroll", max(counts), args.preroll)]
+    baseline: dict[int, float] = {}
     try:
-        configs = [("exact", n, None) for n in counts] + [("exact", max(counts), args.first_pass_scale),
-                                                           ("preroll", max(counts), None)]
-        for mode, workers, scale in configs:
-            row = best_of(ray, work, size, frames, mode, workers, scale, args)
-            steady = row["first_pass_s"] + row["render_s"]
+        for mode, workers, k in configs:
+            row = best_of(ray, work, size, frames, mode, workers, k or 0, args)
+            steady = row["render_s"]
+            if k == 0:
+                baseline[workers] = steady
+            overhead = f"{steady / baseline[workers] - 1:+.1%}" if mode == "exact" and workers in baseline else "-"
             identical = folder_bytes(row["folder"]) == folder_bytes(ref)
             dl = max(abs(row["states"][f][ADAPTED][0] - values[i]) / values[i] for i, f in enumerate(frames))
-            label = f" K={args.preroll}" if mode == "preroll" else f" first pass x{scale}" if scale else ""
-            table.add(f"ray {mode}{label}", workers,
-                      row["start_s"], row["first_pass_s"], row["render_s"], row["total_s"], len(frames) / steady,
-                      serial_s / steady, serial_s / row["total_s"], row["first_pass_s"] / steady,
-                      "yes" if identical else "no", dl)
+            label = f"ray preroll K={k}" + (" (no state carried)" if k == 0 else "") if mode == "preroll" \
+                else "ray exact"
+            table.add(label, workers, row["start_s"], steady, row["total_s"], len(frames) / steady,
+                      serial_s / steady, serial_s / row["total_s"], overhead, "yes" if identical else "no", dl)
     finally:
         ray.shutdown()
     table.notes += [f"local Ray instance started in {init_s:.1f} s (not in the rows); times are the best of "
                     f"{args.repeats} runs (serial: the median)",
-                    "steady = first pass + render (workers already started); total includes starting the workers",
-                    "first pass share = first pass / steady: exact mode's price for being identical to serial",
+                    "steady = the render once the workers are up (exact mode: both phases); total includes "
+                    "starting the workers (a process, GL context and session each)",
+                    "exact's overhead: exact mode's steady time against preroll K=0 with as many workers, the "
+                    "same frames with no state carried across chunks (each chunk adapts from its own start)",
                     "max rel. dL: the largest relative difference of the adapted luminance from the serial run",
                     f"pass mode {args.pass_mode}"]
     return [table]
 
 
-def best_of(ray, work: Path, size, frames: range, mode: str, workers: int, scale, args) -> dict:
+def best_of(ray, work: Path, size, frames: range, mode: str, workers: int, preroll: int, args) -> dict:
     best = None
     for i in range(args.repeats):
-        folder = work / f"{mode}-{workers}-{scale}-{i}"
+        folder = work / f"{mode}-{workers}-{preroll}-{i}"
         folder.mkdir()
         report = render_sequence(PATCH, frames, folder / "f.png", size=size, pass_mode=args.pass_mode, mode=mode,
-                                 preroll=args.preroll, first_pass_scale=scale, cluster=Cluster(workers=workers))
-        row = {"folder": folder, "states": report.states, "first_pass_s": 0.0, **report.timings}
+                                 preroll=preroll, cluster=Cluster(workers=workers))
+        row = {"folder": folder, "states": report.states, **report.timings}
         if best is None or row["total_s"] < best["total_s"]:
             best = row
     return best

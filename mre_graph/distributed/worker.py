@@ -17,6 +17,7 @@ from pathlib import Path
 
 from ..errors import MreError
 from ..files import atomic_group
+from ..gl.textures import Texture
 
 EGL_DEVICE_VARIABLE = "MRE_EGL_DEVICE"
 
@@ -166,7 +167,7 @@ class FrameWorker:
     def _drop(self, frame: int) -> None:
         for spread in self.held.pop(frame, {}).values():
             for value in spread:
-                if hasattr(value, "retain"):  # a held texture
+                if isinstance(value, Texture):
                     value.release()
 
     def _reset(self) -> None:
