@@ -72,7 +72,7 @@ def render_on_ray(args, session, wanted: list[str], targets: Callable[[int], Map
               file=sys.stderr)
         if report.mismatched:
             print(f"mre: warning: on {len(report.mismatched)} frame(s) (first {report.mismatched[0]}) a worker's "
-                  "adapted luminance differed from the first pass: the workers' devices do not render alike",
+                  "adapted luminance differed from the first phase's: the workers' devices do not render alike",
                   file=sys.stderr)
     return 0
 

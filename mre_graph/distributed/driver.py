@@ -44,7 +44,7 @@ class SequenceReport:
     timings: dict[str, float] = field(default_factory=dict)  # start_s, render_s, total_s
     states: dict[int, dict[str, list]] = field(default_factory=dict)  # frame -> what its FrameDelays latched
     solved: dict[int, dict[str, list]] = field(default_factory=dict)  # exact: frame -> Adaptation output
-    targets: dict[int, dict[str, list]] = field(default_factory=dict)  # exact: frame -> first-pass target
+    targets: dict[int, dict[str, list]] = field(default_factory=dict)  # exact: frame -> Adaptation target (first phase)
     mismatched: list[int] = field(default_factory=list)  # exact: frames a worker adapted otherwise
     writers: dict[int, int] = field(default_factory=dict)  # frame -> process id of the worker that wrote it
     processes: set[tuple[str, int]] = field(default_factory=set)  # (host, process id) of every worker seen

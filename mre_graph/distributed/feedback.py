@@ -5,12 +5,12 @@ gets it one of two ways:
 
 - ``exact``: the FrameDelay must carry the number an ``Adaptation`` computes from a value
   target (the ToneMapping module: Luminance -> Pipet -> Split -> Adaptation). The target
-  depends on the frame's HDR image only, so a first pass collects every frame's inputs of
+  depends on the frame's HDR image only, so a first phase collects every frame's inputs of
   the Adaptation; the recurrence is then solved here, serially, by the node's own
   ``evaluate`` on those inputs (bit for bit what a serial run computes), and each frame is
-  rendered with its FrameDelay set to the value it would hold. The first pass keeps what
+  rendered with its FrameDelay set to the value it would hold. The first phase keeps what
   the state-dependent rest of the frame reads (:func:`frontier`), so that rest is all the
-  second pass renders.
+  second phase renders.
 - ``preroll``: each chunk starts from a first frame K frames early and renders them without
   writing (any state, textures too). For an Adaptation the difference from a serial run
   shrinks by exp(-dt * min(speed_up, speed_down)) each frame with a finite target

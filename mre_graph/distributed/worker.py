@@ -45,7 +45,7 @@ class Job:
     pass_mode: str = "auto"
     delays: tuple[str, ...] = ()  # the FrameDelays of the plan
     latched: tuple[str, ...] = ()  # NODE.PIN of what they latch (a preroll's warm-up frames)
-    updates: tuple[str, ...] = ()  # exact mode: the Adaptations whose inputs the first pass collects
+    updates: tuple[str, ...] = ()  # exact mode: the Adaptations whose inputs the first phase collects
     first: int = 0  # the range's first frame: every FrameDelay starts there
     frontier: tuple[str, ...] = ()  # exact mode: NODE.PIN the first phase holds for the second
     preroll: int = 0
