@@ -197,8 +197,6 @@ def test_create_context_takes_an_egl_device_index():
     shared one without a current context (one process renders on one device)."""
     code = textwrap.dedent("""
         from mre_graph.errors import MreError
-from mre_graph.files import atomic_group
-from mre_graph.gl.textures import Texture
         from mre_graph.session import get_gpu
         print(get_gpu("auto", 0).renderer)
         try:
