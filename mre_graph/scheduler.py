@@ -12,7 +12,7 @@ import sys
 import time as _time
 from dataclasses import dataclass, field, replace
 from pathlib import Path
-from typing import Any
+from typing import Any, Mapping
 
 from .cache import Stamp, file_stamp, outputs_unchanged, stale_reason, values_equal
 from .context import EvalContext, NodeRecord, NodeResources
@@ -59,6 +59,7 @@ class _Frame:
     stamps: dict[Path, Stamp] = field(default_factory=dict)
     lazy_pulled: dict[str, frozenset] = field(default_factory=dict)
     notes: dict[str, dict[str, Any]] = field(default_factory=dict)
+    pinned: dict[str, Mapping[str, list]] = field(default_factory=dict)  # node -> outputs given for this frame
 
 
 @dataclass
@@ -180,6 +181,55 @@ class Scheduler:
                 raise MreError(f"no node '{nid}' in the patch", code="unknown-node")
             self.states[nid].edited = True
 
+    def set_delayed(self, node_id: str, spread: list | None) -> None:
+        """What a node with delayed inputs (FrameDelay) outputs on the next frame: ``spread`` is
+        latched as if its delayed input had held it at the end of the last frame; ``None``
+        forgets the state (the node's ``release``), so the next frame is a first frame for it.
+        Call it between frames."""
+        st = self.states.get(node_id)
+        if st is None:
+            raise MreError(f"no node '{node_id}' in the patch", code="unknown-node")
+        late = st.g.cls.delayed_inputs
+        if not late:
+            raise MreError(Diagnostic(f"{st.g.cls.type_name} has no delayed input: only a FrameDelay carries "
+                                      "state to the next frame", st.g.loc, node=node_id, code="not-delayed"))
+        if self._pending is not None:
+            self.finish_frame()
+        if spread is None:
+            st.node.release()
+        else:
+            st.node.latch(**{pin: list(spread) for pin in late})
+        st.edited = True
+
+    def input_spreads(self, node_ids: list[str], frame: int, keep: tuple[str, ...] = ()
+                      ) -> tuple[dict[str, dict[str, list]], dict[str, list]]:
+        """Evaluate a frame up to what ``node_ids`` read, not the nodes themselves, and return the
+        spread each of their (eager) input pins would receive: literals, and linked values
+        converted and range-checked as :meth:`evaluate` gives them (the sequence renderer's first
+        pass). Values only: a texture an input reads is released with the frame.
+
+        ``keep`` names more outputs (``NODE.PIN``) to evaluate in the same frame and return, their
+        textures retained for the caller (who releases them, or pins them into a later
+        :meth:`evaluate` of this frame)."""
+        links = {nid: {pin: f"{src}.{src_pin}" for pin, (src, src_pin) in self.states[nid].g.sources.items()
+                       if pin not in self.states[nid].g.cls.delayed_inputs} for nid in node_ids}
+        names = tuple(dict.fromkeys([*(n for pins in links.values() for n in pins.values()), *keep]))
+        spreads = self.evaluate(names, frame)
+        kept = {name: [v.retain() if isinstance(v, Texture) else v for v in spreads[name]] for name in keep}
+        try:
+            result = {}
+            for nid, pins in links.items():
+                g = self.states[nid].g
+                args = {pin: list(v) for pin, v in g.values.items() if pin not in g.cls.delayed_inputs}
+                try:
+                    args.update({pin: linked_spread(g, pin, spreads[name], name) for pin, name in pins.items()})
+                except PinError as exc:
+                    raise _located(exc, g) from exc
+                result[nid] = args
+            return result, kept
+        finally:
+            self.finish_frame()
+
     def plan(self, requested: tuple[str, ...]) -> Plan:
         plan = self._plans.get(requested)
         if plan is None:
@@ -187,12 +237,18 @@ class Scheduler:
         return plan
 
     # -- evaluation -------------------------------------------------------------------------------
-    def evaluate(self, requested: tuple[str, ...], frame: int = 0, seconds: float | None = None) -> dict[str, list]:
+    def evaluate(self, requested: tuple[str, ...], frame: int = 0, seconds: float | None = None,
+                 pinned: Mapping[str, Mapping[str, list]] | None = None) -> dict[str, list]:
         """Run one frame; returns each requested output's spread (textures stay owned by the cache).
-        Call :meth:`finish_frame` once the caller is done with the returned values."""
+        Call :meth:`finish_frame` once the caller is done with the returned values.
+
+        ``pinned`` gives nodes' outputs for this frame ({node: {pin: spread}}, taken from an
+        earlier evaluation of the same frame, see :meth:`input_spreads`' ``keep``): those nodes
+        and what only they need are not evaluated, their readers run on the pinned values."""
         plan = self.plan(tuple(requested))
         fps = self.graph.spec.settings.fps
-        f = _Frame(plan, frame, frame / fps if seconds is None else seconds, fps, dict(plan.readers))
+        f = _Frame(plan, frame, frame / fps if seconds is None else seconds, fps, dict(plan.readers),
+                   pinned=dict(pinned or {}))
         start = _time.perf_counter()
         self.shaders.begin_frame()
         pool = self.pool
@@ -222,6 +278,9 @@ class Scheduler:
                 if nid in f.done:
                     continue
                 f.done.add(nid)
+                if nid in f.pinned:
+                    self._pin(self.states[nid], f)
+                    continue
                 stack.append((nid, 1))
                 stack += [(src, 0) for _, src, _ in reversed(plan.inputs[nid]) if src not in f.done]
             elif phase == 1:  # eager inputs are ready: decide which lazy inputs to pull
@@ -231,6 +290,14 @@ class Scheduler:
                 stack += [(src, 0) for pin, src, _ in plan.lazy[nid] if pin in pulled and src not in f.done]
             else:
                 self._visit(nid, f)
+
+    def _pin(self, st: NodeState, f: _Frame) -> None:
+        """A pinned node's outputs for this frame, as if it had run and they had changed."""
+        outputs = {pin: [v.retain() if isinstance(v, Texture) else v for v in spread]
+                   for pin, spread in f.pinned[st.g.id].items()}
+        self._release_outputs(st)
+        st.outputs = outputs
+        f.changed.add(st.g.id)
 
     def _needed_lazy(self, nid: str, f: _Frame) -> frozenset[str]:
         st = self.states[nid]
@@ -300,16 +367,8 @@ class Scheduler:
         g = st.g
         args: dict[str, list] = dict(g.values)
         links = plan.inputs[g.id] + [x for x in plan.lazy[g.id] if x[0] in lazy_pulled]
-        decls = g.cls.pins.inputs
         for pin, src, src_pin in links:
-            spread = self.states[src].outputs[src_pin]
-            conv = g.converters.get(pin)
-            if conv:
-                spread = [conv(v) for v in spread]
-            decl = decls[pin]
-            if decl.type.checks_links:  # linked values obey the pin's range, as literals do
-                spread = _checked(decl, spread, f"{src}.{src_pin}")
-            args[pin] = spread
+            args[pin] = linked_spread(g, pin, self.states[src].outputs[src_pin], f"{src}.{src_pin}")
         for pin, _, _ in plan.lazy[g.id]:
             if pin not in lazy_pulled:
                 args[pin] = [None]
@@ -401,6 +460,16 @@ def _class_dir(cls: type) -> Path | None:
     module = sys.modules.get(cls.__module__)
     file = getattr(module, "__file__", None)
     return Path(file).parent if file else None
+
+
+def linked_spread(g: GNode, pin: str, spread: list, source: str) -> list:
+    """A linked spread as the input pin receives it: converted (int -> float, ...) and, where the
+    pin's type checks links, within the pin's range as literals are."""
+    conv = g.converters.get(pin)
+    if conv:
+        spread = [conv(v) for v in spread]
+    decl = g.cls.pins.inputs[pin]
+    return _checked(decl, spread, source) if decl.type.checks_links else spread
 
 
 def _checked(decl, spread: list, source: str) -> list:

@@ -8,7 +8,7 @@ from typing import Any, Iterable, Sequence
 import numpy as np
 
 from .errors import Diagnostic, MreError
-from .gl.context import resolve_pass_mode
+from .gl.context import create_context, resolve_pass_mode
 from .gl.gpu import GPU
 from .gl.shaders import ShaderLibrary
 from .gl.textures import Texture
@@ -18,14 +18,16 @@ from .registry import Registry, build_registry
 from .scheduler import FrameStats, Scheduler
 from .yamlsrc import parse_value
 
-_GPUS: dict[str, GPU] = {}
+_GPUS: dict[tuple[str, int | None], GPU] = {}
 
 
-def get_gpu(backend: str = "auto") -> GPU:
-    """The process-wide GPU for a backend (one GL context, shared by all sessions)."""
-    gpu = _GPUS.get(backend)
+def get_gpu(backend: str = "auto", device: int | None = None) -> GPU:
+    """The process-wide GPU for a backend and EGL device index (one GL context, shared by all
+    sessions on it); ``device=None`` is the driver's default device. A process renders on one
+    device: the engine does not switch the current context between them."""
+    gpu = _GPUS.get((backend, device))
     if gpu is None:
-        gpu = _GPUS[backend] = GPU(backend=backend)
+        gpu = _GPUS[backend, device] = GPU(create_context(backend, device))
     return gpu
 
 
@@ -57,13 +59,14 @@ class Session:
     @classmethod
     def open(cls, path: str | Path, size: tuple[int, int] | None = None, plugins: Iterable[str | Path] = (),
              backend: str = "auto", pass_mode: str = "auto", profile: bool = False,
-             registry: Registry | None = None, memory: str = "reuse") -> "Session":
+             registry: Registry | None = None, memory: str = "reuse", device: int | None = None) -> "Session":
         """Load, validate and prepare a patch file (raises PatchError listing every problem).
         ``memory``: the texture pool's policy, ``reuse`` (no allocation in steady frames) or
-        ``lean`` (peak memory near the live set, an allocation per frame)."""
+        ``lean`` (peak memory near the live set, an allocation per frame). ``device`` is an EGL
+        device index (None: the default device)."""
         registry = registry or build_registry(plugins)
         graph = build_graph(load_patch_file(path), registry)
-        return cls(graph, registry, get_gpu(backend), size, pass_mode, profile, memory)
+        return cls(graph, registry, get_gpu(backend, device), size, pass_mode, profile, memory)
 
     @classmethod
     def from_text(cls, text: str, base_dir: str | Path = ".", size: tuple[int, int] | None = None,
@@ -71,7 +74,8 @@ class Session:
         """A session from patch text (paths resolve against ``base_dir``)."""
         registry = kwargs.pop("registry", None) or build_registry(plugins)
         graph = build_graph(load_patch_text(text, None, Path(base_dir).resolve()), registry)
-        return cls(graph, registry, get_gpu(kwargs.pop("backend", "auto")), size, **kwargs)
+        gpu = get_gpu(kwargs.pop("backend", "auto"), kwargs.pop("device", None))
+        return cls(graph, registry, gpu, size, **kwargs)
 
     # -- patch ---------------------------------------------------------------------------------
     @property
@@ -128,6 +132,13 @@ class Session:
             message = str(d) if str(d).startswith("--set") else f"--set {assignment}: {d}"
             raise MreError(Diagnostic(message, code=d.code)) from None
 
+    def set_delayed(self, node_id: str, spread: list | None) -> None:
+        """Set what a FrameDelay outputs on the next frame: ``spread`` (a list, one entry a slice),
+        as if its input had held it at the end of the last frame; ``None`` forgets the state, so
+        the next frame outputs ``initial`` as a first frame does. Sequences rendered in pieces
+        (``mre render --ray``) inject each frame's state this way."""
+        self.scheduler.set_delayed(node_id, spread)
+
     def reload(self, path: str | Path | None = None) -> None:
         """Re-read the patch file; nodes whose type, values and links did not change keep their caches."""
         path = path or self.graph.spec.file
@@ -142,12 +153,13 @@ class Session:
         return (outputs,) if isinstance(outputs, str) else tuple(outputs)
 
     def images(self, outputs: str | Sequence[str] | None = None, frame: int = 0,
-               seconds: float | None = None) -> dict[str, list]:
+               seconds: float | None = None, pinned: dict | None = None) -> dict[str, list]:
         """Evaluate a frame; texture outputs come back as :class:`Image`, other values as they are.
 
-        Each output is a spread (list), one entry per slice.
+        Each output is a spread (list), one entry per slice. ``pinned``: nodes' outputs to use
+        as they are on this frame (see :meth:`Scheduler.evaluate`).
         """
-        spreads = self.scheduler.evaluate(self._requested(outputs), frame, seconds)
+        spreads = self.scheduler.evaluate(self._requested(outputs), frame, seconds, pinned)
         try:
             return {name: [Image(v.read(), v.encoding, v.format.name, v.meta.get("alpha", "alpha"))
                            if isinstance(v, Texture) else v
