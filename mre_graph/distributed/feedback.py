@@ -164,7 +164,7 @@ def step(graph: Graph, plan: Plan, node_id: str, args: Args, frame: int, fps: fl
     runs it), without a GPU: its value path needs none."""
     g = graph.nodes[node_id]
     node = g.cls(node_id)
-    ctx = EvalContext(None, None, node_id, g.base_dir, frame, frame / fps, fps, (1, 1),  # type: ignore[arg-type]
+    ctx = EvalContext(None, None, None, node_id, g.base_dir, frame, frame / fps, fps, (1, 1),  # type: ignore[arg-type]
                       plan.wanted[node_id], None, plan.linked_types[node_id], "fragment", NodeResources(),
                       NodeRecord())
     try:
