@@ -20,7 +20,7 @@ A sequence of patches/mre_orbit.yaml written as PNG frames, on this machine:
 Where the machine has GPUs (Ray detects them), workers share them: with one GPU, 2 workers
 ask 0.5 GPU each, so the rows compare several actors on one GPU with one. A local Ray
 instance is started once; its start is reported apart. Passes run as compute shaders by
-default (on llvmpipe fragment passes are not reproducible run to run: see tests/test_ray.py).
+default (``--pass-mode`` chooses).
 """
 from __future__ import annotations
 

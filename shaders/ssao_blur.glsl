@@ -37,6 +37,10 @@ vec4 mre_pixel(ivec2 pixel) {
             alike *= alike;  // ^4: a 90-degree crease weighs nothing, 25 degrees still ~0.7
             float w = (abs(x) == radius ? 0.5 : 1.0) * (abs(y) == radius ? 0.5 : 1.0)
                     * exp(-0.693 * dz * dz) * alike;
+            // negligible taps are skipped: their products would reach denormal floats, which
+            // some rasteriser threads flush to zero and others keep (results must not depend
+            // on which thread shades a pixel)
+            if (w < 1e-6) continue;
             float fx = float(x), fy = float(y);
             sum += w * tap.r;
             weight += w;

@@ -93,6 +93,20 @@ def test_orbit_renders_the_shadow_map_once_and_adapts(gpu):
     s.close()
 
 
+@pytest.mark.parametrize("pass_mode", ["fragment", "compute"])
+def test_a_sequence_renders_the_same_bytes_every_time(gpu, pass_mode):
+    """Same patch, same frames: the same pixels, run after run, however the rasteriser's threads
+    share the work (llvmpipe shades tiles on several threads; a shader whose result hangs on
+    denormal floats, which not every thread keeps, differed from run to run)."""
+    runs = []
+    for _ in range(2):
+        s = Session.open(PATCHES / "mre_orbit.yaml", size=(48, 27), pass_mode=pass_mode)
+        runs.append([s.render("image", frame=frame) for frame in range(6)])
+        s.close()
+    for frame, (a, b) in enumerate(zip(*runs)):
+        assert np.array_equal(a, b), f"frame {frame} differs between two runs"
+
+
 def test_the_two_luminance_paths_agree(gpu):
     images = {}
     for name in ("luminance_pipet", "luminance_gpu"):

@@ -2,9 +2,8 @@
 exactly or within the preroll bound, workers that die, --resume.
 
 Ray tests run a local instance (``ray.init(num_cpus=2)``) with CPU workers on llvmpipe at
-48x27. Passes run as compute shaders here: on llvmpipe the fragment-shader SSAO blur of
-mre_orbit.yaml does not give the same pixels twice (two serial runs differ by 1 LSB on some
-frames), so only compute passes give a serial reference to compare bit for bit with.
+48x27, passes as compute shaders (either mode renders the same bytes run after run:
+tests/test_engine.py checks that).
 """
 from __future__ import annotations
 
