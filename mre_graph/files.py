@@ -18,10 +18,17 @@ from typing import Iterator
 _TEMP = re.compile(r"^\.(?P<name>.+)\.(?P<pid>\d+)\.[0-9a-f]{8}\.tmp(\.[^.]*)?$")
 
 
+_UMASK: list[int] = []
+
+
 def _umask() -> int:
-    mask = os.umask(0)
-    os.umask(mask)
-    return mask
+    """The process's umask, read once: reading it means setting it, which would race with
+    files other threads create meanwhile (frames are committed while others are encoded)."""
+    if not _UMASK:
+        mask = os.umask(0)
+        os.umask(mask)
+        _UMASK.append(mask)
+    return _UMASK[0]
 
 
 def temp_path(path: Path) -> Path:
@@ -42,7 +49,11 @@ def atomic_path(path: str | os.PathLike) -> Iterator[Path]:
         yield group.temp(path)
 
 
-class _Group:
+class AtomicGroup:
+    """Files written to temporaries beside their targets, then renamed into place together
+    (:meth:`commit`) or deleted (:meth:`discard`). The two steps may run on different threads
+    (a frame encoded by a worker, committed in frame order)."""
+
     def __init__(self) -> None:
         self.pending: list[tuple[Path, Path]] = []
 
@@ -53,24 +64,34 @@ class _Group:
         self.pending.append((tmp, path))
         return tmp
 
-
-@contextlib.contextmanager
-def atomic_group() -> Iterator[_Group]:
-    """Several files written to temporaries and renamed into place together, or not at all."""
-    group = _Group()
-    try:
-        yield group
+    def commit(self) -> None:
+        """Rename every written temporary onto its target (with the umask's permissions)."""
         mode = 0o666 & ~_umask()
-        for tmp, _ in group.pending:
+        for tmp, _ in self.pending:
             if tmp.exists():
                 os.chmod(tmp, mode)
-        for tmp, path in group.pending:
+        for tmp, path in self.pending:
             if tmp.exists():
                 os.replace(tmp, path)
-    except BaseException:
-        for tmp, _ in group.pending:
+        self.pending = []
+
+    def discard(self) -> None:
+        """Delete the temporaries; the targets stay as they were."""
+        for tmp, _ in self.pending:
             with contextlib.suppress(OSError):
                 os.unlink(tmp)
+        self.pending = []
+
+
+@contextlib.contextmanager
+def atomic_group() -> Iterator[AtomicGroup]:
+    """Several files written to temporaries and renamed into place together, or not at all."""
+    group = AtomicGroup()
+    try:
+        yield group
+        group.commit()
+    except BaseException:
+        group.discard()
         raise
 
 
@@ -97,3 +118,6 @@ def remove_stale_temps(folder: str | os.PathLike) -> list[Path]:
                     os.unlink(entry.path)
                     removed.append(Path(entry.path))
     return removed
+
+
+_umask()  # read while the process has one thread

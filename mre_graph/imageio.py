@@ -36,26 +36,74 @@ def srgb_to_linear(x: np.ndarray) -> np.ndarray:
     return np.where(x <= 0.04045, x / 12.92, np.power((x + 0.055) / 1.055, 2.4))
 
 
-def to_8bit(pixels: np.ndarray, encoding: str = "linear", dither: bool = True, seed: int = 0) -> np.ndarray:
-    """Quantise to uint8: sRGB-encode linear colour (not alpha), TPDF-dither, clip; NaN -> 0."""
+def _pcg(v: np.ndarray) -> np.ndarray:
+    """The PCG-RXS-M-XS hash of uint32 values (Jarzynski and Olano 2020), wrapping as GLSL uints do."""
+    state = v * np.uint32(747796405) + np.uint32(2891336453)
+    word = ((state >> ((state >> np.uint32(28)) + np.uint32(4))) ^ state) * np.uint32(277803737)
+    return (word >> np.uint32(22)) ^ word
+
+
+_GOLDEN = 0x9E3779B9
+_U16 = np.float32(2.0 ** -16)
+
+
+def frame_seed(frame: int) -> int:
+    """The dither's seed for a frame: pcg(frame)."""
+    return int(_pcg(np.array([frame & 0xFFFFFFFF], np.uint32))[0])
+
+
+def dither_noise(height: int, width: int, channels: int, frame: int = 0) -> np.ndarray:
+    """Triangular (TPDF) noise in (-1, 1) LSB for an HxWxC image, top row first. Each pixel has a
+    hash of (frame, row, column), each channel one more hash of it, whose two 16-bit halves are
+    two uniforms; their difference is the noise. Fixed by the frame number, different from frame
+    to frame, and the GPU encoder (``shaders/encode_8bit.glsl``) computes it bit for bit (the
+    values are exact multiples of 2^-16)."""
+    x = np.arange(width, dtype=np.uint32)
+    y = np.arange(height, dtype=np.uint32)
+    pixel = _pcg(_pcg(y + np.uint32(frame_seed(frame)))[:, None] + x[None, :])
+    noise = np.empty((height, width, channels), np.float32)
+    for c in range(channels):
+        h = _pcg(pixel + np.uint32(c * _GOLDEN & 0xFFFFFFFF))
+        noise[..., c] = (h >> np.uint32(16)).astype(np.float32) * _U16 - (h & np.uint32(0xFFFF)).astype(np.float32) * _U16
+    return noise
+
+
+def to_8bit(pixels: np.ndarray, encoding: str = "linear", dither: bool = True, frame: int = 0) -> np.ndarray:
+    """Quantise to uint8 (the CPU reference of the GPU encoder): NaN -> 0, +inf -> 1, -inf -> 0,
+    clip to [0, 1], sRGB-encode linear colour (not alpha), add the frame's TPDF dither
+    (:func:`dither_noise`), round half to even, clip."""
     pixels = np.nan_to_num(np.asarray(pixels, dtype=np.float64), nan=0.0, posinf=1.0, neginf=0.0)
     out = np.clip(pixels, 0.0, 1.0)
+    if out.ndim == 2:
+        out = out[..., None]
     if encoding == "linear":
         colour = min(out.shape[2], 3)
         out[..., :colour] = linear_to_srgb(out[..., :colour])
     scaled = out * 255.0
     if dither:
-        rng = np.random.default_rng(seed)
-        noise = rng.random(scaled.shape) - rng.random(scaled.shape)  # triangular, +-1 LSB
-        scaled = scaled + noise
-    return np.clip(np.rint(scaled), 0, 255).astype(np.uint8)
+        scaled += dither_noise(*scaled.shape, frame=frame)
+    quantised = np.clip(np.rint(scaled), 0, 255).astype(np.uint8)
+    return quantised if np.ndim(pixels) == 3 else quantised[..., 0]
+
+
+def png_channels(channels: int, keep_alpha: bool = True) -> int:
+    """How many channels a PNG stores for an image of ``channels``: grey stays grey, two channels
+    gain a zero third (RGB), more than four keep the first four, and a fourth is dropped when it
+    is not opacity (``keep_alpha=False``: the luma a tone mapper leaves for FXAA). A kept alpha is
+    dropped later still if every pixel is opaque (alpha >= 1)."""
+    if channels == 1:
+        return 1
+    if channels <= 3:
+        return 3
+    return 4 if keep_alpha else 3
 
 
 # -- writing ---------------------------------------------------------------------------------------
 def write_image(path: str | Path, pixels: np.ndarray, encoding: str = "linear", half: bool = True,
-                dither: bool = True, alpha: bool = True, atomic: bool = True) -> None:
+                dither: bool = True, alpha: bool = True, atomic: bool = True, frame: int = 0,
+                png_level: int = 6) -> None:
     """Write PNG or EXR chosen by the file suffix (``alpha=False`` drops a fourth channel that is
-    not opacity, such as the luma a tone mapper leaves for FXAA)."""
+    not opacity, such as the luma a tone mapper leaves for FXAA; ``frame`` seeds the dither)."""
     path = Path(path)
     if not alpha and pixels.ndim == 3 and pixels.shape[2] == 4:
         pixels = pixels[..., :3]
@@ -63,7 +111,7 @@ def write_image(path: str | Path, pixels: np.ndarray, encoding: str = "linear", 
     if suffix in EXR_SUFFIXES:
         write_exr(path, pixels, half=half, atomic=atomic)
     elif suffix in PNG_SUFFIXES:
-        write_png(path, pixels, encoding=encoding, dither=dither, atomic=atomic)
+        write_png(path, pixels, encoding=encoding, dither=dither, atomic=atomic, frame=frame, level=png_level)
     else:
         raise ImageError(f"cannot write '{path.suffix}' files (use .png or .exr): {path}")
 
@@ -84,22 +132,29 @@ def _target(path: str | Path, atomic: bool):
 
 
 def write_png(path: str | Path, pixels: np.ndarray, encoding: str = "linear", dither: bool = True,
-              atomic: bool = True) -> None:
+              atomic: bool = True, frame: int = 0, level: int = 6) -> None:
+    """An 8-bit PNG of float pixels, quantised on the CPU (:func:`to_8bit`); ``level`` is zlib's
+    compression level (0-9)."""
+    pixels = _channels(pixels)
+    c = png_channels(pixels.shape[2])
+    if c != pixels.shape[2]:
+        pixels = np.concatenate([pixels, np.zeros_like(pixels[..., :1])], axis=2) if c == 3 else pixels[..., :c]
+    if c == 4 and np.all(pixels[..., 3] >= 1.0):
+        pixels = pixels[..., :3]
+    write_png8(path, to_8bit(pixels, encoding, dither, frame), atomic=atomic, level=level)
+
+
+def write_png8(path: str | Path, data: np.ndarray, atomic: bool = True, level: int = 6) -> None:
+    """A PNG of uint8 pixels as they are (HxW, or HxWxC with 1, 3 or 4 channels)."""
     from PIL import Image
 
-    pixels = _channels(pixels)
-    c = pixels.shape[2]
-    if c == 2:
-        pixels = np.concatenate([pixels, np.zeros_like(pixels[..., :1])], axis=2)
-    elif c > 4:
-        pixels = pixels[..., :4]
-    if pixels.shape[2] == 4 and np.all(pixels[..., 3] >= 1.0):
-        pixels = pixels[..., :3]
-    data = to_8bit(pixels, encoding, dither)
+    data = _channels(data)
+    if data.dtype != np.uint8 or data.shape[2] not in (1, 3, 4):
+        raise ImageError(f"a PNG takes uint8 pixels with 1, 3 or 4 channels, got {data.dtype} {data.shape}")
     mode = {1: "L", 3: "RGB", 4: "RGBA"}[data.shape[2]]
     image = Image.fromarray(data[..., 0] if mode == "L" else data, mode)
     with _target(path, atomic) as tmp:
-        image.save(tmp, format="PNG")
+        image.save(tmp, format="PNG", compress_level=int(level))
 
 
 _CHANNEL_NAMES = {1: ["Y"], 2: ["R", "G"], 3: ["R", "G", "B"], 4: ["R", "G", "B", "A"]}

@@ -3,7 +3,7 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Any, Iterable, Sequence
+from typing import Any, Iterable, Iterator, Sequence
 
 import numpy as np
 
@@ -30,12 +30,17 @@ def get_gpu(backend: str = "auto") -> GPU:
 
 @dataclass
 class Image:
-    """A texture output read back: pixels plus how to encode them for display."""
+    """A texture output read back: pixels plus how to encode them for display.
 
-    pixels: np.ndarray  # float32 HxWxC, top row first
+    ``pixels`` are float32 HxWxC, top row first (float16 for half textures read back
+    natively, for EXR writers), or, when ``quantised``, the uint8 pixels of a PNG: already
+    display-encoded (sRGB, dithered), alpha dropped where it held luma or was opaque."""
+
+    pixels: np.ndarray
     encoding: str  # linear | display | data
     format: str
     alpha: str = "alpha"  # what a fourth channel holds: "alpha" (opacity) or "luma" (for FXAA)
+    quantised: bool = False
 
 
 class Session:
@@ -157,8 +162,26 @@ class Session:
         Returns ``{name: value}`` for a list of names (default: all outputs), or the value
         itself when ``outputs`` is one name.
         """
+        return self._values(self.images(outputs, frame, seconds), outputs)
+
+    def frames(self, frames: Iterable[int], outputs: str | Sequence[str] | None = None, read: str = "float",
+               depth: int = 2) -> Iterator[tuple[int, Any]]:
+        """Evaluate a range of frames, yielding ``(frame, value)`` in order as each frame's pixels
+        arrive; ``value`` is what :meth:`render` returns for the frame. The read-backs run
+        asynchronously: up to ``depth - 1`` frames' copies are in flight while the next frame
+        renders. ``read``: ``float`` (float32, as :meth:`render`), ``native`` (the storage type:
+        float16 for half textures) or ``8bit`` (uint8 pixels as a PNG stores them, display-encoded
+        on the GPU with the frame's dither). A frame that fails raises after the frames before it
+        were yielded."""
+        from .frames import FramePipeline
+
+        with FramePipeline(self, self._requested(outputs), read=read, depth=depth) as pipeline:
+            for result in pipeline.run(frames):
+                yield result.frame, self._values(result.images, outputs)
+
+    def _values(self, images: dict[str, list], outputs: str | Sequence[str] | None) -> Any:
         result = {}
-        for name, spread in self.images(outputs, frame, seconds).items():
+        for name, spread in images.items():
             values = [v.pixels if isinstance(v, Image) else v for v in spread]
             result[name] = values[0] if len(values) == 1 else values
         return result[outputs] if isinstance(outputs, str) else result

@@ -15,7 +15,7 @@ class Parser(argparse.ArgumentParser):
         raise MreError(f"{message} (see `{self.prog} --help`)", code="bad-argument")
 
 
-VALUE_OPTIONS = ("--size", "--frames", "--set", "-o", "--out", "--output")
+VALUE_OPTIONS = ("--size", "--frames", "--set", "-o", "--out", "--output", "--png-level", "--writers")
 
 
 def glue_negative_values(argv: list[str]) -> list[str]:
@@ -58,6 +58,19 @@ def frames(text: str) -> range:
     if b < a:
         raise argparse.ArgumentTypeError(f"bad frames '{text}': B must not be below A")
     return range(a, b + 1)
+
+
+def png_level(text: str) -> int:
+    if not re.fullmatch(r"\s*[0-9]\s*", text):
+        raise argparse.ArgumentTypeError(f"bad PNG level '{text}': write 0 (no compression) to 9 (smallest)")
+    return int(text)
+
+
+def writers(text: str) -> int:
+    if not re.fullmatch(r"\s*\d{1,4}\s*", text):
+        raise argparse.ArgumentTypeError(f"bad writer count '{text}': write a number of threads, 0 to write "
+                                         "each frame before the next renders")
+    return int(text)
 
 
 def add_common(p: argparse.ArgumentParser, gl: bool = True) -> None:

@@ -1,17 +1,16 @@
 """``mre render``: render a patch to PNG/EXR, one frame or a sequence."""
 from __future__ import annotations
 
-import json
 import re
 import sys
-import time
-from dataclasses import replace
 from pathlib import Path
 
 from ..errors import MreError
-from ..files import atomic_group, remove_stale_temps
-from ..imageio import WRITABLE, ImageError, is_readable_image, write_image
-from .options import frames, open_session, size
+from ..files import remove_stale_temps
+from ..imageio import PNG_SUFFIXES, WRITABLE
+from ..writers import write_files
+from .options import frames, open_session, png_level, size, writers
+from .sequence import Progress, SequenceRender, WriteOptions, output_files
 
 NAME = "render"
 HELP = "render a patch to PNG/EXR"
@@ -31,6 +30,14 @@ def configure(p) -> None:
     p.add_argument("--profile", action="store_true", help="time each node on the GPU (slower)")
     p.add_argument("--resume", action="store_true",
                    help="skip frames whose files are already written and readable")
+    p.add_argument("--png-level", type=png_level, metavar="0-9",
+                   help="PNG compression level (zlib; default: 1 for sequences, 6 for one frame)")
+    p.add_argument("--writers", type=writers, metavar="N",
+                   help="threads encoding and writing frames (default: one per core; 0: one frame at a "
+                        "time, written before the next renders)")
+    p.add_argument("--encode", choices=("gpu", "cpu"), default="gpu",
+                   help="where PNG pixels are display-encoded (sRGB, dither, 8 bits): on the GPU (default; "
+                        "the CPU where the GL context has no compute shaders) or on the CPU")
     p.add_argument("-q", "--quiet", action="store_true", help="print nothing but errors (and --stats)")
 
 
@@ -51,6 +58,35 @@ def _output_path(base: Path, name: str, several: bool) -> Path:
 def run(args) -> int:
     session = open_session(args, size=args.size, profile=args.profile)
     wanted = _wanted_outputs(session, args.output)
+    out = _output_base(args)
+    frame_range = args.frames or range(session.graph.spec.settings.frames or 1)
+    sequence = len(frame_range) > 1
+    dump_root = Path(args.dump) if args.dump else None
+    for place in [out.parent if str(out.parent) else Path(".")] + ([dump_root] if dump_root else []):
+        if place.is_dir():
+            remove_stale_temps(place)
+
+    def targets(frame: int) -> dict[str, Path]:
+        return {name: frame_path(_output_path(out, name, len(wanted) > 1), frame, sequence) for name in wanted}
+
+    render = SequenceRender(session, wanted, frame_range, targets, _write_options(args, out, sequence),
+                            stateful=_has_frame_state(session, wanted), dump_root=dump_root, stats=args.stats,
+                            resume=args.resume,
+                            progress=Progress(len(frame_range)) if sequence and sys.stderr.isatty() else None)
+    render.run()
+    if not args.quiet:  # status on stderr: stdout carries only data (--stats)
+        if sequence:
+            pattern = frame_path(_output_path(out, wanted[0], len(wanted) > 1), 0, True).name.replace("0000", "####")
+            print(f"mre: wrote {len(render.written)} frames of {len(wanted)} output(s) ({pattern}, ...)"
+                  f"{render.summary()}", file=sys.stderr)
+        else:
+            for path in targets(frame_range[0]).values():
+                print(f"mre: wrote {path}", file=sys.stderr)
+    return 0
+
+
+def _output_base(args) -> Path:
+    """``-o`` (default ``PATCH_STEM.png``), checked before anything renders."""
     patch_stem = Path(args.patch).stem if args.patch else "mre"
     out = Path(args.out) if args.out else Path(f"{patch_stem}.png")
     if out.suffix.lower() not in WRITABLE:
@@ -59,43 +95,16 @@ def run(args) -> int:
     folder = out.parent if str(out.parent) else Path(".")
     if not folder.is_dir():
         raise MreError(f"-o {out}: the folder {folder} does not exist", code="file-not-found")
-    frame_range = args.frames or range(session.graph.spec.settings.frames or 1)
-    sequence = len(frame_range) > 1
-    dump_root = Path(args.dump) if args.dump else None
-    for place in [folder] + ([dump_root] if dump_root else []):
-        if place.is_dir():
-            remove_stale_temps(place)
-    stateful = _has_frame_state(session, wanted)
-    progress = Progress(len(frame_range)) if sequence and sys.stderr.isatty() else None
-    written: list[int] = []
-    for index, frame in enumerate(frame_range):
-        targets = {name: frame_path(_output_path(out, name, len(wanted) > 1), frame, sequence) for name in wanted}
-        if args.resume and all(is_readable_image(p) for p in targets.values()):
-            if stateful:  # FrameDelay state (adaptation) must see every frame: evaluate, do not write
-                session.images(wanted, frame)
-            written.append(frame)
-        else:
-            try:
-                _render_frame(session, args, wanted, targets, frame, dump_root, sequence)
-            except MreError as exc:
-                noted = _with_progress_note(exc, written, frame_range, frame)
-                if noted is exc:
-                    raise
-                raise noted from exc
-            written.append(frame)
-        if progress:
-            progress.step(index + 1)
-    if progress:
-        progress.done()
-    if not args.quiet:  # status on stderr: stdout carries only data (--stats)
-        paths = [frame_path(_output_path(out, n, len(wanted) > 1), frame_range[0], sequence) for n in wanted]
-        if sequence:
-            pattern = frame_path(_output_path(out, wanted[0], len(wanted) > 1), 0, True).name.replace("0000", "####")
-            print(f"mre: wrote {len(written)} frames of {len(wanted)} output(s) ({pattern}, ...)", file=sys.stderr)
-        else:
-            for path in paths:
-                print(f"mre: wrote {path}", file=sys.stderr)
-    return 0
+    return out
+
+
+def _write_options(args, out: Path, sequence: bool) -> WriteOptions:
+    """How frames are read back and written: 8-bit for PNG (encoded on the GPU unless
+    ``--encode cpu``), the storage type for EXR (half stays half)."""
+    png = out.suffix.lower() in PNG_SUFFIXES
+    level = args.png_level if args.png_level is not None else (1 if sequence else 6)
+    return WriteOptions(read="8bit" if png else "native", workers=args.writers, png_level=level,
+                        gpu_encode=args.encode == "gpu")
 
 
 def _wanted_outputs(session, requested: list[str]) -> list[str]:
@@ -117,64 +126,6 @@ def _has_frame_state(session, wanted: list[str]) -> bool:
     return any(plan.delayed[n] for n in plan.order)
 
 
-def _render_frame(session, args, wanted, targets, frame, dump_root, sequence) -> None:
-    dumper = None
-    if dump_root:
-        from ..dump import Dumper
-        dump_folder = dump_root / f"{frame:04d}" if sequence else dump_root
-        dump_folder.mkdir(parents=True, exist_ok=True)
-        dumper = session.scheduler.observer = Dumper(dump_folder, session.graph.outputs)
-    result = session.images(wanted, frame)
-    with atomic_group() as group:  # one frame's outputs appear together or not at all
-        for name in wanted:
-            write_output(result[name], targets[name], name, group)
-    if dumper:
-        dumper.contact_sheet()
-    if args.stats:
-        print(json.dumps(session.stats.to_dict()), flush=True)
-
-
-def _with_progress_note(exc: MreError, written: list[int], frame_range: range, frame: int) -> MreError:
-    """A failure in a sequence says which frame failed and which finished frames are kept."""
-    if len(frame_range) <= 1:
-        return exc
-    kept = f"frames {written[0]}..{written[-1]} are written and kept" if written else "no frame was written"
-    first, *rest = exc.diagnostics
-    return type(exc)(replace(first, message=f"frame {frame}: {first.message} ({kept})"), *rest)
-
-
 def write_output(spread: list, path: Path, name: str, group) -> None:
-    from ..session import Image
-
-    if not spread:
-        raise MreError(f"output '{name}' is an empty spread: nothing to write", code="empty-output")
-    for i, value in enumerate(spread):
-        target = path if len(spread) == 1 else path.with_name(f"{path.stem}_{i}{path.suffix}")
-        if not isinstance(value, Image):
-            raise MreError(f"output '{name}' gave a {type(value).__name__}, not an image: nothing to write "
-                           f"to {target}", code="not-a-texture")
-        try:
-            write_image(group.temp(target), value.pixels, encoding=value.encoding,
-                        half=value.format not in ("rgba32f", "rg32f", "r32f"), alpha=value.alpha == "alpha",
-                        atomic=False)
-        except (ImageError, OSError) as exc:
-            reason = exc.strerror if isinstance(exc, OSError) and exc.strerror else exc
-            raise MreError(f"cannot write {target}: {reason}", code="write-failed") from None
-
-
-class Progress:
-    """A one-line progress bar on stderr."""
-
-    def __init__(self, total: int):
-        self.total = total
-        self.start = time.perf_counter()
-
-    def step(self, done: int) -> None:
-        width = 30
-        filled = int(width * done / self.total)
-        rate = done / max(time.perf_counter() - self.start, 1e-9)
-        sys.stderr.write(f"\r[{'#' * filled}{'.' * (width - filled)}] {done}/{self.total} frames {rate:.1f} fps")
-        sys.stderr.flush()
-
-    def done(self) -> None:
-        sys.stderr.write("\n")
+    """Write one output's spread (``path``, or ``path_I`` per slice) into an atomic group."""
+    write_files(output_files(spread, path, name), group)

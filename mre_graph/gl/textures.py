@@ -103,11 +103,24 @@ class Texture:
                                f"texture: {exc}", code="device-limit") from None
         return self._fbo
 
-    def read(self) -> np.ndarray:
-        """Float32 pixels, shape (height, width, components), top row first."""
+    def read(self, native: bool = False) -> np.ndarray:
+        """Pixels, shape (height, width, components), top row first: float32, or with
+        ``native`` the storage type itself (float16 for half textures, no float32 round trip)."""
+        return self.decode(self.gl.read(alignment=1), native)
+
+    def read_into(self, buffer: moderngl.Buffer, offset: int = 0) -> None:
+        """Queue a copy of the pixels into a GPU buffer (a pixel-pack buffer: the call returns at
+        once, the copy runs in order with the GPU's other work); :meth:`decode` its bytes later."""
+        self.gl.read_into(buffer, alignment=1, write_offset=offset)
+
+    def decode(self, raw: bytes | memoryview, native: bool = False) -> np.ndarray:
+        """Pixels from the bytes of a read-back (bottom row first, as GL stores them); see :meth:`read`."""
         dtype = {"f1": np.uint8, "f2": np.float16, "f4": np.float32}[self.format.dtype]
-        raw = np.frombuffer(self.gl.read(alignment=1), dtype=dtype)
-        rows = raw.reshape(self.size[1], self.size[0], self.format.components)[::-1]
+        count = self.size[0] * self.size[1] * self.format.components
+        rows = np.frombuffer(raw, dtype=dtype, count=count).reshape(self.size[1], self.size[0],
+                                                                    self.format.components)[::-1]
+        if native:
+            return rows
         pixels = rows.astype(np.float32)  # one copy: flips and converts together
         if dtype is np.uint8:
             pixels *= 1.0 / 255.0

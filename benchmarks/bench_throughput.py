@@ -1,0 +1,240 @@
+"""Sequence throughput: frames written per second against the render-only rate.
+
+    python benchmarks/bench_throughput.py [--size 1920x1080] [--frames 12] [--cases ...] [--out DIR]
+
+Three sequences at 1920x1080, each rendered to files by the machinery of `mre render
+--frames` (mre_graph.cli.sequence: the read-back pipeline and the writer threads):
+
+- `pattern`: an animated Pattern patch (noise re-exposed by an LFO each frame; its nodes
+  take ~0.5 ms), so output is all there is: PNG and half EXR;
+- `orbit`: patches/mre_orbit.yaml (the whole engine, the camera orbiting): PNG and half EXR;
+- `gbuffer`: the same orbit's G-buffer (FillFront colour RGBA16F, position RGBA32F,
+  normal RGBA16F) as a set of three EXR files a frame, the training-data case.
+
+For each, in the same run and the same session:
+
+- **render only**: the frames evaluated and finished (glFinish), nothing read back;
+- **today**: the loop `mre render` ran before the pipeline, reproduced here: a synchronous
+  float32 read-back, NumPy sRGB + dither + quantisation (the old random-generator dither),
+  PNG at zlib level 6 (or EXR through float32), written before the next frame renders;
+- **CPU path, in the loop**: `--encode cpu --writers 0 --png-level 6` (the same work through
+  the new code: the reference encoder, one frame at a time);
+- **pipelined**: the defaults (`--encode gpu`, read-backs in flight, one writer thread per
+  core, PNG level 1 for sequences); also at level 6 to separate the compression level;
+- **encoder limit**: one frame's encoded pixels written again and again by the writer
+  threads alone (no rendering): the most the encoders can do on this machine's cores.
+
+Per row: frames/s, ms a frame, the split (render = evaluation and queuing the read-backs,
+CPU wall time; read-back = waiting for and mapping the buffers; encode = writer thread time
+per frame, which runs in parallel with the rest), and the ratios to the render-only rate,
+to today and to the encoder limit.
+"""
+from __future__ import annotations
+
+import argparse
+import shutil
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+import numpy as np
+
+HERE = Path(__file__).parent
+
+from mre_graph.benchmark import Table, machine_info, machine_tag, write_report  # noqa: E402
+from mre_graph.cli.sequence import SequenceRender, WriteOptions  # noqa: E402
+from mre_graph.files import atomic_group  # noqa: E402
+from mre_graph.frames import FramePipeline  # noqa: E402
+from mre_graph.imageio import linear_to_srgb, write_exr  # noqa: E402
+from mre_graph.resources import resource_dir  # noqa: E402
+from mre_graph.session import Image, Session  # noqa: E402
+from mre_graph.writers import FrameWriter, default_workers  # noqa: E402
+
+PATTERN = """\
+mre: 1
+settings: {{size: [{w}, {h}], fps: 30}}
+nodes:
+  lfo: {{type: LFO, period: 2}}
+  p: {{type: Pattern, kind: noise}}
+  e: {{type: Exposure}}
+links: [lfo.output -> e.stops, p.output -> e.input]
+outputs: {{image: e.output}}
+"""
+
+
+def gbuffer_patch() -> str:
+    """patches/mre_orbit.yaml with the engine's G-buffer as its outputs."""
+    text = (resource_dir("patches") / "mre_orbit.yaml").read_text()
+    head = text[:text.index("outputs:")]
+    return head + "outputs:\n  color: engine.color\n  position: engine.position\n  normal: engine.normal\n"
+
+
+# -- today's loop, as `mre render` ran it before the pipeline --------------------------------------
+def legacy_to_8bit(pixels: np.ndarray, encoding: str, seed: int = 0) -> np.ndarray:
+    """The old CPU quantiser (sRGB, TPDF dither from NumPy's generator, seed 0)."""
+    pixels = np.nan_to_num(np.asarray(pixels, dtype=np.float64), nan=0.0, posinf=1.0, neginf=0.0)
+    out = np.clip(pixels, 0.0, 1.0)
+    if encoding == "linear":
+        colour = min(out.shape[2], 3)
+        out[..., :colour] = linear_to_srgb(out[..., :colour])
+    scaled = out * 255.0
+    rng = np.random.default_rng(seed)
+    scaled = scaled + (rng.random(scaled.shape) - rng.random(scaled.shape))
+    return np.clip(np.rint(scaled), 0, 255).astype(np.uint8)
+
+
+def legacy_write(path: Path, image: Image) -> None:
+    from PIL import Image as PILImage
+
+    pixels = image.pixels
+    if image.alpha != "alpha" and pixels.shape[2] == 4:
+        pixels = pixels[..., :3]
+    if path.suffix == ".exr":
+        write_exr(path, pixels, half=image.format not in ("rgba32f", "rg32f", "r32f"), atomic=False)
+        return
+    if pixels.shape[2] == 2:
+        pixels = np.concatenate([pixels, np.zeros_like(pixels[..., :1])], axis=2)
+    if pixels.shape[2] == 4 and np.all(pixels[..., 3] >= 1.0):
+        pixels = pixels[..., :3]
+    data = legacy_to_8bit(pixels, image.encoding)
+    mode = {1: "L", 3: "RGB", 4: "RGBA"}[data.shape[2]]
+    PILImage.fromarray(data[..., 0] if mode == "L" else data, mode).save(path, format="PNG")
+
+
+def today(session: Session, outputs: list[str], frames: range, folder: Path, suffix: str) -> dict:
+    t0 = time.perf_counter()
+    for frame in frames:
+        images = session.images(outputs, frame)
+        with atomic_group() as group:
+            for name in outputs:
+                legacy_write(group.temp(folder / f"{name}_{frame:04d}{suffix}"), images[name][0])
+    return {"seconds": time.perf_counter() - t0}
+
+
+# -- the cases -------------------------------------------------------------------------------------
+def render_only(session: Session, outputs: list[str], frames: range) -> dict:
+    t0 = time.perf_counter()
+    for frame in frames:
+        session.scheduler.evaluate(tuple(outputs), frame)
+        session.scheduler.finish_frame()
+        session.gpu.finish()
+    return {"seconds": time.perf_counter() - t0}
+
+
+def pipelined(session: Session, outputs: list[str], frames: range, folder: Path, suffix: str,
+              options: WriteOptions) -> dict:
+    render = SequenceRender(session, outputs, frames,
+                            lambda f: {n: folder / f"{n}_{f:04d}{suffix}" for n in outputs}, options)
+    render.run()
+    n = max(render.encoded, 1)
+    return {"seconds": render.elapsed, "render_ms": render.totals["render_ms"] / n,
+            "readback_ms": render.totals["readback_ms"] / n, "encode_ms": render.totals["encode_ms"] / n}
+
+
+def encoder_limit(session: Session, outputs: list[str], frame: int, folder: Path, suffix: str, read: str,
+                  png_level: int, count: int) -> dict:
+    """The writer threads alone, writing one frame's encoded pixels ``count`` times."""
+    with FramePipeline(session, outputs, read=read) as pipeline:
+        result = (pipeline.submit(frame) + pipeline.drain())[0]
+    files = {name: result.images[name][0] for name in outputs}
+    t0 = time.perf_counter()
+    with FrameWriter(png_level=png_level) as writer:
+        for i in range(count):
+            writer.submit(i, {folder / f"limit_{name}_{i:04d}{suffix}": files[name] for name in outputs})
+    return {"seconds": time.perf_counter() - t0}
+
+
+CASES = {
+    "pattern": (lambda w, h: (PATTERN.format(w=w, h=h), None), ["image"], [".png", ".exr"]),
+    "orbit": (lambda w, h: ((resource_dir("patches") / "mre_orbit.yaml").read_text(), (w, h)), ["image"],
+              [".png", ".exr"]),
+    "gbuffer": (lambda w, h: (gbuffer_patch(), (w, h)), ["color", "position", "normal"], [".exr"]),
+}
+
+
+def run_case(name: str, size: tuple[int, int], count: int, table: Table, scratch: Path) -> None:
+    make, outputs, suffixes = CASES[name]
+    text, session_size = make(*size)
+    session = Session.from_text(text, base_dir=resource_dir("patches"), size=session_size)
+    workers = default_workers()
+    try:
+        frames = lambda k: range(k * count + 2, (k + 1) * count + 2)  # noqa: E731 - a fresh span each row
+        for f in range(2):  # warm-up: compile, first-frame caches (shadow map, sky)
+            session.render(outputs, frame=f)
+        base = render_only(session, outputs, frames(0))
+        base_fps = count / base["seconds"]
+        table.add(name, "-", "render only", round(base_fps, 3), round(1e3 / base_fps, 1), "-", "-", "-", 1.0, "-", "-")
+        k = 1
+        for suffix in suffixes:
+            read = "8bit" if suffix == ".png" else "native"
+            rows = [("today (sync, NumPy, level 6)" if suffix == ".png" else "today (sync, float32)", None)]
+            if suffix == ".png":
+                rows += [("CPU path in the loop (--encode cpu --writers 0 --png-level 6)",
+                          WriteOptions(read, workers=0, png_level=6, gpu_encode=False)),
+                         (f"pipelined, GPU encode, level 6, {workers} writers", WriteOptions(read, None, 6)),
+                         (f"pipelined, GPU encode, level 1, {workers} writers", WriteOptions(read, None, 1))]
+            else:
+                rows += [("in the loop (--writers 0)", WriteOptions(read, workers=0)),
+                         (f"pipelined, {workers} writers", WriteOptions(read, None))]
+            today_fps = None
+            for label, options in rows:
+                folder = scratch / f"{name}{suffix}{k}"
+                folder.mkdir()
+                if options is None:
+                    result = today(session, outputs, frames(k), folder, suffix)
+                else:
+                    result = pipelined(session, outputs, frames(k), folder, suffix, options)
+                shutil.rmtree(folder)
+                k += 1
+                fps = count / result["seconds"]
+                today_fps = today_fps or fps
+                level = options.png_level if options else 6
+                limit = None
+                if options is not None and options.workers is None:
+                    folder.mkdir()
+                    limit = count / encoder_limit(session, outputs, 1, folder, suffix, read, level,
+                                                  count)["seconds"]
+                    shutil.rmtree(folder)
+                table.add(name, suffix, label, round(fps, 3), round(1e3 / fps, 1),
+                          *(round(result[k_], 1) if k_ in result else "-" for k_ in ("render_ms", "readback_ms",
+                                                                                       "encode_ms")),
+                          round(base_fps / fps, 2), round(fps / today_fps, 2),
+                          round(fps / limit, 2) if limit else "-")
+                print(table.rows[-1], file=sys.stderr, flush=True)
+    finally:
+        session.close()
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    ap.add_argument("--size", default="1920x1080")
+    ap.add_argument("--frames", type=int, default=12, help="frames a row (default 12)")
+    ap.add_argument("--cases", default="pattern,orbit,gbuffer")
+    ap.add_argument("--out", default=str(HERE / "results"))
+    args = ap.parse_args()
+    w, h = (int(v) for v in args.size.split("x"))
+    session = Session.from_text(PATTERN.format(w=8, h=8))
+    info = machine_info(session.gpu)
+    session.close()
+    info["writer_threads"] = default_workers()
+    table = Table(f"Sequence throughput at {w}x{h}, {args.frames} frames a row",
+                  ["patch", "output", "path", "frames/s", "ms/frame", "render ms", "read-back ms",
+                   "encode ms (a writer)", "x render-only time", "x today's rate", "of encoder limit"])
+    table.notes += [
+        "render ms: evaluation + queuing read-backs (CPU wall time); read-back ms: waiting for and mapping "
+        "the buffers; encode ms: one writer thread's time for a frame (the threads run in parallel)",
+        "x render-only time: ms/frame over the render-only row's (1.0 = output costs nothing); "
+        "x today's rate: frames/s over the 'today' row's",
+        "of encoder limit: frames/s over the rate of the writer threads alone writing the same frame "
+        "(1.0 = the sequence runs at the encoders' limit for these cores)",
+        "today reproduces the loop before the pipeline: synchronous float32 read-back, NumPy encoding with "
+        "the old random-generator dither, PNG level 6, one frame written before the next renders"]
+    with tempfile.TemporaryDirectory() as tmp:
+        for name in args.cases.split(","):
+            run_case(name, (w, h), args.frames, table, Path(tmp))
+    write_report(f"throughput-{machine_tag(info)}", [table], info, args.out)
+
+
+if __name__ == "__main__":
+    main()

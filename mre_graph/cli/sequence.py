@@ -1,0 +1,234 @@
+"""The frame loop of ``mre render``: frames through the read-back pipeline into the writers.
+
+Each frame is evaluated and its outputs queued for read-back (:mod:`mre_graph.frames`);
+frames whose pixels arrived go to the writer threads (:mod:`mre_graph.writers`), which
+commit them in frame order. Progress and ``--stats`` lines count frames written, not
+frames submitted. A failure at frame N first lets the frames before it finish, so the
+error can say which frames are written and kept.
+"""
+from __future__ import annotations
+
+import json
+import sys
+import time
+from dataclasses import dataclass, replace
+from pathlib import Path
+from typing import Callable, Sequence
+
+from ..errors import MreError
+from ..frames import FramePipeline, FrameResult
+from ..imageio import is_readable_image
+from ..writers import FrameWriter
+
+
+@dataclass(frozen=True)
+class WriteOptions:
+    """How ``mre render`` reads frames back and writes them."""
+
+    read: str  # "8bit" (PNG) or "native" (EXR: half stays half)
+    workers: int | None = None  # writer threads; None: one per core; 0: in the render loop
+    png_level: int = 6
+    gpu_encode: bool = True
+
+
+def output_files(spread: list, path: Path, name: str) -> dict[Path, object]:
+    """One output's files: ``path`` for a single slice, ``path_I`` for each slice of a spread."""
+    from ..session import Image
+
+    if not spread:
+        raise MreError(f"output '{name}' is an empty spread: nothing to write", code="empty-output")
+    files: dict[Path, object] = {}
+    for i, value in enumerate(spread):
+        target = path if len(spread) == 1 else path.with_name(f"{path.stem}_{i}{path.suffix}")
+        if not isinstance(value, Image):
+            raise MreError(f"output '{name}' gave a {type(value).__name__}, not an image: nothing to write "
+                           f"to {target}", code="not-a-texture")
+        files[target] = value
+    return files
+
+
+def with_progress_note(exc: MreError, written: Sequence[int], frame_range: range, frame: int) -> MreError:
+    """A failure in a sequence says which frame failed and which finished frames are kept."""
+    if len(frame_range) <= 1:
+        return exc
+    done = sorted(written)
+    kept = f"frames {done[0]}..{done[-1]} are written and kept" if done else "no frame was written"
+    first, *rest = exc.diagnostics
+    return type(exc)(replace(first, message=f"frame {frame}: {first.message} ({kept})"), *rest)
+
+
+class SequenceRender:
+    """Renders ``frames`` of ``wanted`` outputs to the files ``targets(frame)`` names."""
+
+    def __init__(self, session, wanted: list[str], frames: range, targets: Callable[[int], dict[str, Path]],
+                 options: WriteOptions, stateful: bool = False, dump_root: Path | None = None,
+                 stats: bool = False, resume: bool = False, progress: "Progress | None" = None):
+        self.session = session
+        self.wanted = wanted
+        self.frames = frames
+        self.targets = targets
+        self.options = options
+        self.stateful = stateful
+        self.dump_root = dump_root
+        self.stats = stats
+        self.resume = resume
+        self.progress = progress
+        self.written: list[int] = []  # frames on disk: written by this run, or kept by --resume
+        self.encoded = 0  # frames this run wrote
+        self.totals = {"render_ms": 0.0, "readback_ms": 0.0, "encode_ms": 0.0}
+        self._results: dict[int, FrameResult] = {}
+        self._start = 0.0
+        self._end: float | None = None
+        self.pipeline: FramePipeline | None = None
+        self.writer: FrameWriter | None = None
+
+    # -- the loop ------------------------------------------------------------------------------
+    def run(self) -> None:
+        options = self.options
+        self.writer = FrameWriter(options.workers, png_level=options.png_level, on_written=self._on_written)
+        depth = 1 if self.writer.workers == 0 else 2
+        self.pipeline = FramePipeline(self.session, self.wanted, read=options.read, depth=depth,
+                                      gpu_encode=options.gpu_encode)
+        self._start = time.perf_counter()
+        try:
+            for frame in self.frames:
+                if self.resume and all(is_readable_image(p) for p in self.targets(frame).values()):
+                    if not self.stateful:
+                        self._kept(frame)
+                        continue
+                    self._submit(frame, read=False)  # FrameDelay state must see every frame
+                else:
+                    self._submit(frame, read=True)
+            self._hand(self.pipeline.drain())
+            self._wait()
+            self.writer.close()
+            self._end = time.perf_counter()
+        finally:
+            self.writer.abort()
+            self.pipeline.close()
+        if self.progress:
+            self.progress.done()
+
+    def _submit(self, frame: int, read: bool) -> None:
+        dumper = self._dumper(frame)
+        try:
+            done = self.pipeline.submit(frame, read)
+        except MreError as exc:
+            self._settle()  # the frames before this one are finished first
+            noted = with_progress_note(exc, self.written, self.frames, frame)
+            if noted is exc:
+                raise
+            raise noted from exc
+        if dumper:
+            dumper.contact_sheet()
+        self._hand(done)
+
+    def _dumper(self, frame: int):
+        if not self.dump_root:
+            return None
+        from ..dump import Dumper
+        folder = self.dump_root / f"{frame:04d}" if len(self.frames) > 1 else self.dump_root
+        folder.mkdir(parents=True, exist_ok=True)
+        dumper = self.session.scheduler.observer = Dumper(folder, self.session.graph.outputs)
+        return dumper
+
+    def _hand(self, results: list[FrameResult]) -> None:
+        """Frames that came back go to the writer (an evaluated-only frame is already on disk)."""
+        for result in results:
+            if result.images is None:
+                self._kept(result.frame)
+                continue
+            targets = self.targets(result.frame)
+            try:
+                files = {}
+                for name in self.wanted:
+                    files.update(output_files(result.images[name], targets[name], name))
+            except MreError as exc:
+                self._settle()
+                raise with_progress_note(exc, self.written, self.frames, result.frame) from exc
+            self._results[result.frame] = result
+            try:
+                self.writer.submit(result.frame, files)
+            except MreError as exc:
+                self._fail_write(exc)
+
+    def _settle(self) -> None:
+        """Read back and write what is in flight (a later failure waits for these frames)."""
+        self._hand(self.pipeline.drain())
+        self._wait()
+
+    def _wait(self) -> None:
+        try:
+            self.writer.wait()
+        except MreError as exc:
+            self._fail_write(exc)
+
+    def _fail_write(self, exc: MreError):
+        self.writer.abort()
+        frame = self.writer.failed_frame if self.writer.failed_frame is not None else self.frames[0]
+        noted = with_progress_note(exc, self.written, self.frames, frame)
+        if noted is exc:
+            raise exc
+        raise noted from exc
+
+    # -- what was written ----------------------------------------------------------------------
+    def _kept(self, frame: int) -> None:
+        self.written.append(frame)
+        self._step()
+
+    def _on_written(self, frame: int, encode_ms: float) -> None:
+        self.written.append(frame)
+        self.encoded += 1
+        result = self._results.pop(frame)
+        self.totals["render_ms"] += result.render_ms
+        self.totals["readback_ms"] += result.readback_ms
+        self.totals["encode_ms"] += encode_ms
+        if self.stats and result.stats is not None:
+            line = result.stats.to_dict()
+            line.update(render_ms=round(result.render_ms, 4), readback_ms=round(result.readback_ms, 4),
+                        encode_ms=round(encode_ms, 4), fps=round(self.fps, 4))
+            print(json.dumps(line), flush=True)
+        self._step()
+
+    def _step(self) -> None:
+        if self.progress:
+            self.progress.step(len(self.written))
+
+    @property
+    def fps(self) -> float:
+        """Frames this run wrote per second of wall time so far."""
+        return self.encoded / max(self.elapsed, 1e-9)
+
+    @property
+    def elapsed(self) -> float:
+        return (self._end or time.perf_counter()) - self._start
+
+    def summary(self) -> str:
+        """' in 4.1 s: 14.6 frames/s (per frame: render 30 ms, read-back 4 ms, encode 120 ms on 2 writers)'."""
+        if not self.encoded:
+            return ""
+        n = self.encoded
+        t = self.totals
+        workers = self.writer.workers if self.writer else 0
+        where = f"on {workers} writer{'s' if workers != 1 else ''}" if workers else "in the render loop"
+        return (f" in {self.elapsed:.1f} s: {self.fps:.3g} frames/s (per frame: render "
+                f"{t['render_ms'] / n:.1f} ms, read-back {t['readback_ms'] / n:.1f} ms, encode "
+                f"{t['encode_ms'] / n:.1f} ms {where})")
+
+
+class Progress:
+    """A one-line progress bar on stderr: frames written, and their rate."""
+
+    def __init__(self, total: int):
+        self.total = total
+        self.start = time.perf_counter()
+
+    def step(self, done: int) -> None:
+        width = 30
+        filled = int(width * done / self.total)
+        rate = done / max(time.perf_counter() - self.start, 1e-9)
+        sys.stderr.write(f"\r[{'#' * filled}{'.' * (width - filled)}] {done}/{self.total} frames {rate:.1f} fps")
+        sys.stderr.flush()
+
+    def done(self) -> None:
+        sys.stderr.write("\n")

@@ -1,0 +1,185 @@
+"""Sequences at the GPU's pace: frames evaluated one after another, their read-backs in flight.
+
+For each frame the scheduler evaluates the outputs, then every texture output is queued
+for read-back (:mod:`mre_graph.gl.readback`), for PNG outputs through the GPU's 8-bit
+encoder (:mod:`mre_graph.gl.encode`), and the frame is finished at once: its textures go
+back to the pool while the copies run in the GPU's command order. A frame's pixels are
+mapped only once ``depth - 1`` later frames were submitted, so with ``depth=2`` frame
+N + 1 renders while frame N is copied. Results come out in frame order.
+
+    with FramePipeline(session, ["image"], read="8bit") as pipeline:
+        for result in pipeline.run(range(100)):
+            result.images["image"][0].pixels      # uint8 HxWxC, as a PNG stores it
+"""
+from __future__ import annotations
+
+import time
+import weakref
+from collections import deque
+from dataclasses import dataclass
+from typing import TYPE_CHECKING, Any, Iterable, Iterator, Literal, Mapping, Sequence
+
+from .gl.encode import DisplayEncoder, supported
+from .gl.readback import BufferPool, PendingRead
+from .gl.textures import Texture
+from .scheduler import FrameStats
+
+if TYPE_CHECKING:
+    from .gl.gpu import GPU
+    from .session import Session
+
+ReadKind = Literal["float", "native", "8bit"]
+READ_KINDS: tuple[str, ...] = ("float", "native", "8bit")
+_ENCODERS: "weakref.WeakKeyDictionary[GPU, DisplayEncoder]" = weakref.WeakKeyDictionary()
+
+
+def encoder_for(gpu: "GPU") -> DisplayEncoder:
+    """The 8-bit encoder of a GPU (its passes compiled once per process)."""
+    encoder = _ENCODERS.get(gpu)
+    if encoder is None:
+        encoder = _ENCODERS[gpu] = DisplayEncoder(gpu.ctx)
+    return encoder
+
+
+@dataclass
+class FrameResult:
+    """One frame as it came back. ``images`` maps each output to its spread of
+    :class:`~mre_graph.session.Image` (values stay as they are); None for a frame that was
+    evaluated without being read (``submit(frame, read=False)``)."""
+
+    frame: int
+    images: dict[str, list] | None
+    stats: FrameStats | None
+    render_ms: float  # evaluation and queuing the read-backs (CPU wall time)
+    readback_ms: float = 0.0  # waiting for the copies, mapping and decoding them
+
+
+@dataclass
+class _InFlight:
+    frame: int
+    pending: dict[str, list] | None
+    stats: FrameStats | None
+    render_ms: float
+
+
+class FramePipeline:
+    """Evaluates frames of a session and reads their outputs back asynchronously.
+
+    ``read`` says how each output comes back (one kind for all, or per output name):
+    ``float`` (float32), ``native`` (the storage type: float16 for half textures, what an
+    EXR writer takes) or ``8bit`` (the PNG's uint8 pixels, encoded on the GPU; where the GPU
+    cannot, float32 for the CPU to encode, see ``Image.quantised``). ``depth`` frames are in
+    flight at most (1: each frame is read before the next renders)."""
+
+    def __init__(self, session: "Session", outputs: Sequence[str], read: str | Mapping[str, str] = "float",
+                 depth: int = 2, dither: bool = True, gpu_encode: bool = True):
+        if depth < 1:
+            raise ValueError("depth must be at least 1")
+        kinds = dict(read) if isinstance(read, Mapping) else {name: read for name in outputs}
+        for name in outputs:
+            if kinds.get(name) not in READ_KINDS:
+                raise ValueError(f"read kind for '{name}' must be one of {', '.join(READ_KINDS)}, "
+                                 f"got {kinds.get(name)!r}")
+        self.session = session
+        self.outputs = tuple(outputs)
+        self.kinds = kinds
+        self.depth = depth
+        self.dither = dither
+        self.gpu_encode = gpu_encode
+        self.buffers = BufferPool(session.gpu.ctx, keep=4 * depth * max(1, len(self.outputs)))
+        self._flight: deque[_InFlight] = deque()
+
+    # -- frames --------------------------------------------------------------------------------
+    def submit(self, frame: int, read: bool = True) -> list[FrameResult]:
+        """Evaluate a frame and queue its read-backs; returns the frames whose pixels arrived
+        meanwhile (the oldest first). ``read=False`` evaluates only (state such as a
+        FrameDelay's must see every frame), and the frame comes out with ``images=None``."""
+        scheduler = self.session.scheduler
+        t0 = time.perf_counter()
+        spreads = scheduler.evaluate(self.outputs, frame)
+        stats = scheduler.stats
+        pending = None
+        try:
+            if read:
+                pending = {name: [self._start(v, self.kinds[name], frame) for v in spread]
+                           for name, spread in spreads.items()}
+        finally:
+            scheduler.finish_frame()  # the copies are queued: the textures may be reused
+        self._flight.append(_InFlight(frame, pending, stats, (time.perf_counter() - t0) * 1e3))
+        done = []
+        while len(self._flight) >= self.depth:
+            done.append(self._complete(self._flight.popleft()))
+        return done
+
+    def drain(self) -> list[FrameResult]:
+        """Every frame still in flight, read back, in order."""
+        done = []
+        while self._flight:
+            done.append(self._complete(self._flight.popleft()))
+        return done
+
+    def run(self, frames: Iterable[int]) -> Iterator[FrameResult]:
+        """Submit each frame and yield the results in order; a frame that fails raises after
+        the frames before it were yielded."""
+        for frame in frames:
+            try:
+                done = self.submit(frame)
+            except Exception:
+                yield from self.drain()
+                raise
+            yield from done
+        yield from self.drain()
+
+    # -- read-backs ----------------------------------------------------------------------------
+    def _start(self, value: Any, kind: str, frame: int) -> Any:
+        if not isinstance(value, Texture):
+            return value
+        from .session import Image
+
+        encoding, fmt, alpha = value.encoding, value.format.name, value.meta.get("alpha", "alpha")
+        if kind == "8bit" and self.gpu_encode and supported(self.session.gpu.ctx, value):
+            encoder = encoder_for(self.session.gpu)
+            layout = encoder.layout(value, keep_alpha=alpha == "alpha")
+            buffer = self.buffers.take(layout.buffer_bytes)
+            encoder.encode(value, buffer, layout, encoding == "linear", self.dither, frame)
+            return PendingRead(buffer, layout.buffer_bytes,
+                               lambda raw: Image(layout.pixels(raw), encoding, fmt, alpha, quantised=True),
+                               self.buffers)
+        native = kind == "native" and value.format.dtype != "f1"
+        buffer = self.buffers.take(value.nbytes)
+        value.read_into(buffer)
+        decode = value.decode
+        return PendingRead(buffer, value.nbytes, lambda raw: Image(decode(raw, native), encoding, fmt, alpha),
+                           self.buffers)
+
+    def _complete(self, item: _InFlight) -> FrameResult:
+        if item.pending is None:
+            return FrameResult(item.frame, None, item.stats, item.render_ms)
+        images: dict[str, list] = {}
+        seconds = 0.0
+        for name, spread in item.pending.items():
+            values = []
+            for value in spread:
+                if isinstance(value, PendingRead):
+                    values.append(value.result())
+                    seconds += value.seconds
+                else:
+                    values.append(value)
+            images[name] = values
+        return FrameResult(item.frame, images, item.stats, item.render_ms, seconds * 1e3)
+
+    def close(self) -> None:
+        """Drop what is in flight unread and free the buffers."""
+        while self._flight:
+            item = self._flight.popleft()
+            for spread in (item.pending or {}).values():
+                for value in spread:
+                    if isinstance(value, PendingRead):
+                        value.cancel()
+        self.buffers.release()
+
+    def __enter__(self) -> "FramePipeline":
+        return self
+
+    def __exit__(self, *exc) -> None:
+        self.close()

@@ -1,0 +1,250 @@
+"""Writing frames' files in parallel: a bounded pool of writer threads, commits in frame order.
+
+A job is one frame's files, ``{path: Image}``. A worker encodes them (PNG through zlib,
+EXR through OpenEXR: both release the GIL, so threads run them in parallel) into
+temporaries beside their targets; the frames are then renamed into place together
+(:class:`mre_graph.files.AtomicGroup`), one frame after another in the order they were
+submitted, so what a crash leaves visible is a run of complete frames. At most
+``max_pending`` frames are submitted and not yet committed: ``submit`` waits for room, and
+memory stays flat however long the sequence. ``on_written(frame, encode_ms)`` is called on
+the submitting thread (from ``submit`` and ``wait``) for each frame committed, in order.
+
+    with FrameWriter(workers=4, png_level=1, on_written=progress) as writer:
+        for frame, image in session.frames(range(100), "image", read="8bit"):
+            writer.submit(frame, {Path(f"out_{frame:04d}.png"): image})
+"""
+from __future__ import annotations
+
+import os
+import threading
+import time
+from collections import deque
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import TYPE_CHECKING, Callable, Mapping
+
+from .errors import MreError
+from .files import AtomicGroup
+from .imageio import EXR_SUFFIXES, ImageError, write_image, write_png8
+
+if TYPE_CHECKING:
+    from .session import Image
+
+
+def default_workers() -> int:
+    """One writer thread per core this process may run on."""
+    try:
+        return max(1, len(os.sched_getaffinity(0)))
+    except AttributeError:  # not Linux
+        return max(1, os.cpu_count() or 1)
+
+
+def write_file(path: str | Path, image: "Image", frame: int = 0, png_level: int = 6, dither: bool = True) -> None:
+    """Write one image where ``path`` says, in place (callers hand a temporary): a PNG (8-bit:
+    already quantised pixels as they are, float pixels quantised on the CPU with the frame's
+    dither) or an EXR (half, float for 32-bit textures)."""
+    path = Path(path)
+    if image.quantised:
+        if path.suffix.lower() in EXR_SUFFIXES:
+            raise ValueError(f"{path}: 8-bit pixels go to PNG files, not EXR")
+        write_png8(path, image.pixels, atomic=False, level=png_level)
+        return
+    write_image(path, image.pixels, encoding=image.encoding, half=image.format not in ("rgba32f", "rg32f", "r32f"),
+                dither=dither, alpha=image.alpha == "alpha", atomic=False, frame=frame, png_level=png_level)
+
+
+def write_files(files: Mapping[Path, "Image"], group: AtomicGroup, frame: int = 0, png_level: int = 6,
+                dither: bool = True) -> None:
+    """Write a frame's files into the temporaries of ``group``; a failure is an MreError naming
+    the file (``write-failed``)."""
+    for target, image in files.items():
+        try:
+            write_file(group.temp(target), image, frame, png_level, dither)
+        except (ImageError, OSError) as exc:
+            reason = exc.strerror if isinstance(exc, OSError) and exc.strerror else exc
+            raise MreError(f"cannot write {target}: {reason}", code="write-failed") from None
+
+
+@dataclass(eq=False)
+class _Job:
+    frame: int
+    files: Mapping[Path, "Image"]
+    group: AtomicGroup = field(default_factory=AtomicGroup)
+    done: bool = False
+    error: BaseException | None = None
+    encode_ms: float = 0.0
+
+    def __post_init__(self) -> None:
+        self.paths = tuple(self.files)
+
+
+class FrameWriter:
+    """Writes frames' files on ``workers`` threads (0: in the submitting thread, one frame at a
+    time), at most ``max_pending`` frames at once, committed in submission order.
+
+    The first failure stops the writer: frames before it are committed, the failing one and
+    those after it are discarded (their temporaries deleted), and ``submit``/``wait`` raise it;
+    ``failed_frame`` names its frame. ``written`` lists the frames committed, in order."""
+
+    def __init__(self, workers: int | None = None, max_pending: int | None = None, png_level: int = 6,
+                 dither: bool = True, on_written: Callable[[int, float], None] | None = None):
+        self.workers = default_workers() if workers is None else max(0, int(workers))
+        self.max_pending = max(1, max_pending if max_pending is not None else self.workers + 2)
+        self.png_level = png_level
+        self.dither = dither
+        self.on_written = on_written
+        self.written: list[int] = []
+        self.failed_frame: int | None = None
+        self.encode_ms = 0.0  # summed over the frames committed
+        self.peak_pending = 0
+        self._cv = threading.Condition()
+        self._jobs: deque[_Job] = deque()  # submitted, not committed or discarded, in order
+        self._queue: deque[_Job] = deque()  # waiting for a worker
+        self._committed: list[_Job] = []  # committed, not yet reported
+        self._failure: BaseException | None = None
+        self._stopping = False
+        self._threads = [threading.Thread(target=self._work, name=f"mre-writer-{i}", daemon=True)
+                         for i in range(self.workers)]
+        for thread in self._threads:
+            thread.start()
+
+    # -- the submitting side -------------------------------------------------------------------
+    def submit(self, frame: int, files: Mapping[Path, "Image"]) -> None:
+        """Hand over a frame's files; waits while ``max_pending`` frames are in flight. Raises
+        the writer's failure, if it failed."""
+        self._wait_for(lambda: len(self._jobs) < self.max_pending or self._failure is not None)
+        job = _Job(frame, dict(files))
+        with self._cv:
+            if self._failure is None:
+                self._jobs.append(job)
+                self.peak_pending = max(self.peak_pending, len(self._jobs))
+                if self.workers:
+                    self._queue.append(job)
+                    self._cv.notify_all()
+        self._raise_failure()
+        if not self.workers:
+            self._encode(job)
+            with self._cv:
+                self._finish(job)
+            self._report()
+            self._raise_failure()
+
+    def wait(self) -> None:
+        """Until every submitted frame is committed or discarded; raises the failure, if any."""
+        self._wait_for(lambda: not self._jobs)
+        self._raise_failure()
+
+    def abort(self) -> None:
+        """Stop: frames not committed yet are discarded (a worker busy with one deletes its
+        temporaries when it is done); committed ones stay."""
+        with self._cv:
+            self._stopping = True
+            self._queue.clear()
+            for job in self._jobs:
+                if job.done:
+                    job.group.discard()
+            self._jobs.clear()
+            self._cv.notify_all()
+
+    def close(self) -> None:
+        """Wait for every frame, then stop the threads."""
+        try:
+            self.wait()
+        finally:
+            self.abort()
+            for thread in self._threads:
+                thread.join()
+
+    def __enter__(self) -> "FrameWriter":
+        return self
+
+    def __exit__(self, kind, exc, tb) -> None:
+        if kind is None:
+            self.close()
+        else:
+            self.abort()
+
+    @property
+    def pending(self) -> int:
+        """Frames submitted and not yet committed or discarded."""
+        with self._cv:
+            return len(self._jobs)
+
+    def _wait_for(self, ready: Callable[[], bool]) -> None:
+        """Wait (reporting committed frames meanwhile) until ``ready()``, checked under the lock."""
+        while True:
+            with self._cv:
+                if ready() or self._stopping:
+                    break
+                self._cv.wait(timeout=0.5)
+            self._report()
+        self._report()
+
+    def _report(self) -> None:
+        with self._cv:
+            jobs, self._committed = self._committed, []
+        for job in jobs:
+            self.written.append(job.frame)
+            self.encode_ms += job.encode_ms
+            if self.on_written:
+                self.on_written(job.frame, job.encode_ms)
+
+    def _raise_failure(self) -> None:
+        with self._cv:
+            failure = self._failure
+        if failure is not None:
+            raise failure
+
+    # -- the workers ---------------------------------------------------------------------------
+    def _work(self) -> None:
+        while True:
+            with self._cv:
+                while not self._queue and not self._stopping:
+                    self._cv.wait()
+                if self._stopping:
+                    return
+                job = self._queue.popleft()
+                skip = self._failure is not None
+            if not skip:
+                self._encode(job)
+            with self._cv:
+                self._finish(job)
+
+    def _encode(self, job: _Job) -> None:
+        t0 = time.perf_counter()
+        try:
+            write_files(job.files, job.group, job.frame, self.png_level, self.dither)
+        except BaseException as exc:  # noqa: BLE001 - handed to the submitting thread
+            job.error = exc
+            job.group.discard()
+        job.files = {}  # written: the pixels may go
+        job.encode_ms = (time.perf_counter() - t0) * 1e3
+
+    def _finish(self, job: _Job) -> None:
+        """(With the lock.) Mark a job done and commit, in order, every frame that can be."""
+        job.done = True
+        if self._stopping:
+            job.group.discard()
+        while self._jobs and self._jobs[0].done:
+            head = self._jobs.popleft()
+            if self._failure is None and head.error is not None:
+                self._failure, self.failed_frame = head.error, head.frame
+            if self._failure is not None:
+                head.group.discard()
+                continue
+            try:
+                head.group.commit()
+            except OSError as exc:
+                head.group.discard()
+                target = head.paths[0] if head.paths else f"frame {head.frame}"
+                self._failure = MreError(f"cannot write {target}: {exc.strerror or exc}", code="write-failed")
+                self.failed_frame = head.frame
+                continue
+            self._committed.append(head)
+        if self._failure is not None:  # what still waits for a worker will not be written
+            for queued in self._queue:
+                queued.done = True
+            self._queue.clear()
+            while self._jobs and self._jobs[0].done:
+                self._jobs.popleft().group.discard()
+        self._cv.notify_all()
