@@ -153,72 +153,116 @@ CASES = {
 }
 
 
-def run_case(name: str, size: tuple[int, int], count: int, table: Table, scratch: Path) -> None:
+def rows_for(suffix: str, workers: int) -> list[tuple[str, WriteOptions | None]]:
+    """The paths timed for one output type (None: today's loop)."""
+    read = "8bit" if suffix == ".png" else "native"
+    if suffix == ".png":
+        return [("today (sync, NumPy, level 6)", None),
+                ("CPU path in the loop (--encode cpu --writers 0 --png-level 6)",
+                 WriteOptions(read, workers=0, png_level=6, gpu_encode=False)),
+                (f"pipelined, GPU encode, level 6, {workers} writers", WriteOptions(read, None, 6)),
+                (f"pipelined, GPU encode, level 1, {workers} writers (default)", WriteOptions(read, None, 1))]
+    return [("today (sync, float32)", None), ("in the loop (--writers 0)", WriteOptions(read, workers=0)),
+            (f"pipelined, {workers} writers (default)", WriteOptions(read, None))]
+
+
+def median_run(runs: list[dict]) -> dict:
+    return sorted(runs, key=lambda r: r["seconds"])[len(runs) // 2]
+
+
+def run_case(name: str, size: tuple[int, int], count: int, repeats: int, table: Table, levels: Table,
+             scratch: Path) -> None:
     make, outputs, suffixes = CASES[name]
     text, session_size = make(*size)
     session = Session.from_text(text, base_dir=resource_dir("patches"), size=session_size)
     workers = default_workers()
+    spans = iter(range(2, 10 ** 6, count))
     try:
-        frames = lambda k: range(k * count + 2, (k + 1) * count + 2)  # noqa: E731 - a fresh span each row
         for f in range(2):  # warm-up: compile, first-frame caches (shadow map, sky)
             session.render(outputs, frame=f)
-        base = render_only(session, outputs, frames(0))
-        base_fps = count / base["seconds"]
+        rows = [(suffix, label, options) for suffix in suffixes for label, options in rows_for(suffix, workers)]
+        runs: dict[tuple, list[dict]] = {}
+        for _ in range(repeats):  # interleaved, so that a busy moment of the machine hits every row
+            runs.setdefault(("-", "render only"), []).append(
+                render_only(session, outputs, range(next(spans), next(spans))))
+            for suffix, label, options in rows:
+                folder = scratch / f"{name}-{len(runs)}-{len(runs.get((suffix, label), []))}"
+                folder.mkdir()
+                frames = range(first := next(spans), first + count)
+                if options is None:
+                    result = today(session, outputs, frames, folder, suffix)
+                else:
+                    result = pipelined(session, outputs, frames, folder, suffix, options)
+                shutil.rmtree(folder)
+                runs.setdefault((suffix, label), []).append(result)
+                print(name, suffix, label, f"{count / result['seconds']:.3g} frames/s", file=sys.stderr, flush=True)
+        base_fps = count / median_run(runs[("-", "render only")])["seconds"]
         table.add(name, "-", "render only", round(base_fps, 3), round(1e3 / base_fps, 1), "-", "-", "-", 1.0, "-", "-")
-        k = 1
         for suffix in suffixes:
             read = "8bit" if suffix == ".png" else "native"
-            rows = [("today (sync, NumPy, level 6)" if suffix == ".png" else "today (sync, float32)", None)]
-            if suffix == ".png":
-                rows += [("CPU path in the loop (--encode cpu --writers 0 --png-level 6)",
-                          WriteOptions(read, workers=0, png_level=6, gpu_encode=False)),
-                         (f"pipelined, GPU encode, level 6, {workers} writers", WriteOptions(read, None, 6)),
-                         (f"pipelined, GPU encode, level 1, {workers} writers", WriteOptions(read, None, 1))]
-            else:
-                rows += [("in the loop (--writers 0)", WriteOptions(read, workers=0)),
-                         (f"pipelined, {workers} writers", WriteOptions(read, None))]
             today_fps = None
-            for label, options in rows:
-                folder = scratch / f"{name}{suffix}{k}"
-                folder.mkdir()
-                if options is None:
-                    result = today(session, outputs, frames(k), folder, suffix)
-                else:
-                    result = pipelined(session, outputs, frames(k), folder, suffix, options)
-                shutil.rmtree(folder)
-                k += 1
+            for label, options in rows_for(suffix, workers):
+                result = median_run(runs[(suffix, label)])
                 fps = count / result["seconds"]
                 today_fps = today_fps or fps
-                level = options.png_level if options else 6
                 limit = None
                 if options is not None and options.workers is None:
+                    folder = scratch / f"{name}-limit"
                     folder.mkdir()
-                    limit = count / encoder_limit(session, outputs, 1, folder, suffix, read, level,
+                    limit = count / encoder_limit(session, outputs, 1, folder, suffix, read, options.png_level,
                                                   count)["seconds"]
                     shutil.rmtree(folder)
                 table.add(name, suffix, label, round(fps, 3), round(1e3 / fps, 1),
-                          *(round(result[k_], 1) if k_ in result else "-" for k_ in ("render_ms", "readback_ms",
-                                                                                       "encode_ms")),
-                          round(base_fps / fps, 2), round(fps / today_fps, 2),
-                          round(fps / limit, 2) if limit else "-")
-                print(table.rows[-1], file=sys.stderr, flush=True)
+                          *(round(result[k], 1) if k in result else "-" for k in ("render_ms", "readback_ms",
+                                                                                  "encode_ms")),
+                          round(base_fps / fps, 2), round(fps / today_fps, 2), round(fps / limit, 2) if limit else "-")
+        if ".png" in suffixes:
+            png_levels(session, outputs[0], levels, name)
     finally:
         session.close()
+
+
+def png_levels(session: Session, output: str, table: Table, name: str) -> None:
+    """One frame's PNG at each zlib level: encode time (one thread) and size."""
+    import io
+
+    from PIL import Image as PILImage
+
+    pixels = dict(session.frames([1], [output], read="8bit"))[1][output]
+    image = PILImage.fromarray(np.ascontiguousarray(pixels))
+    for level in (0, 1, 3, 6, 9):
+        times, size = [], 0
+        for _ in range(3):
+            buffer = io.BytesIO()
+            t0 = time.perf_counter()
+            image.save(buffer, format="PNG", compress_level=level)
+            times.append(time.perf_counter() - t0)
+            size = buffer.tell()
+        table.add(name, level, round(1e3 * sorted(times)[1], 1), round(size / 2 ** 20, 2))
 
 
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("--size", default="1920x1080")
-    ap.add_argument("--frames", type=int, default=12, help="frames a row (default 12)")
+    ap.add_argument("--frames", type=int, default=12, help="frames a row for the pattern (default 12)")
+    ap.add_argument("--scene-frames", type=int, help="frames a row for orbit and gbuffer (default: --frames; "
+                                                      "4 on a software renderer)")
+    ap.add_argument("--repeats", type=int, default=3, help="runs of each row, interleaved; the median is kept")
+    ap.add_argument("--scene-repeats", type=int, help="runs for orbit and gbuffer (default: --repeats; 1 on a "
+                                                       "software renderer)")
     ap.add_argument("--cases", default="pattern,orbit,gbuffer")
     ap.add_argument("--out", default=str(HERE / "results"))
     args = ap.parse_args()
     w, h = (int(v) for v in args.size.split("x"))
     session = Session.from_text(PATTERN.format(w=8, h=8))
     info = machine_info(session.gpu)
+    software = session.gpu.software
     session.close()
     info["writer_threads"] = default_workers()
-    table = Table(f"Sequence throughput at {w}x{h}, {args.frames} frames a row",
+    scene_frames = args.scene_frames or (4 if software else args.frames)
+    scene_repeats = args.scene_repeats or (1 if software else args.repeats)
+    table = Table(f"Sequence throughput at {w}x{h}: pattern {args.frames} frames a row, median of {args.repeats}; "
+                  f"orbit and gbuffer {scene_frames} frames a row, median of {scene_repeats}",
                   ["patch", "output", "path", "frames/s", "ms/frame", "render ms", "read-back ms",
                    "encode ms (a writer)", "x render-only time", "x today's rate", "of encoder limit"])
     table.notes += [
@@ -230,10 +274,13 @@ def main() -> None:
         "(1.0 = the sequence runs at the encoders' limit for these cores)",
         "today reproduces the loop before the pipeline: synchronous float32 read-back, NumPy encoding with "
         "the old random-generator dither, PNG level 6, one frame written before the next renders"]
+    levels = Table(f"PNG compression level: one {w}x{h} frame, one thread", ["patch", "level", "encode ms", "MiB"])
     with tempfile.TemporaryDirectory() as tmp:
         for name in args.cases.split(","):
-            run_case(name, (w, h), args.frames, table, Path(tmp))
-    write_report(f"throughput-{machine_tag(info)}", [table], info, args.out)
+            scene = name != "pattern"
+            run_case(name, (w, h), scene_frames if scene else args.frames, scene_repeats if scene else args.repeats,
+                     table, levels, Path(tmp))
+    write_report(f"throughput-{machine_tag(info)}", [table, levels], info, args.out)
 
 
 if __name__ == "__main__":

@@ -21,7 +21,9 @@ from typing import TYPE_CHECKING, Any, Iterable, Iterator, Literal, Mapping, Seq
 
 from .gl.encode import DisplayEncoder, supported
 from .gl.readback import BufferPool, PendingRead
+from .gl.sync import fences
 from .gl.textures import Texture
+from .imageio import png_pixels
 from .scheduler import FrameStats
 
 if TYPE_CHECKING:
@@ -60,6 +62,7 @@ class _InFlight:
     pending: dict[str, list] | None
     stats: FrameStats | None
     render_ms: float
+    fence: int | None = None
 
 
 class FramePipeline:
@@ -68,11 +71,12 @@ class FramePipeline:
     ``read`` says how each output comes back (one kind for all, or per output name):
     ``float`` (float32), ``native`` (the storage type: float16 for half textures, what an
     EXR writer takes) or ``8bit`` (the PNG's uint8 pixels, encoded on the GPU; where the GPU
-    cannot, float32 for the CPU to encode, see ``Image.quantised``). ``depth`` frames are in
-    flight at most (1: each frame is read before the next renders)."""
+    cannot, float32 for a writer to encode, see ``Image.quantised``, unless ``cpu_quantise``
+    asks for it here). ``depth`` frames are in flight at most (1: each frame is read before
+    the next renders)."""
 
     def __init__(self, session: "Session", outputs: Sequence[str], read: str | Mapping[str, str] = "float",
-                 depth: int = 2, dither: bool = True, gpu_encode: bool = True):
+                 depth: int = 2, dither: bool = True, gpu_encode: bool = True, cpu_quantise: bool = False):
         if depth < 1:
             raise ValueError("depth must be at least 1")
         kinds = dict(read) if isinstance(read, Mapping) else {name: read for name in outputs}
@@ -86,7 +90,9 @@ class FramePipeline:
         self.depth = depth
         self.dither = dither
         self.gpu_encode = gpu_encode
+        self.cpu_quantise = cpu_quantise
         self.buffers = BufferPool(session.gpu.ctx, keep=4 * depth * max(1, len(self.outputs)))
+        self._fences = fences(session.gpu.ctx)
         self._flight: deque[_InFlight] = deque()
 
     # -- frames --------------------------------------------------------------------------------
@@ -105,7 +111,8 @@ class FramePipeline:
                            for name, spread in spreads.items()}
         finally:
             scheduler.finish_frame()  # the copies are queued: the textures may be reused
-        self._flight.append(_InFlight(frame, pending, stats, (time.perf_counter() - t0) * 1e3))
+        fence = self._fences.fence() if self._fences and pending else None
+        self._flight.append(_InFlight(frame, pending, stats, (time.perf_counter() - t0) * 1e3, fence))
         done = []
         while len(self._flight) >= self.depth:
             done.append(self._complete(self._flight.popleft()))
@@ -149,14 +156,22 @@ class FramePipeline:
         buffer = self.buffers.take(value.nbytes)
         value.read_into(buffer)
         decode = value.decode
+        if kind == "8bit" and self.cpu_quantise:
+            dither = self.dither
+            return PendingRead(buffer, value.nbytes, lambda raw: Image(
+                png_pixels(decode(raw), encoding, dither, frame, alpha == "alpha"), encoding, fmt, alpha,
+                quantised=True), self.buffers)
         return PendingRead(buffer, value.nbytes, lambda raw: Image(decode(raw, native), encoding, fmt, alpha),
                            self.buffers)
 
     def _complete(self, item: _InFlight) -> FrameResult:
         if item.pending is None:
             return FrameResult(item.frame, None, item.stats, item.render_ms)
+        t0 = time.perf_counter()
+        if item.fence is not None:
+            self._fences.wait(item.fence)  # without the GIL: the writer threads go on meanwhile
         images: dict[str, list] = {}
-        seconds = 0.0
+        seconds = time.perf_counter() - t0
         for name, spread in item.pending.items():
             values = []
             for value in spread:
@@ -172,6 +187,8 @@ class FramePipeline:
         """Drop what is in flight unread and free the buffers."""
         while self._flight:
             item = self._flight.popleft()
+            if item.fence is not None:
+                self._fences.delete(item.fence)
             for spread in (item.pending or {}).values():
                 for value in spread:
                     if isinstance(value, PendingRead):

@@ -133,15 +133,24 @@ def _target(path: str | Path, atomic: bool):
 
 def write_png(path: str | Path, pixels: np.ndarray, encoding: str = "linear", dither: bool = True,
               atomic: bool = True, frame: int = 0, level: int = 6) -> None:
-    """An 8-bit PNG of float pixels, quantised on the CPU (:func:`to_8bit`); ``level`` is zlib's
+    """An 8-bit PNG of float pixels, quantised on the CPU (:func:`png_pixels`); ``level`` is zlib's
     compression level (0-9)."""
+    write_png8(path, png_pixels(pixels, encoding, dither, frame), atomic=atomic, level=level)
+
+
+def png_pixels(pixels: np.ndarray, encoding: str = "linear", dither: bool = True, frame: int = 0,
+               keep_alpha: bool = True) -> np.ndarray:
+    """The uint8 pixels a PNG stores for float pixels: the channels of :func:`png_channels` (an
+    alpha that is opaque everywhere dropped), then :func:`to_8bit`. The CPU reference of the GPU
+    encoder (:mod:`mre_graph.gl.encode`)."""
     pixels = _channels(pixels)
-    c = png_channels(pixels.shape[2])
+    c = png_channels(pixels.shape[2], keep_alpha)
     if c != pixels.shape[2]:
-        pixels = np.concatenate([pixels, np.zeros_like(pixels[..., :1])], axis=2) if c == 3 else pixels[..., :c]
+        pixels = np.concatenate([pixels, np.zeros_like(pixels[..., :1])], axis=2) if c > pixels.shape[2] \
+            else pixels[..., :c]
     if c == 4 and np.all(pixels[..., 3] >= 1.0):
         pixels = pixels[..., :3]
-    write_png8(path, to_8bit(pixels, encoding, dither, frame), atomic=atomic, level=level)
+    return to_8bit(pixels, encoding, dither, frame)
 
 
 def write_png8(path: str | Path, data: np.ndarray, atomic: bool = True, level: int = 6) -> None:

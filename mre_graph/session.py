@@ -175,7 +175,7 @@ class Session:
         were yielded."""
         from .frames import FramePipeline
 
-        with FramePipeline(self, self._requested(outputs), read=read, depth=depth) as pipeline:
+        with FramePipeline(self, self._requested(outputs), read=read, depth=depth, cpu_quantise=True) as pipeline:
             for result in pipeline.run(frames):
                 yield result.frame, self._values(result.images, outputs)
 

@@ -5,8 +5,9 @@ import numpy as np
 import pytest
 from PIL import Image
 
-from mre_graph.imageio import (ImageError, atomic_path, linear_to_srgb, read_exr, read_hdr, read_image,
-                               srgb_to_linear, to_8bit, write_exr, write_hdr, write_image, write_png)
+from mre_graph.imageio import (ImageError, atomic_path, dither_noise, linear_to_srgb, png_channels, read_exr,
+                               read_hdr, read_image, srgb_to_linear, to_8bit, write_exr, write_hdr, write_image,
+                               write_png, write_png8)
 
 from conftest import rng
 
@@ -141,3 +142,45 @@ def test_write_image_rejects_unknown_suffix(tmp_path):
     with pytest.raises(ImageError, match="use .png or .exr"):
         write_image(tmp_path / "x.jpg", np.zeros((1, 1, 3)))
     assert not (tmp_path / "x.jpg").exists()
+
+
+def test_dither_noise_is_triangular_and_fixed_by_the_frame():
+    a = dither_noise(128, 96, 4, frame=5).astype(np.float64)
+    assert a.min() > -1 and a.max() < 1
+    assert abs(a.mean()) < 0.01 and abs(a.var() - 1 / 6) < 0.005  # TPDF: variance 1/6 LSB^2
+    assert np.all(a * 2 ** 16 == np.rint(a * 2 ** 16))  # exact multiples of 2^-16, as on the GPU
+    np.testing.assert_array_equal(a, dither_noise(128, 96, 4, frame=5))
+    b = dither_noise(128, 96, 4, frame=6)
+    assert np.mean(a == b) < 0.01
+    assert np.mean(a[..., 0] == a[..., 1]) < 0.01  # channels are independent
+    np.testing.assert_array_equal(dither_noise(128, 96, 3, frame=5), a[..., :3])  # a channel's noise is its own
+    hist = np.histogram(a, bins=4, range=(-1, 1))[0] / a.size
+    np.testing.assert_allclose(hist, [1 / 8, 3 / 8, 3 / 8, 1 / 8], atol=0.01)
+
+
+def test_to_8bit_dither_differs_between_frames_but_not_between_runs():
+    flat = np.full((64, 64, 3), 100.4 / 255, np.float64)
+    a, b = to_8bit(flat, "display", frame=1), to_8bit(flat, "display", frame=2)
+    np.testing.assert_array_equal(a, to_8bit(flat, "display", frame=1))
+    assert np.mean(a != b) > 0.2
+
+
+def test_png_channel_rules():
+    assert [png_channels(c) for c in (1, 2, 3, 4, 6)] == [1, 3, 3, 4, 4]
+    assert png_channels(4, keep_alpha=False) == 3 and png_channels(1, keep_alpha=False) == 1
+
+
+def test_png8_writes_pixels_as_they_are_at_any_level(tmp_path):
+    data = rng(7).integers(0, 256, (9, 13, 4), dtype=np.uint8)
+    data[:, :6] = 40  # something to compress
+    sizes = []
+    for level in (0, 1, 9):
+        write_png8(tmp_path / f"l{level}.png", data, level=level)
+        np.testing.assert_array_equal(np.asarray(Image.open(tmp_path / f"l{level}.png")), data)
+        sizes.append((tmp_path / f"l{level}.png").stat().st_size)
+    assert sizes[0] > sizes[2]
+    write_png8(tmp_path / "rgb.png", data[..., :3])  # a strided view
+    np.testing.assert_array_equal(np.asarray(Image.open(tmp_path / "rgb.png")), data[..., :3])
+    with pytest.raises(ImageError, match="uint8"):
+        write_png8(tmp_path / "f.png", data.astype(np.float32))
+    assert not (tmp_path / "f.png").exists()

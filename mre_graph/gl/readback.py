@@ -13,6 +13,7 @@ from collections import OrderedDict
 from typing import Callable, Generic, TypeVar
 
 import moderngl
+import numpy as np
 
 T = TypeVar("T")
 
@@ -61,7 +62,7 @@ class PendingRead(Generic[T]):
 
     __slots__ = ("buffer", "nbytes", "decode", "pool", "seconds")
 
-    def __init__(self, buffer: moderngl.Buffer, nbytes: int, decode: Callable[[bytes], T], pool: BufferPool):
+    def __init__(self, buffer: moderngl.Buffer, nbytes: int, decode: Callable[[np.ndarray], T], pool: BufferPool):
         self.buffer = buffer
         self.nbytes = nbytes
         self.decode = decode
@@ -74,8 +75,9 @@ class PendingRead(Generic[T]):
 
     def result(self) -> T:
         t0 = time.perf_counter()
+        raw = np.empty(self.nbytes, np.uint8)  # writable, and not zero-filled first
         try:
-            raw = self.buffer.read(size=self.nbytes)
+            self.buffer.read_into(raw, size=self.nbytes)
         finally:
             self.pool.give(self.buffer)
         value = self.decode(raw)
