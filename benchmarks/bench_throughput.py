@@ -11,7 +11,8 @@ Three sequences at 1920x1080, each rendered to files by the machinery of `mre re
 - `gbuffer`: the same orbit's G-buffer (FillFront colour RGBA16F, position RGBA32F,
   normal RGBA16F) as a set of three EXR files a frame, the training-data case.
 
-For each, in the same run and the same session:
+For each, in the same run and the same session (each row run --repeats times, interleaved with
+the other rows, the fastest run kept: on a shared machine other work only slows a run down):
 
 - **render only**: the frames evaluated and finished (glFinish), nothing read back;
 - **today**: the loop `mre render` ran before the pipeline, reproduced here: a synchronous
@@ -32,6 +33,7 @@ to today and to the encoder limit.
 from __future__ import annotations
 
 import argparse
+import os
 import shutil
 import sys
 import tempfile
@@ -166,8 +168,9 @@ def rows_for(suffix: str, workers: int) -> list[tuple[str, WriteOptions | None]]
             (f"pipelined, {workers} writers (default)", WriteOptions(read, None))]
 
 
-def median_run(runs: list[dict]) -> dict:
-    return sorted(runs, key=lambda r: r["seconds"])[len(runs) // 2]
+def best_run(runs: list[dict]) -> dict:
+    """The least disturbed run: on a shared machine other work only ever slows a run down."""
+    return min(runs, key=lambda r: r["seconds"])
 
 
 def run_case(name: str, size: tuple[int, int], count: int, repeats: int, table: Table, levels: Table,
@@ -196,13 +199,13 @@ def run_case(name: str, size: tuple[int, int], count: int, repeats: int, table: 
                 shutil.rmtree(folder)
                 runs.setdefault((suffix, label), []).append(result)
                 print(name, suffix, label, f"{count / result['seconds']:.3g} frames/s", file=sys.stderr, flush=True)
-        base_fps = count / median_run(runs[("-", "render only")])["seconds"]
+        base_fps = count / best_run(runs[("-", "render only")])["seconds"]
         table.add(name, "-", "render only", round(base_fps, 3), round(1e3 / base_fps, 1), "-", "-", "-", 1.0, "-", "-")
         for suffix in suffixes:
             read = "8bit" if suffix == ".png" else "native"
             today_fps = None
             for label, options in rows_for(suffix, workers):
-                result = median_run(runs[(suffix, label)])
+                result = best_run(runs[(suffix, label)])
                 fps = count / result["seconds"]
                 today_fps = today_fps or fps
                 limit = None
@@ -223,22 +226,30 @@ def run_case(name: str, size: tuple[int, int], count: int, repeats: int, table: 
 
 
 def png_levels(session: Session, output: str, table: Table, name: str) -> None:
-    """One frame's PNG at each zlib level: encode time (one thread) and size."""
+    """One frame's PNG at each zlib level, by Pillow (a filter chosen per row) and by
+    mre_graph.png (the Sub filter on every row): encode time (one thread) and size."""
     import io
 
     from PIL import Image as PILImage
 
-    pixels = dict(session.frames([1], [output], read="8bit"))[1][output]
-    image = PILImage.fromarray(np.ascontiguousarray(pixels))
+    from mre_graph.png import write_png_stream
+
+    pixels = np.ascontiguousarray(dict(session.frames([1], [output], read="8bit"))[1][output])
+    encoders = {"Pillow": lambda buffer, level: PILImage.fromarray(pixels).save(buffer, format="PNG",
+                                                                                 compress_level=level),
+                "mre_graph.png": lambda buffer, level: write_png_stream(buffer, pixels, level)}
     for level in (0, 1, 3, 6, 9):
-        times, size = [], 0
-        for _ in range(3):
-            buffer = io.BytesIO()
-            t0 = time.perf_counter()
-            image.save(buffer, format="PNG", compress_level=level)
-            times.append(time.perf_counter() - t0)
-            size = buffer.tell()
-        table.add(name, level, round(1e3 * sorted(times)[1], 1), round(size / 2 ** 20, 2))
+        row = [name, level]
+        for encode in encoders.values():
+            times, size = [], 0
+            for _ in range(3):
+                buffer = io.BytesIO()
+                t0 = time.perf_counter()
+                encode(buffer, level)
+                times.append(time.perf_counter() - t0)
+                size = buffer.tell()
+            row += [round(1e3 * min(times), 1), round(size / 2 ** 20, 3)]
+        table.add(*row)
 
 
 def main() -> None:
@@ -246,9 +257,9 @@ def main() -> None:
     ap.add_argument("--size", default="1920x1080")
     ap.add_argument("--frames", type=int, default=12, help="frames a row for the pattern (default 12)")
     ap.add_argument("--scene-frames", type=int, help="frames a row for orbit and gbuffer (default: --frames; "
-                                                      "4 on a software renderer)")
-    ap.add_argument("--repeats", type=int, default=3, help="runs of each row, interleaved; the median is kept")
-    ap.add_argument("--scene-repeats", type=int, help="runs for orbit and gbuffer (default: --repeats; 1 on a "
+                                                      "3 on a software renderer)")
+    ap.add_argument("--repeats", type=int, default=3, help="runs of each row, interleaved; the fastest is kept")
+    ap.add_argument("--scene-repeats", type=int, help="runs for orbit and gbuffer (default: --repeats; 2 on a "
                                                        "software renderer)")
     ap.add_argument("--cases", default="pattern,orbit,gbuffer")
     ap.add_argument("--out", default=str(HERE / "results"))
@@ -259,10 +270,11 @@ def main() -> None:
     software = session.gpu.software
     session.close()
     info["writer_threads"] = default_workers()
-    scene_frames = args.scene_frames or (4 if software else args.frames)
-    scene_repeats = args.scene_repeats or (1 if software else args.repeats)
-    table = Table(f"Sequence throughput at {w}x{h}: pattern {args.frames} frames a row, median of {args.repeats}; "
-                  f"orbit and gbuffer {scene_frames} frames a row, median of {scene_repeats}",
+    scene_frames = args.scene_frames or (3 if software else args.frames)
+    scene_repeats = args.scene_repeats or (2 if software else args.repeats)
+    info["load_average_at_start"] = os.getloadavg()
+    table = Table(f"Sequence throughput at {w}x{h}: pattern {args.frames} frames a row, best of {args.repeats}; "
+                  f"orbit and gbuffer {scene_frames} frames a row, best of {scene_repeats}",
                   ["patch", "output", "path", "frames/s", "ms/frame", "render ms", "read-back ms",
                    "encode ms (a writer)", "x render-only time", "x today's rate", "of encoder limit"])
     table.notes += [
@@ -274,12 +286,14 @@ def main() -> None:
         "(1.0 = the sequence runs at the encoders' limit for these cores)",
         "today reproduces the loop before the pipeline: synchronous float32 read-back, NumPy encoding with "
         "the old random-generator dither, PNG level 6, one frame written before the next renders"]
-    levels = Table(f"PNG compression level: one {w}x{h} frame, one thread", ["patch", "level", "encode ms", "MiB"])
+    levels = Table(f"PNG compression level: one {w}x{h} frame, one thread, best of 3",
+                   ["patch", "level", "Pillow ms", "Pillow MiB", "mre_graph.png ms", "mre_graph.png MiB"])
     with tempfile.TemporaryDirectory() as tmp:
         for name in args.cases.split(","):
             scene = name != "pattern"
             run_case(name, (w, h), scene_frames if scene else args.frames, scene_repeats if scene else args.repeats,
                      table, levels, Path(tmp))
+    info["load_average_at_end"] = os.getloadavg()
     write_report(f"throughput-{machine_tag(info)}", [table, levels], info, args.out)
 
 

@@ -154,16 +154,15 @@ def png_pixels(pixels: np.ndarray, encoding: str = "linear", dither: bool = True
 
 
 def write_png8(path: str | Path, data: np.ndarray, atomic: bool = True, level: int = 6) -> None:
-    """A PNG of uint8 pixels as they are (HxW, or HxWxC with 1, 3 or 4 channels)."""
-    from PIL import Image
+    """A PNG of uint8 pixels as they are (HxW, or HxWxC with 1, 3 or 4 channels), written by
+    :mod:`mre_graph.png` at zlib ``level``."""
+    from .png import write_png_stream
 
     data = _channels(data)
     if data.dtype != np.uint8 or data.shape[2] not in (1, 3, 4):
         raise ImageError(f"a PNG takes uint8 pixels with 1, 3 or 4 channels, got {data.dtype} {data.shape}")
-    mode = {1: "L", 3: "RGB", 4: "RGBA"}[data.shape[2]]
-    image = Image.fromarray(data[..., 0] if mode == "L" else data, mode)
-    with _target(path, atomic) as tmp:
-        image.save(tmp, format="PNG", compress_level=int(level))
+    with _target(path, atomic) as tmp, open(tmp, "wb") as stream:
+        write_png_stream(stream, np.ascontiguousarray(data), level)
 
 
 _CHANNEL_NAMES = {1: ["Y"], 2: ["R", "G"], 3: ["R", "G", "B"], 4: ["R", "G", "B", "A"]}

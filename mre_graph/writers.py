@@ -9,9 +9,10 @@ submitted, so what a crash leaves visible is a run of complete frames. At most
 memory stays flat however long the sequence. ``on_written(frame, encode_ms)`` is called on
 the submitting thread (from ``submit`` and ``wait``) for each frame committed, in order.
 
-    with FrameWriter(workers=4, png_level=1, on_written=progress) as writer:
-        for frame, image in session.frames(range(100), "image", read="8bit"):
-            writer.submit(frame, {Path(f"out_{frame:04d}.png"): image})
+    with FramePipeline(session, ["image"], read="8bit") as frames, \
+            FrameWriter(workers=4, png_level=1, on_written=progress) as writer:
+        for result in frames.run(range(100)):
+            writer.submit(result.frame, {Path(f"out_{result.frame:04d}.png"): result.images["image"][0]})
 """
 from __future__ import annotations
 

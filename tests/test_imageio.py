@@ -184,3 +184,16 @@ def test_png8_writes_pixels_as_they_are_at_any_level(tmp_path):
     with pytest.raises(ImageError, match="uint8"):
         write_png8(tmp_path / "f.png", data.astype(np.float32))
     assert not (tmp_path / "f.png").exists()
+
+
+@pytest.mark.parametrize("shape", [(1, 1, 1), (7, 5, 3), (9, 13, 4), (64, 3, 1), (2, 300, 3)])
+def test_png_encoder_round_trips_through_pillow(tmp_path, shape, monkeypatch):
+    from mre_graph import png
+    monkeypatch.setattr(png, "IDAT_BYTES", 97)  # several IDAT chunks
+    data = rng(shape[0] * shape[1]).integers(0, 256, shape, dtype=np.uint8)
+    for level in (0, 1, 6, 9):
+        write_png8(tmp_path / "r.png", data, level=level)
+        with Image.open(tmp_path / "r.png") as image:
+            image.verify()  # the chunks' CRCs
+        back = np.asarray(Image.open(tmp_path / "r.png"))
+        np.testing.assert_array_equal(back.reshape(shape), data)

@@ -41,7 +41,7 @@ class Layout:
     def buffer_bytes(self) -> int:
         return (self.height * self.row_words + 1) * 4
 
-    def pixels(self, raw: bytes | memoryview) -> np.ndarray:
+    def pixels(self, raw: "bytes | np.ndarray") -> np.ndarray:
         """The uint8 pixels (HxWxC, top row first; a view of ``raw``) from a read-back of the
         buffer; an alpha channel the pass found opaque everywhere is dropped."""
         stride = self.row_words * 4

@@ -113,7 +113,7 @@ class Texture:
         once, the copy runs in order with the GPU's other work); :meth:`decode` its bytes later."""
         self.gl.read_into(buffer, alignment=1, write_offset=offset)
 
-    def decode(self, raw: bytes | memoryview, native: bool = False) -> np.ndarray:
+    def decode(self, raw: "bytes | np.ndarray", native: bool = False) -> np.ndarray:
         """Pixels from the bytes of a read-back (bottom row first, as GL stores them); see :meth:`read`."""
         dtype = {"f1": np.uint8, "f2": np.float16, "f4": np.float32}[self.format.dtype]
         count = self.size[0] * self.size[1] * self.format.components

@@ -1,0 +1,53 @@
+"""PNG encoding of 8-bit pixels: one filter for every row, then zlib at a chosen level.
+
+Pillow picks a filter per row by trying all five, which costs about as much as zlib's
+level 1 itself. Rendered, dithered frames gain nothing from that: the Sub filter (each
+byte minus the same channel of the pixel to its left) on every row, computed in one
+NumPy subtraction, gave files as small or smaller than Pillow's at every level and took
+half the time at level 1 (benchmarks/bench_throughput.py). NumPy and zlib release the
+GIL, so writer threads encode in parallel.
+"""
+from __future__ import annotations
+
+import struct
+import zlib
+from typing import BinaryIO
+
+import numpy as np
+
+SIGNATURE = b"\x89PNG\r\n\x1a\n"
+COLOUR_TYPES = {1: 0, 2: 4, 3: 2, 4: 6}  # grey, grey + alpha, RGB, RGBA
+SUB_FILTER = 1
+IDAT_BYTES = 1 << 24  # the compressed stream in chunks of 16 MiB (a chunk holds < 2 GiB)
+
+
+def _write_chunk(stream: BinaryIO, kind: bytes, data: bytes | memoryview) -> None:
+    stream.write(struct.pack(">I", len(data)) + kind)
+    stream.write(data)
+    stream.write(struct.pack(">I", zlib.crc32(data, zlib.crc32(kind))))
+
+
+def filtered_rows(pixels: np.ndarray) -> np.ndarray:
+    """The image data PNG compresses: each row prefixed by its filter type (Sub), every byte
+    minus the byte one pixel to its left (modulo 256; the first pixel as it is)."""
+    h, w, c = pixels.shape
+    rows = pixels.reshape(h, w * c)
+    out = np.empty((h, w * c + 1), np.uint8)
+    out[:, 0] = SUB_FILTER
+    out[:, 1:c + 1] = rows[:, :c]
+    np.subtract(rows[:, c:], rows[:, :-c], out=out[:, c + 1:])
+    return out
+
+
+def write_png_stream(stream: BinaryIO, pixels: np.ndarray, level: int = 6) -> None:
+    """Write uint8 pixels (HxWxC, top row first, C = 1..4) as a PNG to an open binary stream."""
+    if pixels.ndim != 3 or pixels.dtype != np.uint8 or pixels.shape[2] not in COLOUR_TYPES:
+        raise ValueError(f"a PNG takes uint8 HxWxC pixels with 1 to 4 channels, got {pixels.dtype} {pixels.shape}")
+    h, w, c = pixels.shape
+    data = zlib.compress(filtered_rows(pixels), int(level))
+    stream.write(SIGNATURE)
+    _write_chunk(stream, b"IHDR", struct.pack(">IIBBBBB", w, h, 8, COLOUR_TYPES[c], 0, 0, 0))
+    view = memoryview(data)
+    for start in range(0, len(data), IDAT_BYTES):
+        _write_chunk(stream, b"IDAT", view[start:start + IDAT_BYTES])
+    _write_chunk(stream, b"IEND", b"")
