@@ -111,6 +111,14 @@ def test_special_values_and_alpha_rules(gpu, pool):
         assert gpu_encoded(gpu, tex, "display", False, False, 0).shape[2] == 3  # luma: dropped
 
 
+def test_a_sampler_left_on_the_unit_does_not_change_the_encoding(gpu, pool):
+    tex = pool.acquire((6, 4), "rgba16f")
+    tex.write(np.full((4, 6, 4), 0.5, np.float32))
+    gpu.sampler("mipmap").use(location=0)  # as a pass sampling a mip-mapped material leaves it
+    got = gpu_encoded(gpu, tex, "display", True, False, 0)
+    assert np.all(got == 128)
+
+
 def test_dither_is_fixed_per_frame_and_differs_between_frames(gpu, pool):
     tex = pool.acquire((64, 32), "rgba16f")
     tex.write(np.full((32, 64, 4), 0.3, np.float32))

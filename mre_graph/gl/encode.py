@@ -76,6 +76,7 @@ class DisplayEncoder:
         program = self._compiled(layout.channels)
         flag_offset = layout.buffer_bytes - 4
         buffer.write(b"\0\0\0\0", offset=flag_offset)
+        self.ctx.clear_samplers(0, 1)  # a mip-mapping sampler left on unit 0 would make the texture incomplete
         texture.gl.use(location=0)
         values = {"src": 0, "size": texture.size, "src_channels": texture.format.components,
                   "row_words": layout.row_words, "linear_input": linear, "dither": dither,
