@@ -25,7 +25,7 @@ the other rows, the fastest run kept: on a shared machine other work only slows 
 - **encoder limit**: one frame's encoded pixels written again and again by the writer
   threads alone (no rendering): the most the encoders can do on this machine's cores.
 
-Per row: frames/s, ms a frame, the split (render = evaluation and queuing the read-backs,
+Per row: frames/s (the fastest run, and the median), ms a frame, the split (render = evaluation and queuing the read-backs,
 CPU wall time; read-back = waiting for and mapping the buffers; encode = writer thread time
 per frame, which runs in parallel with the rest), and the ratios to the render-only rate,
 to today and to the encoder limit.
@@ -35,6 +35,7 @@ from __future__ import annotations
 import argparse
 import os
 import shutil
+import statistics
 import sys
 import tempfile
 import time
@@ -168,9 +169,20 @@ def rows_for(suffix: str, workers: int) -> list[tuple[str, WriteOptions | None]]
             (f"pipelined, {workers} writers (default)", WriteOptions(read, None))]
 
 
-def best_run(runs: list[dict]) -> dict:
-    """The least disturbed run: on a shared machine other work only ever slows a run down."""
-    return min(runs, key=lambda r: r["seconds"])
+def measurements(session: Session, outputs: list[str], suffixes: list[str], workers: int) -> dict:
+    """Every row's measurement: ``key -> run(frames, folder) -> result``."""
+    runs = {("-", "render only"): lambda frames, folder: render_only(session, outputs, frames)}
+    for suffix in suffixes:
+        for label, options in rows_for(suffix, workers):
+            if options is None:
+                runs[(suffix, label)] = lambda frames, folder, s=suffix: today(session, outputs, frames, folder, s)
+                continue
+            runs[(suffix, label)] = lambda frames, folder, s=suffix, o=options: pipelined(
+                session, outputs, frames, folder, s, o)
+            if options.workers is None:  # the writers alone, on one frame's pixels
+                runs[(suffix, "limit", options.png_level)] = lambda frames, folder, s=suffix, o=options: \
+                    encoder_limit(session, outputs, frames[0], folder, s, o.read, o.png_level, len(frames))
+    return runs
 
 
 def run_case(name: str, size: tuple[int, int], count: int, repeats: int, table: Table, levels: Table,
@@ -179,46 +191,45 @@ def run_case(name: str, size: tuple[int, int], count: int, repeats: int, table: 
     text, session_size = make(*size)
     session = Session.from_text(text, base_dir=resource_dir("patches"), size=session_size)
     workers = default_workers()
-    spans = iter(range(2, 10 ** 6, count))
+    first_frames = iter(range(2, 10 ** 6, count))  # every run renders frames of its own
     try:
         for f in range(2):  # warm-up: compile, first-frame caches (shadow map, sky)
             session.render(outputs, frame=f)
-        rows = [(suffix, label, options) for suffix in suffixes for label, options in rows_for(suffix, workers)]
-        runs: dict[tuple, list[dict]] = {}
-        for _ in range(repeats):  # interleaved, so that a busy moment of the machine hits every row
-            runs.setdefault(("-", "render only"), []).append(
-                render_only(session, outputs, range(next(spans), next(spans))))
-            for suffix, label, options in rows:
-                folder = scratch / f"{name}-{len(runs)}-{len(runs.get((suffix, label), []))}"
+        rows = measurements(session, outputs, suffixes, workers)
+        fps: dict[tuple, list[float]] = {key: [] for key in rows}
+        best: dict[tuple, dict] = {}
+        for i in range(repeats):  # interleaved, so that a busy moment of the machine hits every row
+            for key, run in rows.items():
+                first = next(first_frames)
+                folder = scratch / f"{name}-{first}"
                 folder.mkdir()
-                frames = range(first := next(spans), first + count)
-                if options is None:
-                    result = today(session, outputs, frames, folder, suffix)
-                else:
-                    result = pipelined(session, outputs, frames, folder, suffix, options)
+                result = run(range(first, first + count), folder)
                 shutil.rmtree(folder)
-                runs.setdefault((suffix, label), []).append(result)
-                print(name, suffix, label, f"{count / result['seconds']:.3g} frames/s", file=sys.stderr, flush=True)
-        base_fps = count / best_run(runs[("-", "render only")])["seconds"]
-        table.add(name, "-", "render only", round(base_fps, 3), round(1e3 / base_fps, 1), "-", "-", "-", 1.0, "-", "-")
+                fps[key].append(count / result["seconds"])
+                if key not in best or result["seconds"] < best[key]["seconds"]:
+                    best[key] = result
+                print(name, *key, f"{fps[key][-1]:.3g} frames/s", file=sys.stderr, flush=True)
+        base = max(fps[("-", "render only")])
+        table.add(name, "-", "render only", round(base, 3), round(statistics.median(fps[("-", "render only")]), 3),
+                  round(1e3 / base, 1), "-", "-", "-", 1.0, "-", "-")
         for suffix in suffixes:
-            read = "8bit" if suffix == ".png" else "native"
             today_fps = None
             for label, options in rows_for(suffix, workers):
-                result = best_run(runs[(suffix, label)])
-                fps = count / result["seconds"]
-                today_fps = today_fps or fps
-                limit = None
-                if options is not None and options.workers is None:
-                    folder = scratch / f"{name}-limit"
-                    folder.mkdir()
-                    limit = count / encoder_limit(session, outputs, 1, folder, suffix, read, options.png_level,
-                                                  count)["seconds"]
-                    shutil.rmtree(folder)
-                table.add(name, suffix, label, round(fps, 3), round(1e3 / fps, 1),
+                rate = max(fps[(suffix, label)])
+                today_fps = today_fps or rate
+                result = best[(suffix, label)]
+                limit_key = (suffix, "limit", options.png_level) if options and options.workers is None else None
+                table.add(name, suffix, label, round(rate, 3), round(statistics.median(fps[(suffix, label)]), 3),
+                          round(1e3 / rate, 1),
                           *(round(result[k], 1) if k in result else "-" for k in ("render_ms", "readback_ms",
                                                                                   "encode_ms")),
-                          round(base_fps / fps, 2), round(fps / today_fps, 2), round(fps / limit, 2) if limit else "-")
+                          round(base / rate, 2), round(rate / today_fps, 2),
+                          round(rate / max(fps[limit_key]), 2) if limit_key else "-")
+            for key in [k for k in rows if k[0] == suffix and k[1] == "limit"]:
+                rate = max(fps[key])
+                table.add(name, suffix, f"encoder limit: {workers} writers alone, level {key[2]}"
+                          if suffix == ".png" else f"encoder limit: {workers} writers alone", round(rate, 3),
+                          round(statistics.median(fps[key]), 3), round(1e3 / rate, 1), "-", "-", "-", "-", "-", "-")
         if ".png" in suffixes:
             png_levels(session, outputs[0], levels, name)
     finally:
@@ -275,7 +286,7 @@ def main() -> None:
     info["load_average_at_start"] = os.getloadavg()
     table = Table(f"Sequence throughput at {w}x{h}: pattern {args.frames} frames a row, best of {args.repeats}; "
                   f"orbit and gbuffer {scene_frames} frames a row, best of {scene_repeats}",
-                  ["patch", "output", "path", "frames/s", "ms/frame", "render ms", "read-back ms",
+                  ["patch", "output", "path", "frames/s", "median frames/s", "ms/frame", "render ms", "read-back ms",
                    "encode ms (a writer)", "x render-only time", "x today's rate", "of encoder limit"])
     table.notes += [
         "render ms: evaluation + queuing read-backs (CPU wall time); read-back ms: waiting for and mapping "

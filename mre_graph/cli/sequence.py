@@ -106,8 +106,8 @@ class SequenceRender:
         finally:
             self.writer.abort()
             self.pipeline.close()
-        if self.progress:
-            self.progress.done()
+            if self.progress:
+                self.progress.done()  # an error goes on a line of its own
 
     def _submit(self, frame: int, read: bool) -> None:
         dumper = self._dumper(frame)
@@ -144,7 +144,7 @@ class SequenceRender:
                 for name in self.wanted:
                     files.update(output_files(result.images[name], targets[name], name))
             except MreError as exc:
-                self._settle()
+                self._wait()  # the frames before this one; those after it are not written
                 raise with_progress_note(exc, self.written, self.frames, result.frame) from exc
             self._results[result.frame] = result
             try:
