@@ -25,10 +25,10 @@ the other rows, the fastest run kept: on a shared machine other work only slows 
 - **encoder limit**: one frame's encoded pixels written again and again by the writer
   threads alone (no rendering): the most the encoders can do on this machine's cores.
 
-Per row: frames/s (the fastest run, and the median), ms a frame, the split (render = evaluation and queuing the read-backs,
-CPU wall time; read-back = waiting for and mapping the buffers; encode = writer thread time
-per frame, which runs in parallel with the rest), and the ratios to the render-only rate,
-to today and to the encoder limit.
+Per row: frames/s (the fastest run, and the median), ms a frame, the split (render =
+evaluation and queuing the read-backs, CPU wall time; read-back = waiting for and mapping
+the buffers; encode = writer thread time per frame, which runs in parallel with the rest),
+and the ratios to the render-only rate, to today and to the encoder limit.
 """
 from __future__ import annotations
 

@@ -64,7 +64,8 @@ def dither_noise(height: int, width: int, channels: int, frame: int = 0) -> np.n
     noise = np.empty((height, width, channels), np.float32)
     for c in range(channels):
         h = _pcg(pixel + np.uint32(c * _GOLDEN & 0xFFFFFFFF))
-        noise[..., c] = (h >> np.uint32(16)).astype(np.float32) * _U16 - (h & np.uint32(0xFFFF)).astype(np.float32) * _U16
+        high, low = (h >> np.uint32(16)).astype(np.float32), (h & np.uint32(0xFFFF)).astype(np.float32)
+        noise[..., c] = high * _U16 - low * _U16
     return noise
 
 

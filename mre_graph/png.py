@@ -3,8 +3,8 @@
 Pillow picks a filter per row by trying all five, which costs about as much as zlib's
 level 1 itself. Rendered, dithered frames gain nothing from that: the Sub filter (each
 byte minus the same channel of the pixel to its left) on every row, computed in one
-NumPy subtraction, gave files as small or smaller than Pillow's at every level and took
-half the time at level 1 (benchmarks/bench_throughput.py). NumPy and zlib release the
+NumPy subtraction, gave a rendered 1080p frame 2-5 % smaller than Pillow's at levels 1
+to 9, in 44 % of Pillow's time at level 1 (benchmarks/bench_throughput.py). NumPy and zlib release the
 GIL, so writer threads encode in parallel.
 """
 from __future__ import annotations
