@@ -144,9 +144,9 @@ class FramePipeline:
         from .session import Image
 
         encoding, fmt, alpha = value.encoding, value.format.name, value.meta.get("alpha", "alpha")
-        if kind == "8bit" and self.gpu_encode and supported(self.session.gpu.ctx, value):
-            encoder = encoder_for(self.session.gpu)
-            layout = encoder.layout(value, keep_alpha=alpha == "alpha")
+        encoder = encoder_for(self.session.gpu)
+        layout = encoder.layout(value, keep_alpha=alpha == "alpha")
+        if kind == "8bit" and self.gpu_encode and supported(self.session.gpu.ctx, value) and encoder.ready(layout):
             buffer = self.buffers.take(layout.buffer_bytes)
             encoder.encode(value, buffer, layout, encoding == "linear", self.dither, frame)
             return PendingRead(buffer, layout.buffer_bytes,

@@ -40,7 +40,7 @@ bool is_nan(float v) { return (floatBitsToUint(v) & 0x7fffffffu) > 0x7f800000u; 
 // As imageio.dither_noise, bit for bit.
 uint pixel_hash(uint x, uint y) { return pcg(x + pcg(y + frame_seed)); }
 
-float noise(uint hash, uint c) {
+float dither_noise(uint hash, uint c) {
     uint h = pcg(hash + c * 0x9E3779B9u);
     return float(h >> 16u) * (1.0 / 65536.0) - float(h & 0xFFFFu) * (1.0 / 65536.0);
 }
@@ -52,7 +52,7 @@ uint quantise(float v, bool alpha, uint hash, uint c) {
     v = is_nan(v) ? 0.0 : clamp(v, 0.0, 1.0);
     if (linear_input && !alpha) v = srgb(v);
     float scaled = v * 255.0;
-    if (dither) scaled += noise(hash, c);
+    if (dither) scaled += dither_noise(hash, c);
     return uint(clamp(roundEven(scaled), 0.0, 255.0));
 }
 
@@ -81,7 +81,7 @@ void main() {
     vec4 texel = fetch(x, y);
     uint hash = dither ? pixel_hash(x, y) : 0u;
     for (uint k = 0u; k < 4u && first + k < row_bytes; ++k) {
-        bytes4 |= quantise(texel[c], false, hash, c) << (8u * k);
+        bytes4 |= quantise(texel[int(c)], false, hash, c) << (8u * k);
         if (++c == uint(OUT_CHANNELS)) {  // the next byte starts the next pixel
             c = 0u;
             ++x;

@@ -187,6 +187,22 @@ def test_eight_bit_reads_without_the_gpu_encoder_are_quantised_on_the_cpu(open_t
             assert np.abs(a.pixels.astype(int) - b.pixels.astype(int)).max() <= 1
 
 
+def test_an_encoder_that_does_not_compile_falls_back_to_the_cpu_once(open_text, monkeypatch):
+    import weakref
+
+    from mre_graph import frames
+    from mre_graph.gl import encode
+    monkeypatch.setattr(frames, "_ENCODERS", weakref.WeakKeyDictionary())
+    monkeypatch.setattr(encode, "SHADER", "blur.glsl")  # a pass, not a compute shader: it does not link
+    s = open_text(ANIMATED)
+    with pytest.warns(RuntimeWarning, match="encoded on the CPU") as warned:
+        with FramePipeline(s, ["image"], read="8bit") as pipeline:
+            results = list(pipeline.run(range(3)))
+    assert len(warned) == 1
+    images = [image for r in results for image in r.images["image"]]
+    assert len(images) == 6 and not any(image.quantised for image in images)  # float, for a writer to encode
+
+
 def test_frames_that_fail_raise_after_the_frames_before_them(open_text):
     s = open_text("""
         mre: 1

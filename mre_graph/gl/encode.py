@@ -10,11 +10,13 @@ first, so the CPU does no per-pixel work before the PNG encoder.
 from __future__ import annotations
 
 import math
+import warnings
 from dataclasses import dataclass
 
 import moderngl
 import numpy as np
 
+from ..errors import ShaderError
 from ..imageio import frame_seed, png_channels
 from ..resources import resource_dir
 from .shaders import Assembly, ShaderLibrary
@@ -65,6 +67,21 @@ class DisplayEncoder:
     def __init__(self, ctx: moderngl.Context):
         self.ctx = ctx
         self._programs: dict[int, moderngl.ComputeShader] = {}
+        self.failure: str | None = None  # why the pass does not compile on this driver
+
+    def ready(self, layout: Layout) -> bool:
+        """Whether the pass for this layout compiles here. If it does not (a driver the pass was
+        never run on), that is said once, as a warning, and the CPU encodes instead."""
+        if self.failure is not None:
+            return False
+        try:
+            self._compiled(layout.channels)
+        except ShaderError as exc:
+            self.failure = str(exc)
+            warnings.warn(f"the GPU 8-bit encoder does not compile on this driver ({exc}); PNG pixels are "
+                          "encoded on the CPU", RuntimeWarning, stacklevel=2)
+            return False
+        return True
 
     def layout(self, texture: Texture, keep_alpha: bool) -> Layout:
         w, h = texture.size
