@@ -18,15 +18,17 @@ import pytest
 
 from mre_graph.distributed import Cluster, Fault, preroll_bound, render_sequence
 from mre_graph.distributed.chunks import default_chunk, share, split
-from mre_graph.cli.render import write_output
+from mre_graph.cli.sequence import output_files
 from mre_graph.distributed.feedback import exact_loops, frontier, solve
 from mre_graph.distributed.worker import EGL_DEVICE_VARIABLE, egl_device
 from mre_graph.errors import MreError
 from mre_graph.files import atomic_group
+from mre_graph.frames import FramePipeline
 from mre_graph.gl.textures import Texture
 from mre_graph.nodes.luminance import adapt, adaptation_rate
 from mre_graph.resources import resource_dir
 from mre_graph.session import Session
+from mre_graph.writers import write_files
 
 from conftest import assert_one_line_error, mre_command
 
@@ -127,11 +129,12 @@ def test_held_outputs_leave_only_the_state_dependent_part_to_render(serial, tmp_
                 node, _, pin = name.rpartition(".")
                 pinned.setdefault(node, {})[pin] = spread
             session.set_delayed(LAST, [values[frame - 1]])
-            result = session.images(["image"], frame, pinned=pinned)
+            with FramePipeline(session, ("image",), read="8bit", depth=1) as pipeline:  # as a worker reads
+                result, = pipeline.submit(frame, pinned=pinned)
             assert session.stats.ran == [LAST, ADAPT, "engine/tonemap/tone", "engine/fxaa"]
             path = tmp_path / f"pinned_{frame}.png"
-            with atomic_group() as group:
-                write_output(result["image"], path, "image", group)
+            with atomic_group() as group:  # as mre render writes a sequence's frames: level 1
+                write_files(output_files(result.images["image"], path, "image"), group, frame, png_level=1)
             assert path.read_bytes() == (folder / f"f_{frame:04d}.png").read_bytes()
             for spread in kept.values():
                 for v in spread:

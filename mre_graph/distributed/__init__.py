@@ -29,14 +29,17 @@ def render_sequence(patch: str | Path, frames: range, out: str | Path, *, output
                     size: tuple[int, int] | None = None, sets: Iterable[str] = (), plugins: Iterable[str | Path] = (),
                     backend: str = "auto", pass_mode: str = "auto", mode: str = "exact",
                     preroll: int = DEFAULT_PREROLL, cluster: Cluster = Cluster(), resume: bool = False,
-                    progress: Progress | None = None, fault: Fault | None = None) -> SequenceReport:
+                    progress: Progress | None = None, fault: Fault | None = None,
+                    png_level: int | None = None, encode: str = "gpu") -> SequenceReport:
     """Render ``frames`` of a patch file on Ray and write them as ``mre render --frames`` names
     them from ``out`` (``out_####.png``, or ``#`` runs in the name; ``OUT_name`` per output
     when several are written). ``sets`` are ``NODE.PIN=VALUE`` assignments (``--set``).
 
     ``mode='exact'`` gives the files a serial run writes, bit for bit; ``'preroll'`` warms each
     chunk up over ``preroll`` frames. A Ray already initialised in this process is used as it
-    is; otherwise ``cluster.address`` is joined (None: a local instance, started and stopped)."""
+    is; otherwise ``cluster.address`` is joined (None: a local instance, started and stopped).
+    ``png_level`` (None: 1 for a sequence, 6 for one frame) and ``encode`` (``gpu`` or ``cpu``)
+    are ``mre render``'s ``--png-level`` and ``--encode``."""
     registry = build_registry(plugins)
     graph = build_graph(load_patch_file(patch), registry)
     wanted = tuple(outputs or list(graph.outputs)[:1])
@@ -49,7 +52,8 @@ def render_sequence(patch: str | Path, frames: range, out: str | Path, *, output
             raise MreError(f"output '{name}' gives a {kind}, not an image (nothing was written)", code="not-a-texture")
     from ..plan import make_plan
     job = Job(str(patch), wanted, size, tuple(sets), tuple(str(p) for p in plugins), backend, pass_mode,
-              preroll=preroll, fault=fault)
+              preroll=preroll, fault=fault, png_level=(1 if len(frames) > 1 else 6) if png_level is None else png_level,
+              gpu_encode=encode == "gpu")
     return render_frames(job, graph, make_plan(graph, wanted), frames, sequence_targets(Path(out), wanted,
                          len(frames) > 1), mode, cluster, resume, progress)
 

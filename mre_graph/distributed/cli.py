@@ -55,9 +55,10 @@ def render_on_ray(args, session, wanted: list[str], targets: Callable[[int], Map
     plan = session.scheduler.plan(tuple(wanted))
     job = Job(str(args.patch or default_patch()), tuple(wanted), args.size, tuple(args.set), tuple(args.plugins),
               args.backend, args.pass_mode, preroll=DEFAULT_PREROLL if args.preroll is None else args.preroll,
-              stats=args.stats)
+              stats=args.stats, png_level=args.png_level if args.png_level is not None else
+              (1 if len(frame_range) > 1 else 6), gpu_encode=args.encode == "gpu")
     session.close()
-    from ..cli.render import Progress
+    from ..cli.sequence import Progress
     bar = Progress(len(frame_range)) if len(frame_range) > 1 and sys.stderr.isatty() and not args.quiet else None
     report = render_frames(job, session.graph, plan, frame_range, targets, mode,
                            Cluster(args.ray, args.workers, args.chunk), args.resume,

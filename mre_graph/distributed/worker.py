@@ -50,6 +50,8 @@ class Job:
     frontier: tuple[str, ...] = ()  # exact mode: NODE.PIN the first phase holds for the second
     preroll: int = 0
     stats: bool = False
+    png_level: int = 6  # as the serial run writes them (mre render: 1 for sequences)
+    gpu_encode: bool = True  # PNG pixels display-encoded on the GPU (--encode)
     folder_marker: str | None = None  # a file in the output folder that every worker must see
     threads: int = 1  # llvmpipe threads of a worker without a GPU
     fault: Fault | None = field(default=None, compare=False)
@@ -79,6 +81,7 @@ class FrameWorker:
         self.warm: tuple[int, int] | None = None  # (chunk start, next frame whose state is ready)
         self.held: dict[int, dict[str, list]] = {}  # exact mode: frame -> the frontier's outputs (first phase)
         self.device = egl_device(gpu_ids or [])
+        self.pipeline = None  # read-backs and encoding as the serial run does them
         if not gpu_ids:
             os.environ.setdefault("LP_NUM_THREADS", str(job.threads))
         try:
@@ -134,7 +137,10 @@ class FrameWorker:
         """Render one frame and write its outputs. ``inject`` (exact mode) gives what each
         FrameDelay outputs on this frame; None (preroll) warms the state up from
         ``chunk_start - preroll`` (or the range's first frame) unless it is ready."""
-        from ..cli.render import write_output
+        from ..cli.sequence import output_files
+        from ..frames import FramePipeline
+        from ..imageio import PNG_SUFFIXES
+        from ..writers import write_files
         self._check()
         session = self.session
         if inject is None:
@@ -143,12 +149,18 @@ class FrameWorker:
             for delay, spread in inject.items():
                 session.set_delayed(delay, spread)
         try:  # after a restart nothing is held: the whole frame is rendered, to the same pixels
-            result = session.images(list(self.job.outputs), frame, pinned=self._pinned(frame))
+            if self.pipeline is None:
+                kinds = {name: "8bit" if Path(targets[name]).suffix.lower() in PNG_SUFFIXES else "native"
+                         for name in self.job.outputs}
+                self.pipeline = FramePipeline(session, self.job.outputs, read=kinds, depth=1,
+                                              gpu_encode=self.job.gpu_encode)
+            result, = self.pipeline.submit(frame, pinned=self._pinned(frame))
         finally:
             self._drop(frame)
         with atomic_group() as group:
             for name in self.job.outputs:
-                write_output(result[name], Path(targets[name]), name, group)
+                write_files(output_files(result.images[name], Path(targets[name]), name), group, frame,
+                            self.job.png_level)
             self._maybe_fail(frame)
         self.warm = (chunk_start, frame + 1)
         return {"frame": frame, "state": self._state(), "pid": os.getpid(), "host": socket.gethostname(),
