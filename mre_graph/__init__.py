@@ -8,7 +8,13 @@ Typical use::
     images = session.render()          # {output name: float32 HxWxC array, top row first}
     print(session.stats)               # which nodes ran, their times, texture bytes
 """
-from .context import EvalContext
+from pathlib import Path as _Path
+
+from . import checkout as _checkout
+
+_checkout.install(_Path(__file__).resolve().parent)
+
+from .context import EvalContext  # noqa: E402  (once the sub-packages resolve)
 from .errors import MreError, NodeError, PatchError, PinError, ShaderError
 from .gl.gpu import Indirect
 from .gl.sample import Sample

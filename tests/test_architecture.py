@@ -4,7 +4,10 @@ from __future__ import annotations
 
 import importlib.util
 import json
+import os
 import re
+import subprocess
+import sys
 import textwrap
 from pathlib import Path
 
@@ -216,3 +219,17 @@ def test_validate_json_gives_codes(tmp_path, mre):
     (tmp_path / "ok.yaml").write_text("mre: 1\nnodes: {a: {type: Value}}\noutputs: {x: a.output}\n")
     r = mre("validate", "ok.yaml", "--json")
     assert r.returncode == 0 and json.loads(r.stdout)["ok"] is True
+
+
+def test_a_source_checkout_first_on_the_path_still_finds_its_nodes(tmp_path):
+    """Ray's workers put the driver's working folder first on sys.path: run in a checkout,
+    they import its mre_graph/, whose nodes, shaders and patches sit beside it, not inside."""
+    checkout = Path(__file__).resolve().parents[1]
+    probe = ("import mre_graph, mre_graph.nodes.luminance as lum, mre_graph.resources as r, importlib.util as u;"
+             "print(mre_graph.__file__); print(lum.__file__); print(r.resource_dir('shaders'));"
+             "print(r.default_patch().is_file(), u.find_spec('mre_graph.tests') is None)")
+    out = subprocess.run([sys.executable, "-c", probe], cwd=tmp_path, env={**os.environ, "PYTHONPATH": str(checkout)}, capture_output=True, text=True, check=True).stdout.split("\n")
+    assert Path(out[0]) == checkout / "mre_graph" / "__init__.py"
+    assert Path(out[1]) == checkout / "nodes" / "luminance.py"
+    assert Path(out[2]) == checkout / "shaders"
+    assert out[3] == "True True"
