@@ -58,7 +58,7 @@ def plain_runner(session: Session, technique: str, color: np.ndarray, position: 
     colors = texture(ctx, (w, h), 4, "f2", data=color)
     positions = texture(ctx, (w, h), 4, "f4", data=position)
     out = texture(ctx, (w, h), 4, "f2")
-    fog = PlainPass(ctx, "fog.glsl", 1, gpu.pass_mode, {"FOG_TECHNIQUE": Fog.technique.index(technique)}, ["rgba16f"])
+    fog = PlainPass(ctx, "fog.glsl", 1, session.pass_mode, {"FOG_TECHNIQUE": Fog.technique.index(technique)}, ["rgba16f"])
     time_it = timer(ctx, gpu.timer_kind == "gpu-query")
 
     def run() -> float:
@@ -88,7 +88,7 @@ def main() -> None:
                                         profile=True)
             if table is None:
                 table = Table(f"Fog on the demo scene's G-buffer, median of {args.repeats} "
-                              f"({session.gpu.pass_mode} passes, timing: {session.gpu.timer_kind})",
+                              f"({session.pass_mode} passes, timing: {session.gpu.timer_kind})",
                               ["size", "technique", "Fog node ms", "plain moderngl ms", "node / plain",
                                "max |node - plain|"])
             buffers = session.render(["color", "position"])

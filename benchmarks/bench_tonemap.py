@@ -21,6 +21,7 @@ import moderngl
 import numpy as np
 
 from mre_graph.benchmark import Samples, Table, machine_info, machine_tag, measure, write_report
+from mre_graph.context import EvalContext
 from mre_graph.gl.passes import FULLSCREEN_VS, LOCAL_SIZE, compute_source, fragment_source
 from mre_graph.gl.sample import Sample
 from mre_graph.session import Session
@@ -53,21 +54,24 @@ outputs: {{x: tone.output}}
 """
 
 class Recorder:
-    """Wraps GPU.run_pass to keep the arguments of the last pass of one shader (what the node asked for)."""
+    """Wraps EvalContext.run_pass (the nodes' door to passes) to keep the arguments of the last pass
+    of one shader: what the node asked for."""
 
-    def __init__(self, gpu, shader: str):
-        self.gpu, self.shader, self.original, self.call = gpu, shader, gpu.run_pass, None
+    def __init__(self, shader: str):
+        self.shader, self.original, self.call = shader, EvalContext.run_pass, None
 
     def __enter__(self):
-        def record(shader, outputs, inputs=None, uniforms=None, defines=None, base=None, mode=None):
-            if str(shader) == self.shader:
-                self.call = (shader, dict(inputs or {}), dict(uniforms or {}), dict(defines or {}), mode)
-            return self.original(shader, outputs, inputs, uniforms, defines, base, mode)
-        self.gpu.run_pass = record
+        recorder = self
+
+        def record(ctx, shader, outputs, inputs=None, uniforms=None, defines=None):
+            if str(shader) == recorder.shader:
+                recorder.call = (shader, dict(inputs or {}), dict(uniforms or {}), dict(defines or {}), ctx.pass_mode)
+            return recorder.original(ctx, shader, outputs, inputs, uniforms, defines)
+        EvalContext.run_pass = record
         return self
 
     def __exit__(self, *exc):
-        self.gpu.run_pass = self.original
+        EvalContext.run_pass = self.original
 
 
 class PlainPass:
@@ -176,11 +180,11 @@ def main() -> None:
             links = ", lum.output -> tone.luminance_texture" if variant == LUMINANCE_VARIANT else ""
             session = Session.from_text(PATCH.format(w=w, h=h, pins=pins, links=links), profile=True)
             gpu, ctx = session.gpu, session.gpu.ctx
-            with Recorder(gpu, "tonemap.glsl") as recorder:
+            with Recorder("tonemap.glsl") as recorder:
                 node_pixels = session.scheduler.evaluate(("x",))["x"][0].read()
                 shader, inputs, uniforms, defines, mode = recorder.call
             mode = mode or session.pass_mode
-            source = gpu.load_source(shader)
+            source = session.scheduler.shaders.load(shader)
             text = (compute_source(source, ["rgba16f"], defines) if mode == "compute"
                     else fragment_source(source, 1, defines)).text
             session.scheduler.finish_frame()
@@ -189,7 +193,7 @@ def main() -> None:
             plain.run()
             plain_pixels = np.frombuffer(plain.out.read(), np.float16).reshape(h, w, 4)[::-1]
             same = float(np.abs(plain_pixels.astype(np.float32) - node_pixels).max())
-            copy_source = gpu.load_source(HERE / "shaders" / "copy.glsl")
+            copy_source = session.scheduler.shaders.load(HERE / "shaders" / "copy.glsl")
             copy_text = (compute_source(copy_source, ["rgba16f"], {}) if mode == "compute"
                          else fragment_source(copy_source, 1, {})).text
             copy = PlainPass(ctx, copy_text, mode, (w, h), {"src": textures["src"]}, {})

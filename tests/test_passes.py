@@ -6,7 +6,7 @@ import pytest
 
 from mre_graph.errors import ShaderError
 from mre_graph.gl.context import choose_pass_mode
-from mre_graph.gl.shaders import ShaderLibrary
+from mre_graph.gl.shaders import ShaderLibrary, shader_error
 from mre_graph.imageio import write_exr
 from mre_graph.session import Session
 
@@ -204,3 +204,14 @@ def test_one_by_one_and_huge_aspect_sizes(tmp_path, gpu):
         x = (np.arange(size[0]) + 0.5) / size[0]
         np.testing.assert_allclose(img[0, :, 0], 2 * x, rtol=2e-3)
         s.close()
+
+
+def test_a_linker_log_without_line_numbers_is_kept_whole(tmp_path):
+    """NVIDIA reports back-end failures in the link log, with no source line: the message must
+    carry the log's text, not only its "Linker failed" headline."""
+    log = "GLSL Linker failed\n\nerror: too many shader storage blocks\n(0) : lowering failed\n"
+    error = shader_error(log, [tmp_path / "x.glsl"], [], "compute shader")
+    message = error.diagnostics[0].message
+    assert "too many shader storage blocks" in message and "lowering failed" in message
+    assert "\n" not in message and error.diagnostics[0].location.file.endswith("x.glsl")
+    assert len(shader_error("x" * 5000, [], [], "link").diagnostics[0].message) < 700

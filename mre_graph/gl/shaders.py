@@ -197,6 +197,10 @@ class ShaderLibrary:
                 source.origins.append((index, number))
 
 
+def _clip(text: str, limit: int) -> str:
+    return text if len(text) <= limit else text[:limit - 3] + "..."
+
+
 def shader_error(log: str, files: list[Path], origins: list[Origin], what: str) -> ShaderError:
     """Turn a driver's compile/link log into a ShaderError naming file and line."""
     diagnostics = []
@@ -212,8 +216,9 @@ def shader_error(log: str, files: list[Path], origins: list[Origin], what: str) 
             loc = Location(f"<{what} wrapper>", line)
         diagnostics.append(Diagnostic(f"GLSL {message}", loc))
     if not diagnostics:
-        first = next((ln.strip() for ln in log.splitlines() if ln.strip()), "unknown error")
+        # no line points into the source (a linker or back-end log): keep all of it, on one line
+        text = " | ".join(ln.strip() for ln in log.splitlines() if ln.strip()) or "unknown error"
         loc = Location(str(files[0])) if files else None
-        diagnostics.append(Diagnostic(f"GLSL {what} failed: {first}", loc))
+        diagnostics.append(Diagnostic(f"GLSL {what} failed: {_clip(text, 600)}", loc))
     errors = [d for d in diagnostics if "error" in d.message.lower()] or diagnostics
     return ShaderError(*errors[:5])
