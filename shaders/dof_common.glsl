@@ -1,6 +1,7 @@
 // Shared by the DoF passes: the circle of confusion of a view-space position.
 // DOF_MODE 0: artist, 1: physical (a define). Radii are in full-resolution pixels,
 // signed: negative in front of the focus plane (the near field), positive behind it.
+#include "finite.glsl"
 uniform float focus;         // focus distance F (scene units, along the view axis)
 uniform float cocScale;      // physical: the radius at z -> infinity; artist: max_radius
 uniform float focusRange;    // artist: depth around F that stays sharp
@@ -11,7 +12,7 @@ const float DOF_FAR = 1e38;  // the background's depth
 // depth along the view axis; the background, NaN and Inf positions count as infinitely far
 float dof_depth(vec4 P) {
     float z = -P.z;
-    if (!(P.w > 0.0) || !(abs(z) < DOF_FAR)) return DOF_FAR;
+    if (!mre_finite(P) || P.w <= 0.0 || abs(z) >= DOF_FAR) return DOF_FAR;
     return max(z, 1e-30);
 }
 
@@ -34,7 +35,7 @@ float dof_coc(vec4 P) { return dof_coc_of_depth(dof_depth(P)); }
 
 // colour that can be filtered: NaN -> 0, +-Inf -> the largest half float
 vec3 dof_sanitize(vec3 c) {
-    return vec3(c.r == c.r ? clamp(c.r, -65504.0, 65504.0) : 0.0,
-                c.g == c.g ? clamp(c.g, -65504.0, 65504.0) : 0.0,
-                c.b == c.b ? clamp(c.b, -65504.0, 65504.0) : 0.0);
+    return vec3(mre_is_nan(c.r) ? 0.0 : clamp(c.r, -65504.0, 65504.0),
+                mre_is_nan(c.g) ? 0.0 : clamp(c.g, -65504.0, 65504.0),
+                mre_is_nan(c.b) ? 0.0 : clamp(c.b, -65504.0, 65504.0));
 }

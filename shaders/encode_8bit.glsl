@@ -32,8 +32,7 @@ uint pcg(uint v) {
     return (word >> 22u) ^ word;
 }
 
-// Bit tests: drivers may compile isnan()/isinf() away.
-bool is_nan(float v) { return (floatBitsToUint(v) & 0x7fffffffu) > 0x7f800000u; }
+#include "finite.glsl"
 
 // The dither's per-pixel hash; each channel's noise is one more hash of it, split into two
 // 16-bit uniforms whose difference is TPDF noise in (-1, 1) (exact: multiples of 2^-16).
@@ -49,7 +48,7 @@ float srgb(float v) { return v <= 0.0031308 ? 12.92 * v : 1.055 * pow(v, 1.0 / 2
 
 // One channel's byte; alpha is never sRGB-encoded.
 uint quantise(float v, bool alpha, uint hash, uint c) {
-    v = is_nan(v) ? 0.0 : clamp(v, 0.0, 1.0);
+    v = mre_is_nan(v) ? 0.0 : clamp(v, 0.0, 1.0);
     if (linear_input && !alpha) v = srgb(v);
     float scaled = v * 255.0;
     if (dither) scaled += dither_noise(hash, c);
@@ -72,7 +71,7 @@ void main() {
 #if OUT_CHANNELS == 4
     vec4 v = fetch(id.x, y);
     uint hash = dither ? pixel_hash(id.x, y) : 0u;
-    translucent = is_nan(v.a) || v.a < 1.0;
+    translucent = mre_is_nan(v.a) || v.a < 1.0;
     bytes4 = quantise(v.r, false, hash, 0u) | (quantise(v.g, false, hash, 1u) << 8u)
            | (quantise(v.b, false, hash, 2u) << 16u) | (quantise(v.a, true, hash, 3u) << 24u);
 #else

@@ -16,6 +16,8 @@ uniform vec3 sunView;          // exp_sun: unit direction towards the sun, view 
 uniform vec3 sunColor;         // exp_sun: colour x strength
 uniform float sunPower;
 
+#include "finite.glsl"
+
 const float FOG_INF = 1e38;    // stands for an infinite distance / optical depth
 
 // (1 - exp(-x)) / x for x >= 0, without the 0/0 at x = 0 or the cancellation near it
@@ -71,10 +73,10 @@ vec3 fog_colour(vec3 dir) {
 vec4 mre_pixel(ivec2 pixel) {
     vec4 c = texelFetch(colors, pixel, 0);
     vec4 P = texelFetch(positions, pixel, 0);
-    bool background = !(P.w > 0.0);
+    bool background = mre_is_nan(P.w) || P.w <= 0.0;
     if (background && fogBackground == 0) return c;
     float dist = background ? FOG_INF : length(P.xyz);
-    if (!(dist >= 0.0) || (!background && dist >= FOG_INF)) return c;   // NaN / Inf positions: untouched
+    if (!background && (!mre_finite(dist) || dist >= FOG_INF)) return c;   // NaN / Inf positions: untouched
     vec3 dir = background ? fog_ray(pixel) : P.xyz / max(dist, 1e-30);
     float opacity = min(fog_opacity(fog_optical_depth(dir, dist)), maxOpacity);
     if (!(opacity > 0.0)) return c;      // no fog: the input, bit for bit

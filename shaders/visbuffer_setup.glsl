@@ -9,6 +9,7 @@
 #extension GL_NV_shader_atomic_int64 : require
 #endif
 #include "visbuffer_raster.glsl"
+#include "finite.glsl"
 
 #ifndef MRE_VIS_SMALL
 #define MRE_VIS_SMALL 16
@@ -80,8 +81,6 @@ uint mre_outcode(vec4 c) {
 bool mre_small(MreTri t) {
     return t.box.z - t.box.x < MRE_VIS_SMALL && t.box.w - t.box.y < MRE_VIS_SMALL;
 }
-
-bool mre_finite(vec4 c) { return !any(isnan(c)) && !any(isinf(c)); }
 
 // Reserve room for a triangle's large parts (or, in the 32-bit scheme's second pass, learn
 // whether the first pass found none): false when they must be rasterised here.

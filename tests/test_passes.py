@@ -1,6 +1,8 @@
 """Full-screen passes on real GL: compute and fragment agree, and match float64 NumPy references."""
 from __future__ import annotations
 
+import os
+
 import numpy as np
 import pytest
 
@@ -215,3 +217,24 @@ def test_a_linker_log_without_line_numbers_is_kept_whole(tmp_path):
     assert "too many shader storage blocks" in message and "lowering failed" in message
     assert "\n" not in message and error.diagnostics[0].location.file.endswith("x.glsl")
     assert len(shader_error("x" * 5000, [], [], "link").diagnostics[0].message) < 700
+
+
+def test_a_failing_compile_is_remembered_until_its_file_changes(tmp_path, gpu, monkeypatch):
+    """A node that falls back on a compile error (FillFront's raster: auto) asks for the program
+    every frame: the failed build must not run again until the shader file is edited."""
+    import mre_graph.gl.gpu as gpu_module
+    builds = []
+    real = gpu_module.compute_stage_source
+    monkeypatch.setattr(gpu_module, "compute_stage_source", lambda *a, **k: builds.append(1) or real(*a, **k))
+    shader = tmp_path / "broken.glsl"
+    shader.write_text("layout(local_size_x = 1) in;\nvoid main() { undefined_call(); }\n")
+    library = ShaderLibrary([tmp_path])
+    for _ in range(3):
+        library.begin_frame()
+        with pytest.raises(ShaderError, match="undefined_call"):
+            gpu.compute_program(library, "broken.glsl")
+    assert len(builds) == 1
+    shader.write_text("layout(local_size_x = 1) in;\nvoid main() { }\n")
+    os.utime(shader, ns=(shader.stat().st_atime_ns, shader.stat().st_mtime_ns + 10**9))
+    library.begin_frame()
+    assert gpu.compute_program(library, "broken.glsl") is not None and len(builds) == 2

@@ -15,7 +15,7 @@ from typing import Any, Literal, Mapping, Sequence
 import moderngl
 import numpy as np
 
-from ..errors import Diagnostic, MreError
+from ..errors import Diagnostic, MreError, ShaderError
 from .context import create_context, is_datacentre, is_software
 from .passes import FULLSCREEN_VS, LOCAL_SIZE, compute_source, compute_stage_source, draw_stage_source, fragment_source
 from .sample import Sample
@@ -106,6 +106,7 @@ class GPU:
         self.version_code = self.ctx.version_code
         self.software = is_software(self.renderer)
         self._programs: dict[tuple, tuple[tuple, Program]] = {}
+        self._failed: dict[tuple, tuple[tuple, ShaderError]] = {}
         self._samplers: dict[tuple, moderngl.Sampler] = {}
         self._fullscreen: dict[int, moderngl.VertexArray] = {}
         self._device: DeviceInfo | None = None
@@ -203,12 +204,24 @@ class GPU:
         return self._cached(key, source.loaded_stamps, build)
 
     def _cached(self, key: tuple, stamps: tuple, build) -> Program:
+        """The program for ``key``, built once per version of its files. A build that fails is
+        remembered too: a node that falls back on a compile error (FillFront's ``raster: auto``)
+        must not pay a failing compile every frame; editing the file tries again."""
+        failed = self._failed.get(key)
+        if failed is not None and failed[0] == stamps:
+            raise failed[1]
         hit = self._programs.get(key)
         if hit is not None and hit[0] == stamps:
             return hit[1]
         if hit is not None:
             hit[1].release()
-        program = build()
+            del self._programs[key]
+        try:
+            program = build()
+        except ShaderError as exc:
+            self._failed[key] = (stamps, exc)
+            raise
+        self._failed.pop(key, None)
         self._programs[key] = (stamps, program)
         return program
 
@@ -402,6 +415,7 @@ class GPU:
         for vao in self._fullscreen.values():
             vao.release()
         self._programs.clear()
+        self._failed.clear()
         self._samplers.clear()
         self._fullscreen.clear()
         self.ctx.release()
