@@ -117,7 +117,7 @@ def plain_dof(session: Session, color: np.ndarray, position: np.ndarray, focus: 
     """The node's five passes at the default resolution and sample count, by plain moderngl:
     (time one run in ms, read the result, release)."""
     gpu, (h, w) = session.gpu, color.shape[:2]
-    ctx, mode = gpu.ctx, gpu.pass_mode
+    ctx, mode = gpu.ctx, session.pass_mode
     scale = RESOLUTIONS[DEFAULT[0]]
     gw, gh = -(-w // scale), -(-h // scale)
     tw, th = -(-gw // TILE), -(-gh // TILE)
@@ -173,7 +173,7 @@ def speed(size, repeats: int) -> tuple[Table, object]:
     plain_image = read()
     release()
     table = Table(f"DoF defaults ({DEFAULT[0]} resolution, {DEFAULT[1]} samples, max_radius {max_radius} px) at "
-                  f"{w}x{h}, demo scene, median of {repeats} ({session.gpu.pass_mode} passes, timing: "
+                  f"{w}x{h}, demo scene, median of {repeats} ({session.pass_mode} passes, timing: "
                   f"{session.gpu.timer_kind})",
                   ["size", "DoF node ms", "plain moderngl ms (same 5 passes)", "node / plain", "max |node - plain|"])
     table.add(f"{w}x{h}", node.median, plain.median, node.median / plain.median,

@@ -157,6 +157,10 @@ def main() -> None:
         for nid, s in sorted(per.items(), key=lambda kv: -kv[1].median):
             t.add(nid, session.graph.nodes[nid].cls.type_name, s.median, s.min, s.max, s.median / total)
         t.notes.append(f"sum of node medians: {total:.4g} ms")
+        noted = session.stats.notes  # how nodes chose to run (FillFront's raster and any fallback)
+        if noted:
+            t.notes.append("the nodes noted: " + "; ".join(f"{nid}: " + ", ".join(f"{k} {v}" for k, v in n.items())
+                                                          for nid, n in sorted(noted.items())))
         per_node_tables.append(t)
         if (w, h) == (1920, 1080) or (w, h) == sizes[min(1, len(sizes) - 1)]:
             d = Table(f"Re-evaluation at {w}x{h} after an edit (median of {reps} frames)",

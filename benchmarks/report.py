@@ -11,6 +11,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import re
 from pathlib import Path
 
 HERE = Path(__file__).parent
@@ -101,13 +102,15 @@ def section(title: str, prefixes: list[str], results: list[dict]) -> str:
 
 
 def rows(results: list[dict], name_prefix: str, title_word: str) -> list[tuple[dict, dict]]:
-    """(machine, row) of every row of matching tables."""
+    """(machine, row) of every row of matching tables; a row without a size column gets the
+    size its table's title names, as ``"size"``."""
     out = []
     for r in results:
         if r["name"].startswith(name_prefix):
             for t in r["tables"]:
                 if title_word in t["title"]:
-                    out += [(r["machine"], row) for row in t["rows"]]
+                    size = re.search(r"\b(\d+x\d+)\b", t["title"])
+                    out += [(r["machine"], {"size": size.group(1) if size else "?", **row}) for row in t["rows"]]
     return out
 
 
@@ -127,8 +130,13 @@ def goals(results: list[dict]) -> str:
         gpu = "llvmpipe" not in str(m.get("gl_renderer", ""))
         limit = 1.05 if gpu else 1.10
         if row.get("size") == "1920x1080" or not gpu:
+            why = verdict(row["engine / plain"], limit)
+            cpu, plain_cpu = row.get("engine CPU ms"), row.get("plain CPU ms")
+            if why != "met" and gpu and cpu and plain_cpu and cpu > 1.5 * plain_cpu and cpu > 0.8 * row["engine ms"]:
+                why += (f": the engine takes {cpu:.3g} ms of CPU to issue the frame against the replay's "
+                        f"{plain_cpu:.3g} ms, so issuing, not the GPU, bounds it")
             lines.append(f"| framework overhead at {row['size']} <= {limit:.2f}x plain moderngl | {machine_name(m)} | "
-                         f"{row['engine / plain']:.3f}x | {verdict(row['engine / plain'], limit)} |")
+                         f"{row['engine / plain']:.3f}x | {why} |")
     for m, row in rows(results, "pipeline", "Memory"):
         if row.get("policy") in ("reuse", "lean"):
             lines.append(f"| peak pooled <= 1.25x minimal live set ({row['size']}, {row['policy']}) | {machine_name(m)} | "
@@ -138,10 +146,10 @@ def goals(results: list[dict]) -> str:
             continue
         limit = {"Fog": 3.0, "DoF": 3.0, "Glare": 3.0, "ToneMap": 2.0}.get(row["type"])
         if limit and row["x floor"] == row["x floor"]:
-            lines.append(f"| {row['type']} within {limit:g}x of its bandwidth floor | {machine_name(m)} | "
+            lines.append(f"| {row['type']} within {limit:g}x of its bandwidth floor ({row['size']}) | {machine_name(m)} | "
                          f"{row['x floor']:.2f}x ({row['ms (median)']:.3g} ms) | {verdict(row['x floor'], limit)} |")
         absolute = {"DoF": 0.5, "Glare": 0.3, "FXAA": 0.1}.get(row["type"])
-        if absolute:
+        if absolute and row["size"] == "1920x1080":
             lines.append(f"| {row['type']} <= {absolute} ms at 1080p | {machine_name(m)} | {row['ms (median)']:.3g} ms | "
                          f"{verdict(row['ms (median)'], absolute)} |")
     for m, row in rows(results, "visbuffer", "FillFront raster"):

@@ -539,8 +539,11 @@ def test_file_normals_are_used(tmp_path, gpu, suffix):
     np.testing.assert_allclose(data.normals, data.positions / np.linalg.norm(data.positions, axis=1)[:, None],
                                atol=1e-6)
     hit, _, normal = gbuffer_reference(scene, cam, (128, 96))
-    covered = hit & (out["position"][..., 3] == 1)
-    assert covered.sum() > 2000 and np.array_equal(hit, out["position"][..., 3] == 1)
+    drawn = out["position"][..., 3] == 1
+    covered = hit & drawn
+    # coverage as the ray cast's, but for silhouette pixels whose centre lies within the
+    # rasteriser's vertex snapping (1/256 pixel) of an edge: drivers snap and round differently
+    assert covered.sum() > 2000 and np.mean(hit != drawn) < 0.002
     got = out["normal"][..., :3].astype(np.float64)
     assert np.abs(got[covered] - normal[covered]).max() < 2 * 2 ** -11  # fp16 storage of components < 1
     assert _angles(got[covered], normal[covered]).max() < 0.1
