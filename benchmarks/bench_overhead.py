@@ -199,6 +199,10 @@ def main() -> None:
     args = ap.parse_args()
     sizes = [tuple(int(v) for v in s.split("x")) for s in args.sizes.split(",")]
     session = Session.open(PATCH, size=sizes[0])
+    # adaptation settles within one frame: each replay advances the eye's state a frame as the
+    # engine's frames do, and the comparison below needs every frame to be the same frame
+    session.set("tonemap/adapt.speed_up", 1000.0)
+    session.set("tonemap/adapt.speed_down", 1000.0)
     info = machine_info(session.gpu)
     info["pass_mode"] = session.pass_mode
     summary = Table("Framework overhead: the engine's frame against the same frame replayed with plain moderngl "
@@ -224,7 +228,8 @@ def main() -> None:
         finally:
             rec.release()
     summary.notes.append("the replay issues the same GL calls with the same objects in the same order; 'max |diff|' "
-                         "compares its final image with the engine's (0: the replay is the same frame); the CPU "
+                         "compares its final image with the engine's (0: the replay is the same frame; the eye's "
+                         "adaptation is set to settle within a frame so that every frame is the same); the CPU "
                          "columns are the time to issue a frame without waiting for the GPU (on llvmpipe the "
                          "rasteriser runs inside those calls, so they include its work)")
     session.close()

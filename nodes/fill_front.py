@@ -193,7 +193,8 @@ class FillFront(Node):
         """The compute raster: visibility buffer, then each material's resolve; outputs as the draws'."""
         w, h = ctx.size
         origin = np.asarray(camera.position, np.float64)
-        buffers = {obj.serial: instance_buffer(ctx, obj, origin).buffer for obj in scene.objects}
+        buffers = {obj.serial: instance_buffer(ctx, obj, origin, place).buffer
+                   for place, obj in enumerate(scene.objects)}
         try:
             draws = visbuffer.plan_draws(scene.objects, buffers)
         except ValueError as exc:

@@ -1,6 +1,7 @@
 """FillFront (MRT) against analytic geometry and float64 NumPy shading."""
 from __future__ import annotations
 
+import json
 import math
 import textwrap
 
@@ -716,3 +717,33 @@ def test_absolute_world_position_for_material_shaders(tmp_path, gpu):
         on, off = hit & (np.abs(f - 0.75) < 0.2), hit & (np.abs(f - 0.25) < 0.2)
         assert on.sum() > 300 and off.sum() > 300
         assert np.all(out["color"][on][:, 0] == 1) and np.all(out["color"][off][:, 0] == 0)
+
+
+@pytest.mark.parametrize("light", ["", "PhongDirectional_MRT"])
+def test_a_scene_that_runs_again_draws_as_a_fresh_session(tmp_path, gpu, light):
+    """Drawers keep instance buffers and vertex arrays per place in the scene (a re-run scene
+    node makes new objects over the same meshes): after edits that move objects, change their
+    instance count and swap their order, every buffer equals a fresh session's, bit for bit."""
+    first = [{"primitive": "box", "translate": [0, 0.5, 0]},
+             {"primitive": "sphere", "radius": 0.6, "translate": [[1.2, 0.6, -0.5], [-1.3, 0.6, 0.2]]}]
+    edits = [
+        [{"primitive": "box", "translate": [0.3, 0.4, -0.2], "rotate": [0, 30, 0]}, first[1]],
+        [first[0], {"primitive": "sphere", "radius": 0.6, "translate": [[1.2, 0.6, -0.5]]}],
+        [first[1], first[0]],
+    ]
+    shader = light or "Constant_MRT"
+    sun = "sun: {type: DirectionalLight, direction: [-0.4, -1, -0.5]}" if light else ""
+    links = "  - sun.light -> front.light" if light else ""
+    objects = "\n".join(f"- {json.dumps(o)}" for o in first)
+    live = open_front(tmp_path, objects, shader=shader, light=sun, extra_links=links)
+    live.render()
+    for edit in edits:
+        live.set("scene.objects", edit)
+        got = live.render()
+        fresh = open_front(tmp_path, "\n".join(f"- {json.dumps(o)}" for o in edit), shader=shader, light=sun,
+                           extra_links=links)
+        want = fresh.render()
+        fresh.close()
+        for name in want:
+            np.testing.assert_array_equal(got[name], want[name], err_msg=f"{name} after {edit}")
+    live.close()

@@ -238,7 +238,7 @@ def _coverage(gpu, mesh: MeshData, transform: np.ndarray, view: np.ndarray, size
     try:
         obj = SceneObject(GPUMesh.upload(ctx, mesh), transform, Material(cull=cull))
         eye = np.linalg.inv(view)[:3, 3]
-        draws = visbuffer.plan_draws([obj], {obj.serial: instance_buffer(ctx, obj, eye).buffer})
+        draws = visbuffer.plan_draws([obj], {obj.serial: instance_buffer(ctx, obj, eye, 0).buffer})
         vis = visbuffer.rasterise(ctx, draws, size, relative_view(view, eye),
                                   perspective(fov, size[0] / size[1], 0.1, 100.0), mode)
         return visbuffer.read_visibility(vis)

@@ -25,21 +25,25 @@ INSTANCE_LAYOUT = ("4f 4f 4f 4f 3f 3f 3f/i", "tW0", "tW1", "tW2", "tW3", "tN0", 
 
 
 class InstanceBuffer:
-    """One object's per-instance attributes relative to an origin, rewritten when it moves."""
+    """The per-instance attributes of the object at one place of a scene, relative to an origin:
+    rewritten when another object (a re-run scene node's) takes the place, or the origin moves."""
 
     def __init__(self, buffer) -> None:
         self.buffer = buffer
+        self.serial: int | None = None
         self.origin: np.ndarray | None = None
 
     def update(self, obj: "SceneObject", origin: np.ndarray) -> None:
-        if self.origin is None or not np.array_equal(self.origin, origin):
+        if self.serial != obj.serial or self.origin is None or not np.array_equal(self.origin, origin):
             self.buffer.write(obj.instance_rows(origin).tobytes())
-            self.origin = origin.copy()
+            self.serial, self.origin = obj.serial, origin.copy()
 
 
-def instance_buffer(ctx: "EvalContext", obj: "SceneObject", origin: np.ndarray) -> InstanceBuffer:
-    """The object's instance buffer relative to ``origin``, cached by the drawing node."""
-    instances = ctx.cached(("instances", obj.serial),
+def instance_buffer(ctx: "EvalContext", obj: "SceneObject", origin: np.ndarray, place: int) -> InstanceBuffer:
+    """The instance buffer of the scene's ``place``-th object relative to ``origin``, cached by the
+    drawing node by place and instance count: a scene node that runs again (new objects, the same
+    meshes) reuses buffers and vertex arrays instead of making them anew."""
+    instances = ctx.cached(("instances", place, obj.count),
                            lambda: InstanceBuffer(ctx.buffer(bytes(obj.count * 4 * INSTANCE_FLOATS))))
     instances.update(obj, origin)
     return instances
@@ -59,10 +63,10 @@ def draw_scene(ctx: "EvalContext", target: "RenderTarget", scene: "Scene",
     maps draw every face). Instance buffers (relative to ``origin``) and vertex arrays are
     cached per object (and program) by the drawing node."""
     origin = np.asarray(origin, np.float64)
-    for obj in scene.objects:
+    for place, obj in enumerate(scene.objects):
         program = program_for(obj)
-        instances = instance_buffer(ctx, obj, origin)
-        vao = ctx.cached(("vao", program.serial, obj.serial), lambda: ctx.vertex_array(
+        instances = instance_buffer(ctx, obj, origin, place)
+        vao = ctx.cached(("vao", program.serial, obj.mesh.serial, place, obj.count), lambda: ctx.vertex_array(
             program, [(obj.mesh.vbo, *VERTEX_LAYOUT), (instances.buffer, *INSTANCE_LAYOUT)], obj.mesh.ibo))
         ctx.draw(target, program, vao, uniforms_for(obj), textures_for(obj) if textures_for else None,
                  instances=obj.count, cull=cull or obj.material.cull)

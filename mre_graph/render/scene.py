@@ -86,6 +86,7 @@ class GPUMesh:
     vbo: Any  # moderngl.Buffer
     ibo: Any
     offset: np.ndarray = field(default_factory=lambda: np.zeros(3))
+    serial: int = field(default_factory=lambda: next(_serials))  # drawers key vertex arrays by it
 
     @classmethod
     def upload(cls, ctx: "EvalContext", data: MeshData) -> "GPUMesh":
