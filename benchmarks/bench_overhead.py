@@ -161,7 +161,7 @@ def draws_against_trivial(session: Session, rec: Recording, repeats: int) -> Tab
         cases["shadow/render"] = (shadow[0].size, ("f4",), False, relative_view(space.view, origin), space.projection)
     for nid, (size, dtypes, color_formats, view, projection) in cases.items():
         st = session.scheduler.states[nid]
-        buffers = [st.resources.cache[("instances", o.serial)].value.buffer for o in scene.objects]
+        buffers = [st.resources.cache[("instances", k, o.count)].value.buffer for k, o in enumerate(scene.objects)]
         own = gpu_ms(gpu, lambda n=nid: rec.replay(n), repeats)
         prog = ctx.program(vertex_shader=TRIVIAL_VS, fragment_shader=TRIVIAL_FS if color_formats else
                            TRIVIAL_FS.replace("layout(location = 1) out vec4 b; layout(location = 2) out vec4 c;",
