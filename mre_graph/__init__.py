@@ -8,11 +8,9 @@ Typical use::
     images = session.render()          # {output name: float32 HxWxC array, top row first}
     print(session.stats)               # which nodes ran, their times, texture bytes
 """
-from pathlib import Path as _Path
-
 from . import checkout as _checkout
 
-_checkout.install(_Path(__file__).resolve().parent)
+_checkout.install()
 
 from .context import EvalContext  # noqa: E402  (once the sub-packages resolve)
 from .errors import MreError, NodeError, PatchError, PinError, ShaderError

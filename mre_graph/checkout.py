@@ -29,8 +29,9 @@ class CheckoutFinder(importlib.abc.MetaPathFinder):
                                                       submodule_search_locations=[str(folder)])
 
 
-def install(package_dir: Path) -> None:
-    """Add the finder when ``package_dir`` is the ``mre_graph/`` folder of a source checkout."""
+def install() -> None:
+    """Add the finder when this package is the ``mre_graph/`` folder of a source checkout."""
+    package_dir = Path(__file__).resolve().parent
     checkout = package_dir.parent
     if (package_dir / "nodes").exists() or not (checkout / "pyproject.toml").is_file():
         return

@@ -3,5 +3,4 @@
 #include "finite.glsl"
 const vec3 MRE_LUMA = vec3(0.2126, 0.7152, 0.0722);
 
-
 float mre_luminance(vec3 rgb) { return dot(rgb, MRE_LUMA); }

@@ -61,7 +61,7 @@ def draw_scene(ctx: "EvalContext", target: "RenderTarget", scene: "Scene",
                cull: "Cull | None" = None, origin=(0.0, 0.0, 0.0)) -> None:
     """Draw every object with its program; ``cull`` overrides the materials' culling (shadow
     maps draw every face). Instance buffers (relative to ``origin``) and vertex arrays are
-    cached per object (and program) by the drawing node."""
+    cached by the drawing node per place in the scene (and mesh and program)."""
     origin = np.asarray(origin, np.float64)
     for place, obj in enumerate(scene.objects):
         program = program_for(obj)
