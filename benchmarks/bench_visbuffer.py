@@ -37,6 +37,9 @@ from mre_graph.session import Session, get_gpu
 
 HERE = Path(__file__).resolve().parent
 sys.path.insert(0, str(HERE.parent / "tests"))
+sys.path.insert(0, str(HERE))
+from bench_fill_front import PLAIN_FS  # noqa: E402  (the same floor shader: one Lambert term, three targets)
+
 OUTPUTS = ("color", "position", "normal")
 MESH_SEGMENTS = {"100k": 316, "1m": 1000}  # uv_sphere(1, n): n * (n / 2) * 2 triangles, less the poles'
 MESH_CAMERA = "position: [0.0, 0.6, 3.2], target: [0, 0, 0], fov: 40"
@@ -92,18 +95,6 @@ out vec3 v_pos; out vec3 v_nrm;
 void main() {
     vec4 view = tV * (mat4(w0, w1, w2, w3) * vec4(pos, 1.0));
     v_pos = view.xyz; v_nrm = mat3(tV) * (mat3(n0, n1, n2) * nrm); gl_Position = tP * view;
-}
-"""
-PLAIN_FS = """
-#version 330
-uniform vec3 light_dir;
-in vec3 v_pos; in vec3 v_nrm;
-layout(location = 0) out vec4 color; layout(location = 1) out vec4 position; layout(location = 2) out vec4 normal;
-void main() {
-    vec3 n = normalize(v_nrm);
-    color = vec4(vec3(0.1) + vec3(max(dot(n, -light_dir), 0.0)), 1.0);
-    position = vec4(v_pos, 1.0);
-    normal = vec4(n, 1.0);
 }
 """
 
