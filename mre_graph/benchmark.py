@@ -21,6 +21,7 @@ def machine_info(gpu: Any = None) -> dict[str, Any]:
     """Where the figures were taken: CPU, cores, Python, GL renderer."""
     info: dict[str, Any] = {
         "command": _command(),
+        "commit": source_commit(),
         "platform": f"{platform.system()} {platform.machine()}",
         "python": platform.python_version(),
         "cpu": _cpu_model(),
@@ -32,6 +33,23 @@ def machine_info(gpu: Any = None) -> dict[str, Any]:
         info.update({"gl_renderer": gpu.renderer, "gl_version": gpu.version, "gl_vendor": gpu.vendor,
                      "pass_mode_auto": choose_pass_mode(gpu.renderer, gpu.version_code), "timing": gpu.timer_kind})
     return info
+
+
+def source_commit() -> str:
+    """The commit the figures were taken at: ``MRE_COMMIT`` (set where the tree travels
+    without its git folder), else the checkout's HEAD, with ``+dirty`` for local changes."""
+    if os.environ.get("MRE_COMMIT"):
+        return os.environ["MRE_COMMIT"]
+    import subprocess
+    root = Path(__file__).resolve().parent.parent
+    try:
+        head = subprocess.run(["git", "rev-parse", "--short=12", "HEAD"], cwd=root, capture_output=True,
+                              text=True, timeout=10).stdout.strip()
+        dirty = subprocess.run(["git", "status", "--porcelain", "--untracked-files=no"], cwd=root,
+                               capture_output=True, text=True, timeout=10).stdout.strip()
+    except (OSError, subprocess.SubprocessError):
+        return "unknown"
+    return (head + ("+dirty" if dirty else "")) if head else "unknown"
 
 
 def _command() -> str:
@@ -155,7 +173,7 @@ def write_report(name: str, tables: Sequence[Table], info: dict[str, Any], out_d
     """Write ``name.md`` and ``name.json`` into ``out_dir`` and print the Markdown."""
     out_dir = Path(out_dir)
     out_dir.mkdir(parents=True, exist_ok=True)
-    machine = ", ".join(f"{k}: {info[k]}" for k in ("cpu", "cores", "gl_renderer", "date") if k in info)
+    machine = ", ".join(f"{k}: {info[k]}" for k in ("cpu", "cores", "gl_renderer", "date", "commit") if k in info)
     command = f"Command: `{info['command']}`\n\n" if "command" in info else ""
     text = f"## {name}\n\nMachine: {machine}\n\n{command}" + "\n".join(t.markdown() for t in tables)
     md, js = out_dir / f"{name}.md", out_dir / f"{name}.json"
