@@ -10,7 +10,7 @@
 #
 #   MRE_COMMIT=<hash> benchmarks/gpu_check.sh [DIR]      (DIR default: gpu-check-out)
 #
-# MRE_GPU_CHECK_ONLY="tests visbuffer pipeline overhead throughput" picks steps;
+# MRE_GPU_CHECK_ONLY="shaders tests visbuffer pipeline overhead throughput" picks steps;
 # MRE_GPU_CHECK_TESTS="tests/test_visbuffer.py ..." narrows the test step.
 set -u
 cd "$(dirname "$0")/.."
@@ -52,7 +52,12 @@ gpu = get_gpu()
 print(f"gl: {gpu.renderer} | {gpu.version} | software={gpu.software}")
 EOF
 
-# 3. The GL tests, in parallel.
+# 3. Every compute program compiled, each failure's whole log kept; then the GL tests, in parallel.
+if want shaders; then
+    python3 benchmarks/gpu_shaders.py > "$out/shaders.txt" 2>&1
+    say "shaders: exit $?: $(tail -1 "$out/shaders.txt")"
+    grep -A60 '^FAIL' "$out/shaders.txt" | head -300 >> "$log"
+fi
 rc_tests=skipped
 if want tests; then
     workers=$(( $(nproc) < 16 ? $(nproc) : 16 ))
