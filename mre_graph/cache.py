@@ -24,15 +24,19 @@ def file_stamp(path: str | os.PathLike) -> Stamp:
         return (0, -1)
 
 
-def files_changed(files: Mapping[Path, Stamp], seen: dict[Path, Stamp]) -> bool:
-    """Whether any file's stamp differs from the one recorded; ``seen`` caches stamps for a frame."""
-    for path, stamp in files.items():
-        now = seen.get(path)
-        if now is None:
-            now = seen[path] = file_stamp(path)
-        if now != stamp:
-            return True
-    return False
+class FrameStamps(dict):
+    """File stamps looked at once a frame: every reader of a file (staleness checks, shader
+    sources, the files a node read) shares one ``stat`` per file per frame; :meth:`clear` at
+    the start of each frame looks at the files again."""
+
+    def __missing__(self, path: Path) -> Stamp:
+        stamp = self[path] = file_stamp(path)
+        return stamp
+
+
+def files_changed(files: Mapping[Path, Stamp], seen: FrameStamps) -> bool:
+    """Whether any file's stamp differs from the one recorded (``seen``: this frame's stamps)."""
+    return any(seen[path] != stamp for path, stamp in files.items())
 
 
 def freeze(value: Any) -> Any:

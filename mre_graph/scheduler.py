@@ -14,7 +14,7 @@ from dataclasses import dataclass, field, replace
 from pathlib import Path
 from typing import Any, Mapping
 
-from .cache import Stamp, file_stamp, outputs_unchanged, stale_reason, values_equal
+from .cache import FrameStamps, Stamp, outputs_unchanged, stale_reason, values_equal
 from .context import EvalContext, NodeRecord, NodeResources
 from .errors import Diagnostic, MreError, NodeBug, NodeError, PinError, did_you_mean
 from .gl.gpu import GPU
@@ -56,7 +56,7 @@ class _Frame:
     changed: set[str] = field(default_factory=set)
     ran: list[str] = field(default_factory=list)
     times: dict[str, float] = field(default_factory=dict)
-    stamps: dict[Path, Stamp] = field(default_factory=dict)
+    stamps: FrameStamps = field(default_factory=FrameStamps)
     lazy_pulled: dict[str, frozenset] = field(default_factory=dict)
     notes: dict[str, dict[str, Any]] = field(default_factory=dict)
     pinned: dict[str, Mapping[str, list]] = field(default_factory=dict)  # node -> outputs given for this frame
@@ -250,7 +250,7 @@ class Scheduler:
         f = _Frame(plan, frame, frame / fps if seconds is None else seconds, fps, dict(plan.readers),
                    pinned=dict(pinned or {}))
         start = _time.perf_counter()
-        self.shaders.begin_frame()
+        self.shaders.begin_frame(f.stamps)
         pool = self.pool
         allocated_before = pool.allocated_bytes
         pool.reset_peak()
@@ -417,7 +417,7 @@ class Scheduler:
             f.notes[g.id] = dict(record.notes)
         if resources.cache:
             resources.prune(record.used)
-        st.files = {p: file_stamp(p) for p in record.files} if record.files else {}
+        st.files = {p: f.stamps[p] for p in record.files} if record.files else {}
         st.outputs = outputs
         st.edited = False
         return not outputs_unchanged(previous, outputs)

@@ -5,7 +5,7 @@ import re
 from dataclasses import dataclass, field
 from pathlib import Path
 
-from ..cache import file_stamp
+from ..cache import FrameStamps
 from ..errors import Diagnostic, Location, ShaderError
 
 _INCLUDE = re.compile(r'^\s*#\s*include\s+[<"]([^">]+)[">]\s*$')
@@ -29,8 +29,8 @@ class ShaderSource:
     files: list[Path] = field(default_factory=list)
     loaded_stamps: tuple = ()
 
-    def stamps(self) -> tuple:
-        return tuple(file_stamp(f) for f in self.files)
+    def stamps(self, seen: FrameStamps) -> tuple:
+        return tuple(seen[f] for f in self.files)
 
     @property
     def text(self) -> str:
@@ -104,12 +104,18 @@ class ShaderLibrary:
         self._cache: dict[tuple, ShaderSource] = {}
         self._checked: set[tuple] = set()  # sources whose files were stamped since begin_frame()
         self._exists: dict[str, bool] = {}
+        self.stamps = FrameStamps()
 
-    def begin_frame(self) -> None:
+    def begin_frame(self, stamps: FrameStamps | None = None) -> None:
         """Look at the files again: within a frame a shader's stamps are checked once (editing a
-        shader re-runs its nodes from the next frame on)."""
+        shader re-runs its nodes from the next frame on). ``stamps``: the frame's file stamps,
+        shared with the scheduler (one ``stat`` a file a frame)."""
         self._checked.clear()
         self._exists.clear()
+        if stamps is None:
+            self.stamps.clear()
+        else:
+            self.stamps = stamps
 
     def add_path(self, path: Path) -> None:
         path = Path(path).resolve()
@@ -158,11 +164,11 @@ class ShaderLibrary:
         """Read a shader and the files it includes (each included once); cached until a file changes."""
         key = (str(name), base)
         cached = self._cache.get(key)
-        if cached is not None and (key in self._checked or cached.stamps() == cached.loaded_stamps):
+        if cached is not None and (key in self._checked or cached.stamps(self.stamps) == cached.loaded_stamps):
             self._checked.add(key)
             return cached
         source = self._read(name, base)
-        source.loaded_stamps = source.stamps()
+        source.loaded_stamps = source.stamps(self.stamps)
         self._cache[key] = source
         self._checked.add(key)
         return source
