@@ -43,10 +43,12 @@ class Program:
     declared: frozenset[str]
     serial: int
     members: dict[str, Any] = field(init=False, repr=False)  # active uniform name -> moderngl member
+    written: dict[str, Any] = field(init=False, repr=False)  # uniform name -> the value last sent
 
     def __post_init__(self) -> None:
         # looked up once: moderngl answers `name in program` by walking all its members
         self.members = {name: self.gl[name] for name in self.gl}
+        self.written = {}
 
     def __contains__(self, name: str) -> bool:
         """Whether the driver kept the uniform (it drops unused ones)."""
@@ -442,8 +444,10 @@ def _stage_error(log: str, stages: dict) -> Exception:
 
 
 def set_uniforms(program: Program, uniforms: Mapping[str, Any]) -> None:
-    """Set uniforms by name; names the driver optimised away are skipped."""
-    members = program.members
+    """Set uniforms by name; names the driver optimised away are skipped, and so is a value
+    equal to the one last sent (a GL program keeps its uniforms: most of a frame's uniforms
+    are the same every frame, and each write is a Python-to-driver call)."""
+    members, written = program.members, program.written
     for name, value in uniforms.items():
         member = members.get(name)
         if member is None:
@@ -452,10 +456,18 @@ def set_uniforms(program: Program, uniforms: Mapping[str, Any]) -> None:
             if value.shape == (4, 4) or value.shape == (3, 3):
                 value = value.T  # numpy is row-major, GLSL matrices column-major
             dtype = "i4" if value.dtype.kind in "iub" else "f4"
-            member.write(np.ascontiguousarray(value, dtype=dtype).tobytes())
-        elif isinstance(value, bool):
-            member.value = int(value)
+            data = np.ascontiguousarray(value, dtype=dtype).tobytes()
         elif isinstance(value, (list, tuple)) and value and isinstance(value[0], (list, tuple)):
-            member.write(np.asarray(value, dtype="f4").tobytes())
+            data = np.asarray(value, dtype="f4").tobytes()
         else:
-            member.value = value
+            value = int(value) if isinstance(value, bool) else tuple(value) if isinstance(value, list) else value
+            if written.get(name, _UNSENT) == value and type(written[name]) is type(value):
+                continue
+            member.value = written[name] = value
+            continue
+        if written.get(name) != data:
+            member.write(data)
+            written[name] = data
+
+
+_UNSENT = object()
