@@ -5,8 +5,10 @@ texture memory against the minimal live set; and the spread of FillFront's time.
     python benchmarks/bench_pipeline.py [--sizes 512x512,1920x1080,3840x2160] [--repeats 7]
 
 Frame times are wall clock from the first node to glFinish (no read-back), medians of
-``--repeats``; per-node times come from separate profiled frames (timer queries on GPUs,
-wall clock after glFinish on llvmpipe).
+``--repeats``; beside them, the frame's GPU time (one timer query around the whole frame, on
+GPUs) and its CPU issue time (wall clock until the scheduler returns, before glFinish; the
+process's CPU time beside it: a driver that waits by spinning counts in both). Per-node times
+come from separate profiled frames (timer queries on GPUs, wall clock after glFinish on llvmpipe).
 """
 from __future__ import annotations
 
@@ -29,20 +31,52 @@ EDITS = {  # what a user changes between frames, and the pin that carries it
 }
 
 
-def frame_ms(session: Session, before=None) -> float:
+class FrameTimes:
+    """Samples of one kind of frame: wall to glFinish, GPU (timer query), CPU issue, process CPU."""
+
+    def __init__(self) -> None:
+        self.wall, self.gpu, self.issue, self.cpu = Samples(), Samples(), Samples(), Samples()
+
+    @property
+    def median(self) -> float:
+        return self.wall.median
+
+    @property
+    def min(self) -> float:
+        return self.wall.min
+
+    @property
+    def max(self) -> float:
+        return self.wall.max
+
+
+def frame_ms(session: Session, times: FrameTimes, before=None) -> None:
     gpu = session.gpu
     if before:
         before()
     gpu.finish()
-    t0 = time.perf_counter()
-    session.scheduler.evaluate(("image",), 0)
+    query = session.gpu.ctx.query(time=True) if gpu.timer_kind == "gpu-query" else None
+    t0, c0 = time.perf_counter(), time.process_time()
+    if query is not None:
+        with query:
+            session.scheduler.evaluate(("image",), 0)
+    else:
+        session.scheduler.evaluate(("image",), 0)
+    t1, c1 = time.perf_counter(), time.process_time()
     session.scheduler.finish_frame()
     gpu.finish()
-    return (time.perf_counter() - t0) * 1e3
+    times.wall.values.append((time.perf_counter() - t0) * 1e3)
+    times.issue.values.append((t1 - t0) * 1e3)
+    times.cpu.values.append((c1 - c0) * 1e3)
+    if query is not None:
+        times.gpu.values.append(query.elapsed / 1e6)
 
 
-def frames(session: Session, repeats: int, before) -> Samples:
-    return Samples([frame_ms(session, lambda i=i: before(i)) for i in range(repeats)])
+def frames(session: Session, repeats: int, before) -> FrameTimes:
+    times = FrameTimes()
+    for i in range(repeats):
+        frame_ms(session, times, lambda i=i: before(i))
+    return times
 
 
 def node_times(session: Session, repeats: int) -> dict[str, Samples]:
@@ -135,6 +169,9 @@ def main() -> None:
     totals = Table("Whole pipeline, patches/mre.yaml: frame time (ms), wall clock to glFinish, no read-back",
                    ["size", "all dirty median", "all dirty min", "all dirty max", "camera only median",
                     "camera only min", "camera only max", "camera / all"])
+    split = Table("Whole pipeline, patches/mre.yaml: GPU time (one timer query over the frame) and CPU issue "
+                  "time (wall until the scheduler returns; process CPU time beside it), medians (ms)",
+                  ["size", "frame", "wall to glFinish", "GPU", "CPU issue", "process CPU", "goal (GPU)"])
     per_node_tables, dirty, memory = [], [], Table(
         "Memory: peak pooled texture bytes against the minimal live set, per pool policy",
         ["size", "policy", "peak pooled MB", "minimal live MB", "ratio", "all-dirty frame ms",
@@ -150,6 +187,10 @@ def main() -> None:
         camera = frames(session, reps, lambda i: session.set(cam[0], cam[1](i)))
         totals.add(f"{w}x{h}", all_dirty.median, all_dirty.min, all_dirty.max, camera.median, camera.min, camera.max,
                    camera.median / all_dirty.median)
+        goal = {(1920, 1080): "< 2 ms", (3840, 2160): "< 6 ms"}.get((w, h), "-")
+        for name, t in (("all dirty", all_dirty), ("camera only", camera)):
+            split.add(f"{w}x{h}", name, t.wall.median, t.gpu.median if t.gpu.values else "n/a (no timer queries)",
+                      t.issue.median, t.cpu.median, goal)
         per = node_times(session, reps)
         t = Table(f"Per node at {w}x{h}, every node dirty, timing: {session.gpu.timer_kind} (median of {reps})",
                   ["node", "type", "median ms", "min ms", "max ms", "share of the sum"])
@@ -191,7 +232,8 @@ def main() -> None:
                         "format (OpenGL textures of other sizes or formats cannot share memory); lean frees them "
                         "when the last frame asked for that shape no more")
     session.close()
-    write_report(f"pipeline-{machine_tag(info)}", [totals, *per_node_tables, *dirty, memory, fill_front], info,
+    split.notes.append("goal for the camera-only frame's CPU issue on the GPU machine: < 2 ms")
+    write_report(f"pipeline-{machine_tag(info)}", [totals, split, *per_node_tables, *dirty, memory, fill_front], info,
                  args.out)
 
 
