@@ -79,29 +79,6 @@ class VisibilityBuffer:
     draws: list[Draw]
 
 
-class UniformDelta:
-    """Uniforms not yet set on a program during this evaluation: GL programs keep their uniform
-    values, so per-object dispatches of one program only send what changed (Python's share of a
-    frame is most of it on a fast GPU)."""
-
-    def __init__(self) -> None:
-        self.last: dict[int, dict[str, Any]] = {}
-
-    def __call__(self, program_serial: int, uniforms: Mapping[str, Any]) -> dict[str, Any]:
-        last = self.last.setdefault(program_serial, {})
-        changed = {}
-        for name, value in uniforms.items():
-            prev = last.get(name, _UNSET)
-            if prev is value or (not isinstance(value, np.ndarray) and not isinstance(prev, np.ndarray)
-                                 and prev is not _UNSET and prev == value):
-                continue
-            changed[name] = last[name] = value
-        return changed
-
-
-_UNSET = object()
-
-
 RASTER_STAGES = ("visbuffer_clear.glsl", "visbuffer_setup.glsl", "visbuffer_scan.glsl", "visbuffer_tiles.glsl",
                  "visbuffer_classify.glsl", "visbuffer_objects.glsl")
 MODE_STAGES = ("visbuffer_setup.glsl", "visbuffer_tiles.glsl")  # compiled per visibility path
@@ -162,8 +139,6 @@ def rasterise(ctx: "EvalContext", draws: list[Draw], size: tuple[int, int], view
     common = {"tV": view, "tP": projection, "mre_size": (w, h), "mre_big_capacity": BIG_CAPACITY,
               "mre_guard": guard}
     passes = (0, 1) if mode == "two_pass" else (0,)
-    delta = UniformDelta()
-    setup = ctx.compute_program("visbuffer_setup.glsl", defines).serial
     for vis_pass in passes:
         for draw in draws:
             if draw.ids == 0:
@@ -171,7 +146,7 @@ def rasterise(ctx: "EvalContext", draws: list[Draw], size: tuple[int, int], view
             uniforms = dict(common, mre_triangles=draw.triangles, mre_instance_count=draw.obj.count,
                             mre_id_base=draw.base, mre_cull=CULL[draw.cull], mre_vis_pass=vis_pass)
             ctx.compute("visbuffer_setup.glsl", groups_for(draw.ids, 64), defines=defines,
-                        uniforms=delta(setup, uniforms),
+                        uniforms=uniforms,
                         buffers={0: b["vis"], 1: b["state"], 2: b["big"], 4: draw.obj.mesh.vbo,
                                  5: draw.obj.mesh.ibo, 6: draw.instances, 9: b["overflow"]})
         if vis_pass == 0:
@@ -219,7 +194,6 @@ def resolve(ctx: "EvalContext", vis: VisibilityBuffer, images: Mapping[int, "Tex
         if fill == 0:
             ctx.compute("visbuffer_objects.glsl", (1,), buffers={7: objects}, uniforms={"mre_object_count": n})
     bound = {binding: (texture, "write") for binding, texture in images.items()}
-    delta = UniformDelta()
     for index, draw in enumerate(draws):
         material = material_for(draw.obj)
         program = ctx.compute_program(material.shader, material.defines)
@@ -230,7 +204,7 @@ def resolve(ctx: "EvalContext", vis: VisibilityBuffer, images: Mapping[int, "Tex
         ctx.compute(material.shader, Indirect(objects, 4 * (OBJECT_WORDS * index + 4)), defines=material.defines,
                     buffers={0: vis.vis, 4: draw.obj.mesh.vbo, 5: draw.obj.mesh.ibo, 6: draw.instances,
                              7: objects, 8: object_tiles},
-                    images=bound, inputs=inputs, uniforms=delta(program.serial, uniforms))
+                    images=bound, inputs=inputs, uniforms=uniforms)
 
 
 def read_visibility(vis: VisibilityBuffer) -> tuple[np.ndarray, np.ndarray]:
