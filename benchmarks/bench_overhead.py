@@ -18,7 +18,7 @@ from pathlib import Path
 
 import numpy as np
 
-from mre_graph.benchmark import Samples, Table, machine_info, machine_tag, write_report
+from mre_graph.benchmark import Samples, Table, machine_info, machine_tag, peak_bandwidth, write_report
 from mre_graph.context import EvalContext
 from mre_graph.resources import resource_dir
 from mre_graph.session import Session
@@ -94,34 +94,89 @@ def cpu_times(session: Session, repeats: int) -> tuple[float, float]:
     return engine, plain
 
 
-def copy_bandwidth(gpu, pass_mode: str, repeats: int) -> float:
-    """Bytes per millisecond of a plain copy pass over a 4096x4096 RGBA16F texture."""
+COPY_SHADER = """#version 430
+layout(local_size_x = 256) in;
+layout(std430, binding = 0) readonly buffer Src { uvec4 src[]; };
+layout(std430, binding = 1) writeonly buffer Dst { uvec4 dst[]; };
+void main() { uint i = gl_GlobalInvocationID.x + gl_GlobalInvocationID.y * 65535u * 256u; dst[i] = src[i]; }
+"""
+
+
+def copy_bandwidths(gpu, pass_mode: str, repeats: int) -> dict[str, float]:
+    """Bytes per millisecond (read + written) of the best copies we can write on this device:
+    the engine's own copy pass (4096x4096 RGBA16F, 128 MiB moved) and a compute copy of a storage
+    buffer with 16-byte loads, several times larger than any GPU's last-level cache."""
     ctx = EvalContext.standalone(gpu, pass_mode, shader_path=[HERE / "shaders"])
+    out = {}
     try:
         src = ctx.upload(np.random.default_rng(0).random((4096, 4096, 4), np.float32), "rgba16f")
         dst = ctx.texture(src.size, "rgba16f")
         t = gpu_ms(gpu, lambda: ctx.run_pass("gather16.glsl", dst, inputs={"src": src}, defines={"TAPS": 1}),
                    repeats)
-        return 2 * src.nbytes / t.median
+        out[f"copy pass ({pass_mode}, RGBA16F 4096x4096)"] = 2 * src.nbytes / t.median
     finally:
         ctx.close()
+    if gpu.version_code >= 430:
+        size = (32 if gpu.software else 512) * 2 ** 20
+        a, b = gpu.ctx.buffer(reserve=size), gpu.ctx.buffer(reserve=size)
+        program = gpu.ctx.compute_shader(COPY_SHADER)
+        groups = size // 16 // 256
+        x, y = min(groups, 65535), -(-groups // 65535)
+
+        def copy():
+            a.bind_to_storage_buffer(0)
+            b.bind_to_storage_buffer(1)
+            program.run(x, y)
+        try:
+            t = gpu_ms(gpu, copy, repeats)
+            out[f"compute copy of a {size >> 20} MiB storage buffer, 16-byte loads"] = 2 * size / t.median
+        finally:
+            for obj in (a, b, program):
+                obj.release()
+    return out
 
 
-def per_pass(session: Session, rec: Recording, repeats: int, bandwidth: float) -> Table:
+def per_pass(session: Session, rec: Recording, repeats: int, copies: dict[str, float],
+             draw_floors: dict[str, float]) -> Table:
+    """Each node's replayed GL work against its floor: passes against the bytes they move over the
+    best copy measured in this run (and over the datasheet's peak bandwidth, where known), draw
+    nodes against the same draws with a trivial program. A time below the floor means the floor's
+    model does not hold (a working set that stays in the cache, or a model that counts too many
+    bytes): it is flagged, never counted as a goal met."""
     gpu = session.gpu
+    best_name, best = max(copies.items(), key=lambda kv: kv[1])
+    peak = peak_bandwidth(gpu.renderer)
     table = Table("Each node's GL work replayed alone against its floor",
-                  ["node", "type", "passes", "draws", "ms (median)", "MB moved", "floor ms", "x floor"])
+                  ["node", "type", "passes", "draws", "ms (median)", "MB moved", "floor", "floor ms", "x floor",
+                   "x peak bandwidth", "model"])
     for nid in rec.nodes():
         ops = [op for op in rec.ops if op.node == nid]
         t = gpu_ms(gpu, lambda n=nid: rec.replay(n), repeats)
         read, written = rec.bytes(nid)
-        floor = (read + written) / bandwidth
-        table.add(nid, session.graph.nodes[nid].cls.type_name, sum(o.kind == "pass" for o in ops),
-                  sum(o.kind == "draw" for o in ops), t.median, (read + written) / 2 ** 20, floor,
-                  t.median / floor if floor > 0 else float("nan"))
-    table.notes.append(f"copy bandwidth measured in this run: {bandwidth * 1e3 / 2 ** 30:.1f} GiB/s (a plain copy "
-                       "pass, bytes read + written); bytes moved: every texture a pass samples read once, every "
-                       "target written once (the fewest bytes the pass could move)")
+        moved = read + written
+        draws = sum(o.kind == "draw" for o in ops)
+        at_peak = moved / peak if peak else float("nan")
+        if draws and nid in draw_floors:
+            kind, floor = "same draws, trivial program", draw_floors[nid]
+        else:
+            kind, floor = "bytes / best copy", moved / best
+        ratio = t.median / floor if floor > 0 else float("nan")
+        if peak and moved and not draws and t.median < at_peak:
+            model = "broken: faster than the peak bandwidth allows (bytes over-counted)"
+        elif ratio < 1.0:
+            model = ("below its floor: the working set stays in the cache, the DRAM model does not hold"
+                     if not draws else "below its floor: check the trivial draws")
+        else:
+            model = "ok"
+        table.add(nid, session.graph.nodes[nid].cls.type_name, sum(o.kind == "pass" for o in ops), draws, t.median,
+                  moved / 2 ** 20, kind, floor, ratio, t.median / at_peak if peak and moved else float("nan"), model)
+    table.notes.append("copies measured in this run (bytes read + written): " + "; ".join(
+        f"{name}: {bw * 1e3 / 2 ** 30:.1f} GiB/s" for name, bw in copies.items()) + f"; the floor uses the best, {best_name}")
+    table.notes.append(f"peak DRAM bandwidth (datasheet): {peak * 1e3 / 2 ** 30:.0f} GiB/s" if peak else
+                       "peak DRAM bandwidth: not known for this device (no datasheet figure)")
+    table.notes.append("bytes moved: every texture a pass samples read once, every target written once (the fewest "
+                       "bytes the pass could move); draw nodes' floor is the same meshes drawn into the same targets "
+                       "by a trivial program (the next table)")
     return table
 
 
@@ -210,7 +265,7 @@ def main() -> None:
                     ["size", "engine ms", "engine min", "plain moderngl ms", "plain min", "engine / plain",
                      "engine CPU ms", "plain CPU ms", "max |diff|"])
     tables = []
-    bandwidth = copy_bandwidth(session.gpu, session.pass_mode, args.repeats)
+    copies = copy_bandwidths(session.gpu, session.pass_mode, args.repeats)
     for w, h in sizes:
         session.size = (w, h)
         session.render("image")
@@ -220,10 +275,11 @@ def main() -> None:
                     engine_cpu, floor_cpu, diff)
         rec = record(session)
         try:
-            t = per_pass(session, rec, args.repeats, bandwidth)
-            t.title += f" ({w}x{h})"
             d = draws_against_trivial(session, rec, args.repeats)
             d.title += f" ({w}x{h})"
+            t = per_pass(session, rec, args.repeats, copies,
+                         {row["node"]: row["trivial program ms"] for row in d.rows_as_dicts()})
+            t.title += f" ({w}x{h})"
             tables += [t, d]
         finally:
             rec.release()

@@ -12,9 +12,12 @@ from __future__ import annotations
 import argparse
 import json
 import re
+import subprocess
 from pathlib import Path
 
 HERE = Path(__file__).parent
+ROOT = HERE.parent
+ENGINE = ["mre_graph", "nodes", "shaders", "patches"]  # what every benchmark measures, besides its script
 
 SECTIONS = [  # (title, result-name prefixes, what the section answers)
     ("1. Whole pipeline", ["pipeline"], "patches/mre.yaml at three sizes, per node and in total, with every node "
@@ -54,8 +57,40 @@ def load(results: Path) -> list[dict]:
             continue
         if isinstance(data, dict) and "tables" in data and "machine" in data:
             data["file"] = path.name
+            data["stale"] = staleness(data)
             found.append(data)
     return found
+
+
+def measured_files(result: dict) -> list[str]:
+    """The files a result measures: its script (from the recorded command) and the engine."""
+    command = str(result["machine"].get("command", ""))
+    script = next((w for w in command.split() if w.endswith(".py")), None)
+    return [*([script] if script else []), *ENGINE, "pyproject.toml"]
+
+
+def staleness(result: dict) -> str | None:
+    """Why a result no longer describes the code (None: it does): no commit recorded, a commit
+    this checkout does not know, or a change since that commit to a file it measures (local
+    uncommitted changes included)."""
+    commit = str(result["machine"].get("commit", "")).removesuffix("+dirty")
+    if not commit or commit == "unknown":
+        return "no commit recorded"
+    if str(result["machine"].get("commit", "")).endswith("+dirty"):
+        return f"taken with uncommitted changes on {commit}"
+    try:
+        known = subprocess.run(["git", "cat-file", "-e", f"{commit}^{{commit}}"], cwd=ROOT, capture_output=True,
+                               timeout=10).returncode == 0
+        if not known:
+            return f"commit {commit} is not in this checkout"
+        changed = subprocess.run(["git", "diff", "--name-only", commit, "--", *measured_files(result)], cwd=ROOT,
+                                 capture_output=True, text=True, timeout=30).stdout.split()
+    except (OSError, subprocess.SubprocessError):
+        return None  # no git here: staleness cannot be told
+    if changed:
+        shown = ", ".join(changed[:4]) + (f" and {len(changed) - 4} more" if len(changed) > 4 else "")
+        return f"changed since {commit}: {shown}"
+    return None
 
 
 def cell(v) -> str:
@@ -80,8 +115,11 @@ def heading(result: dict) -> str:
              m.get("date", "?")]
     if "pass_mode" in m:
         parts.append(f"passes as {m['pass_mode']}")
+    if m.get("commit"):
+        parts.append(f"commit {m['commit']}")
     command = f" — `{m['command']}`" if "command" in m else ""
-    return f"*{' · '.join(parts)}*{command} ({result['file']})\n"
+    stale = f"\n\n**Stale** ({result['stale']}): not counted in the goals; rerun it.\n" if result.get("stale") else ""
+    return f"*{' · '.join(parts)}*{command} ({result['file']})\n{stale}"
 
 
 def section(title: str, prefixes: list[str], results: list[dict]) -> str:
@@ -106,12 +144,16 @@ def rows(results: list[dict], name_prefix: str, title_word: str) -> list[tuple[d
     size its table's title names, as ``"size"``."""
     out = []
     for r in results:
-        if r["name"].startswith(name_prefix):
+        if r["name"].startswith(name_prefix) and not r.get("stale"):
             for t in r["tables"]:
                 if title_word in t["title"]:
                     size = re.search(r"\b(\d+x\d+)\b", t["title"])
                     out += [(r["machine"], {"size": size.group(1) if size else "?", **row}) for row in t["rows"]]
     return out
+
+
+def is_gpu(m: dict) -> bool:
+    return "llvmpipe" not in str(m.get("gl_renderer", ""))
 
 
 def machine_name(m: dict) -> str:
@@ -127,31 +169,52 @@ def goals(results: list[dict]) -> str:
         ok = value >= limit if higher_is_better else value <= limit
         return "met" if ok else f"missed by {abs(value / limit - 1) * 100:.0f} %"
     for m, row in rows(results, "overhead", "Framework overhead"):
-        gpu = "llvmpipe" not in str(m.get("gl_renderer", ""))
+        gpu = is_gpu(m)
         limit = 1.05 if gpu else 1.10
-        if row.get("size") == "1920x1080" or not gpu:
-            why = verdict(row["engine / plain"], limit)
-            cpu, plain_cpu = row.get("engine CPU ms"), row.get("plain CPU ms")
-            if why != "met" and gpu and cpu and plain_cpu and cpu > 1.5 * plain_cpu and cpu > 0.8 * row["engine ms"]:
-                why += (f": the engine takes {cpu:.3g} ms of CPU to issue the frame against the replay's "
-                        f"{plain_cpu:.3g} ms, so issuing, not the GPU, bounds it")
-            lines.append(f"| framework overhead at {row['size']} <= {limit:.2f}x plain moderngl | {machine_name(m)} | "
-                         f"{row['engine / plain']:.3f}x | {why} |")
+        why = verdict(row["engine / plain"], limit)
+        cpu, plain_cpu = row.get("engine CPU ms"), row.get("plain CPU ms")
+        if why != "met" and gpu and cpu and plain_cpu and cpu > 1.5 * plain_cpu and cpu > 0.8 * row["engine ms"]:
+            why += (f": the engine takes {cpu:.3g} ms of CPU to issue the frame against the replay's "
+                    f"{plain_cpu:.3g} ms, so issuing, not the GPU, bounds it")
+        lines.append(f"| framework overhead at {row['size']} <= {limit:.2f}x plain moderngl | {machine_name(m)} | "
+                     f"{row['engine / plain']:.3f}x | {why} |")
+    for m, row in rows(results, "pipeline", "GPU time"):
+        if not is_gpu(m):
+            continue
+        limit = {"1920x1080": 2.0, "3840x2160": 6.0}.get(row["size"])
+        if row["frame"] == "all dirty" and limit and isinstance(row["GPU"], float):
+            lines.append(f"| patches/mre.yaml, every node dirty, GPU time < {limit:g} ms at {row['size']} | "
+                         f"{machine_name(m)} | {row['GPU']:.3g} ms (CPU issue {row['CPU issue']:.3g} ms) | "
+                         f"{verdict(row['GPU'], limit)} |")
+        if row["frame"] == "camera only" and row["size"] == "1920x1080":
+            lines.append(f"| a camera-only frame of patches/mre.yaml issued in < 2 ms of CPU (1080p) | "
+                         f"{machine_name(m)} | {row['CPU issue']:.3g} ms (process CPU {row['process CPU']:.3g} ms) | "
+                         f"{verdict(row['CPU issue'], 2.0)} |")
     for m, row in rows(results, "pipeline", "Memory"):
         if row.get("policy") in ("reuse", "lean"):
             lines.append(f"| peak pooled <= 1.25x minimal live set ({row['size']}, {row['policy']}) | {machine_name(m)} | "
                          f"{row['ratio']:.3f}x | {verdict(row['ratio'], 1.25)} |")
+    in_frame = {(machine_name(m), row["size"], row["type"]): row["median ms"]
+                for m, row in rows(results, "pipeline", "Per node") if is_gpu(m)}
     for m, row in rows(results, "overhead", "replayed alone"):
-        if "llvmpipe" in str(m.get("gl_renderer", "")):
+        if not is_gpu(m):
             continue
         limit = {"Fog": 3.0, "DoF": 3.0, "Glare": 3.0, "ToneMap": 2.0}.get(row["type"])
+        model = row.get("model", "ok")
         if limit and row["x floor"] == row["x floor"]:
-            lines.append(f"| {row['type']} within {limit:g}x of its bandwidth floor ({row['size']}) | {machine_name(m)} | "
-                         f"{row['x floor']:.2f}x ({row['ms (median)']:.3g} ms) | {verdict(row['x floor'], limit)} |")
+            judged = verdict(row["x floor"], limit) if model == "ok" else f"not counted: the floor's model is {model}"
+            lines.append(f"| {row['type']} within {limit:g}x of its floor ({row['size']}) | {machine_name(m)} | "
+                         f"{row['x floor']:.2f}x ({row['ms (median)']:.3g} ms) | {judged} |")
         absolute = {"DoF": 0.5, "Glare": 0.3, "FXAA": 0.1}.get(row["type"])
         if absolute and row["size"] == "1920x1080":
-            lines.append(f"| {row['type']} <= {absolute} ms at 1080p | {machine_name(m)} | {row['ms (median)']:.3g} ms | "
-                         f"{verdict(row['ms (median)'], absolute)} |")
+            frame_ms = in_frame.get((machine_name(m), row["size"], row["type"]))
+            if frame_ms is None:
+                lines.append(f"| {row['type']} <= {absolute} ms at 1080p | {machine_name(m)} | no in-frame figure "
+                             f"(replayed alone: {row['ms (median)']:.3g} ms) | not judged |")
+            else:
+                lines.append(f"| {row['type']} <= {absolute} ms at 1080p, in the frame | {machine_name(m)} | "
+                             f"{frame_ms:.3g} ms in the frame (replayed alone: {row['ms (median)']:.3g} ms) | "
+                             f"{verdict(frame_ms, absolute)} |")
     shading = {(machine_name(m), row["size"]): row["own / trivial"]
                for m, row in rows(results, "overhead", "Draws") if row["node"] == "front"}
     for m, row in rows(results, "fill-front", "Front pass"):

@@ -71,6 +71,22 @@ def _relative(arg: str) -> str:
     return arg
 
 
+# Peak DRAM bandwidth of known GPUs (vendors' datasheets), GB/s; matched in the GL renderer string
+# in this order (the first match wins: "H100 PCIe" before "H100").
+PEAK_BANDWIDTH_GBPS = (("h200", 4800.0), ("h100 pcie", 2000.0), ("h100 nvl", 3900.0), ("h100", 3350.0),
+                       ("a100-sxm4-80gb", 2039.0), ("a100 80gb", 1935.0), ("a100", 1555.0), ("l40s", 864.0),
+                       ("l40", 864.0), ("l4", 300.0))
+
+
+def peak_bandwidth(renderer: str) -> float | None:
+    """The device's peak DRAM bandwidth in bytes per millisecond, where its datasheet is known."""
+    name = renderer.lower()
+    for key, gbps in PEAK_BANDWIDTH_GBPS:
+        if key in name:
+            return gbps * 1e6
+    return None
+
+
 def machine_tag(info: dict[str, Any]) -> str:
     """A short file-name tag for the machine: 'llvmpipe', 'nvidia-h100', ..."""
     renderer = str(info.get("gl_renderer", "")).lower()
@@ -155,9 +171,11 @@ class Table:
         lines += [""] + [f"- {n}" for n in self.notes]
         return "\n".join(lines).rstrip() + "\n"
 
+    def rows_as_dicts(self) -> list[dict[str, Any]]:
+        return [dict(zip(self.columns, r)) for r in self.rows]
+
     def to_dict(self) -> dict[str, Any]:
-        return {"title": self.title, "columns": list(self.columns),
-                "rows": [dict(zip(self.columns, r)) for r in self.rows], "notes": self.notes}
+        return {"title": self.title, "columns": list(self.columns), "rows": self.rows_as_dicts(), "notes": self.notes}
 
 
 def _cell(v: Any) -> str:
