@@ -1,0 +1,144 @@
+"""The benchmark report's trust rules: provenance and staleness, floors, the peak-bandwidth table,
+and the issuing shortcuts the frame relies on (uniforms sent once, one stat a file a frame)."""
+from __future__ import annotations
+
+import importlib.util
+import subprocess
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from mre_graph import benchmark
+from mre_graph.cache import FrameStamps
+from mre_graph.gl.gpu import set_uniforms
+
+ROOT = Path(__file__).resolve().parent.parent
+
+
+def _report():
+    spec = importlib.util.spec_from_file_location("mre_bench_report", ROOT / "benchmarks" / "report.py")
+    module = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(module)
+    return module
+
+
+def _git(*args: str) -> str:
+    return subprocess.run(["git", *args], cwd=ROOT, capture_output=True, text=True).stdout.strip()
+
+
+needs_git = pytest.mark.skipif(not (ROOT / ".git").exists() or not _git("rev-parse", "HEAD"),
+                               reason="staleness is told from git history: not a git checkout")
+
+
+def _result(commit: str | None, command: str = "python benchmarks/bench_fog.py") -> dict:
+    machine = {"command": command, "gl_renderer": "NVIDIA H100 80GB HBM3/PCIe/SSE2"}
+    if commit is not None:
+        machine["commit"] = commit
+    return {"name": "fog-gpu-h100", "machine": machine, "tables": []}
+
+
+def test_a_result_without_a_commit_is_stale():
+    assert _report().staleness(_result(None)) == "no commit recorded"
+    assert _report().staleness(_result("unknown")) == "no commit recorded"
+
+
+def test_a_result_with_uncommitted_changes_is_stale():
+    assert "uncommitted" in _report().staleness(_result("abc123+dirty"))
+
+
+@needs_git
+def test_an_unknown_commit_is_stale():
+    assert "not in this checkout" in _report().staleness(_result("0" * 12))
+
+
+@needs_git
+def test_staleness_follows_the_files_a_result_measures():
+    report = _report()
+    head = _git("rev-parse", "--short=12", "HEAD")
+    clean = not _git("status", "--porcelain", "--untracked-files=no", "--", *report.ENGINE, "benchmarks")
+    if clean:
+        assert report.staleness(_result(head)) is None
+    root = _git("rev-list", "--max-parents=0", "HEAD").splitlines()[0]
+    reason = report.staleness(_result(root))
+    assert reason is not None and reason.startswith("changed since")
+
+
+def test_stale_results_count_in_no_goal():
+    report = _report()
+    row = {"size": "1920x1080", "engine ms": 3.0, "engine min": 2.9, "plain moderngl ms": 2.0, "plain min": 1.9,
+           "engine / plain": 1.5, "engine CPU ms": 1.0, "plain CPU ms": 1.0, "max |diff|": 0.0}
+    table = {"title": "Framework overhead: x", "columns": list(row), "rows": [row]}
+    fresh = {"name": "overhead-gpu-h100", "machine": _result("x")["machine"], "tables": [table], "stale": None}
+    stale = dict(fresh, stale="no commit recorded")
+    assert "framework overhead" in report.goals([fresh])
+    assert "framework overhead" not in report.goals([stale])
+
+
+def test_a_pass_below_its_floor_is_not_a_goal_met():
+    report = _report()
+    row = {"size": "3840x2160", "node": "fog", "type": "Fog", "ms (median)": 0.1, "x floor": 0.54,
+           "model": "below its floor: the working set stays in the cache, the DRAM model does not hold"}
+    table = {"title": "Each node's GL work replayed alone against its floor (3840x2160)", "columns": list(row),
+             "rows": [row]}
+    text = report.goals([{"name": "overhead-gpu-h100", "machine": _result("x")["machine"], "tables": [table],
+                          "stale": None}])
+    line = next(line for line in text.splitlines() if "Fog within" in line)
+    assert "not counted" in line and "| met |" not in line
+
+
+def test_absolute_pass_goals_use_the_in_frame_figure():
+    report = _report()
+    machine = _result("x")["machine"]
+    replay = {"size": "1920x1080", "node": "fxaa", "type": "FXAA", "ms (median)": 0.058, "x floor": 2.0, "model": "ok"}
+    frame = {"node": "fxaa", "type": "FXAA", "median ms": 0.095}
+    results = [{"name": "overhead-gpu-h100", "machine": machine, "stale": None, "tables": [
+                   {"title": "Each node's GL work replayed alone against its floor (1920x1080)",
+                    "columns": list(replay), "rows": [replay]}]},
+               {"name": "pipeline-gpu-h100", "machine": machine, "stale": None, "tables": [
+                   {"title": "Per node at 1920x1080, every node dirty", "columns": list(frame), "rows": [frame]}]}]
+    line = next(line for line in report.goals(results).splitlines() if "FXAA <= 0.1" in line)
+    assert "0.095 ms in the frame" in line and "replayed alone: 0.058" in line and line.endswith("met |")
+
+
+def test_peak_bandwidth_of_known_gpus():
+    assert benchmark.peak_bandwidth("NVIDIA H100 80GB HBM3/PCIe/SSE2") == pytest.approx(3350e6)
+    assert benchmark.peak_bandwidth("NVIDIA H100 PCIe/PCIe/SSE2") == pytest.approx(2000e6)
+    assert benchmark.peak_bandwidth("NVIDIA H200/PCIe/SSE2") == pytest.approx(4800e6)
+    assert benchmark.peak_bandwidth("llvmpipe (LLVM 15.0.6, 256 bits)") is None
+
+
+def test_results_record_their_commit(monkeypatch):
+    monkeypatch.setenv("MRE_COMMIT", "feedc0ffee12")
+    assert benchmark.machine_info()["commit"] == "feedc0ffee12"
+
+
+def test_frame_stamps_stat_each_file_once_until_cleared(tmp_path):
+    path = tmp_path / "a.glsl"
+    path.write_text("x")
+    stamps = FrameStamps()
+    first = stamps[path]
+    path.write_text("longer")
+    assert stamps[path] == first  # within a frame: the stamp taken first
+    stamps.clear()
+    assert stamps[path] != first
+
+
+def test_uniforms_equal_to_the_last_sent_are_not_sent(gpu):
+    from mre_graph.gl.gpu import Program
+
+    gl = gpu.ctx.program(vertex_shader="#version 330\nuniform vec2 a; uniform mat4 m; uniform int k;\n"
+                                       "void main() { gl_Position = m * vec4(a, float(k), 1.0); }",
+                         fragment_shader="#version 330\nout vec4 c; void main() { c = vec4(1.0); }")
+    program = Program(gl, (), frozenset({"a", "m", "k"}), 0)
+    m = np.arange(16, dtype=np.float64).reshape(4, 4)
+    set_uniforms(program, {"a": (1.0, 2.0), "m": m, "k": True})
+    assert gl["a"].value == (1.0, 2.0) and gl["k"].value == 1
+    assert np.allclose(np.frombuffer(gl["m"].read(), np.float32), m.T.ravel())
+    gl["a"].value = (9.0, 9.0)  # behind the cache's back: an equal value is then not sent again
+    set_uniforms(program, {"a": (1.0, 2.0)})
+    assert gl["a"].value == (9.0, 9.0)
+    set_uniforms(program, {"a": [3.0, 4.0], "m": m * 2, "k": 0})
+    assert gl["a"].value == (3.0, 4.0) and gl["k"].value == 0
+    assert np.allclose(np.frombuffer(gl["m"].read(), np.float32), (m * 2).T.ravel())
+    gl.release()
