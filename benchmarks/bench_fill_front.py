@@ -30,7 +30,7 @@ from pathlib import Path
 
 import numpy as np
 
-from mre_graph.benchmark import Samples, Table, machine_info, machine_tag, measure, write_report
+from mre_graph.benchmark import Samples, Table, machine_info, machine_tag, measure_gpu, write_report
 from mre_graph.render.geometry import uv_sphere
 from mre_graph.session import Session
 
@@ -134,15 +134,7 @@ def plain_mrt(gpu, mesh_file: Path, w: int, h: int, repeats: int) -> Samples:
         ctx.enable(moderngl.DEPTH_TEST | moderngl.CULL_FACE)
         vao.render()
         ctx.disable(moderngl.DEPTH_TEST | moderngl.CULL_FACE)
-    if gpu.timer_kind == "gpu-query":
-        query = ctx.query(time=True)
-
-        def timed():
-            with query:
-                draw()
-        samples = measure(timed, repeats=repeats, warmup=3, sync=ctx.finish, timer=lambda: query.elapsed / 1e6)
-    else:
-        samples = measure(draw, repeats=repeats, warmup=3, sync=ctx.finish)
+    samples = measure_gpu(gpu, draw, repeats=repeats, warmup=3)
     for obj in (vao, prog, vbo, ibo, fbo, depth, *targets):
         obj.release()
     return samples

@@ -39,7 +39,7 @@ from glare_reference import bright  # noqa: E402
 from plain_moderngl import PlainPass, texture  # noqa: E402
 
 from mre_graph.context import EvalContext  # noqa: E402
-from mre_graph.benchmark import Samples, Table, machine_info, machine_tag, measure, plot_tradeoff, write_report  # noqa: E402,E501
+from mre_graph.benchmark import Samples, Table, machine_info, machine_tag, measure_gpu, plot_tradeoff, write_report  # noqa: E402,E501
 from mre_graph.imageio import write_exr  # noqa: E402
 from mre_graph.resources import resource_dir  # noqa: E402
 from mre_graph.session import Session, open_patch  # noqa: E402
@@ -192,15 +192,8 @@ def plan_cost(size: tuple[int, int], config: dict) -> tuple[int, float]:
 
 
 def timed(gpu, fn, repeats: int) -> Samples:
-    """Time fn like the scheduler times nodes: timer queries on GPUs, wall clock after finish elsewhere."""
-    if gpu.timer_kind == "gpu-query":
-        query = gpu.ctx.query(time=True)
-
-        def run():
-            with query:
-                fn()
-        return measure(run, repeats=repeats, warmup=2, sync=gpu.finish, timer=lambda: query.elapsed / 1e6)
-    return measure(fn, repeats=repeats, warmup=2, sync=gpu.finish)
+    """Time fn like the scheduler times nodes (the harness's measure_gpu)."""
+    return measure_gpu(gpu, fn, repeats=repeats, warmup=2)
 
 
 def against_floor(session: Session, image: np.ndarray, repeats: int) -> tuple[Samples, Samples]:

@@ -18,7 +18,8 @@ from pathlib import Path
 
 import numpy as np
 
-from mre_graph.benchmark import Samples, Table, machine_info, machine_tag, peak_bandwidth, write_report
+from mre_graph.benchmark import (Samples, Table, machine_info, machine_tag, measure, measure_gpu, peak_bandwidth,
+                                 write_report)
 from mre_graph.context import EvalContext
 from mre_graph.resources import resource_dir
 from mre_graph.session import Session
@@ -28,29 +29,15 @@ HERE = Path(__file__).parent
 PATCH = resource_dir("patches") / "mre.yaml"
 
 
-def wall(gpu, fn) -> float:
-    gpu.finish()
-    t0 = time.perf_counter()
-    fn()
-    gpu.finish()
-    return (time.perf_counter() - t0) * 1e3
-
-
 def gpu_ms(gpu, fn, repeats: int) -> Samples:
-    """GPU time of ``fn``: timer queries on GPUs, wall clock after glFinish on llvmpipe."""
-    out = Samples()
-    query = gpu.ctx.query(time=True) if gpu.timer_kind == "gpu-query" else None
-    for i in range(repeats + 1):
-        if query is not None:
-            gpu.finish()
-            with query:
-                fn()
-            ms = query.elapsed / 1e6
-        else:
-            ms = wall(gpu, fn)
-        if i:
-            out.values.append(ms)
-    return out
+    """GPU time of ``fn`` (the harness's measure_gpu: timer queries on GPUs, wall clock after
+    glFinish on llvmpipe), one warm-up run."""
+    return measure_gpu(gpu, fn, repeats=repeats, warmup=1)
+
+
+def wall_ms(gpu, fn, repeats: int) -> list[float]:
+    """Wall clock of ``fn`` from glFinish to glFinish (a frame's time as a user waits for it)."""
+    return measure(fn, repeats=repeats, warmup=0, sync=gpu.finish).values
 
 
 def engine_frame(session: Session) -> None:
@@ -64,10 +51,10 @@ def overhead(session: Session, repeats: int, blocks: int) -> tuple[Samples, Samp
     engine, floor = Samples(), Samples()
     diff = 0.0
     for _ in range(blocks):
-        engine.values += [wall(session.gpu, lambda: engine_frame(session)) for _ in range(repeats)]
+        engine.values += wall_ms(session.gpu, lambda: engine_frame(session), repeats)
         expected = session.render("image", frame=0)
         rec = record(session)
-        floor.values += [wall(session.gpu, rec.replay) for _ in range(repeats)]
+        floor.values += wall_ms(session.gpu, rec.replay, repeats)
         final = session.value("fxaa.output")[0]
         diff = max(diff, float(np.abs(final.read() - expected).max()))
         rec.release()

@@ -12,7 +12,7 @@ from pathlib import Path
 
 import numpy as np
 
-from mre_graph.benchmark import Table, machine_info, machine_tag, measure, write_report
+from mre_graph.benchmark import Table, machine_info, machine_tag, measure_gpu, write_report
 from mre_graph.context import EvalContext
 from mre_graph.gl.context import choose_pass_mode
 from mre_graph.gl.gpu import GPU
@@ -29,7 +29,6 @@ def main() -> None:
     gpu = GPU()
     sizes = [tuple(int(v) for v in s.split("x")) for s in args.sizes.split(",")]
     modes = ["fragment", "compute"] if gpu.version_code >= 430 else ["fragment"]
-    use_queries = gpu.timer_kind == "gpu-query"
     table = Table(f"Full-screen pass, rgba16f in/out, timing: {gpu.timer_kind}, median of {args.repeats}",
                   ["size", "taps", "fragment ms", "compute ms", "compute / fragment", "max |diff|"])
     rng = np.random.default_rng(0)
@@ -43,16 +42,7 @@ def main() -> None:
 
                 def run(ctx=ctx, out=out):
                     ctx.run_pass("gather16.glsl", out, inputs={"src": src}, defines={"TAPS": taps})
-                if use_queries:
-                    query = gpu.ctx.query(time=True)
-
-                    def timed(run=run, query=query):
-                        with query:
-                            run()
-                    samples = measure(timed, repeats=args.repeats, warmup=3, sync=gpu.finish,
-                                      timer=lambda query=query: query.elapsed / 1e6)
-                else:
-                    samples = measure(run, repeats=args.repeats, warmup=3, sync=gpu.finish)
+                samples = measure_gpu(gpu, run, repeats=args.repeats, warmup=3)
                 times[mode] = samples.median
                 images[mode] = out.read()
                 out.release()

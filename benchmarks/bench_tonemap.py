@@ -20,7 +20,7 @@ from pathlib import Path
 import moderngl
 import numpy as np
 
-from mre_graph.benchmark import Samples, Table, machine_info, machine_tag, measure, write_report
+from mre_graph.benchmark import Samples, Table, machine_info, machine_tag, measure_gpu, write_report
 from mre_graph.context import EvalContext
 from mre_graph.gl.passes import FULLSCREEN_VS, LOCAL_SIZE, compute_source, fragment_source
 from mre_graph.gl.sample import Sample
@@ -126,14 +126,7 @@ def plain_textures(ctx, recorded_inputs: dict) -> dict[str, moderngl.Texture]:
 
 def sampler(ctx, gpu, fn):
     """One timing of ``fn`` (ms): a timer query on GPUs, wall clock after glFinish on llvmpipe."""
-    if gpu.timer_kind == "gpu-query":
-        query = ctx.query(time=True)
-
-        def run():
-            with query:
-                fn()
-        return lambda: measure(run, repeats=1, warmup=0, sync=ctx.finish, timer=lambda: query.elapsed / 1e6).min
-    return lambda: measure(fn, repeats=1, warmup=0, sync=ctx.finish).min
+    return lambda: measure_gpu(gpu, fn, repeats=1, warmup=0).min
 
 
 def node_sampler(session: Session):

@@ -31,7 +31,7 @@ from pathlib import Path
 
 import numpy as np
 
-from mre_graph.benchmark import Samples, Table, machine_info, machine_tag, measure, write_report
+from mre_graph.benchmark import Samples, Table, machine_info, machine_tag, measure_gpu, write_report
 from mre_graph.gl.context import choose_raster
 from mre_graph.session import Session, get_gpu
 
@@ -140,15 +140,7 @@ def plain_draw(session: Session, size, repeats: int, warmup: int) -> Samples:
                 ctx.cull_face = cull
             vao.render(instances=count)
         ctx.disable(moderngl.DEPTH_TEST | moderngl.CULL_FACE)
-    if gpu.timer_kind == "gpu-query":
-        query = ctx.query(time=True)
-
-        def timed():
-            with query:
-                draw()
-        samples = measure(timed, repeats=repeats, warmup=warmup, sync=ctx.finish, timer=lambda: query.elapsed / 1e6)
-    else:
-        samples = measure(draw, repeats=repeats, warmup=warmup, sync=ctx.finish)
+    samples = measure_gpu(gpu, draw, repeats=repeats, warmup=warmup)
     for obj in (fbo, depth, *targets, *owned, prog):
         obj.release()
     return samples

@@ -150,6 +150,19 @@ def measure(fn: Callable[[], Any], repeats: int = 10, warmup: int = 2,
     return samples
 
 
+def measure_gpu(gpu: Any, fn: Callable[[], Any], repeats: int = 10, warmup: int = 2) -> Samples:
+    """GPU time of ``fn`` as the scheduler times nodes: one timer query around each run on GPUs,
+    wall clock after ``glFinish`` on software rasterisers (whose queries read ~0)."""
+    if gpu.timer_kind != "gpu-query":
+        return measure(fn, repeats=repeats, warmup=warmup, sync=gpu.finish)
+    query = gpu.ctx.query(time=True)
+
+    def run() -> None:
+        with query:
+            fn()
+    return measure(run, repeats=repeats, warmup=warmup, sync=gpu.finish, timer=lambda: query.elapsed / 1e6)
+
+
 @dataclass
 class Table:
     """A result table: named columns, rows of values; printed as Markdown."""
