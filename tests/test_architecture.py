@@ -102,9 +102,9 @@ def test_planning_lazy_inputs(no_gl):
 def test_stale_reason_is_one_decision(tmp_path):
     f = tmp_path / "f.txt"
     f.write_text("a")
-    from mre_graph.cache import file_stamp
+    from mre_graph.cache import FrameStamps, file_stamp
     fresh = dict(has_outputs=True, edited=False, time_dependent=False, lazy_changed=False, new_outputs_wanted=False,
-                 upstream_changed=False, files={f: file_stamp(f)}, stamps={})
+                 upstream_changed=False, files={f: file_stamp(f)}, stamps=FrameStamps())
     assert stale_reason(**fresh) is None
     for key, value, reason in [("has_outputs", False, "not evaluated yet"), ("edited", True, "a pin changed"),
                                ("time_dependent", True, "depends on time"),
@@ -113,7 +113,8 @@ def test_stale_reason_is_one_decision(tmp_path):
                                ("upstream_changed", True, "an input changed")]:
         assert stale_reason(**dict(fresh, **{key: value})) == reason
     f.write_text("changed")
-    assert stale_reason(**dict(fresh, stamps={})) == "a file changed"  # stamps are cached per frame
+    assert stale_reason(**fresh) is None  # stamps are taken once a frame: this frame's still holds
+    assert stale_reason(**dict(fresh, stamps=FrameStamps())) == "a file changed"  # the next frame looks again
 
 
 def test_spread_slicing():
