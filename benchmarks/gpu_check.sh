@@ -62,7 +62,7 @@ rc_tests=skipped
 if want tests; then
     workers=$(( $(nproc) < 16 ? $(nproc) : 16 ))
     # shellcheck disable=SC2086
-    timeout "${MRE_GPU_CHECK_TEST_LIMIT:-200}" python3 -m pytest -q -p no:cacheprovider -n "$workers" --tb=short -rfE \
+    timeout "${MRE_GPU_CHECK_TEST_LIMIT:-180}" python3 -m pytest -q -p no:cacheprovider -n "$workers" --tb=short -rfE \
         --junitxml="$out/junit.xml" ${MRE_GPU_CHECK_TESTS:-tests examples/plugin/tests} > "$out/pytest.txt" 2>&1
     rc_tests=$?
     tail -40 "$out/pytest.txt" >> "$log"
@@ -80,10 +80,10 @@ bench() {
     say "bench_$name: exit $rc in $(( $(date +%s) - t0 )) s"
     [ $rc -eq 0 ] || tail -15 "$out/bench_$name.log" | tee -a "$log"
 }
-bench visbuffer 110 --sizes 1920x1080 --scenes demo,100k,1m --repeats 10 --no-accuracy
-bench pipeline 80 --sizes 512x512,1920x1080,3840x2160 --repeats 10
-bench overhead 70 --sizes 512x512,1920x1080,3840x2160 --repeats 3 --blocks 2
-bench throughput 70 --frames 30 --repeats 2
+bench visbuffer 90 --sizes 1920x1080 --scenes demo,100k,1m --repeats 10 --no-accuracy
+bench pipeline 60 --sizes 512x512,1920x1080,3840x2160 --repeats 10
+bench overhead 50 --sizes 512x512,1920x1080,3840x2160 --repeats 3 --blocks 2
+bench throughput 50 --frames 24 --repeats 2
 
 # 5. Results, stamped with the commit (the harness writes it into every file).
 tar czf "$out/results.tar.gz" -C "$results" $(cd "$results" && ls -- *gpu-* 2>/dev/null) 2>> "$log"
