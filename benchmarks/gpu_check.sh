@@ -81,8 +81,8 @@ bench() {
     [ $rc -eq 0 ] || tail -15 "$out/bench_$name.log" | tee -a "$log"
 }
 bench visbuffer 90 --sizes 1920x1080 --scenes demo,100k,1m --repeats 10 --no-accuracy
-bench pipeline 60 --sizes 512x512,1920x1080,3840x2160 --repeats 10
-bench overhead 50 --sizes 512x512,1920x1080,3840x2160 --repeats 3 --blocks 2
+bench pipeline 90 --sizes 512x512,1920x1080,3840x2160 --repeats 10
+bench overhead 60 --sizes 512x512,1920x1080,3840x2160 --repeats 3 --blocks 2
 bench throughput 50 --frames 24 --repeats 2
 
 # 5. Results, stamped with the commit (the harness writes it into every file).
