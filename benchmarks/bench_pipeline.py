@@ -79,9 +79,11 @@ def frames(session: Session, repeats: int, before) -> FrameTimes:
     return times
 
 
-def node_times(session: Session, repeats: int) -> dict[str, Samples]:
+def node_times(session: Session, repeats: int) -> tuple[dict[str, Samples], dict[str, Samples]]:
+    """Each node's GPU time and CPU issue time in profiled all-dirty frames."""
     profiled = Session.open(PATCH, size=session.size, pass_mode=session.pass_mode, profile=True)
     per: dict[str, Samples] = {}
+    cpu: dict[str, Samples] = {}
     try:
         for i in range(repeats + 1):
             profiled.invalidate()
@@ -90,9 +92,10 @@ def node_times(session: Session, repeats: int) -> dict[str, Samples]:
             if i:
                 for nid, ms in profiled.stats.times_ms.items():
                     per.setdefault(nid, Samples()).values.append(ms)
+                    cpu.setdefault(nid, Samples()).values.append(profiled.stats.cpu_ms.get(nid, float("nan")))
     finally:
         profiled.close()
-    return per
+    return per, cpu
 
 
 def live_set(session: Session) -> tuple[int, int, str]:
@@ -191,13 +194,18 @@ def main() -> None:
         for name, t in (("all dirty", all_dirty), ("camera only", camera)):
             split.add(f"{w}x{h}", name, t.wall.median, t.gpu.median if t.gpu.values else "n/a (no timer queries)",
                       t.issue.median, t.cpu.median, goal)
-        per = node_times(session, reps)
+        per, cpu = node_times(session, reps)
         t = Table(f"Per node at {w}x{h}, every node dirty, timing: {session.gpu.timer_kind} (median of {reps})",
-                  ["node", "type", "median ms", "min ms", "max ms", "share of the sum"])
+                  ["node", "type", "median ms", "min ms", "max ms", "share of the sum", "CPU issue ms"])
         total = sum(s.median for s in per.values())
+        total_cpu = sum(s.median for s in cpu.values())
         for nid, s in sorted(per.items(), key=lambda kv: -kv[1].median):
-            t.add(nid, session.graph.nodes[nid].cls.type_name, s.median, s.min, s.max, s.median / total)
-        t.notes.append(f"sum of node medians: {total:.4g} ms")
+            t.add(nid, session.graph.nodes[nid].cls.type_name, s.median, s.min, s.max, s.median / total,
+                  cpu[nid].median)
+        t.notes.append(f"sum of node medians: {total:.4g} ms of GPU time, {total_cpu:.4g} ms of CPU issue time; the "
+                       f"unprofiled all-dirty frame took {all_dirty.wall.median:.4g} ms wall to glFinish "
+                       f"({all_dirty.issue.median:.4g} ms issuing): the rest is the scheduler and pool between nodes "
+                       f"({max(0.0, all_dirty.issue.median - total_cpu):.3g} ms) and waits for the GPU")
         noted = session.stats.notes  # how nodes chose to run (FillFront's raster and any fallback)
         if noted:
             t.notes.append("the nodes noted: " + "; ".join(f"{nid}: " + ", ".join(f"{k} {v}" for k, v in n.items())

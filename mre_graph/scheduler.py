@@ -56,6 +56,7 @@ class _Frame:
     changed: set[str] = field(default_factory=set)
     ran: list[str] = field(default_factory=list)
     times: dict[str, float] = field(default_factory=dict)
+    cpu: dict[str, float] = field(default_factory=dict)
     stamps: FrameStamps = field(default_factory=FrameStamps)
     lazy_pulled: dict[str, frozenset] = field(default_factory=dict)
     notes: dict[str, dict[str, Any]] = field(default_factory=dict)
@@ -74,10 +75,12 @@ class FrameStats:
     total_ms: float
     texture_bytes: dict[str, int]
     notes: dict[str, dict[str, Any]] = field(default_factory=dict)  # what nodes that ran noted (ctx.note)
+    cpu_ms: dict[str, float] = field(default_factory=dict)  # profiled: each node's issuing time (wall, no waits)
 
     def to_dict(self) -> dict:
         out = {"frame": self.frame, "ran": self.ran, "cached": self.cached,
                "times_ms": {k: round(v, 4) for k, v in self.times_ms.items()},
+               "cpu_ms": {k: round(v, 4) for k, v in self.cpu_ms.items()},
                "timing": self.timing, "total_ms": round(self.total_ms, 4), "texture_bytes": self.texture_bytes}
         if self.notes:
             out["notes"] = self.notes
@@ -265,7 +268,7 @@ class Scheduler:
                                 self.gpu.timer_kind if self.profile else "cpu-submit",
                                 (_time.perf_counter() - start) * 1e3,
                                 {"live": pool.live_bytes, "pooled": pool.allocated_bytes, "peak": pool.peak_bytes,
-                                 "new": max(0, pool.allocated_bytes - allocated_before)}, f.notes)
+                                 "new": max(0, pool.allocated_bytes - allocated_before)}, f.notes, f.cpu)
         return results
 
     def _pull(self, root: str, f: _Frame) -> None:
@@ -405,6 +408,7 @@ class Scheduler:
                 with gpu_timer(self.gpu) as timing:
                     outputs = self._evaluate(st, ctx, args)
                 f.times[g.id] = timing.ms
+                f.cpu[g.id] = timing.cpu_ms
             else:
                 outputs = self._evaluate(st, ctx, args)
         except BaseException as exc:

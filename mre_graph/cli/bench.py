@@ -32,7 +32,8 @@ def run(args) -> int:
         if size is not None:
             session.size = size
         per_node: dict[str, Samples] = {}
-        totals, peaks = Samples(), []
+        per_node_cpu: dict[str, Samples] = {}
+        totals, totals_cpu, peaks = Samples(), Samples(), []
         for i in range(args.warmup + args.frames):
             session.invalidate()
             session.images(None, frame=i)
@@ -40,18 +41,24 @@ def run(args) -> int:
             if i < args.warmup:
                 continue
             totals.values.append(sum(stats.times_ms.values()))
+            totals_cpu.values.append(sum(stats.cpu_ms.values()))
             peaks.append(stats.texture_bytes["peak"])
             for nid, ms in stats.times_ms.items():
                 per_node.setdefault(nid, Samples()).values.append(ms)
+                per_node_cpu.setdefault(nid, Samples()).values.append(stats.cpu_ms.get(nid, float("nan")))
         w, h = session.size
         table = Table(f"{w}x{h}, {args.frames} frames after {args.warmup} warm-up, timing: {stats.timing}",
-                      ["node", "type", "median ms", "min ms", "max ms"])
+                      ["node", "type", "median ms", "min ms", "max ms", "CPU issue ms"])
         for nid, samples in per_node.items():
-            table.add(nid, session.graph.nodes[nid].cls.type_name, samples.median, samples.min, samples.max)
-        table.add("frame", "(sum of nodes)", totals.median, totals.min, totals.max)
+            table.add(nid, session.graph.nodes[nid].cls.type_name, samples.median, samples.min, samples.max,
+                      per_node_cpu[nid].median)
+        table.add("frame", "(sum of nodes)", totals.median, totals.min, totals.max, totals_cpu.median)
         table.notes.append(f"peak pooled texture bytes: {max(peaks)}")
+        table.notes.append("median ms: each node's GPU time (timer queries; on software rasterisers wall clock to "
+                           "glFinish); CPU issue ms: the wall clock of its Python and GL calls before any wait")
         tables.append(table)
         report.append({"size": [w, h], "nodes": {k: v.summary() for k, v in per_node.items()},
+                       "nodes_cpu": {k: v.summary() for k, v in per_node_cpu.items()},
                        "frame": totals.summary(), "peak_texture_bytes": max(peaks), "timing": stats.timing})
     if args.json:
         print(json.dumps({"machine": info, "results": report}, indent=2))
