@@ -30,7 +30,7 @@ sys.path.insert(0, str(HERE.parent / "tests"))
 from plain_moderngl import PlainPass, texture, timer  # noqa: E402
 from thin_lens import accumulate, aperture_for  # noqa: E402
 
-from mre_graph.benchmark import Samples, Table, machine_info, machine_tag, plot_tradeoff, write_report  # noqa: E402
+from mre_graph.benchmark import Samples, Table, machine_info, machine_tag, pareto, plot_tradeoff, write_report  # noqa: E402
 from mre_graph.nodes.dof import RESOLUTIONS, TILE, DoF  # noqa: E402
 from mre_graph.session import Session  # noqa: E402
 
@@ -88,10 +88,6 @@ def node_time(session: Session, repeats: int) -> tuple[Samples, np.ndarray]:
 
 def rmse(image: np.ndarray, ref: np.ndarray) -> float:
     return float(np.sqrt(np.mean((image[..., :3].astype(np.float64) - ref[..., :3]) ** 2)))
-
-
-def pareto(rows: list[tuple[float, float]]) -> list[bool]:
-    return [not any(t2 <= t and e2 <= e and (t2, e2) != (t, e) for t2, e2 in rows) for t, e in rows]
 
 
 def sweep(name: str, scene: dict, size, ref_samples: int, repeats: int):

@@ -39,7 +39,7 @@ from glare_reference import bright  # noqa: E402
 from plain_moderngl import PlainPass, texture  # noqa: E402
 
 from mre_graph.context import EvalContext  # noqa: E402
-from mre_graph.benchmark import Samples, Table, machine_info, machine_tag, measure_gpu, plot_tradeoff, write_report  # noqa: E402,E501
+from mre_graph.benchmark import Samples, Table, machine_info, machine_tag, pareto, measure_gpu, plot_tradeoff, write_report  # noqa: E402,E501
 from mre_graph.imageio import write_exr  # noqa: E402
 from mre_graph.resources import resource_dir  # noqa: E402
 from mre_graph.session import Session, open_patch  # noqa: E402
@@ -252,10 +252,6 @@ class PlainGlare:
 
 # -- the run ------------------------------------------------------------------------------------------------
 
-def pareto(rows: list[tuple[float, float]]) -> list[bool]:
-    return [not any(t2 <= t and e2 <= e and (t2, e2) != (t, e) for t2, e2 in rows) for t, e in rows]
-
-
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("--size", default="1920x1080")
@@ -284,14 +280,14 @@ def main() -> None:
         plain_table = plain_comparison(gpu, scenes["demo"], Path(tmp), w, h, sessions_mode, args.repeats)
         for s in sessions.values():
             s.close()
-    front = pareto([(r[3], r[5]) for r in results])
+    front = pareto([(r[4], r[5]) for r in results])  # on medians
     is_default = [all(DEFAULTS[k] == v for k, v in r[0].items()) for r in results]
     table = Table(f"Glare at {w}x{h} ({sessions_mode} passes): time and relative RMSE against the ideal glare, "
                   f"median of {args.repeats}",
                   ["resolution", "levels", "streak samples", "passes", "M reads", "min ms", "median ms",
                    "RMSE demo (tuned)",
                    "RMSE lights (held out)", "Pareto (demo)", "default"])
-    for r, on_front, default in sorted(zip(results, front, is_default), key=lambda x: x[0][3]):
+    for r, on_front, default in sorted(zip(results, front, is_default), key=lambda x: x[0][4]):
         c = r[0]
         table.add(c["resolution"], c["levels"], c["streak_samples"], r[1], r[2], r[3], r[4], r[5], r[6],
                   "*" if on_front else "", "default" if default else "")

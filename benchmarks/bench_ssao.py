@@ -50,7 +50,7 @@ sys.path.insert(0, str(HERE.parent / "tests"))
 from raycast import RayCaster, ambient_occlusion, world_normals, world_points  # noqa: E402
 from test_ssao import OCCLUDED, SCENES, ao_patch  # noqa: E402  (the scenes the tests check)
 
-from mre_graph.benchmark import Samples, Table, machine_info, machine_tag, plot_tradeoff, write_report  # noqa: E402
+from mre_graph.benchmark import Samples, Table, machine_info, machine_tag, pareto, plot_tradeoff, write_report  # noqa: E402
 from mre_graph.gl.context import is_software  # noqa: E402
 from mre_graph.session import Session, get_gpu  # noqa: E402
 
@@ -59,10 +59,6 @@ GRID = {
     "horizon": {"directions": [2, 4, 8], "steps": [2, 4, 8]},
     "hemisphere": {"directions": [8, 16, 32], "steps": [1, 2, 4]},
 }
-
-
-def pareto(rows: list[tuple[float, float]]) -> list[bool]:
-    return [not any(t2 <= t and e2 <= e and (t2, e2) != (t, e) for t2, e2 in rows) for t, e in rows]
 
 
 def scores(ao: np.ndarray, truth: np.ndarray) -> dict[str, float]:
@@ -127,7 +123,7 @@ def accuracy_tables(args, size) -> tuple[list[Table], dict]:
                 times[(name, key)].values.append(session.stats.times_ms["ssao"])
     results = {name: [(key, times[(name, key)].min, score[(name, key)], times[(name, key)].median)
                       for key, _ in configs] for name in SCENES}
-    fronts = {name: pareto([(ms, s["balanced"]) for _, ms, s, _ in rows]) for name, rows in results.items()}
+    fronts = {name: pareto([(median, s["balanced"]) for _, _, s, median in rows]) for name, rows in results.items()}
     on_both = [all(fronts[name][i] for name in SCENES) for i in range(len(results["demo"]))]
     tables = []
     for name, rows in results.items():

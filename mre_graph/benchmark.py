@@ -163,6 +163,13 @@ def measure_gpu(gpu: Any, fn: Callable[[], Any], repeats: int = 10, warmup: int 
     return measure(run, repeats=repeats, warmup=warmup, sync=gpu.finish, timer=lambda: query.elapsed / 1e6)
 
 
+def pareto(points: Sequence[tuple[float, float]]) -> list[bool]:
+    """Which (time, error) points are on the front: no other point is at least as fast and at
+    least as accurate (and different). Pass medians, of enough repeats that the times of
+    neighbouring settings are told apart (the scripts say how many)."""
+    return [not any(t2 <= t and e2 <= e and (t2, e2) != (t, e) for t2, e2 in points) for t, e in points]
+
+
 @dataclass
 class Table:
     """A result table: named columns, rows of values; printed as Markdown."""
