@@ -96,14 +96,21 @@ def node_times(session: Session, node: str, outputs: tuple[str, ...], repeats: i
     return samples
 
 
-def readback_times(session: Session, repeats: int, warmup: int = 2) -> Samples:
-    """FillFront re-run and its colour read back as float32, wall clock."""
+def readback_times(session: Session, repeats: int, outputs: tuple[str, ...] = ("color",), native: bool = False,
+                   warmup: int = 2) -> Samples:
+    """FillFront re-run and ``outputs`` read back (float32, or ``native``: the storage type, half
+    colour and float depth with no conversion), wall clock from glFinish: as pyrender is timed."""
     samples = Samples()
     for i in range(warmup + repeats):
         session.invalidate("front")
         session.gpu.finish()
         t0 = time.perf_counter()
-        session.images(["color"])
+        spreads = session.scheduler.evaluate(outputs)
+        try:
+            for name in outputs:
+                spreads[name][0].read(native=native)
+        finally:
+            session.scheduler.finish_frame()
         if i >= warmup:
             samples.values.append((time.perf_counter() - t0) * 1e3)
     return samples
@@ -117,6 +124,8 @@ def mre_front(size: tuple[int, int], repeats: int) -> dict[str, Samples]:
                 "color": node_times(session, "front", ("color",), repeats),
                 "depth": node_times(session, "front", ("depth",), repeats),
                 "readback": readback_times(session, repeats),
+                "readback_cd": readback_times(session, repeats, ("color", "depth")),
+                "readback_cd_native": readback_times(session, repeats, ("color", "depth"), native=True),
                 "glare": node_times(session, "glare", ("glare",), repeats),
                 "bloom": node_times(session, "bloom", ("bloom",), repeats)}
     finally:
@@ -406,7 +415,11 @@ class Report:
             rows = [("MRE FillFront, MRT (colour, position, normal, depth)", f["mrt"], self.timer_kind),
                     ("MRE FillFront, colour (+ depth)", f["color"], self.timer_kind),
                     ("MRE FillFront, depth only", f["depth"], self.timer_kind),
-                    ("MRE FillFront + colour read-back (float32)", f["readback"], "wall-finish")]
+                    ("MRE FillFront + colour read-back (float32)", f["readback"], "wall-finish"),
+                    ("MRE FillFront + colour + depth read-back (float32; like pyrender colour)", f["readback_cd"],
+                     "wall-finish"),
+                    ("MRE FillFront + colour + depth read-back (native: half colour, float depth)",
+                     f["readback_cd_native"], "wall-finish")]
             py = self.pyrender.get(s)
             if isinstance(py, dict):
                 rows += [("pyrender colour (4x MSAA; reads colour + depth back)", Samples(py["color"]), "wall"),
@@ -421,6 +434,10 @@ class Report:
         if self.panda_problem:
             self._panda_missing_row(table, "frame")
         table.notes.append(self.renderers_note())
+        table.notes.append("like for like: the 'read-back' rows time MRE as pyrender is timed (wall clock from glFinish "
+                           "to the pixels in NumPy, render included); the other MRE rows are GPU time without a "
+                           "read-back. pyrender always renders 4x MSAA, MRE single-sampled (FXAA does its "
+                           "anti-aliasing later in the pipeline)")
         table.notes.append("MRE rows are the FillFront node as the scheduler times it (PhongDirectional_MRT); "
                            "pyrender's render() always includes its read-back (colour: 4x MSAA resolve, then colour "
                            "and depth read back; depth only: depth read back), timed by wall clock in its own "
