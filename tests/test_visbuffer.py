@@ -512,7 +512,20 @@ def test_visibility_pin_and_stats_line(mre, write_patch, open_text):
     assert s.stats.notes["front"] == {"raster": "compute", "visibility": "two_pass"}
     s.set("front.raster", "auto")
     s.render()
-    assert s.stats.notes["front"]["raster"] == ("compute" if get_gpu().device.datacentre else "hardware")
+    from mre_graph.gl.context import choose_raster
+    device = get_gpu().device
+    assert s.stats.notes["front"]["raster"] == choose_raster(device.renderer, device.version_code)
+
+
+def test_raster_auto_picks_only_what_was_measured_on_the_device(monkeypatch):
+    from mre_graph.gl import context
+    monkeypatch.setattr(context, "COMPUTE_RASTER_MEASURED_FASTER", ())
+    assert context.choose_raster("NVIDIA H100 80GB HBM3/PCIe/SSE2", 460) == "hardware"
+    monkeypatch.setattr(context, "COMPUTE_RASTER_MEASURED_FASTER", ("H100",))
+    assert context.choose_raster("NVIDIA H100 80GB HBM3/PCIe/SSE2", 460) == "compute"
+    assert context.choose_raster("NVIDIA H200/PCIe/SSE2", 460) == "hardware"
+    assert context.choose_raster("NVIDIA H100 80GB HBM3/PCIe/SSE2", 420) == "hardware"  # no compute shaders
+    assert context.choose_raster("llvmpipe (LLVM 15.0.6, 256 bits)", 450) == "hardware"
 
 
 def test_empty_scene_tiny_images_and_unwanted_outputs(open_text):

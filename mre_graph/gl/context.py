@@ -69,11 +69,19 @@ def choose_pass_mode(renderer: str, version_code: int) -> PassMode:
     return "compute" if is_datacentre(renderer) else "fragment"
 
 
+# GPUs (renderer substrings) on which benchmarks/bench_visbuffer.py measured FillFront's compute
+# raster faster than the hardware draws at 1080p on the demo scene and the 100k and 1M meshes.
+# ``raster: auto`` picks the compute raster there only: no rule picks a path never measured on
+# the device it runs on.
+COMPUTE_RASTER_MEASURED_FASTER: tuple[str, ...] = ()
+
+
 def choose_raster(renderer: str, version_code: int) -> Raster:
     """What FillFront's ``raster: auto`` means on a device: the compute rasteriser (a visibility
-    buffer) on data-centre NVIDIA GPUs, whose graphics pipeline runs on a few SMs and ROPs, the
-    hardware rasteriser elsewhere (measured: benchmarks/bench_visbuffer.py)."""
-    return "compute" if version_code >= 430 and is_datacentre(renderer) else "hardware"
+    buffer) where it was measured faster than the hardware draws (``COMPUTE_RASTER_MEASURED_FASTER``),
+    the hardware rasteriser everywhere else."""
+    measured = any(name.lower() in renderer.lower() for name in COMPUTE_RASTER_MEASURED_FASTER)
+    return "compute" if version_code >= 430 and not is_software(renderer) and measured else "hardware"
 
 
 def resolve_pass_mode(requested: str, renderer: str, version_code: int, version: str = "") -> PassMode:
