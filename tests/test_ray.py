@@ -214,7 +214,7 @@ def test_create_context_takes_an_egl_device_index():
 # -- on Ray ----------------------------------------------------------------------------------
 @pytest.fixture(scope="module")
 def local_ray():
-    ray = pytest.importorskip("ray", reason="Ray is not installed (pip install 'mre-graph[ray]'): Ray tests skipped")
+    ray = pytest.importorskip("ray", reason="Ray is not installed (pip install '.[ray]'): Ray tests skipped")
     ray.init(num_cpus=2, include_dashboard=False, log_to_driver=False, logging_level=logging.WARNING)
     yield ray
     ray.shutdown()

@@ -16,7 +16,7 @@ from .options import size
 NAME = "watch"
 HELP = "re-render a patch on every save of it, its modules, shaders and files; --serve shows it live"
 DEFAULT_ADDRESS = "127.0.0.1:8040"
-EXTRA = "pip install 'mre-graph[serve]'"
+EXTRA = "pip install '.[serve]'"
 
 
 def address(text: str) -> tuple[str, int]:

@@ -3,7 +3,7 @@
     from mre_graph.distributed import render_sequence
     report = render_sequence("patches/mre_orbit.yaml", range(0, 240), "frames/out_####.png", workers=4)
 
-Needs the optional extra ``ray`` (``pip install 'mre-graph[ray]'``). See the README's
+Needs the optional extra ``ray`` (``pip install '.[ray]'``). See the README's
 "Sequences on Ray" section: the modes (``exact``, ``preroll``), devices, failures.
 """
 from __future__ import annotations

@@ -16,7 +16,7 @@ RAY_ONLY = ("ray_mode", "preroll", "workers", "chunk")
 
 
 def add_options(p: argparse.ArgumentParser) -> None:
-    g = p.add_argument_group("sequences on Ray (pip install 'mre-graph[ray]')")
+    g = p.add_argument_group("sequences on Ray (pip install '.[ray]')")
     g.add_argument("--ray", nargs="?", const="local", metavar="ADDRESS",
                    help="render the frames on Ray workers: a local instance, or the cluster at ADDRESS "
                         "('auto', host:port, ray://...); put it after the patch")

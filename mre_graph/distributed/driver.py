@@ -146,7 +146,7 @@ def _import_ray():
     try:
         import ray
     except ImportError:
-        raise MreError("--ray needs Ray: pip install 'mre-graph[ray]'", code="missing-dependency") from None
+        raise MreError("--ray needs Ray: pip install '.[ray]'", code="missing-dependency") from None
     return ray
 
 
