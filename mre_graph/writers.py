@@ -22,7 +22,7 @@ import time
 from collections import deque
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import TYPE_CHECKING, Callable, Mapping
+from typing import TYPE_CHECKING, Callable, Mapping, Sequence
 
 from .errors import MreError
 from .files import AtomicGroup
@@ -164,6 +164,18 @@ class FrameWriter:
             self.close()
         else:
             self.abort()
+
+    @property
+    def label(self) -> str:
+        """Where frames are encoded, for the summary line."""
+        if not self.workers:
+            return "in the render loop"
+        return f"on {self.workers} writer{'s' if self.workers != 1 else ''}"
+
+    def kept_note(self, frames: Sequence[int]) -> str:
+        """What stays of a stopped sequence, for its message: every frame committed."""
+        done = sorted(frames)
+        return f"frames {done[0]}..{done[-1]} are written and kept" if done else "no frame was written"
 
     @property
     def pending(self) -> int:

@@ -3,6 +3,7 @@ from __future__ import annotations
 
 import argparse
 import re
+from fractions import Fraction
 
 from ..errors import MreError
 from ..gl.context import BACKENDS, PASS_MODES
@@ -15,7 +16,9 @@ class Parser(argparse.ArgumentParser):
         raise MreError(f"{message} (see `{self.prog} --help`)", code="bad-argument")
 
 
-VALUE_OPTIONS = ("--size", "--frames", "--set", "-o", "--out", "--output", "--png-level", "--writers")
+VALUE_OPTIONS = ("--size", "--frames", "--set", "-o", "--out", "--output", "--png-level", "--writers", "--fps",
+                 "--crf")
+MAX_FPS = 1000
 
 
 def glue_negative_values(argv: list[str]) -> list[str]:
@@ -70,6 +73,25 @@ def writers(text: str) -> int:
     if not re.fullmatch(r"\s*\d{1,4}\s*", text):
         raise argparse.ArgumentTypeError(f"bad writer count '{text}': write a number of threads, 0 to write "
                                          "each frame before the next renders")
+    return int(text)
+
+
+def fps(text: str) -> Fraction:
+    """A frame rate: ``30``, ``29.97`` or ``30000/1001`` (kept as a fraction: a video's time base)."""
+    match = re.fullmatch(r"\s*(\d+(?:\.\d*)?|\.\d+)\s*(?:/\s*(\d+)\s*)?", text)
+    value = None
+    if match and (match.group(2) is None or int(match.group(2)) > 0):
+        value = (Fraction(match.group(1)) / Fraction(match.group(2) or 1)).limit_denominator(1001)
+    if value is None or not 0 < value <= MAX_FPS:
+        raise argparse.ArgumentTypeError(f"bad frame rate '{text}': write frames a second above 0 and at most "
+                                         f"{MAX_FPS}, e.g. 30, 29.97 or 30000/1001")
+    return value
+
+
+def crf(text: str) -> int:
+    if not re.fullmatch(r"\s*\d{1,3}\s*", text):
+        raise argparse.ArgumentTypeError(f"bad quality '{text}': write a whole number, lower is better (libx264: "
+                                         "0..51, default 18)")
     return int(text)
 
 

@@ -1,26 +1,31 @@
-"""``mre render``: render a patch to PNG/EXR, one frame or a sequence."""
+"""``mre render``: render a patch to PNG/EXR, one frame or a sequence, or a sequence to video."""
 from __future__ import annotations
 
+import contextlib
 import re
+import signal
 import sys
+import threading
 from pathlib import Path
 
 from ..errors import MreError
 from ..files import remove_stale_temps
 from ..imageio import PNG_SUFFIXES, WRITABLE
+from ..video import VIDEO_SUFFIXES, is_video
 from ..writers import write_files
 from ..distributed.cli import add_options as add_ray_options, render_on_ray, wants_ray
 from .options import frames, open_session, png_level, size, writers
 from .sequence import Progress, SequenceRender, WriteOptions, output_files
+from .video import add_options as add_video_options, report_videos, video_spec
 
 NAME = "render"
-HELP = "render a patch to PNG/EXR"
+HELP = "render a patch to PNG/EXR, or a sequence to MP4/WebM/MOV video"
 
 
 def configure(p) -> None:
     p.add_argument("patch", nargs="?", help="patch file (default: the built-in mre.yaml)")
-    p.add_argument("-o", "--out", help="output file (.png or .exr; default: PATCH_STEM.png); "
-                                       "sequences get _#### frame numbers")
+    p.add_argument("-o", "--out", help="output file (.png or .exr; default: PATCH_STEM.png; sequences get _#### "
+                                       "frame numbers), or a video of the frames (.mp4, .webm, .mov)")
     p.add_argument("--size", type=size, help="render size WxH (overrides the patch)")
     p.add_argument("--set", action="append", default=[], metavar="NODE.PIN=VALUE", help="set a pin (YAML value)")
     p.add_argument("--output", action="append", default=[], metavar="NAME",
@@ -40,6 +45,7 @@ def configure(p) -> None:
                    help="where PNG pixels are display-encoded (sRGB, dither, 8 bits): on the GPU (default; "
                         "the CPU where the GL context has no compute shaders) or on the CPU")
     p.add_argument("-q", "--quiet", action="store_true", help="print nothing but errors (and --stats)")
+    add_video_options(p)
     add_ray_options(p)
 
 
@@ -62,26 +68,37 @@ def run(args) -> int:
     session = open_session(args, size=args.size, profile=args.profile)
     wanted = _wanted_outputs(session, args.output)
     out = _output_base(args)
+    video = video_spec(args, out, session)
     frame_range = args.frames or range(session.graph.spec.settings.frames or 1)
     sequence = len(frame_range) > 1
+
+    def targets(frame: int) -> dict[str, Path]:
+        if video:  # every frame into the same files
+            return {name: _output_path(out, name, len(wanted) > 1) for name in wanted}
+        return {name: frame_path(_output_path(out, name, len(wanted) > 1), frame, sequence) for name in wanted}
+
     if on_ray:  # the frames go to Ray workers, written by the same helpers
-        return render_on_ray(args, session, wanted, lambda frame: {
-            name: frame_path(_output_path(out, name, len(wanted) > 1), frame, sequence) for name in wanted}, frame_range)
+        with _terminate_as_interrupt():
+            return render_on_ray(args, session, wanted, targets, frame_range, video)
     dump_root = Path(args.dump) if args.dump else None
     for place in [out.parent if str(out.parent) else Path(".")] + ([dump_root] if dump_root else []):
         if place.is_dir():
             remove_stale_temps(place)
 
-    def targets(frame: int) -> dict[str, Path]:
-        return {name: frame_path(_output_path(out, name, len(wanted) > 1), frame, sequence) for name in wanted}
-
-    render = SequenceRender(session, wanted, frame_range, targets, _write_options(args, out, sequence),
+    render = SequenceRender(session, wanted, frame_range, targets, _write_options(args, out, sequence, video),
                             stateful=_has_frame_state(session, wanted), dump_root=dump_root, stats=args.stats,
                             resume=args.resume,
                             progress=Progress(len(frame_range)) if sequence and sys.stderr.isatty() else None)
-    render.run()
+    try:
+        with _terminate_as_interrupt():
+            render.run()
+    except KeyboardInterrupt:
+        print(f"mre: interrupted ({render.kept_note()})", file=sys.stderr)
+        return 130
     if not args.quiet:  # status on stderr: stdout carries only data (--stats)
-        if sequence:
+        if video:
+            report_videos(render.writer, video, render.summary())
+        elif sequence:
             pattern = frame_path(_output_path(out, wanted[0], len(wanted) > 1), 0, True).name.replace("0000", "####")
             print(f"mre: wrote {len(render.written)} frames of {len(wanted)} output(s) ({pattern}, ...)"
                   f"{render.summary()}", file=sys.stderr)
@@ -91,26 +108,44 @@ def run(args) -> int:
     return 0
 
 
+@contextlib.contextmanager
+def _terminate_as_interrupt():
+    """SIGTERM stops a render as Ctrl-C does (what is finished is kept: committed frames, or a
+    video completed with the frames so far), instead of killing it mid-write."""
+    if threading.current_thread() is not threading.main_thread():
+        yield
+        return
+
+    def interrupt(signum, frame):
+        raise KeyboardInterrupt
+
+    previous = signal.signal(signal.SIGTERM, interrupt)
+    try:
+        yield
+    finally:
+        signal.signal(signal.SIGTERM, previous)
+
+
 def _output_base(args) -> Path:
     """``-o`` (default ``PATCH_STEM.png``), checked before anything renders."""
     patch_stem = Path(args.patch).stem if args.patch else "mre"
     out = Path(args.out) if args.out else Path(f"{patch_stem}.png")
-    if out.suffix.lower() not in WRITABLE:
-        raise MreError(f"-o {out}: cannot write '{out.suffix or 'no suffix'}' files; use .png or .exr",
-                       code="bad-argument")
+    if out.suffix.lower() not in WRITABLE + VIDEO_SUFFIXES:
+        raise MreError(f"-o {out}: cannot write '{out.suffix or 'no suffix'}' files; use .png or .exr, or "
+                       f"{', '.join(VIDEO_SUFFIXES)} for a video", code="bad-argument")
     folder = out.parent if str(out.parent) else Path(".")
     if not folder.is_dir():
         raise MreError(f"-o {out}: the folder {folder} does not exist", code="file-not-found")
     return out
 
 
-def _write_options(args, out: Path, sequence: bool) -> WriteOptions:
-    """How frames are read back and written: 8-bit for PNG (encoded on the GPU unless
+def _write_options(args, out: Path, sequence: bool, video) -> WriteOptions:
+    """How frames are read back and written: 8-bit for PNG and video (encoded on the GPU unless
     ``--encode cpu``), the storage type for EXR (half stays half)."""
-    png = out.suffix.lower() in PNG_SUFFIXES
+    eight_bit = out.suffix.lower() in PNG_SUFFIXES or is_video(out)
     level = args.png_level if args.png_level is not None else (1 if sequence else 6)
-    return WriteOptions(read="8bit" if png else "native", workers=args.writers, png_level=level,
-                        gpu_encode=args.encode == "gpu")
+    return WriteOptions(read="8bit" if eight_bit else "native", workers=args.writers, png_level=level,
+                        gpu_encode=args.encode == "gpu", video=video)
 
 
 def _wanted_outputs(session, requested: list[str]) -> list[str]:

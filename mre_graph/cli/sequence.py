@@ -13,11 +13,15 @@ import sys
 import time
 from dataclasses import dataclass, replace
 from pathlib import Path
-from typing import Callable, Sequence
+from typing import TYPE_CHECKING, Callable
+
+if TYPE_CHECKING:
+    from ..video.writer import VideoWriter
 
 from ..errors import MreError
 from ..frames import FramePipeline, FrameResult
 from ..imageio import is_readable_image
+from ..video.codecs import VideoSpec
 from ..writers import FrameWriter
 
 
@@ -25,10 +29,18 @@ from ..writers import FrameWriter
 class WriteOptions:
     """How ``mre render`` reads frames back and writes them."""
 
-    read: str  # "8bit" (PNG) or "native" (EXR: half stays half)
+    read: str  # "8bit" (PNG, video) or "native" (EXR: half stays half)
     workers: int | None = None  # writer threads; None: one per core; 0: in the render loop
     png_level: int = 6
     gpu_encode: bool = True
+    video: VideoSpec | None = None  # the targets are videos, every frame into the same files
+
+    def writer(self, on_written: Callable[[int, float], None]) -> "FrameWriter | VideoWriter":
+        """The writer of these options: PNG/EXR files a frame, or videos."""
+        if self.video is not None:
+            from ..video.writer import VideoWriter
+            return VideoWriter(self.video, threaded=self.workers != 0, on_written=on_written)
+        return FrameWriter(self.workers, png_level=self.png_level, on_written=on_written)
 
 
 def output_files(spread: list, path: Path, name: str) -> dict[Path, object]:
@@ -47,12 +59,11 @@ def output_files(spread: list, path: Path, name: str) -> dict[Path, object]:
     return files
 
 
-def with_progress_note(exc: MreError, written: Sequence[int], frame_range: range, frame: int) -> MreError:
-    """A failure in a sequence says which frame failed and which finished frames are kept."""
+def with_progress_note(exc: MreError, kept: str, frame_range: range, frame: int) -> MreError:
+    """A failure in a sequence says which frame failed and what is kept (``kept``: the writer's
+    ``kept_note``)."""
     if len(frame_range) <= 1:
         return exc
-    done = sorted(written)
-    kept = f"frames {done[0]}..{done[-1]} are written and kept" if done else "no frame was written"
     first, *rest = exc.diagnostics
     return type(exc)(replace(first, message=f"frame {frame}: {first.message} ({kept})"), *rest)
 
@@ -80,12 +91,12 @@ class SequenceRender:
         self._start = 0.0
         self._end: float | None = None
         self.pipeline: FramePipeline | None = None
-        self.writer: FrameWriter | None = None
+        self.writer: "FrameWriter | VideoWriter | None" = None
 
     # -- the loop ------------------------------------------------------------------------------
     def run(self) -> None:
         options = self.options
-        self.writer = FrameWriter(options.workers, png_level=options.png_level, on_written=self._on_written)
+        self.writer = options.writer(self._on_written)
         depth = 1 if self.writer.workers == 0 else 2
         self.pipeline = FramePipeline(self.session, self.wanted, read=options.read, depth=depth,
                                       gpu_encode=options.gpu_encode)
@@ -115,7 +126,7 @@ class SequenceRender:
             done = self.pipeline.submit(frame, read)
         except MreError as exc:
             self._settle()  # the frames before this one are finished first
-            noted = with_progress_note(exc, self.written, self.frames, frame)
+            noted = with_progress_note(exc, self.kept_note(), self.frames, frame)
             if noted is exc:
                 raise
             raise noted from exc
@@ -145,7 +156,7 @@ class SequenceRender:
                     files.update(output_files(result.images[name], targets[name], name))
             except MreError as exc:
                 self._wait()  # the frames before this one; those after it are not written
-                raise with_progress_note(exc, self.written, self.frames, result.frame) from exc
+                raise with_progress_note(exc, self.kept_note(), self.frames, result.frame) from exc
             self._results[result.frame] = result
             try:
                 self.writer.submit(result.frame, files)
@@ -166,12 +177,19 @@ class SequenceRender:
     def _fail_write(self, exc: MreError):
         self.writer.abort()
         frame = self.writer.failed_frame if self.writer.failed_frame is not None else self.frames[0]
-        noted = with_progress_note(exc, self.written, self.frames, frame)
+        noted = with_progress_note(exc, self.kept_note(), self.frames, frame)
         if noted is exc:
             raise exc
         raise noted from exc
 
     # -- what was written ----------------------------------------------------------------------
+    def kept_note(self) -> str:
+        """What a stopped sequence leaves: 'frames 0..6 are written and kept', or which frames
+        each video holds (completing the videos first)."""
+        if self.writer is None:
+            return "no frame was written"
+        return self.writer.kept_note(self.written)
+
     def _kept(self, frame: int) -> None:
         self.written.append(frame)
         self._step()
@@ -209,8 +227,7 @@ class SequenceRender:
             return ""
         n = self.encoded
         t = self.totals
-        workers = self.writer.workers if self.writer else 0
-        where = f"on {workers} writer{'s' if workers != 1 else ''}" if workers else "in the render loop"
+        where = self.writer.label if self.writer else "in the render loop"
         return (f" in {self.elapsed:.1f} s: {self.fps:.3g} frames/s (per frame: render "
                 f"{t['render_ms'] / n:.1f} ms, read-back {t['readback_ms'] / n:.1f} ms, encode "
                 f"{t['encode_ms'] / n:.1f} ms {where})")
