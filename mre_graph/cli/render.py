@@ -16,7 +16,7 @@ from ..writers import write_files
 from ..distributed.cli import add_options as add_ray_options, render_on_ray, wants_ray
 from .options import frames, open_session, png_level, size, writers
 from .sequence import Progress, SequenceRender, WriteOptions, output_files
-from .video import add_options as add_video_options, report_videos, video_spec
+from .video import add_options as add_video_options, video_spec
 
 NAME = "render"
 HELP = "render a patch to PNG/EXR, or a sequence to MP4/WebM/MOV video"
@@ -97,7 +97,10 @@ def run(args) -> int:
         return 130
     if not args.quiet:  # status on stderr: stdout carries only data (--stats)
         if video:
-            report_videos(render.writer, video, render.summary())
+            for line in render.writer.report():
+                print(f"mre: {line}", file=sys.stderr)
+            if sequence:
+                print(f"mre: {len(render.written)} frames{render.summary()}", file=sys.stderr)
         elif sequence:
             pattern = frame_path(_output_path(out, wanted[0], len(wanted) > 1), 0, True).name.replace("0000", "####")
             print(f"mre: wrote {len(render.written)} frames of {len(wanted)} output(s) ({pattern}, ...)"

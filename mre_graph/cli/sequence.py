@@ -59,13 +59,14 @@ def output_files(spread: list, path: Path, name: str) -> dict[Path, object]:
     return files
 
 
-def with_progress_note(exc: MreError, kept: str, frame_range: range, frame: int) -> MreError:
-    """A failure in a sequence says which frame failed and what is kept (``kept``: the writer's
-    ``kept_note``)."""
+def with_progress_note(exc: MreError, kept: str, frame_range: range, frame: int | None) -> MreError:
+    """A failure in a sequence says which frame failed (None: none did, the end went wrong) and
+    what is kept (``kept``: the writer's ``kept_note``)."""
     if len(frame_range) <= 1:
         return exc
     first, *rest = exc.diagnostics
-    return type(exc)(replace(first, message=f"frame {frame}: {first.message} ({kept})"), *rest)
+    where = f"frame {frame}: " if frame is not None else ""
+    return type(exc)(replace(first, message=f"{where}{first.message} ({kept})"), *rest)
 
 
 class SequenceRender:
@@ -112,7 +113,10 @@ class SequenceRender:
                     self._submit(frame, read=True)
             self._hand(self.pipeline.drain())
             self._wait()
-            self.writer.close()
+            try:
+                self.writer.close()  # a video is completed here: its index written, renamed into place
+            except MreError as exc:
+                raise with_progress_note(exc, self.kept_note(), self.frames, None) from exc
             self._end = time.perf_counter()
         finally:
             self.writer.abort()

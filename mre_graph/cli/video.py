@@ -7,7 +7,6 @@ video (``--resume``, ``--png-level``, ``#`` frame numbers in the name).
 from __future__ import annotations
 
 import argparse
-import sys
 from fractions import Fraction
 from pathlib import Path
 
@@ -51,20 +50,3 @@ def video_spec(args, out: Path, session) -> VideoSpec | None:
         raise MreError("--png-level does not go with a video output (--crf sets its quality)", code="bad-argument")
     rate = args.fps if args.fps is not None else Fraction(session.graph.spec.settings.fps).limit_denominator(1001)
     return make_spec(out, args.codec, rate, args.crf)
-
-
-def fps_text(rate: Fraction) -> str:
-    """``30``, ``29.97``."""
-    return str(rate.numerator) if rate.denominator == 1 else f"{float(rate):.3f}".rstrip("0")
-
-
-def report_videos(writer, spec: VideoSpec, summary: str) -> None:
-    """What was written, on stderr: a line a video (frames, size, rate, codec), then the speed."""
-    for note in writer.notes:
-        print(f"mre: note: {note}", file=sys.stderr)
-    for path, count in writer.kept.items():
-        w, h = writer.sizes[path]
-        print(f"mre: wrote {path} ({count} frame{'s' if count != 1 else ''}, {w}x{h} at {fps_text(spec.fps)} fps, "
-              f"{spec.describe()})", file=sys.stderr)
-    if summary:
-        print(f"mre: {len(writer.written)} frames{summary}", file=sys.stderr)

@@ -5,12 +5,16 @@ import argparse
 import json
 import sys
 from pathlib import Path
-from typing import Callable, Mapping
+from dataclasses import replace
+from typing import TYPE_CHECKING, Callable, Mapping
 
 from ..errors import MreError
 from . import DEFAULT_PREROLL, MODES
 from .driver import Cluster, render_frames
 from .worker import Job
+
+if TYPE_CHECKING:
+    from ..video.codecs import VideoSpec
 
 RAY_ONLY = ("ray_mode", "preroll", "workers", "chunk")
 
@@ -42,9 +46,10 @@ def wants_ray(args) -> bool:
 
 
 def render_on_ray(args, session, wanted: list[str], targets: Callable[[int], Mapping[str, Path]],
-                  frame_range: range) -> int:
+                  frame_range: range, video: "VideoSpec | None" = None) -> int:
     """Render the command's frame range on Ray with its options; ``session`` (the command's,
-    --set applied) gives the driver its view of the patch; the workers open their own."""
+    --set applied) gives the driver its view of the patch; the workers open their own. A
+    ``video`` is encoded here, the frames re-ordered first: the file of a serial run."""
     from ..resources import default_patch
     for flag, value in (("--dump", args.dump), ("--profile", args.profile)):
         if value:
@@ -60,12 +65,38 @@ def render_on_ray(args, session, wanted: list[str], targets: Callable[[int], Map
     session.close()
     from ..cli.sequence import Progress
     bar = Progress(len(frame_range)) if len(frame_range) > 1 and sys.stderr.isatty() and not args.quiet else None
-    report = render_frames(job, session.graph, plan, frame_range, targets, mode,
-                           Cluster(args.ray, args.workers, args.chunk), args.resume,
-                           (lambda done, total: bar.step(done)) if bar else None,
-                           (lambda stats: print(json.dumps(stats), flush=True)) if args.stats else None)
+    writer = _VideoSink(video, wanted, targets) if video else None
+    try:
+        report = render_frames(job, session.graph, plan, frame_range, targets, mode,
+                               Cluster(args.ray, args.workers, args.chunk), args.resume,
+                               (lambda done, total: bar.step(done)) if bar else None,
+                               (lambda stats: print(json.dumps(stats), flush=True)) if args.stats else None,
+                               writer.submit if writer else None)
+        if writer:
+            writer.video.close()
+    except MreError as exc:
+        if writer is None:
+            raise
+        raise _with_note(exc, writer.video.kept_note()) from exc
+    except KeyboardInterrupt:
+        if writer is None:
+            raise
+        if bar:
+            bar.done()
+        print(f"mre: interrupted ({writer.video.kept_note()})", file=sys.stderr)
+        return 130
+    finally:
+        if writer:
+            writer.video.abort()
     if bar:
         bar.done()
+    if writer:
+        if not args.quiet:
+            for line in writer.video.report():
+                print(f"mre: {line}", file=sys.stderr)
+            print(f"mre: {len(report.written)} frames rendered on Ray ({len(report.workers)} worker(s), {mode} "
+                  "mode)", file=sys.stderr)
+        return 0
     if not args.quiet:
         how = f"{len(report.workers)} worker(s), {mode} mode" if report.workers else "nothing to render"
         kept = f", {len(report.skipped)} already there" if report.skipped else ""
@@ -76,6 +107,27 @@ def render_on_ray(args, session, wanted: list[str], targets: Callable[[int], Map
                   "adapted luminance differed from the first phase's: the workers' devices do not render alike",
                   file=sys.stderr)
     return 0
+
+
+class _VideoSink:
+    """The driver's end of a video on Ray: each frame's images, in frame order, into the videos."""
+
+    def __init__(self, spec: "VideoSpec", wanted: list[str], targets: Callable[[int], Mapping[str, Path]]):
+        from ..video.writer import VideoWriter
+        self.video = VideoWriter(spec)
+        self.wanted, self.targets = wanted, targets
+
+    def submit(self, frame: int, images: dict) -> None:
+        from ..cli.sequence import output_files
+        files = {}
+        for name in self.wanted:
+            files.update(output_files(images[name], Path(self.targets(frame)[name]), name))
+        self.video.submit(frame, files)
+
+
+def _with_note(exc: MreError, note: str) -> MreError:
+    first, *rest = exc.diagnostics
+    return type(exc)(replace(first, message=f"{first.message} ({note})"), *rest)
 
 
 def _positive(text: str) -> int:

@@ -30,6 +30,7 @@ MODES = ("exact", "preroll")
 START_TIMEOUT_S = 600.0  # workers that cannot be placed (too few resources) fail after this
 
 Progress = Callable[[int, int], None]  # (frames done, frames in the range)
+Sink = Callable[[int, dict], None]  # (frame, output -> spread of Images), called in frame order
 
 
 @dataclass
@@ -64,12 +65,16 @@ class Cluster:
 
 def render_frames(job: Job, graph, plan, frames: range, targets: Callable[[int], Mapping[str, Path]],
                   mode: str = "exact", cluster: Cluster = Cluster(), resume: bool = False,
-                  progress: Progress | None = None, on_stats: Callable[[dict], None] | None = None
-                  ) -> SequenceReport:
+                  progress: Progress | None = None, on_stats: Callable[[dict], None] | None = None,
+                  sink: Sink | None = None) -> SequenceReport:
     """Render ``frames`` of the patch ``job`` names on Ray, each frame's outputs to ``targets(frame)``.
 
     ``graph`` and ``plan`` are the driver's view of the patch (with ``--set`` applied) for
-    choosing how state is carried; workers open their own sessions from ``job``."""
+    choosing how state is carried; workers open their own sessions from ``job``. With ``sink``
+    (a video) the workers write nothing: each frame's images come back and are handed to
+    ``sink`` in frame order. Until its turn a frame's images stay in Ray's object store, owned
+    by this driver (so a worker that dies loses none, and the store spills them to disk
+    before this process's memory grows)."""
     if mode not in MODES:
         raise MreError(f"unknown --ray-mode '{mode}' (choose from {', '.join(MODES)})", code="bad-argument")
     t0 = time.perf_counter()
@@ -94,19 +99,21 @@ def render_frames(job: Job, graph, plan, frames: range, targets: Callable[[int],
     started = _connect(ray, cluster)
     marker = temp_path(sorted(folders)[0] / "mre-ray-check")
     marker.touch()
+    shared = sink is None  # workers write into the folder: it must be the same on every machine
     actors: list = []
     try:
         res = ray.cluster_resources()
         share = chunking.share(res.get("CPU", 1.0), res.get("GPU", 0.0), cluster.workers)
         report.chunk = cluster.chunk or chunking.default_chunk(len(frames), share.workers, mode == "preroll")
-        job = replace(job, folder_marker=str(marker), threads=share.threads)
+        job = replace(job, folder_marker=str(marker) if shared else None, threads=share.threads)
         actors += _start(ray, job, share, cluster.retries)
         report.workers = _get(ray, [a.describe.remote() for a in actors], "starting the workers",
                               timeout=START_TIMEOUT_S)
         report.processes |= {(w["host"], w["pid"]) for w in report.workers}
         report.timings["start_s"] = time.perf_counter() - t0
         t1 = time.perf_counter()
-        run = _Run(ray, actors, report, frames, paths, loops, progress, on_stats)
+        run = _Run(ray, actors, report, frames, paths, loops, progress, on_stats,
+                   _InOrder(todo, lambda frame, ref: sink(frame, _get(ray, ref, f"frame {frame}"))) if sink else None)
         if loops:
             # a frame's state needs the targets of the frames before it: none after the last to render
             run.exact(graph, plan, frames[:frames.index(todo[-1]) + 1], set(todo))
@@ -185,9 +192,10 @@ class _Run:
     task a frame; each frame's result goes into the report as it arrives."""
 
     def __init__(self, ray, actors, report: SequenceReport, frames: range, paths, loops: list[Loop],
-                 progress: Progress | None, on_stats):
+                 progress: Progress | None, on_stats, in_order: "_InOrder | None" = None):
         self.ray, self.actors, self.report, self.frames, self.paths = ray, actors, report, frames, paths
-        self.loops, self.progress, self.on_stats = loops, progress, on_stats
+        self.loops, self.progress, self.on_stats, self.in_order = loops, progress, on_stats, in_order
+        self.images: dict[int, object] = {}  # frame -> the ref of its images (a video's frames)
         self.starts = {f: piece[0] for piece in chunking.split(frames, report.chunk) for f in piece}
         self.tasks: dict = {}  # ref -> (piece index, frame, or None for a first phase)
         self.load = [0] * len(actors)
@@ -264,7 +272,12 @@ class _Run:
 
     def _render(self, i: int, k: int, frame: int, inject) -> None:
         targets = {n: str(p) for n, p in self.paths[frame].items()}
-        self.tasks[self.actors[i].render.remote(frame, targets, inject, self.starts[frame])] = (k, frame)
+        actor, args = self.actors[i], (frame, targets, inject, self.starts[frame])
+        if self.in_order is None:
+            self.tasks[actor.render.remote(*args)] = (k, frame)
+            return
+        meta, self.images[frame] = actor.render_images.options(num_returns=2).remote(*args)
+        self.tasks[meta] = (k, frame)
 
     def _results(self):
         """(piece, frame or None, result) as tasks finish, while any runs."""
@@ -286,6 +299,24 @@ class _Run:
             self.on_stats(result["stats"])
         if self.progress:
             self.progress(len(report.skipped) + len(report.written), len(self.frames))
+        if self.in_order is not None:
+            self.in_order.add(frame, self.images.pop(frame))
+
+
+class _InOrder:
+    """Items that arrive in any order, handed on in the order of ``frames``."""
+
+    def __init__(self, frames: list[int], hand: Callable[[int, object], None]):
+        self.order, self.hand = frames, hand
+        self.next = 0
+        self.waiting: dict[int, object] = {}
+
+    def add(self, frame: int, item) -> None:
+        self.waiting[frame] = item
+        while self.next < len(self.order) and self.order[self.next] in self.waiting:
+            f = self.order[self.next]
+            self.next += 1
+            self.hand(f, self.waiting.pop(f))
 
 
 def _get(ray, refs, what: str, timeout: float | None = None):

@@ -4,7 +4,8 @@ The driver wraps :class:`FrameWorker` as a Ray actor. Each ``render`` call is on
 the frame's state is injected (exact mode) or warmed up (preroll), the outputs are
 rendered and written straight into the output folder, atomically (a frame's files appear
 together or not at all), so a worker that dies loses at most the frame it was on and Ray's
-retry renders that frame again. Writing from the workers keeps the driver off the data
+retry renders that frame again. For a video, ``render_images`` returns the frame's 8-bit
+pixels instead, for the driver to encode in frame order. Writing from the workers keeps the driver off the data
 path: on a cluster the folder must be shared (the same path on every machine), which the
 worker checks when it starts.
 """
@@ -138,9 +139,29 @@ class FrameWorker:
         FrameDelay outputs on this frame; None (preroll) warms the state up from
         ``chunk_start - preroll`` (or the range's first frame) unless it is ready."""
         from ..cli.sequence import output_files
+        from ..writers import write_files
+        result = self._evaluate(frame, targets, inject, chunk_start)
+        with atomic_group() as group:
+            for name in self.job.outputs:
+                write_files(output_files(result.images[name], Path(targets[name]), name), group, frame,
+                            self.job.png_level)
+            self._maybe_fail(frame)
+        return self._done(frame, chunk_start)
+
+    def render_images(self, frame: int, targets: dict[str, str], inject: dict[str, list | None] | None,
+                      chunk_start: int) -> tuple[dict, dict[str, list]]:
+        """Render one frame as :meth:`render` does, and return its images instead of writing them
+        (a video's frames are encoded by the driver, in frame order): (what ``render`` returns,
+        output -> spread of the 8-bit Images a PNG would store)."""
+        result = self._evaluate(frame, targets, inject, chunk_start)
+        self._maybe_fail(frame)
+        return self._done(frame, chunk_start), result.images
+
+    def _evaluate(self, frame: int, targets: dict[str, str], inject: dict[str, list | None] | None,
+                  chunk_start: int):
         from ..frames import FramePipeline
         from ..imageio import PNG_SUFFIXES
-        from ..writers import write_files
+        from ..video import is_video
         self._check()
         session = self.session
         if inject is None:
@@ -150,19 +171,19 @@ class FrameWorker:
                 session.set_delayed(delay, spread)
         try:  # after a restart nothing is held: the whole frame is rendered, to the same pixels
             if self.pipeline is None:
-                kinds = {name: "8bit" if Path(targets[name]).suffix.lower() in PNG_SUFFIXES else "native"
-                         for name in self.job.outputs}
+                eight_bit = [n for n in self.job.outputs
+                             if Path(targets[n]).suffix.lower() in PNG_SUFFIXES or is_video(targets[n])]
+                kinds = {name: "8bit" if name in eight_bit else "native" for name in self.job.outputs}
                 self.pipeline = FramePipeline(session, self.job.outputs, read=kinds, depth=1,
                                               gpu_encode=self.job.gpu_encode)
             result, = self.pipeline.submit(frame, pinned=self._pinned(frame))
         finally:
             self._drop(frame)
-        with atomic_group() as group:
-            for name in self.job.outputs:
-                write_files(output_files(result.images[name], Path(targets[name]), name), group, frame,
-                            self.job.png_level)
-            self._maybe_fail(frame)
+        return result
+
+    def _done(self, frame: int, chunk_start: int) -> dict:
         self.warm = (chunk_start, frame + 1)
+        session = self.session
         return {"frame": frame, "state": self._state(), "pid": os.getpid(), "host": socket.gethostname(),
                 "stats": session.stats.to_dict() if self.job.stats and session.stats else None}
 

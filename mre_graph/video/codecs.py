@@ -124,6 +124,12 @@ class VideoSpec:
             return None
         return int(self.codec.bits_per_pixel * width * height * float(self.fps))
 
+    @property
+    def fps_text(self) -> str:
+        """``30``, ``29.97``."""
+        rate = self.fps
+        return str(rate.numerator) if rate.denominator == 1 else f"{float(rate):.3f}".rstrip("0")
+
     def describe(self) -> str:
         """``H.264 (libx264, crf 18)``."""
         how = f", crf {self.quality}" if self.quality is not None else ""

@@ -116,8 +116,18 @@ class VideoWriter:
         self.abort()
         if not self.kept:
             return "no video was written"
-        return "; ".join(f"{path} holds frames {self.written[0]}..{self.written[n - 1]} "
-                         f"({n} frame{'s' if n != 1 else ''})" for path, n in self.kept.items())
+        return "; ".join(f"{path} holds frames {self.written[0]}..{self.written[n - 1]}, {n} frame"
+                         f"{'s' if n != 1 else ''}" for path, n in self.kept.items())
+
+    def report(self) -> list[str]:
+        """What was written, a line each: the notes (padding), then each video's frame count,
+        size, rate and encoder."""
+        lines = [f"note: {note}" for note in self.notes]
+        for path, count in self.kept.items():
+            w, h = self.sizes[path]
+            lines.append(f"wrote {path} ({count} frame{'s' if count != 1 else ''}, {w}x{h} at "
+                         f"{self.spec.fps_text} fps, {self.spec.describe()})")
+        return lines
 
     @property
     def pending(self) -> int:
