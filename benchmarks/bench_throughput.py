@@ -11,6 +11,11 @@ Three sequences at 1920x1080, each rendered to files by the machinery of `mre re
 - `gbuffer`: the same orbit's G-buffer (FillFront colour RGBA16F, position RGBA32F,
   normal RGBA16F) as a set of three EXR files a frame, the training-data case.
 
+Pattern and orbit are also written as one MP4 (`-o NAME.mp4`: H.264, libx264 at its default
+crf, encoded on its own thread beside the rendering), and its rate set against the default
+PNG sequence's in a table of its own (the goal: >= 90 % of the PNG rate for the orbit), with
+the encoder alone on the same rendered frames (no rendering) as its limit.
+
 For each, in the same run and the same session (each row run --repeats times, interleaved with
 the other rows, the fastest run kept: on a shared machine other work only slows a run down):
 
@@ -39,6 +44,7 @@ import statistics
 import sys
 import tempfile
 import time
+from fractions import Fraction
 from pathlib import Path
 
 import numpy as np
@@ -52,6 +58,8 @@ from mre_graph.frames import FramePipeline  # noqa: E402
 from mre_graph.imageio import linear_to_srgb, write_exr  # noqa: E402
 from mre_graph.resources import resource_dir  # noqa: E402
 from mre_graph.session import Image, Session  # noqa: E402
+from mre_graph.video.codecs import VideoSpec, choose  # noqa: E402
+from mre_graph.video.writer import VideoWriter  # noqa: E402
 from mre_graph.writers import FrameWriter, default_workers  # noqa: E402
 
 PATTERN = """\
@@ -127,12 +135,27 @@ def render_only(session: Session, outputs: list[str], frames: range) -> dict:
 
 def pipelined(session: Session, outputs: list[str], frames: range, folder: Path, suffix: str,
               options: WriteOptions) -> dict:
-    render = SequenceRender(session, outputs, frames,
-                            lambda f: {n: folder / f"{n}_{f:04d}{suffix}" for n in outputs}, options)
+    def targets(f: int) -> dict[str, Path]:  # a video: every frame into one file
+        return {n: folder / (f"{n}{suffix}" if options.video else f"{n}_{f:04d}{suffix}") for n in outputs}
+    render = SequenceRender(session, outputs, frames, targets, options)
     render.run()
     n = max(render.encoded, 1)
     return {"seconds": render.elapsed, "render_ms": render.totals["render_ms"] / n,
-            "readback_ms": render.totals["readback_ms"] / n, "encode_ms": render.totals["encode_ms"] / n}
+            "readback_ms": render.totals["readback_ms"] / n, "encode_ms": render.totals["encode_ms"] / n,
+            "bytes": sum(p.stat().st_size for p in folder.iterdir())}
+
+
+def video_limit(session: Session, outputs: list[str], frames: range, folder: Path, suffix: str,
+                spec: VideoSpec) -> dict:
+    """The video encoder alone (its thread and the encoder's own), on the range's rendered frames
+    held in memory: the most it can do on this machine's cores."""
+    with FramePipeline(session, outputs, read="8bit") as pipeline:
+        results = list(pipeline.run(frames))
+    t0 = time.perf_counter()
+    with VideoWriter(spec) as writer:
+        for result in results:
+            writer.submit(result.frame, {folder / f"limit_{n}{suffix}": result.images[n][0] for n in outputs})
+    return {"seconds": time.perf_counter() - t0}
 
 
 def encoder_limit(session: Session, outputs: list[str], frame: int, folder: Path, suffix: str, read: str,
@@ -149,16 +172,22 @@ def encoder_limit(session: Session, outputs: list[str], frame: int, folder: Path
 
 
 CASES = {
-    "pattern": (lambda w, h: (PATTERN.format(w=w, h=h), None), ["image"], [".png", ".exr"]),
+    "pattern": (lambda w, h: (PATTERN.format(w=w, h=h), None), ["image"], [".png", ".exr", ".mp4"]),
     "orbit": (lambda w, h: ((resource_dir("patches") / "mre_orbit.yaml").read_text(), (w, h)), ["image"],
-              [".png", ".exr"]),
+              [".png", ".exr", ".mp4"]),
     "gbuffer": (lambda w, h: (gbuffer_patch(), (w, h)), ["color", "position", "normal"], [".exr"]),
 }
 
 
+MP4 = VideoSpec(choose(".mp4", None), Fraction(30))
+MP4_LABEL = f"pipelined, {MP4.describe()} on the encoder thread (default)"
+
+
 def rows_for(suffix: str, workers: int) -> list[tuple[str, WriteOptions | None]]:
     """The paths timed for one output type (None: today's loop)."""
-    read = "8bit" if suffix == ".png" else "native"
+    read = "8bit" if suffix in (".png", ".mp4") else "native"
+    if suffix == ".mp4":
+        return [(MP4_LABEL, WriteOptions(read, None, video=MP4))]
     if suffix == ".png":
         return [("today (sync, NumPy, level 6)", None),
                 ("CPU path in the loop (--encode cpu --writers 0 --png-level 6)",
@@ -179,14 +208,17 @@ def measurements(session: Session, outputs: list[str], suffixes: list[str], work
                 continue
             runs[(suffix, label)] = lambda frames, folder, s=suffix, o=options: pipelined(
                 session, outputs, frames, folder, s, o)
-            if options.workers is None:  # the writers alone, on one frame's pixels
+            if options.video:  # the encoder alone, on the rendered frames
+                runs[(suffix, "limit", None)] = lambda frames, folder, s=suffix, o=options: video_limit(
+                    session, outputs, frames, folder, s, o.video)
+            elif options.workers is None:  # the writers alone, on one frame's pixels
                 runs[(suffix, "limit", options.png_level)] = lambda frames, folder, s=suffix, o=options: \
                     encoder_limit(session, outputs, frames[0], folder, s, o.read, o.png_level, len(frames))
     return runs
 
 
 def run_case(name: str, size: tuple[int, int], count: int, repeats: int, table: Table, levels: Table,
-             scratch: Path) -> None:
+             video: Table, scratch: Path) -> None:
     make, outputs, suffixes = CASES[name]
     text, session_size = make(*size)
     session = Session.from_text(text, base_dir=resource_dir("patches"), size=session_size)
@@ -216,24 +248,40 @@ def run_case(name: str, size: tuple[int, int], count: int, repeats: int, table: 
             today_fps = None
             for label, options in rows_for(suffix, workers):
                 rate = max(fps[(suffix, label)])
-                today_fps = today_fps or rate
+                today_fps = today_fps or (rate if options is None else None)
                 result = best[(suffix, label)]
-                limit_key = (suffix, "limit", options.png_level) if options and options.workers is None else None
+                limit_key = (suffix, "limit", None if options.video else options.png_level) \
+                    if options and options.workers is None else None
                 table.add(name, suffix, label, round(rate, 3), round(statistics.median(fps[(suffix, label)]), 3),
                           round(1e3 / rate, 1),
                           *(round(result[k], 1) if k in result else "-" for k in ("render_ms", "readback_ms",
                                                                                   "encode_ms")),
-                          round(base / rate, 2), round(rate / today_fps, 2),
+                          round(base / rate, 2), round(rate / today_fps, 2) if today_fps else "-",
                           round(rate / max(fps[limit_key]), 2) if limit_key else "-")
             for key in [k for k in rows if k[0] == suffix and k[1] == "limit"]:
                 rate = max(fps[key])
-                table.add(name, suffix, f"encoder limit: {workers} writers alone, level {key[2]}"
-                          if suffix == ".png" else f"encoder limit: {workers} writers alone", round(rate, 3),
-                          round(statistics.median(fps[key]), 3), round(1e3 / rate, 1), "-", "-", "-", "-", "-", "-")
+                what = {".png": f"{workers} writers alone, level {key[2]}", ".mp4": "the video encoder alone"}
+                table.add(name, suffix, f"encoder limit: {what.get(suffix, f'{workers} writers alone')}",
+                          round(rate, 3), round(statistics.median(fps[key]), 3), round(1e3 / rate, 1),
+                          "-", "-", "-", "-", "-", "-")
+        if ".mp4" in suffixes and ".png" in suffixes:
+            video_against_png(name, fps, best, count, workers, video)
         if ".png" in suffixes:
             png_levels(session, outputs[0], levels, name)
     finally:
         session.close()
+
+
+def video_against_png(name: str, fps: dict, best: dict, count: int, workers: int, table: Table) -> None:
+    """The MP4 row against the default PNG sequence of the same run: rate and size."""
+    png_label = rows_for(".png", workers)[-1][0]
+    png, mp4 = max(fps[(".png", png_label)]), max(fps[(".mp4", MP4_LABEL)])
+    render = max(fps[("-", "render only")])
+    for what, key, rate in (("PNG sequence (default)", (".png", png_label), png), (MP4.describe(),
+                                                                                   (".mp4", MP4_LABEL), mp4)):
+        size = best[key].get("bytes")
+        table.add(name, what, round(rate, 3), round(statistics.median(fps[key]), 3), round(rate / png, 3),
+                  round(rate / render, 3), round(size / count / 2 ** 20, 3) if size else "-")
 
 
 def png_levels(session: Session, output: str, table: Table, name: str) -> None:
@@ -299,13 +347,18 @@ def main() -> None:
         "the old random-generator dither, PNG level 6, one frame written before the next renders"]
     levels = Table(f"PNG compression level: one {w}x{h} frame, one thread, best of 3",
                    ["patch", "level", "Pillow ms", "Pillow MiB", "mre_graph.png ms", "mre_graph.png MiB"])
+    video = Table(f"Video against PNG frames at {w}x{h}: the same run's rows (goal: MP4 >= 0.9 of the PNG rate "
+                  "for orbit)", ["patch", "output", "frames/s", "median frames/s", "of the PNG rate",
+                                 "of the render-only rate", "MiB a frame"])
+    video.notes += ["frames/s: the fastest run, as in the first table; MiB a frame: the files' size over the "
+                    "frames (for the MP4, the whole video's)"]
     with tempfile.TemporaryDirectory() as tmp:
         for name in args.cases.split(","):
             scene = name != "pattern"
             run_case(name, (w, h), scene_frames if scene else args.frames, scene_repeats if scene else args.repeats,
-                     table, levels, Path(tmp))
+                     table, levels, video, Path(tmp))
     info["load_average_at_end"] = os.getloadavg()
-    write_report(f"throughput-{machine_tag(info)}", [table, levels], info, args.out)
+    write_report(f"throughput-{machine_tag(info)}", [table, levels, video], info, args.out)
 
 
 if __name__ == "__main__":

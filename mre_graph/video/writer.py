@@ -76,7 +76,12 @@ class VideoWriter:
         if not self._files:
             self._open(frame, files)
         else:
-            self._check(frame, files)
+            try:
+                self._check(files)
+            except MreError:
+                self.failed_frame = frame
+                self.wait()  # the frames before it go into the videos
+                raise
         if not self._thread:
             self._encode(frame, files)
             self._report()
@@ -157,16 +162,16 @@ class VideoWriter:
                 self.notes.append(f"{path}: {w}x{h} padded to {video.frame_size[0]}x{video.frame_size[1]} "
                                   f"({self.spec.codec.pix_fmt} takes no odd side: the last column/row repeated)")
 
-    def _check(self, frame: int, files: dict) -> None:
+    def _check(self, files: dict) -> None:
         if set(files) != set(self._files):
-            raise MreError(f"frame {frame}: the outputs give {len(files)} image(s) where the first frame gave "
+            raise MreError(f"the outputs give {len(files)} image(s) where the first frame gave "
                            f"{len(self._files)}: a video keeps one image a frame (a spread's slice count must "
                            "not change)", code="video-shape")
         for path, image in files.items():
             h, w = image.pixels.shape[:2]
             if (w, h) != self._files[path].size:
                 first = self._files[path].size
-                raise MreError(f"frame {frame}: {path} gets a {w}x{h} image after {first[0]}x{first[1]} ones: "
+                raise MreError(f"{path} gets a {w}x{h} image after {first[0]}x{first[1]} ones: "
                                "a video keeps one size", code="video-shape")
 
     def _wait_for(self, ready: Callable[[], bool]) -> None:
