@@ -234,6 +234,11 @@ def goals(results: list[dict]) -> str:
             what = f"compute FillFront >= 3x faster than hardware ({row['scene']}, 1080p, {row['renderer'][27:-1]})"
             lines.append(f"| {what} | {machine_name(m)} | {speedup:.2f}x | "
                          f"{verdict(speedup, 3.0, higher_is_better=True) if gpu else 'no goal on CPU (auto keeps hardware)'} |")
+    for m, row in rows(results, "throughput", "Video against PNG"):
+        if row["patch"] == "orbit" and row["size"] == "1920x1080" and row["output"].startswith("H.264"):
+            lines.append(f"| 1080p patches/mre_orbit.yaml to MP4 >= 0.9x the PNG-sequence rate | {machine_name(m)} | "
+                         f"{row['of the PNG rate']:.3g}x ({row['frames/s']:.3g} frames/s) | "
+                         f"{verdict(row['of the PNG rate'], 0.9, higher_is_better=True)} |")
     for m, row in rows(results, "visbuffer", "whole frame"):
         if row["raster"] == "compute" and "llvmpipe" not in str(m.get("gl_renderer", "")):
             lines.append(f"| patches/mre.yaml frame < 2 ms at {row['size']} (compute raster) | {machine_name(m)} | "

@@ -142,3 +142,13 @@ def test_uniforms_equal_to_the_last_sent_are_not_sent(gpu):
     assert gl["a"].value == (3.0, 4.0) and gl["k"].value == 0
     assert np.allclose(np.frombuffer(gl["m"].read(), np.float32), (m * 2).T.ravel())
     gl.release()
+
+
+def test_the_mp4_goal_is_judged_against_the_png_rate_of_the_same_run():
+    report = _report()
+    table = {"title": "Video against PNG frames at 1920x1080: the same run's rows", "rows": [
+        {"patch": "orbit", "output": "PNG sequence (default)", "frames/s": 1.3, "of the PNG rate": 1.0},
+        {"patch": "orbit", "output": "H.264 (libx264, crf 18)", "frames/s": 1.1, "of the PNG rate": 0.85}]}
+    result = {"name": "throughput-cpu-llvmpipe", "machine": _result("x")["machine"], "tables": [table]}
+    line = next(line for line in report.goals([result]).splitlines() if "to MP4" in line)
+    assert "0.85x (1.1 frames/s)" in line and "missed by 6 %" in line

@@ -305,3 +305,24 @@ def test_cli_ray_options_need_ray(mre):
     assert_one_line_error(mre("render", "--frames", "2", "--workers", "2"), "--workers needs --ray")
     assert_one_line_error(mre("render", "--frames", "2", "--ray", "--preroll", "3", "--ray-mode", "exact"),
                           "--preroll goes with --ray-mode preroll")
+
+
+@pytest.mark.parametrize("suffix", [".mov", ".mp4"])
+def test_cli_video_on_ray_is_the_serial_file_byte_for_byte(local_ray, tmp_path, mre, suffix):
+    """`--ray` to a video: the workers send each frame's pixels back, the driver re-orders them
+    (chunks of 3 on 2 workers finish out of order) and encodes them: the serial run's file,
+    bit for bit, for the intra codec (ProRes) and for H.264."""
+    pytest.importorskip("av", reason="video output needs PyAV: pip install '.[video]'")
+    common = [ORBIT, "--size", "48x28", "--frames", "12", "--pass-mode", "compute"]
+    serial = mre("render", *common, "-o", f"serial{suffix}")
+    assert serial.returncode == 0, serial.stderr
+    ray = mre("render", *common, "-o", f"ray{suffix}", "--workers", "2", "--chunk", "3", "--ray", "auto")
+    assert ray.returncode == 0, ray.stderr
+    assert f"wrote ray{suffix} (12 frames, 48x28 at 30 fps" in ray.stderr and "on Ray (2 worker(s)" in ray.stderr
+    assert (tmp_path / f"ray{suffix}").read_bytes() == (tmp_path / f"serial{suffix}").read_bytes()
+    assert sorted(p.name for p in tmp_path.iterdir()) == sorted([f"ray{suffix}", f"serial{suffix}"])
+
+
+def test_cli_video_on_ray_refuses_resume(mre):
+    assert_one_line_error(mre("render", "--frames", "2", "-o", "v.mp4", "--resume", "--ray"),
+                          "--resume does not go with a video")
