@@ -31,7 +31,7 @@ from conftest import assert_one_line_error, mre_command
 from mre_graph.errors import MreError
 from mre_graph.resources import resource_dir
 from mre_graph.session import Image
-from mre_graph.video.codecs import CONTAINERS, choose, video_spec
+from mre_graph.video.codecs import CONTAINERS, choose, has_encoder, video_spec
 from mre_graph.video.colour import SUBSAMPLING
 from mre_graph.video.writer import VideoWriter
 from video_reference import planes, psnr, rgb, ycbcr
@@ -119,7 +119,8 @@ def test_each_container_decodes_to_the_png_frames(gradient, suffix):
         errors = [np.mean((image - e) ** 2) for e in expected]
         assert int(np.argmin(errors)) == i
         # no colour shift (BT.709 read as BT.601 is 2 codes off in green here; x264 moves blue's mean by 1.1)
-        assert np.abs(image.mean(axis=(0, 1)) - expected[i].mean(axis=(0, 1))).max() < (0.25 if suffix == ".mov" else 1.5)
+        shift = np.abs(image.mean(axis=(0, 1)) - expected[i].mean(axis=(0, 1))).max()
+        assert shift < (0.25 if suffix == ".mov" else 1.5)
 
 
 @pytest.fixture(scope="module")
@@ -392,3 +393,13 @@ def test_a_spread_writes_a_video_a_slice(tmp_path, write_patch):
     assert "wrote v_0.mov (4 frames" in res.stderr and "wrote v_1.mov (4 frames" in res.stderr
     assert len(first) == len(second) == 4
     assert planes(first[0])[0].mean() > planes(second[0])[0].mean() + 10  # slice 1 is a stop darker
+
+
+def test_a_size_the_encoder_refuses_is_a_one_line_error(tmp_path, mre, write_patch):
+    if not has_encoder("libsvtav1"):
+        pytest.skip("this build of PyAV has no libsvtav1")
+    write_patch(GRADIENT)
+    assert_one_line_error(mre("render", "patch.yaml", "--size", "64x9000", "--frames", "2", "-o", "v.webm",
+                              "--codec", "libsvtav1"), "v.webm: libsvtav1 refuses 64x9000 at 24 fps",
+                          "no video was written")
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["patch.yaml"]

@@ -40,9 +40,10 @@ def configure(p) -> None:
                    help="PNG compression level (zlib; default: 1 for sequences, 6 for one frame)")
     p.add_argument("--writers", type=writers, metavar="N",
                    help="threads encoding and writing frames (default: one per core; 0: one frame at a "
-                        "time, written before the next renders)")
+                        "time, written before the next renders; a video has one encoder thread, 0 encodes it "
+                        "in the render loop)")
     p.add_argument("--encode", choices=("gpu", "cpu"), default="gpu",
-                   help="where PNG pixels are display-encoded (sRGB, dither, 8 bits): on the GPU (default; "
+                   help="where PNG and video pixels are display-encoded (sRGB, dither, 8 bits): on the GPU (default; "
                         "the CPU where the GL context has no compute shaders) or on the CPU")
     p.add_argument("-q", "--quiet", action="store_true", help="print nothing but errors (and --stats)")
     add_video_options(p)

@@ -78,7 +78,7 @@ def render_on_ray(args, session, wanted: list[str], targets: Callable[[int], Map
         if writer is None:
             raise
         raise _with_note(exc, writer.video.kept_note()) from exc
-    except KeyboardInterrupt:
+    except (KeyboardInterrupt, SystemExit):  # Ctrl-C, or SIGTERM through the handler ray.init installs
         if writer is None:
             raise
         if bar:

@@ -153,11 +153,11 @@ def video_spec(path: Path, codec: str | None, fps: Fraction, crf: int | None,
 
 def quiet_libraries() -> None:
     """FFmpeg's errors go into the exceptions PyAV raises (the last error logged is appended),
-    not onto stderr; SVT-AV1 prints its banner unless told not to."""
+    not onto stderr; SVT-AV1 prints its banner and errors itself unless told not to."""
     import logging
 
     av = require_av()
-    os.environ.setdefault("SVT_LOG", "1")  # errors only
+    os.environ.setdefault("SVT_LOG", "0")  # fatal only: its errors reach the exception, as FFmpeg's
     logger = logging.getLogger("libav")
     if not logger.handlers:
         logger.addHandler(logging.NullHandler())

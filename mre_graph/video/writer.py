@@ -153,8 +153,11 @@ class VideoWriter:
             h, w = image.pixels.shape[:2]
             try:
                 video = VideoFile(self._group.temp(path), container_of(path), self.spec, w, h)
-            except Exception as exc:  # noqa: BLE001 - the encoder refused the settings, or the disk
+            except OSError as exc:  # the folder or the disk (PyAV's errno errors are OSErrors too)
                 self._fail(frame, path, exc)
+                self._raise_failure()
+            except Exception as exc:  # noqa: BLE001 - the encoder refused the size or a setting
+                self._fail(frame, path, exc, f"{self.spec.codec.name} refuses {w}x{h} at {self.spec.fps_text} fps")
                 self._raise_failure()
             self._files[path] = video
             self.sizes[path] = video.frame_size
@@ -265,10 +268,11 @@ class VideoWriter:
         with self._cv:
             self._done.append((frame, (time.perf_counter() - t0) * 1e3))
 
-    def _fail(self, frame: int, path: Path, exc: BaseException) -> None:
+    def _fail(self, frame: int, path: Path, exc: BaseException, what: str | None = None) -> None:
         with self._cv:
             if self._failure is None:
-                self._failure = MreError(f"cannot write {path}: {_reason(exc)}", code="write-failed")
+                self._failure = MreError(f"{path}: {what}: {_reason(exc)}", code="encoder-refused") if what else \
+                    MreError(f"cannot write {path}: {_reason(exc)}", code="write-failed")
                 self.failed_frame = frame
             self._broken = True
             self._queue.clear()
