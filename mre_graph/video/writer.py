@@ -113,7 +113,12 @@ class VideoWriter:
         """Stop: frames still queued are dropped; the videos are completed with the frames
         encoded so far (nothing is kept after a write failure, or with no frame). Raises only
         for an interruption while completing them (their files are deleted first)."""
-        self._stop()
+        try:
+            self._stop()
+        except BaseException:  # interrupted while the thread finishes its frame: delete, do not touch
+            self._ended = True
+            self._group.discard()  # the thread may still write into the unlinked files: they go with it
+            raise
         self._end(keep=not self._broken, strict=False)
 
     def kept_note(self, frames: Sequence[int] = ()) -> str:
