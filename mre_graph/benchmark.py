@@ -37,7 +37,8 @@ def machine_info(gpu: Any = None) -> dict[str, Any]:
 
 def source_commit() -> str:
     """The commit the figures were taken at: ``MRE_COMMIT`` (set where the tree travels
-    without its git folder), else the checkout's HEAD, with ``+dirty`` for local changes."""
+    without its git folder), else the checkout's HEAD, with ``+dirty`` for local changes (the
+    benchmark outputs themselves, which a run rewrites as it goes, do not count)."""
     if os.environ.get("MRE_COMMIT"):
         return os.environ["MRE_COMMIT"]
     import subprocess
@@ -45,7 +46,8 @@ def source_commit() -> str:
     try:
         head = subprocess.run(["git", "rev-parse", "--short=12", "HEAD"], cwd=root, capture_output=True,
                               text=True, timeout=10).stdout.strip()
-        dirty = subprocess.run(["git", "status", "--porcelain", "--untracked-files=no"], cwd=root,
+        dirty = subprocess.run(["git", "status", "--porcelain", "--untracked-files=no", "--", ".",
+                                ":(exclude)benchmarks/results", ":(exclude)benchmarks/BENCHMARKS.md"], cwd=root,
                                capture_output=True, text=True, timeout=10).stdout.strip()
     except (OSError, subprocess.SubprocessError):
         return "unknown"
