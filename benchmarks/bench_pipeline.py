@@ -202,10 +202,13 @@ def main() -> None:
         for nid, s in sorted(per.items(), key=lambda kv: -kv[1].median):
             t.add(nid, session.graph.nodes[nid].cls.type_name, s.median, s.min, s.max, s.median / total,
                   cpu[nid].median)
+        gap = (f"the scheduler and pool between nodes and the waits for the GPU (read-backs) take the other "
+               f"{max(0.0, all_dirty.issue.median - total_cpu):.3g} ms of issuing" if session.gpu.timer_kind == "gpu-query"
+               else "on a software rasteriser the rasterising runs inside the GL calls and their flushes, so issue "
+                    "and GPU time are not separable here")
         t.notes.append(f"sum of node medians: {total:.4g} ms of GPU time, {total_cpu:.4g} ms of CPU issue time; the "
                        f"unprofiled all-dirty frame took {all_dirty.wall.median:.4g} ms wall to glFinish "
-                       f"({all_dirty.issue.median:.4g} ms issuing): the rest is the scheduler and pool between nodes "
-                       f"({max(0.0, all_dirty.issue.median - total_cpu):.3g} ms) and waits for the GPU")
+                       f"({all_dirty.issue.median:.4g} ms issuing): {gap}")
         noted = session.stats.notes  # how nodes chose to run (FillFront's raster and any fallback)
         if noted:
             t.notes.append("the nodes noted: " + "; ".join(f"{nid}: " + ", ".join(f"{k} {v}" for k, v in n.items())
