@@ -152,3 +152,13 @@ def test_the_mp4_goal_is_judged_against_the_png_rate_of_the_same_run():
     result = {"name": "throughput-cpu-llvmpipe", "machine": _result("x")["machine"], "tables": [table]}
     line = next(line for line in report.goals([result]).splitlines() if "to MP4" in line)
     assert "0.85x (1.1 frames/s)" in line and "missed by 6 %" in line
+
+
+@needs_git
+def test_a_clean_tree_records_a_clean_commit_while_results_are_rewritten(monkeypatch):
+    monkeypatch.delenv("MRE_COMMIT", raising=False)
+    engine_dirty = _git("status", "--porcelain", "--untracked-files=no", "--", ".", ":(exclude)benchmarks/results",
+                        ":(exclude)benchmarks/BENCHMARKS.md")
+    commit = benchmark.source_commit()
+    assert commit.startswith(_git("rev-parse", "--short=12", "HEAD"))
+    assert commit.endswith("+dirty") == bool(engine_dirty)
