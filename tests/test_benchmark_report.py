@@ -60,7 +60,9 @@ def test_staleness_follows_the_files_a_result_measures():
     if clean:
         assert report.staleness(_result(head)) is None
     root = _git("rev-list", "--max-parents=0", "HEAD").splitlines()[0]
-    reason = report.staleness(_result(root))
+    if not _git("diff", "--name-only", root, "--", *report.ENGINE):
+        pytest.skip("a shallow clone: its oldest commit has the engine as it is now")
+    reason = report.staleness(_result(root[:12]))
     assert reason is not None and reason.startswith("changed since")
 
 
