@@ -16,6 +16,8 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any, Callable, Sequence
 
+from .gl.timing import gpu_timer
+
 
 def machine_info(gpu: Any = None) -> dict[str, Any]:
     """Where the figures were taken: CPU, cores, Python, GL renderer."""
@@ -153,16 +155,15 @@ def measure(fn: Callable[[], Any], repeats: int = 10, warmup: int = 2,
 
 
 def measure_gpu(gpu: Any, fn: Callable[[], Any], repeats: int = 10, warmup: int = 2) -> Samples:
-    """GPU time of ``fn`` as the scheduler times nodes: one timer query around each run on GPUs,
-    wall clock after ``glFinish`` on software rasterisers (whose queries read ~0)."""
-    if gpu.timer_kind != "gpu-query":
-        return measure(fn, repeats=repeats, warmup=warmup, sync=gpu.finish)
-    query = gpu.ctx.query(time=True)
-
-    def run() -> None:
-        with query:
+    """GPU time of ``fn`` as the scheduler times nodes (:func:`.gl.timing.gpu_timer`: a timer
+    query on GPUs, wall clock between two ``glFinish`` on software rasterisers)."""
+    samples = Samples()
+    for i in range(warmup + repeats):
+        with gpu_timer(gpu) as timing:
             fn()
-    return measure(run, repeats=repeats, warmup=warmup, sync=gpu.finish, timer=lambda: query.elapsed / 1e6)
+        if i >= warmup:
+            samples.values.append(timing.ms)
+    return samples
 
 
 def pareto(points: Sequence[tuple[float, float]]) -> list[bool]:

@@ -256,16 +256,7 @@ def test_the_default_encoder_falls_back_to_what_the_build_has():
 
 
 def test_a_full_disk_leaves_no_video_and_the_old_one_untouched(tmp_path, write_patch):
-    write_patch("""
-        mre: 1
-        settings: {size: [256, 256]}
-        nodes:
-          t: {type: LFO, period: 1}
-          p: {type: Pattern, kind: noise}
-          e: {type: Exposure}
-        links: [t.output -> e.stops, p.output -> e.input]
-        outputs: {x: e.output}
-        """)
+    write_patch(noise_patch(256, 256))
     script = "import resource, sys; resource.setrlimit(resource.RLIMIT_FSIZE, (40000, 40000)); " \
              "from mre_graph.cli import main; sys.exit(main(sys.argv[1:]))"
     for out in ("x.mp4", "x.mov"):
@@ -314,16 +305,21 @@ def test_a_size_change_mid_sequence_keeps_the_frames_before_it(tmp_path, mre, wr
     assert len(decode(tmp_path / "v.webm")[0]) == 2
 
 
-NOISE_HD = """
+def noise_patch(w: int, h: int) -> str:
+    """Animated noise: frames that compress badly, so a video grows fast."""
+    return f"""
 mre: 1
-settings: {size: [1920, 1080]}
+settings: {{size: [{w}, {h}]}}
 nodes:
-  t: {type: LFO, period: 1}
-  p: {type: Pattern, kind: noise}
-  e: {type: Exposure}
+  t: {{type: LFO, period: 1}}
+  p: {{type: Pattern, kind: noise}}
+  e: {{type: Exposure}}
 links: [t.output -> e.stops, p.output -> e.input]
-outputs: {x: e.output}
+outputs: {{x: e.output}}
 """
+
+
+NOISE_HD = noise_patch(1920, 1080)
 
 
 def _interrupt(tmp_path: Path, args: list, signals: list[int], after: float, between: float = 0.3) -> tuple[int, str]:

@@ -456,18 +456,18 @@ def set_uniforms(program: Program, uniforms: Mapping[str, Any]) -> None:
             if value.shape == (4, 4) or value.shape == (3, 3):
                 value = value.T  # numpy is row-major, GLSL matrices column-major
             dtype = "i4" if value.dtype.kind in "iub" else "f4"
-            data = np.ascontiguousarray(value, dtype=dtype).tobytes()
+            sent = np.ascontiguousarray(value, dtype=dtype).tobytes()
         elif isinstance(value, (list, tuple)) and value and isinstance(value[0], (list, tuple)):
-            data = np.asarray(value, dtype="f4").tobytes()
+            sent = np.asarray(value, dtype="f4").tobytes()
         else:
-            value = int(value) if isinstance(value, bool) else tuple(value) if isinstance(value, list) else value
-            if written.get(name, _UNSENT) == value and type(written[name]) is type(value):
-                continue
-            member.value = written[name] = value
+            sent = int(value) if isinstance(value, bool) else tuple(value) if isinstance(value, list) else value
+        if written.get(name, _UNSENT) == sent:
             continue
-        if written.get(name) != data:
-            member.write(data)
-            written[name] = data
+        if isinstance(sent, bytes):
+            member.write(sent)
+        else:
+            member.value = sent
+        written[name] = sent
 
 
 _UNSENT = object()
