@@ -200,6 +200,10 @@ class EvalContext:
         """A GPU buffer holding ``data`` (owned by the node)."""
         return self._own(self.gpu.buffer(data))
 
+    def concat_buffers(self, parts: Sequence["moderngl.Buffer"]) -> "moderngl.Buffer":
+        """One GPU buffer holding ``parts`` back to back, copied on the GPU (owned by the node)."""
+        return self._own(self.gpu.concat_buffers(parts))
+
     def storage_buffer(self, size: int) -> "moderngl.Buffer":
         """A zero-filled GPU buffer of ``size`` bytes for ``compute`` to read and write (owned by
         the node; wrap in ``cached`` to keep it across evaluations)."""
@@ -260,10 +264,10 @@ class EvalContext:
         return list(self.shaders.search_path)
 
     def program(self, vertex: str | Path | None = None, fragment: str | Path | None = None,
-                defines: Mapping[str, Any] | None = None) -> "Program":
+                defines: Mapping[str, Any] | None = None, geometry: str | Path | None = None) -> "Program":
         """A compiled draw program from shader files (cached by the GPU; its files are watched)."""
-        program = self.gpu.program(self.shaders, vertex=vertex, fragment=fragment, defines=defines,
-                                   base=self.shader_base)
+        program = self.gpu.program(self.shaders, vertex=vertex, fragment=fragment, geometry=geometry,
+                                   defines=defines, base=self.shader_base)
         self.record.files.update(program.files)
         return program
 
@@ -319,3 +323,10 @@ class EvalContext:
              cull: "Cull" = "back", depth_test: bool = True) -> None:
         """One (instanced) draw into a render target with depth test and face culling."""
         self.gpu.draw(target, program, vao, uniforms, textures or {}, instances, cull, depth_test)
+
+    def draw_indirect(self, target: "RenderTarget", program: "Program", vao: "moderngl.VertexArray",
+                      uniforms: Mapping[str, Any], textures: Mapping[str, Any] | None, commands: "moderngl.Buffer",
+                      first: int, count: int, cull: "Cull" = "back", clip_planes: int = 0) -> None:
+        """``count`` draws of ``commands`` (five uints each, from the ``first``-th) in one call."""
+        self.gpu.draw_indirect(target, program, vao, uniforms, textures or {}, commands, first, count, cull,
+                               clip_planes=clip_planes)

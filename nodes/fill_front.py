@@ -7,7 +7,7 @@ from mre_graph import Input, Node, Output, Sample
 from mre_graph.errors import ShaderError
 from mre_graph.gl.context import choose_raster
 from mre_graph.render import visbuffer
-from mre_graph.render.drawing import draw_scene, instance_buffer, relative_view
+from mre_graph.render.drawing import draw_scene, instance_buffer, material_uniforms, relative_view
 
 WHITE = np.full((1, 1, 4), 255, np.uint8)
 
@@ -89,16 +89,13 @@ class FillFront(Node):
         shadow_sample = {"shadowMap": Sample(shadow, "linear")} if shadow is not None else {}
         white = ctx.cached("white", lambda: ctx.image_texture(WHITE, srgb=False, mipmaps=False))
 
-        def program_for(obj):
-            name = obj.material.shader or shader
-            program = self._program(ctx, name, defines)
+        def program_for(name, batched=False):
+            program = self._program(ctx, name, dict(defines, MRE_BATCHED=1) if batched else defines)
             self._check_inputs(ctx, program, name, light, shadow)
             return program
 
         def uniforms_for(obj):
-            m = obj.material
-            return dict(common, tTex=m.tex_transform, cAmb=m.color, cSpc=m.specular, lPower=m.power,
-                        GI=m.gi, doubleSided=int(m.double_sided))
+            return dict(common, **material_uniforms(obj.material))
 
         def textures_for(obj):
             texture = obj.material.texture
@@ -131,7 +128,9 @@ class FillFront(Node):
         target.clear((0.0, 0.0, 0.0, 0.0), depth=1.0)  # position, normal: 0 where nothing is drawn
         if "color" in outputs:
             target.clear(background, only=outputs["color"])
-        draw_scene(ctx, target, scene, program_for, uniforms_for, textures_for, origin=camera.position)
+        draw_scene(ctx, target, scene, program_for, common, shader_of=lambda obj: obj.material.shader or shader,
+                   textures_for=textures_for, origin=camera.position, clip=common["tP"] @ common["tV"],
+                   plan_key=(shader, tuple(defines)))
         if ctx.wants("depth"):
             outputs["depth"] = depth
         else:

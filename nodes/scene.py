@@ -13,7 +13,7 @@ from mre_graph.pins import PinType, PinValueError, register_type
 from mre_graph.render.geometry import CREASE_DEGREES, PRIMITIVES, MeshFileError, load_mesh_file, primitive
 from mre_graph.render.scene import (Camera as CameraValue, GPUMesh, Light, Material, Scene as SceneValue,
                                     SceneObject)
-from mre_graph.render.transforms import look_at, rotate_euler, scale, translate
+from mre_graph.render.transforms import look_at, trs_many
 
 
 class Mesh(Node):
@@ -267,19 +267,21 @@ class PointLight(Node):
 
 # -- building objects -------------------------------------------------------------------------------
 def instance_transforms(translate_, rotate_, scale_, matrix_) -> np.ndarray:
-    """Per-instance object -> world matrices; spreads repeat to the longest (vvvv slicing)."""
+    """Per-instance object -> world matrices; spreads repeat to the longest (vvvv slicing). Built
+    as arrays (no Python per instance)."""
     if matrix_ and matrix_[0] is not None:
-        return np.array([np.asarray(m, np.float64) for m in matrix_])
+        return np.asarray(matrix_, np.float64).reshape(-1, 4, 4)
     count = max(len(translate_), len(rotate_), len(scale_)) if translate_ and rotate_ and scale_ else 0
-    return np.array([translate(translate_[i % len(translate_)]) @ rotate_euler(rotate_[i % len(rotate_)])
-                     @ scale(scale_[i % len(scale_)]) for i in range(count)]).reshape(-1, 4, 4)
+    sliced = [np.resize(np.asarray(v, np.float64).reshape(-1, 3), (count, 3)) for v in (translate_, rotate_, scale_)]
+    return trs_many(*sliced)
 
 
-def _invertible(m: np.ndarray) -> bool:
-    """Whether a 3x3 transform keeps volume (relative to its size): zero scales and singular
-    matrices do not."""
-    size = float(np.abs(m).max())
-    return size > 0 and abs(float(np.linalg.det(m / size))) > 1e-12
+def _invertible(m: np.ndarray) -> np.ndarray:
+    """Whether each (n, 3, 3) transform keeps volume (relative to its size): zero scales and
+    singular matrices do not."""
+    size = np.abs(m).max(axis=(1, 2))
+    safe = np.where(size > 0, size, 1.0)[:, None, None]
+    return (size > 0) & (np.abs(np.linalg.det(m / safe)) > 1e-12)
 
 
 def tex_matrix(scale_uv, offset, degrees) -> np.ndarray:
@@ -310,8 +312,8 @@ def build_objects(ctx, pins: dict, name: str, pin: str | None = None) -> list[Sc
         key = ("primitive", pins["primitive"], tuple(sorted(params.items())))
         meshes = ctx.cached(key, lambda: [GPUMesh.upload(ctx, primitive(pins["primitive"], **params))])
     transforms = instance_transforms(pins["translate"], pins["rotate"], pins["scale"], pins["matrix"])
-    flat = [i for i, t in enumerate(transforms) if not _invertible(t[:3, :3])]
-    if flat:
+    flat = np.flatnonzero(~_invertible(transforms[:, :3, :3]))
+    if len(flat):
         by_matrix = bool(pins["matrix"]) and pins["matrix"][0] is not None
         raise ctx.error(pin or ("matrix" if by_matrix else "scale"),
                         f"instance {flat[0]}'s transform squashes the object flat (its 3x3 part is not invertible: "

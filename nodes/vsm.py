@@ -4,8 +4,9 @@ from __future__ import annotations
 import numpy as np
 
 from mre_graph import Input, Node, Output, Sample
-from mre_graph.render.drawing import draw_scene, relative_view
-from mre_graph.render.shadows import CUBE_COLUMNS, fit_cube, fit_directional, fit_point, frustum_holds
+from mre_graph.errors import ShaderError
+from mre_graph.render.drawing import batching, draw_scene, relative_view
+from mre_graph.render.shadows import CUBE_COLUMNS, cube_face_rotation, fit_cube, fit_directional, fit_point, frustum_holds
 
 MAX_ATLAS = 16384  # texels: a cube atlas is 3 x 2 faces (and their guard bands)
 
@@ -53,9 +54,10 @@ class VSMShadowMap(Node):
             bounds = scene.bounds()
             space = fit_directional(np.zeros((2, 3)) if bounds is None else bounds, light.direction, (near, far))
             return self._render_single(ctx, scene, space, size, format, bias)
-        frustum = fit_point(scene, light.position, target, fov, (near, far))
-        if projection == "frustum" or (projection == "auto" and frustum_holds(frustum, scene)):
-            return self._render_single(ctx, scene, frustum, size, format, bias)
+        if projection != "cube":
+            frustum = fit_point(scene, light.position, target, fov, (near, far))
+            if projection == "frustum" or frustum_holds(frustum, scene):
+                return self._render_single(ctx, scene, frustum, size, format, bias)
         if CUBE_COLUMNS * (size + 2 * guard) > MAX_ATLAS:
             raise ctx.error("size", f"a cube map of {size} texels a face (+{guard} guard) needs an atlas wider "
                                     f"than {MAX_ATLAS} texels: use size <= {MAX_ATLAS // CUBE_COLUMNS - 2 * guard}")
@@ -63,13 +65,20 @@ class VSMShadowMap(Node):
                                  bias)
 
     @staticmethod
-    def _draw(ctx, scene, space, view, target, bias) -> None:
+    def _draw(ctx, scene, space, view, target, bias, slot="single", cull_to_view=True) -> None:
         """Draw the moments with a view matrix (absolute world -> light view), relative to the light."""
         target.clear((1.0, 1.0, 0.0, 0.0), depth=1.0)  # nothing in the way: d = 1, d^2 = 1
-        program = ctx.program(vertex="vsm_moments.glsl", fragment="vsm_moments.glsl")
         uniforms = dict(space.uniforms(), tV=relative_view(view, space.origin), tP=space.projection,
-                        depthBias=bias, tTex=np.eye(3))
-        draw_scene(ctx, target, scene, lambda obj: program, lambda obj: uniforms, cull="none", origin=space.origin)
+                        depthBias=bias)
+        draw_scene(ctx, target, scene, lambda key, batched: VSMShadowMap._moments(ctx, batched), uniforms,
+                   cull="none", origin=space.origin, clip=space.projection @ uniforms["tV"] if cull_to_view else None,
+                   slot=slot)
+
+    @staticmethod
+    def _moments(ctx, batched: bool, cube: bool = False):
+        defines = ({"MRE_BATCHED": 1} if batched else {}) | ({"MRE_GEOMETRY_FOLLOWS": 1} if cube else {})
+        return ctx.program(vertex="vsm_moments.glsl", fragment="vsm_moments.glsl",
+                           geometry="vsm_cube_faces.glsl" if cube else None, defines=defines)
 
     def _render_single(self, ctx, scene, space, size, fmt, bias):
         out = ctx.texture((size, size), fmt, "data")
@@ -82,20 +91,48 @@ class VSMShadowMap(Node):
         return out
 
     def _render_cube(self, ctx, scene, space, fmt, bias):
+        out = ctx.texture(space.atlas_size, fmt, "data")
+        out.meta["shadow"] = space
+        out.meta["tiles"] = (space.tile, space.tile)  # Blur keeps its taps inside a face's tile
+        if batching(ctx) and self._one_pass_cube(ctx):
+            self._draw_cube_once(ctx, scene, space, out, bias)
+            return out
         tile = space.tile
         depth = ctx.texture((tile, tile), "depth32f", "data")
         faces = []
         try:
-            for view in space.face_views():
+            for k, view in enumerate(space.face_views()):
                 faces.append(ctx.texture((tile, tile), fmt, "data"))
-                self._draw(ctx, scene, space, view, ctx.render_target([faces[-1]], depth), bias)
-            out = ctx.texture(space.atlas_size, fmt, "data")
+                self._draw(ctx, scene, space, view, ctx.render_target([faces[-1]], depth), bias, f"face{k}", False)
             ctx.run_pass("vsm_cube_pack.glsl", out, inputs={f"face{k}": Sample(f, "nearest") for k, f in enumerate(faces)},
                          uniforms={"tile": tile})
         finally:
             depth.release()
             for face in faces:
                 face.release()
-        out.meta["shadow"] = space
-        out.meta["tiles"] = (tile, tile)  # Blur keeps its taps inside a face's tile
         return out
+
+    @staticmethod
+    def _one_pass_cube(ctx) -> bool:
+        """Whether the one-pass cube program (a geometry stage) compiles here; else six passes."""
+        try:
+            VSMShadowMap._moments(ctx, True, cube=True)
+            return True
+        except ShaderError as exc:
+            ctx.note("cube_fallback", exc.diagnostics[0].message)
+            return False
+
+    @staticmethod
+    def _draw_cube_once(ctx, scene, space, out, bias) -> None:
+        """All six faces in one pass straight into the atlas: a geometry stage sends each triangle
+        to every face it may touch, mapped into that face's tile and clipped to it."""
+        depth = ctx.texture(space.atlas_size, "depth32f", "data")
+        try:
+            target = ctx.render_target([out], depth)
+            target.clear((1.0, 1.0, 0.0, 0.0), depth=1.0)
+            uniforms = dict(space.uniforms(), tV=np.eye(4), tP=space.projection, depthBias=bias,
+                            faceRotations=[tuple(cube_face_rotation(k).T.ravel()) for k in range(6)])
+            draw_scene(ctx, target, scene, lambda key, batched: VSMShadowMap._moments(ctx, batched, cube=batched),
+                       uniforms, cull="none", origin=space.origin, slot="cube", clip_planes=4)
+        finally:
+            depth.release()

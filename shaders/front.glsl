@@ -23,18 +23,26 @@
 // mre_write() that stores to images; the material's main() is renamed mre_material_main and called
 // once per covered pixel. Fragment-only features (gl_FrontFacing, gl_FragCoord, dFdx, discard,
 // custom vertex stages) do not compile there: such a material is drawn by the hardware raster.
+//
+// Batched draws (MRE_BATCHED: many objects in one indirect multi-draw) read the material per
+// instance instead of from uniforms: cAmb, cSpc, lPower, GI, doubleSided (and tTex in the vertex
+// stage) are then names for vertex attributes and flat varyings, used as before. A material that
+// declares uniforms of its own per object, or reads tTex in its fragment stage, does not compile
+// batched and is drawn object by object.
 
 uniform mat4 tV;        // camera-relative world -> view (tV * tW is the model-view matrix)
 uniform mat4 tP;        // view -> clip
 uniform mat4 tVI;       // view -> camera-relative world
-uniform mat3 tTex;      // texture transform, applied to (u, v, 1)
 uniform vec3 camPos;    // camera position, camera-relative world space: (0, 0, 0)
 uniform vec3 worldOrigin; // world position of the camera-relative origin (the camera)
+#ifndef MRE_BATCHED
+uniform mat3 tTex;      // texture transform, applied to (u, v, 1)
 uniform vec4 cAmb;      // material colour (albedo; Constant: the colour)
 uniform vec4 cSpc;      // specular colour
 uniform float lPower;   // Phong exponent
 uniform float GI;       // 0 switches SSAO and cube-map illumination off
 uniform int doubleSided;
+#endif
 uniform sampler2D tex0; // material texture (1x1 white when the material has none)
 
 // the light (FillFront's light pin)
@@ -63,9 +71,35 @@ layout(location = 7) in vec3 tN0;
 layout(location = 8) in vec3 tN1;
 layout(location = 9) in vec3 tN2;
 
+#ifdef MRE_GEOMETRY_FOLLOWS  // a geometry stage reads these and writes the fragment stage's names
+#define PosWV mre_vs_PosWV
+#define NormWV mre_vs_NormWV
+#define TexCd mre_vs_TexCd
+#define mre_mAmb mre_vs_mAmb
+#define mre_mSpc mre_vs_mSpc
+#define mre_mParams mre_vs_mParams
+#endif
 out vec3 PosWV;
 out vec3 NormWV;
 out vec2 TexCd;
+
+#ifdef MRE_BATCHED
+// per instance: the material (cAmb, cSpc, (lPower, GI, doubleSided), tTex's first two rows)
+layout(location = 10) in vec4 mre_iAmb;
+layout(location = 11) in vec4 mre_iSpc;
+layout(location = 12) in vec3 mre_iParams;
+layout(location = 13) in vec3 mre_iTex0;
+layout(location = 14) in vec3 mre_iTex1;
+flat out vec4 mre_mAmb;
+flat out vec4 mre_mSpc;
+flat out vec3 mre_mParams;
+#define cAmb mre_iAmb
+#define cSpc mre_iSpc
+#define lPower mre_iParams.x
+#define GI mre_iParams.y
+#define doubleSided int(mre_iParams.z)
+#define tTex mat3(vec3(mre_iTex0.x, mre_iTex1.x, 0.0), vec3(mre_iTex0.y, mre_iTex1.y, 0.0), vec3(mre_iTex0.z, mre_iTex1.z, 1.0))
+#endif
 
 void mre_front_vertex(vec3 pos, vec3 normal) {
     mat4 tW = mat4(tW0, tW1, tW2, tW3);
@@ -74,6 +108,11 @@ void mre_front_vertex(vec3 pos, vec3 normal) {
     PosWV = view.xyz;
     NormWV = mat3(tV) * (mat3(tN0, tN1, tN2) * normal);
     TexCd = (tTex * vec3(TexCdO, 1.0)).xy;
+#ifdef MRE_BATCHED
+    mre_mAmb = mre_iAmb;
+    mre_mSpc = mre_iSpc;
+    mre_mParams = mre_iParams;
+#endif
     gl_Position = tP * view;
 }
 
@@ -86,6 +125,16 @@ void main() { mre_front_vertex(PosO, NormO); }
 in vec3 PosWV;
 in vec3 NormWV;
 in vec2 TexCd;
+#ifdef MRE_BATCHED
+flat in vec4 mre_mAmb;
+flat in vec4 mre_mSpc;
+flat in vec3 mre_mParams;
+#define cAmb mre_mAmb
+#define cSpc mre_mSpc
+#define lPower mre_mParams.x
+#define GI mre_mParams.y
+#define doubleSided int(mre_mParams.z)
+#endif
 
 #ifdef MRE_LOC_COLOR
 layout(location = MRE_LOC_COLOR) out vec4 mre_out_color;

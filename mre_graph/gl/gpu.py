@@ -31,6 +31,7 @@ _FILTERS = {"linear": (moderngl.LINEAR, moderngl.LINEAR), "nearest": (moderngl.N
 _serials = itertools.count(1)
 SRGB8_ALPHA8 = 0x8C43
 HALF_MAX = 65504.0
+GL_CLIP_DISTANCE0 = 0x3000
 
 
 @dataclass(eq=False)
@@ -334,6 +335,29 @@ class GPU:
              cull: Cull = "back", depth_test: bool = True) -> None:
         """One (instanced) indexed draw into a render target; unknown uniforms are skipped
         (material shaders share one uniform set and use what they need)."""
+        self._draw_state(target, program, uniforms, textures, cull, depth_test)
+        vao.render(moderngl.TRIANGLES, instances=instances)
+        self.ctx.disable(moderngl.DEPTH_TEST | moderngl.CULL_FACE)
+
+    def draw_indirect(self, target: RenderTarget, program: Program, vao: moderngl.VertexArray,
+                      uniforms: Mapping[str, Any], textures: Mapping[str, Any], commands: moderngl.Buffer,
+                      first: int, count: int, cull: Cull = "back", depth_test: bool = True,
+                      clip_planes: int = 0) -> None:
+        """``count`` indexed draws in one call (glMultiDrawElementsIndirect), read from ``commands``
+        from the ``first``-th on: five uints each (index count, instance count, first index, base
+        vertex, base instance). ``clip_planes`` user clip distances are enabled for the call."""
+        if count <= 0:
+            return
+        self._draw_state(target, program, uniforms, textures, cull, depth_test)
+        for k in range(clip_planes):
+            self.ctx.enable_direct(GL_CLIP_DISTANCE0 + k)
+        vao.render_indirect(commands, moderngl.TRIANGLES, count=count, first=first)
+        for k in range(clip_planes):
+            self.ctx.disable_direct(GL_CLIP_DISTANCE0 + k)
+        self.ctx.disable(moderngl.DEPTH_TEST | moderngl.CULL_FACE)
+
+    def _draw_state(self, target: RenderTarget, program: Program, uniforms: Mapping[str, Any],
+                    textures: Mapping[str, Any], cull: Cull, depth_test: bool) -> None:
         target.fbo.use()
         self.bind(program, textures)
         set_uniforms(program, uniforms)
@@ -347,12 +371,24 @@ class GPU:
         else:
             self.ctx.enable(moderngl.CULL_FACE)
             self.ctx.cull_face = cull
-        vao.render(moderngl.TRIANGLES, instances=instances)
-        self.ctx.disable(moderngl.DEPTH_TEST | moderngl.CULL_FACE)
+
+    @property
+    def has_multi_draw(self) -> bool:
+        """Indirect multi-draws with a base instance (OpenGL 4.3): what batched drawing needs."""
+        return self.version_code >= 430
 
     # -- objects nodes own -------------------------------------------------------------------
     def buffer(self, data: bytes | np.ndarray) -> moderngl.Buffer:
         return self.ctx.buffer(data if isinstance(data, bytes) else np.ascontiguousarray(data).tobytes())
+
+    def concat_buffers(self, parts: Sequence[moderngl.Buffer]) -> moderngl.Buffer:
+        """One buffer holding ``parts`` back to back, copied on the GPU."""
+        out = self.ctx.buffer(reserve=max(1, sum(p.size for p in parts)))
+        offset = 0
+        for part in parts:
+            self.ctx.copy_buffer(out, part, part.size, 0, offset)
+            offset += part.size
+        return out
 
     def storage_buffer(self, size: int) -> moderngl.Buffer:
         """A zero-filled GPU buffer of ``size`` bytes for compute shaders to read and write."""

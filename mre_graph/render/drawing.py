@@ -1,4 +1,5 @@
-"""Drawing a scene's objects into a render target, one instanced draw per object.
+"""Drawing a scene's objects into a render target: in batches (:mod:`.batches`), or one instanced
+draw per object.
 
 Draws are relative to an ``origin`` (float64 world position: the camera for the front
 pass, the light for shadow maps): instance transforms are uploaded as world minus origin,
@@ -7,10 +8,12 @@ GPU's float32 only ever holds coordinates near the viewer.
 """
 from __future__ import annotations
 
-from typing import TYPE_CHECKING, Any, Callable, Mapping
+import os
+from typing import TYPE_CHECKING, Any, Callable, Hashable, Mapping
 
 import numpy as np
 
+from .batches import VERTEX_LAYOUT, ProgramFor, draw_batched, make_plan
 from .scene import INSTANCE_FLOATS
 from .transforms import translate
 
@@ -18,9 +21,8 @@ if TYPE_CHECKING:
     from ..context import EvalContext
     from ..gl.gpu import Cull, Program
     from ..gl.targets import RenderTarget
-    from .scene import Scene, SceneObject
+    from .scene import Material, Scene, SceneObject
 
-VERTEX_LAYOUT = ("3f 3f 2f", "PosO", "NormO", "TexCdO")
 INSTANCE_LAYOUT = ("4f 4f 4f 4f 3f 3f 3f/i", "tW0", "tW1", "tW2", "tW3", "tN0", "tN1", "tN2")
 
 
@@ -54,19 +56,60 @@ def relative_view(view: np.ndarray, origin) -> np.ndarray:
     return np.asarray(view, np.float64) @ translate(np.asarray(origin, np.float64))
 
 
-def draw_scene(ctx: "EvalContext", target: "RenderTarget", scene: "Scene",
-               program_for: Callable[["SceneObject"], "Program"],
-               uniforms_for: Callable[["SceneObject"], Mapping[str, Any]],
+def material_uniforms(m: "Material") -> dict[str, Any]:
+    """A material as the uniforms of the front-pass contract (``shaders/front.glsl``)."""
+    return dict(tTex=m.tex_transform, cAmb=m.color, cSpc=m.specular, lPower=m.power, GI=m.gi,
+                doubleSided=int(m.double_sided))
+
+
+def batching(ctx: "EvalContext") -> bool:
+    """Whether scenes are drawn in batches: where the device has indirect multi-draws (OpenGL 4.3),
+    unless ``MRE_BATCHING=0`` asks for one draw per object (to compare, or around a driver bug)."""
+    return ctx.gpu.has_multi_draw and os.environ.get("MRE_BATCHING", "1").strip().lower() not in ("0", "off", "no")
+
+
+def draw_scene(ctx: "EvalContext", target: "RenderTarget", scene: "Scene", program_for: "ProgramFor",
+               uniforms: Mapping[str, Any], *, shader_of: Callable[["SceneObject"], Hashable] = lambda obj: None,
                textures_for: Callable[["SceneObject"], Mapping[str, Any]] | None = None,
-               cull: "Cull | None" = None, origin=(0.0, 0.0, 0.0)) -> None:
-    """Draw every object with its program; ``cull`` overrides the materials' culling (shadow
-    maps draw every face). Instance buffers (relative to ``origin``) and vertex arrays are
-    cached by the drawing node per place in the scene (and mesh and program)."""
+               cull: "Cull | None" = None, origin=(0.0, 0.0, 0.0), clip: np.ndarray | None = None,
+               plan_key: Hashable = None, slot: Hashable = "scene", clip_planes: int = 0) -> None:
+    """Draw every object of ``scene`` into ``target``.
+
+    ``program_for(key, batched)`` gives the program for the objects whose ``shader_of`` is ``key``
+    (compiled with ``MRE_BATCHED`` when ``batched``); ``uniforms`` are the pass's, each object's
+    material is added to them. ``cull`` overrides the materials' face culling (shadow maps draw
+    every face); ``clip`` (world minus ``origin`` -> clip space) culls instances outside its
+    frustum. ``plan_key`` names what else decides the programs (the batches are planned again
+    when it or the scene changes); ``slot`` keeps the instance data of several passes of one node
+    apart. Draws are batched where :func:`batching` holds, else one instanced draw per object."""
     origin = np.asarray(origin, np.float64)
-    for place, obj in enumerate(scene.objects):
+    loose = scene.objects
+    if batching(ctx):
+        plan = ctx.cached(("batch-plan", scene.serial, cull, textures_for is not None, plan_key),
+                          lambda: make_plan(ctx, scene, program_for, shader_of, textures_for is not None, cull))
+        draw_batched(ctx, target, scene, plan, program_for, uniforms, textures_for, origin, clip, slot, clip_planes)
+        loose = plan.loose
+        ctx.note("draws", "batched" if not loose else f"batched, {len(loose)} object(s) one by one")
+    else:
+        ctx.note("draws", "per object")
+    if loose is not scene.objects and loose:
+        place = {id(obj): k for k, obj in enumerate(scene.objects)}
+        places = [place[id(obj)] for obj in loose]
+    else:
+        places = None
+    draw_objects(ctx, target, loose, lambda obj: program_for(shader_of(obj), False), uniforms, textures_for, cull,
+                 origin, places)
+
+
+def draw_objects(ctx: "EvalContext", target: "RenderTarget", objects, program_for: Callable[["SceneObject"], "Program"],
+                 uniforms: Mapping[str, Any], textures_for, cull, origin: np.ndarray, places=None) -> None:
+    """One instanced draw per object; instance buffers (relative to ``origin``) and vertex arrays are
+    cached by the drawing node per place in the scene (and mesh and program)."""
+    for k, obj in enumerate(objects):
+        place = places[k] if places is not None else k
         program = program_for(obj)
         instances = instance_buffer(ctx, obj, origin, place)
         vao = ctx.cached(("vao", program.serial, obj.mesh.serial, place, obj.count), lambda: ctx.vertex_array(
             program, [(obj.mesh.vbo, *VERTEX_LAYOUT), (instances.buffer, *INSTANCE_LAYOUT)], obj.mesh.ibo))
-        ctx.draw(target, program, vao, uniforms_for(obj), textures_for(obj) if textures_for else None,
-                 instances=obj.count, cull=cull or obj.material.cull)
+        ctx.draw(target, program, vao, dict(uniforms, **material_uniforms(obj.material)),
+                 textures_for(obj) if textures_for else None, instances=obj.count, cull=cull or obj.material.cull)

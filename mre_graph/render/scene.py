@@ -13,7 +13,7 @@ from typing import TYPE_CHECKING, Any
 import numpy as np
 
 from .geometry import MeshData
-from .transforms import normal_matrix, perspective
+from .transforms import normal_matrices, perspective
 
 if TYPE_CHECKING:
     from ..context import EvalContext
@@ -88,6 +88,21 @@ class GPUMesh:
     offset: np.ndarray = field(default_factory=lambda: np.zeros(3))
     serial: int = field(default_factory=lambda: next(_serials))  # drawers key vertex arrays by it
 
+    @functools.cached_property
+    def radius(self) -> float:
+        """The radius of a sphere around ``offset`` that holds every vertex (object space)."""
+        if not len(self.data.positions):
+            return 0.0
+        return float(np.sqrt(((self.data.positions - self.offset) ** 2).sum(axis=1).max()))
+
+    @property
+    def vertices(self) -> int:
+        return len(self.data.positions)
+
+    @property
+    def indices(self) -> int:
+        return 3 * len(self.data.faces)
+
     @classmethod
     def upload(cls, ctx: "EvalContext", data: MeshData) -> "GPUMesh":
         offset = data.bounds.mean(axis=0) if len(data.positions) else np.zeros(3)
@@ -96,6 +111,13 @@ class GPUMesh:
 
 
 INSTANCE_FLOATS = 16 + 9  # tW (column-major mat4) + normal matrix (column-major mat3)
+MATERIAL_FLOATS = 4 + 4 + 3 + 6  # cAmb, cSpc, (lPower, GI, doubleSided), tTex's first two rows
+
+
+def material_row(m: Material) -> np.ndarray:
+    """A material's uniforms as the per-instance floats batched draws read (see front.glsl)."""
+    return np.concatenate([m.color, m.specular, (m.power, m.gi, float(m.double_sided)),
+                           np.asarray(m.tex_transform, np.float64)[:2].ravel()]).astype("f4")
 
 
 @dataclass(eq=False)
@@ -116,7 +138,7 @@ class SceneObject:
 
     def __post_init__(self) -> None:
         self.transforms = np.asarray(self.transforms, np.float64).reshape(-1, 4, 4)
-        self.normal_matrices = np.array([normal_matrix(t) for t in self.transforms]).reshape(-1, 3, 3)
+        self.normal_matrices = normal_matrices(self.transforms)
 
     @classmethod
     def create(cls, ctx: "EvalContext | None", mesh: GPUMesh, transforms: np.ndarray, material: Material,
@@ -129,15 +151,17 @@ class SceneObject:
     def count(self) -> int:
         return len(self.transforms)
 
+    def buffer_transforms(self) -> np.ndarray:
+        """(n, 4, 4) float64: the vertex buffer's coordinates (relative to the mesh's offset) -> world."""
+        model = self.transforms.copy()
+        model[:, :3, 3] += model[:, :3, :3] @ self.mesh.offset
+        return model
+
     def instance_rows(self, origin=(0.0, 0.0, 0.0)) -> np.ndarray:
         """Per-instance vertex attributes (n, 25) float32: tW, mapping the vertex buffer's
         coordinates to world minus ``origin`` (composed in float64, then rounded), and the
         normal matrix, both column-major."""
-        model = self.transforms.copy()
-        model[:, :3, 3] += model[:, :3, :3] @ self.mesh.offset - np.asarray(origin, np.float64)
-        rows = np.concatenate([model.transpose(0, 2, 1).reshape(-1, 16),
-                               self.normal_matrices.transpose(0, 2, 1).reshape(-1, 9)], axis=1)
-        return rows.astype("f4")
+        return instance_rows(self.buffer_transforms(), self.normal_matrices, origin)
 
     def instance_bounds(self) -> np.ndarray:
         """Axis-aligned world bounds of each instance, shape (n, 2, 3)."""
@@ -146,11 +170,6 @@ class SceneObject:
         world = np.einsum("nij,cj->nci", self.transforms, corners)[..., :3]
         return np.stack([world.min(axis=1), world.max(axis=1)], axis=1)
 
-    def world_bounds(self) -> np.ndarray:
-        """Axis-aligned bounds of all instances in world space, shape (2, 3)."""
-        boxes = self.instance_bounds()
-        return np.array([boxes[:, 0].min(axis=0), boxes[:, 1].max(axis=0)])
-
     def world_triangles(self) -> np.ndarray:
         """All instances' triangles in world space, shape (n * m, 3, 3) float64 (for ray casting)."""
         tri = self.mesh.data.triangles()
@@ -158,17 +177,88 @@ class SceneObject:
         return np.einsum("nij,mkj->nmki", self.transforms, homo)[..., :3].reshape(-1, 3, 3)
 
 
+def instance_rows(model: np.ndarray, normals: np.ndarray, origin) -> np.ndarray:
+    """(n, 25) float32 rows of tW relative to ``origin`` (subtracted in float64) and the normal matrix."""
+    rows = np.empty((len(model), INSTANCE_FLOATS))
+    rows[:, :16] = model.transpose(0, 2, 1).reshape(-1, 16)
+    rows[:, 12:15] -= np.asarray(origin, np.float64)
+    rows[:, 16:] = normals.transpose(0, 2, 1).reshape(-1, 9)
+    return rows.astype("f4")
+
+
+@dataclass(eq=False)
+class InstanceArrays:
+    """All instances of a scene as arrays, object after object in scene order: what batched
+    drawing and culling work on without a Python loop over objects."""
+
+    model: np.ndarray  # (n, 4, 4) float64: the vertex buffer's coordinates -> world
+    normals: np.ndarray  # (n, 3, 3) normal matrices
+    materials: np.ndarray  # (n, MATERIAL_FLOATS) float32
+    centres: np.ndarray  # (n, 3) world centres of bounding spheres (and of the boxes)
+    radii: np.ndarray  # (n,) their radii
+    first: np.ndarray  # (objects,) each object's first instance
+    counts: np.ndarray  # (objects,) its instance count
+    halves: np.ndarray | None = None  # (n, 3) half extents of the world-axis-aligned boxes
+
+    @property
+    def boxes(self) -> np.ndarray:
+        """(n, 2, 3) world-axis-aligned bounds of each instance (exactly those of its mesh's box)."""
+        return np.stack([self.centres - self.halves, self.centres + self.halves], axis=1)
+
+    @property
+    def object_of(self) -> np.ndarray:
+        """(n,) the index of each instance's object."""
+        return np.repeat(np.arange(len(self.counts)), self.counts)
+
+    @classmethod
+    def of(cls, objects: tuple[SceneObject, ...]) -> "InstanceArrays":
+        counts = np.array([o.count for o in objects], np.int64)
+        first = np.concatenate([[0], np.cumsum(counts)[:-1]]).astype(np.int64)
+        if not objects:
+            return cls(np.zeros((0, 4, 4)), np.zeros((0, 3, 3)), np.zeros((0, MATERIAL_FLOATS), "f4"),
+                       np.zeros((0, 3)), np.zeros(0), first[:0], counts, np.zeros((0, 3)))
+        model = np.concatenate([o.buffer_transforms() for o in objects])
+        normals = np.concatenate([o.normal_matrices for o in objects])
+        rows = np.array([material_row(o.material) for o in objects], "f4")
+        materials = np.repeat(rows, counts, axis=0)
+        # the largest stretch of each 3x3 (sqrt of the largest eigenvalue of M^T M, bounded by its
+        # largest absolute row sum: exact for rotations times scales)
+        linear = model[:, :3, :3]
+        stretch = np.sqrt(np.abs(np.einsum("nki,nkj->nij", linear, linear)).sum(axis=2).max(axis=1))
+        radii = stretch * np.repeat([o.mesh.radius for o in objects], counts)
+        # a box centred on the mesh offset (the bounds' centre): world half extents |M| @ local half extents
+        local = np.repeat([np.ptp(o.mesh.data.bounds, axis=0) / 2 if o.mesh.vertices else np.zeros(3)
+                           for o in objects], counts, axis=0)
+        halves = np.einsum("nij,nj->ni", np.abs(linear), local)
+        return cls(model, normals, materials, model[:, :3, 3].copy(), radii, first, counts, halves)
+
+    def __len__(self) -> int:
+        return len(self.model)
+
+    def rows(self, origin) -> np.ndarray:
+        """(n, INSTANCE_FLOATS + MATERIAL_FLOATS) float32: transforms relative to ``origin``, then materials."""
+        return np.concatenate([instance_rows(self.model, self.normals, origin), self.materials], axis=1)
+
+
 @dataclass(eq=False)
 class Scene:
-    """Objects to draw, in order."""
+    """Objects to draw, in order. ``serial`` is unique for the process (drawers key what they
+    prepared for a scene value by it)."""
 
     objects: tuple[SceneObject, ...] = ()
+    serial: int = field(default_factory=lambda: next(_serials))
+
+    @functools.cached_property
+    def arrays(self) -> InstanceArrays:
+        """The instances of every object as arrays (built once per scene value)."""
+        return InstanceArrays.of(self.objects)
 
     def bounds(self) -> np.ndarray | None:
-        if not self.objects:
+        """World-axis-aligned bounds of every instance, (2, 3); None without instances."""
+        if not len(self.arrays):
             return None
-        b = np.array([o.world_bounds() for o in self.objects])
-        return np.array([b[:, 0].min(axis=0), b[:, 1].max(axis=0)])
+        boxes = self.arrays.boxes
+        return np.array([boxes[:, 0].min(axis=0), boxes[:, 1].max(axis=0)])
 
     def world_triangles(self) -> np.ndarray:
         if not self.objects:

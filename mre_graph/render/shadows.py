@@ -133,57 +133,36 @@ def fit_directional(bounds: np.ndarray, direction, near_far=(0.0, 0.0)) -> Shado
 
 
 # -- point lights -----------------------------------------------------------------------------------
-def instance_boxes(scene: "Scene") -> list[tuple[Any, np.ndarray]]:
-    """(object, its instances' world boxes (n, 2, 3)) for every object."""
-    return [(obj, obj.instance_bounds()) for obj in scene.objects]
-
-
-def point_triangle_distances(point: np.ndarray, triangles: np.ndarray) -> np.ndarray:
-    """Euclidean distance from ``point`` to each triangle (m, 3, 3), float64."""
-    a, b, c = triangles[:, 0], triangles[:, 1], triangles[:, 2]
-    n = np.cross(b - a, c - a)
-    area = np.linalg.norm(n, axis=1)
-    inside = area > 1e-300
-    for p0, p1 in ((a, b), (b, c), (c, a)):
-        inside &= np.einsum("ij,ij->i", np.cross(p1 - p0, point - p0), n) >= 0
-    plane = np.abs(np.einsum("ij,ij->i", point - a, n)) / np.maximum(area, 1e-300)
-    edges = []
-    for p0, p1 in ((a, b), (b, c), (c, a)):
-        e = p1 - p0
-        t = np.clip(np.einsum("ij,ij->i", point - p0, e) / np.maximum(np.einsum("ij,ij->i", e, e), 1e-300), 0, 1)
-        edges.append(np.linalg.norm(point - (p0 + t[:, None] * e), axis=1))
-    return np.where(inside, plane, np.min(edges, axis=0))
-
-
 def nearest_caster(scene: "Scene", point: np.ndarray, keep=None) -> float:
     """The distance from ``point`` to the nearest geometry: per instance box, and per
     triangle for instances whose box holds the point. ``keep(boxes)`` may select the
     instances to consider (a boolean per instance box). inf without geometry."""
-    best = math.inf
-    for obj, boxes in instance_boxes(scene):
-        chosen = np.ones(len(boxes), bool) if keep is None else keep(boxes)
-        if not chosen.any():
-            continue
-        gap = np.maximum(np.maximum(boxes[:, 0] - point, point - boxes[:, 1]), 0.0)
-        dist = np.linalg.norm(gap, axis=1)
-        around = chosen & (dist == 0.0)
-        if around.any():  # the light is inside these instances' boxes: look at their triangles
-            tri = obj.mesh.data.triangles()
-            homo = np.concatenate([tri, np.ones(tri.shape[:2] + (1,))], axis=2)
-            world = np.einsum("nij,mkj->nmki", obj.transforms[around], homo)[..., :3].reshape(-1, 3, 3)
-            best = min(best, float(point_triangle_distances(point, world).min()))
-        if (chosen & ~around).any():
-            best = min(best, float(dist[chosen & ~around].min()))
+    arrays = scene.arrays
+    if not len(arrays):
+        return math.inf
+    boxes = arrays.boxes
+    chosen = np.ones(len(boxes), bool) if keep is None else keep(boxes)
+    gap = np.maximum(np.maximum(boxes[:, 0] - point, point - boxes[:, 1]), 0.0)
+    dist = np.linalg.norm(gap, axis=1)
+    around = chosen & (dist == 0.0)
+    best = float(dist[chosen & ~around].min()) if (chosen & ~around).any() else math.inf
+    owners = arrays.object_of
+    for index in np.unique(owners[around]):  # the light is inside these instances' boxes: their triangles
+        obj = scene.objects[index]
+        local = np.flatnonzero(around & (owners == index)) - arrays.first[index]
+        tri = obj.mesh.data.triangles()
+        homo = np.concatenate([tri, np.ones(tri.shape[:2] + (1,))], axis=2)
+        world = np.einsum("nij,mkj->nmki", obj.transforms[local], homo)[..., :3].reshape(-1, 3, 3)
+        best = min(best, float(point_triangle_distances(point, world).min()))
     return best
 
 
 def _far_corner(scene: "Scene", point: np.ndarray, keep=None) -> float:
-    far = 0.0
-    for obj, boxes in instance_boxes(scene):
-        chosen = np.ones(len(boxes), bool) if keep is None else keep(boxes)
-        if chosen.any():
-            far = max(far, float(np.linalg.norm(_box_corners(boxes[chosen]) - point, axis=-1).max()))
-    return far
+    boxes = scene.arrays.boxes
+    chosen = np.ones(len(boxes), bool) if keep is None else keep(boxes)
+    if not chosen.any():
+        return 0.0
+    return float(np.linalg.norm(_box_corners(boxes[chosen]) - point, axis=-1).max())
 
 
 def _depth_range(near_dist: float, far_dist: float, cos_edge: float, near_far) -> tuple[float, float]:
@@ -223,12 +202,9 @@ def fit_point(scene: "Scene", position, target, fov: float, near_far=(0.0, 0.0))
 
 def frustum_holds(space: ShadowSpace, scene: "Scene") -> bool:
     """Whether every instance box of the scene lies inside a perspective space's frustum."""
-    for _, boxes in instance_boxes(scene):
-        v = _box_corners(boxes).reshape(-1, 3) @ space.view[:3, :3].T + space.view[:3, 3]
-        clip = np.c_[v, np.ones(len(v))] @ space.projection.T
-        if np.any(clip[:, 3] <= 0) or np.any(np.abs(clip[:, :2]) > clip[:, 3:4]):
-            return False
-    return True
+    v = _box_corners(scene.arrays.boxes).reshape(-1, 3) @ space.view[:3, :3].T + space.view[:3, 3]
+    clip = np.c_[v, np.ones(len(v))] @ space.projection.T
+    return not (np.any(clip[:, 3] <= 0) or np.any(np.abs(clip[:, :2]) > clip[:, 3:4]))
 
 
 def fit_cube(scene: "Scene", position, face_size: int, guard: int, near_far=(0.0, 0.0)) -> ShadowSpace:

@@ -73,3 +73,25 @@ def orthographic(left, right, bottom, top, near, far) -> np.ndarray:
 def normal_matrix(m: np.ndarray) -> np.ndarray:
     """Inverse transpose of the upper 3x3: transforms normals correctly under non-uniform scale."""
     return np.linalg.inv(m[:3, :3]).T
+
+
+def trs_many(translations: np.ndarray, rotations: np.ndarray, scales: np.ndarray) -> np.ndarray:
+    """:func:`trs` of n instances at once: (n, 3) arrays in, (n, 4, 4) float64 out (vectorised;
+    the same matrices as :func:`trs` to the last bit is not promised, to within rounding)."""
+    t, r, s = (np.asarray(a, np.float64).reshape(-1, 3) for a in (translations, rotations, scales))
+    c, k = np.cos(np.radians(r)), np.sin(np.radians(r))
+    cx, cy, cz, sx, sy, sz = c[:, 0], c[:, 1], c[:, 2], k[:, 0], k[:, 1], k[:, 2]
+    rot = np.empty((len(r), 3, 3))  # Rz @ Ry @ Rx written out
+    rot[:, 0, 0], rot[:, 0, 1], rot[:, 0, 2] = cz * cy, cz * sy * sx - sz * cx, cz * sy * cx + sz * sx
+    rot[:, 1, 0], rot[:, 1, 1], rot[:, 1, 2] = sz * cy, sz * sy * sx + cz * cx, sz * sy * cx - cz * sx
+    rot[:, 2, 0], rot[:, 2, 1], rot[:, 2, 2] = -sy, cy * sx, cy * cx
+    out = np.zeros((len(r), 4, 4))
+    out[:, :3, :3] = rot * s[:, None, :]
+    out[:, :3, 3] = t
+    out[:, 3, 3] = 1.0
+    return out
+
+
+def normal_matrices(m: np.ndarray) -> np.ndarray:
+    """:func:`normal_matrix` of (n, 4, 4) matrices at once: (n, 3, 3)."""
+    return np.linalg.inv(np.asarray(m, np.float64)[:, :3, :3]).transpose(0, 2, 1)

@@ -1,0 +1,169 @@
+"""Batched drawing: a scene in one indirect multi-draw per program, face culling and texture.
+
+A :class:`Plan`, made once per scene value and drawing node, groups the objects by what has to
+change between draw calls: the program, the face culling and the material texture. The meshes of
+a group share one vertex and one index buffer (copied together on the GPU; a group of one mesh
+draws from that mesh's own buffers) and each object is one command of the group's multi-draw.
+
+Each pass then culls the instances against its view (NumPy over bounding spheres), writes the
+visible ones' rows (transform relative to the pass's origin, normal matrix, material: see
+``shaders/front.glsl``, ``MRE_BATCHED``) in group order into one instance buffer, and points
+each command's base instance at its object's rows. No Python runs per object or instance, and
+nothing is written when neither the scene, the origin nor the visible set changed.
+"""
+from __future__ import annotations
+
+import itertools
+from dataclasses import dataclass, field
+from typing import TYPE_CHECKING, Any, Callable, Hashable, Mapping
+
+import numpy as np
+
+from ..errors import ShaderError
+from .scene import INSTANCE_FLOATS, MATERIAL_FLOATS, instance_rows
+
+if TYPE_CHECKING:
+    from ..context import EvalContext
+    from ..gl.gpu import Program
+    from ..gl.targets import RenderTarget
+    from .scene import InstanceArrays, Scene, SceneObject
+
+VERTEX_LAYOUT = ("3f 3f 2f", "PosO", "NormO", "TexCdO")
+VERTEX_BYTES = 8 * 4
+ROW_FLOATS = INSTANCE_FLOATS + MATERIAL_FLOATS
+ROW_LAYOUT = ("4f 4f 4f 4f 3f 3f 3f 4f 4f 3f 3f 3f/i", "tW0", "tW1", "tW2", "tW3", "tN0", "tN1", "tN2",
+              "mre_iAmb", "mre_iSpc", "mre_iParams", "mre_iTex0", "mre_iTex1")
+COMMAND_WORDS = 5  # index count, instance count, first index, base vertex, base instance
+
+ProgramFor = Callable[[Hashable, bool], "Program"]  # (shader key, batched) -> program
+_plans = itertools.count(1)
+
+
+@dataclass(eq=False)
+class Group:
+    """Objects drawn by one multi-draw: commands ``start`` to ``stop`` of the plan."""
+
+    shader: Hashable  # the key ``program_for`` compiles
+    cull: str
+    sample: "SceneObject"  # its material texture stands for the group's
+    vbo: Any
+    ibo: Any
+    start: int
+    stop: int
+
+
+@dataclass(eq=False)
+class Plan:
+    """How one scene value is drawn in batches; ``loose`` objects (whose program does not compile
+    batched) are drawn one by one."""
+
+    groups: list[Group]
+    commands: np.ndarray  # (commands, 5) uint32, instance count and base instance still 0
+    order: np.ndarray  # instance indices (into the scene's arrays) in command order
+    command_of: np.ndarray  # the command of each entry of ``order``
+    loose: list["SceneObject"]
+    serial: int = field(default_factory=lambda: next(_plans))
+
+
+def make_plan(ctx: "EvalContext", scene: "Scene", program_for: ProgramFor,
+              shader_of: Callable[["SceneObject"], Hashable], textured: bool, cull: str | None) -> Plan:
+    """Group a scene's objects (in their order of first appearance) and lay out their geometry."""
+    members: dict[tuple, list[int]] = {}
+    for index, obj in enumerate(scene.objects):
+        texture = id(obj.material.texture) if textured and obj.material.texture is not None else None
+        members.setdefault((shader_of(obj), cull or obj.material.cull, texture), []).append(index)
+    arrays = scene.arrays
+    groups, commands, order, command_of, loose = [], [], [], [], []
+    for (shader, face_cull, _), indices in members.items():
+        objects = [scene.objects[i] for i in indices]
+        try:
+            program_for(shader, True)
+        except ShaderError:  # drawn object by object (where the error, if any, is reported)
+            loose += objects
+            continue
+        meshes = {obj.mesh.serial: obj.mesh for obj in objects}
+        if len(meshes) == 1:
+            mesh = next(iter(meshes.values()))
+            vbo, ibo, places = mesh.vbo, mesh.ibo, {mesh.serial: (0, 0)}
+        else:
+            vbo = ctx.concat_buffers([m.vbo for m in meshes.values()])
+            ibo = ctx.concat_buffers([m.ibo for m in meshes.values()])
+            vertices = np.cumsum([0] + [m.vertices for m in meshes.values()])
+            indices_at = np.cumsum([0] + [m.indices for m in meshes.values()])
+            places = {s: (int(indices_at[k]), int(vertices[k])) for k, s in enumerate(meshes)}
+        start = len(commands)
+        for i, obj in zip(indices, objects):
+            first_index, base_vertex = places[obj.mesh.serial]
+            command_of.append(np.full(obj.count, len(commands)))
+            order.append(np.arange(arrays.first[i], arrays.first[i] + obj.count))
+            commands.append((obj.mesh.indices, 0, first_index, base_vertex, 0))
+        groups.append(Group(shader, face_cull, objects[0], vbo, ibo, start, len(commands)))
+    flat = (lambda parts: np.concatenate(parts).astype(np.int64) if parts else np.zeros(0, np.int64))
+    return Plan(groups, np.array(commands, np.uint32).reshape(-1, COMMAND_WORDS), flat(order), flat(command_of),
+                loose)
+
+
+def visible_instances(arrays: "InstanceArrays", clip: np.ndarray, origin: np.ndarray) -> np.ndarray:
+    """Whether each instance's bounding sphere reaches into the frustum of ``clip`` (a world
+    minus ``origin`` -> clip matrix, float64): a sphere is dropped only when it lies wholly outside
+    one of the six planes, so nothing visible is ever dropped."""
+    clip = np.asarray(clip, np.float64)
+    planes = np.array([clip[3] + clip[k // 2] * (1 if k % 2 == 0 else -1) for k in range(6)])
+    planes /= np.linalg.norm(planes[:, :3], axis=1, keepdims=True)
+    centres = arrays.centres - origin
+    distance = centres @ planes[:, :3].T + planes[:, 3]
+    return np.all(distance >= -arrays.radii[:, None] * (1.0 + 1e-9) - 1e-12, axis=1)
+
+
+class InstanceStream:
+    """The instance rows and commands one pass of a node wrote last, and the GPU buffers holding them."""
+
+    def __init__(self, ctx: "EvalContext", rows: int, commands: int) -> None:
+        self.rows = ctx.storage_buffer(max(rows, 1) * ROW_FLOATS * 4)
+        self.commands = ctx.storage_buffer(max(commands, 1) * COMMAND_WORDS * 4)
+        self.written: tuple | None = None
+
+    def update(self, arrays: "InstanceArrays", plan: Plan, origin: np.ndarray, chosen: np.ndarray | None) -> None:
+        """Write the rows and commands of the chosen instances (None: all) unless they are written."""
+        stamp = (plan.serial, origin.tobytes(), None if chosen is None else np.packbits(chosen).tobytes())
+        if stamp == self.written:
+            return
+        keep = plan.order if chosen is None else plan.order[chosen[plan.order]]
+        commands = plan.commands.copy()
+        counts = np.bincount(plan.command_of if chosen is None else plan.command_of[chosen[plan.order]],
+                             minlength=len(commands))
+        commands[:, 1] = counts
+        commands[:, 4] = np.cumsum(counts) - counts
+        if len(keep):
+            rows = np.concatenate([instance_rows(arrays.model[keep], arrays.normals[keep], origin),
+                                   arrays.materials[keep]], axis=1)
+            self.rows.write(np.ascontiguousarray(rows, "f4").tobytes())
+        if len(commands):
+            self.commands.write(commands.tobytes())
+        self.written = stamp
+
+
+def _bucket(n: int) -> int:
+    """Capacities grow in powers of two, so a scene that grows a little reuses its buffers."""
+    return 1 << max(0, int(n) - 1).bit_length()
+
+
+def draw_batched(ctx: "EvalContext", target: "RenderTarget", scene: "Scene", plan: Plan, program_for: ProgramFor,
+                 uniforms: Mapping[str, Any], textures_for: Callable[["SceneObject"], Mapping[str, Any]] | None,
+                 origin: np.ndarray, clip: np.ndarray | None, slot: Hashable, clip_planes: int = 0) -> None:
+    """Draw a plan's groups: cull, write what changed, one multi-draw per group."""
+    arrays = scene.arrays
+    chosen = visible_instances(arrays, clip, origin) if clip is not None and len(arrays) else None
+    stream = ctx.cached(("batch-stream", slot, _bucket(len(arrays)), _bucket(len(plan.commands))),
+                        lambda: InstanceStream(ctx, _bucket(len(arrays)), _bucket(len(plan.commands))))
+    stream.update(arrays, plan, origin, chosen)
+    if chosen is not None:
+        ctx.note("culled", int(len(arrays) - chosen.sum()))
+    for group in plan.groups:
+        program = program_for(group.shader, True)
+        vao = ctx.cached(("batch-vao", program.serial, plan.serial, group.start, stream.rows.glo),
+                         lambda: ctx.vertex_array(program, [(group.vbo, *VERTEX_LAYOUT), (stream.rows, *ROW_LAYOUT)],
+                                                  group.ibo))
+        textures = textures_for(group.sample) if textures_for else None
+        ctx.draw_indirect(target, program, vao, uniforms, textures, stream.commands, group.start,
+                          group.stop - group.start, group.cull, clip_planes)

@@ -1,0 +1,192 @@
+"""Batched drawing (one indirect multi-draw per program, culling and texture) against one draw per
+object: the same pixels on mixed scenes, culling that keeps everything visible, one-pass cube maps."""
+from __future__ import annotations
+
+import json
+import textwrap
+
+import numpy as np
+import pytest
+from PIL import Image
+
+from mre_graph.render.batches import visible_instances
+from mre_graph.render.scene import InstanceArrays
+from mre_graph.session import Session
+
+SHADERS = ("Constant_MRT", "PhongDirectional_MRT", "PhongDirectional_MRT_VSM")
+
+
+def textures(folder, count=2):
+    names = []
+    for k in range(count):
+        rng = np.random.default_rng(100 + k)
+        Image.fromarray(rng.integers(0, 256, (8 + 8 * k, 16, 3), dtype=np.uint8)).save(folder / f"tex{k}.png")
+        names.append(f"tex{k}.png")
+    return names
+
+
+def mixed_objects(rng, count, texture_names) -> list[dict]:
+    """Random objects: every primitive, shaders, materials, textures, instance spreads, mirroring
+    (negative) and non-uniform scales, face culling, double-sided lighting."""
+    objects = [{"primitive": "plane", "size": [14, 0, 14], "color": [0.7, 0.7, 0.7], "shader": "PhongDirectional_MRT_VSM"}]
+    for k in range(count):
+        spec = {"primitive": str(rng.choice(["box", "sphere", "torus", "cylinder", "capsule"])),
+                "segments": int(rng.integers(6, 20)),
+                "shader": str(rng.choice(SHADERS)),
+                "color": rng.uniform(0.1, 1, 3).round(3).tolist(),
+                "specular": rng.uniform(0, 1, 3).round(3).tolist(),
+                "power": round(float(rng.uniform(2, 80)), 2), "gi": float(rng.choice([0.0, 1.0])),
+                "cull": str(rng.choice(["back", "back", "front", "none"])), "double_sided": bool(rng.random() < 0.3)}
+        n = int(rng.integers(1, 5))
+        spec["translate"] = [[float(x), float(y), float(z)] for x, y, z in
+                             zip(rng.uniform(-5, 5, n), rng.uniform(0.6, 3, n), rng.uniform(-5, 5, n))]
+        spec["rotate"] = rng.uniform(-180, 180, (int(rng.integers(1, 3)), 3)).round(1).tolist()
+        spec["scale"] = (rng.uniform(0.3, 1.2, (int(rng.integers(1, 3)), 3))
+                         * rng.choice([-1, 1], (1, 3))).round(3).tolist()
+        if rng.random() < 0.4:
+            spec["texture"] = str(rng.choice(texture_names))
+            spec["tex_scale"] = rng.uniform(0.5, 3, 2).round(2).tolist()
+            spec["tex_rotate"] = round(float(rng.uniform(0, 90)), 1)
+        objects.append(spec)
+    return objects
+
+
+def patch_text(objects, size=(96, 64), camera=None, extra_nodes="", extra_links="", shadow=True) -> str:
+    camera = camera or {"position": [7, 6, 9], "target": [0, 1, 0], "fov": 50}
+    body = {
+        "mre": 1,
+        "settings": {"size": list(size)},
+        "nodes": {
+            "cam": {"type": "Camera", **camera},
+            "sun": {"type": "DirectionalLight", "direction": [-0.4, -1, -0.3]},
+            "scene": {"type": "Scene", "objects": objects},
+            "front": {"type": "FillFront", "shader": "PhongDirectional_MRT", "background": [0.1, 0.2, 0.3, 1]},
+        },
+        "links": ["scene.scene -> front.scene", "cam.camera -> front.camera", "sun.light -> front.light"],
+        "outputs": {"color": "front.color", "position": "front.position", "normal": "front.normal",
+                    "depth": "front.depth"},
+    }
+    if shadow:
+        body["nodes"]["shadowmap"] = {"type": "VSMShadowMap", "size": 128}
+        body["links"] += ["scene.scene -> shadowmap.scene", "sun.light -> shadowmap.light",
+                          "shadowmap.moments -> front.shadow"]
+    return json.dumps(body)
+
+
+def render_both(tmp_path, monkeypatch, text, outputs=None, plugins=()):
+    """The patch rendered with batched draws and with one draw per object, and the batched stats."""
+    results = {}
+    for mode in ("1", "0"):
+        monkeypatch.setenv("MRE_BATCHING", mode)
+        with Session.from_text(text, base_dir=tmp_path, plugins=plugins) as s:
+            results[mode] = s.render(outputs)
+            if mode == "1":
+                notes = s.stats.notes
+    return results["1"], results["0"], notes
+
+
+@pytest.mark.parametrize("seed", [0, 1, 2])
+def test_batched_draws_equal_per_object_draws(tmp_path, gpu, monkeypatch, seed):
+    rng = np.random.default_rng(seed)
+    objects = mixed_objects(rng, 18, textures(tmp_path))
+    batched, single, notes = render_both(tmp_path, monkeypatch, patch_text(objects))
+    assert notes["front"]["draws"] == "batched" and notes["shadowmap"]["draws"] == "batched"
+    for name in ("color", "position", "normal", "depth"):
+        assert np.array_equal(batched[name], single[name]), name
+    assert (batched["position"][..., 3] == 1).mean() > 0.3  # the scene fills the view
+
+
+def test_culling_keeps_every_visible_object(tmp_path, gpu, monkeypatch):
+    """Small spheres scattered just inside and just outside each side of the view frustum, and
+    around its near and far planes: the culled frame equals the frame drawn without culling, and
+    culling did drop some."""
+    rng = np.random.default_rng(7)
+    fov, aspect, near, far = 40.0, 96 / 64, 0.5, 30.0
+    t = np.tan(np.radians(fov) / 2)
+    points = []
+    for _ in range(160):
+        z = rng.uniform(near * 0.5, far * 1.1)
+        side = rng.integers(4)
+        edge = (t * aspect if side < 2 else t) * z
+        offset = edge + rng.uniform(-0.3, 0.3)  # the sphere (radius 0.15) straddles the plane or nearly does
+        x, y = (offset * (1 if side == 0 else -1), rng.uniform(-t, t) * z) if side < 2 else \
+               (rng.uniform(-t, t) * aspect * z, offset * (1 if side == 2 else -1))
+        points.append([x, y, -z])
+    objects = [{"primitive": "sphere", "radius": 0.15, "segments": 8, "shader": "Constant_MRT",
+                "color": [1, 0.5, 0.2], "translate": [[round(float(v), 4) for v in p] for p in points]}]
+    camera = {"position": [0, 0, 0], "target": [0, 0, -1], "fov": fov, "near": near, "far": far}
+    batched, single, notes = render_both(tmp_path, monkeypatch, patch_text(objects, camera=camera, shadow=False))
+    assert notes["front"]["culled"] > 20
+    assert (single["position"][..., 3] == 1).sum() > 50
+    for name in ("color", "position", "depth"):
+        assert np.array_equal(batched[name], single[name]), name
+
+
+def test_visible_instances_at_the_frustum_planes():
+    """The sphere test against float64 geometry: spheres touching a plane from outside by less than
+    their radius are kept, spheres clear of it by more are dropped, for all six planes."""
+    from mre_graph.render.transforms import perspective
+    proj = perspective(60.0, 1.5, 1.0, 50.0)
+    t = np.tan(np.radians(30.0))
+    rng = np.random.default_rng(3)
+    centres, radii, expect = [], [], []
+    for _ in range(400):
+        r = rng.uniform(0.05, 1.0)
+        gap = rng.uniform(-0.9, 0.9) * r + rng.choice([-1, 1]) * r * 1.1  # clear of the plane, or cutting it
+        z = rng.uniform(3, 40)
+        plane = rng.integers(6)
+        if plane < 4:
+            k = 0 if plane < 2 else 1
+            edge = np.array([1.5 * t if k == 0 else 0.0, t if k == 1 else 0.0, -1.0])
+            edge[k] *= 1 if plane % 2 == 0 else -1
+            normal = np.zeros(3)
+            normal[k], normal[2] = (1 if plane % 2 == 0 else -1), (1.5 * t if k == 0 else t)
+            normal /= np.linalg.norm(normal)  # the plane's outward normal
+            centre = edge * z + normal * gap
+        else:
+            depth = 1.0 if plane == 4 else 50.0
+            centre = np.array([0.0, 0.0, -depth]) + np.array([0, 0, 1 if plane == 4 else -1]) * gap
+        centres.append(centre)
+        radii.append(r)
+        expect.append(gap < r)  # the sphere reaches the inside of that plane
+    arrays = InstanceArrays(np.zeros((400, 4, 4)), np.zeros((400, 3, 3)), np.zeros((400, 17), "f4"),
+                            np.array(centres), np.array(radii), np.zeros(1, int), np.array([400]))
+    got = visible_instances(arrays, proj, np.zeros(3))
+    assert np.array_equal(got, np.array(expect))
+
+
+def test_shaders_that_do_not_batch_are_drawn_one_by_one(tmp_path, gpu, monkeypatch):
+    """A material reading tTex in its fragment stage cannot take the per-instance material: its
+    objects are drawn one by one beside the batches, with the same pixels."""
+    shaders = tmp_path / "my_shaders"
+    shaders.mkdir()
+    (shaders / "TexFrag_MRT.glsl").write_text(textwrap.dedent("""\
+        #include "front.glsl"
+        #ifdef MRE_FRAGMENT
+        void main() { mre_write(vec4(cAmb.rgb * (0.5 + 0.5 * tTex[0][0]), 1.0)); }
+        #endif
+        """))
+    objects = mixed_objects(np.random.default_rng(5), 8, textures(tmp_path))
+    objects[3]["shader"] = objects[5]["shader"] = "TexFrag_MRT"
+    batched, single, notes = render_both(tmp_path, monkeypatch, patch_text(objects), plugins=[shaders])
+    assert notes["front"]["draws"] == "batched, 2 object(s) one by one"
+    for name in ("color", "position", "normal", "depth"):
+        assert np.array_equal(batched[name], single[name]), name
+
+
+def test_one_pass_cube_map_equals_six_face_passes(tmp_path, gpu, monkeypatch):
+    """A point light inside the scene: the one-pass cube atlas (a geometry stage, clip distances)
+    against six face renders packed into the atlas."""
+    objects = mixed_objects(np.random.default_rng(11), 10, textures(tmp_path))
+    body = json.loads(patch_text(objects, shadow=False))
+    body["nodes"]["lamp"] = {"type": "PointLight", "position": [0.3, 2.2, -0.4]}
+    body["nodes"]["shadowmap"] = {"type": "VSMShadowMap", "size": 48, "guard": 3, "projection": "cube"}
+    body["links"] += ["scene.scene -> shadowmap.scene", "lamp.light -> shadowmap.light"]
+    body["outputs"] = {"moments": "shadowmap.moments"}
+    batched, single, notes = render_both(tmp_path, monkeypatch, json.dumps(body))
+    assert "cube_fallback" not in notes["shadowmap"]
+    a, b = batched["moments"], single["moments"]
+    assert a.shape == b.shape
+    # the same texels; moments differ by float32 rounding (the face rotation is applied in another stage)
+    assert np.abs(a - b).max() < 1e-4, np.abs(a - b).max()
+    assert (a[..., 0] < 1).mean() > 0.3  # the faces below the horizon see geometry
