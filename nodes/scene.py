@@ -1,6 +1,7 @@
 """Scene description: meshes and primitives with materials, groups, cameras and lights."""
 from __future__ import annotations
 
+import itertools
 import math
 from pathlib import Path
 
@@ -13,7 +14,7 @@ from mre_graph.pins import PinType, PinValueError, register_type
 from mre_graph.render.geometry import CREASE_DEGREES, PRIMITIVES, MeshFileError, load_mesh_file, primitive
 from mre_graph.render.scene import (Camera as CameraValue, GPUMesh, Light, Material, Scene as SceneValue,
                                     SceneObject)
-from mre_graph.render.transforms import look_at, trs_many
+from mre_graph.render.transforms import look_at, normal_matrices, rotations_euler, trs_many
 
 
 class Mesh(Node):
@@ -266,22 +267,38 @@ class PointLight(Node):
 
 
 # -- building objects -------------------------------------------------------------------------------
-def instance_transforms(translate_, rotate_, scale_, matrix_) -> np.ndarray:
-    """Per-instance object -> world matrices; spreads repeat to the longest (vvvv slicing). Built
-    as arrays (no Python per instance)."""
+def vec3_rows(values) -> np.ndarray:
+    """A spread of vec3 pin values (tuples) as an (n, 3) float64 array."""
+    return np.fromiter(itertools.chain.from_iterable(values), np.float64, count=3 * len(values)).reshape(-1, 3)
+
+
+def instance_transforms(translate_, rotate_, scale_, matrix_) -> tuple[np.ndarray, np.ndarray, int | None]:
+    """Per-instance object -> world matrices, their normal matrices, and the first instance whose
+    transform squashes the object flat (None: none does). Spreads repeat to the longest (vvvv
+    slicing); built as arrays, and from translate/rotate/scale the normal matrices are R S^-1,
+    each rotation computed once however often it repeats."""
     if matrix_ and matrix_[0] is not None:
-        return np.asarray(matrix_, np.float64).reshape(-1, 4, 4)
+        transforms = np.asarray(matrix_, np.float64).reshape(-1, 4, 4)
+        flat = np.flatnonzero(~_invertible(transforms[:, :3, :3]))
+        normals = normal_matrices(transforms) if not len(flat) else None
+        return transforms, normals, int(flat[0]) if len(flat) else None
     count = max(len(translate_), len(rotate_), len(scale_)) if translate_ and rotate_ and scale_ else 0
-    sliced = [np.resize(np.asarray(v, np.float64).reshape(-1, 3), (count, 3)) for v in (translate_, rotate_, scale_)]
-    return trs_many(*sliced)
+    t, r, sc = (vec3_rows(v) for v in (translate_, rotate_, scale_))
+    size = np.abs(sc).max(axis=1)
+    flat = np.flatnonzero(~((size > 0) & (np.abs(sc.prod(axis=1)) > 1e-12 * size ** 3)))
+    if len(flat):
+        return np.zeros((0, 4, 4)), None, int(flat[0])
+    pick = (lambda a: a if len(a) == count else a[np.arange(count) % len(a)])
+    normals = pick(rotations_euler(r)) * pick(1.0 / sc)[:, None, :]
+    return trs_many(t, r, sc, count=count), normals, None
 
 
 def _invertible(m: np.ndarray) -> np.ndarray:
     """Whether each (n, 3, 3) transform keeps volume (relative to its size): zero scales and
     singular matrices do not."""
-    size = np.abs(m).max(axis=(1, 2))
-    safe = np.where(size > 0, size, 1.0)[:, None, None]
-    return (size > 0) & (np.abs(np.linalg.det(m / safe)) > 1e-12)
+    size = np.abs(m).reshape(-1, 9).max(axis=1)
+    det = np.einsum("ni,ni->n", m[:, :, 0], np.cross(m[:, :, 1], m[:, :, 2]))  # the triple product
+    return (size > 0) & (np.abs(det) > 1e-12 * size ** 3)
 
 
 def tex_matrix(scale_uv, offset, degrees) -> np.ndarray:
@@ -311,12 +328,11 @@ def build_objects(ctx, pins: dict, name: str, pin: str | None = None) -> list[Sc
                       tube=pins["tube"], segments=pins["segments"], crease=pins["crease"])
         key = ("primitive", pins["primitive"], tuple(sorted(params.items())))
         meshes = ctx.cached(key, lambda: [GPUMesh.upload(ctx, primitive(pins["primitive"], **params))])
-    transforms = instance_transforms(pins["translate"], pins["rotate"], pins["scale"], pins["matrix"])
-    flat = np.flatnonzero(~_invertible(transforms[:, :3, :3]))
-    if len(flat):
+    transforms, normals, flat = instance_transforms(pins["translate"], pins["rotate"], pins["scale"], pins["matrix"])
+    if flat is not None:
         by_matrix = bool(pins["matrix"]) and pins["matrix"][0] is not None
         raise ctx.error(pin or ("matrix" if by_matrix else "scale"),
-                        f"instance {flat[0]}'s transform squashes the object flat (its 3x3 part is not invertible: "
+                        f"instance {flat}'s transform squashes the object flat (its 3x3 part is not invertible: "
                         "a zero scale or a singular matrix); normals cannot be transformed")
     texture = _texture(ctx, pins.get("texture"), pin or "texture")
     objects = []
@@ -330,7 +346,7 @@ def build_objects(ctx, pins: dict, name: str, pin: str | None = None) -> list[Sc
                             pins["gi"], own_texture,
                             tex_matrix(pins["tex_scale"], pins["tex_offset"], pins["tex_rotate"]),
                             pins["cull"], pins["double_sided"])
-        objects.append(SceneObject.create(ctx, gpu_mesh, transforms, material, name or data.name))
+        objects.append(SceneObject(gpu_mesh, transforms, material, name or data.name, normal_matrices=normals))
     return objects
 
 

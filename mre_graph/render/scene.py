@@ -134,11 +134,12 @@ class SceneObject:
     material: Material
     name: str = ""
     serial: int = field(default_factory=lambda: next(_serials))
-    normal_matrices: np.ndarray = field(init=False, repr=False)
+    normal_matrices: np.ndarray | None = field(default=None, repr=False)  # computed when not given
 
     def __post_init__(self) -> None:
         self.transforms = np.asarray(self.transforms, np.float64).reshape(-1, 4, 4)
-        self.normal_matrices = normal_matrices(self.transforms)
+        if self.normal_matrices is None:
+            self.normal_matrices = normal_matrices(self.transforms)
 
     @classmethod
     def create(cls, ctx: "EvalContext | None", mesh: GPUMesh, transforms: np.ndarray, material: Material,

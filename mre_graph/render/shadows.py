@@ -133,6 +133,25 @@ def fit_directional(bounds: np.ndarray, direction, near_far=(0.0, 0.0)) -> Shado
 
 
 # -- point lights -----------------------------------------------------------------------------------
+def point_triangle_distances(point: np.ndarray, triangles: np.ndarray) -> np.ndarray:
+    """Euclidean distance from ``point`` to each triangle (m, 3, 3), float64."""
+    a, b, c = triangles[:, 0], triangles[:, 1], triangles[:, 2]
+    n = np.cross(b - a, c - a)
+    area = np.linalg.norm(n, axis=1)
+    inside = area > 1e-300
+    for p0, p1 in ((a, b), (b, c), (c, a)):
+        inside &= np.einsum("ij,ij->i", np.cross(p1 - p0, point - p0), n) >= 0
+    plane = np.abs(np.einsum("ij,ij->i", point - a, n)) / np.maximum(area, 1e-300)
+    edges = []
+    for p0, p1 in ((a, b), (b, c), (c, a)):
+        e = p1 - p0
+        t = np.clip(np.einsum("ij,ij->i", point - p0, e) / np.maximum(np.einsum("ij,ij->i", e, e), 1e-300), 0, 1)
+        edges.append(np.linalg.norm(point - (p0 + t[:, None] * e), axis=1))
+    return np.where(inside, plane, np.min(edges, axis=0))
+
+
+
+
 def nearest_caster(scene: "Scene", point: np.ndarray, keep=None) -> float:
     """The distance from ``point`` to the nearest geometry: per instance box, and per
     triangle for instances whose box holds the point. ``keep(boxes)`` may select the

@@ -75,23 +75,41 @@ def normal_matrix(m: np.ndarray) -> np.ndarray:
     return np.linalg.inv(m[:3, :3]).T
 
 
-def trs_many(translations: np.ndarray, rotations: np.ndarray, scales: np.ndarray) -> np.ndarray:
-    """:func:`trs` of n instances at once: (n, 3) arrays in, (n, 4, 4) float64 out (vectorised;
-    the same matrices as :func:`trs` to the last bit is not promised, to within rounding)."""
+def rotations_euler(degrees: np.ndarray) -> np.ndarray:
+    """:func:`rotate_euler`'s 3x3 part for (n, 3) angles at once: (n, 3, 3)."""
+    r = np.radians(np.asarray(degrees, np.float64).reshape(-1, 3))
+    (cx, cy, cz), (sx, sy, sz) = np.cos(r).T, np.sin(r).T
+    return np.stack([cz * cy, cz * sy * sx - sz * cx, cz * sy * cx + sz * sx,
+                     sz * cy, sz * sy * sx + cz * cx, sz * sy * cx - cz * sx,
+                     -sy, cy * sx, cy * cx], axis=1).reshape(-1, 3, 3)  # Rz @ Ry @ Rx written out
+
+
+def trs_many(translations: np.ndarray, rotations: np.ndarray, scales: np.ndarray, count: int | None = None
+             ) -> np.ndarray:
+    """:func:`trs` of ``count`` instances at once, (count, 4, 4) float64 (to within rounding). Each
+    input is (k, 3); shorter ones repeat (vvvv slicing), and each rotation is computed once
+    however often it repeats."""
     t, r, s = (np.asarray(a, np.float64).reshape(-1, 3) for a in (translations, rotations, scales))
-    c, k = np.cos(np.radians(r)), np.sin(np.radians(r))
-    cx, cy, cz, sx, sy, sz = c[:, 0], c[:, 1], c[:, 2], k[:, 0], k[:, 1], k[:, 2]
-    rot = np.empty((len(r), 3, 3))  # Rz @ Ry @ Rx written out
-    rot[:, 0, 0], rot[:, 0, 1], rot[:, 0, 2] = cz * cy, cz * sy * sx - sz * cx, cz * sy * cx + sz * sx
-    rot[:, 1, 0], rot[:, 1, 1], rot[:, 1, 2] = sz * cy, sz * sy * sx + cz * cx, sz * sy * cx - cz * sx
-    rot[:, 2, 0], rot[:, 2, 1], rot[:, 2, 2] = -sy, cy * sx, cy * cx
-    out = np.zeros((len(r), 4, 4))
-    out[:, :3, :3] = rot * s[:, None, :]
-    out[:, :3, 3] = t
+    count = max(len(t), len(r), len(s)) if count is None else count
+    pick = (lambda a: a if len(a) == count else a[np.arange(count) % len(a)])
+    linear = rotations_euler(r)
+    out = np.zeros((count, 4, 4))
+    if len(r) == 1 and len(s) == 1:
+        out[:, :3, :3] = linear[0] * s[0]
+    else:
+        out[:, :3, :3] = pick(linear) * pick(s)[:, None, :]
+    out[:, :3, 3] = pick(t)
     out[:, 3, 3] = 1.0
     return out
 
 
 def normal_matrices(m: np.ndarray) -> np.ndarray:
-    """:func:`normal_matrix` of (n, 4, 4) matrices at once: (n, 3, 3)."""
-    return np.linalg.inv(np.asarray(m, np.float64)[:, :3, :3]).transpose(0, 2, 1)
+    """:func:`normal_matrix` of (n, 4, 4) matrices at once: (n, 3, 3), the cofactor matrix over the
+    determinant (the inverse transpose written out, several times faster than a batched inverse
+    of small matrices)."""
+    a = np.asarray(m, np.float64)[:, :3, :3]
+    c0, c1, c2 = a[:, :, 0], a[:, :, 1], a[:, :, 2]
+    cof = np.stack([np.cross(c1, c2), np.cross(c2, c0), np.cross(c0, c1)], axis=2)  # columns: cofactors
+    det = np.einsum("ni,ni->n", c0, cof[:, :, 0])
+    with np.errstate(divide="ignore", invalid="ignore"):
+        return cof / det[:, None, None]
