@@ -196,14 +196,15 @@ def draws_against_trivial(session: Session, rec: Recording, repeats: int) -> Tab
     shadow = session.value("shadow/render.moments")
     cases = {"front": (session.value("front.color")[0].size, ("f2", "f4", "f2"), True,
                        relative_view(camera.view, camera.position),
-                       camera.projection(session.size[0] / session.size[1]))}
+                       camera.projection(session.size[0] / session.size[1]), camera.position)}
     if shadow:
         space = shadow[0].meta["shadow"]
         origin = getattr(space, "origin", (0.0, 0.0, 0.0))
-        cases["shadow/render"] = (shadow[0].size, ("f4",), False, relative_view(space.view, origin), space.projection)
-    for nid, (size, dtypes, color_formats, view, projection) in cases.items():
-        st = session.scheduler.states[nid]
-        buffers = [st.resources.cache[("instances", k, o.count)].value.buffer for k, o in enumerate(scene.objects)]
+        cases["shadow/render"] = (shadow[0].size, ("f4",), False, relative_view(space.view, origin), space.projection,
+                                  origin)
+    for nid, (size, dtypes, color_formats, view, projection, origin) in cases.items():
+        # the same instance rows the node uploads (relative to the same origin), one buffer per object
+        buffers = [ctx.buffer(o.instance_rows(origin).tobytes()) for o in scene.objects]
         own = gpu_ms(gpu, lambda n=nid: rec.replay(n), repeats)
         prog = ctx.program(vertex_shader=TRIVIAL_VS, fragment_shader=TRIVIAL_FS if color_formats else
                            TRIVIAL_FS.replace("layout(location = 1) out vec4 b; layout(location = 2) out vec4 c;",
@@ -227,7 +228,7 @@ def draws_against_trivial(session: Session, rec: Recording, repeats: int) -> Tab
         base = gpu_ms(gpu, trivial, repeats)
         table.add(nid, sum(op.kind == "draw" for op in rec.ops if op.node == nid), own.median, base.median,
                   own.median / base.median)
-        for obj in (*vaos, fbo, depth, *targets, prog):
+        for obj in (*vaos, *buffers, fbo, depth, *targets, prog):
             obj.release()
     return table
 

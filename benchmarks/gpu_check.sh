@@ -93,7 +93,7 @@ bench() {
 bench visbuffer 90 --sizes 1920x1080 --scenes demo,100k,1m --repeats 10 --no-accuracy
 bench pipeline 90 --sizes 512x512,1920x1080,3840x2160 --repeats 10
 bench overhead 60 --sizes 512x512,1920x1080,3840x2160 --repeats 3 --blocks 2
-bench throughput 50 --frames 24 --repeats 2
+bench throughput 100 --frames 24 --repeats 2
 
 # 5. Results, stamped with the commit (the harness writes it into every file).
 # Only what this run wrote (newer than its log, made at the start).

@@ -183,15 +183,25 @@ void mre_raster_box(MreTri t) {
 #define MRE_BIG_ID 16u
 layout(std430, binding = MRE_BIG_BINDING) buffer MreBig { uint mre_big[]; };
 
+void mre_store_double(uint at, double value) {
+    uvec2 bits = unpackDouble2x32(value);
+    mre_big[at] = bits.x;
+    mre_big[at + 1u] = bits.y;
+}
+
+double mre_load_double(uint at) { return packDouble2x32(uvec2(mre_big[at], mre_big[at + 1u])); }
+
+// Components of double vectors are named, never indexed by a loop variable: NVIDIA's compiler
+// fails to link a write through a dynamic index into a dvec ("can't find __setVectorIndex").
 void mre_store_big(uint k, MreTri t) {
     uint at = k * MRE_BIG_WORDS;
     for (int j = 0; j < 3; j++) {
         mre_big[at + uint(2 * j)] = uint(int(t.v[j].x));
         mre_big[at + uint(2 * j + 1)] = uint(int(t.v[j].y));
-        uvec2 plane = unpackDouble2x32(t.depth[j]);
-        mre_big[at + 6u + uint(2 * j)] = plane.x;
-        mre_big[at + 7u + uint(2 * j)] = plane.y;
     }
+    mre_store_double(at + 6u, t.depth.x);
+    mre_store_double(at + 8u, t.depth.y);
+    mre_store_double(at + 10u, t.depth.z);
     mre_big[at + MRE_BIG_BOX] = uint(t.box.x);
     mre_big[at + MRE_BIG_BOX + 1u] = uint(t.box.y);
     mre_big[at + MRE_BIG_BOX + 2u] = uint(t.box.z);
@@ -204,8 +214,8 @@ MreTri mre_load_big(uint k) {
     MreTri t;
     for (int j = 0; j < 3; j++) {
         t.v[j] = dvec2(double(int(mre_big[at + uint(2 * j)])), double(int(mre_big[at + uint(2 * j + 1)])));
-        t.depth[j] = packDouble2x32(uvec2(mre_big[at + 6u + uint(2 * j)], mre_big[at + 7u + uint(2 * j)]));
     }
+    t.depth = dvec3(mre_load_double(at + 6u), mre_load_double(at + 8u), mre_load_double(at + 10u));
     t.area = mre_edge(t.v[0], t.v[1], t.v[2]);
     for (int j = 0; j < 3; j++) {
         t.bias[j] = mre_top_left(t.v[(j + 1) % 3], t.v[(j + 2) % 3]) ? 0.0lf : -1.0lf;

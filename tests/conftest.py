@@ -3,13 +3,12 @@ from __future__ import annotations
 
 import os
 import subprocess
-import sys
 import textwrap
 from pathlib import Path
 
-import numpy as np
 import pytest
 
+from helpers import mre_command
 from mre_graph.session import Session, get_gpu
 
 
@@ -43,11 +42,6 @@ def open_text(tmp_path, gpu):
         s.close()
 
 
-def mre_command() -> list[str]:
-    script = Path(sys.executable).parent / "mre"
-    return [str(script)] if script.exists() else [sys.executable, "-m", "mre_graph.cli"]
-
-
 @pytest.fixture
 def mre(tmp_path):
     """Run the real `mre` command in a subprocess (working directory: the test's folder)."""
@@ -56,18 +50,3 @@ def mre(tmp_path):
         return subprocess.run(mre_command() + [str(a) for a in args], cwd=cwd or tmp_path, env=full_env,
                               capture_output=True, text=True, timeout=300)
     return run
-
-
-def assert_one_line_error(result: subprocess.CompletedProcess, *needles: str) -> str:
-    """A user error: exit 1, a message on stderr without traceback, containing every needle."""
-    assert result.returncode == 1, (result.returncode, result.stdout, result.stderr)
-    err = result.stderr.strip()
-    assert "Traceback" not in err, err
-    assert err.startswith("mre: error: "), err
-    for needle in needles:
-        assert needle in err, (needle, err)
-    return err
-
-
-def rng(seed: int = 0) -> np.random.Generator:
-    return np.random.default_rng(seed)

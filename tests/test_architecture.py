@@ -229,7 +229,7 @@ def test_a_source_checkout_first_on_the_path_still_finds_its_nodes(tmp_path):
     probe = ("import mre_graph, mre_graph.nodes.luminance as lum, mre_graph.resources as r, importlib.util as u;"
              "print(mre_graph.__file__); print(lum.__file__); print(r.resource_dir('shaders'));"
              "print(r.default_patch().is_file(), u.find_spec('mre_graph.tests') is None)")
-    out = subprocess.run([sys.executable, "-c", probe], cwd=tmp_path, env={**os.environ, "PYTHONPATH": str(checkout)}, capture_output=True, text=True, check=True).stdout.split("\n")
+    out = subprocess.run([sys.executable, "-c", probe], cwd=tmp_path, env={**os.environ, "PYTHONPATH": os.pathsep.join(filter(None, [str(checkout), os.environ.get("PYTHONPATH")]))}, capture_output=True, text=True, check=True).stdout.split("\n")
     assert Path(out[0]) == checkout / "mre_graph" / "__init__.py"
     assert Path(out[1]) == checkout / "nodes" / "luminance.py"
     assert Path(out[2]) == checkout / "shaders"

@@ -8,7 +8,7 @@ from mre_graph.context import EvalContext
 from mre_graph.imageio import write_exr
 from mre_graph.session import Session
 
-from conftest import rng
+from helpers import rng
 
 import importlib
 blur_module = importlib.import_module("mre_graph.nodes.blur")

@@ -12,7 +12,7 @@ from PIL import Image
 from mre_graph.errors import MreError
 from mre_graph.imageio import read_exr
 
-from conftest import assert_one_line_error
+from helpers import assert_one_line_error
 
 SIMPLE = """\
 mre: 1
@@ -259,7 +259,7 @@ def test_sequence_progress_bar_on_a_terminal(tmp_path, simple):
     import pty
     import subprocess
 
-    from conftest import mre_command
+    from helpers import mre_command
 
     master, slave = pty.openpty()
     try:

@@ -9,6 +9,7 @@ import numpy as np
 import pytest
 from PIL import Image
 
+from helpers import snapping_slack
 from mre_graph.errors import NodeError
 from mre_graph.imageio import srgb_to_linear
 from mre_graph.render.transforms import look_at
@@ -546,8 +547,11 @@ def test_file_normals_are_used(tmp_path, gpu, suffix):
     # rasteriser's vertex snapping (1/256 pixel) of an edge: drivers snap and round differently
     assert covered.sum() > 2000 and np.mean(hit != drawn) < 0.002
     got = out["normal"][..., :3].astype(np.float64)
-    assert np.abs(got[covered] - normal[covered]).max() < 2 * 2 ** -11  # fp16 storage of components < 1
-    assert _angles(got[covered], normal[covered]).max() < 0.1
+    slack = snapping_slack(normal, hit)[covered]
+    error = np.abs(got[covered] - normal[covered]).max(axis=1) - slack
+    worst = np.argmax(error)
+    assert error.max() < 2 * 2 ** -11, (error.max(), slack[worst], np.median(slack))  # fp16 storage of components < 1
+    assert np.all(_angles(got[covered], normal[covered]) < 0.1 + np.degrees(slack))
 
 
 def test_crease_angle_for_files_without_normals(tmp_path, gpu):
@@ -631,6 +635,7 @@ def test_gbuffer_matches_ray_casting_on_a_second_scene(tmp_path, gpu):
     both = hit & drawn
     got = out["position"][..., :3].astype(np.float64)
     rel = np.linalg.norm(got[both] - pos[both], axis=1) / np.linalg.norm(pos[both], axis=1)
+    rel = np.maximum(rel - snapping_slack(pos, hit)[both] / np.linalg.norm(pos[both], axis=1), 0.0)
     # a pixel whose centre lies right on an edge between two surfaces at different depths may take
     # either: look at the rest
     assert np.percentile(rel, 99) < 1e-5 and np.mean(rel > 1e-3) < 0.002, (np.percentile(rel, 99), rel.max())

@@ -14,7 +14,7 @@ from mre_graph.session import Session
 from mre_graph import Sample
 from mre_graph.context import EvalContext
 
-from conftest import rng
+from helpers import rng
 from glare_reference import bright, reference_glare, run_pass
 
 glare_module = importlib.import_module("mre_graph.nodes.glare")

@@ -9,7 +9,7 @@ from mre_graph.imageio import (ImageError, atomic_path, dither_noise, linear_to_
                                read_hdr, read_image, srgb_to_linear, to_8bit, write_exr, write_hdr, write_image,
                                write_png, write_png8)
 
-from conftest import rng
+from helpers import rng
 
 
 @pytest.mark.parametrize("channels", [1, 2, 3, 4, 6])

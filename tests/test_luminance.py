@@ -13,7 +13,7 @@ from mre_graph.imageio import write_exr
 from mre_graph.resources import resource_dir
 from mre_graph.session import Session, open_patch
 
-from conftest import rng
+from helpers import rng
 
 lum = importlib.import_module("mre_graph.nodes.luminance")
 LUMA = np.array([0.2126, 0.7152, 0.0722])

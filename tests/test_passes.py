@@ -12,7 +12,7 @@ from mre_graph.gl.shaders import ShaderLibrary, shader_error
 from mre_graph.imageio import write_exr
 from mre_graph.session import Session
 
-from conftest import rng
+from helpers import rng
 
 MODES = ["fragment", "compute"]
 SIZES = [(1, 1), (7, 3), (33, 17)]

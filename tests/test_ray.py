@@ -30,7 +30,7 @@ from mre_graph.resources import resource_dir
 from mre_graph.session import Session
 from mre_graph.writers import write_files
 
-from conftest import assert_one_line_error, mre_command
+from helpers import assert_one_line_error, mre_command
 
 ORBIT = resource_dir("patches") / "mre_orbit.yaml"
 SIZE = (48, 27)

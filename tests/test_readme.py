@@ -18,7 +18,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from conftest import mre_command
+from helpers import mre_command
 from mre_graph.session import Session
 
 ROOT = Path(__file__).resolve().parents[1]

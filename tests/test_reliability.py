@@ -12,7 +12,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from conftest import assert_one_line_error, mre_command
+from helpers import assert_one_line_error, mre_command
 from mre_graph.errors import MreError, NodeError, PatchError
 from mre_graph.files import remove_stale_temps, temp_path
 from mre_graph.imageio import is_readable_image

@@ -425,8 +425,10 @@ outputs: {sky: sky.cubemap}
 @pytest.mark.parametrize("size", [(1, 1), (1, 9), (13, 5), (97, 61)])
 def test_thread_layouts_and_pass_modes_give_the_same_ao(tmp_path, gpu, technique, size):
     """The deinterleaved thread layout (each 4x4 phase one block of the raw texture) only moves
-    work between threads: the AO is bit for bit that of one thread per pixel, at any size, in
-    compute and fragment passes, at full and half resolution."""
+    work between threads: the AO is that of one thread per pixel, at any size, in compute and
+    fragment passes, at full and half resolution: bit for bit on most pixels, and within one fp16
+    step on the rest (the programs differ, and a compiler may fuse a multiply-add in one and not
+    the other: NVIDIA's does)."""
     from mre_graph.nodes.ssao import SSAO
     results = []
     try:
@@ -440,7 +442,9 @@ def test_thread_layouts_and_pass_modes_give_the_same_ao(tmp_path, gpu, technique
     finally:
         SSAO.thread_layout = "deinterleaved"
     for k in range(2, len(results)):
-        np.testing.assert_array_equal(results[k][1], results[k % 2][1])
+        got, want = results[k][1], results[k % 2][1]
+        np.testing.assert_allclose(got, want, rtol=0, atol=2 ** -11)
+        assert np.mean(got != want) < 0.02
     assert all(np.all(np.isfinite(r[1])) and r[1].min() >= 0 and r[1].max() <= 1 for r in results)
 
 

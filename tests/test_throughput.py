@@ -14,7 +14,7 @@ import numpy as np
 import pytest
 from PIL import Image as PILImage
 
-from conftest import mre_command, rng
+from helpers import mre_command, rng
 from mre_graph.errors import MreError
 from mre_graph.frames import FramePipeline, encoder_for
 from mre_graph.gl.encode import supported
@@ -318,7 +318,7 @@ def test_stats_lines_carry_the_split_and_the_rate(tmp_path, mre, write_patch):
 @pytest.mark.parametrize("args, needle", [(["--png-level", "12"], "bad PNG level"),
                                           (["--writers", "-1"], "bad writer count")])
 def test_bad_writer_options_are_one_line_errors(tmp_path, mre, write_patch, args, needle):
-    from conftest import assert_one_line_error
+    from helpers import assert_one_line_error
     write_patch(SEQUENCE)
     assert_one_line_error(mre("render", "patch.yaml", *args), needle)
 

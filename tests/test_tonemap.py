@@ -12,7 +12,7 @@ from mre_graph.errors import NodeError
 from mre_graph.imageio import write_exr
 from mre_graph.session import Session
 
-from conftest import rng
+from helpers import rng
 
 tonemap = importlib.import_module("mre_graph.nodes.tonemap")
 

@@ -27,7 +27,7 @@ import numpy as np
 import pytest
 from PIL import Image as PILImage
 
-from conftest import assert_one_line_error, mre_command
+from helpers import assert_one_line_error, mre_command
 from mre_graph.errors import MreError
 from mre_graph.resources import resource_dir
 from mre_graph.session import Image

@@ -8,6 +8,7 @@ import pytest
 
 from mre_graph.session import Session
 from mre_graph.render.shadows import PADDING
+from helpers import snapping_slack
 from raycast import RayCaster, world_normals, world_points
 
 SUN = (-0.7, -0.8, -0.35)
@@ -363,7 +364,8 @@ def test_cube_map_moments_match_float64_distances(tmp_path, gpu):
         edge = np.zeros_like(t, bool)
         grad = np.abs(np.gradient(expected))
         edge |= (grad[0] > 10 * np.median(grad[0])) | (grad[1] > 10 * np.median(grad[1]))
-        np.testing.assert_allclose(block[~edge, 0], expected[~edge], atol=2e-5)
+        slack = snapping_slack(expected)[~edge]  # drivers may interpolate over snapped vertices
+        assert np.all(np.abs(block[~edge, 0] - expected[~edge]) <= 2e-5 + slack)
         assert (~edge).mean() > 0.9
 
 

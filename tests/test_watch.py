@@ -225,7 +225,7 @@ def test_a_patch_broken_from_the_start_is_watched_until_fixed(project, watch, gp
 
 
 def test_bad_arguments_are_one_line_errors(project, mre):
-    from conftest import assert_one_line_error
+    from helpers import assert_one_line_error
     assert_one_line_error(mre("watch", "nope.yaml", cwd=project), "nope.yaml", "no such patch")
     assert_one_line_error(mre("watch", "patch.yaml", "-o", "x.jpg", cwd=project), "cannot write '.jpg'")
     assert_one_line_error(mre("watch", "patch.yaml", "--serve", "host:port", cwd=project), "[HOST:]PORT")

@@ -11,7 +11,7 @@ import threading
 import time
 from pathlib import Path
 
-from conftest import mre_command
+from helpers import mre_command
 
 RENDER = re.compile(r"^render (\d+): (?:ran (.+) \(([\d.]+) ms\)|nothing to re-run \(([\d.]+) ms\)|(failed .*))$")
 TIMEOUT = 120.0  # seconds for one render to be reported (a first render compiles shaders on llvmpipe)

@@ -1,0 +1,53 @@
+"""Helpers the tests import by name (kept out of conftest.py: a second suite's conftest, run in
+the same pytest call, would shadow the module name)."""
+from __future__ import annotations
+
+import subprocess
+import sys
+from pathlib import Path
+
+import numpy as np
+
+
+def mre_command() -> list[str]:
+    script = Path(sys.executable).parent / "mre"
+    return [str(script)] if script.exists() else [sys.executable, "-m", "mre_graph.cli"]
+
+
+def assert_one_line_error(result: subprocess.CompletedProcess, *needles: str) -> str:
+    """A user error: exit 1, a message on stderr without traceback, containing every needle."""
+    assert result.returncode == 1, (result.returncode, result.stdout, result.stderr)
+    err = result.stderr.strip()
+    assert "Traceback" not in err, err
+    assert err.startswith("mre: error: "), err
+    for needle in needles:
+        assert needle in err, (needle, err)
+    return err
+
+
+def rng(seed: int = 0) -> np.random.Generator:
+    return np.random.default_rng(seed)
+
+
+SUBPIXEL = 2.0 ** -8  # GL rasterisers snap window coordinates to (at least) 8 sub-pixel bits
+
+
+def snapping_slack(reference: np.ndarray, valid: np.ndarray | None = None, factor: float = 2.0) -> np.ndarray:
+    """Per pixel, how far a value interpolated over a triangle may stray from the exact one when
+    the driver sets interpolation up from vertices snapped to the sub-pixel grid (NVIDIA does;
+    llvmpipe interpolates from the unsnapped ones): ``factor`` sub-pixel steps times the value's
+    largest change to a 4-neighbour (both ``valid``). (H, W) or (H, W, C) in, (H, W) out."""
+    ref = np.asarray(reference, np.float64)
+    ref = ref[..., None] if ref.ndim == 2 else ref
+    valid = np.ones(ref.shape[:2], bool) if valid is None else np.asarray(valid, bool)
+    change = np.zeros(ref.shape[:2])
+    for axis in (0, 1):
+        step = np.linalg.norm(np.diff(ref, axis=axis), axis=-1)
+        both = np.logical_and(*(np.take(valid, range(0, valid.shape[axis] - 1), axis),
+                                np.take(valid, range(1, valid.shape[axis]), axis)))
+        step = np.where(both, step, 0.0)
+        pad = [(0, 0), (0, 0)]
+        for side in ((1, 0), (0, 1)):  # the step to the previous and to the next pixel
+            pad[axis] = side
+            change = np.maximum(change, np.pad(step, pad))
+    return factor * SUBPIXEL * change
