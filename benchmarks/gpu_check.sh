@@ -93,7 +93,8 @@ bench() {
 bench visbuffer 90 --sizes 1920x1080 --scenes demo,100k,1m --repeats 10 --no-accuracy
 bench pipeline 90 --sizes 512x512,1920x1080,3840x2160 --repeats 10
 bench overhead 60 --sizes 512x512,1920x1080,3840x2160 --repeats 3 --blocks 2
-bench throughput 100 --frames 24 --repeats 2
+bench throughput 90 --frames 12 --repeats 1
+bench scale 150 --objects 100,1000,4000,10000 --instances 10000,100000 --triangles 1000000 --size 1920x1080 --repeats 5
 
 # 5. Results, stamped with the commit (the harness writes it into every file).
 # Only what this run wrote (newer than its log, made at the start).

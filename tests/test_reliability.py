@@ -15,6 +15,7 @@ import pytest
 from helpers import assert_one_line_error, mre_command
 from mre_graph.errors import MreError, NodeError, PatchError
 from mre_graph.files import remove_stale_temps, temp_path
+from mre_graph.gl.textures import Limits
 from mre_graph.imageio import is_readable_image
 from mre_graph.session import Session
 from mre_graph.yamlsrc import MAX_DEPTH, load_yaml_text
@@ -316,13 +317,16 @@ def test_broken_pipe_is_a_short_user_error(tmp_path, write_patch):
     assert "Traceback" not in r.stderr and "internal error" not in r.stderr
 
 
-def test_huge_sizes_and_spreads_fail_cleanly(tmp_path, mre, write_patch, open_text):
+def test_huge_sizes_and_spreads_fail_cleanly(tmp_path, gpu, mre, write_patch, open_text):
     write_patch("""
         mre: 1
         nodes: {p: {type: Pattern, format: rgba32f}}
         outputs: {x: p.output}
         """)
-    assert_one_line_error(mre("render", "patch.yaml", "--size", "16384x16384", "-o", "x.exr"), "limit")
+    assert_one_line_error(mre("render", "patch.yaml", "--size", "16385x16", "-o", "x.exr"), "1..16384")
+    limits = Limits.of(gpu.ctx)
+    if limits.max_size < 16384 or 16384 * 16384 * 16 > limits.max_bytes:  # over this device's limits
+        assert_one_line_error(mre("render", "patch.yaml", "--size", "16384x16384", "-o", "x.exr"), "limit")
     assert not (tmp_path / "x.exr").exists()
     s = open_text("""
         mre: 1

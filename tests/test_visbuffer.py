@@ -12,6 +12,7 @@ import textwrap
 import numpy as np
 import pytest
 
+from helpers import snapping_slack
 from mre_graph.context import EvalContext
 from mre_graph.errors import MreError, NodeError, ShaderError
 from mre_graph.gl.gpu import Indirect
@@ -129,9 +130,16 @@ def assert_same_gbuffer(hw, cp, scene, camera, size, colour_rel=1e-3):
     c_hw, c_cp = hw["color"][..., :3].astype(np.float64), cp["color"][..., :3].astype(np.float64)
     crel = np.abs(c_hw - c_cp).max(axis=-1) / np.maximum(np.abs(c_hw).max(axis=-1), 1e-3)
     depth = np.abs(hw["depth"][..., 0].astype(np.float64) - cp["depth"][..., 0])
-    bad = (cover_hw != cover_cp) | (on & ((rel > 2e-5) | (nrm > 2 * 2 ** -11) | (crel > 10 * colour_rel)))
+    # the hardware may interpolate over vertices snapped to its sub-pixel grid (NVIDIA does), the
+    # compute raster interpolates over the exact ones: allow what a sub-pixel's shift moves each value
+    slack_pos = snapping_slack(pos_hw, cover_hw) / np.maximum(np.linalg.norm(pos_hw, axis=-1), 1e-30)
+    slack_nrm = snapping_slack(hw["normal"][..., :3], cover_hw)
+    slack_col = snapping_slack(c_hw, cover_hw) / np.maximum(np.abs(c_hw).max(axis=-1), 1e-3)
+    crel = np.maximum(crel - slack_col, 0.0)
+    bad = (cover_hw != cover_cp) | (on & ((rel > 2e-5 + slack_pos) | (nrm > 2 * 2 ** -11 + slack_nrm)
+                                          | (crel > 10 * colour_rel)))
     bad |= ~cover_hw & ~cover_cp & (np.abs(hw["color"] - cp["color"]).max(axis=-1) > 0)
-    bad |= depth > np.where(on, 2e-6, 0)
+    bad |= depth > np.where(on, 2e-6 + snapping_slack(hw["depth"][..., 0], cover_hw), 0)
     assert on.sum() > 0.2 * on.size
     flagged = np.argwhere(bad)
     assert len(flagged) <= 0.01 * on.sum(), (len(flagged), on.sum())
@@ -186,7 +194,7 @@ def test_compute_dispatch_with_buffers_images_textures_and_indirect_counts(tmp_p
             ctx.compute(probe, (1, 1), buffers={2: data}, uniforms={"gian": 1.0})
         assert info.value.diagnostics[0].code == "undeclared-uniform" and "gian" in str(info.value)
         with pytest.raises(MreError, match="over this device's limits"):
-            ctx.compute(probe, (10 ** 9, 1), buffers={2: data}, images={1: (picture, "write")})
+            ctx.compute(probe, (gpu.device.max_work_groups[0] + 1, 1), buffers={2: data}, images={1: (picture, "write")})
         with pytest.raises(ValueError, match="image access"):
             ctx.compute(probe, (1, 1), buffers={2: data}, images={1: (picture, "writing")})
         (tmp_path / "broken.glsl").write_text("layout(local_size_x = 1) in;\nvoid main() { nope(); }\n")
@@ -379,6 +387,7 @@ def test_textured_materials_match(open_text, tmp_path, tex):
                               camera="position: [2.5, 2.5, 3.5], target: [0, 0, 0], fov: 50")
     on = (hw["position"][..., 3] == 1) & (cp["position"][..., 3] == 1)
     crel = np.abs(hw["color"][..., :3] - cp["color"][..., :3]).max(axis=-1)
+    crel = np.maximum(crel - snapping_slack(hw["color"][..., :3], on), 0.0)  # see assert_same_gbuffer
     assert np.mean(crel[on] <= 1e-3) > 0.99, np.mean(crel[on] <= 1e-3)
     assert np.percentile(crel[on], 99.9) < 0.02
 
@@ -486,14 +495,16 @@ def test_atomic64_logic_matches_two_pass(gpu):
 
 def test_overflowing_the_large_triangle_list_changes_nothing(open_text, monkeypatch):
     """With room for 3 large triangles only, the rest are rasterised by their setup invocations:
-    the same buffers, in both passes of the 32-bit scheme."""
+    the same coverage and the same buffers, in both passes of the 32-bit scheme (to the last bit
+    on llvmpipe; within two float32 steps where a compiler rounds the programs differently)."""
     text = front_patch(ROOM, "compute", size=(96, 72), shader="Constant_MRT",
                        camera="position: [0, 1.6, 3.5], target: [0.5, 1.0, -2], fov: 75")
     full, _ = render(open_text, text)
     monkeypatch.setattr(visbuffer, "BIG_CAPACITY", 3)
     tight, _ = render(open_text, text)
+    np.testing.assert_array_equal(full["position"][..., 3], tight["position"][..., 3])
     for name in full:
-        np.testing.assert_array_equal(full[name], tight[name])
+        np.testing.assert_allclose(full[name], tight[name], rtol=2 ** -22, atol=0, err_msg=name)
 
 
 def test_visibility_pin_and_stats_line(mre, write_patch, open_text):

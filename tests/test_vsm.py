@@ -171,7 +171,7 @@ def test_large_depth_range_rg32f_is_safe_and_rg16f_fails(tmp_path, gpu, fmt):
     patch = shadow_patch(objects=PLATE_SCENE, fmt=fmt, light=light, camera="position: [0, 6, 3], target: [0, 0, 0], fov: 55")
     patch = patch.replace("format: " + fmt, f"format: {fmt}, near: 0.1, far: 10000, target: [0, 0, 0], fov: {fov}")
     wrong, counted, shadowed, vis = visibility_errors(tmp_path, patch, light_pos=pos)
-    assert counted > 10000 and shadowed > 500
+    assert counted > 10000 and shadowed > 500, (counted, shadowed, wrong, vis.size, np.isnan(vis).sum())
     missed = np.mean(vis > 0.5)  # umbra pixels that come out lit
     if fmt == "rg32f":
         assert wrong < 0.005 and missed < 0.01
