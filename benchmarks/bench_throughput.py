@@ -357,8 +357,10 @@ def main() -> None:
             scene = name != "pattern"
             run_case(name, (w, h), scene_frames if scene else args.frames, scene_repeats if scene else args.repeats,
                      table, levels, video, Path(tmp))
-    info["load_average_at_end"] = os.getloadavg()
-    write_report(f"throughput-{machine_tag(info)}", [table, levels, video], info, args.out)
+            # after every case, so that a run stopped at its time limit keeps the cases it finished
+            info["load_average_at_end"] = os.getloadavg()
+            info["cases_done"] = sorted({row[0] for row in table.rows})
+            write_report(f"throughput-{machine_tag(info)}", [table, levels, video], info, args.out)
 
 
 if __name__ == "__main__":

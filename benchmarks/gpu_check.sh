@@ -93,12 +93,15 @@ bench() {
 bench visbuffer 90 --sizes 1920x1080 --scenes demo,100k,1m --repeats 10 --no-accuracy
 bench pipeline 90 --sizes 512x512,1920x1080,3840x2160 --repeats 10
 bench overhead 60 --sizes 512x512,1920x1080,3840x2160 --repeats 3 --blocks 2
-bench throughput 90 --frames 12 --repeats 1
-bench scale 150 --objects 100,1000,4000,10000 --instances 10000,100000 --triangles 1000000 --size 1920x1080 --repeats 5
+bench throughput 100 --frames 12 --repeats 1 --cases orbit,gbuffer
+bench scale 120 --objects 100,1000,4000,10000 --instances 10000,100000 --triangles 1300000 --size 1920x1080 --repeats 5
 
 # 5. Results, stamped with the commit (the harness writes it into every file).
 # Only what this run wrote (newer than its log, made at the start).
+# The benchmark logs travel inside the archive too (few files come back from a run).
+mkdir -p "$out/logs" && mv "$out"/bench_*.log "$out/logs/" 2>/dev/null
 (cd "$results" && find . -maxdepth 1 -type f -newer "$log" -name '*gpu-*' -print0 \
-    | tar czf "$out/results.tar.gz" --null -T -) 2>> "$log"
+    | tar czf "$out/results.tar.gz" --null -T - -C "$out" logs) 2>> "$log"
+rm -rf "$out/logs"
 say "gpu_check: done in $(elapsed) s (tests: $rc_tests)"
 [ "$rc_tests" = 0 ] || [ "$rc_tests" = skipped ]

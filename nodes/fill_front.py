@@ -32,8 +32,8 @@ class FillFront(Node):
     ``raster: compute`` rasterises in compute shaders into a visibility buffer (depth and
     triangle id per pixel) and runs each material's fragment code in a compute resolve over
     the pixels its object shows: the same coverage rule and outputs as the hardware draw, and
-    faster where the graphics pipeline is the bottleneck (data-centre GPUs, which ``auto``
-    picks). A material using fragment-only features is drawn by the hardware raster under
+    faster where the graphics pipeline is the bottleneck (data-centre GPUs; ``auto`` picks it
+    where a benchmark measured it faster: the H100). A material using fragment-only features is drawn by the hardware raster under
     ``auto`` (``--stats`` notes which raster ran and why).
     """
 
@@ -55,7 +55,7 @@ class FillFront(Node):
     shadow_color = Input("color", (0.0, 0.0, 0.0, 1.0), doc="VSM: what direct light turns into in shadow")
     raster = Input("enum", "auto", choices=("auto", "hardware", "compute"),
                    doc="hardware: draws; compute: a visibility buffer rasterised in compute shaders; "
-                       "auto: compute on data-centre GPUs, hardware elsewhere")
+                       "auto: compute where it was measured faster (H100), hardware elsewhere")
     visibility = Input("enum", "auto", choices=("auto", "atomic64", "two_pass"),
                        doc="compute raster: one 64-bit atomic per pixel (needs GL_NV_shader_atomic_int64) "
                            "or two passes of 32-bit atomics; auto: 64-bit where the device has it")

@@ -11,7 +11,8 @@ from mre_graph import Input, Node, Output
 from mre_graph.cache import file_stamp
 from mre_graph.imageio import ImageError, read_image
 from mre_graph.pins import PinType, PinValueError, register_type
-from mre_graph.render.geometry import CREASE_DEGREES, PRIMITIVES, MeshFileError, load_mesh_file, primitive
+from mre_graph.render.geometry import (CREASE_DEGREES, PRIMITIVES, DegeneratePrimitive, MeshFileError, load_mesh_file,
+                                       primitive)
 from mre_graph.render.scene import (Camera as CameraValue, GPUMesh, Light, Material, Scene as SceneValue,
                                     SceneObject)
 from mre_graph.render.transforms import look_at, normal_matrices, rotations_euler, trs_many
@@ -327,7 +328,10 @@ def build_objects(ctx, pins: dict, name: str, pin: str | None = None) -> list[Sc
         params = dict(size=tuple(pins["size"]), radius=pins["radius"], height=pins["height"],
                       tube=pins["tube"], segments=pins["segments"], crease=pins["crease"])
         key = ("primitive", pins["primitive"], tuple(sorted(params.items())))
-        meshes = ctx.cached(key, lambda: [GPUMesh.upload(ctx, primitive(pins["primitive"], **params))])
+        try:
+            meshes = ctx.cached(key, lambda: [GPUMesh.upload(ctx, primitive(pins["primitive"], **params))])
+        except DegeneratePrimitive as exc:
+            raise ctx.error(pin or ("tube" if pins["primitive"] == "torus" else "radius"), str(exc)) from None
     transforms, normals, flat = instance_transforms(pins["translate"], pins["rotate"], pins["scale"], pins["matrix"])
     if flat is not None:
         by_matrix = bool(pins["matrix"]) and pins["matrix"][0] is not None

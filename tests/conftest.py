@@ -12,6 +12,18 @@ from helpers import mre_command
 from mre_graph.session import Session, get_gpu
 
 
+@pytest.fixture(scope="session", autouse=True)
+def mesh_cache_dir(tmp_path_factory):
+    """The mesh cache in a temporary folder, not the user's (subprocesses inherit it)."""
+    before = os.environ.get("MRE_CACHE_DIR")
+    os.environ["MRE_CACHE_DIR"] = str(tmp_path_factory.mktemp("mesh-cache"))
+    yield Path(os.environ["MRE_CACHE_DIR"])
+    if before is None:
+        os.environ.pop("MRE_CACHE_DIR", None)
+    else:
+        os.environ["MRE_CACHE_DIR"] = before
+
+
 @pytest.fixture(scope="session")
 def gpu():
     return get_gpu()

@@ -141,3 +141,32 @@ outputs: {color: front.color, position: front.position}
     assert hit.sum() > 20
     assert np.isfinite(out["color"]).all()
     np.testing.assert_array_equal(out["color"][hit][:, :3], expected)
+
+
+@pytest.mark.parametrize("kind", ["box", "cylinder", "torus", "capsule"])
+def test_primitives_at_huge_and_tiny_scales_keep_their_shape(kind):
+    """Primitives are built at unit scale and scaled: at 1e30 and 1e-30 the vertices are the
+    unit shape's times the scale (no integer rounding in the vertex merge overflows)."""
+    from mre_graph.render.geometry import primitive
+    dims = dict(size=(1.0, 2.0, 3.0), radius=0.5, height=1.5, tube=0.2, segments=12)
+    unit = primitive(kind, **dims)
+    for scale in (1e30, 1e-30):
+        big = primitive(kind, **{k: (tuple(x * scale for x in v) if k == "size" else v * scale if k != "segments" else v)
+                                 for k, v in dims.items()})
+        assert big.faces.shape == unit.faces.shape and np.all(np.isfinite(big.positions))
+        np.testing.assert_allclose(big.positions / scale, unit.positions, rtol=1e-12, atol=1e-12)
+        np.testing.assert_allclose(big.normals, unit.normals, atol=1e-9)
+
+
+def test_a_torus_thinner_than_rounding_is_a_pin_error(tmp_path):
+    s = Session.from_text("""
+        mre: 1
+        settings: {size: [16, 16]}
+        nodes:
+          it: {type: Mesh, primitive: torus, radius: 1.0e+30, tube: 0.2}
+        outputs: {s: it.scene}
+        """.replace("\n        ", "\n").lstrip(), base_dir=tmp_path)
+    with pytest.raises(MreError) as info:
+        s.render()
+    s.close()
+    assert info.value.diagnostics[0].pin == "tube" and "no triangle left" in str(info.value)

@@ -388,7 +388,9 @@ def test_textured_materials_match(open_text, tmp_path, tex):
     on = (hw["position"][..., 3] == 1) & (cp["position"][..., 3] == 1)
     crel = np.abs(hw["color"][..., :3] - cp["color"][..., :3]).max(axis=-1)
     crel = np.maximum(crel - snapping_slack(hw["color"][..., :3], on), 0.0)  # see assert_same_gbuffer
-    assert np.mean(crel[on] <= 1e-3) > 0.99, np.mean(crel[on] <= 1e-3)
+    # GL lets a texture unit approximate the level of detail (NVIDIA's keeps a few fractional bits):
+    # on noise, a level's fraction moves the colour; 98% of the pixels agree within 1e-3
+    assert np.mean(crel[on] <= 1e-3) > 0.98, np.mean(crel[on] <= 1e-3)
     assert np.percentile(crel[on], 99.9) < 0.02
 
 

@@ -72,8 +72,10 @@ def choose_pass_mode(renderer: str, version_code: int) -> PassMode:
 # GPUs (renderer substrings) on which benchmarks/bench_visbuffer.py measured FillFront's compute
 # raster faster than the hardware draws at 1080p on the demo scene and the 100k and 1M meshes.
 # ``raster: auto`` picks the compute raster there only: no rule picks a path never measured on
-# the device it runs on.
-COMPUTE_RASTER_MEASURED_FASTER: tuple[str, ...] = ()
+# the device it runs on. H100 (driver 580, commit 3cec7f9, 64-bit atomics, which auto visibility
+# picks there): 0.90x, 0.76x and 0.21x the hardware draws' GPU time (the two-pass path: 1.08x on
+# the demo scene).
+COMPUTE_RASTER_MEASURED_FASTER: tuple[str, ...] = ("H100",)
 
 
 def choose_raster(renderer: str, version_code: int) -> Raster:

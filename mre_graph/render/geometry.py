@@ -38,50 +38,92 @@ class MeshData:
 
 def face_normals(positions: np.ndarray, faces: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """Unit face normals and face areas (degenerate faces: zero normal, zero area)."""
-    tri = positions[faces]
-    cross = np.cross(tri[:, 1] - tri[:, 0], tri[:, 2] - tri[:, 0])
-    length = np.linalg.norm(cross, axis=1)
+    p = np.asarray(positions, np.float64)
+    a = p[faces[:, 0]]
+    u, v = p[faces[:, 1]] - a, p[faces[:, 2]] - a
+    cross = np.empty_like(u)  # u x v by columns (np.cross is several times slower on many rows)
+    cross[:, 0] = u[:, 1] * v[:, 2] - u[:, 2] * v[:, 1]
+    cross[:, 1] = u[:, 2] * v[:, 0] - u[:, 0] * v[:, 2]
+    cross[:, 2] = u[:, 0] * v[:, 1] - u[:, 1] * v[:, 0]
+    length = np.sqrt(np.einsum("ij,ij->i", cross, cross))
     normals = np.divide(cross, length[:, None], out=np.zeros_like(cross), where=length[:, None] > 0)
     return normals, 0.5 * length
 
 
+def weld(positions: np.ndarray) -> np.ndarray:
+    """An id per vertex, the same for vertices at exactly the same position."""
+    p = np.asarray(positions, np.float64) + 0.0  # -0.0 is 0.0
+    order = np.lexsort(p.T[::-1])
+    s = p[order]
+    new = np.r_[True, np.any(s[1:] != s[:-1], axis=1)]
+    ids = np.empty(len(p), np.int64)
+    ids[order] = np.cumsum(new) - 1
+    return ids
+
+
+def components(count: int, a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """Connected components of ``count`` nodes joined by the edges a[i]-b[i]: each node's label is
+    its component's smallest node (hooking roots onto smaller roots, then pointer jumping)."""
+    label = np.arange(count, dtype=a.dtype)
+    while True:
+        la, lb = label[a], label[b]
+        differ = la != lb
+        if not differ.any():
+            return label
+        np.minimum.at(label, np.maximum(la, lb)[differ], np.minimum(la, lb)[differ])
+        while True:
+            up = label[label]
+            if np.array_equal(up, label):
+                break
+            label = up
+
+
 def crease_normals(positions: np.ndarray, faces: np.ndarray, crease_degrees: float = CREASE_DEGREES
                    ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """Per-vertex normals that stay smooth across edges flatter than the crease angle and
-    split the vertex where the surface folds more sharply (boxes get flat faces, spheres
-    stay smooth). Corners are smoothed across vertices at the same position, so a seam of
-    duplicated vertices (a uv seam) stays invisible. Returns (source, normals, faces): the
-    split mesh's vertex ``i`` is a copy of input vertex ``source[i]`` with ``normals[i]``."""
+    """Per-vertex normals, smooth across edges flatter than the crease angle and split along
+    edges that fold more sharply: the corners around a vertex form fans between sharp edges
+    (smoothing groups, as DCC tools' auto-smooth), and each fan gets its faces' area-weighted
+    normal (boxes get flat faces, spheres stay smooth). Edges join faces through welded
+    positions, so a seam of duplicated vertices (a uv seam) stays invisible. Linear in the
+    mesh apart from sorts. Returns (source, normals, faces): the split mesh's vertex ``i`` is a
+    copy of input vertex ``source[i]`` with ``normals[i]``."""
     faces = np.asarray(faces, dtype=np.int64)
     fn, area = face_normals(positions, faces)
-    corner_vertex = faces.ravel()
-    _, welded = np.unique(np.asarray(positions, np.float64), axis=0, return_inverse=True)
-    corner_point = welded.reshape(-1)[corner_vertex]
-    corner_face = np.repeat(np.arange(len(faces)), 3)
-    order = np.argsort(corner_point, kind="stable")
-    point_sorted = corner_point[order]
-    starts = np.flatnonzero(np.r_[True, point_sorted[1:] != point_sorted[:-1]])
-    sizes = np.diff(np.r_[starts, len(order)])
-    group = np.repeat(np.arange(len(starts)), sizes)
-    reps = sizes[group]
-    i = np.repeat(np.arange(len(order)), reps)
-    offset = np.arange(len(i)) - np.repeat(np.cumsum(reps) - reps, reps)
-    j = starts[group[i]] + offset
-    fi, fj = corner_face[order[i]], corner_face[order[j]]
-    keep = np.einsum("ij,ij->i", fn[fi], fn[fj]) >= math.cos(math.radians(crease_degrees)) - 1e-9
+    m = len(faces)
+    index = np.int32 if 3 * m < 2 ** 31 else np.int64
+    point = weld(positions)[faces]  # (m, 3) the welded point of each corner
+    corner = np.arange(3 * m, dtype=index).reshape(m, 3)
+    # edge k of a face runs from its corner k to corner k+1: key it by its two points, unordered,
+    # and note the face's corner at the lower and at the higher point
+    nxt_point, nxt_corner = np.roll(point, -1, axis=1), np.roll(corner, -1, axis=1)
+    swap = point > nxt_point
+    at_lo = np.where(swap, nxt_corner, corner).ravel()
+    at_hi = np.where(swap, corner, nxt_corner).ravel()
+    key = np.minimum(point, nxt_point) * (int(point.max()) + 1) + np.maximum(point, nxt_point)
+    folded = (point == nxt_point).any(axis=1)  # a face with two corners at one point joins nothing
+    key[folded] = -1 - np.arange(3 * folded.sum()).reshape(-1, 3)
+    key = key.ravel()
+    del nxt_point, nxt_corner, swap, corner
+    order = np.argsort(key, kind="stable").astype(index)
+    shared = np.flatnonzero(key[order[1:]] == key[order[:-1]])  # neighbours in order: one edge, two faces
+    del key
+    e1, e2 = order[shared], order[shared + 1]
+    del order, shared
+    smooth = np.einsum("ij,ij->i", fn[e1 // 3], fn[e2 // 3]) >= math.cos(math.radians(crease_degrees)) - 1e-9
+    e1, e2 = e1[smooth], e2[smooth]
+    fan = components(3 * m, np.r_[at_lo[e1], at_hi[e1]], np.r_[at_lo[e2], at_hi[e2]])
+    del at_lo, at_hi, e1, e2
+    vertex = faces.ravel()
+    _, first, inverse = np.unique(vertex * (3 * m) + fan, return_index=True, return_inverse=True)
     weighted = fn * area[:, None]
-    normals = np.zeros((len(order), 3))
-    for axis in range(3):
-        normals[:, axis] = np.bincount(i[keep], weights=weighted[fj[keep], axis], minlength=len(order))
-    length = np.linalg.norm(normals, axis=1)
-    fallback = fn[corner_face[order]]
-    normals = np.where(length[:, None] > 1e-300, normals / np.maximum(length, 1e-300)[:, None], fallback)
-    corner_normals = np.empty_like(normals)
-    corner_normals[order] = normals
-    # merge corners that share a vertex and (almost) the same normal
-    key = np.c_[corner_vertex, np.round(corner_normals * 1e6)].astype(np.int64)
-    unique, first, inverse = np.unique(key, axis=0, return_index=True, return_inverse=True)
-    return corner_vertex[first], corner_normals[first], inverse.reshape(-1, 3)
+    sums = np.stack([np.bincount(fan, weights=np.repeat(weighted[:, axis], 3), minlength=3 * m)[fan[first]]
+                     for axis in range(3)], axis=1)
+    length = np.linalg.norm(sums, axis=1)
+    fan_area = np.bincount(fan, weights=np.repeat(area, 3), minlength=3 * m)[fan[first]]
+    cancelled = length <= 1e-9 * fan_area  # faces that cancel out (a folded sheet): the face's own normal
+    normals = np.where(cancelled[:, None] | (length[:, None] <= 0), fn[first // 3],
+                       sums / np.maximum(length, 1e-300)[:, None])
+    return vertex[first], normals, inverse.reshape(-1, 3)
 
 
 def crease_split(positions: np.ndarray, faces: np.ndarray,
@@ -106,7 +148,14 @@ def box_uvs(positions: np.ndarray, normals: np.ndarray) -> np.ndarray:
     return np.c_[u, v]
 
 
+class DegeneratePrimitive(ValueError):
+    """A primitive whose proportions leave no triangle (a tube thinner than rounding)."""
+
+
 def _finish(positions, faces, name, crease_degrees: float = CREASE_DEGREES) -> MeshData:
+    if not len(faces):
+        raise DegeneratePrimitive(f"the {name} has no triangle left at these proportions (one of its sizes "
+                                  "is below rounding against the others)")
     positions, normals, faces = crease_split(positions, faces, crease_degrees)
     return MeshData(positions, normals, box_uvs(positions, normals), np.asarray(faces, np.int64), name)
 
@@ -148,28 +197,31 @@ def uv_sphere(radius: float = 0.5, segments: int = 32) -> np.ndarray:
 def primitive(kind: str, size=(1.0, 1.0, 1.0), radius: float = 0.5, height: float = 1.0,
               tube: float = 0.2, segments: int = 32, crease: float = CREASE_DEGREES) -> MeshData:
     """A procedural primitive centred on the origin (y up). Planes and spheres get exact
-    normals; the others crease-split normals (``crease`` degrees)."""
+    normals; the others crease-split normals (``crease`` degrees). trimesh builds each shape at
+    unit scale, scaled afterwards: its vertex merging rounds coordinates to integers, which
+    overflows for huge sizes."""
     import trimesh
 
     segments = max(3, int(segments))
     if kind == "plane":
         return plane((size[0], size[2]), 1)
     if kind == "box":
-        mesh = trimesh.creation.box(extents=size)
-        return _finish(mesh.vertices, mesh.faces, "box", crease)
+        mesh = trimesh.creation.box(extents=(1.0, 1.0, 1.0))
+        return _finish(mesh.vertices * np.asarray(size, np.float64), mesh.faces, "box", crease)
     if kind == "sphere":
         positions, normals, uvs, faces = uv_sphere(radius, segments)
         return MeshData(positions, normals, uvs, faces, "sphere")
     if kind == "cylinder":
-        mesh = trimesh.creation.cylinder(radius=radius, height=height, sections=segments)
-        return _finish(_y_up(mesh.vertices), mesh.faces, "cylinder", crease)
+        mesh = trimesh.creation.cylinder(radius=1.0, height=1.0, sections=segments)
+        return _finish(_y_up(mesh.vertices * [radius, radius, height]), mesh.faces, "cylinder", crease)
+    scale = max(abs(radius), abs(tube if kind == "torus" else height), 1e-300)
     if kind == "torus":
-        mesh = trimesh.creation.torus(major_radius=radius, minor_radius=tube,
+        mesh = trimesh.creation.torus(major_radius=radius / scale, minor_radius=tube / scale,
                                       major_sections=segments, minor_sections=max(3, segments // 2))
-        return _finish(_y_up(mesh.vertices), mesh.faces, "torus", crease)
+        return _finish(_y_up(mesh.vertices * scale), mesh.faces, "torus", crease)
     if kind == "capsule":
-        mesh = trimesh.creation.capsule(height=height, radius=radius, count=[segments, segments])
-        return _finish(_y_up(mesh.vertices), mesh.faces, "capsule", crease)
+        mesh = trimesh.creation.capsule(height=height / scale, radius=radius / scale, count=[segments, segments])
+        return _finish(_y_up(mesh.vertices * scale), mesh.faces, "capsule", crease)
     raise ValueError(f"unknown primitive '{kind}' (choose from {', '.join(PRIMITIVES)})")
 
 
@@ -183,7 +235,7 @@ class MeshFileError(Exception):
     """A mesh file could not be read (the message says why)."""
 
 
-MAX_TRIANGLES = 8_000_000  # per file: more is refused before it is read
+MAX_TRIANGLES = 32_000_000  # per file: more is refused before it is read
 
 
 def check_mesh_claims(path: Path) -> None:
@@ -228,28 +280,35 @@ def load_mesh_file(path: str | Path, crease: float = CREASE_DEGREES) -> list[Mes
     """All meshes of a file trimesh reads (glTF/GLB, OBJ, PLY, STL, OFF), node transforms
     applied (float64), with the file's vertex normals and uvs where it has them, base colour
     and base-colour texture. Normals are computed (crease-split at ``crease`` degrees) only
-    for meshes whose file carries none."""
-    import trimesh
+    for meshes whose file carries none. The result is kept in the user's mesh cache
+    (:mod:`mre_graph.render.mesh_cache`), so loading the file again is fast."""
+    from mre_graph.render.mesh_cache import cached_meshes
 
     path = Path(path)
     if not path.is_file():
         raise MeshFileError(f"file not found: {path}")
     check_mesh_claims(path)
-    try:
-        loaded = trimesh.load(str(path), force="scene", process=False)
-        # Scene.dump() would copy each mesh and drop the normals the file carried
-        placed = [(loaded.geometry[name], np.asarray(matrix, np.float64))
-                  for matrix, name in (loaded.graph[node] for node in loaded.graph.nodes_geometry)]
-    except Exception as exc:
-        raise MeshFileError(f"cannot load mesh {path}: {type(exc).__name__}: {exc}") from None
-    out = [_from_trimesh(m, matrix, f"{path.name}:{i}", crease) for i, (m, matrix) in enumerate(placed)
-           if isinstance(m, trimesh.Trimesh) and len(m.faces)]
-    if not out:
-        raise MeshFileError(f"no triangles in {path}")
-    _check_count(path, sum(len(m.faces) for m in out))
-    if not all(np.all(np.isfinite(m.positions)) for m in out):
-        raise MeshFileError(f"{path.name}: non-finite (NaN or infinite) vertex positions")
-    return out
+
+    def build() -> list[MeshData]:
+        import trimesh
+
+        try:
+            loaded = trimesh.load(str(path), force="scene", process=False)
+            # Scene.dump() would copy each mesh and drop the normals the file carried
+            placed = [(loaded.geometry[name], np.asarray(matrix, np.float64))
+                      for matrix, name in (loaded.graph[node] for node in loaded.graph.nodes_geometry)]
+        except Exception as exc:
+            raise MeshFileError(f"cannot load mesh {path}: {type(exc).__name__}: {exc}") from None
+        out = [_from_trimesh(m, matrix, f"{path.name}:{i}", crease) for i, (m, matrix) in enumerate(placed)
+               if isinstance(m, trimesh.Trimesh) and len(m.faces)]
+        if not out:
+            raise MeshFileError(f"no triangles in {path}")
+        _check_count(path, sum(len(m.faces) for m in out))
+        if not all(np.all(np.isfinite(m.positions)) for m in out):
+            raise MeshFileError(f"{path.name}: non-finite (NaN or infinite) vertex positions")
+        return out
+
+    return cached_meshes(path, crease, build)
 
 
 def file_normals(mesh) -> np.ndarray | None:

@@ -1,0 +1,102 @@
+"""Crease normals (smoothing groups by edge angle) against a plain-Python reference on random,
+seamed, degenerate and non-manifold meshes."""
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+
+from mre_graph.render.geometry import crease_normals, primitive
+
+
+def reference_fans(positions, faces, crease):
+    """Per corner (face, k): its area-weighted fan normal, by a union-find over corners written
+    out in Python: corners at one position are joined across every edge whose two faces fold
+    by at most ``crease`` degrees (faces in turn around an edge shared by more than two)."""
+    key = {tuple(p): i for i, p in enumerate(map(tuple, positions + 0.0))}
+    point = [[key[tuple(positions[v] + 0.0)] for v in f] for f in faces]
+    parent = list(range(3 * len(faces)))
+
+    def find(x):
+        while parent[x] != x:
+            parent[x] = parent[parent[x]]
+            x = parent[x]
+        return x
+    normals, areas = [], []
+    for f in faces:
+        a, b, c = (np.asarray(positions[v], float) for v in f)
+        n = np.cross(b - a, c - a)
+        length = math.sqrt(float(n @ n))
+        normals.append(n / length if length > 0 else np.zeros(3))
+        areas.append(0.5 * length)
+    edges: dict = {}
+    for fi, pts in enumerate(point):
+        if len(set(pts)) < 3:  # two corners at one point: the face joins no fan
+            continue
+        for k in range(3):
+            edges.setdefault(frozenset((pts[k], pts[(k + 1) % 3])), []).append((fi, k))
+    limit = math.cos(math.radians(crease)) - 1e-9
+    for (e, users) in edges.items():
+        users.sort(key=lambda u: u[0] * 3 + u[1])
+        for (f1, k1), (f2, k2) in zip(users, users[1:]):  # faces in turn around the edge
+            if normals[f1] @ normals[f2] < limit:
+                continue
+            for p in e:  # join the two faces' corners at each end of the edge
+                c1 = 3 * f1 + point[f1].index(p)
+                c2 = 3 * f2 + point[f2].index(p)
+                parent[find(c1)] = find(c2)
+    sums: dict = {}
+    total: dict = {}
+    for c in range(3 * len(faces)):
+        sums[find(c)] = sums.get(find(c), 0) + normals[c // 3] * areas[c // 3]
+        total[find(c)] = total.get(find(c), 0) + areas[c // 3]
+    first: dict = {}  # a fan that cancels out takes the face normal of its vertex's first corner
+    for c in range(3 * len(faces)):
+        first.setdefault((faces[c // 3][c % 3], find(c)), c)
+    out = np.zeros((3 * len(faces), 3))
+    for c in range(3 * len(faces)):
+        s = sums[find(c)]
+        length = math.sqrt(float(s @ s))
+        own = normals[first[(faces[c // 3][c % 3], find(c))] // 3]
+        out[c] = s / length if length > 1e-9 * total[find(c)] and length > 0 else own
+    return out, [find(c) for c in range(3 * len(faces))]
+
+
+def random_mesh(rng, kind):
+    if kind == "noisy":
+        m = primitive("sphere", radius=1.0, segments=10)
+        p = m.positions * (1 + 0.1 * rng.standard_normal((len(m.positions), 1)))
+        return p, m.faces
+    if kind == "soup":  # random triangles over a few shared points, degenerate and repeated ones too
+        p = rng.integers(-2, 3, (12, 3)).astype(float)
+        return p, rng.integers(0, 12, (40, 3))
+    if kind == "seamed":  # a box with every face's vertices its own (uv seams everywhere)
+        m = primitive("box", size=(1, 2, 3), crease=0)
+        return m.positions, m.faces
+    m = primitive("torus", radius=1.0, tube=0.3, segments=9)
+    return m.positions, m.faces
+
+
+@pytest.mark.parametrize("kind", ["noisy", "soup", "seamed", "torus"])
+@pytest.mark.parametrize("crease", [0.0, 20.0, 45.0, 90.0, 180.0])
+def test_crease_normals_match_a_plain_reference(kind, crease):
+    rng = np.random.default_rng(7)
+    positions, faces = random_mesh(rng, kind)
+    source, normals, split = crease_normals(positions, faces, crease)
+    np.testing.assert_array_equal(source[split], faces)  # each corner keeps its vertex
+    want, fan = reference_fans(positions, faces, crease)
+    np.testing.assert_allclose(normals[split].reshape(-1, 3), want, atol=1e-12)
+    # one split vertex per (input vertex, fan)
+    assert len(source) == len({(int(v), f) for v, f in zip(np.ravel(faces), fan)})
+
+
+def test_crease_normals_do_not_depend_on_the_order_of_faces_or_vertices():
+    rng = np.random.default_rng(3)
+    positions, faces = random_mesh(rng, "noisy")
+    _, normals, split = crease_normals(positions, faces, 25.0)
+    perm_f = rng.permutation(len(faces))
+    perm_v = rng.permutation(len(positions))
+    inverse_v = np.argsort(perm_v)
+    _, normals2, split2 = crease_normals(positions[perm_v], inverse_v[faces[perm_f]], 25.0)
+    np.testing.assert_allclose(normals2[split2], normals[split][perm_f], atol=1e-12)
