@@ -18,6 +18,7 @@ out=${1:-gpu-check-out}
 mkdir -p "$out" && out=$(cd "$out" && pwd)
 log="$out/gpu_check.log"
 : > "$log"
+stamp=$(mktemp)  # results newer than this are this run's (the log itself is written to all along)
 say() { echo "$*" | tee -a "$log"; }
 want() { [ -z "${MRE_GPU_CHECK_ONLY:-}" ] || [[ " $MRE_GPU_CHECK_ONLY " == *" $1 "* ]]; }
 start=$(date +%s)
@@ -100,7 +101,7 @@ bench scale 120 --objects 100,1000,4000,10000 --instances 10000,100000 --triangl
 # Only what this run wrote (newer than its log, made at the start).
 # The benchmark logs travel inside the archive too (few files come back from a run).
 mkdir -p "$out/logs" && mv "$out"/bench_*.log "$out/logs/" 2>/dev/null
-(cd "$results" && find . -maxdepth 1 -type f -newer "$log" -name '*gpu-*' -print0 \
+(cd "$results" && find . -maxdepth 1 -type f -newer "$stamp" -name '*gpu-*' -print0 \
     | tar czf "$out/results.tar.gz" --null -T - -C "$out" logs) 2>> "$log"
 rm -rf "$out/logs"
 say "gpu_check: done in $(elapsed) s (tests: $rc_tests)"

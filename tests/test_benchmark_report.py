@@ -164,3 +164,30 @@ def test_a_clean_tree_records_a_clean_commit_while_results_are_rewritten(monkeyp
     commit = benchmark.source_commit()
     assert commit.startswith(_git("rev-parse", "--short=12", "HEAD"))
     assert commit.endswith("+dirty") == bool(engine_dirty)
+
+
+def test_a_report_printed_in_a_log_comes_back_as_the_same_files(tmp_path):
+    """benchmarks/import_log.py: the Markdown a benchmark printed (among other log lines) is
+    parsed back into the tables write_report had, and written as the same .md."""
+    spec = importlib.util.spec_from_file_location("mre_import_log", ROOT / "benchmarks" / "import_log.py")
+    module = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(module)
+    a = benchmark.Table("Frame times (ms)", ["size", "median ms", "max |diff|", "notes"])
+    a.add("1920x1080", 12.94123, 0.5754, "raster hardware, culled 0")
+    a.add("512x512", 1.2e-05, float("nan"), "-")
+    a.notes.append("a note")
+    b = benchmark.Table("Second", ["k", "v"])
+    b.add("x", 3.0)
+    info = {"cpu": "Xeon, 16 threads", "cores": 16, "gl_renderer": "NVIDIA H100", "date": "2026-12-23 15:43:32",
+            "commit": "3cec7f9", "command": "python benchmarks/bench_x.py --sizes 1,2"}
+    md, _ = benchmark.write_report("x-gpu-h100", [a, b], info, tmp_path / "first", quiet=True)
+    log = tmp_path / "bench_x.log"
+    log.write_text("progress line\n" + md.read_text() + "\nwrote somewhere\n")
+    (name, got_info, tables), = module.reports(log.read_text())
+    assert name == "x-gpu-h100" and got_info["commit"] == "3cec7f9" and got_info["cores"] == "16"
+    assert got_info["command"] == info["command"]
+    assert [t.columns for t in tables] == [a.columns, b.columns]
+    assert tables[0].rows[0] == ["1920x1080", 12.94, 0.5754, "raster hardware, culled 0"]
+    assert tables[0].notes == ["a note"] and tables[1].rows == [["x", 3.0]]
+    again, _ = benchmark.write_report(name, tables, got_info, tmp_path / "again", quiet=True)
+    assert again.read_text() == md.read_text()
