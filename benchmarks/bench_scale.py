@@ -26,7 +26,6 @@ from __future__ import annotations
 import argparse
 import json
 import os
-import resource
 import subprocess
 import sys
 import tempfile
@@ -293,7 +292,9 @@ def run_render(patch: Path, out: Path, cache: Path) -> tuple[float, float, int]:
     """``mre render`` in a fresh process: (wall s, peak RSS GiB, exit code)."""
     code = ("import resource, sys, time; from mre_graph.cli import main; t = time.perf_counter(); "
             "rc = 0\ntry:\n    main(sys.argv[1:])\nexcept SystemExit as e:\n    rc = e.code or 0\n"
-            "print('WALL', time.perf_counter() - t, 'RSS', resource.getrusage(resource.RUSAGE_SELF).ru_maxrss)\n"
+            # VmHWM: this process's own peak (ru_maxrss keeps the parent's across the spawn's exec)
+            "hwm = [int(l.split()[1]) for l in open('/proc/self/status') if l.startswith('VmHWM')]\n"
+            "print('WALL', time.perf_counter() - t, 'RSS', (hwm or [resource.getrusage(resource.RUSAGE_SELF).ru_maxrss])[0])\n"
             "sys.exit(rc)")
     env = dict(os.environ, MRE_CACHE_DIR=str(cache))
     t0 = time.perf_counter()
@@ -306,9 +307,29 @@ def run_render(patch: Path, out: Path, cache: Path) -> tuple[float, float, int]:
     return wall, rss / 2 ** 20, done.returncode
 
 
+def cached_load_seconds(glb: Path, cache: Path) -> float:
+    """load_mesh_file of ``glb`` from the cache folder the renders filled, best of 3."""
+    from mre_graph.render.geometry import load_mesh_file
+    saved = os.environ.get("MRE_CACHE_DIR")
+    os.environ["MRE_CACHE_DIR"] = str(cache)
+    try:
+        times = []
+        for _ in range(3):
+            t0 = time.perf_counter()
+            load_mesh_file(glb)
+            times.append(time.perf_counter() - t0)
+        return min(times)
+    finally:
+        if saved is None:
+            os.environ.pop("MRE_CACHE_DIR")
+        else:
+            os.environ["MRE_CACHE_DIR"] = saved
+
+
 def bench_triangles(counts, size) -> tuple[Table, dict]:
     table = Table("One mesh file (GLB without normals) rendered once by a fresh `mre render`",
-                  ["triangles", "file MB", "first render s", "peak GiB", "cached render s", "cached peak GiB", "exit"])
+                  ["triangles", "file MB", "first render s", "peak GiB", "cached render s", "cached peak GiB",
+                   "cached load s", "exit"])
     curves = {}
     with tempfile.TemporaryDirectory() as tmp:
         tmp = Path(tmp)
@@ -321,12 +342,13 @@ def bench_triangles(counts, size) -> tuple[Table, dict]:
             first = run_render(patch, tmp / f"m{t}.png", cache)
             again = run_render(patch, tmp / f"m{t}b.png", cache)
             table.add(faces, glb.stat().st_size / 1e6, first[0], first[1], again[0], again[1],
-                      max(first[2], again[2]))
+                      cached_load_seconds(glb, cache), first[2] or again[2])  # a signal's exit is negative
             curves[faces] = {"first": first[0], "cached": again[0], "peak": first[1]}
             print(f"triangles {faces}: {first[0]:.2f} s, {first[1]:.2f} GiB; cached {again[0]:.2f} s", flush=True)
     table.notes.append("wall time of the whole process (interpreter start, imports, GL context, load, draw, PNG); "
                        "peak = the process's maximum resident set")
-    table.notes.append("cached: a second process with the same cache folder (MRE_CACHE_DIR), the mesh prepared once")
+    table.notes.append("cached: a second process with the same cache folder (MRE_CACHE_DIR), the mesh prepared once; "
+                       "cached load: load_mesh_file alone from that cache (in this process, best of 3)")
     return table, curves
 
 

@@ -35,7 +35,9 @@ SECTIONS = [  # (title, result-name prefixes, what the section answers)
      "tuning and a held-out scene."),
     ("7. Peers", ["peers", "fill-front"], "The same scene and size in pyrender and Panda3D, in the same run."),
     ("8. Variance", ["pipeline"], "FillFront's time over many runs: first use against the steady state."),
-    ("9. More", ["fog", "tonemap", "scheduler", "startup", "pass-mode", "throughput", "ray", "visbuffer",
+    ("9. Scene scale", ["scale"], "Cost against distinct objects (with and without sun and point shadows, beside a "
+                                  "plain per-object moderngl loop), instances and triangles (benchmarks/bench_scale.py)."),
+    ("10. More", ["fog", "tonemap", "scheduler", "startup", "pass-mode", "throughput", "ray", "visbuffer",
                  "mre-bench"], "The other benchmarks."),
 ]
 TABLE_FILTER = {  # which tables of a result belong to a section (by title words); None: all
@@ -243,7 +245,42 @@ def goals(results: list[dict]) -> str:
         if row["raster"] == "compute" and "llvmpipe" not in str(m.get("gl_renderer", "")):
             lines.append(f"| patches/mre.yaml frame < 2 ms at {row['size']} (compute raster) | {machine_name(m)} | "
                          f"{row['frame ms (sum of nodes)']:.3g} ms | {verdict(row['frame ms (sum of nodes)'], 2.0)} |")
+    lines += scale_goals(results, verdict)
     return "\n".join(lines) + "\n"
+
+
+def scale_goals(results: list[dict], verdict) -> list[str]:
+    """The scene-scale goals (benchmarks/bench_scale.py)."""
+    lines = []
+    for m, row in rows(results, "scale", "Camera-only frames"):
+        if row["shadow"] != "none":
+            continue
+        if row["objects"] == 4000 and not is_gpu(m):
+            lines.append(f"| camera-only frame of 4000 distinct objects <= 1.0x the plain per-object loop | "
+                         f"{machine_name(m)} | {row['wall / plain']:.3g}x ({row['wall ms']:.3g} ms) | "
+                         f"{verdict(row['wall / plain'], 1.0)} |")
+        if row["objects"] == 10000 and is_gpu(m):
+            lines.append(f"| 10,000 objects issued in < 2 ms of CPU per pass | {machine_name(m)} | "
+                         f"{row['CPU issue ms']:.3g} ms | {verdict(row['CPU issue ms'], 2.0)} |")
+    for m, row in rows(results, "scale", "Point light moves"):
+        if row["objects"] == 1000 and not is_gpu(m):
+            lines.append(f"| a point-light move with 1000 objects < 5x one front pass | {machine_name(m)} | "
+                         f"{row['ratio']:.3g}x | {verdict(row['ratio'], 5.0)} |")
+    for m, row in rows(results, "scale", "K instances"):
+        if row["instances"] == 10000 and not is_gpu(m):
+            lines.append(f"| 10,000 instances rebuilt in < 5 ms | {machine_name(m)} | "
+                         f"{row['rebuild ms (Mesh node)']:.3g} ms | {verdict(row['rebuild ms (Mesh node)'], 5.0)} |")
+    for m, row in rows(results, "scale", "One mesh file"):
+        if is_gpu(m) or not 1_200_000 <= row["triangles"] <= 1_400_000:
+            continue
+        gb = row["peak GiB"] * 2 ** 30 / 1e9
+        lines.append(f"| a 1.3M-triangle GLB rendered once in <= 5 s | {machine_name(m)} | "
+                     f"{row['first render s']:.3g} s | {verdict(row['first render s'], 5.0)} |")
+        lines.append(f"| ... with <= 1.2 GB peak memory | {machine_name(m)} | {gb:.3g} GB | {verdict(gb, 1.2)} |")
+        if "cached load s" in row:
+            lines.append(f"| ... loaded again from the mesh cache in < 0.5 s | {machine_name(m)} | "
+                         f"{row['cached load s']:.3g} s | {verdict(row['cached load s'], 0.5)} |")
+    return lines
 
 
 def build(results_dir: Path) -> str:

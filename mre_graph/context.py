@@ -50,6 +50,7 @@ def _release_all(objects) -> None:
 class _Entry:
     value: Any
     owned: list
+    inner: frozenset = frozenset()  # keys cached while making this value: kept alive with it
 
 
 class NodeResources:
@@ -91,7 +92,8 @@ class EvalContext:
     """What a node may use while it evaluates: GPU resources, frame and time, paths, errors."""
 
     __slots__ = ("gpu", "pool", "shaders", "node_id", "base_dir", "frame", "time", "fps", "size", "wanted",
-                 "shader_base", "linked_types", "pass_mode", "resources", "record", "_owner", "_compute_programs")
+                 "shader_base", "linked_types", "pass_mode", "resources", "record", "_owner", "_nesting",
+                 "_compute_programs")
 
     def __init__(self, gpu: "GPU", pool: "TexturePool", shaders: "ShaderLibrary", node_id: str, base_dir: Path,
                  frame: int, time: float, fps: float, size: tuple[int, int], wanted: frozenset[str],
@@ -113,6 +115,7 @@ class EvalContext:
         self.resources = resources
         self.record = record
         self._owner = record.held
+        self._nesting: list[set] = []  # the keys each cached() being made asks for
         self._compute_programs: dict[tuple, "Program"] = {}  # this evaluation's: files checked once
 
     @classmethod
@@ -234,14 +237,23 @@ class EvalContext:
 
     def cached(self, key: Hashable, make):
         """``make()``'s value, kept across evaluations while each one asks for ``key``; the GL
-        objects made inside ``make`` (through this context) belong to the entry."""
+        objects made inside ``make`` (through this context) belong to the entry. Entries may nest:
+        the keys ``make`` itself asked for stay alive as long as this one."""
         entry = self.resources.cache.get(key)
         if entry is None:
             owned: list = []
-            with self._owning(owned):
-                value = make()
-            entry = self.resources.cache[key] = _Entry(value, owned)
-        self.record.used.add(key)
+            inner: set = set()
+            self._nesting.append(inner)
+            try:
+                with self._owning(owned):
+                    value = make()
+            finally:
+                self._nesting.pop()
+            entry = self.resources.cache[key] = _Entry(value, owned, frozenset(inner))
+        used = {key, *entry.inner}
+        self.record.used |= used
+        if self._nesting:
+            self._nesting[-1] |= used
         return entry.value
 
     @contextlib.contextmanager

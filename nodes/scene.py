@@ -133,12 +133,22 @@ class Scene(Node):
     scene = Output("scene")
 
     def evaluate(self, ctx, objects):
+        """Each object is built once per description (and the stamps of its files): a change to
+        one object's pins rebuilds that object only, the others keep their SceneObjects (and so
+        their serials, which drawers key their GPU data by)."""
         built = []
         for i, spec in enumerate(objects):
-            pins = {k: (d.default_spread if d.spread else d.default) for k, d in OBJECT_FIELDS.items()}
-            pins.update({k: v for k, v in spec.items() if k != "name"})
-            built += build_objects(ctx, pins, spec.get("name", f"object{i}"), pin="objects")
+            name = spec.get("name", f"object{i}")
+            files = tuple(file_stamp(ctx.path(spec[k])) for k in ("file", "texture") if spec.get(k))
+            key = ("object", name, repr(sorted(spec.items())), files)
+            built += ctx.cached(key, lambda spec=spec, name=name: self._build(ctx, spec, name))
         return SceneValue(tuple(built))
+
+    @staticmethod
+    def _build(ctx, spec: dict, name: str) -> list[SceneObject]:
+        pins = {k: (d.default_spread if d.spread else d.default) for k, d in OBJECT_FIELDS.items()}
+        pins.update({k: v for k, v in spec.items() if k != "name"})
+        return build_objects(ctx, pins, name, pin="objects")
 
 
 class Group(Node):

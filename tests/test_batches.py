@@ -193,3 +193,31 @@ def test_one_pass_cube_map_equals_six_face_passes(tmp_path, gpu, monkeypatch):
     excess = np.abs(a - b).max(axis=-1) - snapping_slack(b)
     assert excess.max() < 1e-4, excess.max()
     assert (a[..., 0] < 1).mean() > 0.3  # the faces below the horizon see geometry
+
+
+def test_a_change_to_one_object_rebuilds_that_object_only(tmp_path, gpu):
+    """Scene: editing one object's pins (or its texture file on disk) makes a new SceneObject for
+    it alone; the others keep theirs (serials, GPU meshes); every frame equals a fresh session's."""
+    rng = np.random.default_rng(5)
+    names = textures(tmp_path)
+    objects = mixed_objects(rng, 12, names)
+    objects[3]["texture"] = names[0]
+    with Session.from_text(patch_text(objects), base_dir=tmp_path) as s:
+        s.render("color")
+        before = [o.serial for o in s.value("scene.scene")[0].objects]
+        for step, edit in enumerate(("pins", "texture file", "pins back")):
+            if edit == "texture file":
+                Image.fromarray(np.full((8, 16, 3), 200 - 40 * step, np.uint8)).save(tmp_path / names[0])
+                changed = {i for i, o in enumerate(objects) if o.get("texture") == names[0]}
+            else:
+                objects[5] = {**objects[5], "color": [0.9, 0.1, 0.1] if edit == "pins" else objects[5]["color"],
+                              "translate": [[0.5 * step, 1.5, 0.0]]}
+                s.set("scene.objects", objects)
+                changed = {5}
+            got = s.render("color")
+            after = [o.serial for o in s.value("scene.scene")[0].objects]
+            assert len(after) == len(before)
+            assert {i for i, (a, b) in enumerate(zip(before, after)) if a != b} == changed, edit
+            before = after
+            with Session.from_text(patch_text(objects), base_dir=tmp_path) as fresh:
+                np.testing.assert_array_equal(got, fresh.render("color"))
