@@ -52,27 +52,43 @@ def frame_seed(frame: int) -> int:
     return int(_pcg(np.array([frame & 0xFFFFFFFF], np.uint32))[0])
 
 
-def dither_noise(height: int, width: int, channels: int, frame: int = 0) -> np.ndarray:
-    """Triangular (TPDF) noise in (-1, 1) LSB for an HxWxC image, top row first. Each pixel has a
-    hash of (frame, row, column), each channel one more hash of it, whose two 16-bit halves are
-    two uniforms; their difference is the noise. Fixed by the frame number, different from frame
-    to frame, and the GPU encoder (``shaders/encode_8bit.glsl``) computes it bit for bit (the
-    values are exact multiples of 2^-16)."""
+def dither_uniforms(height: int, width: int, channels: int, frame: int = 0) -> tuple[np.ndarray, np.ndarray]:
+    """Two uniforms in [0, 1) per channel of an HxWxC image, top row first: each pixel has a hash
+    of (frame, row, column), each channel one more hash of it, whose two 16-bit halves they are.
+    Fixed by the frame number, different from frame to frame, and the GPU encoder
+    (``shaders/encode_8bit.glsl``) computes them bit for bit (exact multiples of 2^-16)."""
     x = np.arange(width, dtype=np.uint32)
     y = np.arange(height, dtype=np.uint32)
     pixel = _pcg(_pcg(y + np.uint32(frame_seed(frame)))[:, None] + x[None, :])
-    noise = np.empty((height, width, channels), np.float32)
+    high = np.empty((height, width, channels), np.float32)
+    low = np.empty_like(high)
     for c in range(channels):
         h = _pcg(pixel + np.uint32(c * _GOLDEN & 0xFFFFFFFF))
-        high, low = (h >> np.uint32(16)).astype(np.float32), (h & np.uint32(0xFFFF)).astype(np.float32)
-        noise[..., c] = high * _U16 - low * _U16
-    return noise
+        high[..., c] = (h >> np.uint32(16)).astype(np.float32) * _U16
+        low[..., c] = (h & np.uint32(0xFFFF)).astype(np.float32) * _U16
+    return high, low
+
+
+def dither_noise(height: int, width: int, channels: int, frame: int = 0) -> np.ndarray:
+    """Triangular (TPDF) noise in (-1, 1) LSB: the difference of :func:`dither_uniforms`."""
+    high, low = dither_uniforms(height, width, channels, frame)
+    return high - low
+
+
+def dither_round(scaled: np.ndarray, frame: int = 0) -> np.ndarray:
+    """Dithered rounding of values in [0, 255], unbiased over the whole range: TPDF noise then
+    round half to even where the noise cannot carry a value past 0 or 255 (1 <= v <= 254), and
+    within a step of either end, where TPDF would clip (and bias), stochastic rounding
+    (floor(v + u), u uniform: the mean is v)."""
+    high, low = dither_uniforms(*scaled.shape, frame=frame)
+    ends = (scaled < 1.0) | (scaled > 254.0)
+    return np.where(ends, np.floor(scaled + high), np.rint(scaled + (high - low)))
 
 
 def to_8bit(pixels: np.ndarray, encoding: str = "linear", dither: bool = True, frame: int = 0) -> np.ndarray:
     """Quantise to uint8 (the CPU reference of the GPU encoder): NaN -> 0, +inf -> 1, -inf -> 0,
-    clip to [0, 1], sRGB-encode linear colour (not alpha), add the frame's TPDF dither
-    (:func:`dither_noise`), round half to even, clip."""
+    clip to [0, 1], sRGB-encode linear colour (not alpha), then round: with the frame's dither
+    (:func:`dither_round`, unbiased up to both ends) or half to even."""
     pixels = np.nan_to_num(np.asarray(pixels, dtype=np.float64), nan=0.0, posinf=1.0, neginf=0.0)
     out = np.clip(pixels, 0.0, 1.0)
     if out.ndim == 2:
@@ -81,9 +97,8 @@ def to_8bit(pixels: np.ndarray, encoding: str = "linear", dither: bool = True, f
         colour = min(out.shape[2], 3)
         out[..., :colour] = linear_to_srgb(out[..., :colour])
     scaled = out * 255.0
-    if dither:
-        scaled += dither_noise(*scaled.shape, frame=frame)
-    quantised = np.clip(np.rint(scaled), 0, 255).astype(np.uint8)
+    rounded = dither_round(scaled, frame) if dither else np.rint(scaled)
+    quantised = np.clip(rounded, 0, 255).astype(np.uint8)
     return quantised if np.ndim(pixels) == 3 else quantised[..., 0]
 
 

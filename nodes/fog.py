@@ -26,8 +26,8 @@ class Fog(Node):
     color = Input("texture", doc="FillFront color (linear HDR)")
     position = Input("texture", doc="FillFront position (view space, w = 1 on geometry)")
     camera = Input("camera", None, doc="the camera FillFront used (exp_height and exp_sun need it)")
-    sun = Input("light", None, doc="exp_sun: a directional light; when linked, its direction and colour "
-                                   "replace sun_direction and sun_color")
+    sun = Input("light", None, doc="exp_sun: a directional light; when linked, its direction and its colour "
+                                   "times its intensity replace sun_direction and sun_color")
     technique = Input("enum", "exp", choices=TECHNIQUES, doc="exp, exp_height (height falloff) or exp_sun")
     density = Input("float", 0.05, min=0.0, max=1e6, doc="extinction per world unit (exp_height: at "
                                                          "height_base); 0: no fog")
@@ -81,7 +81,8 @@ def _camera_uniforms(camera, aspect: float, height_base: float) -> dict:
 
 
 def _sun_uniforms(ctx, camera, sun, direction, color, strength) -> dict:
-    """The direction towards the sun in view space and the glow's colour x strength."""
+    """The direction towards the sun in view space and the glow's colour x strength (a linked
+    light's colour includes its intensity, as it does for the front pass's shading)."""
     if sun is not None:
         if sun.kind != "directional":
             raise ctx.error("sun", f"the sun must be a directional light, got a {sun.kind} light")

@@ -1,4 +1,5 @@
 // CubemapIllumination: ambient light from an environment by the world-space normal.
+#include "finite.glsl"
 uniform sampler2D colors;
 uniform sampler2D positions;
 uniform sampler2D normals;
@@ -23,9 +24,9 @@ vec3 irradiance_over_pi(vec3 n) {
 }
 
 vec4 mre_pixel(ivec2 pixel) {
-    vec4 c = texelFetch(colors, pixel, 0);
-    vec4 P = texelFetch(positions, pixel, 0);
-    vec4 Nn = texelFetch(normals, pixel, 0);
+    vec4 c = mre_clean(texelFetch(colors, pixel, 0));
+    vec4 P = mre_clean(texelFetch(positions, pixel, 0));
+    vec4 Nn = mre_clean(texelFetch(normals, pixel, 0));
     if (P.w <= 0.0 || Nn.a <= 0.0 || dot(Nn.xyz, Nn.xyz) < 1e-12) return c;
     float ao = hasAO == 1 ? clamp(texelFetch(aos, pixel, 0).r, 0.0, 1.0) : 1.0;
     vec3 n = normalize(mat3(tVI) * Nn.xyz);

@@ -29,7 +29,7 @@ vec3 dof_background(vec2 g, float coc) {
 }
 
 vec4 mre_pixel(ivec2 pixel) {
-    vec4 c = texelFetch(colors, pixel, 0);
+    vec4 c = mre_clean(texelFetch(colors, pixel, 0));
     float coc = dof_coc(texelFetch(positions, pixel, 0));
     vec2 g = (vec2(pixel) + 0.5) / float(scale);   // position in setup pixels
     vec4 near = textureLod(nearField, g / vec2(textureSize(nearField, 0)), 0.0);

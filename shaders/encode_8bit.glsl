@@ -5,7 +5,8 @@
 // 8x (RGBA32F) fewer bytes than the texture itself. The rules of the CPU reference
 // (mre_graph/imageio.py to_8bit), bit for bit up to float32 rounding:
 //   NaN -> 0, +inf -> 1, -inf -> 0, clamp to [0, 1], sRGB-encode colour channels of
-//   linear images (never alpha), + the frame's TPDF dither, round half to even.
+//   linear images (never alpha), then the frame's dither: TPDF noise and round half to even
+//   from 1 to 254, stochastic rounding within a step of either end (unbiased up to 0 and 255).
 // One invocation writes one word (4 bytes, which may span pixels) of one row; the channel
 // count is a compile-time constant, so no invocation divides by a variable (software
 // rasterisers divide lane by lane). The word after the rows gets bit 0 set when a kept
@@ -34,14 +35,13 @@ uint pcg(uint v) {
 
 #include "finite.glsl"
 
-// The dither's per-pixel hash; each channel's noise is one more hash of it, split into two
-// 16-bit uniforms whose difference is TPDF noise in (-1, 1) (exact: multiples of 2^-16).
-// As imageio.dither_noise, bit for bit.
+// The dither's per-pixel hash; each channel's is one more hash of it, split into two 16-bit
+// uniforms in [0, 1) (exact: multiples of 2^-16). As imageio.dither_uniforms, bit for bit.
 uint pixel_hash(uint x, uint y) { return pcg(x + pcg(y + frame_seed)); }
 
-float dither_noise(uint hash, uint c) {
+vec2 dither_uniforms(uint hash, uint c) {
     uint h = pcg(hash + c * 0x9E3779B9u);
-    return float(h >> 16u) * (1.0 / 65536.0) - float(h & 0xFFFFu) * (1.0 / 65536.0);
+    return vec2(float(h >> 16u), float(h & 0xFFFFu)) * (1.0 / 65536.0);
 }
 
 float srgb(float v) { return v <= 0.0031308 ? 12.92 * v : 1.055 * pow(v, 1.0 / 2.4) - 0.055; }
@@ -51,7 +51,11 @@ uint quantise(float v, bool alpha, uint hash, uint c) {
     v = mre_is_nan(v) ? 0.0 : clamp(v, 0.0, 1.0);
     if (linear_input && !alpha) v = srgb(v);
     float scaled = v * 255.0;
-    if (dither) scaled += dither_noise(hash, c);
+    if (dither) {  // as imageio.dither_round
+        vec2 u = dither_uniforms(hash, c);
+        if (scaled < 1.0 || scaled > 254.0) return uint(floor(scaled + u.x));
+        scaled += u.x - u.y;
+    }
     return uint(clamp(roundEven(scaled), 0.0, 255.0));
 }
 

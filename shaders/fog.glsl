@@ -71,14 +71,19 @@ vec3 fog_colour(vec3 dir) {
 }
 
 vec4 mre_pixel(ivec2 pixel) {
-    vec4 c = texelFetch(colors, pixel, 0);
+    vec4 c = mre_clean(texelFetch(colors, pixel, 0));  // non-finite components read as 0
     vec4 P = texelFetch(positions, pixel, 0);
     bool background = mre_is_nan(P.w) || P.w <= 0.0;
-    if (background && fogBackground == 0) return c;
     float dist = background ? FOG_INF : length(P.xyz);
-    if (!background && (!mre_finite(dist) || dist >= FOG_INF)) return c;   // NaN / Inf positions: untouched
-    vec3 dir = background ? fog_ray(pixel) : P.xyz / max(dist, 1e-30);
-    float opacity = min(fog_opacity(fog_optical_depth(dir, dist)), maxOpacity);
-    if (!(opacity > 0.0)) return c;      // no fog: the input, bit for bit
-    return vec4(mix(c.rgb, fog_colour(dir), opacity), c.a);
+    // NaN / Inf positions, and the background unless fogged: untouched
+    bool skip = background ? fogBackground == 0 : (!mre_finite(dist) || dist >= FOG_INF);
+    float opacity = 0.0;
+    vec3 dir = vec3(0.0, 0.0, -1.0);
+    if (!skip) {
+        dir = background ? fog_ray(pixel) : P.xyz / max(dist, 1e-30);
+        opacity = min(fog_opacity(fog_optical_depth(dir, dist)), maxOpacity);
+    }
+    // no fog: the input, bit for bit (chosen by its bits, so that no arithmetic touches it)
+    uvec4 fogged = floatBitsToUint(vec4(mix(c.rgb, fog_colour(dir), opacity), c.a));
+    return uintBitsToFloat(opacity > 0.0 ? fogged : floatBitsToUint(c));
 }

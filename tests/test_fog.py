@@ -166,7 +166,11 @@ outputs: {{x: fog.output}}
 """, base_dir=tmp_path, pass_mode=mode)
                 got = s.render("x")
                 s.close()
-                same = (got.view(np.uint32) == colour.view(np.uint32)) | (np.isnan(got) & np.isnan(colour))
+                # bit for bit; where the pass runs (a fog too far to reach anything), a non-finite
+                # component reads as 0 (the NaN policy); density or opacity 0 hands the input on as it is
+                runs = "start" in extra
+                want = np.where(np.isfinite(colour), colour, np.float32(0.0)) if runs else colour
+                same = (got.view(np.uint32) == want.view(np.uint32)) | (np.isnan(got) & np.isnan(want))
                 assert same.all(), (technique, extra, mode)
 
 

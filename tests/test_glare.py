@@ -141,11 +141,13 @@ def test_nan_and_inf_pixels_do_not_spread(tmp_path, gpu, fmt):
         img[y, x, c] = v
     got = render_glare(tmp_path, img, fmt=fmt, resolution="half", intensity=0.5, streak_intensity=0.5)
     assert np.all(np.isfinite(got["glare"]))
+    assert np.all(np.isfinite(got["output"]))  # the NaN policy: a non-finite component reads as 0
     finite_in = np.isfinite(img[..., :3]).all(axis=2)
-    assert np.array_equal(np.isfinite(got["output"]).all(axis=2), finite_in)  # only the bad pixels themselves
     clean = np.where(finite_in[..., None], img, 0.0)  # the bad pixels count as black
     ref = reference(clean, resolution="half", intensity=0.5, streak_intensity=0.5)
     assert np.abs(got["glare"] - ref["glare"]).max() <= chain_tolerance(gpu) * ref["glare"].max()
+    plain = np.where(np.isfinite(img[..., :3]), img[..., :3], 0.0)  # component by component
+    np.testing.assert_allclose(got["output"][..., :3], plain + got["glare"][..., :3], rtol=2e-3, atol=1e-3)
 
 
 def test_flat_image_gets_exactly_its_bright_part(tmp_path, gpu):

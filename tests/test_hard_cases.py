@@ -84,8 +84,7 @@ def test_one_bad_pixel_changes_a_bounded_neighbourhood(tmp_path, gpu, type_name,
         far = np.maximum(np.abs(xs - BAD[0]), np.abs(ys - BAD[1])) > reach
         assert not far.any(), f"{name}: {int(far.sum())} pixels changed beyond {reach} of the bad one"
         nonfinite = ~np.isfinite(got).all(axis=-1)
-        nonfinite[BAD[1], BAD[0]] = False  # a per-pixel pass may hand the bad value on in place
-        assert not nonfinite.any(), f"{name}: a non-finite value spread to {int(nonfinite.sum())} other pixels"
+        assert not nonfinite.any(), f"{name}: {int(nonfinite.sum())} non-finite pixels in the output"
 
 
 @pytest.mark.parametrize("type_name", TEXTURE_NODES)

@@ -68,6 +68,19 @@ def test_dither_is_within_one_step_and_unbiased():
     assert np.all(to_8bit(flat, "display", dither=False) == 100)
 
 
+@pytest.mark.parametrize("start", [0.0, 252.0])
+def test_dither_is_unbiased_up_to_both_ends(start):
+    """Ramps across the last steps at black and white: the mean of many dithered pixels is the
+    level (the TPDF noise would clip at 0 and 255 and bias the ends by up to a third of a step),
+    and no pixel is more than 1.5 steps off."""
+    levels = start + np.linspace(0.0, 3.0, 61)
+    flat = np.broadcast_to(levels[:, None, None] / 255, (61, 32768, 1)).copy()
+    q = to_8bit(flat, "display", dither=True, frame=3).astype(np.float64)[..., 0]
+    bias = q.mean(axis=1) - levels
+    assert np.abs(bias).max() < 0.02, (levels[np.argmax(np.abs(bias))], bias.max(), bias.min())
+    assert np.abs(q - levels[:, None]).max() <= 1.5
+
+
 def test_png_handles_nan_inf_and_alpha(tmp_path):
     data = np.array([[[np.nan, np.inf, -np.inf, 0.5]]], np.float32)
     write_png(tmp_path / "n.png", data, encoding="display", dither=False)

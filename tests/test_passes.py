@@ -76,13 +76,10 @@ def test_nan_and_inf_do_not_spread(tmp_path, gpu):
         outputs: {x: e.output}
         """, "auto")
     got = s.render("x")
-    assert np.isnan(got[2, 2, 0]) and np.isinf(got[1, 3, 1])
-    mask = np.ones_like(got, bool)
-    mask[2, 2, 0] = mask[1, 3, 1] = False
     expected = np.ones_like(got)
     expected[..., :3] = 2.0
-    np.testing.assert_array_equal(np.isfinite(got), mask)
-    np.testing.assert_array_equal(got[mask], expected[mask])
+    expected[2, 2, 0] = expected[1, 3, 1] = 0.0  # the NaN policy: a non-finite component reads as 0
+    np.testing.assert_array_equal(got, expected)
     s.close()
 
 

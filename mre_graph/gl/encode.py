@@ -2,7 +2,7 @@
 
 The compute pass ``shaders/encode_8bit.glsl`` applies the rules of the CPU reference
 (:func:`mre_graph.imageio.to_8bit` and :func:`~mre_graph.imageio.png_channels`): NaN -> 0,
-+inf -> 1, sRGB encoding of linear colour, the frame's TPDF dither, round half to even; alpha
++inf -> 1, sRGB encoding of linear colour, the frame's dither (unbiased up to both ends); alpha
 kept, dropped where it holds luma, and dropped after the read-back when every pixel is opaque
 (the pass flags a translucent pixel). Only 1 byte a channel crosses the bus, rows already top
 first, so the CPU does no per-pixel work before the PNG encoder.
