@@ -18,7 +18,7 @@ from .errors import Diagnostic, Location, PatchError
 from .node import Node
 from .patch import LinkSpec, PatchSpec, load_patch_file
 from .pins import ANY, Input, PinType
-from .registry import Registry
+from .registry import Registry, unloaded_plugin_hint
 
 
 @dataclass
@@ -125,7 +125,8 @@ class _Builder:
                 continue
             if module_file is None:
                 hint = difflib.get_close_matches(node.type, self.registry.names(), n=1)
-                more = f" (did you mean '{hint[0]}'?)" if hint else " (see `mre nodes`)"
+                more = unloaded_plugin_hint(node.type, spec.base_dir) or \
+                    (f" (did you mean '{hint[0]}'?)" if hint else " (see `mre nodes`)")
                 self.errors.append(Diagnostic(f"unknown node type '{node.type}'{more}",
                                               spec.where("nodes", node.id, "type"), node=node.id,
                                               code="unknown-node-type"))

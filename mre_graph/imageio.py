@@ -7,7 +7,9 @@ failed write never leaves a partial file or clobbers an existing one.
 from __future__ import annotations
 
 import contextlib
+import os
 import re
+import sys
 from pathlib import Path
 from typing import Mapping
 
@@ -218,8 +220,11 @@ def is_readable_image(path: str | Path) -> bool:
     """Whether a written image is complete and readable (``--resume`` keeps such frames)."""
     path = Path(path)
     try:
+        if not path.is_file() or path.stat().st_size == 0:  # missing or empty: not written
+            return False
         if path.suffix.lower() in EXR_SUFFIXES:
-            read_exr(path)
+            with _quiet_stderr():  # OpenEXR's C library prints its errors to file descriptor 2
+                read_exr(path)
             return True
         from PIL import Image
         with Image.open(path) as image:
@@ -227,6 +232,30 @@ def is_readable_image(path: str | Path) -> bool:
         return True
     except Exception:
         return False
+
+
+@contextlib.contextmanager
+def _quiet_stderr():
+    """Point file descriptor 2 at /dev/null for a while (a library's C code writing there)."""
+    try:
+        sys.stderr.flush()
+        saved = os.dup(2)
+    except (OSError, ValueError, AttributeError):
+        yield
+        return
+    try:
+        try:
+            devnull = os.open(os.devnull, os.O_WRONLY)
+            try:
+                os.dup2(devnull, 2)
+            finally:
+                os.close(devnull)
+        except OSError:
+            pass
+        yield
+    finally:
+        os.dup2(saved, 2)
+        os.close(saved)
 
 
 # -- reading ---------------------------------------------------------------------------------------

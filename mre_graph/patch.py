@@ -31,6 +31,9 @@ ID_PATTERN = r"[A-Za-z_][A-Za-z0-9_\-]*"
 _ID = re.compile(rf"^{ID_PATTERN}$")
 _PIN_REF = re.compile(rf"^\s*({ID_PATTERN})\.([A-Za-z_][A-Za-z0-9_]*)\s*$")
 _LINK = re.compile(rf"^\s*({ID_PATTERN})\.([A-Za-z_][A-Za-z0-9_]*)\s*->\s*({ID_PATTERN})\.([A-Za-z_][A-Za-z0-9_]*)\s*$")
+# a link with another arrow ('=>', '-->', '>', '→'): read as meant, reported once
+_ARROW_LINK = re.compile(rf"^\s*({ID_PATTERN})\.([A-Za-z_][A-Za-z0-9_]*)\s*([-=~]*[>→]|=)\s*"
+                         rf"({ID_PATTERN})\.([A-Za-z_][A-Za-z0-9_]*)\s*$")
 
 
 Dim = Annotated[int, Field(ge=1, le=16384)]
@@ -148,6 +151,13 @@ def parse_patch(doc: SourceDoc, base_dir: Path | None = None) -> PatchSpec:
     for i, text in enumerate(model.links):
         loc = doc.where(("links", i))
         match = _LINK.match(text)
+        arrow = None if match else _ARROW_LINK.match(text)
+        if arrow:  # kept as the link it means, so that its destination reports no missing input
+            src, src_pin, sign, dst, dst_pin = arrow.groups()
+            errors.append(Diagnostic(f"bad link '{text}': the arrow is '->', not '{sign}' "
+                                     f"(write '{src}.{src_pin} -> {dst}.{dst_pin}')", loc, code="bad-link"))
+            spec.links.append(LinkSpec(src, src_pin, dst, dst_pin, loc=loc))
+            continue
         if not match:
             errors.append(Diagnostic(f"bad link '{text}': write 'src_node.pin -> dst_node.pin'", loc,
                                      code="bad-link"))

@@ -15,6 +15,8 @@ import importlib.util
 import inspect
 import os
 import pkgutil
+import re
+import shlex
 import sys
 import traceback
 from importlib.metadata import entry_points
@@ -22,7 +24,7 @@ from pathlib import Path
 from types import ModuleType
 from typing import Iterable
 
-from .errors import Diagnostic, Location, MreError
+from .errors import Diagnostic, Location, MreError, display_path
 from .node import API_VERSION, Node
 from .resources import resource_dir
 
@@ -110,9 +112,9 @@ class Registry:
         return found
 
     def help_patch(self, name: str) -> Path | None:
-        """The help patch of a node type or module: ``help/NAME.yaml`` beside the shipped patches
-        or in a plugin folder."""
-        for folder in [resource_dir("patches"), *self.plugin_dirs]:
+        """The help patch of a node type or module: ``help/NAME.yaml`` beside the shipped patches,
+        in a plugin folder, or in the package of the type's code (an entry-point plugin)."""
+        for folder in [resource_dir("patches"), *self.plugin_dirs, *_package_dirs(self.types.get(name))]:
             candidate = folder / "help" / f"{name}.yaml"
             if candidate.is_file():
                 return candidate
@@ -125,6 +127,46 @@ class Registry:
                 if candidate.is_file():
                     return candidate
         return None
+
+
+def _package_dirs(cls: type[Node] | None) -> list[Path]:
+    """The folders of a node class's module and of the packages above it (innermost first)."""
+    if cls is None:
+        return []
+    dirs: list[Path] = []
+    parts = cls.__module__.split(".")
+    for i in range(len(parts), 0, -1):
+        module = sys.modules.get(".".join(parts[:i]))
+        file = getattr(module, "__file__", None)
+        if file and Path(file).parent not in dirs:
+            dirs.append(Path(file).parent)
+    return dirs
+
+
+MAX_HINT_BYTES = 1024 * 1024  # plugin files larger than this are not searched for a hint
+
+
+def unloaded_plugin_hint(name: str, base_dir: Path) -> str | None:
+    """For an unknown node type: ' (defined in plugins/x.py: load it with --plugins plugins)'
+    when a plugin file in ``base_dir`` or its ``plugins/`` (not loaded) has ``class NAME(``;
+    a text search, nothing is imported."""
+    pattern = re.compile(rf"^\s*class\s+{re.escape(name)}\s*\(", re.MULTILINE)
+    for folder in (base_dir / "plugins", base_dir):
+        try:
+            files = sorted(folder.glob("*.py"))
+        except OSError:
+            continue
+        for path in files:
+            try:
+                if path.name.startswith("_") or path.stat().st_size > MAX_HINT_BYTES:
+                    continue
+                text = path.read_text(encoding="utf-8", errors="replace")
+            except OSError:
+                continue
+            if pattern.search(text):
+                return (f" (defined in {display_path(path)}: load it with "
+                        f"--plugins {shlex.quote(display_path(folder))})")
+    return None
 
 
 def _import_file(path: Path, module_name: str) -> ModuleType:

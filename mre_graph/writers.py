@@ -156,6 +156,14 @@ class FrameWriter:
             for thread in self._threads:
                 thread.join()
 
+    def settle(self, timeout: float = 60.0) -> None:
+        """After :meth:`abort`: let each thread finish the file it is busy with (a stopped render
+        leaves no temporary) and report the frames committed meanwhile."""
+        for thread in self._threads:
+            if thread is not threading.current_thread():
+                thread.join(timeout=timeout)
+        self._report()
+
     def __enter__(self) -> "FrameWriter":
         return self
 

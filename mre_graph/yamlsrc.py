@@ -280,13 +280,44 @@ def load_yaml_text(text: str, file: str | None = None) -> SourceDoc:
         raise PatchError(Diagnostic(f"YAML too large: {exc.message}", _loc(file, exc.mark), code="yaml-limit")) from None
     except yaml.MarkedYAMLError as exc:
         mark = exc.problem_mark or exc.context_mark
+        tab = _indent_tab(text, mark, exc.problem or "")
+        if tab is not None:
+            raise PatchError(Diagnostic("a tab in the indentation: YAML indents with spaces",
+                                        Location(file, *tab), code="yaml-syntax")) from None
         problem = exc.problem or exc.context or "invalid YAML"
         raise PatchError(Diagnostic(f"YAML syntax error: {problem}", _loc(file, mark), code="yaml-syntax")) from None
+    except yaml.reader.ReaderError as exc:  # a character YAML refuses; its place is an offset, not a mark
+        line, col = _line_col(text.encode("utf-8") if _PARSER is not yaml.SafeLoader else text, exc.position)
+        what = f"#x{exc.character:04x}" if isinstance(exc.character, int) else repr(exc.character)
+        raise PatchError(Diagnostic(f"YAML error: unacceptable character {what}: {exc.reason}",
+                                    Location(file, line, col), code="yaml-syntax")) from None
     except yaml.YAMLError as exc:
         raise PatchError(Diagnostic(f"YAML error: {exc}", Location(file), code="yaml-syntax")) from None
     if builder.errors:
         raise PatchError(*builder.errors)
     return doc
+
+
+def _indent_tab(text: str, mark: yaml.Mark | None, problem: str) -> tuple[int, int] | None:
+    """(line, column) of a tab in the indentation of the line a syntax error points at, when the
+    error is about it (points into the indentation, or names a tab); else None."""
+    if mark is None:
+        return None
+    lines = text.splitlines()
+    if mark.line >= len(lines):
+        return None
+    indent = re.match(r"[ \t]*", lines[mark.line]).group(0)
+    if "\t" not in indent or (mark.column > len(indent) and "tab" not in problem):
+        return None
+    return mark.line + 1, indent.index("\t") + 1
+
+
+def _line_col(text: str | bytes, offset: int) -> tuple[int, int]:
+    """1-based (line, column in characters) of an offset into ``text`` (bytes: UTF-8)."""
+    head = text[:offset]
+    if isinstance(head, bytes):
+        head = head.decode("utf-8", errors="replace")
+    return head.count("\n") + 1, len(head) - (head.rfind("\n") + 1) + 1
 
 
 def parse_value(text: str, where: str = "--set") -> Any:
@@ -315,7 +346,8 @@ def read_patch_text(path: str | Path) -> str:
         return blob.decode("utf-8")
     except UnicodeDecodeError as exc:
         raise PatchError(Diagnostic(f"cannot read file: not UTF-8 text ({exc.reason} at byte {exc.start})",
-                                    Location(str(path)), code="unreadable-file")) from None
+                                    Location(str(path), *_line_col(blob, exc.start)),
+                                    code="unreadable-file")) from None
     except OSError as exc:
         raise PatchError(Diagnostic(f"cannot read file: {exc.strerror or exc}", Location(str(path)),
                                     code="unreadable-file")) from None

@@ -62,6 +62,7 @@ class Blur(Node):
             return input.retain()
         out = ctx.texture(input.size, input.format, input.encoding)
         out.meta = dict(input.meta)
+        out.meta["filter_radius"] = float(input.meta.get("filter_radius", 0.0)) + taps  # shadow lookups bias by it
         # uploaded once while the weights stay the same (an upload into a texture the GPU may still
         # be reading stalls the pipeline)
         kernel = ctx.cached(("kernel", weights.tobytes()), lambda: ctx.keep(ctx.upload(weights.reshape(1, -1, 1),

@@ -249,6 +249,9 @@ class FillFront(Node):
                                           "(blurred or not)")
             common.update(space.uniforms(origin))
             common["vsmPrecision"] = 2.0 ** -10 if shadow.format.dtype == "f2" else 2.0 ** -23
+            texels = space.face_size if space.kind == "cube" else shadow.size[0]
+            common["vsmTexel"] = 2.0 / (texels * (1.0 if space.kind == "cube" else float(space.projection[0][0])))
+            common["vsmFilterRadius"] = float(shadow.meta.get("filter_radius", 0.0))
         return common
 
     @staticmethod

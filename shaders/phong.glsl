@@ -24,7 +24,7 @@ float mre_attenuation(float d) {
 // what the light's colour is scaled by at this fragment: 1, or the shadow factor
 vec3 mre_direct() {
 #ifdef MRE_SHADOW
-    return mre_shadow_factor(PosW);
+    return mre_shadow_factor(PosW, mre_normal_world());
 #else
     return vec3(1.0);
 #endif

@@ -9,6 +9,8 @@ uniform float depthFar;
 uniform float vsmMinVariance;  // variance floor, normalised depth squared
 uniform float vsmPrecision;    // relative precision of the moments (float32 or float16 storage)
 uniform float vsmBleed;        // light-bleeding reduction: visibility below this becomes 0
+uniform float vsmTexel;         // a texel's world size (orthographic) or per unit of distance (perspective, cube)
+uniform float vsmFilterRadius;  // the texels the moments were blurred over (Blur notes it in the texture)
 uniform float shadowStrength;
 uniform vec3 shadowColor;
 // cube maps: a 3 x 2 atlas of faces +X, -X, +Y, -Y, +Z, -Z, each cubeFaceSize texels plus a
@@ -28,7 +30,8 @@ vec2 mre_cube_uv(vec3 v) {
     return texel / vec2(textureSize(shadowMap, 0));
 }
 
-float mre_vsm_visibility(vec3 posW) {
+// ``slope``: the tangent of the angle between the receiver's normal and the light (0: no bias).
+float mre_vsm_visibility(vec3 posW, float slope) {
     vec4 v = tLV * vec4(posW, 1.0);
     vec2 uv;
     float z;
@@ -44,6 +47,10 @@ float mre_vsm_visibility(vec3 posW) {
         z = lightKind == 0 ? -v.z : length(v.xyz);
     }
     float d = (z - depthNear) / (depthFar - depthNear);
+    // receiver-plane bias: over the blur's footprint a plane at this slope spans this much depth
+    // (an inside corner's other wall, nearer the light than the plane's continuation, would
+    // otherwise darken the crease)
+    d -= (vsmFilterRadius + 1.0) * vsmTexel * (lightKind == 0 ? 1.0 : z) * slope / (depthFar - depthNear);
     vec2 m = textureLod(shadowMap, uv, 0.0).xy;
     if (d <= m.x) return 1.0;
     // E[d^2] - E[d]^2 cancels: its rounding noise scales with E[d^2] and the storage precision
@@ -53,8 +60,22 @@ float mre_vsm_visibility(vec3 posW) {
     return clamp((p - vsmBleed) / (1.0 - vsmBleed), 0.0, 1.0);
 }
 
+float mre_vsm_visibility(vec3 posW) { return mre_vsm_visibility(posW, 0.0); }  // no receiver bias
+
+// As above for a receiver with the (shading) normal normalW: a surface turned away from the
+// light is in its own shadow (0), whatever the blurred moments say; near the edge of a thin
+// caster they mix in the depths beyond it and would read as lit.
+float mre_vsm_visibility(vec3 posW, vec3 normalW) {
+    vec4 v = tLV * vec4(posW, 1.0);
+    vec3 towards = normalize(transpose(mat3(tLV)) * (lightKind == 0 ? vec3(0.0, 0.0, 1.0) : -v.xyz));
+    float c = dot(normalize(normalW), towards);
+    if (!(c > 0.0)) return 0.0;
+    return mre_vsm_visibility(posW, min(sqrt(max(1.0 - c * c, 0.0)) / c, 10.0));
+}
+
 // What direct light is multiplied by: 1 when lit, shadowColor in full shadow (by strength).
-vec3 mre_shadow_factor(vec3 posW) {
-    float visibility = mre_vsm_visibility(posW);
+vec3 mre_shadow_factor(float visibility) {
     return mix(vec3(1.0), shadowColor, shadowStrength * (1.0 - visibility));
 }
+vec3 mre_shadow_factor(vec3 posW) { return mre_shadow_factor(mre_vsm_visibility(posW, 0.0)); }
+vec3 mre_shadow_factor(vec3 posW, vec3 normalW) { return mre_shadow_factor(mre_vsm_visibility(posW, normalW)); }

@@ -106,5 +106,7 @@ def test_blur_keeps_metadata(tmp_path, gpu):
     tex = ctx.upload(np.zeros((4, 4, 4), np.float32), "rgba16f")
     tex.meta["shadow"] = "light space"
     out = blur_module.Blur("b").evaluate(ctx, tex, "gaussian", 2.0, 0.0)
-    assert out.meta == {"shadow": "light space"}
+    assert out.meta == {"shadow": "light space", "filter_radius": 2.0}  # what shadow lookups bias by
+    again = blur_module.Blur("c").evaluate(ctx, out, "box", 3.0, 0.0)
+    assert again.meta == {"shadow": "light space", "filter_radius": 5.0}  # footprints add up
     ctx.close()

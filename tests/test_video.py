@@ -342,7 +342,7 @@ def _interrupt(tmp_path: Path, args: list, signals: list[int], after: float, bet
 @pytest.mark.parametrize("sig", [signal.SIGINT, signal.SIGTERM])
 def test_ctrl_c_or_sigterm_completes_the_video_of_the_frames_so_far(tmp_path, sig):
     code, err = _interrupt(tmp_path, [ORBIT, "--size", "320x180", "--frames", "400"], [sig], after=1.5)
-    assert code == 130 and "Traceback" not in err, err
+    assert code == (143 if sig == signal.SIGTERM else 130) and "Traceback" not in err, err  # 128 + the signal
     line = err.strip().splitlines()[-1]
     assert line.startswith("mre: interrupted (v.mp4 holds frames 0.."), err
     count = int(line.split(", ")[-1].split()[0])

@@ -7,7 +7,9 @@ import numpy as np
 import pytest
 
 from mre_graph.session import Session
+from mre_graph.nodes.vsm import VSMShadowMap
 from mre_graph.render.shadows import PADDING
+from mre_graph.render.transforms import look_at
 from helpers import snapping_slack
 from raycast import RayCaster, world_normals, world_points
 
@@ -61,7 +63,8 @@ def neighbourhood(mask: np.ndarray, r: int, op) -> np.ndarray:
 
 def ground_truth(session, out, light_dir=None, light_pos=None, origin=(0.0, 0.0, 0.0)):
     """Ray-cast visibility (1 lit, 0 shadowed) of every pixel with geometry (Embree relative to
-    ``origin``, for scenes far from the world's origin)."""
+    ``origin``, for scenes far from the world's origin). A surface turned away from the light is
+    shadowed (it receives no direct light), whatever a ray started just off it finds."""
     hit = out["position"][..., 3] == 1
     p = world_points(session, out["position"])[hit]
     n = world_normals(session, out["normal"])[hit]
@@ -69,10 +72,12 @@ def ground_truth(session, out, light_dir=None, light_pos=None, origin=(0.0, 0.0,
     caster = RayCaster(scene.world_triangles(), origin)
     origins = p + n * 2e-3
     if light_dir is not None:
-        occluded = caster.occluded(origins, -np.asarray(light_dir) * np.ones_like(p))
+        towards = -np.asarray(light_dir) * np.ones_like(p)
+        occluded = caster.occluded(origins, towards)
     else:
-        to_light = np.asarray(light_pos) - origins
-        occluded = caster.occluded(origins, to_light, np.linalg.norm(to_light, axis=1))
+        towards = np.asarray(light_pos) - origins
+        occluded = caster.occluded(origins, towards, np.linalg.norm(towards, axis=1))
+    occluded |= np.einsum("ij,ij->i", n, towards) <= 0
     vis = np.full(hit.shape, np.nan)
     vis[hit] = np.where(occluded, 0.0, 1.0)
     return hit, vis
@@ -434,3 +439,67 @@ def test_far_from_the_origin_shadows_keep_their_precision(tmp_path, gpu, light):
     (wrong0, counted0, shadowed0, _), (wrong, counted, shadowed, vis) = results
     assert abs(counted - counted0) < 0.01 * counted0 and shadowed > 500
     assert wrong <= 2 * wrong0 + 5e-4, (wrong, wrong0)
+
+
+VSM_DEFAULT_SIZE = VSMShadowMap.pins.inputs["size"].default
+
+
+# inside corners: walls meeting a floor with casters on it (the stairs scene above is the third, held out)
+ROOM_SCENE = """
+- {primitive: plane, size: [8, 0, 8], color: [1, 1, 1]}
+- {primitive: box, size: [0.2, 3, 8], translate: [-4.1, 1.5, 0], color: [1, 1, 1]}
+- {primitive: box, size: [8, 3, 0.2], translate: [0, 1.5, -4.1], color: [1, 1, 1]}
+- {primitive: box, size: [0.8, 0.8, 0.8], translate: [-1.6, 0.4, -2.0], rotate: [0, 25, 0], color: [1, 1, 1]}
+- {primitive: sphere, radius: 0.4, translate: [-1.2, 1.0, -0.8], color: [1, 1, 1]}
+"""
+ALCOVE_SCENE = """
+- {primitive: plane, size: [10, 0, 10], color: [1, 1, 1]}
+- {primitive: box, size: [0.3, 2.5, 6], translate: [-2.5, 1.25, -1], color: [1, 1, 1]}
+- {primitive: box, size: [0.3, 2.5, 6], translate: [2.5, 1.25, -1], color: [1, 1, 1]}
+- {primitive: box, size: [5.3, 2.5, 0.3], translate: [0, 1.25, -4], color: [1, 1, 1]}
+- {primitive: sphere, radius: 0.6, translate: [0.6, 0.6, -2.2], color: [1, 1, 1]}
+"""
+CORNERS = {  # objects, light position, where a spot there points, camera
+    "room": (ROOM_SCENE, [0.5, 1.6, 0.5], [-2.5, 0.0, -2.5],
+             "position: [2.5, 3.0, 3.0], target: [-2.5, 0.5, -2.5], fov: 60"),
+    "alcove": (ALCOVE_SCENE, [-0.5, 1.6, -0.3], [0.8, 0.0, -3.0],
+               "position: [0.5, 2.6, 3.5], target: [0, 0.7, -3], fov: 65"),
+    "stairs": (STAIRS_SCENE, STAIRS_LIGHT.tolist(), [-1.0, 0.0, -1.5], STAIRS_CAMERA),
+}
+
+
+def spot_frustum(pos, aim, half_angle=58.0):
+    """Whether points lie inside a spot's square frustum from ``pos`` towards ``aim`` (the
+    120-degree one with 2 degrees of margin)."""
+    view = look_at(np.asarray(pos, float), np.asarray(aim, float))
+
+    def inside(points):
+        v = points @ view[:3, :3].T + view[:3, 3]
+        return np.maximum(np.abs(v[..., 0]), np.abs(v[..., 1])) < np.tan(np.radians(half_angle)) * -v[..., 2]
+    return inside
+
+
+@pytest.mark.parametrize("scene", sorted(CORNERS))
+@pytest.mark.parametrize("kind", ["sun", "point", "spot"])
+def test_inside_corners_and_back_faces_at_the_default_map_size(tmp_path, gpu, scene, kind):
+    """Creases where walls meet a floor, the far faces of thin walls, casters on the floor: fewer
+    than 0.01 % of the pixels outside a 3-pixel band around the true shadow edges are wrongly lit
+    or shadowed, for a sun, a point light (cube map) and a spot (one 120-degree frustum), at the
+    default map size. (A surface turned away from the light is in its own shadow: the blurred
+    moments near a thin caster's edge alone had read such faces as lit.)"""
+    objects, pos, aim, camera = CORNERS[scene]
+    pos = np.asarray(pos, float)
+    if kind == "sun":
+        direction = np.array([0.6, -1.0, 0.45]) / np.linalg.norm([0.6, -1.0, 0.45])
+        patch = shadow_patch(objects=objects, size=1024, camera=camera, image=(320, 240),
+                             light=f"{{type: DirectionalLight, direction: {direction.tolist()}}}")
+        where, frustum = {"light_dir": direction}, None
+    else:
+        extra = "" if kind == "point" else f", fov: 120, target: {aim}"
+        patch = point_patch(objects, pos, "auto" if kind == "point" else "frustum", size=1024, camera=camera,
+                            image=(320, 240), extra=extra)
+        where, frustum = {"light_pos": pos}, (spot_frustum(pos, aim) if kind == "spot" else None)
+    assert "size: 1024" in patch and VSM_DEFAULT_SIZE == 1024
+    wrong, counted, shadowed, vis = visibility_errors(tmp_path, patch, frustum=frustum, **where)
+    assert counted > 6000 and shadowed > 200, (counted, shadowed)
+    assert wrong < 1e-4, (wrong * counted, counted)

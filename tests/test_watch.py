@@ -6,7 +6,10 @@ from __future__ import annotations
 
 import http.client
 import json
+import os
 import signal
+import subprocess
+import sys
 import textwrap
 import threading
 import time
@@ -19,9 +22,7 @@ from mre_graph.imageio import read_image, write_exr
 from mre_graph.live.view import KNEE, display_view, shoulder
 from mre_graph.registry import build_registry
 from mre_graph.session import Session
-from watching import WatchProcess, edit, save
-
-pytest.importorskip("watchfiles", reason="mre watch needs the serve extra: pip install '.[serve]'")
+from watching import WatchProcess, edit, save, without
 
 W, H = 12, 7  # small, odd and non-square
 PLUGIN = '''
@@ -91,8 +92,8 @@ def project(tmp_path):
 def watch(project):
     started: list[WatchProcess] = []
 
-    def start(*args) -> WatchProcess:
-        process = WatchProcess(list(args), project)
+    def start(*args, env: dict[str, str] | None = None) -> WatchProcess:
+        process = WatchProcess(list(args), project, env)
         started.append(process)
         return process
     yield start
@@ -222,6 +223,72 @@ def test_a_patch_broken_from_the_start_is_watched_until_fixed(project, watch, gp
     assert sorted(r.ran) == ["bright", "checker", "img", "mix", "tint"], r
     assert (project / "out.png").is_file()
     w.stop()
+
+
+def test_without_watchfiles_it_polls_the_stamps(project, watch, gpu):
+    """The default install has no watchfiles: the real command, with watchfiles unimportable,
+    re-renders a save within a poll or two, a save written in two steps once, and a broken save
+    prints its one-line problem and keeps watching."""
+    env = without(project.parent / f"{project.name}-shim", "watchfiles")
+    probe = subprocess.run([sys.executable, "-c", "import watchfiles"], env=dict(os.environ, **env),
+                           capture_output=True, text=True)
+    assert probe.returncode != 0 and "test shim" in probe.stderr, probe  # the shim works
+    registry = build_registry([project / "plug"])
+    out = project / "out.exr"
+    w = watch("patch.yaml", "--plugins", "plug", "-o", "out.exr", env=env)
+    assert sorted(w.render().ran) == ["bright", "checker", "img", "mix", "tint"]
+    w.until(r"^mre: watching patch\.yaml and \d+ file")
+    first = out.read_bytes()
+
+    edit(project / "patch.yaml", "stops: 1", "stops: 2.5")  # an atomic save
+    started = time.monotonic()
+    r = w.render(timeout=5.0)
+    assert sorted(r.ran) == ["bright", "mix"] and time.monotonic() - started < 5.0, r
+    assert out.read_bytes() != first
+    np.testing.assert_allclose(_exr(out)[..., :4], expected(project, registry), rtol=1e-3, atol=1e-4)
+
+    shader = project / "plug" / "tint.glsl"
+    text = SHADER.replace("c.rgb * gain", "c.rgb * gain * 0.25")
+    second = out.read_bytes()
+    with open(shader, "w") as f:  # a save in two steps: truncated and half written, then the rest
+        f.write(text[:20])
+        f.flush()
+        time.sleep(0.05)
+        f.write(text[20:])
+    r = w.render(timeout=5.0)
+    assert sorted(r.ran) == ["mix", "tint"] and not r.before, r
+    assert out.read_bytes() != second
+    np.testing.assert_allclose(_exr(out)[..., :4], expected(project, registry), rtol=1e-3, atol=1e-4)
+    assert w.quiet(1.0) == []  # one render for the two steps, none for the output written
+
+    good = out.read_bytes()
+    edit(project / "patch.yaml", "stops: 2.5", "stops: bright")  # a broken save
+    r = w.render(timeout=5.0)
+    assert r.failed and "kept the last good output" in r.line, r
+    assert len(r.errors) == 1 and r.errors[0].startswith("mre: error: patch.yaml:5:"), r
+    assert out.read_bytes() == good
+    assert w.quiet(1.0) == []  # the problem is printed once
+    edit(project / "patch.yaml", "stops: bright", "stops: 0")  # still watching
+    r = w.render(timeout=5.0)
+    assert sorted(r.ran) == ["bright", "mix"], r
+    assert out.read_bytes() != good
+    rc, rest = w.stop(signal.SIGINT)
+    assert rc == 0 and rest[-1] == "mre: stopped", rest
+
+
+def test_serve_without_its_extra_names_the_readme_install(project, mre):
+    """``--serve`` needs starlette and uvicorn: without them, one line naming them and the
+    install command the README gives for the extra."""
+    from helpers import assert_one_line_error
+    env = without(project.parent / f"{project.name}-shim", "watchfiles", "starlette", "uvicorn")
+    err = assert_one_line_error(mre("watch", "patch.yaml", "--serve", "0", cwd=project, env=env),
+                                "--serve", "starlette", "uvicorn")
+    command = "pip install '.[serve]'"
+    assert command in err and "mre-graph[" not in err, err
+    readme = (Path(__file__).resolve().parents[1] / "README.md").read_text()
+    section = readme.split("## Live patching: mre watch", 1)[1].split("\n## ", 1)[0]
+    assert command in section
+    assert "pip install ." in readme.split("## Set-up", 1)[1].split("\n## ", 1)[0]  # from the checkout
 
 
 def test_bad_arguments_are_one_line_errors(project, mre):

@@ -24,6 +24,15 @@ def save(path: Path, text: str | bytes) -> None:
     os.replace(tmp, path)
 
 
+def without(folder: Path, *modules: str) -> dict[str, str]:
+    """Environment variables under which ``modules`` do not import: a folder first on
+    ``PYTHONPATH`` holds a ``MODULE.py`` for each that raises ImportError, as an absent one does."""
+    folder.mkdir(parents=True, exist_ok=True)
+    for module in modules:
+        (folder / f"{module}.py").write_text(f"raise ImportError({f'no module named {module!r} (test shim)'!r})\n")
+    return {"PYTHONPATH": os.pathsep.join(filter(None, [str(folder), os.environ.get("PYTHONPATH")]))}
+
+
 def edit(path: Path, old: str, new: str) -> None:
     text = path.read_text()
     assert old in text, (old, text)
@@ -49,11 +58,13 @@ class Render:
 
 
 class WatchProcess:
-    """``mre watch ARGS`` running in ``cwd``, stdout and stderr merged in order."""
+    """``mre watch ARGS`` running in ``cwd`` (``env``: variables added to ours), stdout and stderr
+    merged in order."""
 
-    def __init__(self, args: list[str], cwd: Path):
+    def __init__(self, args: list[str], cwd: Path, env: dict[str, str] | None = None):
         self.proc = subprocess.Popen(mre_command() + ["watch", *map(str, args)], cwd=cwd, stdout=subprocess.PIPE,
-                                     stderr=subprocess.STDOUT, stdin=subprocess.DEVNULL, text=True, bufsize=1)
+                                     stderr=subprocess.STDOUT, stdin=subprocess.DEVNULL, text=True, bufsize=1,
+                                     env=dict(os.environ, **(env or {})))
         self.lines: queue.Queue = queue.Queue()
         self.log: list[str] = []
         threading.Thread(target=self._read, daemon=True).start()

@@ -3,7 +3,8 @@
 module listed in ``COMMANDS``.
 
 Exit codes: 0 success, 1 a user error (one line per problem on stderr), 2 a bug,
-in MRE or in a node's code (a plugin's): ``--debug`` shows the traceback; 130 interrupted.
+in MRE or in a node's code (a plugin's): ``--debug`` shows the traceback; 130 interrupted by
+Ctrl-C (SIGINT), 143 by SIGTERM.
 """
 from __future__ import annotations
 
@@ -58,9 +59,9 @@ def main(argv: Sequence[str] | None = None) -> int:
         where = f"{exc.filename}: " if exc.filename else ""
         print(f"mre: error: {sanitize(where + (exc.strerror or str(exc)))}", file=sys.stderr)
         return 1
-    except KeyboardInterrupt:
+    except KeyboardInterrupt as exc:  # Ctrl-C: 130; SIGTERM (where a command turns it into one): 143
         print("mre: interrupted", file=sys.stderr)
-        return 130
+        return render.interrupt_code(exc)
     except Exception as exc:  # a bug: still one line, the traceback on request
         if debug:
             traceback.print_exc()

@@ -15,7 +15,7 @@ from ..video import VIDEO_SUFFIXES, is_video
 from ..writers import write_files
 from ..distributed.cli import add_options as add_ray_options, render_on_ray, wants_ray
 from .options import frames, open_session, png_level, size, writers
-from .sequence import Progress, SequenceRender, WriteOptions, output_files
+from .sequence import Progress, SequenceRender, WriteOptions, frame_digits, output_files
 from .video import add_options as add_video_options, video_spec
 
 NAME = "render"
@@ -50,13 +50,16 @@ def configure(p) -> None:
     add_ray_options(p)
 
 
-def frame_path(out: Path, frame: int, sequence: bool) -> Path:
-    """Where a frame goes: ``#`` runs in the name are the frame number, else ``_####``."""
+def frame_path(out: Path, frame: int, sequence: bool, digits: int = 0) -> Path:
+    """Where a frame goes: ``#`` runs in the name are the frame number, else ``_####``. The number
+    is padded to the run's length (4 for ``_####``), or to ``digits`` where that is more: a
+    sequence's :func:`frame_digits`, the digits of its largest frame number, so that all its
+    names have one width and sort in frame order (``f_09998.png`` .. ``f_10001.png``)."""
     name = out.name
     if "#" in name:
-        return out.with_name(re.sub(r"#+", lambda m: f"{frame:0{len(m.group(0))}d}", name, count=1))
+        return out.with_name(re.sub(r"#+", lambda m: f"{frame:0{max(len(m.group(0)), digits)}d}", name, count=1))
     if sequence:
-        return out.with_name(f"{out.stem}_{frame:04d}{out.suffix}")
+        return out.with_name(f"{out.stem}_{frame:0{max(4, digits)}d}{out.suffix}")
     return out
 
 
@@ -64,7 +67,30 @@ def _output_path(base: Path, name: str, several: bool) -> Path:
     return base.with_name(f"{base.stem}_{name}{base.suffix}") if several else base
 
 
+class Terminated(KeyboardInterrupt):
+    """SIGTERM, stopping a render as Ctrl-C does (exit 143 rather than 130)."""
+
+    exit_code = 143
+
+
+def interrupt_code(exc: BaseException, signals: "_Signals | None" = None) -> int:
+    """The exit status of an interrupt: 130 for Ctrl-C (SIGINT), 143 for SIGTERM (128 + the
+    signal); where several came (a second one while the first was being handled), the first."""
+    if signals is not None and signals.first is not None:
+        return 128 + signals.first
+    return getattr(exc, "exit_code", 130)
+
+
 def run(args) -> int:
+    with _terminate_as_interrupt() as signals:  # from the start: a SIGTERM while the patch opens says so too
+        try:
+            return _run(args, signals)
+        except KeyboardInterrupt as exc:
+            print("mre: interrupted", file=sys.stderr)
+            return interrupt_code(exc, signals)
+
+
+def _run(args, signals: "_Signals") -> int:
     on_ray = wants_ray(args)
     session = open_session(args, size=args.size, profile=args.profile)
     wanted = _wanted_outputs(session, args.output)
@@ -72,15 +98,17 @@ def run(args) -> int:
     video = video_spec(args, out, session)
     frame_range = args.frames or range(session.graph.spec.settings.frames or 1)
     sequence = len(frame_range) > 1
+    digits = frame_digits(frame_range)
 
     def targets(frame: int) -> dict[str, Path]:
         if video:  # every frame into the same files
             return {name: _output_path(out, name, len(wanted) > 1) for name in wanted}
-        return {name: frame_path(_output_path(out, name, len(wanted) > 1), frame, sequence) for name in wanted}
+        return {name: frame_path(_output_path(out, name, len(wanted) > 1), frame, sequence, digits)
+                for name in wanted}
 
     if on_ray:  # the frames go to Ray workers, written by the same helpers
-        with _terminate_as_interrupt():
-            return render_on_ray(args, session, wanted, targets, frame_range, video)
+        code = render_on_ray(args, session, wanted, targets, frame_range, video)
+        return interrupt_code(KeyboardInterrupt(), signals) if code == 130 else code
     dump_root = Path(args.dump) if args.dump else None
     for place in [out.parent if str(out.parent) else Path(".")] + ([dump_root] if dump_root else []):
         if place.is_dir():
@@ -91,11 +119,10 @@ def run(args) -> int:
                             resume=args.resume,
                             progress=Progress(len(frame_range)) if sequence and sys.stderr.isatty() else None)
     try:
-        with _terminate_as_interrupt():
-            render.run()
-    except KeyboardInterrupt:
-        print(f"mre: interrupted ({render.kept_note()})", file=sys.stderr)
-        return 130
+        render.run()
+    except KeyboardInterrupt as exc:
+        print(f"mre: {render.interrupted_note()}", file=sys.stderr)
+        return interrupt_code(exc, signals)
     if not args.quiet:  # status on stderr: stdout carries only data (--stats)
         if video:
             for line in render.writer.report():
@@ -103,8 +130,12 @@ def run(args) -> int:
             if sequence:
                 print(f"mre: {len(render.written)} frames{render.summary()}", file=sys.stderr)
         elif sequence:
-            pattern = frame_path(_output_path(out, wanted[0], len(wanted) > 1), 0, True).name.replace("0000", "####")
-            print(f"mre: wrote {len(render.written)} frames of {len(wanted)} output(s) ({pattern}, ...)"
+            base = _output_path(out, wanted[0], len(wanted) > 1).name
+            pattern = re.sub(r"#+", lambda m: "#" * max(len(m.group(0)), digits), base, count=1) if "#" in base \
+                else frame_path(Path(base), 0, True, digits).name.replace("0" * max(4, digits), "#" * max(4, digits))
+            skipped = f", skipped {render.skipped} already there," if render.skipped else ""
+            plural = "s" if render.encoded != 1 else ""
+            print(f"mre: wrote {render.encoded} frame{plural}{skipped} of {len(wanted)} output(s) ({pattern}, ...)"
                   f"{render.summary()}", file=sys.stderr)
         else:
             for path in targets(frame_range[0]).values():
@@ -116,18 +147,33 @@ def run(args) -> int:
 def _terminate_as_interrupt():
     """SIGTERM stops a render as Ctrl-C does (what is finished is kept: committed frames, or a
     video completed with the frames so far), instead of killing it mid-write."""
+    state = _Signals()
     if threading.current_thread() is not threading.main_thread():
-        yield
+        yield state
         return
 
-    def interrupt(signum, frame):
+    def terminate(signum, frame):
+        state.first = signal.SIGTERM if state.first is None else state.first
+        raise Terminated
+
+    def ctrl_c(signum, frame):
+        state.first = signal.SIGINT if state.first is None else state.first
         raise KeyboardInterrupt
 
-    previous = signal.signal(signal.SIGTERM, interrupt)
+    previous = signal.signal(signal.SIGTERM, terminate)
+    previous_int = signal.getsignal(signal.SIGINT)
+    if previous_int is signal.default_int_handler:  # not where SIGINT is ignored (a background job)
+        signal.signal(signal.SIGINT, ctrl_c)
     try:
-        yield
+        yield state
     finally:
         signal.signal(signal.SIGTERM, previous)
+        if previous_int is signal.default_int_handler:
+            signal.signal(signal.SIGINT, previous_int)
+
+
+class _Signals:
+    first: "signal.Signals | None" = None  # the first of SIGINT / SIGTERM that came
 
 
 def _output_base(args) -> Path:

@@ -18,7 +18,7 @@ from typing import TYPE_CHECKING, Callable
 if TYPE_CHECKING:
     from ..video.writer import VideoWriter
 
-from ..errors import MreError
+from ..errors import Diagnostic, Location, MreError
 from ..frames import FramePipeline, FrameResult
 from ..imageio import is_readable_image
 from ..video.codecs import VideoSpec
@@ -43,12 +43,14 @@ class WriteOptions:
         return FrameWriter(self.workers, png_level=self.png_level, on_written=on_written)
 
 
-def output_files(spread: list, path: Path, name: str) -> dict[Path, object]:
-    """One output's files: ``path`` for a single slice, ``path_I`` for each slice of a spread."""
+def output_files(spread: list, path: Path, name: str, where: Location | None = None) -> dict[Path, object]:
+    """One output's files: ``path`` for a single slice, ``path_I`` for each slice of a spread
+    (``where``: the output's entry in the patch, named by an empty spread's error)."""
     from ..session import Image
 
     if not spread:
-        raise MreError(f"output '{name}' is an empty spread: nothing to write", code="empty-output")
+        raise MreError(Diagnostic(f"output '{name}' is an empty spread: nothing to write", where,
+                                  code="empty-output"))
     files: dict[Path, object] = {}
     for i, value in enumerate(spread):
         target = path if len(spread) == 1 else path.with_name(f"{path.stem}_{i}{path.suffix}")
@@ -57,6 +59,14 @@ def output_files(spread: list, path: Path, name: str) -> dict[Path, object]:
                            f"to {target}", code="not-a-texture")
         files[target] = value
     return files
+
+
+def frame_digits(frames: range) -> int:
+    """The digits of the range's largest frame number: frame numbers in file and folder names are
+    padded to it (or to 4, ``f_0007.png``, where that is more), so that every name of a sequence
+    has one width and they sort in frame order (``--frames 9998:10001``: ``f_09998.png`` ..
+    ``f_10001.png``)."""
+    return max(len(str(abs(f))) for f in (frames[0], frames[-1])) if len(frames) else 1
 
 
 def with_progress_note(exc: MreError, kept: str, frame_range: range, frame: int | None) -> MreError:
@@ -120,6 +130,7 @@ class SequenceRender:
             self._end = time.perf_counter()
         finally:
             self.writer.abort()
+            self._settle_writer()
             self.pipeline.close()
             if self.progress:
                 self.progress.done()  # an error goes on a line of its own
@@ -138,11 +149,17 @@ class SequenceRender:
             dumper.contact_sheet()
         self._hand(done)
 
+    def _where(self, name: str) -> Location | None:
+        """Where the patch declares output ``name`` (file:line:col of its entry)."""
+        ref = self.session.graph.spec.outputs.get(name)
+        return ref.loc if ref is not None else None
+
     def _dumper(self, frame: int):
         if not self.dump_root:
             return None
         from ..dump import Dumper
-        folder = self.dump_root / f"{frame:04d}" if len(self.frames) > 1 else self.dump_root
+        folder = self.dump_root / f"{frame:0{max(4, frame_digits(self.frames))}d}" if len(self.frames) > 1 \
+            else self.dump_root
         folder.mkdir(parents=True, exist_ok=True)
         dumper = self.session.scheduler.observer = Dumper(folder, self.session.graph.outputs)
         return dumper
@@ -157,7 +174,7 @@ class SequenceRender:
             try:
                 files = {}
                 for name in self.wanted:
-                    files.update(output_files(result.images[name], targets[name], name))
+                    files.update(output_files(result.images[name], targets[name], name, self._where(name)))
             except MreError as exc:
                 self._wait()  # the frames before this one; those after it are not written
                 raise with_progress_note(exc, self.kept_note(), self.frames, result.frame) from exc
@@ -193,6 +210,32 @@ class SequenceRender:
         if self.writer is None:
             return "no frame was written"
         return self.writer.kept_note(self.written)
+
+    @property
+    def skipped(self) -> int:
+        """Frames ``--resume`` found already written and did not write again."""
+        return len(self.written) - self.encoded
+
+    def interrupted_note(self) -> str:
+        """The line an interrupted render ends with: which frames are on disk, and how to go on
+        ('interrupted after 12 of 100 frames: f_0000.png ... f_0011.png kept (complete files
+        only); rerun with --resume to go on'); a video says what it holds."""
+        if self.options.video is not None or self.writer is None:
+            return f"interrupted ({self.kept_note()})"
+        done = sorted(self.written)
+        head = f"interrupted after {len(done)} of {len(self.frames)} frame{'s' if len(self.frames) != 1 else ''}"
+        if not done:
+            return f"{head}: no frame was written"
+        first, last = self.targets(done[0]), self.targets(done[-1])
+        files = ", ".join(first[name].name if done[0] == done[-1] else f"{first[name].name} ... {last[name].name}"
+                          for name in self.wanted)
+        return f"{head}: {files} kept (complete files only); rerun with --resume to go on"
+
+    def _settle_writer(self) -> None:
+        """After ``abort``: let the writer threads finish the file each is busy with (deleting its
+        temporary: an interrupted render leaves none) and count the frames committed meanwhile."""
+        if isinstance(self.writer, FrameWriter):  # a video completes or drops itself
+            self.writer.settle()
 
     def _kept(self, frame: int) -> None:
         self.written.append(frame)

@@ -43,10 +43,17 @@ def configure(p) -> None:
 
 
 def _require(modules: list[str], what: str) -> None:
-    import importlib.util
-    missing = [m for m in modules if importlib.util.find_spec(m) is None]
+    """A one-line error naming the modules that do not import and the README's install command."""
+    import importlib
+    missing = []
+    for m in modules:
+        try:
+            importlib.import_module(m)
+        except ImportError:  # absent, or installed but broken
+            missing.append(m)
     if missing:
-        raise MreError(f"{what} needs {', '.join(missing)}: {EXTRA}", code="missing-extra")
+        raise MreError(f"{what} needs {', '.join(missing)}: {EXTRA} (from the MRE checkout)",
+                       code="missing-extra")
 
 
 def _options(args):
@@ -69,8 +76,7 @@ def _options(args):
 
 
 def run(args) -> int:
-    _require(["watchfiles"], "mre watch")
-    if args.serve:
+    if args.serve:  # watching itself needs no extra: without watchfiles it polls (live.watcher)
         _require(["starlette", "uvicorn"], "mre watch --serve")
     from ..live.hub import Hub
     from ..live.loop import LivePatch

@@ -1,16 +1,38 @@
 """Waking the render loop: the folders of the watched files, watched with watchfiles (inotify,
-FSEvents, ReadDirectoryChangesW through Rust's notify), plus a periodic look at their stamps."""
+FSEvents, ReadDirectoryChangesW through Rust's notify), plus a periodic look at their stamps.
+Without watchfiles (the default install: it comes with the ``serve`` extra) the stamps alone
+are polled (:class:`StampPoller`)."""
 from __future__ import annotations
 
+import os
 import threading
+import time
+from pathlib import Path
 
+from ..cache import Stamp, file_stamp
 from .loop import LivePatch
+
+POLL_S = 0.2  # how often the poller looks at the stamps
+SETTLE_LIMIT_S = 1.6  # a file that keeps changing wakes the loop at least this often (as watchfiles)
 
 
 def watch_loop(live: LivePatch, stop: threading.Event, step_ms: int = 50, check_ms: int = 500) -> None:
-    """Update on every relevant change until ``stop`` is set. The watched folders follow the
-    patch (a new module or image folder); every ``check_ms`` the stamps of the watched files
-    are compared too, which catches what changed while the watch was being (re-)armed."""
+    """Update on every relevant change until ``stop`` is set: with watchfiles when it is
+    installed (:func:`_notify_loop`), else by polling the watched files' stamps."""
+    try:
+        import watchfiles
+    except ImportError:  # absent (the default install), or installed but broken
+        watchfiles = None
+    if watchfiles is None:
+        StampPoller(live).run(stop)
+    else:
+        _notify_loop(live, stop, step_ms, check_ms)
+
+
+def _notify_loop(live: LivePatch, stop: threading.Event, step_ms: int, check_ms: int) -> None:
+    """The watched folders follow the patch (a new module or image folder); every ``check_ms``
+    the stamps of the watched files are compared too, which catches what changed while the
+    watch was being (re-)armed."""
     import watchfiles
 
     default = watchfiles.DefaultFilter()
@@ -34,3 +56,56 @@ def watch_loop(live: LivePatch, stop: threading.Event, step_ms: int = 50, check_
                 break  # re-arm on the new folders
         else:
             return
+
+
+class StampPoller:
+    """Wakes ``live`` when the watched files' stamps (mtime_ns, size) differ from what its last
+    update saw, or, while a problem stands, when a relevant file appears in a watched folder.
+    A change wakes the loop once it has held still for one look (a save in two steps renders
+    once), or after :data:`SETTLE_LIMIT_S` for a file that keeps changing."""
+
+    def __init__(self, live: LivePatch, interval_s: float = POLL_S):
+        self.live = live
+        self.interval_s = interval_s
+        self._listed: dict[Path, frozenset[str]] = self._listing()
+
+    def run(self, stop: threading.Event) -> None:
+        """Look every ``interval_s`` until ``stop`` is set."""
+        pending: dict[Path, Stamp] | None = None
+        since = 0.0
+        while not stop.wait(self.interval_s):
+            seen = self.look()
+            if not seen:
+                pending = None
+                continue
+            now = time.monotonic()
+            if pending is None or (seen != pending and now - since < SETTLE_LIMIT_S):
+                since = now if pending is None else since
+                pending = seen
+                continue
+            pending = None
+            self.live.on_change(woken=True)
+            self._listed = self._listing()
+
+    def look(self) -> dict[Path, Stamp]:
+        """The stamps of what changed since the last update (empty: nothing did)."""
+        seen = {p: file_stamp(p) for p in self.live.changed()}
+        if self.live.failed:
+            for folder, names in self._listing().items():
+                for name in names - self._listed.get(folder, frozenset()):
+                    path = folder / name
+                    if self.live.relevant(path, created=True):
+                        seen[path] = file_stamp(path)
+        return seen
+
+    def _listing(self) -> dict[Path, frozenset[str]]:
+        """The names in each watched folder (only while a problem stands: new files matter then)."""
+        if not self.live.failed:
+            return {}
+        found = {}
+        for folder in self.live.watched_dirs():
+            try:
+                found[folder] = frozenset(os.listdir(folder))
+            except OSError:
+                found[folder] = frozenset()
+        return found
