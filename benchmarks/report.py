@@ -37,8 +37,8 @@ SECTIONS = [  # (title, result-name prefixes, what the section answers)
     ("8. Variance", ["pipeline"], "FillFront's time over many runs: first use against the steady state."),
     ("9. Scene scale", ["scale"], "Cost against distinct objects (with and without sun and point shadows, beside a "
                                   "plain per-object moderngl loop), instances and triangles (benchmarks/bench_scale.py)."),
-    ("10. More", ["fog", "tonemap", "scheduler", "startup", "pass-mode", "throughput", "ray", "visbuffer",
-                 "mre-bench"], "The other benchmarks."),
+    ("10. More", ["fog", "tonemap", "scheduler", "startup", "validate", "pass-mode", "throughput", "ray",
+                 "visbuffer", "mre-bench"], "The other benchmarks."),
 ]
 TABLE_FILTER = {  # which tables of a result belong to a section (by title words); None: all
     "1. Whole pipeline": ("Whole pipeline", "Per node"),

@@ -61,13 +61,13 @@ class Dumper:
                     self.step_images[self.steps[(node_id, pin)]] = thumb
 
     def contact_sheet(self) -> Path | None:
-        """``contact_sheet.png`` (everything, in evaluation order) and ``steps.png`` (the patch's
-        outputs, in its order); returns the first."""
+        """``contact_sheet.png`` (everything, in evaluation order) and, for a patch of several
+        texture outputs, ``steps.png`` (them, in its order); returns the first."""
         if not self.entries:
             return None
         order = [name for name in self.steps.values() if name in self.step_images]
         order = order[1:] + order[:1]  # the first output (the final image) ends the sheet
-        if order:
+        if len(order) > 1:  # one output is no sequence of steps
             _save_sheet(self.folder / "steps.png", [(n, self.step_images[n]) for n in order], columns=4)
         return _save_sheet(self.folder / "contact_sheet.png",
                            [(f"{k}: {label}", thumb) for k, (label, thumb) in enumerate(self.entries)])

@@ -19,6 +19,7 @@ from .node import Node
 from .patch import LinkSpec, PatchSpec, load_patch_file
 from .pins import ANY, Input, PinType
 from .registry import Registry, unloaded_plugin_hint
+from .yamlsrc import collector_paused
 
 
 @dataclass
@@ -34,6 +35,19 @@ class GNode:
     base_dir: Path
     converters: dict[str, Callable[[Any], Any]] = field(default_factory=dict)
     link_locs: dict[str, Location] = field(default_factory=dict)
+    value_locators: dict[str, Callable[[tuple], Location]] = field(default_factory=dict)  # pin -> where inside
+
+    def value_loc(self, pin: str, path: tuple = ()) -> Location:
+        """Where a part of a pin's literal value lies (``path``: spread index, key), falling back to
+        the pin's value; a single value written without a list is found without its index 0."""
+        locate = self.value_locators.get(pin)
+        base = self.pin_locs.get(pin) or self.loc
+        if locate is None or not path:
+            return base
+        found = locate(path)
+        if found == base and path[0] == 0 and len(path) > 1:
+            found = locate(path[1:])
+        return found
 
     def signature(self) -> tuple:
         """Everything that defines what this node computes, for diffing reloaded patches."""
@@ -180,6 +194,7 @@ class _Builder:
                   raw: dict[str, Any], loc: Location) -> None:
         values: dict[str, list] = {}
         pin_locs: dict[str, Location] = {}
+        locators: dict[str, Callable[[tuple], Location]] = {}
         for pin, value in raw.items():
             where = spec.where("nodes", local_id, pin)
             decl = cls.pins.inputs.get(pin)
@@ -187,15 +202,16 @@ class _Builder:
                 self.errors.append(Diagnostic(self._unknown_pin(cls, pin), spec.where("nodes", local_id, pin, key=True),
                                               node=flat, pin=pin, code="unknown-pin"))
                 continue
-            spread = self._validate(decl, value, spec.base_dir, where, flat, pin,
-                                    lambda inner, p=pin: spec.where("nodes", local_id, p, *inner))
+            locate = _locator(spec, local_id, pin)
+            spread = self._validate(decl, value, spec.base_dir, where, flat, pin, locate)
             if spread is not None:
                 values[pin] = spread
                 pin_locs[pin] = where
+                locators[pin] = locate
         for pin, decl in cls.pins.inputs.items():
             if pin not in values and not decl.required:
                 values[pin] = decl.default_spread
-        self.nodes[flat] = GNode(flat, cls, values, {}, loc, pin_locs, spec.base_dir)
+        self.nodes[flat] = GNode(flat, cls, values, {}, loc, pin_locs, spec.base_dir, value_locators=locators)
 
     def _validate(self, decl: Input, value: Any, base_dir: Path, where: Location, node: str, pin: str,
                   where_path: Callable[[tuple], Location] | None = None) -> list | None:
@@ -228,6 +244,7 @@ class _Builder:
                 if spread is not None:
                     node.values[inner_pin] = spread
                     node.pin_locs[inner_pin] = where
+                    node.value_locators[inner_pin] = _locator(spec, local_id, pin)
 
     # -- pin references ----------------------------------------------------------------------
     def _resolve_src(self, spec: PatchSpec, local, link: LinkSpec) -> tuple[str, str] | None:
@@ -319,6 +336,11 @@ class _Builder:
                                                   node.loc, node=node.id, pin=pin, code="missing-input"))
 
 
+def _locator(spec: PatchSpec, local_id: str, pin: str) -> Callable[[tuple], Location]:
+    """Where a part (spread index, key) of a pin's value written in ``spec`` lies."""
+    return lambda inner: spec.where("nodes", local_id, pin, *inner)
+
+
 def _converter(dst: PinType, src: PinType) -> Callable[[Any], Any]:
     return lambda value: dst.coerce(value, src)
 
@@ -326,6 +348,11 @@ def _converter(dst: PinType, src: PinType) -> Callable[[Any], Any]:
 def build_graph(spec: PatchSpec, registry: Registry) -> Graph:
     """Expand modules, validate pins and links, and order the nodes. Raises PatchError with all
     problems at once (a cycle among them)."""
+    with collector_paused():  # a large patch's validated values: many objects, none garbage
+        return _build_graph(spec, registry)
+
+
+def _build_graph(spec: PatchSpec, registry: Registry) -> Graph:
     builder = _Builder(registry)
     builder.errors.extend(spec.errors)
     root = builder.expand(spec, "", (spec.file.resolve(),) if spec.file else ())

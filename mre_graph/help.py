@@ -58,7 +58,7 @@ def _type_text(p: dict[str, Any]) -> str:
 def node_help(cls: type[Node], registry=None) -> str:
     info = node_info(cls, registry)
     lines = [f"{info['type']} ({info['category']})"]
-    lines += ["  " + ln for ln in info["doc"].splitlines()] or []
+    lines += ["  " + _terminal_line(ln) for ln in info["doc"].splitlines()] or []
     if info["time_dependent"]:
         lines.append("  Depends on time: re-runs every frame.")
     for title, pins in (("Inputs", info["inputs"]), ("Outputs", info["outputs"])):
@@ -133,3 +133,9 @@ def module_help(info: dict[str, Any]) -> str:
     if info["help_patch"]:
         lines.append(f"Help patch: {info['help_patch']}")
     return "\n".join(lines)
+
+
+def _terminal_line(line: str) -> str:
+    """A docstring line as a terminal shows it: reStructuredText's "::" that opens a literal
+    block ends the sentence with a single colon."""
+    return line[:-1] if line.endswith("::") else line

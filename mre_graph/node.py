@@ -24,6 +24,7 @@ from typing import TYPE_CHECKING, Any, ClassVar
 from .pins import Input, Output, PinSet
 
 if TYPE_CHECKING:
+    from .checks import CheckEnv, Finding
     from .context import EvalContext
 
 API_VERSION = "1.1"
@@ -66,6 +67,14 @@ class Node:
         """Which ``lazy`` inputs to evaluate this frame, given the other inputs' spreads
         (default: all). Lazy inputs not returned read None and their upstream does not run."""
         return {name for name, pin in self.pins.inputs.items() if pin.lazy}
+
+    @classmethod
+    def check(cls, values: dict[str, list], env: "CheckEnv") -> list["Finding"]:
+        """Problems knowable without GL in the literal values set in the patch (``values``: pin ->
+        resolved spread; linked and default pins are absent), for ``mre validate``. Pin types
+        check their own values (a path pin's file exists); override this for what only the node
+        knows (e.g. a shader name: ``mre_graph.checks.check_shader``). Default: none."""
+        return []
 
     def latch(self, **delayed: list) -> None:
         """Called at the end of each frame with the spreads of ``delayed_inputs`` (FrameDelay)."""

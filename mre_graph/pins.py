@@ -15,10 +15,13 @@ import re
 from dataclasses import dataclass, field
 from functools import cached_property
 from pathlib import Path
-from typing import Annotated, Any, Iterable
+from typing import TYPE_CHECKING, Annotated, Any, Iterable
 
 import numpy as np
 from pydantic import Field, StrictBool, StrictInt, StrictStr, TypeAdapter, ValidationError
+
+if TYPE_CHECKING:
+    from .checks import CheckEnv, Finding
 
 _FINITE = Field(strict=True, allow_inf_nan=False)
 FLOAT_MAX = 3.4028234663852886e38  # float pins stay finite in float32 (what shaders see)
@@ -49,7 +52,7 @@ class PinType:
         if adapter is None:
             raise ValueError(f"{self.name} pins take links only, not literal values")
         try:
-            return self.convert(adapter.validate_python(value), pin)
+            return self.convert(adapter.validator.validate_python(value), pin)  # the core validator: no wrapper
         except ValidationError as exc:
             err = exc.errors()[0]
             why = "" if err["type"] in _RANGE_ERRORS else f" ({err['msg'].lower()})"
@@ -69,6 +72,11 @@ class PinType:
     def watched_files(self, value: Any) -> Iterable[Path]:
         """Files a node reading this value depends on (it re-runs when they change)."""
         return ()
+
+    def check(self, value: Any, pin: str, env: "CheckEnv") -> list["Finding"]:
+        """Problems with a resolved literal that can be known without GL (``mre validate``):
+        none by default."""
+        return []
 
     def describe(self, pin: "Input") -> str:
         return self.name
@@ -206,7 +214,7 @@ class VectorType(PinType):
         return tuple(_clamp_float(float(v), lo, hi) for v in value)
 
     def convert(self, value, pin):
-        return tuple(float(v) for v in value)
+        return tuple(map(float, value))
 
     def describe(self, pin):
         return f"a list of {self.n} finite numbers" + _range(pin)
@@ -243,7 +251,7 @@ class ColorType(PinType):
             rgba = [int(digits[i:i + 2], 16) / 255.0 for i in range(0, len(digits), 2)]
             rgb = [_srgb_to_linear(c) for c in rgba[:3]]
             return tuple(rgb + ([rgba[3]] if len(rgba) == 4 else [1.0]))
-        value = tuple(float(v) for v in value)
+        value = tuple(map(float, value))
         return value if len(value) == 4 else value + (1.0,)
 
     def describe(self, pin):
@@ -353,6 +361,14 @@ class PathType(PinType):
 
     def watched_files(self, value):
         return (Path(value),) if value else ()
+
+    def check(self, value, pin, env):
+        """A finding when the named file does not exist (the node would fail to read it)."""
+        from .checks import Finding
+        if not value or Path(value).exists():
+            return []
+        return [Finding(pin, f"file not found: {env.show(value)} (relative to the patch folder)",
+                        code="file-not-found")]
 
     def describe(self, pin):
         return "a file path (relative to the patch)"

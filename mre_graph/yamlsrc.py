@@ -9,11 +9,13 @@ is an error. Only regular files are read (no devices, no FIFOs).
 """
 from __future__ import annotations
 
+import contextlib
 import functools
+import gc
 import os
 import re
 import stat
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
@@ -28,6 +30,7 @@ MAX_DEPTH = 64
 MAX_ALIASES = 10_000
 MAX_VALUES = 2_000_000  # scalars and collections after alias expansion
 _CORE = "tag:yaml.org,2002:"
+_MERGE, _STR = _CORE + "merge", _CORE + "str"
 ALLOWED_TAGS = {_CORE + t for t in ("str", "int", "float", "bool", "null", "seq", "map", "merge")}
 
 
@@ -50,26 +53,47 @@ Resolver.add_implicit_resolver("tag:yaml.org,2002:float", re.compile(r"^[-+]?[0-
 _PARSER = getattr(yaml, "CSafeLoader", yaml.SafeLoader)
 
 
+@dataclass(slots=True)
+class _Marks:
+    """Where a collection starts, and where its items (and, for a mapping, its keys) are: an
+    item's entry is its mark (the parser's, 0-based line and column) or, for a collection, its
+    own _Marks."""
+
+    mark: yaml.Mark
+    items: list | dict  # sequences: one entry per item; mappings: key -> entry
+    keys: dict | None = None  # mappings: key -> mark of the key
+
+
 @dataclass
 class SourceDoc:
-    """Plain Python data from a YAML file plus the location of each value and key."""
+    """Plain Python data from a YAML file plus the mark of each value and key, as a tree of _Marks
+    beside the data (``marks``: the document's, None for a scalar); :meth:`where` reads it."""
 
     data: Any
     file: str | None
-    marks: dict[KeyPath, Location] = field(default_factory=dict)
-    key_marks: dict[KeyPath, Location] = field(default_factory=dict)
+    marks: _Marks | None = None
 
     def where(self, path: KeyPath, key: bool = False) -> Location:
         """The location of a value (or its key), falling back to the nearest parent."""
-        table = self.key_marks if key else self.marks
-        path = tuple(path)
-        while path:
-            if path in table:
-                return table[path]
-            if path in self.marks:
-                return self.marks[path]
-            path = path[:-1]
-        return self.marks.get((), Location(self.file, 1, 1))
+        found = [(self.marks, None)]  # (entry, key mark) of each part of the path that has one
+        entry = self.marks
+        for part in path:
+            if type(entry) is not _Marks:
+                break
+            if entry.keys is None:
+                child = entry.items[part] if type(part) is int and 0 <= part < len(entry.items) else None
+                key_mark = None
+            else:
+                child, key_mark = entry.items.get(part), entry.keys.get(part)
+            if child is None and key_mark is None:
+                break
+            found.append((child, key_mark))
+            entry = child
+        for entry, key_mark in reversed(found):
+            pos = key_mark if key and key_mark is not None else entry.mark if type(entry) is _Marks else entry
+            if pos is not None:
+                return _loc(self.file, pos)
+        return Location(self.file, 1, 1)
 
 
 def _loc(file: str | None, mark: yaml.Mark | None) -> Location:
@@ -85,25 +109,25 @@ def _tag_name(tag: str) -> str:
 _NO_KEY = object()
 
 
-@dataclass
+@dataclass(slots=True)
 class _Open:
     """A collection being built."""
 
     value: Any  # the dict or list
-    path: KeyPath
+    marks: _Marks  # its positions, and its items' (and keys') as they come
     mark: yaml.Mark
     anchor: str | None
     count: int = 1  # values inside, aliases expanded
     key: Any = _NO_KEY  # mappings: the key whose value comes next (_NO_KEY: a key comes next)
-    explicit: set = field(default_factory=set)  # mappings: keys written out (merged ones may be overridden)
     merge: bool = False  # mappings: the next value is merged in (<<)
     skip: bool = False  # mappings: drop the next value (its key was bad); collections: drop this
+    is_list: bool = False
 
 
 class _Builder:
-    """Builds plain data from the parser's events without recursion, recording marks. Aliases
-    share the anchored value but count its full size against the budget; an alias to a value
-    still being built (a recursive alias) is refused."""
+    """Builds plain data from the parser's events without recursion, recording positions.
+    Aliases share the anchored value but count its full size against the budget; an alias to a
+    value still being built (a recursive alias) is refused."""
 
     def __init__(self, file: str | None, doc: SourceDoc):
         self.file = file
@@ -118,17 +142,80 @@ class _Builder:
     def error(self, message: str, mark: yaml.Mark | None, code: str) -> None:
         self.errors.append(Diagnostic(message, _loc(self.file, mark), code=code))
 
+    def feed_all(self, get_event) -> None:
+        """Build from every event ``get_event()`` returns until None. The plain cases, nearly all
+        of a large patch's events, are built here as :meth:`start`, :meth:`scalar`, :meth:`end`
+        and :meth:`deliver` would: scalars and collections without tag or anchor whose parent
+        takes them plainly (a list, or a mapping waiting for a new string key or for a key's
+        value); the rest go through :meth:`feed`."""
+        stack, scalar_event, seq_start = self.stack, yaml.ScalarEvent, yaml.SequenceStartEvent
+        starts = (yaml.MappingStartEvent, seq_start)
+        ends = (yaml.MappingEndEvent, yaml.SequenceEndEvent)
+        plain: dict[str, tuple] = {}  # untagged plain scalars: their text decides their value
+        for event in iter(get_event, None):
+            kind = type(event)
+            if stack:
+                top = stack[-1]
+                takes = not top.skip and not top.merge and (top.is_list or top.key is not _NO_KEY)
+                if kind is scalar_event and event.anchor is None and event.tag is None:
+                    if event.implicit[0]:
+                        found = plain.get(event.value)
+                        if found is None:
+                            found = plain[event.value] = _scalar(event.value, None, (True, False))
+                        tag, value, problem = found
+                    else:  # quoted: a string
+                        tag, value, problem = _STR, event.value, None
+                    if problem is None and tag != _MERGE and (takes or (
+                            top.key is _NO_KEY and not top.is_list and type(value) is str
+                            and value not in top.marks.keys)):
+                        self.values += 1
+                        if self.values > MAX_VALUES:
+                            raise LimitError(f"more than {MAX_VALUES} values after expanding aliases",
+                                             event.start_mark)
+                        top.count += 1
+                        if top.is_list:
+                            top.marks.items.append(event.start_mark)
+                            top.value.append(value)
+                        elif top.key is _NO_KEY:
+                            top.marks.keys[value] = event.start_mark
+                            top.key = value
+                        else:
+                            top.marks.items[top.key] = event.start_mark
+                            top.value[top.key] = value
+                            top.key = _NO_KEY
+                        continue
+                elif kind in starts and takes and event.tag is None and len(stack) < MAX_DEPTH:
+                    is_list = kind is seq_start
+                    marks = _Marks(event.start_mark, [] if is_list else {}, None if is_list else {})
+                    if top.is_list:
+                        top.marks.items.append(marks)
+                    else:
+                        top.marks.items.setdefault(top.key, marks)  # a duplicate key's value: the first one's kept
+                    stack.append(_Open([] if is_list else {}, marks, event.start_mark, event.anchor, is_list=is_list))
+                    continue
+                elif kind in ends and top.anchor is None and not top.skip and len(stack) > 1:
+                    parent = stack[-2]
+                    if not parent.skip and not parent.merge and (parent.is_list or parent.key is not _NO_KEY):
+                        stack.pop()
+                        self.values += 1
+                        if self.values > MAX_VALUES:
+                            raise LimitError(f"more than {MAX_VALUES} values after expanding aliases", top.mark)
+                        parent.count += top.count
+                        if parent.is_list:
+                            parent.value.append(top.value)
+                        else:
+                            parent.value[parent.key] = top.value
+                            parent.key = _NO_KEY
+                        continue
+            self.feed(event)
+
     def feed(self, event: yaml.Event) -> None:
         if isinstance(event, yaml.ScalarEvent):
             self.scalar(event)
         elif isinstance(event, (yaml.MappingStartEvent, yaml.SequenceStartEvent)):
             self.start(event)
         elif isinstance(event, (yaml.MappingEndEvent, yaml.SequenceEndEvent)):
-            done = self.stack.pop()
-            value = None if done.skip else done.value
-            if done.anchor is not None:
-                self.anchors[done.anchor] = (value, done.count)
-            self.deliver(value, done.count, done.mark, collection=True)
+            self.end(event)
         elif isinstance(event, yaml.AliasEvent):
             self.alias(event)
         elif isinstance(event, yaml.DocumentStartEvent):
@@ -143,24 +230,33 @@ class _Builder:
     def start(self, event) -> None:
         if len(self.stack) >= MAX_DEPTH:
             raise LimitError(f"values nested deeper than {MAX_DEPTH} levels", event.start_mark)
-        mapping = isinstance(event, yaml.MappingStartEvent)
+        mapping = type(event) is yaml.MappingStartEvent
         expected = _CORE + ("map" if mapping else "seq")
         skip = event.tag not in (None, "!", expected)
         if skip:
             self._refuse_tag(event.tag, event.start_mark)
-        path = ()
-        if self.stack:
+        marks = _Marks(event.start_mark, {} if mapping else [], {} if mapping else None)
+        if not self.stack:
+            self.doc.marks = marks
+        else:
             top = self.stack[-1]
-            if isinstance(top.value, list):
-                path = top.path + (len(top.value),)
+            if top.is_list:
+                top.marks.items.append(marks)
             elif top.key is _NO_KEY:
                 self.error("mapping keys must be plain strings, got a collection", event.start_mark, "bad-key")
                 skip = True
-                path = top.path + ("?",)
+                top.marks.items.setdefault("?", marks)
             else:
-                path = top.path + (top.key,)
-        self.doc.marks.setdefault(path, _loc(self.file, event.start_mark))
-        self.stack.append(_Open({} if mapping else [], path, event.start_mark, event.anchor, skip=skip))
+                top.marks.items.setdefault(top.key, marks)  # a duplicate key's value: the first one's kept
+        self.stack.append(_Open({} if mapping else [], marks, event.start_mark, event.anchor, skip=skip,
+                                is_list=not mapping))
+
+    def end(self, event) -> None:
+        done = self.stack.pop()
+        value = None if done.skip else done.value
+        if done.anchor is not None:
+            self.anchors[done.anchor] = (value, done.count)
+        self.deliver(value, done.count, done.mark, collection=True)
 
     def scalar(self, event: yaml.ScalarEvent) -> None:
         tag, value, problem = _scalar(event.value, event.tag, event.implicit)
@@ -168,7 +264,7 @@ class _Builder:
             self.error(problem, event.start_mark, "yaml-tag" if problem.startswith("unsupported") else "bad-value")
         if event.anchor is not None:
             self.anchors[event.anchor] = (value, 1)
-        self.deliver(value, 1, event.start_mark, merge_key=tag == _CORE + "merge")
+        self.deliver(value, 1, event.start_mark, merge_key=tag == _MERGE)
 
     def alias(self, event: yaml.AliasEvent) -> None:
         self.aliases += 1
@@ -186,7 +282,8 @@ class _Builder:
 
     def deliver(self, value: Any, count: int, mark, collection: bool = False, merge_key: bool = False) -> None:
         """Put a finished value into its parent, or make it the document (``count``: the values it
-        holds, aliases expanded; a collection's children were counted as they came)."""
+        holds, aliases expanded; a collection's children were counted as they came, its
+        positions recorded when it started)."""
         self.values += 1 if collection else count
         if self.values > MAX_VALUES:
             raise LimitError(f"more than {MAX_VALUES} values after expanding aliases", mark)
@@ -195,9 +292,9 @@ class _Builder:
             return
         top = self.stack[-1]
         top.count += count
-        if isinstance(top.value, list):
+        if top.is_list:
             if not collection:
-                self.doc.marks[top.path + (len(top.value),)] = _loc(self.file, mark)
+                top.marks.items.append(mark)
             top.value.append(value)
         elif top.key is _NO_KEY:
             self._take_key(top, value, mark, merge_key, collection)
@@ -206,7 +303,7 @@ class _Builder:
                 self._merge(top, value, mark)
             elif not top.skip:
                 if not collection:
-                    self.doc.marks[top.path + (top.key,)] = _loc(self.file, mark)
+                    top.marks.items[top.key] = mark
                 top.value[top.key] = value
             top.key, top.skip, top.merge = _NO_KEY, False, False
 
@@ -222,14 +319,13 @@ class _Builder:
             top.key, top.skip = "?", True
             return
         key = key if isinstance(key, str) else str(key)
-        child = top.path + (key,)
-        if key in top.explicit:
-            first = self.doc.key_marks[child]
-            self.error(f"duplicate key '{key}' (first defined at line {first.line})", mark, "duplicate-key")
+        keys = top.marks.keys  # the keys written out so far (merged ones may be overridden)
+        if key in keys:
+            self.error(f"duplicate key '{key}' (first defined at line {keys[key].line + 1})", mark,
+                       "duplicate-key")
             top.key, top.skip = key, True
             return
-        top.explicit.add(key)
-        self.doc.key_marks[child] = _loc(self.file, mark)
+        keys[key] = mark
         top.key = key
 
     def _merge(self, top: _Open, value: Any, mark) -> None:
@@ -239,7 +335,7 @@ class _Builder:
             return
         for source in sources:
             for k, v in source.items():
-                if k not in top.explicit:
+                if k not in top.marks.keys:
                     top.value.setdefault(k, v)
 
 
@@ -266,6 +362,24 @@ def _scalar(text: str, tag: str | None, implicit: tuple[bool, bool]) -> tuple[st
         return tag, None, f"bad value {text[:60]!r} for tag '{_tag_name(tag)}'"
 
 
+@contextlib.contextmanager
+def collector_paused():
+    """Pause the cyclic garbage collector while a patch's values are built (a large patch makes
+    hundreds of thousands of lists, dicts and tuples, none of them garbage), then move what was
+    built straight to the oldest generation: the young generations' collections never walk it,
+    only full ones do (nothing becomes uncollectable)."""
+    if not gc.isenabled():
+        yield
+        return
+    gc.disable()
+    try:
+        yield
+    finally:
+        gc.freeze()
+        gc.unfreeze()
+        gc.enable()
+
+
 def load_yaml_text(text: str, file: str | None = None) -> SourceDoc:
     """Parse YAML text with the bounded safe loader, recording marks; every problem is a PatchError."""
     if len(text) > MAX_FILE_BYTES:
@@ -273,9 +387,11 @@ def load_yaml_text(text: str, file: str | None = None) -> SourceDoc:
                                     code="yaml-limit"))
     doc = SourceDoc(None, file)
     builder = _Builder(file, doc)
+    loader = None
     try:
-        for event in yaml.parse(text, Loader=_PARSER):
-            builder.feed(event)
+        with collector_paused():
+            loader = _PARSER(text)
+            builder.feed_all(loader.get_event)
     except LimitError as exc:
         raise PatchError(Diagnostic(f"YAML too large: {exc.message}", _loc(file, exc.mark), code="yaml-limit")) from None
     except yaml.MarkedYAMLError as exc:
@@ -293,6 +409,9 @@ def load_yaml_text(text: str, file: str | None = None) -> SourceDoc:
                                     Location(file, line, col), code="yaml-syntax")) from None
     except yaml.YAMLError as exc:
         raise PatchError(Diagnostic(f"YAML error: {exc}", Location(file), code="yaml-syntax")) from None
+    finally:
+        if loader is not None:
+            loader.dispose()
     if builder.errors:
         raise PatchError(*builder.errors)
     return doc

@@ -4,6 +4,7 @@ from __future__ import annotations
 import numpy as np
 
 from mre_graph import Input, Node, Output, Sample
+from mre_graph.checks import check_shader, unknown_shader_message
 from mre_graph.errors import ShaderError
 from mre_graph.gl.context import choose_raster
 from mre_graph.render import visbuffer
@@ -63,6 +64,11 @@ class FillFront(Node):
     position = Output("texture", doc="view-space position, w = 1 on geometry")
     normal = Output("texture", doc="view-space normal, alpha = GI flag")
     depth = Output("texture", doc="depth buffer")
+
+    @classmethod
+    def check(cls, values, env):
+        """The default MRT shader named in ``shader`` exists."""
+        return [f for i, name in enumerate(values.get("shader", ())) for f in check_shader("shader", name, env, (i,))]
 
     def needs(self, ctx, inputs):
         """The shadow map only when some object's shader samples it."""
@@ -258,8 +264,7 @@ class FillFront(Node):
     def _program(ctx, name: str, defines: dict):
         file = f"{name}.glsl"
         if not ctx.has_shader(file):
-            raise ctx.error("shader", f"no MRT shader '{name}': {file} is not on the shader path "
-                                      f"({', '.join(str(p) for p in ctx.shader_path)})")
+            raise ctx.error("shader", unknown_shader_message(name, ctx.shader_path))
         return ctx.program(vertex=file, fragment=file, defines=defines)
 
     @staticmethod

@@ -9,6 +9,7 @@ import numpy as np
 
 from mre_graph import Input, Node, Output
 from mre_graph.cache import file_stamp
+from mre_graph.checks import Finding, check_shader
 from mre_graph.imageio import ImageError, read_image
 from mre_graph.pins import PinType, PinValueError, register_type
 from mre_graph.render.geometry import (CREASE_DEGREES, PRIMITIVES, DegeneratePrimitive, MeshFileError, load_mesh_file,
@@ -60,8 +61,17 @@ class Mesh(Node):
     def evaluate(self, ctx, **pins):
         return SceneValue(tuple(build_objects(ctx, pins, "")))
 
+    @classmethod
+    def check(cls, values, env):
+        """The MRT shader named in ``shader`` exists."""
+        return [f for i, name in enumerate(values.get("shader", ())) for f in check_shader("shader", name, env, (i,))]
+
 
 OBJECT_FIELDS = Mesh.pins.inputs
+# the keys whose values resolve against the patch's folder and name files to watch (file, texture)
+_PATH_KEYS = {k for k, d in OBJECT_FIELDS.items()
+              if type(d.type).resolve is not PinType.resolve or type(d.type).watched_files is not PinType.watched_files}
+_CHECKED_KEYS = {k for k, d in OBJECT_FIELDS.items() if type(d.type).check is not PinType.check}  # mre validate
 
 
 class ObjectSpecType(PinType):
@@ -90,11 +100,25 @@ class ObjectSpecType(PinType):
         return out
 
     def resolve(self, value, base_dir):
-        return {k: self._each(k, v, lambda d, x: d.type.resolve(x, base_dir)) for k, v in value.items()}
+        return {k: self._each(k, v, lambda d, x: d.type.resolve(x, base_dir)) if k in _PATH_KEYS else v
+                for k, v in value.items()}
 
     def watched_files(self, value):
-        return [f for k, v in value.items() for fs in _listed(self._each(k, v, lambda d, x: d.type.watched_files(x)))
-                for f in fs]
+        return [f for k, v in value.items() if k in _PATH_KEYS
+                for fs in _listed(self._each(k, v, lambda d, x: d.type.watched_files(x))) for f in fs]
+
+    def check(self, value, pin, env):
+        """Each key's own check (a missing ``file`` or ``texture``), located at the key."""
+        found = []
+        for key, raw in value.items():
+            if key not in _CHECKED_KEYS:
+                continue
+            decl = OBJECT_FIELDS[key]
+            for i, v in enumerate(raw if decl.spread else [raw]):
+                at = (key, i) if decl.spread else (key,)
+                found += [Finding(pin, f"'{key}': {f.message}", at + f.path, f.code)
+                          for f in decl.type.check(v, pin, env)]
+        return found
 
     @staticmethod
     def _each(key, value, fn):
@@ -143,6 +167,13 @@ class Scene(Node):
             key = ("object", name, repr(sorted(spec.items())), files)
             built += ctx.cached(key, lambda spec=spec, name=name: self._build(ctx, spec, name))
         return SceneValue(tuple(built))
+
+    @classmethod
+    def check(cls, values, env):
+        """Each object's MRT shader exists (its files are checked by the ``object`` pin type)."""
+        return [Finding(f.pin, f"'shader': {f.message}", f.path, f.code)
+                for i, spec in enumerate(values.get("objects", ()))
+                for f in check_shader("objects", spec.get("shader", ""), env, (i, "shader"))]
 
     @staticmethod
     def _build(ctx, spec: dict, name: str) -> list[SceneObject]:

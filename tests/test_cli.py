@@ -88,6 +88,14 @@ def test_render_dump(mre, simple, tmp_path):
     assert Image.open(tmp_path / "dump" / "contact_sheet.png").size[0] > 256
 
 
+def test_a_dump_of_one_output_has_no_steps_sheet(mre, write_patch, tmp_path):
+    write_patch("mre: 1\nsettings: {size: [8, 8]}\nnodes: {p: {type: Pattern}}\noutputs: {x: p.output}\n")
+    r = mre("render", "patch.yaml", "-o", "x.png", "--dump", "dump")
+    assert r.returncode == 0, r.stderr
+    assert sorted(p.name for p in (tmp_path / "dump").iterdir()) == ["000_p.output.exr", "000_p.output.png",
+                                                                     "contact_sheet.png"]
+
+
 def test_value_output_cannot_be_written(mre, simple, tmp_path):
     r = mre("render", simple, "--output", "all", "-o", "out.png")  # 'image' is a texture, 'wave' is not
     assert_one_line_error(r, "output 'wave' gives a float, not an image")
@@ -181,8 +189,7 @@ def test_patch_errors(mre, tmp_path, case):
     assert len(err.splitlines()) == 1, err
     assert (tmp_path / "out.png").read_bytes() == b"previous render"
     assert sorted(p.name for p in tmp_path.iterdir()) == ["bad.yaml", "out.png"]
-    if case != "missing_image":
-        assert_one_line_error(mre("validate", "bad.yaml"), *needles)
+    assert_one_line_error(mre("validate", "bad.yaml"), *needles)  # a missing file too: validate needs no GL
 
 
 def test_several_errors_one_line_each(mre, tmp_path):

@@ -46,6 +46,7 @@ def test_mre_nodes_shows_the_help_patch(mre):
     r = mre("nodes")
     assert "Modules:" in r.stdout and "SSAOCubemap" in r.stdout
     assert "::" not in mre("nodes").stdout  # reST markers do not leak into summaries
+    assert "::" not in mre("nodes", "Scene").stdout  # nor into a node's page
 
 
 def test_every_shipped_patch_names_the_shipped_schema_and_it_is_current():

@@ -420,6 +420,9 @@ def test_server_serves_only_the_snapshot_buffers():
         response, body, _ = _get(server, "/")
         assert response.status == 200 and b"/page.js" in body
         assert "script-src 'self'" in response.getheader("Content-Security-Policy")
+        for icon in ("/favicon.ico", "/favicon.svg"):  # no 404 in the browser's console
+            response, body, _ = _get(server, icon)
+            assert response.status == 200 and body.startswith(b"<svg") and "svg" in response.getheader("Content-Type")
         for path in ("/api/buffer.png?name=../patch.yaml", "/api/buffer.f32?name=%2Fetc%2Fpasswd",
                      "/api/buffer.png", "/page.html", "/../README.md", "/static/page.js", "/mre_graph/live/page.js"):
             response, _, _ = _get(server, path)

@@ -1,9 +1,10 @@
-"""``mre validate``: check a patch (types, links, values) without rendering."""
+"""``mre validate``: check a patch (types, links, values, the files and shaders it names) without
+rendering."""
 from __future__ import annotations
 
 import json
 
-from ..errors import MreError
+from ..errors import MreError, PatchError
 
 NAME = "validate"
 HELP = "check a patch without rendering"
@@ -25,9 +26,19 @@ def load_graph(args):
     return build_graph(load_patch_file(args.patch), registry), registry
 
 
+def check_without_gl(graph, registry) -> None:
+    """Raise PatchError with every GL-free finding: missing files, unknown shaders."""
+    from ..checks import check_graph
+
+    problems = check_graph(graph, registry.shader_dirs)
+    if problems:
+        raise PatchError(*problems)
+
+
 def run(args) -> int:
     try:
-        graph, _ = load_graph(args)
+        graph, registry = load_graph(args)
+        check_without_gl(graph, registry)
     except MreError as exc:
         if not args.json:
             raise

@@ -26,7 +26,9 @@ from .hub import Hub
 KEEPALIVE_S = 15.0
 PAGE_FILES = {"/": ("page.html", "text/html; charset=utf-8"),
               "/page.js": ("page.js", "text/javascript; charset=utf-8"),
-              "/page.css": ("page.css", "text/css; charset=utf-8")}
+              "/page.css": ("page.css", "text/css; charset=utf-8"),
+              "/favicon.svg": ("favicon.svg", "image/svg+xml"),
+              "/favicon.ico": ("favicon.svg", "image/svg+xml")}  # what browsers ask for unprompted
 HEADERS = {"Cache-Control": "no-store", "X-Content-Type-Options": "nosniff", "Referrer-Policy": "no-referrer"}
 PAGE_POLICY = ("default-src 'none'; script-src 'self'; style-src 'self'; img-src 'self'; connect-src 'self'; "
                "base-uri 'none'; form-action 'none'; frame-ancestors 'none'")

@@ -1,0 +1,106 @@
+"""Validating and loading large patches: a Scene node of N inline objects (mixed primitives with
+translate / rotate / scale spreads of three
+instances, colour and material pins), written in block style, one key or number a line (5000
+objects: about 325k lines).
+
+    python benchmarks/bench_validate.py [--objects 100,1000,5000] [--repeats 3]
+
+Times `mre validate` (process start to exit) and `Session.open` (load, validate and prepare the
+graph, in a process with the GL context already made: no rendering).
+"""
+from __future__ import annotations
+
+import argparse
+import subprocess
+import sys
+import tempfile
+from pathlib import Path
+
+from mre_graph.benchmark import Table, machine_info, machine_tag, measure, write_report
+
+PRIMITIVES = ("box", "sphere", "cylinder", "torus", "capsule", "plane")
+
+
+def _vector(key: str, values) -> list[str]:
+    return [f"          {key}:"] + [f"            - {v}" for v in values]
+
+
+def _spread(key: str, vectors) -> list[str]:
+    """A spread of vectors (one per instance) in block style: ``- - x`` then ``  - y``, ``  - z``."""
+    lines = [f"          {key}:"]
+    for vector in vectors:
+        lines += [f"            - - {vector[0]}"] + [f"              - {v}" for v in vector[1:]]
+    return lines
+
+
+def object_lines(i: int) -> list[str]:
+    """Object ``i`` of the large patch, one key or number a line (65 lines)."""
+    kind = PRIMITIVES[i % len(PRIMITIVES)]
+    lines = [f"        - name: obj{i}", f"          primitive: {kind}"]
+    x, z = i % 100 * 0.5, (i // 100) % 50 * 0.5
+    lines += _spread("translate", ((x, 0, z), (x, 1.5, z), (x, 3, z)))  # three instances
+    lines += _spread("rotate", ((i % 360, (i * 7) % 360, 0), (0, i % 90, 0), (0, 0, i % 45)))
+    lines += _spread("scale", ((0.25, 0.25 + i % 3 * 0.125, 0.25), (0.2, 0.2, 0.2), (0.1, 0.1, 0.1)))
+    lines += _vector("size", (1, 1, 1))
+    lines += _vector("color", (round(i % 10 / 10, 2), 0.5, round(1 - i % 7 / 7, 3)))
+    lines += _vector("specular", (0.2, 0.2, 0.2, 1))
+    lines += _vector("tex_scale", (1, 1))
+    lines += _vector("tex_offset", (0, 0))
+    lines += [f"          radius: {0.3 + i % 5 * 0.05:.2f}", "          height: 1.0", "          tube: 0.1",
+              f"          segments: {8 + i % 4 * 4}", "          crease: 30.0", "          power: 20",
+              "          gi: 1.0", "          tex_rotate: 0", "          cull: back",
+              f"          double_sided: {'true' if i % 2 else 'false'}", "          shader: ''"]
+    return lines
+
+
+def large_patch(n: int) -> str:
+    """A patch whose Scene node holds ``n`` objects (the objects start at line 12)."""
+    head = ["mre: 1", "settings:", "  size:", "    - 64", "    - 64", "nodes:", "  cam:", "    type: Camera",
+            "  scene:", "    type: Scene", "    objects:"]
+    body = [line for i in range(n) for line in object_lines(i)]
+    tail = ["  sun:", "    type: DirectionalLight", "  fill:", "    type: FillFront", "links:",
+            "  - scene.scene -> fill.scene", "  - cam.camera -> fill.camera", "  - sun.light -> fill.light",
+            "outputs:", "  image: fill.color", ""]
+    return "\n".join(head + body + tail)
+
+
+LOAD = r"""
+import sys, time
+from mre_graph.session import Session, get_gpu
+gpu = get_gpu()
+t0 = time.perf_counter()
+Session.open(sys.argv[1]).close()
+print(time.perf_counter() - t0)
+"""
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__)
+    ap.add_argument("--objects", default="100,1000,5000")
+    ap.add_argument("--repeats", type=int, default=3)
+    ap.add_argument("--out", default=str(Path(__file__).parent / "results"))
+    args = ap.parse_args()
+    mre = Path(sys.executable).parent / "mre"
+    command = [str(mre)] if mre.exists() else [sys.executable, "-m", "mre_graph.cli"]
+    table = Table(f"Validating and loading a Scene of N objects, median of {args.repeats} runs",
+                  ["objects", "patch lines", "`mre validate` s", "load into a Session s"])
+    with tempfile.TemporaryDirectory() as tmp:
+        for n in (int(x) for x in args.objects.split(",")):
+            patch = Path(tmp) / f"scene{n}.yaml"
+            text = large_patch(n)
+            patch.write_text(text)
+            validate = measure(lambda: subprocess.run(command + ["validate", str(patch)], check=True,
+                                                      capture_output=True), repeats=args.repeats, warmup=1)
+            loads = sorted(float(subprocess.run([sys.executable, "-c", LOAD, str(patch)], check=True,
+                                                capture_output=True, text=True).stdout.split()[-1])
+                           for _ in range(args.repeats))
+            table.add(n, text.count("\n"), validate.median / 1e3, loads[len(loads) // 2])
+    table.notes.append("`mre validate` includes process start and imports; the load column is "
+                       "`Session.open` alone (parse, validate, build the graph; no rendering)")
+    from mre_graph.session import get_gpu
+    info = machine_info(get_gpu())
+    write_report(f"validate-{machine_tag(info)}", [table], info, args.out)
+
+
+if __name__ == "__main__":
+    main()
