@@ -42,11 +42,36 @@ def _folder(path: Path) -> Path:
     return folder
 
 
+class WriteError(OSError):
+    """Writing a file failed (disk full, file size limit, permissions): an OSError whose
+    ``filename`` is the target, not its temporary; the CLI prints it as one line
+    ``PATH: cannot write: REASON``."""
+
+
+@contextlib.contextmanager
+def writing(path: str | os.PathLike) -> Iterator[None]:
+    """An OSError raised in the block becomes a :class:`WriteError` naming ``path``."""
+    try:
+        yield
+    except WriteError:
+        raise
+    except OSError as exc:
+        raise WriteError(exc.errno, exc.strerror or str(exc), os.fspath(path)) from exc
+
+
 @contextlib.contextmanager
 def atomic_path(path: str | os.PathLike) -> Iterator[Path]:
-    """Yield a temporary path beside ``path``; rename it onto ``path`` only if the block succeeds."""
-    with atomic_group() as group:
-        yield group.temp(path)
+    """Yield a temporary path beside ``path``; rename it onto ``path`` only if the block succeeds.
+    An OSError while writing or renaming is a :class:`WriteError` naming ``path``."""
+    group = AtomicGroup()
+    tmp = group.temp(path)
+    try:
+        with writing(path):
+            yield tmp
+            group.commit()
+    except BaseException:
+        group.discard()
+        raise
 
 
 class AtomicGroup:

@@ -7,6 +7,7 @@ failed write never leaves a partial file or clobbers an existing one.
 from __future__ import annotations
 
 import contextlib
+import errno
 import os
 import re
 import sys
@@ -213,7 +214,68 @@ def write_exr(path: str | Path, layers: np.ndarray | Mapping[str, np.ndarray], h
         except OSError:
             raise
         except Exception as exc:  # the OpenEXR binding reports I/O failures as plain exceptions
+            if Path(tmp).exists() and not _exr_complete(tmp):
+                raise _write_failure(tmp) from None
             raise ImageError(f"cannot write {path}: {exc}") from None
+        if not _exr_complete(tmp):  # its final flush fails silently (a disk full leaves a short file)
+            raise _write_failure(tmp)
+
+
+# lines per chunk of a scanline EXR, by compression: NONE, RLE, ZIPS, ZIP, PIZ, PXR24, B44, B44A, DWAA, DWAB
+_EXR_CHUNK_LINES = (1, 1, 1, 16, 32, 16, 32, 32, 32, 256)
+
+
+def _exr_complete(path: str | Path) -> bool:
+    """Whether a single-part scanline EXR file is whole: its offset table filled in and its last
+    chunk ending at the end of the file (other kinds of EXR file are taken as whole)."""
+    import struct
+
+    with open(path, "rb") as f:
+        size = os.fstat(f.fileno()).st_size
+        head = f.read(1 << 20)
+        try:
+            magic, version = struct.unpack_from("<ii", head, 0)
+            if magic != 20000630:
+                return False
+            if version & 0x1a00:  # tiled, deep or multi-part
+                return True
+            pos, compression, window = 8, None, None
+            while head[pos] != 0:
+                name_end = head.index(b"\0", pos)
+                type_end = head.index(b"\0", name_end + 1)
+                (length,) = struct.unpack_from("<i", head, type_end + 1)
+                value = head[type_end + 5:type_end + 5 + length]
+                name = head[pos:name_end]
+                if name == b"compression":
+                    compression = value[0]
+                elif name == b"dataWindow":
+                    window = struct.unpack("<4i", value)
+                pos = type_end + 5 + length
+            if compression is None or window is None or compression >= len(_EXR_CHUNK_LINES):
+                return True
+            lines = _EXR_CHUNK_LINES[compression]
+            chunks = -(-(window[3] - window[1] + 1) // lines)
+            offsets = struct.unpack_from(f"<{chunks}Q", head, pos + 1)
+        except (struct.error, IndexError, ValueError):
+            return len(head) >= (1 << 20)  # a header too large to read here, else cut short
+        last = max(offsets)
+        if last == 0 or last + 8 > size:
+            return False
+        f.seek(last + 4)
+        (length,) = struct.unpack("<i", f.read(4))
+        return last + 8 + length == size
+
+
+def _write_failure(path: str | Path) -> OSError:
+    """Why a write a library did not finish failed: appending to the file again shows the
+    error it met (ENOSPC: disk full, EFBIG: file size limit)."""
+    try:
+        with open(path, "ab") as f:
+            f.write(bytes(1 << 16))
+            f.flush()
+    except OSError as exc:
+        return OSError(exc.errno, exc.strerror)
+    return OSError(errno.EIO, "the file was left incomplete")
 
 
 def is_readable_image(path: str | Path) -> bool:

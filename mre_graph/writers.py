@@ -63,7 +63,7 @@ def write_files(files: Mapping[Path, "Image"], group: AtomicGroup, frame: int = 
             write_file(group.temp(target), image, frame, png_level, dither)
         except (ImageError, OSError) as exc:
             reason = exc.strerror if isinstance(exc, OSError) and exc.strerror else exc
-            raise MreError(f"cannot write {target}: {reason}", code="write-failed") from None
+            raise MreError(f"{target}: cannot write: {reason}", code="write-failed") from None
 
 
 @dataclass(eq=False)
@@ -258,7 +258,7 @@ class FrameWriter:
             except OSError as exc:
                 head.group.discard()
                 target = head.paths[0] if head.paths else f"frame {head.frame}"
-                self._failure = MreError(f"cannot write {target}: {exc.strerror or exc}", code="write-failed")
+                self._failure = MreError(f"{target}: cannot write: {exc.strerror or exc}", code="write-failed")
                 self.failed_frame = head.frame
                 continue
             self._committed.append(head)

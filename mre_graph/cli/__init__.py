@@ -13,7 +13,8 @@ import sys
 import traceback
 from typing import Sequence
 
-from ..errors import MreError, NodeBug, sanitize
+from ..errors import MreError, NodeBug, display_path, sanitize
+from ..files import WriteError
 from . import bench, graph, nodes, render, schema, validate, watch
 from .options import Parser, add_common, glue_negative_values
 
@@ -52,6 +53,12 @@ def main(argv: Sequence[str] | None = None) -> int:
     except BrokenPipeError:  # the reader of our output went away (`mre render --stats | head -c1`)
         _silence_stdout()
         print("mre: error: output stream closed (broken pipe)", file=sys.stderr)
+        return 1
+    except WriteError as exc:  # writing an output failed: disk full, file size limit, permissions
+        if debug:
+            traceback.print_exc()
+        print(f"mre: error: {sanitize(f'{display_path(exc.filename)}: cannot write: {exc.strerror or exc}')}",
+              file=sys.stderr)
         return 1
     except OSError as exc:  # the environment refused: disk full, permissions, file size limit
         if debug:

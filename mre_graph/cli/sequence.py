@@ -138,15 +138,20 @@ class SequenceRender:
     def _submit(self, frame: int, read: bool) -> None:
         dumper = self._dumper(frame)
         try:
-            done = self.pipeline.submit(frame, read)
-        except MreError as exc:
-            self._settle()  # the frames before this one are finished first
-            noted = with_progress_note(exc, self.kept_note(), self.frames, frame)
-            if noted is exc:
-                raise
-            raise noted from exc
-        if dumper:
-            dumper.contact_sheet()
+            try:
+                done = self.pipeline.submit(frame, read)
+            except MreError as exc:
+                self._settle()  # the frames before this one are finished first
+                noted = with_progress_note(exc, self.kept_note(), self.frames, frame)
+                if noted is exc:
+                    raise
+                raise noted from exc
+            if dumper:
+                dumper.contact_sheet()  # the frame's dump is renamed into place, complete
+        except BaseException:
+            if dumper:
+                dumper.discard()  # a failed frame leaves no partial dump folder
+            raise
         self._hand(done)
 
     def _where(self, name: str) -> Location | None:
@@ -160,8 +165,9 @@ class SequenceRender:
         from ..dump import Dumper
         folder = self.dump_root / f"{frame:0{max(4, frame_digits(self.frames))}d}" if len(self.frames) > 1 \
             else self.dump_root
-        folder.mkdir(parents=True, exist_ok=True)
-        dumper = self.session.scheduler.observer = Dumper(folder, self.session.graph.outputs)
+        dumper = Dumper(folder, self.session.graph.outputs)
+        dumper.make_folder()
+        self.session.scheduler.observer = dumper
         return dumper
 
     def _hand(self, results: list[FrameResult]) -> None:

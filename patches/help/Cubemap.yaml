@@ -8,7 +8,7 @@ nodes:
   ball: {type: Mesh, primitive: sphere, radius: 1, segments: 64, color: [0, 0, 0], specular: [0, 0, 0]}
   camera: {type: Camera, position: [0, 0.3, 3], target: [0, 0, 0], fov: 40}
   sun: {type: DirectionalLight, intensity: 0, ambient: [0, 0, 0]}
-  front: {type: FillFront, shader: Constant_MRT}
+  front: {type: FillFront, shader: Constant_MRT, background: [0.18, 0.18, 0.2]}  # grey around the sphere
   sky: {type: Cubemap, size: 64, sun_intensity: 20}
   light: {type: CubemapIllumination, diffuse: [0, 0, 0], specular: 1.0}
 links:

@@ -13,7 +13,7 @@ nodes:
       - {primitive: box, size: [0.9, 0.9, 0.9], translate: [0.9, 0.45, -0.5], rotate: [0, 30, 0], color: [0.3, 0.45, 0.85]}
   camera: {type: Camera, position: [2.5, 2.2, 4], target: [0, 0.5, 0], fov: 45}
   sun: {type: DirectionalLight, direction: [-0.5, -1, -0.4], intensity: 1.6, ambient: [0.15, 0.15, 0.18]}
-  front: {type: FillFront, shader: PhongDirectional_MRT}
+  front: {type: FillFront, shader: PhongDirectional_MRT, background: [0.3, 0.4, 0.55]}  # a blue-grey sky where nothing is drawn (black would hide the silhouettes)
 links:
   - scene.scene -> front.scene
   - camera.camera -> front.camera

@@ -2,17 +2,18 @@
 mre: 1
 description: >
   Pipet: reads texels back to the CPU (as vvvv's Pipet); the colour under the centre
-  pixel becomes the tint of a solid pattern.
+  pixel of a uv pattern (about (0.5, 0.5, 0)) becomes the light colour of a checker.
 settings: {size: [320, 180]}
 nodes:
-  source: {type: Pattern, kind: uv}
-  pipet: {type: Pipet, pixels: [[160, 90]]}
-  tint: {type: Color}
-  solid: {type: Pattern, kind: solid}
+  # a fixed 320x180 uv pattern, so that the centre pixel is the same at any render size
+  source: {type: Pattern, kind: uv, width: 320, height: 180}
+  pipet: {type: Pipet, pixels: [[160, 90]]}   # x from the left, y from the top
+  tint: {type: Color}                         # the picked vec4 as a colour
+  checker: {type: Pattern, kind: checker, cells: 8}
 links:
   - source.output -> pipet.input
   - pipet.color -> tint.color
-  - tint.output -> solid.color_a
+  - tint.output -> checker.color_b
 outputs:
-  image: solid.output
+  image: checker.output
   color: pipet.color

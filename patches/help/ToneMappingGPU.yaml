@@ -2,9 +2,10 @@
 mre: 1
 description: >
   ToneMappingGPU (module): luminance, adaptation and the filmic tone map in one node, on a
-  scene whose sun is three times brighter than white. Render a few frames
-  (--frames 10) to see the exposure settle; try ev or vignette_amount.
-settings: {size: [320, 180], frames: 10}
+  scene whose sun is three times brighter than white. Frame 0 is already exposed for
+  the scene (the adaptation starts at its luminance); render a sequence
+  (-o t.png --frames 10) to see the exposure hold, and try ev or vignette_amount.
+settings: {size: [320, 180]}
 nodes:
   scene:
     type: Scene

@@ -14,7 +14,7 @@ nodes:
   camera: {type: Camera, position: [2.5, 2.2, 4], target: [0, 0.5, 0], fov: 45}
   sun: {type: DirectionalLight, direction: [-0.5, -1, -0.4], intensity: 1.2, ambient: [0.15, 0.15, 0.18]}
   shadow: {type: VSMShadow, size: 512, radius: 2}
-  front: {type: FillFront, shader: PhongDirectional_MRT_VSM}
+  front: {type: FillFront, shader: PhongDirectional_MRT_VSM, background: [0.3, 0.4, 0.55]}  # a blue-grey sky where nothing is drawn (black would hide the silhouettes)
 links:
   - scene.scene -> front.scene
   - camera.camera -> front.camera
