@@ -129,13 +129,16 @@ def test_schema_accepts_shipped_patches_and_rejects_bad_ones(mre, simple):
     import yaml
 
     schema = json.loads(mre("schema").stdout)
-    jsonschema.validate(yaml.safe_load(SIMPLE), schema)
+    cls = jsonschema.validators.validator_for(schema)
+    cls.check_schema(schema)  # once: jsonschema.validate() would check the large schema again per patch
+    validator = cls(schema)
+    validator.validate(yaml.safe_load(SIMPLE))
     from mre_graph.resources import resource_dir
     for patch in resource_dir("patches").glob("*.yaml"):
-        jsonschema.validate(yaml.safe_load(patch.read_text()), schema)
+        validator.validate(yaml.safe_load(patch.read_text()))
     bad = yaml.safe_load(SIMPLE.replace("stops: 1", "stops: loud"))
     with pytest.raises(jsonschema.ValidationError):
-        jsonschema.validate(bad, schema)
+        validator.validate(bad)
 
 
 @pytest.mark.skipif(shutil.which("dot") is None, reason="Graphviz is not installed")

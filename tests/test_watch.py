@@ -464,7 +464,8 @@ def test_server_sent_events_announce_each_snapshot():
         while len(events) < 2 and time.monotonic() < deadline:
             time.sleep(0.02)
         assert events[1]["version"] == 2 and events[1]["error"] == ["p.yaml:3: broken"]
-        connection.close()
     finally:
-        server.stop()
+        server.stop()  # with the stream still open: stopping ends it (closing the client first would
+        # block until the next keep-alive, 15 s, in http.client's reader)
+        connection.close()
     assert not server.thread.is_alive()
