@@ -44,8 +44,12 @@ def source_commit() -> str:
     if os.environ.get("MRE_COMMIT"):
         return os.environ["MRE_COMMIT"]
     import subprocess
-    root = Path(__file__).resolve().parent.parent
+    here = Path(__file__).resolve().parent.parent
     try:
+        # the checkout around the package (an installed copy inside the checkout's virtual
+        # environment too): its whole tree, not the package's folder, says whether it is dirty
+        root = subprocess.run(["git", "rev-parse", "--show-toplevel"], cwd=here, capture_output=True, text=True,
+                              timeout=10).stdout.strip() or here
         head = subprocess.run(["git", "rev-parse", "--short=12", "HEAD"], cwd=root, capture_output=True,
                               text=True, timeout=10).stdout.strip()
         dirty = subprocess.run(["git", "status", "--porcelain", "--untracked-files=no", "--", ".",
