@@ -1,22 +1,26 @@
-"""SSAO speed against error on two scenes: technique x directions x steps x resolution x blur.
+"""SSAO speed against error on four scenes at two radii: technique x directions x steps x resolution x blur.
 
-    python benchmarks/bench_ssao.py [--size 480x270] [--repeats 5] [--rays 512]
+    python benchmarks/bench_ssao.py [--size 480x270] [--repeats 5] [--rays 256]
                                     [--highq-sizes 1280x720,1920x1080] [--highq-repeats 10]
 
-Two scenes through FillFront (the demo scene and the tests' courtyard: creases, stairs,
-overhangs, tori, touching spheres). Ground truth is ray-traced ambient occlusion at every
-pixel's surface point: the cosine-weighted fraction of --rays directions not blocked
-within the same radius (Embree via embreex). Each configuration's SSAO node is timed
-like every node (median), and scored on each scene separately:
+The tests' four scenes through FillFront (tests/test_ssao.py): the demo scene, the courtyard
+(creases, stairs, overhangs, tori, touching spheres), and two scan-like meshes
+(tests/scanned.py): a long-eared animal in a room corner and a vessel with a spout and a ring
+handle, the last held out of tuning. Each at radius 0.5 and 1.0. Ground truth is ray-traced
+ambient occlusion at every pixel's surface point: the cosine-weighted fraction of --rays
+stratified directions not blocked within the radius (Embree via embreex). Each configuration's
+SSAO node is timed like every node, and scored on each case separately:
 
 - bias (mean of SSAO - truth) and RMSE on *occluded* pixels (truth < 0.9) and on *open*
   ones (truth >= 0.9): a technique that is right on the open majority and too bright
   in the creases looks fine in an all-pixel RMSE;
 - the balanced error sqrt((RMSE_occluded^2 + RMSE_open^2) / 2), which the Pareto fronts
-  (nothing else both faster and more accurate, per scene) are taken on, against the
-  fastest of the repeats (the least disturbed one where other work shares the machine; the
-  median is shown too). The repeats go round all configurations in turn, so that a change
-  in the machine's load hits them alike; the scoring render before them compiles. The defaults are a configuration on the front of both scenes.
+  (nothing else both faster and more accurate, per case) are taken on, against the median
+  of the repeats (min and max beside it). The repeats go round all configurations in turn,
+  so that a change in the machine's load hits them alike; the scoring render before them
+  compiles. Hemisphere runs with FillFront's back faces linked (the patches' wiring), and
+  once at its defaults without them (thickness guessed). Each table's notes say whether
+  the defaults meet the accuracy goal there.
 
 High-quality timing (--highq-sizes): horizon with 16 slices x 32 steps at full resolution,
 timed at each size in turn (sizes alternate within every repeat, so clock changes hit
@@ -48,16 +52,17 @@ HERE = Path(__file__).parent
 sys.path.insert(0, str(HERE.parent / "tests"))
 
 from raycast import RayCaster, ambient_occlusion, world_normals, world_points  # noqa: E402
-from test_ssao import OCCLUDED, SCENES, ao_patch  # noqa: E402  (the scenes the tests check)
+from test_ssao import HELD_OUT, OCCLUDED, SCENES, ao_patch, write_meshes  # noqa: E402  (the tests' scenes)
 
 from mre_graph.benchmark import Samples, Table, machine_info, machine_tag, pareto, plot_tradeoff, write_report  # noqa: E402
 from mre_graph.gl.context import is_software  # noqa: E402
 from mre_graph.session import Session, get_gpu  # noqa: E402
 
-RADIUS = 0.5
+RADII = (0.5, 1.0)
+RADIUS = RADII[0]  # the high-quality timing's
 GRID = {
     "horizon": {"directions": [2, 4, 8], "steps": [2, 4, 8]},
-    "hemisphere": {"directions": [8, 16, 32], "steps": [1, 2, 4]},
+    "hemisphere": {"directions": [8, 16, 32], "steps": [1, 4, 8, 16]},
 }
 
 
@@ -72,18 +77,23 @@ def scores(ao: np.ndarray, truth: np.ndarray) -> dict[str, float]:
     return out
 
 
-def prepare(name: str, size: tuple[int, int], rays: int):
-    """A session for one scene and its ray-traced ground truth at every pixel with geometry."""
-    session = Session.from_text(ao_patch(size=size, extra=f", radius: {RADIUS}", **SCENES[name]), base_dir=HERE,
-                                profile=True)
+def open_scene(name: str, size: tuple[int, int], radius: float, back: bool, folder: Path) -> Session:
+    return Session.from_text(ao_patch(size=size, extra=f", radius: {radius}", back=back, **SCENES[name]),
+                             base_dir=folder, profile=True)
+
+
+def prepare(name: str, size: tuple[int, int], radius: float, rays: int, folder: Path):
+    """Sessions for one scene (with and without FillFront's back faces linked) and the ray-traced
+    ground truth at every pixel with geometry."""
+    session = open_scene(name, size, radius, True, folder)
     out = session.render(["position", "normal"])
     hit = (out["position"][..., 3] == 1) & (out["normal"][..., 3] > 0)
     points = world_points(session, out["position"])[hit]
     normals = world_normals(session, out["normal"])[hit]
     scene_node = "scene/objects" if "scene/objects" in session.scheduler.states else "scene"
     scene = session.value(f"{scene_node}.scene")[0]
-    truth = ambient_occlusion(RayCaster(scene.world_triangles()), points, normals, RADIUS, rays)
-    return session, hit, truth
+    truth = ambient_occlusion(RayCaster(scene.world_triangles()), points, normals, radius, rays)
+    return {True: session, False: open_scene(name, size, radius, False, folder)}, hit, truth
 
 
 def configure(session: Session, pins: dict) -> None:
@@ -92,59 +102,74 @@ def configure(session: Session, pins: dict) -> None:
 
 
 def configurations():
+    """(row key, pins, whether the back faces are linked): the grid with back faces, and the
+    hemisphere defaults guessing thickness instead."""
     for technique, grid in GRID.items():
         for directions, steps, resolution, blur in itertools.product(grid["directions"], grid["steps"],
                                                                     ("full", "half"), (True, False)):
             counts = {"directions": directions, "steps": steps} if technique == "horizon" else \
                 {"samples": directions, "sample_steps": steps}
             taps = directions * steps * (2 if technique == "horizon" else 1)
-            yield (technique, directions, steps, resolution, blur, taps), dict(technique=technique, resolution=resolution,
-                                                                               blur=blur, **counts)
+            yield ((technique, directions, steps, resolution, blur, taps),
+                   dict(technique=technique, resolution=resolution, blur=blur, **counts), True)
+    yield ("hemisphere, thickness guessed", 16, 8, "half", True, 128), dict(technique="hemisphere"), False
 
 
 def accuracy_tables(args, size) -> tuple[list[Table], dict]:
+    import tempfile
     w, h = size
-    prepared = {name: prepare(name, size, args.rays) for name in SCENES}
+    folder = Path(tempfile.mkdtemp(prefix="mre-ssao-"))
+    write_meshes(folder)
+    cases = [(name, radius) for name in SCENES for radius in RADII]
+    prepared = {case: prepare(*case[:1], size, case[1], args.rays, folder) for case in cases}
     configs = list(configurations())
     score = {}
-    for name, (session, hit, truth) in prepared.items():
-        for key, pins in configs:
-            configure(session, pins)
-            ao = session.render("ao")
-            score[(name, key)] = scores(ao[..., 0][hit].astype(np.float64), truth)
+    for case, (sessions, hit, truth) in prepared.items():
+        for key, pins, back in configs:
+            configure(sessions[back], pins)
+            ao = sessions[back].render("ao")
+            score[(case, key)] = scores(ao[..., 0][hit].astype(np.float64), truth)
     # timing round-robin over all configurations (other work on the machine then hits all alike)
-    times = {(name, key): Samples() for name in SCENES for key, _ in configs}
+    times = {(case, key): Samples() for case in cases for key, _, _ in configs}
     for _ in range(args.repeats):
-        for name, (session, _, _) in prepared.items():
-            for key, pins in configs:
-                configure(session, pins)
-                session.invalidate("ssao")
-                session.render("ao")
-                times[(name, key)].values.append(session.stats.times_ms["ssao"])
-    results = {name: [(key, times[(name, key)].min, score[(name, key)], times[(name, key)].median)
-                      for key, _ in configs] for name in SCENES}
-    fronts = {name: pareto([(median, s["balanced"]) for _, _, s, median in rows]) for name, rows in results.items()}
-    on_both = [all(fronts[name][i] for name in SCENES) for i in range(len(results["demo"]))]
+        for case, (sessions, _, _) in prepared.items():
+            for key, pins, back in configs:
+                configure(sessions[back], pins)
+                sessions[back].invalidate("ssao")
+                sessions[back].render("ao")
+                times[(case, key)].values.append(sessions[back].stats.times_ms["ssao"])
+    results = {case: [(key, times[(case, key)].median, score[(case, key)], times[(case, key)])
+                      for key, _, _ in configs] for case in cases}
+    fronts = {case: pareto([(median, s["balanced"]) for _, median, s, _ in rows]) for case, rows in results.items()}
+    on_all = [all(fronts[case][i] for case in cases) for i in range(len(configs))]
     tables = []
-    for name, rows in results.items():
-        session, hit, truth = prepared[name]
-        table = Table(f"{name} scene, {w}x{h}: time and error against ray-traced AO ({args.rays} rays/pixel, radius "
-                      f"{RADIUS}), {args.repeats} repeats",
-                      ["technique", "directions or samples", "steps", "resolution", "blur", "taps", "ms (min)",
-                       "ms (median)", "occluded bias", "occluded RMSE", "open bias", "open RMSE", "balanced", "RMSE",
-                       "Pareto"])
+    for case, rows in results.items():
+        name, radius = case
+        sessions, hit, truth = prepared[case]
+        held = " (held out of tuning)" if name == HELD_OUT else ""
+        table = Table(f"{name} scene{held}, {w}x{h}, radius {radius}: time and error against ray-traced AO "
+                      f"({args.rays} rays/pixel), median of {args.repeats} repeats",
+                      ["technique", "directions or samples", "steps", "resolution", "blur", "taps", "ms (median)",
+                       "ms (min)", "ms (max)", "occluded bias", "occluded RMSE", "open bias", "open RMSE", "balanced",
+                       "RMSE", "Pareto"])
         order = sorted(range(len(rows)), key=lambda i: rows[i][1])
         for i in order:
-            key, ms, s, median = rows[i]
-            mark = ("**" if on_both[i] else "*") if fronts[name][i] else ""
-            table.add(*key, ms, median, s["occ_bias"], s["occ_rmse"], s["open_bias"], s["open_rmse"], s["balanced"],
-                      s["rmse"], mark)
+            key, median, s, t = rows[i]
+            mark = ("**" if on_all[i] else "*") if fronts[case][i] else ""
+            table.add(*key, median, t.min, t.max, s["occ_bias"], s["occ_rmse"], s["open_bias"], s["open_rmse"],
+                      s["balanced"], s["rmse"], mark)
         occluded = int((truth < OCCLUDED).sum())
-        table.notes.append(f"timing: {session.gpu.timer_kind}; {int(hit.sum())} pixels with geometry, {occluded} "
-                           f"occluded (ray-traced AO < {OCCLUDED}); mean ray-traced AO {truth.mean():.3f}")
-        table.notes.append("Pareto: * on this scene's front of time against the balanced error, ** on both scenes'")
+        default = score[(case, ("hemisphere", 16, 8, "half", True, 128))]
+        goal = "met" if default["rmse"] <= 0.03 and abs(default["occ_bias"]) < 0.02 else "MISSED"
+        table.notes.append(f"defaults (hemisphere 16 x 8, half, blurred, back faces linked): RMSE {default['rmse']:.4f}, "
+                           f"occluded bias {default['occ_bias']:+.4f}; goal RMSE <= 0.03 and |bias| < 0.02: {goal}")
+        table.notes.append(f"timing: {sessions[True].gpu.timer_kind}; {int(hit.sum())} pixels with geometry, "
+                           f"{occluded} occluded (ray-traced AO < {OCCLUDED}); mean ray-traced AO {truth.mean():.3f}")
+        table.notes.append("Pareto: * on this case's front of median time against the balanced error, ** on every "
+                           "scene's and radius' front")
         tables.append(table)
-        session.close()
+        for session in sessions.values():
+            session.close()
     return tables, results
 
 
@@ -214,10 +239,10 @@ def main() -> None:
 
 
 def plot(results, path: Path) -> None:
-    series = {f"{t} ({scene})": [(ms, s["balanced"], "") for key, ms, s, _ in rows if key[0] == t]
-              for scene, rows in results.items() for t in ("horizon", "hemisphere")}
+    series = {f"{t} ({scene}, r {radius})": [(ms, s["balanced"], "") for key, ms, s, _ in rows if key[0] == t]
+              for (scene, radius), rows in results.items() for t in ("horizon", "hemisphere")}
     plot_tradeoff(series, path, "SSAO time (ms, fastest repeat)", "balanced RMSE against ray-traced AO (occluded and open pixels)",
-                  "SSAO: speed against error on two scenes")
+                  "SSAO: speed against error on four scenes at two radii")
 
 
 if __name__ == "__main__":

@@ -64,6 +64,8 @@ class FillFront(Node):
     position = Output("texture", doc="view-space position, w = 1 on geometry")
     normal = Output("texture", doc="view-space normal, alpha = GI flag")
     depth = Output("texture", doc="depth buffer")
+    back = Output("texture", doc="view-space position of the nearest back face (w = 1 where there is one): with "
+                                 "the position buffer it tells how thick the visible solid is (SSAO's thickness)")
 
     @classmethod
     def check(cls, values, env):
@@ -121,10 +123,11 @@ class FillFront(Node):
                     self._check_inputs(ctx, self._program(ctx, name, defines), name, light, shadow)
                 ctx.note("raster", "compute")
                 ctx.note("visibility", mode)
-                return self._compute(ctx, scene, camera, targets, common["tV"], common["tP"], background, mode,
-                                     lambda obj: visbuffer.Material(f"{obj.material.shader or shader}.glsl",
-                                                                    resolve_defines, uniforms_for(obj),
-                                                                    textures_for(obj)))
+                outputs = self._compute(ctx, scene, camera, targets, common["tV"], common["tP"], background, mode,
+                                        lambda obj: visbuffer.Material(f"{obj.material.shader or shader}.glsl",
+                                                                       resolve_defines, uniforms_for(obj),
+                                                                       textures_for(obj)))
+                return self._with_back_faces(ctx, outputs, scene, common, camera, position_format)
             ctx.note("raster_fallback", failure)
             chosen = "hardware"
         ctx.note("raster", chosen)
@@ -141,7 +144,28 @@ class FillFront(Node):
             outputs["depth"] = depth
         else:
             depth.release()
-        return outputs
+        return self._with_back_faces(ctx, outputs, scene, common, camera, position_format)
+
+    def _with_back_faces(self, ctx, outputs: dict, scene, common: dict, camera, position_format: str) -> dict:
+        """Adds ``back`` where it is wanted: the nearest back face's view-space position per pixel,
+        every object drawn with its front faces culled (a depth-tested position-only pass, by the
+        hardware raster whichever raster drew the front)."""
+        if not ctx.wants("back"):
+            return outputs
+        w, h = ctx.size
+        back = ctx.texture((w, h), position_format, "data")
+        depth = ctx.texture((w, h), "depth32f", "data")
+        try:
+            target = ctx.render_target([back], depth)
+            target.clear((0.0, 0.0, 0.0, 0.0), depth=1.0)
+            defines = {"MRE_LOC_POSITION": 0}
+            draw_scene(ctx, target, scene, lambda name, batched=False: self._program(
+                ctx, "Constant_MRT", dict(defines, MRE_BATCHED=1) if batched else defines), common,
+                cull="front", origin=camera.position, clip=common["tP"] @ common["tV"], plan_key=("back",),
+                slot="back")
+        finally:
+            depth.release()
+        return dict(outputs, back=back)
 
     @staticmethod
     def _raster(ctx, raster: str) -> str:

@@ -12,12 +12,17 @@ class SSAO(Node):
     ``hemisphere`` (the default): cosine-weighted directions in the normal's hemisphere,
     each marched in ``sample_steps`` steps out to ``radius`` (the seed's interleaved SSAO
     family; ``sample_steps: 1`` is the classic one point per direction, biased towards
-    open because a point only finds occluders nearer than itself). ``horizon``:
-    horizon-based cosine-weighted visibility per screen slice (GTAO class). Both rotate
-    their samples per pixel in a 4x4 interleave that the depth- and normal-aware blur
-    removes. The defaults (hemisphere, 8 directions x 4 steps, half resolution, blurred)
-    sit on the speed/error Pareto front of both scenes of benchmarks/bench_ssao.py
-    (error: RMSE on occluded and on open pixels, weighted alike).
+    open because a point only finds occluders nearer than itself). A step counts as inside
+    a solid between the depth buffer's surface and the solid's far side: link FillFront's
+    ``back`` (the nearest back faces) for the far side, else it is guessed (``thickness``),
+    which is wrong on thin handles and on big bodies alike (RMSE against ray-traced AO
+    0.03 with back, 0.06 without, on the scenes of benchmarks/bench_ssao.py). A direction
+    that passes behind a far side into space nothing on screen shows counts half.
+    ``horizon``: horizon-based cosine-weighted visibility per screen slice (GTAO class;
+    it reads no back faces). Both rotate their samples per pixel in a 4x4 interleave that
+    the depth- and normal-aware blur removes. The defaults (hemisphere, 16 directions x 8
+    steps, half resolution, blurred) meet RMSE <= 0.03 and an occluded-pixel bias under 0.02
+    at radius 0.5 and 1.0 on four scenes, two of them scanned meshes, one held out of tuning.
     Output: AO in [0, 1] (1 = open), full resolution; 1 on the background and where
     the GI flag is 0. Samples leaving the screen count as open (no dark border).
     """
@@ -26,20 +31,22 @@ class SSAO(Node):
     position = Input("texture", doc="FillFront position (view space)")
     normal = Input("texture", doc="FillFront normal (view space, alpha = GI flag)")
     camera = Input("camera", doc="the camera FillFront used")
+    back = Input("texture", None, doc="FillFront back (optional): the visible solids' far sides, so that "
+                                      "hemisphere knows how thick occluders are instead of guessing (thickness)")
     technique = Input("enum", "hemisphere", choices=("horizon", "hemisphere"))
     radius = Input("float", 0.5, min=1e-9, doc="occlusion radius in world units")
     directions = Input("int", 2, min=1, max=64, doc="horizon: slices through the view vector")
     steps = Input("int", 8, min=1, max=64, doc="horizon: steps per side of a slice")
-    samples = Input("int", 8, min=1, max=256, doc="hemisphere: sample directions")
-    sample_steps = Input("int", 4, min=1, max=64,
+    samples = Input("int", 16, min=1, max=256, doc="hemisphere: sample directions")
+    sample_steps = Input("int", 8, min=1, max=64,
                          doc="hemisphere: samples along each direction (1: the classic point-sampled SSAO, "
                              "cheaper and biased towards open)")
     bias = Input("float", 0.02, min=0.0, max=1.0,
                  doc="hemisphere: depth tolerance and origin lift, as a fraction of the radius")
-    thickness = Input("float", 2.0, min=0.01, max=1000.0,
-                      doc="hemisphere: how far behind the depth buffer's surface (in radii) a sample still "
-                          "counts as inside, fading out from half of it: larger finds big occluders, smaller "
-                          "keeps thin foreground objects from casting halos")
+    thickness = Input("float", 1.0, min=0.01, max=1000.0,
+                      doc="hemisphere without back: how far behind the depth buffer's surface (in radii) a "
+                          "sample still counts as inside, fading out from half of it: larger finds big "
+                          "occluders, smaller keeps thin foreground objects from casting halos")
     falloff = Input("float", 1.0, min=0.0, max=1.0,
                     doc="horizon: fade from falloff * radius to radius (1: a hard cut at the radius)")
     intensity = Input("float", 1.0, min=0.0, max=4.0, doc="ao' = 1 - intensity * (1 - ao)")
@@ -56,7 +63,7 @@ class SSAO(Node):
     # block of the raw texture, so neighbouring threads sample alike (cache-friendly).
     thread_layout = "deinterleaved"
 
-    def evaluate(self, ctx, position, normal, camera, technique, radius, directions, steps, samples, sample_steps,
+    def evaluate(self, ctx, position, normal, camera, back, technique, radius, directions, steps, samples, sample_steps,
                  bias, thickness, falloff, intensity, power, resolution, blur, blur_radius, depth_tolerance):
         w, h = position.size
         scale = 2 if resolution == "half" else 1
@@ -74,8 +81,12 @@ class SSAO(Node):
                 own = {"directions": directions, "steps": steps, "falloff": falloff}
             else:
                 own = {"directions": samples, "steps": sample_steps, "bias": bias, "thickness": thickness}
-            ctx.run_pass(f"ssao_{technique}.glsl", raw, inputs=inputs, uniforms=dict(common, radius=radius, **own),
-                         defines=defines)
+            extra = {}
+            if back is not None and technique == "hemisphere":
+                extra = {"backs": Sample(back, "nearest")}
+            ctx.run_pass(f"ssao_{technique}.glsl", raw, inputs=dict(inputs, **extra),
+                         uniforms=dict(common, radius=radius, **own),
+                         defines=dict(defines, MRE_SSAO_BACK=1) if extra else defines)
             if blur and blur_radius > 0:
                 ctx.run_pass("ssao_blur.glsl", out, inputs=dict(inputs, ao=Sample(raw, "nearest")),
                              uniforms=dict(common, radius=blur_radius, depthTolerance=depth_tolerance),

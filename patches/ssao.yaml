@@ -19,6 +19,7 @@ links:
   - front.color -> gi.color
   - front.position -> gi.position
   - front.normal -> gi.normal
+  - front.back -> gi.back
   - camera.camera -> gi.camera
   - sky.cubemap -> gi.cubemap
 outputs:

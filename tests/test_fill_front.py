@@ -752,3 +752,46 @@ def test_a_scene_that_runs_again_draws_as_a_fresh_session(tmp_path, gpu, light):
         for name in want:
             np.testing.assert_array_equal(got[name], want[name], err_msg=f"{name} after {edit}")
     live.close()
+
+
+@pytest.mark.parametrize("raster", ["hardware", "compute"])
+def test_back_faces_are_the_far_side_of_the_visible_solid(tmp_path, gpu, raster):
+    """``back`` holds the nearest back face: on a sphere the ray's far intersection (float64), always
+    behind the visible front; nothing where only the one-sided ground is (w = 0 there)."""
+    segments = 128
+    text = textwrap.dedent(f"""\
+        mre: 1
+        settings: {{size: [{W}, {H}]}}
+        nodes:
+          cam: {{type: Camera, position: {EYE.tolist()}, target: {TARGET.tolist()}, fov: {FOV}}}
+          scene:
+            type: Scene
+            objects:
+              - {{primitive: plane, size: [40, 0, 40]}}
+              - {{primitive: sphere, radius: 0.7, segments: {segments}, translate: [0.2, 0.7, 0.1]}}
+          front: {{type: FillFront, shader: Constant_MRT, raster: {raster}}}
+        links:
+          - scene.scene -> front.scene
+          - cam.camera -> front.camera
+        outputs: {{back: front.back, position: front.position}}
+        """)
+    s = Session.from_text(text, base_dir=tmp_path)
+    out = s.render()
+    s.close()
+    back, position = out["back"].astype(np.float64), out["position"]
+    view = look_at(EYE, TARGET)
+    d = view_rays()
+    centre = to_view(np.array([0.2, 0.7, 0.1]), view)
+    a = np.einsum("ijk,ijk->ij", d, d)
+    b = d @ centre
+    disc = b * b - a * (centre @ centre - 0.49)
+    inner = disc > 0.05 * a  # away from the silhouette, where the tessellation decides
+    t_far = (b + np.sqrt(np.maximum(disc, 0))) / a
+    want = d * t_far[..., None]
+    assert inner.sum() > 300
+    assert np.all(back[inner, 3] == 1)
+    err = np.linalg.norm(back[inner, :3] - want[inner], axis=-1)
+    assert np.percentile(err, 99) < 0.01, np.percentile(err, 99)  # a 128-segment sphere's facets: under 1e-3 r
+    assert np.all(np.linalg.norm(back[inner, :3], axis=-1) > np.linalg.norm(position[inner, :3], axis=-1))
+    ground_only = (position[..., 3] == 1) & (disc < -0.05 * a)
+    assert ground_only.sum() > 1000 and np.all(back[ground_only] == 0)

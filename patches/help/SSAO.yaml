@@ -29,6 +29,7 @@ links:
   - front.position -> ao.position
   - front.normal -> ao.normal
   - camera.camera -> ao.camera
+  - front.back -> ao.back       # the solids' far sides: how thick occluders are (else guessed)
   - ao.ao -> shown.input
 outputs:
   ao: shown.output

@@ -2,10 +2,11 @@
 mre: 1
 description: >
   The seed's "SSAO and Cubemap Illumination" module: ambient occlusion from the
-  position and normal buffers, then ambient light from a cube map by the normal,
+  position and normal buffers (and FillFront's back faces, linked into back, for how
+  thick occluders are), then ambient light from a cube map by the normal,
   scaled by the occlusion. Pixels whose GI flag is 0 are left alone.
 nodes:
-  ssao: {type: SSAO, technique: horizon}
+  ssao: {type: SSAO}
   light: {type: CubemapIllumination}
 links:
   - ssao.ao -> light.ao
@@ -14,12 +15,14 @@ inputs:
   position: [ssao.position, light.position]
   normal: [ssao.normal, light.normal]
   camera: [ssao.camera, light.camera]
+  back: ssao.back
   cubemap: light.cubemap
   technique: ssao.technique
   radius: ssao.radius
   directions: ssao.directions
   steps: ssao.steps
   samples: ssao.samples
+  sample_steps: ssao.sample_steps
   resolution: ssao.resolution
   blur: ssao.blur
   intensity: ssao.intensity
