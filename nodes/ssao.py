@@ -24,7 +24,8 @@ class SSAO(Node):
     steps, half resolution, blurred) meet RMSE <= 0.03 and an occluded-pixel bias under 0.02
     at radius 0.5 and 1.0 on four scenes, two of them scanned meshes, one held out of tuning.
     Output: AO in [0, 1] (1 = open), full resolution; 1 on the background and where
-    the GI flag is 0. Samples leaving the screen count as open (no dark border).
+    the GI flag is 0. Hemisphere directions leaving the screen count half, like hidden space
+    (an open pixel at the border stays 1); horizon's count as open.
     """
 
     category = "Lighting"
@@ -41,7 +42,7 @@ class SSAO(Node):
     sample_steps = Input("int", 8, min=1, max=64,
                          doc="hemisphere: samples along each direction (1: the classic point-sampled SSAO, "
                              "cheaper and biased towards open)")
-    bias = Input("float", 0.02, min=0.0, max=1.0,
+    bias = Input("float", 0.01, min=0.0, max=1.0,
                  doc="hemisphere: depth tolerance and origin lift, as a fraction of the radius")
     thickness = Input("float", 1.0, min=0.01, max=1000.0,
                       doc="hemisphere without back: how far behind the depth buffer's surface (in radii) a "

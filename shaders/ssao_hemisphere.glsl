@@ -15,10 +15,17 @@ uniform int directions;
 uniform int steps;
 
 // A direction that finds no occluder but passes behind a solid's far side (known from the back
-// faces) went through space the screen does not show: it counts half, the other directions
-// standing in for its other half (0: counted open, biased bright in contact creases where rays
-// run under objects; 1: left out, biased dark behind thin objects; measured on three scenes)
+// faces) or leaves the screen went through space no pixel shows: it counts half, the other
+// directions standing in for its other half (0: counted open, biased bright in contact creases
+// where rays run under objects; 1: left out, biased dark behind thin objects; measured on three
+// scenes). An open pixel stays exactly 1 either way: nothing occluded, nothing to scale.
 const float HIDDEN_WEIGHT = 0.5;
+
+// Steps that land within this many pixels of their own pixel tell nothing: that near, the depth
+// buffer's tangent-plane reconstruction of a curved or rough surface strays by more than the
+// tolerance, so fine steps found occluders on open scanned surfaces (32 x 16 read worse than
+// 32 x 8 by 0.003); a crease that near is found by the farther steps.
+const float NEAR = 2.0;
 
 #ifdef MRE_SSAO_BACK
 uniform sampler2D backs;  // FillFront back: the nearest back face's view-space position
@@ -66,8 +73,11 @@ vec4 mre_pixel(ivec2 texel) {
             float t = radius * float(j + 1) / float(steps);
             vec3 S = origin + dir * t;
             vec2 px = ssao_project(S);
-            if (!ssao_on_screen(px) || S.z >= 0.0) break;  // off screen: counts as open
-            if (ivec2(px) == src) continue;                // the pixel itself tells nothing
+            if (!ssao_on_screen(px) || S.z >= 0.0) {  // off screen: unknown, like hidden space
+                hidden = true;
+                break;
+            }
+            if (distance(px, vec2(src) + 0.5) < NEAR) continue;  // too near to tell (see NEAR)
             vec4 Q = texelFetch(positions, ivec2(px), 0);
             if (Q.w <= 0.0) continue;
             // the surface on the ray through S (see ssao_surface): in front of S, it occludes

@@ -155,14 +155,13 @@ def errors(tmp_path_factory):
 @pytest.mark.parametrize("scene", list(SCENES))
 def test_defaults_meet_the_accuracy_goal(errors, scene, radius):
     """Hemisphere at its defaults with FillFront's back faces: RMSE <= 0.03 against ray-traced AO
-    and |bias| < 0.02 on occluded pixels, on every scene tuned on (two rooms, the scanned bunny) at
-    both radii. Measured at 480x270: RMSE 0.017-0.028, occluded bias +0.007 to +0.014 (with the
-    old thickness guess: RMSE up to 0.082, bias down to -0.048). The held-out teapot: 0.019 at
-    radius 0.5 and 0.031 at radius 1.0, a miss by a thousandth (the README says so), bounded here
-    at what was measured."""
+    and |bias| < 0.02 on occluded pixels, on every scene (two rooms and two scanned meshes, the
+    teapot held out of tuning) at both radii. Measured at 480x270: RMSE 0.017-0.027 (held-out
+    teapot 0.017 / 0.026), occluded bias -0.003 to +0.011; with the old thickness guess RMSE up
+    to 0.082 and bias down to -0.048."""
     e = errors[(scene, radius, "hemisphere")]
     assert e["pixels"] > 30000 and e["occluded"] > 3000, e
-    assert e["rmse"] <= (0.032 if scene == HELD_OUT else 0.03) and abs(e["occ_bias"]) < 0.02, e
+    assert e["rmse"] <= 0.03 and abs(e["occ_bias"]) < 0.02, e
     assert abs(e["open_bias"]) < 0.01, e
 
 
@@ -170,7 +169,7 @@ def test_defaults_meet_the_accuracy_goal(errors, scene, radius):
 @pytest.mark.parametrize("scene", list(SCENES))
 def test_other_settings_are_bounded_as_measured(errors, scene, radius):
     """Horizon reads no back faces and hemisphere without them guesses thickness: both err more,
-    within what was measured (480x270: horizon RMSE 0.023-0.069; guessed 0.024-0.062) plus a fifth;
+    within what was measured (480x270: horizon RMSE 0.023-0.069; guessed 0.024-0.061) plus a fifth;
     the back faces never make hemisphere worse than guessing."""
     horizon, guessed, back = (errors[(scene, radius, k)] for k in ("horizon", "hemisphere_guessed", "hemisphere"))
     assert horizon["rmse"] < 0.085 and guessed["rmse"] < 0.075, (horizon, guessed)
@@ -183,12 +182,12 @@ def test_other_settings_are_bounded_as_measured(errors, scene, radius):
 @pytest.mark.parametrize("scene", list(SCENES))
 def test_more_samples_are_never_worse(errors, scene):
     """Along the ladder of hemisphere settings (more directions, then more steps) the RMSE never
-    rises by more than the measurement's noise (0.003: the reference's and the interleave's), at
-    either radius; the top rung is better than the bottom one."""
+    rises by more than the measurement's noise (0.002: the reference's and the interleave's; the
+    largest rise measured is 0.0006), at either radius; the top rung is better than the bottom."""
     for radius in RADII:
         rungs = [errors[(scene, radius, f"ladder_{n}x{k}")]["rmse"] for n, k in LADDER]
         for fewer, more in zip(rungs, rungs[1:]):
-            assert more <= fewer + 0.003, (radius, rungs)
+            assert more <= fewer + 0.002, (radius, rungs)
         assert rungs[-1] <= rungs[0], (radius, rungs)
 
 
