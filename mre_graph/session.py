@@ -45,6 +45,22 @@ class Image:
     alpha: str = "alpha"  # what a fourth channel holds: "alpha" (opacity) or "luma" (for FXAA)
     quantised: bool = False
 
+    def view(self) -> np.ndarray:
+        """uint8 HxWx3 pixels for looking at (:func:`mre_graph.view.display_view`: colour as a PNG
+        of it shows it, data remapped to its range, NaN magenta)."""
+        from .view import display_view
+
+        if self.quantised:
+            rgb = self.pixels if self.pixels.ndim == 3 else self.pixels[..., None]
+            return np.ascontiguousarray(np.repeat(rgb, 3, axis=2) if rgb.shape[2] == 1 else rgb[..., :3])
+        return display_view(self.pixels if self.pixels.ndim == 3 else self.pixels[..., None], self.encoding)
+
+    def _repr_png_(self) -> bytes:
+        """Jupyter shows an image inline."""
+        from .view import png_bytes
+
+        return png_bytes(self.view())
+
 
 class Session:
     """A loaded patch bound to a GPU, evaluated frame by frame with caching."""
@@ -60,6 +76,7 @@ class Session:
             raise MreError(f"unknown memory policy '{memory}' (choose from reuse, lean)", code="bad-argument")
         self.scheduler = Scheduler(graph, self.gpu, self.pass_mode, size, profile=profile, shaders=shaders,
                                    memory=memory)
+        self.closed = False
 
     @classmethod
     def open(cls, path: str | Path, size: tuple[int, int] | None = None, plugins: Iterable[str | Path] = (),
@@ -164,6 +181,8 @@ class Session:
         Each output is a spread (list), one entry per slice. ``pinned``: nodes' outputs to use
         as they are on this frame (see :meth:`Scheduler.evaluate`).
         """
+        if self.closed:
+            raise MreError("this session is closed: open the patch again to render", code="closed")
         spreads = self.scheduler.evaluate(self._requested(outputs), frame, seconds, pinned)
         try:
             return {name: [Image(v.read(), v.encoding, v.format.name, v.meta.get("alpha", "alpha"))
@@ -171,6 +190,25 @@ class Session:
                            for v in spread] for name, spread in spreads.items()}
         finally:
             self.scheduler.finish_frame()
+
+    def image(self, output: str | None = None, frame: int = 0, index: int = 0) -> Image:
+        """One texture output of a frame as an :class:`Image` (slice ``index`` of its spread;
+        default: the patch's first texture output), which Jupyter shows inline."""
+        for name in [output] if output is not None else self.outputs:
+            spread = self.images(name, frame)[name]
+            if spread and isinstance(spread[0], Image):
+                if not 0 <= index < len(spread):
+                    raise MreError(f"output '{name}' has {len(spread)} slice(s), asked for slice {index}",
+                                   code="bad-argument")
+                return spread[index]
+            if output is not None:
+                raise MreError(f"output '{name}' is not a texture", code="bad-argument")
+        raise MreError("this patch has no texture output to show", code="bad-argument")
+
+    def _repr_png_(self) -> bytes:
+        """Jupyter shows a session as its first texture output at frame 0 (the evaluation is
+        cached: showing it again re-runs nothing)."""
+        return self.image()._repr_png_()
 
     def render(self, outputs: str | Sequence[str] | None = None, frame: int = 0,
                seconds: float | None = None) -> Any:
@@ -209,7 +247,9 @@ class Session:
         self.scheduler.invalidate(nodes)
 
     def close(self) -> None:
+        """Free the session's GPU resources; rendering afterwards is an error."""
         self.scheduler.close()
+        self.closed = True
 
     def __enter__(self) -> "Session":
         return self

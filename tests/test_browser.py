@@ -11,7 +11,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from mre_graph.live.view import display_view
+from mre_graph.view import display_view
 from mre_graph.session import Session
 from watching import WatchProcess, edit
 

@@ -19,7 +19,7 @@ import numpy as np
 import pytest
 
 from mre_graph.imageio import read_image, write_exr
-from mre_graph.live.view import KNEE, display_view, shoulder
+from mre_graph.view import KNEE, display_view, shoulder
 from mre_graph.registry import build_registry
 from mre_graph.session import Session
 from watching import WatchProcess, edit, save, without

@@ -10,7 +10,7 @@ from typing import Iterable
 import numpy as np
 
 from ..gl.textures import Texture
-from .view import display_view, png_bytes
+from ..view import display_view, png_bytes
 
 _serials = itertools.count(1)
 

@@ -16,8 +16,8 @@ import io
 
 import numpy as np
 
-from ..dump import preview
-from ..imageio import to_8bit
+from .dump import preview
+from .imageio import to_8bit
 
 KNEE = 0.8  # linear values up to here are shown exactly as a PNG of the image would be
 NON_FINITE = np.array([255, 0, 255], np.uint8)
