@@ -1,4 +1,5 @@
-"""Every code block of the README that is meant to run, runs, verbatim.
+"""Every code block of the README and of the reference pages in docs/ that is meant to run, runs,
+verbatim.
 
 - ``sh`` blocks: each command, in order, in a scratch folder holding the tutorial's
   ``hello.yaml`` (and ``patches/`` of this checkout), must exit 0;
@@ -23,12 +24,13 @@ from mre_graph.session import Session
 
 ROOT = Path(__file__).resolve().parents[1]
 README = ROOT / "README.md"
+PAGES = [README, *sorted((ROOT / "docs").glob("*.md"))]
 _BLOCK = re.compile(r"(<!-- readme-test: skip[^>]*-->\s*\n)?```(\w+)\n(.*?)```", re.S)
 
 
 def blocks(lang: str, runnable: bool = True) -> list[str]:
     found = []
-    for skip, fence, body in _BLOCK.findall(README.read_text()):
+    for skip, fence, body in (b for page in PAGES for b in _BLOCK.findall(page.read_text())):
         if fence == lang and not (runnable and skip):
             found.append(body)
     return found
@@ -36,7 +38,7 @@ def blocks(lang: str, runnable: bool = True) -> list[str]:
 
 def block_starting(lang: str, first_line: str) -> str:
     found = [b for b in blocks(lang, runnable=False) if b.startswith(first_line)]
-    assert found, f"no {lang} block starting with {first_line!r} in the README"
+    assert found, f"no {lang} block starting with {first_line!r} in the README or docs/"
     return found[0]
 
 

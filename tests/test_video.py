@@ -239,8 +239,8 @@ def test_without_pyav_the_error_names_the_install_command(tmp_path, write_patch)
                          capture_output=True, text=True, timeout=120)
     assert_one_line_error(res, "video output needs PyAV", "pip install '.[video]'")
     assert not (tmp_path / "x.mp4").exists()
-    readme = (Path(__file__).resolve().parents[1] / "README.md").read_text()
-    assert "pip install '.[video]'" in readme  # the hint is how the README installs
+    readme = (Path(__file__).resolve().parents[1] / "docs" / "cli.md").read_text()
+    assert "pip install '.[video]'" in readme  # the hint is how the docs install
 
 
 def test_the_default_encoder_falls_back_to_what_the_build_has():

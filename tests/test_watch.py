@@ -285,8 +285,9 @@ def test_serve_without_its_extra_names_the_readme_install(project, mre):
                                 "--serve", "starlette", "uvicorn")
     command = "pip install '.[serve]'"
     assert command in err and "mre-graph[" not in err, err
-    readme = (Path(__file__).resolve().parents[1] / "README.md").read_text()
-    section = readme.split("## Live patching: mre watch", 1)[1].split("\n## ", 1)[0]
+    root = Path(__file__).resolve().parents[1]
+    readme = (root / "README.md").read_text()
+    section = (root / "docs" / "cli.md").read_text().split("## Live patching: mre watch", 1)[1].split("\n## ", 1)[0]
     assert command in section
     assert "pip install ." in readme.split("## Set-up", 1)[1].split("\n## ", 1)[0]  # from the checkout
 

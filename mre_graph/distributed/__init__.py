@@ -3,8 +3,8 @@
     from mre_graph.distributed import render_sequence
     report = render_sequence("patches/mre_orbit.yaml", range(0, 240), "frames/out_####.png", workers=4)
 
-Needs the optional extra ``ray`` (``pip install '.[ray]'``). See the README's
-"Sequences on Ray" section: the modes (``exact``, ``preroll``), devices, failures.
+Needs the optional extra ``ray`` (``pip install '.[ray]'``). See docs/ray.md:
+the modes (``exact``, ``preroll``), devices, failures.
 """
 from __future__ import annotations
 
