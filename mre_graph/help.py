@@ -38,6 +38,7 @@ def _pin_info(name: str, decl) -> dict[str, Any]:
 def node_info(cls: type[Node], registry=None) -> dict[str, Any]:
     help_patch = registry.help_patch(cls.type_name) if registry is not None else None
     return {"type": cls.type_name, "category": cls.category, "doc": cls.doc(), "source": cls.source,
+            "plugin": cls.plugin,
             "help_patch": _str(help_patch),
             "time_dependent": cls.time_dependent, "delayed_inputs": list(cls.delayed_inputs),
             "inputs": [_pin_info(n, d) for n, d in cls.pins.inputs.items()],

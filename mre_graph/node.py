@@ -39,6 +39,7 @@ class Node:
     delayed_inputs: ClassVar[tuple[str, ...]] = ()  # read on the next frame (FrameDelay)
     pins: ClassVar[PinSet] = PinSet()
     source: ClassVar[str] = ""  # where the registry found it
+    plugin: ClassVar[str | None] = None  # the plugin it came with (a package or folder name); None: built in
 
     def __init_subclass__(cls, **kwargs):
         super().__init_subclass__(**kwargs)

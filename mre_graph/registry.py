@@ -41,7 +41,9 @@ class Registry:
         self.module_dirs: list[Path] = [resource_dir("patches") / "modules"]
         self.plugin_dirs: list[Path] = []
 
-    def register(self, cls: type[Node], source: str) -> None:
+    def register(self, cls: type[Node], source: str, plugin: str | None = None) -> None:
+        """Add a node type found at ``source``; ``plugin`` names the plugin it came with (None:
+        built in), as ``mre nodes`` shows it."""
         name = cls.type_name
         existing = self.types.get(name)
         if existing is cls:
@@ -50,6 +52,7 @@ class Registry:
             raise MreError(f"node type '{name}' is defined twice: by {existing.source} and by {source}",
                            code="duplicate-type")
         cls.source = source
+        cls.plugin = plugin
         self.types[name] = cls
 
     def get(self, name: str) -> type[Node] | None:
@@ -69,8 +72,9 @@ class Registry:
                 obj = ep.load()
             except (Exception, SystemExit) as exc:
                 raise MreError(f"cannot load node plugin {where}: {type(exc).__name__}: {exc}") from None
+            plugin = None if ep.name == "builtin" else ep.value.split(":")[0].split(".")[0]
             for cls in _classes_from(obj):
-                self.register(cls, f"{where} ({cls.__module__})")
+                self.register(cls, f"{where} ({cls.__module__})", plugin)
 
     def load_plugin_dir(self, folder: str | Path) -> None:
         folder = Path(folder)
@@ -93,7 +97,7 @@ class Registry:
             module = _import_file(path, f"mre_plugin_{tag}_{path.stem}")
             _check_api(module, str(path))
             for cls in _classes_from(module):
-                self.register(cls, f"plugin file {path}")
+                self.register(cls, f"plugin file {path}", f"{folder.name}/")
 
     def modules(self) -> dict[str, Path]:
         """Module patches usable by name (a patch that exposes inputs or outputs), first found wins."""

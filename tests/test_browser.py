@@ -1,7 +1,7 @@
 """The live page of ``mre watch --serve`` in a real browser: headless Chromium (the OS package)
 driven by Playwright. The image appears and follows edits of the patch without a page reload,
 the buffer picker shows any buffer, the pixel inspector reads the same float values as
-``Session.render``, and a broken save shows the error in place of the image."""
+``Session.render``, and a broken save shows the error above the last good image, dimmed."""
 from __future__ import annotations
 
 import os
@@ -117,6 +117,16 @@ def test_live_page_follows_edits_and_inspects_pixels(live, page, gpu):
     image = render(folder, "mix.output")
     np.testing.assert_array_equal(shown(page), display_view(image, "linear"))
     assert page.locator("#nodes tbody tr.ran").count() == 4
+    # fit (the default zoom) shows the whole image as large as the room allows: it fills the
+    # frame's width or the window's height, whichever binds first
+    fit = page.evaluate("""() => {
+        const img = document.getElementById('view'), frame = document.getElementById('frame');
+        const room = frame.parentElement.clientWidth;
+        const tall = window.innerHeight - frame.getBoundingClientRect().top - 24;
+        return [img.getBoundingClientRect().width, img.getBoundingClientRect().height, room, tall];
+    }""")
+    width, height, room, tall = fit
+    assert abs(width / W - height / H) < 0.05 and (abs(width - room) <= 1.5 or abs(height - tall) <= 1.5), fit
 
     # An edit re-renders; the page follows without reloading (the marker survives).
     page.evaluate("() => { window.__marker = 42; }")
@@ -142,17 +152,22 @@ def test_live_page_follows_edits_and_inspects_pixels(live, page, gpu):
     np.testing.assert_allclose(values, bright[11, 17], rtol=1e-6, atol=1e-7)
     assert not np.allclose(values, image[11, 17])
 
-    # A broken save: the error stands in place of the image; the fix brings the image back.
+    # A broken save: the error shows above the last good image, which stays (dimmed, still
+    # inspectable); the fix brings the new image back at full strength.
+    before = shown(page)
     edit(folder / "patch.yaml", "stops: 0.5", "stops: [")
     assert process.render().failed
     page.wait_for_function("() => !document.getElementById('error').hidden")
-    assert page.locator("#frame").is_hidden()
+    assert page.locator("#frame").is_visible() and "stale" in page.locator("#frame").get_attribute("class")
+    np.testing.assert_array_equal(shown(page), before)
+    np.testing.assert_allclose(hover(page, 17, 11, "bright.output"), bright[11, 17], rtol=1e-6, atol=1e-7)
     assert "patch.yaml:" in page.locator("#error-lines").inner_text()
     edit(folder / "patch.yaml", "stops: [", "stops: -1")
     r = process.render()
     assert sorted(r.ran) == ["bright", "mix"], r
     page.wait_for_function("() => document.getElementById('error').hidden")
     page.wait_for_function(SHOWN, arg=["bright.output", None])
+    assert "stale" not in (page.locator("#frame").get_attribute("class") or "")
     np.testing.assert_array_equal(shown(page), display_view(render(folder, "bright.output"), "linear"))
     assert page.evaluate("() => window.__marker") == 42
     assert requests and all(u.startswith(url) for u in requests), requests  # nothing from elsewhere

@@ -123,6 +123,12 @@ def test_installed_entry_point_plugin(tmp_path, mre):
     assert listed.returncode == 0, listed.stderr
     info = json.loads(listed.stdout)
     assert info["type"] == "Halve" and "entry point 'demo = mre_demo_plugin'" in info["source"]
+    assert info["plugin"] == "mre_demo_plugin"
+    # the listing marks what plugins brought, and only that
+    lines = mre("nodes", "--plugins", PLUGINS / "invert", env=env).stdout.splitlines()
+    marked = {line.split()[0]: line for line in lines if line.startswith("  ")}
+    assert "[plugin mre_demo_plugin]" in marked["Halve"] and "[plugin invert/]" in marked["Invert"]
+    assert not any("[plugin" in marked[name] for name in ("FillFront", "SSAO", "ToneMapping", "DemoScene"))
     patch = tmp_path / "halve.yaml"
     patch.write_text("mre: 1\nnodes: {h: {type: Halve, value: 3}}\noutputs: {x: h.output}\n")
     assert mre("validate", patch, env=env).returncode == 0

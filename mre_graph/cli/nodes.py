@@ -4,6 +4,7 @@ from __future__ import annotations
 import json
 
 from ..errors import MreError, did_you_mean
+from ..resources import resource_dir
 
 NAME = "nodes"
 HELP = "list node types and modules, or show one's help"
@@ -36,9 +37,11 @@ def run(args) -> int:
         print(json.dumps([node_info(registry.types[n], registry) for n in registry.names()]
                          + [module_info(n, p, registry) for n, p in modules.items()], indent=2))
         return 0
-    rows = [(registry.types[n].category, n, registry.types[n].summary()) for n in registry.names()]
-    rows += [("Modules", name, _first_sentence(module_info(name, path, registry)["doc"]))
-             for name, path in modules.items()]
+    rows = [(registry.types[n].category, n, _from(registry.types[n].plugin) + registry.types[n].summary())
+            for n in registry.names()]
+    builtin = resource_dir("patches")
+    rows += [("Modules", name, _from(None if path.is_relative_to(builtin) else f"{path.parent.name}/")
+              + _first_sentence(module_info(name, path, registry)["doc"])) for name, path in modules.items()]
     width = max(len(n) for _, n, _ in rows)
     for category in sorted({c for c, _, _ in rows}, key=lambda c: (c == "Modules", c)):
         print(f"{category}:")
@@ -46,6 +49,11 @@ def run(args) -> int:
             if c == category:
                 print(f"  {name:<{width}}  {summary}")
     return 0
+
+
+def _from(plugin: str | None) -> str:
+    """The mark of a type a plugin brought: ``[plugin NAME] ``; nothing for built-in types."""
+    return f"[plugin {plugin}] " if plugin else ""
 
 
 def _first_sentence(text: str) -> str:

@@ -57,7 +57,9 @@
 
   function showBuffer() {
     current = state ? state.buffers.find((b) => b.name === picker.value) || null : null;
-    $("frame").hidden = !current || state.error.length > 0;  // an error stands in place of a stale image
+    // after a failed save the last good image stays, marked stale (dimmed) under the error
+    $("frame").hidden = !current;
+    $("frame").classList.toggle("stale", state.error.length > 0);
     $("buffer-info").textContent = current
       ? `${current.width}\u00d7${current.height} ${current.format}, ${current.encoding}` : "";
     if (!current) return;
@@ -75,8 +77,7 @@
       const frame = $("frame");
       const room = Math.max(64, frame.parentElement.clientWidth);
       const tall = Math.max(64, window.innerHeight - frame.getBoundingClientRect().top - 24);
-      scale = Math.min(room / w, tall / h);
-      if (scale >= 1) scale = Math.floor(scale);  // whole pixels when magnifying
+      scale = Math.min(room / w, tall / h);  // the whole image, as large as the room lets it be
     }
     view.style.width = `${Math.max(1, Math.round(w * scale))}px`;
     view.style.height = `${Math.max(1, Math.round(h * scale))}px`;
@@ -96,7 +97,7 @@
 
   function inspect() {
     const where = $("inspect-xy"), table = $("inspect-values");
-    if (!hover || !current || state.error.length > 0) {
+    if (!hover || !current) {
       where.textContent = "hover the image";
       table.replaceChildren();
       delete table.dataset.values;
