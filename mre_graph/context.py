@@ -14,6 +14,7 @@ Everything a node acquires comes from the context, which records it:
   by the context, the program compiled once by the GPU;
 - programs and samplers: shared by the session's GPU, compiled once;
 - notes (``note``): facts about how the node ran (the algorithm it picked), in the stats;
+  ``warn``: what the user should hear of (printed once by ``mre render``);
 - files (``path``, shader sources): the node re-runs when one changes.
 
 The scheduler reads the :class:`NodeRecord` of the context it created; nothing
@@ -156,6 +157,13 @@ class EvalContext:
         """Record a fact about how this evaluation ran (e.g. ``note("raster", "compute")``): it
         appears under the node's id in the frame's stats (``--stats``, ``session.stats.notes``)."""
         self.record.notes[key] = value
+
+    def warn(self, message: str) -> None:
+        """Tell the user something about this evaluation that is not an error (a file's features
+        the engine ignores): kept in the stats under ``warnings`` and printed once by ``mre render``."""
+        warnings = self.record.notes.setdefault("warnings", [])
+        if message not in warnings:
+            warnings.append(message)
 
     def linked_type(self, pin: str) -> str | None:
         """The type name of the output linked into ``pin`` (None when the pin holds a value)."""

@@ -11,12 +11,36 @@ from mre_graph import Input, Node, Output
 from mre_graph.cache import file_stamp
 from mre_graph.checks import Finding, check_shader
 from mre_graph.imageio import ImageError, read_image
-from mre_graph.pins import PinType, PinValueError, register_type
+from mre_graph.pins import PathType, PinType, PinValueError, register_type
 from mre_graph.render.geometry import (CREASE_DEGREES, PRIMITIVES, DegeneratePrimitive, MeshFileError, load_mesh_file,
                                        primitive)
+from mre_graph.render.gltf_info import GLTF_SUFFIXES, inspect_gltf
 from mre_graph.render.scene import (Camera as CameraValue, GPUMesh, Light, Material, Scene as SceneValue,
                                     SceneObject)
 from mre_graph.render.transforms import look_at, normal_matrices, rotations_euler, trs_many
+
+
+class MeshPathType(PathType):
+    """A mesh file: a path that ``mre validate`` also reads as far as it can without GL (a glTF
+    file's required extensions, sparse accessors and the images its materials use)."""
+
+    name = "mesh_path"
+
+    def check(self, value, pin, env):
+        found = super().check(value, pin, env)
+        if found or not value or Path(value).suffix.lower() not in GLTF_SUFFIXES:
+            return found
+        try:
+            errors = inspect_gltf(Path(value)).errors
+        except (MeshFileError, OSError) as exc:
+            errors = [str(exc)]
+        return found + [Finding(pin, e, code="unsupported-file") for e in errors]
+
+    def describe(self, pin):
+        return "a mesh file path (relative to the patch)"
+
+
+register_type(MeshPathType())
 
 
 class Mesh(Node):
@@ -30,7 +54,7 @@ class Mesh(Node):
     """
 
     category = "Scene"
-    file = Input("path", None, doc="mesh file, relative to the patch (overrides primitive)")
+    file = Input("mesh_path", None, doc="mesh file, relative to the patch (overrides primitive)")
     primitive = Input("enum", "box", choices=PRIMITIVES, doc="procedural shape when no file is given")
     size = Input("vec3", (1.0, 1.0, 1.0), min=0.0, doc="box extents; plane uses x and z")
     radius = Input("float", 0.5, min=1e-6, doc="sphere, cylinder, capsule radius; torus major radius")
@@ -365,6 +389,10 @@ def build_objects(ctx, pins: dict, name: str, pin: str | None = None) -> list[Sc
             except MeshFileError as exc:
                 raise ctx.error(pin or "file", str(exc)) from None
         meshes = ctx.cached(key, load)
+        if path.suffix.lower() in GLTF_SUFFIXES:
+            ignored = ctx.cached(("gltf-ignored", key), lambda: inspect_gltf(path).note(path.name))
+            if ignored:
+                ctx.warn(ignored)
     else:
         params = dict(size=tuple(pins["size"]), radius=pins["radius"], height=pins["height"],
                       tube=pins["tube"], segments=pins["segments"], crease=pins["crease"])
@@ -387,10 +415,12 @@ def build_objects(ctx, pins: dict, name: str, pin: str | None = None) -> list[Sc
         if own_texture is None and data.texture is not None:
             own_texture = ctx.cached(("embedded", key, index), lambda d=data: ctx.image_texture(d.texture))
         color = pins["color"] if pins["color"] is not None else (data.color or (0.8, 0.8, 0.8, 1.0))
+        # a file's double-sided material draws both faces, lit from the side seen
+        cull = "none" if data.double_sided else pins["cull"]
         material = Material(pins["shader"] or None, tuple(color), tuple(pins["specular"]), pins["power"],
                             pins["gi"], own_texture,
                             tex_matrix(pins["tex_scale"], pins["tex_offset"], pins["tex_rotate"]),
-                            pins["cull"], pins["double_sided"])
+                            cull, pins["double_sided"] or data.double_sided)
         objects.append(SceneObject(gpu_mesh, transforms, material, name or data.name, normal_matrices=normals))
     return objects
 

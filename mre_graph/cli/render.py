@@ -124,6 +124,8 @@ def _run(args, signals: "_Signals") -> int:
         print(f"mre: {render.interrupted_note()}", file=sys.stderr)
         return interrupt_code(exc, signals)
     if not args.quiet:  # status on stderr: stdout carries only data (--stats)
+        for warning in render.warnings:
+            print(f"mre: note: {warning}", file=sys.stderr)
         if video:
             for line in render.writer.report():
                 print(f"mre: {line}", file=sys.stderr)

@@ -93,6 +93,7 @@ class SequenceRender:
         self.stateful = stateful
         self.dump_root = dump_root
         self.stats = stats
+        self.warnings: dict[str, None] = {}  # what nodes warned of (ctx.warn), in order, once each
         self.resume = resume
         self.progress = progress
         self.written: list[int] = []  # frames on disk: written by this run, or kept by --resume
@@ -251,6 +252,9 @@ class SequenceRender:
         self.written.append(frame)
         self.encoded += 1
         result = self._results.pop(frame)
+        if result.stats is not None:
+            self.warnings.update(dict.fromkeys(w for notes in result.stats.notes.values()
+                                               for w in notes.get("warnings", ())))
         self.totals["render_ms"] += result.render_ms
         self.totals["readback_ms"] += result.readback_ms
         self.totals["encode_ms"] += encode_ms

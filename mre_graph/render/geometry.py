@@ -27,6 +27,7 @@ class MeshData:
     name: str = ""
     color: tuple[float, float, float, float] | None = None  # base colour from the file's material
     texture: np.ndarray | None = None  # (h, w, 4) uint8 sRGB, top row first, from the file's material
+    double_sided: bool = False  # the file's material draws both faces (glTF doubleSided)
 
     @property
     def bounds(self) -> np.ndarray:
@@ -288,6 +289,9 @@ def load_mesh_file(path: str | Path, crease: float = CREASE_DEGREES) -> list[Mes
     if not path.is_file():
         raise MeshFileError(f"file not found: {path}")
     check_mesh_claims(path)
+    if path.suffix.lower() in (".gltf", ".glb"):
+        from .gltf_info import check_gltf
+        check_gltf(path)  # what stops the file, before trimesh reads it without a word
 
     def build() -> list[MeshData]:
         import trimesh
@@ -323,6 +327,9 @@ def file_normals(mesh) -> np.ndarray | None:
 def _from_trimesh(mesh, matrix: np.ndarray, name: str, crease: float) -> MeshData:
     positions = np.asarray(mesh.vertices, dtype=np.float64)
     faces = np.asarray(mesh.faces, dtype=np.int64)
+    if len(faces) and (faces.min() < 0 or faces.max() >= len(positions)):
+        raise MeshFileError(f"{name.rsplit(':', 1)[0]}: a face names vertex {int(faces.max())}, but the mesh has "
+                            f"{len(positions)}")
     normals = file_normals(mesh)
     uv = getattr(mesh.visual, "uv", None)
     uv = np.asarray(uv, np.float64) if uv is not None and len(uv) == len(positions) else None
@@ -345,6 +352,7 @@ def _from_trimesh(mesh, matrix: np.ndarray, name: str, crease: float) -> MeshDat
         image = getattr(material, "baseColorTexture", None) or getattr(material, "image", None)
         if image is not None:
             data.texture = np.asarray(image.convert("RGBA"), dtype=np.uint8)
+        data.double_sided = bool(getattr(material, "doubleSided", False))
     return data
 
 

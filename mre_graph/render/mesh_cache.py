@@ -25,7 +25,7 @@ from mre_graph.files import remove_stale_temps, temp_path
 from mre_graph.render import geometry
 from mre_graph.render.geometry import MeshData
 
-FORMAT_VERSION = 1  # bump when the stored layout or the preparation of meshes changes
+FORMAT_VERSION = 2  # bump when the stored layout or the preparation of meshes changes
 DEFAULT_MAX_BYTES = 4 << 30
 CHUNK = 1 << 20
 _OFF = {"", "off", "0", "none"}
@@ -200,6 +200,7 @@ def _mesh(data, i: int) -> MeshData:
         if texture.ndim != 3 or texture.shape[2] != 4 or texture.dtype != np.uint8:
             raise ValueError("bad texture")
         mesh.texture = texture
+    mesh.double_sided = bool(data[f"m{i}_double_sided"]) if f"m{i}_double_sided" in data else False
     return mesh
 
 
@@ -214,6 +215,8 @@ def _store(entry: Path, meshes: list[MeshData]) -> None:
             arrays[f"m{i}_color"] = np.asarray(m.color, np.float64)
         if m.texture is not None:
             arrays[f"m{i}_texture"] = m.texture
+        if m.double_sided:
+            arrays[f"m{i}_double_sided"] = np.array(True)
     tmp = None
     try:
         entry.parent.mkdir(parents=True, exist_ok=True)

@@ -1,0 +1,148 @@
+"""What a glTF file asks of its reader, from its JSON alone (no GL, no geometry decoded).
+
+The engine reads glTF through trimesh, which follows the format for geometry, node
+transforms, base colour factors and base-colour textures, and drops the rest without a word.
+:func:`inspect_gltf` says what that means for one file before it is drawn: what stops it
+(an extension the file requires, sparse accessors, an image its materials use that is not
+there) and what is ignored, as one short line for the whole file.
+"""
+from __future__ import annotations
+
+import json
+import struct
+from dataclasses import dataclass, field
+from pathlib import Path
+from urllib.parse import unquote
+
+from .geometry import MeshFileError
+
+GLTF_SUFFIXES = (".gltf", ".glb")
+REPEAT = 10497  # the sampler wrap mode the engine draws every texture with
+
+
+@dataclass
+class GltfInfo:
+    """Why the file cannot be drawn as it asks (``errors``) and what of it is ignored."""
+
+    errors: list[str] = field(default_factory=list)
+    ignored: list[str] = field(default_factory=list)
+
+    def note(self, name: str) -> str | None:
+        """One line for the file: what it uses that the engine ignores (None: nothing)."""
+        return f"{name}: ignored: {', '.join(self.ignored)}" if self.ignored else None
+
+
+def read_gltf_json(path: Path) -> dict:
+    """The JSON of a .gltf file, or of a .glb's first chunk."""
+    data = Path(path).read_bytes()
+    if path.suffix.lower() == ".glb" or data[:4] == b"glTF":
+        if len(data) < 20 or data[:4] != b"glTF":
+            raise MeshFileError(f"{path.name}: not a binary glTF (no 'glTF' header)")
+        length, kind = struct.unpack_from("<II", data, 12)
+        if kind != 0x4E4F534A or 20 + length > len(data):
+            raise MeshFileError(f"{path.name}: binary glTF without a JSON chunk first")
+        data = data[20:20 + length]
+    try:
+        doc = json.loads(data.decode("utf-8"))
+    except (UnicodeDecodeError, ValueError) as exc:
+        raise MeshFileError(f"{path.name}: the glTF JSON does not parse: {exc}") from None
+    if not isinstance(doc, dict):
+        raise MeshFileError(f"{path.name}: the glTF JSON is not an object")
+    return doc
+
+
+def inspect_gltf(path: str | Path) -> GltfInfo:
+    """What stops the file and what is ignored (see the module)."""
+    path = Path(path)
+    doc = read_gltf_json(path)
+    info = GltfInfo()
+    required = [e for e in _list(doc.get("extensionsRequired")) if isinstance(e, str)]
+    for ext in required:
+        hint = " (compressed geometry: export without Draco)" if ext == "KHR_draco_mesh_compression" else ""
+        info.errors.append(f"{path.name}: requires the glTF extension {ext}, which the engine does not read{hint}")
+    accessors = _list(doc.get("accessors"))
+    if any(isinstance(a, dict) and "sparse" in a for a in accessors):
+        info.errors.append(f"{path.name}: uses sparse accessors, which the reader does not apply (the geometry "
+                           "would come out wrong)")
+    info.errors += _missing_images(path, doc)
+    info.ignored = _ignored(doc, required)
+    return info
+
+
+def check_gltf(path: str | Path) -> str | None:
+    """Raise :class:`MeshFileError` for the first thing that stops the file; else return the
+    file's one-line note of what is ignored (None: nothing)."""
+    path = Path(path)
+    info = inspect_gltf(path)
+    if info.errors:
+        raise MeshFileError(info.errors[0])
+    return info.note(path.name)
+
+
+def _list(value) -> list:
+    return value if isinstance(value, list) else []
+
+
+def _missing_images(path: Path, doc: dict) -> list[str]:
+    images, textures = _list(doc.get("images")), _list(doc.get("textures"))
+    errors = []
+    for m, material in enumerate(_list(doc.get("materials"))):
+        if not isinstance(material, dict):
+            continue
+        name = material.get("name") or f"#{m}"
+        for ref in _texture_refs(material):
+            texture = textures[ref] if isinstance(ref, int) and 0 <= ref < len(textures) else None
+            source = texture.get("source") if isinstance(texture, dict) else None
+            image = images[source] if isinstance(source, int) and 0 <= source < len(images) else None
+            uri = image.get("uri") if isinstance(image, dict) else None
+            if isinstance(uri, str) and not uri.startswith("data:") and not (path.parent / unquote(uri)).is_file():
+                message = f"{path.name}: image '{uri}' of material '{name}' not found"
+                if message not in errors:
+                    errors.append(message)
+    return errors
+
+
+def _texture_refs(material: dict) -> list:
+    pbr = material.get("pbrMetallicRoughness") if isinstance(material.get("pbrMetallicRoughness"), dict) else {}
+    slots = [pbr.get("baseColorTexture"), pbr.get("metallicRoughnessTexture"), material.get("normalTexture"),
+             material.get("occlusionTexture"), material.get("emissiveTexture")]
+    return [s.get("index") for s in slots if isinstance(s, dict)]
+
+
+def _ignored(doc: dict, required: list[str]) -> list[str]:
+    """Short names of what the file uses and the engine does not draw, in a fixed order."""
+    materials = [m for m in _list(doc.get("materials")) if isinstance(m, dict)]
+    pbr = [m.get("pbrMetallicRoughness") for m in materials if isinstance(m.get("pbrMetallicRoughness"), dict)]
+    found = []
+    modes = sorted({m.get("alphaMode") for m in materials if m.get("alphaMode") in ("MASK", "BLEND")})
+    if modes:
+        found.append(f"alphaMode {' and '.join(modes)} (drawn opaque)")
+    if any(m.get("emissiveTexture") or any(_list(m.get("emissiveFactor"))) for m in materials):
+        found.append("emissive colour")
+    if any(m.get("normalTexture") for m in materials):
+        found.append("normal maps")
+    if any(m.get("occlusionTexture") for m in materials):
+        found.append("occlusion textures")
+    if any("metallicFactor" in p or "roughnessFactor" in p or "metallicRoughnessTexture" in p for p in pbr):
+        found.append("metallic-roughness (shaded as Phong)")
+    primitives = [p for mesh in _list(doc.get("meshes")) if isinstance(mesh, dict)
+                  for p in _list(mesh.get("primitives")) if isinstance(p, dict)]
+    if any("COLOR_0" in (p.get("attributes") or {}) for p in primitives):
+        found.append("vertex colours (COLOR_0)")
+    samplers = [s for s in _list(doc.get("samplers")) if isinstance(s, dict)]
+    if any(s.get(k, REPEAT) != REPEAT for s in samplers for k in ("wrapS", "wrapT")):
+        found.append("sampler wrap modes (drawn as repeat)")
+    slots = [s for m in materials for s in [*(m.get(k) for k in ("normalTexture", "occlusionTexture",
+                                                                     "emissiveTexture")),
+                                              *(p.get(k) for p in [m.get("pbrMetallicRoughness") or {}]
+                                                for k in ("baseColorTexture", "metallicRoughnessTexture"))]
+             if isinstance(s, dict)]
+    if any(s.get("texCoord", 0) != 0 for s in slots):
+        found.append("second texture coordinates (TEXCOORD_1)")
+    if _list(doc.get("animations")):
+        found.append("animations (drawn in the rest pose)")
+    if _list(doc.get("skins")):
+        found.append("skins (drawn in the rest pose)")
+    used = [e for e in _list(doc.get("extensionsUsed")) if isinstance(e, str) and e not in required]
+    found += [f"extension {e}" for e in used]
+    return found

@@ -1,0 +1,168 @@
+"""glTF files of the tests' own, one feature each: what stops a file is one line and exit 1,
+what is ignored is one note per file, and doubleSided draws both faces of its primitive only."""
+from __future__ import annotations
+
+import base64
+import json
+import struct
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from helpers import assert_one_line_error
+from mre_graph.render.gltf_info import inspect_gltf
+from mre_graph.session import Session
+
+# a unit quad in the xy plane facing +z (counter-clockwise seen from +z), with uvs
+QUAD_POSITIONS = np.array([[-1, -1, 0], [1, -1, 0], [1, 1, 0], [-1, 1, 0]], np.float32)
+QUAD_UVS = np.array([[0, 1], [1, 1], [1, 0], [0, 0]], np.float32)
+QUAD_INDICES = np.array([0, 1, 2, 0, 2, 3], np.uint16)
+
+
+def gltf_document(primitives: int = 1, material: dict | None = None, extra: dict | None = None,
+                  attributes: dict | None = None, flip: bool = False) -> dict:
+    """A glTF 2.0 document with ``primitives`` quads side by side (the n-th at x = 2.5 n), all one
+    material, its buffer embedded as a data URI. ``flip`` turns the quads to face -z (the winding)."""
+    positions = QUAD_POSITIONS
+    indices = QUAD_INDICES[[0, 2, 1, 3, 5, 4]] if flip else QUAD_INDICES
+    blob = positions.tobytes() + QUAD_UVS.tobytes() + indices.tobytes()
+    doc = {
+        "asset": {"version": "2.0", "generator": "mre tests"},
+        "buffers": [{"byteLength": len(blob),
+                     "uri": "data:application/octet-stream;base64," + base64.b64encode(blob).decode()}],
+        "bufferViews": [{"buffer": 0, "byteOffset": 0, "byteLength": 48},
+                        {"buffer": 0, "byteOffset": 48, "byteLength": 32},
+                        {"buffer": 0, "byteOffset": 80, "byteLength": 12}],
+        "accessors": [{"bufferView": 0, "componentType": 5126, "count": 4, "type": "VEC3",
+                       "min": positions.min(0).tolist(), "max": positions.max(0).tolist()},
+                      {"bufferView": 1, "componentType": 5126, "count": 4, "type": "VEC2"},
+                      {"bufferView": 2, "componentType": 5123, "count": 6, "type": "SCALAR"}],
+        "materials": [dict({"name": "panel", "pbrMetallicRoughness": {"baseColorFactor": [0.2, 0.6, 0.9, 1]}},
+                           **(material or {}))],
+        "meshes": [{"primitives": [{"attributes": dict({"POSITION": 0, "TEXCOORD_0": 1}, **(attributes or {})),
+                                    "indices": 2, "material": 0}]} for _ in range(primitives)],
+        "nodes": [{"mesh": i, "translation": [2.5 * i, 0, 0]} for i in range(primitives)],
+        "scenes": [{"nodes": list(range(primitives))}], "scene": 0,
+    }
+    for key, value in (extra or {}).items():
+        doc[key] = value
+    return doc
+
+
+def write_gltf(folder: Path, doc: dict, name: str = "model.gltf") -> Path:
+    path = folder / name
+    path.write_text(json.dumps(doc))
+    return path
+
+
+def write_glb(folder: Path, doc: dict, name: str = "model.glb") -> Path:
+    body = json.dumps(doc).encode()
+    body += b" " * (-len(body) % 4)
+    path = folder / name
+    path.write_bytes(struct.pack("<III", 0x46546C67, 2, 12 + 8 + len(body)) + struct.pack("<II", len(body), 0x4E4F534A)
+                     + body)
+    return path
+
+
+def patch_for(model: str, camera_z: float = 4.0, extra: str = "") -> str:
+    return f"""
+mre: 1
+settings: {{size: [64, 48]}}
+nodes:
+  cam: {{type: Camera, position: [1.25, 0, {camera_z}], target: [1.25, 0, 0], fov: 60}}
+  scene:
+    type: Scene
+    objects:
+      - {{file: {model}{extra}}}
+  front: {{type: FillFront, shader: Constant_MRT}}
+links:
+  - scene.scene -> front.scene
+  - cam.camera -> front.camera
+outputs: {{image: front.color, position: front.position, normal: front.normal}}
+"""
+
+
+@pytest.mark.parametrize("writer", [write_gltf, write_glb])
+def test_a_required_extension_stops_the_file_in_validate_and_render(tmp_path, mre, writer):
+    doc = gltf_document(extra={"extensionsUsed": ["KHR_draco_mesh_compression"],
+                               "extensionsRequired": ["KHR_draco_mesh_compression"]})
+    model = writer(tmp_path, doc)
+    (tmp_path / "p.yaml").write_text(patch_for(model.name))
+    for command in (["validate", "p.yaml"], ["render", "p.yaml", "-o", "out.png"]):
+        err = assert_one_line_error(mre(*command), model.name, "KHR_draco_mesh_compression")
+        assert "does not read" in err and "Traceback" not in err
+    assert not (tmp_path / "out.png").exists()
+
+
+def test_sparse_accessors_and_missing_images_are_one_line_errors(tmp_path, mre):
+    doc = gltf_document()
+    doc["accessors"][0]["sparse"] = {"count": 1, "indices": {"bufferView": 2, "componentType": 5123},
+                                     "values": {"bufferView": 0}}
+    write_gltf(tmp_path, doc, "sparse.gltf")
+    (tmp_path / "s.yaml").write_text(patch_for("sparse.gltf"))
+    assert_one_line_error(mre("render", "s.yaml", "-o", "s.png"), "sparse.gltf", "sparse accessors")
+    doc = gltf_document(material={"pbrMetallicRoughness": {"baseColorTexture": {"index": 0}}},
+                        extra={"textures": [{"source": 0}], "images": [{"uri": "wood%20grain.png"}]})
+    write_gltf(tmp_path, doc, "textured.gltf")
+    (tmp_path / "t.yaml").write_text(patch_for("textured.gltf"))
+    for command in (["validate", "t.yaml"], ["render", "t.yaml", "-o", "t.png"]):
+        assert_one_line_error(mre(*command), "textured.gltf", "image 'wood%20grain.png'", "material 'panel'",
+                              "not found")
+    assert not (tmp_path / "s.png").exists() and not (tmp_path / "t.png").exists()
+
+
+def test_indices_past_the_vertices_are_a_one_line_error(tmp_path, mre):
+    doc = gltf_document()
+    blob = base64.b64decode(doc["buffers"][0]["uri"].split(",", 1)[1])
+    blob = blob[:80] + np.array([0, 1, 2, 0, 2, 999], np.uint16).tobytes()
+    doc["buffers"][0]["uri"] = "data:application/octet-stream;base64," + base64.b64encode(blob).decode()
+    write_gltf(tmp_path, doc, "broken.gltf")
+    (tmp_path / "p.yaml").write_text(patch_for("broken.gltf"))
+    err = assert_one_line_error(mre("render", "p.yaml", "-o", "out.png"), "broken.gltf")
+    assert "NodeBug" not in err and "error in Scene" not in err, err
+
+
+def test_ignored_features_are_one_note_per_file(tmp_path, mre):
+    """Three primitives using the same ignored features give one line naming each feature once."""
+    doc = gltf_document(primitives=3, material={"alphaMode": "MASK", "alphaCutoff": 0.5,
+                                                "emissiveFactor": [1, 0.5, 0],
+                                                "extensions": {"KHR_materials_clearcoat": {}}},
+                        attributes={"COLOR_0": 1},
+                        extra={"extensionsUsed": ["KHR_materials_clearcoat"],
+                               "samplers": [{"wrapS": 33071}]})
+    write_gltf(tmp_path, doc)
+    (tmp_path / "p.yaml").write_text(patch_for("model.gltf"))
+    res = mre("render", "p.yaml", "-o", "out.png")
+    assert res.returncode == 0, res.stderr
+    notes = [line for line in res.stderr.splitlines() if line.startswith("mre: note:")]
+    assert len(notes) == 1, res.stderr
+    for feature in ("alphaMode MASK", "emissive", "COLOR_0", "wrap modes", "KHR_materials_clearcoat"):
+        assert notes[0].count(feature) == 1, notes
+    assert "model.gltf" in notes[0]
+    assert mre("render", "p.yaml", "-o", "out.png", "-q").stderr == ""  # quiet: not even the note
+    plain = write_gltf(tmp_path, gltf_document(), "plain.gltf")
+    assert inspect_gltf(plain).ignored == [] and inspect_gltf(plain).errors == []
+
+
+@pytest.mark.parametrize("double_sided", [True, False])
+def test_double_sided_draws_the_back_of_that_primitive_only(tmp_path, gpu, double_sided):
+    """Quads facing away from the camera: drawn, with normals towards the camera, when their
+    material is double-sided; culled otherwise. A one-sided quad in another file beside it stays
+    culled either way."""
+    write_gltf(tmp_path, gltf_document(material={"doubleSided": double_sided}, flip=True), "away.gltf")
+    write_gltf(tmp_path, gltf_document(flip=True), "one_sided.gltf")
+    text = patch_for("away.gltf").replace("      - {file: away.gltf}",
+                                          "      - {file: away.gltf}\n      - {file: one_sided.gltf, "
+                                          "translate: [2.5, 0, 0]}")
+    s = Session.from_text(text, base_dir=tmp_path)
+    out = s.render(["position", "normal"])
+    s.close()
+    drawn = out["position"][..., 3] == 1
+    left, right = drawn[:, :32], drawn[:, 32:]
+    assert not right.any()  # the one-sided file's quad, seen from behind
+    if double_sided:
+        assert left.sum() > 200
+        assert np.all(out["normal"][..., 2][drawn] > 0.99)  # lit from the side seen
+    else:
+        assert not left.any()
