@@ -166,3 +166,26 @@ def test_double_sided_draws_the_back_of_that_primitive_only(tmp_path, gpu, doubl
         assert np.all(out["normal"][..., 2][drawn] > 0.99)  # lit from the side seen
     else:
         assert not left.any()
+
+
+def test_a_file_from_another_exporter(tmp_path, mre):
+    """A GLB written by trimesh's exporter (not by these tests): it renders, its texture is drawn,
+    and its metallic-roughness is the one note."""
+    import trimesh
+    from PIL import Image
+    from trimesh.visual import TextureVisuals
+    from trimesh.visual.material import PBRMaterial
+
+    box = trimesh.creation.box(extents=(1, 1, 1))
+    texture = Image.fromarray(np.full((8, 8, 3), (200, 40, 40), np.uint8))
+    uv = np.random.default_rng(0).random((len(box.vertices), 2))
+    box.visual = TextureVisuals(uv=uv, material=PBRMaterial(baseColorTexture=texture, metallicFactor=0.2,
+                                                            roughnessFactor=0.7, doubleSided=True))
+    box.export(tmp_path / "exported.glb")
+    (tmp_path / "p.yaml").write_text(patch_for("exported.glb").replace("[1.25, 0, 4.0], target: [1.25, 0, 0]",
+                                                                        "[2, 1.5, 2.5], target: [0, 0, 0]"))
+    res = mre("render", "p.yaml", "-o", "out.png")
+    assert res.returncode == 0, res.stderr
+    assert "mre: note: exported.glb: ignored: metallic-roughness (shaded as Phong)" in res.stderr
+    centre = np.asarray(Image.open(tmp_path / "out.png"))[24, 32, :3].astype(int)
+    assert centre[0] > 150 and centre[1] < 60 and centre[2] < 60, centre  # the red texture, shaded by Constant
