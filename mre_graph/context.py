@@ -195,8 +195,19 @@ class EvalContext:
         return tex
 
     def upload(self, pixels: np.ndarray, fmt: "str | Format" = "rgba32f", encoding: str = "linear") -> "Texture":
-        """A pooled texture holding ``pixels`` (float HxWxC, top row first; channels padded to the format)."""
+        """A pooled texture holding ``pixels`` (HxW or HxWxC, top row first): float as they are,
+        unsigned integers normalised (uint8 / 255, uint16 / 65535); missing channels padded (colour
+        0, alpha 1); more channels than the format has are an error, not cut off."""
         fmt = get_format(fmt)
+        pixels = np.asarray(pixels)
+        if pixels.dtype.kind == "u":
+            pixels = pixels.astype(np.float32) / float(np.iinfo(pixels.dtype).max)
+        elif pixels.dtype.kind not in "fb" and pixels.dtype.kind != "i":
+            raise ValueError(f"upload: pixels of dtype {pixels.dtype} (give float or unsigned integer pixels)")
+        channels = 1 if pixels.ndim == 2 else pixels.shape[-1]
+        if pixels.ndim not in (2, 3) or channels > fmt.components:
+            raise ValueError(f"upload: pixels of shape {pixels.shape} into {fmt.name} ({fmt.components} channel(s)): "
+                             "give HxW or HxWxC with C at most the format's channels")
         pixels = fit_components(pixels, fmt)
         tex = self.texture((pixels.shape[1], pixels.shape[0]), fmt, encoding)
         tex.write(pixels)

@@ -36,7 +36,8 @@ _ARROW_LINK = re.compile(rf"^\s*({ID_PATTERN})\.([A-Za-z_][A-Za-z0-9_]*)\s*([-=~
                          rf"({ID_PATTERN})\.([A-Za-z_][A-Za-z0-9_]*)\s*$")
 
 
-Dim = Annotated[int, Field(ge=1, le=16384)]
+MAX_SIZE = 16384  # pixels a side, for every render size
+Dim = Annotated[int, Field(ge=1, le=MAX_SIZE)]
 
 
 class Settings(BaseModel):

@@ -1,6 +1,11 @@
 """The Python API: open a patch, set pins, render outputs to NumPy, read the stats."""
 from __future__ import annotations
 
+import contextlib
+import math
+import numbers
+import threading
+import weakref
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any, Iterable, Iterator, Sequence
@@ -8,26 +13,39 @@ from typing import Any, Iterable, Iterator, Sequence
 import numpy as np
 
 from .errors import Diagnostic, MreError
-from .gl.context import create_context, resolve_pass_mode
+from .gl.context import create_context, made_current, resolve_pass_mode
 from .gl.gpu import GPU
 from .gl.shaders import ShaderLibrary
 from .gl.textures import Texture
 from .graph import Graph, build_graph
-from .patch import load_patch_file, load_patch_text
+from .patch import MAX_SIZE, load_patch_file, load_patch_text
 from .registry import Registry, build_registry
 from .scheduler import FrameStats, Scheduler
 from .yamlsrc import parse_value
 
-_GPUS: dict[tuple[str, int | None], GPU] = {}
+_GPUS: dict[tuple[str, int | None, int], GPU] = {}
+_HOSTED: dict[int, GPU] = {}  # the GPUs of host applications' contexts, by id(context)
 
 
 def get_gpu(backend: str = "auto", device: int | None = None) -> GPU:
-    """The process-wide GPU for a backend and EGL device index (one GL context, shared by all
-    sessions on it); ``device=None`` is the driver's default device. A process renders on one
-    device: the engine does not switch the current context between them."""
-    gpu = _GPUS.get((backend, device))
+    """This thread's GPU for a backend and EGL device index (one GL context, shared by all the
+    sessions the thread opens on it); ``device=None`` is the driver's default device. A GL
+    context is current on one thread at a time, so each thread that opens sessions gets a context
+    of its own, and a session renders on the thread that opened it."""
+    key = (backend, device, threading.get_ident())
+    gpu = _GPUS.get(key)
     if gpu is None:
-        gpu = _GPUS[backend, device] = GPU(create_context(backend, device))
+        gpu = _GPUS[key] = GPU(create_context(backend, device))
+        gpu.thread = key[2]
+    return gpu
+
+
+def gpu_for_context(context) -> GPU:
+    """The GPU over a host application's own moderngl context (``open_patch(..., context=ctx)``):
+    MRE renders into it, making it current for each call and restoring what was current after."""
+    gpu = _HOSTED.get(id(context))
+    if gpu is None or gpu.ctx is not context:
+        gpu = _HOSTED[id(context)] = GPU(context)
     return gpu
 
 
@@ -70,25 +88,46 @@ class Session:
                  memory: str = "reuse"):
         self.registry = registry
         self.gpu = gpu or get_gpu()
+        self.closed = False
         self.pass_mode = resolve_pass_mode(pass_mode, self.gpu.renderer, self.gpu.version_code, self.gpu.version)
         shaders = ShaderLibrary(registry.shader_dirs)  # this session's: plugin folders do not leak into others
         if memory not in ("reuse", "lean"):
             raise MreError(f"unknown memory policy '{memory}' (choose from reuse, lean)", code="bad-argument")
-        self.scheduler = Scheduler(graph, self.gpu, self.pass_mode, size, profile=profile, shaders=shaders,
-                                   memory=memory)
-        self.closed = False
+        with self._current():
+            self.scheduler = Scheduler(graph, self.gpu, self.pass_mode, _checked_size(size), profile=profile,
+                                       shaders=shaders, memory=memory)
+        # a session dropped without close() frees its textures when it is collected (a notebook
+        # that opens a patch again in the same cell does not grow by a session each time)
+        self._finalizer = weakref.finalize(self, _close_dropped, self.scheduler, self.gpu)
+        self._finalizer.atexit = False  # at exit the context may be gone before it
+
+    @contextlib.contextmanager
+    def _current(self):
+        """The session's GL context current for the block, and what was current before after it
+        (a host application's own context keeps working); on its own thread only."""
+        if self.closed:
+            raise MreError("this session is closed: open the patch again to render", code="closed")
+        owner = getattr(self.gpu, "thread", None)
+        if owner is not None and owner != threading.get_ident():
+            raise MreError("this session renders on the thread that opened it: open the patch in this thread "
+                           "(each thread gets a GL context of its own)", code="wrong-thread")
+        with made_current(self.gpu.ctx):
+            yield
 
     @classmethod
     def open(cls, path: str | Path, size: tuple[int, int] | None = None, plugins: Iterable[str | Path] = (),
              backend: str = "auto", pass_mode: str = "auto", profile: bool = False,
-             registry: Registry | None = None, memory: str = "reuse", device: int | None = None) -> "Session":
+             registry: Registry | None = None, memory: str = "reuse", device: int | None = None,
+             context=None) -> "Session":
         """Load, validate and prepare a patch file (raises PatchError listing every problem).
         ``memory``: the texture pool's policy, ``reuse`` (no allocation in steady frames) or
         ``lean`` (peak memory near the live set, an allocation per frame). ``device`` is an EGL
-        device index (None: the default device)."""
+        device index (None: the default device). ``context``: a host application's moderngl
+        context to render into (OpenGL 3.3 or newer; 4.3 for compute passes) instead of a
+        context of MRE's own."""
         registry = registry or build_registry(plugins)
         graph = build_graph(load_patch_file(path), registry)
-        return cls(graph, registry, get_gpu(backend, device), size, pass_mode, profile, memory)
+        return cls(graph, registry, _gpu(backend, device, context), size, pass_mode, profile, memory)
 
     @classmethod
     def from_text(cls, text: str, base_dir: str | Path = ".", size: tuple[int, int] | None = None,
@@ -96,7 +135,7 @@ class Session:
         """A session from patch text (paths resolve against ``base_dir``)."""
         registry = kwargs.pop("registry", None) or build_registry(plugins)
         graph = build_graph(load_patch_text(text, None, Path(base_dir).resolve()), registry)
-        gpu = get_gpu(kwargs.pop("backend", "auto"), kwargs.pop("device", None))
+        gpu = _gpu(kwargs.pop("backend", "auto"), kwargs.pop("device", None), kwargs.pop("context", None))
         return cls(graph, registry, gpu, size, **kwargs)
 
     # -- patch ---------------------------------------------------------------------------------
@@ -114,7 +153,8 @@ class Session:
 
     @size.setter
     def size(self, size: tuple[int, int]) -> None:
-        self.scheduler.set_size(size)
+        with self._current():
+            self.scheduler.set_size(_checked_size(size))
 
     @property
     def stats(self) -> FrameStats | None:
@@ -166,7 +206,9 @@ class Session:
         path = path or self.graph.spec.file
         if path is None:
             raise MreError("this session was not opened from a file")
-        self.scheduler.reload(build_graph(load_patch_file(path), self.registry))
+        graph = build_graph(load_patch_file(path), self.registry)
+        with self._current():
+            self.scheduler.reload(graph)
 
     # -- evaluation ------------------------------------------------------------------------------
     def _requested(self, outputs: str | Sequence[str] | None) -> tuple[str, ...]:
@@ -181,15 +223,15 @@ class Session:
         Each output is a spread (list), one entry per slice. ``pinned``: nodes' outputs to use
         as they are on this frame (see :meth:`Scheduler.evaluate`).
         """
-        if self.closed:
-            raise MreError("this session is closed: open the patch again to render", code="closed")
-        spreads = self.scheduler.evaluate(self._requested(outputs), frame, seconds, pinned)
-        try:
-            return {name: [Image(v.read(), v.encoding, v.format.name, v.meta.get("alpha", "alpha"))
-                           if isinstance(v, Texture) else v
-                           for v in spread] for name, spread in spreads.items()}
-        finally:
-            self.scheduler.finish_frame()
+        frame, seconds = _checked_time(frame, seconds)
+        with self._current():
+            spreads = self.scheduler.evaluate(self._requested(outputs), frame, seconds, pinned)
+            try:
+                return {name: [Image(v.read(), v.encoding, v.format.name, v.meta.get("alpha", "alpha"))
+                               if isinstance(v, Texture) else v
+                               for v in spread] for name, spread in spreads.items()}
+            finally:
+                self.scheduler.finish_frame()
 
     def image(self, output: str | None = None, frame: int = 0, index: int = 0) -> Image:
         """One texture output of a frame as an :class:`Image` (slice ``index`` of its spread;
@@ -231,7 +273,9 @@ class Session:
         were yielded."""
         from .frames import FramePipeline
 
-        with FramePipeline(self, self._requested(outputs), read=read, depth=depth, cpu_quantise=True) as pipeline:
+        # the context stays current while the generator runs (between its frames too)
+        with self._current(), FramePipeline(self, self._requested(outputs), read=read, depth=depth,
+                                            cpu_quantise=True) as pipeline:
             for result in pipeline.run(frames):
                 yield result.frame, self._values(result.images, outputs)
 
@@ -247,15 +291,61 @@ class Session:
         self.scheduler.invalidate(nodes)
 
     def close(self) -> None:
-        """Free the session's GPU resources; rendering afterwards is an error."""
-        self.scheduler.close()
+        """Free the session's GPU resources; rendering afterwards is an error (closing twice is not)."""
+        if self.closed:
+            return
+        with self._current():
+            self.scheduler.close()
         self.closed = True
+        self._finalizer.detach()
 
     def __enter__(self) -> "Session":
         return self
 
     def __exit__(self, *exc) -> None:
         self.close()
+
+
+def _checked_size(size) -> tuple[int, int] | None:
+    """A render size as the API takes it: None (the patch's) or two whole numbers in 1..16384."""
+    if size is None:
+        return None
+    try:
+        w, h = size
+        ok = all(isinstance(v, numbers.Integral) and not isinstance(v, bool) and 1 <= v <= MAX_SIZE for v in (w, h))
+    except (TypeError, ValueError):
+        ok = False
+    if not ok:
+        raise MreError(f"size must be (width, height), two whole numbers of pixels in 1..{MAX_SIZE}; got {size!r}",
+                       code="bad-argument")
+    return int(w), int(h)
+
+
+def _checked_time(frame, seconds) -> tuple[int, float | None]:
+    if not isinstance(frame, numbers.Integral) or isinstance(frame, bool):
+        raise MreError(f"frame must be a whole number, got {frame!r} ({type(frame).__name__}); a time between "
+                       "frames is seconds=...", code="bad-argument")
+    if seconds is not None and (not isinstance(seconds, numbers.Real) or not math.isfinite(seconds)):
+        raise MreError(f"seconds must be a finite number, got {seconds!r}", code="bad-argument")
+    return int(frame), (None if seconds is None else float(seconds))
+
+
+def _close_dropped(scheduler: Scheduler, gpu: GPU) -> None:
+    """What a collected session that was never closed holds, freed where its context can be made
+    current (on its own thread; elsewhere it is left, as freeing would need another thread's
+    context)."""
+    if getattr(gpu, "thread", None) not in (None, threading.get_ident()):
+        return
+    with made_current(gpu.ctx):
+        scheduler.close()
+
+
+def _gpu(backend: str, device: int | None, context) -> GPU:
+    if context is None:
+        return get_gpu(backend, device)
+    if device is not None or backend != "auto":
+        raise MreError("give either a context or a backend/device, not both", code="bad-argument")
+    return gpu_for_context(context)
 
 
 def _split_target(target: str) -> tuple[str, str]:

@@ -7,8 +7,7 @@ from fractions import Fraction
 
 from ..errors import MreError
 from ..gl.context import BACKENDS, PASS_MODES
-
-MAX_SIZE = 16384
+from ..patch import MAX_SIZE
 
 
 class Parser(argparse.ArgumentParser):

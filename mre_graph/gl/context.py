@@ -1,8 +1,11 @@
 """Creating the OpenGL context and deciding, once per session, how full-screen passes run."""
 from __future__ import annotations
 
+import contextlib
+import ctypes
+import functools
 import sys
-from typing import Literal
+from typing import Iterator, Literal
 
 import moderngl
 
@@ -42,14 +45,65 @@ def create_context(backend: str = "auto", device: int | None = None) -> moderngl
     error = None
     for version in (460, 450, 430, 330):
         try:
-            ctx = moderngl.create_standalone_context(require=version, **kwargs)
+            with keep_current_egl():  # a host application's current context stays current
+                ctx = moderngl.create_standalone_context(require=version, **kwargs)
+                ctx.enable_direct(TEXTURE_CUBE_MAP_SEAMLESS)
         except Exception as exc:  # the driver's own message is the useful part
             error = exc
             continue
-        ctx.enable_direct(TEXTURE_CUBE_MAP_SEAMLESS)
         return ctx
     on = f" on EGL device {device}" if device is not None else ""
     raise MreError(f"cannot create an OpenGL 3.3 context with backend '{backend}'{on}: {error}") from None
+
+
+EGL_DRAW, EGL_READ = 0x3059, 0x305A
+
+
+@functools.cache
+def _egl():
+    """libEGL with the current-context calls typed, or None where it is not there."""
+    try:
+        egl = ctypes.CDLL("libEGL.so.1")
+        for name in ("eglGetCurrentDisplay", "eglGetCurrentContext", "eglGetCurrentSurface"):
+            getattr(egl, name).restype = ctypes.c_void_p
+        egl.eglGetCurrentSurface.argtypes = [ctypes.c_int]
+        egl.eglMakeCurrent.argtypes = [ctypes.c_void_p] * 4
+        return egl
+    except (OSError, AttributeError):
+        return None
+
+
+def _egl_current() -> tuple | None:
+    """(display, draw, read, context) current on this thread; None without libEGL or when none is."""
+    egl = _egl()
+    if egl is None or not egl.eglGetCurrentContext():
+        return None
+    return (egl.eglGetCurrentDisplay(), egl.eglGetCurrentSurface(EGL_DRAW), egl.eglGetCurrentSurface(EGL_READ),
+            egl.eglGetCurrentContext())
+
+
+@contextlib.contextmanager
+def keep_current_egl() -> Iterator[None]:
+    """Whatever EGL context is current on this thread when the block starts is current again
+    when it ends (creating a context makes the new one current); where none was, the block's
+    last one stays current."""
+    saved = _egl_current()
+    try:
+        yield
+    finally:
+        if saved is not None:
+            _egl().eglMakeCurrent(*saved)
+
+
+@contextlib.contextmanager
+def made_current(ctx: moderngl.Context) -> Iterator[None]:
+    """``ctx`` current for the block; afterwards what was current before it (a host
+    application's context), or ``ctx`` itself where nothing was (so that scripts that use the
+    context directly keep working). moderngl's own ``with ctx`` releases the context on exit
+    instead of restoring the previous one."""
+    with keep_current_egl():
+        ctx.__enter__()
+        yield
 
 
 def is_software(renderer: str) -> bool:

@@ -103,6 +103,7 @@ class GPU:
 
     def __init__(self, ctx: moderngl.Context | None = None, backend: str = "auto"):
         self.ctx = ctx or create_context(backend)
+        self.thread: int | None = None  # the thread whose context this is (None: a host application's)
         self.renderer = self.ctx.info.get("GL_RENDERER", "?")
         self.vendor = self.ctx.info.get("GL_VENDOR", "?")
         self.version = self.ctx.info.get("GL_VERSION", "?")
