@@ -385,6 +385,8 @@ class AnyType(PinType):
     def validate(self, value, pin):
         if isinstance(value, float) and not math.isfinite(value):
             raise ValueError("expected a finite value")
+        if isinstance(value, np.ndarray):  # a snapshot: the caller editing its array in place is a change
+            return value.copy()
         return value
 
     def describe(self, pin):

@@ -150,3 +150,17 @@ def test_uploads_normalise_integers_and_refuse_to_cut_channels(tmp_path, gpu):
     with pytest.raises(Exception, match="channel"):
         s.render("image")
     s.close()
+
+
+def test_an_array_edited_in_place_is_a_change(gpu):
+    """An ``any`` pin keeps a snapshot of an array: setting the same array again after editing it
+    in place re-runs what depends on it (before, the identical object read as unchanged)."""
+    s = Session.from_text("mre: 1\nnodes: {d: {type: FrameDelay}}\noutputs: {x: d.output}\n")
+    values = np.array([1.0, 2.0])
+    assert s.set("d.initial", [values])
+    assert np.array_equal(s.render("x"), [1.0, 2.0])
+    values[0] = 5.0
+    assert s.set("d.initial", [values])
+    assert np.array_equal(s.render("x"), [5.0, 2.0])
+    assert not s.set("d.initial", [values])  # unchanged now
+    s.close()
