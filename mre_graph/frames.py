@@ -148,11 +148,12 @@ class FramePipeline:
         encoding, fmt, alpha = value.encoding, value.format.name, value.meta.get("alpha", "alpha")
         encoder = encoder_for(self.session.gpu)
         layout = encoder.layout(value, keep_alpha=alpha == "alpha")
+        meta = dict(value.meta)
         if kind == "8bit" and self.gpu_encode and supported(self.session.gpu.ctx, value) and encoder.ready(layout):
             buffer = self.buffers.take(layout.buffer_bytes)
             encoder.encode(value, buffer, layout, encoding == "linear", self.dither, frame)
             return PendingRead(buffer, layout.buffer_bytes,
-                               lambda raw: Image(layout.pixels(raw), encoding, fmt, alpha, quantised=True),
+                               lambda raw: Image(layout.pixels(raw), encoding, fmt, alpha, quantised=True, meta=meta),
                                self.buffers)
         native = kind == "native" and value.format.dtype != "f1"
         buffer = self.buffers.take(value.nbytes)
@@ -162,9 +163,9 @@ class FramePipeline:
             dither = self.dither
             return PendingRead(buffer, value.nbytes, lambda raw: Image(
                 png_pixels(decode(raw), encoding, dither, frame, alpha == "alpha"), encoding, fmt, alpha,
-                quantised=True), self.buffers)
-        return PendingRead(buffer, value.nbytes, lambda raw: Image(decode(raw, native), encoding, fmt, alpha),
-                           self.buffers)
+                quantised=True, meta=meta), self.buffers)
+        return PendingRead(buffer, value.nbytes, lambda raw: Image(decode(raw, native), encoding, fmt, alpha,
+                                                                   meta=meta), self.buffers)
 
     def _complete(self, item: _InFlight) -> FrameResult:
         if item.pending is None:

@@ -12,7 +12,7 @@ import os
 import re
 import sys
 from pathlib import Path
-from typing import Mapping
+from typing import Mapping, Sequence
 
 import numpy as np
 
@@ -187,9 +187,27 @@ def write_png8(path: str | Path, data: np.ndarray, atomic: bool = True, level: i
 _CHANNEL_NAMES = {1: ["Y"], 2: ["R", "G"], 3: ["R", "G", "B"], 4: ["R", "G", "B", "A"]}
 
 
+BACKGROUND_DEPTH = 1e10  # linear depth where nothing was drawn (as Blender writes it)
+
+
+def linear_depth(window: np.ndarray, projection) -> np.ndarray:
+    """Window depth in [0, 1] (a depth buffer) as the distance along the view axis, float32 HxWx1,
+    by the perspective projection that wrote it (ndc = (A z + B) / -z); BACKGROUND_DEPTH where the
+    buffer holds 1 (nothing drawn). Without a projection the window depth is kept."""
+    d = np.asarray(window, np.float64)
+    if projection is None:
+        return d.astype(np.float32)
+    p = np.asarray(projection, np.float64)
+    ndc = 2.0 * d - 1.0
+    denominator = ndc + p[2, 2]
+    z = p[2, 3] / np.where(np.abs(denominator) > 1e-300, denominator, 1e-300)
+    return np.where(d >= 1.0, BACKGROUND_DEPTH, z).astype(np.float32)
+
+
 def write_exr(path: str | Path, layers: np.ndarray | Mapping[str, np.ndarray], half: bool = True,
-              atomic: bool = True) -> None:
-    """Write one image, or several named layers (``{"color": ..., "position": ...}``) into one file."""
+              atomic: bool = True, names: Mapping[int, Sequence[str]] | None = None) -> None:
+    """Write one image, or several named layers (``{"color": ..., "position": ...}``) into one file;
+    ``names`` overrides the channel names by channel count (``{1: ["Z"]}``)."""
     import OpenEXR
 
     if not isinstance(layers, Mapping):
@@ -203,8 +221,9 @@ def write_exr(path: str | Path, layers: np.ndarray | Mapping[str, np.ndarray], h
             shape = pixels.shape[:2]
         elif pixels.shape[:2] != shape:
             raise ImageError("all layers of an EXR file must have the same size")
-        names = _CHANNEL_NAMES.get(pixels.shape[2]) or [f"C{i}" for i in range(pixels.shape[2])]
-        for i, name in enumerate(names):
+        channel_names = (names or {}).get(pixels.shape[2]) or _CHANNEL_NAMES.get(pixels.shape[2]) \
+            or [f"C{i}" for i in range(pixels.shape[2])]
+        for i, name in enumerate(channel_names):
             key = f"{layer}.{name}" if layer else name
             channels[key] = np.ascontiguousarray(pixels[..., i].astype(dtype))
     header = {"compression": OpenEXR.ZIP_COMPRESSION, "type": OpenEXR.scanlineimage}

@@ -6,7 +6,7 @@ import math
 import numbers
 import threading
 import weakref
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any, Iterable, Iterator, Sequence
 
@@ -62,6 +62,7 @@ class Image:
     format: str
     alpha: str = "alpha"  # what a fourth channel holds: "alpha" (opacity) or "luma" (for FXAA)
     quantised: bool = False
+    meta: dict = field(default_factory=dict)  # what the texture said of itself (a depth's projection)
 
     def view(self) -> np.ndarray:
         """uint8 HxWx3 pixels for looking at (:func:`mre_graph.view.display_view`: colour as a PNG
@@ -227,7 +228,8 @@ class Session:
         with self._current():
             spreads = self.scheduler.evaluate(self._requested(outputs), frame, seconds, pinned)
             try:
-                return {name: [Image(v.read(), v.encoding, v.format.name, v.meta.get("alpha", "alpha"))
+                return {name: [Image(v.read(), v.encoding, v.format.name, v.meta.get("alpha", "alpha"),
+                                     meta=dict(v.meta))
                                if isinstance(v, Texture) else v
                                for v in spread] for name, spread in spreads.items()}
             finally:

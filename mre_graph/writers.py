@@ -26,7 +26,7 @@ from typing import TYPE_CHECKING, Callable, Mapping, Sequence
 
 from .errors import MreError
 from .files import AtomicGroup
-from .imageio import EXR_SUFFIXES, ImageError, write_image, write_png8
+from .imageio import EXR_SUFFIXES, ImageError, linear_depth, write_exr, write_image, write_png8
 
 if TYPE_CHECKING:
     from .session import Image
@@ -49,6 +49,11 @@ def write_file(path: str | Path, image: "Image", frame: int = 0, png_level: int 
         if path.suffix.lower() in EXR_SUFFIXES:
             raise ValueError(f"{path}: 8-bit pixels go to PNG files, not EXR")
         write_png8(path, image.pixels, atomic=False, level=png_level)
+        return
+    if image.format == "depth32f" and path.suffix.lower() in EXR_SUFFIXES:
+        # compositors read depth as float Z, the distance along the view axis (Blender's Depth.Z)
+        write_exr(path, {"": linear_depth(image.pixels, image.meta.get("projection"))}, half=False, atomic=False,
+                  names={1: ["Z"]})
         return
     write_image(path, image.pixels, encoding=image.encoding, half=image.format not in ("rgba32f", "rg32f", "r32f"),
                 dither=dither, alpha=image.alpha == "alpha", atomic=False, frame=frame, png_level=png_level)

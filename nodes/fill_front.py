@@ -149,7 +149,10 @@ class FillFront(Node):
     def _with_back_faces(self, ctx, outputs: dict, scene, common: dict, camera, position_format: str) -> dict:
         """Adds ``back`` where it is wanted: the nearest back face's view-space position per pixel,
         every object drawn with its front faces culled (a depth-tested position-only pass, by the
-        hardware raster whichever raster drew the front)."""
+        hardware raster whichever raster drew the front). The depth output carries its projection
+        (``meta['projection']``), so that writers can turn window depth into distance."""
+        if "depth" in outputs:
+            outputs["depth"].meta["projection"] = np.asarray(common["tP"], np.float64).tolist()
         if not ctx.wants("back"):
             return outputs
         w, h = ctx.size
