@@ -148,7 +148,7 @@ class FramePipeline:
         encoding, fmt, alpha = value.encoding, value.format.name, value.meta.get("alpha", "alpha")
         encoder = encoder_for(self.session.gpu)
         layout = encoder.layout(value, keep_alpha=alpha == "alpha")
-        meta = dict(value.meta)
+        meta = dict(value.meta, frame=frame, fps=self.session.graph.spec.settings.fps)
         if kind == "8bit" and self.gpu_encode and supported(self.session.gpu.ctx, value) and encoder.ready(layout):
             buffer = self.buffers.take(layout.buffer_bytes)
             encoder.encode(value, buffer, layout, encoding == "linear", self.dither, frame)

@@ -204,10 +204,44 @@ def linear_depth(window: np.ndarray, projection) -> np.ndarray:
     return np.where(d >= 1.0, BACKGROUND_DEPTH, z).astype(np.float32)
 
 
+REC709_CHROMATICITIES = (0.64, 0.33, 0.30, 0.60, 0.15, 0.06, 0.3127, 0.3290)  # sRGB / Rec. 709 primaries, D65
+# OpenEXR's camera space is left-handed: x right, y up, z along the view (ours looks down -z)
+_EXR_CAMERA = np.diag([1.0, 1.0, -1.0, 1.0])
+# NDC as OpenEXR defines it: (0, 0) the top left corner of the image, (1, 1) the bottom right
+_EXR_NDC = np.array([[0.5, 0, 0, 0.5], [0, -0.5, 0, 0.5], [0, 0, 1, 0], [0, 0, 0, 1]])
+
+
+def exr_attributes(image) -> dict:
+    """Standard OpenEXR header attributes for an :class:`~mre_graph.session.Image`: ``software``;
+    ``chromaticities`` (Rec. 709) on colour; ``framesPerSecond`` and ``mre:frame`` where known;
+    ``worldToCamera`` and ``worldToNDC`` (Imath's row-vector matrices) on the buffers of a camera."""
+    from fractions import Fraction
+
+    from . import __version__
+
+    meta = image.meta
+    out: dict = {"software": f"MRE {__version__}"}
+    if image.encoding in ("linear", "display"):
+        out["chromaticities"] = REC709_CHROMATICITIES
+    if meta.get("fps"):
+        rate = Fraction(meta["fps"]).limit_denominator(1001)
+        out["framesPerSecond"] = Fraction(rate.numerator, rate.denominator)
+    if "frame" in meta:
+        out["mre:frame"] = int(meta["frame"])
+    camera = meta.get("camera")
+    if camera:
+        view, projection = np.asarray(camera["view"], np.float64), np.asarray(camera["projection"], np.float64)
+        out["worldToCamera"] = np.ascontiguousarray((_EXR_CAMERA @ view).T, np.float32)
+        out["worldToNDC"] = np.ascontiguousarray((_EXR_NDC @ projection @ view).T, np.float32)
+    return out
+
+
 def write_exr(path: str | Path, layers: np.ndarray | Mapping[str, np.ndarray], half: bool = True,
-              atomic: bool = True, names: Mapping[int, Sequence[str]] | None = None) -> None:
+              atomic: bool = True, names: Mapping[int, Sequence[str]] | None = None,
+              attributes: Mapping | None = None) -> None:
     """Write one image, or several named layers (``{"color": ..., "position": ...}``) into one file;
-    ``names`` overrides the channel names by channel count (``{1: ["Z"]}``)."""
+    ``names`` overrides the channel names by channel count (``{1: ["Z"]}``), ``attributes`` go
+    into the header."""
     import OpenEXR
 
     if not isinstance(layers, Mapping):
@@ -226,7 +260,7 @@ def write_exr(path: str | Path, layers: np.ndarray | Mapping[str, np.ndarray], h
         for i, name in enumerate(channel_names):
             key = f"{layer}.{name}" if layer else name
             channels[key] = np.ascontiguousarray(pixels[..., i].astype(dtype))
-    header = {"compression": OpenEXR.ZIP_COMPRESSION, "type": OpenEXR.scanlineimage}
+    header = {"compression": OpenEXR.ZIP_COMPRESSION, "type": OpenEXR.scanlineimage, **(attributes or {})}
     with _target(path, atomic) as tmp:
         try:
             OpenEXR.File(header, channels).write(str(tmp))

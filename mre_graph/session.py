@@ -62,7 +62,8 @@ class Image:
     format: str
     alpha: str = "alpha"  # what a fourth channel holds: "alpha" (opacity) or "luma" (for FXAA)
     quantised: bool = False
-    meta: dict = field(default_factory=dict)  # what the texture said of itself (a depth's projection)
+    # what the texture said of itself (FillFront's camera, a depth's projection), the frame and its rate
+    meta: dict = field(default_factory=dict)
 
     def view(self) -> np.ndarray:
         """uint8 HxWx3 pixels for looking at (:func:`mre_graph.view.display_view`: colour as a PNG
@@ -228,8 +229,9 @@ class Session:
         with self._current():
             spreads = self.scheduler.evaluate(self._requested(outputs), frame, seconds, pinned)
             try:
+                fps = self.graph.spec.settings.fps
                 return {name: [Image(v.read(), v.encoding, v.format.name, v.meta.get("alpha", "alpha"),
-                                     meta=dict(v.meta))
+                                     meta=dict(v.meta, frame=frame, fps=fps))
                                if isinstance(v, Texture) else v
                                for v in spread] for name, spread in spreads.items()}
             finally:

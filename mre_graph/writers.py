@@ -26,7 +26,7 @@ from typing import TYPE_CHECKING, Callable, Mapping, Sequence
 
 from .errors import MreError
 from .files import AtomicGroup
-from .imageio import EXR_SUFFIXES, ImageError, linear_depth, write_exr, write_image, write_png8
+from .imageio import EXR_SUFFIXES, ImageError, exr_attributes, linear_depth, write_exr, write_image, write_png8
 
 if TYPE_CHECKING:
     from .session import Image
@@ -50,10 +50,15 @@ def write_file(path: str | Path, image: "Image", frame: int = 0, png_level: int 
             raise ValueError(f"{path}: 8-bit pixels go to PNG files, not EXR")
         write_png8(path, image.pixels, atomic=False, level=png_level)
         return
-    if image.format == "depth32f" and path.suffix.lower() in EXR_SUFFIXES:
-        # compositors read depth as float Z, the distance along the view axis (Blender's Depth.Z)
-        write_exr(path, {"": linear_depth(image.pixels, image.meta.get("projection"))}, half=False, atomic=False,
-                  names={1: ["Z"]})
+    if path.suffix.lower() in EXR_SUFFIXES:
+        pixels, names = image.pixels, None
+        if image.format == "depth32f":
+            # compositors read depth as float Z, the distance along the view axis (Blender's Depth.Z)
+            pixels, names = linear_depth(image.pixels, image.meta.get("projection")), {1: ["Z"]}
+        elif image.alpha != "alpha" and pixels.ndim == 3 and pixels.shape[2] == 4:
+            pixels = pixels[..., :3]  # a fourth channel that is not opacity (the luma FXAA reads)
+        write_exr(path, {"": pixels}, half=image.format not in ("rgba32f", "rg32f", "r32f", "depth32f"),
+                  atomic=False, names=names, attributes=exr_attributes(image))
         return
     write_image(path, image.pixels, encoding=image.encoding, half=image.format not in ("rgba32f", "rg32f", "r32f"),
                 dither=dither, alpha=image.alpha == "alpha", atomic=False, frame=frame, png_level=png_level)

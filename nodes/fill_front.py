@@ -149,10 +149,16 @@ class FillFront(Node):
     def _with_back_faces(self, ctx, outputs: dict, scene, common: dict, camera, position_format: str) -> dict:
         """Adds ``back`` where it is wanted: the nearest back face's view-space position per pixel,
         every object drawn with its front faces culled (a depth-tested position-only pass, by the
-        hardware raster whichever raster drew the front). The depth output carries its projection
-        (``meta['projection']``), so that writers can turn window depth into distance."""
+        hardware raster whichever raster drew the front). Every output carries the camera
+        (``meta['camera']``: view and projection matrices) and depth its projection, so that
+        writers can say where the buffers were seen from and turn window depth into distance."""
+        # the camera rides along with each buffer, so that written files can say it (EXR headers)
+        view = {"view": np.asarray(camera.view, np.float64).tolist(),
+                "projection": np.asarray(common["tP"], np.float64).tolist()}
+        for texture in outputs.values():
+            texture.meta["camera"] = view
         if "depth" in outputs:
-            outputs["depth"].meta["projection"] = np.asarray(common["tP"], np.float64).tolist()
+            outputs["depth"].meta["projection"] = view["projection"]
         if not ctx.wants("back"):
             return outputs
         w, h = ctx.size
@@ -168,6 +174,7 @@ class FillFront(Node):
                 slot="back")
         finally:
             depth.release()
+        back.meta["camera"] = view
         return dict(outputs, back=back)
 
     @staticmethod

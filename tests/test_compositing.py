@@ -46,3 +46,48 @@ def test_depth_is_float_z_distance(tmp_path, mre, camera):
     assert drawn.mean() > 0.5 and (~drawn).sum() > 50
     np.testing.assert_allclose(z[drawn], -position[..., 2][drawn], rtol=2e-4)
     assert np.all(z[~drawn] >= 1e9)
+
+
+def attributes(path) -> dict:
+    image = oiio.ImageInput.open(str(path))
+    out = {a.name: a.value for a in image.spec().extra_attribs}
+    pixels = image.read_image(format=oiio.FLOAT)
+    image.close()
+    return out, pixels
+
+
+def test_buffers_carry_their_camera_and_rebuild_the_world(tmp_path, mre):
+    """Position EXRs say where they were seen from: worldToCamera turns the view-space positions
+    back into world space (the ground at y = 0, the ball's surface 0.8 from its centre), and
+    worldToNDC sends those points to their own pixels. Colour says its primaries, every file
+    the software, the frame rate and the frame."""
+    (tmp_path / "p.yaml").write_text(PATCH.replace("outputs: {depth: front.depth, position: front.position}",
+                                                   "outputs: {depth: front.depth, position: front.position, "
+                                                   "color: front.color}"))
+    res = mre("render", "p.yaml", "--output", "position", "--output", "color", "-o", "x.exr", "--frames", "3:3")
+    assert res.returncode == 0, res.stderr
+    found = sorted(p.name for p in tmp_path.glob("x_*.exr"))
+    assert len(found) == 2, found
+    position_file = next(p for p in tmp_path.glob("x_position*.exr"))
+    color_file = next(p for p in tmp_path.glob("x_color*.exr"))
+    attrs, position = attributes(position_file)
+    assert attrs["software"].startswith("MRE ") and attrs["framesPerSecond"] == (30, 1) and attrs["mre:frame"] == 3
+    assert "chromaticities" not in attrs  # positions are data, not colour
+    w2c = np.array(attrs["worldToCamera"], np.float64).reshape(4, 4)
+    w2ndc = np.array(attrs["worldToNDC"], np.float64).reshape(4, 4)
+    drawn = position[..., 3] == 1
+    camera_space = position[..., :3][drawn].astype(np.float64) * [1, 1, -1]  # OpenEXR's camera looks down +z
+    world = (np.c_[camera_space, np.ones(len(camera_space))] @ np.linalg.inv(w2c))[:, :3]
+    on_ground = np.abs(world[:, 1]) < 1e-4
+    on_ball = np.abs(np.linalg.norm(world - [0, 0.8, 0], axis=1) - 0.8) < 0.015  # the default sphere's facets
+    assert on_ground.sum() > 1000 and on_ball.sum() > 200
+    assert np.all(on_ground | on_ball)  # every pixel back on the surface it shows
+    ndc = np.c_[world, np.ones(len(world))] @ w2ndc
+    uv = ndc[:, :2] / ndc[:, 3:4]
+    rows, cols = np.nonzero(drawn)
+    h, w = drawn.shape
+    np.testing.assert_allclose(uv[:, 0], (cols + 0.5) / w, atol=1e-4)
+    np.testing.assert_allclose(uv[:, 1], (rows + 0.5) / h, atol=1e-4)
+    colour, _ = attributes(color_file)
+    np.testing.assert_allclose(colour["chromaticities"], [0.64, 0.33, 0.30, 0.60, 0.15, 0.06, 0.3127, 0.3290],
+                               atol=1e-6)
