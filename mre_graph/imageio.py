@@ -154,7 +154,8 @@ def write_png(path: str | Path, pixels: np.ndarray, encoding: str = "linear", di
               atomic: bool = True, frame: int = 0, level: int = 6) -> None:
     """An 8-bit PNG of float pixels, quantised on the CPU (:func:`png_pixels`); ``level`` is zlib's
     compression level (0-9)."""
-    write_png8(path, png_pixels(pixels, encoding, dither, frame), atomic=atomic, level=level)
+    write_png8(path, png_pixels(pixels, encoding, dither, frame), atomic=atomic, level=level,
+               srgb=encoding in ("linear", "display"))
 
 
 def png_pixels(pixels: np.ndarray, encoding: str = "linear", dither: bool = True, frame: int = 0,
@@ -172,16 +173,16 @@ def png_pixels(pixels: np.ndarray, encoding: str = "linear", dither: bool = True
     return to_8bit(pixels, encoding, dither, frame)
 
 
-def write_png8(path: str | Path, data: np.ndarray, atomic: bool = True, level: int = 6) -> None:
+def write_png8(path: str | Path, data: np.ndarray, atomic: bool = True, level: int = 6, srgb: bool = False) -> None:
     """A PNG of uint8 pixels as they are (HxW, or HxWxC with 1, 3 or 4 channels), written by
-    :mod:`mre_graph.png` at zlib ``level``."""
+    :mod:`mre_graph.png` at zlib ``level``; ``srgb`` tags them as sRGB colour."""
     from .png import write_png_stream
 
     data = _channels(data)
     if data.dtype != np.uint8 or data.shape[2] not in (1, 3, 4):
         raise ImageError(f"a PNG takes uint8 pixels with 1, 3 or 4 channels, got {data.dtype} {data.shape}")
     with _target(path, atomic) as tmp, open(tmp, "wb") as stream:
-        write_png_stream(stream, np.ascontiguousarray(data), level)
+        write_png_stream(stream, np.ascontiguousarray(data), level, srgb)
 
 
 _CHANNEL_NAMES = {1: ["Y"], 2: ["R", "G"], 3: ["R", "G", "B"], 4: ["R", "G", "B", "A"]}

@@ -39,14 +39,25 @@ def filtered_rows(pixels: np.ndarray) -> np.ndarray:
     return out
 
 
-def write_png_stream(stream: BinaryIO, pixels: np.ndarray, level: int = 6) -> None:
-    """Write uint8 pixels (HxWxC, top row first, C = 1..4) as a PNG to an open binary stream."""
+# sRGB colour: the sRGB chunk (perceptual intent) and, for readers that do not know it, the gAMA
+# and cHRM values the PNG specification gives for sRGB (1 / 2.2; Rec. 709 primaries, D65 white)
+SRGB_GAMMA = 45455
+SRGB_CHROMATICITIES = (31270, 32900, 64000, 33000, 30000, 60000, 15000, 6000)
+
+
+def write_png_stream(stream: BinaryIO, pixels: np.ndarray, level: int = 6, srgb: bool = False) -> None:
+    """Write uint8 pixels (HxWxC, top row first, C = 1..4) as a PNG to an open binary stream;
+    ``srgb`` tags them as sRGB colour (data such as normals stays untagged)."""
     if pixels.ndim != 3 or pixels.dtype != np.uint8 or pixels.shape[2] not in COLOUR_TYPES:
         raise ValueError(f"a PNG takes uint8 HxWxC pixels with 1 to 4 channels, got {pixels.dtype} {pixels.shape}")
     h, w, c = pixels.shape
     data = zlib.compress(filtered_rows(pixels), int(level))
     stream.write(SIGNATURE)
     _write_chunk(stream, b"IHDR", struct.pack(">IIBBBBB", w, h, 8, COLOUR_TYPES[c], 0, 0, 0))
+    if srgb:
+        _write_chunk(stream, b"sRGB", b"\x00")
+        _write_chunk(stream, b"gAMA", struct.pack(">I", SRGB_GAMMA))
+        _write_chunk(stream, b"cHRM", struct.pack(">8I", *SRGB_CHROMATICITIES))
     view = memoryview(data)
     for start in range(0, len(data), IDAT_BYTES):
         _write_chunk(stream, b"IDAT", view[start:start + IDAT_BYTES])

@@ -48,7 +48,7 @@ def write_file(path: str | Path, image: "Image", frame: int = 0, png_level: int 
     if image.quantised:
         if path.suffix.lower() in EXR_SUFFIXES:
             raise ValueError(f"{path}: 8-bit pixels go to PNG files, not EXR")
-        write_png8(path, image.pixels, atomic=False, level=png_level)
+        write_png8(path, image.pixels, atomic=False, level=png_level, srgb=image.encoding in ("linear", "display"))
         return
     if path.suffix.lower() in EXR_SUFFIXES:
         pixels, names = image.pixels, None

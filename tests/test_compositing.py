@@ -91,3 +91,22 @@ def test_buffers_carry_their_camera_and_rebuild_the_world(tmp_path, mre):
     colour, _ = attributes(color_file)
     np.testing.assert_allclose(colour["chromaticities"], [0.64, 0.33, 0.30, 0.60, 0.15, 0.06, 0.3127, 0.3290],
                                atol=1e-6)
+
+
+def test_colour_pngs_say_srgb_and_data_pngs_do_not(tmp_path, mre):
+    """Colour PNGs carry the sRGB chunk (with gAMA and cHRM for older readers); data such as
+    positions does not pretend to be colour. Read by Pillow and by OpenImageIO."""
+    from PIL import Image as PILImage
+
+    (tmp_path / "p.yaml").write_text(PATCH.replace("outputs: {depth: front.depth, position: front.position}",
+                                                   "outputs: {color: front.color, position: front.position}"))
+    for encode in ("gpu", "cpu"):
+        res = mre("render", "p.yaml", "--output", "all", "-o", f"{encode}.png", "--encode", encode)
+        assert res.returncode == 0, res.stderr
+        colour, data = tmp_path / f"{encode}_color.png", tmp_path / f"{encode}_position.png"
+        with PILImage.open(colour) as image:
+            assert image.info.get("srgb") == 0 and abs(image.info.get("gamma", 0) - 0.45455) < 1e-5
+        with PILImage.open(data) as image:
+            assert "srgb" not in image.info and "gamma" not in image.info
+        spec = oiio.ImageInput.open(str(colour)).spec()
+        assert spec.get_string_attribute("oiio:ColorSpace").lower().startswith("srgb")
