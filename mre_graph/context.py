@@ -202,7 +202,7 @@ class EvalContext:
         pixels = np.asarray(pixels)
         if pixels.dtype.kind == "u":
             pixels = pixels.astype(np.float32) / float(np.iinfo(pixels.dtype).max)
-        elif pixels.dtype.kind not in "fb" and pixels.dtype.kind != "i":
+        elif pixels.dtype.kind not in "fbi":
             raise ValueError(f"upload: pixels of dtype {pixels.dtype} (give float or unsigned integer pixels)")
         channels = 1 if pixels.ndim == 2 else pixels.shape[-1]
         if pixels.ndim not in (2, 3) or channels > fmt.components:

@@ -150,12 +150,17 @@ def _target(path: str | Path, atomic: bool):
     return atomic_path(path) if atomic else contextlib.nullcontext(Path(path))
 
 
+def is_colour(encoding: str) -> bool:
+    """Whether an encoding holds colour (tagged sRGB / Rec. 709 in files), not data."""
+    return encoding in ("linear", "display")
+
+
 def write_png(path: str | Path, pixels: np.ndarray, encoding: str = "linear", dither: bool = True,
               atomic: bool = True, frame: int = 0, level: int = 6) -> None:
     """An 8-bit PNG of float pixels, quantised on the CPU (:func:`png_pixels`); ``level`` is zlib's
     compression level (0-9)."""
     write_png8(path, png_pixels(pixels, encoding, dither, frame), atomic=atomic, level=level,
-               srgb=encoding in ("linear", "display"))
+               srgb=is_colour(encoding))
 
 
 def png_pixels(pixels: np.ndarray, encoding: str = "linear", dither: bool = True, frame: int = 0,
@@ -222,7 +227,7 @@ def exr_attributes(image) -> dict:
 
     meta = image.meta
     out: dict = {"software": f"MRE {__version__}"}
-    if image.encoding in ("linear", "display"):
+    if is_colour(image.encoding):
         out["chromaticities"] = REC709_CHROMATICITIES
     if meta.get("fps"):
         rate = Fraction(meta["fps"]).limit_denominator(1001)

@@ -26,7 +26,8 @@ from typing import TYPE_CHECKING, Callable, Mapping, Sequence
 
 from .errors import MreError
 from .files import AtomicGroup
-from .imageio import EXR_SUFFIXES, ImageError, exr_attributes, linear_depth, write_exr, write_image, write_png8
+from .imageio import (EXR_SUFFIXES, ImageError, exr_attributes, is_colour, linear_depth, write_exr, write_image,
+                      write_png8)
 
 if TYPE_CHECKING:
     from .session import Image
@@ -48,8 +49,9 @@ def write_file(path: str | Path, image: "Image", frame: int = 0, png_level: int 
     if image.quantised:
         if path.suffix.lower() in EXR_SUFFIXES:
             raise ValueError(f"{path}: 8-bit pixels go to PNG files, not EXR")
-        write_png8(path, image.pixels, atomic=False, level=png_level, srgb=image.encoding in ("linear", "display"))
+        write_png8(path, image.pixels, atomic=False, level=png_level, srgb=is_colour(image.encoding))
         return
+    half = not image.format.endswith("32f")  # float for 32-bit textures (rgba32f ... depth32f)
     if path.suffix.lower() in EXR_SUFFIXES:
         pixels, names = image.pixels, None
         if image.format == "depth32f":
@@ -57,10 +59,9 @@ def write_file(path: str | Path, image: "Image", frame: int = 0, png_level: int 
             pixels, names = linear_depth(image.pixels, image.meta.get("projection")), {1: ["Z"]}
         elif image.alpha != "alpha" and pixels.ndim == 3 and pixels.shape[2] == 4:
             pixels = pixels[..., :3]  # a fourth channel that is not opacity (the luma FXAA reads)
-        write_exr(path, {"": pixels}, half=image.format not in ("rgba32f", "rg32f", "r32f", "depth32f"),
-                  atomic=False, names=names, attributes=exr_attributes(image))
+        write_exr(path, {"": pixels}, half=half, atomic=False, names=names, attributes=exr_attributes(image))
         return
-    write_image(path, image.pixels, encoding=image.encoding, half=image.format not in ("rgba32f", "rg32f", "r32f"),
+    write_image(path, image.pixels, encoding=image.encoding, half=half,
                 dither=dither, alpha=image.alpha == "alpha", atomic=False, frame=frame, png_level=png_level)
 
 

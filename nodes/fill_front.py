@@ -127,7 +127,7 @@ class FillFront(Node):
                                         lambda obj: visbuffer.Material(f"{obj.material.shader or shader}.glsl",
                                                                        resolve_defines, uniforms_for(obj),
                                                                        textures_for(obj)))
-                return self._with_back_faces(ctx, outputs, scene, common, camera, position_format)
+                return self._finish(ctx, outputs, scene, common, camera, position_format)
             ctx.note("raster_fallback", failure)
             chosen = "hardware"
         ctx.note("raster", chosen)
@@ -144,23 +144,26 @@ class FillFront(Node):
             outputs["depth"] = depth
         else:
             depth.release()
-        return self._with_back_faces(ctx, outputs, scene, common, camera, position_format)
+        return self._finish(ctx, outputs, scene, common, camera, position_format)
 
-    def _with_back_faces(self, ctx, outputs: dict, scene, common: dict, camera, position_format: str) -> dict:
-        """Adds ``back`` where it is wanted: the nearest back face's view-space position per pixel,
-        every object drawn with its front faces culled (a depth-tested position-only pass, by the
-        hardware raster whichever raster drew the front). Every output carries the camera
+    def _finish(self, ctx, outputs: dict, scene, common: dict, camera, position_format: str) -> dict:
+        """Both rasters' outputs, with ``back`` where it is wanted, each carrying the camera
         (``meta['camera']``: view and projection matrices) and depth its projection, so that
         writers can say where the buffers were seen from and turn window depth into distance."""
-        # the camera rides along with each buffer, so that written files can say it (EXR headers)
+        if ctx.wants("back"):
+            outputs = dict(outputs, back=self._back_faces(ctx, scene, common, camera, position_format))
         view = {"view": np.asarray(camera.view, np.float64).tolist(),
                 "projection": np.asarray(common["tP"], np.float64).tolist()}
         for texture in outputs.values():
             texture.meta["camera"] = view
         if "depth" in outputs:
             outputs["depth"].meta["projection"] = view["projection"]
-        if not ctx.wants("back"):
-            return outputs
+        return outputs
+
+    def _back_faces(self, ctx, scene, common: dict, camera, position_format: str):
+        """The nearest back face's view-space position per pixel: every object drawn with its front
+        faces culled (a depth-tested position-only pass, by the hardware raster whichever raster
+        drew the front)."""
         w, h = ctx.size
         back = ctx.texture((w, h), position_format, "data")
         depth = ctx.texture((w, h), "depth32f", "data")
@@ -174,8 +177,7 @@ class FillFront(Node):
                 slot="back")
         finally:
             depth.release()
-        back.meta["camera"] = view
-        return dict(outputs, back=back)
+        return back
 
     @staticmethod
     def _raster(ctx, raster: str) -> str:

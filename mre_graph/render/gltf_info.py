@@ -90,7 +90,7 @@ def _missing_images(path: Path, doc: dict) -> list[str]:
         if not isinstance(material, dict):
             continue
         name = material.get("name") or f"#{m}"
-        for ref in _texture_refs(material):
+        for ref in (slot.get("index") for slot in _texture_slots(material)):
             texture = textures[ref] if isinstance(ref, int) and 0 <= ref < len(textures) else None
             source = texture.get("source") if isinstance(texture, dict) else None
             image = images[source] if isinstance(source, int) and 0 <= source < len(images) else None
@@ -102,11 +102,12 @@ def _missing_images(path: Path, doc: dict) -> list[str]:
     return errors
 
 
-def _texture_refs(material: dict) -> list:
+def _texture_slots(material: dict) -> list[dict]:
+    """The texture references of a material ({"index": ..., "texCoord": ...}), every slot."""
     pbr = material.get("pbrMetallicRoughness") if isinstance(material.get("pbrMetallicRoughness"), dict) else {}
     slots = [pbr.get("baseColorTexture"), pbr.get("metallicRoughnessTexture"), material.get("normalTexture"),
              material.get("occlusionTexture"), material.get("emissiveTexture")]
-    return [s.get("index") for s in slots if isinstance(s, dict)]
+    return [s for s in slots if isinstance(s, dict)]
 
 
 def _ignored(doc: dict, required: list[str]) -> list[str]:
@@ -132,12 +133,7 @@ def _ignored(doc: dict, required: list[str]) -> list[str]:
     samplers = [s for s in _list(doc.get("samplers")) if isinstance(s, dict)]
     if any(s.get(k, REPEAT) != REPEAT for s in samplers for k in ("wrapS", "wrapT")):
         found.append("sampler wrap modes (drawn as repeat)")
-    slots = [s for m in materials for s in [*(m.get(k) for k in ("normalTexture", "occlusionTexture",
-                                                                     "emissiveTexture")),
-                                              *(p.get(k) for p in [m.get("pbrMetallicRoughness") or {}]
-                                                for k in ("baseColorTexture", "metallicRoughnessTexture"))]
-             if isinstance(s, dict)]
-    if any(s.get("texCoord", 0) != 0 for s in slots):
+    if any(slot.get("texCoord", 0) != 0 for m in materials for slot in _texture_slots(m)):
         found.append("second texture coordinates (TEXCOORD_1)")
     if _list(doc.get("animations")):
         found.append("animations (drawn in the rest pose)")
