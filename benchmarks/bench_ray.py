@@ -34,7 +34,8 @@ from pathlib import Path
 HERE = Path(__file__).parent
 
 from mre_graph.benchmark import Table, machine_info, machine_tag, measure, write_report  # noqa: E402
-from mre_graph.cli.render import frame_path, write_output  # noqa: E402
+from mre_graph.output.naming import frame_path  # noqa: E402
+from mre_graph.output.writers import write_output  # noqa: E402
 from mre_graph.distributed import Cluster, render_sequence  # noqa: E402
 from mre_graph.files import atomic_group  # noqa: E402
 from mre_graph.resources import resource_dir  # noqa: E402

@@ -309,7 +309,7 @@ def run_render(patch: Path, out: Path, cache: Path) -> tuple[float, float, int]:
 
 def cached_load_seconds(glb: Path, cache: Path) -> float:
     """load_mesh_file of ``glb`` from the cache folder the renders filled, best of 3."""
-    from mre_graph.render.geometry import load_mesh_file
+    from mre_graph.render.mesh_files import load_mesh_file
     saved = os.environ.get("MRE_CACHE_DIR")
     os.environ["MRE_CACHE_DIR"] = str(cache)
     try:

@@ -3,7 +3,7 @@
     python benchmarks/bench_throughput.py [--size 1920x1080] [--frames 12] [--cases ...] [--out DIR]
 
 Three sequences at 1920x1080, each rendered to files by the machinery of `mre render
---frames` (mre_graph.cli.sequence: the read-back pipeline and the writer threads):
+--frames` (mre_graph.output.sequence: the read-back pipeline and the writer threads):
 
 - `pattern`: an animated Pattern patch (noise re-exposed by an LFO each frame; its nodes
   take ~0.5 ms), so output is all there is: PNG and half EXR;
@@ -52,15 +52,16 @@ import numpy as np
 HERE = Path(__file__).parent
 
 from mre_graph.benchmark import Table, machine_info, machine_tag, write_report  # noqa: E402
-from mre_graph.cli.sequence import SequenceRender, WriteOptions  # noqa: E402
+from mre_graph.output.sequence import SequenceRender, WriteOptions  # noqa: E402
 from mre_graph.files import atomic_group  # noqa: E402
 from mre_graph.frames import FramePipeline  # noqa: E402
 from mre_graph.imageio import linear_to_srgb, write_exr  # noqa: E402
 from mre_graph.resources import resource_dir  # noqa: E402
-from mre_graph.session import Image, Session  # noqa: E402
+from mre_graph.image import Image  # noqa: E402
+from mre_graph.session import Session  # noqa: E402
 from mre_graph.video.codecs import VideoSpec, choose  # noqa: E402
 from mre_graph.video.writer import VideoWriter  # noqa: E402
-from mre_graph.writers import FrameWriter, default_workers  # noqa: E402
+from mre_graph.output.writers import FrameWriter, default_workers  # noqa: E402
 
 PATTERN = """\
 mre: 1

@@ -12,18 +12,22 @@ from . import checkout as _checkout
 
 _checkout.install()
 
-from .context import EvalContext  # noqa: E402  (once the sub-packages resolve)
-from .errors import MreError, NodeError, PatchError, PinError, ShaderError
-from .gl.gpu import Indirect
-from .gl.sample import Sample
-from .node import API_VERSION, Node
-from .pins import Input, Output, register_type
-
-__version__ = "0.1.0"
+# The public node API: what node code (built-in and plugins) imports, with mre_graph.render.
+from .cache import file_stamp  # noqa: E402  (once the sub-packages resolve)
+from .checks import Finding, check_shader, unknown_shader_message  # noqa: E402
+from .context import EvalContext  # noqa: E402
+from .errors import Code, MreError, NodeError, PatchError, PinError, ShaderError  # noqa: E402
+from .gl.gpu import Indirect  # noqa: E402
+from .gl.sample import Sample  # noqa: E402
+from .gl.textures import Texture  # noqa: E402
+from .node import API_VERSION, Node  # noqa: E402
+from .pins import Input, Output, PathType, PinType, PinValueError, register_type  # noqa: E402
+from .version import __version__  # noqa: E402
 
 __all__ = [
-    "API_VERSION", "EvalContext", "Indirect", "Input", "MreError", "Node", "NodeError", "Output", "PatchError",
-    "PinError", "Sample", "ShaderError", "register_type", "open_patch", "Session",
+    "API_VERSION", "Code", "EvalContext", "Finding", "Indirect", "Input", "MreError", "Node", "NodeError", "Output",
+    "PatchError", "PathType", "PinError", "PinType", "PinValueError", "Sample", "ShaderError", "Texture",
+    "__version__", "check_shader", "file_stamp", "register_type", "unknown_shader_message", "open_patch", "Session",
 ]
 
 

@@ -10,12 +10,10 @@ from __future__ import annotations
 import os
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import TYPE_CHECKING, Sequence
+from typing import Sequence
 
-from .errors import Diagnostic, did_you_mean, display_path
+from .errors import Code, did_you_mean, display_path
 
-if TYPE_CHECKING:
-    from .graph import GNode, Graph
 
 
 @dataclass(frozen=True)
@@ -26,6 +24,9 @@ class Finding:
     message: str
     path: tuple = ()
     code: str = "bad-value"
+
+    def __post_init__(self) -> None:
+        object.__setattr__(self, "code", Code(self.code))
 
 
 @dataclass
@@ -89,22 +90,3 @@ def check_shader(pin: str, name: str, env: CheckEnv, path: tuple = ()) -> list[F
     if not name or name in env.shader_names():
         return []
     return [Finding(pin, unknown_shader_message(name, env.shader_dirs), path, "unknown-shader")]
-
-
-def check_node(node: "GNode", shader_dirs: Sequence[Path]) -> list[Diagnostic]:
-    """The GL-free findings of one node's literal values (pins set in the patch), located."""
-    env = CheckEnv(shader_dirs, node.base_dir)
-    literal = {pin: spread for pin, spread in node.values.items() if pin in node.pin_locs}
-    findings: list[Finding] = []
-    for pin, spread in literal.items():
-        decl = node.cls.pins.inputs[pin]
-        for i, value in enumerate(spread):
-            findings += [Finding(f.pin, f.message, (i,) + f.path, f.code) for f in decl.type.check(value, pin, env)]
-    findings += node.cls.check(literal, env)
-    return [Diagnostic(f.message, node.value_loc(f.pin, f.path), node=node.id, pin=f.pin, code=f.code)
-            for f in findings]
-
-
-def check_graph(graph: "Graph", shader_dirs: Sequence[Path]) -> list[Diagnostic]:
-    """Every GL-free finding of the graph's nodes, in node order."""
-    return [d for node in graph.nodes.values() for d in check_node(node, shader_dirs)]

@@ -30,6 +30,7 @@ from typing import TYPE_CHECKING, Any, Hashable, Iterator, Mapping, Sequence
 import numpy as np
 
 from .errors import PinError
+from .pins import holds_gpu_value
 from .gl.textures import fit_components, get_format
 
 if TYPE_CHECKING:
@@ -168,6 +169,11 @@ class EvalContext:
     def linked_type(self, pin: str) -> str | None:
         """The type name of the output linked into ``pin`` (None when the pin holds a value)."""
         return self.linked_types.get(pin)
+
+    def linked_on_gpu(self, pin: str) -> bool:
+        """Whether ``pin`` receives a GPU resource (a texture linked into an ``any`` pin) rather
+        than a value: the pin type decides (:func:`mre_graph.pins.holds_gpu_value`)."""
+        return holds_gpu_value(self.linked_types.get(pin))
 
     def wants(self, output: str) -> bool:
         """Whether an output pin is consumed this frame (skip work for the others)."""

@@ -78,7 +78,7 @@ class Dumper:
                 with writing(target):
                     write_exr(self.group.temp(target), pixels, half=value.format.dtype != "f4", atomic=False)
                 thumb = preview(pixels, value.encoding)
-                _save_png(self.folder / f"{stem}.png", thumb, self.group)
+                save_png(self.folder / f"{stem}.png", thumb, self.group)
                 self.entries.append((label, thumb))
                 if (node_id, pin) in self.steps and i == 0:
                     self.step_images[self.steps[(node_id, pin)]] = thumb
@@ -138,7 +138,7 @@ def _save_sheet(path: Path, entries: list[tuple[str, np.ndarray]], columns: int 
     return path
 
 
-def _save_png(path: Path, pixels: np.ndarray, group: AtomicGroup | None = None) -> None:
+def save_png(path: Path, pixels: np.ndarray, group: AtomicGroup | None = None) -> None:
     from PIL import Image
 
     with _target(path, group) as tmp:

@@ -18,6 +18,11 @@ from typing import Iterator
 _TEMP = re.compile(r"^\.(?P<name>.+)\.(?P<pid>\d+)\.[0-9a-f]{8}\.tmp(\.[^.]*)?$")
 
 
+def is_temp(path: str | Path) -> bool:
+    """Whether ``path`` names one of the temporaries this module writes beside a target."""
+    return _TEMP.match(Path(path).name) is not None
+
+
 _UMASK: list[int] = []
 
 

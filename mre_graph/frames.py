@@ -17,7 +17,7 @@ import time
 import weakref
 from collections import deque
 from dataclasses import dataclass
-from typing import TYPE_CHECKING, Any, Iterable, Iterator, Literal, Mapping, Sequence
+from typing import TYPE_CHECKING, Any, Iterable, Iterator, Literal, Mapping, Protocol, Sequence
 
 from .gl.encode import DisplayEncoder, supported
 from .gl.readback import BufferPool, PendingRead
@@ -28,11 +28,20 @@ from .scheduler import FrameStats
 
 if TYPE_CHECKING:
     from .gl.gpu import GPU
-    from .session import Session
+    from .graph import Graph
+    from .scheduler import Scheduler
 
 ReadKind = Literal["float", "native", "8bit"]
 READ_KINDS: tuple[str, ...] = ("float", "native", "8bit")
 _ENCODERS: "weakref.WeakKeyDictionary[GPU, DisplayEncoder]" = weakref.WeakKeyDictionary()
+
+
+class Renderable(Protocol):
+    """What the pipeline needs of a session (:class:`mre_graph.session.Session` is one)."""
+
+    gpu: "GPU"
+    graph: "Graph"
+    scheduler: "Scheduler"
 
 
 def encoder_for(gpu: "GPU") -> DisplayEncoder:
@@ -75,7 +84,7 @@ class FramePipeline:
     asks for it here). ``depth`` frames are in flight at most (1: each frame is read before
     the next renders)."""
 
-    def __init__(self, session: "Session", outputs: Sequence[str], read: str | Mapping[str, str] = "float",
+    def __init__(self, session: Renderable, outputs: Sequence[str], read: str | Mapping[str, str] = "float",
                  depth: int = 2, dither: bool = True, gpu_encode: bool = True, cpu_quantise: bool = False):
         if depth < 1:
             raise ValueError("depth must be at least 1")
@@ -143,7 +152,7 @@ class FramePipeline:
     def _start(self, value: Any, kind: str, frame: int) -> Any:
         if not isinstance(value, Texture):
             return value
-        from .session import Image
+        from .image import Image
 
         encoding, fmt, alpha = value.encoding, value.format.name, value.meta.get("alpha", "alpha")
         encoder = encoder_for(self.session.gpu)

@@ -14,7 +14,7 @@ from typing import Any, Callable
 import networkx as nx
 
 from .cache import freeze
-from .errors import Diagnostic, Location, PatchError
+from .errors import Code, Diagnostic, Location, PatchError
 from .node import Node
 from .patch import LinkSpec, PatchSpec, load_patch_file
 from .pins import ANY, Input, PinType
@@ -135,7 +135,7 @@ class _Builder:
             if module_file is None and is_module_path(node.type):
                 self.errors.append(Diagnostic(f"module file not found: {node.type} (relative to {spec.base_dir})",
                                               spec.where("nodes", node.id, "type"), node=node.id,
-                                              code="file-not-found"))
+                                              code=Code.FILE_NOT_FOUND))
                 continue
             if module_file is None:
                 hint = difflib.get_close_matches(node.type, self.registry.names(), n=1)
@@ -143,13 +143,13 @@ class _Builder:
                     (f" (did you mean '{hint[0]}'?)" if hint else " (see `mre nodes`)")
                 self.errors.append(Diagnostic(f"unknown node type '{node.type}'{more}",
                                               spec.where("nodes", node.id, "type"), node=node.id,
-                                              code="unknown-node-type"))
+                                              code=Code.UNKNOWN_NODE_TYPE))
                 continue
             if module_file in stack:
                 chain = " -> ".join(p.name for p in (*stack, module_file))
                 self.errors.append(Diagnostic(f"module includes itself: {chain}",
                                               spec.where("nodes", node.id, "type"), node=node.id,
-                                              code="module-recursion"))
+                                              code=Code.MODULE_RECURSION))
                 continue
             try:
                 module = load_patch_file(module_file)
@@ -200,7 +200,7 @@ class _Builder:
             decl = cls.pins.inputs.get(pin)
             if decl is None:
                 self.errors.append(Diagnostic(self._unknown_pin(cls, pin), spec.where("nodes", local_id, pin, key=True),
-                                              node=flat, pin=pin, code="unknown-pin"))
+                                              node=flat, pin=pin, code=Code.UNKNOWN_PIN))
                 continue
             locate = _locator(spec, local_id, pin)
             spread = self._validate(decl, value, spec.base_dir, where, flat, pin, locate)
@@ -221,7 +221,7 @@ class _Builder:
             inner = getattr(exc, "path", ())
             if inner and where_path is not None:
                 where = where_path(inner)
-            self.errors.append(Diagnostic(str(exc), where, node=node, pin=pin, code="bad-value"))
+            self.errors.append(Diagnostic(str(exc), where, node=node, pin=pin, code=Code.BAD_VALUE))
             return None
 
     def _unknown_pin(self, cls: type[Node], pin: str) -> str:
@@ -235,7 +235,7 @@ class _Builder:
                 self.errors.append(Diagnostic(f"module {iface.file.name if iface.file else ''} has no exposed input "
                                               f"'{pin}' (exposed: {names})",
                                               spec.where("nodes", local_id, pin, key=True), node=local_id, pin=pin,
-                                              code="unknown-pin"))
+                                              code=Code.UNKNOWN_PIN))
                 continue
             where = spec.where("nodes", local_id, pin)
             for flat, inner_pin in targets:
@@ -261,7 +261,7 @@ class _Builder:
             if pin not in target.outputs:
                 self.errors.append(Diagnostic(f"{what}: module has no output '{pin}' "
                                               f"(outputs: {', '.join(target.outputs) or 'none'})", loc,
-                                              node=node_id, pin=pin, code="unknown-pin"))
+                                              node=node_id, pin=pin, code=Code.UNKNOWN_PIN))
                 return None
             return target.outputs[pin]
         cls = self.nodes[target].cls
@@ -270,7 +270,7 @@ class _Builder:
             kind = " (that is an input pin)" if pin in cls.pins.inputs else ""
             self.errors.append(Diagnostic(f"{what}: {cls.type_name} has no output pin '{pin}'{kind} "
                                           f"(outputs: {names})", loc, node=node_id, pin=pin,
-                                          code="unknown-pin"))
+                                          code=Code.UNKNOWN_PIN))
             return None
         return (target, pin)
 
@@ -282,14 +282,14 @@ class _Builder:
             if pin not in target.inputs:
                 self.errors.append(Diagnostic(f"{what}: module has no exposed input '{pin}' "
                                               f"(exposed: {', '.join(target.inputs) or 'none'})", loc,
-                                              node=node_id, pin=pin, code="unknown-pin"))
+                                              node=node_id, pin=pin, code=Code.UNKNOWN_PIN))
                 return []
             return target.inputs[pin]
         cls = self.nodes[target].cls
         if pin not in cls.pins.inputs:
             kind = " (that is an output pin)" if pin in cls.pins.outputs else ""
             self.errors.append(Diagnostic(f"{what}: {self._unknown_pin(cls, pin)}{kind}", loc, node=node_id, pin=pin,
-                                          code="unknown-pin"))
+                                          code=Code.UNKNOWN_PIN))
             return []
         return [(target, pin)]
 
@@ -300,7 +300,7 @@ class _Builder:
             return None  # the node itself failed; its error is already reported
         hint = difflib.get_close_matches(node_id, list(spec.nodes), n=1)
         more = f" (did you mean '{hint[0]}'?)" if hint else ""
-        self.errors.append(Diagnostic(f"{what}: no node '{node_id}' in this patch{more}", loc, code="unknown-node"))
+        self.errors.append(Diagnostic(f"{what}: no node '{node_id}' in this patch{more}", loc, code=Code.UNKNOWN_NODE))
         return None
 
     # -- checks -------------------------------------------------------------------------------
@@ -314,7 +314,7 @@ class _Builder:
                 self.errors.append(Diagnostic(
                     f"input '{link.dst[1]}' of '{link.dst[0]}' is linked twice: '{prev.text}' "
                     f"(line {prev.loc.line}) and '{link.text}'", link.loc, node=link.dst[0], pin=link.dst[1],
-                    code="linked-twice"))
+                    code=Code.LINKED_TWICE))
         for (dst, pin), link in chosen.items():
             self.nodes[dst].sources[pin] = link.src
             self.nodes[dst].link_locs[pin] = link.loc
@@ -324,7 +324,7 @@ class _Builder:
             if not decl.type.accepts(src_type):
                 self.errors.append(Diagnostic(
                     f"type mismatch in link '{link.text}': {link.src[0]}.{link.src[1]} gives {src_type.name}, "
-                    f"{dst}.{pin} takes {decl.type.name}", link.loc, node=dst, pin=pin, code="type-mismatch"))
+                    f"{dst}.{pin} takes {decl.type.name}", link.loc, node=dst, pin=pin, code=Code.TYPE_MISMATCH))
             elif src_type.name != decl.type.name and src_type is not ANY and decl.type is not ANY:
                 self.nodes[dst].converters[pin] = _converter(decl.type, src_type)
 
@@ -333,7 +333,7 @@ class _Builder:
             for pin, decl in node.cls.pins.inputs.items():
                 if decl.required and pin not in node.values and pin not in node.sources:
                     self.errors.append(Diagnostic(f"required input has no value and no link ({decl.describe()})",
-                                                  node.loc, node=node.id, pin=pin, code="missing-input"))
+                                                  node.loc, node=node.id, pin=pin, code=Code.MISSING_INPUT))
 
 
 def _locator(spec: PatchSpec, local_id: str, pin: str) -> Callable[[tuple], Location]:
@@ -360,7 +360,7 @@ def _build_graph(spec: PatchSpec, registry: Registry) -> Graph:
     builder.check_required()
     if not spec.outputs:
         builder.errors.append(Diagnostic("the patch has no outputs: add 'outputs: {image: node.pin}'",
-                                         spec.where(()), code="no-outputs"))
+                                         spec.where(()), code=Code.NO_OUTPUTS))
     dag, full = _order_graphs(builder.nodes)
     builder.errors += _cycles(dag, builder.nodes)
     if builder.errors:
@@ -392,5 +392,5 @@ def _cycles(dag: nx.DiGraph, nodes: dict[str, GNode]) -> list[Diagnostic]:
         first = nodes[cycle[0][1]]
         pin = next(p for p, (src, _) in first.sources.items() if src == cycle[0][0])
         problems.append(Diagnostic(f"cycle: {path} (break feedback loops with a FrameDelay node)",
-                                   first.link_locs[pin], node=first.id, pin=pin, code="cycle"))
+                                   first.link_locs[pin], node=first.id, pin=pin, code=Code.CYCLE))
     return problems

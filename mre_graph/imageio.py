@@ -223,7 +223,7 @@ def exr_attributes(image) -> dict:
     ``worldToCamera`` and ``worldToNDC`` (Imath's row-vector matrices) on the buffers of a camera."""
     from fractions import Fraction
 
-    from . import __version__
+    from .version import __version__
 
     meta = image.meta
     out: dict = {"software": f"MRE {__version__}"}
@@ -488,41 +488,3 @@ def read_hdr(path: str | Path) -> np.ndarray:
     e = rgbe[..., 3].astype(np.int32)
     scale = np.where(e > 0, np.ldexp(1.0, e - 136), 0.0).astype(np.float32)
     return rgbe[..., :3].astype(np.float32) * scale[..., None]
-
-
-def write_hdr(path: str | Path, pixels: np.ndarray) -> None:
-    """Radiance RGBE with run-length encoded scanlines (for tests and tooling)."""
-    pixels = np.nan_to_num(np.clip(_channels(pixels)[..., :3].astype(np.float64), 0, None))
-    h, w = pixels.shape[:2]
-    peak = pixels.max(axis=2)
-    mant, exp = np.frexp(peak)
-    rgbe = np.zeros((h, w, 4), np.uint8)
-    ok = peak > 1e-32
-    scale = np.where(ok, mant * 256.0 / np.where(ok, peak, 1), 0)
-    rgbe[..., :3] = np.clip(pixels * scale[..., None], 0, 255).astype(np.uint8)
-    rgbe[..., 3] = np.where(ok, exp + 128, 0).astype(np.uint8)
-    out = bytearray(b"#?RADIANCE\nFORMAT=32-bit_rle_rgbe\n\n" + f"-Y {h} +X {w}\n".encode())
-    for y in range(h):
-        out += bytes([2, 2, w >> 8, w & 255])
-        for c in range(4):
-            out += _rle(rgbe[y, :, c])
-    with atomic_path(path) as tmp:
-        tmp.write_bytes(bytes(out))
-
-
-def _rle(row: np.ndarray) -> bytes:
-    out = bytearray()
-    i, n = 0, len(row)
-    while i < n:
-        run = 1
-        while i + run < n and run < 127 and row[i + run] == row[i]:
-            run += 1
-        if run >= 3:
-            out += bytes([128 + run, row[i]])
-            i += run
-            continue
-        start = i
-        while i < n and i - start < 128 and not (i + 2 < n and row[i] == row[i + 1] == row[i + 2]):
-            i += 1
-        out += bytes([i - start]) + bytes(row[start:i])
-    return bytes(out)

@@ -36,7 +36,11 @@ class Node:
     type_name: ClassVar[str] = ""
     category: ClassVar[str] = "Misc"
     time_dependent: ClassVar[bool] = False
-    delayed_inputs: ClassVar[tuple[str, ...]] = ()  # read on the next frame (FrameDelay)
+    # State across frames, declared so the engine can reason about it without knowing node types:
+    delayed_inputs: ClassVar[tuple[str, ...]] = ()  # latched at the frame's end (``latch``), used next frame
+    delay_outputs: ClassVar[dict[str, str]] = {}  # output -> the delayed input it gives back one frame late
+    recurrent_input: ClassVar[str | None] = None  # fed this node's own last output (through a delay); with
+    #   ``step``, the recurrence can be solved on values alone, without GL (``mre render --ray-mode exact``)
     pins: ClassVar[PinSet] = PinSet()
     source: ClassVar[str] = ""  # where the registry found it
     plugin: ClassVar[str | None] = None  # the plugin it came with (a package or folder name); None: built in
@@ -57,6 +61,11 @@ class Node:
         for name in cls.delayed_inputs:
             if name not in pins.inputs:
                 raise TypeError(f"{cls.__name__}.delayed_inputs names unknown input '{name}'")
+        for out, name in cls.delay_outputs.items():
+            if out not in pins.outputs or name not in cls.delayed_inputs:
+                raise TypeError(f"{cls.__name__}.delay_outputs: '{out}' must be an output and '{name}' a delayed input")
+        if cls.recurrent_input is not None and cls.recurrent_input not in pins.inputs:
+            raise TypeError(f"{cls.__name__}.recurrent_input names unknown input '{cls.recurrent_input}'")
 
     def __init__(self, node_id: str = ""):
         self.id = node_id
@@ -79,6 +88,11 @@ class Node:
 
     def latch(self, **delayed: list) -> None:
         """Called at the end of each frame with the spreads of ``delayed_inputs`` (FrameDelay)."""
+
+    def step(self, fps: float, **inputs: Any) -> Any:
+        """One frame of a ``recurrent_input`` node on plain values (numbers, no textures) and no GL
+        context, returning what ``evaluate`` would; NotImplementedError: the node has no such path."""
+        raise NotImplementedError(f"{type(self).__name__}.step")
 
     def release(self) -> None:
         """Free what the node keeps between frames itself. GL objects made through the context

@@ -23,7 +23,7 @@ from typing import Annotated, Any, Literal
 
 from pydantic import BaseModel, ConfigDict, Field, ValidationError
 
-from .errors import Diagnostic, Location, PatchError
+from .errors import Code, Diagnostic, Location, PatchError
 from .yamlsrc import SourceDoc, load_yaml_file, load_yaml_text
 
 FORMAT_VERSION = 1
@@ -115,7 +115,7 @@ def parse_patch(doc: SourceDoc, base_dir: Path | None = None) -> PatchSpec:
     data = doc.data
     if not isinstance(data, dict):
         raise PatchError(Diagnostic("a patch must be a mapping with keys mre, nodes, links, outputs",
-                                    doc.where(()), code="bad-structure"))
+                                    doc.where(()), code=Code.BAD_STRUCTURE))
     try:
         model = PatchModel.model_validate(data)
     except ValidationError as exc:
@@ -139,12 +139,12 @@ def parse_patch(doc: SourceDoc, base_dir: Path | None = None) -> PatchSpec:
         loc = doc.where(("nodes", node_id), key=True)
         if not _ID.match(node_id):
             errors.append(Diagnostic(f"bad node id '{node_id}': use letters, digits, '_' and '-'", loc,
-                                     code="bad-node-id"))
+                                     code=Code.BAD_NODE_ID))
             continue
         type_name = body.get("type")
         if not isinstance(type_name, str) or not type_name:
             errors.append(Diagnostic("missing 'type' (the node type name or a module path)",
-                                     doc.where(("nodes", node_id)), node=node_id, code="missing-type"))
+                                     doc.where(("nodes", node_id)), node=node_id, code=Code.MISSING_TYPE))
             continue
         values = {k: v for k, v in body.items() if k != "type"}
         spec.nodes[node_id] = NodeSpec(node_id, type_name, values, loc)
@@ -156,12 +156,12 @@ def parse_patch(doc: SourceDoc, base_dir: Path | None = None) -> PatchSpec:
         if arrow:  # kept as the link it means, so that its destination reports no missing input
             src, src_pin, sign, dst, dst_pin = arrow.groups()
             errors.append(Diagnostic(f"bad link '{text}': the arrow is '->', not '{sign}' "
-                                     f"(write '{src}.{src_pin} -> {dst}.{dst_pin}')", loc, code="bad-link"))
+                                     f"(write '{src}.{src_pin} -> {dst}.{dst_pin}')", loc, code=Code.BAD_LINK))
             spec.links.append(LinkSpec(src, src_pin, dst, dst_pin, loc=loc))
             continue
         if not match:
             errors.append(Diagnostic(f"bad link '{text}': write 'src_node.pin -> dst_node.pin'", loc,
-                                     code="bad-link"))
+                                     code=Code.BAD_LINK))
             continue
         spec.links.append(LinkSpec(*match.groups(), loc=loc))
 
@@ -211,7 +211,7 @@ def _pin_ref(text: str, loc: Location, errors: list[Diagnostic], what: str) -> P
     match = _PIN_REF.match(text)
     if not match:
         errors.append(Diagnostic(f"{what}: bad pin reference '{text}': write 'node.pin'", loc,
-                                 code="bad-pin-ref"))
+                                 code=Code.BAD_PIN_REF))
         return None
     return PinRef(match.group(1), match.group(2), loc)
 

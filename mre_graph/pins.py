@@ -10,6 +10,7 @@ cannot be written as literals.
 """
 from __future__ import annotations
 
+from .errors import Code
 import math
 import re
 from dataclasses import dataclass, field
@@ -42,6 +43,7 @@ class PinType:
 
     name: str = "?"
     literal: bool = True  # may hold a literal value in a patch
+    on_gpu: bool = False  # values are GPU resources (textures), not numbers the CPU holds
 
     def adapter(self, pin: "Input") -> TypeAdapter | None:
         return None
@@ -368,7 +370,7 @@ class PathType(PinType):
         if not value or Path(value).exists():
             return []
         return [Finding(pin, f"file not found: {env.show(value)} (relative to the patch folder)",
-                        code="file-not-found")]
+                        code=Code.FILE_NOT_FOUND)]
 
     def describe(self, pin):
         return "a file path (relative to the patch)"
@@ -401,9 +403,10 @@ class ObjectType(PinType):
 
     literal = False
 
-    def __init__(self, name: str, doc: str = ""):
+    def __init__(self, name: str, doc: str = "", on_gpu: bool = False):
         self.name = name
         self.doc = doc
+        self.on_gpu = on_gpu
 
     def describe(self, pin):
         return f"a link from a {self.name} output"
@@ -433,8 +436,8 @@ ENUM = register_type(EnumType())
 STRING = register_type(StringType())
 PATH = register_type(PathType())
 ANY = register_type(AnyType())
-TEXTURE = register_type(ObjectType("texture", "a GPU texture"))
-CUBEMAP = register_type(ObjectType("cubemap", "a GPU cube map"))
+TEXTURE = register_type(ObjectType("texture", "a GPU texture", on_gpu=True))
+CUBEMAP = register_type(ObjectType("cubemap", "a GPU cube map", on_gpu=True))
 SCENE = register_type(ObjectType("scene", "objects to draw"))
 CAMERA = register_type(ObjectType("camera", "a view and projection"))
 LIGHT = register_type(ObjectType("light", "a light source"))
@@ -447,6 +450,12 @@ def pin_type(spec: PinType | str) -> PinType:
         return TYPES[spec]
     except KeyError:
         raise ValueError(f"unknown pin type '{spec}'") from None
+
+
+def holds_gpu_value(type_name: str | None) -> bool:
+    """Whether what arrives from an output of type ``type_name`` is a GPU resource (a texture),
+    not a number: how an ``any`` pin tells "texture or value" (None: a literal, never on the GPU)."""
+    return type_name is not None and type_name in TYPES and TYPES[type_name].on_gpu
 
 
 _MISSING = object()

@@ -9,7 +9,7 @@ from dataclasses import dataclass
 
 import networkx as nx
 
-from .errors import MreError
+from .errors import Code, MreError
 from .graph import Graph, output_type
 
 Link = tuple[str, str, str]  # (input pin, source node, source output pin)
@@ -38,7 +38,7 @@ def make_plan(graph: Graph, requested: tuple[str, ...]) -> Plan:
         target = graph.outputs.get(name) or _node_output(graph, name)
         if target is None:
             raise MreError(f"the patch has no output '{name}' (outputs: {', '.join(graph.outputs)})",
-                           code="unknown-output")
+                           code=Code.UNKNOWN_OUTPUT)
         outs[name] = target
     sinks = {nid for nid, _ in outs.values()}
     demand = set(sinks)

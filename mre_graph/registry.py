@@ -24,11 +24,12 @@ from pathlib import Path
 from types import ModuleType
 from typing import Iterable
 
-from .errors import Diagnostic, Location, MreError, display_path
+from .errors import Code, Diagnostic, Location, MreError, display_path
 from .node import API_VERSION, Node
 from .resources import resource_dir
 
 ENTRY_POINT_GROUP = "mre_graph.nodes"
+BUILTIN = "mre_graph.nodes"  # the built-in nodes' package: loaded by name, like any plugin's
 PLUGIN_PATH_ENV = "MRE_PLUGIN_PATH"
 
 
@@ -50,7 +51,7 @@ class Registry:
             return
         if existing is not None:
             raise MreError(f"node type '{name}' is defined twice: by {existing.source} and by {source}",
-                           code="duplicate-type")
+                           code=Code.DUPLICATE_TYPE)
         cls.source = source
         cls.plugin = plugin
         self.types[name] = cls
@@ -65,7 +66,9 @@ class Registry:
         return sorted(self.types)
 
     # -- discovery ------------------------------------------------------------------------
-    def load_entry_points(self) -> None:
+    def load_entry_points(self) -> set[str]:
+        """Register the nodes of every installed plugin; returns the entry points' names."""
+        names = set()
         for ep in sorted(entry_points(group=ENTRY_POINT_GROUP), key=lambda e: (e.name != "builtin", e.name)):
             where = f"entry point '{ep.name} = {ep.value}'"
             try:
@@ -75,11 +78,13 @@ class Registry:
             plugin = None if ep.name == "builtin" else ep.value.split(":")[0].split(".")[0]
             for cls in _classes_from(obj):
                 self.register(cls, f"{where} ({cls.__module__})", plugin)
+            names.add(ep.name)
+        return names
 
     def load_plugin_dir(self, folder: str | Path) -> None:
         folder = Path(folder)
         if not folder.is_dir():
-            raise MreError(Diagnostic("plugin folder not found", Location(str(folder)), code="file-not-found"))
+            raise MreError(Diagnostic("plugin folder not found", Location(str(folder)), code=Code.FILE_NOT_FOUND))
         folder = folder.resolve()
         if folder in self.plugin_dirs:
             return
@@ -183,7 +188,7 @@ def _import_file(path: Path, module_name: str) -> ModuleType:
     except SyntaxError as exc:
         del sys.modules[module_name]
         raise MreError(Diagnostic(f"cannot load plugin: syntax error: {exc.msg}",
-                                  Location(str(path), exc.lineno, exc.offset), code="plugin-error")) from None
+                                  Location(str(path), exc.lineno, exc.offset), code=Code.PLUGIN_ERROR)) from None
     except BaseException as exc:  # SystemExit and KeyboardInterrupt at import time too
         del sys.modules[module_name]
         if isinstance(exc, KeyboardInterrupt):
@@ -192,7 +197,7 @@ def _import_file(path: Path, module_name: str) -> ModuleType:
                       if Path(f.filename) == path), None)
         loc = Location(str(path), frame.lineno if frame else None)
         what = f"it called sys.exit({exc.code!r})" if isinstance(exc, SystemExit) else f"{type(exc).__name__}: {exc}"
-        raise MreError(Diagnostic(f"cannot load plugin: {what}", loc, code="plugin-error")) from None
+        raise MreError(Diagnostic(f"cannot load plugin: {what}", loc, code=Code.PLUGIN_ERROR)) from None
     return module
 
 
@@ -202,7 +207,7 @@ def _check_api(module: ModuleType, where: str) -> None:
         return
     if str(wanted).split(".")[0] != API_VERSION.split(".")[0]:
         raise MreError(Diagnostic(f"plugin needs node API {wanted}, this engine has {API_VERSION}",
-                                  Location(where), code="plugin-api"))
+                                  Location(where), code=Code.PLUGIN_API))
 
 
 def _classes_from(obj: object) -> Iterable[type[Node]]:
@@ -230,11 +235,9 @@ def build_registry(plugin_dirs: Iterable[str | Path] = (), installed: bool = Tru
     """The registry of all installed nodes plus those in the given plugin folders
     (``installed=False``: the built-in nodes only, no entry points, no MRE_PLUGIN_PATH)."""
     registry = Registry()
-    if installed:
-        registry.load_entry_points()
-    if "Value" not in registry:  # built-ins only, or a source checkout that was never installed
-        import mre_graph.nodes as builtin
-        for cls in _classes_from(builtin):
+    loaded = registry.load_entry_points() if installed else set()
+    if "builtin" not in loaded:  # built-ins only, or a source checkout that was never installed
+        for cls in _classes_from(importlib.import_module(BUILTIN)):
             registry.register(cls, f"built-in ({cls.__module__})")
     env = [p for p in os.environ.get(PLUGIN_PATH_ENV, "").split(os.pathsep) if p] if installed else []
     for folder in [*env, *plugin_dirs]:

@@ -16,7 +16,7 @@ from typing import Any, Mapping
 
 from .cache import FrameStamps, Stamp, outputs_unchanged, stale_reason, values_equal
 from .context import EvalContext, NodeRecord, NodeResources
-from .errors import Diagnostic, MreError, NodeBug, NodeError, PinError, did_you_mean
+from .errors import Code, Diagnostic, MreError, NodeBug, NodeError, PinError, did_you_mean
 from .gl.gpu import GPU
 from .gl.shaders import ShaderLibrary
 from .gl.textures import MemoryPolicy, Texture, TexturePool
@@ -146,12 +146,12 @@ class Scheduler:
             if inner_pin in st.g.sources:
                 src, src_pin = st.g.sources[inner_pin]
                 raise MreError(f"{where + ': ' if where else ''}pin '{node_id}.{pin}' is linked from "
-                               f"{src}.{src_pin}; the link wins over a value", code="pin-linked")
+                               f"{src}.{src_pin}; the link wins over a value", code=Code.PIN_LINKED)
             decl = st.g.cls.pins.inputs[inner_pin]
             try:
                 spread = decl.validate_literal(value, st.g.base_dir)
             except ValueError as exc:
-                raise MreError(Diagnostic(str(exc), None, node=node_id, pin=pin, code="bad-value")) from None
+                raise MreError(Diagnostic(str(exc), None, node=node_id, pin=pin, code=Code.BAD_VALUE)) from None
             if not values_equal(st.g.values.get(inner_pin), spread):
                 st.g.values[inner_pin] = spread
                 st.edited = True
@@ -164,16 +164,16 @@ class Scheduler:
             exposed = self.graph.module_inputs[node_id]
             if pin not in exposed:
                 raise MreError(f"{prefix}module '{node_id}' has no exposed input '{pin}'{did_you_mean(pin, exposed)} "
-                               f"(exposed: {', '.join(exposed) or 'none'})", code="unknown-pin")
+                               f"(exposed: {', '.join(exposed) or 'none'})", code=Code.UNKNOWN_PIN)
             return exposed[pin]
         st = self.states.get(node_id)
         if st is None:
             known = [*self.states, *self.graph.module_inputs]
             raise MreError(f"{prefix}no node '{node_id}' in the patch{did_you_mean(node_id, known)}",
-                           code="unknown-node")
+                           code=Code.UNKNOWN_NODE)
         if pin not in st.g.cls.pins.inputs:
             raise MreError(Diagnostic(unknown_pin_message(st.g.cls, pin), node=node_id, pin=pin,
-                                      code="unknown-pin"))
+                                      code=Code.UNKNOWN_PIN))
         return [(node_id, pin)]
 
     def invalidate(self, nodes: str | list[str] | None = None) -> None:
@@ -181,7 +181,7 @@ class Scheduler:
         names = self.states if nodes is None else [nodes] if isinstance(nodes, str) else nodes
         for nid in names:
             if nid not in self.states:
-                raise MreError(f"no node '{nid}' in the patch", code="unknown-node")
+                raise MreError(f"no node '{nid}' in the patch", code=Code.UNKNOWN_NODE)
             self.states[nid].edited = True
 
     def set_delayed(self, node_id: str, spread: list | None) -> None:
@@ -191,11 +191,11 @@ class Scheduler:
         Call it between frames."""
         st = self.states.get(node_id)
         if st is None:
-            raise MreError(f"no node '{node_id}' in the patch", code="unknown-node")
+            raise MreError(f"no node '{node_id}' in the patch", code=Code.UNKNOWN_NODE)
         late = st.g.cls.delayed_inputs
         if not late:
             raise MreError(Diagnostic(f"{st.g.cls.type_name} has no delayed input: only a FrameDelay carries "
-                                      "state to the next frame", st.g.loc, node=node_id, code="not-delayed"))
+                                      "state to the next frame", st.g.loc, node=node_id, code=Code.NOT_DELAYED))
         if self._pending is not None:
             self.finish_frame()
         if spread is None:
@@ -524,7 +524,7 @@ def _located(exc: BaseException, g: GNode) -> BaseException:
     if isinstance(exc, Exception):
         return NodeBug(Diagnostic(f"error in {g.cls.type_name} ({_code_location(exc, g.cls)}): "
                                   f"{type(exc).__name__}: {exc}; run with --debug for the traceback",
-                                  g.loc, node=g.id, code="node-exception"))
+                                  g.loc, node=g.id, code=Code.NODE_EXCEPTION))
     return exc
 
 

@@ -6,18 +6,16 @@ import math
 import numbers
 import threading
 import weakref
-from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any, Iterable, Iterator, Sequence
 
-import numpy as np
-
-from .errors import Diagnostic, MreError
+from .errors import Code, Diagnostic, MreError
 from .gl.context import create_context, made_current, resolve_pass_mode
 from .gl.gpu import GPU
 from .gl.shaders import ShaderLibrary
 from .gl.textures import Texture
 from .graph import Graph, build_graph
+from .image import Image
 from .patch import MAX_SIZE, load_patch_file, load_patch_text
 from .registry import Registry, build_registry
 from .scheduler import FrameStats, Scheduler
@@ -49,39 +47,6 @@ def gpu_for_context(context) -> GPU:
     return gpu
 
 
-@dataclass
-class Image:
-    """A texture output read back: pixels plus how to encode them for display.
-
-    ``pixels`` are float32 HxWxC, top row first (float16 for half textures read back
-    natively, for EXR writers), or, when ``quantised``, the uint8 pixels of a PNG: already
-    display-encoded (sRGB, dithered), alpha dropped where it held luma or was opaque."""
-
-    pixels: np.ndarray
-    encoding: str  # linear | display | data
-    format: str
-    alpha: str = "alpha"  # what a fourth channel holds: "alpha" (opacity) or "luma" (for FXAA)
-    quantised: bool = False
-    # what the texture said of itself (FillFront's camera, a depth's projection), the frame and its rate
-    meta: dict = field(default_factory=dict)
-
-    def view(self) -> np.ndarray:
-        """uint8 HxWx3 pixels for looking at (:func:`mre_graph.view.display_view`: colour as a PNG
-        of it shows it, data remapped to its range, NaN magenta)."""
-        from .view import display_view
-
-        if self.quantised:
-            rgb = self.pixels if self.pixels.ndim == 3 else self.pixels[..., None]
-            return np.ascontiguousarray(np.repeat(rgb, 3, axis=2) if rgb.shape[2] == 1 else rgb[..., :3])
-        return display_view(self.pixels if self.pixels.ndim == 3 else self.pixels[..., None], self.encoding)
-
-    def _repr_png_(self) -> bytes:
-        """Jupyter shows an image inline."""
-        from .view import png_bytes
-
-        return png_bytes(self.view())
-
-
 class Session:
     """A loaded patch bound to a GPU, evaluated frame by frame with caching."""
 
@@ -94,7 +59,7 @@ class Session:
         self.pass_mode = resolve_pass_mode(pass_mode, self.gpu.renderer, self.gpu.version_code, self.gpu.version)
         shaders = ShaderLibrary(registry.shader_dirs)  # this session's: plugin folders do not leak into others
         if memory not in ("reuse", "lean"):
-            raise MreError(f"unknown memory policy '{memory}' (choose from reuse, lean)", code="bad-argument")
+            raise MreError(f"unknown memory policy '{memory}' (choose from reuse, lean)", code=Code.BAD_ARGUMENT)
         with self._current():
             self.scheduler = Scheduler(graph, self.gpu, self.pass_mode, _checked_size(size), profile=profile,
                                        shaders=shaders, memory=memory)
@@ -108,11 +73,11 @@ class Session:
         """The session's GL context current for the block, and what was current before after it
         (a host application's own context keeps working); on its own thread only."""
         if self.closed:
-            raise MreError("this session is closed: open the patch again to render", code="closed")
+            raise MreError("this session is closed: open the patch again to render", code=Code.CLOSED)
         owner = getattr(self.gpu, "thread", None)
         if owner is not None and owner != threading.get_ident():
             raise MreError("this session renders on the thread that opened it: open the patch in this thread "
-                           "(each thread gets a GL context of its own)", code="wrong-thread")
+                           "(each thread gets a GL context of its own)", code=Code.WRONG_THREAD)
         with made_current(self.gpu.ctx):
             yield
 
@@ -169,7 +134,7 @@ class Session:
         node, pin = _split_target(target)
         st = self.scheduler.states.get(node)
         if st is None:
-            raise MreError(f"no node '{node}' in the patch", code="unknown-node")
+            raise MreError(f"no node '{node}' in the patch", code=Code.UNKNOWN_NODE)
         return None if st.outputs is None else st.outputs.get(pin)
 
     def set(self, target: str, value: Any) -> bool:
@@ -180,7 +145,7 @@ class Session:
     def set_from_text(self, assignment: str) -> None:
         """Apply a ``node.pin=value`` assignment, the value written in YAML (as ``--set`` does)."""
         if "=" not in assignment:
-            raise MreError(f"--set '{assignment}': write NODE.PIN=VALUE", code="bad-argument")
+            raise MreError(f"--set '{assignment}': write NODE.PIN=VALUE", code=Code.BAD_ARGUMENT)
         target, text = assignment.split("=", 1)
         try:
             value = parse_value(text) if text.strip() else ""
@@ -245,11 +210,11 @@ class Session:
             if spread and isinstance(spread[0], Image):
                 if not 0 <= index < len(spread):
                     raise MreError(f"output '{name}' has {len(spread)} slice(s), asked for slice {index}",
-                                   code="bad-argument")
+                                   code=Code.BAD_ARGUMENT)
                 return spread[index]
             if output is not None:
-                raise MreError(f"output '{name}' is not a texture", code="bad-argument")
-        raise MreError("this patch has no texture output to show", code="bad-argument")
+                raise MreError(f"output '{name}' is not a texture", code=Code.BAD_ARGUMENT)
+        raise MreError("this patch has no texture output to show", code=Code.BAD_ARGUMENT)
 
     def _repr_png_(self) -> bytes:
         """Jupyter shows a session as its first texture output at frame 0 (the evaluation is
@@ -321,16 +286,16 @@ def _checked_size(size) -> tuple[int, int] | None:
         ok = False
     if not ok:
         raise MreError(f"size must be (width, height), two whole numbers of pixels in 1..{MAX_SIZE}; got {size!r}",
-                       code="bad-argument")
+                       code=Code.BAD_ARGUMENT)
     return int(w), int(h)
 
 
 def _checked_time(frame, seconds) -> tuple[int, float | None]:
     if not isinstance(frame, numbers.Integral) or isinstance(frame, bool):
         raise MreError(f"frame must be a whole number, got {frame!r} ({type(frame).__name__}); a time between "
-                       "frames is seconds=...", code="bad-argument")
+                       "frames is seconds=...", code=Code.BAD_ARGUMENT)
     if seconds is not None and (not isinstance(seconds, numbers.Real) or not math.isfinite(seconds)):
-        raise MreError(f"seconds must be a finite number, got {seconds!r}", code="bad-argument")
+        raise MreError(f"seconds must be a finite number, got {seconds!r}", code=Code.BAD_ARGUMENT)
     return int(frame), (None if seconds is None else float(seconds))
 
 
@@ -348,7 +313,7 @@ def _gpu(backend: str, device: int | None, context) -> GPU:
     if context is None:
         return get_gpu(backend, device)
     if device is not None or backend != "auto":
-        raise MreError("give either a context or a backend/device, not both", code="bad-argument")
+        raise MreError("give either a context or a backend/device, not both", code=Code.BAD_ARGUMENT)
     return gpu_for_context(context)
 
 

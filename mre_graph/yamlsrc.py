@@ -21,7 +21,7 @@ from typing import Any
 
 import yaml
 
-from .errors import Diagnostic, Location, PatchError
+from .errors import Code, Diagnostic, Location, PatchError
 
 KeyPath = tuple  # ("nodes", "cam", "fov") or ("links", 3)
 
@@ -384,7 +384,7 @@ def load_yaml_text(text: str, file: str | None = None) -> SourceDoc:
     """Parse YAML text with the bounded safe loader, recording marks; every problem is a PatchError."""
     if len(text) > MAX_FILE_BYTES:
         raise PatchError(Diagnostic(f"YAML too large: over {MAX_FILE_BYTES // 2**20} MiB", Location(file),
-                                    code="yaml-limit"))
+                                    code=Code.YAML_LIMIT))
     doc = SourceDoc(None, file)
     builder = _Builder(file, doc)
     loader = None
@@ -393,22 +393,22 @@ def load_yaml_text(text: str, file: str | None = None) -> SourceDoc:
             loader = _PARSER(text)
             builder.feed_all(loader.get_event)
     except LimitError as exc:
-        raise PatchError(Diagnostic(f"YAML too large: {exc.message}", _loc(file, exc.mark), code="yaml-limit")) from None
+        raise PatchError(Diagnostic(f"YAML too large: {exc.message}", _loc(file, exc.mark), code=Code.YAML_LIMIT)) from None
     except yaml.MarkedYAMLError as exc:
         mark = exc.problem_mark or exc.context_mark
         tab = _indent_tab(text, mark, exc.problem or "")
         if tab is not None:
             raise PatchError(Diagnostic("a tab in the indentation: YAML indents with spaces",
-                                        Location(file, *tab), code="yaml-syntax")) from None
+                                        Location(file, *tab), code=Code.YAML_SYNTAX)) from None
         problem = exc.problem or exc.context or "invalid YAML"
-        raise PatchError(Diagnostic(f"YAML syntax error: {problem}", _loc(file, mark), code="yaml-syntax")) from None
+        raise PatchError(Diagnostic(f"YAML syntax error: {problem}", _loc(file, mark), code=Code.YAML_SYNTAX)) from None
     except yaml.reader.ReaderError as exc:  # a character YAML refuses; its place is an offset, not a mark
         line, col = _line_col(text.encode("utf-8") if _PARSER is not yaml.SafeLoader else text, exc.position)
         what = f"#x{exc.character:04x}" if isinstance(exc.character, int) else repr(exc.character)
         raise PatchError(Diagnostic(f"YAML error: unacceptable character {what}: {exc.reason}",
-                                    Location(file, line, col), code="yaml-syntax")) from None
+                                    Location(file, line, col), code=Code.YAML_SYNTAX)) from None
     except yaml.YAMLError as exc:
-        raise PatchError(Diagnostic(f"YAML error: {exc}", Location(file), code="yaml-syntax")) from None
+        raise PatchError(Diagnostic(f"YAML error: {exc}", Location(file), code=Code.YAML_SYNTAX)) from None
     finally:
         if loader is not None:
             loader.dispose()
@@ -450,15 +450,15 @@ def read_patch_text(path: str | Path) -> str:
     try:
         st = os.stat(path)
     except FileNotFoundError:
-        raise PatchError(Diagnostic("file not found", Location(str(path)), code="file-not-found")) from None
+        raise PatchError(Diagnostic("file not found", Location(str(path)), code=Code.FILE_NOT_FOUND)) from None
     except (OSError, ValueError) as exc:
-        raise PatchError(Diagnostic(f"cannot read file: {exc}", Location(str(path)), code="unreadable-file")) from None
+        raise PatchError(Diagnostic(f"cannot read file: {exc}", Location(str(path)), code=Code.UNREADABLE_FILE)) from None
     if not stat.S_ISREG(st.st_mode):
         raise PatchError(Diagnostic("not a regular file (devices, FIFOs and folders are not patches)",
-                                    Location(str(path)), code="unreadable-file"))
+                                    Location(str(path)), code=Code.UNREADABLE_FILE))
     if st.st_size > MAX_FILE_BYTES:
         raise PatchError(Diagnostic(f"YAML too large: {st.st_size} bytes (the limit is {MAX_FILE_BYTES})",
-                                    Location(str(path)), code="yaml-limit"))
+                                    Location(str(path)), code=Code.YAML_LIMIT))
     try:
         with open(path, "rb") as fh:
             blob = fh.read(MAX_FILE_BYTES + 1)
@@ -466,10 +466,10 @@ def read_patch_text(path: str | Path) -> str:
     except UnicodeDecodeError as exc:
         raise PatchError(Diagnostic(f"cannot read file: not UTF-8 text ({exc.reason} at byte {exc.start})",
                                     Location(str(path), *_line_col(blob, exc.start)),
-                                    code="unreadable-file")) from None
+                                    code=Code.UNREADABLE_FILE)) from None
     except OSError as exc:
         raise PatchError(Diagnostic(f"cannot read file: {exc.strerror or exc}", Location(str(path)),
-                                    code="unreadable-file")) from None
+                                    code=Code.UNREADABLE_FILE)) from None
 
 
 def load_yaml_file(path: str | Path) -> SourceDoc:

@@ -4,8 +4,7 @@ from __future__ import annotations
 import numpy as np
 
 from mre_graph import Input, Node, Output, Sample
-from mre_graph.imageio import ImageError, read_image, srgb_to_linear
-from mre_graph.render.environment import Environment, face_directions, sample_equirect
+from mre_graph.render import Environment, ImageError, face_directions, read_image, sample_equirect, srgb_to_linear
 
 HALF_MAX = 65504.0
 SKY_EXPONENT = 0.6  # the gradient's horizon -> zenith shape: (up)^0.6

@@ -3,12 +3,9 @@ from __future__ import annotations
 
 import numpy as np
 
-from mre_graph import Input, Node, Output, Sample
-from mre_graph.checks import check_shader, unknown_shader_message
-from mre_graph.errors import ShaderError
-from mre_graph.gl.context import choose_raster
-from mre_graph.render import visbuffer
-from mre_graph.render.drawing import draw_scene, instance_buffer, material_uniforms, relative_view
+from mre_graph import Input, Node, Output, Sample, check_shader, unknown_shader_message
+from mre_graph.render import VisibilityMaterial, draw_scene, front_uniforms, material_uniforms, raster_mode, \
+    rasterise_scene
 
 WHITE = np.full((1, 1, 4), 255, np.uint8)
 
@@ -91,7 +88,7 @@ class FillFront(Node):
                  min_variance, bleed_reduction, shadow_strength, shadow_color, raster, visibility):
         w, h = ctx.size
         targets, defines = self._defines(ctx, position_format)
-        common = self._common_uniforms(ctx, camera, light, shadow, w / h)
+        common = front_uniforms(ctx, camera, light, shadow, w / h)
         common.update(vsmMinVariance=min_variance, vsmBleed=bleed_reduction, shadowStrength=shadow_strength,
                       shadowColor=tuple(shadow_color[:3]))
         shadow_sample = {"shadowMap": Sample(shadow, "linear")} if shadow is not None else {}
@@ -110,27 +107,17 @@ class FillFront(Node):
             tex0 = Sample(texture, "mipmap", "repeat") if texture is not None else Sample(white, "nearest", "repeat")
             return {"tex0": tex0, **shadow_sample}
 
-        chosen = self._raster(ctx, raster)
-        if chosen == "compute":
-            resolve_defines = dict(defines, MRE_RESOLVE=1, MRE_FRAGMENT=1, MRE_POSITION_FORMAT=position_format)
-            forced = raster == "compute"
-            failure = self._resolve_failure(ctx, scene, shader, resolve_defines, forced)
-            mode = self._visibility(ctx, visibility)
-            if failure is None:
-                mode, failure = self._raster_programs(ctx, mode, auto_mode=visibility == "auto", forced=forced)
-            if failure is None:
-                for name in dict.fromkeys(o.material.shader or shader for o in scene.objects):
-                    self._check_inputs(ctx, self._program(ctx, name, defines), name, light, shadow)
-                ctx.note("raster", "compute")
-                ctx.note("visibility", mode)
-                outputs = self._compute(ctx, scene, camera, targets, common["tV"], common["tP"], background, mode,
-                                        lambda obj: visbuffer.Material(f"{obj.material.shader or shader}.glsl",
-                                                                       resolve_defines, uniforms_for(obj),
-                                                                       textures_for(obj)))
-                return self._finish(ctx, outputs, scene, common, camera, position_format)
-            ctx.note("raster_fallback", failure)
-            chosen = "hardware"
-        ctx.note("raster", chosen)
+        shaders = list(dict.fromkeys(o.material.shader or shader for o in scene.objects))
+        resolve_defines = dict(defines, MRE_RESOLVE=1, MRE_FRAGMENT=1, MRE_POSITION_FORMAT=position_format)
+        mode = raster_mode(ctx, raster, visibility, shaders, resolve_defines)
+        if mode is not None:
+            for name in shaders:
+                self._check_inputs(ctx, self._program(ctx, name, defines), name, light, shadow)
+            outputs = rasterise_scene(ctx, scene, camera, targets, common["tV"], common["tP"], background, mode,
+                                      lambda obj: VisibilityMaterial(f"{obj.material.shader or shader}.glsl",
+                                                                     resolve_defines, uniforms_for(obj),
+                                                                     textures_for(obj)))
+            return self._finish(ctx, outputs, scene, common, camera, position_format)
         outputs = {name: ctx.texture((w, h), fmt, encoding) for name, (fmt, encoding) in targets.items()}
         depth = ctx.texture((w, h), "depth32f", "data")
         target = ctx.render_target(list(outputs.values()), depth)
@@ -178,123 +165,6 @@ class FillFront(Node):
         finally:
             depth.release()
         return back
-
-    @staticmethod
-    def _raster(ctx, raster: str) -> str:
-        device = ctx.device
-        if raster == "auto":
-            return choose_raster(device.renderer, device.version_code)
-        if raster == "compute" and not device.has_compute:
-            raise ctx.error("raster", f"the compute raster needs OpenGL 4.3 compute shaders; this device has "
-                                      f"{device.version_code // 100}.{device.version_code % 100 // 10}",
-                            code="device-limit")
-        return raster
-
-    @staticmethod
-    def _visibility(ctx, visibility: str) -> str:
-        has64 = ctx.device.has_int64_atomics
-        if visibility == "atomic64" and not has64:
-            raise ctx.error("visibility", "atomic64 needs 64-bit atomics (GL_NV_shader_atomic_int64), which this "
-                                          "device lacks: use two_pass (or auto)", code="device-limit")
-        if visibility == "auto":
-            return "atomic64" if has64 else "two_pass"
-        return visibility
-
-    @staticmethod
-    def _raster_programs(ctx, mode: str, auto_mode: bool, forced: bool) -> tuple[str, str | None]:
-        """Compile the raster stages for a visibility path: (the path, why none compiles or None).
-        Under ``visibility: auto`` a 64-bit path that does not compile falls back to two passes;
-        under ``raster: auto`` a raster that does not compile falls back to the draws."""
-        try:
-            visbuffer.compile_raster(ctx, mode)
-            return mode, None
-        except ShaderError as exc:
-            if auto_mode and mode == "atomic64":
-                ctx.note("visibility_fallback", f"atomic64: {exc.diagnostics[0].message}")
-                return FillFront._raster_programs(ctx, "two_pass", False, forced)
-            if forced:
-                raise
-            return mode, f"{mode} raster: {exc.diagnostics[0].message}"
-
-    @staticmethod
-    def _resolve_failure(ctx, scene, default: str, defines: dict, forced: bool) -> str | None:
-        """Why some object's material cannot run in the compute resolve (None: all can). A
-        forced compute raster raises the compile error itself."""
-        for name in dict.fromkeys(o.material.shader or default for o in scene.objects):
-            try:
-                ctx.compute_program(f"{name}.glsl", defines)
-            except ShaderError as exc:
-                if forced:
-                    raise
-                return f"{name}: {exc.diagnostics[0].message}"
-        return None
-
-    @staticmethod
-    def _compute(ctx, scene, camera, targets: dict, view, projection, background, mode: str, material_for):
-        """The compute raster: visibility buffer, then each material's resolve; outputs as the draws'."""
-        w, h = ctx.size
-        origin = np.asarray(camera.position, np.float64)
-        buffers = {obj.serial: instance_buffer(ctx, obj, origin, place).buffer
-                   for place, obj in enumerate(scene.objects)}
-        try:
-            draws = visbuffer.plan_draws(scene.objects, buffers)
-        except ValueError as exc:
-            raise ctx.error("scene", str(exc)) from None
-        vis = visbuffer.rasterise(ctx, draws, (w, h), view, projection, mode)
-        outputs = {name: ctx.texture((w, h), fmt, encoding) for name, (fmt, encoding) in targets.items()}
-        if outputs:
-            target = ctx.render_target(list(outputs.values()))
-            target.clear((0.0, 0.0, 0.0, 0.0))
-            if "color" in outputs:
-                target.clear(background, only=outputs["color"])
-            images = {i: tex for i, tex in enumerate(outputs.values())}  # the MRE_LOC_* bindings
-            visbuffer.resolve(ctx, vis, images, material_for)
-        if ctx.wants("depth"):
-            outputs["depth"] = FillFront._depth(ctx, vis)
-        return outputs
-
-    @staticmethod
-    def _depth(ctx, vis):
-        """The visibility buffer's depth as a DEPTH32F texture (one compute pass, one draw)."""
-        w, h = vis.size
-        image = ctx.texture((w, h), "r32f", "data")
-        try:
-            ctx.compute("visbuffer_depth.glsl", visbuffer.groups_for_grid((w, h), 8), buffers={0: vis.vis},
-                        images={0: (image, "write")}, uniforms={"mre_size": (w, h)})
-            depth = ctx.texture((w, h), "depth32f", "data")
-            target = ctx.render_target([], depth)
-            target.clear(depth=1.0)
-            program = ctx.program(vertex="visbuffer_depth.glsl", fragment="visbuffer_depth.glsl")
-            vao = ctx.cached(("depth-vao", program.serial), lambda: ctx.vertex_array(
-                program, [], ctx.buffer(np.arange(3, dtype=np.uint32))))
-            ctx.draw(target, program, vao, {}, {"depthImage": Sample(image, "nearest")}, cull="none")
-        finally:
-            image.release()
-        return depth
-
-    @staticmethod
-    def _common_uniforms(ctx, camera, light, shadow, aspect) -> dict:
-        """Uniforms in camera-relative world space: the world translated so that the camera
-        sits at the origin (composed in float64; ``worldOrigin`` is the camera position)."""
-        origin = np.asarray(camera.position, np.float64)
-        view = relative_view(camera.view, origin)
-        common = {"tV": view, "tP": camera.projection(aspect), "tVI": np.linalg.inv(view),
-                  "camPos": (0.0, 0.0, 0.0), "worldOrigin": tuple(origin)}
-        if light is not None:
-            common.update({"lDir": tuple(light.direction), "lPos": tuple(np.asarray(light.position) - origin),
-                           "lAtt": tuple(light.attenuation), "lCol": tuple(light.color),
-                           "lAmb": tuple(light.ambient)})
-        if shadow is not None:
-            space = shadow.meta.get("shadow")
-            if space is None:
-                raise ctx.error("shadow", "this texture is not a shadow map: link a VSMShadowMap's moments "
-                                          "(blurred or not)")
-            common.update(space.uniforms(origin))
-            common["vsmPrecision"] = 2.0 ** -10 if shadow.format.dtype == "f2" else 2.0 ** -23
-            texels = space.face_size if space.kind == "cube" else shadow.size[0]
-            common["vsmTexel"] = 2.0 / (texels * (1.0 if space.kind == "cube" else float(space.projection[0][0])))
-            common["vsmFilterRadius"] = float(shadow.meta.get("filter_radius", 0.0))
-        return common
 
     @staticmethod
     def _program(ctx, name: str, defines: dict):

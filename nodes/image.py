@@ -4,7 +4,7 @@ from __future__ import annotations
 import numpy as np
 
 from mre_graph import Input, Node, Output
-from mre_graph.imageio import ImageError, read_image, srgb_to_linear
+from mre_graph.render import ImageError, read_image, srgb_to_linear
 
 FLOAT_FORMATS = ("rgba16f", "rgba32f")
 

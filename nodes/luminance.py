@@ -5,7 +5,7 @@ import math
 
 import numpy as np
 
-from mre_graph import Input, Node, Output
+from mre_graph import Input, Node, Output, PinError
 
 LUMA_WEIGHTS = (0.2126, 0.7152, 0.0722)  # linear Rec. 709 / sRGB primaries: the Y row of RGB -> XYZ
 BLOCK = 8  # each reduction pass merges BLOCK x BLOCK texels
@@ -154,6 +154,7 @@ class Adaptation(Node):
     """
 
     category = "Analysis"
+    recurrent_input = "previous"
     target = Input("any", 0.18, doc="this frame's average luminance: a float, or a 1x1 texture (value in .r)")
     previous = Input("any", -1.0, doc="last frame's output (a FrameDelay of this node's output, initial -1); "
                                       "negative: no previous frame")
@@ -165,20 +166,29 @@ class Adaptation(Node):
     output = Output("any", like="target", doc="adapted luminance: a float, or a 1x1 RGBA32F texture")
 
     def evaluate(self, ctx, target, previous, speed_up, speed_down, minimum, maximum, dt):
-        if minimum > maximum:
-            raise ctx.error("minimum", f"minimum ({minimum}) must not exceed maximum ({maximum})")
-        dt = 1.0 / ctx.fps if dt < 0.0 else dt
-        rate_up, rate_down = adaptation_rate(speed_up, dt), adaptation_rate(speed_down, dt)
-        if ctx.linked_type("target") == "texture":
-            return self._texture(ctx, target, previous, rate_up, rate_down, minimum, maximum)
+        if not ctx.linked_on_gpu("target"):
+            return self.step(ctx.fps, target, previous, speed_up, speed_down, minimum, maximum, dt)
+        rate_up, rate_down = self._rates(ctx.fps, speed_up, speed_down, minimum, maximum, dt)
+        return self._texture(ctx, target, previous, rate_up, rate_down, minimum, maximum)
+
+    def step(self, fps, target, previous, speed_up, speed_down, minimum, maximum, dt):
+        """The value path: one frame on numbers, in float64, with no GL context."""
+        rate_up, rate_down = self._rates(fps, speed_up, speed_down, minimum, maximum, dt)
         if not _is_number(target):
-            raise ctx.error("target", f"expected a number or a 1x1 texture, got {target!r}")
+            raise PinError("target", f"expected a number or a 1x1 texture, got {target!r}")
         if not _is_number(previous):
-            raise ctx.error("previous", "a float target needs a float previous value (a FrameDelay of the output)")
+            raise PinError("previous", "a float target needs a float previous value (a FrameDelay of the output)")
         return adapt(float(target), float(previous), rate_up, rate_down, minimum, maximum)
 
+    @staticmethod
+    def _rates(fps, speed_up, speed_down, minimum, maximum, dt):
+        if minimum > maximum:
+            raise PinError("minimum", f"minimum ({minimum}) must not exceed maximum ({maximum})")
+        dt = 1.0 / fps if dt < 0.0 else dt
+        return adaptation_rate(speed_up, dt), adaptation_rate(speed_down, dt)
+
     def _texture(self, ctx, target, previous, rate_up, rate_down, minimum, maximum):
-        is_texture = ctx.linked_type("previous") == "texture"
+        is_texture = ctx.linked_on_gpu("previous")
         if not is_texture and not _is_number(previous):
             raise ctx.error("previous", f"expected a number or a 1x1 texture, got {previous!r}")
         out = ctx.texture((1, 1), "rgba32f")

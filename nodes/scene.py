@@ -7,17 +7,12 @@ from pathlib import Path
 
 import numpy as np
 
-from mre_graph import Input, Node, Output
-from mre_graph.cache import file_stamp
-from mre_graph.checks import Finding, check_shader
-from mre_graph.imageio import ImageError, read_image
-from mre_graph.pins import PathType, PinType, PinValueError, register_type
-from mre_graph.render.geometry import (CREASE_DEGREES, PRIMITIVES, DegeneratePrimitive, MeshFileError, load_mesh_file,
-                                       primitive)
-from mre_graph.render.gltf_info import GLTF_SUFFIXES, inspect_gltf
-from mre_graph.render.scene import (Camera as CameraValue, GPUMesh, Light, Material, Scene as SceneValue,
-                                    SceneObject)
-from mre_graph.render.transforms import look_at, normal_matrices, rotations_euler, trs_many
+from mre_graph import Code, Finding, Input, Node, Output, PathType, PinType, PinValueError, check_shader, file_stamp, \
+    register_type
+from mre_graph.render import (CREASE_DEGREES, GLTF_SUFFIXES, PRIMITIVES, Camera as CameraValue, DegeneratePrimitive,
+                              GPUMesh, ImageError, Light, Material, MeshFileError, Scene as SceneValue, SceneObject,
+                              inspect_gltf, linear_to_srgb, load_mesh_file, look_at, normal_matrices, primitive, read_image,
+                              rotations_euler, trs_many)
 
 
 class MeshPathType(PathType):
@@ -34,7 +29,7 @@ class MeshPathType(PathType):
             errors = inspect_gltf(Path(value)).errors
         except (MeshFileError, OSError) as exc:
             errors = [str(exc)]
-        return found + [Finding(pin, e, code="unsupported-file") for e in errors]
+        return found + [Finding(pin, e, code=Code.UNSUPPORTED_FILE) for e in errors]
 
     def describe(self, pin):
         return "a mesh file path (relative to the patch)"
@@ -439,7 +434,6 @@ def _texture(ctx, file, pin: str):
         except ImageError as exc:
             raise ctx.error(pin, str(exc)) from None
         if encoding == "linear":  # HDR textures: store sRGB-encoded 8-bit like the others
-            from mre_graph.imageio import linear_to_srgb
             pixels = pixels.copy()
             pixels[..., :3] = linear_to_srgb(pixels[..., :3])
         rgba = np.ones(pixels.shape[:2] + (4,), np.float32)

@@ -5,8 +5,7 @@ import math
 
 import numpy as np
 
-from mre_graph import Input, Node, Output
-from mre_graph.gl.textures import Texture
+from mre_graph import Input, Node, Output, Texture
 
 
 class Value(Node):
@@ -139,6 +138,7 @@ class FrameDelay(Node):
 
     category = "Flow"
     delayed_inputs = ("input",)
+    delay_outputs = {"output": "input"}
     input = Input("any", None, doc="read at the end of the frame, output on the next")
     initial = Input("any", 0.0, spread=True, doc="output on the first frame")
     output = Output("any", like="input", spread=True)
@@ -155,7 +155,7 @@ class FrameDelay(Node):
     def evaluate(self, ctx, initial):
         if self.previous is not None:
             return [v.retain() if isinstance(v, Texture) else v for v in self.previous]
-        if ctx.linked_type("input") == "texture":
+        if ctx.linked_on_gpu("input"):
             return [_filled(ctx, v) for v in initial]
         return list(initial)
 

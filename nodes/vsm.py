@@ -3,10 +3,9 @@ from __future__ import annotations
 
 import numpy as np
 
-from mre_graph import Input, Node, Output, Sample
-from mre_graph.errors import ShaderError
-from mre_graph.render.drawing import batching, draw_scene, relative_view
-from mre_graph.render.shadows import CUBE_COLUMNS, cube_face_rotation, fit_cube, fit_directional, fit_point, frustum_holds
+from mre_graph import Input, Node, Output, Sample, ShaderError
+from mre_graph.render import (CUBE_COLUMNS, batching, cube_face_rotation, draw_scene, fit_cube, fit_directional,
+                              fit_point, frustum_holds, relative_view)
 
 MAX_ATLAS = 16384  # texels: a cube atlas is 3 x 2 faces (and their guard bands)
 

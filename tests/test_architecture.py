@@ -234,3 +234,17 @@ def test_a_source_checkout_first_on_the_path_still_finds_its_nodes(tmp_path):
     assert Path(out[1]) == checkout / "nodes" / "luminance.py"
     assert Path(out[2]) == checkout / "shaders"
     assert out[3] == "True True"
+
+
+def test_every_diagnostic_code_is_one_registered_and_documented_code():
+    from mre_graph.errors import CODE_DOCS, Code, Diagnostic
+
+    root = Path(__file__).resolve().parents[1]
+    table = re.findall(r"^\| `([a-z0-9-]+)` \|", (root / "docs" / "errors.md").read_text(), re.M)
+    assert table == [c.value for c in Code] and set(CODE_DOCS) == set(Code)
+    free = [f"{p.relative_to(root)}:{i + 1}" for p in [*(root / "mre_graph").rglob("*.py"), *(root / "nodes").glob("*.py")]
+            for i, line in enumerate(p.read_text().splitlines()) if re.search(r"\bcode=[\"']", line)]
+    assert free == []  # call sites name Code members, not strings
+    assert Diagnostic("x", code="cycle").code is Code.CYCLE and f"{Code.CYCLE}" == "cycle"
+    with pytest.raises(ValueError):
+        Diagnostic("x", code="no-such-code")

@@ -13,6 +13,7 @@ from helpers import snapping_slack
 from mre_graph.errors import NodeError
 from mre_graph.imageio import srgb_to_linear
 from mre_graph.render.transforms import look_at
+from oracles import trs
 from mre_graph.session import Session
 
 W, H = 96, 64
@@ -179,7 +180,6 @@ MATERIALS = [((0.6, 0.5, 0.4), (0.3,) * 3, 12.0), ((0.2, 0.5, 0.9), (0.8,) * 3, 
 
 def _material_ids(pw):
     """Which object each world point lies on: 0 plane, 1 first box, 2 second box."""
-    from mre_graph.render.transforms import trs
     ids = np.zeros(pw.shape[:-1], int)
     for k, (t, r, size) in enumerate((([-0.7, 0.5, 0], [0, 30, 0], [1, 1, 1]),
                                       ([0.9, 0.7, -0.4], [10, -20, 5], [0.8, 1.4, 0.8])), start=1):
@@ -204,7 +204,6 @@ def test_phong_shading_matches_float64(tmp_path, gpu, kind):
     hit = out["position"][..., 3] == 1
     pw = out["position"][..., :3].astype(np.float64) @ world[:3, :3].T + world[:3, 3]
     ids = _material_ids(pw)
-    from mre_graph.render.transforms import trs
     normals = np.zeros_like(pw)
     normals[ids == 0] = [0, 1, 0]
     for k, (t, r) in enumerate(((([-0.7, 0.5, 0]), [0, 30, 0]), (([0.9, 0.7, -0.4]), [10, -20, 5])), start=1):

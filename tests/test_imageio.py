@@ -6,10 +6,11 @@ import pytest
 from PIL import Image
 
 from mre_graph.imageio import (ImageError, atomic_path, dither_noise, linear_to_srgb, png_channels, read_exr,
-                               read_hdr, read_image, srgb_to_linear, to_8bit, write_exr, write_hdr, write_image,
+                               read_hdr, read_image, srgb_to_linear, to_8bit, write_exr, write_image,
                                write_png, write_png8)
 
 from helpers import rng
+from oracles import write_hdr
 
 
 @pytest.mark.parametrize("channels", [1, 2, 3, 4, 6])

@@ -16,7 +16,8 @@ import trimesh
 
 from helpers import rng
 from mre_graph.render import mesh_cache
-from mre_graph.render.geometry import CREASE_DEGREES, MeshData, MeshFileError, load_mesh_file
+from mre_graph.render.geometry import CREASE_DEGREES, MeshData, MeshFileError
+from mre_graph.render.mesh_files import load_mesh_file
 from mre_graph.render.mesh_cache import cache_dir, cached_meshes, entry_key
 
 ROOT = Path(__file__).resolve().parents[1]

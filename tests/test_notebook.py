@@ -10,7 +10,8 @@ from pathlib import Path
 import numpy as np
 from PIL import Image as PILImage
 
-from mre_graph.session import Image, Session
+from mre_graph.image import Image
+from mre_graph.session import Session
 
 EXAMPLES = Path(__file__).resolve().parents[1] / "examples"
 

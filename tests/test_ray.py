@@ -18,7 +18,7 @@ import pytest
 
 from mre_graph.distributed import Cluster, Fault, preroll_bound, render_sequence
 from mre_graph.distributed.chunks import default_chunk, share, split
-from mre_graph.cli.sequence import output_files
+from mre_graph.output.writers import output_files
 from mre_graph.distributed.feedback import exact_loops, frontier, solve
 from mre_graph.distributed.worker import EGL_DEVICE_VARIABLE, egl_device
 from mre_graph.errors import MreError
@@ -28,7 +28,7 @@ from mre_graph.gl.textures import Texture
 from mre_graph.nodes.luminance import adapt, adaptation_rate
 from mre_graph.resources import resource_dir
 from mre_graph.session import Session
-from mre_graph.writers import write_files
+from mre_graph.output.writers import write_files
 
 from helpers import assert_one_line_error, mre_command
 

@@ -436,7 +436,8 @@ outputs: {a: a.cubemap, b: b.cubemap}
 @pytest.mark.parametrize("mode", ["fragment", "compute"])
 def test_gpu_sky_and_its_harmonics_match_float64(tmp_path, gpu, mode):
     """The sky is generated, copied into the cube map and projected to harmonics on the GPU."""
-    from mre_graph.render.environment import face_directions, irradiance_sh, procedural_sky
+    from mre_graph.render.environment import face_directions, irradiance_sh
+    from oracles import procedural_sky
     n = 24
     s = Session.from_text(f"""
 mre: 1

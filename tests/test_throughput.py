@@ -20,8 +20,8 @@ from mre_graph.frames import FramePipeline, encoder_for
 from mre_graph.gl.encode import supported
 from mre_graph.gl.textures import TexturePool
 from mre_graph.imageio import is_readable_image, png_channels, read_exr, to_8bit
-from mre_graph.session import Image
-from mre_graph.writers import FrameWriter
+from mre_graph.image import Image
+from mre_graph.output.writers import FrameWriter
 
 # -- the GPU encoder against the CPU reference ------------------------------------------------------
 SPECIAL = [0.0, 1.0, np.nan, np.inf, -np.inf, 65504.0, -3.0, 1e30, 1e-30, 0.0031308, 0.5, 0.999]

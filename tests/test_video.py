@@ -30,7 +30,7 @@ from PIL import Image as PILImage
 from helpers import assert_one_line_error, mre_command
 from mre_graph.errors import MreError
 from mre_graph.resources import resource_dir
-from mre_graph.session import Image
+from mre_graph.image import Image
 from mre_graph.video.codecs import CONTAINERS, choose, has_encoder, video_spec
 from mre_graph.video.colour import SUBSAMPLING
 from mre_graph.video.writer import VideoWriter

@@ -444,10 +444,8 @@ def test_fragment_only_materials_fall_back_to_the_hardware_raster(open_text, tmp
     d = info.value.diagnostics[0]
     assert d.node == "front" and d.location.file.endswith("Slope_MRT.glsl") and d.location.line == 3
     s.set("front.raster", "auto")
-    import sys
-    from mre_graph.registry import build_registry
-    module = sys.modules[build_registry().get("FillFront").__module__]
-    monkeypatch.setattr(module, "choose_raster", lambda renderer, version: "compute")  # as on an H100
+    from mre_graph.render import raster
+    monkeypatch.setattr(raster, "choose_raster", lambda renderer, version: "compute")  # as on an H100
     s.render()
     notes = s.stats.notes["front"]
     assert notes["raster"] == "hardware" and notes["raster_fallback"].startswith("Slope_MRT: ")

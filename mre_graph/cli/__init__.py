@@ -22,7 +22,7 @@ COMMANDS = [render, validate, nodes, graph, schema, bench, watch]
 
 
 def build_parser() -> argparse.ArgumentParser:
-    from .. import __version__
+    from ..version import __version__
     parser = Parser(prog="mre", description="Render and inspect MRE node patches.")
     parser.add_argument("--version", action="version", version=f"mre {__version__}")
     parser.add_argument("--debug", action="store_true", help="show tracebacks for errors")

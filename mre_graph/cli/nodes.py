@@ -3,7 +3,7 @@ from __future__ import annotations
 
 import json
 
-from ..errors import MreError, did_you_mean
+from ..errors import Code, MreError, did_you_mean
 from ..resources import resource_dir
 
 NAME = "nodes"
@@ -32,7 +32,7 @@ def run(args) -> int:
             print(json.dumps(info, indent=2) if args.json else module_help(info))
             return 0
         raise MreError(f"unknown node type '{args.type}'{did_you_mean(args.type, [*registry.names(), *modules])}",
-                       code="unknown-node-type")
+                       code=Code.UNKNOWN_NODE_TYPE)
     if args.json:
         print(json.dumps([node_info(registry.types[n], registry) for n in registry.names()]
                          + [module_info(n, p, registry) for n, p in modules.items()], indent=2))

@@ -5,14 +5,14 @@ import argparse
 import re
 from fractions import Fraction
 
-from ..errors import MreError
+from ..errors import Code, MreError
 from ..gl.context import BACKENDS, PASS_MODES
 from ..patch import MAX_SIZE
 
 
 class Parser(argparse.ArgumentParser):
     def error(self, message: str):  # one line, exit 1, like every other user error
-        raise MreError(f"{message} (see `{self.prog} --help`)", code="bad-argument")
+        raise MreError(f"{message} (see `{self.prog} --help`)", code=Code.BAD_ARGUMENT)
 
 
 VALUE_OPTIONS = ("--size", "--frames", "--set", "-o", "--out", "--output", "--png-level", "--writers", "--fps",

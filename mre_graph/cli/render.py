@@ -2,20 +2,20 @@
 from __future__ import annotations
 
 import contextlib
-import re
 import signal
 import sys
 import threading
 from pathlib import Path
 
-from ..errors import MreError
+from ..errors import Code, MreError
 from ..files import remove_stale_temps
 from ..imageio import PNG_SUFFIXES, WRITABLE
 from ..video import VIDEO_SUFFIXES, is_video
-from ..writers import write_files
 from ..distributed.cli import add_options as add_ray_options, render_on_ray, wants_ray
+from ..output.naming import frame_digits, frame_path, output_path, sequence_pattern, wanted_outputs
+from ..output.progress import Progress
+from ..output.sequence import SequenceRender, WriteOptions
 from .options import frames, open_session, png_level, size, writers
-from .sequence import Progress, SequenceRender, WriteOptions, frame_digits, output_files
 from .video import add_options as add_video_options, video_spec
 
 NAME = "render"
@@ -50,23 +50,6 @@ def configure(p) -> None:
     add_ray_options(p)
 
 
-def frame_path(out: Path, frame: int, sequence: bool, digits: int = 0) -> Path:
-    """Where a frame goes: ``#`` runs in the name are the frame number, else ``_####``. The number
-    is padded to the run's length (4 for ``_####``), or to ``digits`` where that is more: a
-    sequence's :func:`frame_digits`, the digits of its largest frame number, so that all its
-    names have one width and sort in frame order (``f_09998.png`` .. ``f_10001.png``)."""
-    name = out.name
-    if "#" in name:
-        return out.with_name(re.sub(r"#+", lambda m: f"{frame:0{max(len(m.group(0)), digits)}d}", name, count=1))
-    if sequence:
-        return out.with_name(f"{out.stem}_{frame:0{max(4, digits)}d}{out.suffix}")
-    return out
-
-
-def _output_path(base: Path, name: str, several: bool) -> Path:
-    return base.with_name(f"{base.stem}_{name}{base.suffix}") if several else base
-
-
 class Terminated(KeyboardInterrupt):
     """SIGTERM, stopping a render as Ctrl-C does (exit 143 rather than 130)."""
 
@@ -93,7 +76,7 @@ def run(args) -> int:
 def _run(args, signals: "_Signals") -> int:
     on_ray = wants_ray(args)
     session = open_session(args, size=args.size, profile=args.profile)
-    wanted = _wanted_outputs(session, args.output)
+    wanted = wanted_outputs(session, args.output)
     out = _output_base(args)
     video = video_spec(args, out, session)
     frame_range = args.frames or range(session.graph.spec.settings.frames or 1)
@@ -102,8 +85,8 @@ def _run(args, signals: "_Signals") -> int:
 
     def targets(frame: int) -> dict[str, Path]:
         if video:  # every frame into the same files
-            return {name: _output_path(out, name, len(wanted) > 1) for name in wanted}
-        return {name: frame_path(_output_path(out, name, len(wanted) > 1), frame, sequence, digits)
+            return {name: output_path(out, name, len(wanted) > 1) for name in wanted}
+        return {name: frame_path(output_path(out, name, len(wanted) > 1), frame, sequence, digits)
                 for name in wanted}
 
     if on_ray:  # the frames go to Ray workers, written by the same helpers
@@ -132,9 +115,7 @@ def _run(args, signals: "_Signals") -> int:
             if sequence:
                 print(f"mre: {len(render.written)} frames{render.summary()}", file=sys.stderr)
         elif sequence:
-            base = _output_path(out, wanted[0], len(wanted) > 1).name
-            pattern = re.sub(r"#+", lambda m: "#" * max(len(m.group(0)), digits), base, count=1) if "#" in base \
-                else frame_path(Path(base), 0, True, digits).name.replace("0" * max(4, digits), "#" * max(4, digits))
+            pattern = sequence_pattern(output_path(out, wanted[0], len(wanted) > 1), digits)
             skipped = f", skipped {render.skipped} already there," if render.skipped else ""
             plural = "s" if render.encoded != 1 else ""
             print(f"mre: wrote {render.encoded} frame{plural}{skipped} of {len(wanted)} output(s) ({pattern}, ...)"
@@ -184,10 +165,10 @@ def _output_base(args) -> Path:
     out = Path(args.out) if args.out else Path(f"{patch_stem}.png")
     if out.suffix.lower() not in WRITABLE + VIDEO_SUFFIXES:
         raise MreError(f"-o {out}: cannot write '{out.suffix or 'no suffix'}' files; use .png or .exr, or "
-                       f"{', '.join(VIDEO_SUFFIXES)} for a video", code="bad-argument")
+                       f"{', '.join(VIDEO_SUFFIXES)} for a video", code=Code.BAD_ARGUMENT)
     folder = out.parent if str(out.parent) else Path(".")
     if not folder.is_dir():
-        raise MreError(f"-o {out}: the folder {folder} does not exist", code="file-not-found")
+        raise MreError(f"-o {out}: the folder {folder} does not exist", code=Code.FILE_NOT_FOUND)
     return out
 
 
@@ -200,25 +181,6 @@ def _write_options(args, out: Path, sequence: bool, video) -> WriteOptions:
                         gpu_encode=args.encode == "gpu", video=video)
 
 
-def _wanted_outputs(session, requested: list[str]) -> list[str]:
-    """The outputs to write; every one must give textures (checked before anything is written)."""
-    names = session.outputs
-    wanted = names if "all" in requested else (requested or names[:1])
-    for name in wanted:
-        if name not in names:
-            raise MreError(f"the patch has no output '{name}' (outputs: {', '.join(names)})", code="unknown-output")
-        kind = session.graph.output_type(*session.graph.outputs[name]).name
-        if kind not in ("texture", "any"):
-            raise MreError(f"output '{name}' gives a {kind}, not an image: name texture outputs with --output "
-                           f"(nothing was written)", code="not-a-texture")
-    return wanted
-
-
 def _has_frame_state(session, wanted: list[str]) -> bool:
     plan = session.scheduler.plan(tuple(wanted))
     return any(plan.delayed[n] for n in plan.order)
-
-
-def write_output(spread: list, path: Path, name: str, group) -> None:
-    """Write one output's spread (``path``, or ``path_I`` per slice) into an atomic group."""
-    write_files(output_files(spread, path, name), group)

@@ -28,7 +28,7 @@ def load_graph(args):
 
 def check_without_gl(graph, registry) -> None:
     """Raise PatchError with every GL-free finding: missing files, unknown shaders."""
-    from ..checks import check_graph
+    from ..validation import check_graph
 
     problems = check_graph(graph, registry.shader_dirs)
     if problems:

@@ -10,7 +10,7 @@ import argparse
 from fractions import Fraction
 from pathlib import Path
 
-from ..errors import MreError
+from ..errors import Code, MreError
 from ..video import VIDEO_SUFFIXES, is_video
 from ..video.codecs import CODECS, CONTAINERS, INSTALL, VideoSpec
 from ..video.codecs import video_spec as make_spec
@@ -38,15 +38,15 @@ def video_spec(args, out: Path, session) -> VideoSpec | None:
         used = [name for name in VIDEO_ONLY if getattr(args, name, None) is not None]
         if used:
             raise MreError(f"--{used[0]} goes with a video output (-o NAME{', '.join(VIDEO_SUFFIXES)})",
-                           code="bad-argument")
+                           code=Code.BAD_ARGUMENT)
         return None
     if args.resume:
         raise MreError(f"-o {out}: --resume does not go with a video (a video is written whole): render the "
-                       "range again, or to PNG frames to resume", code="bad-argument")
+                       "range again, or to PNG frames to resume", code=Code.BAD_ARGUMENT)
     if "#" in out.name:
         raise MreError(f"-o {out}: a video holds every frame of the range in one file: leave the #s out of its "
-                       "name", code="bad-argument")
+                       "name", code=Code.BAD_ARGUMENT)
     if args.png_level is not None:
-        raise MreError("--png-level does not go with a video output (--crf sets its quality)", code="bad-argument")
+        raise MreError("--png-level does not go with a video output (--crf sets its quality)", code=Code.BAD_ARGUMENT)
     rate = args.fps if args.fps is not None else Fraction(session.graph.spec.settings.fps).limit_denominator(1001)
     return make_spec(out, args.codec, rate, args.crf)

@@ -9,7 +9,7 @@ import sys
 import threading
 from pathlib import Path
 
-from ..errors import MreError, display_path
+from ..errors import Code, MreError, display_path
 from ..imageio import WRITABLE
 from .options import size
 
@@ -53,7 +53,7 @@ def _require(modules: list[str], what: str) -> None:
             missing.append(m)
     if missing:
         raise MreError(f"{what} needs {', '.join(missing)}: {EXTRA} (from the MRE checkout)",
-                       code="missing-extra")
+                       code=Code.MISSING_EXTRA)
 
 
 def _options(args):
@@ -61,15 +61,15 @@ def _options(args):
 
     patch = Path(args.patch)
     if not patch.is_file():
-        raise MreError(f"{args.patch}: no such patch file", code="file-not-found")
+        raise MreError(f"{args.patch}: no such patch file", code=Code.FILE_NOT_FOUND)
     out = Path(args.out) if args.out else Path(f"{patch.stem}.png")
     if out.suffix.lower() not in WRITABLE:
         raise MreError(f"-o {out}: cannot write '{out.suffix or 'no suffix'}' files; use .png or .exr",
-                       code="bad-argument")
+                       code=Code.BAD_ARGUMENT)
     if not (out.parent if str(out.parent) else Path(".")).is_dir():
-        raise MreError(f"-o {out}: the folder {out.parent} does not exist", code="file-not-found")
+        raise MreError(f"-o {out}: the folder {out.parent} does not exist", code=Code.FILE_NOT_FOUND)
     if args.frame < 0:
-        raise MreError("--frame must be 0 or more", code="bad-argument")
+        raise MreError("--frame must be 0 or more", code=Code.BAD_ARGUMENT)
     return WatchOptions(patch=patch, outputs=list(args.output), out=out,
                         dump=Path(args.dump) if args.dump else None, size=args.size, frame=args.frame,
                         backend=args.backend, pass_mode=args.pass_mode)
@@ -95,7 +95,7 @@ def run(args) -> int:
             server = LiveServer(hub, host, port)
         except OSError as exc:
             raise MreError(f"--serve {host}:{port}: cannot listen there: {exc.strerror or exc}",
-                           code="bad-argument") from None
+                           code=Code.BAD_ARGUMENT) from None
     live = LivePatch(options, registry, publish=hub.publish if server else None)
     previous = _on_signals(stop)
     try:

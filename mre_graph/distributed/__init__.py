@@ -11,7 +11,7 @@ from __future__ import annotations
 from pathlib import Path
 from typing import Iterable, Sequence
 
-from ..errors import MreError
+from ..errors import Code, MreError
 from ..graph import build_graph
 from ..patch import load_patch_file
 from ..registry import build_registry
@@ -46,10 +46,10 @@ def render_sequence(patch: str | Path, frames: range, out: str | Path, *, output
     for name in wanted:
         if name not in graph.outputs:
             raise MreError(f"the patch has no output '{name}' (outputs: {', '.join(graph.outputs)})",
-                           code="unknown-output")
+                           code=Code.UNKNOWN_OUTPUT)
         kind = graph.output_type(*graph.outputs[name]).name
         if kind not in ("texture", "any"):
-            raise MreError(f"output '{name}' gives a {kind}, not an image (nothing was written)", code="not-a-texture")
+            raise MreError(f"output '{name}' gives a {kind}, not an image (nothing was written)", code=Code.NOT_A_TEXTURE)
     from ..plan import make_plan
     job = Job(str(patch), wanted, size, tuple(sets), tuple(str(p) for p in plugins), backend, pass_mode,
               preroll=preroll, fault=fault, png_level=(1 if len(frames) > 1 else 6) if png_level is None else png_level,
@@ -60,11 +60,9 @@ def render_sequence(patch: str | Path, frames: range, out: str | Path, *, output
 
 def sequence_targets(out: Path, outputs: Sequence[str], sequence: bool):
     """Each frame's file per output, named as ``mre render`` names them."""
-    from ..cli.render import frame_path
+    from ..output.naming import frame_path, output_path
 
     def targets(frame: int) -> dict[str, Path]:
-        several = len(outputs) > 1
-        return {name: frame_path(out.with_name(f"{out.stem}_{name}{out.suffix}") if several else out, frame, sequence)
-                for name in outputs}
+        return {name: frame_path(output_path(out, name, len(outputs) > 1), frame, sequence) for name in outputs}
     return targets
 

@@ -8,7 +8,7 @@ from pathlib import Path
 from dataclasses import replace
 from typing import TYPE_CHECKING, Callable, Mapping
 
-from ..errors import MreError
+from ..errors import Code, MreError
 from . import DEFAULT_PREROLL, MODES
 from .driver import Cluster, render_frames
 from .worker import Job
@@ -41,7 +41,7 @@ def wants_ray(args) -> bool:
         return True
     used = [name for name in RAY_ONLY if getattr(args, name, None) is not None]
     if used:
-        raise MreError(f"--{used[0].replace('_', '-')} needs --ray", code="bad-argument")
+        raise MreError(f"--{used[0].replace('_', '-')} needs --ray", code=Code.BAD_ARGUMENT)
     return False
 
 
@@ -53,17 +53,17 @@ def render_on_ray(args, session, wanted: list[str], targets: Callable[[int], Map
     from ..resources import default_patch
     for flag, value in (("--dump", args.dump), ("--profile", args.profile)):
         if value:
-            raise MreError(f"{flag} does not go with --ray (render without --ray for it)", code="bad-argument")
+            raise MreError(f"{flag} does not go with --ray (render without --ray for it)", code=Code.BAD_ARGUMENT)
     mode = args.ray_mode or ("preroll" if args.preroll is not None else "exact")
     if args.preroll is not None and mode != "preroll":
-        raise MreError("--preroll goes with --ray-mode preroll", code="bad-argument")
+        raise MreError("--preroll goes with --ray-mode preroll", code=Code.BAD_ARGUMENT)
     plan = session.scheduler.plan(tuple(wanted))
     job = Job(str(args.patch or default_patch()), tuple(wanted), args.size, tuple(args.set), tuple(args.plugins),
               args.backend, args.pass_mode, preroll=DEFAULT_PREROLL if args.preroll is None else args.preroll,
               stats=args.stats, png_level=args.png_level if args.png_level is not None else
               (1 if len(frame_range) > 1 else 6), gpu_encode=args.encode == "gpu")
     session.close()
-    from ..cli.sequence import Progress
+    from ..output.progress import Progress
     bar = Progress(len(frame_range)) if len(frame_range) > 1 and sys.stderr.isatty() and not args.quiet else None
     writer = _VideoSink(video, wanted, targets) if video else None
     try:
@@ -118,7 +118,7 @@ class _VideoSink:
         self.wanted, self.targets = wanted, targets
 
     def submit(self, frame: int, images: dict) -> None:
-        from ..cli.sequence import output_files
+        from ..output.writers import output_files
         files = {}
         for name in self.wanted:
             files.update(output_files(images[name], Path(self.targets(frame)[name]), name))

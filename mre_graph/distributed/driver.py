@@ -19,7 +19,7 @@ from dataclasses import dataclass, field, replace
 from pathlib import Path
 from typing import Callable, Mapping
 
-from ..errors import MreError
+from ..errors import Code, MreError
 from ..files import process_alive, remove_stale_temps, temp_path
 from ..imageio import is_readable_image
 from . import chunks as chunking
@@ -76,7 +76,7 @@ def render_frames(job: Job, graph, plan, frames: range, targets: Callable[[int],
     by this driver (so a worker that dies loses none, and the store spills them to disk
     before this process's memory grows)."""
     if mode not in MODES:
-        raise MreError(f"unknown --ray-mode '{mode}' (choose from {', '.join(MODES)})", code="bad-argument")
+        raise MreError(f"unknown --ray-mode '{mode}' (choose from {', '.join(MODES)})", code=Code.BAD_ARGUMENT)
     t0 = time.perf_counter()
     loops = exact_loops(graph, plan) if mode == "exact" else []
     job = replace(job, delays=tuple(delayed_nodes(plan)), latched=tuple(latched_sources(plan)),
@@ -153,7 +153,7 @@ def _import_ray():
     try:
         import ray
     except ImportError:
-        raise MreError("--ray needs Ray: pip install '.[ray]'", code="missing-dependency") from None
+        raise MreError("--ray needs Ray: pip install '.[ray]'", code=Code.MISSING_DEPENDENCY) from None
     return ray
 
 
@@ -169,7 +169,7 @@ def _connect(ray, cluster: Cluster) -> bool:
         ray.init(address=address, **options)
     except (ConnectionError, ValueError, RuntimeError) as exc:
         raise MreError(f"--ray {address or ''}: cannot reach the Ray cluster: {exc}".replace("  ", " "),
-                       code="ray-unreachable") from None
+                       code=Code.RAY_UNREACHABLE) from None
     return True
 
 
@@ -327,7 +327,7 @@ def _get(ray, refs, what: str, timeout: float | None = None):
         return ray.get(refs, timeout=timeout)
     except rex.GetTimeoutError:
         raise MreError(f"{what}: the workers did not start within {timeout:.0f} s (does the cluster have the "
-                       "CPUs and GPUs they ask for?)", code="ray-timeout") from None
+                       "CPUs and GPUs they ask for?)", code=Code.RAY_TIMEOUT) from None
     except rex.RayTaskError as exc:
         cause = getattr(exc, "cause", None)
         if isinstance(cause, MreError):
@@ -335,7 +335,7 @@ def _get(ray, refs, what: str, timeout: float | None = None):
         raise
     except rex.RayActorError as exc:
         raise MreError(f"{what}: its worker died and Ray's retries are used up ({_first_line(exc)}); the "
-                       "frames written are kept: run again with --resume", code="worker-lost") from None
+                       "frames written are kept: run again with --resume", code=Code.WORKER_LOST) from None
 
 
 def _noted(exc: MreError, what: str) -> MreError:

@@ -26,14 +26,13 @@ from typing import Mapping
 
 import networkx as nx
 
-from ..context import EvalContext, NodeRecord, NodeResources
-from ..errors import Diagnostic, MreError, PinError
+from ..errors import Code, Diagnostic, MreError, PinError
 from ..graph import Graph
+from ..node import Node
+from ..pins import holds_gpu_value
 from ..plan import Plan
 from ..scheduler import linked_spread
 from ..spreads import evaluate_spread
-from ..nodes.luminance import Adaptation
-from ..nodes.values import FrameDelay
 
 Spread = list
 Args = dict[str, Spread]  # an Adaptation's input pins -> spreads, as the scheduler gives them
@@ -41,10 +40,14 @@ Args = dict[str, Spread]  # an Adaptation's input pins -> spreads, as the schedu
 
 @dataclass(frozen=True)
 class Loop:
-    """A FrameDelay carrying an Adaptation's value back into its ``previous`` pin."""
+    """A delay carrying a recurrent node's value back into the node (a FrameDelay carrying an
+    Adaptation's output into its ``previous`` pin)."""
 
-    delay: str  # the FrameDelay's node id
-    update: str  # the Adaptation's node id
+    delay: str  # the delay's node id (a FrameDelay)
+    delay_output: str  # its output that gives the value back
+    update: str  # the recurrent node's id (an Adaptation)
+    update_output: str  # its output the delay latches
+    back: str  # its input the delay feeds (its ``recurrent_input``)
 
 
 def delayed_nodes(plan: Plan) -> list[str]:
@@ -59,28 +62,32 @@ def latched_sources(plan: Plan) -> list[str]:
 
 
 def exact_loops(graph: Graph, plan: Plan) -> list[Loop]:
-    """Every FrameDelay of the plan as a :class:`Loop`, or an error naming the first one whose
-    state ``exact`` mode cannot solve (a texture, anything but an Adaptation's value)."""
+    """Every delay of the plan as a :class:`Loop`, or an error naming the first one whose state
+    ``exact`` mode cannot solve: it must be a pure delay (``delay_outputs``) of a number that a
+    ``recurrent_input`` node with a value path (``step``) feeds back into itself. The node
+    classes say so; nothing here knows a node type."""
     delays = delayed_nodes(plan)
     loops = []
     for nid in delays:
         g = graph.nodes[nid]
-        src, src_pin = g.sources.get("input", (None, None))
+        delay_pin = next(iter(g.cls.delay_outputs.values()), None)
+        src, src_pin = g.sources.get(delay_pin, (None, None)) if delay_pin else (None, None)
         update = graph.nodes.get(src) if src else None
-        if not issubclass(g.cls, FrameDelay):
+        back = update.cls.recurrent_input if update is not None else None
+        if delay_pin is None:
             why = f"{g.cls.type_name} carries state to the next frame"
-        elif plan.linked_types[nid].get("input") == "texture":
-            why = f"this FrameDelay carries a texture (from {src}.{src_pin})"
-        elif update is None or not issubclass(update.cls, Adaptation) or src_pin != "output" \
-                or update.sources.get("previous") != (nid, "output"):
-            why = f"this FrameDelay carries {src}.{src_pin}, not an Adaptation's output fed back into its 'previous'"
+        elif holds_gpu_value(plan.linked_types[nid].get(delay_pin)):
+            why = f"this {g.cls.type_name} carries a texture (from {src}.{src_pin})"
+        elif update is None or back is None or update.cls.step is Node.step \
+                or update.sources.get(back) != (nid, next(iter(g.cls.delay_outputs))):
+            why = f"this {g.cls.type_name} carries {src}.{src_pin}, not a recurrent node's output fed back into itself"
         else:
             why = _depends_on_state(graph, update.sources, delays, src)
         if why:
-            raise MreError(Diagnostic(f"--ray-mode exact: {why}; exact mode reproduces only the number an "
-                                      "Adaptation carries (the ToneMapping module, not ToneMappingGPU); use "
-                                      "--ray-mode preroll", g.loc, node=nid, code="ray-exact-state"))
-        loops.append(Loop(nid, src))
+            raise MreError(Diagnostic(f"--ray-mode exact: {why}; exact mode reproduces only a number a recurrent "
+                                      "node carries (the ToneMapping module's Adaptation, not ToneMappingGPU); use "
+                                      "--ray-mode preroll", g.loc, node=nid, code=Code.RAY_EXACT_STATE))
+        loops.append(Loop(nid, next(iter(g.cls.delay_outputs)), src, src_pin, back))
     return loops
 
 
@@ -133,8 +140,9 @@ class Recurrence:
                 g = self.graph.nodes[loop.update]
                 args = dict(self._inputs[frame][loop.update])
                 if frame != self.frames[0]:
-                    args["previous"] = linked_spread(g, "previous", self._last[loop.delay], f"{loop.delay}.output")
-                out = step(self.graph, self.plan, loop.update, args, frame, self.fps)
+                    args[loop.back] = linked_spread(g, loop.back, self._last[loop.delay],
+                                                    f"{loop.delay}.{loop.delay_output}")
+                out = step(self.graph, loop.update, args, self.fps)[loop.update_output]
                 self.values[frame][loop.update] = self._last[loop.delay] = out
             self._inputs.pop(frame, None)
             self._next += 1
@@ -159,21 +167,17 @@ def frontier(graph: Graph, plan: Plan) -> list[str]:
     return list(dict.fromkeys(names))
 
 
-def step(graph: Graph, plan: Plan, node_id: str, args: Args, frame: int, fps: float) -> Spread:
-    """One frame of an Adaptation, by the node's own code (slice by slice, as the scheduler
-    runs it), without a GPU: its value path needs none."""
+def step(graph: Graph, node_id: str, args: Args, fps: float) -> dict[str, Spread]:
+    """One frame of a recurrent node by its own value path (``Node.step``, slice by slice as the
+    scheduler runs it), without a GPU: its outputs' spreads."""
     g = graph.nodes[node_id]
     node = g.cls(node_id)
-    ctx = EvalContext(None, None, None, node_id, g.base_dir, frame, frame / fps, fps, (1, 1),  # type: ignore[arg-type]
-                      plan.wanted[node_id], None, plan.linked_types[node_id], "fragment", NodeResources(),
-                      NodeRecord())
     try:
-        results, _ = evaluate_spread(lambda **kw: node.evaluate(ctx, **kw), args, g.cls.pins.inputs,
-                                     g.cls.pins.outputs)
+        results, _ = evaluate_spread(lambda **kw: node.step(fps, **kw), args, g.cls.pins.inputs, g.cls.pins.outputs)
     except PinError as exc:
         raise MreError(Diagnostic(exc.message, g.pin_locs.get(exc.pin) or g.loc, node=node_id, pin=exc.pin,
                                   code=exc.code)) from None
-    return results["output"]
+    return results
 
 
 def contraction(speed_up: float, speed_down: float, dt: float) -> float:

@@ -16,7 +16,7 @@ import socket
 from dataclasses import dataclass, field
 from pathlib import Path
 
-from ..errors import MreError
+from ..errors import Code, MreError
 from ..files import atomic_group
 from ..gl.textures import Texture
 
@@ -96,7 +96,7 @@ class FrameWorker:
             folder = Path(job.folder_marker).parent
             raise MreError(f"the output folder {folder} is not visible from the worker on {socket.gethostname()}: "
                            "--ray writes frames from the workers, so the folder must be shared (the same path on "
-                           "every machine)", code="folder-not-shared")
+                           "every machine)", code=Code.FOLDER_NOT_SHARED)
         from ..session import Session
         session = Session.open(job.patch, size=job.size, plugins=job.plugins, backend=job.backend,
                                pass_mode=job.pass_mode, device=self.device)
@@ -138,8 +138,7 @@ class FrameWorker:
         """Render one frame and write its outputs. ``inject`` (exact mode) gives what each
         FrameDelay outputs on this frame; None (preroll) warms the state up from
         ``chunk_start - preroll`` (or the range's first frame) unless it is ready."""
-        from ..cli.sequence import output_files
-        from ..writers import write_files
+        from ..output.writers import output_files, write_files
         result = self._evaluate(frame, targets, inject, chunk_start)
         with atomic_group() as group:
             for name in self.job.outputs:

@@ -9,12 +9,11 @@ from typing import Iterator, Literal
 
 import moderngl
 
-from ..errors import MreError
+from ..errors import Code, MreError
 
 BACKENDS = ("auto", "egl", "x11", "wgl", "darwin")
 PASS_MODES = ("auto", "compute", "fragment")
 PassMode = Literal["compute", "fragment"]
-RASTER_MODES = ("auto", "hardware", "compute")
 Raster = Literal["hardware", "compute"]
 SOFTWARE_RENDERERS = ("llvmpipe", "softpipe", "swrast", "lavapipe", "swiftshader")
 # Data-centre GPUs whose graphics pipeline runs on a few SMs (few ROPs): compute wins there.
@@ -40,7 +39,7 @@ def create_context(backend: str = "auto", device: int | None = None) -> moderngl
         kwargs["backend"] = backend
     if device is not None:
         if kwargs.get("backend") != "egl":
-            raise MreError(f"a GL device index needs the EGL backend (backend '{backend}')", code="bad-argument")
+            raise MreError(f"a GL device index needs the EGL backend (backend '{backend}')", code=Code.BAD_ARGUMENT)
         kwargs["device_index"] = device
     error = None
     for version in (460, 450, 430, 330):

@@ -15,7 +15,7 @@ from typing import Any, Literal, Mapping, Sequence
 import moderngl
 import numpy as np
 
-from ..errors import Diagnostic, MreError, ShaderError
+from ..errors import Code, Diagnostic, MreError, ShaderError
 from .context import create_context, is_datacentre, is_software
 from .passes import FULLSCREEN_VS, LOCAL_SIZE, compute_source, compute_stage_source, draw_stage_source, fragment_source
 from .sample import Sample
@@ -193,7 +193,7 @@ class GPU:
         """A cached general compute program from one shader file found on ``library``'s path (see
         :func:`.passes.compute_stage_source`); recompiled when a file changes."""
         if self.version_code < 430:
-            raise MreError(f"compute shaders need OpenGL 4.3; this context is {self.version}", code="device-limit")
+            raise MreError(f"compute shaders need OpenGL 4.3; this context is {self.version}", code=Code.DEVICE_LIMIT)
         source = library.load(shader, base)
         defines = dict(defines or {})
         key = ("compute", tuple(source.files), tuple(sorted(defines.items())))
@@ -268,7 +268,7 @@ class GPU:
             raise MreError(Diagnostic(
                 f"{Path(shader).name or 'pass'} declares no uniform {', '.join(repr(n) for n in undeclared)} "
                 f"(declared: {', '.join(sorted(n for n in program.declared if not n.startswith('mre_'))) or 'none'})",
-                code="undeclared-uniform"))
+                code=Code.UNDECLARED_UNIFORM))
         self.bind(program, textures)
         set_uniforms(program, uniforms)
         set_uniforms(program, {"mre_size": size})
@@ -298,13 +298,13 @@ class GPU:
         if undeclared:
             raise MreError(Diagnostic(
                 f"{Path(shader).name or 'compute shader'} declares no uniform "
-                f"{', '.join(repr(n) for n in undeclared)}", code="undeclared-uniform"))
+                f"{', '.join(repr(n) for n in undeclared)}", code=Code.UNDECLARED_UNIFORM))
         if not isinstance(groups, Indirect):
             counts = (tuple(int(g) for g in groups) + (1, 1))[:3]
             limit = self.device.max_work_groups
             if any(g < 0 for g in counts) or any(g > m for g, m in zip(counts, limit)):
                 raise MreError(f"{Path(shader).name or 'compute shader'}: {counts} work groups are over this "
-                               f"device's limits {limit}", code="device-limit")
+                               f"device's limits {limit}", code=Code.DEVICE_LIMIT)
             if 0 in counts:
                 return
         for binding, value in buffers.items():

@@ -6,7 +6,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 
 from ..cache import FrameStamps
-from ..errors import Diagnostic, Location, ShaderError
+from ..errors import Code, Diagnostic, Location, ShaderError
 
 _INCLUDE = re.compile(r'^\s*#\s*include\s+[<"]([^">]+)[">]\s*$')
 # Mesa: "0:12(5): error: ..."   NVIDIA: "0(12) : error C0000: ..."
@@ -117,13 +117,6 @@ class ShaderLibrary:
         else:
             self.stamps = stamps
 
-    def add_path(self, path: Path) -> None:
-        path = Path(path).resolve()
-        if path not in self.search_path:
-            self.search_path.append(path)
-            self._cache.clear()
-            self._exists.clear()
-
     def find(self, name: str | Path, base: Path | None = None) -> Path:
         name = Path(name)
         if name.is_absolute():
@@ -142,11 +135,11 @@ class ShaderLibrary:
         never outside those folders (no absolute paths, no climbing out with ``..``)."""
         if Path(name).is_absolute():
             raise ShaderError(Diagnostic(f"#include \"{name}\": includes are relative to the shader path",
-                                         code="bad-include"))
+                                         code=Code.BAD_INCLUDE))
         found = self.find(name, base=including.parent)
         roots = [including.parent.resolve(), *(d.resolve() for d in self.search_path)]
         if not any(found.is_relative_to(root) for root in roots):
-            raise ShaderError(Diagnostic(f"#include \"{name}\" leads outside the shader path", code="bad-include"))
+            raise ShaderError(Diagnostic(f"#include \"{name}\" leads outside the shader path", code=Code.BAD_INCLUDE))
         return found
 
     def exists(self, name: str) -> bool:

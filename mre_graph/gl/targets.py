@@ -5,7 +5,7 @@ from typing import Sequence
 
 import moderngl
 
-from ..errors import MreError
+from ..errors import Code, MreError
 
 from .textures import Texture
 
@@ -23,7 +23,7 @@ class RenderTarget:
         except moderngl.Error as exc:
             first = (self.colors or [depth])[0]
             raise MreError(f"the device cannot render into {first.size[0]}x{first.size[1]} "
-                           f"{first.format.name} textures: {exc}", code="device-limit") from None
+                           f"{first.format.name} textures: {exc}", code=Code.DEVICE_LIMIT) from None
 
     @property
     def size(self) -> tuple[int, int]:

@@ -8,7 +8,7 @@ from typing import Literal
 import moderngl
 import numpy as np
 
-from ..errors import MreError
+from ..errors import Code, MreError
 
 Encoding = Literal["linear", "display", "data"]
 
@@ -100,7 +100,7 @@ class Texture:
                     ctx.framebuffer(color_attachments=[self.gl])
             except moderngl.Error as exc:
                 raise MreError(f"the device cannot render into a {self.size[0]}x{self.size[1]} {self.format.name} "
-                               f"texture: {exc}", code="device-limit") from None
+                               f"texture: {exc}", code=Code.DEVICE_LIMIT) from None
         return self._fbo
 
     def read(self, native: bool = False) -> np.ndarray:
@@ -165,7 +165,7 @@ class Limits:
         if max(size) > self.max_size or nbytes > self.max_bytes:
             raise MreError(f"a {size[0]}x{size[1]} {fmt.name} texture ({nbytes / 2 ** 30:.2f} GiB) is over this "
                            f"device's limits ({self.max_size} pixels a side, {self.max_bytes / 2 ** 30:.0f} GiB a "
-                           "texture): render smaller", code="device-limit")
+                           "texture): render smaller", code=Code.DEVICE_LIMIT)
 
 
 MemoryPolicy = Literal["reuse", "lean"]
@@ -221,7 +221,7 @@ class TexturePool:
                     self.ctx.texture(size, fmt.components, dtype=fmt.dtype)
             except moderngl.Error as exc:
                 raise MreError(f"cannot allocate a {size[0]}x{size[1]} {fmt.name} texture: {exc}",
-                               code="device-limit") from None
+                               code=Code.DEVICE_LIMIT) from None
             tex = Texture(gl, size, fmt, self)
             self.allocated_bytes += tex.nbytes
             self.peak_bytes = max(self.peak_bytes, self.allocated_bytes)

@@ -7,7 +7,7 @@ import contextlib
 import os
 from pathlib import Path
 
-from ..dump import Dumper, _save_png, preview
+from ..dump import Dumper, save_png, preview
 from ..imageio import write_exr
 from .buffers import Buffer
 
@@ -37,7 +37,7 @@ class DumpFolder:
             stem = file_stem(b.name)
             write_exr(self.folder / f"{stem}.exr", b.pixels, half=not b.format.endswith("32f"))
             thumb = preview(b.pixels, b.encoding)
-            _save_png(self.folder / f"{stem}.png", thumb)
+            save_png(self.folder / f"{stem}.png", thumb)
             self._written[b.name] = (b.serial, thumb)
         sheet = Dumper(self.folder)
         sheet.entries = [(b.name, self._written[b.name][1]) for b in buffers]

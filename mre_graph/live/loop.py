@@ -14,8 +14,10 @@ from pathlib import Path
 from typing import Callable, Iterable
 
 from ..cache import Stamp, file_stamp
-from ..errors import Diagnostic, MreError, sanitize
-from ..files import atomic_group, remove_stale_temps
+from ..errors import Code, Diagnostic, MreError, sanitize
+from ..files import atomic_group, is_temp, remove_stale_temps
+from ..output.naming import output_path, wanted_outputs
+from ..output.writers import write_output
 from ..registry import Registry
 from ..session import Session
 from .buffers import Buffer, BufferCollector, BufferStore
@@ -90,7 +92,7 @@ class LivePatch:
         if not (created and self.failed) or path.parent not in self.watched_dirs():
             return False
         in_dump = self.dump is not None and path.parent == self.dump.folder
-        return not in_dump and path not in self._ours and not _is_temp(path) and path.is_file()
+        return not in_dump and path not in self._ours and not is_temp(path) and path.is_file()
 
     def _compute_watched(self) -> None:
         patch = self.options.patch.resolve()
@@ -184,7 +186,7 @@ class LivePatch:
         except OSError as exc:  # the disk refused an output
             self._keep_what_ran(collector)
             where = f"{exc.filename}: " if exc.filename else ""
-            self.errors = [Diagnostic(where + (exc.strerror or str(exc)), code="write-failed")]
+            self.errors = [Diagnostic(where + (exc.strerror or str(exc)), code=Code.WRITE_FAILED)]
             return None
         self.errors = []
         self._reported = ()
@@ -201,8 +203,7 @@ class LivePatch:
                 self.session.size = tuple(self.session.graph.spec.settings.size)
 
     def _wanted(self) -> list[str]:
-        from ..cli.render import _wanted_outputs
-        return _wanted_outputs(self.session, self.options.outputs)
+        return wanted_outputs(self.session, self.options.outputs)
 
     def _keep_what_ran(self, collector: BufferCollector) -> None:
         """Nodes that ran before a failure keep their new outputs in the cache: so must the store
@@ -243,17 +244,14 @@ class LivePatch:
     # -- outputs ---------------------------------------------------------------------------------
     def _written_paths(self) -> list[Path]:
         out = self.options.out
-        return [] if out is None else [out.with_name(f"{out.stem}_{n}{out.suffix}") for n in self.options.outputs
-                                       if n != "all"] + [out]
+        return [] if out is None else [output_path(out, n, True) for n in self.options.outputs if n != "all"] + [out]
 
     def _write(self, wanted: list[str], images: dict[str, list]) -> None:
-        from ..cli.render import _output_path, write_output
-
         out = self.options.out
         if out is None:
             return
         several = len(wanted) > 1
-        targets = {name: _output_path(out, name, several) for name in wanted}
+        targets = {name: output_path(out, name, several) for name in wanted}
         self._ours |= {p.resolve() for p in targets.values()}
         with atomic_group() as group:  # the outputs of one render appear together
             for name in wanted:
@@ -263,8 +261,3 @@ class LivePatch:
         if self.session is not None:
             self.session.close()
             self.session = None
-
-
-def _is_temp(path: Path) -> bool:
-    from ..files import _TEMP
-    return bool(_TEMP.match(path.name))

@@ -113,3 +113,27 @@ def draw_objects(ctx: "EvalContext", target: "RenderTarget", objects, program_fo
             program, [(obj.mesh.vbo, *VERTEX_LAYOUT), (instances.buffer, *INSTANCE_LAYOUT)], obj.mesh.ibo))
         ctx.draw(target, program, vao, dict(uniforms, **material_uniforms(obj.material)),
                  textures_for(obj) if textures_for else None, instances=obj.count, cull=cull or obj.material.cull)
+
+
+def front_uniforms(ctx: "EvalContext", camera, light, shadow, aspect: float) -> dict:
+    """Uniforms in camera-relative world space: the world translated so that the camera
+    sits at the origin (composed in float64; ``worldOrigin`` is the camera position)."""
+    origin = np.asarray(camera.position, np.float64)
+    view = relative_view(camera.view, origin)
+    common = {"tV": view, "tP": camera.projection(aspect), "tVI": np.linalg.inv(view),
+              "camPos": (0.0, 0.0, 0.0), "worldOrigin": tuple(origin)}
+    if light is not None:
+        common.update({"lDir": tuple(light.direction), "lPos": tuple(np.asarray(light.position) - origin),
+                       "lAtt": tuple(light.attenuation), "lCol": tuple(light.color),
+                       "lAmb": tuple(light.ambient)})
+    if shadow is not None:
+        space = shadow.meta.get("shadow")
+        if space is None:
+            raise ctx.error("shadow", "this texture is not a shadow map: link a VSMShadowMap's moments "
+                                      "(blurred or not)")
+        common.update(space.uniforms(origin))
+        common["vsmPrecision"] = 2.0 ** -10 if shadow.format.dtype == "f2" else 2.0 ** -23
+        texels = space.face_size if space.kind == "cube" else shadow.size[0]
+        common["vsmTexel"] = 2.0 / (texels * (1.0 if space.kind == "cube" else float(space.projection[0][0])))
+        common["vsmFilterRadius"] = float(shadow.meta.get("filter_radius", 0.0))
+    return common

@@ -59,21 +59,6 @@ def eval_sh(coeffs: np.ndarray, d: np.ndarray) -> np.ndarray:
     return sh9(d) @ coeffs
 
 
-def procedural_sky(d: np.ndarray, zenith, horizon, ground, sun_direction, sun_color, sun_intensity,
-                   sun_size_degrees: float, exponent: float = 0.6) -> np.ndarray:
-    """Radiance of a sky gradient (horizon -> zenith), a flat ground colour below the
-    horizon and a sun disc (its edge smoothed over a tenth of its radius)."""
-    up = d[..., 1:2]
-    sky = np.asarray(horizon) + (np.asarray(zenith) - np.asarray(horizon)) * np.power(np.clip(up, 0, 1), exponent)
-    out = np.where(up >= 0, sky, np.asarray(ground, np.float64))
-    s = -np.asarray(sun_direction, np.float64)
-    s = s / np.linalg.norm(s)
-    angle = np.degrees(np.arccos(np.clip(d @ s, -1, 1)))
-    radius = max(sun_size_degrees / 2, 1e-6)
-    disc = np.clip((radius - angle) / (0.1 * radius) + 0.5, 0, 1)
-    return out + disc[..., None] * np.asarray(sun_color) * sun_intensity
-
-
 def sample_equirect(image: np.ndarray, d: np.ndarray) -> np.ndarray:
     """Bilinear lookup in a latitude-longitude image (row 0 = straight up, column 0 = -x
     ... the centre column looks down -z), wrapping in longitude."""

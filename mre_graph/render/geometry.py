@@ -277,42 +277,28 @@ def _check_count(path: Path, triangles: int) -> None:
         raise MeshFileError(f"{path.name}: {triangles} triangles is over the limit of {MAX_TRIANGLES} per file")
 
 
-def load_mesh_file(path: str | Path, crease: float = CREASE_DEGREES) -> list[MeshData]:
-    """All meshes of a file trimesh reads (glTF/GLB, OBJ, PLY, STL, OFF), node transforms
-    applied (float64), with the file's vertex normals and uvs where it has them, base colour
-    and base-colour texture. Normals are computed (crease-split at ``crease`` degrees) only
-    for meshes whose file carries none. The result is kept in the user's mesh cache
-    (:mod:`mre_graph.render.mesh_cache`), so loading the file again is fast."""
-    from mre_graph.render.mesh_cache import cached_meshes
+def read_mesh_file(path: Path, crease: float = CREASE_DEGREES) -> list[MeshData]:
+    """All meshes of a file as trimesh reads it, node transforms applied (float64), with the
+    file's normals and uvs where it has them (computed, crease-split, where it has none), base
+    colour and base-colour texture; no cache (:func:`mre_graph.render.mesh_files.load_mesh_file`
+    adds it and the checks before reading)."""
+    import trimesh
 
-    path = Path(path)
-    if not path.is_file():
-        raise MeshFileError(f"file not found: {path}")
-    check_mesh_claims(path)
-    if path.suffix.lower() in (".gltf", ".glb"):
-        from .gltf_info import check_gltf
-        check_gltf(path)  # what stops the file, before trimesh reads it without a word
-
-    def build() -> list[MeshData]:
-        import trimesh
-
-        try:
-            loaded = trimesh.load(str(path), force="scene", process=False)
-            # Scene.dump() would copy each mesh and drop the normals the file carried
-            placed = [(loaded.geometry[name], np.asarray(matrix, np.float64))
-                      for matrix, name in (loaded.graph[node] for node in loaded.graph.nodes_geometry)]
-        except Exception as exc:
-            raise MeshFileError(f"cannot load mesh {path}: {type(exc).__name__}: {exc}") from None
-        out = [_from_trimesh(m, matrix, f"{path.name}:{i}", crease) for i, (m, matrix) in enumerate(placed)
-               if isinstance(m, trimesh.Trimesh) and len(m.faces)]
-        if not out:
-            raise MeshFileError(f"no triangles in {path}")
-        _check_count(path, sum(len(m.faces) for m in out))
-        if not all(np.all(np.isfinite(m.positions)) for m in out):
-            raise MeshFileError(f"{path.name}: non-finite (NaN or infinite) vertex positions")
-        return out
-
-    return cached_meshes(path, crease, build)
+    try:
+        loaded = trimesh.load(str(path), force="scene", process=False)
+        # Scene.dump() would copy each mesh and drop the normals the file carried
+        placed = [(loaded.geometry[name], np.asarray(matrix, np.float64))
+                  for matrix, name in (loaded.graph[node] for node in loaded.graph.nodes_geometry)]
+    except Exception as exc:
+        raise MeshFileError(f"cannot load mesh {path}: {type(exc).__name__}: {exc}") from None
+    out = [_from_trimesh(m, matrix, f"{path.name}:{i}", crease) for i, (m, matrix) in enumerate(placed)
+           if isinstance(m, trimesh.Trimesh) and len(m.faces)]
+    if not out:
+        raise MeshFileError(f"no triangles in {path}")
+    _check_count(path, sum(len(m.faces) for m in out))
+    if not all(np.all(np.isfinite(m.positions)) for m in out):
+        raise MeshFileError(f"{path.name}: non-finite (NaN or infinite) vertex positions")
+    return out
 
 
 def file_normals(mesh) -> np.ndarray | None:

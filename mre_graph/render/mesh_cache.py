@@ -21,9 +21,9 @@ from urllib.parse import unquote
 
 import numpy as np
 
-from mre_graph.files import remove_stale_temps, temp_path
-from mre_graph.render import geometry
-from mre_graph.render.geometry import MeshData
+from ..files import remove_stale_temps, temp_path
+from . import geometry
+from .geometry import MeshData
 
 FORMAT_VERSION = 2  # bump when the stored layout or the preparation of meshes changes
 DEFAULT_MAX_BYTES = 4 << 30

@@ -29,11 +29,6 @@ def rotate_euler(degrees) -> np.ndarray:
     return z @ y @ x
 
 
-def trs(translation=(0, 0, 0), rotation=(0, 0, 0), scaling=(1, 1, 1)) -> np.ndarray:
-    """translate @ rotate @ scale."""
-    return translate(translation) @ rotate_euler(rotation) @ scale(scaling)
-
-
 def look_at(eye, target, up=(0.0, 1.0, 0.0)) -> np.ndarray:
     """The view matrix (world -> camera) of a camera at ``eye`` looking at ``target``."""
     eye, target, up = (np.asarray(v, np.float64) for v in (eye, target, up))

@@ -8,7 +8,7 @@ rendering, into a temporary file renamed into place once the video is complete.
 - :mod:`.colour`: RGB pixels to tagged BT.709 Y'CbCr frames (odd sides padded);
 - :mod:`.stream`: one video file being written (container, stream, encoder);
 - :mod:`.writer`: frames of one or more videos in order, the interface of
-  :class:`mre_graph.writers.FrameWriter`, committed or discarded as a whole.
+  :class:`mre_graph.output.writers.FrameWriter`, committed or discarded as a whole.
 
 PyAV is the optional extra ``video`` (``pip install '.[video]'``): nothing here imports it
 before a video is asked for.

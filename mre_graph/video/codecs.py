@@ -15,7 +15,7 @@ from fractions import Fraction
 from pathlib import Path
 from typing import Callable
 
-from ..errors import MreError
+from ..errors import Code, MreError
 
 INSTALL = "pip install '.[video]'"  # as the README installs: from the checkout
 
@@ -60,7 +60,7 @@ def require_av():
         import av
     except ImportError:
         raise MreError(f"video output needs PyAV (FFmpeg's libraries in one wheel): {INSTALL}",
-                       code="missing-dependency") from None
+                       code=Code.MISSING_DEPENDENCY) from None
     return av
 
 
@@ -88,15 +88,15 @@ def choose(suffix: str, requested: str | None, has: Callable[[str], bool] = has_
         f"this build of PyAV has none of the encoders {suffix} takes ({', '.join(names)})"
     if requested is None:
         if not present:
-            raise MreError(f"cannot write {suffix} video: {offer}", code="no-encoder")
+            raise MreError(f"cannot write {suffix} video: {offer}", code=Code.NO_ENCODER)
         return CODECS[present[0]]
     if requested not in CODECS:
-        raise MreError(f"--codec {requested}: not an encoder MRE writes ({offer})", code="bad-codec")
+        raise MreError(f"--codec {requested}: not an encoder MRE writes ({offer})", code=Code.BAD_CODEC)
     if requested not in names:
         raise MreError(f"--codec {requested}: {CODECS[requested].label} does not go in {suffix} ({offer})",
-                       code="bad-codec")
+                       code=Code.BAD_CODEC)
     if requested not in present:
-        raise MreError(f"--codec {requested}: this build of PyAV has no such encoder ({offer})", code="bad-codec")
+        raise MreError(f"--codec {requested}: this build of PyAV has no such encoder ({offer})", code=Code.BAD_CODEC)
     return CODECS[requested]
 
 
@@ -143,11 +143,11 @@ def video_spec(path: Path, codec: str | None, fps: Fraction, crf: int | None,
     if crf is not None:
         if chosen.crf is None:
             kind = "an intra codec of fixed quality" if chosen.intra else "rate-controlled by bit rate"
-            raise MreError(f"--crf does not apply to {chosen.name} ({chosen.label}: {kind})", code="bad-argument")
+            raise MreError(f"--crf does not apply to {chosen.name} ({chosen.label}: {kind})", code=Code.BAD_ARGUMENT)
         lo, hi = chosen.crf[1:]
         if not lo <= crf <= hi:
             raise MreError(f"--crf {crf}: {chosen.name} takes {lo}..{hi} (lower is better; default "
-                           f"{chosen.crf[0]})", code="bad-argument")
+                           f"{chosen.crf[0]})", code=Code.BAD_ARGUMENT)
     return VideoSpec(chosen, fps, crf)
 
 

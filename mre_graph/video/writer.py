@@ -1,6 +1,6 @@
 """Frames of one or more videos, encoded in frame order beside the rendering.
 
-:class:`VideoWriter` has the interface of :class:`mre_graph.writers.FrameWriter` (``submit``,
+:class:`VideoWriter` has the interface of :class:`mre_graph.output.writers.FrameWriter` (``submit``,
 ``wait``, ``close``, ``abort``, ``on_written``), so ``mre render``'s frame loop drives either. A
 frame is ``{video path: Image}``: each output (each slice of a spread) is a video of its own,
 opened at the first frame. One thread converts and encodes the frames in the order they were
@@ -21,14 +21,14 @@ from collections import deque
 from pathlib import Path
 from typing import TYPE_CHECKING, Callable, Mapping, Sequence
 
-from ..errors import MreError
+from ..errors import Code, MreError
 from ..files import AtomicGroup
 from ..imageio import png_pixels
 from .codecs import VideoSpec, container_of, require_av
 from .stream import VideoFile
 
 if TYPE_CHECKING:
-    from ..session import Image
+    from ..image import Image
 
 
 class VideoWriter:
@@ -174,13 +174,13 @@ class VideoWriter:
         if set(files) != set(self._files):
             raise MreError(f"the outputs give {len(files)} image(s) where the first frame gave "
                            f"{len(self._files)}: a video keeps one image a frame (a spread's slice count must "
-                           "not change)", code="video-shape")
+                           "not change)", code=Code.VIDEO_SHAPE)
         for path, image in files.items():
             h, w = image.pixels.shape[:2]
             if (w, h) != self._files[path].size:
                 first = self._files[path].size
                 raise MreError(f"{path} gets a {w}x{h} image after {first[0]}x{first[1]} ones: "
-                               "a video keeps one size", code="video-shape")
+                               "a video keeps one size", code=Code.VIDEO_SHAPE)
 
     def _wait_for(self, ready: Callable[[], bool]) -> None:
         while True:
@@ -276,8 +276,8 @@ class VideoWriter:
     def _fail(self, frame: int, path: Path, exc: BaseException, what: str | None = None) -> None:
         with self._cv:
             if self._failure is None:
-                self._failure = MreError(f"{path}: {what}: {_reason(exc)}", code="encoder-refused") if what else \
-                    MreError(f"cannot write {path}: {_reason(exc)}", code="write-failed")
+                self._failure = MreError(f"{path}: {what}: {_reason(exc)}", code=Code.ENCODER_REFUSED) if what else \
+                    MreError(f"cannot write {path}: {_reason(exc)}", code=Code.WRITE_FAILED)
                 self.failed_frame = frame
             self._broken = True
             self._queue.clear()

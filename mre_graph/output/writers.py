@@ -22,15 +22,13 @@ import time
 from collections import deque
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import TYPE_CHECKING, Callable, Mapping, Sequence
+from typing import Callable, Mapping, Sequence
 
-from .errors import MreError
-from .files import AtomicGroup
-from .imageio import (EXR_SUFFIXES, ImageError, exr_attributes, is_colour, linear_depth, write_exr, write_image,
+from ..errors import Code, Diagnostic, Location, MreError
+from ..files import AtomicGroup
+from ..image import Image
+from ..imageio import (EXR_SUFFIXES, ImageError, exr_attributes, is_colour, linear_depth, write_exr, write_image,
                       write_png8)
-
-if TYPE_CHECKING:
-    from .session import Image
 
 
 def default_workers() -> int:
@@ -74,7 +72,7 @@ def write_files(files: Mapping[Path, "Image"], group: AtomicGroup, frame: int = 
             write_file(group.temp(target), image, frame, png_level, dither)
         except (ImageError, OSError) as exc:
             reason = exc.strerror if isinstance(exc, OSError) and exc.strerror else exc
-            raise MreError(f"{target}: cannot write: {reason}", code="write-failed") from None
+            raise MreError(f"{target}: cannot write: {reason}", code=Code.WRITE_FAILED) from None
 
 
 @dataclass(eq=False)
@@ -269,7 +267,7 @@ class FrameWriter:
             except OSError as exc:
                 head.group.discard()
                 target = head.paths[0] if head.paths else f"frame {head.frame}"
-                self._failure = MreError(f"{target}: cannot write: {exc.strerror or exc}", code="write-failed")
+                self._failure = MreError(f"{target}: cannot write: {exc.strerror or exc}", code=Code.WRITE_FAILED)
                 self.failed_frame = head.frame
                 continue
             self._committed.append(head)
@@ -280,3 +278,24 @@ class FrameWriter:
             while self._jobs and self._jobs[0].done:
                 self._jobs.popleft().group.discard()
         self._cv.notify_all()
+
+
+def output_files(spread: list, path: Path, name: str, where: Location | None = None) -> dict[Path, object]:
+    """One output's files: ``path`` for a single slice, ``path_I`` for each slice of a spread
+    (``where``: the output's entry in the patch, named by an empty spread's error)."""
+    if not spread:
+        raise MreError(Diagnostic(f"output '{name}' is an empty spread: nothing to write", where,
+                                  code=Code.EMPTY_OUTPUT))
+    files: dict[Path, object] = {}
+    for i, value in enumerate(spread):
+        target = path if len(spread) == 1 else path.with_name(f"{path.stem}_{i}{path.suffix}")
+        if not isinstance(value, Image):
+            raise MreError(f"output '{name}' gave a {type(value).__name__}, not an image: nothing to write "
+                           f"to {target}", code=Code.NOT_A_TEXTURE)
+        files[target] = value
+    return files
+
+
+def write_output(spread: list, path: Path, name: str, group: AtomicGroup) -> None:
+    """Write one output's spread (``path``, or ``path_I`` per slice) into an atomic group."""
+    write_files(output_files(spread, path, name), group)

@@ -1,7 +1,7 @@
 """The frame loop of ``mre render``: frames through the read-back pipeline into the writers.
 
 Each frame is evaluated and its outputs queued for read-back (:mod:`mre_graph.frames`);
-frames whose pixels arrived go to the writer threads (:mod:`mre_graph.writers`), which
+frames whose pixels arrived go to the writer threads (:mod:`mre_graph.output.writers`), which
 commit them in frame order. Progress and ``--stats`` lines count frames written, not
 frames submitted. A failure at frame N first lets the frames before it finish, so the
 error can say which frames are written and kept.
@@ -9,7 +9,6 @@ error can say which frames are written and kept.
 from __future__ import annotations
 
 import json
-import sys
 import time
 from dataclasses import dataclass, replace
 from pathlib import Path
@@ -18,11 +17,13 @@ from typing import TYPE_CHECKING, Callable
 if TYPE_CHECKING:
     from ..video.writer import VideoWriter
 
-from ..errors import Diagnostic, Location, MreError
+from ..errors import Location, MreError
 from ..frames import FramePipeline, FrameResult
 from ..imageio import is_readable_image
 from ..video.codecs import VideoSpec
-from ..writers import FrameWriter
+from .naming import frame_digits
+from .progress import Progress
+from .writers import FrameWriter, output_files
 
 
 @dataclass(frozen=True)
@@ -41,32 +42,6 @@ class WriteOptions:
             from ..video.writer import VideoWriter
             return VideoWriter(self.video, threaded=self.workers != 0, on_written=on_written)
         return FrameWriter(self.workers, png_level=self.png_level, on_written=on_written)
-
-
-def output_files(spread: list, path: Path, name: str, where: Location | None = None) -> dict[Path, object]:
-    """One output's files: ``path`` for a single slice, ``path_I`` for each slice of a spread
-    (``where``: the output's entry in the patch, named by an empty spread's error)."""
-    from ..session import Image
-
-    if not spread:
-        raise MreError(Diagnostic(f"output '{name}' is an empty spread: nothing to write", where,
-                                  code="empty-output"))
-    files: dict[Path, object] = {}
-    for i, value in enumerate(spread):
-        target = path if len(spread) == 1 else path.with_name(f"{path.stem}_{i}{path.suffix}")
-        if not isinstance(value, Image):
-            raise MreError(f"output '{name}' gave a {type(value).__name__}, not an image: nothing to write "
-                           f"to {target}", code="not-a-texture")
-        files[target] = value
-    return files
-
-
-def frame_digits(frames: range) -> int:
-    """The digits of the range's largest frame number: frame numbers in file and folder names are
-    padded to it (or to 4, ``f_0007.png``, where that is more), so that every name of a sequence
-    has one width and they sort in frame order (``--frames 9998:10001``: ``f_09998.png`` ..
-    ``f_10001.png``)."""
-    return max(len(str(abs(f))) for f in (frames[0], frames[-1])) if len(frames) else 1
 
 
 def with_progress_note(exc: MreError, kept: str, frame_range: range, frame: int | None) -> MreError:
@@ -288,21 +263,3 @@ class SequenceRender:
         return (f" in {self.elapsed:.1f} s: {self.fps:.3g} frames/s (per frame: render "
                 f"{t['render_ms'] / n:.1f} ms, read-back {t['readback_ms'] / n:.1f} ms, encode "
                 f"{t['encode_ms'] / n:.1f} ms {where})")
-
-
-class Progress:
-    """A one-line progress bar on stderr: frames written, and their rate."""
-
-    def __init__(self, total: int):
-        self.total = total
-        self.start = time.perf_counter()
-
-    def step(self, done: int) -> None:
-        width = 30
-        filled = int(width * done / self.total)
-        rate = done / max(time.perf_counter() - self.start, 1e-9)
-        sys.stderr.write(f"\r[{'#' * filled}{'.' * (width - filled)}] {done}/{self.total} frames {rate:.1f} fps")
-        sys.stderr.flush()
-
-    def done(self) -> None:
-        sys.stderr.write("\n")

@@ -1,0 +1,57 @@
+"""Where outputs go: one file an output, frame numbers in names, which outputs a render writes."""
+from __future__ import annotations
+
+import re
+from pathlib import Path
+
+from ..errors import Code, MreError
+
+
+def frame_path(out: Path, frame: int, sequence: bool, digits: int = 0) -> Path:
+    """Where a frame goes: ``#`` runs in the name are the frame number, else ``_####``. The number
+    is padded to the run's length (4 for ``_####``), or to ``digits`` where that is more: a
+    sequence's :func:`frame_digits`, the digits of its largest frame number, so that all its
+    names have one width and sort in frame order (``f_09998.png`` .. ``f_10001.png``)."""
+    name = out.name
+    if "#" in name:
+        return out.with_name(re.sub(r"#+", lambda m: f"{frame:0{max(len(m.group(0)), digits)}d}", name, count=1))
+    if sequence:
+        return out.with_name(f"{out.stem}_{frame:0{max(4, digits)}d}{out.suffix}")
+    return out
+
+
+def output_path(base: Path, name: str, several: bool) -> Path:
+    """The file of output ``name``: ``base`` itself, or ``BASE_NAME.ext`` where several are written."""
+    return base.with_name(f"{base.stem}_{name}{base.suffix}") if several else base
+
+
+def sequence_pattern(path: Path, digits: int) -> str:
+    """The name of a sequence's frames with ``#`` for the number, as a summary shows it
+    (``out_####.png``; ``f_#####.png`` for frames past 9999)."""
+    name = path.name
+    if "#" in name:
+        return re.sub(r"#+", lambda m: "#" * max(len(m.group(0)), digits), name, count=1)
+    width = max(4, digits)
+    return frame_path(Path(name), 0, True, digits).name.replace("0" * width, "#" * width)
+
+
+def frame_digits(frames: range) -> int:
+    """The digits of the range's largest frame number: frame numbers in file and folder names are
+    padded to it (or to 4, ``f_0007.png``, where that is more), so that every name of a sequence
+    has one width and they sort in frame order (``--frames 9998:10001``: ``f_09998.png`` ..
+    ``f_10001.png``)."""
+    return max(len(str(abs(f))) for f in (frames[0], frames[-1])) if len(frames) else 1
+
+
+def wanted_outputs(session, requested: list[str]) -> list[str]:
+    """The outputs to write; every one must give textures (checked before anything is written)."""
+    names = session.outputs
+    wanted = names if "all" in requested else (requested or names[:1])
+    for name in wanted:
+        if name not in names:
+            raise MreError(f"the patch has no output '{name}' (outputs: {', '.join(names)})", code=Code.UNKNOWN_OUTPUT)
+        kind = session.graph.output_type(*session.graph.outputs[name]).name
+        if kind not in ("texture", "any"):
+            raise MreError(f"output '{name}' gives a {kind}, not an image: name texture outputs with --output "
+                           f"(nothing was written)", code=Code.NOT_A_TEXTURE)
+    return wanted

@@ -1,0 +1,140 @@
+"""Which raster draws a front pass, and the compute raster run end to end.
+
+A FillFront-like pass asks :func:`raster_mode` whether to rasterise in compute shaders (the
+device policy under ``auto``, with fallbacks to the hardware draws noted in the stats) and,
+if so, :func:`rasterise_scene` for its targets: visibility buffer, each material's resolve,
+the depth texture. The pass itself stays a thin node: pins, shaders, uniforms.
+"""
+from __future__ import annotations
+
+from typing import TYPE_CHECKING, Iterable
+
+import numpy as np
+
+from ..errors import Code, ShaderError
+from ..gl.context import choose_raster
+from ..gl.sample import Sample
+from .drawing import instance_buffer
+from .visbuffer import compile_raster, groups_for_grid, plan_draws, rasterise, resolve
+
+if TYPE_CHECKING:
+    from ..context import EvalContext
+    from ..gl.textures import Texture
+
+
+def raster_mode(ctx: "EvalContext", raster: str, visibility: str, shaders: Iterable[str],
+                resolve_defines: dict) -> str | None:
+    """The compute raster's visibility path (``atomic64`` or ``two_pass``) when the pass runs in
+    compute shaders, None for the hardware draws; notes ``raster`` (and ``visibility`` or
+    ``raster_fallback``) in the stats. Under ``raster: auto`` a material or raster stage that
+    does not compile falls back to the draws; under ``raster: compute`` it is an error."""
+    if pick_raster(ctx, raster) == "compute":
+        forced = raster == "compute"
+        failure = resolve_failure(ctx, shaders, resolve_defines, forced)
+        mode = pick_visibility(ctx, visibility)
+        if failure is None:
+            mode, failure = compile_stages(ctx, mode, auto_mode=visibility == "auto", forced=forced)
+        if failure is None:
+            ctx.note("raster", "compute")
+            ctx.note("visibility", mode)
+            return mode
+        ctx.note("raster_fallback", failure)
+    ctx.note("raster", "hardware")
+    return None
+
+
+def pick_raster(ctx: "EvalContext", raster: str) -> str:
+    """The raster a FillFront-like pass uses: ``auto`` asks the device policy (compute where it was
+    measured faster); ``compute`` needs compute shaders."""
+    device = ctx.device
+    if raster == "auto":
+        return choose_raster(device.renderer, device.version_code)
+    if raster == "compute" and not device.has_compute:
+        raise ctx.error("raster", f"the compute raster needs OpenGL 4.3 compute shaders; this device has "
+                                  f"{device.version_code // 100}.{device.version_code % 100 // 10}",
+                        code=Code.DEVICE_LIMIT)
+    return raster
+
+
+def pick_visibility(ctx: "EvalContext", visibility: str) -> str:
+    """The compute raster's visibility path: 64-bit atomics where the device has them."""
+    has64 = ctx.device.has_int64_atomics
+    if visibility == "atomic64" and not has64:
+        raise ctx.error("visibility", "atomic64 needs 64-bit atomics (GL_NV_shader_atomic_int64), which this "
+                                      "device lacks: use two_pass (or auto)", code=Code.DEVICE_LIMIT)
+    if visibility == "auto":
+        return "atomic64" if has64 else "two_pass"
+    return visibility
+
+
+def compile_stages(ctx: "EvalContext", mode: str, auto_mode: bool, forced: bool) -> tuple[str, str | None]:
+    """Compile the raster stages for a visibility path: (the path, why none compiles or None).
+    Under ``visibility: auto`` a 64-bit path that does not compile falls back to two passes;
+    under ``raster: auto`` a raster that does not compile falls back to the draws."""
+    try:
+        compile_raster(ctx, mode)
+        return mode, None
+    except ShaderError as exc:
+        if auto_mode and mode == "atomic64":
+            ctx.note("visibility_fallback", f"atomic64: {exc.diagnostics[0].message}")
+            return compile_stages(ctx, "two_pass", False, forced)
+        if forced:
+            raise
+        return mode, f"{mode} raster: {exc.diagnostics[0].message}"
+
+
+def resolve_failure(ctx: "EvalContext", shaders: Iterable[str], defines: dict, forced: bool) -> str | None:
+    """Why some material shader cannot run in the compute resolve (None: all can). A forced
+    compute raster raises the compile error itself."""
+    for name in dict.fromkeys(shaders):
+        try:
+            ctx.compute_program(f"{name}.glsl", defines)
+        except ShaderError as exc:
+            if forced:
+                raise
+            return f"{name}: {exc.diagnostics[0].message}"
+    return None
+
+
+def rasterise_scene(ctx: "EvalContext", scene, camera, targets: dict, view, projection, background, mode: str,
+                    material_for) -> dict:
+    """The compute raster: visibility buffer, then each material's resolve; outputs as the draws'."""
+    w, h = ctx.size
+    origin = np.asarray(camera.position, np.float64)
+    buffers = {obj.serial: instance_buffer(ctx, obj, origin, place).buffer
+               for place, obj in enumerate(scene.objects)}
+    try:
+        draws = plan_draws(scene.objects, buffers)
+    except ValueError as exc:
+        raise ctx.error("scene", str(exc)) from None
+    vis = rasterise(ctx, draws, (w, h), view, projection, mode)
+    outputs = {name: ctx.texture((w, h), fmt, encoding) for name, (fmt, encoding) in targets.items()}
+    if outputs:
+        target = ctx.render_target(list(outputs.values()))
+        target.clear((0.0, 0.0, 0.0, 0.0))
+        if "color" in outputs:
+            target.clear(background, only=outputs["color"])
+        images = {i: tex for i, tex in enumerate(outputs.values())}  # the MRE_LOC_* bindings
+        resolve(ctx, vis, images, material_for)
+    if ctx.wants("depth"):
+        outputs["depth"] = depth_texture(ctx, vis)
+    return outputs
+
+
+def depth_texture(ctx: "EvalContext", vis) -> "Texture":
+    """The visibility buffer's depth as a DEPTH32F texture (one compute pass, one draw)."""
+    w, h = vis.size
+    image = ctx.texture((w, h), "r32f", "data")
+    try:
+        ctx.compute("visbuffer_depth.glsl", groups_for_grid((w, h), 8), buffers={0: vis.vis},
+                    images={0: (image, "write")}, uniforms={"mre_size": (w, h)})
+        depth = ctx.texture((w, h), "depth32f", "data")
+        target = ctx.render_target([], depth)
+        target.clear(depth=1.0)
+        program = ctx.program(vertex="visbuffer_depth.glsl", fragment="visbuffer_depth.glsl")
+        vao = ctx.cached(("depth-vao", program.serial), lambda: ctx.vertex_array(
+            program, [], ctx.buffer(np.arange(3, dtype=np.uint32))))
+        ctx.draw(target, program, vao, {}, {"depthImage": Sample(image, "nearest")}, cull="none")
+    finally:
+        image.release()
+    return depth
