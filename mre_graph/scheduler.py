@@ -403,6 +403,9 @@ class Scheduler:
         for pin in _watching(g.cls):
             if pin in args:
                 record.files.update(g.cls.pins.inputs[pin].watched_files(args[pin]))
+        # The scratch textures of a node that does not re-run every frame are freed, not pooled:
+        # its next run is an edit away (its outputs were released above, kept for it to reuse).
+        self.pool.discarding = g.id not in f.plan.volatile
         try:
             if self.profile:
                 with gpu_timer(self.gpu) as timing:
@@ -416,6 +419,7 @@ class Scheduler:
             raise _located(exc, g) from exc
         finally:
             _release_transient(record)
+            self.pool.discarding = False
         resources.held = record.held
         if record.notes:
             f.notes[g.id] = dict(record.notes)

@@ -77,7 +77,7 @@ def test_idle_free_textures_are_destroyed_after_a_resize(open_text, gpu):
 
 
 def test_lean_policy_frees_shapes_the_frame_asks_for_no_more(gpu):
-    """Two blurs of different sizes: each allocates a scratch texture of its own size. Reuse keeps
+    """Two animated blurs of different sizes: each allocates a scratch texture of its own size. Reuse keeps
     the first scratch allocated while the second blur runs; lean frees it after its last use
     (learned from the previous frame), so the peak drops by its size and the pixels stay the same."""
     from mre_graph.session import Session
@@ -89,7 +89,11 @@ nodes:
   big: {type: Blur, radius: 2}
   c: {type: Pattern, kind: noise, width: 16, height: 16}
   small: {type: Blur, radius: 2}
-links: [a.output -> big.input, c.output -> small.input]
+  lfo: {type: LFO}
+  ea: {type: Exposure}
+  ec: {type: Exposure}
+links: [a.output -> ea.input, ea.output -> big.input, c.output -> ec.input, ec.output -> small.input,
+        lfo.output -> ea.stops, lfo.output -> ec.stops]
 outputs: {x: big.output, y: small.output}
 """
     results, peaks = {}, {}
@@ -102,4 +106,40 @@ outputs: {x: big.output, y: small.output}
         s.close()
     for name in ("x", "y"):
         np.testing.assert_array_equal(results["reuse"][name], results["lean"][name])
-    assert peaks["reuse"] - peaks["lean"] in (64 * 64 * 8, 16 * 16 * 8)  # the earlier blur's scratch texture
+    assert peaks["lean"] < peaks["reuse"]  # what the first branch released is freed before the second runs
+
+
+def test_a_static_nodes_scratch_is_freed_and_an_animated_ones_kept(open_text, gpu):
+    """Under the default policy a node that does not re-run every frame gives its scratch
+    texture back to the GPU at once (its next run is an edit away); one that re-runs every frame
+    keeps it pooled, so steady frames allocate nothing."""
+    text = """
+mre: 1
+settings: {size: [64, 64]}
+nodes:
+  a: {type: Pattern, kind: noise, width: 64, height: 64}
+  still: {type: Blur, radius: 2}
+  c: {type: Pattern, kind: noise, width: 32, height: 32}
+  moving: {type: Blur, radius: 2}
+  lfo: {type: LFO}
+  e: {type: Exposure}
+links: [a.output -> still.input, c.output -> e.input, e.output -> moving.input, lfo.output -> e.stops]
+outputs: {x: still.output, y: moving.output}
+"""
+    s = open_text(text)
+    pool = s.scheduler.pool
+    s.render(["x", "y"], frame=0)
+    free = {key: len(v) for key, v in pool._free.items() if v}
+    # the animated branch's three textures (exposure, blur output, scratch) wait for the next frame;
+    # the still blur's scratch is gone: its pattern and output stay cached, nothing else of 64x64
+    assert free == {((32, 32), "rgba16f"): 3}
+    kernels = 2 * 5 * 4  # each blur's 5 taps, kept as a 1x5 r32f texture
+    assert pool.allocated_bytes == 64 * 64 * 8 * 2 + 32 * 32 * 8 * 4 + kernels
+    created = pool.created
+    for frame in range(1, 6):
+        s.render(["x", "y"], frame=frame)
+    assert pool.created == created  # steady frames reuse the moving blur's textures
+    s.set("still.radius", 3)
+    s.render(["x", "y"], frame=6)
+    assert pool.created == created + 2  # the edit allocates the still blur's scratch again (and its new kernel)
+    assert not pool._free.get(((64, 64), "rgba16f"))

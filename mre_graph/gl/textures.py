@@ -181,9 +181,12 @@ class TexturePool:
     Policy ``reuse`` (the default) keeps every released texture for the next request of its
     size and format, so steady frames allocate nothing; but textures of different sizes or
     formats cannot share memory in OpenGL, so what a frame released earlier sits idle while
-    later passes allocate their own. Policy ``lean`` destroys a released texture when the last
-    frame asked for its size and format no more after this point, trading an allocation per
-    frame for a peak near the live set.
+    later passes allocate their own. What the scheduler marks ``discarding`` (the scratch
+    textures of a node that does not re-run every frame: its next run is an edit away, so
+    keeping them only holds memory) is destroyed on release instead; steady frames, which
+    run only nodes that re-run every frame, still allocate nothing. Policy ``lean`` also
+    destroys a released texture when the last frame asked for its size and format no more
+    after this point, trading an allocation per frame for a peak near the live set.
     """
 
     def __init__(self, ctx: moderngl.Context, keep_idle: int = 2, limits: "Limits | None" = None,
@@ -200,6 +203,7 @@ class TexturePool:
         self.peak_bytes = 0
         self.created = 0
         self.reused = 0
+        self.discarding = False  # textures released now are destroyed, not kept (set by the scheduler)
 
     def acquire(self, size: tuple[int, int], fmt: str | Format, encoding: Encoding = "linear") -> Texture:
         fmt = get_format(fmt)
@@ -238,7 +242,9 @@ class TexturePool:
         if tex.refs == 0:
             self.live_bytes -= tex.nbytes
             key = (tex.size, tex.format.name)
-            if self.policy == "lean" and self._this_frame[key] >= self._last_frame.get(key, 0):
+            if self.discarding:
+                self._destroy(tex)  # a scratch texture of a node that does not run every frame
+            elif self.policy == "lean" and self._this_frame[key] >= self._last_frame.get(key, 0):
                 self._destroy(tex)  # nothing later in the frame wants this shape: free its memory now
             else:
                 self._free[key].append(tex)
