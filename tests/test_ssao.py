@@ -86,8 +86,14 @@ outputs: {{ao: ssao.ao, position: front.position, normal: front.normal}}
 """
 
 
-def reference(session, out, radius, count=128):
+def reference(session, out, radius, count=128, stride=1):
+    """(pixels scored, ray-traced AO): every pixel on geometry with GI on, or only those on a
+    ``stride``-pixel grid (an unbiased sample of the error at a fraction of the rays)."""
     hit = (out["position"][..., 3] == 1) & (out["normal"][..., 3] > 0)
+    if stride > 1:
+        grid = np.zeros(hit.shape, bool)
+        grid[stride // 2::stride, stride // 2::stride] = True
+        hit &= grid
     p = world_points(session, out["position"])[hit]
     n = world_normals(session, out["normal"])[hit]
     scene = session.scheduler.states["scene" if "scene" in session.scheduler.states else "scene/objects"]
@@ -119,35 +125,46 @@ def split_errors(ao, hit, gt) -> dict:
 
 
 ACCURACY_SIZE = (480, 270)  # the benchmark's size: the error grows at coarser ones (0.034 at 320x180)
+# Scored on every second pixel of every second row (a quarter of the rays): the figures move by
+# at most 0.001 (RMSE) and 0.0009 (occluded bias) from scoring every pixel, measured on all
+# eight scene-radius pairs.
+ACCURACY_STRIDE = 2
 RADII = (0.5, 1.0)
 # each technique at its defaults; hemisphere guessing thickness (no back faces linked); the classic one
 # point per direction; and a ladder of hemisphere settings by sample count (directions x steps)
-CONFIGS = {"horizon": ("horizon", "", True), "hemisphere": ("hemisphere", "", True),
-           "hemisphere_guessed": ("hemisphere", "", False),
-           "hemisphere_32_points": ("hemisphere", ", samples: 32, sample_steps: 1", True)}
+DEFAULTS = {"technique": "hemisphere", "samples": 16, "sample_steps": 8}  # SSAO's declared defaults
+CONFIGS = {"horizon": ({"technique": "horizon"}, True), "hemisphere": ({}, True), "hemisphere_guessed": ({}, False),
+           "hemisphere_32_points": ({"samples": 32, "sample_steps": 1}, True)}
 LADDER = [(8, 4), (16, 4), (16, 8), (32, 8), (32, 16)]
 
 
 @pytest.fixture(scope="module")
 def errors(tmp_path_factory):
     """Error figures of every configuration and ladder rung on each scene at each radius (480x270,
-    256 stratified reference rays: their own noise is about 0.001)."""
+    256 stratified reference rays: their own noise is about 0.001). One session per scene and
+    wiring; the settings change by pin, so FillFront renders once and only SSAO re-runs."""
     tmp = tmp_path_factory.mktemp("ao")
     write_meshes(tmp)
+    runs = dict(CONFIGS)
+    runs.update({f"ladder_{n}x{k}": ({"samples": n, "sample_steps": k}, True) for n, k in LADDER})
     out = {}
     for scene in SCENES:
-        for radius in RADII:
-            truth = None
-            runs = [(name, technique, extra, back) for name, (technique, extra, back) in CONFIGS.items()]
-            runs += [(f"ladder_{n}x{k}", "hemisphere", f", samples: {n}, sample_steps: {k}", True) for n, k in LADDER]
-            for name, technique, extra, back in runs:
-                s = Session.from_text(ao_patch(technique, size=ACCURACY_SIZE, extra=f", radius: {radius}{extra}",
-                                               back=back, **SCENES[scene]), base_dir=tmp)
-                got = s.render(["ao", "position", "normal"])
-                if truth is None:  # one G-buffer for all: FillFront does not change with SSAO's pins
-                    truth = reference(s, got, radius, count=256)
+        sessions = {back: Session.from_text(ao_patch(size=ACCURACY_SIZE, back=back, **SCENES[scene]), base_dir=tmp)
+                    for back in (True, False)}
+        try:
+            for radius in RADII:
+                truth = None
+                for name, (pins, back) in runs.items():
+                    s = sessions[back]
+                    for pin, value in dict(DEFAULTS, radius=radius, **pins).items():
+                        s.set(f"ssao.{pin}", value)
+                    got = s.render(["ao", "position", "normal"])
+                    if truth is None:  # one G-buffer for all: FillFront does not change with SSAO's pins
+                        truth = reference(s, got, radius, count=256, stride=ACCURACY_STRIDE)
+                    out[(scene, radius, name)] = split_errors(got["ao"][..., 0].astype(np.float64), *truth)
+        finally:
+            for s in sessions.values():
                 s.close()
-                out[(scene, radius, name)] = split_errors(got["ao"][..., 0].astype(np.float64), *truth)
     return out
 
 
@@ -159,8 +176,11 @@ def test_defaults_meet_the_accuracy_goal(errors, scene, radius):
     teapot held out of tuning) at both radii. Measured at 480x270: RMSE 0.017-0.027 (held-out
     teapot 0.017 / 0.026), occluded bias -0.003 to +0.011; with the old thickness guess RMSE up
     to 0.082 and bias down to -0.048."""
+    from mre_graph.registry import build_registry
+    declared = build_registry(installed=False).get("SSAO").pins.inputs
+    assert {pin: declared[pin].default for pin in DEFAULTS} == DEFAULTS  # what the fixture sets is the defaults
     e = errors[(scene, radius, "hemisphere")]
-    assert e["pixels"] > 30000 and e["occluded"] > 3000, e
+    assert e["pixels"] > 30000 // ACCURACY_STRIDE ** 2 and e["occluded"] > 3000 // ACCURACY_STRIDE ** 2, e
     assert e["rmse"] <= 0.03 and abs(e["occ_bias"]) < 0.02, e
     assert abs(e["open_bias"]) < 0.01, e
 
