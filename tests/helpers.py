@@ -51,3 +51,27 @@ def snapping_slack(reference: np.ndarray, valid: np.ndarray | None = None, facto
             pad[axis] = side
             change = np.maximum(change, np.pad(step, pad))
     return factor * SUBPIXEL * change
+
+
+def run_cli_here(*args, cwd: Path) -> subprocess.CompletedProcess:
+    """`mre ARGS` run by the CLI's own ``main`` in this process (its GL context shared), in
+    ``cwd``: for tests whose subject is what a command writes, not the process around it
+    (exit on signals, tracebacks and start-up are tested through real subprocesses)."""
+    import contextlib
+    import io
+    import os
+
+    from mre_graph.cli import main
+
+    out, err = io.StringIO(), io.StringIO()
+    before = os.getcwd()
+    os.chdir(cwd)
+    try:
+        with contextlib.redirect_stdout(out), contextlib.redirect_stderr(err):
+            try:
+                code = main([str(a) for a in args])
+            except SystemExit as exc:  # argparse
+                code = exc.code if isinstance(exc.code, int) else 1
+    finally:
+        os.chdir(before)
+    return subprocess.CompletedProcess(["mre", *map(str, args)], code, out.getvalue(), err.getvalue())

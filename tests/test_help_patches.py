@@ -7,6 +7,7 @@ import numpy as np
 import pytest
 from PIL import Image
 
+from helpers import run_cli_here
 from mre_graph.resources import resource_dir
 
 HELP = resource_dir("patches") / "help"
@@ -20,8 +21,8 @@ def test_there_are_help_patches():
 
 
 @pytest.mark.parametrize("name", PATCHES)
-def test_help_patch_renders_one_readable_picture(mre, tmp_path, name):
-    r = mre("render", HELP / f"{name}.yaml", "-o", "x.png", "--size", "96x54", "-q")
+def test_help_patch_renders_one_readable_picture(tmp_path, name):
+    r = run_cli_here("render", HELP / f"{name}.yaml", "-o", "x.png", "--size", "96x54", "-q", cwd=tmp_path)
     assert r.returncode == 0, r.stderr
     assert r.stderr.strip() == "", r.stderr
     written = sorted(p.name for p in tmp_path.iterdir() if p.suffix == ".png")
