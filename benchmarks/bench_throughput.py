@@ -52,6 +52,7 @@ import numpy as np
 HERE = Path(__file__).parent
 
 from mre_graph.benchmark import Table, machine_info, machine_tag, write_report  # noqa: E402
+from mre_graph.errors import MreError  # noqa: E402
 from mre_graph.output.sequence import SequenceRender, WriteOptions  # noqa: E402
 from mre_graph.files import atomic_group  # noqa: E402
 from mre_graph.frames import FramePipeline  # noqa: E402
@@ -180,8 +181,12 @@ CASES = {
 }
 
 
-MP4 = VideoSpec(choose(".mp4", None), Fraction(30))
-MP4_LABEL = f"pipelined, {MP4.describe()} on the encoder thread (default)"
+try:
+    MP4 = VideoSpec(choose(".mp4", None), Fraction(30))
+    MP4_LABEL = f"pipelined, {MP4.describe()} on the encoder thread (default)"
+except MreError:  # PyAV is an optional extra: without it the video rows are left out
+    MP4, MP4_LABEL = None, ""
+    print("bench_throughput: PyAV is not installed: no MP4 rows", file=sys.stderr)
 
 
 def rows_for(suffix: str, workers: int) -> list[tuple[str, WriteOptions | None]]:
@@ -221,6 +226,7 @@ def measurements(session: Session, outputs: list[str], suffixes: list[str], work
 def run_case(name: str, size: tuple[int, int], count: int, repeats: int, table: Table, levels: Table,
              video: Table, scratch: Path) -> None:
     make, outputs, suffixes = CASES[name]
+    suffixes = [s for s in suffixes if s != ".mp4" or MP4 is not None]
     text, session_size = make(*size)
     session = Session.from_text(text, base_dir=resource_dir("patches"), size=session_size)
     workers = default_workers()

@@ -24,6 +24,7 @@ differences.
 from __future__ import annotations
 
 import argparse
+import math
 import sys
 import tempfile
 import time
@@ -56,9 +57,22 @@ def make_mesh(path: Path, segments: int) -> int:
     return len(faces)
 
 
+def objects_list(n: int) -> str:
+    """``objectsN``: N distinct small boxes in a square grid (the case the object count decides)."""
+    side = math.ceil(math.sqrt(n))
+    step = 2.0 / side
+    boxes = [f"- {{primitive: box, size: [{0.6 * step:.4f}, {0.6 * step:.4f}, {0.6 * step:.4f}], "
+             f"translate: [{-1 + step * (k % side + 0.5):.4f}, 0, {-1 + step * (k // side + 0.5):.4f}], "
+             f"color: [0.7, 0.6, 0.5]}}" for k in range(n)]
+    return "\n".join(boxes)
+
+
 def scene_patch(scene: str, raster: str, size, visibility: str = "auto", mesh: Path | None = None) -> str:
     from test_visbuffer import front_patch
-    objects = "demo" if scene == "demo" else f"- {{file: {mesh.name}, color: [0.7, 0.6, 0.5]}}"
+    if scene.startswith("objects"):
+        objects = objects_list(int(scene.removeprefix("objects")))
+    else:
+        objects = "demo" if scene == "demo" else f"- {{file: {mesh.name}, color: [0.7, 0.6, 0.5]}}"
     camera = DEMO_CAMERA if scene == "demo" else MESH_CAMERA
     return front_patch(objects, raster, size=size, camera=camera, front_pins=f", visibility: {visibility}")
 
@@ -80,7 +94,7 @@ def time_front(session: Session, repeats: int, warmup: int) -> tuple[Samples, Sa
 
 
 def open_scene(scene: str, raster: str, size, tmp: Path, visibility="auto", profile=True) -> Session:
-    mesh = tmp / f"{scene}.ply" if scene != "demo" else None
+    mesh = tmp / f"{scene}.ply" if scene != "demo" and not scene.startswith("objects") else None
     if mesh is not None and not mesh.exists():
         make_mesh(mesh, MESH_SEGMENTS[scene])
     return Session.from_text(scene_patch(scene, raster, size, visibility, mesh), base_dir=tmp, profile=profile)

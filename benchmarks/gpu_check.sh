@@ -91,7 +91,7 @@ bench() {
     say "bench_$name: exit $rc in $(( $(date +%s) - t0 )) s"
     [ $rc -eq 0 ] || tail -15 "$out/bench_$name.log" | tee -a "$log"
 }
-bench visbuffer 90 --sizes 1920x1080 --scenes demo,100k,1m --repeats 10 --no-accuracy
+bench visbuffer 100 --sizes 1920x1080 --scenes demo,100k,1m,objects8,objects32,objects128 --repeats 10 --no-accuracy
 bench pipeline 90 --sizes 512x512,1920x1080,3840x2160 --repeats 10
 bench overhead 60 --sizes 512x512,1920x1080,3840x2160 --repeats 3 --blocks 2
 bench throughput 100 --frames 12 --repeats 1 --cases orbit,gbuffer

@@ -44,6 +44,7 @@ class Recording:
     ctx: moderngl.Context
     ops: list[Op] = field(default_factory=list)
     keep: list = field(default_factory=list)  # framebuffers and buffers the replay owns
+    textures: list = field(default_factory=list)  # what the pool freed during the frame, kept for the replay
 
     def nodes(self) -> list[str]:
         return list(dict.fromkeys(op.node for op in self.ops))
@@ -61,6 +62,11 @@ class Recording:
         for obj in self.keep:
             obj.release()
         self.keep.clear()
+        for tex in self.textures:
+            if tex._fbo is not None:
+                tex._fbo.release()
+            tex.gl.release()
+        self.textures.clear()
 
 
 def _snapshot(program) -> list[tuple[object, bytes]]:
@@ -238,6 +244,7 @@ def record(session, outputs=None, frame: int = 0) -> Recording:
         current[0] = st.g.id
         return evaluate(st, ctx, args)
     scheduler._evaluate = tracked
+    scheduler.pool.hold = rec.textures  # scratch the pool frees during the frame stays alive for the replay
     try:
         session.invalidate()
         with _recording(session.gpu, rec, current):
@@ -245,4 +252,5 @@ def record(session, outputs=None, frame: int = 0) -> Recording:
             scheduler.finish_frame()
     finally:
         del scheduler._evaluate
+        scheduler.pool.hold = None
     return rec

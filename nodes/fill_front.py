@@ -109,7 +109,7 @@ class FillFront(Node):
 
         shaders = list(dict.fromkeys(o.material.shader or shader for o in scene.objects))
         resolve_defines = dict(defines, MRE_RESOLVE=1, MRE_FRAGMENT=1, MRE_POSITION_FORMAT=position_format)
-        mode = raster_mode(ctx, raster, visibility, shaders, resolve_defines)
+        mode = raster_mode(ctx, raster, visibility, shaders, resolve_defines, objects=len(scene.objects))
         if mode is not None:
             for name in shaders:
                 self._check_inputs(ctx, self._program(ctx, name, defines), name, light, shadow)

@@ -178,13 +178,19 @@ vec4 mre_texture() { return textureGrad(tex0, TexCd, mre_dTexCd_dx, mre_dTexCd_d
 vec4 mre_texture() { return texture(tex0, TexCd); }
 #endif
 
+#include "finite.glsl"
+
 // colour as the RGBA16F target can hold it: NaN -> 0, beyond +-65504 clamped (not Inf), so
-// a material's NaN never reaches the passes after the front pass
-vec3 mre_storable(vec3 c) { return clamp(mix(vec3(0.0), c, equal(c, c)), -65504.0, 65504.0); }
+// a material's NaN never reaches the passes after the front pass, whichever raster drew it (a
+// bit test: NVIDIA's compiler folds c == c away)
+vec3 mre_storable(vec3 c) {
+    bvec3 number = bvec3(!mre_is_nan(c.x), !mre_is_nan(c.y), !mre_is_nan(c.z));
+    return clamp(mix(vec3(0.0), c, number), -65504.0, 65504.0);
+}
 
 void mre_write(vec4 color) {
 #ifdef MRE_RESOLVE
-    mre_resolve_write(color.rgb, PosWV, mre_safe_normalize(NormWV) * mre_facing(), GI);
+    mre_resolve_write(mre_storable(color.rgb), PosWV, mre_safe_normalize(NormWV) * mre_facing(), GI);
 #else
 #ifdef MRE_LOC_COLOR
     mre_out_color = vec4(mre_storable(color.rgb), 1.0);

@@ -61,7 +61,9 @@ def patch_text(objects, size=(96, 64), camera=None, extra_nodes="", extra_links=
             "cam": {"type": "Camera", **camera},
             "sun": {"type": "DirectionalLight", "direction": [-0.4, -1, -0.3]},
             "scene": {"type": "Scene", "objects": objects},
-            "front": {"type": "FillFront", "shader": "PhongDirectional_MRT", "background": [0.1, 0.2, 0.3, 1]},
+            # the draws are this file's subject: the hardware raster (auto picks compute on an H100)
+            "front": {"type": "FillFront", "shader": "PhongDirectional_MRT", "background": [0.1, 0.2, 0.3, 1],
+                      "raster": "hardware"},
         },
         "links": ["scene.scene -> front.scene", "cam.camera -> front.camera", "sun.light -> front.light"],
         "outputs": {"color": "front.color", "position": "front.position", "normal": "front.normal",

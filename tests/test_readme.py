@@ -70,6 +70,8 @@ def test_the_readme_has_commands_to_run():
 
 @pytest.mark.parametrize("command", commands())
 def test_readme_command_runs(workspace, command):
+    if any(f".{kind}" in command for kind in ("mp4", "webm", "mov")):
+        pytest.importorskip("av", reason="the video commands need PyAV (the video extra)")
     env = dict(os.environ, PATH=f"{Path(mre_command()[0]).parent}{os.pathsep}{os.environ['PATH']}")
     r = subprocess.run(command, shell=True, cwd=workspace, capture_output=True, text=True, timeout=600, env=env)
     assert r.returncode == 0, (command, r.stdout[-2000:], r.stderr[-2000:])

@@ -451,6 +451,26 @@ def test_fragment_only_materials_fall_back_to_the_hardware_raster(open_text, tmp
     assert notes["raster"] == "hardware" and notes["raster_fallback"].startswith("Slope_MRT: ")
 
 
+def test_auto_draws_scenes_of_many_objects_with_the_hardware_raster(open_text, monkeypatch):
+    """The compute raster is issued object by object: under ``auto`` a device that prefers it
+    still draws a scene of more than COMPUTE_MAX_OBJECTS objects with the (batched) hardware
+    raster, and says why; ``raster: compute`` is obeyed whatever the count."""
+    from mre_graph.render import raster
+    monkeypatch.setattr(raster, "choose_raster", lambda renderer, version: "compute")  # as on an H100
+    boxes = "\n".join(f"- {{primitive: box, size: [0.2, 0.2, 0.2], translate: [{(k % 6) * 0.4 - 1:.1f}, 0, "
+                      f"{(k // 6) * 0.4 - 1:.1f}]}}" for k in range(raster.COMPUTE_MAX_OBJECTS + 1))
+    s = open_text(front_patch(boxes, "auto", size=(32, 32)))
+    if not s.gpu.device.has_compute:
+        pytest.skip("no compute shaders on this device")
+    s.render()
+    notes = s.stats.notes["front"]
+    assert notes["raster"] == "hardware" and notes["raster_fallback"].startswith(
+        f"{raster.COMPUTE_MAX_OBJECTS + 1} objects"), notes
+    s.set("front.raster", "compute")
+    s.render()
+    assert s.stats.notes["front"]["raster"] == "compute"
+
+
 def test_the_64_bit_path_is_valid_glsl(tmp_path):
     """The atomic64 shaders cannot compile on devices without GL_NV_shader_atomic_int64 (llvmpipe):
     glslang checks them (its GL front end knows 64-bit atomics from GLSL 4.50 on)."""

@@ -204,6 +204,7 @@ class TexturePool:
         self.created = 0
         self.reused = 0
         self.discarding = False  # textures released now are destroyed, not kept (set by the scheduler)
+        self.hold: list | None = None  # while a list, destroyed textures' GL objects go there, alive
 
     def acquire(self, size: tuple[int, int], fmt: str | Format, encoding: Encoding = "linear") -> Texture:
         fmt = get_format(fmt)
@@ -263,10 +264,13 @@ class TexturePool:
             free[:] = keep
 
     def _destroy(self, tex: Texture) -> None:
+        self.allocated_bytes -= tex.nbytes
+        if self.hold is not None:  # a benchmark replays the frame's GL work afterwards
+            self.hold.append(tex)
+            return
         if tex._fbo is not None:
             tex._fbo.release()
         tex.gl.release()
-        self.allocated_bytes -= tex.nbytes
 
     def clear(self) -> None:
         """Destroy all free textures."""

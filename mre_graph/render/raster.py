@@ -22,13 +22,27 @@ if TYPE_CHECKING:
     from ..gl.textures import Texture
 
 
+# ``raster: auto`` rasterises in compute only for scenes of at most this many objects: the compute
+# raster is issued object by object (an instance buffer and a dispatch each), the hardware draws
+# are batched. On the H100 (commit 402f8a8) compute won at 1080p for a few objects of many
+# triangles (1M triangles: 1.8 against 13.8 ms) and lost badly at 100 objects and more (a
+# camera-only frame of 100 objects 10 ms, of 10,000 objects 877 ms).
+COMPUTE_MAX_OBJECTS = 32
+
+
 def raster_mode(ctx: "EvalContext", raster: str, visibility: str, shaders: Iterable[str],
-                resolve_defines: dict) -> str | None:
+                resolve_defines: dict, objects: int = 1) -> str | None:
     """The compute raster's visibility path (``atomic64`` or ``two_pass``) when the pass runs in
     compute shaders, None for the hardware draws; notes ``raster`` (and ``visibility`` or
-    ``raster_fallback``) in the stats. Under ``raster: auto`` a material or raster stage that
-    does not compile falls back to the draws; under ``raster: compute`` it is an error."""
-    if pick_raster(ctx, raster) == "compute":
+    ``raster_fallback``) in the stats. Under ``raster: auto`` a scene of more than
+    ``COMPUTE_MAX_OBJECTS`` objects, or a material or raster stage that does not compile, falls
+    back to the draws; under ``raster: compute`` a compile failure is an error."""
+    chosen = pick_raster(ctx, raster)
+    if chosen == "compute" and raster == "auto" and objects > COMPUTE_MAX_OBJECTS:
+        ctx.note("raster_fallback", f"{objects} objects: the hardware draws batch them (compute raster: at most "
+                                    f"{COMPUTE_MAX_OBJECTS} under auto)")
+        chosen = "hardware"
+    if chosen == "compute":
         forced = raster == "compute"
         failure = resolve_failure(ctx, shaders, resolve_defines, forced)
         mode = pick_visibility(ctx, visibility)
