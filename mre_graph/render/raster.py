@@ -24,10 +24,10 @@ if TYPE_CHECKING:
 
 # ``raster: auto`` rasterises in compute only for scenes of at most this many objects: the compute
 # raster is issued object by object (an instance buffer and a dispatch each), the hardware draws
-# are batched. On the H100 (commit 402f8a8) compute won at 1080p for a few objects of many
-# triangles (1M triangles: 1.8 against 13.8 ms) and lost badly at 100 objects and more (a
-# camera-only frame of 100 objects 10 ms, of 10,000 objects 877 ms).
-COMPUTE_MAX_OBJECTS = 32
+# are batched. FillFront at 1080p on the H100 (commit d06e53b), compute (atomic64) over hardware:
+# 1 mesh of 1M triangles 0.34x, the demo scene 0.77x, 8 boxes 0.87x, 32 boxes 1.19x, 128 boxes
+# 2.6x (a linear fit crosses 1.0 near 20 objects).
+COMPUTE_MAX_OBJECTS = 16
 
 
 def raster_mode(ctx: "EvalContext", raster: str, visibility: str, shaders: Iterable[str],
