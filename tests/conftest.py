@@ -8,7 +8,7 @@ from pathlib import Path
 
 import pytest
 
-from helpers import mre_command
+from helpers import mre_command, run_cli_here
 from mre_graph.session import Session, get_gpu
 
 
@@ -55,10 +55,26 @@ def open_text(tmp_path, gpu):
 
 
 @pytest.fixture
-def mre(tmp_path):
+def mre_process(tmp_path):
     """Run the real `mre` command in a subprocess (working directory: the test's folder)."""
     def run(*args: str, cwd: Path | None = None, env: dict | None = None) -> subprocess.CompletedProcess:
         full_env = dict(os.environ, **(env or {}))
         return subprocess.run(mre_command() + [str(a) for a in args], cwd=cwd or tmp_path, env=full_env,
                               capture_output=True, text=True, timeout=300)
     return run
+
+
+@pytest.fixture
+def mre_here(tmp_path, gpu):
+    """Run `mre` by the CLI's ``main`` in this process: the same arguments, output and exit
+    status without a process start (about 0.8 s each); modules about what commands say and
+    write use it as their ``mre``."""
+    def run(*args: str, cwd: Path | None = None, env: dict | None = None) -> subprocess.CompletedProcess:
+        return run_cli_here(*args, cwd=cwd or tmp_path, env=env)
+    return run
+
+
+@pytest.fixture
+def mre(mre_process):
+    """`mre` in a subprocess, the default (a module may make it ``mre_here``)."""
+    return mre_process

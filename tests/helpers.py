@@ -53,10 +53,11 @@ def snapping_slack(reference: np.ndarray, valid: np.ndarray | None = None, facto
     return factor * SUBPIXEL * change
 
 
-def run_cli_here(*args, cwd: Path) -> subprocess.CompletedProcess:
+def run_cli_here(*args, cwd: Path, env: dict | None = None) -> subprocess.CompletedProcess:
     """`mre ARGS` run by the CLI's own ``main`` in this process (its GL context shared), in
-    ``cwd``: for tests whose subject is what a command writes, not the process around it
-    (exit on signals, tracebacks and start-up are tested through real subprocesses)."""
+    ``cwd`` with ``env`` added to the environment: for tests whose subject is what a command
+    says and writes, not the process around it (signals, start-up and a killed process are
+    tested through real subprocesses, the ``mre_process`` fixture)."""
     import contextlib
     import io
     import os
@@ -64,14 +65,20 @@ def run_cli_here(*args, cwd: Path) -> subprocess.CompletedProcess:
     from mre_graph.cli import main
 
     out, err = io.StringIO(), io.StringIO()
-    before = os.getcwd()
+    before, saved = os.getcwd(), {k: os.environ.get(k) for k in (env or {})}
     os.chdir(cwd)
+    os.environ.update(env or {})
     try:
         with contextlib.redirect_stdout(out), contextlib.redirect_stderr(err):
             try:
                 code = main([str(a) for a in args])
-            except SystemExit as exc:  # argparse
-                code = exc.code if isinstance(exc.code, int) else 1
+            except SystemExit as exc:  # argparse: --help, --version, bad arguments
+                code = exc.code if isinstance(exc.code, int) else (0 if exc.code is None else 1)
     finally:
         os.chdir(before)
+        for key, value in saved.items():
+            if value is None:
+                os.environ.pop(key, None)
+            else:
+                os.environ[key] = value
     return subprocess.CompletedProcess(["mre", *map(str, args)], code, out.getvalue(), err.getvalue())

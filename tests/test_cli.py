@@ -1,4 +1,6 @@
-"""The `mre` command, run for real in a subprocess: every command and every error path."""
+"""The `mre` command: every command and every error path, run by the CLI's main in this process;
+the process boundary (exit statuses, --version and --debug, an internal error's exit 2, a
+terminal's progress bar) through real subprocesses."""
 from __future__ import annotations
 
 import json
@@ -13,6 +15,12 @@ from mre_graph.errors import MreError
 from mre_graph.imageio import read_exr
 
 from helpers import assert_one_line_error
+
+
+@pytest.fixture
+def mre(mre_here):
+    """This module's commands run in-process (tests/helpers.run_cli_here)."""
+    return mre_here
 
 SIMPLE = """\
 mre: 1
@@ -195,6 +203,15 @@ def test_patch_errors(mre, tmp_path, case):
     assert_one_line_error(mre("validate", "bad.yaml"), *needles)  # a missing file too: validate needs no GL
 
 
+@pytest.mark.parametrize("case", ["broken_yaml", "cycle", "missing_image"])
+def test_patch_errors_from_a_real_process(mre_process, tmp_path, case):
+    """The same one-line errors and exit 1 from the installed command in a process of its own."""
+    text, needles = ERRORS[case]
+    (tmp_path / "bad.yaml").write_text(text)
+    err = assert_one_line_error(mre_process("render", "bad.yaml", "-o", "out.png"), *needles)
+    assert len(err.splitlines()) == 1 and not (tmp_path / "out.png").exists(), err
+
+
 def test_several_errors_one_line_each(mre, tmp_path):
     (tmp_path / "bad.yaml").write_text(SIMPLE.replace("stops: 1", "stops: x").replace("period: 1", "period: -1"))
     r = mre("validate", "bad.yaml")
@@ -296,7 +313,8 @@ def test_sequence_progress_bar_on_a_terminal(tmp_path, simple):
     assert sorted(p.name for p in tmp_path.glob("p_*.png")) == ["p_0000.png", "p_0001.png", "p_0002.png"]
 
 
-def test_version_and_debug_in_either_place(mre, simple):
+def test_version_and_debug_in_either_place(mre_process, simple):
+    mre = mre_process
     r = mre("--version")
     assert r.returncode == 0 and r.stdout.startswith("mre ")
     for args in (["--debug", "render", simple, "--size", "0x1"], ["render", simple, "--size", "0x1", "--debug"]):
@@ -306,7 +324,8 @@ def test_version_and_debug_in_either_place(mre, simple):
     assert_one_line_error(r, "bad size '-5x10'")
 
 
-def test_an_exception_in_a_plugin_node_names_node_and_line_and_exits_2(mre, tmp_path):
+def test_an_exception_in_a_plugin_node_names_node_and_line_and_exits_2(mre_process, tmp_path):
+    mre = mre_process
     plugin = tmp_path / "plug"
     plugin.mkdir()
     (plugin / "boom.py").write_text(

@@ -14,6 +14,12 @@ from helpers import assert_one_line_error
 from mre_graph.render.gltf_info import inspect_gltf
 from mre_graph.session import Session
 
+
+@pytest.fixture
+def mre(mre_here):
+    """This module's commands run in-process (tests/helpers.run_cli_here)."""
+    return mre_here
+
 # a unit quad in the xy plane facing +z (counter-clockwise seen from +z), with uvs
 QUAD_POSITIONS = np.array([[-1, -1, 0], [1, -1, 0], [1, 1, 0], [-1, 1, 0]], np.float32)
 QUAD_UVS = np.array([[0, 1], [1, 1], [1, 0], [0, 0]], np.float32)

@@ -8,6 +8,12 @@ from mre_graph.registry import build_registry
 from mre_graph.resources import resource_dir
 from mre_graph.session import Session
 
+
+@pytest.fixture
+def mre(mre_here):
+    """This module's commands run in-process (tests/helpers.run_cli_here)."""
+    return mre_here
+
 REGISTRY = build_registry(installed=False)  # the built-in nodes (an installed plugin has its own help)
 HELP = resource_dir("patches") / "help"
 NAMES = sorted([*REGISTRY.types, *REGISTRY.modules()])

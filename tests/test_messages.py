@@ -9,6 +9,12 @@ import pytest
 
 from helpers import assert_one_line_error
 
+
+@pytest.fixture
+def mre(mre_here):
+    """This module's commands run in-process (tests/helpers.run_cli_here)."""
+    return mre_here
+
 LINKED = """
 mre: 1
 settings: {size: [16, 16]}

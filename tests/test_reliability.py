@@ -20,6 +20,12 @@ from mre_graph.imageio import is_readable_image
 from mre_graph.session import Session
 from mre_graph.yamlsrc import MAX_DEPTH, load_yaml_text
 
+
+@pytest.fixture
+def mre(mre_here):
+    """This module's commands run in-process (tests/helpers.run_cli_here)."""
+    return mre_here
+
 BASE = """mre: 1
 settings: {size: [8, 8]}
 nodes:

@@ -13,6 +13,12 @@ import pytest
 from helpers import mre_command
 from mre_graph.imageio import is_readable_image
 
+
+@pytest.fixture
+def mre(mre_here):
+    """This module's commands run in-process (tests/helpers.run_cli_here)."""
+    return mre_here
+
 ANIMATED = """
 mre: 1
 nodes: {t: {type: Time}, p: {type: Pattern, kind: noise}}

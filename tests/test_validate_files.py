@@ -11,6 +11,12 @@ from helpers import assert_one_line_error
 from mre_graph.imageio import write_png8
 from mre_graph.resources import resource_dir
 
+
+@pytest.fixture
+def mre(mre_here):
+    """This module's commands run in-process (tests/helpers.run_cli_here)."""
+    return mre_here
+
 ABSOLUTE = re.compile(r"(^|[\s(:'\"])/[A-Za-z]")  # a POSIX absolute path in a message
 
 FRONT = """

@@ -27,7 +27,7 @@ import numpy as np
 import pytest
 from PIL import Image as PILImage
 
-from helpers import assert_one_line_error, mre_command
+from helpers import assert_one_line_error, mre_command, run_cli_here
 from mre_graph.errors import MreError
 from mre_graph.resources import resource_dir
 from mre_graph.image import Image
@@ -58,9 +58,9 @@ KINDS = {".mp4": ("h264", "yuv420p", 40.0), ".webm": ("vp9", "yuv420p", 40.0), "
 FRAMES = "3:14"  # 12 frames, not from 0: the video's first frame is the range's first
 
 
-def run(args: list, cwd: Path, **kwargs) -> subprocess.CompletedProcess:
-    return subprocess.run(mre_command() + [str(a) for a in args], cwd=cwd, capture_output=True, text=True,
-                          timeout=300, **kwargs)
+def run(args: list, cwd: Path) -> subprocess.CompletedProcess:
+    """`mre ARGS` by the CLI's main in this process (signals and killed writers: real processes below)."""
+    return run_cli_here(*args, cwd=cwd)
 
 
 def ok(result: subprocess.CompletedProcess) -> subprocess.CompletedProcess:
@@ -341,7 +341,7 @@ def _interrupt(tmp_path: Path, args: list, signals: list[int], after: float, bet
 
 @pytest.mark.parametrize("sig", [signal.SIGINT, signal.SIGTERM])
 def test_ctrl_c_or_sigterm_completes_the_video_of_the_frames_so_far(tmp_path, sig):
-    code, err = _interrupt(tmp_path, [ORBIT, "--size", "320x180", "--frames", "400"], [sig], after=1.5)
+    code, err = _interrupt(tmp_path, [ORBIT, "--size", "160x96", "--frames", "400"], [sig], after=0.8)
     assert code == (143 if sig == signal.SIGTERM else 130) and "Traceback" not in err, err  # 128 + the signal
     line = err.strip().splitlines()[-1]
     assert line.startswith("mre: interrupted (v.mp4 holds frames 0.."), err
