@@ -280,7 +280,9 @@ def main() -> None:
     started, load_at_start = time.perf_counter(), os.getloadavg()[0]
     with tempfile.TemporaryDirectory() as tmp:
         tmp = Path(tmp)
-        session, hit, truth = prepare("demo", size, args.rays)
+        sessions, hit, truth = prepare("demo", size, RADIUS, args.rays, tmp)
+        session = sessions[True]  # SSAO with FillFront's back faces linked, as the shipped patches wire it
+        sessions[False].close()
         info = machine_info(session.gpu)
         nvidia = "nvidia" in session.gpu.vendor.lower()
         scene_file = tmp / "scene.npz"
