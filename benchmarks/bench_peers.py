@@ -138,20 +138,22 @@ def ssao_default_pins() -> dict:
     return {**pins, **{name: SSAO.pins.inputs[name].default for name in counts}}
 
 
-def mre_ssao_grid(session: Session, hit: np.ndarray, truth: np.ndarray, repeats: int) -> list[dict]:
-    """bench_ssao.py's grid (and the defaults) on the scored session: pins, scores, SSAO node times."""
-    configs = [(key, pins) for key, pins in configurations()]
+def mre_ssao_grid(sessions: dict, hit: np.ndarray, truth: np.ndarray, repeats: int) -> list[dict]:
+    """bench_ssao.py's grid (and the defaults) on the scored sessions (``sessions[True]`` with
+    FillFront's back faces linked, ``[False]`` without): pins, scores, SSAO node times."""
+    configs = list(configurations())
     defaults = ssao_default_pins()
-    if not any(pins == defaults for _, pins in configs):
-        configs.append((("defaults",), defaults))
+    if not any(pins == defaults and back for _, pins, back in configs):
+        configs.append((("defaults",), defaults, True))
     rows = []
-    for key, pins in configs:
-        configure(session, pins)
-        ao = session.render("ao")[..., 0][hit].astype(np.float64)
-        rows.append({"key": key, "pins": pins, "scores": scores(ao, truth), "times": Samples(),
-                     "default": pins == defaults})
+    for key, pins, back in configs:
+        configure(sessions[back], pins)
+        ao = sessions[back].render("ao")[..., 0][hit].astype(np.float64)
+        rows.append({"key": key, "pins": pins, "back": back, "scores": scores(ao, truth), "times": Samples(),
+                     "default": pins == defaults and back})
     for _ in range(repeats):  # round robin: a change in the machine's load hits every configuration alike
         for row in rows:
+            session = sessions[row["back"]]
             configure(session, row["pins"])
             session.invalidate("ssao")
             session.render("ao")
@@ -282,13 +284,13 @@ def main() -> None:
         tmp = Path(tmp)
         sessions, hit, truth = prepare("demo", size, RADIUS, args.rays, tmp)
         session = sessions[True]  # SSAO with FillFront's back faces linked, as the shipped patches wire it
-        sessions[False].close()
         info = machine_info(session.gpu)
         nvidia = "nvidia" in session.gpu.vendor.lower()
         scene_file = tmp / "scene.npz"
         camera = session.value("cam.camera")[0]
         peer = export_scene(session.value("scene/objects.scene")[0], camera, scene_file, SUN)
-        grid = mre_ssao_grid(session, hit, truth, args.repeats)
+        grid = mre_ssao_grid(sessions, hit, truth, args.repeats)
+        sessions[False].close()
         report = Report(size, timing_sizes, args, peer.triangles, session.gpu.timer_kind)
         report.mre_renderer = session.gpu.renderer
         report.mre_grid = grid
