@@ -21,6 +21,7 @@ from typing import Callable
 import moderngl
 import numpy as np
 
+from mre_graph.gl.gpu import Indirect
 from mre_graph.gl.passes import LOCAL_SIZE
 from mre_graph.gl.sample import Sample
 from mre_graph.gl.targets import RenderTarget
@@ -111,7 +112,80 @@ def _recording(gpu, rec: Recording, current: list[str]):
                                                 depth_attachment=target.depth.gl if target.depth else None)
             rec.keep.append(framebuffers[key])
         return framebuffers[key]
-    originals = (gpu.run_pass, gpu.draw, RenderTarget.clear, Texture.read, Texture.write, gpu.cube_texture_from)
+    originals = (gpu.run_pass, gpu.draw, RenderTarget.clear, Texture.read, Texture.write, gpu.cube_texture_from,
+                 gpu.draw_indirect, gpu.compute)
+
+    def draw_state(program, textures, target, cull, depth_test):
+        """What a draw's replay sets before it renders (its own framebuffer, textures, uniforms, state)."""
+        state = _snapshot(program.gl)
+        bound = [(tex, samplers(*filt), unit) for tex, filt, unit in _bindings(program, textures)]
+        fbo = own_fbo(target)
+
+        def apply():
+            fbo.use()
+            for tex, sampler, unit in bound:
+                tex.use(location=unit)
+                sampler.use(location=unit)
+            for member, data in state:
+                member.write(data)
+            ctx.enable(moderngl.DEPTH_TEST) if depth_test else ctx.disable(moderngl.DEPTH_TEST)
+            if cull == "none":
+                ctx.disable(moderngl.CULL_FACE)
+            else:
+                ctx.enable(moderngl.CULL_FACE)
+                ctx.cull_face = cull
+        return apply
+
+    def draw_indirect(target, program, vao, uniforms, textures, commands, first, count, cull="back",
+                      depth_test=True, clip_planes=0):
+        originals[6](target, program, vao, uniforms, textures, commands, first, count, cull, depth_test, clip_planes)
+        if count <= 0:
+            return
+        apply = draw_state(program, textures, target, cull, depth_test)
+        own = ctx.buffer(commands.read())  # the commands as this draw read them (later passes rewrite them)
+        rec.keep.append(own)
+
+        def replay():
+            apply()
+            for k in range(clip_planes):
+                ctx.enable_direct(0x3000 + k)  # GL_CLIP_DISTANCE0 + k
+            vao.render_indirect(own, moderngl.TRIANGLES, count=count, first=first)
+            for k in range(clip_planes):
+                ctx.disable_direct(0x3000 + k)
+            ctx.disable(moderngl.DEPTH_TEST | moderngl.CULL_FACE)
+        targets = target.colors + ([target.depth] if target.depth is not None else [])
+        rec.ops.append(Op(current[0], "draw", replay, 0, sum(t.nbytes for t in targets), "indirect draws"))
+
+    def compute(program, groups, buffers, images, textures, uniforms, shader="", barrier=True):
+        originals[7](program, groups, buffers, images, textures, uniforms, shader, barrier)
+        prog = program.gl
+        state = _snapshot(prog)
+        bound = [(tex, samplers(*filt), unit) for tex, filt, unit in _bindings(program, textures)]
+        storage = [(binding, *(value if isinstance(value, tuple) else (value, 0, -1)))
+                   for binding, value in buffers.items()]
+        access = {"read": (True, False), "write": (False, True), "read_write": (True, True)}
+        bound_images = [(binding, texture.gl, *access[mode]) for binding, (texture, mode) in images.items()]
+        indirect = isinstance(groups, Indirect)
+        counts = None if indirect else (tuple(int(g) for g in groups) + (1, 1))[:3]
+
+        def replay():
+            for binding, buffer, offset, size in storage:
+                buffer.bind_to_storage_buffer(binding, offset=offset, size=size)
+            for binding, gl, read, write in bound_images:
+                gl.bind_to_image(binding, read=read, write=write)
+            for tex, sampler, unit in bound:
+                tex.use(location=unit)
+                sampler.use(location=unit)
+            for member, data in state:
+                member.write(data)
+            if indirect:
+                prog.run_indirect(groups.buffer, groups.offset)
+            elif 0 not in counts:
+                prog.run(*counts)
+            if barrier:
+                ctx.memory_barrier()
+        rec.ops.append(Op(current[0], "pass", replay, sum(_texture_bytes(v) for v in textures.values()),
+                          sum(t.nbytes for t, _ in images.values()), str(shader)))
 
     def run_pass(program, targets, textures, uniforms, mode, shader=""):
         originals[0](program, targets, textures, uniforms, mode, shader)
@@ -213,11 +287,12 @@ def _recording(gpu, rec: Recording, current: list[str]):
 
     gpu.run_pass, gpu.draw = run_pass, draw
     gpu.cube_texture_from = cube_texture_from
+    gpu.draw_indirect, gpu.compute = draw_indirect, compute
     RenderTarget.clear, Texture.read, Texture.write = clear, read, write
     try:
         yield
     finally:
-        del gpu.run_pass, gpu.draw, gpu.cube_texture_from
+        del gpu.run_pass, gpu.draw, gpu.cube_texture_from, gpu.draw_indirect, gpu.compute
         RenderTarget.clear, Texture.read, Texture.write = originals[2], originals[3], originals[4]
 
 
