@@ -5,6 +5,7 @@ import contextlib
 import math
 import numbers
 import threading
+import warnings
 import weakref
 from pathlib import Path
 from typing import Any, Iterable, Iterator, Sequence
@@ -65,7 +66,8 @@ class Session:
                                        shaders=shaders, memory=memory)
         # a session dropped without close() frees its textures when it is collected (a notebook
         # that opens a patch again in the same cell does not grow by a session each time)
-        self._finalizer = weakref.finalize(self, _close_dropped, self.scheduler, self.gpu)
+        name = graph.spec.file.name if graph.spec.file else "a patch text"
+        self._finalizer = weakref.finalize(self, _close_dropped, self.scheduler, self.gpu, name)
         self._finalizer.atexit = False  # at exit the context may be gone before it
 
     @contextlib.contextmanager
@@ -299,10 +301,11 @@ def _checked_time(frame, seconds) -> tuple[int, float | None]:
     return int(frame), (None if seconds is None else float(seconds))
 
 
-def _close_dropped(scheduler: Scheduler, gpu: GPU) -> None:
+def _close_dropped(scheduler: Scheduler, gpu: GPU, name: str) -> None:
     """What a collected session that was never closed holds, freed where its context can be made
     current (on its own thread; elsewhere it is left, as freeing would need another thread's
-    context)."""
+    context), with a ``ResourceWarning`` as Python's own files give."""
+    warnings.warn(f"the session of {name} was not closed (use `with` or close())", ResourceWarning, stacklevel=1)
     if getattr(gpu, "thread", None) not in (None, threading.get_ident()):
         return
     with made_current(gpu.ctx):

@@ -105,9 +105,19 @@ def test_a_dump_of_one_output_has_no_steps_sheet(mre, write_patch, tmp_path):
 
 
 def test_value_output_cannot_be_written(mre, simple, tmp_path):
-    r = mre("render", simple, "--output", "all", "-o", "out.png")  # 'image' is a texture, 'wave' is not
+    r = mre("render", simple, "--output", "wave", "-o", "out.png")  # 'image' is a texture, 'wave' is not
     assert_one_line_error(r, "output 'wave' gives a float, not an image")
     assert list(tmp_path.glob("out*")) == []  # checked before anything was written
+    r = mre("render", simple, "--output", "all", "-o", "out.png")  # every output that gives images
+    assert r.returncode == 0 and sorted(p.name for p in tmp_path.glob("out*")) == ["out_image.png", "out_raw.png"]
+
+
+def test_output_all_on_the_default_patch_writes_its_images(mre, tmp_path):
+    r = mre("render", "--output", "all", "--size", "32x18", "-o", "x.exr")
+    assert r.returncode == 0, r.stderr
+    written = sorted(p.name for p in tmp_path.glob("x_*.exr"))
+    assert len(written) == 11 and "x_image.exr" in written and "x_position.exr" in written
+    assert not any("luminance" in n for n in written)  # a float: no file to go to
 
 
 def test_validate_nodes_graph_schema(mre, simple, tmp_path):

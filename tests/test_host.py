@@ -95,14 +95,25 @@ def test_sessions_on_threads(reference, gpu):
     main.close()
 
 
-def test_a_dropped_session_frees_its_textures(gpu):
+def test_a_dropped_session_frees_its_textures_and_warns(gpu):
     s = mre.open_patch(PATCH, size=SIZE)
     s.render("image")
     scheduler = s.scheduler
     assert scheduler.states and scheduler.pool.allocated_bytes > 0
-    del s
-    gc.collect()
+    with pytest.warns(ResourceWarning, match=f"the session of {Path(PATCH).name} was not closed"):
+        del s
+        gc.collect()
     assert not scheduler.states and scheduler.pool.allocated_bytes == 0
+
+
+def test_a_closed_session_does_not_warn(gpu):
+    import warnings
+    with warnings.catch_warnings():
+        warnings.simplefilter("error", ResourceWarning)
+        with mre.open_patch(PATCH, size=SIZE) as s:
+            s.render("image")
+        del s
+        gc.collect()
 
 
 @pytest.mark.parametrize("size", [(0, 0), (10,), "big", (True, 4), (16385, 8), (2.5, 4)])

@@ -213,7 +213,8 @@ def test_value_output_is_refused_before_any_file_is_written(tmp_path, mre, write
           v: {type: Value, value: 2}
         outputs: {image: p.output, number: v.output}
         """)
-    assert_one_line_error(mre("render", "patch.yaml", "--output", "all", "-o", "out.png"), "gives a float")
+    assert_one_line_error(mre("render", "patch.yaml", "--output", "image", "--output", "number", "-o", "out.png"),
+                          "gives a float")
     assert list(tmp_path.glob("out*")) == []
 
 

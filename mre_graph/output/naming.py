@@ -44,14 +44,25 @@ def frame_digits(frames: range) -> int:
 
 
 def wanted_outputs(session, requested: list[str]) -> list[str]:
-    """The outputs to write; every one must give textures (checked before anything is written)."""
+    """The outputs to write, checked before anything is written: the first output by default,
+    ``all`` for every output that gives images (value outputs, such as the default patch's
+    ``luminance``, have no file to go to), or those named, each of which must give images."""
     names = session.outputs
-    wanted = names if "all" in requested else (requested or names[:1])
+
+    def gives_images(name: str) -> bool:
+        return session.graph.output_type(*session.graph.outputs[name]).name in ("texture", "any")
+    if "all" in requested:
+        wanted = [name for name in names if gives_images(name)]
+        if not wanted:
+            raise MreError(f"--output all: no output of this patch gives images (outputs: {', '.join(names)})",
+                           code=Code.NOT_A_TEXTURE)
+        return wanted
+    wanted = requested or names[:1]
     for name in wanted:
         if name not in names:
             raise MreError(f"the patch has no output '{name}' (outputs: {', '.join(names)})", code=Code.UNKNOWN_OUTPUT)
-        kind = session.graph.output_type(*session.graph.outputs[name]).name
-        if kind not in ("texture", "any"):
+        if not gives_images(name):
+            kind = session.graph.output_type(*session.graph.outputs[name]).name
             raise MreError(f"output '{name}' gives a {kind}, not an image: name texture outputs with --output "
                            f"(nothing was written)", code=Code.NOT_A_TEXTURE)
     return wanted
