@@ -54,6 +54,36 @@ def open_text(tmp_path, gpu):
         s.close()
 
 
+class _Sessions:
+    """Sessions a test opens, closed when it ends, passed or failed (``sessions.text(TEXT, ...)``
+    as ``Session.from_text``, ``sessions.open(PATH, ...)`` as ``Session.open``)."""
+
+    def __init__(self):
+        self.opened: list[Session] = []
+
+    def text(self, text: str, **kwargs) -> Session:
+        return self._keep(Session.from_text(text, **kwargs))
+
+    def open(self, path, **kwargs) -> Session:
+        return self._keep(Session.open(path, **kwargs))
+
+    def _keep(self, session: Session) -> Session:
+        self.opened.append(session)
+        return session
+
+    def close(self) -> None:
+        for session in self.opened:
+            session.close()  # closing twice is harmless
+
+
+@pytest.fixture
+def sessions(gpu):
+    """Open sessions that close with the test (no hand-written close())."""
+    opened = _Sessions()
+    yield opened
+    opened.close()
+
+
 @pytest.fixture
 def mre_process(tmp_path):
     """Run the real `mre` command in a subprocess (working directory: the test's folder)."""

@@ -22,7 +22,6 @@ from mre_graph.pins import TYPES, Input
 from mre_graph.plan import make_plan
 from mre_graph.registry import build_registry
 from mre_graph.resources import resource_dir
-from mre_graph.session import Session
 from mre_graph.spreads import evaluate_spread, slice_count
 
 REGISTRY = build_registry()
@@ -180,7 +179,7 @@ vec4 mre_pixel(ivec2 p) { return texelFetch(src, p, 0) * gain; }
 
 
 @pytest.mark.parametrize("mode", ["fragment", "compute"])
-def test_a_misspelled_uniform_is_an_error_naming_node_and_name(tmp_path, gpu, mode):
+def test_a_misspelled_uniform_is_an_error_naming_node_and_name(sessions, tmp_path, gpu, mode):
     (tmp_path / "tint.py").write_text(PLUGIN)
     (tmp_path / "tint.glsl").write_text(SHADER)
     text = """
@@ -192,20 +191,17 @@ nodes:
 links: [p.output -> t.input]
 outputs: {x: t.output}
 """
-    good = Session.from_text(text.replace("NAME", "gain"), base_dir=tmp_path, plugins=[tmp_path], pass_mode=mode)
+    good = sessions.text(text.replace("NAME", "gain"), base_dir=tmp_path, plugins=[tmp_path], pass_mode=mode)
     assert good.render("x")[0, 0, 0] == pytest.approx(0.5, rel=1e-3)
-    good.close()
     # declared but optimised away by the driver: allowed
-    unused = Session.from_text(text.replace("NAME", "unused_but_declared"), base_dir=tmp_path, plugins=[tmp_path],
+    unused = sessions.text(text.replace("NAME", "unused_but_declared"), base_dir=tmp_path, plugins=[tmp_path],
                                pass_mode=mode)
     unused.render("x")
-    unused.close()
-    bad = Session.from_text(text.replace("NAME", "gian"), base_dir=tmp_path, plugins=[tmp_path], pass_mode=mode)
+    bad = sessions.text(text.replace("NAME", "gian"), base_dir=tmp_path, plugins=[tmp_path], pass_mode=mode)
     with pytest.raises(NodeError) as info:
         bad.render("x")
     d = info.value.diagnostics[0]
     assert (d.node, d.code) == ("t", "undeclared-uniform") and "'gian'" in d.message and "gain" in d.message
-    bad.close()
 
 
 def test_validate_json_gives_codes(tmp_path, mre):

@@ -11,7 +11,6 @@ import pytest
 from mre_graph.errors import NodeError
 from mre_graph.imageio import write_exr
 from mre_graph.resources import resource_dir
-from mre_graph.session import Session
 
 from mre_graph.nodes.dof import physical_coc_scale
 from thin_lens import accumulate, aperture_for
@@ -100,13 +99,12 @@ def write_depths(tmp_path, w, h, seed=0):
 
 @pytest.mark.parametrize("mode", MODES)
 @pytest.mark.parametrize("focus", [4.0, 0.1, 1e30])
-def test_physical_coc_is_the_thin_lens_formula(tmp_path, gpu, mode, focus):
+def test_physical_coc_is_the_thin_lens_formula(sessions, tmp_path, gpu, mode, focus):
     w, h = 23, 17
     depth = write_depths(tmp_path, w, h)
     pins = f"mode: physical, focus_distance: {focus}, focal_length: 35, f_number: 1.4, max_radius: 40"
-    s = Session.from_text(depth_patch(pins, w, h), base_dir=tmp_path, pass_mode=mode)
+    s = sessions.text(depth_patch(pins, w, h), base_dir=tmp_path, pass_mode=mode)
     coc = s.render("coc")[..., 0]
-    s.close()
     expected = physical_radius(depth, focus, 35.0, 1.4, image_height=h, max_radius=40.0)
     if focus >= 1e30:
         expected = np.where(np.isinf(depth), 0.0, expected)  # focused at infinity: the background is sharp
@@ -116,13 +114,12 @@ def test_physical_coc_is_the_thin_lens_formula(tmp_path, gpu, mode, focus):
 
 
 @pytest.mark.parametrize("focus_range", [0.0, 0.5, 10.0])
-def test_artist_coc(tmp_path, gpu, focus_range):
+def test_artist_coc(sessions, tmp_path, gpu, focus_range):
     w, h = 19, 11
     depth = write_depths(tmp_path, w, h, seed=2)
-    s = Session.from_text(depth_patch(f"mode: artist, focus_distance: 4, focus_range: {focus_range}, "
+    s = sessions.text(depth_patch(f"mode: artist, focus_distance: 4, focus_range: {focus_range}, "
                                       "max_radius: 12", w, h), base_dir=tmp_path)
     coc = s.render("coc")[..., 0]
-    s.close()
     np.testing.assert_allclose(coc, artist_radius(depth, 4.0, focus_range, 12.0), rtol=2e-5, atol=1e-5)
 
 
@@ -147,15 +144,14 @@ def checker(tmp_path):
     Image.fromarray((cells * 200 + 40).astype(np.uint8)).convert("RGB").save(tmp_path / "checker.png")
 
 
-def test_in_focus_plane_stays_sharp(tmp_path, gpu, checker):
+def test_in_focus_plane_stays_sharp(sessions, tmp_path, gpu, checker):
     objects = (f"- {CHECKER_WALL % -4.1}\n"
                "- {primitive: box, size: [0.5, 0.5, 0.5], translate: [1, 0, -9], color: [1, 1, 1]}")
     for mode in MODES:
         for resolution in ("half", "full", "quarter"):
             pins = f"focus_distance: 4.0, max_radius: 12, resolution: {resolution}"
-            s = Session.from_text(scene_patch(objects, pins), base_dir=tmp_path, pass_mode=mode)
+            s = sessions.text(scene_patch(objects, pins), base_dir=tmp_path, pass_mode=mode)
             out = s.render()
-            s.close()
             wall = out["position"][..., 3] > 0
             assert wall.all() and out["color"][..., :3].std() > 0.1
             np.testing.assert_array_equal(out["image"], out["color"])  # CoC 0: the input itself
@@ -171,16 +167,15 @@ def _dilate(mask, r):
 
 
 @pytest.mark.parametrize("resolution", ["half", "full"])
-def test_blurred_background_does_not_bleed_over_a_sharp_foreground(tmp_path, gpu, checker, resolution):
+def test_blurred_background_does_not_bleed_over_a_sharp_foreground(sessions, tmp_path, gpu, checker, resolution):
     objects = f"""
         - {CHECKER_WALL % -20}
         - {{primitive: box, size: [0.6, 0.9, 0.1], translate: [0.1, 0, -3], color: [1, 0, 0]}}
         """
-    s = Session.from_text(scene_patch(objects, f"mode: artist, focus_distance: 3.05, max_radius: 8, "
+    s = sessions.text(scene_patch(objects, f"mode: artist, focus_distance: 3.05, max_radius: 8, "
                                                f"resolution: {resolution}"), base_dir=tmp_path)
     out = s.render()
     ref = reference(s, 3.05, 8.0)
-    s.close()
     box = out["position"][..., 2] > -10
     inside = box & ~_dilate(~box, 2)
     halo = ~_dilate(box, 2)
@@ -197,17 +192,16 @@ def test_blurred_background_does_not_bleed_over_a_sharp_foreground(tmp_path, gpu
 
 
 @pytest.mark.parametrize("resolution", ["half", "full"])
-def test_blurred_foreground_spreads_over_what_is_behind(tmp_path, gpu, checker, resolution):
+def test_blurred_foreground_spreads_over_what_is_behind(sessions, tmp_path, gpu, checker, resolution):
     objects = f"""
         - {CHECKER_WALL % -6.1}
         - {{primitive: box, size: [0.5, 3, 0.1], translate: [0.15, 0, -1.5], color: [1, 0, 0]}}
         """
-    s = Session.from_text(scene_patch(objects, f"mode: physical, focus_distance: 6, focal_length: 150, f_number: 1.4, "
+    s = sessions.text(scene_patch(objects, f"mode: physical, focus_distance: 6, focal_length: 150, f_number: 1.4, "
                                                f"max_radius: 20, resolution: {resolution}"), base_dir=tmp_path)
     out = s.render()
     radius = float(out["coc"][..., 0].min())
     ref = reference(s, 6.0, physical_coc_scale(150.0, 1.4, 6.0, 24.0, 1000.0, 64))
-    s.close()
     box = out["position"][..., 2] > -3
     assert -13 < radius < -9
     ring = _dilate(box, 4) & ~box  # the background within the foreground's blur
@@ -227,17 +221,16 @@ def _radial_energy(image, centre, radii):
 
 
 @pytest.mark.parametrize("resolution", ["half", "full"])
-def test_a_bright_highlight_becomes_a_disc(tmp_path, gpu, resolution):
+def test_a_bright_highlight_becomes_a_disc(sessions, tmp_path, gpu, resolution):
     objects = """
         - {primitive: box, size: [60, 60, 0.2], translate: [0, 0, -30], color: [0, 0, 0]}
         - {primitive: sphere, radius: 0.3, translate: [0.142, 0.142, -25], color: [400, 400, 400]}  # on pixel (31, 32)
         """
-    s = Session.from_text(scene_patch(objects, f"mode: artist, focus_distance: 2.5, max_radius: 9, "
+    s = sessions.text(scene_patch(objects, f"mode: artist, focus_distance: 2.5, max_radius: 9, "
                                                f"resolution: {resolution}, samples: 48", size=(64, 64)),
                           base_dir=tmp_path)
     out = s.render()
     ref = reference(s, 2.5, 9.0, count=384)
-    s.close()
     radius = 9.0 * (1 - 2.5 / 25)  # 8.1 px
     total_in, total_out = out["color"][..., :3].sum(), out["image"][..., :3].sum()
     # energy is kept (the reference keeps it exactly)
@@ -256,9 +249,9 @@ def test_a_bright_highlight_becomes_a_disc(tmp_path, gpu, resolution):
     assert brightness.std() < (0.3 if resolution == "half" else 0.6) * brightness.mean()
 
 
-def test_focus_at_the_near_plane_and_at_infinity(tmp_path, gpu):
+def test_focus_at_the_near_plane_and_at_infinity(sessions, tmp_path, gpu):
     for focus, sharp_background in ((0.1, False), (1e30, True)):
-        s = Session.from_text(f"""
+        s = sessions.text(f"""
 mre: 1
 settings: {{size: [80, 45]}}
 nodes:
@@ -271,7 +264,6 @@ links: [scene.scene -> front.scene, cam.camera -> front.camera, front.color -> d
 outputs: {{image: dof.output, coc: dof.coc, color: front.color, position: front.position}}
 """, base_dir=tmp_path)
         out = s.render()
-        s.close()
         coc, background = out["coc"][..., 0], out["position"][..., 3] == 0
         assert np.all(np.isfinite(out["image"])) and np.all(np.isfinite(coc))
         if sharp_background:  # focused at infinity: the background is sharp, everything else in front
@@ -282,7 +274,7 @@ outputs: {{image: dof.output, coc: dof.coc, color: front.color, position: front.
             assert np.all(coc >= 0) and np.all(coc[background] == 10.0)
 
 
-def test_non_finite_inputs_do_not_spread(tmp_path, gpu):
+def test_non_finite_inputs_do_not_spread(sessions, tmp_path, gpu):
     w, h = 40, 30
     rng = np.random.default_rng(4)
     colour = rng.uniform(0, 1, (h, w, 4)).astype(np.float32)
@@ -295,10 +287,9 @@ def test_non_finite_inputs_do_not_spread(tmp_path, gpu):
     write_exr(tmp_path / "p.exr", position, half=False)
     for mode in MODES:
         for resolution in ("half", "full"):
-            s = Session.from_text(depth_patch(f"focus_distance: 4, max_radius: 6, resolution: {resolution}", w, h),
+            s = sessions.text(depth_patch(f"focus_distance: 4, max_radius: 6, resolution: {resolution}", w, h),
                                   base_dir=tmp_path, pass_mode=mode)
             out = s.render("image")
-            s.close()
             bad = ~np.isfinite(out).all(-1)
             allowed = np.zeros((h, w), bool)
             allowed[10, 10] = allowed[20, 30] = allowed[5, 25] = True  # at most the pixels themselves
@@ -307,19 +298,18 @@ def test_non_finite_inputs_do_not_spread(tmp_path, gpu):
 
 
 @pytest.mark.parametrize("size", [(1, 1), (1, 9), (7, 1), (13, 11), (97, 3)])
-def test_odd_sizes(tmp_path, gpu, size):
+def test_odd_sizes(sessions, tmp_path, gpu, size):
     w, h = size
     depth = write_depths(tmp_path, w, h, seed=w * 7 + h)
     for resolution in ("half", "quarter"):
-        s = Session.from_text(depth_patch(f"focus_distance: 4, max_radius: 30, samples: 8, resolution: {resolution}",
+        s = sessions.text(depth_patch(f"focus_distance: 4, max_radius: 30, samples: 8, resolution: {resolution}",
                                           w, h), base_dir=tmp_path)
         out = s.render()
-        s.close()
         assert out["image"].shape == (h, w, 4) and np.all(np.isfinite(out["image"]))
         np.testing.assert_allclose(out["coc"][..., 0], artist_radius(depth, 4.0, 0.0, 30.0), rtol=2e-5, atol=1e-5)
 
 
-def test_fragment_and_compute_agree(tmp_path, gpu, checker):
+def test_fragment_and_compute_agree(sessions, tmp_path, gpu, checker):
     objects = f"""
         - {CHECKER_WALL % -12}
         - {{primitive: box, size: [0.5, 0.5, 0.5], translate: [0.2, 0.1, -1.8], color: [1, 0.2, 0]}}
@@ -327,30 +317,26 @@ def test_fragment_and_compute_agree(tmp_path, gpu, checker):
         """
     images = []
     for mode in MODES:
-        s = Session.from_text(scene_patch(objects, "focus_distance: 4, max_radius: 10"), base_dir=tmp_path,
+        s = sessions.text(scene_patch(objects, "focus_distance: 4, max_radius: 10"), base_dir=tmp_path,
                               pass_mode=mode)
         images.append(s.render("image"))
-        s.close()
     np.testing.assert_allclose(images[0], images[1], atol=2e-3)
 
 
-def test_max_radius_zero_is_the_identity_and_errors_name_the_pin(tmp_path, gpu):
+def test_max_radius_zero_is_the_identity_and_errors_name_the_pin(sessions, tmp_path, gpu):
     write_depths(tmp_path, 9, 7)
-    s = Session.from_text(depth_patch("focus_distance: 4, max_radius: 0", 9, 7), base_dir=tmp_path)
+    s = sessions.text(depth_patch("focus_distance: 4, max_radius: 0", 9, 7), base_dir=tmp_path)
     out = s.render()
-    s.close()
     from mre_graph.imageio import read_image
     np.testing.assert_array_equal(out["image"], read_image(tmp_path / "c.exr")[0])
-    s = Session.from_text(depth_patch("mode: physical, focus_distance: 0.04, focal_length: 50", 9, 7),
+    s = sessions.text(depth_patch("mode: physical, focus_distance: 0.04, focal_length: 50", 9, 7),
                           base_dir=tmp_path)
     with pytest.raises(NodeError, match="focus_distance"):
         s.render()
-    s.close()
 
 
 @pytest.mark.parametrize("name", ["dof.yaml", "help/DoF.yaml"])
-def test_shipped_dof_patches_render(tmp_path, gpu, name):
-    s = Session.open(resource_dir("patches") / name, size=(64, 36))
+def test_shipped_dof_patches_render(sessions, tmp_path, gpu, name):
+    s = sessions.open(resource_dir("patches") / name, size=(64, 36))
     image = next(iter(s.render().values()))
-    s.close()
     assert image.shape == (36, 64, 4) and np.all(np.isfinite(image)) and image[..., :3].std() > 0.01

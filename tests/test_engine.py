@@ -55,11 +55,10 @@ def test_moving_the_camera_leaves_shadow_map_and_sky_clean(engine):
     assert not ran & {"shadow/render", "shadow/blur", "sky", "scene/objects"}
 
 
-def test_the_default_image_looks_finished(gpu):
+def test_the_default_image_looks_finished(sessions, gpu):
     """Highlights roll off (no flat white area) and silhouettes are anti-aliased."""
-    s = Session.open(PATCHES / "mre.yaml", size=(320, 180))
+    s = sessions.open(PATCHES / "mre.yaml", size=(320, 180))
     out = s.render(["image", "tonemap", "position"])
-    s.close()
     image = np.clip(np.rint(out["image"][..., :3] * 255), 0, 255)
     assert np.all(image >= 255, axis=-1).sum() <= 4, "clipped highlights"
     geometry = out["position"][..., 3] > 0
@@ -78,8 +77,8 @@ def test_the_default_image_looks_finished(gpu):
     assert np.mean(after) < 0.85 * np.mean(before), (np.mean(before), np.mean(after))
 
 
-def test_orbit_renders_the_shadow_map_once_and_adapts(gpu):
-    s = Session.open(PATCHES / "mre_orbit.yaml", size=(96, 54))
+def test_orbit_renders_the_shadow_map_once_and_adapts(sessions, gpu):
+    s = sessions.open(PATCHES / "mre_orbit.yaml", size=(96, 54))
     values = []
     for frame in range(4):
         values.append(s.render(["image", "luminance"], frame=frame)["luminance"])
@@ -90,30 +89,27 @@ def test_orbit_renders_the_shadow_map_once_and_adapts(gpu):
             assert not ran & {"engine/shadow/render", "engine/shadow/blur", "engine/sky"}
             assert {"turn", "engine/camera", "engine/front", "engine/fxaa"} <= ran
     assert len(set(np.round(values, 9))) > 1  # the camera turns: the adapted luminance moves
-    s.close()
 
 
 @pytest.mark.parametrize("pass_mode", ["fragment", "compute"])
-def test_a_sequence_renders_the_same_bytes_every_time(gpu, pass_mode):
+def test_a_sequence_renders_the_same_bytes_every_time(sessions, gpu, pass_mode):
     """Same patch, same frames: the same pixels, run after run, however the rasteriser's threads
     share the work (llvmpipe shades tiles on several threads; a shader whose result hangs on
     denormal floats, which not every thread keeps, differed from run to run)."""
     runs = []
     for _ in range(2):
-        s = Session.open(PATCHES / "mre_orbit.yaml", size=(48, 27), pass_mode=pass_mode)
+        s = sessions.open(PATCHES / "mre_orbit.yaml", size=(48, 27), pass_mode=pass_mode)
         runs.append([s.render("image", frame=frame) for frame in range(6)])
-        s.close()
     for frame, (a, b) in enumerate(zip(*runs)):
         assert np.array_equal(a, b), f"frame {frame} differs between two runs"
 
 
-def test_the_two_luminance_paths_agree(gpu):
+def test_the_two_luminance_paths_agree(sessions, gpu):
     images = {}
     for name in ("luminance_pipet", "luminance_gpu"):
-        s = Session.open(PATCHES / f"{name}.yaml", size=(96, 54))
+        s = sessions.open(PATCHES / f"{name}.yaml", size=(96, 54))
         for frame in range(5):
             images[name] = s.render("image", frame=frame)
-        s.close()
     np.testing.assert_allclose(images["luminance_pipet"], images["luminance_gpu"], atol=2e-3)
 
 

@@ -420,8 +420,8 @@ def test_gltf_camera(tmp_path, gpu):
     assert cam.fov == pytest.approx(45) and cam.near == pytest.approx(0.05) and cam.far == pytest.approx(1000)
 
 
-def test_mesh_and_group_nodes_with_animated_instances(tmp_path, gpu):
-    s = Session.from_text(textwrap.dedent("""\
+def test_mesh_and_group_nodes_with_animated_instances(sessions, tmp_path, gpu):
+    s = sessions.text(textwrap.dedent("""\
         mre: 1
         settings: {size: [64, 48], fps: 10}
         nodes:
@@ -456,10 +456,9 @@ def test_mesh_and_group_nodes_with_animated_instances(tmp_path, gpu):
     assert centres[1] == pytest.approx(0.2, abs=0.05) and centres[2] == pytest.approx(0.4, abs=0.05)
     cache = s.scheduler.states["mover"].resources.cache
     assert [k[0] for k in cache] == ["primitive"]  # the sphere's buffers were reused every frame
-    s.close()
 
 
-def test_half_float_position_buffer(tmp_path, gpu):
+def test_half_float_position_buffer(sessions, tmp_path, gpu):
     text = textwrap.dedent("""\
         mre: 1
         settings: {size: [32, 32]}
@@ -470,12 +469,11 @@ def test_half_float_position_buffer(tmp_path, gpu):
         links: [scene.scene -> front.scene, cam.camera -> front.camera]
         outputs: {position: front.position}
         """)
-    full = Session.from_text(text.replace("FMT", "rgba32f"), base_dir=tmp_path)
-    half = Session.from_text(text.replace("FMT", "rgba16f"), base_dir=tmp_path)
+    full = sessions.text(text.replace("FMT", "rgba32f"), base_dir=tmp_path)
+    half = sessions.text(text.replace("FMT", "rgba16f"), base_dir=tmp_path)
     a, b = full.render("position"), half.render("position")
     assert half.stats.texture_bytes["live"] < full.stats.texture_bytes["live"]
     np.testing.assert_allclose(b, a, rtol=2 ** -10, atol=1e-4)
-    full.close(), half.close()
 
 
 def test_front_patch_writes_each_buffer(mre, tmp_path):
@@ -754,7 +752,7 @@ def test_a_scene_that_runs_again_draws_as_a_fresh_session(tmp_path, gpu, light):
 
 
 @pytest.mark.parametrize("raster", ["hardware", "compute"])
-def test_back_faces_are_the_far_side_of_the_visible_solid(tmp_path, gpu, raster):
+def test_back_faces_are_the_far_side_of_the_visible_solid(sessions, tmp_path, gpu, raster):
     """``back`` holds the nearest back face: on a sphere the ray's far intersection (float64), always
     behind the visible front; nothing where only the one-sided ground is (w = 0 there)."""
     segments = 128
@@ -774,9 +772,8 @@ def test_back_faces_are_the_far_side_of_the_visible_solid(tmp_path, gpu, raster)
           - cam.camera -> front.camera
         outputs: {{back: front.back, position: front.position}}
         """)
-    s = Session.from_text(text, base_dir=tmp_path)
+    s = sessions.text(text, base_dir=tmp_path)
     out = s.render()
-    s.close()
     back, position = out["back"].astype(np.float64), out["position"]
     view = look_at(EYE, TARGET)
     d = view_rays()

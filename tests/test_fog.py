@@ -7,7 +7,6 @@ import pytest
 from mre_graph.errors import NodeError
 from mre_graph.imageio import write_exr
 from mre_graph.resources import resource_dir
-from mre_graph.session import Session
 
 MODES = ["fragment", "compute"]
 CAMERA = "position: [7, 4.5, 9], target: [0, 0.8, 0], fov: 38"
@@ -118,24 +117,22 @@ def sun_of(session):
 
 @pytest.mark.parametrize("mode", MODES)
 @pytest.mark.parametrize("technique", list(PINS))
-def test_fog_matches_float64_on_the_demo_scene(tmp_path, gpu, technique, mode):
-    s = Session.from_text(demo_patch(technique, PINS[technique]), base_dir=tmp_path, pass_mode=mode)
+def test_fog_matches_float64_on_the_demo_scene(sessions, tmp_path, gpu, technique, mode):
+    s = sessions.text(demo_patch(technique, PINS[technique]), base_dir=tmp_path, pass_mode=mode)
     out = s.render()
     ref, opacity = fog_reference(technique, parse_pins(PINS[technique]), camera_of(s), out["color"],
                                  out["position"], (0.5, 0.55, 0.6), sun_of(s))
-    s.close()
     assert 0.05 < opacity.mean() < 0.95 and opacity.std() > 0.05  # the fog varies over the picture
     # rgba16f output: half a unit in the last place (2^-11 relative), plus float32 arithmetic
     np.testing.assert_allclose(out["image"], ref, rtol=1.5e-3, atol=2e-4)
 
 
-def test_techniques_differ_where_they_should(tmp_path, gpu):
+def test_techniques_differ_where_they_should(sessions, tmp_path, gpu):
     images = {}
     for technique in PINS:
-        s = Session.from_text(demo_patch(technique, "density: 0.08"), base_dir=tmp_path)
+        s = sessions.text(demo_patch(technique, "density: 0.08"), base_dir=tmp_path)
         out = s.render()
         images[technique], position = out["image"], out["position"]
-        s.close()
     geometry = position[..., 3] > 0
     high = geometry & (position[..., 1] > 1.0)  # view-space y: the upper part of the walls
     # height fog thins out above its base; the sun's glow only brightens
@@ -143,7 +140,7 @@ def test_techniques_differ_where_they_should(tmp_path, gpu):
     assert np.all(images["exp_sun"][..., :3] >= images["exp"][..., :3] - 1e-3)
 
 
-def test_density_zero_returns_the_input_bit_for_bit(tmp_path, gpu):
+def test_density_zero_returns_the_input_bit_for_bit(sessions, tmp_path, gpu):
     colour = np.random.default_rng(1).uniform(-2, 6e4, (7, 11, 4)).astype(np.float32)
     colour[0, 0] = [np.nan, np.inf, -np.inf, -0.0]
     colour[1, 1] = [1e-8, -1e-38, 0.0, 1.0]
@@ -154,7 +151,7 @@ def test_density_zero_returns_the_input_bit_for_bit(tmp_path, gpu):
     for technique in PINS:
         for extra in ("density: 0", "density: 1, max_opacity: 0", "density: 5, start: 1e30, fog_background: false"):
             for mode in MODES:
-                s = Session.from_text(f"""
+                s = sessions.text(f"""
 mre: 1
 nodes:
   cam: {{type: Camera, {CAMERA}}}
@@ -165,7 +162,6 @@ links: [c.output -> fog.color, p.output -> fog.position, cam.camera -> fog.camer
 outputs: {{x: fog.output}}
 """, base_dir=tmp_path, pass_mode=mode)
                 got = s.render("x")
-                s.close()
                 # bit for bit; where the pass runs (a fog too far to reach anything), a non-finite
                 # component reads as 0 (the NaN policy); density or opacity 0 hands the input on as it is
                 runs = "start" in extra
@@ -224,15 +220,14 @@ HARD_PINS = {
 
 @pytest.mark.parametrize("view", list(HARD_CAMERAS))
 @pytest.mark.parametrize("technique", list(HARD_PINS))
-def test_hard_cases_match_float64(tmp_path, gpu, view, technique):
+def test_hard_cases_match_float64(sessions, tmp_path, gpu, view, technique):
     size = (9, 7)  # odd: the centre pixel's ray is the optical axis (exactly vertical / level)
     cam = _camera_from_text(HARD_CAMERAS[view])
     colour, position = analytic_gbuffer(tmp_path, cam, *size)
-    s = Session.from_text(analytic_patch(HARD_CAMERAS[view], technique, HARD_PINS[technique], size),
+    s = sessions.text(analytic_patch(HARD_CAMERAS[view], technique, HARD_PINS[technique], size),
                           base_dir=tmp_path)
     got = s.render("x")
     np.testing.assert_allclose(camera_of(s).view, cam.view, atol=1e-12)
-    s.close()
     sun = ((0.3, -0.5, 1.0), (1.0, 0.85, 0.6))
     ref, _ = fog_reference(technique, parse_pins(HARD_PINS[technique]), cam, colour, position, (0.3, 0.4, 0.5), sun)
     assert np.all(np.isfinite(got))
@@ -249,14 +244,13 @@ def _camera_from_text(text: str):
 
 
 @pytest.mark.parametrize("technique", list(HARD_PINS))
-def test_unfogged_background_is_untouched(tmp_path, gpu, technique):
+def test_unfogged_background_is_untouched(sessions, tmp_path, gpu, technique):
     size = (13, 5)
     cam = _camera_from_text(HARD_CAMERAS["horizontal"])
     colour, position = analytic_gbuffer(tmp_path, cam, *size, seed=3)
-    s = Session.from_text(analytic_patch(HARD_CAMERAS["horizontal"], technique, HARD_PINS[technique], size,
+    s = sessions.text(analytic_patch(HARD_CAMERAS["horizontal"], technique, HARD_PINS[technique], size,
                                          background=False), base_dir=tmp_path)
     got = s.render("x")
-    s.close()
     sun = ((0.3, -0.5, 1.0), (1.0, 0.85, 0.6))
     ref, _ = fog_reference(technique, parse_pins(HARD_PINS[technique]), cam, colour, position, (0.3, 0.4, 0.5), sun,
                            background=False)
@@ -267,19 +261,18 @@ def test_unfogged_background_is_untouched(tmp_path, gpu, technique):
 
 
 @pytest.mark.parametrize("size", [(1, 1), (1, 7), (6, 1)])
-def test_tiny_images(tmp_path, gpu, size):
+def test_tiny_images(sessions, tmp_path, gpu, size):
     cam = _camera_from_text(HARD_CAMERAS["horizontal"])
     colour, position = analytic_gbuffer(tmp_path, cam, *size, seed=size[0] * 10 + size[1])
-    s = Session.from_text(analytic_patch(HARD_CAMERAS["horizontal"], "exp_height", HARD_PINS["exp_height"], size),
+    s = sessions.text(analytic_patch(HARD_CAMERAS["horizontal"], "exp_height", HARD_PINS["exp_height"], size),
                           base_dir=tmp_path)
     got = s.render("x")
-    s.close()
     ref, _ = fog_reference("exp_height", parse_pins(HARD_PINS["exp_height"]), cam, colour, position,
                            (0.3, 0.4, 0.5))
     np.testing.assert_allclose(got, ref, rtol=2e-5, atol=2e-5)
 
 
-def test_non_finite_inputs_stay_where_they_are(tmp_path, gpu):
+def test_non_finite_inputs_stay_where_they_are(sessions, tmp_path, gpu):
     cam = _camera_from_text(HARD_CAMERAS["horizontal"])
     colour, position = analytic_gbuffer(tmp_path, cam, 11, 9, seed=5)
     position[2, 3, :3] = np.nan
@@ -290,10 +283,9 @@ def test_non_finite_inputs_stay_where_they_are(tmp_path, gpu):
     write_exr(tmp_path / "p.exr", position, half=False)
     write_exr(tmp_path / "c.exr", colour, half=False)
     for technique in HARD_PINS:
-        s = Session.from_text(analytic_patch(HARD_CAMERAS["horizontal"], technique, HARD_PINS[technique], (11, 9)),
+        s = sessions.text(analytic_patch(HARD_CAMERAS["horizontal"], technique, HARD_PINS[technique], (11, 9)),
                               base_dir=tmp_path)
         got = s.render("x")
-        s.close()
         for y, x in ((2, 3), (4, 4)):  # unusable positions: the colour passes through
             np.testing.assert_array_equal(got[y, x], colour[y, x])
         bad = np.zeros(got.shape[:2], bool)
@@ -302,22 +294,19 @@ def test_non_finite_inputs_stay_where_they_are(tmp_path, gpu):
         assert np.isfinite(got[6, 2]).all()  # NaN w: background, fogged like the background
 
 
-def test_errors_name_the_pin(tmp_path, gpu):
+def test_errors_name_the_pin(sessions, tmp_path, gpu):
     text = demo_patch("exp_height", "density: 0.1").replace("  - cam.camera -> fog.camera\n", "")
-    s = Session.from_text(text, base_dir=tmp_path)
+    s = sessions.text(text, base_dir=tmp_path)
     with pytest.raises(NodeError, match="camera"):
         s.render("image")
-    s.close()
     text = demo_patch("exp_sun", "density: 0.1, sun_direction: [0, 0, 0]").replace("  - sun.light -> fog.sun\n", "")
-    s = Session.from_text(text, base_dir=tmp_path)
+    s = sessions.text(text, base_dir=tmp_path)
     with pytest.raises(NodeError, match="sun_direction"):
         s.render("image")
-    s.close()
 
 
 @pytest.mark.parametrize("name", ["fog.yaml", "help/Fog.yaml"])
-def test_shipped_fog_patches_render(tmp_path, gpu, name):
-    s = Session.open(resource_dir("patches") / name, size=(64, 36))
+def test_shipped_fog_patches_render(sessions, tmp_path, gpu, name):
+    s = sessions.open(resource_dir("patches") / name, size=(64, 36))
     image = next(iter(s.render().values()))
-    s.close()
     assert image.shape == (36, 64, 4) and np.all(np.isfinite(image)) and image[..., :3].std() > 0.01

@@ -279,10 +279,10 @@ def test_adapt_step_hard_cases():
     assert lum.adaptation_rate(1e-3, 1e-9) == pytest.approx(1e-12, rel=1e-9)  # no cancellation
 
 
-def test_nan_target_texture_holds_the_value(tmp_path, gpu):
+def test_nan_target_texture_holds_the_value(sessions, tmp_path, gpu):
     target = np.full((1, 1, 4), np.nan, np.float32)
     write_exr(tmp_path / "nan.exr", target, half=False)
-    s = Session.from_text(textwrap.dedent("""
+    s = sessions.text(textwrap.dedent("""
         mre: 1
         nodes:
           nan: {type: LoadImage, path: nan.exr, format: rgba32f}
@@ -293,7 +293,6 @@ def test_nan_target_texture_holds_the_value(tmp_path, gpu):
     np.testing.assert_array_equal(s.render("lum")[0, 0], [0.5, 0.5, 0.5, 1.0])  # first frame: the minimum
     s.set("adapt.previous", 3.0)
     np.testing.assert_array_equal(s.render("lum")[0, 0], [3.0, 3.0, 3.0, 1.0])
-    s.close()
 
 
 def test_adaptation_errors(open_text):

@@ -12,7 +12,6 @@ import pytest
 
 from mre_graph.errors import MreError, ShaderError
 from mre_graph.registry import build_registry
-from mre_graph.session import Session
 
 PLUGINS = Path(__file__).parent / "plugins"
 
@@ -27,22 +26,21 @@ outputs: {image: inv.output}
 """
 
 
-def test_plugin_folder_node_with_its_own_shader(tmp_path, gpu):
+def test_plugin_folder_node_with_its_own_shader(sessions, tmp_path, gpu):
     registry = build_registry([PLUGINS / "invert"])
     assert "Invert" in registry and "plugin file" in registry.get("Invert").source
-    s = Session.from_text(INVERT_PATCH, base_dir=tmp_path, registry=registry)
+    s = sessions.text(INVERT_PATCH, base_dir=tmp_path, registry=registry)
     img = s.render("image")
     np.testing.assert_allclose(img[..., :3], np.broadcast_to([0.75, 0.5, 0.25], (4, 6, 3)), rtol=1e-3)
-    s.close()
 
 
-def test_plugin_shader_edit_reruns_the_node(tmp_path, gpu):
+def test_plugin_shader_edit_reruns_the_node(sessions, tmp_path, gpu):
     folder = tmp_path / "myplugin"
     folder.mkdir()
     for f in (PLUGINS / "invert").iterdir():
         if f.is_file():
             (folder / f.name).write_text(f.read_text())
-    s = Session.from_text(INVERT_PATCH, base_dir=tmp_path, plugins=[folder])
+    s = sessions.text(INVERT_PATCH, base_dir=tmp_path, plugins=[folder])
     s.render()
     s.render()
     assert s.stats.ran == []
@@ -52,10 +50,9 @@ def test_plugin_shader_edit_reruns_the_node(tmp_path, gpu):
     img = s.render("image")
     assert s.stats.ran == ["inv"]  # an included file changed: only its node re-runs
     np.testing.assert_allclose(img[0, 0, :3], [1.75, 1.5, 1.25], rtol=1e-3)
-    s.close()
 
 
-def test_shader_compile_error_names_file_line_and_node(tmp_path, gpu):
+def test_shader_compile_error_names_file_line_and_node(sessions, tmp_path, gpu):
     folder = tmp_path / "bad"
     folder.mkdir()
     (folder / "invert.py").write_text((PLUGINS / "invert" / "invert.py").read_text())
@@ -66,13 +63,12 @@ def test_shader_compile_error_names_file_line_and_node(tmp_path, gpu):
             return undefined_thing(pixel);
         }
         """))
-    s = Session.from_text(INVERT_PATCH, base_dir=tmp_path, plugins=[folder])
+    s = sessions.text(INVERT_PATCH, base_dir=tmp_path, plugins=[folder])
     with pytest.raises(ShaderError) as info:
         s.render()
     d = info.value.diagnostics[0]
     assert d.node == "inv" and d.location.file.endswith("invert.glsl") and d.location.line == 4
     assert "undefined_thing" in d.message
-    s.close()
 
 
 def test_name_clash_names_both_sources():

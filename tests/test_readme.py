@@ -20,7 +20,6 @@ import numpy as np
 import pytest
 
 from helpers import mre_command
-from mre_graph.session import Session
 
 ROOT = Path(__file__).resolve().parents[1]
 README = ROOT / "README.md"
@@ -77,9 +76,9 @@ def test_readme_command_runs(workspace, command):
     assert r.returncode == 0, (command, r.stdout[-2000:], r.stderr[-2000:])
 
 
-def test_tutorial_steps_show_what_they_say(workspace):
+def test_tutorial_steps_show_what_they_say(sessions, workspace):
     """The --set step changes the image, and frame 1 re-runs only the animated nodes."""
-    s = Session.open(workspace / "hello.yaml", size=(32, 18))
+    s = sessions.open(workspace / "hello.yaml", size=(32, 18))
     base = s.render("image", frame=0)
     assert s.value("wave.output") == [pytest.approx(0.5)]
     s.set("depth.b", -4.0)
@@ -89,7 +88,6 @@ def test_tutorial_steps_show_what_they_say(workspace):
     assert s.stats.ran == ["wave", "depth", "bright"]
     with pytest.raises(Exception, match="linked"):
         s.set("bright.stops", 1.0)
-    s.close()
 
 
 @pytest.mark.parametrize("index", range(len(blocks("python"))))
@@ -110,12 +108,12 @@ def test_whole_yaml_patches_validate(workspace, mre):
         assert r.returncode == 0, (text, r.stderr)
 
 
-def test_plugin_example(tmp_path, gpu):
+def test_plugin_example(sessions, tmp_path, gpu):
     folder = tmp_path / "my_nodes"
     folder.mkdir()
     (folder / "invert.py").write_text(block_starting("python", "# my_nodes/invert.py"))
     (folder / "invert.glsl").write_text(block_starting("glsl", "// my_nodes/invert.glsl"))
-    s = Session.from_text("""
+    s = sessions.text("""
 mre: 1
 settings: {size: [4, 4]}
 nodes:
@@ -125,14 +123,13 @@ links: [p.output -> inv.input]
 outputs: {x: inv.output}
 """, base_dir=tmp_path, plugins=[folder])
     np.testing.assert_allclose(s.render("x")[0, 0, :3], [0.5, 0.5, 0.5], rtol=1e-3)
-    s.close()
 
 
-def test_mrt_shader_example(tmp_path, gpu):
+def test_mrt_shader_example(sessions, tmp_path, gpu):
     folder = tmp_path / "shaders"
     folder.mkdir()
     (folder / "Toon_MRT.glsl").write_text(block_starting("glsl", "// Toon_MRT.glsl"))
-    s = Session.from_text("""
+    s = sessions.text("""
 mre: 1
 settings: {size: [48, 48]}
 nodes:
@@ -144,4 +141,3 @@ links: [scene.scene -> front.scene, cam.camera -> front.camera, sun.light -> fro
 outputs: {color: front.color}
 """, base_dir=tmp_path, plugins=[folder])
     np.testing.assert_allclose(s.render("color")[..., :3], 0.5, rtol=1e-3)  # lit band: albedo * 1
-    s.close()

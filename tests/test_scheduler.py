@@ -9,7 +9,6 @@ import pytest
 
 from mre_graph.errors import MreError, NodeError
 from mre_graph.imageio import write_exr
-from mre_graph.session import Session
 
 TWO_BRANCHES = """
 mre: 1
@@ -225,7 +224,7 @@ def test_texture_spreads(open_text):
         np.testing.assert_allclose(img[..., 0], 0.5 * 2 ** k, rtol=1e-3)
 
 
-def test_module_by_path_and_by_name(tmp_path, write_patch, gpu):
+def test_module_by_path_and_by_name(sessions, tmp_path, write_patch, gpu):
     module = """
         mre: 1
         description: doubles an image's brightness twice over
@@ -249,7 +248,7 @@ def test_module_by_path_and_by_name(tmp_path, write_patch, gpu):
           - p.output -> bypath.image
         outputs: {a: byname.image, b: bypath.image}
         """)
-    s = Session.open(main, plugins=[tmp_path / "lib"])
+    s = sessions.open(main, plugins=[tmp_path / "lib"])
     assert {"byname/first", "byname/second", "bypath/first", "bypath/second"} <= set(s.graph.nodes)
     out = s.render()
     np.testing.assert_allclose(out["a"][..., 0], 0.4, rtol=1e-3)
@@ -258,19 +257,17 @@ def test_module_by_path_and_by_name(tmp_path, write_patch, gpu):
     out = s.render()
     assert sorted(s.stats.ran) == ["byname/first", "byname/second"]
     np.testing.assert_allclose(out["a"][..., 0], 0.1, rtol=1e-3)
-    s.close()
 
 
-def test_reload_reruns_only_changed_nodes(write_patch, gpu):
+def test_reload_reruns_only_changed_nodes(sessions, write_patch, gpu):
     path = write_patch(CHAIN)
-    s = Session.open(path)
+    s = sessions.open(path)
     s.render()
     path.write_text(CHAIN.replace("e2: {type: Exposure, stops: 1}", "e2: {type: Exposure, stops: 3}"))
     s.reload()
     out = s.render()
     assert s.stats.ran == ["e2"]
     np.testing.assert_allclose(out["main"][..., 0], 0.25 * 8, rtol=1e-3)
-    s.close()
 
 
 def test_changed_input_file_reruns_its_reader(tmp_path, open_text):

@@ -211,8 +211,8 @@ def test_more_samples_are_never_worse(errors, scene):
         assert rungs[-1] <= rungs[0], (radius, rungs)
 
 
-def test_background_and_gi_off_pixels_are_untouched(tmp_path, gpu):
-    s = Session.from_text(ao_patch(objects="""
+def test_background_and_gi_off_pixels_are_untouched(sessions, tmp_path, gpu):
+    s = sessions.text(ao_patch(objects="""
         - {primitive: plane, size: [6, 0, 6]}
         - {primitive: box, translate: [0, 0.5, 0], gi: 0}
         """, camera="position: [2, 2.5, 3], target: [0, 0.3, 0], fov: 50"), base_dir=tmp_path)
@@ -224,19 +224,17 @@ def test_background_and_gi_off_pixels_are_untouched(tmp_path, gpu):
     assert np.all(ao[background] == 1.0) and np.all(ao[gi_off] == 1.0)
     ground = (out["position"][..., 3] == 1) & (out["normal"][..., 3] == 1)
     assert ao[ground].min() < 0.8  # the box still occludes the ground around it
-    s.close()
 
 
 @pytest.mark.parametrize("technique", ["horizon", "hemisphere"])
-def test_thin_object_in_front_of_a_far_wall_casts_no_halo(tmp_path, gpu, technique):
+def test_thin_object_in_front_of_a_far_wall_casts_no_halo(sessions, tmp_path, gpu, technique):
     patch = ao_patch(technique, size=(160, 120), objects="""
         - {primitive: box, size: [30, 30, 0.5], translate: [0, 0, -12]}
         - {primitive: cylinder, radius: 0.04, height: 3, segments: 16, translate: [0.2, 0, -1.5]}
         """, camera="position: [0, 0, 2], target: [0, 0, -1], fov: 50")
     ao, hit, gt = run(tmp_path, patch)
-    s = Session.from_text(patch, base_dir=tmp_path)
+    s = sessions.text(patch, base_dir=tmp_path)
     out = s.render(["position"])
-    s.close()
     wall = hit & (out["position"][..., 2] < -10)
     pole = hit & ~wall
     near_pole = wall & _dilate(pole, 6)
@@ -285,14 +283,13 @@ def _scaled_scene(k):
 
 @pytest.mark.parametrize("technique", ["horizon", "hemisphere"])
 @pytest.mark.parametrize("k", [0.01, 1e4])
-def test_very_near_and_very_far_geometry_give_the_same_ao(tmp_path, gpu, technique, k):
+def test_very_near_and_very_far_geometry_give_the_same_ao(sessions, tmp_path, gpu, technique, k):
     def render(scale):
         cam = (f"position: [{2.5 * scale}, {2.2 * scale}, {3 * scale}], target: [0, {0.3 * scale}, 0], "
                f"fov: 45, near: {0.05 * scale}, far: {100 * scale}")
-        s = Session.from_text(ao_patch(technique, size=(128, 96), objects=_scaled_scene(scale), camera=cam,
+        s = sessions.text(ao_patch(technique, size=(128, 96), objects=_scaled_scene(scale), camera=cam,
                                        extra=f", radius: {0.5 * scale}"), base_dir=tmp_path)
         out = s.render(["ao", "position"])
-        s.close()
         return out["ao"][..., 0], out["position"][..., 3] == 1
     base, hit = render(1.0)
     scaled, hit_k = render(k)
@@ -303,7 +300,7 @@ def test_very_near_and_very_far_geometry_give_the_same_ao(tmp_path, gpu, techniq
     assert np.percentile(np.abs(scaled[same] - base[same]), 99) < 0.1
 
 
-def test_zero_length_normals_and_nan_positions_do_not_spread(tmp_path, gpu):
+def test_zero_length_normals_and_nan_positions_do_not_spread(sessions, tmp_path, gpu):
     from mre_graph.imageio import write_exr
     h, w = 40, 60
     y, x = np.mgrid[0:h, 0:w]
@@ -321,7 +318,7 @@ def test_zero_length_normals_and_nan_positions_do_not_spread(tmp_path, gpu):
     write_exr(tmp_path / "p.exr", position, half=False)
     write_exr(tmp_path / "n.exr", normal, half=False)
     for technique in ("horizon", "hemisphere"):
-        s = Session.from_text(f"""
+        s = sessions.text(f"""
 mre: 1
 settings: {{size: [{w}, {h}]}}
 nodes:
@@ -333,7 +330,6 @@ links: [p.output -> ssao.position, n.output -> ssao.normal, cam.camera -> ssao.c
 outputs: {{ao: ssao.ao}}
 """, base_dir=tmp_path)
         ao = s.render("ao")[..., 0]
-        s.close()
         assert np.all(ao[10:14, 10:14] == 1.0)  # no usable normal: left alone
         assert ao[25, 30] == 1.0  # the NaN pixel is left alone too
         assert np.all(np.isfinite(ao)) and np.all(ao > 0.999)  # nothing spread; a flat wall is open
@@ -433,7 +429,7 @@ def test_irradiance_harmonics_are_exact_for_low_order_environments():
     np.testing.assert_allclose(eval_sh(coeffs, normals), brute, atol=3e-3)
 
 
-def test_six_faces_and_equirect_sources_agree(tmp_path, gpu):
+def test_six_faces_and_equirect_sources_agree(sessions, tmp_path, gpu):
     from mre_graph.render.environment import face_directions
     from mre_graph.imageio import write_exr
     fn = lambda d: 0.5 + 0.4 * d  # noqa: E731
@@ -441,7 +437,7 @@ def test_six_faces_and_equirect_sources_agree(tmp_path, gpu):
     for name, face in zip(("px", "nx", "py", "ny", "pz", "nz"), faces):
         write_exr(tmp_path / f"{name}.exr", face.astype(np.float32), half=False)
     _equirect(tmp_path / "env.exr", fn, 512, 256)
-    s = Session.from_text("""
+    s = sessions.text("""
 mre: 1
 nodes:
   a: {type: Cubemap, source: faces, px: px.exr, nx: nx.exr, py: py.exr, ny: ny.exr, pz: pz.exr, nz: nz.exr}
@@ -450,16 +446,15 @@ outputs: {a: a.cubemap, b: b.cubemap}
 """, base_dir=tmp_path)
     out = s.render()
     np.testing.assert_allclose(out["a"].faces, out["b"].faces, atol=0.01)
-    s.close()
 
 
 @pytest.mark.parametrize("mode", ["fragment", "compute"])
-def test_gpu_sky_and_its_harmonics_match_float64(tmp_path, gpu, mode):
+def test_gpu_sky_and_its_harmonics_match_float64(sessions, tmp_path, gpu, mode):
     """The sky is generated, copied into the cube map and projected to harmonics on the GPU."""
     from mre_graph.render.environment import face_directions, irradiance_sh
     from oracles import procedural_sky
     n = 24
-    s = Session.from_text(f"""
+    s = sessions.text(f"""
 mre: 1
 nodes:
   sky: {{type: Cubemap, size: {n}, sun_direction: [0.3, -0.5, -0.8], sun_size: 12, sun_intensity: 5,
@@ -475,12 +470,11 @@ outputs: {{sky: sky.cubemap}}
     away = np.abs(sun - 6.0) > 0.4  # the disc edge ramps over 5.7..6.3 degrees: float32-sensitive
     np.testing.assert_allclose(env.faces[away], ref[away], rtol=2 ** -10, atol=1e-4)
     np.testing.assert_allclose(env.sh, irradiance_sh(ref), rtol=2e-3, atol=2e-4)
-    s.close()
 
 
-def test_procedural_sky_and_bad_sources(tmp_path, gpu):
+def test_procedural_sky_and_bad_sources(sessions, tmp_path, gpu):
     from mre_graph.errors import NodeError
-    s = Session.from_text("""
+    s = sessions.text("""
 mre: 1
 nodes:
   sky: {type: Cubemap, size: 16, sun_intensity: 0}
@@ -491,8 +485,7 @@ outputs: {sky: sky.cubemap}
     np.testing.assert_allclose(up[8, 8], [0.25, 0.45, 0.9], atol=0.05)
     below = env.faces[3]
     np.testing.assert_allclose(below, np.broadcast_to([0.3, 0.27, 0.24], below.shape), rtol=2 ** -10)  # half floats, rounded or truncated
-    s.close()
-    s = Session.from_text("""
+    s = sessions.text("""
 mre: 1
 nodes:
   sky: {type: Cubemap, source: faces, px: a.exr}
@@ -500,12 +493,11 @@ outputs: {sky: sky.cubemap}
 """, base_dir=tmp_path)
     with pytest.raises(NodeError, match="file not found|needs all six"):
         s.render()
-    s.close()
 
 
 @pytest.mark.parametrize("technique", ["horizon", "hemisphere"])
 @pytest.mark.parametrize("size", [(1, 1), (1, 9), (13, 5), (97, 61)])
-def test_thread_layouts_and_pass_modes_give_the_same_ao(tmp_path, gpu, technique, size):
+def test_thread_layouts_and_pass_modes_give_the_same_ao(sessions, tmp_path, gpu, technique, size):
     """The deinterleaved thread layout (each 4x4 phase one block of the raw texture) only moves
     work between threads: the AO is that of one thread per pixel, at any size, in compute and
     fragment passes, at full and half resolution: bit for bit on most pixels, and within one fp16
@@ -517,10 +509,9 @@ def test_thread_layouts_and_pass_modes_give_the_same_ao(tmp_path, gpu, technique
         for layout, mode in (("interleaved", "fragment"), ("deinterleaved", "fragment"), ("deinterleaved", "compute")):
             SSAO.thread_layout = layout
             for resolution in ("full", "half"):
-                s = Session.from_text(ao_patch(technique, size=size, extra=f", resolution: {resolution}"),
+                s = sessions.text(ao_patch(technique, size=size, extra=f", resolution: {resolution}"),
                                       base_dir=tmp_path, pass_mode=mode)
                 results.append((resolution, s.render("ao")))
-                s.close()
     finally:
         SSAO.thread_layout = "deinterleaved"
     for k in range(2, len(results)):

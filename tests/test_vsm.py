@@ -94,8 +94,8 @@ def compare(out, hit, truth, band_px=3):
     return wrong.mean(), inside.sum(), shadowed.sum(), vsm[shadowed]
 
 
-def test_moments_match_float64_light_space_depth(tmp_path, gpu):
-    s = Session.from_text(shadow_patch(objects="""
+def test_moments_match_float64_light_space_depth(sessions, tmp_path, gpu):
+    s = sessions.text(shadow_patch(objects="""
         - {primitive: plane, size: [4, 0, 4], rotate: [15, 0, 10]}
         """, size=256), base_dir=tmp_path)
     out = s.render(["moments"])["moments"]
@@ -127,7 +127,6 @@ def test_moments_match_float64_light_space_depth(tmp_path, gpu):
     local = (hit_pts @ _rot(15, 0, 10)[:3, :3])[..., [0, 2]]
     off_plane = np.any(np.abs(local) > 2.05, axis=-1)  # texels that see no geometry: the clear value
     assert off_plane.sum() > 1000 and np.all(m[off_plane] == 1.0)
-    s.close()
 
 
 def _rot(x, y, z):
@@ -135,15 +134,14 @@ def _rot(x, y, z):
     return rotate_euler((x, y, z))
 
 
-def test_visibility_matches_ray_casting(tmp_path, gpu):
-    s = Session.from_text(shadow_patch(), base_dir=tmp_path)
+def test_visibility_matches_ray_casting(sessions, tmp_path, gpu):
+    s = sessions.text(shadow_patch(), base_dir=tmp_path)
     out = s.render(["color", "position", "normal"])
     hit, truth = ground_truth(s, out, light_dir=np.array(SUN) / np.linalg.norm(SUN))
     wrong, counted, shadowed, vis_in_shadow = compare(out, hit, truth)
     assert counted > 8000 and shadowed > 500
     assert wrong < 0.005, wrong
     assert vis_in_shadow.mean() < 0.02
-    s.close()
 
 
 def visibility_errors(tmp_path, patch, light_dir=None, light_pos=None, band_px=3, frustum=None, origin=(0, 0, 0)):
@@ -184,21 +182,20 @@ def test_large_depth_range_rg32f_is_safe_and_rg16f_fails(tmp_path, gpu, fmt):
         assert missed > 0.5
 
 
-def test_grazing_receiver_has_no_acne(tmp_path, gpu):
+def test_grazing_receiver_has_no_acne(sessions, tmp_path, gpu):
     for direction in ([1, -0.05, 0.3], [-0.2, -0.02, -1]):
         light = f"{{type: DirectionalLight, direction: {direction}}}"
         patch = shadow_patch(objects="""
             - {primitive: plane, size: [6, 0, 6], color: [1, 1, 1]}
             - {primitive: plane, size: [3, 0, 3], translate: [0, 0.5, 0], rotate: [0, 0, 8], color: [1, 1, 1]}
             """, light=light, camera="position: [0, 5, 4], target: [0, 0, 0], fov: 50")
-        s = Session.from_text(patch, base_dir=tmp_path)
+        s = sessions.text(patch, base_dir=tmp_path)
         out = s.render(["color", "position", "normal"])
         hit, truth = ground_truth(s, out, light_dir=np.array(direction) / np.linalg.norm(direction))
         vsm = out["color"][..., 0]
         lit = hit & (truth == 1)
         assert lit.sum() > 10000
         assert (vsm[lit] < 0.5).mean() < 0.002 and vsm[lit].mean() > 0.99
-        s.close()
 
 
 BLEED_CAMERA = "position: [-6, 5, 3], target: [-2, 0, -0.5], fov: 55"
@@ -243,12 +240,11 @@ def test_point_light_inside_the_scene_bounds(tmp_path, gpu):
     assert counted > 8000 and shadowed > 500 and wrong < 0.005
 
 
-def test_no_shadowing_shader_no_shadow_pass_and_camera_moves_keep_it(tmp_path, gpu):
-    s = Session.from_text(shadow_patch(shader="Constant_MRT"), base_dir=tmp_path)
+def test_no_shadowing_shader_no_shadow_pass_and_camera_moves_keep_it(sessions, tmp_path, gpu):
+    s = sessions.text(shadow_patch(shader="Constant_MRT"), base_dir=tmp_path)
     s.render(["color"])
     assert "shadowmap" not in s.stats.ran and "blur" not in s.stats.ran
-    s.close()
-    s = Session.from_text(shadow_patch(), base_dir=tmp_path)
+    s = sessions.text(shadow_patch(), base_dir=tmp_path)
     s.render(["color"])
     assert {"shadowmap", "blur", "front"} <= set(s.stats.ran)
     s.set("cam.position", [-2, 4, 4])
@@ -257,7 +253,6 @@ def test_no_shadowing_shader_no_shadow_pass_and_camera_moves_keep_it(tmp_path, g
     s.set("sun.direction", [-0.6, -1, -0.2])
     s.render(["color"])
     assert s.stats.ran == ["sun", "shadowmap", "blur", "front"]
-    s.close()
 
 
 def test_shadow_module_and_patch(mre, tmp_path):
@@ -341,16 +336,15 @@ def test_point_light_inside_the_scene_gets_a_cube_map(tmp_path, gpu):
     assert errors["frustum"][0] > 10 * max(wrong, 1e-3)
 
 
-def test_cube_map_moments_match_float64_distances(tmp_path, gpu):
+def test_cube_map_moments_match_float64_distances(sessions, tmp_path, gpu):
     """A light inside a closed box: every texel of the atlas, guard bands included, holds the
     normalised distance to the wall along its own direction (float64 intersection)."""
     from mre_graph.render.shadows import CUBE_COLUMNS, cube_face_rotation
     pos = np.array([0.3, -0.2, 0.5])
     objects = "- {primitive: box, size: [4, 3, 5], translate: [0.1, 0.2, -0.1], cull: none}"
-    s = Session.from_text(point_patch(objects, pos, "cube", size=48, extra=", guard: 5"), base_dir=tmp_path)
+    s = sessions.text(point_patch(objects, pos, "cube", size=48, extra=", guard: 5"), base_dir=tmp_path)
     out = s.render(["moments"])["moments"][::-1]  # rows bottom-up, as the GL texture stores them
     space = s.value("shadowmap.moments")[0].meta["shadow"]
-    s.close()
     tile = space.tile
     assert out.shape[:2] == (2 * tile, CUBE_COLUMNS * tile) and space.kind == "cube"
     lo, hi = np.array([-1.9, -1.3, -2.6]), np.array([2.1, 1.7, 2.4])
@@ -383,15 +377,14 @@ def test_blur_stays_inside_each_cube_face(tmp_path, gpu):
     assert np.all(np.isfinite(vis)) and wrong < 0.02
 
 
-def test_cube_map_pass_modes_agree(tmp_path, gpu):
+def test_cube_map_pass_modes_agree(sessions, tmp_path, gpu):
     """The atlas packing pass (and the tile-aware blur) give the same texels as compute and fragment passes."""
     text = point_patch(STAIRS_SCENE, STAIRS_LIGHT, "cube", size=32, extra=", guard: 2").replace(
         "outputs: {", "outputs: {blurred: blur.output, ")
     out = {}
     for mode in ("compute", "fragment"):
-        s = Session.from_text(text, base_dir=tmp_path, pass_mode=mode)
+        s = sessions.text(text, base_dir=tmp_path, pass_mode=mode)
         out[mode] = s.render(["moments", "blurred"])
-        s.close()
     for name in ("moments", "blurred"):
         np.testing.assert_array_equal(out["compute"][name], out["fragment"][name])
     a = out["compute"]["moments"]
