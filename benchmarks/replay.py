@@ -227,24 +227,10 @@ def _recording(gpu, rec: Recording, current: list[str]):
 
     def draw(target, program, vao, uniforms, textures, instances=1, cull="back", depth_test=True):
         originals[1](target, program, vao, uniforms, textures, instances, cull, depth_test)
-        prog = program.gl
-        state = _snapshot(prog)
-        bound = [(tex, samplers(*filt), unit) for tex, filt, unit in _bindings(program, textures)]
-        fbo = own_fbo(target)
+        apply = draw_state(program, textures, target, cull, depth_test)
 
         def replay():
-            fbo.use()
-            for tex, sampler, unit in bound:
-                tex.use(location=unit)
-                sampler.use(location=unit)
-            for member, data in state:
-                member.write(data)
-            ctx.enable(moderngl.DEPTH_TEST) if depth_test else ctx.disable(moderngl.DEPTH_TEST)
-            if cull == "none":
-                ctx.disable(moderngl.CULL_FACE)
-            else:
-                ctx.enable(moderngl.CULL_FACE)
-                ctx.cull_face = cull
+            apply()
             vao.render(moderngl.TRIANGLES, instances=instances)
             ctx.disable(moderngl.DEPTH_TEST | moderngl.CULL_FACE)
         targets = target.colors + ([target.depth] if target.depth is not None else [])
