@@ -72,7 +72,7 @@ class FillFront(Node):
     def needs(self, ctx, inputs):
         """The shadow map only when some object's shader samples it."""
         default = inputs["shader"][0]
-        names = {o.material.shader or default for scene in inputs["scene"] for o in scene.objects}
+        names = {name or default for scene in inputs["scene"] for name in scene.material_shaders}
         defines = self._defines(ctx, inputs["position_format"][0])[1]
         return {"shadow"} if any("shadowMap" in self._program(ctx, n, defines) for n in names) else set()
 
@@ -107,7 +107,7 @@ class FillFront(Node):
             tex0 = Sample(texture, "mipmap", "repeat") if texture is not None else Sample(white, "nearest", "repeat")
             return {"tex0": tex0, **shadow_sample}
 
-        shaders = list(dict.fromkeys(o.material.shader or shader for o in scene.objects))
+        shaders = list(dict.fromkeys(name or shader for name in scene.material_shaders))
         resolve_defines = dict(defines, MRE_RESOLVE=1, MRE_FRAGMENT=1, MRE_POSITION_FORMAT=position_format)
         mode = raster_mode(ctx, raster, visibility, shaders, resolve_defines, objects=len(scene.objects))
         if mode is not None:

@@ -223,3 +223,33 @@ def test_a_change_to_one_object_rebuilds_that_object_only(tmp_path, gpu):
             before = after
             with Session.from_text(patch_text(objects), base_dir=tmp_path) as fresh:
                 np.testing.assert_array_equal(got, fresh.render("color"))
+
+
+def test_a_moving_camera_keeps_the_batched_rows_right(tmp_path, gpu, monkeypatch):
+    """One session, a camera that moves and turns, so that the origin changes every frame and
+    objects (of one instance and of many) go in and out of view, wholly and in part: every frame
+    equals one drawn object by object in a fresh session, and some frames culled some objects
+    wholly and some in part."""
+    rng = np.random.default_rng(9)
+    objects = mixed_objects(rng, 14, textures(tmp_path))
+    objects.append({"primitive": "sphere", "radius": 0.3, "segments": 8, "color": [0.9, 0.8, 0.2],
+                    "translate": rng.uniform(-6, 6, (40, 3)).round(3).tolist()})
+    cameras = [{"position": [float(9 * np.cos(a)), 2.5, float(9 * np.sin(a))], "target": [0, 1, 0],
+                "fov": 35} for a in np.linspace(0, 2.5, 6)]
+    cameras.append({"position": [0.5, 1.5, 0.5], "target": [4, 1, 4], "fov": 30})  # inside the scene
+    monkeypatch.setenv("MRE_BATCHING", "1")
+    culled = set()
+    with Session.from_text(patch_text(objects, camera=cameras[0]), base_dir=tmp_path) as s:
+        for camera in cameras:
+            s.set("cam.position", camera["position"])
+            s.set("cam.target", camera["target"])
+            s.set("cam.fov", camera["fov"])
+            got = s.render(["color", "position"])
+            culled.add(s.stats.notes["front"]["culled"])
+            monkeypatch.setenv("MRE_BATCHING", "0")
+            with Session.from_text(patch_text(objects, camera=camera), base_dir=tmp_path) as fresh:
+                want = fresh.render(["color", "position"])
+            monkeypatch.setenv("MRE_BATCHING", "1")
+            for name in ("color", "position"):
+                assert np.array_equal(got[name], want[name]), (camera, name)
+    assert len(culled) > 2 and max(culled) > 10

@@ -5,11 +5,13 @@ change between draw calls: the program, the face culling and the material textur
 a group share one vertex and one index buffer (copied together on the GPU; a group of one mesh
 draws from that mesh's own buffers) and each object is one command of the group's multi-draw.
 
-Each pass then culls the instances against its view (NumPy over bounding spheres), writes the
-visible ones' rows (transform relative to the pass's origin, normal matrix, material: see
-``shaders/front.glsl``, ``MRE_BATCHED``) in group order into one instance buffer, and points
-each command's base instance at its object's rows. No Python runs per object or instance, and
-nothing is written when neither the scene, the origin nor the visible set changed.
+Each pass then culls the instances against its view (NumPy over bounding spheres) and sets each
+command's instance count to its object's visible instances. The rows (transform, normal matrix,
+material: see ``shaders/front.glsl``, ``MRE_BATCHED``) stay where the plan laid them out; only
+the translations relative to the pass's origin are written again when the origin moves, and
+only objects that are partly visible have their visible rows gathered (:class:`InstanceStream`).
+No Python runs per object or instance, and nothing is written when neither the scene, the origin
+nor the visible set changed.
 """
 from __future__ import annotations
 
@@ -20,7 +22,7 @@ from typing import TYPE_CHECKING, Any, Callable, Hashable, Mapping
 import numpy as np
 
 from ..errors import ShaderError
-from .scene import INSTANCE_FLOATS, MATERIAL_FLOATS, instance_rows
+from .scene import MATERIAL_FLOATS
 
 if TYPE_CHECKING:
     from ..context import EvalContext
@@ -30,9 +32,10 @@ if TYPE_CHECKING:
 
 VERTEX_LAYOUT = ("3f 3f 2f", "PosO", "NormO", "TexCdO")
 VERTEX_BYTES = 8 * 4
-ROW_FLOATS = INSTANCE_FLOATS + MATERIAL_FLOATS
-ROW_LAYOUT = ("4f 4f 4f 4f 3f 3f 3f 4f 4f 3f 3f 3f/i", "tW0", "tW1", "tW2", "tW3", "tN0", "tN1", "tN2",
+STATIC_FLOATS = 12 + 9 + MATERIAL_FLOATS  # what an instance's row holds besides its translation
+ROW_LAYOUT = ("4f 4f 4f 3f 3f 3f 4f 4f 3f 3f 3f/i", "tW0", "tW1", "tW2", "tN0", "tN1", "tN2",
               "mre_iAmb", "mre_iSpc", "mre_iParams", "mre_iTex0", "mre_iTex1")
+PLACE_LAYOUT = ("3f/i", "tW3")  # the translation relative to the pass's origin
 COMMAND_WORDS = 5  # index count, instance count, first index, base vertex, base instance
 
 ProgramFor = Callable[[Hashable, bool], "Program"]  # (shader key, batched) -> program
@@ -58,7 +61,7 @@ class Plan:
     batched) are drawn one by one."""
 
     groups: list[Group]
-    commands: np.ndarray  # (commands, 5) uint32, instance count and base instance still 0
+    commands: np.ndarray  # (commands, 5) uint32, every instance drawn (from its place in ``order``)
     order: np.ndarray  # instance indices (into the scene's arrays) in command order
     command_of: np.ndarray  # the command of each entry of ``order``
     loose: list["SceneObject"]
@@ -74,6 +77,7 @@ def make_plan(ctx: "EvalContext", scene: "Scene", program_for: ProgramFor,
         members.setdefault((shader_of(obj), cull or obj.material.cull, texture), []).append(index)
     arrays = scene.arrays
     groups, commands, order, command_of, loose = [], [], [], [], []
+    drawn = 0  # instances laid out so far
     for (shader, face_cull, _), indices in members.items():
         objects = [scene.objects[i] for i in indices]
         try:
@@ -96,7 +100,8 @@ def make_plan(ctx: "EvalContext", scene: "Scene", program_for: ProgramFor,
             first_index, base_vertex = places[obj.mesh.serial]
             command_of.append(np.full(obj.count, len(commands)))
             order.append(np.arange(arrays.first[i], arrays.first[i] + obj.count))
-            commands.append((obj.mesh.indices, 0, first_index, base_vertex, 0))
+            commands.append((obj.mesh.indices, obj.count, first_index, base_vertex, drawn))
+            drawn += obj.count
         groups.append(Group(shader, face_cull, objects[0], vbo, ibo, start, len(commands)))
     flat = (lambda parts: np.concatenate(parts).astype(np.int64) if parts else np.zeros(0, np.int64))
     return Plan(groups, np.array(commands, np.uint32).reshape(-1, COMMAND_WORDS), flat(order), flat(command_of),
@@ -116,31 +121,61 @@ def visible_instances(arrays: "InstanceArrays", clip: np.ndarray, origin: np.nda
 
 
 class InstanceStream:
-    """The instance rows and commands one pass of a node wrote last, and the GPU buffers holding them."""
+    """The instance rows and commands one pass of a node wrote last, and the GPU buffers holding them.
+
+    The rows are split in two buffers. ``rows`` holds what does not depend on the pass's origin (the
+    linear part of each transform, the normal matrix, the material): every instance once in command
+    order, written once per plan, then (``spill``) the visible instances of objects that are only
+    partly visible, written when the visible set changes. ``places`` holds each drawn row's
+    translation relative to the origin (``tW3``; w is 1 by default), written when the origin or the
+    visible set changes. So a camera move rewrites 12 bytes an instance, and culling an object
+    whose instances are all in or all out rewrites no row at all."""
 
     def __init__(self, ctx: "EvalContext", rows: int, commands: int) -> None:
-        self.rows = ctx.storage_buffer(max(rows, 1) * ROW_FLOATS * 4)
+        self.capacity = max(rows, 1)
+        self.rows = ctx.storage_buffer(2 * self.capacity * STATIC_FLOATS * 4)  # room for every row and its spill
+        self.places = ctx.storage_buffer(2 * self.capacity * 3 * 4)
         self.commands = ctx.storage_buffer(max(commands, 1) * COMMAND_WORDS * 4)
+        self.planned: int | None = None
         self.written: tuple | None = None
 
     def update(self, arrays: "InstanceArrays", plan: Plan, origin: np.ndarray, chosen: np.ndarray | None) -> None:
-        """Write the rows and commands of the chosen instances (None: all) unless they are written."""
+        """Write what the chosen instances (None: all) need and the buffers do not hold yet."""
+        if self.planned != plan.serial and len(plan.order):
+            self.rows.write(static_rows(arrays, plan.order).tobytes())
+            self.planned, self.written = plan.serial, None
         stamp = (plan.serial, origin.tobytes(), None if chosen is None else np.packbits(chosen).tobytes())
         if stamp == self.written:
             return
-        keep = plan.order if chosen is None else plan.order[chosen[plan.order]]
         commands = plan.commands.copy()
-        counts = np.bincount(plan.command_of if chosen is None else plan.command_of[chosen[plan.order]],
-                             minlength=len(commands))
-        commands[:, 1] = counts
-        commands[:, 4] = np.cumsum(counts) - counts
-        if len(keep):
-            rows = np.concatenate([instance_rows(arrays.model[keep], arrays.normals[keep], origin),
-                                   arrays.materials[keep]], axis=1)
-            self.rows.write(np.ascontiguousarray(rows, "f4").tobytes())
+        totals = commands[:, 1].astype(np.int64)
+        drawn = plan.order
+        if chosen is not None:
+            visible = chosen[plan.order]
+            counts = np.bincount(plan.command_of[visible], minlength=len(commands))
+            partial = (counts > 0) & (counts < totals)
+            commands[:, 1] = counts
+            if partial.any():  # their visible instances are gathered after the rows of every instance
+                spilled = plan.order[visible & partial[plan.command_of]]
+                self.rows.write(static_rows(arrays, spilled).tobytes(), offset=len(plan.order) * STATIC_FLOATS * 4)
+                commands[partial, 4] = len(plan.order) + np.cumsum(counts[partial]) - counts[partial]
+                drawn = np.concatenate([plan.order, spilled])
+        if len(drawn):
+            places = arrays.model[drawn, :3, 3] - origin  # in float64, then rounded once
+            self.places.write(np.ascontiguousarray(places, "f4").tobytes())
         if len(commands):
             self.commands.write(commands.tobytes())
         self.written = stamp
+
+
+def static_rows(arrays: "InstanceArrays", instances: np.ndarray) -> np.ndarray:
+    """(n, STATIC_FLOATS) float32 rows of the given instances: tW's first three columns, the normal
+    matrix (column-major) and the material."""
+    rows = np.empty((len(instances), STATIC_FLOATS), "f4")
+    rows[:, :12] = arrays.model[instances, :, :3].transpose(0, 2, 1).reshape(-1, 12)
+    rows[:, 12:21] = arrays.normals[instances].transpose(0, 2, 1).reshape(-1, 9)
+    rows[:, 21:] = arrays.materials[instances]
+    return rows
 
 
 def _bucket(n: int) -> int:
@@ -162,7 +197,8 @@ def draw_batched(ctx: "EvalContext", target: "RenderTarget", scene: "Scene", pla
     for group in plan.groups:
         program = program_for(group.shader, True)
         vao = ctx.cached(("batch-vao", program.serial, plan.serial, group.start, stream.rows.glo),
-                         lambda: ctx.vertex_array(program, [(group.vbo, *VERTEX_LAYOUT), (stream.rows, *ROW_LAYOUT)],
+                         lambda: ctx.vertex_array(program, [(group.vbo, *VERTEX_LAYOUT), (stream.rows, *ROW_LAYOUT),
+                                                                    (stream.places, *PLACE_LAYOUT)],
                                                   group.ibo))
         textures = textures_for(group.sample) if textures_for else None
         ctx.draw_indirect(target, program, vao, uniforms, textures, stream.commands, group.start,

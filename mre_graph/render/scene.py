@@ -250,6 +250,12 @@ class Scene:
     serial: int = field(default_factory=lambda: next(_serials))
 
     @functools.cached_property
+    def material_shaders(self) -> tuple[str | None, ...]:
+        """The distinct shaders the objects' materials name, in order of first use (None: the
+        drawing node's default)."""
+        return tuple(dict.fromkeys(o.material.shader for o in self.objects))
+
+    @functools.cached_property
     def arrays(self) -> InstanceArrays:
         """The instances of every object as arrays (built once per scene value)."""
         return InstanceArrays.of(self.objects)
