@@ -113,11 +113,16 @@ def visible_instances(arrays: "InstanceArrays", clip: np.ndarray, origin: np.nda
     minus ``origin`` -> clip matrix, float64): a sphere is dropped only when it lies wholly outside
     one of the six planes, so nothing visible is ever dropped."""
     clip = np.asarray(clip, np.float64)
-    planes = np.array([clip[3] + clip[k // 2] * (1 if k % 2 == 0 else -1) for k in range(6)])
+    planes = np.empty((6, 4))
+    planes[0::2], planes[1::2] = clip[3] + clip[:3], clip[3] - clip[:3]
     planes /= np.linalg.norm(planes[:, :3], axis=1, keepdims=True)
-    centres = arrays.centres - origin
-    distance = centres @ planes[:, :3].T + planes[:, 3]
-    return np.all(distance >= -arrays.radii[:, None] * (1.0 + 1e-9) - 1e-12, axis=1)
+    distance = planes[:, :3] @ (arrays.centres_by_axis - np.asarray(origin, np.float64)[:, None])
+    distance += planes[:, 3:]
+    distance += arrays.reach  # each plane's row by itself: six passes over contiguous rows
+    keep = distance[0] >= 0
+    for row in distance[1:]:
+        keep &= row >= 0
+    return keep
 
 
 class InstanceStream:

@@ -201,6 +201,17 @@ class InstanceArrays:
     counts: np.ndarray  # (objects,) its instance count
     halves: np.ndarray | None = None  # (n, 3) half extents of the world-axis-aligned boxes
 
+    @functools.cached_property
+    def centres_by_axis(self) -> np.ndarray:
+        """(3, n) the centres, one row an axis (what culling reads fastest)."""
+        return np.ascontiguousarray(self.centres.T)
+
+    @functools.cached_property
+    def reach(self) -> np.ndarray:
+        """(n,) how far outside a plane a centre may lie and its sphere still reach in: the radius
+        and a margin for the rounding of the plane test."""
+        return self.radii * (1.0 + 1e-9) + 1e-12
+
     @property
     def boxes(self) -> np.ndarray:
         """(n, 2, 3) world-axis-aligned bounds of each instance (exactly those of its mesh's box)."""
