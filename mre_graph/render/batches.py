@@ -142,19 +142,21 @@ class InstanceStream:
         self.places = ctx.storage_buffer(2 * self.capacity * 3 * 4)
         self.commands = ctx.storage_buffer(max(commands, 1) * COMMAND_WORDS * 4)
         self.planned: int | None = None
+        self.translations = np.zeros((0, 3))
         self.written: tuple | None = None
 
     def update(self, arrays: "InstanceArrays", plan: Plan, origin: np.ndarray, chosen: np.ndarray | None) -> None:
         """Write what the chosen instances (None: all) need and the buffers do not hold yet."""
         if self.planned != plan.serial and len(plan.order):
             self.rows.write(static_rows(arrays, plan.order).tobytes())
+            self.translations = arrays.model[plan.order, :3, 3]  # world, in command order
             self.planned, self.written = plan.serial, None
         stamp = (plan.serial, origin.tobytes(), None if chosen is None else np.packbits(chosen).tobytes())
         if stamp == self.written:
             return
         commands = plan.commands.copy()
         totals = commands[:, 1].astype(np.int64)
-        drawn = plan.order
+        translations = self.translations if self.planned == plan.serial else np.zeros((0, 3))
         if chosen is not None:
             visible = chosen[plan.order]
             counts = np.bincount(plan.command_of[visible], minlength=len(commands))
@@ -164,10 +166,10 @@ class InstanceStream:
                 spilled = plan.order[visible & partial[plan.command_of]]
                 self.rows.write(static_rows(arrays, spilled).tobytes(), offset=len(plan.order) * STATIC_FLOATS * 4)
                 commands[partial, 4] = len(plan.order) + np.cumsum(counts[partial]) - counts[partial]
-                drawn = np.concatenate([plan.order, spilled])
-        if len(drawn):
-            places = arrays.model[drawn, :3, 3] - origin  # in float64, then rounded once
-            self.places.write(np.ascontiguousarray(places, "f4").tobytes())
+                translations = np.concatenate([translations, arrays.model[spilled, :3, 3]])
+        if len(translations):
+            places = translations - origin  # in float64, then rounded once
+            self.places.write(places.astype("f4").tobytes())
         if len(commands):
             self.commands.write(commands.tobytes())
         self.written = stamp
