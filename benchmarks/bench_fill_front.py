@@ -140,6 +140,61 @@ def plain_mrt(gpu, mesh_file: Path, w: int, h: int, repeats: int) -> Samples:
     return samples
 
 
+def plain_same_shader(gpu, mesh_file: Path, w: int, h: int, repeats: int) -> Samples:
+    """FillFront's own program (PhongDirectional_MRT.glsl, assembled as FillFront assembles it for
+    three targets) drawn by plain moderngl: one instanced draw with a one-row instance buffer, the
+    same targets and formats, uniforms written once. The floor for the same work."""
+    import moderngl
+    import trimesh
+
+    from mre_graph.gl.passes import draw_stage_source
+    from mre_graph.gl.shaders import ShaderLibrary
+    from mre_graph.render.transforms import look_at, perspective
+    from mre_graph.resources import resource_dir
+
+    ctx = gpu.ctx
+    source = ShaderLibrary([resource_dir("shaders")]).load("PhongDirectional_MRT.glsl")
+    defines = {"MRE_LOC_COLOR": 0, "MRE_LOC_POSITION": 1, "MRE_LOC_NORMAL": 2}
+    prog = ctx.program(vertex_shader=draw_stage_source(source, "vertex", defines).text,
+                       fragment_shader=draw_stage_source(source, "fragment", defines).text)
+    tm = trimesh.load(mesh_file, process=False)
+    data = np.hstack([tm.vertices, tm.vertex_normals, np.zeros((len(tm.vertices), 2))]).astype("f4")
+    vbo, ibo = ctx.buffer(data.tobytes()), ctx.buffer(np.asarray(tm.faces, "u4").tobytes())
+    model = np.eye(4)
+    model[:3, 3] -= EYE  # camera-relative world, as FillFront draws
+    row = np.concatenate([model.T.ravel(), np.eye(3).ravel()]).astype("f4")
+    inst = ctx.buffer(row.tobytes())
+    vao = ctx.vertex_array(prog, [(vbo, "3f 3f 2f", "PosO", "NormO", "TexCdO"),
+                                  (inst, "4f 4f 4f 4f 3f 3f 3f/i", "tW0", "tW1", "tW2", "tW3", "tN0", "tN1", "tN2")],
+                           index_buffer=ibo, index_element_size=4)
+    view = look_at(EYE, TARGET)
+    view[:3, 3] = 0.0  # rotation only: the world is camera-relative
+    values = {"tV": view, "tP": perspective(FOV, w / h, 0.1, 100), "tVI": np.linalg.inv(view), "tTex": np.eye(3),
+              "cAmb": (0.8, 0.8, 0.8, 1.0), "cSpc": (0.3, 0.3, 0.3, 1.0), "lPower": 25.0, "GI": 1.0,
+              "lDir": (-0.4, -1.0, -0.5), "lCol": (1.0, 1.0, 1.0), "lAmb": (0.1, 0.1, 0.1)}
+    for name, value in values.items():
+        if name in prog:
+            prog[name].write(np.asarray(value, "f4").T.tobytes())
+    white = ctx.texture((1, 1), 4, b"\xff\xff\xff\xff")
+    white.use(0)
+    if "tex0" in prog:
+        prog["tex0"].value = 0
+    targets = [ctx.texture((w, h), 4, dtype=d) for d in ("f2", "f4", "f2")]
+    depth = ctx.depth_texture((w, h))
+    fbo = ctx.framebuffer(targets, depth)
+
+    def draw():
+        fbo.use()
+        fbo.clear(0.0, 0.0, 0.0, 0.0, depth=1.0)  # every target, as FillFront clears them
+        ctx.enable(moderngl.DEPTH_TEST | moderngl.CULL_FACE)
+        vao.render(instances=1)
+        ctx.disable(moderngl.DEPTH_TEST | moderngl.CULL_FACE)
+    samples = measure_gpu(gpu, draw, repeats=repeats, warmup=3)
+    for obj in (vao, prog, vbo, ibo, inst, white, fbo, depth, *targets):
+        obj.release()
+    return samples
+
+
 def fill_front(mesh_file: Path, w: int, h: int, repeats: int) -> tuple[Samples, Samples, Session]:
     text = PATCH.format(w=w, h=h, eye=list(EYE), target=list(TARGET), fov=FOV, mesh=mesh_file.name)
     session = Session.from_text(text, base_dir=mesh_file.parent, profile=True)
@@ -192,15 +247,18 @@ def main() -> None:
         mesh_file = Path(tmp) / "mesh.ply"
         triangles = make_mesh(mesh_file)
         table = Table(f"Front pass of a {triangles}-triangle mesh, median of {args.repeats}",
-                      ["size", "renderer", "median ms", "min ms", "max ms", "x plain MRT"])
+                      ["size", "renderer", "median ms", "min ms", "max ms", "x same-shader floor"])
         gpu = None
         for w, h in sizes:
             front, front_read, session = fill_front(mesh_file, w, h, args.repeats)
             gpu = session.gpu
             plain = plain_mrt(gpu, mesh_file, w, h, args.repeats)
+            same = plain_same_shader(gpu, mesh_file, w, h, args.repeats)
             session.close()
-            base = plain.median
-            rows = [("plain moderngl MRT draw (floor)", plain), ("FillFront (MRT, 3 targets + depth)", front),
+            base = same.median
+            rows = [("plain moderngl, FillFront's own shader (the floor for the same work)", same),
+                    ("plain moderngl, one-line Lambert MRT shader (lighter work)", plain),
+                    ("FillFront (MRT, 3 targets + depth)", front),
                     ("FillFront + colour read-back", front_read)]
             py = pyrender_times(mesh_file, w, h, args.repeats)
             if py:

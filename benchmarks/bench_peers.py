@@ -53,7 +53,7 @@ sys.path.insert(0, str(HERE))
 from bench_ssao import RADIUS, configurations, configure, prepare, scores  # noqa: E402
 from peers_run import PandaWorker, PeerUnavailable, pyrender_times, xvfb  # noqa: E402
 from peers_scene import export_scene  # noqa: E402
-from test_ssao import CAMERA, OCCLUDED, ao_patch  # noqa: E402  (patches/mre.yaml's camera)
+from test_ssao import CAMERA, HELD_OUT, OCCLUDED, ao_patch, write_meshes  # noqa: E402  (patches/mre.yaml's camera)
 
 from mre_graph.benchmark import Samples, Table, machine_info, machine_tag, write_report  # noqa: E402
 from mre_graph.gl.context import is_software  # noqa: E402
@@ -304,6 +304,7 @@ def main() -> None:
         report.truth_image[hit] = truth
         report.hit = hit
         session.close()
+        held_out(report, tmp)
         for s in timing_sizes:
             report.front[s] = mre_front(s, args.repeats)
             if s != size:  # at the scored size the grid's own times serve
@@ -337,6 +338,7 @@ def run_panda(report: "Report", scene_file: Path, hit, truth, tmp: Path, nvidia:
                                               "default GLX library instead")
                     nvidia = False
                     worker = PandaWorker(scene_file, s, display, nvidia)
+                report.panda_nvidia = nvidia
                 try:
                     panda_at_size(report, worker, s, hit, truth, tmp)
                 finally:
@@ -366,6 +368,54 @@ def panda_at_size(report: "Report", worker: PandaWorker, s, hit, truth, tmp: Pat
     report.panda_frames[s] = panda_frames(worker, filters, report.args.repeats, gpu_timing)
 
 
+def held_out(report: "Report", tmp: Path) -> None:
+    """The settings chosen on the demo scene (Panda's best, MRE's defaults and matched configuration)
+    scored and timed on a scene neither was tuned on (bench_ssao.py's held-out scene)."""
+    write_meshes(tmp)
+    sessions, hit, truth = prepare(HELD_OUT, report.size, RADIUS, report.args.rays, tmp)
+    session = sessions[True]
+    sessions[False].close()
+    try:
+        matched = report.matched_row()
+        chosen = [("MRE SSAO, defaults", next(r for r in report.mre_grid if r["default"])["pins"])]
+        if matched:
+            chosen.append(("MRE SSAO, matched on the demo scene", matched["pins"]))
+        for label, pins in chosen:
+            ao = mre_ao_image(session, pins)[hit].astype(np.float64)
+            times = node_times(session, "ssao", ("ao",), report.args.repeats, warmup=1)
+            report.held.append((label, _mre_label(pins), times.median, times.min, scores(ao, truth)))
+        if not report.panda_best:
+            return
+        scene_node = "scene/objects" if "scene/objects" in session.scheduler.states else "scene"
+        scene_file = tmp / "held_out.npz"
+        export_scene(session.value(f"{scene_node}.scene")[0], session.value("cam.camera")[0], scene_file, SUN)
+    finally:
+        session.close()
+    w, h = report.size
+    try:
+        with xvfb(w, h) as display:
+            worker = PandaWorker(scene_file, report.size, display, report.panda_nvidia)
+            try:
+                cover = tmp / "held_coverage.npy"
+                worker.request("coverage", out=str(cover))
+                report.held_mismatch = int((np.load(cover).astype(bool) != hit).sum())
+                search = PandaSearch(worker, hit, truth, tmp)
+                frames = panda_frames(worker, {"none": ("none", {}), "default": ("ao", PANDA_DEFAULTS),
+                                               "best": ("ao", report.panda_best[0])}, report.args.repeats,
+                                      report.panda_timing == "gpu-query")
+                for label, setting, key in (("Panda3D CommonFilters AO, defaults", PANDA_DEFAULTS, "default"),
+                                            ("Panda3D CommonFilters AO, best setting of the demo scene",
+                                             report.panda_best[0], "best")):
+                    image = search.image(setting)
+                    report.held.insert(0 if key == "default" else 1, (
+                        label, _panda_label(setting), *difference(frames[key], frames["none"]),
+                        scores(image[hit], truth)))
+            finally:
+                worker.close()
+    except PeerUnavailable as exc:
+        report.notes_panda.append(f"held-out scene: Panda3D did not run ({exc})")
+
+
 class Report:
     """What the run measured, and its tables."""
 
@@ -388,6 +438,9 @@ class Report:
         self.hit = self.truth_image = self.panda_image = None
         self.mre_images: dict[str, np.ndarray] = {}
         self.mre_renderer = "?"
+        self.held: list[tuple] = []  # (renderer, setting, ms median, ms min, scores) on the held-out scene
+        self.held_mismatch = -1
+        self.panda_nvidia = False  # whether Panda3D ran on NVIDIA's GLX library
         self.load = (float("nan"), float("nan"))
         self.elapsed = 0.0
 
@@ -406,7 +459,8 @@ class Report:
 
     # -- tables ------------------------------------------------------------------------------
     def tables(self) -> list[Table]:
-        return [self.front_table(), self.ao_table(), self.ao_time_table(), self.bloom_table(), self.search_table()]
+        return [self.front_table(), self.ao_table(), self.held_table(), self.ao_time_table(), self.bloom_table(),
+                self.search_table()]
 
     def _panda_missing_row(self, table: Table, what: str) -> None:
         table.add(*(["all", f"Panda3D {what}: skipped ({self.panda_problem})"] + ["-"] * (len(table.columns) - 2)))
@@ -502,6 +556,22 @@ class Report:
         if self.coverage_mismatch > 0.005 * self.hit.size:
             table.notes.append("WARNING: Panda3D's view does not match FillFront's (see the pixel count above): its "
                                "errors are not meaningful")
+        return table
+
+    def held_table(self) -> Table:
+        w, h = self.size
+        table = Table(f"Ambient occlusion on the held-out scene ({HELD_OUT}) at {w}x{h}: the settings chosen on the "
+                      "demo scene, against ray-traced AO",
+                      ["renderer", "setting", "ms (median)", "ms (min)", "occluded bias", "occluded RMSE", "open bias",
+                       "open RMSE", "balanced", "RMSE"])
+        for label, setting, median, fastest, sc in self.held:
+            table.add(label, setting, median, fastest, *self._score_cells(sc))
+        if self.panda_problem:
+            self._panda_missing_row(table, "AO")
+        table.notes.append(f"neither renderer was tuned on this scene: Panda's setting is the best of its search on the "
+                           f"demo scene, MRE's matched configuration the one chosen there, MRE's defaults were tuned on "
+                           f"bench_ssao.py's other scenes; timed and scored as above; Panda's drawn pixels differ from "
+                           f"FillFront's in {self.held_mismatch} pixels")
         return table
 
     def ao_time_table(self) -> Table:

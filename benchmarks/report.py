@@ -220,14 +220,21 @@ def goals(results: list[dict]) -> str:
     shading = {(machine_name(m), row["size"]): row["own / trivial"]
                for m, row in rows(results, "overhead", "Draws") if row["node"] == "front"}
     for m, row in rows(results, "fill-front", "Front pass"):
-        if row["renderer"].startswith("FillFront (MRT"):
-            ratio, own = row["x plain MRT"], shading.get((machine_name(m), row["size"]))
-            why = (f"the same draws with FillFront's own program take {own:.2f}x a trivial program's time "
-                   f"(section 2): shading work the floor's one-line Lambert shader does not do"
-                   if own is not None and ratio > 1.25 else "-")
-            lines.append(f"| FillFront against a plain moderngl MRT draw ({row['size']}, 99k triangles; the "
-                         f"framework's own share is section 3) | {machine_name(m)} | {ratio:.2f}x | "
-                         f"{why} |")
+        if not row["renderer"].startswith("FillFront (MRT"):
+            continue
+        if "x same-shader floor" in row:  # the floor draws FillFront's own program: the overhead goal applies
+            limit = 1.05 if is_gpu(m) else 1.10
+            lines.append(f"| FillFront within {limit:g}x of its own shader drawn by plain moderngl ({row['size']}, "
+                         f"99k triangles) | {machine_name(m)} | {row['x same-shader floor']:.2f}x | "
+                         f"{verdict(row['x same-shader floor'], limit)} |")
+            continue
+        ratio, own = row["x plain MRT"], shading.get((machine_name(m), row["size"]))
+        why = (f"the same draws with FillFront's own program take {own:.2f}x a trivial program's time "
+               f"(section 2): shading work the floor's one-line Lambert shader does not do"
+               if own is not None and ratio > 1.25 else "-")
+        lines.append(f"| FillFront against a plain moderngl MRT draw ({row['size']}, 99k triangles; the "
+                     f"framework's own share is section 3) | {machine_name(m)} | {ratio:.2f}x | "
+                     f"{why} |")
     for m, row in rows(results, "visbuffer", "FillFront raster"):
         gpu = "llvmpipe" not in str(m.get("gl_renderer", ""))
         if row["renderer"].startswith("FillFront raster: compute") and row["size"] == "1920x1080" \
