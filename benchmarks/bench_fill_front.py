@@ -195,7 +195,7 @@ def plain_same_shader(gpu, mesh_file: Path, w: int, h: int, repeats: int) -> Sam
     return samples
 
 
-def fill_front(mesh_file: Path, w: int, h: int, repeats: int) -> tuple[Samples, Samples, Session]:
+def fill_front(mesh_file: Path, w: int, h: int, repeats: int) -> tuple[Samples, Samples, Samples, Session]:
     text = PATCH.format(w=w, h=h, eye=list(EYE), target=list(TARGET), fov=FOV, mesh=mesh_file.name)
     session = Session.from_text(text, base_dir=mesh_file.parent, profile=True)
     names = ["color", "position", "normal", "depth"]
@@ -215,7 +215,20 @@ def fill_front(mesh_file: Path, w: int, h: int, repeats: int) -> tuple[Samples, 
         session.images(["color"])
         if i >= 3:
             with_readback.values.append((time.perf_counter() - t0) * 1e3)
-    return gpu_only, with_readback, session
+    colour_depth = Samples()  # as pyrender's colour render: colour and depth in NumPy, in their storage types
+    for i in range(repeats + 3):
+        session.invalidate("front")
+        session.gpu.finish()
+        t0 = time.perf_counter()
+        spreads = session.scheduler.evaluate(("color", "depth"))
+        try:
+            for name in ("color", "depth"):
+                spreads[name][0].read(native=True)
+        finally:
+            session.scheduler.finish_frame()
+        if i >= 3:
+            colour_depth.values.append((time.perf_counter() - t0) * 1e3)
+    return gpu_only, with_readback, colour_depth, session
 
 
 def pyrender_times(mesh_file: Path, w: int, h: int, repeats: int) -> dict | None:
@@ -250,7 +263,7 @@ def main() -> None:
                       ["size", "renderer", "median ms", "min ms", "max ms", "x same-shader floor"])
         gpu = None
         for w, h in sizes:
-            front, front_read, session = fill_front(mesh_file, w, h, args.repeats)
+            front, front_read, front_cd, session = fill_front(mesh_file, w, h, args.repeats)
             gpu = session.gpu
             plain = plain_mrt(gpu, mesh_file, w, h, args.repeats)
             same = plain_same_shader(gpu, mesh_file, w, h, args.repeats)
@@ -259,7 +272,9 @@ def main() -> None:
             rows = [("plain moderngl, FillFront's own shader (the floor for the same work)", same),
                     ("plain moderngl, one-line Lambert MRT shader (lighter work)", plain),
                     ("FillFront (MRT, 3 targets + depth)", front),
-                    ("FillFront + colour read-back", front_read)]
+                    ("FillFront + colour read-back", front_read),
+                    ("FillFront + colour + depth read-back (native: half colour, float depth; like pyrender colour)",
+                     front_cd)]
             py = pyrender_times(mesh_file, w, h, args.repeats)
             if py:
                 rows += [("pyrender colour (4x MSAA, reads back colour+depth)", Samples(py["color"])),

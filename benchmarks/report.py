@@ -235,6 +235,17 @@ def goals(results: list[dict]) -> str:
         lines.append(f"| FillFront against a plain moderngl MRT draw ({row['size']}, 99k triangles; the "
                      f"framework's own share is section 3) | {machine_name(m)} | {ratio:.2f}x | "
                      f"{why} |")
+    fronts: dict = {}
+    for m, row in rows(results, "fill-front", "Front pass"):
+        fronts.setdefault((machine_name(m), row["size"], is_gpu(m)), {})[row["renderer"].split(" (")[0]] = row
+    for (machine, size, gpu), got in fronts.items():
+        ours = next((r for name, r in got.items() if name.startswith("FillFront + colour + depth read-back")), None)
+        theirs = got.get("pyrender colour")
+        if ours and theirs and size == "1920x1080":
+            speedup = theirs["median ms"] / ours["median ms"]
+            lines.append(f"| colour + depth with read-back >= 2x faster than pyrender (1080p, 99k triangles) | "
+                         f"{machine} | {speedup:.2f}x ({ours['median ms']:.3g} against {theirs['median ms']:.3g} ms) | "
+                         f"{verdict(speedup, 2.0, higher_is_better=True) if gpu else 'no goal on CPU'} |")
     for m, row in rows(results, "visbuffer", "FillFront raster"):
         gpu = "llvmpipe" not in str(m.get("gl_renderer", ""))
         if row["renderer"].startswith("FillFront raster: compute") and row["size"] == "1920x1080" \
