@@ -5,12 +5,13 @@
 #   2. install the checkout (no network, no build isolation);
 #   3. run the GL-facing test suite in parallel (pytest-xdist);
 #   4. run the short GPU benchmark profile (compute raster vs draws, the whole frame,
-#      framework overhead, sequence throughput, the SSAO fronts, scale) into benchmarks/results/;
+#      framework overhead, the SSAO fronts, scale, the front pass
+#      against its floor and pyrender, sequence throughput, peers) into benchmarks/results/;
 #   5. write one log and pack the results, stamped with the commit, into DIR.
 #
 #   MRE_COMMIT=<hash> benchmarks/gpu_check.sh [DIR]      (DIR default: gpu-check-out)
 #
-# MRE_GPU_CHECK_ONLY="shaders tests visbuffer pipeline overhead throughput ssao scale" picks steps;
+# MRE_GPU_CHECK_ONLY="shaders tests visbuffer pipeline overhead ssao scale fill_front throughput peers" picks steps;
 # MRE_GPU_CHECK_TESTS="tests/test_visbuffer.py ..." narrows the test step.
 # MRE_WHEELS=DIR installs the wheels of DIR instead of .whl (a second set, e.g. with PyAV,
 # where all of them together are more than one run can bring along).
@@ -97,9 +98,12 @@ bench() {
 bench visbuffer 100 --sizes 1920x1080 --scenes demo,100k,1m,objects8,objects32,objects128 --repeats 10 --no-accuracy
 bench pipeline 90 --sizes 512x512,1920x1080,3840x2160 --repeats 10
 bench overhead 60 --sizes 512x512,1920x1080,3840x2160 --repeats 3 --blocks 2
-bench throughput 200 --frames 12 --repeats 1 --cases orbit,gbuffer
-bench ssao 150 --repeats 10 --rays 256 --highq-sizes 1920x1080
+bench ssao 120 --repeats 10 --rays 256 --highq-sizes 1920x1080
 bench scale 120 --objects 100,1000,4000,10000 --instances 10000,100000 --triangles 1300000 --size 1920x1080 --repeats 5
+bench fill_front 90 --sizes 1920x1080 --repeats 15
+# the long ones last (a second run can take them: MRE_GPU_CHECK_ONLY="throughput peers")
+bench throughput 200 --frames 12 --repeats 1 --cases orbit,gbuffer
+bench peers 200 --timing-sizes 1920x1080 --repeats 5
 
 # 5. Results, stamped with the commit (the harness writes it into every file).
 # Only what this run wrote (newer than its log, made at the start).
