@@ -160,7 +160,7 @@ class FramePipeline:
         meta = dict(value.meta, frame=frame, fps=self.session.graph.spec.settings.fps)
         if kind == "8bit" and self.gpu_encode and supported(self.session.gpu.ctx, value) and encoder.ready(layout):
             buffer = self.buffers.take(layout.buffer_bytes)
-            encoder.encode(value, buffer, layout, encoding == "linear", self.dither, frame)
+            encoder.encode(value, buffer, layout, encoding == "linear", self.dither, frame, value.meta.get("range"))
             return PendingRead(buffer, layout.buffer_bytes,
                                lambda raw: Image(layout.pixels(raw), encoding, fmt, alpha, quantised=True, meta=meta),
                                self.buffers)
@@ -170,8 +170,9 @@ class FramePipeline:
         decode = value.decode
         if kind == "8bit" and self.cpu_quantise:
             dither = self.dither
+            value_range = meta.get("range")
             return PendingRead(buffer, value.nbytes, lambda raw: Image(
-                png_pixels(decode(raw), encoding, dither, frame, alpha == "alpha"), encoding, fmt, alpha,
+                png_pixels(decode(raw), encoding, dither, frame, alpha == "alpha", value_range), encoding, fmt, alpha,
                 quantised=True, meta=meta), self.buffers)
         return PendingRead(buffer, value.nbytes, lambda raw: Image(decode(raw, native), encoding, fmt, alpha,
                                                                    meta=meta), self.buffers)

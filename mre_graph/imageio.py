@@ -88,20 +88,37 @@ def dither_round(scaled: np.ndarray, frame: int = 0) -> np.ndarray:
     return np.where(ends, np.floor(scaled + high), np.rint(scaled + (high - low)))
 
 
-def to_8bit(pixels: np.ndarray, encoding: str = "linear", dither: bool = True, frame: int = 0) -> np.ndarray:
-    """Quantise to uint8 (the CPU reference of the GPU encoder): NaN -> 0, +inf -> 1, -inf -> 0,
-    clip to [0, 1], sRGB-encode linear colour (not alpha), then round: with the frame's dither
-    (:func:`dither_round`, unbiased up to both ends) or half to even."""
-    pixels = np.nan_to_num(np.asarray(pixels, dtype=np.float64), nan=0.0, posinf=1.0, neginf=0.0)
-    out = np.clip(pixels, 0.0, 1.0)
+def display_unit(pixels: np.ndarray, encoding: str = "linear", value_range=None) -> np.ndarray:
+    """Float64 HxWxC values in [0, 1] as a PNG stores them: colour channels (not alpha) mapped from
+    ``value_range`` (lo, hi) to [0, 1] where one is given (a normal's [-1, 1]), NaN -> 0, +inf -> 1,
+    -inf -> 0, clipped, and sRGB-encoded where the pixels are linear colour."""
+    out = np.array(pixels, dtype=np.float64)
     if out.ndim == 2:
         out = out[..., None]
+    colour = min(out.shape[2], 3)
+    if value_range is not None:
+        lo, hi = (float(v) for v in value_range)
+        out[..., :colour] = (out[..., :colour] - lo) / (hi - lo)
+    out = np.clip(np.nan_to_num(out, nan=0.0, posinf=1.0, neginf=0.0), 0.0, 1.0)
     if encoding == "linear":
-        colour = min(out.shape[2], 3)
         out[..., :colour] = linear_to_srgb(out[..., :colour])
-    scaled = out * 255.0
+    return out
+
+
+def to_8bit(pixels: np.ndarray, encoding: str = "linear", dither: bool = True, frame: int = 0,
+            value_range=None) -> np.ndarray:
+    """Quantise to uint8 (the CPU reference of the GPU encoder): :func:`display_unit`, then round:
+    with the frame's dither (:func:`dither_round`, unbiased up to both ends) or half to even."""
+    scaled = display_unit(pixels, encoding, value_range) * 255.0
     rounded = dither_round(scaled, frame) if dither else np.rint(scaled)
     quantised = np.clip(rounded, 0, 255).astype(np.uint8)
+    return quantised if np.ndim(pixels) == 3 else quantised[..., 0]
+
+
+def to_16bit(pixels: np.ndarray, encoding: str = "linear", value_range=None) -> np.ndarray:
+    """Quantise to uint16 for a 16-bit PNG: :func:`display_unit`, rounded half to even (a step of
+    1/65535 is far below what dither would hide, so there is none)."""
+    quantised = np.rint(display_unit(pixels, encoding, value_range) * 65535.0).astype(np.uint16)
     return quantised if np.ndim(pixels) == 3 else quantised[..., 0]
 
 
@@ -120,9 +137,10 @@ def png_channels(channels: int, keep_alpha: bool = True) -> int:
 # -- writing ---------------------------------------------------------------------------------------
 def write_image(path: str | Path, pixels: np.ndarray, encoding: str = "linear", half: bool = True,
                 dither: bool = True, alpha: bool = True, atomic: bool = True, frame: int = 0,
-                png_level: int = 6) -> None:
+                png_level: int = 6, value_range=None, png_bits: int = 8) -> None:
     """Write PNG or EXR chosen by the file suffix (``alpha=False`` drops a fourth channel that is
-    not opacity, such as the luma a tone mapper leaves for FXAA; ``frame`` seeds the dither)."""
+    not opacity, such as the luma a tone mapper leaves for FXAA; ``frame`` seeds the dither;
+    ``value_range`` and ``png_bits``: see :func:`write_png`)."""
     path = Path(path)
     if not alpha and pixels.ndim == 3 and pixels.shape[2] == 4:
         pixels = pixels[..., :3]
@@ -130,7 +148,8 @@ def write_image(path: str | Path, pixels: np.ndarray, encoding: str = "linear", 
     if suffix in EXR_SUFFIXES:
         write_exr(path, pixels, half=half, atomic=atomic)
     elif suffix in PNG_SUFFIXES:
-        write_png(path, pixels, encoding=encoding, dither=dither, atomic=atomic, frame=frame, level=png_level)
+        write_png(path, pixels, encoding=encoding, dither=dither, atomic=atomic, frame=frame, level=png_level,
+                  value_range=value_range, bits=png_bits)
     else:
         raise ImageError(f"cannot write '{path.suffix}' files (use .png or .exr): {path}")
 
@@ -156,18 +175,19 @@ def is_colour(encoding: str) -> bool:
 
 
 def write_png(path: str | Path, pixels: np.ndarray, encoding: str = "linear", dither: bool = True,
-              atomic: bool = True, frame: int = 0, level: int = 6) -> None:
-    """An 8-bit PNG of float pixels, quantised on the CPU (:func:`png_pixels`); ``level`` is zlib's
-    compression level (0-9)."""
-    write_png8(path, png_pixels(pixels, encoding, dither, frame), atomic=atomic, level=level,
-               srgb=is_colour(encoding))
+              atomic: bool = True, frame: int = 0, level: int = 6, value_range=None, bits: int = 8) -> None:
+    """A PNG of float pixels, quantised on the CPU (:func:`png_pixels`): 8 bits a channel, or 16
+    (``bits``); ``value_range`` (lo, hi) is mapped to the PNG's range (a normal's [-1, 1]);
+    ``level`` is zlib's compression level (0-9)."""
+    write_png8(path, png_pixels(pixels, encoding, dither, frame, value_range=value_range, bits=bits),
+               atomic=atomic, level=level, srgb=is_colour(encoding))
 
 
 def png_pixels(pixels: np.ndarray, encoding: str = "linear", dither: bool = True, frame: int = 0,
-               keep_alpha: bool = True) -> np.ndarray:
-    """The uint8 pixels a PNG stores for float pixels: the channels of :func:`png_channels` (an
-    alpha that is opaque everywhere dropped), then :func:`to_8bit`. The CPU reference of the GPU
-    encoder (:mod:`mre_graph.gl.encode`)."""
+               keep_alpha: bool = True, value_range=None, bits: int = 8) -> np.ndarray:
+    """The uint8 (or, ``bits=16``, uint16) pixels a PNG stores for float pixels: the channels of
+    :func:`png_channels` (an alpha that is opaque everywhere dropped), then :func:`to_8bit` (or
+    :func:`to_16bit`). The CPU reference of the GPU encoder (:mod:`mre_graph.gl.encode`)."""
     pixels = _channels(pixels)
     c = png_channels(pixels.shape[2], keep_alpha)
     if c != pixels.shape[2]:
@@ -175,17 +195,19 @@ def png_pixels(pixels: np.ndarray, encoding: str = "linear", dither: bool = True
             else pixels[..., :c]
     if c == 4 and np.all(pixels[..., 3] >= 1.0):
         pixels = pixels[..., :3]
-    return to_8bit(pixels, encoding, dither, frame)
+    if bits == 16:
+        return to_16bit(pixels, encoding, value_range)
+    return to_8bit(pixels, encoding, dither, frame, value_range)
 
 
 def write_png8(path: str | Path, data: np.ndarray, atomic: bool = True, level: int = 6, srgb: bool = False) -> None:
-    """A PNG of uint8 pixels as they are (HxW, or HxWxC with 1, 3 or 4 channels), written by
-    :mod:`mre_graph.png` at zlib ``level``; ``srgb`` tags them as sRGB colour."""
+    """A PNG of uint8 (or uint16) pixels as they are (HxW, or HxWxC with 1, 3 or 4 channels),
+    written by :mod:`mre_graph.png` at zlib ``level``; ``srgb`` tags them as sRGB colour."""
     from .png import write_png_stream
 
     data = _channels(data)
-    if data.dtype != np.uint8 or data.shape[2] not in (1, 3, 4):
-        raise ImageError(f"a PNG takes uint8 pixels with 1, 3 or 4 channels, got {data.dtype} {data.shape}")
+    if data.dtype not in (np.uint8, np.uint16) or data.shape[2] not in (1, 3, 4):
+        raise ImageError(f"a PNG takes uint8 or uint16 pixels with 1, 3 or 4 channels, got {data.dtype} {data.shape}")
     with _target(path, atomic) as tmp, open(tmp, "wb") as stream:
         write_png_stream(stream, np.ascontiguousarray(data), level, srgb)
 
@@ -248,28 +270,56 @@ def write_exr(path: str | Path, layers: np.ndarray | Mapping[str, np.ndarray], h
     """Write one image, or several named layers (``{"color": ..., "position": ...}``) into one file;
     ``names`` overrides the channel names by channel count (``{1: ["Z"]}``), ``attributes`` go
     into the header."""
-    import OpenEXR
-
     if not isinstance(layers, Mapping):
         layers = {"": layers}
     dtype = np.float16 if half else np.float32
     channels: dict[str, np.ndarray] = {}
-    shape = None
     for layer, pixels in layers.items():
         pixels = _channels(pixels)
-        if shape is None:
-            shape = pixels.shape[:2]
-        elif pixels.shape[:2] != shape:
-            raise ImageError("all layers of an EXR file must have the same size")
         channel_names = (names or {}).get(pixels.shape[2]) or _CHANNEL_NAMES.get(pixels.shape[2]) \
             or [f"C{i}" for i in range(pixels.shape[2])]
         for i, name in enumerate(channel_names):
-            key = f"{layer}.{name}" if layer else name
-            channels[key] = np.ascontiguousarray(pixels[..., i].astype(dtype))
-    header = {"compression": OpenEXR.ZIP_COMPRESSION, "type": OpenEXR.scanlineimage, **(attributes or {})}
+            channels[f"{layer}.{name}" if layer else name] = pixels[..., i].astype(dtype)
+    write_exr_channels(path, channels, attributes, atomic)
+
+
+def write_exr_channels(path: str | Path, channels: Mapping[str, np.ndarray], attributes: Mapping | None = None,
+                       atomic: bool = True) -> None:
+    """Write named HxW channels, each float16 or float32 as it is, into one scanline EXR (ZIP),
+    ``attributes`` into its header; the file is checked whole after writing."""
+    if len({np.shape(c) for c in channels.values()}) != 1:
+        raise ImageError("all layers of an EXR file must have the same size")
+    write_exr_parts(path, [("", channels)], attributes, atomic)
+
+
+def write_exr_parts(path: str | Path, parts: Sequence[tuple[str, Mapping[str, np.ndarray]]],
+                    attributes: Mapping | None = None, atomic: bool = True) -> None:
+    """Write parts ``(name, channels)``, each of HxW channels of one size, into one EXR: a plain
+    scanline file for one part, else a multi-part file (OpenEXR 2) whose display window is the
+    first part's and whose other parts have data windows of their own sizes. ``attributes`` go
+    into every part's header."""
+    import OpenEXR
+
+    for _, channels in parts:
+        if len({np.shape(c) for c in channels.values()}) != 1:
+            raise ImageError("all channels of an EXR part must have the same size")
+    # (the binding turns the arrays of the dicts it is given into its own objects: sizes first)
+    h, w = np.shape(next(iter(parts[0][1].values())))
+    parts = [(name, {k: np.ascontiguousarray(c) for k, c in channels.items()}) for name, channels in parts]
+
+    def header(k: int) -> dict:
+        out = {"compression": OpenEXR.ZIP_COMPRESSION, "type": OpenEXR.scanlineimage, **(attributes or {})}
+        if k:
+            out["displayWindow"] = (np.array([0, 0], np.int32), np.array([w - 1, h - 1], np.int32))
+        return out
+
     with _target(path, atomic) as tmp:
         try:
-            OpenEXR.File(header, channels).write(str(tmp))
+            if len(parts) == 1:
+                OpenEXR.File(header(0), parts[0][1]).write(str(tmp))
+            else:
+                OpenEXR.File([OpenEXR.Part(header(k), channels, name=name)
+                              for k, (name, channels) in enumerate(parts)]).write(str(tmp))
         except OSError:
             raise
         except Exception as exc:  # the OpenEXR binding reports I/O failures as plain exceptions
@@ -407,7 +457,8 @@ def read_exr(path: str | Path, layer: str = "") -> np.ndarray:
     found = {k[len(prefix):]: v for k, v in channels.items() if k.startswith(prefix) and "." not in k[len(prefix):]}
     if not found:
         raise ImageError(f"{path}: no channels{f' in layer {layer!r}' if layer else ''}")
-    for names in (["R", "G", "B", "A"], ["R", "G", "B"], ["R", "G"], ["Y", "A"], ["Y"]):
+    for names in (["R", "G", "B", "A"], ["R", "G", "B"], ["R", "G"], ["Y", "A"], ["Y"], ["X", "Y", "Z", "W"],
+                  ["X", "Y", "Z"], ["Z"]):
         if all(n in found for n in names):
             return np.stack([found[n].astype(np.float32) for n in names], axis=2)
     keys = sorted(found)

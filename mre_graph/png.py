@@ -1,4 +1,4 @@
-"""PNG encoding of 8-bit pixels: one filter for every row, then zlib at a chosen level.
+"""PNG encoding of 8- and 16-bit pixels: one filter for every row, then zlib at a chosen level.
 
 Pillow picks a filter per row by trying all five, which costs about as much as zlib's
 level 1 itself. Rendered, dithered frames gain nothing from that: the Sub filter (each
@@ -46,14 +46,18 @@ SRGB_CHROMATICITIES = (31270, 32900, 64000, 33000, 30000, 60000, 15000, 6000)
 
 
 def write_png_stream(stream: BinaryIO, pixels: np.ndarray, level: int = 6, srgb: bool = False) -> None:
-    """Write uint8 pixels (HxWxC, top row first, C = 1..4) as a PNG to an open binary stream;
-    ``srgb`` tags them as sRGB colour (data such as normals stays untagged)."""
-    if pixels.ndim != 3 or pixels.dtype != np.uint8 or pixels.shape[2] not in COLOUR_TYPES:
-        raise ValueError(f"a PNG takes uint8 HxWxC pixels with 1 to 4 channels, got {pixels.dtype} {pixels.shape}")
+    """Write uint8 or uint16 pixels (HxWxC, top row first, C = 1..4) as a PNG to an open binary
+    stream; ``srgb`` tags them as sRGB colour (data such as normals stays untagged)."""
+    if pixels.ndim != 3 or pixels.dtype not in (np.uint8, np.uint16) or pixels.shape[2] not in COLOUR_TYPES:
+        raise ValueError(f"a PNG takes uint8 or uint16 HxWxC pixels with 1 to 4 channels, got {pixels.dtype} "
+                         f"{pixels.shape}")
     h, w, c = pixels.shape
+    depth = pixels.dtype.itemsize * 8
+    if depth == 16:  # big-endian samples; the filter works on bytes, a pixel being 2C of them
+        pixels = pixels.astype(">u2").view(np.uint8).reshape(h, w, 2 * c)
     data = zlib.compress(filtered_rows(pixels), int(level))
     stream.write(SIGNATURE)
-    _write_chunk(stream, b"IHDR", struct.pack(">IIBBBBB", w, h, 8, COLOUR_TYPES[c], 0, 0, 0))
+    _write_chunk(stream, b"IHDR", struct.pack(">IIBBBBB", w, h, depth, COLOUR_TYPES[c], 0, 0, 0))
     if srgb:
         _write_chunk(stream, b"sRGB", b"\x00")
         _write_chunk(stream, b"gAMA", struct.pack(">I", SRGB_GAMMA))

@@ -143,6 +143,12 @@ class FillFront(Node):
                 "projection": np.asarray(common["tP"], np.float64).tolist()}
         for texture in outputs.values():
             texture.meta["camera"] = view
+        for name in ("position", "normal", "back"):  # 3D vectors (written as X, Y, Z where passes are named)
+            if name in outputs:
+                outputs[name].meta["vector"] = True
+        if "normal" in outputs:
+            outputs["normal"].meta["alpha"] = "gi"  # its fourth channel is the GI flag, not opacity
+            outputs["normal"].meta["range"] = (-1.0, 1.0)  # unit vectors: 8-bit files map them to 0..1
         if "depth" in outputs:
             outputs["depth"].meta["projection"] = view["projection"]
         return outputs

@@ -4,7 +4,8 @@
 // row padded to whole words) in a storage buffer that is then read back: 4x (RGBA16F) to
 // 8x (RGBA32F) fewer bytes than the texture itself. The rules of the CPU reference
 // (mre_graph/imageio.py to_8bit), bit for bit up to float32 rounding:
-//   NaN -> 0, +inf -> 1, -inf -> 0, clamp to [0, 1], sRGB-encode colour channels of
+//   colour channels mapped from their value range (remap), NaN -> 0, +inf -> 1, -inf -> 0,
+//   clamp to [0, 1], sRGB-encode colour channels of
 //   linear images (never alpha), then the frame's dither: TPDF noise and round half to even
 //   from 1 to 254, stochastic rounding within a step of either end (unbiased up to 0 and 255).
 // One invocation writes one word (4 bytes, which may span pixels) of one row; the channel
@@ -23,6 +24,7 @@ uniform uint row_words;      // words per row: ceil(width * OUT_CHANNELS / 4)
 uniform bool linear_input;   // sRGB-encode colour (else the values are display or data values)
 uniform bool dither;
 uniform uint frame_seed;     // pcg(frame), as imageio.dither_noise
+uniform vec2 remap;          // colour channels become (v - remap.x) * remap.y first (a normal's -1..1 to 0..1)
 
 layout(std430, binding = 0) buffer Encoded { uint data[]; };
 
@@ -48,6 +50,7 @@ float srgb(float v) { return v <= 0.0031308 ? 12.92 * v : 1.055 * pow(v, 1.0 / 2
 
 // One channel's byte; alpha is never sRGB-encoded.
 uint quantise(float v, bool alpha, uint hash, uint c) {
+    if (!alpha) v = (v - remap.x) * remap.y;
     v = mre_is_nan(v) ? 0.0 : clamp(v, 0.0, 1.0);
     if (linear_input && !alpha) v = srgb(v);
     float scaled = v * 255.0;

@@ -69,8 +69,12 @@ def test_render_png_and_exr_with_size_set_and_output(mre, simple, tmp_path):
 def test_render_several_outputs(mre, simple, tmp_path):
     r = mre("render", simple, "-o", "o.exr", "--output", "image", "--output", "raw")
     assert r.returncode == 0, r.stderr
-    np.testing.assert_allclose(read_exr(tmp_path / "o_raw.exr")[0, 0, :3], [0.25, 0.5, 1.0], rtol=1e-3)
-    np.testing.assert_allclose(read_exr(tmp_path / "o_image.exr")[0, 0, :3], [0.5, 1.0, 2.0], rtol=1e-3)
+    assert [p.name for p in tmp_path.glob("o*.exr")] == ["o.exr"]  # one multi-layer file, a pass an output
+    np.testing.assert_allclose(read_exr(tmp_path / "o.exr", "ViewLayer.Raw")[0, 0, :3], [0.25, 0.5, 1.0], rtol=1e-3)
+    np.testing.assert_allclose(read_exr(tmp_path / "o.exr", "ViewLayer.Image")[0, 0, :3], [0.5, 1.0, 2.0], rtol=1e-3)
+    r = mre("render", simple, "-o", "o.png", "--output", "image", "--output", "raw")  # PNGs: a file an output
+    assert r.returncode == 0, r.stderr
+    assert sorted(p.name for p in tmp_path.glob("o_*.png")) == ["o_image.png", "o_raw.png"]
 
 
 def test_render_sequence_with_stats(mre, simple, tmp_path):
@@ -113,11 +117,20 @@ def test_value_output_cannot_be_written(mre, simple, tmp_path):
 
 
 def test_output_all_on_the_default_patch_writes_its_images(mre, tmp_path):
-    r = mre("render", "--output", "all", "--size", "32x18", "-o", "x.exr")
+    r = mre("render", "--output", "all", "--size", "32x18", "-o", "x.png")
     assert r.returncode == 0, r.stderr
-    written = sorted(p.name for p in tmp_path.glob("x_*.exr"))
-    assert len(written) == 11 and "x_image.exr" in written and "x_position.exr" in written
+    written = sorted(p.name for p in tmp_path.glob("x_*.png"))
+    assert len(written) == 11 and "x_image.png" in written and "x_position.png" in written
     assert not any("luminance" in n for n in written)  # a float: no file to go to
+    r = mre("render", "--output", "all", "--size", "32x18", "-o", "x.exr")  # one file, a pass an output
+    assert r.returncode == 0, r.stderr
+    import OpenEXR
+    with OpenEXR.File(str(tmp_path / "x.exr"), separate_channels=True) as f:
+        parts = [(part.name(), {name.split(".")[1] for name in part.channels}) for part in f.parts]
+    passes = set().union(*(p for _, p in parts))
+    assert len(passes) == 11 and {"Image", "Position", "Normal"} <= passes and "Luminance" not in passes
+    # the shadow map's size is not the frame's: a part of its own
+    assert [name for name, _ in parts] == ["ViewLayer", "Shadow_map"] and parts[1][1] == {"Shadow_map"}
 
 
 def test_validate_nodes_graph_schema(mre, simple, tmp_path):

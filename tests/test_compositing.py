@@ -56,6 +56,16 @@ def attributes(path) -> dict:
     return out, pixels
 
 
+def channels(path) -> dict[str, tuple[np.ndarray, str]]:
+    """Every channel of a file as OpenImageIO reads it: name -> (pixels, its stored type)."""
+    image = oiio.ImageInput.open(str(path))
+    spec = image.spec()
+    pixels = image.read_image(format=oiio.FLOAT)
+    formats = list(spec.channelformats) or [spec.format] * spec.nchannels
+    image.close()
+    return {name: (pixels[..., i], str(formats[i])) for i, name in enumerate(spec.channelnames)}
+
+
 def test_buffers_carry_their_camera_and_rebuild_the_world(tmp_path, mre):
     """Position EXRs say where they were seen from: worldToCamera turns the view-space positions
     back into world space (the ground at y = 0, the ball's surface 0.8 from its centre), and
@@ -64,12 +74,9 @@ def test_buffers_carry_their_camera_and_rebuild_the_world(tmp_path, mre):
     (tmp_path / "p.yaml").write_text(PATCH.replace("outputs: {depth: front.depth, position: front.position}",
                                                    "outputs: {depth: front.depth, position: front.position, "
                                                    "color: front.color}"))
-    res = mre("render", "p.yaml", "--output", "position", "--output", "color", "-o", "x.exr", "--frames", "3:3")
+    res = mre("render", "p.yaml", "--output", "position", "-o", "x.exr", "--frames", "3:3")
     assert res.returncode == 0, res.stderr
-    found = sorted(p.name for p in tmp_path.glob("x_*.exr"))
-    assert len(found) == 2, found
-    position_file = next(p for p in tmp_path.glob("x_position*.exr"))
-    color_file = next(p for p in tmp_path.glob("x_color*.exr"))
+    position_file = next(p for p in tmp_path.glob("x*.exr"))
     attrs, position = attributes(position_file)
     assert attrs["software"].startswith("MRE ") and attrs["framesPerSecond"] == (30, 1) and attrs["mre:frame"] == 3
     assert "chromaticities" not in attrs  # positions are data, not colour
@@ -88,9 +95,48 @@ def test_buffers_carry_their_camera_and_rebuild_the_world(tmp_path, mre):
     h, w = drawn.shape
     np.testing.assert_allclose(uv[:, 0], (cols + 0.5) / w, atol=1e-4)
     np.testing.assert_allclose(uv[:, 1], (rows + 0.5) / h, atol=1e-4)
-    colour, _ = attributes(color_file)
+    res = mre("render", "p.yaml", "--output", "color", "-o", "c.exr")
+    assert res.returncode == 0, res.stderr
+    colour, _ = attributes(tmp_path / "c.exr")
     np.testing.assert_allclose(colour["chromaticities"], [0.64, 0.33, 0.30, 0.60, 0.15, 0.06, 0.3127, 0.3290],
                                atol=1e-6)
+
+
+def test_several_outputs_go_into_one_multilayer_exr(tmp_path, mre):
+    """``--output all -o x.exr``: one file, a pass an output under Blender's names (the layer is
+    what comes before the last dot), each in its own type: colour half, position float X Y Z W,
+    the normal's GI flag a channel of its own, depth one float Z; the header's camera rebuilds
+    the world from the Position pass. Read by OpenImageIO."""
+    (tmp_path / "p.yaml").write_text(PATCH.replace(
+        "outputs: {depth: front.depth, position: front.position}",
+        "outputs: {color: front.color, position: front.position, normal: front.normal, depth: front.depth}"))
+    res = mre("render", "p.yaml", "--output", "all", "-o", "x.exr")
+    assert res.returncode == 0, res.stderr
+    assert [p.name for p in tmp_path.iterdir() if p.suffix == ".exr"] == ["x.exr"]
+    got = channels(tmp_path / "x.exr")
+    assert sorted(got) == sorted(["ViewLayer.Color.R", "ViewLayer.Color.G", "ViewLayer.Color.B", "ViewLayer.Color.A",
+                                  "ViewLayer.Position.X", "ViewLayer.Position.Y", "ViewLayer.Position.Z",
+                                  "ViewLayer.Position.W", "ViewLayer.Normal.X", "ViewLayer.Normal.Y",
+                                  "ViewLayer.Normal.Z", "ViewLayer.Normal.GI", "ViewLayer.Depth.Z"]), sorted(got)
+    assert {name: kind for name, (_, kind) in got.items()} == {
+        name: "float" if ".Position." in name or ".Depth." in name else "half" for name in got}
+    with Session.from_text((tmp_path / "p.yaml").read_text(), base_dir=tmp_path) as s:
+        want = s.render(["color", "position", "normal"])
+    for layer, name, letters in (("Color", "color", "RGBA"), ("Position", "position", "XYZW"),
+                                 ("Normal", "normal", "XYZ")):
+        for i, letter in enumerate(letters):
+            np.testing.assert_allclose(got[f"ViewLayer.{layer}.{letter}"][0], want[name][..., i], atol=1e-3)
+    np.testing.assert_array_equal(got["ViewLayer.Normal.GI"][0], want["normal"][..., 3])
+    drawn = want["position"][..., 3] == 1
+    np.testing.assert_allclose(got["ViewLayer.Depth.Z"][0][drawn], -want["position"][..., 2][drawn], rtol=2e-4)
+    attrs, _ = attributes(tmp_path / "x.exr")
+    w2c = np.array(attrs["worldToCamera"], np.float64).reshape(4, 4)
+    camera_space = np.stack([got[f"ViewLayer.Position.{c}"][0][drawn] for c in "XYZ"], axis=1) * [1, 1, -1]
+    world = (np.c_[camera_space, np.ones(len(camera_space))] @ np.linalg.inv(w2c))[:, :3]
+    on_ground = np.abs(world[:, 1]) < 1e-4
+    on_ball = np.abs(np.linalg.norm(world - [0, 0.8, 0], axis=1) - 0.8) < 0.015
+    assert np.all(on_ground | on_ball) and on_ground.sum() > 1000
+    assert attrs["software"].startswith("MRE ") and "chromaticities" in attrs
 
 
 def test_colour_pngs_say_srgb_and_data_pngs_do_not(tmp_path, mre):
@@ -110,3 +156,64 @@ def test_colour_pngs_say_srgb_and_data_pngs_do_not(tmp_path, mre):
             assert "srgb" not in image.info and "gamma" not in image.info
         spec = oiio.ImageInput.open(str(colour)).spec()
         assert spec.get_string_attribute("oiio:ColorSpace").lower().startswith("srgb")
+
+
+def oiio_pixels(path) -> tuple[np.ndarray, str]:
+    """A PNG's stored samples as OpenImageIO reads them (alpha left unassociated), and their type."""
+    config = oiio.ImageSpec()
+    config.attribute("oiio:UnassociatedAlpha", 1)
+    image = oiio.ImageInput.open(str(path), config)
+    spec = image.spec()
+    pixels = image.read_image(format=spec.format)
+    image.close()
+    return pixels, str(spec.format)
+
+
+def test_normal_pngs_hold_unit_vectors_mapped_to_the_byte_range(tmp_path, mre):
+    """A normal buffer written to PNG is n * 0.5 + 0.5 in RGB, not clipped at 0, and its GI flag
+    (not opacity) is left out; the GPU and the CPU encoders give the same bytes."""
+    (tmp_path / "p.yaml").write_text(PATCH.replace("outputs: {depth: front.depth, position: front.position}",
+                                                   "outputs: {normal: front.normal}"))
+    with Session.from_text((tmp_path / "p.yaml").read_text(), base_dir=tmp_path) as s:
+        normal = s.render("normal").astype(np.float64)
+    drawn = normal[..., 3] > 0.5
+    assert (normal[..., :3][drawn] < -0.3).any()  # some components are negative: clipping would show
+    files = {}
+    for encode in ("gpu", "cpu"):
+        res = mre("render", "p.yaml", "-o", f"{encode}.png", "--encode", encode)
+        assert res.returncode == 0, res.stderr
+        files[encode], kind = oiio_pixels(tmp_path / f"{encode}.png")
+        assert kind == "uint8" and files[encode].shape[2] == 3
+    np.testing.assert_array_equal(files["gpu"], files["cpu"])
+    want = (normal[..., :3] * 0.5 + 0.5) * 255
+    error = files["gpu"].astype(np.float64) - want
+    assert np.abs(error).max() <= 1.5 and abs(error.mean()) < 0.05  # the dither's spread, unbiased
+
+
+def test_16_bit_pngs(tmp_path, mre):
+    """``--png-bits 16``: 16-bit samples (OpenImageIO reads uint16), sRGB-encoded linear colour
+    within half a step of the float64 reference and tagged sRGB; normals mapped as in 8 bits;
+    a non-PNG output or a bit depth PNG has not is a one-line error."""
+    from PIL import Image as PILImage
+
+    (tmp_path / "p.yaml").write_text(PATCH.replace("outputs: {depth: front.depth, position: front.position}",
+                                                   "outputs: {color: front.color, normal: front.normal}"))
+    res = mre("render", "p.yaml", "--output", "all", "--png-bits", "16", "-o", "x.png")
+    assert res.returncode == 0, res.stderr
+    with Session.from_text((tmp_path / "p.yaml").read_text(), base_dir=tmp_path) as s:
+        want = s.render(["color", "normal"])
+    colour, kind = oiio_pixels(tmp_path / "x_color.png")
+    assert kind == "uint16"
+    linear = np.clip(want["color"][..., :3].astype(np.float64), 0, 1)
+    srgb = np.where(linear <= 0.0031308, 12.92 * linear, 1.055 * linear ** (1 / 2.4) - 0.055)
+    assert np.abs(colour[..., :3] - srgb * 65535).max() <= 0.5 + 1e-6
+    with PILImage.open(tmp_path / "x_color.png") as image:
+        assert image.info.get("srgb") == 0
+    normal, kind = oiio_pixels(tmp_path / "x_normal.png")
+    assert kind == "uint16" and normal.shape[2] == 3
+    assert np.abs(normal - (want["normal"][..., :3].astype(np.float64) * 0.5 + 0.5) * 65535).max() <= 0.5 + 1e-6
+    assert len(np.unique(normal[..., :3])) > 256  # more levels than 8 bits have
+    bad = mre("render", "p.yaml", "--png-bits", "16", "-o", "x.exr")
+    assert bad.returncode == 1 and bad.stderr.count("\n") == 1 and "--png-bits 16 goes with PNG" in bad.stderr
+    bad = mre("render", "p.yaml", "--png-bits", "12", "-o", "x.png")
+    assert bad.returncode == 1 and bad.stderr.count("\n") == 1 and "--png-bits" in bad.stderr

@@ -286,7 +286,7 @@ def test_pipelined_sequence_is_byte_identical_to_frame_by_frame(tmp_path, mre, w
         assert r.returncode == 0, r.stderr
         assert "frames/s" in r.stderr and "read-back" in r.stderr
     loop = sorted((tmp_path / "loop").iterdir())
-    assert len(loop) == 20
+    assert len(loop) == (20 if suffix == ".png" else 10)  # EXR: both outputs in one file a frame
     for f in loop:
         assert f.read_bytes() == (tmp_path / "pipe" / f.name).read_bytes(), f.name
 

@@ -15,8 +15,8 @@ class Parser(argparse.ArgumentParser):
         raise MreError(f"{message} (see `{self.prog} --help`)", code=Code.BAD_ARGUMENT)
 
 
-VALUE_OPTIONS = ("--size", "--frames", "--set", "-o", "--out", "--output", "--png-level", "--writers", "--fps",
-                 "--crf")
+VALUE_OPTIONS = ("--size", "--frames", "--set", "-o", "--out", "--output", "--png-level", "--png-bits", "--writers",
+                 "--fps", "--crf")
 MAX_FPS = 1000
 
 

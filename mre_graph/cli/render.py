@@ -38,6 +38,8 @@ def configure(p) -> None:
                    help="skip frames whose files are already written and readable")
     p.add_argument("--png-level", type=png_level, metavar="0-9",
                    help="PNG compression level (zlib; default: 1 for sequences, 6 for one frame)")
+    p.add_argument("--png-bits", type=int, choices=(8, 16), default=8,
+                   help="bits a PNG channel (16: for grading and data; not with --ray)")
     p.add_argument("--writers", type=writers, metavar="N",
                    help="threads encoding and writing frames (default: one per core; 0: one frame at a "
                         "time, written before the next renders; a video has one encoder thread, 0 encodes it "
@@ -75,6 +77,8 @@ def run(args) -> int:
 
 def _run(args, signals: "_Signals") -> int:
     on_ray = wants_ray(args)
+    if on_ray and args.png_bits != 8:
+        raise MreError("--png-bits 16 does not go with --ray (its workers write 8-bit PNGs)", code=Code.BAD_ARGUMENT)
     session = open_session(args, size=args.size, profile=args.profile)
     wanted = wanted_outputs(session, args.output)
     out = _output_base(args)
@@ -121,7 +125,7 @@ def _run(args, signals: "_Signals") -> int:
             print(f"mre: wrote {render.encoded} frame{plural}{skipped} of {len(wanted)} output(s) ({pattern}, ...)"
                   f"{render.summary()}", file=sys.stderr)
         else:
-            for path in targets(frame_range[0]).values():
+            for path in dict.fromkeys(targets(frame_range[0]).values()):  # several outputs may share an EXR
                 print(f"mre: wrote {path}", file=sys.stderr)
     return 0
 
@@ -175,10 +179,14 @@ def _output_base(args) -> Path:
 def _write_options(args, out: Path, sequence: bool, video) -> WriteOptions:
     """How frames are read back and written: 8-bit for PNG and video (encoded on the GPU unless
     ``--encode cpu``), the storage type for EXR (half stays half)."""
-    eight_bit = out.suffix.lower() in PNG_SUFFIXES or is_video(out)
+    png = out.suffix.lower() in PNG_SUFFIXES
+    if args.png_bits != 8 and not png:
+        raise MreError(f"--png-bits {args.png_bits} goes with PNG outputs, not {out.suffix or 'this one'}",
+                       code=Code.BAD_ARGUMENT)
+    eight_bit = (png and args.png_bits == 8) or is_video(out)
     level = args.png_level if args.png_level is not None else (1 if sequence else 6)
     return WriteOptions(read="8bit" if eight_bit else "native", workers=args.writers, png_level=level,
-                        gpu_encode=args.encode == "gpu", video=video)
+                        png_bits=args.png_bits, gpu_encode=args.encode == "gpu", video=video)
 
 
 def _has_frame_state(session, wanted: list[str]) -> bool:

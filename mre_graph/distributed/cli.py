@@ -118,11 +118,10 @@ class _VideoSink:
         self.wanted, self.targets = wanted, targets
 
     def submit(self, frame: int, images: dict) -> None:
-        from ..output.writers import output_files
-        files = {}
-        for name in self.wanted:
-            files.update(output_files(images[name], Path(self.targets(frame)[name]), name))
-        self.video.submit(frame, files)
+        from ..output.writers import frame_files
+        targets = self.targets(frame)
+        self.video.submit(frame, frame_files({name: images[name] for name in self.wanted},
+                                             {name: Path(targets[name]) for name in self.wanted}))
 
 
 def _with_note(exc: MreError, note: str) -> MreError:

@@ -138,12 +138,12 @@ class FrameWorker:
         """Render one frame and write its outputs. ``inject`` (exact mode) gives what each
         FrameDelay outputs on this frame; None (preroll) warms the state up from
         ``chunk_start - preroll`` (or the range's first frame) unless it is ready."""
-        from ..output.writers import output_files, write_files
+        from ..output.writers import frame_files, write_files
         result = self._evaluate(frame, targets, inject, chunk_start)
         with atomic_group() as group:
-            for name in self.job.outputs:
-                write_files(output_files(result.images[name], Path(targets[name]), name), group, frame,
-                            self.job.png_level)
+            write_files(frame_files({name: result.images[name] for name in self.job.outputs},
+                                    {name: Path(targets[name]) for name in self.job.outputs}), group, frame,
+                        self.job.png_level)
             self._maybe_fail(frame)
         return self._done(frame, chunk_start)
 

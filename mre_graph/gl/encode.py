@@ -61,6 +61,14 @@ def supported(ctx: moderngl.Context, texture: Texture) -> bool:
     return ctx.version_code >= 430 and not texture.format.depth
 
 
+def remap_uniform(value_range) -> tuple[float, float]:
+    """(lo, 1 / (hi - lo)) of a value range; (0, 1) leaves values as they are."""
+    if value_range is None:
+        return 0.0, 1.0
+    lo, hi = (float(v) for v in value_range)
+    return lo, 1.0 / (hi - lo)
+
+
 class DisplayEncoder:
     """The compiled passes (one per PNG channel count), for one GL context."""
 
@@ -88,8 +96,9 @@ class DisplayEncoder:
         return Layout(w, h, png_channels(texture.format.components, keep_alpha))
 
     def encode(self, texture: Texture, buffer: moderngl.Buffer, layout: Layout, linear: bool, dither: bool,
-               frame: int) -> None:
-        """Queue the pass writing ``texture`` into ``buffer`` (at least ``layout.buffer_bytes``)."""
+               frame: int, value_range=None) -> None:
+        """Queue the pass writing ``texture`` into ``buffer`` (at least ``layout.buffer_bytes``);
+        ``value_range`` (lo, hi) of the colour channels maps to 0..1 (a normal's (-1, 1))."""
         program = self._compiled(layout.channels)
         flag_offset = layout.buffer_bytes - 4
         buffer.write(b"\0\0\0\0", offset=flag_offset)
@@ -97,7 +106,7 @@ class DisplayEncoder:
         texture.gl.use(location=0)
         values = {"src": 0, "size": texture.size, "src_channels": texture.format.components,
                   "row_words": layout.row_words, "linear_input": linear, "dither": dither,
-                  "frame_seed": frame_seed(frame)}
+                  "frame_seed": frame_seed(frame), "remap": remap_uniform(value_range)}
         for name, value in values.items():
             if name in program:
                 program[name].value = int(value) if isinstance(value, bool) else value

@@ -17,7 +17,7 @@ from ..cache import Stamp, file_stamp
 from ..errors import Code, Diagnostic, MreError, sanitize
 from ..files import atomic_group, is_temp, remove_stale_temps
 from ..output.naming import output_path, wanted_outputs
-from ..output.writers import write_output
+from ..output.writers import frame_files, write_files
 from ..registry import Registry
 from ..session import Session
 from .buffers import Buffer, BufferCollector, BufferStore
@@ -244,7 +244,9 @@ class LivePatch:
     # -- outputs ---------------------------------------------------------------------------------
     def _written_paths(self) -> list[Path]:
         out = self.options.out
-        return [] if out is None else [output_path(out, n, True) for n in self.options.outputs if n != "all"] + [out]
+        if out is None:
+            return []
+        return list(dict.fromkeys([output_path(out, n, True) for n in self.options.outputs if n != "all"] + [out]))
 
     def _write(self, wanted: list[str], images: dict[str, list]) -> None:
         out = self.options.out
@@ -254,8 +256,7 @@ class LivePatch:
         targets = {name: output_path(out, name, several) for name in wanted}
         self._ours |= {p.resolve() for p in targets.values()}
         with atomic_group() as group:  # the outputs of one render appear together
-            for name in wanted:
-                write_output(images[name], targets[name], name, group)
+            write_files(frame_files({name: images[name] for name in wanted}, targets), group)
 
     def close(self) -> None:
         if self.session is not None:

@@ -5,6 +5,7 @@ import re
 from pathlib import Path
 
 from ..errors import Code, MreError
+from ..imageio import EXR_SUFFIXES
 
 
 def frame_path(out: Path, frame: int, sequence: bool, digits: int = 0) -> Path:
@@ -21,8 +22,11 @@ def frame_path(out: Path, frame: int, sequence: bool, digits: int = 0) -> Path:
 
 
 def output_path(base: Path, name: str, several: bool) -> Path:
-    """The file of output ``name``: ``base`` itself, or ``BASE_NAME.ext`` where several are written."""
-    return base.with_name(f"{base.stem}_{name}{base.suffix}") if several else base
+    """The file of output ``name``: ``base`` itself, or ``BASE_NAME.ext`` where several are written,
+    except into an EXR, which holds them all (a pass each: :func:`~mre_graph.output.writers.frame_files`)."""
+    if not several or base.suffix.lower() in EXR_SUFFIXES:
+        return base
+    return base.with_name(f"{base.stem}_{name}{base.suffix}")
 
 
 def sequence_pattern(path: Path, digits: int) -> str:

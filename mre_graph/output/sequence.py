@@ -23,16 +23,17 @@ from ..imageio import is_readable_image
 from ..video.codecs import VideoSpec
 from .naming import frame_digits
 from .progress import Progress
-from .writers import FrameWriter, output_files
+from .writers import FrameWriter, frame_files
 
 
 @dataclass(frozen=True)
 class WriteOptions:
     """How ``mre render`` reads frames back and writes them."""
 
-    read: str  # "8bit" (PNG, video) or "native" (EXR: half stays half)
+    read: str  # "8bit" (PNG, video) or "native" (EXR: half stays half; 16-bit PNG)
     workers: int | None = None  # writer threads; None: one per core; 0: in the render loop
     png_level: int = 6
+    png_bits: int = 8  # 16: PNGs quantised on the writer threads from the native read-back
     gpu_encode: bool = True
     video: VideoSpec | None = None  # the targets are videos, every frame into the same files
 
@@ -41,7 +42,7 @@ class WriteOptions:
         if self.video is not None:
             from ..video.writer import VideoWriter
             return VideoWriter(self.video, threaded=self.workers != 0, on_written=on_written)
-        return FrameWriter(self.workers, png_level=self.png_level, on_written=on_written)
+        return FrameWriter(self.workers, png_level=self.png_level, on_written=on_written, png_bits=self.png_bits)
 
 
 def with_progress_note(exc: MreError, kept: str, frame_range: range, frame: int | None) -> MreError:
@@ -154,9 +155,8 @@ class SequenceRender:
                 continue
             targets = self.targets(result.frame)
             try:
-                files = {}
-                for name in self.wanted:
-                    files.update(output_files(result.images[name], targets[name], name, self._where(name)))
+                files = frame_files({name: result.images[name] for name in self.wanted},
+                                    {name: targets[name] for name in self.wanted}, self._where)
             except MreError as exc:
                 self._wait()  # the frames before this one; those after it are not written
                 raise with_progress_note(exc, self.kept_note(), self.frames, result.frame) from exc

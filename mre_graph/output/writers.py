@@ -27,8 +27,9 @@ from typing import Callable, Mapping, Sequence
 from ..errors import Code, Diagnostic, Location, MreError
 from ..files import AtomicGroup
 from ..image import Image
-from ..imageio import (EXR_SUFFIXES, ImageError, exr_attributes, is_colour, linear_depth, write_exr, write_image,
-                      write_png8)
+from ..imageio import (EXR_SUFFIXES, ImageError, exr_attributes, is_colour, write_exr_channels, write_exr_parts,
+                      write_image, write_png8)
+from .layers import Layers, exr_channels, layered_attributes, layered_parts, pass_name
 
 
 def default_workers() -> int:
@@ -39,37 +40,40 @@ def default_workers() -> int:
         return max(1, os.cpu_count() or 1)
 
 
-def write_file(path: str | Path, image: "Image", frame: int = 0, png_level: int = 6, dither: bool = True) -> None:
+def write_file(path: str | Path, image: "Image | Layers", frame: int = 0, png_level: int = 6,
+               dither: bool = True, png_bits: int = 8) -> None:
     """Write one image where ``path`` says, in place (callers hand a temporary): a PNG (8-bit:
     already quantised pixels as they are, float pixels quantised on the CPU with the frame's
-    dither) or an EXR (half, float for 32-bit textures)."""
+    dither, or to 16 bits with ``png_bits=16``; a texture's ``meta["range"]``, such as a normal's
+    [-1, 1], mapped to the PNG's range) or an EXR (:func:`~mre_graph.output.layers.exr_channels`;
+    :class:`Layers`: one multi-layer file)."""
     path = Path(path)
+    exr = path.suffix.lower() in EXR_SUFFIXES
+    if isinstance(image, Layers):
+        if not exr:
+            raise ValueError(f"{path}: several outputs in one file go to EXR files only")
+        write_exr_parts(path, layered_parts(image), layered_attributes(image), atomic=False)
+        return
     if image.quantised:
-        if path.suffix.lower() in EXR_SUFFIXES:
+        if exr:
             raise ValueError(f"{path}: 8-bit pixels go to PNG files, not EXR")
         write_png8(path, image.pixels, atomic=False, level=png_level, srgb=is_colour(image.encoding))
         return
-    half = not image.format.endswith("32f")  # float for 32-bit textures (rgba32f ... depth32f)
-    if path.suffix.lower() in EXR_SUFFIXES:
-        pixels, names = image.pixels, None
-        if image.format == "depth32f":
-            # compositors read depth as float Z, the distance along the view axis (Blender's Depth.Z)
-            pixels, names = linear_depth(image.pixels, image.meta.get("projection")), {1: ["Z"]}
-        elif image.alpha != "alpha" and pixels.ndim == 3 and pixels.shape[2] == 4:
-            pixels = pixels[..., :3]  # a fourth channel that is not opacity (the luma FXAA reads)
-        write_exr(path, {"": pixels}, half=half, atomic=False, names=names, attributes=exr_attributes(image))
+    if exr:
+        write_exr_channels(path, exr_channels(image), exr_attributes(image), atomic=False)
         return
-    write_image(path, image.pixels, encoding=image.encoding, half=half,
-                dither=dither, alpha=image.alpha == "alpha", atomic=False, frame=frame, png_level=png_level)
+    write_image(path, image.pixels, encoding=image.encoding, dither=dither, alpha=image.alpha == "alpha",
+                atomic=False, frame=frame, png_level=png_level, value_range=image.meta.get("range"),
+                png_bits=png_bits)
 
 
 def write_files(files: Mapping[Path, "Image"], group: AtomicGroup, frame: int = 0, png_level: int = 6,
-                dither: bool = True) -> None:
+                dither: bool = True, png_bits: int = 8) -> None:
     """Write a frame's files into the temporaries of ``group``; a failure is an MreError naming
     the file (``write-failed``)."""
     for target, image in files.items():
         try:
-            write_file(group.temp(target), image, frame, png_level, dither)
+            write_file(group.temp(target), image, frame, png_level, dither, png_bits)
         except (ImageError, OSError) as exc:
             reason = exc.strerror if isinstance(exc, OSError) and exc.strerror else exc
             raise MreError(f"{target}: cannot write: {reason}", code=Code.WRITE_FAILED) from None
@@ -97,10 +101,10 @@ class FrameWriter:
     ``failed_frame`` names its frame. ``written`` lists the frames committed, in order."""
 
     def __init__(self, workers: int | None = None, max_pending: int | None = None, png_level: int = 6,
-                 dither: bool = True, on_written: Callable[[int, float], None] | None = None):
+                 dither: bool = True, on_written: Callable[[int, float], None] | None = None, png_bits: int = 8):
         self.workers = default_workers() if workers is None else max(0, int(workers))
         self.max_pending = max(1, max_pending if max_pending is not None else self.workers + 2)
-        self.png_level = png_level
+        self.png_level, self.png_bits = png_level, png_bits
         self.dither = dither
         self.on_written = on_written
         self.written: list[int] = []
@@ -243,7 +247,7 @@ class FrameWriter:
     def _encode(self, job: _Job) -> None:
         t0 = time.perf_counter()
         try:
-            write_files(job.files, job.group, job.frame, self.png_level, self.dither)
+            write_files(job.files, job.group, job.frame, self.png_level, self.dither, self.png_bits)
         except BaseException as exc:  # noqa: BLE001 - handed to the submitting thread
             job.error = exc
             job.group.discard()
@@ -293,6 +297,28 @@ def output_files(spread: list, path: Path, name: str, where: Location | None = N
             raise MreError(f"output '{name}' gave a {type(value).__name__}, not an image: nothing to write "
                            f"to {target}", code=Code.NOT_A_TEXTURE)
         files[target] = value
+    return files
+
+
+def frame_files(images: Mapping[str, list], targets: Mapping[str, Path],
+                where: Callable[[str], Location | None] = lambda name: None) -> dict[Path, "Image | Layers"]:
+    """One frame's files: each output's (:func:`output_files`), and where several outputs share a
+    target (an EXR: see :func:`~mre_graph.output.naming.output_path`), one :class:`Layers` file
+    with a pass for each output (each slice of a spread: ``NAME_I``)."""
+    by_target: dict[Path, list[str]] = {}
+    for name, target in targets.items():
+        by_target.setdefault(Path(target), []).append(name)
+    files: dict[Path, object] = {}
+    for target, names in by_target.items():
+        if len(names) == 1:
+            files.update(output_files(images[names[0]], target, names[0], where(names[0])))
+            continue
+        passes: dict[str, Image] = {}
+        for name in names:
+            slices = list(output_files(images[name], target, name, where(name)).values())
+            for k, image in enumerate(slices):
+                passes[pass_name(name if len(slices) == 1 else f"{name}_{k}", image, passes)] = image
+        files[target] = Layers(passes)
     return files
 
 

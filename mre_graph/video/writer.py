@@ -289,7 +289,8 @@ def _pixels(image: "Image", frame: int):
     did not)."""
     if image.quantised:
         return image.pixels
-    return png_pixels(image.pixels, image.encoding, True, frame, keep_alpha=image.alpha == "alpha")
+    return png_pixels(image.pixels, image.encoding, True, frame, keep_alpha=image.alpha == "alpha",
+                      value_range=image.meta.get("range"))
 
 
 def _reason(exc: BaseException) -> str:
