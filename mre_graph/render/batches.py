@@ -16,6 +16,7 @@ nor the visible set changed.
 from __future__ import annotations
 
 import itertools
+import os
 from dataclasses import dataclass, field
 from typing import TYPE_CHECKING, Any, Callable, Hashable, Mapping
 
@@ -169,7 +170,53 @@ class InstanceStream:
                 translations = np.concatenate([translations, arrays.model[spilled, :3, 3]])
         if len(translations):
             places = translations - origin  # in float64, then rounded once
-            self.places.write(places.astype("f4").tobytes())
+            self.places.write(places.astype("f4"))
+        if len(commands):
+            self.commands.write(commands.tobytes())
+        self.written = stamp
+
+
+PACKED_FLOATS = 16 + 9 + MATERIAL_FLOATS
+PACKED_LAYOUT = ("4f 4f 4f 4f 3f 3f 3f 4f 4f 3f 3f 3f/i", "tW0", "tW1", "tW2", "tW3", "tN0", "tN1", "tN2",
+                 "mre_iAmb", "mre_iSpc", "mre_iParams", "mre_iTex0", "mre_iTex1")
+
+
+class PackedStream:
+    """EXPERIMENT: one buffer of whole rows (tW3 included), the visible ones compacted."""
+
+    def __init__(self, ctx: "EvalContext", rows: int, commands: int) -> None:
+        self.rows = ctx.storage_buffer(max(rows, 1) * PACKED_FLOATS * 4)
+        self.commands = ctx.storage_buffer(max(commands, 1) * COMMAND_WORDS * 4)
+        self.places = None
+        self.planned: int | None = None
+        self.written: tuple | None = None
+        self.kept: bytes | None = b"-"
+
+    def update(self, arrays: "InstanceArrays", plan: Plan, origin: np.ndarray, chosen: np.ndarray | None) -> None:
+        if self.planned != plan.serial:
+            table = np.empty((len(plan.order), PACKED_FLOATS), "f4")
+            table[:, :16] = arrays.model[plan.order].transpose(0, 2, 1).reshape(-1, 16)
+            table[:, 16:25] = arrays.normals[plan.order].transpose(0, 2, 1).reshape(-1, 9)
+            table[:, 25:] = arrays.materials[plan.order]
+            self.table, self.translations = table, arrays.model[plan.order, :3, 3]
+            self.planned, self.written, self.kept = plan.serial, None, b"-"
+        key = None if chosen is None else np.packbits(chosen).tobytes()
+        stamp = (plan.serial, origin.tobytes(), key)
+        if stamp == self.written:
+            return
+        commands = plan.commands.copy()
+        if key != self.kept:
+            visible = None if chosen is None else chosen[plan.order]
+            self.gathered = self.table if visible is None else self.table[visible]
+            self.gathered_t = self.translations if visible is None else self.translations[visible]
+            counts = commands[:, 1].astype(np.int64) if visible is None else \
+                np.bincount(plan.command_of[visible], minlength=len(commands))
+            self.counts, self.kept = counts, key
+        commands[:, 1] = self.counts
+        commands[:, 4] = np.cumsum(self.counts) - self.counts
+        if len(self.gathered):
+            self.gathered[:, 12:15] = self.gathered_t - origin
+            self.rows.write(self.gathered)  # no copy: the array's own memory
         if len(commands):
             self.commands.write(commands.tobytes())
         self.written = stamp
@@ -196,17 +243,19 @@ def draw_batched(ctx: "EvalContext", target: "RenderTarget", scene: "Scene", pla
     """Draw a plan's groups: cull, write what changed, one multi-draw per group."""
     arrays = scene.arrays
     chosen = visible_instances(arrays, clip, origin) if clip is not None and len(arrays) else None
-    stream = ctx.cached(("batch-stream", slot, _bucket(len(arrays)), _bucket(len(plan.commands))),
-                        lambda: InstanceStream(ctx, _bucket(len(arrays)), _bucket(len(plan.commands))))
+    packed = os.environ.get("MRE_BATCH_ROWS", "split") == "packed"
+    kind = PackedStream if packed else InstanceStream
+    stream = ctx.cached(("batch-stream", slot, packed, _bucket(len(arrays)), _bucket(len(plan.commands))),
+                        lambda: kind(ctx, _bucket(len(arrays)), _bucket(len(plan.commands))))
     stream.update(arrays, plan, origin, chosen)
     if chosen is not None:
         ctx.note("culled", int(len(arrays) - chosen.sum()))
     for group in plan.groups:
         program = program_for(group.shader, True)
         vao = ctx.cached(("batch-vao", program.serial, plan.serial, group.start, stream.rows.glo),
-                         lambda: ctx.vertex_array(program, [(group.vbo, *VERTEX_LAYOUT), (stream.rows, *ROW_LAYOUT),
-                                                                    (stream.places, *PLACE_LAYOUT)],
-                                                  group.ibo))
+                         lambda: ctx.vertex_array(program, [(group.vbo, *VERTEX_LAYOUT), (stream.rows, *PACKED_LAYOUT)]
+                                                  if packed else [(group.vbo, *VERTEX_LAYOUT), (stream.rows, *ROW_LAYOUT),
+                                                                  (stream.places, *PLACE_LAYOUT)], group.ibo))
         textures = textures_for(group.sample) if textures_for else None
         ctx.draw_indirect(target, program, vao, uniforms, textures, stream.commands, group.start,
                           group.stop - group.start, group.cull, clip_planes)
