@@ -112,7 +112,8 @@ def pyrender_times(scene_file: Path, size: tuple[int, int], repeats: int, warmup
     reason = missing("pyrender")
     if reason:
         raise PeerUnavailable(reason)
-    env = dict(os.environ, PYOPENGL_PLATFORM="egl")  # headless: pyrender makes its own EGL context
+    # headless: pyrender makes its own EGL context, and pyglet must not look for an X display
+    env = dict(os.environ, PYOPENGL_PLATFORM="egl", PYGLET_HEADLESS="true")
     cmd = [sys.executable, str(HERE / "peers_pyrender.py"), str(scene_file), f"{size[0]}x{size[1]}", str(repeats),
            str(warmup)]
     result = subprocess.run(cmd, cwd=HERE, capture_output=True, text=True, env=env, timeout=900)
