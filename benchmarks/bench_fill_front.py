@@ -31,6 +31,7 @@ from pathlib import Path
 import numpy as np
 
 from mre_graph.benchmark import Samples, Table, machine_info, machine_tag, measure_gpu, write_report
+from mre_graph.frames import FramePipeline
 from mre_graph.render.geometry import uv_sphere
 from mre_graph.session import Session
 
@@ -195,7 +196,7 @@ def plain_same_shader(gpu, mesh_file: Path, w: int, h: int, repeats: int) -> Sam
     return samples
 
 
-def fill_front(mesh_file: Path, w: int, h: int, repeats: int) -> tuple[Samples, Samples, Samples, Session]:
+def fill_front(mesh_file: Path, w: int, h: int, repeats: int) -> tuple[Samples, Samples, Samples, Samples, Session]:
     text = PATCH.format(w=w, h=h, eye=list(EYE), target=list(TARGET), fov=FOV, mesh=mesh_file.name)
     session = Session.from_text(text, base_dir=mesh_file.parent, profile=True)
     names = ["color", "position", "normal", "depth"]
@@ -228,7 +229,18 @@ def fill_front(mesh_file: Path, w: int, h: int, repeats: int) -> tuple[Samples, 
             session.scheduler.finish_frame()
         if i >= 3:
             colour_depth.values.append((time.perf_counter() - t0) * 1e3)
-    return gpu_only, with_readback, colour_depth, session
+    pipelined = Samples()  # the same through the frame pipeline mre render uses: pixel-pack buffers, one wait
+    frames = FramePipeline(session, ["color", "depth"], read="native", depth=1)
+    for i in range(repeats + 3):
+        session.invalidate("front")
+        session.gpu.finish()
+        t0 = time.perf_counter()
+        results = list(frames.run([i]))
+        assert results[0].images["depth"][0].pixels.dtype == np.float32
+        if i >= 3:
+            pipelined.values.append((time.perf_counter() - t0) * 1e3)
+    frames.close()
+    return gpu_only, with_readback, colour_depth, pipelined, session
 
 
 def pyrender_times(mesh_file: Path, w: int, h: int, repeats: int) -> dict | None:
@@ -263,7 +275,7 @@ def main() -> None:
                       ["size", "renderer", "median ms", "min ms", "max ms", "x same-shader floor"])
         gpu = None
         for w, h in sizes:
-            front, front_read, front_cd, session = fill_front(mesh_file, w, h, args.repeats)
+            front, front_read, front_cd, front_pipe, session = fill_front(mesh_file, w, h, args.repeats)
             gpu = session.gpu
             plain = plain_mrt(gpu, mesh_file, w, h, args.repeats)
             same = plain_same_shader(gpu, mesh_file, w, h, args.repeats)
@@ -274,7 +286,9 @@ def main() -> None:
                     ("FillFront (MRT, 3 targets + depth)", front),
                     ("FillFront + colour read-back", front_read),
                     ("FillFront + colour + depth read-back (native: half colour, float depth; like pyrender colour)",
-                     front_cd)]
+                     front_cd),
+                    ("FillFront + colour + depth through the frame pipeline (pixel-pack buffers, native; what mre "
+                     "render does)", front_pipe)]
             py = pyrender_times(mesh_file, w, h, args.repeats)
             if py:
                 rows += [("pyrender colour (4x MSAA, reads back colour+depth)", Samples(py["color"])),
