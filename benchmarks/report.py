@@ -64,11 +64,20 @@ def load(results: Path) -> list[dict]:
     return found
 
 
+# The engine's front ends: what runs around a render (the CLI, the live page, Ray, writing files,
+# video), not inside it. Only the benchmarks that run them measure them.
+FRONT_ENDS = ["mre_graph/cli", "mre_graph/live", "mre_graph/distributed", "mre_graph/output", "mre_graph/video",
+              "mre_graph/help.py", "mre_graph/dot.py", "mre_graph/schema.py", "mre_graph/view.py"]
+RUNS_FRONT_ENDS = {"bench_throughput.py", "bench_scale.py", "bench_startup.py", "bench_ray.py", "bench_validate.py"}
+
+
 def measured_files(result: dict) -> list[str]:
-    """The files a result measures: its script (from the recorded command) and the engine."""
+    """The files a result measures, as git pathspecs: its script (from the recorded command) and
+    the engine, without the front ends unless the script runs them (:data:`RUNS_FRONT_ENDS`)."""
     command = str(result["machine"].get("command", ""))
     script = next((w for w in command.split() if w.endswith(".py")), None)
-    return [*([script] if script else []), *ENGINE, "pyproject.toml"]
+    spared = [] if script and Path(script).name in RUNS_FRONT_ENDS else [f":(exclude){f}" for f in FRONT_ENDS]
+    return [*([script] if script else []), *ENGINE, "pyproject.toml", *spared]
 
 
 def staleness(result: dict) -> str | None:

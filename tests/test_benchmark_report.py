@@ -191,3 +191,16 @@ def test_a_report_printed_in_a_log_comes_back_as_the_same_files(tmp_path):
     assert tables[0].notes == ["a note"] and tables[1].rows == [["x", 3.0]]
     again, _ = benchmark.write_report(name, tables, got_info, tmp_path / "again", quiet=True)
     assert again.read_text() == md.read_text()
+
+
+@needs_git
+def test_a_render_benchmark_does_not_measure_the_front_ends():
+    """A change to the CLI, the live page, Ray or the file writers stales the benchmarks that run
+    them, not those that time a render; git reads the exclusions as it reads paths."""
+    report = _report()
+    fog = report.measured_files(_result("x"))
+    throughput = report.measured_files(_result("x", "python benchmarks/bench_throughput.py --frames 4"))
+    assert "benchmarks/bench_fog.py" in fog and ":(exclude)mre_graph/output" in fog and "mre_graph" in fog
+    assert not any(p.startswith(":(exclude)") for p in throughput)
+    listed = _git("ls-files", "--", *fog).splitlines()
+    assert "mre_graph/scheduler.py" in listed and not any(p.startswith("mre_graph/cli/") for p in listed)
