@@ -241,6 +241,7 @@ _EXR_NDC = np.array([[0.5, 0, 0, 0.5], [0, -0.5, 0, 0.5], [0, 0, 1, 0], [0, 0, 0
 
 def exr_attributes(image) -> dict:
     """Standard OpenEXR header attributes for an :class:`~mre_graph.session.Image`: ``software``;
+    ``mre:encoding`` (``linear``: scene-linear; ``display``: tone-mapped and sRGB-encoded; ``data``);
     ``chromaticities`` (Rec. 709) on colour; ``framesPerSecond`` and ``mre:frame`` where known;
     ``worldToCamera`` and ``worldToNDC`` (Imath's row-vector matrices) on the buffers of a camera."""
     from fractions import Fraction
@@ -248,7 +249,7 @@ def exr_attributes(image) -> dict:
     from .version import __version__
 
     meta = image.meta
-    out: dict = {"software": f"MRE {__version__}"}
+    out: dict = {"software": f"MRE {__version__}", "mre:encoding": image.encoding}
     if is_colour(image.encoding):
         out["chromaticities"] = REC709_CHROMATICITIES
     if meta.get("fps"):

@@ -543,13 +543,16 @@ class Input:
 
 @dataclass(eq=False)
 class Output:
-    """An output pin declaration. ``like`` names an input whose linked type this output takes."""
+    """An output pin declaration. ``like`` names an input whose linked type this output takes;
+    ``display``: its image is display-referred (tone mapped, sRGB-encoded), so ``-o x.exr`` writes a
+    scene-linear output of the patch by default instead."""
 
     type: PinType | str
     doc: str = ""
     spread: bool = False
     like: str | None = None
     name: str = ""
+    display: bool = False
 
     def __post_init__(self):
         self.type = pin_type(self.type)

@@ -60,7 +60,7 @@ class FXAA(Node):
                                doc="absolute local luma contrast below which a pixel is left alone")
     subpix = Input("float", 0.5, min=0.0, max=1.0,
                    doc="sub-pixel blend: fixes near-45-degree edges and thin detail (0: off; 1: softest)")
-    output = Output("texture", doc="anti-aliased display colour, alpha 1")
+    output = Output("texture", doc="anti-aliased display colour, alpha 1", display=True)
 
     def evaluate(self, ctx, input, preset, edge_threshold, edge_threshold_min, subpix):
         fmt = input.format if input.format.components == 4 else "rgba16f"

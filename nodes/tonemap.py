@@ -98,7 +98,7 @@ class ToneMap(Node):
     vignette_roundness = Input("float", 1.0, min=0.0, max=1.0,
                                doc="1: a circle, 0: an ellipse fitting the frame")
     vignette_color = Input("color", (0.0, 0.0, 0.0, 1.0), doc="what the corners fade to (linear, or '#rrggbb')")
-    output = Output("texture", doc="display-encoded RGBA16F, alpha = luma")
+    output = Output("texture", doc="display-encoded RGBA16F, alpha = luma", display=True)
 
     def evaluate(self, ctx, input, luminance, luminance_texture, auto_exposure, key, ev, curve, **pins):
         uniforms = {"exposureScale": (key if auto_exposure else 1.0) * 2.0 ** ev}

@@ -217,3 +217,23 @@ def test_16_bit_pngs(tmp_path, mre):
     assert bad.returncode == 1 and bad.stderr.count("\n") == 1 and "--png-bits 16 goes with PNG" in bad.stderr
     bad = mre("render", "p.yaml", "--png-bits", "12", "-o", "x.png")
     assert bad.returncode == 1 and bad.stderr.count("\n") == 1 and "--png-bits" in bad.stderr
+
+
+def test_the_default_exr_is_scene_linear(tmp_path, mre):
+    """``-o x.exr`` without ``--output`` writes the patch's first scene-linear output (on the
+    default patch FillFront's HDR colour, not the tone-mapped image), says so, and tags what each
+    file holds; the display-referred image still goes where it is asked for."""
+    res = mre("render", "--size", "48x27", "-o", "x.exr")
+    assert res.returncode == 0, res.stderr
+    assert "holds 'color', the first scene-linear output" in res.stderr
+    attrs, pixels = attributes(tmp_path / "x.exr")
+    assert attrs["mre:encoding"] == "linear" and "chromaticities" in attrs
+    from mre_graph.resources import resource_dir
+    with Session.open(resource_dir("patches") / "mre.yaml", size=(48, 27)) as s:
+        hdr = s.render("color")
+    np.testing.assert_allclose(pixels[..., :3], hdr[..., :3], rtol=1e-3, atol=1e-3)
+    assert hdr[..., :3].max() > 1.0  # scene-linear: values above display white survive
+    res = mre("render", "--size", "48x27", "--output", "image", "-o", "y.exr")
+    assert res.returncode == 0 and "note" not in res.stderr, res.stderr
+    attrs, _ = attributes(tmp_path / "y.exr")
+    assert attrs["mre:encoding"] == "display"

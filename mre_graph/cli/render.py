@@ -9,7 +9,7 @@ from pathlib import Path
 
 from ..errors import Code, MreError
 from ..files import remove_stale_temps
-from ..imageio import PNG_SUFFIXES, WRITABLE
+from ..imageio import EXR_SUFFIXES, PNG_SUFFIXES, WRITABLE
 from ..video import VIDEO_SUFFIXES, is_video
 from ..distributed.cli import add_options as add_ray_options, render_on_ray, wants_ray
 from ..output.naming import frame_digits, frame_path, output_path, sequence_pattern, wanted_outputs
@@ -80,8 +80,9 @@ def _run(args, signals: "_Signals") -> int:
     if on_ray and args.png_bits != 8:
         raise MreError("--png-bits 16 does not go with --ray (its workers write 8-bit PNGs)", code=Code.BAD_ARGUMENT)
     session = open_session(args, size=args.size, profile=args.profile)
-    wanted = wanted_outputs(session, args.output)
     out = _output_base(args)
+    exr = out.suffix.lower() in EXR_SUFFIXES
+    wanted = wanted_outputs(session, args.output, scene_linear=exr)
     video = video_spec(args, out, session)
     frame_range = args.frames or range(session.graph.spec.settings.frames or 1)
     sequence = len(frame_range) > 1
@@ -113,6 +114,10 @@ def _run(args, signals: "_Signals") -> int:
     if not args.quiet:  # status on stderr: stdout carries only data (--stats)
         for warning in render.warnings:
             print(f"mre: note: {warning}", file=sys.stderr)
+        if exr and not args.output and wanted[0] != session.outputs[0]:
+            print(f"mre: note: {out.name} holds '{wanted[0]}', the first scene-linear output; the display-referred "
+                  f"'{session.outputs[0]}' goes to a PNG, or into the EXR with --output {session.outputs[0]}",
+                  file=sys.stderr)
         if video:
             for line in render.writer.report():
                 print(f"mre: {line}", file=sys.stderr)

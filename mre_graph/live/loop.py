@@ -16,6 +16,7 @@ from typing import Callable, Iterable
 from ..cache import Stamp, file_stamp
 from ..errors import Code, Diagnostic, MreError, sanitize
 from ..files import atomic_group, is_temp, remove_stale_temps
+from ..imageio import EXR_SUFFIXES
 from ..output.naming import output_path, wanted_outputs
 from ..output.writers import frame_files, write_files
 from ..registry import Registry
@@ -203,7 +204,9 @@ class LivePatch:
                 self.session.size = tuple(self.session.graph.spec.settings.size)
 
     def _wanted(self) -> list[str]:
-        return wanted_outputs(self.session, self.options.outputs)
+        out = self.options.out
+        return wanted_outputs(self.session, self.options.outputs,
+                              scene_linear=out is not None and out.suffix.lower() in EXR_SUFFIXES)
 
     def _keep_what_ran(self, collector: BufferCollector) -> None:
         """Nodes that ran before a failure keep their new outputs in the cache: so must the store

@@ -47,14 +47,23 @@ def frame_digits(frames: range) -> int:
     return max(len(str(abs(f))) for f in (frames[0], frames[-1])) if len(frames) else 1
 
 
-def wanted_outputs(session, requested: list[str]) -> list[str]:
-    """The outputs to write, checked before anything is written: the first output by default,
+def wanted_outputs(session, requested: list[str], scene_linear: bool = False) -> list[str]:
+    """The outputs to write, checked before anything is written: the first output by default (with
+    ``scene_linear``, for an EXR, the first that is not display-referred, where there is one),
     ``all`` for every output that gives images (value outputs, such as the default patch's
     ``luminance``, have no file to go to), or those named, each of which must give images."""
     names = session.outputs
 
     def gives_images(name: str) -> bool:
         return session.graph.output_type(*session.graph.outputs[name]).name in ("texture", "any")
+
+    def display(name: str) -> bool:
+        node, pin = session.graph.outputs[name]
+        return session.graph.nodes[node].cls.pins.outputs[pin].display
+    if not requested and scene_linear:
+        linear = [name for name in names if gives_images(name) and not display(name)]
+        if linear:
+            return linear[:1]
     if "all" in requested:
         wanted = [name for name in names if gives_images(name)]
         if not wanted:
