@@ -5,25 +5,23 @@ change between draw calls: the program, the face culling and the material textur
 a group share one vertex and one index buffer (copied together on the GPU; a group of one mesh
 draws from that mesh's own buffers) and each object is one command of the group's multi-draw.
 
-Each pass then culls the instances against its view (NumPy over bounding spheres) and sets each
-command's instance count to its object's visible instances. The rows (transform, normal matrix,
-material: see ``shaders/front.glsl``, ``MRE_BATCHED``) stay where the plan laid them out; only
-the translations relative to the pass's origin are written again when the origin moves, and
-only objects that are partly visible have their visible rows gathered (:class:`InstanceStream`).
-No Python runs per object or instance, and nothing is written when neither the scene, the origin
-nor the visible set changed.
+Each pass then culls the instances against its view (NumPy over bounding spheres), writes the
+visible ones' rows (transform relative to the pass's origin, normal matrix, material: see
+``shaders/front.glsl``, ``MRE_BATCHED``) in group order into one instance buffer, and points
+each command's base instance at its object's rows (:class:`InstanceStream`). No Python runs per
+object or instance, and nothing is written when neither the scene, the origin nor the visible
+set changed.
 """
 from __future__ import annotations
 
 import itertools
-import os
 from dataclasses import dataclass, field
 from typing import TYPE_CHECKING, Any, Callable, Hashable, Mapping
 
 import numpy as np
 
 from ..errors import ShaderError
-from .scene import MATERIAL_FLOATS
+from .scene import INSTANCE_FLOATS, MATERIAL_FLOATS
 
 if TYPE_CHECKING:
     from ..context import EvalContext
@@ -33,10 +31,9 @@ if TYPE_CHECKING:
 
 VERTEX_LAYOUT = ("3f 3f 2f", "PosO", "NormO", "TexCdO")
 VERTEX_BYTES = 8 * 4
-STATIC_FLOATS = 12 + 9 + MATERIAL_FLOATS  # what an instance's row holds besides its translation
-ROW_LAYOUT = ("4f 4f 4f 3f 3f 3f 4f 4f 3f 3f 3f/i", "tW0", "tW1", "tW2", "tN0", "tN1", "tN2",
+ROW_FLOATS = INSTANCE_FLOATS + MATERIAL_FLOATS
+ROW_LAYOUT = ("4f 4f 4f 4f 3f 3f 3f 4f 4f 3f 3f 3f/i", "tW0", "tW1", "tW2", "tW3", "tN0", "tN1", "tN2",
               "mre_iAmb", "mre_iSpc", "mre_iParams", "mre_iTex0", "mre_iTex1")
-PLACE_LAYOUT = ("3f/i", "tW3")  # the translation relative to the pass's origin
 COMMAND_WORDS = 5  # index count, instance count, first index, base vertex, base instance
 
 ProgramFor = Callable[[Hashable, bool], "Program"]  # (shader key, batched) -> program
@@ -129,77 +126,28 @@ def visible_instances(arrays: "InstanceArrays", clip: np.ndarray, origin: np.nda
 class InstanceStream:
     """The instance rows and commands one pass of a node wrote last, and the GPU buffers holding them.
 
-    The rows are split in two buffers. ``rows`` holds what does not depend on the pass's origin (the
-    linear part of each transform, the normal matrix, the material): every instance once in command
-    order, written once per plan, then (``spill``) the visible instances of objects that are only
-    partly visible, written when the visible set changes. ``places`` holds each drawn row's
-    translation relative to the origin (``tW3``; w is 1 by default), written when the origin or the
-    visible set changes. So a camera move rewrites 12 bytes an instance, and culling an object
-    whose instances are all in or all out rewrites no row at all."""
+    A plan's rows (transform, normal matrix, material; float32) are laid out once, in command order,
+    on the CPU. A pass gathers the visible ones (only when the visible set changes), writes their
+    translations relative to its origin into them (float64 subtracted, then rounded once, as the
+    per-object path does) and uploads them whole, compacted, each command's base instance pointing
+    at its object's first visible row. A camera move costs one subtraction and one upload."""
 
     def __init__(self, ctx: "EvalContext", rows: int, commands: int) -> None:
-        self.capacity = max(rows, 1)
-        self.rows = ctx.storage_buffer(2 * self.capacity * STATIC_FLOATS * 4)  # room for every row and its spill
-        self.places = ctx.storage_buffer(2 * self.capacity * 3 * 4)
+        self.rows = ctx.storage_buffer(max(rows, 1) * ROW_FLOATS * 4)
         self.commands = ctx.storage_buffer(max(commands, 1) * COMMAND_WORDS * 4)
-        self.planned: int | None = None
-        self.translations = np.zeros((0, 3))
-        self.written: tuple | None = None
-
-    def update(self, arrays: "InstanceArrays", plan: Plan, origin: np.ndarray, chosen: np.ndarray | None) -> None:
-        """Write what the chosen instances (None: all) need and the buffers do not hold yet."""
-        if self.planned != plan.serial and len(plan.order):
-            self.rows.write(static_rows(arrays, plan.order).tobytes())
-            self.translations = arrays.model[plan.order, :3, 3]  # world, in command order
-            self.planned, self.written = plan.serial, None
-        stamp = (plan.serial, origin.tobytes(), None if chosen is None else np.packbits(chosen).tobytes())
-        if stamp == self.written:
-            return
-        commands = plan.commands.copy()
-        totals = commands[:, 1].astype(np.int64)
-        translations = self.translations if self.planned == plan.serial else np.zeros((0, 3))
-        if chosen is not None:
-            visible = chosen[plan.order]
-            counts = np.bincount(plan.command_of[visible], minlength=len(commands))
-            partial = (counts > 0) & (counts < totals)
-            commands[:, 1] = counts
-            if partial.any():  # their visible instances are gathered after the rows of every instance
-                spilled = plan.order[visible & partial[plan.command_of]]
-                self.rows.write(static_rows(arrays, spilled).tobytes(), offset=len(plan.order) * STATIC_FLOATS * 4)
-                commands[partial, 4] = len(plan.order) + np.cumsum(counts[partial]) - counts[partial]
-                translations = np.concatenate([translations, arrays.model[spilled, :3, 3]])
-        if len(translations):
-            places = translations - origin  # in float64, then rounded once
-            self.places.write(places.astype("f4"))
-        if len(commands):
-            self.commands.write(commands.tobytes())
-        self.written = stamp
-
-
-PACKED_FLOATS = 16 + 9 + MATERIAL_FLOATS
-PACKED_LAYOUT = ("4f 4f 4f 4f 3f 3f 3f 4f 4f 3f 3f 3f/i", "tW0", "tW1", "tW2", "tW3", "tN0", "tN1", "tN2",
-                 "mre_iAmb", "mre_iSpc", "mre_iParams", "mre_iTex0", "mre_iTex1")
-
-
-class PackedStream:
-    """EXPERIMENT: one buffer of whole rows (tW3 included), the visible ones compacted."""
-
-    def __init__(self, ctx: "EvalContext", rows: int, commands: int) -> None:
-        self.rows = ctx.storage_buffer(max(rows, 1) * PACKED_FLOATS * 4)
-        self.commands = ctx.storage_buffer(max(commands, 1) * COMMAND_WORDS * 4)
-        self.places = None
         self.planned: int | None = None
         self.written: tuple | None = None
         self.kept: bytes | None = b"-"
 
     def update(self, arrays: "InstanceArrays", plan: Plan, origin: np.ndarray, chosen: np.ndarray | None) -> None:
+        """Write the rows and commands of the chosen instances (None: all) unless they are written."""
         if self.planned != plan.serial:
-            table = np.empty((len(plan.order), PACKED_FLOATS), "f4")
+            table = np.empty((len(plan.order), ROW_FLOATS), "f4")
             table[:, :16] = arrays.model[plan.order].transpose(0, 2, 1).reshape(-1, 16)
             table[:, 16:25] = arrays.normals[plan.order].transpose(0, 2, 1).reshape(-1, 9)
             table[:, 25:] = arrays.materials[plan.order]
             self.table, self.translations = table, arrays.model[plan.order, :3, 3]
-            self.planned, self.written, self.kept = plan.serial, None, b"-"
+            self.planned, self.written, self.kept = plan.serial, None, b"-"  # b"-": no visible set gathered
         key = None if chosen is None else np.packbits(chosen).tobytes()
         stamp = (plan.serial, origin.tobytes(), key)
         if stamp == self.written:
@@ -222,16 +170,6 @@ class PackedStream:
         self.written = stamp
 
 
-def static_rows(arrays: "InstanceArrays", instances: np.ndarray) -> np.ndarray:
-    """(n, STATIC_FLOATS) float32 rows of the given instances: tW's first three columns, the normal
-    matrix (column-major) and the material."""
-    rows = np.empty((len(instances), STATIC_FLOATS), "f4")
-    rows[:, :12] = arrays.model[instances, :, :3].transpose(0, 2, 1).reshape(-1, 12)
-    rows[:, 12:21] = arrays.normals[instances].transpose(0, 2, 1).reshape(-1, 9)
-    rows[:, 21:] = arrays.materials[instances]
-    return rows
-
-
 def _bucket(n: int) -> int:
     """Capacities grow in powers of two, so a scene that grows a little reuses its buffers."""
     return 1 << max(0, int(n) - 1).bit_length()
@@ -243,19 +181,16 @@ def draw_batched(ctx: "EvalContext", target: "RenderTarget", scene: "Scene", pla
     """Draw a plan's groups: cull, write what changed, one multi-draw per group."""
     arrays = scene.arrays
     chosen = visible_instances(arrays, clip, origin) if clip is not None and len(arrays) else None
-    packed = os.environ.get("MRE_BATCH_ROWS", "split") == "packed"
-    kind = PackedStream if packed else InstanceStream
-    stream = ctx.cached(("batch-stream", slot, packed, _bucket(len(arrays)), _bucket(len(plan.commands))),
-                        lambda: kind(ctx, _bucket(len(arrays)), _bucket(len(plan.commands))))
+    stream = ctx.cached(("batch-stream", slot, _bucket(len(arrays)), _bucket(len(plan.commands))),
+                        lambda: InstanceStream(ctx, _bucket(len(arrays)), _bucket(len(plan.commands))))
     stream.update(arrays, plan, origin, chosen)
     if chosen is not None:
         ctx.note("culled", int(len(arrays) - chosen.sum()))
     for group in plan.groups:
         program = program_for(group.shader, True)
         vao = ctx.cached(("batch-vao", program.serial, plan.serial, group.start, stream.rows.glo),
-                         lambda: ctx.vertex_array(program, [(group.vbo, *VERTEX_LAYOUT), (stream.rows, *PACKED_LAYOUT)]
-                                                  if packed else [(group.vbo, *VERTEX_LAYOUT), (stream.rows, *ROW_LAYOUT),
-                                                                  (stream.places, *PLACE_LAYOUT)], group.ibo))
+                         lambda: ctx.vertex_array(program, [(group.vbo, *VERTEX_LAYOUT), (stream.rows, *ROW_LAYOUT)],
+                                                  group.ibo))
         textures = textures_for(group.sample) if textures_for else None
         ctx.draw_indirect(target, program, vao, uniforms, textures, stream.commands, group.start,
                           group.stop - group.start, group.cull, clip_planes)
