@@ -8,7 +8,7 @@ import threading
 import warnings
 import weakref
 from pathlib import Path
-from typing import Any, Iterable, Iterator, Sequence
+from typing import TYPE_CHECKING, Any, Iterable, Iterator, Sequence
 
 from .errors import Code, Diagnostic, MreError
 from .gl.context import create_context, made_current, resolve_pass_mode
@@ -21,6 +21,9 @@ from .patch import MAX_SIZE, load_patch_file, load_patch_text
 from .registry import Registry, build_registry
 from .scheduler import FrameStats, Scheduler
 from .yamlsrc import parse_value
+
+if TYPE_CHECKING:
+    import moderngl
 
 _GPUS: dict[tuple[str, int | None, int], GPU] = {}
 _HOSTED: dict[int, GPU] = {}  # the GPUs of host applications' contexts, by id(context)
@@ -217,6 +220,27 @@ class Session:
             if output is not None:
                 raise MreError(f"output '{name}' is not a texture", code=Code.BAD_ARGUMENT)
         raise MreError("this patch has no texture output to show", code=Code.BAD_ARGUMENT)
+
+    def texture(self, output: str | None = None, frame: int = 0, index: int = 0,
+                seconds: float | None = None) -> "moderngl.Texture":
+        """One texture output of a frame left on the GPU, as the moderngl texture MRE rendered it
+        into (slice ``index``; default: the first texture output): no read-back, for an application
+        to sample or blit. It lives in the context the session renders in (``context=`` hands in
+        the application's own) and stays MRE's: valid until the session renders again or closes,
+        and not to be released or written by the application."""
+        frame, seconds = _checked_time(frame, seconds)
+        with self._current():
+            for name in [output] if output is not None else self.outputs:
+                spread = self.scheduler.evaluate((name,), frame, seconds)[name]
+                self.scheduler.finish_frame()
+                if spread and isinstance(spread[0], Texture):
+                    if not 0 <= index < len(spread):
+                        raise MreError(f"output '{name}' has {len(spread)} slice(s), asked for slice {index}",
+                                       code=Code.BAD_ARGUMENT)
+                    return spread[index].gl
+                if output is not None:
+                    raise MreError(f"output '{name}' is not a texture", code=Code.BAD_ARGUMENT)
+        raise MreError("this patch has no texture output", code=Code.BAD_ARGUMENT)
 
     def _repr_png_(self) -> bytes:
         """Jupyter shows a session as its first texture output at frame 0 (the evaluation is

@@ -175,3 +175,41 @@ def test_an_array_edited_in_place_is_a_change(gpu):
     assert np.array_equal(s.render("x"), [5.0, 2.0])
     assert not s.set("d.initial", [values])  # unchanged now
     s.close()
+
+
+def test_a_moderngl_window_app_samples_mres_texture(reference, gpu):
+    """A moderngl-window application (its headless window: its own context and framebuffer)
+    renders MRE in its context, samples ``session.texture`` into its window and reads the window
+    back as MRE's picture quantised to the window's 8 bits; the application's own texture and
+    framebuffer binding are as they were."""
+    pytest.importorskip("moderngl_window", reason="the host-application example needs moderngl-window (test extra)")
+    from moderngl_window.context.headless import Window
+
+    window = Window(size=SIZE, backend="egl", gl_version=(4, 3))
+    ctx = window.ctx
+    own = ctx.texture((2, 2), 4, data=bytes(range(16)))
+    blit = ctx.program(
+        vertex_shader="#version 330\nvoid main() { gl_Position = vec4(vec2(gl_VertexID & 1, gl_VertexID >> 1) * 4.0 "
+                      "- 1.0, 0.0, 1.0); }",
+        fragment_shader="#version 330\nuniform sampler2D image; out vec4 colour;\n"
+                        "void main() { colour = texelFetch(image, ivec2(gl_FragCoord.xy), 0); }")
+    quad = ctx.vertex_array(blit, [])
+    try:
+        with mre.open_patch(PATCH, size=SIZE, context=ctx) as s:
+            texture = s.texture("image")
+            assert isinstance(texture, moderngl.Texture) and texture.size == SIZE
+            window.use()
+            texture.use(location=0)
+            blit["image"] = 0
+            quad.render(moderngl.TRIANGLE_STRIP, vertices=3)
+            shown = np.frombuffer(window.fbo.read(components=4), np.uint8).reshape(SIZE[1], SIZE[0], 4)[::-1]
+            with pytest.raises(MreError, match="not a texture|no output"):
+                s.texture("nothing")
+        want = np.clip(reference, 0, 1) * 255
+        assert np.abs(shown[..., :3] - want[..., :3]).max() <= 0.5 + 1e-3
+        assert shown[..., :3].std() > 10  # a picture, not a flat colour
+        assert own.read() == bytes(range(16))
+        assert ctx.fbo is not None
+    finally:
+        own.release()
+        window.destroy()
