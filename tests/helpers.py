@@ -82,3 +82,10 @@ def run_cli_here(*args, cwd: Path, env: dict | None = None) -> subprocess.Comple
             else:
                 os.environ[key] = value
     return subprocess.CompletedProcess(["mre", *map(str, args)], code, out.getvalue(), err.getvalue())
+
+
+def reclaim_current_context() -> None:
+    """Make the suite's GL context current again: a test whose code made a context of its own
+    current (a host application's window), or destroyed it, would leave later GL calls going there."""
+    from mre_graph.session import get_gpu
+    get_gpu().ctx.__enter__()  # moderngl's enter makes it current; nothing is restored later

@@ -10,6 +10,7 @@ import moderngl
 import numpy as np
 import pytest
 
+from helpers import reclaim_current_context
 import mre_graph as mre
 from mre_graph.errors import MreError
 from mre_graph.session import Session
@@ -213,3 +214,4 @@ def test_a_moderngl_window_app_samples_mres_texture(reference, gpu):
     finally:
         own.release()
         window.destroy()
+        reclaim_current_context()  # nothing is current once the window's context is gone

@@ -19,7 +19,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from helpers import mre_command
+from helpers import mre_command, reclaim_current_context
 
 ROOT = Path(__file__).resolve().parents[1]
 README = ROOT / "README.md"
@@ -96,7 +96,10 @@ def test_readme_python_runs(workspace, index, monkeypatch):
     if code.startswith("# my_nodes/"):
         pytest.skip("a plugin file: loaded as a plugin by test_plugin_example")
     monkeypatch.chdir(workspace)
-    exec(compile(code, f"README python block {index}", "exec"), {"__name__": "readme"})
+    try:
+        exec(compile(code, f"README python block {index}", "exec"), {"__name__": "readme"})
+    finally:  # a block that opens a context of its own (the host-application example) leaves it current
+        reclaim_current_context()
 
 
 def test_whole_yaml_patches_validate(workspace, mre):
