@@ -395,9 +395,7 @@ def is_readable_image(path: str | Path) -> bool:
         if not path.is_file() or path.stat().st_size == 0:  # missing or empty: not written
             return False
         if path.suffix.lower() in EXR_SUFFIXES:
-            with _quiet_stderr():  # OpenEXR's C library prints its errors to file descriptor 2
-                read_exr(path)
-            return True
+            return _exr_complete(path) and _exr_decodes(path)
         from PIL import Image
         with Image.open(path) as image:
             image.load()
@@ -406,12 +404,33 @@ def is_readable_image(path: str | Path) -> bool:
         return False
 
 
+def _exr_decodes(path: Path) -> bool:
+    """Whether every channel of every part of an EXR (one image, layers or parts) decodes to
+    pixels filling its part's data window."""
+    import OpenEXR
+
+    # OpenEXR's C library prints its errors to file descriptor 2, its binding's warnings to 1
+    with _quiet(1), _quiet(2), OpenEXR.File(str(path), separate_channels=True) as f:
+        parts = list(f.parts)
+        if not parts:
+            return False
+        for part in parts:
+            (x0, y0), (x1, y1) = part.header["dataWindow"]
+            if not part.channels:
+                return False
+            for channel in part.channels.values():
+                pixels = channel.pixels
+                if not isinstance(pixels, np.ndarray) or pixels.shape[:2] != (y1 - y0 + 1, x1 - x0 + 1):
+                    return False
+    return True
+
+
 @contextlib.contextmanager
-def _quiet_stderr():
-    """Point file descriptor 2 at /dev/null for a while (a library's C code writing there)."""
+def _quiet(fd: int):
+    """Point file descriptor ``fd`` at /dev/null for a while (a library's C code writing there)."""
     try:
-        sys.stderr.flush()
-        saved = os.dup(2)
+        (sys.stdout if fd == 1 else sys.stderr).flush()
+        saved = os.dup(fd)
     except (OSError, ValueError, AttributeError):
         yield
         return
@@ -419,14 +438,14 @@ def _quiet_stderr():
         try:
             devnull = os.open(os.devnull, os.O_WRONLY)
             try:
-                os.dup2(devnull, 2)
+                os.dup2(devnull, fd)
             finally:
                 os.close(devnull)
         except OSError:
             pass
         yield
     finally:
-        os.dup2(saved, 2)
+        os.dup2(saved, fd)
         os.close(saved)
 
 

@@ -62,6 +62,21 @@ def test_resume_on_exr_prints_nothing_from_openexr_and_counts_right(mre, write_p
     assert not is_readable_image(tmp_path / "empty.exr")
 
 
+def test_resume_over_multilayer_exrs(mre, write_patch, tmp_path):
+    """Several outputs in one EXR a frame: --resume knows a whole file (every pass decodes) from
+    a cut one, and says nothing from OpenEXR about either."""
+    write_patch(ANIMATED.replace("outputs: {x: p.output}", "outputs: {x: p.output, y: p.output}"))
+    common = ["render", "patch.yaml", "--size", "8x8", "--output", "all", "-o", "m.exr", "--frames", "4"]
+    assert _last_line(mre(*common)).startswith("mre: wrote 4 frames")
+    assert sorted(p.name for p in tmp_path.glob("m*.exr")) == [f"m_{i:04d}.exr" for i in range(4)]
+    whole = (tmp_path / "m_0002.exr").read_bytes()
+    (tmp_path / "m_0002.exr").write_bytes(whole[:len(whole) // 2])
+    result = mre(*common, "--resume")
+    assert "Warning" not in result.stdout + result.stderr and "EXR" not in result.stderr, result.stderr
+    assert _last_line(result).startswith("mre: wrote 1 frame, skipped 3 already there"), result.stderr
+    assert (tmp_path / "m_0002.exr").read_bytes() == whole and is_readable_image(tmp_path / "m_0002.exr")
+
+
 def test_frame_numbers_are_padded_to_the_largest_frame_of_the_range(mre, write_patch, tmp_path):
     write_patch(ANIMATED)
     result = mre("render", "patch.yaml", "--size", "8x8", "--frames", "9998:10001", "-o", "g.png", "--dump", "d")
