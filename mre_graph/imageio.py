@@ -288,8 +288,6 @@ def write_exr_channels(path: str | Path, channels: Mapping[str, np.ndarray], att
                        atomic: bool = True) -> None:
     """Write named HxW channels, each float16 or float32 as it is, into one scanline EXR (ZIP),
     ``attributes`` into its header; the file is checked whole after writing."""
-    if len({np.shape(c) for c in channels.values()}) != 1:
-        raise ImageError("all layers of an EXR file must have the same size")
     write_exr_parts(path, [("", channels)], attributes, atomic)
 
 
@@ -303,7 +301,7 @@ def write_exr_parts(path: str | Path, parts: Sequence[tuple[str, Mapping[str, np
 
     for _, channels in parts:
         if len({np.shape(c) for c in channels.values()}) != 1:
-            raise ImageError("all channels of an EXR part must have the same size")
+            raise ImageError("all layers of an EXR file (or of one of its parts) must have the same size")
     # (the binding turns the arrays of the dicts it is given into its own objects: sizes first)
     h, w = np.shape(next(iter(parts[0][1].values())))
     parts = [(name, {k: np.ascontiguousarray(c) for k, c in channels.items()}) for name, channels in parts]

@@ -8,7 +8,7 @@ import threading
 import warnings
 import weakref
 from pathlib import Path
-from typing import TYPE_CHECKING, Any, Iterable, Iterator, Sequence
+from typing import TYPE_CHECKING, Any, Callable, Iterable, Iterator, Sequence
 
 from .errors import Code, Diagnostic, MreError
 from .gl.context import create_context, made_current, resolve_pass_mode
@@ -210,16 +210,7 @@ class Session:
     def image(self, output: str | None = None, frame: int = 0, index: int = 0) -> Image:
         """One texture output of a frame as an :class:`Image` (slice ``index`` of its spread;
         default: the patch's first texture output), which Jupyter shows inline."""
-        for name in [output] if output is not None else self.outputs:
-            spread = self.images(name, frame)[name]
-            if spread and isinstance(spread[0], Image):
-                if not 0 <= index < len(spread):
-                    raise MreError(f"output '{name}' has {len(spread)} slice(s), asked for slice {index}",
-                                   code=Code.BAD_ARGUMENT)
-                return spread[index]
-            if output is not None:
-                raise MreError(f"output '{name}' is not a texture", code=Code.BAD_ARGUMENT)
-        raise MreError("this patch has no texture output to show", code=Code.BAD_ARGUMENT)
+        return self._texture_slice(output, index, Image, lambda name: self.images(name, frame)[name])
 
     def texture(self, output: str | None = None, frame: int = 0, index: int = 0,
                 seconds: float | None = None) -> "moderngl.Texture":
@@ -229,17 +220,27 @@ class Session:
         the application's own) and stays MRE's: valid until the session renders again or closes,
         and not to be released or written by the application."""
         frame, seconds = _checked_time(frame, seconds)
-        with self._current():
-            for name in [output] if output is not None else self.outputs:
-                spread = self.scheduler.evaluate((name,), frame, seconds)[name]
+
+        def evaluated(name: str) -> list:
+            try:
+                return self.scheduler.evaluate((name,), frame, seconds)[name]
+            finally:
                 self.scheduler.finish_frame()
-                if spread and isinstance(spread[0], Texture):
-                    if not 0 <= index < len(spread):
-                        raise MreError(f"output '{name}' has {len(spread)} slice(s), asked for slice {index}",
-                                       code=Code.BAD_ARGUMENT)
-                    return spread[index].gl
-                if output is not None:
-                    raise MreError(f"output '{name}' is not a texture", code=Code.BAD_ARGUMENT)
+        with self._current():
+            return self._texture_slice(output, index, Texture, evaluated).gl
+
+    def _texture_slice(self, output: str | None, index: int, kind: type, spread_of: Callable[[str], list]) -> Any:
+        """Slice ``index`` of ``output``'s spread (``spread_of(name)``), or of the first output whose
+        spread holds ``kind`` (a texture output, read back or not)."""
+        for name in [output] if output is not None else self.outputs:
+            spread = spread_of(name)
+            if spread and isinstance(spread[0], kind):
+                if not 0 <= index < len(spread):
+                    raise MreError(f"output '{name}' has {len(spread)} slice(s), asked for slice {index}",
+                                   code=Code.BAD_ARGUMENT)
+                return spread[index]
+            if output is not None:
+                raise MreError(f"output '{name}' is not a texture", code=Code.BAD_ARGUMENT)
         raise MreError("this patch has no texture output", code=Code.BAD_ARGUMENT)
 
     def _repr_png_(self) -> bytes:

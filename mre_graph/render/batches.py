@@ -142,11 +142,8 @@ class InstanceStream:
     def update(self, arrays: "InstanceArrays", plan: Plan, origin: np.ndarray, chosen: np.ndarray | None) -> None:
         """Write the rows and commands of the chosen instances (None: all) unless they are written."""
         if self.planned != plan.serial:
-            table = np.empty((len(plan.order), ROW_FLOATS), "f4")
-            table[:, :16] = arrays.model[plan.order].transpose(0, 2, 1).reshape(-1, 16)
-            table[:, 16:25] = arrays.normals[plan.order].transpose(0, 2, 1).reshape(-1, 9)
-            table[:, 25:] = arrays.materials[plan.order]
-            self.table, self.translations = table, arrays.model[plan.order, :3, 3]
+            # tW3's translation (columns 12..14) is written again relative to each pass's origin
+            self.table, self.translations = arrays.rows((0.0, 0.0, 0.0))[plan.order], arrays.model[plan.order, :3, 3]
             self.planned, self.written, self.kept = plan.serial, None, b"-"  # b"-": no visible set gathered
         key = None if chosen is None else np.packbits(chosen).tobytes()
         stamp = (plan.serial, origin.tobytes(), key)
