@@ -93,6 +93,7 @@ class Code(str, Enum):
     UNKNOWN_OUTPUT = "unknown-output"
     NOT_A_TEXTURE = "not-a-texture"
     EMPTY_OUTPUT = "empty-output"
+    UNBOUNDED_OUTPUT = "unbounded-output"
     WRITE_FAILED = "write-failed"
     MISSING_EXTRA = "missing-extra"
     MISSING_DEPENDENCY = "missing-dependency"
@@ -161,6 +162,8 @@ CODE_DOCS: dict[str, tuple[str, str]] = {
     Code.UNKNOWN_OUTPUT: ("output", "the patch has no output of that name"),
     Code.NOT_A_TEXTURE: ("output", "an output asked to be written as an image gives a value"),
     Code.EMPTY_OUTPUT: ("output", "an output is an empty spread: nothing to write"),
+    Code.UNBOUNDED_OUTPUT: ("output", "an output of unbounded data (positions) named for a PNG or a video, which "
+                                      "would clip it: write it to an EXR"),
     Code.WRITE_FAILED: ("output", "a file cannot be written (a full disk, no permission)"),
     Code.MISSING_EXTRA: ("output", "an optional extra is not installed (`pip install '.[serve]'`, ...)"),
     Code.MISSING_DEPENDENCY: ("output", "a package the option needs is not installed (Ray)"),

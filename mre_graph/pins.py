@@ -545,7 +545,8 @@ class Input:
 class Output:
     """An output pin declaration. ``like`` names an input whose linked type this output takes;
     ``display``: its image is display-referred (tone mapped, sRGB-encoded), so ``-o x.exr`` writes a
-    scene-linear output of the patch by default instead."""
+    scene-linear output of the patch by default instead; ``unbounded``: its image holds data with no
+    fixed range (positions), which a PNG or a video would clip, so it goes to EXR files only."""
 
     type: PinType | str
     doc: str = ""
@@ -553,6 +554,7 @@ class Output:
     like: str | None = None
     name: str = ""
     display: bool = False
+    unbounded: bool = False
 
     def __post_init__(self):
         self.type = pin_type(self.type)

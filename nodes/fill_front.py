@@ -15,7 +15,9 @@ LIGHT_UNIFORMS = {"lDir": "directional", "lPos": "point"}
 class FillFront(Node):
     """Draws the scene with the camera into three render targets at once (MRT).
 
-    color: linear HDR RGBA16F, the background colour where nothing is drawn.
+    color: linear HDR RGBA16F, the background colour where nothing is drawn; alpha is the
+    coverage: 1 on geometry, the background's alpha elsewhere (``background: [0, 0, 0, 0]``
+    gives a matte to composite over a plate; a colour of three values is opaque).
     position: view-space xyz (RGBA32F, or RGBA16F when asked), w = 1 on geometry;
     (0, 0, 0, 0) on the background. normal: view-space unit normal (RGBA16F),
     alpha = the object's GI flag; (0, 0, 0, 0) on the background. depth: the
@@ -41,7 +43,7 @@ class FillFront(Node):
     light = Input("light", None, doc="the light Phong shaders use")
     shadow = Input("texture", None, lazy=True, doc="VSM moments (a VSMShadowMap, blurred) for *_VSM shaders")
     shader = Input("string", "PhongDirectional_MRT", doc="MRT shader for objects whose material names none")
-    background = Input("color", (0.0, 0.0, 0.0, 1.0), doc="colour where nothing is drawn")
+    background = Input("color", (0.0, 0.0, 0.0, 1.0), doc="colour where nothing is drawn; its alpha is the coverage there (0: transparent)")
     position_format = Input("enum", "rgba32f", choices=("rgba32f", "rgba16f"),
                             doc="precision of the position buffer")
     min_variance = Input("float", 1e-9, min=0.0, max=1.0,
@@ -58,11 +60,12 @@ class FillFront(Node):
                        doc="compute raster: one 64-bit atomic per pixel (needs GL_NV_shader_atomic_int64) "
                            "or two passes of 32-bit atomics; auto: 64-bit where the device has it")
     color = Output("texture", doc="linear HDR colour")
-    position = Output("texture", doc="view-space position, w = 1 on geometry")
+    position = Output("texture", doc="view-space position, w = 1 on geometry", unbounded=True)
     normal = Output("texture", doc="view-space normal, alpha = GI flag")
     depth = Output("texture", doc="depth buffer")
     back = Output("texture", doc="view-space position of the nearest back face (w = 1 where there is one): with "
-                                 "the position buffer it tells how thick the visible solid is (SSAO's thickness)")
+                                 "the position buffer it tells how thick the visible solid is (SSAO's thickness)",
+                  unbounded=True)
 
     @classmethod
     def check(cls, values, env):

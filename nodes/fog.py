@@ -19,7 +19,9 @@ class Fog(Node):
     sun_color * sun_strength * max(cos(angle to the sun), 0) ^ sun_power.
     The background (position w = 0) is infinitely far: with ``fog_background`` it
     takes max_opacity (exp_height looking up: the finite integral to infinity), else
-    it is untouched. density 0 returns the input bit for bit.
+    it is untouched. Alpha (coverage) is composited as the fog laid over the pixel:
+    alpha' = mix(alpha, 1, opacity), so a fogged transparent background becomes as
+    opaque as its fog. density 0 returns the input bit for bit.
     """
 
     category = "Lighting"

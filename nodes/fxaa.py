@@ -45,14 +45,15 @@ class FXAA(Node):
     lengths) finds its ends, and the pixel blends with its neighbour across the edge by how
     near the nearer end is (up to half a pixel). A pixel standing out of its neighbourhood
     (sub-pixel aliasing) blends by up to ``subpix`` instead, whichever is more.
-    Luma comes from the input's alpha when the input says so (``meta["alpha"] == "luma"``,
-    as ToneMap's output does), else Rec. 709 weights on the encoded rgb. Values are
+    Luma is Rec. 709 weights on the encoded rgb, or the input's alpha where the input says
+    it holds luma (``meta["alpha"] == "luma"``: a node of one's own may store it there). Values are
     treated as display-referred and clamped to [0, 1]; flat areas pass unchanged.
-    Output: encoding ``display``, alpha 1.
+    Output: encoding ``display``; alpha = the input's coverage, blended along edges as the
+    colour is (1 where the input's alpha held luma).
     """
 
     category = "Filter"
-    input = Input("texture", doc="display-referred colour (ToneMap's output: luma in alpha)")
+    input = Input("texture", doc="display-referred colour (ToneMap's output)")
     preset = Input("enum", "high", choices=tuple(PRESETS), doc="edge search quality: more steps, longer edges")
     edge_threshold = Input("float", 0.063, min=0.0, max=1.0,
                            doc="local luma contrast, relative to the brightest, below which a pixel is left alone")
@@ -60,7 +61,7 @@ class FXAA(Node):
                                doc="absolute local luma contrast below which a pixel is left alone")
     subpix = Input("float", 0.5, min=0.0, max=1.0,
                    doc="sub-pixel blend: fixes near-45-degree edges and thin detail (0: off; 1: softest)")
-    output = Output("texture", doc="anti-aliased display colour, alpha 1", display=True)
+    output = Output("texture", doc="anti-aliased display colour, alpha = coverage", display=True)
 
     def evaluate(self, ctx, input, preset, edge_threshold, edge_threshold_min, subpix):
         fmt = input.format if input.format.components == 4 else "rgba16f"

@@ -38,7 +38,7 @@ def srgb_encode(c: float) -> float:
 
 class ToneMap(Node):
     """Maps linear HDR colour to display-referred sRGB in one pass: exposure, tone curve,
-    colour correction, vignette; alpha carries the luma FXAA reads.
+    colour correction, vignette; alpha carries the input's coverage.
 
     Order of operations, per pixel:
 
@@ -56,8 +56,9 @@ class ToneMap(Node):
     5. vignette: a mix towards ``vignette_color`` by ``amount * smoothstep`` of the distance
        from the centre (1 at the corners) between ``radius`` and ``radius + softness``.
 
-    Output: RGBA16F, encoding ``display``, alpha = Rec. 709 luma of the encoded colour
-    (``meta["alpha"] = "luma"``; writers drop it).
+    Output: RGBA16F, encoding ``display``, alpha = the input's alpha clamped to [0, 1] (NaN 0):
+    the coverage FillFront writes (1 on geometry, the background's alpha elsewhere), so that
+    a patch with a transparent background gives a display image with a matte.
     """
 
     category = "Filter"
@@ -98,7 +99,7 @@ class ToneMap(Node):
     vignette_roundness = Input("float", 1.0, min=0.0, max=1.0,
                                doc="1: a circle, 0: an ellipse fitting the frame")
     vignette_color = Input("color", (0.0, 0.0, 0.0, 1.0), doc="what the corners fade to (linear, or '#rrggbb')")
-    output = Output("texture", doc="display-encoded RGBA16F, alpha = luma", display=True)
+    output = Output("texture", doc="display-encoded RGBA16F, alpha = the input's coverage", display=True)
 
     def evaluate(self, ctx, input, luminance, luminance_texture, auto_exposure, key, ev, curve, **pins):
         uniforms = {"exposureScale": (key if auto_exposure else 1.0) * 2.0 ** ev}
@@ -122,7 +123,6 @@ class ToneMap(Node):
                    "TONEMAP_VIGNETTE": vignetting, **{f"TONEMAP_{step.upper()}": on for step, on in steps.items()}}
         out = ctx.texture(input.size, "rgba16f", "display")
         ctx.run_pass("tonemap.glsl", out, inputs=inputs, uniforms=uniforms, defines=defines)
-        out.meta = {"alpha": "luma"}
         return out
 
 

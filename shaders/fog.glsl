@@ -83,7 +83,9 @@ vec4 mre_pixel(ivec2 pixel) {
         dir = background ? fog_ray(pixel) : P.xyz / max(dist, 1e-30);
         opacity = min(fog_opacity(fog_optical_depth(dir, dist)), maxOpacity);
     }
-    // no fog: the input, bit for bit (chosen by its bits, so that no arithmetic touches it)
-    uvec4 fogged = floatBitsToUint(vec4(mix(c.rgb, fog_colour(dir), opacity), c.a));
+    // fog laid over the pixel: colour as mixed, coverage as "over" composites it (a fogged
+    // transparent background becomes as opaque as its fog); no fog: the input, bit for bit
+    // (chosen by its bits, so that no arithmetic touches it)
+    uvec4 fogged = floatBitsToUint(vec4(mix(c.rgb, fog_colour(dir), opacity), mix(c.a, 1.0, opacity)));
     return uintBitsToFloat(opacity > 0.0 ? fogged : floatBitsToUint(c));
 }

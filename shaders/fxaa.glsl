@@ -32,6 +32,15 @@ float luma_of(vec4 c) {
 #endif
 }
 
+// The output's alpha: the input's coverage, blended as its colour is (1 where alpha holds luma).
+float coverage_of(vec4 c) {
+#if FXAA_LUMA_IN_ALPHA
+    return 1.0;
+#else
+    return mre_display_clamp(c.a);
+#endif
+}
+
 float luma_at(ivec2 p, ivec2 last) { return luma_of(texelFetch(src, clamp(p, ivec2(0), last), 0)); }
 
 float luma_at(vec2 uv) { return luma_of(textureLod(src, uv, 0.0)); }
@@ -46,7 +55,7 @@ vec4 mre_pixel(ivec2 pixel) {
     float hi = max(m, max(max(n, s), max(e, w)));
     float lo = min(m, min(min(n, s), min(e, w)));
     float range = hi - lo;
-    if (range < max(edgeThresholdMin, hi * edgeThreshold)) return vec4(mre_display_clamp(centre.rgb), 1.0);
+    if (range < max(edgeThresholdMin, hi * edgeThreshold)) return vec4(mre_display_clamp(centre.rgb), coverage_of(centre));
 
     float ne = luma_at(pixel + ivec2(1, 1), last), nw = luma_at(pixel + ivec2(-1, 1), last);
     float se = luma_at(pixel + ivec2(1, -1), last), sw = luma_at(pixel + ivec2(-1, -1), last);
@@ -103,5 +112,5 @@ vec4 mre_pixel(ivec2 pixel) {
 
     float offset = max(edgeOffset, subpixOffset);
     vec4 blended = textureLod(src, uv + perpendicular * offset, 0.0);
-    return vec4(mre_display_clamp(blended.rgb), 1.0);
+    return vec4(mre_display_clamp(blended.rgb), coverage_of(blended));
 }

@@ -1,5 +1,5 @@
 // ToneMap: exposure -> tone curve -> sRGB encode -> colour correction -> vignette, one pass.
-// Output: display-encoded colour in [0, 1], alpha = its luma (for FXAA).
+// Output: display-encoded colour in [0, 1], alpha = the input's coverage, clamped to [0, 1].
 #include "display_luma.glsl"
 #include "tonemap_curves.glsl"
 #include "tonemap_grade.glsl"
@@ -34,7 +34,8 @@ vec3 srgb_encode(vec3 c) {
 }
 
 vec4 mre_pixel(ivec2 pixel) {
-    vec3 hdr = texelFetch(src, pixel, 0).rgb;
+    vec4 c = texelFetch(src, pixel, 0);
+    vec3 hdr = c.rgb;
     hdr = mix(hdr, vec3(0.0), isnan(hdr));  // NaN -> black; +Inf saturates below
     float exposure = exposureScale / adapted_luminance();
     vec3 scene = min(max(hdr * exposure, 0.0), SCENE_MAX);
@@ -43,5 +44,5 @@ vec4 mre_pixel(ivec2 pixel) {
 #if TONEMAP_VIGNETTE
     encoded = vignette(encoded, mre_uv(pixel));
 #endif
-    return vec4(encoded, mre_display_luma(encoded));
+    return vec4(encoded, mre_display_clamp(c.a));
 }

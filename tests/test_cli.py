@@ -120,8 +120,9 @@ def test_output_all_on_the_default_patch_writes_its_images(mre, tmp_path):
     r = mre("render", "--output", "all", "--size", "32x18", "-o", "x.png")
     assert r.returncode == 0, r.stderr
     written = sorted(p.name for p in tmp_path.glob("x_*.png"))
-    assert len(written) == 11 and "x_image.png" in written and "x_position.png" in written
+    assert len(written) == 10 and "x_image.png" in written and "x_normal.png" in written
     assert not any("luminance" in n for n in written)  # a float: no file to go to
+    assert "x_position.png" not in written and "left out position" in r.stderr  # unbounded: EXR only
     r = mre("render", "--output", "all", "--size", "32x18", "-o", "x.exr")  # one file, a pass an output
     assert r.returncode == 0, r.stderr
     import OpenEXR

@@ -141,15 +141,15 @@ def test_several_outputs_go_into_one_multilayer_exr(tmp_path, mre):
 
 def test_colour_pngs_say_srgb_and_data_pngs_do_not(tmp_path, mre):
     """Colour PNGs carry the sRGB chunk (with gAMA and cHRM for older readers); data such as
-    positions does not pretend to be colour. Read by Pillow and by OpenImageIO."""
+    normals does not pretend to be colour. Read by Pillow and by OpenImageIO."""
     from PIL import Image as PILImage
 
     (tmp_path / "p.yaml").write_text(PATCH.replace("outputs: {depth: front.depth, position: front.position}",
-                                                   "outputs: {color: front.color, position: front.position}"))
+                                                   "outputs: {color: front.color, normal: front.normal}"))
     for encode in ("gpu", "cpu"):
         res = mre("render", "p.yaml", "--output", "all", "-o", f"{encode}.png", "--encode", encode)
         assert res.returncode == 0, res.stderr
-        colour, data = tmp_path / f"{encode}_color.png", tmp_path / f"{encode}_position.png"
+        colour, data = tmp_path / f"{encode}_color.png", tmp_path / f"{encode}_normal.png"
         with PILImage.open(colour) as image:
             assert image.info.get("srgb") == 0 and abs(image.info.get("gamma", 0) - 0.45455) < 1e-5
         with PILImage.open(data) as image:
@@ -237,3 +237,96 @@ def test_the_default_exr_is_scene_linear(tmp_path, mre):
     assert res.returncode == 0 and "note" not in res.stderr, res.stderr
     attrs, _ = attributes(tmp_path / "y.exr")
     assert attrs["mre:encoding"] == "display"
+
+
+COVERAGE = """
+mre: 1
+settings: {size: [80, 56]}
+nodes:
+  cam: {type: Camera, position: [1.8, 1.6, 3.2], target: [0, 0.5, 0], fov: 40}
+  scene:
+    type: Scene
+    objects:
+      - {primitive: box, size: [1.6, 0.4, 1.6]}
+      - {primitive: sphere, radius: 0.7, translate: [0.2, 1.0, 0]}
+  front: {type: FillFront, shader: Constant_MRT, background: BACKGROUND}
+  fog: {type: Fog, density: 0.08, fog_background: FOG_BACKGROUND}
+  tone: {type: ToneMap}
+  aa: {type: FXAA}
+links:
+  - scene.scene -> front.scene
+  - cam.camera -> front.camera
+  - front.color -> fog.color
+  - front.position -> fog.position
+  - fog.output -> tone.input
+  - tone.output -> aa.input
+outputs: {image: aa.output, color: front.color, fog: fog.output, position: front.position}
+"""
+
+
+@pytest.mark.parametrize("fog_background", [False, True])
+def test_colour_outputs_carry_coverage_in_alpha(tmp_path, mre, fog_background):
+    """A transparent background gives a matte: FillFront's colour alpha is 1 on geometry and 0
+    elsewhere; fog composites over it (alpha' = alpha + opacity (1 - alpha): a fogged background is
+    as opaque as its fog); tone mapping keeps it and FXAA blends it along edges, so the display
+    PNG keeps an alpha that is 0 on the background away from the silhouettes. Read with OpenImageIO."""
+    text = COVERAGE.replace("BACKGROUND", "[0, 0, 0, 0]").replace("FOG_[0, 0, 0, 0]", str(fog_background).lower())
+    (tmp_path / "p.yaml").write_text(text)
+    res = mre("render", "p.yaml", "--output", "color", "--output", "fog", "--output", "position", "-o", "x.exr")
+    assert res.returncode == 0, res.stderr
+    passes = channels(tmp_path / "x.exr")
+    drawn = passes["ViewLayer.Position.W"][0] == 1
+    assert 0.15 < drawn.mean() < 0.7
+    np.testing.assert_array_equal(passes["ViewLayer.Color.A"][0], drawn.astype(np.float32))
+    fog_alpha = passes["ViewLayer.Fog.A"][0]
+    np.testing.assert_array_equal(fog_alpha[drawn], 1.0)
+    if fog_background:
+        np.testing.assert_allclose(fog_alpha[~drawn], 1.0, atol=1e-3)  # the sky is all fog: opaque
+    else:
+        np.testing.assert_array_equal(fog_alpha[~drawn], 0.0)
+    res = mre("render", "p.yaml", "-o", "x.png")
+    assert res.returncode == 0, res.stderr
+    image = oiio.ImageInput.open(str(tmp_path / "x.png"))
+    assert image.spec().nchannels == (3 if fog_background else 4)  # an opaque alpha is dropped
+    alpha = image.read_image(format=oiio.FLOAT)[..., -1]
+    image.close()
+    if not fog_background:
+        near_silhouette = np.zeros_like(drawn)
+        for dy in (-1, 0, 1):
+            for dx in (-1, 0, 1):
+                near_silhouette |= np.roll(drawn, (dy, dx), axis=(0, 1)) != drawn
+        np.testing.assert_array_equal(alpha[drawn & ~near_silhouette], 1.0)
+        np.testing.assert_array_equal(alpha[~drawn & ~near_silhouette], 0.0)
+        edge = alpha[near_silhouette]
+        assert ((edge > 0) & (edge < 1)).any()  # FXAA softened the matte's edge
+
+
+def test_opaque_backgrounds_stay_opaque(tmp_path, mre):
+    """A background of three values (the patches' usual sky) is opaque: alpha 1 everywhere, and
+    the PNG has no alpha channel."""
+    (tmp_path / "p.yaml").write_text(COVERAGE.replace("BACKGROUND", "[0.4, 0.5, 0.7]")
+                                     .replace("FOG_[0.4, 0.5, 0.7]", "false"))
+    res = mre("render", "p.yaml", "--output", "color", "--output", "image", "-o", "x.exr")
+    assert res.returncode == 0, res.stderr
+    passes = channels(tmp_path / "x.exr")
+    assert np.all(passes["ViewLayer.Color.A"][0] == 1.0)
+    res = mre("render", "p.yaml", "-o", "x.png")
+    image = oiio.ImageInput.open(str(tmp_path / "x.png"))
+    assert res.returncode == 0 and image.spec().nchannels == 3
+    image.close()
+
+
+def test_positions_go_to_exr_only(tmp_path, mre):
+    """Positions are unbounded: named for a PNG (or a video) they are refused with a hint and
+    nothing is written; ``--output all`` into PNGs leaves them out with a note; an EXR takes them."""
+    (tmp_path / "p.yaml").write_text(COVERAGE.replace("BACKGROUND", "[0, 0, 0, 0]").replace("FOG_[0, 0, 0, 0]", "false"))
+    res = mre("render", "p.yaml", "--output", "position", "-o", "p.png")
+    assert res.returncode == 1 and "Traceback" not in res.stderr
+    assert "'position' (front.position) holds unbounded data" in res.stderr and "EXR" in res.stderr
+    assert not list(tmp_path.glob("p*.png"))
+    res = mre("render", "p.yaml", "--output", "all", "-o", "a.png")
+    assert res.returncode == 0, res.stderr
+    assert "left out position" in res.stderr
+    assert sorted(p.name for p in tmp_path.glob("a*.png")) == ["a_color.png", "a_fog.png", "a_image.png"]
+    res = mre("render", "p.yaml", "--output", "position", "-o", "p.exr")
+    assert res.returncode == 0 and (tmp_path / "p.exr").exists(), res.stderr

@@ -81,7 +81,8 @@ def optical_depth(technique, pins, cam, direction, dist):
 
 
 def fog_reference(technique, pins, cam, color, position, fog_color, sun=None, background=True):
-    """The fogged colour in float64 (from the float32 buffers the shader reads)."""
+    """The fogged colour in float64 (from the float32 buffers the shader reads); its alpha (coverage)
+    composited as the fog laid over the pixel."""
     h, w = color.shape[:2]
     color, position = color.astype(np.float64), position.astype(np.float64)
     geometry = position[..., 3] > 0
@@ -101,6 +102,7 @@ def fog_reference(technique, pins, cam, color, position, fog_color, sun=None, ba
         opacity = np.where(geometry, opacity, 0.0)
     out = color.copy()
     out[..., :3] = color[..., :3] * (1 - opacity[..., None]) + fog * opacity[..., None]
+    out[..., 3] = color[..., 3] * (1 - opacity) + opacity
     return out, opacity
 
 
@@ -185,6 +187,7 @@ def analytic_gbuffer(tmp_path, cam, w, h, seed=0):
     position[..., 3] = 1.0
     position[rng.random((h, w)) < 0.2] = 0.0  # background
     colour = rng.uniform(0, 4, (h, w, 4))
+    colour[..., 3] = rng.uniform(0, 1, (h, w))  # coverage
     write_exr(tmp_path / "p.exr", position.astype(np.float32), half=False)
     write_exr(tmp_path / "c.exr", colour.astype(np.float32), half=False)
     return colour.astype(np.float32), position.astype(np.float32)

@@ -327,6 +327,34 @@ def test_luma_is_read_from_alpha_when_the_input_says_so(gpu):
     ctx.close()
 
 
+def test_coverage_in_alpha_is_blended_as_the_colour_is(gpu):
+    """Alpha holding coverage (not luma): flat areas keep it, and along edges it is blended with the
+    colour's weights. With alpha = the luma of rgb (linear in rgb), the output's alpha is the luma
+    of its rgb wherever FXAA blended; a luma-marked alpha gives an opaque output."""
+    ctx = EvalContext.standalone(gpu, "fragment")
+    rng = np.random.default_rng(5)
+    rgb = rng.uniform(0, 1, (20, 28, 3)) * (rng.random((20, 28, 1)) < 0.5)  # hard edges everywhere
+    luma = rgb @ np.array([0.2126, 0.7152, 0.0722])
+    pixels = np.concatenate([rgb, luma[..., None]], axis=-1).astype(np.float32)
+    node = fxaa_module.FXAA("aa")
+    tex = ctx.upload(pixels, "rgba32f", "display")
+    out = node.evaluate(ctx, tex, "high", 0.063, 0.0312, 0.75)
+    got = out.read().astype(np.float64)
+    tex.release()
+    out.release()
+    changed = np.abs(got[..., :3] - pixels[..., :3]).max(axis=-1) > 1e-6
+    assert changed.mean() > 0.2  # FXAA blended many pixels
+    np.testing.assert_allclose(got[..., 3], got[..., :3] @ np.array([0.2126, 0.7152, 0.0722]), atol=2e-6)
+    np.testing.assert_allclose(got[~changed, 3], pixels[~changed, 3], atol=1e-6)
+    tex = ctx.upload(pixels, "rgba32f", "display")
+    tex.meta["alpha"] = "luma"
+    out = node.evaluate(ctx, tex, "high", 0.063, 0.0312, 0.75)
+    assert np.all(out.read()[..., 3] == 1.0)
+    tex.release()
+    out.release()
+    ctx.close()
+
+
 # -- hard cases ------------------------------------------------------------------------------------------
 
 def test_nan_and_inf_pixels_stay_within_the_search_reach(tmp_path, gpu):

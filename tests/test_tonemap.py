@@ -90,7 +90,7 @@ def vignette(c, amount, radius=0.6, softness=0.4, roundness=1.0, color=(0, 0, 0)
 
 
 def reference(img, curve="hable", exposure=1.0, pins=None, vignette_pins=None):
-    """ToneMap in float64: display rgb and the luma alpha."""
+    """ToneMap in float64: display rgb and the input's coverage alpha, clamped (NaN 0)."""
     pins = dict(pins or {})
     hdr = np.nan_to_num(img[..., :3].astype(np.float64), nan=0.0, posinf=np.inf, neginf=0.0)
     x = np.clip(hdr * exposure, 0, 1e9)
@@ -111,7 +111,8 @@ def reference(img, curve="hable", exposure=1.0, pins=None, vignette_pins=None):
         c = color_correct(c, **pins)
     if vignette_pins:
         c = vignette(c, **vignette_pins)
-    return np.concatenate([c, (c @ LUMA)[..., None]], axis=-1)
+    alpha = np.clip(np.nan_to_num(img[..., 3].astype(np.float64), nan=0.0), 0, 1)
+    return np.concatenate([c, alpha[..., None]], axis=-1)
 
 
 # -- running the node --------------------------------------------------------------------------------
@@ -150,11 +151,19 @@ def assert_within_one_lsb(got, ref, float_tol=1e-3):
 
 
 def hdr_image(seed, shape=(23, 37)):
-    """Log-uniform colours from 1e-8 to 6e4 (each channel independently), and exact zeros."""
+    """Log-uniform colours from 1e-8 to 6e4 (each channel independently), and exact zeros; alpha
+    (coverage) uniform in [0, 1] with exact 0s and 1s, and a few out of range or NaN."""
     r = rng(seed)
     img = np.ones(shape + (4,))
     img[..., :3] = 10.0 ** r.uniform(-8, np.log10(6e4), shape + (3,))
     img[r.random(shape) < 0.05, :3] = 0.0
+    img[..., 3] = r.uniform(0, 1, shape)
+    special = r.random(shape)
+    img[special < 0.1, 3] = 0.0
+    img[(special >= 0.1) & (special < 0.2), 3] = 1.0
+    img[(special >= 0.2) & (special < 0.22), 3] = 3.0
+    img[(special >= 0.22) & (special < 0.24), 3] = -0.5
+    img[(special >= 0.24) & (special < 0.25), 3] = np.nan
     return img
 
 
@@ -166,7 +175,7 @@ def test_curves_match_float64_from_1e_8_to_6e4(tmp_path, gpu, curve, mode):
     img = hdr_image(CURVES.index(curve))
     got, encoding, meta = run_tonemap(tmp_path, img, mode, curve=curve, ev=-1.5, luminance=0.05)
     exposure = 0.18 / 0.05 * 2 ** -1.5
-    assert encoding == "display" and meta == {"alpha": "luma"}
+    assert encoding == "display" and "alpha" not in meta
     assert_within_one_lsb(got, reference(img, curve, exposure))
 
 
@@ -288,8 +297,8 @@ def test_nan_and_inf_stay_in_their_pixel_and_saturate(tmp_path, gpu, curve):
     img[0, 0, :3] = 65504.0
     got, _, _ = run_tonemap(tmp_path, img, curve=curve, ev=20.0)
     assert np.all(np.isfinite(got)) and got.min() >= 0 and got.max() <= 1
-    np.testing.assert_allclose(got[2, 3], 0.0, atol=1e-6)  # NaN: black
-    np.testing.assert_allclose(got[6, 7], 0.0, atol=1e-6)  # -Inf: black
+    np.testing.assert_allclose(got[2, 3, :3], 0.0, atol=1e-6)  # NaN: black
+    np.testing.assert_allclose(got[6, 7, :3], 0.0, atol=1e-6)  # -Inf: black
     assert got[4, 5, :3].min() > 0.99  # +Inf: white
     assert_within_one_lsb(got, reference(img, curve, 2.0 ** 20))
 
@@ -302,7 +311,7 @@ def test_extreme_adapted_luminance_gives_finite_pixels(tmp_path, gpu, luminance)
     assert np.all(np.isfinite(got)) and got.min() >= 0 and got.max() <= 1
     exposure = 0.18 / min(max(luminance, 1e-10), 1e10)
     assert_within_one_lsb(got, reference(img, "hable", exposure))
-    assert np.all(got[0, 0] == 0.0)
+    assert np.all(got[0, 0, :3] == 0.0)
 
 
 def test_nan_luminance_texture_means_no_auto_exposure(tmp_path, gpu):

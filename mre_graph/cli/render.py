@@ -82,8 +82,9 @@ def _run(args, signals: "_Signals") -> int:
     session = open_session(args, size=args.size, profile=args.profile)
     out = _output_base(args)
     exr = out.suffix.lower() in EXR_SUFFIXES
-    wanted = wanted_outputs(session, args.output, scene_linear=exr)
     video = video_spec(args, out, session)
+    notes: list[str] = []
+    wanted = wanted_outputs(session, args.output, scene_linear=exr, clipped=not exr, notes=notes)
     frame_range = args.frames or range(session.graph.spec.settings.frames or 1)
     sequence = len(frame_range) > 1
     digits = frame_digits(frame_range)
@@ -112,7 +113,7 @@ def _run(args, signals: "_Signals") -> int:
         print(f"mre: {render.interrupted_note()}", file=sys.stderr)
         return interrupt_code(exc, signals)
     if not args.quiet:  # status on stderr: stdout carries only data (--stats)
-        for warning in render.warnings:
+        for warning in [*notes, *render.warnings]:
             print(f"mre: note: {warning}", file=sys.stderr)
         if exr and not args.output and wanted[0] != session.outputs[0]:
             print(f"mre: note: {out.name} holds '{wanted[0]}', the first scene-linear output; the display-referred "

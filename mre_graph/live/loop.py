@@ -205,8 +205,8 @@ class LivePatch:
 
     def _wanted(self) -> list[str]:
         out = self.options.out
-        return wanted_outputs(self.session, self.options.outputs,
-                              scene_linear=out is not None and out.suffix.lower() in EXR_SUFFIXES)
+        exr = out is not None and out.suffix.lower() in EXR_SUFFIXES
+        return wanted_outputs(self.session, self.options.outputs, scene_linear=exr, clipped=out is not None and not exr)
 
     def _keep_what_ran(self, collector: BufferCollector) -> None:
         """Nodes that ran before a failure keep their new outputs in the cache: so must the store

@@ -47,21 +47,25 @@ def frame_digits(frames: range) -> int:
     return max(len(str(abs(f))) for f in (frames[0], frames[-1])) if len(frames) else 1
 
 
-def wanted_outputs(session, requested: list[str], scene_linear: bool = False) -> list[str]:
+def wanted_outputs(session, requested: list[str], scene_linear: bool = False, clipped: bool = False,
+                   notes: list[str] | None = None) -> list[str]:
     """The outputs to write, checked before anything is written: the first output by default (with
     ``scene_linear``, for an EXR, the first that is not display-referred, where there is one),
     ``all`` for every output that gives images (value outputs, such as the default patch's
-    ``luminance``, have no file to go to), or those named, each of which must give images."""
+    ``luminance``, have no file to go to), or those named, each of which must give images.
+    ``clipped``: the files hold values in [0, 1] (PNG, video), so outputs of unbounded data
+    (positions) are refused where named and left out of ``all`` (a line in ``notes`` says so)."""
     names = session.outputs
+
+    def pin(name: str):
+        node, output = session.graph.outputs[name]
+        return session.graph.nodes[node].cls.pins.outputs[output]
 
     def gives_images(name: str) -> bool:
         return session.graph.output_type(*session.graph.outputs[name]).name in ("texture", "any")
 
-    def display(name: str) -> bool:
-        node, pin = session.graph.outputs[name]
-        return session.graph.nodes[node].cls.pins.outputs[pin].display
     if not requested and scene_linear:
-        linear = [name for name in names if gives_images(name) and not display(name)]
+        linear = [name for name in names if gives_images(name) and not pin(name).display]
         if linear:
             return linear[:1]
     if "all" in requested:
@@ -69,6 +73,12 @@ def wanted_outputs(session, requested: list[str], scene_linear: bool = False) ->
         if not wanted:
             raise MreError(f"--output all: no output of this patch gives images (outputs: {', '.join(names)})",
                            code=Code.NOT_A_TEXTURE)
+        if clipped:
+            left_out = [name for name in wanted if pin(name).unbounded]
+            wanted = [name for name in wanted if name not in left_out]
+            if left_out and notes is not None:
+                notes.append(f"--output all left out {', '.join(left_out)}: unbounded data (positions) would be "
+                             f"clipped in these files; write them to an EXR (-o NAME.exr)")
         return wanted
     wanted = requested or names[:1]
     for name in wanted:
@@ -78,4 +88,9 @@ def wanted_outputs(session, requested: list[str], scene_linear: bool = False) ->
             kind = session.graph.output_type(*session.graph.outputs[name]).name
             raise MreError(f"output '{name}' gives a {kind}, not an image: name texture outputs with --output "
                            f"(nothing was written)", code=Code.NOT_A_TEXTURE)
+        if clipped and pin(name).unbounded:
+            node, output = session.graph.outputs[name]
+            raise MreError(f"output '{name}' ({node}.{output}) holds unbounded data (view-space positions) that a "
+                           f"PNG or video would clip to 0..1: write it to an EXR (-o NAME.exr) (nothing was written)",
+                           code=Code.UNBOUNDED_OUTPUT)
     return wanted
