@@ -349,9 +349,11 @@ class EvalContext:
             self.record.files.update(program.files)
         return program
 
-    def render_target(self, colors: "Sequence[Texture]", depth: "Texture | None" = None) -> "RenderTarget":
-        """A framebuffer over textures (MRT colours plus depth), released when the evaluation ends."""
-        target = self.gpu.render_target(colors, depth)
+    def render_target(self, colors: "Sequence[Texture]", depth: "Texture | None" = None,
+                      viewport: "tuple[int, int, int, int] | None" = None) -> "RenderTarget":
+        """A framebuffer over textures (MRT colours plus depth), released when the evaluation ends;
+        ``viewport`` (x, y, width, height from the bottom left) confines its draws to that rectangle."""
+        target = self.gpu.render_target(colors, depth, viewport)
         self.record.transient.append(target)
         return target
 

@@ -3,8 +3,8 @@ from __future__ import annotations
 
 import numpy as np
 
-from mre_graph import Input, Node, Output, Sample, ShaderError
-from mre_graph.render import (CUBE_COLUMNS, batching, cube_face_rotation, draw_scene, fit_cube, fit_directional,
+from mre_graph import Input, Node, Output
+from mre_graph.render import (CUBE_COLUMNS, draw_scene, fit_cube, fit_directional,
                               fit_point, frustum_holds, relative_view)
 
 MAX_ATLAS = 16384  # texels: a cube atlas is 3 x 2 faces (and their guard bands)
@@ -64,74 +64,45 @@ class VSMShadowMap(Node):
                                  bias)
 
     @staticmethod
-    def _draw(ctx, scene, space, view, target, bias, slot="single", cull_to_view=True) -> None:
-        """Draw the moments with a view matrix (absolute world -> light view), relative to the light."""
-        target.clear((1.0, 1.0, 0.0, 0.0), depth=1.0)  # nothing in the way: d = 1, d^2 = 1
+    def _draw(ctx, scene, space, view, target, bias, slot="single") -> None:
+        """Draw the moments with a view matrix (absolute world -> light view), relative to the light,
+        culling what lies outside the view's frustum."""
         uniforms = dict(space.uniforms(), tV=relative_view(view, space.origin), tP=space.projection,
                         depthBias=bias)
         draw_scene(ctx, target, scene, lambda key, batched: VSMShadowMap._moments(ctx, batched), uniforms,
-                   cull="none", origin=space.origin, clip=space.projection @ uniforms["tV"] if cull_to_view else None,
-                   slot=slot)
+                   cull="none", origin=space.origin, clip=space.projection @ uniforms["tV"], slot=slot)
 
     @staticmethod
-    def _moments(ctx, batched: bool, cube: bool = False):
-        defines = ({"MRE_BATCHED": 1} if batched else {}) | ({"MRE_GEOMETRY_FOLLOWS": 1} if cube else {})
+    def _moments(ctx, batched: bool):
         return ctx.program(vertex="vsm_moments.glsl", fragment="vsm_moments.glsl",
-                           geometry="vsm_cube_faces.glsl" if cube else None, defines=defines)
+                           defines={"MRE_BATCHED": 1} if batched else {})
 
     def _render_single(self, ctx, scene, space, size, fmt, bias):
         out = ctx.texture((size, size), fmt, "data")
         out.meta["shadow"] = space
         depth = ctx.texture((size, size), "depth32f", "data")
         try:
-            self._draw(ctx, scene, space, space.view, ctx.render_target([out], depth), bias)
+            target = ctx.render_target([out], depth)
+            target.clear((1.0, 1.0, 0.0, 0.0), depth=1.0)  # nothing in the way: d = 1, d^2 = 1
+            self._draw(ctx, scene, space, space.view, target, bias)
         finally:
             depth.release()
         return out
 
     def _render_cube(self, ctx, scene, space, fmt, bias):
+        """The six faces straight into their tiles of the atlas, one draw of the scene each with
+        the tile as its viewport, every face culling the objects outside its own frustum: an
+        object is drawn into the faces it reaches (mostly one), not six times."""
         out = ctx.texture(space.atlas_size, fmt, "data")
         out.meta["shadow"] = space
         out.meta["tiles"] = (space.tile, space.tile)  # Blur keeps its taps inside a face's tile
-        if batching(ctx) and self._one_pass_cube(ctx):
-            self._draw_cube_once(ctx, scene, space, out, bias)
-            return out
-        tile = space.tile
-        depth = ctx.texture((tile, tile), "depth32f", "data")
-        faces = []
-        try:
-            for k, view in enumerate(space.face_views()):
-                faces.append(ctx.texture((tile, tile), fmt, "data"))
-                self._draw(ctx, scene, space, view, ctx.render_target([faces[-1]], depth), bias, f"face{k}", False)
-            ctx.run_pass("vsm_cube_pack.glsl", out, inputs={f"face{k}": Sample(f, "nearest") for k, f in enumerate(faces)},
-                         uniforms={"tile": tile})
-        finally:
-            depth.release()
-            for face in faces:
-                face.release()
-        return out
-
-    @staticmethod
-    def _one_pass_cube(ctx) -> bool:
-        """Whether the one-pass cube program (a geometry stage) compiles here; else six passes."""
-        try:
-            VSMShadowMap._moments(ctx, True, cube=True)
-            return True
-        except ShaderError as exc:
-            ctx.note("cube_fallback", exc.diagnostics[0].message)
-            return False
-
-    @staticmethod
-    def _draw_cube_once(ctx, scene, space, out, bias) -> None:
-        """All six faces in one pass straight into the atlas: a geometry stage sends each triangle
-        to every face it may touch, mapped into that face's tile and clipped to it."""
         depth = ctx.texture(space.atlas_size, "depth32f", "data")
         try:
-            target = ctx.render_target([out], depth)
-            target.clear((1.0, 1.0, 0.0, 0.0), depth=1.0)
-            uniforms = dict(space.uniforms(), tV=np.eye(4), tP=space.projection, depthBias=bias,
-                            faceRotations=[tuple(cube_face_rotation(k).T.ravel()) for k in range(6)])
-            draw_scene(ctx, target, scene, lambda key, batched: VSMShadowMap._moments(ctx, batched, cube=batched),
-                       uniforms, cull="none", origin=space.origin, slot="cube", clip_planes=4)
+            ctx.render_target([out], depth).clear((1.0, 1.0, 0.0, 0.0), depth=1.0)  # nothing in the way: d = 1
+            tile = space.tile
+            for k, view in enumerate(space.face_views()):
+                rect = ((k % CUBE_COLUMNS) * tile, (k // CUBE_COLUMNS) * tile, tile, tile)  # row 0 at the bottom
+                self._draw(ctx, scene, space, view, ctx.render_target([out], depth, viewport=rect), bias, f"face{k}")
         finally:
             depth.release()
+        return out

@@ -71,14 +71,6 @@ layout(location = 7) in vec3 tN0;
 layout(location = 8) in vec3 tN1;
 layout(location = 9) in vec3 tN2;
 
-#ifdef MRE_GEOMETRY_FOLLOWS  // a geometry stage reads these and writes the fragment stage's names
-#define PosWV mre_vs_PosWV
-#define NormWV mre_vs_NormWV
-#define TexCd mre_vs_TexCd
-#define mre_mAmb mre_vs_mAmb
-#define mre_mSpc mre_vs_mSpc
-#define mre_mParams mre_vs_mParams
-#endif
 out vec3 PosWV;
 out vec3 NormWV;
 out vec2 TexCd;

@@ -1,5 +1,5 @@
 """Batched drawing (one indirect multi-draw per program, culling and texture) against one draw per
-object: the same pixels on mixed scenes, culling that keeps everything visible, one-pass cube maps."""
+object: the same pixels on mixed scenes, culling that keeps everything visible, cube maps culled face by face."""
 from __future__ import annotations
 
 import json
@@ -177,9 +177,10 @@ def test_shaders_that_do_not_batch_are_drawn_one_by_one(tmp_path, gpu, monkeypat
         assert np.array_equal(batched[name], single[name]), name
 
 
-def test_one_pass_cube_map_equals_six_face_passes(tmp_path, gpu, monkeypatch):
-    """A point light inside the scene: the one-pass cube atlas (a geometry stage, clip distances)
-    against six face renders packed into the atlas."""
+def test_culled_cube_faces_equal_drawing_everything_into_every_face(tmp_path, gpu, monkeypatch):
+    """A point light inside the scene: each face of the batched cube atlas draws only the objects
+    its own frustum reaches (its tile as the viewport); the per-object path draws every object into
+    every face. The same texels: culling dropped nothing a face sees."""
     objects = mixed_objects(np.random.default_rng(11), 10, textures(tmp_path))
     body = json.loads(patch_text(objects, shadow=False))
     body["nodes"]["lamp"] = {"type": "PointLight", "position": [0.3, 2.2, -0.4]}
@@ -187,11 +188,10 @@ def test_one_pass_cube_map_equals_six_face_passes(tmp_path, gpu, monkeypatch):
     body["links"] += ["scene.scene -> shadowmap.scene", "lamp.light -> shadowmap.light"]
     body["outputs"] = {"moments": "shadowmap.moments"}
     batched, single, notes = render_both(tmp_path, monkeypatch, json.dumps(body))
-    assert "cube_fallback" not in notes["shadowmap"]
+    assert notes["shadowmap"]["draws"] == "batched"
     a, b = batched["moments"], single["moments"]
     assert a.shape == b.shape
-    # the same texels; moments differ by float32 rounding (the face rotation is applied in another stage)
-    # the two paths round vertices differently: a vertex may snap to the neighbouring sub-pixel
+    # the two paths compose the transforms differently: a vertex may snap to the neighbouring sub-pixel
     excess = np.abs(a - b).max(axis=-1) - snapping_slack(b)
     assert excess.max() < 1e-4, excess.max()
     assert (a[..., 0] < 1).mean() > 0.3  # the faces below the horizon see geometry

@@ -12,9 +12,12 @@ from .textures import Texture
 
 class RenderTarget:
     """A framebuffer over pooled textures. The textures stay the caller's; the framebuffer is
-    released with :meth:`release` (the evaluation context does it after the node ran)."""
+    released with :meth:`release` (the evaluation context does it after the node ran).
+    ``viewport`` (x, y, width, height, from the bottom left) confines draws to a rectangle of the
+    textures (a tile of an atlas): clip space maps onto it and nothing outside it is written."""
 
-    def __init__(self, ctx: moderngl.Context, colors: Sequence[Texture], depth: Texture | None = None):
+    def __init__(self, ctx: moderngl.Context, colors: Sequence[Texture], depth: Texture | None = None,
+                 viewport: tuple[int, int, int, int] | None = None):
         self.colors = list(colors)
         self.depth = depth
         try:
@@ -24,6 +27,10 @@ class RenderTarget:
             first = (self.colors or [depth])[0]
             raise MreError(f"the device cannot render into {first.size[0]}x{first.size[1]} "
                            f"{first.format.name} textures: {exc}", code=Code.DEVICE_LIMIT) from None
+        if viewport is not None:
+            # clipping to the view volume keeps a draw's triangles inside the viewport (GL's rule); no
+            # scissor, whose enable outlives the framebuffer in moderngl and would cut later clears
+            self.fbo.viewport = tuple(int(v) for v in viewport)
 
     @property
     def size(self) -> tuple[int, int]:

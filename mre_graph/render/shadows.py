@@ -37,8 +37,17 @@ CUBE_COLUMNS = 3  # atlas layout: face k at tile (k % 3, k // 3)
 
 def cube_face_rotation(face: int) -> np.ndarray:
     """The 3x3 rotation world -> view of cube face ``face`` (rows: right, up, -forward)."""
+    return _FACE_ROTATIONS[face].copy()
+
+
+def _face_rotation(face: int) -> np.ndarray:
     forward, up = CUBE_FACES[face]
     return look_at((0.0, 0.0, 0.0), forward, up)[:3, :3]
+
+
+_FACE_ROTATIONS = tuple(_face_rotation(k) for k in range(6))
+# the lookup's uniform: GLSL mat3 m with m * v = (right . v, up . v, forward . v), column-major
+_CUBE_FACES_UNIFORM = [tuple((np.diag([1.0, 1.0, -1.0]) @ r).T.ravel()) for r in _FACE_ROTATIONS]
 
 
 @dataclass(frozen=True)
@@ -85,9 +94,7 @@ class ShadowSpace:
         out = {"tLV": self.view @ translate(origin), "tLP": self.projection, "lightKind": KINDS.index(self.kind),
                "depthNear": float(self.near), "depthFar": float(self.far)}
         if self.kind == "cube":
-            # GLSL mat3 m with m * v = (right . v, up . v, forward . v), column-major
-            faces = [np.diag([1.0, 1.0, -1.0]) @ cube_face_rotation(k) for k in range(6)]
-            out.update(cubeFaces=[tuple(f.T.ravel()) for f in faces], cubeFaceSize=float(self.face_size),
+            out.update(cubeFaces=_CUBE_FACES_UNIFORM, cubeFaceSize=float(self.face_size),
                        cubeGuard=float(self.guard))
         return out
 
