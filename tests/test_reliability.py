@@ -13,11 +13,10 @@ import numpy as np
 import pytest
 
 from helpers import assert_one_line_error, mre_command
-from mre_graph.errors import MreError, NodeError, PatchError
+from mre_graph.errors import NodeError, PatchError
 from mre_graph.files import remove_stale_temps, temp_path
 from mre_graph.gl.textures import Limits
 from mre_graph.imageio import is_readable_image
-from mre_graph.session import Session
 from mre_graph.yamlsrc import MAX_DEPTH, load_yaml_text
 
 

@@ -6,7 +6,6 @@ then the atomic64 path is compared with two_pass too)."""
 from __future__ import annotations
 
 import json
-import math
 import textwrap
 
 import numpy as np
@@ -14,14 +13,13 @@ import pytest
 
 from helpers import snapping_slack
 from mre_graph.context import EvalContext
-from mre_graph.errors import MreError, NodeError, ShaderError
+from mre_graph.errors import MreError, ShaderError
 from mre_graph.gl.gpu import Indirect
 from mre_graph.render import visbuffer
 from mre_graph.render.drawing import instance_buffer, relative_view
 from mre_graph.render.geometry import MeshData, uv_sphere
 from mre_graph.render.scene import GPUMesh, Material, SceneObject
 from mre_graph.render.transforms import look_at, perspective
-from mre_graph.session import Session
 
 EDGE = 1 / 32  # px: a pixel whose centre lies nearer a projected edge than this is an edge pixel
 

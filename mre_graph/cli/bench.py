@@ -6,7 +6,7 @@ import json
 import sys
 
 from ..benchmark import Samples, Table, machine_info, write_report
-from .options import open_session, size
+from .options import open_session, size as parse_size
 
 NAME = "bench"
 HELP = "time each node of a patch (all nodes dirty every frame)"
@@ -14,7 +14,7 @@ HELP = "time each node of a patch (all nodes dirty every frame)"
 
 def configure(b) -> None:
     b.add_argument("patch", nargs="?")
-    b.add_argument("--size", type=size, action="append", default=[], help="WxH (repeatable)")
+    b.add_argument("--size", type=parse_size, action="append", default=[], help="WxH (repeatable)")
     b.add_argument("--frames", type=int, default=20, help="timed frames per size (default 20)")
     b.add_argument("--warmup", type=int, default=3, help="untimed frames first (default 3)")
     b.add_argument("--set", action="append", default=[], metavar="NODE.PIN=VALUE")
