@@ -11,7 +11,8 @@
 #
 #   MRE_COMMIT=<hash> benchmarks/gpu_check.sh [DIR]      (DIR default: gpu-check-out)
 #
-# MRE_GPU_CHECK_ONLY="shaders tests visbuffer pipeline overhead ssao scale fill_front throughput peers" picks steps;
+# MRE_GPU_CHECK_ONLY="shaders tests visbuffer pipeline overhead ssao scale fill_front encode_fold throughput peers"
+# picks steps;
 # MRE_GPU_CHECK_TESTS="tests/test_visbuffer.py ..." narrows the test step.
 # MRE_WHEELS=DIR installs the wheels of DIR instead of .whl (a second set, e.g. with PyAV,
 # where all of them together are more than one run can bring along).
@@ -101,6 +102,7 @@ bench overhead 60 --sizes 512x512,1920x1080,3840x2160 --repeats 3 --blocks 2
 bench ssao 120 --repeats 10 --rays 256 --highq-sizes 1920x1080
 bench scale 120 --objects 100,1000,4000,10000 --instances 10000,100000 --triangles 1300000 --size 1920x1080 --repeats 5
 bench fill_front 90 --sizes 1920x1080 --repeats 15
+bench encode_fold 60 --sizes 1920x1080,3840x2160 --repeats 20
 # the long ones last (a second run can take them: MRE_GPU_CHECK_ONLY="throughput peers")
 bench throughput 200 --frames 12 --repeats 1 --cases orbit,gbuffer
 bench peers 200 --timing-sizes 1920x1080 --repeats 5

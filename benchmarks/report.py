@@ -37,7 +37,7 @@ SECTIONS = [  # (title, result-name prefixes, what the section answers)
     ("8. Variance", ["pipeline"], "FillFront's time over many runs: first use against the steady state."),
     ("9. Scene scale", ["scale"], "Cost against distinct objects (with and without sun and point shadows, beside a "
                                   "plain per-object moderngl loop), instances and triangles (benchmarks/bench_scale.py)."),
-    ("10. More", ["fog", "tonemap", "scheduler", "startup", "validate", "pass-mode", "throughput", "ray",
+    ("10. More", ["fog", "tonemap", "encode-fold", "scheduler", "startup", "validate", "pass-mode", "throughput", "ray",
                  "visbuffer", "mre-bench"], "The other benchmarks."),
 ]
 TABLE_FILTER = {  # which tables of a result belong to a section (by title words); None: all

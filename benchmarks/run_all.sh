@@ -28,14 +28,14 @@ if [ "$software" = 1 ]; then
         "vsm --sizes 256,512,1024,2048 --radii 0,2,4 --repeats 2 --face-sizes 256,512"
         "ssao --repeats 2 --rays 256" "dof --repeats 2 --ref-samples 256" "glare --repeats 2"
         "luminance --sizes 640x360,1920x1080 --repeats 5" "fxaa --repeats 2" "fog --repeats 5"
-        "tonemap --repeats 5" "peers" "throughput --frames 8 --repeats 2 --scene-frames 2 --scene-repeats 1" "ray --repeats 1" "visbuffer --sizes 1920x1080 --scenes demo,100k --repeats 2"
+        "tonemap --repeats 5" "encode_fold --repeats 5" "peers" "throughput --frames 8 --repeats 2 --scene-frames 2 --scene-repeats 1" "ray --repeats 1" "visbuffer --sizes 1920x1080 --scenes demo,100k --repeats 2"
     )
     limit=240
 else
     runs=(
         "scheduler" "startup" "pass_mode" "pipeline" "overhead --sizes 512x512,1920x1080,3840x2160"
         "fill_front" "vsm" "ssao --highq-sizes 1280x720,1920x1080" "dof" "glare" "luminance" "fxaa" "fog"
-        "tonemap" "peers" "throughput" "visbuffer" "ray"
+        "tonemap" "encode_fold" "peers" "throughput" "visbuffer" "ray"
     )
     limit=300
 fi

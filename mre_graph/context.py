@@ -31,6 +31,7 @@ import numpy as np
 
 from .errors import PinError
 from .pins import holds_gpu_value
+from .gl.gpu import DeferredPass, check_declared
 from .gl.textures import fit_components, get_format
 
 if TYPE_CHECKING:
@@ -95,7 +96,7 @@ class EvalContext:
 
     __slots__ = ("gpu", "pool", "shaders", "node_id", "base_dir", "frame", "time", "fps", "size", "wanted",
                  "shader_base", "linked_types", "pass_mode", "resources", "record", "_owner", "_nesting",
-                 "_compute_programs")
+                 "_compute_programs", "fold_last_pass")
 
     def __init__(self, gpu: "GPU", pool: "TexturePool", shaders: "ShaderLibrary", node_id: str, base_dir: Path,
                  frame: int, time: float, fps: float, size: tuple[int, int], wanted: frozenset[str],
@@ -116,6 +117,7 @@ class EvalContext:
         self.pass_mode = pass_mode
         self.resources = resources
         self.record = record
+        self.fold_last_pass = False  # set by the scheduler where only an 8-bit encode reads the outputs
         self._owner = record.held
         self._nesting: list[set] = []  # the keys each cached() being made asks for
         self._compute_programs: dict[tuple, "Program"] = {}  # this evaluation's: files checked once
@@ -310,14 +312,29 @@ class EvalContext:
 
     def run_pass(self, shader: str | Path, outputs: "Texture | Sequence[Texture]",
                  inputs: "Mapping[str, Texture | OwnedTexture | Sample] | None" = None,
-                 uniforms: Mapping[str, Any] | None = None, defines: Mapping[str, Any] | None = None) -> None:
+                 uniforms: Mapping[str, Any] | None = None, defines: Mapping[str, Any] | None = None,
+                 last: bool = False) -> None:
         """Run a full-screen pass (see :mod:`mre_graph.gl.passes`) into ``outputs``. Every uniform
-        and input name must be declared by the shader."""
+        and input name must be declared by the shader.
+
+        ``last``: this pass writes the node's output and nothing after it reads it (FXAA's one
+        pass, ToneMap's). Where the frame only encodes that output to 8 bits (a PNG or video
+        sequence), the pass is then folded into the encode: recorded on the texture and run by
+        the encoder pixel by pixel, one pass and one full-size texture write less. Any other use
+        of the texture runs the pass first, so the result is the same either way."""
         targets = list(outputs) if isinstance(outputs, (list, tuple)) else [outputs]
         program = self.gpu.pass_program(self.shaders, shader, [t.format for t in targets], defines,
                                         self.shader_base, self.pass_mode)
         self.record.files.update(program.files)
-        self.gpu.run_pass(program, targets, inputs or {}, uniforms or {}, self.pass_mode, shader)
+        inputs, uniforms = dict(inputs or {}), dict(uniforms or {})
+        if last and self.fold_last_pass and len(targets) == 1 and not targets[0].format.depth:
+            check_declared(program, inputs, uniforms, shader)
+            targets[0].drop_pending()
+            targets[0].pending = DeferredPass(self.gpu, program, self.shaders, shader, self.shader_base,
+                                              dict(defines or {}), inputs, uniforms, self.pass_mode)
+            self.note("encode", "pass folded into the 8-bit encode")
+            return
+        self.gpu.run_pass(program, targets, inputs, uniforms, self.pass_mode, shader)
 
     def compute(self, shader: str | Path, groups: "Sequence[int] | Indirect",
                 buffers: "Mapping[int, moderngl.Buffer | tuple[moderngl.Buffer, int, int]] | None" = None,

@@ -82,10 +82,12 @@ class FramePipeline:
     EXR writer takes) or ``8bit`` (the PNG's uint8 pixels, encoded on the GPU; where the GPU
     cannot, float32 for a writer to encode, see ``Image.quantised``, unless ``cpu_quantise``
     asks for it here). ``depth`` frames are in flight at most (1: each frame is read before
-    the next renders)."""
+    the next renders). ``fold``: a node whose output is only encoded to 8 bits here may fold
+    its last pass into the encode (:meth:`EvalContext.run_pass`; the same bytes either way)."""
 
     def __init__(self, session: Renderable, outputs: Sequence[str], read: str | Mapping[str, str] = "float",
-                 depth: int = 2, dither: bool = True, gpu_encode: bool = True, cpu_quantise: bool = False):
+                 depth: int = 2, dither: bool = True, gpu_encode: bool = True, cpu_quantise: bool = False,
+                 fold: bool = True):
         if depth < 1:
             raise ValueError("depth must be at least 1")
         kinds = dict(read) if isinstance(read, Mapping) else {name: read for name in outputs}
@@ -100,6 +102,8 @@ class FramePipeline:
         self.dither = dither
         self.gpu_encode = gpu_encode
         self.cpu_quantise = cpu_quantise
+        self.encoded = frozenset(name for name in self.outputs if kinds[name] == "8bit") \
+            if fold and gpu_encode and session.gpu.ctx.version_code >= 430 else frozenset()
         self.buffers = BufferPool(session.gpu.ctx, keep=4 * depth * max(1, len(self.outputs)))
         self._fences = fences(session.gpu.ctx)
         self._flight: deque[_InFlight] = deque()
@@ -113,7 +117,7 @@ class FramePipeline:
         ``pinned``: nodes' outputs given for this frame (see :meth:`Scheduler.evaluate`)."""
         scheduler = self.session.scheduler
         t0 = time.perf_counter()
-        spreads = scheduler.evaluate(self.outputs, frame, pinned=pinned)
+        spreads = scheduler.evaluate(self.outputs, frame, pinned=pinned, encoded=self.encoded if read else frozenset())
         stats = scheduler.stats
         pending = None
         try:

@@ -61,6 +61,7 @@ class _Frame:
     lazy_pulled: dict[str, frozenset] = field(default_factory=dict)
     notes: dict[str, dict[str, Any]] = field(default_factory=dict)
     pinned: dict[str, Mapping[str, list]] = field(default_factory=dict)  # node -> outputs given for this frame
+    fold: frozenset[str] = frozenset()  # nodes whose last pass may be folded into the 8-bit encode
 
 
 @dataclass
@@ -241,17 +242,21 @@ class Scheduler:
 
     # -- evaluation -------------------------------------------------------------------------------
     def evaluate(self, requested: tuple[str, ...], frame: int = 0, seconds: float | None = None,
-                 pinned: Mapping[str, Mapping[str, list]] | None = None) -> dict[str, list]:
+                 pinned: Mapping[str, Mapping[str, list]] | None = None,
+                 encoded: frozenset[str] = frozenset()) -> dict[str, list]:
         """Run one frame; returns each requested output's spread (textures stay owned by the cache).
         Call :meth:`finish_frame` once the caller is done with the returned values.
 
         ``pinned`` gives nodes' outputs for this frame ({node: {pin: spread}}, taken from an
         earlier evaluation of the same frame, see :meth:`input_spreads`' ``keep``): those nodes
-        and what only they need are not evaluated, their readers run on the pinned values."""
+        and what only they need are not evaluated, their readers run on the pinned values.
+        ``encoded``: requested outputs the caller will only encode to 8 bits; a node that makes
+        nothing else may fold its last pass into that encode (not while profiling, so that each
+        node's time stays its own)."""
         plan = self.plan(tuple(requested))
         fps = self.graph.spec.settings.fps
         f = _Frame(plan, frame, frame / fps if seconds is None else seconds, fps, dict(plan.readers),
-                   pinned=dict(pinned or {}))
+                   pinned=dict(pinned or {}), fold=frozenset() if self.profile else _foldable(plan, encoded))
         start = _time.perf_counter()
         self.shaders.begin_frame(f.stamps)
         pool = self.pool
@@ -385,6 +390,7 @@ class Scheduler:
         ctx = EvalContext(self.gpu, self.pool, self.shaders, g.id, g.base_dir, f.frame, f.seconds, f.fps, self.size,
                           f.plan.wanted[g.id], st.shader_base, f.plan.linked_types[g.id], self.pass_mode,
                           st.resources, record)
+        ctx.fold_last_pass = g.id in f.fold
         return ctx, record
 
     def _run_node(self, st: NodeState, f: _Frame, lazy_pulled) -> bool:
@@ -497,6 +503,22 @@ def _watching(cls: type[Node]) -> tuple[str, ...]:
         pins = _WATCHING[cls] = tuple(n for n, d in cls.pins.inputs.items()
                                       if type(d.type).watched_files is not PinType.watched_files)
     return pins
+
+
+def _foldable(plan: Plan, encoded: frozenset[str]) -> frozenset[str]:
+    """Nodes whose every wanted output is requested for an 8-bit encode only: no link reads them,
+    no FrameDelay latches them, and no other requested output names them."""
+    encoded_pins: dict[str, set[str]] = {}
+    other: set[str] = set()
+    for name, (nid, pin) in plan.requested.items():
+        if name in encoded:
+            encoded_pins.setdefault(nid, set()).add(pin)
+        else:
+            other.add(nid)
+    latched = {src for links in plan.delayed.values() for _, src, _ in links}
+    return frozenset(nid for nid, pins in encoded_pins.items()
+                     if nid not in other and nid not in latched and not plan.readers.get(nid)
+                     and set(plan.wanted[nid]) <= pins)
 
 
 def _release_transient(record: NodeRecord) -> None:

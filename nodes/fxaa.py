@@ -70,6 +70,6 @@ class FXAA(Node):
         defines = {"FXAA_LUMA_IN_ALPHA": input.meta.get("alpha") == "luma", **schedule.defines()}
         ctx.run_pass("fxaa.glsl", out, inputs={"src": Sample(input, "linear", "clamp")},
                      uniforms={"edgeThreshold": edge_threshold, "edgeThresholdMin": edge_threshold_min,
-                               "subpix": subpix, "searchSteps": len(schedule.steps)}, defines=defines)
+                               "subpix": subpix, "searchSteps": len(schedule.steps)}, defines=defines, last=True)
         out.meta = {k: v for k, v in input.meta.items() if k != "alpha"}
         return out

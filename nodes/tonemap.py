@@ -122,7 +122,7 @@ class ToneMap(Node):
         defines = {"TONEMAP_CURVE": ToneMap.curve.index(curve), "TONEMAP_LUMINANCE_TEXTURE": use_texture,
                    "TONEMAP_VIGNETTE": vignetting, **{f"TONEMAP_{step.upper()}": on for step, on in steps.items()}}
         out = ctx.texture(input.size, "rgba16f", "display")
-        ctx.run_pass("tonemap.glsl", out, inputs=inputs, uniforms=uniforms, defines=defines)
+        ctx.run_pass("tonemap.glsl", out, inputs=inputs, uniforms=uniforms, defines=defines, last=True)
         return out
 
 

@@ -76,6 +76,7 @@ class DisplayEncoder:
         self.ctx = ctx
         self._programs: dict[int, moderngl.ComputeShader] = {}
         self.failure: str | None = None  # why the pass does not compile on this driver
+        self.fold_failure: str | None = None  # why a folded pass did not
 
     def ready(self, layout: Layout) -> bool:
         """Whether the pass for this layout compiles here. If it does not (a driver the pass was
@@ -98,21 +99,40 @@ class DisplayEncoder:
     def encode(self, texture: Texture, buffer: moderngl.Buffer, layout: Layout, linear: bool, dither: bool,
                frame: int, value_range=None) -> None:
         """Queue the pass writing ``texture`` into ``buffer`` (at least ``layout.buffer_bytes``);
-        ``value_range`` (lo, hi) of the colour channels maps to 0..1 (a normal's (-1, 1))."""
-        program = self._compiled(layout.channels)
+        ``value_range`` (lo, hi) of the colour channels maps to 0..1 (a normal's (-1, 1)). A pass
+        still deferred into the texture (``texture.pending``) runs inside the encode instead."""
         flag_offset = layout.buffer_bytes - 4
         buffer.write(b"\0\0\0\0", offset=flag_offset)
+        values = {"mre_enc_size": texture.size, "mre_enc_src_channels": texture.format.components,
+                  "mre_enc_row_words": layout.row_words, "mre_enc_linear": linear, "mre_enc_dither": dither,
+                  "mre_enc_frame_seed": frame_seed(frame), "mre_enc_remap": remap_uniform(value_range)}
+        groups = (math.ceil(layout.row_words / LOCAL_SIZE[0]), math.ceil(layout.height / LOCAL_SIZE[1]))
+        buffer.bind_to_storage_buffer(0)
+        if texture.pending is not None and self._folded(texture, layout, values, groups):
+            self.ctx.memory_barrier(moderngl.BUFFER_UPDATE_BARRIER_BIT | moderngl.SHADER_STORAGE_BARRIER_BIT)
+            return
+        program = self._compiled(layout.channels)
         self.ctx.clear_samplers(0, 1)  # a mip-mapping sampler left on unit 0 would make the texture incomplete
         texture.gl.use(location=0)
-        values = {"src": 0, "size": texture.size, "src_channels": texture.format.components,
-                  "row_words": layout.row_words, "linear_input": linear, "dither": dither,
-                  "frame_seed": frame_seed(frame), "remap": remap_uniform(value_range)}
-        for name, value in values.items():
+        buffer.bind_to_storage_buffer(0)
+        for name, value in dict(values, mre_enc_src=0).items():
             if name in program:
                 program[name].value = int(value) if isinstance(value, bool) else value
-        buffer.bind_to_storage_buffer(0)
-        program.run(math.ceil(layout.row_words / LOCAL_SIZE[0]), math.ceil(layout.height / LOCAL_SIZE[1]))
+        program.run(*groups)
         self.ctx.memory_barrier(moderngl.BUFFER_UPDATE_BARRIER_BIT | moderngl.SHADER_STORAGE_BARRIER_BIT)
+
+    def _folded(self, texture: Texture, layout: Layout, values: dict, groups: tuple[int, int]) -> bool:
+        """Run the pass deferred into ``texture`` inside the encode; False (the pass then runs
+        on its own first) where that program does not compile here."""
+        try:
+            texture.pending.encode(texture.size, layout.channels, values, groups)
+        except ShaderError as exc:
+            if self.fold_failure is None:
+                self.fold_failure = str(exc)
+                warnings.warn(f"a pass folded into the 8-bit encode does not compile on this driver ({exc}); it "
+                              "runs on its own", RuntimeWarning, stacklevel=3)
+            return False
+        return True
 
     def _compiled(self, channels: int) -> moderngl.ComputeShader:
         program = self._programs.get(channels)

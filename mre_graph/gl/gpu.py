@@ -17,7 +17,8 @@ import numpy as np
 
 from ..errors import Code, Diagnostic, MreError, ShaderError
 from .context import create_context, is_datacentre, is_software
-from .passes import FULLSCREEN_VS, LOCAL_SIZE, compute_source, compute_stage_source, draw_stage_source, fragment_source
+from .passes import (FULLSCREEN_VS, LOCAL_SIZE, compute_source, compute_stage_source, draw_stage_source, encode_source,
+                     fragment_source)
 from .sample import Sample
 from .shaders import ShaderLibrary
 from .targets import RenderTarget
@@ -188,6 +189,25 @@ class GPU:
             return Program(gl, _files([source]), text.declared_uniforms(), next(_serials))
         return self._cached(key, source.loaded_stamps, build)
 
+    def encode_program(self, library: ShaderLibrary, shader: str | Path, defines: Mapping[str, Any] | None,
+                       base: Path | None, channels: int) -> Program:
+        """A one-output full-screen pass folded into the 8-bit encode (:func:`.passes.encode_source`)."""
+        from ..resources import resource_dir
+
+        source = library.load(shader, base)
+        encode = ShaderLibrary([resource_dir("shaders")]).load("encode_8bit.glsl")
+        defines = dict(defines or {})
+        key = ("encode", channels, tuple(source.files), tuple(sorted(defines.items())))
+
+        def build() -> Program:
+            text = encode_source(source, encode, channels, defines)
+            try:
+                gl = self.ctx.compute_shader(text.text)
+            except moderngl.Error as exc:
+                raise text.error(str(exc), "pass folded into the 8-bit encode") from None
+            return Program(gl, _files([source, encode]), text.declared_uniforms(), next(_serials))
+        return self._cached(key, source.loaded_stamps + encode.loaded_stamps, build)
+
     def compute_program(self, library: ShaderLibrary, shader: str | Path, defines: Mapping[str, Any] | None = None,
                         base: Path | None = None) -> Program:
         """A cached general compute program from one shader file found on ``library``'s path (see
@@ -263,12 +283,7 @@ class GPU:
         size = targets[0].size
         if any(t.size != size for t in targets):
             raise ValueError("all outputs of a pass must have the same size")
-        undeclared = [n for n in (*textures, *uniforms) if n not in program.declared]
-        if undeclared:
-            raise MreError(Diagnostic(
-                f"{Path(shader).name or 'pass'} declares no uniform {', '.join(repr(n) for n in undeclared)} "
-                f"(declared: {', '.join(sorted(n for n in program.declared if not n.startswith('mre_'))) or 'none'})",
-                code=Code.UNDECLARED_UNIFORM))
+        check_declared(program, textures, uniforms, shader)
         self.bind(program, textures)
         set_uniforms(program, uniforms)
         set_uniforms(program, {"mre_size": size})
@@ -479,6 +494,61 @@ def _stage_error(log: str, stages: dict) -> Exception:
             return stages[stage].error("\n".join(lines), f"{stage} shader")
     first = next(iter(stages.values()))
     return first.error(log, "program")
+
+
+def check_declared(program: Program, textures: Mapping[str, Any], uniforms: Mapping[str, Any],
+                   shader: str | Path = "") -> None:
+    """Every texture and uniform name must be declared by the pass's source: a name it does not
+    declare is a misspelling, and would otherwise vanish without a trace."""
+    undeclared = [n for n in (*textures, *uniforms) if n not in program.declared]
+    if undeclared:
+        raise MreError(Diagnostic(
+            f"{Path(shader).name or 'pass'} declares no uniform {', '.join(repr(n) for n in undeclared)} "
+            f"(declared: {', '.join(sorted(n for n in program.declared if not n.startswith('mre_'))) or 'none'})",
+            code=Code.UNDECLARED_UNIFORM))
+
+
+@dataclass(eq=False)
+class DeferredPass:
+    """A node's last full-screen pass, recorded instead of run (:meth:`EvalContext.run_pass` with
+    ``last=True``, where only an 8-bit encode reads the output): the encoder runs it itself,
+    pixel by pixel (:meth:`encode`); any other use of the target texture runs it first
+    (:attr:`Texture.gl`). Holds the pooled textures it samples until it has run or is dropped."""
+
+    gpu: "GPU"
+    program: Program
+    library: ShaderLibrary
+    shader: str | Path
+    base: Path | None
+    defines: dict
+    textures: dict
+    uniforms: dict
+    mode: str
+    held: list = field(default_factory=list)
+
+    def __post_init__(self) -> None:
+        for value in self.textures.values():
+            texture = value.texture if isinstance(value, Sample) else value
+            if isinstance(texture, Texture):
+                self.held.append(texture.retain())
+
+    def run(self, target: Texture) -> None:
+        """The pass as recorded, into its target."""
+        self.gpu.run_pass(self.program, [target], self.textures, self.uniforms, self.mode, self.shader)
+
+    def encode(self, size: tuple[int, int], channels: int, uniforms: Mapping[str, Any],
+               groups: tuple[int, int]) -> None:
+        """Dispatch the pass folded into the 8-bit encode (its storage buffer bound by the caller)."""
+        program = self.gpu.encode_program(self.library, self.shader, self.defines, self.base, channels)
+        self.gpu.bind(program, self.textures)
+        set_uniforms(program, self.uniforms)
+        set_uniforms(program, {"mre_size": size, **uniforms})
+        program.gl.run(*groups)
+
+    def release(self) -> None:
+        held, self.held = self.held, []
+        for texture in held:
+            texture.release()
 
 
 def set_uniforms(program: Program, uniforms: Mapping[str, Any]) -> None:

@@ -72,6 +72,17 @@ def compute_source(body: ShaderSource, image_formats: list[str], defines: dict[s
         f"    {_call(n, 'mre_out')}\n{stores}}}\n")
 
 
+def encode_source(body: ShaderSource, encode: ShaderSource, channels: int, defines: dict[str, object]) -> Assembly:
+    """A pass folded into the 8-bit encode (``shaders/encode_8bit.glsl`` with ``MRE_ENCODE_PASS``):
+    the pass's ``mre_pixel`` (one output) is compiled in before the encoder, which calls it for
+    each pixel it encodes instead of reading a texture."""
+    out = Assembly().generated(f"#version 430\n#define MRE_COMPUTE 1\n{_defines(defines)}{_PRELUDE}")
+    out.source(body)
+    out.generated(f"#define MRE_ENCODE_PASS 1\n#define OUT_CHANNELS {channels}")
+    out.source(encode)
+    return out
+
+
 def compute_stage_source(body: ShaderSource, defines: dict[str, object]) -> Assembly:
     """A general compute program (:meth:`GPU.compute_program`): #version (the file's, at least
     430), ``MRE_COMPUTE`` and the defines, then the file, which declares its own

@@ -59,10 +59,11 @@ class Texture:
     Rows are stored bottom-up (OpenGL); :meth:`read` returns them top row first.
     """
 
-    __slots__ = ("gl", "size", "format", "encoding", "meta", "refs", "_pool", "_fbo", "idle")
+    __slots__ = ("_gl", "pending", "size", "format", "encoding", "meta", "refs", "_pool", "_fbo", "idle")
 
     def __init__(self, gl: moderngl.Texture, size: tuple[int, int], fmt: Format, pool: "TexturePool"):
-        self.gl = gl
+        self._gl = gl
+        self.pending = None  # a DeferredPass (gl/gpu.py) that has not written this texture yet
         self.size = size
         self.format = fmt
         self.encoding = "linear"
@@ -71,6 +72,21 @@ class Texture:
         self._pool = pool
         self._fbo: moderngl.Framebuffer | None = None
         self.idle = 0
+
+    @property
+    def gl(self) -> moderngl.Texture:
+        """The GL texture, written: a pass still deferred into it runs first."""
+        if self.pending is not None:
+            pending, self.pending = self.pending, None
+            pending.run(self)
+            pending.release()
+        return self._gl
+
+    def drop_pending(self) -> None:
+        """Forget a deferred pass without running it (the texture goes back to the pool)."""
+        if self.pending is not None:
+            pending, self.pending = self.pending, None
+            pending.release()
 
     @property
     def width(self) -> int:
@@ -138,7 +154,8 @@ class Texture:
             data = np.clip(np.rint(pixels * 255.0), 0, 255).astype(np.uint8)
         else:
             data = pixels.astype({"f2": np.float16, "f4": np.float32}[self.format.dtype])
-        self.gl.write(np.ascontiguousarray(data[::-1]).tobytes(), alignment=1)
+        self.drop_pending()  # overwritten whole: a pass deferred into it need not run
+        self._gl.write(np.ascontiguousarray(data[::-1]).tobytes(), alignment=1)
 
     def __repr__(self) -> str:
         return f"<Texture {self.size[0]}x{self.size[1]} {self.format.name} refs={self.refs}>"
@@ -241,6 +258,7 @@ class TexturePool:
             raise RuntimeError(f"{tex!r} released more often than retained")
         tex.refs -= 1
         if tex.refs == 0:
+            tex.drop_pending()
             self.live_bytes -= tex.nbytes
             key = (tex.size, tex.format.name)
             if self.discarding:
@@ -270,7 +288,7 @@ class TexturePool:
             return
         if tex._fbo is not None:
             tex._fbo.release()
-        tex.gl.release()
+        tex._gl.release()
 
     def clear(self) -> None:
         """Destroy all free textures."""
