@@ -10,7 +10,10 @@ its read-back), with ``fold`` on and off in one run, side by side:
 - **the default patch** (`patches/mre_orbit.yaml`, the camera moving): the whole frame, where
   the fold saves one pass among ~30.
 
-Times are wall clock per frame (submit to pixels), median with min and max.
+Times are wall clock per frame (submit to pixels), median with min and max. Folding applies
+where passes run as compute shaders (the pass mode data-centre GPUs pick), so both sides of the
+comparison run compute passes; beside them, the same frames with fragment passes (what llvmpipe
+picks, where the engine does not fold).
 """
 from __future__ import annotations
 
@@ -60,29 +63,36 @@ def main() -> None:
     args = ap.parse_args()
     sizes = [tuple(int(v) for v in s.split("x")) for s in args.sizes.split(",")]
     table = Table(f"8-bit frames, last pass folded into the encode or not (median of {args.repeats})",
-                  ["case", "size", "folded ms", "min", "max", "on its own ms", "min", "max", "folded / on its own"])
+                  ["case", "size", "folded ms", "min", "max", "on its own ms", "min", "max", "folded / on its own",
+                   "fragment passes ms"])
     gpu = None
     with tempfile.TemporaryDirectory() as tmp:
         for w, h in sizes:
             image = np.random.default_rng(0).lognormal(-1.0, 1.5, (h, w, 4)).astype(np.float32)
             write_exr(Path(tmp) / "hdr.exr", image, half=True)
-            cases = [("ToneMap -> FXAA", lambda: Session.from_text(POST.format(w=w, h=h), base_dir=Path(tmp)),
+            cases = [("ToneMap -> FXAA", lambda mode: Session.from_text(POST.format(w=w, h=h), base_dir=Path(tmp),
+                                                                        pass_mode=mode),
                       lambda s, k: s.set("tone.ev", 0.01 * (k % 50))),
                      ("mre_orbit.yaml, camera moving",
-                      lambda: Session.open(resource_dir("patches") / "mre_orbit.yaml", size=(w, h)),
+                      lambda mode: Session.open(resource_dir("patches") / "mre_orbit.yaml", size=(w, h),
+                                                pass_mode=mode),
                       lambda s, k: None)]
             for name, opening, change in cases:
                 results = {}
-                for fold in (True, False):
-                    session = opening()
+                for mode, fold in (("compute", True), ("compute", False), ("fragment", False)):
+                    session = opening(mode)
                     gpu = session.gpu
-                    results[fold] = frame_ms(session, fold, lambda k, s=session: change(s, k), args.repeats)
+                    results[mode, fold] = frame_ms(session, fold, lambda k, s=session: change(s, k), args.repeats)
                     session.close()
-                a, b = results[True], results[False]
-                table.add(name, f"{w}x{h}", a.median, a.min, a.max, b.median, b.min, b.max, a.median / b.median)
-                print(f"{name} {w}x{h}: {a.median:.2f} / {b.median:.2f} ms", flush=True)
+                a, b, c = results["compute", True], results["compute", False], results["fragment", False]
+                table.add(name, f"{w}x{h}", a.median, a.min, a.max, b.median, b.min, b.max, a.median / b.median,
+                          c.median)
+                print(f"{name} {w}x{h}: {a.median:.2f} / {b.median:.2f} ms (fragment {c.median:.2f})", flush=True)
     table.notes.append("folded: FXAA's pass runs inside the 8-bit encode (one pass and one full-size half-float "
-                       "texture write and read less); on its own: the pass writes its texture and the encode reads it")
+                       "texture write and read less); on its own: the pass writes its texture and the encode reads it; "
+                       "both with compute passes, where the engine folds")
+    table.notes.append("fragment passes: the same frames with fragment passes, on their own (the engine does not "
+                       "fold them: that would move the pass into a compute shader)")
     table.notes.append("mre_orbit.yaml: the orbit moves the camera with time, so every node re-runs each frame")
     info = machine_info(gpu)
     write_report(f"encode-fold-{machine_tag(info)}", [table], info, args.out)

@@ -251,12 +251,15 @@ class Scheduler:
         earlier evaluation of the same frame, see :meth:`input_spreads`' ``keep``): those nodes
         and what only they need are not evaluated, their readers run on the pinned values.
         ``encoded``: requested outputs the caller will only encode to 8 bits; a node that makes
-        nothing else may fold its last pass into that encode (not while profiling, so that each
-        node's time stays its own)."""
+        nothing else may fold its last pass into that encode: where passes run as compute
+        shaders (the fold then runs the same code with one dispatch and one texture less; from
+        fragment passes it would move the pass to another stage, measured slower on llvmpipe),
+        and not while profiling, so that each node's time stays its own."""
         plan = self.plan(tuple(requested))
         fps = self.graph.spec.settings.fps
         f = _Frame(plan, frame, frame / fps if seconds is None else seconds, fps, dict(plan.readers),
-                   pinned=dict(pinned or {}), fold=frozenset() if self.profile else _foldable(plan, encoded))
+                   pinned=dict(pinned or {}),
+                   fold=_foldable(plan, encoded) if self.pass_mode == "compute" and not self.profile else frozenset())
         start = _time.perf_counter()
         self.shaders.begin_frame(f.stamps)
         pool = self.pool

@@ -1,5 +1,6 @@
 """A node's last pass folded into the 8-bit encode (FXAA's, ToneMap's): the same pixels as the
-pass run on its own, one pass less; the deferred pass runs first for any other reader."""
+pass run on its own, one pass less; the deferred pass runs first for any other reader. Folding
+applies where passes run as compute shaders (``pass_mode="compute"``, as on data-centre GPUs)."""
 from __future__ import annotations
 
 import numpy as np
@@ -25,6 +26,12 @@ links: [scene.scene -> front.scene, cam.camera -> front.camera, sun.light -> fro
         front.color -> tone.input, tone.output -> aa.input]
 outputs: {image: aa.output, tone: tone.output, color: front.color}
 """
+
+
+@pytest.fixture
+def open_text(open_text):
+    """Sessions with compute passes, where folding applies."""
+    return lambda text, **kwargs: open_text(text, **{"pass_mode": "compute", **kwargs})
 
 
 def encoded(session, outputs, fold, frames=(0,)):
@@ -77,8 +84,10 @@ def test_a_deferred_pass_runs_before_any_other_reader(open_text):
     np.testing.assert_array_equal(later, fresh)
 
 
-def test_profiled_sessions_do_not_fold(open_text):
-    """Per-node timings stay each node's own: profiling turns folding off."""
-    s = open_text(PATCH.replace("BACKGROUND", "[0.4, 0.5, 0.7]"), profile=True)
+@pytest.mark.parametrize("kwargs", [{"profile": True}, {"pass_mode": "fragment"}])
+def test_profiled_sessions_and_fragment_passes_do_not_fold(open_text, kwargs):
+    """Per-node timings stay each node's own: profiling turns folding off. Fragment passes are not
+    moved into the compute encode (a change of stage, measured slower on llvmpipe)."""
+    s = open_text(PATCH.replace("BACKGROUND", "[0.4, 0.5, 0.7]"), **kwargs)
     _, notes = encoded(s, ["image"], fold=True)
     assert "aa" not in notes[0]
