@@ -63,10 +63,10 @@ class Recorder:
     def __enter__(self):
         recorder = self
 
-        def record(ctx, shader, outputs, inputs=None, uniforms=None, defines=None):
+        def record(ctx, shader, outputs, inputs=None, uniforms=None, defines=None, last=False):
             if str(shader) == recorder.shader:
                 recorder.call = (shader, dict(inputs or {}), dict(uniforms or {}), dict(defines or {}), ctx.pass_mode)
-            return recorder.original(ctx, shader, outputs, inputs, uniforms, defines)
+            return recorder.original(ctx, shader, outputs, inputs, uniforms, defines, last)
         EvalContext.run_pass = record
         return self
 
