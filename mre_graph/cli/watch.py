@@ -40,6 +40,9 @@ def configure(p) -> None:
     p.add_argument("--serve", nargs="?", const=DEFAULT_ADDRESS, type=address, metavar="[HOST:]PORT",
                    help=f"serve a live page of the buffers (default {DEFAULT_ADDRESS}; loopback unless a host "
                         f"is given; needs {EXTRA})")
+    p.add_argument("--allow-host", action="append", default=[], metavar="NAME",
+                   help="with --serve on a public address: a host name the page may be reached by, besides IP "
+                        "addresses and this machine's own names (repeatable; others get 421, against DNS rebinding)")
 
 
 def _require(modules: list[str], what: str) -> None:
@@ -76,6 +79,11 @@ def _options(args):
 
 
 def run(args) -> int:
+    from ..live.hosts import is_loopback
+
+    if args.allow_host and (not args.serve or is_loopback(args.serve[0])):
+        raise MreError("--allow-host names hosts for --serve on a public address (a loopback bind answers to "
+                       "loopback names only)", code=Code.BAD_ARGUMENT)
     if args.serve:  # watching itself needs no extra: without watchfiles it polls (live.watcher)
         _require(["starlette", "uvicorn"], "mre watch --serve")
     from ..live.hub import Hub
@@ -89,10 +97,10 @@ def run(args) -> int:
     hub = Hub()
     server = None
     if args.serve:
-        from ..live.server import LiveServer, is_loopback
+        from ..live.server import LiveServer
         host, port = args.serve
         try:
-            server = LiveServer(hub, host, port)
+            server = LiveServer(hub, host, port, allow_hosts=frozenset(args.allow_host))
         except OSError as exc:
             raise MreError(f"--serve {host}:{port}: cannot listen there: {exc.strerror or exc}",
                            code=Code.BAD_ARGUMENT) from None

@@ -53,6 +53,12 @@ class Buffer:
         with self._lock:
             return png_bytes(display_view(self.pixels, self.encoding))
 
+    @cached_property
+    def raw_bytes(self) -> bytes:
+        """:meth:`raw`, made once: every client downloading this buffer shares the one copy."""
+        with self._lock:
+            return self.raw()
+
     def raw(self) -> bytes:
         """The linear values: little-endian float32, rows top first, channels interleaved."""
         return np.ascontiguousarray(self.pixels, dtype="<f4").tobytes()

@@ -2,15 +2,21 @@
 
 It serves the page (three files of package data, by fixed names), the latest
 snapshot as JSON, server-sent events announcing each new one, and each buffer of the
-snapshot as a PNG view or as raw float32. A buffer is found by name in the snapshot
-(a dictionary look-up): nothing from a request ever names a file. When bound to a
-loopback address, requests must also name a loopback host (``Host:`` header), so
-that a web page elsewhere cannot reach the server through DNS rebinding.
+snapshot as a PNG view or as raw float32 (one copy per buffer, shared by every client).
+A buffer is found by name in the snapshot (a dictionary look-up): nothing from a request
+ever names a file. Requests must name an allowed host (``Host:`` header), so that a web
+page elsewhere cannot reach the server through DNS rebinding: a loopback name or address
+when bound to loopback; bound to another address, also IP literals, this machine's own
+names and those given with ``--allow-host``.
+
+Under abuse it holds: a connection must send its request head within HEADER_TIMEOUT_S
+(slow or idle clients are closed, never left to exhaust the file limit), at most
+MAX_CONNECTIONS are open at once (the rest are refused with 503 and closed), a bad
+request costs one log line, and stopping takes under half a second.
 """
 from __future__ import annotations
 
 import asyncio
-import ipaddress
 import json
 import socket
 import threading
@@ -21,9 +27,18 @@ from starlette.requests import Request
 from starlette.responses import JSONResponse, Response, StreamingResponse
 from starlette.routing import Route
 
+import h11
+from uvicorn.protocols.http.h11_impl import H11Protocol
+
+from .hosts import is_ip_literal, is_loopback, own_names
 from .hub import Hub
 
-KEEPALIVE_S = 15.0
+KEEPALIVE_S = 15.0  # an event stream's keep-alive comment
+HEADER_TIMEOUT_S = 10.0  # from connecting (or the last response) to a whole request head
+IDLE_TIMEOUT_S = 5.0  # a kept-alive connection with no request
+MAX_CONNECTIONS = 256  # well under the usual 1024 open files
+MAX_HEAD_BYTES = 16 * 1024
+SHUTDOWN_S = 0.3
 PAGE_FILES = {"/": ("page.html", "text/html; charset=utf-8"),
               "/page.js": ("page.js", "text/javascript; charset=utf-8"),
               "/page.css": ("page.css", "text/css; charset=utf-8"),
@@ -32,18 +47,6 @@ PAGE_FILES = {"/": ("page.html", "text/html; charset=utf-8"),
 HEADERS = {"Cache-Control": "no-store", "X-Content-Type-Options": "nosniff", "Referrer-Policy": "no-referrer"}
 PAGE_POLICY = ("default-src 'none'; script-src 'self'; style-src 'self'; img-src 'self'; connect-src 'self'; "
                "base-uri 'none'; form-action 'none'; frame-ancestors 'none'")
-LOOPBACK_NAMES = {"localhost", "localhost."}
-
-
-def is_loopback(host: str) -> bool:
-    if host.strip("[]").lower() in LOOPBACK_NAMES:
-        return True
-    try:
-        return ipaddress.ip_address(host.strip("[]")).is_loopback
-    except ValueError:
-        return False
-
-
 def _request_host(scope) -> str:
     for key, value in scope.get("headers", ()):
         if key == b"host":
@@ -54,23 +57,87 @@ def _request_host(scope) -> str:
     return ""
 
 
-class LoopbackHostOnly:
-    """ASGI middleware: refuse requests whose Host header is not a loopback name or address."""
+class HostAllowList:
+    """ASGI middleware: refuse requests whose Host header is not allowed (421). Loopback names and
+    addresses always are; ``public`` adds IP literals (a DNS-rebinding page sends its own domain
+    name, never an address) and the names in ``names``."""
 
-    def __init__(self, app):
-        self.app = app
+    def __init__(self, app, public: bool = False, names: frozenset[str] = frozenset()):
+        self.app, self.public, self.names = app, public, frozenset(n.lower().rstrip(".") for n in names)
+
+    def allowed(self, host: str) -> bool:
+        if is_loopback(host):
+            return True
+        return self.public and (is_ip_literal(host) or host.lower().rstrip(".") in self.names)
 
     async def __call__(self, scope, receive, send):
-        if scope["type"] == "http" and not is_loopback(_request_host(scope)):
-            response = Response("this server answers only to a loopback host name\n", 421,
-                                media_type="text/plain", headers=HEADERS)
+        if scope["type"] == "http" and not self.allowed(_request_host(scope)):
+            what = "a loopback host name" if not self.public else "its own names (see --allow-host)"
+            response = Response(f"this server answers only to {what}\n", 421, media_type="text/plain",
+                                headers=HEADERS)
             await response(scope, receive, send)
             return
         await self.app(scope, receive, send)
 
 
-def make_app(hub: Hub, loopback_only: bool = True):
-    """The ASGI application over a hub."""
+class GuardedH11(H11Protocol):
+    """uvicorn's HTTP/1.1 protocol with a deadline for each request head and a connection cap."""
+
+    def connection_made(self, transport) -> None:
+        super().connection_made(transport)
+        self._head_timer = None
+        self._timed_cycle = None
+        if len(self.connections) > MAX_CONNECTIONS:
+            transport.write(b"HTTP/1.1 503 Service Unavailable\r\ncontent-length: 0\r\nconnection: close\r\n\r\n")
+            transport.close()
+            return
+        self._arm_head_timer()
+
+    def data_received(self, data: bytes) -> None:
+        super().data_received(data)
+        if self.cycle is not None and self.cycle is not self._timed_cycle:  # a whole head arrived
+            self._timed_cycle = self.cycle
+            self._cancel_head_timer()
+
+    def send_400_response(self, msg: str) -> None:
+        """A request that turned bad mid-way (a malformed chunked body): uvicorn answers 400 and
+        closes; the application's own response to it is dropped (it would meet a closed stream
+        and print a traceback), so the bad request costs uvicorn's one log line."""
+        if self.cycle is not None and not self.cycle.response_complete:
+            self.cycle.disconnected = True
+            self.cycle.message_event.set()
+        if self.conn.our_state in (h11.IDLE, h11.SEND_RESPONSE):
+            super().send_400_response(msg)
+        else:  # the application's response had begun: nothing more can be said on this stream
+            self.transport.close()
+
+    def on_response_complete(self) -> None:
+        super().on_response_complete()
+        if not self.transport.is_closing():
+            self._arm_head_timer()  # the next request's head has its deadline too
+
+    def connection_lost(self, exc) -> None:
+        self._cancel_head_timer()
+        super().connection_lost(exc)
+
+    def _arm_head_timer(self) -> None:
+        self._cancel_head_timer()
+        self._head_timer = self.loop.call_later(HEADER_TIMEOUT_S, self._head_timeout)
+
+    def _cancel_head_timer(self) -> None:
+        if getattr(self, "_head_timer", None) is not None:
+            self._head_timer.cancel()
+            self._head_timer = None
+
+    def _head_timeout(self) -> None:
+        self._head_timer = None
+        if not self.transport.is_closing():
+            self.transport.close()
+
+
+def make_app(hub: Hub, loopback_only: bool = True, allow_hosts: frozenset[str] = frozenset()):
+    """The ASGI application over a hub (``loopback_only``: the server is bound to loopback;
+    ``allow_hosts``: host names a public bind answers to, besides this machine's own)."""
     pages = {route: (files(__package__).joinpath(name).read_bytes(), kind)
              for route, (name, kind) in PAGE_FILES.items()}
 
@@ -102,7 +169,7 @@ def make_app(hub: Hub, loopback_only: bool = True):
         buffer, missing = _buffer(request)
         if missing:
             return missing
-        body = await asyncio.to_thread(buffer.raw)
+        body = await asyncio.to_thread(lambda: buffer.raw_bytes)
         return Response(body, media_type="application/octet-stream",
                         headers=dict(HEADERS, **{"X-MRE-Width": str(buffer.width), "X-MRE-Height": str(buffer.height),
                                                  "X-MRE-Channels": str(buffer.channels),
@@ -134,7 +201,7 @@ def make_app(hub: Hub, loopback_only: bool = True):
     routes += [Route("/api/state", state), Route("/api/buffer.png", view), Route("/api/buffer.f32", raw),
                Route("/events", events)]
     app = Starlette(routes=routes)
-    return LoopbackHostOnly(app) if loopback_only else app
+    return HostAllowList(app, public=not loopback_only, names=frozenset() if loopback_only else own_names() | allow_hosts)
 
 
 def _event(hub: Hub) -> str:
@@ -144,7 +211,7 @@ def _event(hub: Hub) -> str:
 class LiveServer:
     """uvicorn serving :func:`make_app` on its own thread and event loop."""
 
-    def __init__(self, hub: Hub, host: str, port: int):
+    def __init__(self, hub: Hub, host: str, port: int, allow_hosts: frozenset[str] = frozenset()):
         import uvicorn
 
         self.hub = hub
@@ -152,8 +219,10 @@ class LiveServer:
         self.socket = socket.create_server((host, port), family=family)  # OSError: in use, not allowed
         self.host = host
         self.port = self.socket.getsockname()[1]
-        config = uvicorn.Config(make_app(hub, loopback_only=is_loopback(host)), log_level="warning",
-                                access_log=False, lifespan="off", timeout_graceful_shutdown=2)
+        config = uvicorn.Config(make_app(hub, loopback_only=is_loopback(host), allow_hosts=frozenset(allow_hosts)),
+                                log_level="warning", access_log=False, lifespan="off", http=GuardedH11,
+                                timeout_keep_alive=IDLE_TIMEOUT_S, timeout_graceful_shutdown=SHUTDOWN_S,
+                                h11_max_incomplete_event_size=MAX_HEAD_BYTES)
         self.server = uvicorn.Server(config)
         self.thread = threading.Thread(target=self.server.run, kwargs={"sockets": [self.socket]},
                                        name="mre-live-server", daemon=True)
@@ -167,6 +236,8 @@ class LiveServer:
         self.thread.start()
 
     def stop(self) -> None:
+        """Stop within SHUTDOWN_S (and the loop's last turn): event streams end, downloads in
+        flight are cut."""
         self.hub.close()
         self.server.should_exit = True
         if self.thread.is_alive():

@@ -1,0 +1,149 @@
+"""The live page's server under abuse: slow and idle clients are closed, connections are capped,
+a bad request costs one log line, every client shares one copy of a buffer, and a public bind
+answers only to the host names it knows. On loopback, bounded in count and time."""
+from __future__ import annotations
+
+import http.client
+import logging
+import socket
+import time
+
+import numpy as np
+import pytest
+
+pytest.importorskip("starlette", reason="mre watch --serve needs the serve extra")
+pytest.importorskip("uvicorn", reason="mre watch --serve needs the serve extra")
+
+from mre_graph.live import server as server_module  # noqa: E402
+from mre_graph.live.buffers import Buffer  # noqa: E402
+from mre_graph.live.hub import Hub, NodeTime, Snapshot  # noqa: E402
+
+
+@pytest.fixture
+def live(monkeypatch):
+    """A server over one buffer, with short deadlines and a small connection cap."""
+    monkeypatch.setattr(server_module, "HEADER_TIMEOUT_S", 0.5)
+    monkeypatch.setattr(server_module, "MAX_CONNECTIONS", 20)
+    hub = Hub()
+    pixels = np.random.default_rng(1).random((64, 48, 4)).astype(np.float32)
+    buffer = Buffer("a.output", "a", "output", pixels, "linear", "rgba16f")
+    hub.publish(Snapshot(1, 1, "p.yaml", buffer.name, (buffer,), (NodeTime("a", True, 1.0),), 1.0))
+    server = server_module.LiveServer(hub, "127.0.0.1", 0)
+    server.start()
+    deadline = time.monotonic() + 10
+    while not server.server.started and time.monotonic() < deadline:
+        time.sleep(0.01)
+    yield server, buffer
+    server.stop()
+    assert not server.thread.is_alive()
+
+
+def get(server, path: str) -> tuple[int, bytes]:
+    connection = http.client.HTTPConnection("127.0.0.1", server.port, timeout=10)
+    try:
+        connection.request("GET", path)
+        response = connection.getresponse()
+        return response.status, response.read()
+    finally:
+        connection.close()
+
+
+def closed_within(sock: socket.socket, seconds: float) -> bool:
+    """Whether the server closes the connection (EOF, after whatever it still sends) within ``seconds``."""
+    deadline = time.monotonic() + seconds
+    try:
+        while time.monotonic() < deadline:
+            sock.settimeout(max(0.01, deadline - time.monotonic()))
+            if sock.recv(65536) == b"":
+                return True
+    except socket.timeout:
+        return False
+    except ConnectionResetError:
+        return True
+    return False
+
+
+def test_a_client_that_never_finishes_its_request_head_is_closed(live):
+    server, _ = live
+    silent = socket.create_connection(("127.0.0.1", server.port))
+    slow = socket.create_connection(("127.0.0.1", server.port))
+    slow.sendall(b"GET /api/state HTTP/1.1\r\nHost: 127.0.0.1\r\n")  # and nothing more
+    assert closed_within(silent, 5) and closed_within(slow, 5)
+    kept = socket.create_connection(("127.0.0.1", server.port))  # after a response, the next head has its deadline
+    kept.sendall(b"GET /api/state HTTP/1.1\r\nHost: 127.0.0.1\r\n\r\n")
+    kept.settimeout(5)
+    assert kept.recv(64).startswith(b"HTTP/1.1 200")
+    assert closed_within(kept, 7)
+    for s in (silent, slow, kept):
+        s.close()
+
+
+def test_connections_beyond_the_cap_are_refused_and_the_server_recovers(live):
+    server, _ = live
+    idle = [socket.create_connection(("127.0.0.1", server.port)) for _ in range(20)]
+    time.sleep(0.1)
+    extra = [socket.create_connection(("127.0.0.1", server.port)) for _ in range(10)]
+    for s in extra:
+        s.settimeout(5)
+        assert s.recv(64).startswith(b"HTTP/1.1 503")
+    assert all(closed_within(s, 5) for s in idle)  # the idle ones reach their deadline
+    assert get(server, "/api/state")[0] == 200  # and the server serves again
+    for s in idle + extra:
+        s.close()
+
+
+def test_a_malformed_request_costs_one_log_line(live, caplog):
+    server, _ = live
+    records: list[logging.LogRecord] = []
+    handler = logging.Handler()
+    handler.emit = records.append
+    logger = logging.getLogger("uvicorn.error")
+    logger.addHandler(handler)
+    try:
+        for raw in (b"POST /api/state HTTP/1.1\r\nHost: 127.0.0.1\r\nTransfer-Encoding: chunked\r\n\r\nZZZ\r\n",
+                    b"GET /api/state HTTP/1.1\r\nHost: 127.0.0.1\r\nTransfer-Encoding: chunked\r\n\r\nnope\r\n",
+                    b"NOT HTTP AT ALL\r\n\r\n"):
+            s = socket.create_connection(("127.0.0.1", server.port))
+            s.sendall(raw)
+            s.settimeout(5)
+            assert s.recv(64).startswith(b"HTTP/1.1 400")
+            assert closed_within(s, 5)
+            s.close()
+        time.sleep(0.2)
+    finally:
+        logger.removeHandler(handler)
+    assert len(records) == 3 and all(r.getMessage() == "Invalid HTTP request received." for r in records)
+    assert not any(r.exc_info for r in records)
+    assert get(server, "/api/state")[0] == 200
+
+
+def test_every_client_downloads_the_one_copy_of_a_buffer(live):
+    server, buffer = live
+    bodies = [get(server, "/api/buffer.f32?name=a.output")[1] for _ in range(3)]
+    assert all(b == buffer.raw() for b in bodies)
+    assert buffer.raw_bytes is buffer.raw_bytes  # made once, then shared
+    np.testing.assert_array_equal(np.frombuffer(bodies[0], "<f4").reshape(buffer.pixels.shape), buffer.pixels)
+
+
+def test_a_public_bind_answers_only_to_its_own_names():
+    """Bound to another address: IP literals, this machine's names and --allow-host names pass; any
+    other name (a DNS-rebinding page's) gets 421. Bound to loopback: loopback only."""
+    from mre_graph.live.hosts import own_names
+
+    public = server_module.HostAllowList(None, public=True, names=frozenset({"render-box.lan", *own_names()}))
+    for host in ("192.168.1.5", "10.0.0.2", "[fe80::1]", "render-box.lan", "RENDER-BOX.LAN.", "localhost",
+                 next(iter(own_names()))):
+        assert public.allowed(host), host
+    for host in ("evil.example", "render-box.lan.evil.example", "192.168.1.5.nip.io", ""):
+        assert not public.allowed(host), host
+    loopback = server_module.HostAllowList(None)
+    assert loopback.allowed("127.0.0.1") and loopback.allowed("localhost")
+    assert not loopback.allowed("192.168.1.5") and not loopback.allowed("render-box.lan")
+
+
+def test_allow_host_needs_a_public_serve(mre, tmp_path):
+    (tmp_path / "p.yaml").write_text("mre: 1\nnodes: {v: {type: Value, value: 1}}\noutputs: {x: v.output}\n")
+    for args in (["--allow-host", "box.lan"], ["--serve", "8123", "--allow-host", "box.lan"]):
+        res = mre("watch", "p.yaml", *args)
+        assert res.returncode == 1 and "--allow-host names hosts for --serve on a public address" in res.stderr
+        assert "Traceback" not in res.stderr
