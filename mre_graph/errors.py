@@ -95,6 +95,7 @@ class Code(str, Enum):
     EMPTY_OUTPUT = "empty-output"
     UNBOUNDED_OUTPUT = "unbounded-output"
     WRITE_FAILED = "write-failed"
+    EDIT_CONFLICT = "edit-conflict"
     MISSING_EXTRA = "missing-extra"
     MISSING_DEPENDENCY = "missing-dependency"
     BAD_CODEC = "bad-codec"
@@ -165,6 +166,8 @@ CODE_DOCS: dict[str, tuple[str, str]] = {
     Code.UNBOUNDED_OUTPUT: ("output", "an output of unbounded data (positions) named for a PNG or a video, which "
                                       "would clip it: write it to an EXR"),
     Code.WRITE_FAILED: ("output", "a file cannot be written (a full disk, no permission)"),
+    Code.EDIT_CONFLICT: ("output", "a pin edit from the live page met a patch file changed since: neither side is "
+                                   "overwritten"),
     Code.MISSING_EXTRA: ("output", "an optional extra is not installed (`pip install '.[serve]'`, ...)"),
     Code.MISSING_DEPENDENCY: ("output", "a package the option needs is not installed (Ray)"),
     Code.BAD_CODEC: ("video", "`--codec` names no encoder MRE writes"),

@@ -19,6 +19,15 @@ from mre_graph.live.buffers import Buffer  # noqa: E402
 from mre_graph.live.hub import Hub, NodeTime, Snapshot  # noqa: E402
 
 
+def started(server):
+    """Start a server and wait until it listens."""
+    server.start()
+    deadline = time.monotonic() + 10
+    while not server.server.started and time.monotonic() < deadline:
+        time.sleep(0.01)
+    return server
+
+
 @pytest.fixture
 def live(monkeypatch):
     """A server over one buffer, with short deadlines and a small connection cap."""
@@ -28,11 +37,7 @@ def live(monkeypatch):
     pixels = np.random.default_rng(1).random((64, 48, 4)).astype(np.float32)
     buffer = Buffer("a.output", "a", "output", pixels, "linear", "rgba16f")
     hub.publish(Snapshot(1, 1, "p.yaml", buffer.name, (buffer,), (NodeTime("a", True, 1.0),), 1.0))
-    server = server_module.LiveServer(hub, "127.0.0.1", 0)
-    server.start()
-    deadline = time.monotonic() + 10
-    while not server.server.started and time.monotonic() < deadline:
-        time.sleep(0.01)
+    server = started(server_module.LiveServer(hub, "127.0.0.1", 0))
     yield server, buffer
     server.stop()
     assert not server.thread.is_alive()
@@ -147,3 +152,92 @@ def test_allow_host_needs_a_public_serve(mre, tmp_path):
         res = mre("watch", "p.yaml", *args)
         assert res.returncode == 1 and "--allow-host names hosts for --serve on a public address" in res.stderr
         assert "Traceback" not in res.stderr
+
+
+# -- the write path: pin edits into the patch file ---------------------------------------------------
+EDITABLE = """\
+mre: 1
+nodes:
+  tex: {type: Pattern, kind: checker}   # the input
+  gain: {type: Exposure, stops: 0.5}
+links: [tex.output -> gain.input]
+outputs: {image: gain.output}
+"""
+
+
+@pytest.fixture
+def editing(tmp_path, monkeypatch):
+    from mre_graph.live.editor import Editor
+
+    path = tmp_path / "p.yaml"
+    path.write_text(EDITABLE)
+    server = started(server_module.LiveServer(Hub(), "127.0.0.1", 0, editor=Editor(path)))
+    yield server, path
+    server.stop()
+
+
+def post(server, body: bytes, token: str | None, origin: str | None = "own") -> tuple[int, dict]:
+    import json
+
+    connection = http.client.HTTPConnection("127.0.0.1", server.port, timeout=10)
+    headers = {"Content-Type": "application/json"}
+    if origin is not None:
+        headers["Origin"] = f"http://127.0.0.1:{server.port}" if origin == "own" else origin
+    try:
+        connection.request("POST", "/api/pin" + (f"?token={token}" if token else ""), body=body, headers=headers)
+        response = connection.getresponse()
+        return response.status, json.loads(response.read() or b"null")
+    finally:
+        connection.close()
+
+
+def edit(server, token, node="gain", pin="stops", value=1.5, base=None, origin="own"):
+    import json
+
+    payload = {"node": node, "pin": pin, "value": value} | ({"base": base} if base else {})
+    return post(server, json.dumps(payload).encode(), token, origin)
+
+
+def test_a_pin_edit_is_written_in_place_and_checked_first(editing):
+    import json
+
+    server, path = editing
+    token = server.editor.token
+    assert server.url.endswith(f"/?token={token}")
+    status, body = get(server, f"/api/source?token={token}")
+    source = json.loads(body)
+    assert status == 200 and source["text"] == EDITABLE
+    status, result = edit(server, token, value=-2.25, base=source["sha256"])
+    assert status == 200 and result["ok"]
+    assert path.read_text() == EDITABLE.replace("stops: 0.5", "stops: -2.25")  # that value only, byte for byte
+    status, result = edit(server, token, value=1e9)  # out of the pin's range: refused, the file untouched
+    assert status == 400 and "stops" in result["error"] and result["problems"][0]["pin"] == "stops"
+    status, result = edit(server, token, pin="stopz")
+    assert status == 400 and path.read_text() == EDITABLE.replace("stops: 0.5", "stops: -2.25")
+    status, result = edit(server, token, value=3.0, base=source["sha256"])  # made against the old text
+    assert status == 409 and result["problems"][0]["code"] == "edit-conflict"
+    assert path.read_text() == EDITABLE.replace("stops: 0.5", "stops: -2.25")
+
+
+def test_writes_need_the_token_and_the_servers_own_origin(editing):
+    server, path = editing
+    token = server.editor.token
+    assert edit(server, None)[0] == 403
+    assert edit(server, token[:-1] + ("A" if token[-1] != "A" else "B"))[0] == 403
+    assert edit(server, token, origin=None)[0] == 403
+    assert edit(server, token, origin="http://evil.example")[0] == 403
+    assert get(server, "/api/source")[0] == 403  # the source needs the token too
+    assert post(server, b"x" * 20000, token)[0] == 413
+    assert post(server, b"{not json", token)[0] == 400
+    assert path.read_text() == EDITABLE
+
+
+def test_writes_are_rate_limited(editing, monkeypatch):
+    from mre_graph.live import editor as editor_module
+
+    server, path = editing
+    server.editor._allowance = 3.0
+    monkeypatch.setattr(editor_module, "WRITES_PER_SECOND", 0.001)
+    statuses = [edit(server, server.editor.token, value=0.25 * k)[0] for k in range(5)]
+    assert statuses == [200, 200, 200, 429, 429]
+    assert "stops: 0.5" in path.read_text()

@@ -97,10 +97,12 @@ def run(args) -> int:
     hub = Hub()
     server = None
     if args.serve:
+        from ..live.editor import Editor
         from ..live.server import LiveServer
         host, port = args.serve
         try:
-            server = LiveServer(hub, host, port, allow_hosts=frozenset(args.allow_host))
+            server = LiveServer(hub, host, port, allow_hosts=frozenset(args.allow_host),
+                                editor=Editor(options.patch, list(args.plugins or [])))
         except OSError as exc:
             raise MreError(f"--serve {host}:{port}: cannot listen there: {exc.strerror or exc}",
                            code=Code.BAD_ARGUMENT) from None

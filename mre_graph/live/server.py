@@ -4,7 +4,9 @@ It serves the page (three files of package data, by fixed names), the latest
 snapshot as JSON, server-sent events announcing each new one, and each buffer of the
 snapshot as a PNG view or as raw float32 (one copy per buffer, shared by every client).
 A buffer is found by name in the snapshot (a dictionary look-up): nothing from a request
-ever names a file. Requests must name an allowed host (``Host:`` header), so that a web
+ever names a file. With an editor (:mod:`.editor`) it also gives the patch's source and
+takes pin edits, which are written into the patch file in place; both need the run's token
+(in the URL ``mre watch --serve`` prints), and writes an ``Origin`` of this server. Requests must name an allowed host (``Host:`` header), so that a web
 page elsewhere cannot reach the server through DNS rebinding: a loopback name or address
 when bound to loopback; bound to another address, also IP literals, this machine's own
 names and those given with ``--allow-host``.
@@ -30,6 +32,8 @@ from starlette.routing import Route
 import h11
 from uvicorn.protocols.http.h11_impl import H11Protocol
 
+from ..errors import Code, MreError
+from .editor import MAX_BODY_BYTES as MAX_EDIT_BYTES, Editor
 from .hosts import is_ip_literal, is_loopback, own_names
 from .hub import Hub
 
@@ -135,9 +139,18 @@ class GuardedH11(H11Protocol):
             self.transport.close()
 
 
-def make_app(hub: Hub, loopback_only: bool = True, allow_hosts: frozenset[str] = frozenset()):
+def _origin_is_own(request: Request) -> bool:
+    """A write's Origin must be this server itself (scheme, the Host it was addressed by, port)."""
+    origin = request.headers.get("origin")
+    host = request.headers.get("host")
+    return bool(origin and host) and origin.rstrip("/") == f"{request.url.scheme}://{host}"
+
+
+def make_app(hub: Hub, loopback_only: bool = True, allow_hosts: frozenset[str] = frozenset(),
+             editor: "Editor | None" = None):
     """The ASGI application over a hub (``loopback_only``: the server is bound to loopback;
-    ``allow_hosts``: host names a public bind answers to, besides this machine's own)."""
+    ``allow_hosts``: host names a public bind answers to, besides this machine's own;
+    ``editor``: the write path, :mod:`.editor`, behind its token and an Origin check)."""
     pages = {route: (files(__package__).joinpath(name).read_bytes(), kind)
              for route, (name, kind) in PAGE_FILES.items()}
 
@@ -197,7 +210,50 @@ def make_app(hub: Hub, loopback_only: bool = True, allow_hosts: frozenset[str] =
 
         return StreamingResponse(stream(), media_type="text/event-stream", headers=HEADERS)
 
+    def refused(status: int, message: str) -> Response:
+        return JSONResponse({"error": message}, status, headers=HEADERS)
+
+    def _authorised(request: Request) -> Response | None:
+        if editor is None:
+            return refused(404, "this server has no editor")
+        if not editor.authorised(request.query_params.get("token") or request.headers.get("x-mre-token")):
+            return refused(403, "a write needs the token of the URL mre watch printed")
+        return None
+
+    async def source(request: Request) -> Response:
+        denied = _authorised(request)
+        if denied:
+            return denied
+        return JSONResponse(await asyncio.to_thread(editor.source), headers=HEADERS)
+
+    async def set_pin(request: Request) -> Response:
+        denied = _authorised(request)
+        if denied:
+            return denied
+        if not _origin_is_own(request):
+            return refused(403, "a write must come from this server's own page (Origin)")
+        length = request.headers.get("content-length")
+        if length is None or not length.isdigit() or int(length) > MAX_EDIT_BYTES:
+            return refused(413, f"an edit is a JSON body of at most {MAX_EDIT_BYTES} bytes")
+        if not editor.take_write():
+            return refused(429, "too many writes: slow down")
+        try:
+            body = json.loads(await request.body())
+            node, pin, value, base = body["node"], body["pin"], body["value"], body.get("base")
+        except (ValueError, KeyError, TypeError):
+            return refused(400, 'an edit is {"node": ..., "pin": ..., "value": ..., "base": sha256}')
+        try:
+            result = await asyncio.to_thread(editor.set_pin, node, pin, value, base)
+        except MreError as exc:
+            status = 409 if exc.diagnostics[0].code == Code.EDIT_CONFLICT else 400
+            return JSONResponse({"error": str(exc), "problems": [d.to_dict() for d in exc.diagnostics]}, status,
+                                headers=HEADERS)
+        except OSError as exc:
+            return refused(500, f"cannot write the patch: {exc.strerror or exc}")
+        return JSONResponse(result, headers=HEADERS)
+
     routes = [Route(path, page) for path in PAGE_FILES]
+    routes += [Route("/api/source", source), Route("/api/pin", set_pin, methods=["POST"])]
     routes += [Route("/api/state", state), Route("/api/buffer.png", view), Route("/api/buffer.f32", raw),
                Route("/events", events)]
     app = Starlette(routes=routes)
@@ -211,7 +267,8 @@ def _event(hub: Hub) -> str:
 class LiveServer:
     """uvicorn serving :func:`make_app` on its own thread and event loop."""
 
-    def __init__(self, hub: Hub, host: str, port: int, allow_hosts: frozenset[str] = frozenset()):
+    def __init__(self, hub: Hub, host: str, port: int, allow_hosts: frozenset[str] = frozenset(),
+                 editor: Editor | None = None):
         import uvicorn
 
         self.hub = hub
@@ -219,7 +276,9 @@ class LiveServer:
         self.socket = socket.create_server((host, port), family=family)  # OSError: in use, not allowed
         self.host = host
         self.port = self.socket.getsockname()[1]
-        config = uvicorn.Config(make_app(hub, loopback_only=is_loopback(host), allow_hosts=frozenset(allow_hosts)),
+        self.editor = editor
+        config = uvicorn.Config(make_app(hub, loopback_only=is_loopback(host), allow_hosts=frozenset(allow_hosts),
+                                         editor=editor),
                                 log_level="warning", access_log=False, lifespan="off", http=GuardedH11,
                                 timeout_keep_alive=IDLE_TIMEOUT_S, timeout_graceful_shutdown=SHUTDOWN_S,
                                 h11_max_incomplete_event_size=MAX_HEAD_BYTES)
@@ -229,8 +288,9 @@ class LiveServer:
 
     @property
     def url(self) -> str:
+        """The page's address; with an editor, carrying its token (writes need it)."""
         host = f"[{self.host}]" if ":" in self.host else self.host
-        return f"http://{host}:{self.port}/"
+        return f"http://{host}:{self.port}/" + (f"?token={self.editor.token}" if self.editor else "")
 
     def start(self) -> None:
         self.thread.start()

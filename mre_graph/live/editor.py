@@ -1,0 +1,75 @@
+"""The live page's write path: pin edits written back into the patch file in place.
+
+Every write needs the per-run token that ``mre watch --serve`` prints in its URL and an
+``Origin`` that is the server's own (a page elsewhere can neither read the token nor forge
+the header from a browser); bodies are small, writes are rate-limited, and an edit made
+against text the file no longer holds is refused (``edit-conflict``) so that neither side is
+lost. The file change then reaches the render loop like any save.
+"""
+from __future__ import annotations
+
+import hashlib
+import secrets
+import threading
+import time
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+from ..edits import write_pin
+from ..errors import Code, Diagnostic, Location, MreError
+
+MAX_BODY_BYTES = 16 * 1024
+WRITES_PER_SECOND = 20.0
+BURST = 40
+
+
+def text_digest(text: str) -> str:
+    return hashlib.sha256(text.encode("utf-8")).hexdigest()
+
+
+@dataclass
+class Editor:
+    """Writes pin edits into one patch file (``plugins``: the run's plugin folders, for checking)."""
+
+    path: Path
+    plugins: list = field(default_factory=list)
+    token: str = field(default_factory=lambda: secrets.token_urlsafe(18))
+    _lock: threading.Lock = field(default_factory=threading.Lock, repr=False)
+    _allowance: float = BURST
+    _checked: float = field(default_factory=time.monotonic)
+
+    def authorised(self, token: str | None) -> bool:
+        return token is not None and secrets.compare_digest(token.encode(), self.token.encode())
+
+    def take_write(self) -> bool:
+        """A token-bucket rate limit: WRITES_PER_SECOND, bursts of BURST."""
+        with self._lock:
+            now = time.monotonic()
+            self._allowance = min(BURST, self._allowance + (now - self._checked) * WRITES_PER_SECOND)
+            self._checked = now
+            if self._allowance < 1.0:
+                return False
+            self._allowance -= 1.0
+            return True
+
+    def source(self) -> dict:
+        text = self.path.read_text(encoding="utf-8")
+        return {"file": self.path.name, "text": text, "sha256": text_digest(text)}
+
+    def set_pin(self, node: str, pin: str, value: Any, base: str | None) -> dict:
+        """Write the edit (MreError: refused, the file untouched); returns the new source's digest."""
+        if not isinstance(node, str) or not isinstance(pin, str) or not node or not pin:
+            raise MreError(Diagnostic("an edit names a node and a pin", Location(str(self.path)),
+                                      code=Code.BAD_ARGUMENT))
+        with self._lock:  # one write at a time: each edit is checked against what the last one wrote
+            expected = None
+            if base is not None:
+                text = self.path.read_text(encoding="utf-8")
+                if text_digest(text) != base:
+                    raise MreError(Diagnostic(f"{self.path.name} changed since this edit was made: reload and "
+                                              "edit again", Location(str(self.path)), node=node, pin=pin,
+                                              code=Code.EDIT_CONFLICT))
+                expected = text
+            new = write_pin(self.path, node, pin, value, expected=expected, plugins=self.plugins)
+        return {"ok": True, "sha256": text_digest(new)}
