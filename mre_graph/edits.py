@@ -20,7 +20,7 @@ import yaml
 
 from .errors import Code, Diagnostic, Location, MreError
 
-_PLAIN = re.compile(r"^[A-Za-z_][A-Za-z0-9_.\-]*$")
+_PLAIN = re.compile(r"[A-Za-z_][A-Za-z0-9_.\-]*")
 _RESERVED = {"true", "false", "yes", "no", "on", "off", "null", "y", "n", "~"}
 
 
@@ -83,16 +83,17 @@ def value_text(value: Any) -> str:
         text = repr(value)
         return text if "." in text or "e" in text or "E" in text else text + ".0"
     if isinstance(value, str):
-        return value if _PLAIN.match(value) and value.lower() not in _RESERVED else _quoted(value)
+        return value if _PLAIN.fullmatch(value) and value.lower() not in _RESERVED else _quoted(value)
     if isinstance(value, (list, tuple)):
         return "[" + ", ".join(value_text(v) for v in value) + "]"
     raise ValueError(f"cannot write a {type(value).__name__} into a patch")
 
 
 def _printable(c: str) -> bool:
-    """YAML's printable set, less the characters a double-quoted scalar folds (line breaks, tab)."""
+    """YAML's printable set, less what a double-quoted scalar folds (line breaks, NEL, LS, PS, tab)."""
     o = ord(c)
-    return 0x20 <= o <= 0x7E or o == 0x85 or 0xA0 <= o <= 0xD7FF or 0xE000 <= o <= 0xFFFD or 0x10000 <= o <= 0x10FFFF
+    return (0x20 <= o <= 0x7E or 0xA0 <= o <= 0xD7FF or 0xE000 <= o <= 0xFFFD or 0x10000 <= o <= 0x10FFFF) \
+        and o not in (0x2028, 0x2029)
 
 
 def _quoted(text: str) -> str:
@@ -161,15 +162,13 @@ def set_pin_text(text: str, node: str, pin: str, value: Any, file: str | None = 
     return text[:eol + 1] + line + "\n" + text[eol + 1:]
 
 
-def checked_patch_text(text: str, path: Path, plugins: list | None = None) -> None:
+def checked_patch_text(text: str, path: Path, registry) -> None:
     """Raise what ``mre validate`` would find in ``text`` as the file ``path`` (no GL)."""
     from .graph import build_graph
     from .patch import load_patch_text
-    from .registry import build_registry
     from .validation import check_graph
     from .errors import PatchError
 
-    registry = build_registry(plugins or [])
     graph = build_graph(load_patch_text(text, str(path), base_dir=path.parent), registry)
     problems = check_graph(graph, registry.shader_dirs)
     if problems:
@@ -177,12 +176,14 @@ def checked_patch_text(text: str, path: Path, plugins: list | None = None) -> No
 
 
 def write_pin(path: str | Path, node: str, pin: str, value: Any, expected: str | None = None,
-              plugins: list | None = None) -> str:
+              registry=None) -> str:
     """Set a pin in a patch file in place, after checking the result as ``mre validate`` does;
     returns the new text. ``expected``: the text the edit was made against; where the file
     holds something else now (a save from an editor meanwhile), the edit is refused
-    (``edit-conflict``) and neither side is lost. The file is replaced atomically."""
+    (``edit-conflict``) and neither side is lost. The file is replaced atomically. ``registry``:
+    the node types to check against (default: the installed ones)."""
     from .files import atomic_path
+    from .registry import build_registry
 
     path = Path(path)
     text = path.read_text(encoding="utf-8")
@@ -190,7 +191,7 @@ def write_pin(path: str | Path, node: str, pin: str, value: Any, expected: str |
         raise MreError(Diagnostic(f"{path.name} changed since this edit was made: reload and edit again",
                                   Location(str(path)), node=node, pin=pin, code=Code.EDIT_CONFLICT))
     new = set_pin_text(text, node, pin, value, str(path))
-    checked_patch_text(new, path, plugins)
+    checked_patch_text(new, path, registry if registry is not None else build_registry())
     with atomic_path(path) as temp:
         temp.write_text(new, encoding="utf-8")
     return new

@@ -62,7 +62,7 @@ def live(tmp_path):
     (tmp_path / "patch.yaml").write_text(textwrap.dedent(PATCH).lstrip())
     process = WatchProcess(["patch.yaml", "--serve", "127.0.0.1:0", "-o", "out.png"], tmp_path)
     try:
-        url = process.until(r"^mre: serving (http://127\.0\.0\.1:\d+/)").group(1)
+        url = process.until(r"^mre: serving (http://127\.0\.0\.1:\d+/\S*?):? ").group(1)
         assert not process.render().failed
         yield process, url, tmp_path
     finally:
@@ -170,6 +170,57 @@ def test_live_page_follows_edits_and_inspects_pixels(live, page, gpu):
     assert "stale" not in (page.locator("#frame").get_attribute("class") or "")
     np.testing.assert_array_equal(shown(page), display_view(render(folder, "bright.output"), "linear"))
     assert page.evaluate("() => window.__marker") == 42
-    assert requests and all(u.startswith(url) for u in requests), requests  # nothing from elsewhere
+    base = url.split("?")[0]
+    assert requests and all(u.startswith(base) for u in requests), requests  # nothing from elsewhere
     rc, rest = process.stop()
     assert rc == 0 and rest[-1] == "mre: stopped", rest
+
+
+def test_pin_controls_write_the_patch_file_in_place(live, page, gpu):
+    """With the URL's token the Pins panel edits the patch: a slider released writes that one value
+    into the file (nothing else changes) and the image follows; undo writes the old value back,
+    redo the new one; a value out of range is refused in the page with the engine's message and
+    the file is untouched. Without the token the page shows no controls and cannot write."""
+    process, url, folder = live
+    assert "?token=" in url
+    original = (folder / "patch.yaml").read_text()
+    page.goto(url)
+    page.wait_for_function(SHOWN, arg=["mix.output", None])
+    page.wait_for_function("() => !document.getElementById('pins-panel').hidden")
+    page.select_option("#pin-node", "mix")
+    assert page.locator("#pins label").all_inner_texts()[:2] == ["a", "b"] or "amount" in \
+        page.locator("#pins label").all_inner_texts()
+    assert "\u2190 bright.output" in page.locator("#pins").inner_text()  # a linked pin: shown, not editable
+    serial = page.locator("#view").get_attribute("data-serial")
+    slider = page.get_by_label("amount slider")
+    slider.evaluate("(el) => { el.value = '0.8'; el.dispatchEvent(new Event('input')); "
+                    "el.dispatchEvent(new Event('change')); }")
+    r = process.render()
+    assert sorted(r.ran) == ["mix"], r
+    assert (folder / "patch.yaml").read_text() == original.replace("amount: 0.3", "amount: 0.8")
+    page.wait_for_function(SHOWN, arg=["mix.output", serial])
+    np.testing.assert_array_equal(shown(page), display_view(render(folder, "mix.output"), "linear"))
+    assert page.locator("#pin-amount-entry, #pin-mix-amount").first.input_value() == "0.8"
+
+    page.click("#undo")
+    process.render()
+    assert (folder / "patch.yaml").read_text() == original
+    page.wait_for_function("() => !document.getElementById('redo').disabled")
+    page.keyboard.press("Control+Shift+Z")
+    process.render()
+    assert (folder / "patch.yaml").read_text() == original.replace("amount: 0.3", "amount: 0.8")
+
+    entry = page.locator("#pin-mix-amount")
+    entry.fill("7")  # amount is 0..1
+    entry.dispatch_event("change")
+    page.wait_for_function("() => document.getElementById('pin-message').dataset.status === '400'")
+    assert "amount" in page.locator("#pin-message").inner_text()
+    assert (folder / "patch.yaml").read_text() == original.replace("amount: 0.3", "amount: 0.8")
+
+    plain = url.split("?")[0]
+    page.goto(plain)
+    page.wait_for_function(SHOWN, arg=["mix.output", None])
+    assert page.locator("#pins-panel").is_hidden()
+    status = page.evaluate("""async () => (await fetch('/api/pin', {method: 'POST', body: JSON.stringify(
+        {node: 'mix', pin: 'amount', value: 0.1}), headers: {'Content-Type': 'application/json'}})).status""")
+    assert status == 403 and (folder / "patch.yaml").read_text() == original.replace("amount: 0.3", "amount: 0.8")

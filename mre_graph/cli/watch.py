@@ -112,7 +112,7 @@ def run(args) -> int:
         if server:
             server.start()
             exposed = "" if is_loopback(server.host) else " (reachable from other machines)"
-            _status(f"serving {server.url}{exposed}: the patch's buffers only")
+            _status(f"serving {server.url}{exposed}: the patch's buffers; its pins editable with this URL's token")
         live.update(reload=False)
         _status(f"watching {display_path(options.patch)} and {len(live.watched()) - 1} file(s) it uses; "
                 f"writing {display_path(options.out)}; Ctrl-C stops")

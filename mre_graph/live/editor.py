@@ -38,6 +38,14 @@ class Editor:
     _lock: threading.Lock = field(default_factory=threading.Lock, repr=False)
     _allowance: float = BURST
     _checked: float = field(default_factory=time.monotonic)
+    _registry: Any = None
+
+    @property
+    def registry(self):
+        if self._registry is None:
+            from ..registry import build_registry
+            self._registry = build_registry(self.plugins)
+        return self._registry
 
     def authorised(self, token: str | None) -> bool:
         return token is not None and secrets.compare_digest(token.encode(), self.token.encode())
@@ -71,5 +79,37 @@ class Editor:
                                               "edit again", Location(str(self.path)), node=node, pin=pin,
                                               code=Code.EDIT_CONFLICT))
                 expected = text
-            new = write_pin(self.path, node, pin, value, expected=expected, plugins=self.plugins)
+            new = write_pin(self.path, node, pin, value, expected=expected, registry=self.registry)
         return {"ok": True, "sha256": text_digest(new)}
+
+    def pins(self) -> dict:
+        """The patch's own nodes with their input pins as controls need them: type, value (the
+        file's, else the default), range, choices, help, and the link that drives a linked pin."""
+        from ..patch import load_patch_text
+
+        text = self.path.read_text(encoding="utf-8")
+        spec = load_patch_text(text, str(self.path), base_dir=self.path.parent)
+        linked = {(link.dst, link.dst_pin): f"{link.src}.{link.src_pin}" for link in spec.links}
+        nodes = []
+        for node_id, node in spec.nodes.items():
+            cls = self.registry.get(node.type)
+            if cls is None:
+                continue
+            pins = []
+            for name, decl in cls.pins.inputs.items():
+                value = node.values.get(name, decl.default)
+                pins.append({"name": name, "type": decl.type.name, "doc": decl.doc,
+                             "value": _jsonable(value), "set": name in node.values,
+                             "min": decl.min, "max": decl.max, "choices": list(decl.choices),
+                             "linked": linked.get((node_id, name))})
+            nodes.append({"id": node_id, "type": node.type, "pins": pins})
+        return {"sha256": text_digest(text), "nodes": nodes}
+
+
+def _jsonable(value: Any) -> Any:
+    """A pin's value as JSON gives it (tuples as lists; a missing default as null)."""
+    if isinstance(value, (list, tuple)):
+        return [_jsonable(v) for v in value]
+    if value is None or isinstance(value, (bool, int, float, str)):
+        return value if not (isinstance(value, float) and value != value) else None
+    return None

@@ -1,5 +1,7 @@
 // The live page of `mre watch --serve`: follows the render loop over server-sent events,
-// shows the picked buffer and reads its float values under the pointer.
+// shows the picked buffer and reads its float values under the pointer. With the run's token
+// in the URL, the Pins panel edits the patch: each control writes its pin into the file in
+// place (POST /api/pin), undo and redo write the values back.
 "use strict";
 (() => {
   const $ = (id) => document.getElementById(id);
@@ -25,6 +27,7 @@
   function apply(s) {
     if (!s) return;
     state = s;
+    loadPins();  // a save from elsewhere (an editor) shows in the controls too
     document.body.classList.remove("offline");
     document.body.classList.toggle("failed", s.error.length > 0);
     document.title = `${s.patch} \u2014 mre watch`;
@@ -179,5 +182,159 @@
   picker.addEventListener("change", () => { raw = null; showBuffer(); });
   zoom.addEventListener("change", layout);
   window.addEventListener("resize", layout);
+  // -- pins: controls that write into the patch file -------------------------------------------
+  const token = new URLSearchParams(location.search).get("token");
+  const nodePicker = $("pin-node"), form = $("pins");
+  let source = null;  // {sha256, nodes: [{id, type, pins: [...]}]} (GET /api/pins)
+  const undone = [], done = [];
+
+  async function loadPins() {
+    if (!token) return;
+    const response = await fetch(`/api/pins?token=${encodeURIComponent(token)}`, {cache: "no-store"});
+    if (!response.ok) return;
+    const next = await response.json();
+    if (source && next.sha256 === source.sha256) return;
+    source = next;
+    $("pins-panel").hidden = false;
+    const keep = nodePicker.value;
+    nodePicker.replaceChildren(...source.nodes.map((n) => {
+      const option = document.createElement("option");
+      option.value = n.id;
+      option.textContent = `${n.id} (${n.type})`;
+      return option;
+    }));
+    const ids = source.nodes.map((n) => n.id);
+    nodePicker.value = ids.includes(keep) ? keep : (ids[0] || "");
+    showPins();
+  }
+
+  const numeric = (type) => type === "float" || type === "int";
+  const VECTORS = {vec2: 2, vec3: 3, vec4: 4, color: 4};
+
+  function hexOf(rgb) {  // linear rgb -> #rrggbb (sRGB-encoded, as colour pins read it)
+    const enc = (c) => (c <= 0.0031308 ? 12.92 * c : 1.055 * Math.pow(c, 1 / 2.4) - 0.055);
+    return "#" + rgb.slice(0, 3).map((c) => Math.round(255 * Math.min(1, Math.max(0, enc(c))))
+      .toString(16).padStart(2, "0")).join("");
+  }
+
+  function input(type, value, attrs) {
+    const el = document.createElement("input");
+    el.type = type;
+    Object.assign(el, attrs);
+    if (type === "checkbox") el.checked = Boolean(value); else el.value = String(value);
+    return el;
+  }
+
+  function controlFor(node, pin) {
+    const box = document.createElement("span");
+    box.className = "control";
+    const id = `pin-${node.id}-${pin.name}`;
+    if (pin.linked) {
+      box.classList.add("linked");
+      box.textContent = `\u2190 ${pin.linked}`;
+      return [box, id];
+    }
+    const send = (value) => setPin(node.id, pin.name, value);
+    if (numeric(pin.type)) {
+      const step = pin.type === "int" ? 1 : "any";
+      const entry = input("number", pin.value ?? 0, {id, step, name: pin.name});
+      if (pin.min !== null && pin.max !== null && Number.isFinite(pin.min) && Number.isFinite(pin.max)) {
+        const slider = input("range", pin.value ?? pin.min, {min: pin.min, max: pin.max,
+          step: pin.type === "int" ? 1 : (pin.max - pin.min) / 1000, title: pin.name});
+        slider.setAttribute("aria-label", `${pin.name} slider`);
+        slider.addEventListener("input", () => { entry.value = slider.value; });
+        slider.addEventListener("change", () => send(Number(slider.value)));
+        box.append(slider);
+      }
+      entry.addEventListener("change", () => send(pin.type === "int" ? parseInt(entry.value, 10) : Number(entry.value)));
+      box.append(entry);
+    } else if (pin.type === "bool") {
+      const box2 = input("checkbox", pin.value, {id, name: pin.name});
+      box2.addEventListener("change", () => send(box2.checked));
+      box.append(box2);
+    } else if (pin.type === "enum") {
+      const select = document.createElement("select");
+      select.id = id;
+      select.replaceChildren(...pin.choices.map((c) => Object.assign(document.createElement("option"), {value: c, textContent: c})));
+      select.value = pin.value;
+      select.addEventListener("change", () => send(select.value));
+      box.append(select);
+    } else if (pin.type === "color") {
+      const hex = typeof pin.value === "string" ? pin.value.slice(0, 7) : hexOf(pin.value || [0, 0, 0]);
+      const picker = input("color", hex, {id, name: pin.name});
+      picker.addEventListener("change", () => send(picker.value));
+      box.append(picker);
+    } else if (pin.type in VECTORS && Array.isArray(pin.value)) {
+      const entries = pin.value.map((v, k) => input("number", v, {id: k === 0 ? id : `${id}-${k}`, step: "any",
+                                                                  title: `${pin.name}[${k}]`}));
+      entries.forEach((e) => e.addEventListener("change", () => send(entries.map((x) => Number(x.value)))));
+      box.append(...entries);
+    } else if (pin.type === "string" || pin.type === "path") {
+      const text = input("text", pin.value ?? "", {id, name: pin.name});
+      text.addEventListener("change", () => send(text.value));
+      box.append(text);
+    } else {
+      return [null, id];  // scenes, cameras, textures: only links give them
+    }
+    return [box, id];
+  }
+
+  function showPins() {
+    const node = source && source.nodes.find((n) => n.id === nodePicker.value);
+    form.replaceChildren();
+    if (!node) return;
+    for (const pin of node.pins) {
+      const [control, id] = controlFor(node, pin);
+      if (!control) continue;
+      const label = document.createElement("label");
+      label.htmlFor = id;
+      label.textContent = pin.name;
+      label.title = pin.doc;
+      form.append(label, control);
+    }
+  }
+
+  async function setPin(node, pin, value, record = true) {
+    const entry = source.nodes.find((n) => n.id === node).pins.find((p) => p.name === pin);
+    const old = entry.value;
+    const response = await fetch(`/api/pin?token=${encodeURIComponent(token)}`, {
+      method: "POST", headers: {"Content-Type": "application/json"},
+      body: JSON.stringify({node, pin, value, base: source.sha256})});
+    const body = await response.json().catch(() => ({error: `HTTP ${response.status}`}));
+    if (response.ok) {
+      if (record) { done.push({node, pin, old, value}); undone.length = 0; }
+      $("pin-message").textContent = "";
+      source = null;  // the file changed: the next load shows what it holds now
+    } else {
+      $("pin-message").textContent = body.error;  // refused: the file is untouched
+      source = null;
+    }
+    $("pin-message").dataset.status = String(response.status);
+    updateUndo();
+    await loadPins();
+  }
+
+  function updateUndo() {
+    $("undo").disabled = done.length === 0;
+    $("redo").disabled = undone.length === 0;
+  }
+
+  async function step(from, to, key) {
+    const edit = from.pop();
+    if (!edit) return;
+    to.push(edit);
+    await setPin(edit.node, edit.pin, edit[key], false);
+  }
+
+  nodePicker.addEventListener("change", showPins);
+  form.addEventListener("submit", (e) => e.preventDefault());
+  $("undo").addEventListener("click", () => step(done, undone, "old"));
+  $("redo").addEventListener("click", () => step(undone, done, "value"));
+  document.addEventListener("keydown", (e) => {
+    if (!(e.ctrlKey || e.metaKey) || e.key.toLowerCase() !== "z" || !token) return;
+    e.preventDefault();
+    if (e.shiftKey) step(undone, done, "value"); else step(done, undone, "old");
+  });
   connect();
+  loadPins();
 })();
