@@ -16,6 +16,8 @@ or by name.
 """
 from __future__ import annotations
 
+import math
+
 import re
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -69,7 +71,10 @@ class NodeSpec:
     type: str
     values: dict[str, Any]
     loc: Location
+    at: tuple[float, float] | None = None  # where the live page's graph draws it; the engine ignores it
 
+
+LAYOUT_KEY = "at"  # a node's place in the page's graph: [x, y], kept in the patch, not a pin
 
 @dataclass
 class LinkSpec:
@@ -146,8 +151,8 @@ def parse_patch(doc: SourceDoc, base_dir: Path | None = None) -> PatchSpec:
             errors.append(Diagnostic("missing 'type' (the node type name or a module path)",
                                      doc.where(("nodes", node_id)), node=node_id, code=Code.MISSING_TYPE))
             continue
-        values = {k: v for k, v in body.items() if k != "type"}
-        spec.nodes[node_id] = NodeSpec(node_id, type_name, values, loc)
+        values = {k: v for k, v in body.items() if k not in ("type", LAYOUT_KEY)}
+        spec.nodes[node_id] = NodeSpec(node_id, type_name, values, loc, _layout(body, doc, node_id, errors))
 
     for i, text in enumerate(model.links):
         loc = doc.where(("links", i))
@@ -194,6 +199,20 @@ EXPECTED = {  # what each top-level field takes, said the way pin errors say it
     ("outputs",): "a mapping of output name -> 'node.pin'",
     ("description",): "a string",
 }
+
+
+def _layout(body: dict, doc: SourceDoc, node_id: str, errors: list[Diagnostic]) -> tuple[float, float] | None:
+    """A node's ``at: [x, y]`` (two finite numbers), else a located error."""
+    if LAYOUT_KEY not in body:
+        return None
+    at = body[LAYOUT_KEY]
+    if (isinstance(at, list) and len(at) == 2 and all(isinstance(v, (int, float)) and not isinstance(v, bool)
+                                                      and math.isfinite(v) for v in at)):
+        return float(at[0]), float(at[1])
+    errors.append(Diagnostic(f"'{LAYOUT_KEY}' is where the page's graph draws the node: two finite numbers "
+                             f"[x, y], got {at!r}", doc.where(("nodes", node_id, LAYOUT_KEY)), node=node_id,
+                             code=Code.BAD_STRUCTURE))
+    return None
 
 
 def _expected(loc: tuple, data: dict) -> str:

@@ -3,12 +3,15 @@ from __future__ import annotations
 
 from typing import Any
 
-from .patch import ID_PATTERN, PatchModel
+from .patch import ID_PATTERN, LAYOUT_KEY, PatchModel
+
+LAYOUT = {"type": "array", "items": {"type": "number"}, "minItems": 2, "maxItems": 2,
+          "description": "where the live page's graph draws the node, [x, y]; the engine ignores it"}
 from .registry import Registry
 
 
 def node_schema(cls) -> dict[str, Any]:
-    props: dict[str, Any] = {"type": {"const": cls.type_name, "description": cls.summary()}}
+    props: dict[str, Any] = {"type": {"const": cls.type_name, "description": cls.summary()}, LAYOUT_KEY: LAYOUT}
     for name, decl in cls.pins.inputs.items():
         if decl.type.literal:
             props[name] = decl.schema()
@@ -27,7 +30,8 @@ def patch_schema(registry: Registry) -> dict[str, Any]:
         module_types["anyOf"].append({"enum": names})
     variants.append({"title": "module", "type": "object", "required": ["type"],
                      "properties": {"type": dict(type="string", **module_types,
-                                                 description="a module: patch file path or module name")}})
+                                                 description="a module: patch file path or module name"),
+                                    LAYOUT_KEY: LAYOUT}})
     schema["properties"]["nodes"] = {
         "type": "object", "description": "node id -> {type, pin values}",
         "propertyNames": {"pattern": f"^{ID_PATTERN}$"},

@@ -224,3 +224,46 @@ def test_pin_controls_write_the_patch_file_in_place(live, page, gpu):
     status = page.evaluate("""async () => (await fetch('/api/pin', {method: 'POST', body: JSON.stringify(
         {node: 'mix', pin: 'amount', value: 0.1}), headers: {'Content-Type': 'application/json'}})).status""")
     assert status == 403 and (folder / "patch.yaml").read_text() == original.replace("amount: 0.3", "amount: 0.8")
+
+
+def test_the_graph_is_drawn_and_a_dragged_node_keeps_its_place_in_the_patch(live, page, gpu):
+    """The Graph panel draws a box per node (its name as text) and a path per link, laid out by
+    the links; dragging a box writes `at: [x, y]` into that node's entry (nothing else changes),
+    the engine ignores it (the patch validates and renders), and the box stays where it was put."""
+    import re
+    import subprocess
+    import sys
+    import time
+
+    process, url, folder = live
+    original = (folder / "patch.yaml").read_text()
+    page.goto(url)
+    page.wait_for_function("() => !document.getElementById('graph-panel').hidden")
+    ids = page.locator("#graph g.node").evaluate_all("(gs) => gs.map((g) => g.dataset.id)")
+    assert ids == ["checker", "ramp", "bright", "mix"]
+    assert page.locator("#graph g.node text").first.text_content() == "checker"
+    links = page.locator("#graph path.link").evaluate_all("(ps) => ps.map((p) => p.dataset.link)")
+    assert links == ["checker.output->bright.input", "bright.output->mix.a", "ramp.output->mix.b"]
+    x = lambda node: page.locator(f'#graph g.node[data-id="{node}"]').bounding_box()["x"]  # noqa: E731
+    assert x("checker") < x("bright") < x("mix")  # layered by the links
+
+    box = page.locator('#graph g.node[data-id="ramp"]').bounding_box()
+    page.mouse.move(box["x"] + 20, box["y"] + 8)
+    page.mouse.down()
+    page.mouse.move(box["x"] + 80, box["y"] + 60, steps=5)
+    page.mouse.up()
+    deadline = time.monotonic() + 30
+    while "at: [" not in (folder / "patch.yaml").read_text() and time.monotonic() < deadline:
+        time.sleep(0.05)
+    text = (folder / "patch.yaml").read_text()
+    match = re.search(r"ramp: \{type: Pattern, kind: gradient, at: \[(-?\d+), (-?\d+)\]\}", text)
+    assert match, text
+    assert re.sub(r", at: \[-?\d+, -?\d+\]", "", text) == original  # that entry alone
+    process.render()
+    res = subprocess.run([sys.executable, "-m", "mre_graph.cli", "validate", "patch.yaml"], cwd=folder,
+                         capture_output=True, text=True)
+    assert res.returncode == 0, res.stderr
+    page.reload()
+    page.wait_for_function("() => !document.getElementById('graph-panel').hidden")
+    moved = page.locator('#graph g.node[data-id="ramp"]').get_attribute("transform")
+    assert moved == f"translate({match.group(1)},{match.group(2)})"

@@ -106,6 +106,34 @@ class Editor:
         return {"sha256": text_digest(text), "nodes": nodes}
 
 
+    def graph(self) -> dict:
+        """The patch file's nodes (with their pins and ``at``), its links, and each node's layer for
+        an automatic layout (the longest chain of links leading to it)."""
+        from ..patch import load_patch_text
+
+        text = self.path.read_text(encoding="utf-8")
+        spec = load_patch_text(text, str(self.path), base_dir=self.path.parent)
+        links = [{"src": link.src, "src_pin": link.src_pin, "dst": link.dst, "dst_pin": link.dst_pin}
+                 for link in spec.links if link.src in spec.nodes and link.dst in spec.nodes]
+        layer = {node_id: 0 for node_id in spec.nodes}
+        for _ in range(len(spec.nodes)):  # longest path, by relaxation (a cycle stops at the bound)
+            changed = False
+            for link in links:
+                if layer[link["dst"]] < layer[link["src"]] + 1:
+                    layer[link["dst"]] = layer[link["src"]] + 1
+                    changed = True
+            if not changed:
+                break
+        nodes = []
+        for node_id, node in spec.nodes.items():
+            cls = self.registry.get(node.type)
+            inputs = list(cls.pins.inputs) if cls else sorted({l["dst_pin"] for l in links if l["dst"] == node_id})
+            outputs = list(cls.pins.outputs) if cls else sorted({l["src_pin"] for l in links if l["src"] == node_id})
+            nodes.append({"id": node_id, "type": node.type, "module": cls is None, "layer": layer[node_id],
+                          "at": list(node.at) if node.at else None, "inputs": inputs, "outputs": outputs})
+        return {"sha256": text_digest(text), "nodes": nodes, "links": links}
+
+
 def _jsonable(value: Any) -> Any:
     """A pin's value as JSON gives it (tuples as lists; a missing default as null)."""
     if isinstance(value, (list, tuple)):

@@ -28,6 +28,7 @@
     if (!s) return;
     state = s;
     loadPins();  // a save from elsewhere (an editor) shows in the controls too
+    loadGraph();
     document.body.classList.remove("offline");
     document.body.classList.toggle("failed", s.error.length > 0);
     document.title = `${s.patch} \u2014 mre watch`;
@@ -266,7 +267,7 @@
       box.append(picker);
     } else if (pin.type in VECTORS && Array.isArray(pin.value)) {
       const entries = pin.value.map((v, k) => input("number", v, {id: k === 0 ? id : `${id}-${k}`, step: "any",
-                                                                  title: `${pin.name}[${k}]`}));
+                                                                  title: `${pin.name}[${k}]`, className: "component"}));
       entries.forEach((e) => e.addEventListener("change", () => send(entries.map((x) => Number(x.value)))));
       box.append(...entries);
     } else if (pin.type === "string" || pin.type === "path") {
@@ -295,11 +296,11 @@
   }
 
   async function setPin(node, pin, value, record = true) {
-    const entry = source.nodes.find((n) => n.id === node).pins.find((p) => p.name === pin);
-    const old = entry.value;
+    const entry = source && (source.nodes.find((n) => n.id === node) || {pins: []}).pins.find((p) => p.name === pin);
+    const old = entry ? entry.value : null;
     const response = await fetch(`/api/pin?token=${encodeURIComponent(token)}`, {
       method: "POST", headers: {"Content-Type": "application/json"},
-      body: JSON.stringify({node, pin, value, base: source.sha256})});
+      body: JSON.stringify({node, pin, value, base: source ? source.sha256 : undefined})});
     const body = await response.json().catch(() => ({error: `HTTP ${response.status}`}));
     if (response.ok) {
       if (record) { done.push({node, pin, old, value}); undone.length = 0; }
@@ -312,6 +313,7 @@
     $("pin-message").dataset.status = String(response.status);
     updateUndo();
     await loadPins();
+    await loadGraph();
   }
 
   function updateUndo() {
@@ -326,7 +328,98 @@
     await setPin(edit.node, edit.pin, edit[key], false);
   }
 
-  nodePicker.addEventListener("change", showPins);
+  // -- the graph: nodes as boxes (modules dashed), links between their pins, dragged to place ---
+  const SVG = "http://www.w3.org/2000/svg";
+  const BOX_W = 150, ROW = 13, HEAD = 20, GAP_X = 190, GAP_Y = 24;
+  let graph = null;  // GET /api/graph
+  let places = {};   // node id -> {x, y}: the file's `at`, else the automatic layout
+
+  function svg(tag, attrs, text) {
+    const el = document.createElementNS(SVG, tag);
+    for (const [k, v] of Object.entries(attrs)) el.setAttribute(k, v);
+    if (text !== undefined) el.textContent = text;
+    return el;
+  }
+
+  const boxHeight = (n) => HEAD + ROW * Math.max(1, n.inputs.length, n.outputs.length) + 4;
+  const port = (n, side, pin) => {
+    const list = side === "in" ? n.inputs : n.outputs, p = places[n.id];
+    return {x: p.x + (side === "in" ? 0 : BOX_W), y: p.y + HEAD + ROW * Math.max(0, list.indexOf(pin)) + ROW / 2};
+  };
+
+  async function loadGraph() {
+    if (!token) return;
+    const response = await fetch(`/api/graph?token=${encodeURIComponent(token)}`, {cache: "no-store"});
+    if (!response.ok) return;
+    const next = await response.json();
+    if (graph && next.sha256 === graph.sha256) return;
+    graph = next;
+    const rows = {};
+    places = {};
+    for (const n of graph.nodes) {  // layered by the longest chain of links, in the file's order
+      const y = rows[n.layer] || 0;
+      places[n.id] = n.at ? {x: n.at[0], y: n.at[1]} : {x: n.layer * GAP_X, y};
+      rows[n.layer] = y + boxHeight(n) + GAP_Y;
+    }
+    $("graph-panel").hidden = false;
+    drawGraph();
+  }
+
+  function drawGraph() {
+    const root = $("graph");
+    const byId = Object.fromEntries(graph.nodes.map((n) => [n.id, n]));
+    const links = graph.links.map((l) => {
+      const a = port(byId[l.src], "out", l.src_pin), b = port(byId[l.dst], "in", l.dst_pin);
+      const bend = Math.max(30, Math.abs(b.x - a.x) / 2);
+      return svg("path", {class: "link", "data-link": `${l.src}.${l.src_pin}->${l.dst}.${l.dst_pin}`,
+                          d: `M${a.x},${a.y} C${a.x + bend},${a.y} ${b.x - bend},${b.y} ${b.x},${b.y}`});
+    });
+    const boxes = graph.nodes.map((n) => {
+      const p = places[n.id], g = svg("g", {class: `node${n.module ? " module" : ""}${n.id === nodePicker.value ? " selected" : ""}`,
+                                           "data-id": n.id, transform: `translate(${p.x},${p.y})`, tabindex: "0"});
+      g.append(svg("title", {}, `${n.id}: ${n.type}`), svg("rect", {width: BOX_W, height: boxHeight(n)}),
+               svg("text", {x: 6, y: 14}, n.id));
+      n.inputs.forEach((pin, k) => g.append(svg("circle", {cx: 0, cy: HEAD + ROW * k + ROW / 2, r: 2.5}),
+                                           svg("text", {class: "pin", x: 6, y: HEAD + ROW * k + ROW / 2 + 3}, pin)));
+      n.outputs.forEach((pin, k) => g.append(svg("circle", {cx: BOX_W, cy: HEAD + ROW * k + ROW / 2, r: 2.5}),
+                                            svg("text", {class: "pin", x: BOX_W - 6, y: HEAD + ROW * k + ROW / 2 + 3,
+                                                         "text-anchor": "end"}, pin)));
+      g.addEventListener("pointerdown", (e) => drag(e, n));
+      return g;
+    });
+    root.replaceChildren(...links, ...boxes);
+    const xs = graph.nodes.map((n) => places[n.id].x + BOX_W), ys = graph.nodes.map((n) => places[n.id].y + boxHeight(n));
+    const w = Math.max(200, ...xs) + 20, h = Math.max(100, ...ys) + 20;
+    root.setAttribute("viewBox", `-10 -10 ${w} ${h}`);
+    root.setAttribute("preserveAspectRatio", "xMinYMin meet");
+    root.style.height = `${Math.round(h * Math.min(1, root.clientWidth / w))}px`;  // no empty band
+    root.style.maxWidth = `${w}px`;
+  }
+
+  function drag(event, n) {
+    const root = $("graph"), start = places[n.id], scale = root.viewBox.baseVal.width / root.clientWidth;
+    const x0 = event.clientX, y0 = event.clientY;
+    let moved = false;
+    const move = (e) => {
+      moved = true;
+      places[n.id] = {x: Math.round(start.x + (e.clientX - x0) * scale), y: Math.round(start.y + (e.clientY - y0) * scale)};
+      drawGraph();
+    };
+    const up = async () => {
+      window.removeEventListener("pointermove", move);
+      window.removeEventListener("pointerup", up);
+      if (!moved) {  // a click picks the node in the Pins panel
+        if (source && source.nodes.some((s) => s.id === n.id)) { nodePicker.value = n.id; showPins(); drawGraph(); }
+        return;
+      }
+      const p = places[n.id];
+      await setPin(n.id, "at", [p.x, p.y], false);  // the layout is kept in the patch (no undo entry)
+    };
+    window.addEventListener("pointermove", move);
+    window.addEventListener("pointerup", up);
+  }
+
+  nodePicker.addEventListener("change", () => { showPins(); if (graph) drawGraph(); });
   form.addEventListener("submit", (e) => e.preventDefault());
   $("undo").addEventListener("click", () => step(done, undone, "old"));
   $("redo").addEventListener("click", () => step(undone, done, "value"));
@@ -337,4 +430,5 @@
   });
   connect();
   loadPins();
+  loadGraph();
 })();

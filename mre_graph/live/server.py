@@ -220,20 +220,16 @@ def make_app(hub: Hub, loopback_only: bool = True, allow_hosts: frozenset[str] =
             return refused(403, "a write needs the token of the URL mre watch printed")
         return None
 
-    async def source(request: Request) -> Response:
-        denied = _authorised(request)
-        if denied:
-            return denied
-        return JSONResponse(await asyncio.to_thread(editor.source), headers=HEADERS)
-
-    async def pins(request: Request) -> Response:
-        denied = _authorised(request)
-        if denied:
-            return denied
-        try:
-            return JSONResponse(await asyncio.to_thread(editor.pins), headers=HEADERS)
-        except MreError as exc:  # the file does not parse now: the page shows the render's error
-            return JSONResponse({"error": str(exc)}, 409, headers=HEADERS)
+    def reader(method: str):
+        async def read(request: Request) -> Response:
+            denied = _authorised(request)
+            if denied:
+                return denied
+            try:
+                return JSONResponse(await asyncio.to_thread(getattr(editor, method)), headers=HEADERS)
+            except MreError as exc:  # the file does not parse now: the page shows the render's error
+                return JSONResponse({"error": str(exc)}, 409, headers=HEADERS)
+        return read
 
     async def set_pin(request: Request) -> Response:
         denied = _authorised(request)
@@ -262,7 +258,8 @@ def make_app(hub: Hub, loopback_only: bool = True, allow_hosts: frozenset[str] =
         return JSONResponse(result, headers=HEADERS)
 
     routes = [Route(path, page) for path in PAGE_FILES]
-    routes += [Route("/api/source", source), Route("/api/pins", pins), Route("/api/pin", set_pin, methods=["POST"])]
+    routes += [Route(f"/api/{name}", reader(name)) for name in ("source", "pins", "graph")]
+    routes += [Route("/api/pin", set_pin, methods=["POST"])]
     routes += [Route("/api/state", state), Route("/api/buffer.png", view), Route("/api/buffer.f32", raw),
                Route("/events", events)]
     app = Starlette(routes=routes)
