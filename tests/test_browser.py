@@ -267,3 +267,25 @@ def test_the_graph_is_drawn_and_a_dragged_node_keeps_its_place_in_the_patch(live
     page.wait_for_function("() => !document.getElementById('graph-panel').hidden")
     moved = page.locator('#graph g.node[data-id="ramp"]').get_attribute("transform")
     assert moved == f"translate({match.group(1)},{match.group(2)})"
+
+
+def test_two_pages_stay_in_step_and_an_outside_save_reaches_both(live, page, gpu):
+    """An edit from one page shows in the other's controls once it renders; a save from an editor
+    outside reaches both pages' controls too."""
+    process, url, folder = live
+    other = page.context.browser.new_page()
+    other.set_default_timeout(60_000)
+    for tab in (page, other):
+        tab.goto(url)
+        tab.wait_for_function("() => !document.getElementById('pins-panel').hidden")
+        tab.select_option("#pin-node", "bright")
+    entry = page.locator("#pin-bright-stops")
+    entry.fill("1.75")
+    entry.dispatch_event("change")
+    process.render()
+    other.wait_for_function("() => document.getElementById('pin-bright-stops').value === '1.75'")
+    assert "stops: 1.75" in (folder / "patch.yaml").read_text()
+    edit(folder / "patch.yaml", "stops: 1.75", "stops: -0.5")
+    process.render()
+    for tab in (page, other):
+        tab.wait_for_function("() => document.getElementById('pin-bright-stops').value === '-0.5'")
