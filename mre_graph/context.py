@@ -329,7 +329,6 @@ class EvalContext:
         inputs, uniforms = dict(inputs or {}), dict(uniforms or {})
         if last and self.fold_last_pass and len(targets) == 1 and not targets[0].format.depth:
             check_declared(program, inputs, uniforms, shader)
-            targets[0].drop_pending()
             targets[0].pending = DeferredPass(self.gpu, program, self.shaders, shader, self.shader_base,
                                               dict(defines or {}), inputs, uniforms, self.pass_mode)
             self.note("encode", "pass folded into the 8-bit encode")
@@ -366,11 +365,10 @@ class EvalContext:
             self.record.files.update(program.files)
         return program
 
-    def render_target(self, colors: "Sequence[Texture]", depth: "Texture | None" = None,
-                      viewport: "tuple[int, int, int, int] | None" = None) -> "RenderTarget":
-        """A framebuffer over textures (MRT colours plus depth), released when the evaluation ends;
-        ``viewport`` (x, y, width, height from the bottom left) confines its draws to that rectangle."""
-        target = self.gpu.render_target(colors, depth, viewport)
+    def render_target(self, colors: "Sequence[Texture]", depth: "Texture | None" = None) -> "RenderTarget":
+        """A framebuffer over textures (MRT colours plus depth), released when the evaluation ends
+        (its ``viewport`` confines draws to a rectangle)."""
+        target = self.gpu.render_target(colors, depth)
         self.record.transient.append(target)
         return target
 

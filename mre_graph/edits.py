@@ -10,6 +10,7 @@ written; a refused edit leaves the file untouched.
 """
 from __future__ import annotations
 
+import hashlib
 import math
 import re
 from dataclasses import dataclass, field
@@ -175,19 +176,24 @@ def checked_patch_text(text: str, path: Path, registry) -> None:
         raise PatchError(*problems)
 
 
-def write_pin(path: str | Path, node: str, pin: str, value: Any, expected: str | None = None,
+def text_digest(text: str) -> str:
+    """The SHA-256 of a patch's text: what an edit names as the text it was made against."""
+    return hashlib.sha256(text.encode("utf-8")).hexdigest()
+
+
+def write_pin(path: str | Path, node: str, pin: str, value: Any, base: str | None = None,
               registry=None) -> str:
     """Set a pin in a patch file in place, after checking the result as ``mre validate`` does;
-    returns the new text. ``expected``: the text the edit was made against; where the file
-    holds something else now (a save from an editor meanwhile), the edit is refused
-    (``edit-conflict``) and neither side is lost. The file is replaced atomically. ``registry``:
-    the node types to check against (default: the installed ones)."""
+    returns the new text. ``base``: the :func:`text_digest` of the text the edit was made
+    against; where the file holds something else now (a save from an editor meanwhile), the edit
+    is refused (``edit-conflict``) and neither side is lost. The file is replaced atomically.
+    ``registry``: the node types to check against (default: the installed ones)."""
     from .files import atomic_path
     from .registry import build_registry
 
     path = Path(path)
     text = path.read_text(encoding="utf-8")
-    if expected is not None and text != expected:
+    if base is not None and text_digest(text) != base:
         raise MreError(Diagnostic(f"{path.name} changed since this edit was made: reload and edit again",
                                   Location(str(path)), node=node, pin=pin, code=Code.EDIT_CONFLICT))
     new = set_pin_text(text, node, pin, value, str(path))

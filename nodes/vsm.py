@@ -98,11 +98,12 @@ class VSMShadowMap(Node):
         out.meta["tiles"] = (space.tile, space.tile)  # Blur keeps its taps inside a face's tile
         depth = ctx.texture(space.atlas_size, "depth32f", "data")
         try:
-            ctx.render_target([out], depth).clear((1.0, 1.0, 0.0, 0.0), depth=1.0)  # nothing in the way: d = 1
+            target = ctx.render_target([out], depth)
+            target.clear((1.0, 1.0, 0.0, 0.0), depth=1.0)  # nothing in the way: d = 1
             tile = space.tile
             for k, view in enumerate(space.face_views()):
-                rect = ((k % CUBE_COLUMNS) * tile, (k // CUBE_COLUMNS) * tile, tile, tile)  # row 0 at the bottom
-                self._draw(ctx, scene, space, view, ctx.render_target([out], depth, viewport=rect), bias, f"face{k}")
+                target.viewport = ((k % CUBE_COLUMNS) * tile, (k // CUBE_COLUMNS) * tile, tile, tile)  # row 0 at the bottom
+                self._draw(ctx, scene, space, view, target, bias, f"face{k}")
         finally:
             depth.release()
         return out

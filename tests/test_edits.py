@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 from hypothesis import given, settings, strategies as st
 
-from mre_graph.edits import set_pin_text, value_text, write_pin
+from mre_graph.edits import set_pin_text, text_digest, value_text, write_pin
 from mre_graph.errors import MreError, PatchError
 from mre_graph.patch import load_patch_text
 
@@ -103,9 +103,9 @@ def test_write_pin_checks_as_validate_does_and_refuses_without_touching_the_file
         write_pin(path, "blur", "radiuss", 1.0)
     assert path.read_text() == PATCH
     with pytest.raises(MreError, match="changed since") as conflict:
-        write_pin(path, "blur", "radius", 3.0, expected=PATCH.replace("2.0", "2.5"))
+        write_pin(path, "blur", "radius", 3.0, base=text_digest(PATCH.replace("2.0", "2.5")))
     assert conflict.value.diagnostics[0].code == "edit-conflict" and path.read_text() == PATCH
-    new = write_pin(path, "blur", "radius", 3.0, expected=PATCH)
+    new = write_pin(path, "blur", "radius", 3.0, base=text_digest(PATCH))
     assert path.read_text() == new and pins_of(new, "blur")["radius"] == 3.0
     assert sorted(p.name for p in tmp_path.iterdir()) == ["p.yaml"]  # no temporary left
 

@@ -114,7 +114,6 @@ class DisplayEncoder:
         program = self._compiled(layout.channels)
         self.ctx.clear_samplers(0, 1)  # a mip-mapping sampler left on unit 0 would make the texture incomplete
         texture.gl.use(location=0)
-        buffer.bind_to_storage_buffer(0)
         for name, value in dict(values, mre_enc_src=0).items():
             if name in program:
                 program[name].value = int(value) if isinstance(value, bool) else value

@@ -457,9 +457,8 @@ class GPU:
             gl.build_mipmaps()
         return OwnedTexture(gl, (w, h))
 
-    def render_target(self, colors: Sequence[Texture], depth: Texture | None = None,
-                      viewport: tuple[int, int, int, int] | None = None) -> RenderTarget:
-        return RenderTarget(self.ctx, list(colors), depth, viewport)
+    def render_target(self, colors: Sequence[Texture], depth: Texture | None = None) -> RenderTarget:
+        return RenderTarget(self.ctx, list(colors), depth)
 
     def release(self) -> None:
         """Free the programs, samplers and the context itself."""

@@ -12,12 +12,9 @@ from .textures import Texture
 
 class RenderTarget:
     """A framebuffer over pooled textures. The textures stay the caller's; the framebuffer is
-    released with :meth:`release` (the evaluation context does it after the node ran).
-    ``viewport`` (x, y, width, height, from the bottom left) confines draws to a rectangle of the
-    textures (a tile of an atlas): clip space maps onto it and nothing outside it is written."""
+    released with :meth:`release` (the evaluation context does it after the node ran)."""
 
-    def __init__(self, ctx: moderngl.Context, colors: Sequence[Texture], depth: Texture | None = None,
-                 viewport: tuple[int, int, int, int] | None = None):
+    def __init__(self, ctx: moderngl.Context, colors: Sequence[Texture], depth: Texture | None = None):
         self.colors = list(colors)
         self.depth = depth
         try:
@@ -27,10 +24,17 @@ class RenderTarget:
             first = (self.colors or [depth])[0]
             raise MreError(f"the device cannot render into {first.size[0]}x{first.size[1]} "
                            f"{first.format.name} textures: {exc}", code=Code.DEVICE_LIMIT) from None
-        if viewport is not None:
-            # clipping to the view volume keeps a draw's triangles inside the viewport (GL's rule); no
-            # scissor, whose enable outlives the framebuffer in moderngl and would cut later clears
-            self.fbo.viewport = tuple(int(v) for v in viewport)
+
+    @property
+    def viewport(self) -> tuple[int, int, int, int]:
+        """(x, y, width, height, from the bottom left): the rectangle later draws map clip space
+        onto (a tile of an atlas); clipping to the view volume keeps them inside it (GL's rule).
+        No scissor: its enable outlives the framebuffer in moderngl and would cut later clears."""
+        return tuple(self.fbo.viewport)
+
+    @viewport.setter
+    def viewport(self, rect: tuple[int, int, int, int]) -> None:
+        self.fbo.viewport = tuple(int(v) for v in rect)
 
     @property
     def size(self) -> tuple[int, int]:

@@ -8,7 +8,6 @@ lost. The file change then reaches the render loop like any save.
 """
 from __future__ import annotations
 
-import hashlib
 import secrets
 import threading
 import time
@@ -16,16 +15,12 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
-from ..edits import write_pin
+from ..edits import text_digest, write_pin
 from ..errors import Code, Diagnostic, Location, MreError
 
 MAX_BODY_BYTES = 16 * 1024
 WRITES_PER_SECOND = 20.0
 BURST = 40
-
-
-def text_digest(text: str) -> str:
-    return hashlib.sha256(text.encode("utf-8")).hexdigest()
 
 
 @dataclass
@@ -71,15 +66,7 @@ class Editor:
             raise MreError(Diagnostic("an edit names a node and a pin", Location(str(self.path)),
                                       code=Code.BAD_ARGUMENT))
         with self._lock:  # one write at a time: each edit is checked against what the last one wrote
-            expected = None
-            if base is not None:
-                text = self.path.read_text(encoding="utf-8")
-                if text_digest(text) != base:
-                    raise MreError(Diagnostic(f"{self.path.name} changed since this edit was made: reload and "
-                                              "edit again", Location(str(self.path)), node=node, pin=pin,
-                                              code=Code.EDIT_CONFLICT))
-                expected = text
-            new = write_pin(self.path, node, pin, value, expected=expected, registry=self.registry)
+            new = write_pin(self.path, node, pin, value, base=base, registry=self.registry)
         return {"ok": True, "sha256": text_digest(new)}
 
     def pins(self) -> dict:

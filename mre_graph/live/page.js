@@ -189,12 +189,19 @@
   let source = null;  // {sha256, nodes: [{id, type, pins: [...]}]} (GET /api/pins)
   const undone = [], done = [];
 
-  async function loadPins() {
-    if (!token) return;
-    const response = await fetch(`/api/pins?token=${encodeURIComponent(token)}`, {cache: "no-store"});
-    if (!response.ok) return;
+  // The patch as the editor reads it (GET /api/pins or /api/graph), or null where there is no token,
+  // the request fails, or the file is unchanged since `known` (same digest).
+  async function readPatch(what, known) {
+    if (!token) return null;
+    const response = await fetch(`/api/${what}?token=${encodeURIComponent(token)}`, {cache: "no-store"});
+    if (!response.ok) return null;
     const next = await response.json();
-    if (source && next.sha256 === source.sha256) return;
+    return known && next.sha256 === known.sha256 ? null : next;
+  }
+
+  async function loadPins() {
+    const next = await readPatch("pins", source);
+    if (!next) return;
     source = next;
     $("pins-panel").hidden = false;
     const keep = nodePicker.value;
@@ -348,11 +355,8 @@
   };
 
   async function loadGraph() {
-    if (!token) return;
-    const response = await fetch(`/api/graph?token=${encodeURIComponent(token)}`, {cache: "no-store"});
-    if (!response.ok) return;
-    const next = await response.json();
-    if (graph && next.sha256 === graph.sha256) return;
+    const next = await readPatch("graph", graph);
+    if (!next) return;
     graph = next;
     const rows = {};
     places = {};
