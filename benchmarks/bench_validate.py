@@ -3,7 +3,7 @@ translate / rotate / scale spreads of three
 instances, colour and material pins), written in block style, one key or number a line (5000
 objects: about 325k lines).
 
-    python benchmarks/bench_validate.py [--objects 100,1000,5000] [--repeats 3]
+    python benchmarks/bench_validate.py [--objects 100,1000,5000] [--repeats 7]
 
 Times `mre validate` (process start to exit) and `Session.open` (load, validate and prepare the
 graph, in a process with the GL context already made: no rendering).
@@ -11,6 +11,7 @@ graph, in a process with the GL context already made: no rendering).
 from __future__ import annotations
 
 import argparse
+import os
 import subprocess
 import sys
 import tempfile
@@ -77,9 +78,12 @@ print(time.perf_counter() - t0)
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__)
     ap.add_argument("--objects", default="100,1000,5000")
-    ap.add_argument("--repeats", type=int, default=3)
+    ap.add_argument("--repeats", type=int, default=7)
     ap.add_argument("--out", default=str(Path(__file__).parent / "results"))
     args = ap.parse_args()
+    # As a user runs it: Python caches compiled modules (the warm-up run writes them), even where
+    # the environment running the benchmark turned that off.
+    env = {k: v for k, v in os.environ.items() if k != "PYTHONDONTWRITEBYTECODE"}
     mre = Path(sys.executable).parent / "mre"
     command = [str(mre)] if mre.exists() else [sys.executable, "-m", "mre_graph.cli"]
     table = Table(f"Validating and loading a Scene of N objects, median of {args.repeats} runs",
@@ -90,12 +94,14 @@ def main() -> None:
             text = large_patch(n)
             patch.write_text(text)
             validate = measure(lambda: subprocess.run(command + ["validate", str(patch)], check=True,
-                                                      capture_output=True), repeats=args.repeats, warmup=1)
+                                                      capture_output=True, env=env),
+                               repeats=args.repeats, warmup=1)
             loads = sorted(float(subprocess.run([sys.executable, "-c", LOAD, str(patch)], check=True,
-                                                capture_output=True, text=True).stdout.split()[-1])
+                                                capture_output=True, text=True, env=env).stdout.split()[-1])
                            for _ in range(args.repeats))
             table.add(n, text.count("\n"), validate.median / 1e3, loads[len(loads) // 2])
-    table.notes.append("`mre validate` includes process start and imports; the load column is "
+    table.notes.append("`mre validate` includes process start and imports (Python's compiled-module cache "
+                       "on, as for a user; a warm-up run fills it); the load column is "
                        "`Session.open` alone (parse, validate, build the graph; no rendering)")
     from mre_graph.session import get_gpu
     info = machine_info(get_gpu())

@@ -459,6 +459,7 @@ def holds_gpu_value(type_name: str | None) -> bool:
 
 
 _MISSING = object()
+_ADAPTERS: dict[tuple, TypeAdapter | None] = {}
 
 
 @dataclass(eq=False)
@@ -500,7 +501,13 @@ class Input:
 
     @cached_property
     def adapter(self) -> TypeAdapter | None:
-        return self.type.adapter(self) if self.type.literal else None
+        if not self.type.literal:
+            return None
+        key = (self.type, self.min, self.max, self.choices)  # all a type's adapter may depend on
+        found = _ADAPTERS.get(key)
+        if found is None:
+            found = _ADAPTERS[key] = self.type.adapter(self)  # pins of one type and range share one
+        return found
 
     def validate_spread(self, value: Any) -> list:
         """Validate a literal: one value or a spread (list) of values. Returns the spread."""

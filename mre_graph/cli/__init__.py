@@ -1,6 +1,7 @@
 """The ``mre`` command. Each sub-command is one module of this package with ``NAME``,
 ``HELP``, ``configure(parser)`` and ``run(args) -> exit code``; a new command is a new
-module listed in ``COMMANDS``.
+module listed in ``COMMANDS``. Only the module of the command given is imported (``mre
+validate`` does not load the renderer's modules); help without a command imports them all.
 
 Exit codes: 0 success, 1 a user error (one line per problem on stderr), 2 a bug,
 in MRE or in a node's code (a plugin's): ``--debug`` shows the traceback; 130 interrupted by
@@ -9,25 +10,37 @@ Ctrl-C (SIGINT), 143 by SIGTERM.
 from __future__ import annotations
 
 import argparse
+import importlib
 import sys
 import traceback
+from types import ModuleType
 from typing import Sequence
 
 from ..errors import MreError, NodeBug, display_path, sanitize
 from ..files import WriteError
-from . import bench, graph, nodes, render, schema, validate, watch
 from .options import Parser, add_common, glue_negative_values
 
-COMMANDS = [render, validate, nodes, graph, schema, bench, watch]
+COMMANDS = ("render", "validate", "nodes", "graph", "schema", "bench", "watch")  # modules of this package
 
 
-def build_parser() -> argparse.ArgumentParser:
+def _command(name: str) -> ModuleType:
+    return importlib.import_module(f"{__name__}.{name}")
+
+
+def _given_command(argv: Sequence[str]) -> str | None:
+    """The command named in ``argv`` (its first word that is not an option), if it is one."""
+    word = next((a for a in argv if not a.startswith("-")), None)
+    return word if word in COMMANDS else None
+
+
+def build_parser(only: str | None = None) -> argparse.ArgumentParser:
+    """The whole ``mre`` parser, or with ``only`` the one command that will run."""
     from ..version import __version__
     parser = Parser(prog="mre", description="Render and inspect MRE node patches.")
     parser.add_argument("--version", action="version", version=f"mre {__version__}")
     parser.add_argument("--debug", action="store_true", help="show tracebacks for errors")
     sub = parser.add_subparsers(dest="command", metavar="COMMAND", parser_class=Parser)
-    for command in COMMANDS:
+    for command in (_command(name) for name in ((only,) if only else COMMANDS)):
         p = sub.add_parser(command.NAME, help=command.HELP, description=command.HELP)
         command.configure(p)
         add_common(p, gl=getattr(command, "USES_GL", True))
@@ -39,7 +52,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     argv = glue_negative_values(list(sys.argv[1:] if argv is None else argv))
     debug = "--debug" in argv
     try:
-        args = build_parser().parse_args(argv)
+        args = build_parser(_given_command(argv)).parse_args(argv)
         if args.command is None:
             build_parser().print_help()
             return 1
@@ -68,7 +81,7 @@ def main(argv: Sequence[str] | None = None) -> int:
         return 1
     except KeyboardInterrupt as exc:  # Ctrl-C: 130; SIGTERM (where a command turns it into one): 143
         print("mre: interrupted", file=sys.stderr)
-        return render.interrupt_code(exc)
+        return getattr(exc, "exit_code", 130)  # as render.interrupt_code, without importing it
     except Exception as exc:  # a bug: still one line, the traceback on request
         if debug:
             traceback.print_exc()
