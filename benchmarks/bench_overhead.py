@@ -21,6 +21,7 @@ import numpy as np
 from mre_graph.benchmark import (Samples, Table, machine_info, machine_tag, measure, measure_gpu, peak_bandwidth,
                                  write_report)
 from mre_graph.context import EvalContext
+from mre_graph.plan import declare_plan
 from mre_graph.resources import resource_dir
 from mre_graph.session import Session
 from replay import Recording, record
@@ -135,7 +136,9 @@ def per_pass(session: Session, rec: Recording, repeats: int, copies: dict[str, f
     peak = peak_bandwidth(gpu.renderer)
     table = Table("Each node's GL work replayed alone against its floor",
                   ["node", "type", "passes", "draws", "ms (median)", "MB moved", "floor", "floor ms", "x floor",
-                   "x peak bandwidth", "model"])
+                   "x peak bandwidth", "model", "declared MB", "x declared floor"])
+    graph = session.graph
+    declared = declare_plan(graph, session.scheduler.plan(tuple(graph.outputs)), session.size)
     for nid in rec.nodes():
         ops = [op for op in rec.ops if op.node == nid]
         t = gpu_ms(gpu, lambda n=nid: rec.replay(n), repeats)
@@ -155,8 +158,10 @@ def per_pass(session: Session, rec: Recording, repeats: int, copies: dict[str, f
                      if not draws else "below its floor: check the trivial draws")
         else:
             model = "ok"
-        table.add(nid, session.graph.nodes[nid].cls.type_name, sum(o.kind == "pass" for o in ops), draws, t.median,
-                  moved / 2 ** 20, kind, floor, ratio, t.median / at_peak if peak and moved else float("nan"), model)
+        io = declared.bytes_read(graph.nodes[nid].sources.values()) + declared.bytes_written(nid)
+        table.add(nid, graph.nodes[nid].cls.type_name, sum(o.kind == "pass" for o in ops), draws, t.median,
+                  moved / 2 ** 20, kind, floor, ratio, t.median / at_peak if peak and moved else float("nan"), model,
+                  io / 2 ** 20 if io else float("nan"), t.median / (io / best) if io and not draws else float("nan"))
     table.notes.append("copies measured in this run (bytes read + written): " + "; ".join(
         f"{name}: {bw * 1e3 / 2 ** 30:.1f} GiB/s" for name, bw in copies.items()) + f"; the floor uses the best, {best_name}")
     table.notes.append(f"peak DRAM bandwidth (datasheet): {peak * 1e3 / 2 ** 30:.0f} GiB/s" if peak else
@@ -164,6 +169,10 @@ def per_pass(session: Session, rec: Recording, repeats: int, copies: dict[str, f
     table.notes.append("bytes moved: every texture a pass samples read once, every target written once (the fewest "
                        "bytes the pass could move); draw nodes' floor is the same meshes drawn into the same targets "
                        "by a trivial program (the next table)")
+    table.notes.append("declared MB: what the plan knows before anything runs (mre_graph.plan.declare_plan): the "
+                       "node's declared inputs read once and its declared outputs written once, the textures inside "
+                       "a node left out; x declared floor: the pass time over those bytes at the best copy (blank "
+                       "where a declaration needs what only running tells, such as the shadow map's scene)")
     return table
 
 

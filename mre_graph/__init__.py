@@ -16,6 +16,7 @@ _checkout.install()
 from .cache import file_stamp  # noqa: E402  (once the sub-packages resolve)
 from .checks import Finding, check_shader, unknown_shader_message  # noqa: E402
 from .context import EvalContext  # noqa: E402
+from .declared import DeclareEnv, TextureSpec  # noqa: E402
 from .errors import Code, MreError, NodeError, PatchError, PinError, ShaderError  # noqa: E402
 from .gl.gpu import Indirect  # noqa: E402
 from .gl.sample import Sample  # noqa: E402
@@ -25,8 +26,8 @@ from .pins import Input, Output, PathType, PinType, PinValueError, register_type
 from .version import __version__  # noqa: E402
 
 __all__ = [
-    "API_VERSION", "Code", "EvalContext", "Finding", "Indirect", "Input", "MreError", "Node", "NodeError", "Output",
-    "PatchError", "PathType", "PinError", "PinType", "PinValueError", "Sample", "ShaderError", "Texture",
+    "API_VERSION", "Code", "DeclareEnv", "EvalContext", "Finding", "Indirect", "Input", "MreError", "Node", "NodeError", "Output",
+    "PatchError", "PathType", "PinError", "PinType", "PinValueError", "Sample", "ShaderError", "Texture", "TextureSpec",
     "__version__", "check_shader", "file_stamp", "register_type", "unknown_shader_message", "open_patch", "Session",
 ]
 

@@ -26,8 +26,9 @@ from .pins import Input, Output, PinSet
 if TYPE_CHECKING:
     from .checks import CheckEnv, Finding
     from .context import EvalContext
+    from .declared import DeclareEnv
 
-API_VERSION = "1.1"
+API_VERSION = "2.0"  # 2: nodes declare their texture outputs (declare)
 
 
 class Node:
@@ -72,6 +73,15 @@ class Node:
 
     def evaluate(self, ctx: "EvalContext", **inputs: Any) -> Any:
         raise NotImplementedError(f"{type(self).__name__}.evaluate")
+
+    def declare(self, env: "DeclareEnv", **pins: Any) -> dict[str, Any]:
+        """The size and format of each texture output, before ``evaluate`` runs: ``{output:
+        TextureSpec}`` (a list of them for a spread output; None or absent: no texture). Called
+        per slice with ``evaluate``'s pins, texture inputs read as their size, format and encoding
+        (at plan time they are specs); ``env.size`` is the render size, ``env.like(tex, ...)``
+        copies a spec. Every texture ``evaluate`` hands out must match its declaration
+        (:mod:`mre_graph.declared`); nodes without texture outputs need not override this."""
+        return {}
 
     def needs(self, ctx: "EvalContext", inputs: dict[str, list]) -> set[str]:
         """Which ``lazy`` inputs to evaluate this frame, given the other inputs' spreads

@@ -9,6 +9,9 @@ from dataclasses import dataclass
 
 import networkx as nx
 
+from typing import Any
+
+from .declared import DeclareEnv, DeclaredFrame, Lifetime, gpu_outputs
 from .errors import Code, MreError
 from .graph import Graph, output_type
 
@@ -80,3 +83,59 @@ def _node_output(graph: Graph, name: str) -> tuple[str, str] | None:
     node, dot, pin = name.rpartition(".")
     g = graph.nodes.get(node) if dot else None
     return (node, pin) if g is not None and pin in g.cls.pins.outputs else None
+
+
+def declare_plan(graph: Graph, plan: Plan, size: tuple[int, int]) -> DeclaredFrame:
+    """Ask every node of ``plan`` for its texture outputs, in order, without GL (see the module).
+    One slice per node: the first of its literal spreads, and of its inputs' declarations."""
+    frame = DeclaredFrame(steps=len(plan.order))
+    step = {nid: i for i, nid in enumerate(plan.order)}
+    last = {nid: -1 for nid in plan.order}
+    for nid in plan.order:
+        for _, src, _ in plan.inputs[nid] + plan.lazy[nid]:
+            last[src] = max(last[src], step[nid])
+    for nid in plan.order:
+        g = graph.nodes[nid]
+        if not gpu_outputs(g.cls):
+            continue
+        pins, estimated = _plan_pins(g, frame)
+        try:
+            declared = g.cls(nid).declare(DeclareEnv(size, plan.linked_types[nid]), **pins)
+        except Exception:  # a declaration that needs what only running can tell (an unknown value)
+            continue
+        for name, spec in (declared or {}).items():
+            if spec is None or name not in plan.wanted[nid]:
+                continue
+            specs = spec if isinstance(spec, list) else [spec]
+            held = nid in plan.held
+            frame.lifetimes[(nid, name)] = Lifetime(nid, name, specs, step[nid],
+                                                    frame.steps - 1 if held else max(last[nid], step[nid]),
+                                                    held, estimated)
+    return frame
+
+
+def _plan_pins(g, frame: DeclaredFrame) -> tuple[dict[str, Any], bool]:
+    """One slice of a node's pins at plan time: literals, linked textures' specs, and the defaults
+    of pins linked to values not made yet (then the declaration is an estimate, as is any built on
+    an estimate). Linked objects (scene, camera, light) read None."""
+    pins: dict[str, Any] = {}
+    estimated = False
+    for name, decl in g.cls.pins.inputs.items():
+        if name in g.sources:
+            found = frame.lifetimes.get(g.sources[name])
+            if found is not None:
+                pins[name] = found.specs if decl.spread else found.specs[0]
+                estimated |= found.estimated
+                continue
+            if not decl.type.literal:
+                pins[name] = None
+                continue
+            estimated = True
+        spread = g.values.get(name)
+        if spread is None:
+            pins[name] = None if decl.required else (decl.default_spread if decl.spread else decl.default)
+        else:
+            pins[name] = spread if decl.spread else spread[0]
+    for name in g.cls.delayed_inputs:
+        pins.pop(name, None)
+    return pins, estimated

@@ -206,7 +206,9 @@ def _check_api(module: ModuleType, where: str) -> None:
     if wanted is None:
         return
     if str(wanted).split(".")[0] != API_VERSION.split(".")[0]:
-        raise MreError(Diagnostic(f"plugin needs node API {wanted}, this engine has {API_VERSION}",
+        since = (" (since 2.0 a node declares its texture outputs before it runs: add declare() to such "
+                 "nodes, see docs/plugins.md, and set MRE_API = \"2\")" if str(wanted).split(".")[0] == "1" else "")
+        raise MreError(Diagnostic(f"plugin needs node API {wanted}, this engine has {API_VERSION}{since}",
                                   Location(where), code=Code.PLUGIN_API))
 
 

@@ -16,6 +16,7 @@ from typing import Any, Mapping
 
 from .cache import FrameStamps, Stamp, outputs_unchanged, stale_reason, values_equal
 from .context import EvalContext, NodeRecord, NodeResources
+from .declared import DeclareEnv, check_outputs, gpu_outputs
 from .errors import Code, Diagnostic, MreError, NodeBug, NodeError, PinError, did_you_mean
 from .gl.gpu import GPU
 from .gl.shaders import ShaderLibrary
@@ -440,9 +441,19 @@ class Scheduler:
         return not outputs_unchanged(previous, outputs)
 
     def _evaluate(self, st: NodeState, ctx: EvalContext, args: dict[str, list]) -> dict[str, list]:
-        cls = st.g.cls
-        results, count = evaluate_spread(lambda **kw: st.node.evaluate(ctx, **kw), args, cls.pins.inputs,
-                                         cls.pins.outputs)
+        cls, node = st.g.cls, st.node
+        declares = bool(gpu_outputs(cls))
+        env = DeclareEnv(ctx.size, ctx.linked_types) if declares else None
+        only = next(iter(cls.pins.outputs)) if len(cls.pins.outputs) == 1 else None
+
+        def evaluate(**kw):
+            if not declares:
+                return node.evaluate(ctx, **kw)
+            declared = node.declare(env, **kw) or {}  # before it runs, and held to it
+            value = node.evaluate(ctx, **kw)
+            check_outputs(node, declared, value if isinstance(value, dict) or only is None else {only: value})
+            return value
+        results, count = evaluate_spread(evaluate, args, cls.pins.inputs, cls.pins.outputs)
         for name in list(results):
             if name not in ctx.wanted:
                 for v in results.pop(name):

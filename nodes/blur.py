@@ -56,6 +56,9 @@ class Blur(Node):
     sigma = Input("float", 0.0, min=0.0, max=MAX_RADIUS / 3.0, doc="gaussian sigma in pixels (0: radius / 3)")
     output = Output("texture")
 
+    def declare(self, env, input, **pins):
+        return {"output": env.like(input)}
+
     def evaluate(self, ctx, input, technique, radius, sigma):
         weights, taps = blur_kernel(technique, radius, sigma)
         if taps == 0:  # the identity: hand on the input itself

@@ -55,6 +55,9 @@ class DoF(Node):
     output = Output("texture")
     coc = Output("texture", doc="signed CoC radius in pixels (r32f), negative in front of the focus")
 
+    def declare(self, env, color, **pins):
+        return {"output": env.like(color), "coc": env.like(color, format="r32f", encoding="data")}
+
     def evaluate(self, ctx, color, position, mode, focus_distance, focus_range, focal_length, f_number,
                  sensor_height, unit_mm, max_radius, samples, resolution):
         if position.size != color.size:

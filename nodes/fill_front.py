@@ -79,6 +79,11 @@ class FillFront(Node):
         defines = self._defines(ctx, inputs["position_format"][0])[1]
         return {"shadow"} if any("shadowMap" in self._program(ctx, n, defines) for n in names) else set()
 
+    def declare(self, env, position_format, **pins):
+        return {"color": env.render("rgba16f"), "position": env.render(position_format, "data"),
+                "normal": env.render("rgba16f", "data"), "depth": env.render("depth32f", "data"),
+                "back": env.render(position_format, "data")}
+
     @staticmethod
     def _defines(ctx, position_format: str) -> tuple[dict, dict]:
         """The wanted colour targets {name: (format, encoding)} and their location defines."""

@@ -49,6 +49,9 @@ class Fog(Node):
     fog_background = Input("bool", True, doc="fog the background too (as infinitely far)")
     output = Output("texture")
 
+    def declare(self, env, color, **pins):
+        return {"output": env.like(color)}
+
     def evaluate(self, ctx, color, position, camera, sun, technique, density, fog_color, start, height_falloff,
                  height_base, sun_color, sun_power, sun_strength, sun_direction, max_opacity, fog_background):
         if density == 0.0 or max_opacity == 0.0:

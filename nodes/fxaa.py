@@ -3,7 +3,7 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
-from mre_graph import Input, Node, Output, Sample
+from mre_graph import Input, Node, Output, Sample, TextureSpec
 
 @dataclass(frozen=True)
 class SearchSchedule:
@@ -63,9 +63,11 @@ class FXAA(Node):
                    doc="sub-pixel blend: fixes near-45-degree edges and thin detail (0: off; 1: softest)")
     output = Output("texture", doc="anti-aliased display colour, alpha = coverage", display=True)
 
+    def declare(self, env, input, **pins):
+        return {"output": env.like(input, format=_output_format(input), encoding="display")}
+
     def evaluate(self, ctx, input, preset, edge_threshold, edge_threshold_min, subpix):
-        fmt = input.format if input.format.components == 4 else "rgba16f"
-        out = ctx.texture(input.size, fmt, "display")
+        out = ctx.texture(input.size, _output_format(input), "display")
         schedule = PRESETS[preset]
         defines = {"FXAA_LUMA_IN_ALPHA": input.meta.get("alpha") == "luma", **schedule.defines()}
         ctx.run_pass("fxaa.glsl", out, inputs={"src": Sample(input, "linear", "clamp")},
@@ -73,3 +75,9 @@ class FXAA(Node):
                                "subpix": subpix, "searchSteps": len(schedule.steps)}, defines=defines, last=True)
         out.meta = {k: v for k, v in input.meta.items() if k != "alpha"}
         return out
+
+
+def _output_format(input) -> str:
+    """The input's format where it has four channels (alpha is coverage), else RGBA16F."""
+    spec = TextureSpec.of(input)
+    return spec.format if spec.components == 4 else "rgba16f"

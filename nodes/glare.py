@@ -145,6 +145,10 @@ class Glare(Node):
     output = Output("texture", doc="input + glare")
     glare = Output("texture", doc="the added light alone")
 
+    def declare(self, env, input, **pins):
+        sizes = {name: p.size for p in plan_glare(input.size, glare_output=True, **pins) for name in p.targets}
+        return {"output": env.like(input, size=sizes[OUTPUT]), "glare": env.like(input, size=sizes.get(GLARE))}
+
     def evaluate(self, ctx, input, **pins):
         plan = plan_glare(input.size, glare_output=ctx.wants("glare"), **pins)
         textures = {INPUT: input}

@@ -3,7 +3,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from mre_graph import Input, Node, Output
+from mre_graph import Input, Node, Output, TextureSpec
 from mre_graph.render import ImageError, read_image, srgb_to_linear
 
 FLOAT_FORMATS = ("rgba16f", "rgba32f")
@@ -23,6 +23,9 @@ class LoadImage(Node):
     format = Input("enum", "rgba16f", choices=FLOAT_FORMATS, doc="texture format")
     output = Output("texture")
     size = Output("vec2", doc="width, height in pixels")
+
+    def declare(self, env, format, **pins):
+        return {"output": TextureSpec(None, format)}  # the file's size: known once it is read
 
     def evaluate(self, ctx, path, colorspace, format):
         file = ctx.path(path)
@@ -65,6 +68,9 @@ class Pattern(Node):
     format = Input("enum", "rgba16f", choices=FLOAT_FORMATS)
     output = Output("texture")
 
+    def declare(self, env, width, height, format, **pins):
+        return {"output": TextureSpec((width or env.size[0], height or env.size[1]), format)}
+
     def evaluate(self, ctx, kind, color_a, color_b, cells, seed, width, height, format):
         size = (width or ctx.size[0], height or ctx.size[1])
         out = ctx.texture(size, format)
@@ -82,6 +88,9 @@ class Exposure(Node):
     stops = Input("float", 0.0, min=-64.0, max=64.0, doc="exposure change in stops")
     output = Output("texture")
 
+    def declare(self, env, input, **pins):
+        return {"output": env.like(input)}
+
     def evaluate(self, ctx, input, stops):
         out = ctx.texture(input.size, input.format, input.encoding)
         ctx.run_pass("exposure.glsl", out, inputs={"src": input}, uniforms={"stops": stops})
@@ -98,6 +107,9 @@ class Blend(Node):
     mode = Input("enum", "mix", choices=("mix", "add", "multiply", "max"))
     amount = Input("float", 0.5, min=0.0, max=1.0, doc="mix: weight of b; add: scale of b")
     output = Output("texture")
+
+    def declare(self, env, a, **pins):
+        return {"output": env.like(a)}
 
     def evaluate(self, ctx, a, b, mode, amount):
         out = ctx.texture(a.size, a.format, a.encoding)

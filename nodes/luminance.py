@@ -5,7 +5,7 @@ import math
 
 import numpy as np
 
-from mre_graph import Input, Node, Output, PinError
+from mre_graph import Input, Node, Output, PinError, TextureSpec
 
 LUMA_WEIGHTS = (0.2126, 0.7152, 0.0722)  # linear Rec. 709 / sRGB primaries: the Y row of RGB -> XYZ
 BLOCK = 8  # each reduction pass merges BLOCK x BLOCK texels
@@ -78,6 +78,9 @@ class Luminance(Node):
     output = Output("texture", doc="1x1 RGBA32F: r = g = b = the average luminance, a = 1")
     stats = Output("texture", doc="1x1 RGBA32F: mean of log(L + epsilon), finite pixel count, min L, max L "
                                   "(over all finite pixels, whatever the mode)")
+
+    def declare(self, env, **pins):
+        return {"output": TextureSpec((1, 1), "rgba32f"), "stats": TextureSpec((1, 1), "rgba32f", "data")}
 
     def evaluate(self, ctx, input, epsilon, mode, low, high):
         if low > high:
@@ -164,6 +167,9 @@ class Adaptation(Node):
     maximum = Input("float", 1e4, min=0.0, max=1e9, doc="highest adapted luminance")
     dt = Input("float", -1.0, min=-1.0, max=3600.0, doc="seconds per frame (negative: 1 / the patch's fps)")
     output = Output("any", like="target", doc="adapted luminance: a float, or a 1x1 RGBA32F texture")
+
+    def declare(self, env, **pins):
+        return {"output": TextureSpec((1, 1), "rgba32f") if env.linked_on_gpu("target") else None}
 
     def evaluate(self, ctx, target, previous, speed_up, speed_down, minimum, maximum, dt):
         if not ctx.linked_on_gpu("target"):

@@ -64,6 +64,9 @@ class SSAO(Node):
     # block of the raw texture, so neighbouring threads sample alike (cache-friendly).
     thread_layout = "deinterleaved"
 
+    def declare(self, env, position, **pins):
+        return {"ao": env.like(position, format="r16f", encoding="data")}
+
     def evaluate(self, ctx, position, normal, camera, back, technique, radius, directions, steps, samples, sample_steps,
                  bias, thickness, falloff, intensity, power, resolution, blur, blur_radius, depth_tolerance):
         w, h = position.size
@@ -124,6 +127,9 @@ class CubemapIllumination(Node):
     roughness = Input("float", 0.0, min=0.0, max=1.0, doc="0 sharp .. 1 the coarsest mip level")
     ao_strength = Input("float", 1.0, min=0.0, max=1.0, doc="how much AO darkens the existing colour")
     output = Output("texture")
+
+    def declare(self, env, color, **pins):
+        return {"output": env.like(color)}
 
     def evaluate(self, ctx, color, position, normal, cubemap, camera, ao, diffuse, specular, roughness,
                  ao_strength):

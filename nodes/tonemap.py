@@ -101,6 +101,9 @@ class ToneMap(Node):
     vignette_color = Input("color", (0.0, 0.0, 0.0, 1.0), doc="what the corners fade to (linear, or '#rrggbb')")
     output = Output("texture", doc="display-encoded RGBA16F, alpha = the input's coverage", display=True)
 
+    def declare(self, env, input, **pins):
+        return {"output": env.like(input, format="rgba16f", encoding="display")}
+
     def evaluate(self, ctx, input, luminance, luminance_texture, auto_exposure, key, ev, curve, **pins):
         uniforms = {"exposureScale": (key if auto_exposure else 1.0) * 2.0 ** ev}
         inputs = {"src": input}

@@ -5,7 +5,7 @@ import math
 
 import numpy as np
 
-from mre_graph import Input, Node, Output, Texture
+from mre_graph import Input, Node, Output, Texture, TextureSpec
 
 
 class Value(Node):
@@ -146,6 +146,11 @@ class FrameDelay(Node):
     def __init__(self, node_id: str = ""):
         super().__init__(node_id)
         self.previous: list | None = None
+
+    def declare(self, env, initial):
+        if self.previous is not None:
+            return {"output": [TextureSpec.of(v) for v in self.previous if isinstance(v, Texture)]}
+        return {"output": [TextureSpec((1, 1), "rgba16f") for _ in initial] if env.linked_on_gpu("input") else None}
 
     def latch(self, input):
         new = [v.retain() if isinstance(v, Texture) else v for v in input]

@@ -3,7 +3,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from mre_graph import Input, Node, Output
+from mre_graph import Input, Node, Output, TextureSpec
 from mre_graph.render import (CUBE_COLUMNS, draw_scene, fit_cube, fit_directional,
                               fit_point, frustum_holds, relative_view)
 
@@ -25,6 +25,7 @@ class VSMShadowMap(Node):
     """
 
     category = "Shadow"
+    _fitted = None  # (scene, light, pins, (space, cube)) of the last fit
     scene = Input("scene", doc="shadow casters")
     light = Input("light", doc="directional or point light")
     size = Input("int", 1024, min=16, max=8192, doc="shadow map width and height in texels (cube: per face)")
@@ -45,23 +46,41 @@ class VSMShadowMap(Node):
                                            "frustum's start")
     moments = Output("texture", doc="RG: E[d], E[d^2]; meta['shadow'] holds the light-space transform")
 
+    def declare(self, env, scene, light, size, format, projection, fov, target, guard, near, far, **pins):
+        space, cube = self._space(scene, light, size, projection, fov, target, guard, near, far)
+        return {"moments": TextureSpec(space.atlas_size if cube else (size, size), format, "data")}
+
     def evaluate(self, ctx, scene, light, size, format, bias, projection, fov, target, guard, near, far):
         if (near or far) and not far - near > 1e-6 * max(far, 1.0):
             raise ctx.error("far", f"far ({far:g}) must lie beyond near ({near:g}) by more than 1e-6 of it "
                                    "(a thinner depth range resolves nothing)")
-        if light.kind == "directional":
-            bounds = scene.bounds()
-            space = fit_directional(np.zeros((2, 3)) if bounds is None else bounds, light.direction, (near, far))
-            return self._render_single(ctx, scene, space, size, format, bias)
-        if projection != "cube":
-            frustum = fit_point(scene, light.position, target, fov, (near, far))
-            if projection == "frustum" or frustum_holds(frustum, scene):
-                return self._render_single(ctx, scene, frustum, size, format, bias)
-        if CUBE_COLUMNS * (size + 2 * guard) > MAX_ATLAS:
+        if light.kind != "directional" and projection != "frustum" and CUBE_COLUMNS * (size + 2 * guard) > MAX_ATLAS:
             raise ctx.error("size", f"a cube map of {size} texels a face (+{guard} guard) needs an atlas wider "
                                     f"than {MAX_ATLAS} texels: use size <= {MAX_ATLAS // CUBE_COLUMNS - 2 * guard}")
-        return self._render_cube(ctx, scene, fit_cube(scene, light.position, size, guard, (near, far)), format,
-                                 bias)
+        space, cube = self._space(scene, light, size, projection, fov, target, guard, near, far)
+        if cube:
+            return self._render_cube(ctx, scene, space, format, bias)
+        return self._render_single(ctx, scene, space, size, format, bias)
+
+    def _space(self, scene, light, size, projection, fov, target, guard, near, far):
+        """(the light space, whether it is a cube): fitted once for declare and evaluate alike."""
+        key = (size, projection, fov, target, guard, near, far)
+        if self._fitted is not None:
+            fitted_scene, fitted_light, fitted_key, found = self._fitted
+            if fitted_scene is scene and fitted_light is light and fitted_key == key:
+                return found
+        if light.kind == "directional":
+            bounds = scene.bounds()
+            found = fit_directional(np.zeros((2, 3)) if bounds is None else bounds, light.direction, (near, far)), False
+        else:
+            found = None
+            if projection != "cube":
+                frustum = fit_point(scene, light.position, target, fov, (near, far))
+                if projection == "frustum" or frustum_holds(frustum, scene):
+                    found = frustum, False
+            found = found or (fit_cube(scene, light.position, size, guard, (near, far)), True)
+        self._fitted = (scene, light, key, found)  # the objects themselves: an id could be reused
+        return found
 
     @staticmethod
     def _draw(ctx, scene, space, view, target, bias, slot="single") -> None:

@@ -165,6 +165,9 @@ class Tint(Node):
     uniform_name = Input("string", "gain")
     output = Output("texture")
 
+    def declare(self, env, input, **pins):
+        return {"output": env.like(input)}  # the input's size and format
+
     def evaluate(self, ctx, input, gain, uniform_name):
         out = ctx.texture(input.size, input.format)
         ctx.run_pass("tint.glsl", out, inputs={"src": input}, uniforms={uniform_name: gain})

@@ -36,7 +36,16 @@ def test_the_whole_pipeline_renders_every_step(engine):
     assert [n for n in plan if n in chain] == chain and all(n in position for n in chain)
 
 
-def test_a_tone_map_pin_reruns_only_the_tone_map_and_what_follows(engine):
+def test_a_tone_map_pin_reruns_only_the_tone_map_and_what_follows(gpu):
+    # its own session: the module's shared one carries whatever frames other tests rendered on
+    # this worker. Two frames first: the adaptation's second frame reads its first output
+    # instead of the initial value, so it re-runs once before it is settled.
+    with Session.open(PATCHES / "mre.yaml", size=(160, 90)) as engine:
+        _tone_map_pin_reruns(engine)
+
+
+def _tone_map_pin_reruns(engine):
+    engine.render("image", frame=0)
     engine.render("image", frame=0)
     engine.set("exposure.value", 0.5)
     engine.render("image", frame=0)

@@ -134,13 +134,16 @@ def test_bad_frames_are_clear_errors(frame, gpu):
 
 
 def test_uploads_normalise_integers_and_refuse_to_cut_channels(tmp_path, gpu):
-    from mre_graph import Node, Output
+    from mre_graph import Node, Output, TextureSpec
 
     seen = {}
 
     class Upload(Node):
         """Uploads what the test gives it."""
         output = Output("texture")
+
+        def declare(self, env):
+            return {"output": TextureSpec(None, seen["format"])}  # sized by the data
 
         def evaluate(self, ctx):
             image = ctx.upload(seen["pixels"], seen["format"])

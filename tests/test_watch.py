@@ -34,6 +34,9 @@ class Tint(Node):
     gain = Input("float", 1.0, min=0.0, max=100.0, doc="gain")
     output = Output("texture")
 
+    def declare(self, env, input, **pins):
+        return {"output": env.like(input)}  # the input's size and format
+
     def evaluate(self, ctx, input, gain):
         out = ctx.texture(input.size, input.format, input.encoding)
         ctx.run_pass("tint.glsl", out, inputs={"src": input}, uniforms={"gain": gain})

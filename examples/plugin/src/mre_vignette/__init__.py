@@ -5,7 +5,7 @@ the ``mre_graph.nodes`` entry point in ``pyproject.toml``.
 """
 from importlib.resources import files
 
-MRE_API = "1"  # the node API major version this plugin was written for
+MRE_API = "2"  # the node API major version this plugin was written for
 
 
 def help_patch(type_name: str = "Vignette"):

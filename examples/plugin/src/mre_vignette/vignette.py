@@ -3,7 +3,7 @@ from __future__ import annotations
 
 from mre_graph import Input, Node, Output
 
-MRE_API = "1"
+MRE_API = "2"
 
 # Resolved against this file's folder first (the package's own shaders/), then the shader path.
 SHADER = "shaders/vignette.glsl"
@@ -27,6 +27,9 @@ class Vignette(Node):
     roundness = Input("float", 1.0, min=0.0, max=1.0, doc="1: a circle in pixels; 0: the frame's ellipse")
     color = Input("color", (0.0, 0.0, 0.0), doc="the colour the edges go towards, in the image's encoding")
     output = Output("texture", doc="the vignetted image")
+
+    def declare(self, env, input, **pins):
+        return {"output": env.like(input)}  # the input's size and format
 
     def evaluate(self, ctx, input, amount, radius, softness, roundness, color):
         if amount == 0.0:  # nothing to do: hand on the input itself
