@@ -101,13 +101,91 @@ def test_a_required_extension_stops_the_file_in_validate_and_render(tmp_path, mr
     assert not (tmp_path / "out.png").exists()
 
 
-def test_sparse_accessors_and_missing_images_are_one_line_errors(tmp_path, mre):
+def _with_blob(doc: dict, extra: bytes) -> int:
+    """Append bytes to the document's one buffer; returns their offset."""
+    blob = base64.b64decode(doc["buffers"][0]["uri"].split(",", 1)[1])
+    offset = len(blob)
+    blob += extra
+    doc["buffers"][0] = {"byteLength": len(blob),
+                         "uri": "data:application/octet-stream;base64," + base64.b64encode(blob).decode()}
+    return offset
+
+
+def _coverage(session) -> np.ndarray:
+    return session.render("position")[..., 3] == 1
+
+
+def test_sparse_positions_draw_as_the_dense_ones(tmp_path, gpu):
+    """Positions given only as a sparse substitution over zeros (no bufferView) draw the same
+    quad as the plain file; a sparse move of one corner changes exactly what it should."""
+    write_gltf(tmp_path, gltf_document(), "dense.gltf")
     doc = gltf_document()
-    doc["accessors"][0]["sparse"] = {"count": 1, "indices": {"bufferView": 2, "componentType": 5123},
-                                     "values": {"bufferView": 0}}
+    at = _with_blob(doc, np.arange(4, dtype=np.uint16).tobytes() + QUAD_POSITIONS.tobytes())
+    doc["bufferViews"] += [{"buffer": 0, "byteOffset": at, "byteLength": 8},
+                           {"buffer": 0, "byteOffset": at + 8, "byteLength": 48}]
+    dense = doc["accessors"][0]
+    doc["accessors"][0] = {k: v for k, v in dense.items() if k != "bufferView"}
+    doc["accessors"][0]["sparse"] = {"count": 4, "indices": {"bufferView": 3, "componentType": 5123},
+                                     "values": {"bufferView": 4}}
     write_gltf(tmp_path, doc, "sparse.gltf")
-    (tmp_path / "s.yaml").write_text(patch_for("sparse.gltf"))
-    assert_one_line_error(mre("render", "s.yaml", "-o", "s.png"), "sparse.gltf", "sparse accessors")
+    shrunk = gltf_document()  # the dense quad with corner 2 moved to the centre by a sparse accessor
+    at = _with_blob(shrunk, np.array([2, 0], np.uint16).tobytes() + np.zeros(3, np.float32).tobytes())
+    shrunk["bufferViews"] += [{"buffer": 0, "byteOffset": at, "byteLength": 2},
+                              {"buffer": 0, "byteOffset": at + 4, "byteLength": 12}]
+    shrunk["accessors"][0]["sparse"] = {"count": 1, "indices": {"bufferView": 3, "componentType": 5123},
+                                        "values": {"bufferView": 4}}
+    write_gltf(tmp_path, shrunk, "moved.gltf")
+    covered = {}
+    for name in ("dense", "sparse", "moved"):
+        with Session.from_text(patch_for(f"{name}.gltf", camera_z=3.0), base_dir=tmp_path) as session:
+            covered[name] = _coverage(session)
+    assert covered["dense"].sum() > 300 and np.array_equal(covered["dense"], covered["sparse"])
+    # moving the corner (1, 1) to the centre leaves 5/8 of the quad: triangles (0,1,2) and (0,2,3) shrink
+    assert covered["moved"].sum() == pytest.approx(covered["dense"].sum() * 0.5, rel=0.15)
+    assert not (covered["moved"] & ~covered["dense"]).any()
+
+
+def test_texture_coordinates_follow_texcoord_and_texture_transform(tmp_path, gpu):
+    """A texture red on its left half and green on its right: KHR_texture_transform's offset of
+    half a texture swaps the halves on the quad, and a texture reading TEXCOORD_1 (the uvs
+    mirrored) swaps them too."""
+    from PIL import Image
+    halves = np.zeros((32, 64, 3), np.uint8)
+    halves[:, :32] = (255, 0, 0)
+    halves[:, 32:] = (0, 255, 0)
+    Image.fromarray(halves).save(tmp_path / "halves.png")
+
+    def textured(texture: dict, mirrored_uv1: bool = False) -> dict:
+        doc = gltf_document(material={"pbrMetallicRoughness": {"baseColorFactor": [1, 1, 1, 1],
+                                                               "baseColorTexture": texture}},
+                            extra={"textures": [{"source": 0}], "images": [{"uri": "halves.png"}]})
+        if mirrored_uv1:
+            at = _with_blob(doc, (QUAD_UVS * [-1, 1] + [1, 0]).astype(np.float32).tobytes())
+            doc["bufferViews"].append({"buffer": 0, "byteOffset": at, "byteLength": 32})
+            doc["accessors"].append({"bufferView": 3, "componentType": 5126, "count": 4, "type": "VEC2"})
+            doc["meshes"][0]["primitives"][0]["attributes"]["TEXCOORD_1"] = 3
+        return doc
+
+    cases = {"plain": textured({"index": 0}),
+             "offset": textured({"index": 0, "extensions": {"KHR_texture_transform": {"offset": [0.5, 0]}}}),
+             "uv1": textured({"index": 0, "texCoord": 1}, mirrored_uv1=True)}
+    sides = {}
+    for name, doc in cases.items():
+        write_gltf(tmp_path, doc, f"{name}.gltf")
+        with Session.from_text(patch_for(f"{name}.gltf", camera_z=3.0), base_dir=tmp_path) as session:
+            out = session.render(["image", "position"])
+        covered = np.argwhere(out["position"][..., 3] == 1)
+        (top, left), (bottom, right) = covered.min(0), covered.max(0)
+        row = (top + bottom) // 2
+        quarter = (right - left) // 4
+        sides[name] = (out["image"][row, left + quarter, :3], out["image"][row, right - quarter, :3])
+    red, green = np.array([1.0, 0, 0]), np.array([0, 1.0, 0])
+    np.testing.assert_allclose(sides["plain"], [red, green], atol=0.02)
+    for name in ("offset", "uv1"):
+        np.testing.assert_allclose(sides[name], [green, red], atol=0.02, err_msg=name)
+
+
+def test_missing_images_are_one_line_errors(tmp_path, mre):
     doc = gltf_document(material={"pbrMetallicRoughness": {"baseColorTexture": {"index": 0}}},
                         extra={"textures": [{"source": 0}], "images": [{"uri": "wood%20grain.png"}]})
     write_gltf(tmp_path, doc, "textured.gltf")
@@ -115,7 +193,7 @@ def test_sparse_accessors_and_missing_images_are_one_line_errors(tmp_path, mre):
     for command in (["validate", "t.yaml"], ["render", "t.yaml", "-o", "t.png"]):
         assert_one_line_error(mre(*command), "textured.gltf", "image 'wood%20grain.png'", "material 'panel'",
                               "not found")
-    assert not (tmp_path / "s.png").exists() and not (tmp_path / "t.png").exists()
+    assert not (tmp_path / "t.png").exists()
 
 
 def test_indices_past_the_vertices_are_a_one_line_error(tmp_path, mre):
@@ -134,9 +212,12 @@ def test_ignored_features_are_one_note_per_file(tmp_path, mre):
     doc = gltf_document(primitives=3, material={"alphaMode": "MASK", "alphaCutoff": 0.5,
                                                 "emissiveFactor": [1, 0.5, 0],
                                                 "extensions": {"KHR_materials_clearcoat": {}}},
-                        attributes={"COLOR_0": 1},
+                        attributes={"COLOR_0": 3},
                         extra={"extensionsUsed": ["KHR_materials_clearcoat"],
                                "samplers": [{"wrapS": 33071}]})
+    at = _with_blob(doc, np.ones((4, 4), np.float32).tobytes())  # COLOR_0: four opaque whites
+    doc["bufferViews"].append({"buffer": 0, "byteOffset": at, "byteLength": 64})
+    doc["accessors"].append({"bufferView": 3, "componentType": 5126, "count": 4, "type": "VEC4"})
     write_gltf(tmp_path, doc)
     (tmp_path / "p.yaml").write_text(patch_for("model.gltf"))
     res = mre("render", "p.yaml", "-o", "out.png")
@@ -161,9 +242,8 @@ def test_double_sided_draws_the_back_of_that_primitive_only(tmp_path, gpu, doubl
     text = patch_for("away.gltf").replace("      - {file: away.gltf}",
                                           "      - {file: away.gltf}\n      - {file: one_sided.gltf, "
                                           "translate: [2.5, 0, 0]}")
-    s = Session.from_text(text, base_dir=tmp_path)
-    out = s.render(["position", "normal"])
-    s.close()
+    with Session.from_text(text, base_dir=tmp_path) as s:
+        out = s.render(["position", "normal"])
     drawn = out["position"][..., 3] == 1
     left, right = drawn[:, :32], drawn[:, 32:]
     assert not right.any()  # the one-sided file's quad, seen from behind

@@ -251,7 +251,7 @@ def check_mesh_claims(path: Path) -> None:
         if 84 + 50 * count != size:
             raise MeshFileError(f"{path.name}: binary STL claims {count} triangles, which needs {84 + 50 * count} "
                                 f"bytes; the file has {size}")
-        _check_count(path, count)
+        check_triangle_count(path, count)
     elif suffix == ".ply" and head.startswith(b"ply"):
         text = head.split(b"end_header", 1)[0].decode("latin-1")
         counts = {m.group(1): int(m.group(2)) for m in re.finditer(r"element\s+(\w+)\s+(\d+)", text)}
@@ -261,7 +261,7 @@ def check_mesh_claims(path: Path) -> None:
         if least > size:
             raise MeshFileError(f"{path.name}: PLY header claims {vertices} vertices and {faces} faces, which need "
                                 f"at least {least} bytes; the file has {size}")
-        _check_count(path, faces)
+        check_triangle_count(path, faces)
     elif suffix == ".off":
         numbers = re.findall(rb"\d+", head.split(b"\n", 2)[0][3:] or head.split(b"\n", 2)[1])[:2]
         if len(numbers) == 2:
@@ -269,10 +269,10 @@ def check_mesh_claims(path: Path) -> None:
             if vertices * 6 + faces * 8 > size:
                 raise MeshFileError(f"{path.name}: OFF header claims {vertices} vertices and {faces} faces; "
                                     f"the file has only {size} bytes")
-            _check_count(path, faces)
+            check_triangle_count(path, faces)
 
 
-def _check_count(path: Path, triangles: int) -> None:
+def check_triangle_count(path: Path, triangles: int) -> None:
     if triangles > MAX_TRIANGLES:
         raise MeshFileError(f"{path.name}: {triangles} triangles is over the limit of {MAX_TRIANGLES} per file")
 
@@ -295,7 +295,7 @@ def read_mesh_file(path: Path, crease: float = CREASE_DEGREES) -> list[MeshData]
            if isinstance(m, trimesh.Trimesh) and len(m.faces)]
     if not out:
         raise MeshFileError(f"no triangles in {path}")
-    _check_count(path, sum(len(m.faces) for m in out))
+    check_triangle_count(path, sum(len(m.faces) for m in out))
     if not all(np.all(np.isfinite(m.positions)) for m in out):
         raise MeshFileError(f"{path.name}: non-finite (NaN or infinite) vertex positions")
     return out
@@ -324,7 +324,7 @@ def _from_trimesh(mesh, matrix: np.ndarray, name: str, crease: float) -> MeshDat
     if np.linalg.det(matrix[:3, :3]) < 0:  # a mirroring transform turns the winding over
         faces = faces[:, ::-1].copy()
     if normals is not None:
-        normals = _usable_normals(normals @ np.linalg.inv(matrix[:3, :3]), positions, faces)
+        normals = usable_normals(normals @ np.linalg.inv(matrix[:3, :3]), positions, faces)
         data = MeshData(positions, normals, uv if uv is not None else box_uvs(positions, normals), faces, name)
     else:
         source, normals, split_faces = crease_normals(positions, faces, crease)
@@ -342,7 +342,7 @@ def _from_trimesh(mesh, matrix: np.ndarray, name: str, crease: float) -> MeshDat
     return data
 
 
-def _usable_normals(normals: np.ndarray, positions: np.ndarray, faces: np.ndarray) -> np.ndarray:
+def usable_normals(normals: np.ndarray, positions: np.ndarray, faces: np.ndarray) -> np.ndarray:
     """Unit normals; zero-length or non-finite ones become the area-weighted mean of the
     faces around the vertex (+y where there is none) rather than NaN."""
     length = np.linalg.norm(normals, axis=1)

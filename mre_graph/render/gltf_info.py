@@ -1,10 +1,11 @@
 """What a glTF file asks of its reader, from its JSON alone (no GL, no geometry decoded).
 
-The engine reads glTF through trimesh, which follows the format for geometry, node
-transforms, base colour factors and base-colour textures, and drops the rest without a word.
-:func:`inspect_gltf` says what that means for one file before it is drawn: what stops it
-(an extension the file requires, sparse accessors, an image its materials use that is not
-there) and what is ignored, as one short line for the whole file.
+The engine reads glTF with its own reader (:mod:`mre_graph.render.gltf`): geometry with sparse
+and quantized accessors, strips and fans, node transforms, base colour factors, base-colour
+textures with their TEXCOORD set and KHR_texture_transform, doubleSided. :func:`inspect_gltf`
+says what the rest means for one file before it is drawn: what stops it (an extension the
+file requires that the engine does not draw, an image its materials use that is not there)
+and what is ignored, as one short line for the whole file.
 """
 from __future__ import annotations
 
@@ -17,6 +18,7 @@ from urllib.parse import unquote
 from .geometry import MeshFileError
 
 GLTF_SUFFIXES = (".gltf", ".glb")
+DRAWN_EXTENSIONS = ("KHR_texture_transform", "KHR_mesh_quantization")  # a file may require these
 REPEAT = 10497  # the sampler wrap mode the engine draws every texture with
 
 
@@ -57,13 +59,9 @@ def inspect_gltf(path: str | Path) -> GltfInfo:
     doc = read_gltf_json(path)
     info = GltfInfo()
     required = [e for e in _list(doc.get("extensionsRequired")) if isinstance(e, str)]
-    for ext in required:
+    for ext in (e for e in required if e not in DRAWN_EXTENSIONS):
         hint = " (compressed geometry: export without Draco)" if ext == "KHR_draco_mesh_compression" else ""
         info.errors.append(f"{path.name}: requires the glTF extension {ext}, which the engine does not read{hint}")
-    accessors = _list(doc.get("accessors"))
-    if any(isinstance(a, dict) and "sparse" in a for a in accessors):
-        info.errors.append(f"{path.name}: uses sparse accessors, which the reader does not apply (the geometry "
-                           "would come out wrong)")
     info.errors += _missing_images(path, doc)
     info.ignored = _ignored(doc, required)
     return info
@@ -133,12 +131,11 @@ def _ignored(doc: dict, required: list[str]) -> list[str]:
     samplers = [s for s in _list(doc.get("samplers")) if isinstance(s, dict)]
     if any(s.get(k, REPEAT) != REPEAT for s in samplers for k in ("wrapS", "wrapT")):
         found.append("sampler wrap modes (drawn as repeat)")
-    if any(slot.get("texCoord", 0) != 0 for m in materials for slot in _texture_slots(m)):
-        found.append("second texture coordinates (TEXCOORD_1)")
     if _list(doc.get("animations")):
         found.append("animations (drawn in the rest pose)")
     if _list(doc.get("skins")):
         found.append("skins (drawn in the rest pose)")
-    used = [e for e in _list(doc.get("extensionsUsed")) if isinstance(e, str) and e not in required]
+    used = [e for e in _list(doc.get("extensionsUsed")) if isinstance(e, str) and e not in required
+            and e not in DRAWN_EXTENSIONS]
     found += [f"extension {e}" for e in used]
     return found

@@ -25,7 +25,7 @@ from ..files import remove_stale_temps, temp_path
 from . import geometry
 from .geometry import MeshData
 
-FORMAT_VERSION = 2  # bump when the stored layout or the preparation of meshes changes
+FORMAT_VERSION = 3  # bump when the stored layout or the preparation of meshes changes
 DEFAULT_MAX_BYTES = 4 << 30
 CHUNK = 1 << 20
 _OFF = {"", "off", "0", "none"}

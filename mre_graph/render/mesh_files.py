@@ -1,23 +1,72 @@
-"""Mesh files as nodes load them: checked before reading, read once, kept in the mesh cache."""
+"""Mesh files as nodes load them: checked before reading, read once, kept in the mesh cache.
+glTF goes through the engine's own reader (:mod:`mre_graph.render.gltf`), every other format
+through trimesh."""
 from __future__ import annotations
 
 from pathlib import Path
 
-from .geometry import CREASE_DEGREES, MeshData, MeshFileError, check_mesh_claims, read_mesh_file
+import numpy as np
+
+from .geometry import (CREASE_DEGREES, MeshData, MeshFileError, check_triangle_count, usable_normals, box_uvs,
+                       check_mesh_claims, crease_normals, read_mesh_file)
+from .gltf import DEFAULT_MATERIAL, GltfPrimitive, read_gltf
 from .gltf_info import GLTF_SUFFIXES, check_gltf
 from .mesh_cache import cached_meshes
 
 
 def load_mesh_file(path: str | Path, crease: float = CREASE_DEGREES) -> list[MeshData]:
-    """All meshes of a file trimesh reads (glTF/GLB, OBJ, PLY, STL, OFF), node transforms
-    applied (float64), with the file's vertex normals and uvs where it has them, base colour
-    and base-colour texture. Normals are computed (crease-split at ``crease`` degrees) only
-    for meshes whose file carries none. The result is kept in the user's mesh cache
+    """All meshes of a file (glTF/GLB, OBJ, PLY, STL, OFF), node transforms applied (float64),
+    with the file's vertex normals and uvs where it has them, base colour and base-colour
+    texture. Normals are computed (crease-split at ``crease`` degrees) only for meshes whose
+    file carries none. The result is kept in the user's mesh cache
     (:mod:`mre_graph.render.mesh_cache`), so loading the file again is fast."""
     path = Path(path)
     if not path.is_file():
         raise MeshFileError(f"file not found: {path}")
     check_mesh_claims(path)
     if path.suffix.lower() in GLTF_SUFFIXES:
-        check_gltf(path)  # what stops the file, before trimesh reads it without a word
+        check_gltf(path)  # what stops the file, before it is read
+        return cached_meshes(path, crease, lambda: read_gltf_meshes(path, crease))
     return cached_meshes(path, crease, lambda: read_mesh_file(path, crease))
+
+
+def read_gltf_meshes(path: Path, crease: float = CREASE_DEGREES) -> list[MeshData]:
+    """The primitives of a glTF file as meshes (no cache): positions and normals in world space,
+    the uvs the base-colour texture reads (its TEXCOORD set, its KHR_texture_transform applied,
+    turned to the engine's bottom-up v), base colour factor and texture, doubleSided."""
+    primitives = [p for p in read_gltf(path).primitives if len(p.faces)]
+    if not primitives:
+        raise MeshFileError(f"no triangles in {path}")
+    check_triangle_count(path, sum(len(p.faces) for p in primitives))
+    if not all(np.all(np.isfinite(p.positions)) for p in primitives):
+        raise MeshFileError(f"{path.name}: non-finite (NaN or infinite) vertex positions")
+    return [_mesh(p, crease) for p in primitives]
+
+
+def _mesh(p: GltfPrimitive, crease: float) -> MeshData:
+    material = p.material
+    texture = material.base_color_texture
+    uv = _texture_uvs(p, texture)
+    if p.normals is not None:
+        normals = usable_normals(p.normals, p.positions, p.faces)
+        data = MeshData(p.positions, normals, uv if uv is not None else box_uvs(p.positions, normals), p.faces, p.name)
+    else:  # the spec asks for flat normals; the engine's crease split gives them at edges sharper than crease
+        source, normals, faces = crease_normals(p.positions, p.faces, crease)
+        uvs = uv[source] if uv is not None else box_uvs(p.positions[source], normals)
+        data = MeshData(p.positions[source], normals, uvs, faces, p.name)
+    # a primitive without a material takes the object's colour, as files without materials do
+    data.color = None if material is DEFAULT_MATERIAL else tuple(float(c) for c in material.base_color)
+    data.texture = texture.image if texture is not None else None
+    data.double_sided = material.double_sided
+    return data
+
+
+def _texture_uvs(p: GltfPrimitive, texture) -> np.ndarray | None:
+    """The base-colour texture's coordinates in the engine's convention (v up), or the first set."""
+    index = texture.tex_coord if texture is not None else 0
+    if index >= len(p.uvs):
+        return None
+    uv = p.uvs[index]
+    if texture is not None:
+        uv = uv @ texture.transform[:2, :2].T + texture.transform[:2, 2]  # glTF's uv space, top-left origin
+    return np.c_[uv[:, 0], 1.0 - uv[:, 1]]
