@@ -108,3 +108,13 @@ def mre_here(tmp_path, gpu):
 def mre(mre_process):
     """`mre` in a subprocess, the default (a module may make it ``mre_here``)."""
     return mre_process
+
+
+def pytest_collection_modifyitems(items):
+    """Tests that share a module-scoped fixture (a rendered G-buffer and its ray-traced
+    reference, a Ray cluster) run on one xdist worker (``--dist loadgroup``, set in
+    pyproject.toml), so the fixture is built once rather than once on every worker."""
+    for item in items:
+        info = getattr(item, "_fixtureinfo", None)
+        if info is not None and any(d.scope == "module" for defs in info.name2fixturedefs.values() for d in defs):
+            item.add_marker(pytest.mark.xdist_group(item.module.__name__))
