@@ -127,8 +127,10 @@ def choose_pass_mode(renderer: str, version_code: int) -> PassMode:
 # ``raster: auto`` picks the compute raster there only: no rule picks a path never measured on
 # the device it runs on. H100 (driver 580, commit 3cec7f9, 64-bit atomics, which auto visibility
 # picks there): 0.90x, 0.76x and 0.21x the hardware draws' GPU time (the two-pass path: 1.08x on
-# the demo scene).
-COMPUTE_RASTER_MEASURED_FASTER: tuple[str, ...] = ("H100",)
+# the demo scene). H200 (driver 580, commit b8a6e2d, 64-bit atomics): 0.71x, 0.60x and 0.24x
+# (two-pass: 0.95x, 0.66x, 0.26x); with many objects the draws win there too (8 boxes 0.85x,
+# 32 boxes 1.28x, 128 boxes 3.3x), which COMPUTE_MAX_OBJECTS covers.
+COMPUTE_RASTER_MEASURED_FASTER: tuple[str, ...] = ("H100", "H200")
 
 
 def choose_raster(renderer: str, version_code: int) -> Raster:
