@@ -412,7 +412,9 @@ def build_objects(ctx, pins: dict, name: str, pin: str | None = None) -> list[Sc
         color = pins["color"] if pins["color"] is not None else (data.color or (0.8, 0.8, 0.8, 1.0))
         # a file's double-sided material draws both faces, lit from the side seen
         cull = "none" if data.double_sided else pins["cull"]
-        material = Material(pins["shader"] or None, tuple(color), tuple(pins["specular"]), pins["power"],
+        # an unlit file material (KHR_materials_unlit) draws its colour as it is, as Constant_MRT does
+        shader = pins["shader"] or ("Constant_MRT" if data.unlit else None)
+        material = Material(shader, tuple(color), tuple(pins["specular"]), pins["power"],
                             pins["gi"], own_texture,
                             tex_matrix(pins["tex_scale"], pins["tex_offset"], pins["tex_rotate"]),
                             cull, pins["double_sided"] or data.double_sided)

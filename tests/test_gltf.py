@@ -275,3 +275,28 @@ def test_a_file_from_another_exporter(tmp_path, mre):
     assert "mre: note: exported.glb: ignored: metallic-roughness (shaded as Phong)" in res.stderr
     centre = np.asarray(Image.open(tmp_path / "out.png"))[24, 32, :3].astype(int)
     assert centre[0] > 150 and centre[1] < 60 and centre[2] < 60, centre  # the red texture, shaded by Constant
+
+
+def test_an_unlit_material_draws_its_base_colour_as_it_is(tmp_path, gpu):
+    """KHR_materials_unlit: under a Phong front pass with a dim grazing light, the unlit quad's
+    colour is its base colour factor exactly (as Constant_MRT draws it), the lit one's is not;
+    the extension is drawn, so it is no note, and a file may require it."""
+    lit = gltf_document()
+    unlit = gltf_document(material={"extensions": {"KHR_materials_unlit": {}}},
+                          extra={"extensionsUsed": ["KHR_materials_unlit"],
+                                 "extensionsRequired": ["KHR_materials_unlit"]})
+    colours = {}
+    for name, doc in (("lit", lit), ("unlit", unlit)):
+        write_gltf(tmp_path, doc, f"{name}.gltf")
+        text = patch_for(f"{name}.gltf", camera_z=3.0).replace(
+            "front: {type: FillFront, shader: Constant_MRT}",
+            "sun: {type: DirectionalLight, direction: [1, 0, -0.2], intensity: 0.3}\n"
+            "  front: {type: FillFront, shader: PhongDirectional_MRT}").replace(
+            "  - cam.camera -> front.camera", "  - cam.camera -> front.camera\n  - sun.light -> front.light")
+        with Session.from_text(text, base_dir=tmp_path) as session:
+            out = session.render(["image", "position"])
+        colours[name] = out["image"][out["position"][..., 3] == 1][:, :3]
+        assert len(colours[name]) > 200
+    np.testing.assert_allclose(colours["unlit"], np.broadcast_to([0.2, 0.6, 0.9], colours["unlit"].shape), atol=2e-3)
+    assert np.abs(colours["lit"] - [0.2, 0.6, 0.9]).max() > 0.1
+    assert inspect_gltf(tmp_path / "unlit.gltf").ignored == [] and inspect_gltf(tmp_path / "unlit.gltf").errors == []

@@ -28,6 +28,7 @@ class MeshData:
     color: tuple[float, float, float, float] | None = None  # base colour from the file's material
     texture: np.ndarray | None = None  # (h, w, 4) uint8 sRGB, top row first, from the file's material
     double_sided: bool = False  # the file's material draws both faces (glTF doubleSided)
+    unlit: bool = False  # the file's material is unlit (KHR_materials_unlit): its colour as it is
 
     @property
     def bounds(self) -> np.ndarray:

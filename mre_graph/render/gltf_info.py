@@ -18,7 +18,7 @@ from urllib.parse import unquote
 from .geometry import MeshFileError
 
 GLTF_SUFFIXES = (".gltf", ".glb")
-DRAWN_EXTENSIONS = ("KHR_texture_transform", "KHR_mesh_quantization")  # a file may require these
+DRAWN_EXTENSIONS = ("KHR_texture_transform", "KHR_mesh_quantization", "KHR_materials_unlit")  # may be required
 REPEAT = 10497  # the sampler wrap mode the engine draws every texture with
 
 

@@ -201,6 +201,7 @@ def _mesh(data, i: int) -> MeshData:
             raise ValueError("bad texture")
         mesh.texture = texture
     mesh.double_sided = bool(data[f"m{i}_double_sided"]) if f"m{i}_double_sided" in data else False
+    mesh.unlit = bool(data[f"m{i}_unlit"]) if f"m{i}_unlit" in data else False
     return mesh
 
 
@@ -217,6 +218,8 @@ def _store(entry: Path, meshes: list[MeshData]) -> None:
             arrays[f"m{i}_texture"] = m.texture
         if m.double_sided:
             arrays[f"m{i}_double_sided"] = np.array(True)
+        if m.unlit:
+            arrays[f"m{i}_unlit"] = np.array(True)
     tmp = None
     try:
         entry.parent.mkdir(parents=True, exist_ok=True)

@@ -33,7 +33,7 @@ def load_mesh_file(path: str | Path, crease: float = CREASE_DEGREES) -> list[Mes
 def read_gltf_meshes(path: Path, crease: float = CREASE_DEGREES) -> list[MeshData]:
     """The primitives of a glTF file as meshes (no cache): positions and normals in world space,
     the uvs the base-colour texture reads (its TEXCOORD set, its KHR_texture_transform applied,
-    turned to the engine's bottom-up v), base colour factor and texture, doubleSided."""
+    turned to the engine's bottom-up v), base colour factor and texture, doubleSided, unlit."""
     primitives = [p for p in read_gltf(path).primitives if len(p.faces)]
     if not primitives:
         raise MeshFileError(f"no triangles in {path}")
@@ -58,6 +58,7 @@ def _mesh(p: GltfPrimitive, crease: float) -> MeshData:
     data.color = None if material is DEFAULT_MATERIAL else tuple(float(c) for c in material.base_color)
     data.texture = texture.image if texture is not None else None
     data.double_sided = material.double_sided
+    data.unlit = material.unlit
     return data
 
 
