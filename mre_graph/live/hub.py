@@ -30,6 +30,7 @@ class Snapshot:
     nodes: tuple[NodeTime, ...] = ()
     total_ms: float = 0.0
     error: tuple[str, ...] = ()  # the current problems, one line each (empty: none)
+    source: str = ""  # the patch file's digest as this update read it (pages refetch its pins when it changes)
     _index: dict = field(default_factory=dict, compare=False, repr=False)
 
     def __post_init__(self) -> None:
@@ -44,7 +45,7 @@ class Snapshot:
                 "buffers": [b.describe() for b in self.buffers],
                 "nodes": [{"id": n.id, "ran": n.ran, "ms": None if n.ms is None else round(n.ms, 3)}
                           for n in self.nodes],
-                "total_ms": round(self.total_ms, 3), "error": list(self.error)}
+                "total_ms": round(self.total_ms, 3), "error": list(self.error), "source": self.source}
 
 
 class Hub:

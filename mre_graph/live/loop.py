@@ -14,6 +14,7 @@ from pathlib import Path
 from typing import Callable, Iterable
 
 from ..cache import Stamp, file_stamp
+from ..edits import text_digest
 from ..errors import Code, Diagnostic, MreError, sanitize
 from ..files import atomic_group, is_temp, remove_stale_temps
 from ..imageio import EXR_SUFFIXES
@@ -60,6 +61,7 @@ class LivePatch:
         self.errors: list[Diagnostic] = []
         self._reported: tuple[str, ...] = ()  # the problems the last failure printed
         self.good: Snapshot | None = None  # the last successful render's snapshot
+        self._unwritten = False  # the outputs on disk are behind the last good render (a failure since)
         self.stamps: dict[Path, Stamp] = {}  # the watched files as the last update saw them
         self._watched: frozenset[Path] = frozenset()
         self._sources: frozenset[Path] = frozenset()  # the patch and its modules
@@ -152,11 +154,14 @@ class LivePatch:
         if done is None:
             self._report_failure()
             return False
-        wanted, plan, stats, elapsed = done
+        wanted, plan, stats, elapsed, images = done
         nodes = tuple(NodeTime(n, n in stats.ran, stats.times_ms.get(n)) for n in plan.order)
+        first = self.good is None
         self.good = self._snapshot(self.session.graph.outputs[wanted[0]], nodes, elapsed, ())
         if self.publish:
-            self.publish(self.good)
+            self.publish(self.good)  # the page first: writing the files takes longer than the render
+        if (stats.ran or first or self._unwritten) and not self._write_files(wanted, images):
+            return False
         ran = ", ".join(stats.ran) if stats.ran else None
         self.echo(f"render {self.renders}: " + (f"ran {ran}" if ran else "nothing to re-run") + f" ({elapsed:.1f} ms)")
         return True
@@ -176,22 +181,20 @@ class LivePatch:
             stats = self.session.stats
             plan = self.session.scheduler.plan(tuple(wanted))
             self.store.update(collector.take(), stats.ran, plan.order)
-            if stats.ran or self.good is None or self.errors:
-                self._write(wanted, images)
             if self.dump and stats.ran:
                 self.dump.write(self.store.ordered())
         except MreError as exc:
             self._keep_what_ran(collector)
             self.errors = list(exc.diagnostics)
             return None
-        except OSError as exc:  # the disk refused an output
+        except OSError as exc:  # the disk refused something the render read
             self._keep_what_ran(collector)
-            where = f"{exc.filename}: " if exc.filename else ""
-            self.errors = [Diagnostic(where + (exc.strerror or str(exc)), code=Code.WRITE_FAILED)]
+            self.errors = [_write_failed(exc)]
             return None
+        self._unwritten = self._unwritten or bool(self.errors)  # a render after a failure writes again
         self.errors = []
         self._reported = ()
-        return wanted, plan, stats, elapsed
+        return wanted, plan, stats, elapsed, images
 
     def _load(self, reload: bool) -> None:
         opts = self.options
@@ -242,7 +245,14 @@ class LivePatch:
         if image is not None and not any(b.name == image for b in buffers):
             image = next((b.name for b in buffers if b.name.startswith(image + "[")), image)
         return Snapshot(self.version, self.renders, sanitize(self.options.patch.name, 200), image, buffers,
-                        tuple(nodes), total_ms, error)
+                        tuple(nodes), total_ms, error, self._source_digest())
+
+    def _source_digest(self) -> str:
+        """The patch file's digest now (as the editor's), "" where it cannot be read."""
+        try:
+            return text_digest(self.options.patch.read_text(encoding="utf-8"))
+        except (OSError, UnicodeDecodeError):
+            return ""
 
     # -- outputs ---------------------------------------------------------------------------------
     def _written_paths(self) -> list[Path]:
@@ -250,6 +260,18 @@ class LivePatch:
         if out is None:
             return []
         return list(dict.fromkeys([output_path(out, n, True) for n in self.options.outputs if n != "all"] + [out]))
+
+    def _write_files(self, wanted: list[str], images: dict[str, list]) -> bool:
+        """Write the render's outputs; False (the problem reported) where the disk refuses them."""
+        try:
+            self._write(wanted, images)
+        except OSError as exc:
+            self.errors = [_write_failed(exc)]
+            self._unwritten = True
+            self._report_failure()
+            return False
+        self._unwritten = False
+        return True
 
     def _write(self, wanted: list[str], images: dict[str, list]) -> None:
         out = self.options.out
@@ -265,3 +287,8 @@ class LivePatch:
         if self.session is not None:
             self.session.close()
             self.session = None
+
+
+def _write_failed(exc: OSError) -> Diagnostic:
+    where = f"{exc.filename}: " if exc.filename else ""
+    return Diagnostic(where + (exc.strerror or str(exc)), code=Code.WRITE_FAILED)

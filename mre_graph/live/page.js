@@ -27,8 +27,10 @@
   function apply(s) {
     if (!s) return;
     state = s;
-    loadPins();  // a save from elsewhere (an editor) shows in the controls too
-    loadGraph();
+    // a save from elsewhere (an editor) shows in the controls too; an update of a file the page
+    // already holds (its own edit) fetches nothing
+    if (!s.source || !source || s.source !== source.sha256) loadPins();
+    if (!s.source || !graph || s.source !== graph.sha256) loadGraph();
     document.body.classList.remove("offline");
     document.body.classList.toggle("failed", s.error.length > 0);
     document.title = `${s.patch} \u2014 mre watch`;
@@ -309,15 +311,23 @@
       method: "POST", headers: {"Content-Type": "application/json"},
       body: JSON.stringify({node, pin, value, base: source ? source.sha256 : undefined})});
     const body = await response.json().catch(() => ({error: `HTTP ${response.status}`}));
+    $("pin-message").dataset.status = String(response.status);
     if (response.ok) {
       if (record) { done.push({node, pin, old, value}); undone.length = 0; }
       $("pin-message").textContent = "";
-      source = null;  // the file changed: the next load shows what it holds now
+      updateUndo();
+      if (entry && source && body.sha256) {  // the one value the file now holds differently
+        entry.value = value;
+        entry.set = true;
+        source.sha256 = body.sha256;
+        if (graph) graph.sha256 = body.sha256;  // a value edit leaves the graph as it was
+        if (!record && nodePicker.value === node) showPins();  // undo, redo: the controls follow the file
+        return;
+      }
     } else {
       $("pin-message").textContent = body.error;  // refused: the file is untouched
-      source = null;
     }
-    $("pin-message").dataset.status = String(response.status);
+    source = null;  // the next load shows what the file holds now
     updateUndo();
     await loadPins();
     await loadGraph();
