@@ -87,7 +87,7 @@ def main() -> None:
     mre = Path(sys.executable).parent / "mre"
     command = [str(mre)] if mre.exists() else [sys.executable, "-m", "mre_graph.cli"]
     table = Table(f"Validating and loading a Scene of N objects, median of {args.repeats} runs",
-                  ["objects", "patch lines", "`mre validate` s", "load into a Session s"])
+                  ["objects", "patch lines", "`mre validate` s", "fastest validate s", "load into a Session s"])
     with tempfile.TemporaryDirectory() as tmp:
         for n in (int(x) for x in args.objects.split(",")):
             patch = Path(tmp) / f"scene{n}.yaml"
@@ -99,7 +99,9 @@ def main() -> None:
             loads = sorted(float(subprocess.run([sys.executable, "-c", LOAD, str(patch)], check=True,
                                                 capture_output=True, text=True, env=env).stdout.split()[-1])
                            for _ in range(args.repeats))
-            table.add(n, text.count("\n"), validate.median / 1e3, loads[len(loads) // 2])
+            table.add(n, text.count("\n"), validate.median / 1e3, validate.min / 1e3, loads[len(loads) // 2])
+    table.notes.append("fastest: the quickest of the runs (this shared machine's load moves the median by up to "
+                       "a third between runs)")
     table.notes.append("`mre validate` includes process start and imports (Python's compiled-module cache "
                        "on, as for a user; a warm-up run fills it); the load column is "
                        "`Session.open` alone (parse, validate, build the graph; no rendering)")

@@ -6,7 +6,6 @@ import pytest
 
 from mre_graph.registry import build_registry
 from mre_graph.resources import resource_dir
-from mre_graph.session import Session
 
 
 @pytest.fixture
@@ -27,8 +26,8 @@ def test_every_node_type_and_module_has_a_help_patch():
 
 
 @pytest.mark.parametrize("name", [n for n in NAMES if (HELP / f"{n}.yaml").is_file()])
-def test_help_patch_renders_an_image_using_its_node(gpu, name):
-    session = Session.open(HELP / f"{name}.yaml", size=(64, 36))
+def test_help_patch_renders_an_image_using_its_node(sessions, name):
+    session = sessions.open(HELP / f"{name}.yaml", size=(64, 36))
     types = {g.cls.type_name for g in session.graph.nodes.values()}
     modules = {_module_of(session, nid) for nid in session.graph.nodes if "/" in nid}
     assert name in types or name in modules, f"{name}.yaml does not use {name}"
@@ -36,7 +35,6 @@ def test_help_patch_renders_an_image_using_its_node(gpu, name):
     first = session.outputs[0]
     image = session.render(first, frame=2)
     assert image.ndim == 3 and image.shape[2] in (1, 2, 3, 4), f"first output '{first}' is not an image"
-    session.close()
 
 
 def _module_of(session, nid: str) -> str:

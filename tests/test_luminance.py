@@ -333,8 +333,7 @@ def test_pipet_and_gpu_example_patches_agree():
 
 
 @pytest.mark.parametrize("patch", ["Luminance", "Adaptation", "Split"])
-def test_help_patches_render(patch):
-    s = open_patch(resource_dir("patches") / "help" / f"{patch}.yaml", size=(64, 36))
+def test_help_patches_render(sessions, patch):
+    s = sessions.open(resource_dir("patches") / "help" / f"{patch}.yaml", size=(64, 36))
     image = next(iter(s.render().values()))
     assert image.shape[:2] == (36, 64) and np.all(np.isfinite(image)) and image[..., :3].max() > 0
-    s.close()
