@@ -379,3 +379,18 @@ def test_unknown_names_suggest_the_closest_everywhere(open_text, mre, tmp_path):
         s.set("brigth.stops", 1.0)
     (tmp_path / "m.yaml").write_text("mre: 1\nnodes: {a: {type: modules/nothere.yaml}}\noutputs: {x: a.y}\n")
     assert_one_line_error(mre("validate", "m.yaml"), "module file not found: modules/nothere.yaml")
+
+
+@pytest.mark.parametrize("command", [["render", "-o", "x.png"], ["bench", "--frames", "1", "--warmup", "0"]])
+def test_commands_close_their_session(tmp_path, mre, write_patch, command):
+    """`mre render` and `mre bench` run in this process (as a host calling main() does) leave no
+    session open: none is garbage-collected later with a warning."""
+    import gc
+    import warnings
+
+    patch = write_patch("mre: 1\nsettings: {size: [8, 8]}\nnodes: {p: {type: Pattern}}\noutputs: {image: p.output}\n")
+    with warnings.catch_warnings(record=True) as caught:
+        warnings.simplefilter("always")
+        assert mre(command[0], str(patch), *command[1:]).returncode == 0
+        gc.collect()
+    assert [str(w.message) for w in caught if issubclass(w.category, ResourceWarning)] == []

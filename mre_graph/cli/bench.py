@@ -24,7 +24,11 @@ def configure(b) -> None:
 
 def run(args) -> int:
     sizes = args.size or [None]
-    session = open_session(args, size=sizes[0], profile=True)
+    with open_session(args, size=sizes[0], profile=True) as session:  # closed however it ends
+        return _bench(args, sizes, session)
+
+
+def _bench(args, sizes, session) -> int:
     info = machine_info(session.gpu)
     info["pass_mode"] = session.pass_mode
     tables, report = [], []

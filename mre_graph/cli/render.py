@@ -79,7 +79,11 @@ def _run(args, signals: "_Signals") -> int:
     on_ray = wants_ray(args)
     if on_ray and args.png_bits != 8:
         raise MreError("--png-bits 16 does not go with --ray (its workers write 8-bit PNGs)", code=Code.BAD_ARGUMENT)
-    session = open_session(args, size=args.size, profile=args.profile)
+    with open_session(args, size=args.size, profile=args.profile) as session:  # closed however it ends
+        return _render(args, signals, session, on_ray)
+
+
+def _render(args, signals: "_Signals", session, on_ray: bool) -> int:
     out = _output_base(args)
     exr = out.suffix.lower() in EXR_SUFFIXES
     video = video_spec(args, out, session)
