@@ -68,7 +68,8 @@ def load(results: Path) -> list[dict]:
 # video), not inside it. Only the benchmarks that run them measure them.
 FRONT_ENDS = ["mre_graph/cli", "mre_graph/live", "mre_graph/distributed", "mre_graph/output", "mre_graph/video",
               "mre_graph/help.py", "mre_graph/dot.py", "mre_graph/schema.py", "mre_graph/view.py"]
-RUNS_FRONT_ENDS = {"bench_throughput.py", "bench_scale.py", "bench_startup.py", "bench_ray.py", "bench_validate.py"}
+RUNS_FRONT_ENDS = {"bench_throughput.py", "bench_scale.py", "bench_startup.py", "bench_ray.py", "bench_validate.py",
+                   "bench_live_edit.py"}
 
 
 def measured_files(result: dict) -> list[str]:
