@@ -140,7 +140,7 @@ def test_sparse_positions_draw_as_the_dense_ones(tmp_path, gpu):
         with Session.from_text(patch_for(f"{name}.gltf", camera_z=3.0), base_dir=tmp_path) as session:
             covered[name] = _coverage(session)
     assert covered["dense"].sum() > 300 and np.array_equal(covered["dense"], covered["sparse"])
-    # moving the corner (1, 1) to the centre leaves 5/8 of the quad: triangles (0,1,2) and (0,2,3) shrink
+    # moving the corner (1, 1) to the centre leaves half the quad: triangles (0,1,2) and (0,2,3) each keep area 1 of 2
     assert covered["moved"].sum() == pytest.approx(covered["dense"].sum() * 0.5, rel=0.15)
     assert not (covered["moved"] & ~covered["dense"]).any()
 

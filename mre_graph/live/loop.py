@@ -167,7 +167,9 @@ class LivePatch:
         return True
 
     def _attempt(self, reload: bool, collector: BufferCollector) -> tuple | None:
-        """Reload, render, write: (wanted outputs, plan, stats, ms) or None with ``errors`` set."""
+        """Reload, render, fill the buffer store and the dump folder: (wanted outputs, plan, stats, ms,
+        images) or None with ``errors`` set. The output files are written by :meth:`update`, after
+        the page has the render."""
         start = time.perf_counter()
         try:
             self._load(reload)
@@ -187,7 +189,7 @@ class LivePatch:
             self._keep_what_ran(collector)
             self.errors = list(exc.diagnostics)
             return None
-        except OSError as exc:  # the disk refused something the render read
+        except OSError as exc:  # the disk refused the dump folder's files
             self._keep_what_ran(collector)
             self.errors = [_write_failed(exc)]
             return None
