@@ -35,9 +35,8 @@ HERE = Path(__file__).parent
 
 from mre_graph.benchmark import Table, machine_info, machine_tag, measure, write_report  # noqa: E402
 from mre_graph.output.naming import frame_path  # noqa: E402
-from mre_graph.output.writers import write_output  # noqa: E402
+from mre_graph.output.sequence import SequenceRender, WriteOptions  # noqa: E402
 from mre_graph.distributed import Cluster, render_sequence  # noqa: E402
-from mre_graph.files import atomic_group  # noqa: E402
 from mre_graph.resources import resource_dir  # noqa: E402
 from mre_graph.session import Session  # noqa: E402
 
@@ -45,14 +44,20 @@ PATCH = resource_dir("patches") / "mre_orbit.yaml"
 ADAPTED = "engine/tonemap/adapt.output"
 
 
-def serial(folder: Path, frames: range, size, pass_mode: str) -> list[float]:
-    """Render and write in order, as `mre render --frames` does; returns the adapted values."""
+def serial(folder: Path, frames: range, size, pass_mode: str) -> None:
+    """Render and write in order with `mre render --frames`'s own frame loop (read-back pipeline,
+    GPU display encoding, PNG level 1, writer threads), without the process start."""
+    with Session.open(PATCH, size=size, pass_mode=pass_mode) as session:
+        SequenceRender(session, ["image"], frames, lambda f: {"image": frame_path(folder / "f.png", f, True)},
+                       WriteOptions(read="8bit", png_level=1), stateful=True).run()
+
+
+def adapted_values(frames: range, size, pass_mode: str) -> list[float]:
+    """The serial run's adapted luminance, frame by frame (untimed)."""
     values = []
     with Session.open(PATCH, size=size, pass_mode=pass_mode) as session:
         for frame in frames:
-            result = session.images(["image"], frame)
-            with atomic_group() as group:
-                write_output(result["image"], frame_path(folder / "f.png", frame, True), "image", group)
+            session.render("image", frame)
             values.append(session.value(ADAPTED)[0])
     return values
 
@@ -91,9 +96,8 @@ def main() -> None:
 def run(ray, work: Path, size, frames: range, counts: list[int], args) -> list[Table]:
     ref = work / "serial"
     ref.mkdir()
-    values: list[float] = []
-    serial_s = measure(lambda: values.__setitem__(slice(None), serial(ref, frames, size, args.pass_mode)),
-                       repeats=args.repeats, warmup=1).median / 1e3
+    serial_s = measure(lambda: serial(ref, frames, size, args.pass_mode), repeats=args.repeats, warmup=1).median / 1e3
+    values = adapted_values(frames, size, args.pass_mode)
     t0 = time.perf_counter()
     ray.init(include_dashboard=False, log_to_driver=False, logging_level=logging.WARNING)
     init_s = time.perf_counter() - t0
