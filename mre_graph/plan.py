@@ -22,7 +22,7 @@ Link = tuple[str, str, str]  # (input pin, source node, source output pin)
 class Plan:
     """What one set of requested outputs needs."""
 
-    order: tuple[str, ...]  # every needed node, inputs first (topological)
+    order: tuple[str, ...]  # every needed node in the order the executor pulls them (see pull_order)
     inputs: dict[str, list[Link]]  # node -> links pulled before it runs
     lazy: dict[str, list[Link]]  # node -> links pulled only when the node's needs() asks
     delayed: dict[str, list[Link]]  # node -> links read at the end of the frame (FrameDelay)
@@ -47,14 +47,13 @@ def make_plan(graph: Graph, requested: tuple[str, ...]) -> Plan:
     demand = set(sinks)
     for nid in sinks:
         demand |= nx.ancestors(graph.full, nid)
-    order = tuple(n for n in nx.lexicographical_topological_sort(graph.dag) if n in demand)
     inputs: dict[str, list[Link]] = {}
     lazy: dict[str, list[Link]] = {}
     delayed: dict[str, list[Link]] = {}
     wanted: dict[str, set[str]] = {n: set() for n in demand}
     readers = dict.fromkeys(demand, 0)
     held = set(sinks)
-    for nid in order:
+    for nid in demand:
         node = graph.nodes[nid]
         eager, maybe, late = [], [], []
         for pin, (src, src_pin) in node.sources.items():
@@ -66,6 +65,7 @@ def make_plan(graph: Graph, requested: tuple[str, ...]) -> Plan:
                 (maybe if node.cls.pins.inputs[pin].lazy else eager).append((pin, src, src_pin))
                 readers[src] += 1
         inputs[nid], lazy[nid], delayed[nid] = eager, maybe, late
+    order = pull_order([nid for nid, _ in outs.values()], inputs, lazy, delayed)
     for nid, pin in outs.values():
         wanted[nid].add(pin)
     volatile = {n for n in demand if graph.nodes[n].cls.time_dependent}
@@ -75,6 +75,37 @@ def make_plan(graph: Graph, requested: tuple[str, ...]) -> Plan:
               for nid in order}
     return Plan(order, inputs, lazy, delayed, {k: frozenset(v) for k, v in wanted.items()}, readers,
                 frozenset(held), frozenset(volatile), outs, linked)
+
+
+def pull_order(sinks: list[str], inputs: dict[str, list[Link]], lazy: dict[str, list[Link]],
+               delayed: dict[str, list[Link]]) -> tuple[str, ...]:
+    """The order the executor runs nodes in, so that declared lifetimes are the run's: depth first
+    from each requested node in turn, a node after its eager inputs (in pin order) and then its
+    lazy ones; then, for each node so far (and each one added) that a FrameDelay reads late, what
+    that delayed link needs. Topological; each input is made just before its first reader needs
+    it, which keeps textures' lifetimes short."""
+    order: list[str] = []
+    seen: set[str] = set()
+
+    def pull(root: str) -> None:
+        stack = [(root, False)]
+        while stack:
+            nid, ready = stack.pop()
+            if ready:
+                order.append(nid)
+            elif nid not in seen:
+                seen.add(nid)
+                stack.append((nid, True))
+                stack += [(src, False) for _, src, _ in reversed(inputs[nid] + lazy[nid])]
+
+    for nid in sinks:
+        pull(nid)
+    i = 0
+    while i < len(order):  # the list grows while it is walked
+        for _, src, _ in delayed[order[i]]:
+            pull(src)
+        i += 1
+    return tuple(order)
 
 
 def _node_output(graph: Graph, name: str) -> tuple[str, str] | None:

@@ -268,9 +268,10 @@ class Scheduler:
         pool.reset_peak()
         for nid, _ in plan.requested.values():
             self._pull(nid, f)
-        for nid in [n for n in plan.order if n in f.done and plan.delayed[n]]:
-            for _, src, _ in plan.delayed[nid]:  # what FrameDelays latch at the end of the frame
-                self._pull(src, f)
+        for nid in plan.order:  # in the plan's order (pull_order), so that the run keeps to it
+            if nid in f.done:
+                for _, src, _ in plan.delayed[nid]:  # what FrameDelays latch at the end of the frame
+                    self._pull(src, f)
         results = {name: self.states[nid].outputs[pin] for name, (nid, pin) in plan.requested.items()}
         self._pending = f
         self.stats = FrameStats(frame, f.ran, len(plan.order) - len(f.ran), f.times,
@@ -299,7 +300,7 @@ class Scheduler:
                 pulled = self._needed_lazy(nid, f) if plan.lazy[nid] else frozenset()
                 f.lazy_pulled[nid] = pulled
                 stack.append((nid, 2))
-                stack += [(src, 0) for pin, src, _ in plan.lazy[nid] if pin in pulled and src not in f.done]
+                stack += [(src, 0) for pin, src, _ in reversed(plan.lazy[nid]) if pin in pulled and src not in f.done]
             else:
                 self._visit(nid, f)
 

@@ -64,7 +64,8 @@ def graph_of(text: str):
 def test_planning_needs_no_gl(no_gl):
     graph = graph_of(PATCH)
     plan = make_plan(graph, ("image",))
-    assert plan.order == ("lfo", "pat", "e1", "e2")  # 'spare' and the value branch are not needed
+    # 'spare' and the value branch are not needed; e1's inputs come in pin order, each just before it
+    assert plan.order == ("pat", "lfo", "e1", "e2")
     assert plan.inputs["e1"] == [("input", "pat", "output"), ("stops", "lfo", "output")]
     assert plan.readers == {"lfo": 1, "pat": 1, "e1": 1, "e2": 0}
     assert plan.wanted["pat"] == {"output"} and plan.wanted["e2"] == {"output"}

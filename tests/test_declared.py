@@ -8,7 +8,7 @@ import mre_graph.scheduler as scheduler
 from mre_graph import Input, Node, Output, TextureSpec
 from mre_graph.declared import DeclareEnv
 from mre_graph.errors import MreError
-from mre_graph.plan import declare_plan
+from mre_graph.plan import declare_plan, pull_order
 from mre_graph.registry import build_registry
 from mre_graph.resources import resource_dir
 from mre_graph.session import Session
@@ -66,6 +66,32 @@ def test_lifetimes_run_from_the_maker_to_the_last_reader(sessions):
         assert t.nbytes == sum(s.size[0] * s.size[1] for s in t.specs if s.size) * {
             "rgba16f": 8, "rgba32f": 16, "r16f": 2, "r32f": 4, "rg32f": 8, "rg16f": 4, "depth32f": 4}[t.specs[0].format]
     assert declared.live_bytes(len(plan.order) - 1) <= declared.peak_bytes
+
+
+@pytest.mark.parametrize("patch", ["mre.yaml", "mre_orbit.yaml", "luminance_pipet.yaml", "glare.yaml"])
+def test_the_run_keeps_to_the_plan_order_so_lifetimes_are_the_runs(patch, sessions):
+    session = sessions.open(PATCHES / patch, size=(24, 16))
+    plan = session.scheduler.plan(tuple(session.graph.outputs))
+    declared = declare_plan(session.graph, plan, (24, 16))
+    made_at: dict[str, int] = {}
+    session.scheduler.observer = lambda nid, outputs: made_at.setdefault(nid, len(made_at))
+    for frame in range(3):  # the first frame runs every node, later ones what time changes
+        session.render(frame=frame)
+        ran = session.scheduler.stats.ran
+        assert ran == [n for n in plan.order if n in ran], frame
+    assert list(made_at) == list(plan.order)  # every node ran on the first frame, at its plan step
+    for (node, _), t in declared.lifetimes.items():
+        assert t.first == made_at[node]
+
+
+def test_pull_order_makes_each_input_just_before_its_reader():
+    # c reads a then b; a reads d; e reads c late (a FrameDelay-like link) and f early
+    inputs = {"c": [("x", "a", "o"), ("y", "b", "o")], "a": [("x", "d", "o")], "b": [], "d": [],
+              "e": [("x", "f", "o")], "f": []}
+    lazy = {n: [] for n in inputs} | {"b": [("z", "g", "o")], "g": []}
+    inputs["g"] = []
+    delayed = {n: [] for n in inputs} | {"c": [("late", "e", "o")]}
+    assert pull_order(["c"], inputs, lazy, delayed) == ("d", "a", "g", "b", "c", "f", "e")
 
 
 class Undeclared(Node):
