@@ -11,11 +11,11 @@
 #
 #   MRE_COMMIT=<hash> benchmarks/gpu_check.sh [DIR]      (DIR default: gpu-check-out)
 #
-# MRE_GPU_CHECK_ONLY="shaders tests visbuffer pipeline overhead ssao scale fill_front encode_fold throughput peers"
+# MRE_GPU_CHECK_ONLY="shaders tests visbuffer pipeline overhead ssao scale fill_front encode_fold throughput peers ray"
 # picks steps;
 # MRE_GPU_CHECK_TESTS="tests/test_visbuffer.py ..." narrows the test step.
-# MRE_WHEELS=DIR installs the wheels of DIR instead of .whl (a second set, e.g. with PyAV,
-# where all of them together are more than one run can bring along).
+# MRE_WHEELS=DIR installs the wheels of DIR instead of .whl (a second set, e.g. with PyAV or Ray,
+# where all of them together are more than one run can bring along; a wheel in parts is joined).
 set -u
 cd "$(dirname "$0")/.."
 out=${1:-gpu-check-out}
@@ -40,8 +40,21 @@ fi
 vendor=/usr/local/nvidia/share/glvnd/egl_vendor.d/10_nvidia.json
 [ -f "$vendor" ] && export __EGL_VENDOR_LIBRARY_FILENAMES=$vendor
 wheels=${MRE_WHEELS:-.whl}
+# A wheel larger than one run can bring (Ray) comes in parts (split -d): the parts an earlier
+# run on the same warm machine copied to /tmp/parts, and the rest here in $wheels, joined in name order.
+joined=()
+for part in "$wheels"/*.whl.part-*; do
+    [ -e "$part" ] || continue
+    name=$(basename "${part%.part-*}")
+    [ -f "/tmp/joined/$name" ] && continue
+    mkdir -p /tmp/joined
+    cat $(for f in /tmp/parts/"$name".part-* "$wheels/$name".part-*; do [ -e "$f" ] && echo "$(basename "$f") $f"; done \
+          | sort | cut -d' ' -f2) > "/tmp/joined/$name"
+    joined+=("/tmp/joined/$name")
+    say "wheels: joined $name from its parts ($(stat -c %s "/tmp/joined/$name") bytes)"
+done
 if compgen -G "$wheels/*.whl" > /dev/null; then
-    python3 -m pip install -q --no-index --no-deps --no-compile --no-cache-dir --upgrade --target /tmp/site "$wheels"/*.whl \
+    python3 -m pip install -q --no-index --no-deps --no-compile --no-cache-dir --upgrade --target /tmp/site "$wheels"/*.whl "${joined[@]}" \
         >> "$log" 2>&1 || { say "gpu_check: wheel install failed"; exit 1; }
     export PYTHONPATH=/tmp/site${PYTHONPATH:+:$PYTHONPATH}
 fi
@@ -106,6 +119,8 @@ bench encode_fold 60 --sizes 1920x1080,3840x2160 --repeats 20
 # the long ones last (a second run can take them: MRE_GPU_CHECK_ONLY="throughput peers")
 bench throughput 200 --frames 12 --repeats 1 --cases orbit,gbuffer
 bench peers 200 --timing-sizes 1920x1080 --repeats 5
+# Ray: several actors sharing the one GPU against one process (needs the Ray wheel: see above)
+bench ray 420 --size 1280x720 --frames 240 --workers 1,2,4 --repeats 1
 
 # 5. Results, stamped with the commit (the harness writes it into every file).
 # Only what this run wrote (newer than its log, made at the start).
