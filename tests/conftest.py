@@ -1,6 +1,7 @@
 """Shared fixtures: a real GL context (EGL; Mesa llvmpipe on CPU machines), patch files, the CLI."""
 from __future__ import annotations
 
+import contextlib
 import os
 import subprocess
 import textwrap
@@ -9,6 +10,7 @@ from pathlib import Path
 import pytest
 
 from helpers import mre_command, run_cli_here
+from mre_graph.context import EvalContext
 from mre_graph.session import Session, get_gpu
 
 
@@ -82,6 +84,16 @@ def sessions(gpu):
     opened = _Sessions()
     yield opened
     opened.close()
+
+
+@pytest.fixture
+def eval_context(gpu):
+    """``eval_context(pass_mode, size=(1, 1), ...)``: an ``EvalContext.standalone`` on the test's GPU,
+    closed when the test ends, passed or failed."""
+    with contextlib.ExitStack() as opened:
+        def open_(*args, **kwargs) -> EvalContext:
+            return opened.enter_context(contextlib.closing(EvalContext.standalone(gpu, *args, **kwargs)))
+        yield open_
 
 
 @pytest.fixture

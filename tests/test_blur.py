@@ -4,7 +4,6 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from mre_graph.context import EvalContext
 from mre_graph.imageio import write_exr
 from mre_graph.session import Session
 
@@ -33,16 +32,15 @@ def run_blur(tmp_path, img, fmt, technique, radius, sigma=0.0, mode="auto"):
     write_exr(tmp_path / "in.exr", img.astype(np.float32), half=False)
     channels = img.shape[2]
     load_fmt = "rgba32f" if fmt.endswith("32f") else "rgba16f"
-    s = Session.from_text(f"""
+    with Session.from_text(f"""
 mre: 1
 nodes:
   img: {{type: LoadImage, path: in.exr, format: {load_fmt}}}
   blur: {{type: Blur, technique: {technique}, radius: {radius}, sigma: {sigma}}}
 links: [img.output -> blur.input]
 outputs: {{x: blur.output}}
-""", base_dir=tmp_path, pass_mode=mode)
-    out = s.render("x")
-    s.close()
+""", base_dir=tmp_path, pass_mode=mode) as s:
+        out = s.render("x")
     return out[..., :channels]
 
 
@@ -81,8 +79,8 @@ def test_large_sigma_converges_to_the_mean_and_stays_normalised(tmp_path, gpu):
 
 
 @pytest.mark.parametrize("mode", ["fragment", "compute"])
-def test_two_channel_moments_texture(tmp_path, gpu, mode):
-    ctx = EvalContext.standalone(gpu, mode)
+def test_two_channel_moments_texture(tmp_path, gpu, eval_context, mode):
+    ctx = eval_context(mode)
     moments = rng(7).uniform(0, 1, (11, 15, 2)).astype(np.float32)
     for fmt in ("rg32f", "rg16f"):
         tex = ctx.upload(moments, fmt)
@@ -98,15 +96,13 @@ def test_two_channel_moments_texture(tmp_path, gpu, mode):
         np.testing.assert_allclose(out.read(), ref, rtol=tol, atol=tol)
         for t in (tex, out, mid, kernel):
             t.release()
-    ctx.close()
 
 
-def test_blur_keeps_metadata(tmp_path, gpu):
-    ctx = EvalContext.standalone(gpu, "fragment")
+def test_blur_keeps_metadata(tmp_path, gpu, eval_context):
+    ctx = eval_context("fragment")
     tex = ctx.upload(np.zeros((4, 4, 4), np.float32), "rgba16f")
     tex.meta["shadow"] = "light space"
     out = blur_module.Blur("b").evaluate(ctx, tex, "gaussian", 2.0, 0.0)
     assert out.meta == {"shadow": "light space", "filter_radius": 2.0}  # what shadow lookups bias by
     again = blur_module.Blur("c").evaluate(ctx, out, "box", 3.0, 0.0)
     assert again.meta == {"shadow": "light space", "filter_radius": 5.0}  # footprints add up
-    ctx.close()

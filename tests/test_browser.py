@@ -71,14 +71,11 @@ def live(tmp_path):
 
 @pytest.fixture
 def page():
-    with sync_api.sync_playwright() as p:
-        browser = p.chromium.launch(executable_path=str(CHROMIUM), headless=True, args=FLAGS)
-        try:
-            tab = browser.new_page(viewport={"width": 1200, "height": 800})
-            tab.set_default_timeout(60_000)
-            yield tab
-        finally:
-            browser.close()
+    with sync_api.sync_playwright() as p, \
+            p.chromium.launch(executable_path=str(CHROMIUM), headless=True, args=FLAGS) as browser:
+        tab = browser.new_page(viewport={"width": 1200, "height": 800})
+        tab.set_default_timeout(60_000)
+        yield tab
 
 
 def render(folder: Path, target: str) -> np.ndarray:

@@ -1,12 +1,25 @@
 """Files for compositors, read back with OpenImageIO (a reader nobody here wrote)."""
 from __future__ import annotations
 
+import contextlib
+
 import numpy as np
 import pytest
 
 from mre_graph.session import Session
 
 oiio = pytest.importorskip("OpenImageIO", reason="the compositing checks read files with OpenImageIO (test extra)")
+
+
+@contextlib.contextmanager
+def image_input(path, config=None):
+    """An OpenImageIO ``ImageInput`` on ``path`` (opened with ``config`` if given), closed on leaving."""
+    image = oiio.ImageInput.open(str(path)) if config is None else oiio.ImageInput.open(str(path), config)
+    assert image is not None, oiio.geterror()
+    try:
+        yield image
+    finally:
+        image.close()
 
 PATCH = """
 mre: 1
@@ -35,11 +48,10 @@ def test_depth_is_float_z_distance(tmp_path, mre, camera):
     (tmp_path / "p.yaml").write_text(text)
     res = mre("render", "p.yaml", "--output", "depth", "-o", "d.exr")
     assert res.returncode == 0, res.stderr
-    image = oiio.ImageInput.open(str(tmp_path / "d.exr"))
-    spec = image.spec()
-    assert list(spec.channelnames) == ["Z"] and spec.format == oiio.FLOAT, (spec.channelnames, spec.format)
-    z = image.read_image(format=oiio.FLOAT)[..., 0]
-    image.close()
+    with image_input(tmp_path / "d.exr") as image:
+        spec = image.spec()
+        assert list(spec.channelnames) == ["Z"] and spec.format == oiio.FLOAT, (spec.channelnames, spec.format)
+        z = image.read_image(format=oiio.FLOAT)[..., 0]
     with Session.from_text(text, base_dir=tmp_path) as s:
         position = s.render("position")
     drawn = position[..., 3] == 1
@@ -49,20 +61,18 @@ def test_depth_is_float_z_distance(tmp_path, mre, camera):
 
 
 def attributes(path) -> dict:
-    image = oiio.ImageInput.open(str(path))
-    out = {a.name: a.value for a in image.spec().extra_attribs}
-    pixels = image.read_image(format=oiio.FLOAT)
-    image.close()
+    with image_input(path) as image:
+        out = {a.name: a.value for a in image.spec().extra_attribs}
+        pixels = image.read_image(format=oiio.FLOAT)
     return out, pixels
 
 
 def channels(path) -> dict[str, tuple[np.ndarray, str]]:
     """Every channel of a file as OpenImageIO reads it: name -> (pixels, its stored type)."""
-    image = oiio.ImageInput.open(str(path))
-    spec = image.spec()
-    pixels = image.read_image(format=oiio.FLOAT)
-    formats = list(spec.channelformats) or [spec.format] * spec.nchannels
-    image.close()
+    with image_input(path) as image:
+        spec = image.spec()
+        pixels = image.read_image(format=oiio.FLOAT)
+        formats = list(spec.channelformats) or [spec.format] * spec.nchannels
     return {name: (pixels[..., i], str(formats[i])) for i, name in enumerate(spec.channelnames)}
 
 
@@ -154,18 +164,17 @@ def test_colour_pngs_say_srgb_and_data_pngs_do_not(tmp_path, mre):
             assert image.info.get("srgb") == 0 and abs(image.info.get("gamma", 0) - 0.45455) < 1e-5
         with PILImage.open(data) as image:
             assert "srgb" not in image.info and "gamma" not in image.info
-        spec = oiio.ImageInput.open(str(colour)).spec()
-        assert spec.get_string_attribute("oiio:ColorSpace").lower().startswith("srgb")
+        with image_input(colour) as image:
+            assert image.spec().get_string_attribute("oiio:ColorSpace").lower().startswith("srgb")
 
 
 def oiio_pixels(path) -> tuple[np.ndarray, str]:
     """A PNG's stored samples as OpenImageIO reads them (alpha left unassociated), and their type."""
     config = oiio.ImageSpec()
     config.attribute("oiio:UnassociatedAlpha", 1)
-    image = oiio.ImageInput.open(str(path), config)
-    spec = image.spec()
-    pixels = image.read_image(format=spec.format)
-    image.close()
+    with image_input(path, config) as image:
+        spec = image.spec()
+        pixels = image.read_image(format=spec.format)
     return pixels, str(spec.format)
 
 
@@ -286,10 +295,9 @@ def test_colour_outputs_carry_coverage_in_alpha(tmp_path, mre, fog_background):
         np.testing.assert_array_equal(fog_alpha[~drawn], 0.0)
     res = mre("render", "p.yaml", "-o", "x.png")
     assert res.returncode == 0, res.stderr
-    image = oiio.ImageInput.open(str(tmp_path / "x.png"))
-    assert image.spec().nchannels == (3 if fog_background else 4)  # an opaque alpha is dropped
-    alpha = image.read_image(format=oiio.FLOAT)[..., -1]
-    image.close()
+    with image_input(tmp_path / "x.png") as image:
+        assert image.spec().nchannels == (3 if fog_background else 4)  # an opaque alpha is dropped
+        alpha = image.read_image(format=oiio.FLOAT)[..., -1]
     if not fog_background:
         near_silhouette = np.zeros_like(drawn)
         for dy in (-1, 0, 1):
@@ -311,9 +319,8 @@ def test_opaque_backgrounds_stay_opaque(tmp_path, mre):
     passes = channels(tmp_path / "x.exr")
     assert np.all(passes["ViewLayer.Color.A"][0] == 1.0)
     res = mre("render", "p.yaml", "-o", "x.png")
-    image = oiio.ImageInput.open(str(tmp_path / "x.png"))
-    assert res.returncode == 0 and image.spec().nchannels == 3
-    image.close()
+    with image_input(tmp_path / "x.png") as image:
+        assert res.returncode == 0 and image.spec().nchannels == 3
 
 
 def test_positions_go_to_exr_only(tmp_path, mre):

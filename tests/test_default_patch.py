@@ -29,14 +29,11 @@ PASSES = {
 
 
 def final_image(pins: dict) -> np.ndarray:
-    s = Session.open(PATCH, size=SIZE)
-    try:
+    with Session.open(PATCH, size=SIZE) as s:
         for target, value in pins.items():
             s.set(target, value)
         image = s.images("image")["image"][0]
         return png_pixels(image.pixels, image.encoding, dither=False).astype(np.int16)
-    finally:
-        s.close()
 
 
 @pytest.fixture(scope="module")

@@ -15,9 +15,8 @@ LUMA = np.array([0.2126, 0.7152, 0.0722])
 
 @pytest.fixture(scope="module")
 def engine(gpu):
-    session = Session.open(PATCHES / "mre.yaml", size=(160, 90))
-    yield session
-    session.close()
+    with Session.open(PATCHES / "mre.yaml", size=(160, 90)) as session:
+        yield session
 
 
 def test_the_whole_pipeline_renders_every_step(engine):

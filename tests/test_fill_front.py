@@ -504,7 +504,7 @@ def _coarse_sphere_file(path):
 
 
 def _front_of_mesh(tmp_path, pins: str, size=(128, 96)):
-    s = Session.from_text(textwrap.dedent(f"""\
+    with Session.from_text(textwrap.dedent(f"""\
         mre: 1
         settings: {{size: [{size[0]}, {size[1]}]}}
         nodes:
@@ -513,10 +513,9 @@ def _front_of_mesh(tmp_path, pins: str, size=(128, 96)):
           front: {{type: FillFront, shader: Constant_MRT}}
         links: [mesh.scene -> front.scene, cam.camera -> front.camera]
         outputs: {{normal: front.normal, position: front.position}}
-        """), base_dir=tmp_path)
-    out = s.render()
-    scene, cam = s.value("mesh.scene")[0], s.value("cam.camera")[0]
-    s.close()
+        """), base_dir=tmp_path) as s:
+        out = s.render()
+        scene, cam = s.value("mesh.scene")[0], s.value("cam.camera")[0]
     return out, scene, cam
 
 
@@ -621,10 +620,10 @@ def test_gbuffer_matches_ray_casting_on_a_second_scene(tmp_path, gpu):
     normal buffers against ray casting through every pixel centre, and the same coverage."""
     from raycast import gbuffer_reference
     size = (160, 96)
-    s = open_front(tmp_path, _courtyard(), size=size, camera="position: [5.5, 3.2, 6.5], target: [0, 0.6, -0.3], fov: 45")
-    out = s.render()
-    scene, cam = s.value("scene.scene")[0], s.value("cam.camera")[0]
-    s.close()
+    with open_front(tmp_path, _courtyard(), size=size,
+                    camera="position: [5.5, 3.2, 6.5], target: [0, 0.6, -0.3], fov: 45") as s:
+        out = s.render()
+        scene, cam = s.value("scene.scene")[0], s.value("cam.camera")[0]
     hit, pos, normal = gbuffer_reference(scene, cam, size)
     drawn = out["position"][..., 3] == 1
     assert hit.sum() > 0.6 * hit.size
@@ -666,10 +665,9 @@ def _far_patch(offset, size=(160, 120)):
 
 def _gbuffer_errors(tmp_path, offset):
     from raycast import gbuffer_reference
-    s = Session.from_text(_far_patch(offset), base_dir=tmp_path)
-    out = s.render()
-    scene, cam = s.value("scene.scene")[0], s.value("cam.camera")[0]
-    s.close()
+    with Session.from_text(_far_patch(offset), base_dir=tmp_path) as s:
+        out = s.render()
+        scene, cam = s.value("scene.scene")[0], s.value("cam.camera")[0]
     hit, pos, normal = gbuffer_reference(scene, cam, (160, 120))
     both = hit & (out["position"][..., 3] == 1)
     got = out["position"][..., :3].astype(np.float64)
@@ -708,11 +706,10 @@ def test_absolute_world_position_for_material_shaders(tmp_path, gpu):
         """))
     for x in (0.0, 1000.3):
         cam = f"position: [{x}, 5, 0.001], target: [{x}, 0, 0], fov: 60"
-        s = open_front(tmp_path, f"- {{primitive: plane, size: [6, 0, 6], translate: [{x}, 0, 0], shader: WorldStripes_MRT}}",
-                       camera=cam, plugins=[shaders])
-        out = s.render()
-        cam_value = s.value("cam.camera")[0]
-        s.close()
+        with open_front(tmp_path, f"- {{primitive: plane, size: [6, 0, 6], translate: [{x}, 0, 0], shader: WorldStripes_MRT}}",
+                        camera=cam, plugins=[shaders]) as s:
+            out = s.render()
+            cam_value = s.value("cam.camera")[0]
         pw = out["position"][..., :3].astype(np.float64) @ cam_value.world[:3, :3].T + cam_value.world[:3, 3]
         f = (pw[..., 0] * 2) % 1
         hit = out["position"][..., 3] == 1
@@ -737,18 +734,16 @@ def test_a_scene_that_runs_again_draws_as_a_fresh_session(tmp_path, gpu, light):
     sun = "sun: {type: DirectionalLight, direction: [-0.4, -1, -0.5]}" if light else ""
     links = "  - sun.light -> front.light" if light else ""
     objects = "\n".join(f"- {json.dumps(o)}" for o in first)
-    live = open_front(tmp_path, objects, shader=shader, light=sun, extra_links=links)
-    live.render()
-    for edit in edits:
-        live.set("scene.objects", edit)
-        got = live.render()
-        fresh = open_front(tmp_path, "\n".join(f"- {json.dumps(o)}" for o in edit), shader=shader, light=sun,
-                           extra_links=links)
-        want = fresh.render()
-        fresh.close()
-        for name in want:
-            np.testing.assert_array_equal(got[name], want[name], err_msg=f"{name} after {edit}")
-    live.close()
+    with open_front(tmp_path, objects, shader=shader, light=sun, extra_links=links) as live:
+        live.render()
+        for edit in edits:
+            live.set("scene.objects", edit)
+            got = live.render()
+            with open_front(tmp_path, "\n".join(f"- {json.dumps(o)}" for o in edit), shader=shader, light=sun,
+                            extra_links=links) as fresh:
+                want = fresh.render()
+            for name in want:
+                np.testing.assert_array_equal(got[name], want[name], err_msg=f"{name} after {edit}")
 
 
 @pytest.mark.parametrize("raster", ["hardware", "compute"])

@@ -143,13 +143,12 @@ def run_patch(text: str) -> None:
     except MreError as exc:
         _check_problems(exc)
         return
-    try:
-        for frame in (0, 1):
-            session.render(frame=frame)
-    except MreError as exc:
-        _check_problems(exc)
-    finally:
-        session.close()
+    with session:
+        try:
+            for frame in (0, 1):
+                session.render(frame=frame)
+        except MreError as exc:
+            _check_problems(exc)
 
 
 EXTREMES = [0.0, -0.0, 1e-38, -1e-30, 1e-8, 0.5, 1.0, 3.0, 6.5e4, 1e9, -1e9, 3.3e38, -3.3e38]

@@ -8,7 +8,6 @@ import numpy as np
 import pytest
 
 from mre_graph.imageio import write_exr
-from mre_graph.context import EvalContext
 from mre_graph.session import Session
 
 fxaa_module = importlib.import_module("mre_graph.nodes.fxaa")
@@ -97,12 +96,9 @@ def tent_blur(image: np.ndarray) -> np.ndarray:
 
 
 def scene_errors(scene: str, size=(192, 108), mode="auto", fxaa_pins="", tonemap=True) -> dict:
-    s = Session.from_text(scene_patch(scene, size, fxaa_pins, tonemap), pass_mode=mode)
-    try:
+    with Session.from_text(scene_patch(scene, size, fxaa_pins, tonemap), pass_mode=mode) as s:
         reference, edge = supersampled(s, size)
         out = s.render(["aa", "plain"])
-    finally:
-        s.close()
     plain = out["plain"][..., :3].astype(np.float64)
     return {"fxaa": edge_errors(out["aa"], reference, edge), "none": edge_errors(plain, reference, edge),
             "tent": edge_errors(tent_blur(plain), reference, edge), "edge_pixels": int(edge.sum()),
@@ -185,24 +181,22 @@ def run_fxaa(tmp_path, image: np.ndarray, mode="auto", **pins) -> np.ndarray:
         rgba[..., :image.shape[2]] = image
     write_exr(tmp_path / "in.exr", rgba, half=False)
     pin_text = "".join(f", {k}: {v}" for k, v in pins.items())
-    s = Session.from_text(f"""
+    with Session.from_text(f"""
 mre: 1
 nodes:
   img: {{type: LoadImage, path: in.exr, format: rgba32f}}
   aa: {{type: FXAA{pin_text}}}
 links: [img.output -> aa.input]
 outputs: {{x: aa.output}}
-""", base_dir=tmp_path, pass_mode=mode)
-    try:
+""", base_dir=tmp_path, pass_mode=mode) as s:
         image = s.images("x")["x"][0]
-    finally:
-        s.close()
     assert image.encoding == "display"
     return image.pixels.astype(np.float64)
 
 
 class StraightEdges:
-    """Half-plane edges at many angles, loaded as a spread into one FXAA node: error / no-AA error each."""
+    """Half-plane edges at many angles, loaded as a spread into one FXAA node: error / no-AA error each.
+    A context manager (``with StraightEdges(folder) as edges:``) that closes its session on leaving."""
 
     ANGLES = (3, 8, 14, 22, 30, 38, 45, 52, 60, 68, 76, 82, 87)
 
@@ -233,8 +227,14 @@ outputs: {{x: aa.output}}
             out.append(float(np.abs(got[..., 0] - exact)[edge].mean() / np.abs(aliased - exact)[edge].mean()))
         return out
 
-    def close(self) -> None:
+    def close(self) -> None:  # benchmarks/bench_fxaa.py calls it
         self.session.close()
+
+    def __enter__(self) -> "StraightEdges":
+        return self
+
+    def __exit__(self, *exc) -> None:
+        self.close()
 
 
 # every orientation is anti-aliased: measured at the defaults 0.14 (near vertical) to 0.57 (38
@@ -245,14 +245,11 @@ STRAIGHT_BOUND = 0.7
 
 @pytest.mark.parametrize("mode", MODES)
 def test_straight_edges_at_every_angle_approach_their_exact_coverage(tmp_path, gpu, mode):
-    edges = StraightEdges(tmp_path, mode=mode)
-    try:
+    with StraightEdges(tmp_path, mode=mode) as edges:
         ratios = edges.ratios()
         assert max(ratios) <= STRAIGHT_BOUND, dict(zip(edges.ANGLES, ratios))
         off = edges.ratios(subpix=0.0)
         assert off[edges.ANGLES.index(45)] > 0.9  # the edge search alone cannot place a 45-degree edge
-    finally:
-        edges.close()
 
 
 def test_longer_searches_find_the_ends_of_shallow_edges(tmp_path, gpu):
@@ -304,9 +301,9 @@ def test_smooth_gradients_and_low_contrast_are_untouched(tmp_path, gpu):
     np.testing.assert_array_equal(run_fxaa(tmp_path, ramp)[..., 0], ramp.astype(np.float32))
 
 
-def test_luma_is_read_from_alpha_when_the_input_says_so(gpu):
+def test_luma_is_read_from_alpha_when_the_input_says_so(gpu, eval_context):
     """An image with edges in rgb but a constant alpha: marked as luma, FXAA sees no edges."""
-    ctx = EvalContext.standalone(gpu, "fragment")
+    ctx = eval_context("fragment")
     rgb = half_plane(24, 16, 20, 1)
     pixels = np.zeros((16, 24, 4), np.float32)
     pixels[..., :3] = rgb[..., None]
@@ -324,14 +321,13 @@ def test_luma_is_read_from_alpha_when_the_input_says_so(gpu):
         out.release()
     np.testing.assert_array_equal(results[True][..., :3], pixels[..., :3])
     assert np.abs(results[False][..., :3] - pixels[..., :3]).max() > 0.1  # luma from rgb: edges found
-    ctx.close()
 
 
-def test_coverage_in_alpha_is_blended_as_the_colour_is(gpu):
+def test_coverage_in_alpha_is_blended_as_the_colour_is(gpu, eval_context):
     """Alpha holding coverage (not luma): flat areas keep it, and along edges it is blended with the
     colour's weights. With alpha = the luma of rgb (linear in rgb), the output's alpha is the luma
     of its rgb wherever FXAA blended; a luma-marked alpha gives an opaque output."""
-    ctx = EvalContext.standalone(gpu, "fragment")
+    ctx = eval_context("fragment")
     rng = np.random.default_rng(5)
     rgb = rng.uniform(0, 1, (20, 28, 3)) * (rng.random((20, 28, 1)) < 0.5)  # hard edges everywhere
     luma = rgb @ np.array([0.2126, 0.7152, 0.0722])
@@ -352,7 +348,6 @@ def test_coverage_in_alpha_is_blended_as_the_colour_is(gpu):
     assert np.all(out.read()[..., 3] == 1.0)
     tex.release()
     out.release()
-    ctx.close()
 
 
 # -- hard cases ------------------------------------------------------------------------------------------
@@ -402,11 +397,8 @@ REPO = Path(__file__).resolve().parents[1]
 
 @pytest.mark.parametrize("patch", ["patches/help/FXAA.yaml", "patches/fxaa.yaml"])
 def test_help_and_example_patches_render(gpu, patch):
-    s = Session.open(REPO / patch)
-    try:
+    with Session.open(REPO / patch) as s:
         out = s.images()
-    finally:
-        s.close()
     image, aliased = out["image"][0], out["aliased"][0]
     assert s.outputs[0] == "image" and image.encoding == "display"
     assert np.all(image.pixels[..., 3] == 1.0)

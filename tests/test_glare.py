@@ -12,7 +12,6 @@ from mre_graph.resources import resource_dir
 from mre_graph.session import Session
 
 from mre_graph import Sample
-from mre_graph.context import EvalContext
 
 from helpers import rng
 from glare_reference import bright, reference_glare, run_pass
@@ -39,16 +38,15 @@ def _yaml(value) -> str:
 def render_glare(tmp_path, image, mode="auto", fmt="rgba32f", **pins) -> dict[str, np.ndarray]:
     write_exr(tmp_path / "in.exr", np.asarray(image, np.float32), half=False)
     values = "".join(f", {k}: {_yaml(v)}" for k, v in pins.items())
-    s = Session.from_text(textwrap.dedent(f"""
+    with Session.from_text(textwrap.dedent(f"""
         mre: 1
         nodes:
           img: {{type: LoadImage, path: in.exr, format: {fmt}}}
           glare: {{type: Glare{values}}}
         links: [img.output -> glare.input]
         outputs: {{output: glare.output, glare: glare.glare}}
-        """), base_dir=tmp_path, pass_mode=mode)
-    out = s.render()
-    s.close()
+        """), base_dir=tmp_path, pass_mode=mode) as s:
+        out = s.render()
     return {k: v[..., :3].astype(np.float64) for k, v in out.items()}
 
 
@@ -91,7 +89,7 @@ def test_matches_float64_reference(tmp_path, gpu, mode, size, pins):
 
 @pytest.mark.parametrize("mode", ["fragment", "compute"])
 @pytest.mark.parametrize("size, pins", [CASES[0], CASES[1], CASES[5]])
-def test_each_pass_matches_its_reference(gpu, mode, size, pins):
+def test_each_pass_matches_its_reference(gpu, eval_context, mode, size, pins):
     """Pass by pass, from the GPU's own inputs: each RGBA16F level within one storage rounding
     (2^-10 relative, pointwise) of float64. Bilinear weights are exact on llvmpipe; GPUs that
     filter with 8-bit weights (NVIDIA) may add 2^-8 of the level's largest value."""
@@ -100,22 +98,19 @@ def test_each_pass_matches_its_reference(gpu, mode, size, pins):
     plan = plan_glare(size, **dict(DEFAULTS, threshold=0.2, intensity=0.5, streak_intensity=0.5, **pins),
                       glare_output=True)
     filtering = 1e-6 if gpu.software else FILTER_TOLERANCE
-    ctx = EvalContext.standalone(gpu, mode)
+    ctx = eval_context(mode)
     textures = {"input": ctx.upload(img, "rgba32f")}
-    try:
-        for p in plan:
-            for name in p.targets:
-                textures[name] = ctx.texture(p.size, "rgba32f" if name in ("output", "glare") else "rgba16f")
-            ctx.run_pass(p.shader, [textures[n] for n in p.targets],
-                         {k: Sample(textures[v]) for k, v in p.inputs.items()}, p.uniforms, p.defines)
-            seen = {v: textures[v].read()[::-1, :, :3].astype(np.float64) for v in p.inputs.values()}
-            for name, ref in run_pass(p, seen).items():
-                got = textures[name].read()[::-1, :, :3]
-                rounding = 2 ** -10 if textures[name].format.name == "rgba16f" else 2 ** -22
-                bound = rounding * np.abs(ref) + filtering * np.abs(ref).max() + 1e-30
-                assert np.all(np.abs(got - ref) <= bound), (p.shader, name, np.abs(got - ref).max())
-    finally:
-        ctx.close()
+    for p in plan:
+        for name in p.targets:
+            textures[name] = ctx.texture(p.size, "rgba32f" if name in ("output", "glare") else "rgba16f")
+        ctx.run_pass(p.shader, [textures[n] for n in p.targets],
+                     {k: Sample(textures[v]) for k, v in p.inputs.items()}, p.uniforms, p.defines)
+        seen = {v: textures[v].read()[::-1, :, :3].astype(np.float64) for v in p.inputs.values()}
+        for name, ref in run_pass(p, seen).items():
+            got = textures[name].read()[::-1, :, :3]
+            rounding = 2 ** -10 if textures[name].format.name == "rgba16f" else 2 ** -22
+            bound = rounding * np.abs(ref) + filtering * np.abs(ref).max() + 1e-30
+            assert np.all(np.abs(got - ref) <= bound), (p.shader, name, np.abs(got - ref).max())
 
 
 def test_compute_and_fragment_agree(tmp_path, gpu):
@@ -271,8 +266,7 @@ def test_plan_levels_and_streak_level():
 @pytest.mark.parametrize("patch", ["glare.yaml", "help/Glare.yaml"])
 def test_shipped_glare_patches_render(tmp_path, gpu, patch):
     from mre_graph.session import open_patch
-    s = open_patch(resource_dir("patches") / patch, size=(96, 54))
-    out = s.render()
-    first = next(iter(out.values()))
-    assert first.shape[:2] == (54, 96) and np.all(np.isfinite(first)) and first[..., :3].max() > 0
-    s.close()
+    with open_patch(resource_dir("patches") / patch, size=(96, 54)) as s:
+        out = s.render()
+        first = next(iter(out.values()))
+        assert first.shape[:2] == (54, 96) and np.all(np.isfinite(first)) and first[..., :3].max() > 0

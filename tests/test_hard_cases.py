@@ -55,11 +55,8 @@ def patch(type_name: str) -> str:
 
 def render(tmp_path, type_name: str, pixels: np.ndarray) -> dict:
     write_exr(tmp_path / "in.exr", pixels, half=False)
-    s = Session.from_text(patch(type_name), base_dir=tmp_path)
-    try:
+    with Session.from_text(patch(type_name), base_dir=tmp_path) as s:
         return {k: v for k, v in s.render().items() if isinstance(v, (np.ndarray, float, list))}
-    finally:
-        s.close()
 
 
 @pytest.mark.parametrize("type_name", TEXTURE_NODES)
@@ -105,15 +102,13 @@ def test_odd_and_tiny_sizes(tmp_path, gpu, type_name, size):
     pixels = image(None)[:h, :w]
     write_exr(tmp_path / "in.exr", pixels, half=False)
     text = patch(type_name).replace(f"size: [{W}, {H}]", f"size: [{w}, {h}]")
-    s = Session.from_text(text, base_dir=tmp_path)
-    try:
-        for name, value in s.render().items():
-            if isinstance(value, np.ndarray):
-                assert np.isfinite(value).all(), name
-    except MreError as exc:  # a located refusal is fine; a crash is not
-        assert all(d.code != "node-exception" for d in exc.diagnostics), str(exc)
-    finally:
-        s.close()
+    with Session.from_text(text, base_dir=tmp_path) as s:
+        try:
+            for name, value in s.render().items():
+                if isinstance(value, np.ndarray):
+                    assert np.isfinite(value).all(), name
+        except MreError as exc:  # a located refusal is fine; a crash is not
+            assert all(d.code != "node-exception" for d in exc.diagnostics), str(exc)
 
 
 @pytest.mark.parametrize("expression, expected", [("sqrt(-1.0 - cAmb.r)", 0.0), ("cAmb.r * 1e30", 65504.0),
@@ -124,7 +119,7 @@ def test_the_front_pass_stores_what_its_target_can_hold(tmp_path, gpu, expressio
     (tmp_path / "Bad_MRT.glsl").write_text(
         '#include "front.glsl"\n#ifdef MRE_FRAGMENT\nvoid main() { mre_write(vec4(vec3(' + expression
         + '), 1.0)); }\n#endif\n')
-    s = Session.from_text("""
+    with Session.from_text("""
 mre: 1
 settings: {size: [16, 16]}
 nodes:
@@ -133,9 +128,8 @@ nodes:
   front: {type: FillFront, background: [0.1, 0.2, 0.3]}
 links: [scene.scene -> front.scene, cam.camera -> front.camera]
 outputs: {color: front.color, position: front.position}
-""", base_dir=tmp_path, plugins=[tmp_path])
-    out = s.render()
-    s.close()
+""", base_dir=tmp_path, plugins=[tmp_path]) as s:
+        out = s.render()
     hit = out["position"][..., 3] == 1
     assert hit.sum() > 20
     assert np.isfinite(out["color"]).all()
@@ -158,14 +152,13 @@ def test_primitives_at_huge_and_tiny_scales_keep_their_shape(kind):
 
 
 def test_a_torus_thinner_than_rounding_is_a_pin_error(tmp_path):
-    s = Session.from_text("""
+    with Session.from_text("""
         mre: 1
         settings: {size: [16, 16]}
         nodes:
           it: {type: Mesh, primitive: torus, radius: 1.0e+30, tube: 0.2}
         outputs: {s: it.scene}
-        """.replace("\n        ", "\n").lstrip(), base_dir=tmp_path)
-    with pytest.raises(MreError) as info:
-        s.render()
-    s.close()
+        """.replace("\n        ", "\n").lstrip(), base_dir=tmp_path) as s:
+        with pytest.raises(MreError) as info:
+            s.render()
     assert info.value.diagnostics[0].pin == "tube" and "no triangle left" in str(info.value)

@@ -80,20 +80,19 @@ def test_sessions_on_threads(reference, gpu):
     for key in range(2):
         assert isinstance(results[key], np.ndarray), results[key]
         assert np.array_equal(results[key], reference)
-    main = mre.open_patch(PATCH, size=SIZE)
+    with mre.open_patch(PATCH, size=SIZE) as main:
 
-    def foreign():
-        try:
-            main.render("image")
-            results["foreign"] = "rendered"
-        except MreError as exc:
-            results["foreign"] = str(exc)
-    t = threading.Thread(target=foreign)
-    t.start()
-    t.join()
-    assert "thread that opened it" in results["foreign"]
-    assert np.array_equal(main.render("image"), reference)  # still fine on its own thread
-    main.close()
+        def foreign():
+            try:
+                main.render("image")
+                results["foreign"] = "rendered"
+            except MreError as exc:
+                results["foreign"] = str(exc)
+        t = threading.Thread(target=foreign)
+        t.start()
+        t.join()
+        assert "thread that opened it" in results["foreign"]
+        assert np.array_equal(main.render("image"), reference)  # still fine on its own thread
 
 
 def test_a_dropped_session_frees_its_textures_and_warns(gpu):
@@ -153,32 +152,30 @@ def test_uploads_normalise_integers_and_refuse_to_cut_channels(tmp_path, gpu):
     registry = build_registry()
     registry.register(Upload, "tests")
     text = "mre: 1\nsettings: {size: [2, 2]}\nnodes: {u: {type: Upload}}\noutputs: {image: u.output}\n"
-    s = Session.from_text(text, base_dir=tmp_path, registry=registry)
-    seen.update(pixels=np.array([[[255, 0, 51, 255]] * 2] * 2, np.uint8), format="rgba32f")
-    np.testing.assert_allclose(s.render("image")[0, 0], [1.0, 0.0, 0.2, 1.0], rtol=1e-6)
-    s.invalidate()
-    seen.update(pixels=np.full((2, 2), 32768, np.uint16), format="r32f")
-    got = s.render("image")
-    assert got.shape[2] == 1 and abs(got[0, 0, 0] - 32768 / 65535) < 1e-6
-    s.invalidate()
-    seen.update(pixels=np.zeros((2, 2, 4), np.float32), format="r32f")
-    with pytest.raises(Exception, match="channel"):
-        s.render("image")
-    s.close()
+    with Session.from_text(text, base_dir=tmp_path, registry=registry) as s:
+        seen.update(pixels=np.array([[[255, 0, 51, 255]] * 2] * 2, np.uint8), format="rgba32f")
+        np.testing.assert_allclose(s.render("image")[0, 0], [1.0, 0.0, 0.2, 1.0], rtol=1e-6)
+        s.invalidate()
+        seen.update(pixels=np.full((2, 2), 32768, np.uint16), format="r32f")
+        got = s.render("image")
+        assert got.shape[2] == 1 and abs(got[0, 0, 0] - 32768 / 65535) < 1e-6
+        s.invalidate()
+        seen.update(pixels=np.zeros((2, 2, 4), np.float32), format="r32f")
+        with pytest.raises(Exception, match="channel"):
+            s.render("image")
 
 
 def test_an_array_edited_in_place_is_a_change(gpu):
     """An ``any`` pin keeps a snapshot of an array: setting the same array again after editing it
     in place re-runs what depends on it (before, the identical object read as unchanged)."""
-    s = Session.from_text("mre: 1\nnodes: {d: {type: FrameDelay}}\noutputs: {x: d.output}\n")
-    values = np.array([1.0, 2.0])
-    assert s.set("d.initial", [values])
-    assert np.array_equal(s.render("x"), [1.0, 2.0])
-    values[0] = 5.0
-    assert s.set("d.initial", [values])
-    assert np.array_equal(s.render("x"), [5.0, 2.0])
-    assert not s.set("d.initial", [values])  # unchanged now
-    s.close()
+    with Session.from_text("mre: 1\nnodes: {d: {type: FrameDelay}}\noutputs: {x: d.output}\n") as s:
+        values = np.array([1.0, 2.0])
+        assert s.set("d.initial", [values])
+        assert np.array_equal(s.render("x"), [1.0, 2.0])
+        values[0] = 5.0
+        assert s.set("d.initial", [values])
+        assert np.array_equal(s.render("x"), [5.0, 2.0])
+        assert not s.set("d.initial", [values])  # unchanged now
 
 
 def test_a_moderngl_window_app_samples_mres_texture(reference, gpu):

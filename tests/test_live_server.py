@@ -3,6 +3,7 @@ a bad request costs one log line, every client shares one copy of a buffer, and 
 answers only to the host names it knows. On loopback, bounded in count and time."""
 from __future__ import annotations
 
+import contextlib
 import http.client
 import logging
 import socket
@@ -44,13 +45,10 @@ def live(monkeypatch):
 
 
 def get(server, path: str) -> tuple[int, bytes]:
-    connection = http.client.HTTPConnection("127.0.0.1", server.port, timeout=10)
-    try:
+    with contextlib.closing(http.client.HTTPConnection("127.0.0.1", server.port, timeout=10)) as connection:
         connection.request("GET", path)
         response = connection.getresponse()
         return response.status, response.read()
-    finally:
-        connection.close()
 
 
 def closed_within(sock: socket.socket, seconds: float) -> bool:
@@ -70,31 +68,31 @@ def closed_within(sock: socket.socket, seconds: float) -> bool:
 
 def test_a_client_that_never_finishes_its_request_head_is_closed(live):
     server, _ = live
-    silent = socket.create_connection(("127.0.0.1", server.port))
-    slow = socket.create_connection(("127.0.0.1", server.port))
-    slow.sendall(b"GET /api/state HTTP/1.1\r\nHost: 127.0.0.1\r\n")  # and nothing more
-    assert closed_within(silent, 5) and closed_within(slow, 5)
-    kept = socket.create_connection(("127.0.0.1", server.port))  # after a response, the next head has its deadline
-    kept.sendall(b"GET /api/state HTTP/1.1\r\nHost: 127.0.0.1\r\n\r\n")
-    kept.settimeout(5)
-    assert kept.recv(64).startswith(b"HTTP/1.1 200")
-    assert closed_within(kept, 7)
-    for s in (silent, slow, kept):
-        s.close()
+    with socket.create_connection(("127.0.0.1", server.port)) as silent, \
+            socket.create_connection(("127.0.0.1", server.port)) as slow:
+        slow.sendall(b"GET /api/state HTTP/1.1\r\nHost: 127.0.0.1\r\n")  # and nothing more
+        assert closed_within(silent, 5) and closed_within(slow, 5)
+        # after a response, the next head has its deadline
+        with socket.create_connection(("127.0.0.1", server.port)) as kept:
+            kept.sendall(b"GET /api/state HTTP/1.1\r\nHost: 127.0.0.1\r\n\r\n")
+            kept.settimeout(5)
+            assert kept.recv(64).startswith(b"HTTP/1.1 200")
+            assert closed_within(kept, 7)
 
 
 def test_connections_beyond_the_cap_are_refused_and_the_server_recovers(live):
     server, _ = live
-    idle = [socket.create_connection(("127.0.0.1", server.port)) for _ in range(20)]
-    time.sleep(0.1)
-    extra = [socket.create_connection(("127.0.0.1", server.port)) for _ in range(10)]
-    for s in extra:
-        s.settimeout(5)
-        assert s.recv(64).startswith(b"HTTP/1.1 503")
-    assert all(closed_within(s, 5) for s in idle)  # the idle ones reach their deadline
-    assert get(server, "/api/state")[0] == 200  # and the server serves again
-    for s in idle + extra:
-        s.close()
+    with contextlib.ExitStack() as sockets:
+        def connect() -> socket.socket:
+            return sockets.enter_context(socket.create_connection(("127.0.0.1", server.port)))
+        idle = [connect() for _ in range(20)]
+        time.sleep(0.1)
+        extra = [connect() for _ in range(10)]
+        for s in extra:
+            s.settimeout(5)
+            assert s.recv(64).startswith(b"HTTP/1.1 503")
+        assert all(closed_within(s, 5) for s in idle)  # the idle ones reach their deadline
+        assert get(server, "/api/state")[0] == 200  # and the server serves again
 
 
 def test_a_malformed_request_costs_one_log_line(live, caplog):
@@ -108,12 +106,11 @@ def test_a_malformed_request_costs_one_log_line(live, caplog):
         for raw in (b"POST /api/state HTTP/1.1\r\nHost: 127.0.0.1\r\nTransfer-Encoding: chunked\r\n\r\nZZZ\r\n",
                     b"GET /api/state HTTP/1.1\r\nHost: 127.0.0.1\r\nTransfer-Encoding: chunked\r\n\r\nnope\r\n",
                     b"NOT HTTP AT ALL\r\n\r\n"):
-            s = socket.create_connection(("127.0.0.1", server.port))
-            s.sendall(raw)
-            s.settimeout(5)
-            assert s.recv(64).startswith(b"HTTP/1.1 400")
-            assert closed_within(s, 5)
-            s.close()
+            with socket.create_connection(("127.0.0.1", server.port)) as s:
+                s.sendall(raw)
+                s.settimeout(5)
+                assert s.recv(64).startswith(b"HTTP/1.1 400")
+                assert closed_within(s, 5)
         time.sleep(0.2)
     finally:
         logger.removeHandler(handler)
@@ -179,16 +176,13 @@ def editing(tmp_path, monkeypatch):
 def post(server, body: bytes, token: str | None, origin: str | None = "own") -> tuple[int, dict]:
     import json
 
-    connection = http.client.HTTPConnection("127.0.0.1", server.port, timeout=10)
     headers = {"Content-Type": "application/json"}
     if origin is not None:
         headers["Origin"] = f"http://127.0.0.1:{server.port}" if origin == "own" else origin
-    try:
+    with contextlib.closing(http.client.HTTPConnection("127.0.0.1", server.port, timeout=10)) as connection:
         connection.request("POST", "/api/pin" + (f"?token={token}" if token else ""), body=body, headers=headers)
         response = connection.getresponse()
         return response.status, json.loads(response.read() or b"null")
-    finally:
-        connection.close()
 
 
 def edit(server, token, node="gain", pin="stops", value=1.5, base=None, origin="own"):

@@ -33,17 +33,15 @@ def log_average(img: np.ndarray, epsilon: float = 1e-4) -> tuple[float, int, flo
 def measure(tmp_path, img, pass_mode="auto", fmt="rgba32f", **pins) -> dict[str, np.ndarray]:
     write_exr(tmp_path / "in.exr", np.asarray(img, np.float32), half=False)
     values = "".join(f", {k}: {v}" for k, v in pins.items())
-    s = Session.from_text(textwrap.dedent(f"""
+    with Session.from_text(textwrap.dedent(f"""
         mre: 1
         nodes:
           img: {{type: LoadImage, path: in.exr, format: {fmt}}}
           lum: {{type: Luminance{values}}}
         links: [img.output -> lum.input]
         outputs: {{average: lum.output, stats: lum.stats}}
-        """), base_dir=tmp_path, pass_mode=pass_mode)
-    out = s.render()
-    s.close()
-    return out
+        """), base_dir=tmp_path, pass_mode=pass_mode) as s:
+        return s.render()
 
 
 def random_hdr(size, seed):
@@ -313,22 +311,20 @@ def test_split(open_text):
 
 @pytest.mark.parametrize("patch", ["luminance_pipet.yaml", "luminance_gpu.yaml"])
 def test_example_patches_adapt_to_the_scene(patch):
-    s = open_patch(resource_dir("patches") / patch, size=(64, 36))
-    first = s.render(["luminance", "average"], frame=0)
-    assert _value(first["luminance"]) == pytest.approx(_value(first["average"]), rel=1e-6)
-    for f in range(1, 70):  # the sun dims at t = 2 s (frame 60); the adapted value lags behind
-        out = s.render(["luminance", "average"], frame=f)
-    lagging, average = _value(out["luminance"]), _value(out["average"])
-    assert average < _value(first["average"]) and average < lagging < _value(first["luminance"])
-    s.close()
+    with open_patch(resource_dir("patches") / patch, size=(64, 36)) as s:
+        first = s.render(["luminance", "average"], frame=0)
+        assert _value(first["luminance"]) == pytest.approx(_value(first["average"]), rel=1e-6)
+        for f in range(1, 70):  # the sun dims at t = 2 s (frame 60); the adapted value lags behind
+            out = s.render(["luminance", "average"], frame=f)
+        lagging, average = _value(out["luminance"]), _value(out["average"])
+        assert average < _value(first["average"]) and average < lagging < _value(first["luminance"])
 
 
 def test_pipet_and_gpu_example_patches_agree():
     curves = []
     for patch in ("luminance_pipet.yaml", "luminance_gpu.yaml"):
-        s = open_patch(resource_dir("patches") / patch, size=(64, 36))
-        curves.append([_value(s.render("luminance", frame=f)) for f in range(75)])
-        s.close()
+        with open_patch(resource_dir("patches") / patch, size=(64, 36)) as s:
+            curves.append([_value(s.render("luminance", frame=f)) for f in range(75)])
     np.testing.assert_allclose(curves[0], curves[1], rtol=1e-5)
 
 

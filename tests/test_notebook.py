@@ -49,11 +49,11 @@ def test_example_notebook_runs_and_shows_images(gpu):
     assert first.std() > 10 and ao.min() < ao.max()  # a scene, and AO that varies
 
 
-def test_images_show_as_the_live_view_does(tmp_path, gpu):
+def test_images_show_as_the_live_view_does(tmp_path, gpu, sessions):
     """An Image's picture is the live page's view of it: colour as its PNG, data remapped, NaN magenta;
     asking for a missing slice or a value output is a clear error."""
     from mre_graph.view import display_view
-    s = Session.from_text("""
+    s = sessions.text("""
 mre: 1
 settings: {size: [32, 16]}
 nodes:
@@ -73,7 +73,7 @@ outputs: {image: p.output, value: v.output}
             raise AssertionError("no error")
     nan = Image(np.full((2, 3, 3), np.nan, np.float32), "linear", "rgba16f")
     assert np.all(png(nan) == [255, 0, 255])
-    s.close()
+    s.close()  # the behaviour under test: a closed session refuses to render (the fixture closes it too)
     try:
         s.render()
     except Exception as exc:  # noqa: BLE001

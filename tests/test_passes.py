@@ -47,19 +47,18 @@ def test_exposure_matches_float64(tmp_path, gpu, mode, size):
     src = rng(w * h).uniform(-50, 50, (h, w, 4))
     src[0, 0] = [1e30, -1e-30, 0.0, 3.0]  # huge and tiny values
     _load(tmp_path, "in.exr", src)
-    s = _session(tmp_path, """
+    with _session(tmp_path, """
         mre: 1
         nodes:
           img: {type: LoadImage, path: in.exr, format: rgba32f}
           e: {type: Exposure, stops: -3.5}
         links: [img.output -> e.input]
         outputs: {x: e.output}
-        """, mode)
-    got = s.render("x").astype(np.float64)
-    ref = src.astype(np.float32).astype(np.float64)
-    ref[..., :3] *= 2.0 ** -3.5
-    np.testing.assert_allclose(got, ref, rtol=2e-6, atol=1e-37)
-    s.close()
+        """, mode) as s:
+        got = s.render("x").astype(np.float64)
+        ref = src.astype(np.float32).astype(np.float64)
+        ref[..., :3] *= 2.0 ** -3.5
+        np.testing.assert_allclose(got, ref, rtol=2e-6, atol=1e-37)
 
 
 def test_nan_and_inf_do_not_spread(tmp_path, gpu):
@@ -67,20 +66,19 @@ def test_nan_and_inf_do_not_spread(tmp_path, gpu):
     src[2, 2, 0] = np.nan
     src[1, 3, 1] = np.inf
     _load(tmp_path, "in.exr", src)
-    s = _session(tmp_path, """
+    with _session(tmp_path, """
         mre: 1
         nodes:
           img: {type: LoadImage, path: in.exr, format: rgba32f}
           e: {type: Exposure, stops: 1}
         links: [img.output -> e.input]
         outputs: {x: e.output}
-        """, "auto")
-    got = s.render("x")
-    expected = np.ones_like(got)
-    expected[..., :3] = 2.0
-    expected[2, 2, 0] = expected[1, 3, 1] = 0.0  # the NaN policy: a non-finite component reads as 0
-    np.testing.assert_array_equal(got, expected)
-    s.close()
+        """, "auto") as s:
+        got = s.render("x")
+        expected = np.ones_like(got)
+        expected[..., :3] = 2.0
+        expected[2, 2, 0] = expected[1, 3, 1] = 0.0  # the NaN policy: a non-finite component reads as 0
+        np.testing.assert_array_equal(got, expected)
 
 
 BLEND = """
@@ -101,17 +99,16 @@ def test_blend_matches_float64(tmp_path, gpu, blend, mode):
     b = rng(2).uniform(-2, 2, (9, 13, 4))
     _load(tmp_path, "a.exr", a)
     _load(tmp_path, "b.exr", b)
-    s = _session(tmp_path, BLEND.replace("MODE", blend), mode)
-    got = s.render("x").astype(np.float64)
-    a, b = a.astype(np.float32).astype(np.float64), b.astype(np.float32).astype(np.float64)
-    ref = {"mix": a * 0.7 + b * 0.3, "add": a + 0.3 * b, "multiply": a * b, "max": np.maximum(a, b)}[blend]
-    np.testing.assert_allclose(got, ref, rtol=1e-6, atol=1e-6)
-    s.close()
+    with _session(tmp_path, BLEND.replace("MODE", blend), mode) as s:
+        got = s.render("x").astype(np.float64)
+        a, b = a.astype(np.float32).astype(np.float64), b.astype(np.float32).astype(np.float64)
+        ref = {"mix": a * 0.7 + b * 0.3, "add": a + 0.3 * b, "multiply": a * b, "max": np.maximum(a, b)}[blend]
+        np.testing.assert_allclose(got, ref, rtol=1e-6, atol=1e-6)
 
 
 @pytest.mark.parametrize("mode", MODES)
 def test_checker_pattern_matches_numpy(tmp_path, gpu, mode):
-    s = _session(tmp_path, """
+    with _session(tmp_path, """
         mre: 1
         settings: {size: [37, 21]}
         nodes:
@@ -119,18 +116,17 @@ def test_checker_pattern_matches_numpy(tmp_path, gpu, mode):
               format: rgba32f}
           u: {type: Pattern, kind: uv, format: rgba32f}
         outputs: {x: p.output, uv: u.output}
-        """, mode)
-    out = s.render()
-    w, h = 37, 21
-    x = (np.arange(w) + 0.5) / w
-    y = (np.arange(h)[::-1] + 0.5) / h  # row 0 of the array is the top of the image
-    cx = np.floor(x * 5)[None, :]
-    cy = np.floor(y * 5 * h / w)[:, None]
-    ref = ((cx + cy) % 2 >= 0.5).astype(np.float64)
-    np.testing.assert_array_equal(out["x"][..., 0], ref)
-    np.testing.assert_allclose(out["uv"][..., 0], np.broadcast_to(x, (h, w)), rtol=1e-6)
-    np.testing.assert_allclose(out["uv"][..., 1], np.broadcast_to(y[:, None], (h, w)), rtol=1e-6)
-    s.close()
+        """, mode) as s:
+        out = s.render()
+        w, h = 37, 21
+        x = (np.arange(w) + 0.5) / w
+        y = (np.arange(h)[::-1] + 0.5) / h  # row 0 of the array is the top of the image
+        cx = np.floor(x * 5)[None, :]
+        cy = np.floor(y * 5 * h / w)[:, None]
+        ref = ((cx + cy) % 2 >= 0.5).astype(np.float64)
+        np.testing.assert_array_equal(out["x"][..., 0], ref)
+        np.testing.assert_allclose(out["uv"][..., 0], np.broadcast_to(x, (h, w)), rtol=1e-6)
+        np.testing.assert_allclose(out["uv"][..., 1], np.broadcast_to(y[:, None], (h, w)), rtol=1e-6)
 
 
 def test_compute_and_fragment_give_the_same_noise(tmp_path, gpu):
@@ -143,9 +139,8 @@ def test_compute_and_fragment_give_the_same_noise(tmp_path, gpu):
         """
     images = []
     for mode in MODES:
-        s = _session(tmp_path, text, mode)
-        images.append(s.render("x"))
-        s.close()
+        with _session(tmp_path, text, mode) as s:
+            images.append(s.render("x"))
     np.testing.assert_array_equal(images[0], images[1])
     assert 0.4 < images[0][..., 0].mean() < 0.6  # uniform noise in [0, 1)
 
@@ -155,18 +150,17 @@ def test_pipet_reads_pixels_top_left_origin_with_clamping(tmp_path, gpu, mode):
     src = rng(3).standard_normal((6, 10, 4))
     _load(tmp_path, "in.exr", src)
     coords = [[0, 0], [9, 5], [3.7, 2.2], [-4, 2], [50, 50], [2, -1]]
-    s = _session(tmp_path, f"""
+    with _session(tmp_path, f"""
         mre: 1
         nodes:
           img: {{type: LoadImage, path: in.exr, format: rgba32f}}
           px: {{type: Pipet, pixels: {coords}}}
         links: [img.output -> px.input]
         outputs: {{c: px.color}}
-        """, mode)
-    got = np.array(s.render("c"))
-    expected = [src[int(np.clip(np.floor(y), 0, 5)), int(np.clip(np.floor(x), 0, 9))] for x, y in coords]
-    np.testing.assert_allclose(got, np.array(expected, np.float32), rtol=1e-7)
-    s.close()
+        """, mode) as s:
+        got = np.array(s.render("c"))
+        expected = [src[int(np.clip(np.floor(y), 0, 5)), int(np.clip(np.floor(x), 0, 9))] for x, y in coords]
+        np.testing.assert_allclose(got, np.array(expected, np.float32), rtol=1e-7)
 
 
 def test_include_resolution_and_cycles(tmp_path):
@@ -189,7 +183,7 @@ def test_include_resolution_and_cycles(tmp_path):
 
 def test_one_by_one_and_huge_aspect_sizes(tmp_path, gpu):
     for size in ([1, 1], [1, 64], [257, 1]):
-        s = _session(tmp_path, f"""
+        with _session(tmp_path, f"""
             mre: 1
             settings: {{size: {size}}}
             nodes:
@@ -197,12 +191,11 @@ def test_one_by_one_and_huge_aspect_sizes(tmp_path, gpu):
               e: {{type: Exposure, stops: 1}}
             links: [p.output -> e.input]
             outputs: {{x: e.output}}
-            """, "auto")
-        img = s.render("x")
-        assert img.shape == (size[1], size[0], 4) and np.all(np.isfinite(img))
-        x = (np.arange(size[0]) + 0.5) / size[0]
-        np.testing.assert_allclose(img[0, :, 0], 2 * x, rtol=2e-3)
-        s.close()
+            """, "auto") as s:
+            img = s.render("x")
+            assert img.shape == (size[1], size[0], 4) and np.all(np.isfinite(img))
+            x = (np.arange(size[0]) + 0.5) / size[0]
+            np.testing.assert_allclose(img[0, :, 0], 2 * x, rtol=2e-3)
 
 
 def test_a_linker_log_without_line_numbers_is_kept_whole(tmp_path):

@@ -98,12 +98,11 @@ outputs: {x: big.output, y: small.output}
 """
     results, peaks = {}, {}
     for policy in ("reuse", "lean"):
-        s = Session.from_text(text, memory=policy)
-        for frame in range(3):
-            s.invalidate()
-            results[policy] = s.render(["x", "y"], frame=frame)
-        peaks[policy] = s.stats.texture_bytes["peak"]
-        s.close()
+        with Session.from_text(text, memory=policy) as s:
+            for frame in range(3):
+                s.invalidate()
+                results[policy] = s.render(["x", "y"], frame=frame)
+            peaks[policy] = s.stats.texture_bytes["peak"]
     for name in ("x", "y"):
         np.testing.assert_array_equal(results["reuse"][name], results["lean"][name])
     assert peaks["lean"] < peaks["reuse"]  # what the first branch released is freed before the second runs

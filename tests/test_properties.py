@@ -43,10 +43,9 @@ def test_the_bad_slice_of_a_spread_is_named():
 @settings(max_examples=25, deadline=None)
 @given(st.lists(st.integers(-50, 50), max_size=5), st.lists(st.integers(-50, 50), max_size=5))
 def test_spread_slicing_is_vvvv_modulo(a, b):
-    s = Session.from_text(f"mre: 1\nnodes:\n  m: {{type: Math, op: subtract, a: {a}, b: {b}}}\n"
-                          "outputs: {x: m.output}\n", base_dir=".")
-    got = s.render(["x"])["x"]
-    s.close()
+    with Session.from_text(f"mre: 1\nnodes:\n  m: {{type: Math, op: subtract, a: {a}, b: {b}}}\n"
+                           "outputs: {x: m.output}\n", base_dir=".") as s:
+        got = s.render(["x"])["x"]
     n = 0 if not a or not b else max(len(a), len(b))
     expected = [float(a[i % len(a)] - b[i % len(b)]) for i in range(n)]
     assert (got if isinstance(got, list) else [got]) == expected

@@ -1,6 +1,7 @@
 """SSAO against ray-traced ambient occlusion; cube-map illumination against closed forms."""
 from __future__ import annotations
 
+import contextlib
 import textwrap
 
 import numpy as np
@@ -104,10 +105,9 @@ def reference(session, out, radius, count=128, stride=1):
 
 
 def run(tmp_path, patch, radius=0.5):
-    s = Session.from_text(patch, base_dir=tmp_path)
-    out = s.render(["ao", "position", "normal"])
-    hit, gt = reference(s, out, radius)
-    s.close()
+    with Session.from_text(patch, base_dir=tmp_path) as s:
+        out = s.render(["ao", "position", "normal"])
+        hit, gt = reference(s, out, radius)
     return out["ao"][..., 0].astype(np.float64), hit, gt
 
 
@@ -149,9 +149,10 @@ def errors(tmp_path_factory):
     runs.update({f"ladder_{n}x{k}": ({"samples": n, "sample_steps": k}, True) for n, k in LADDER})
     out = {}
     for scene in SCENES:
-        sessions = {back: Session.from_text(ao_patch(size=ACCURACY_SIZE, back=back, **SCENES[scene]), base_dir=tmp)
-                    for back in (True, False)}
-        try:
+        with contextlib.ExitStack() as opened:
+            sessions = {back: opened.enter_context(Session.from_text(ao_patch(size=ACCURACY_SIZE, back=back,
+                                                                              **SCENES[scene]), base_dir=tmp))
+                        for back in (True, False)}
             for radius in RADII:
                 truth = None
                 for name, (pins, back) in runs.items():
@@ -162,9 +163,6 @@ def errors(tmp_path_factory):
                     if truth is None:  # one G-buffer for all: FillFront does not change with SSAO's pins
                         truth = reference(s, got, radius, count=256, stride=ACCURACY_STRIDE)
                     out[(scene, radius, name)] = split_errors(got["ao"][..., 0].astype(np.float64), *truth)
-        finally:
-            for s in sessions.values():
-                s.close()
     return out
 
 
@@ -376,12 +374,11 @@ def _illuminate(tmp_path, fn, specular=0.0, diffuse=True):
     text = ILLUM.format(specular=specular)
     if not diffuse:
         text = text.replace("diffuse: [1, 1, 1]", "diffuse: [0, 0, 0]")
-    s = Session.from_text(text, base_dir=tmp_path)
-    out = s.render()
-    n = world_normals(s, out["normal"])
-    p = world_points(s, out["position"])
-    cam = s.value("cam.camera")[0]
-    s.close()
+    with Session.from_text(text, base_dir=tmp_path) as s:
+        out = s.render()
+        n = world_normals(s, out["normal"])
+        p = world_points(s, out["position"])
+        cam = s.value("cam.camera")[0]
     gi = (out["position"][..., 3] == 1) & (out["normal"][..., 3] == 1)
     return out, n, p, cam, gi
 

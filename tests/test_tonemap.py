@@ -124,7 +124,7 @@ def _value(v):
 def run_tonemap(tmp_path, img, mode="auto", extra_nodes="", extra_links="", **pins):
     write_exr(tmp_path / "in.exr", img.astype(np.float32), half=False)
     pin_text = ", ".join(f"{k}: {_value(v) if not isinstance(v, str) else v}" for k, v in pins.items())
-    s = Session.from_text(f"""
+    with Session.from_text(f"""
 mre: 1
 nodes:
   img: {{type: LoadImage, path: in.exr, format: rgba32f}}
@@ -132,12 +132,9 @@ nodes:
 {extra_nodes}
 links: [img.output -> tone.input{extra_links}]
 outputs: {{x: tone.output}}
-""", base_dir=tmp_path, pass_mode=mode)
-    try:
+""", base_dir=tmp_path, pass_mode=mode) as s:
         image = s.images("x")["x"][0]
         meta = s.value("tone.output")[0].meta
-    finally:
-        s.close()
     return image.pixels.astype(np.float64), image.encoding, meta
 
 
@@ -347,7 +344,7 @@ def test_a_white_point_where_the_curve_is_not_positive_is_refused(tmp_path, gpu)
 
 
 def test_changing_exposure_reruns_only_the_tone_map(tmp_path, gpu):
-    s = Session.from_text("""
+    with Session.from_text("""
 mre: 1
 settings: {size: [16, 8]}
 nodes:
@@ -356,13 +353,12 @@ nodes:
   aa: {type: FXAA}
 links: [p.output -> tone.input, tone.output -> aa.input]
 outputs: {x: aa.output}
-""", base_dir=tmp_path)
-    first = s.render("x")
-    s.set("tone.ev", 1.0)
-    second = s.render("x")
-    assert set(s.stats.ran) == {"tone", "aa"}
-    assert second[..., :3].mean() > first[..., :3].mean()
-    s.close()
+""", base_dir=tmp_path) as s:
+        first = s.render("x")
+        s.set("tone.ev", 1.0)
+        second = s.render("x")
+        assert set(s.stats.ran) == {"tone", "aa"}
+        assert second[..., :3].mean() > first[..., :3].mean()
 
 
 REPO = Path(__file__).resolve().parents[1]
@@ -370,12 +366,9 @@ REPO = Path(__file__).resolve().parents[1]
 
 @pytest.mark.parametrize("patch", ["patches/help/ToneMap.yaml", "patches/tonemap.yaml"])
 def test_help_and_example_patches_render(gpu, patch):
-    s = Session.open(REPO / patch)
-    try:
+    with Session.open(REPO / patch) as s:
         first = s.outputs[0]
         image = s.images(first)[first][0]
-    finally:
-        s.close()
     assert image.encoding == "display" and np.all(np.isfinite(image.pixels))
     assert image.pixels[..., :3].std() > 0.05  # a picture, not a flat frame
     if "help" in patch:

@@ -5,6 +5,7 @@ Runs unchanged on llvmpipe (two-pass 32-bit visibility) and on NVIDIA GPUs (64-b
 then the atomic64 path is compared with two_pass too)."""
 from __future__ import annotations
 
+import contextlib
 import json
 import textwrap
 
@@ -172,9 +173,8 @@ void main() {
 
 def test_compute_dispatch_with_buffers_images_textures_and_indirect_counts(tmp_path, gpu):
     (tmp_path / "probe.glsl").write_text(COMPUTE)
-    ctx = EvalContext.standalone(gpu, "fragment", (8, 8))
     probe = tmp_path / "probe.glsl"
-    try:
+    with contextlib.closing(EvalContext.standalone(gpu, "fragment", (8, 8))) as ctx:
         data = ctx.storage_buffer(4 * 80)
         assert np.all(np.frombuffer(data.read(), np.uint32) == 0)  # zero-filled
         source = ctx.upload(np.random.default_rng(1).random((8, 8, 4)).astype(np.float32))
@@ -201,8 +201,6 @@ def test_compute_dispatch_with_buffers_images_textures_and_indirect_counts(tmp_p
         assert info.value.diagnostics[0].location.file.endswith("broken.glsl")
         assert info.value.diagnostics[0].location.line == 2
         assert tmp_path / "probe.glsl" in ctx.record.files
-    finally:
-        ctx.close()
 
 
 def test_device_capabilities(gpu):
@@ -240,16 +238,13 @@ def _grid(n: int, jitter: float, seed: int, z=0.0) -> MeshData:
 
 def _coverage(gpu, mesh: MeshData, transform: np.ndarray, view: np.ndarray, size, fov=90.0, cull="back",
               mode="count"):
-    ctx = EvalContext.standalone(gpu, "fragment", size)
-    try:
+    with contextlib.closing(EvalContext.standalone(gpu, "fragment", size)) as ctx:
         obj = SceneObject(GPUMesh.upload(ctx, mesh), transform, Material(cull=cull))
         eye = np.linalg.inv(view)[:3, 3]
         draws = visbuffer.plan_draws([obj], {obj.serial: instance_buffer(ctx, obj, eye, 0).buffer})
         vis = visbuffer.rasterise(ctx, draws, size, relative_view(view, eye),
                                   perspective(fov, size[0] / size[1], 0.1, 100.0), mode)
         return visbuffer.read_visibility(vis)
-    finally:
-        ctx.close()
 
 
 @pytest.mark.parametrize("n, jitter, size", [(63, 0.0, (64, 64)), (21, 0.0, (64, 64)), (40, 0.3, (96, 80)),

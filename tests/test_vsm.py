@@ -145,15 +145,13 @@ def test_visibility_matches_ray_casting(sessions, tmp_path, gpu):
 
 
 def visibility_errors(tmp_path, patch, light_dir=None, light_pos=None, band_px=3, frustum=None, origin=(0, 0, 0)):
-    s = Session.from_text(patch, base_dir=tmp_path)
-    out = s.render(["color", "position", "normal"])
-    hit, truth = ground_truth(s, out, light_dir=light_dir, light_pos=light_pos, origin=origin)
-    if frustum is not None:  # compare only where the (point light's) shadow frustum reaches
-        hit &= frustum(world_points(s, out["position"]))
-        truth = np.where(hit, truth, np.nan)
-    result = compare(out, hit, truth, band_px)
-    s.close()
-    return result
+    with Session.from_text(patch, base_dir=tmp_path) as s:
+        out = s.render(["color", "position", "normal"])
+        hit, truth = ground_truth(s, out, light_dir=light_dir, light_pos=light_pos, origin=origin)
+        if frustum is not None:  # compare only where the (point light's) shadow frustum reaches
+            hit &= frustum(world_points(s, out["position"]))
+            truth = np.where(hit, truth, np.nan)
+        return compare(out, hit, truth, band_px)
 
 
 PLATE_SCENE = """
@@ -279,10 +277,9 @@ SLAB_SCENE = """
 
 
 def shadow_space(tmp_path, patch):
-    s = Session.from_text(patch, base_dir=tmp_path)
-    moments = s.render(["moments"])["moments"]
-    space = s.value("shadowmap.moments")[0].meta["shadow"]
-    s.close()
+    with Session.from_text(patch, base_dir=tmp_path) as s:
+        moments = s.render(["moments"])["moments"]
+        space = s.value("shadowmap.moments")[0].meta["shadow"]
     assert np.all(np.isfinite(moments))
     return space
 

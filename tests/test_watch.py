@@ -4,6 +4,7 @@ problems (file:line, one line each) and keep the last good output; the render lo
 of buffers, the display views, and the web server's answers (what it serves, and refuses)."""
 from __future__ import annotations
 
+import contextlib
 import http.client
 import json
 import os
@@ -311,9 +312,9 @@ def test_the_buffer_store_keeps_what_ran_before_a_failure(project, gpu):
 
     hub = Hub()
     lines: list[str] = []
-    live = LivePatch(WatchOptions(project / "patch.yaml", [], None), build_registry([project / "plug"]),
-                     publish=hub.publish, echo=lines.append, report=lines.append)
-    try:
+    with contextlib.closing(LivePatch(WatchOptions(project / "patch.yaml", [], None),
+                                      build_registry([project / "plug"]),
+                                      publish=hub.publish, echo=lines.append, report=lines.append)) as live:
         assert live.update(reload=False)
         first = {b.name: b for b in hub.snapshot.buffers}
         assert set(first) == {"checker.output", "bright.output", "img.output", "tint.output", "mix.output"}
@@ -338,8 +339,6 @@ def test_the_buffer_store_keeps_what_ran_before_a_failure(project, gpu):
         assert hub.snapshot.image == "mix.output" and not hub.snapshot.error
         ran = {n.id for n in hub.snapshot.nodes if n.ran}
         assert ran == {"tint", "mix"} and all(n.ms is not None for n in hub.snapshot.nodes if n.ran)
-    finally:
-        live.close()
 
 
 # -- the display view -----------------------------------------------------------------------------
@@ -447,29 +446,30 @@ def test_server_sent_events_announce_each_snapshot():
 
     buffers = [Buffer("a.output", "a", "output", np.zeros((2, 2, 4), np.float32), "linear", "rgba16f")]
     hub, server = _server(buffers)
-    try:
-        response, _, connection = _get(server, "/events", read=False)
-        assert response.getheader("Content-Type").startswith("text/event-stream")
-        events: list[dict] = []
+    with contextlib.ExitStack() as client:  # the connection closes after the server has stopped
+        try:
+            response, _, connection = _get(server, "/events", read=False)
+            client.enter_context(contextlib.closing(connection))
+            assert response.getheader("Content-Type").startswith("text/event-stream")
+            events: list[dict] = []
 
-        def read():
-            try:
-                for line in response:
-                    if line.startswith(b"data: "):
-                        events.append(json.loads(line[6:]))
-            except Exception:  # the test closed the connection
-                pass
-        threading.Thread(target=read, daemon=True).start()
-        deadline = time.monotonic() + 30
-        while not events and time.monotonic() < deadline:
-            time.sleep(0.02)
-        assert events and events[0]["version"] == 1  # the current state, at once
-        hub.publish(Snapshot(2, 2, "p.yaml", None, (), (), 0.0, ("p.yaml:3: broken",)))
-        while len(events) < 2 and time.monotonic() < deadline:
-            time.sleep(0.02)
-        assert events[1]["version"] == 2 and events[1]["error"] == ["p.yaml:3: broken"]
-    finally:
-        server.stop()  # with the stream still open: stopping ends it (closing the client first would
-        # block until the next keep-alive, 15 s, in http.client's reader)
-        connection.close()
+            def read():
+                try:
+                    for line in response:
+                        if line.startswith(b"data: "):
+                            events.append(json.loads(line[6:]))
+                except Exception:  # the test closed the connection
+                    pass
+            threading.Thread(target=read, daemon=True).start()
+            deadline = time.monotonic() + 30
+            while not events and time.monotonic() < deadline:
+                time.sleep(0.02)
+            assert events and events[0]["version"] == 1  # the current state, at once
+            hub.publish(Snapshot(2, 2, "p.yaml", None, (), (), 0.0, ("p.yaml:3: broken",)))
+            while len(events) < 2 and time.monotonic() < deadline:
+                time.sleep(0.02)
+            assert events[1]["version"] == 2 and events[1]["error"] == ["p.yaml:3: broken"]
+        finally:
+            server.stop()  # with the stream still open: stopping ends it (closing the client first would
+            # block until the next keep-alive, 15 s, in http.client's reader)
     assert not server.thread.is_alive()
