@@ -1,6 +1,7 @@
 """FillFront (MRT) against analytic geometry and float64 NumPy shading."""
 from __future__ import annotations
 
+import contextlib
 import json
 import math
 import textwrap
@@ -23,6 +24,8 @@ EYE, TARGET = np.array([0.3, 2.5, 4.0]), np.array([0.0, 0.5, 0.0])
 
 def open_front(tmp_path, objects: str, shader="Constant_MRT", light="", extra_links="", size=(W, H),
                camera=f"position: {EYE.tolist()}, target: {TARGET.tolist()}, fov: {FOV}", **kw):
+    """A FillFront session over ``objects``; the caller closes it (``with open_front(...) as s``, or
+    the ``front`` fixture, which closes it at the test's end)."""
     text = textwrap.dedent(f"""\
         mre: 1
         settings: {{size: [{size[0]}, {size[1]}]}}
@@ -43,6 +46,16 @@ def open_front(tmp_path, objects: str, shader="Constant_MRT", light="", extra_li
     return Session.from_text(text, base_dir=tmp_path, **kw)
 
 
+@pytest.fixture
+def front(gpu):
+    """``front(tmp_path, objects, ...)``: ``open_front`` with the same arguments and return value, the
+    session closed when the test ends, passed or failed."""
+    with contextlib.ExitStack() as opened:
+        def open_(*args, **kwargs) -> Session:
+            return opened.enter_context(open_front(*args, **kwargs))
+        yield open_
+
+
 def view_rays(w=W, h=H, fov=FOV):
     """Unnormalised view-space ray directions through pixel centres (row 0 = top), z = -1."""
     t = math.tan(math.radians(fov) / 2)
@@ -56,9 +69,9 @@ def to_view(points, view):
     return points @ view[:3, :3].T + view[:3, 3]
 
 
-def test_plane_and_sphere_positions_match_ray_intersections(tmp_path, gpu):
+def test_plane_and_sphere_positions_match_ray_intersections(front, tmp_path, gpu):
     segments = 128
-    s = open_front(tmp_path, f"""
+    s = front(tmp_path, f"""
         - {{primitive: plane, size: [40, 0, 40]}}
         - {{primitive: sphere, radius: 0.7, segments: {segments}, translate: [0.2, 0.7, 0.1]}}
         """)
@@ -98,8 +111,8 @@ def test_plane_and_sphere_positions_match_ray_intersections(tmp_path, gpu):
     assert np.all(err[sphere_px] <= sagitta / cos[sphere_px] + 1e-5)
 
 
-def test_background_is_exactly_zero(tmp_path, gpu):
-    s = open_front(tmp_path, "- {primitive: sphere, radius: 0.5, translate: [0, 0.5, 0]}")
+def test_background_is_exactly_zero(front, tmp_path, gpu):
+    s = front(tmp_path, "- {primitive: sphere, radius: 0.5, translate: [0, 0.5, 0]}")
     out = s.render()
     bg = out["position"][..., 3] == 0
     assert 0.3 < bg.mean() < 0.99
@@ -114,9 +127,9 @@ def _ellipsoid_normals(points_world, centre, radii):
     return g / np.linalg.norm(g, axis=-1, keepdims=True)
 
 
-def test_normals_under_non_uniform_scale_and_instancing(tmp_path, gpu):
+def test_normals_under_non_uniform_scale_and_instancing(front, tmp_path, gpu):
     segments = 128
-    s = open_front(tmp_path, f"""
+    s = front(tmp_path, f"""
         - primitive: sphere
           radius: 1
           segments: {segments}
@@ -147,8 +160,8 @@ def test_normals_under_non_uniform_scale_and_instancing(tmp_path, gpu):
     assert np.percentile(np.concatenate(errors), 50) < 0.5
 
 
-def test_gi_flag_in_normal_alpha(tmp_path, gpu):
-    s = open_front(tmp_path, """
+def test_gi_flag_in_normal_alpha(front, tmp_path, gpu):
+    s = front(tmp_path, """
         - {primitive: box, translate: [-0.8, 0.5, 0], gi: 0}
         - {primitive: box, translate: [0.8, 0.5, 0], gi: 1}
         """)
@@ -190,14 +203,14 @@ def _material_ids(pw):
 
 
 @pytest.mark.parametrize("kind", ["directional", "point"])
-def test_phong_shading_matches_float64(tmp_path, gpu, kind):
+def test_phong_shading_matches_float64(front, tmp_path, gpu, kind):
     if kind == "directional":
         light = "sun: {type: DirectionalLight, direction: [-0.4, -1, -0.6], color: [1, 0.9, 0.8], intensity: 2.5, ambient: [0.1, 0.12, 0.15]}"
         shader, link = "PhongDirectional_MRT", "  - sun.light -> front.light"
     else:
         light = "lamp: {type: PointLight, position: [0.5, 2.2, 1.5], color: [1, 0.9, 0.8], intensity: 6, attenuation: [1, 0.4, 0.6], ambient: [0.1, 0.12, 0.15]}"
         shader, link = "PhongPoint_MRT", "  - lamp.light -> front.light"
-    s = open_front(tmp_path, BOXES, shader=shader, light=light, extra_links=link, size=(128, 96))
+    s = front(tmp_path, BOXES, shader=shader, light=light, extra_links=link, size=(128, 96))
     out = s.render()
     view = look_at(EYE, TARGET)
     world = np.linalg.inv(view)
@@ -260,10 +273,10 @@ def _plane_uv_lookup(rgb, u, v):
 
 
 @pytest.mark.parametrize("tex", [dict(scale=(1, 1), offset=(0, 0)), dict(scale=(2, 3), offset=(0.25, 0.5))])
-def test_texture_mapping_and_tex_transform(tmp_path, gpu, tex):
+def test_texture_mapping_and_tex_transform(front, tmp_path, gpu, tex):
     rgb = _checker_png(tmp_path / "checker.png")
     cam = "position: [0, 6, 0.001], target: [0, 0, 0], fov: 60"
-    s = open_front(tmp_path, f"""
+    s = front(tmp_path, f"""
         - {{primitive: plane, size: [4, 0, 4], color: [1, 1, 1], texture: checker.png, tex_scale: {list(tex['scale'])}, tex_offset: {list(tex['offset'])}}}
         """, camera=cam, size=(160, 160))
     out = s.render()
@@ -282,7 +295,7 @@ def test_texture_mapping_and_tex_transform(tmp_path, gpu, tex):
     np.testing.assert_allclose(out["color"][inner][:, :3], ref[inner], rtol=3e-3, atol=2e-3)
 
 
-def test_gltf_with_texture(tmp_path, gpu):
+def test_gltf_with_texture(front, tmp_path, gpu):
     import trimesh
     from trimesh.visual import TextureVisuals
     from trimesh.visual.material import PBRMaterial
@@ -295,7 +308,7 @@ def test_gltf_with_texture(tmp_path, gpu):
     mesh = trimesh.Trimesh(verts, faces, visual=TextureVisuals(uv=uv, material=material), process=False)
     mesh.export(tmp_path / "quad.glb")
     cam = "position: [0, 3, 0.001], target: [0, 0, 0], fov: 60"
-    s = open_front(tmp_path, "- {file: quad.glb}", camera=cam, size=(96, 96))
+    s = front(tmp_path, "- {file: quad.glb}", camera=cam, size=(96, 96))
     out = s.render()
     view = look_at([0, 3, 0.001], [0, 0, 0])
     world = np.linalg.inv(view)
@@ -307,44 +320,44 @@ def test_gltf_with_texture(tmp_path, gpu):
     np.testing.assert_allclose(out["color"][inner][:, :3], _plane_uv_lookup(rgb, u, v)[inner], rtol=3e-3, atol=2e-3)
 
 
-def test_back_face_culling_and_double_sided(tmp_path, gpu):
+def test_back_face_culling_and_double_sided(front, tmp_path, gpu):
     cam = "position: [0, 0, 0], target: [0, 0, -1], fov: 60"
-    inside = open_front(tmp_path, "- {primitive: box, size: [4, 4, 4]}", camera=cam, size=(32, 32))
+    inside = front(tmp_path, "- {primitive: box, size: [4, 4, 4]}", camera=cam, size=(32, 32))
     assert np.all(inside.render()["position"][..., 3] == 0)  # all faces point away: culled
-    both = open_front(tmp_path, "- {primitive: box, size: [4, 4, 4], cull: none, double_sided: true}",
-                      camera=cam, size=(32, 32))
+    both = front(tmp_path, "- {primitive: box, size: [4, 4, 4], cull: none, double_sided: true}",
+                 camera=cam, size=(32, 32))
     out = both.render()
     assert np.all(out["position"][..., 3] == 1)
     centre = out["normal"][16, 16, :3]
     np.testing.assert_allclose(centre, [0, 0, 1], atol=2e-3)  # flipped to face the camera
 
 
-def test_camera_move_leaves_scene_and_light_clean(tmp_path, gpu):
-    s = open_front(tmp_path, BOXES, shader="PhongDirectional_MRT",
-                   light="sun: {type: DirectionalLight}", extra_links="  - sun.light -> front.light")
+def test_camera_move_leaves_scene_and_light_clean(front, tmp_path, gpu):
+    s = front(tmp_path, BOXES, shader="PhongDirectional_MRT",
+              light="sun: {type: DirectionalLight}", extra_links="  - sun.light -> front.light")
     s.render()
     s.set("cam.position", [2, 3, 4])
     s.render()
     assert s.stats.ran == ["cam", "front"]
 
 
-def test_missing_and_broken_mesh_files(tmp_path, gpu):
-    s = open_front(tmp_path, "- {file: nowhere.glb}")
+def test_missing_and_broken_mesh_files(front, tmp_path, gpu):
+    s = front(tmp_path, "- {file: nowhere.glb}")
     with pytest.raises(NodeError) as info:
         s.render()
     d = info.value.diagnostics[0]
     assert d.node == "scene" and "nowhere.glb" in d.message and "not found" in d.message
     (tmp_path / "broken.obj").write_text("v 1 2\nf 1 2 9\nthis is not obj\n")
-    s = open_front(tmp_path, "- {file: broken.obj}")
+    s = front(tmp_path, "- {file: broken.obj}")
     with pytest.raises(NodeError) as info:
         s.render()
     assert "broken.obj" in str(info.value) and info.value.diagnostics[0].node == "scene"
 
 
-def test_bad_object_key_is_located(tmp_path, gpu):
+def test_bad_object_key_is_located(front, tmp_path, gpu):
     from mre_graph.errors import PatchError
     with pytest.raises(PatchError) as info:
-        open_front(tmp_path, """
+        front(tmp_path, """
             - {primitive: box}
             - {primitive: box, colour: [1, 0, 0]}
             """)
@@ -352,7 +365,7 @@ def test_bad_object_key_is_located(tmp_path, gpu):
     assert "unknown object key 'colour'" in d.message and d.location.line == 9 and d.pin == "objects"
 
 
-def test_user_mrt_shader_without_python(tmp_path, gpu):
+def test_user_mrt_shader_without_python(front, tmp_path, gpu):
     shaders = tmp_path / "my_shaders"
     shaders.mkdir()
     (shaders / "Stripes_MRT.glsl").write_text(textwrap.dedent("""\
@@ -364,8 +377,8 @@ def test_user_mrt_shader_without_python(tmp_path, gpu):
         }
         #endif
         """))
-    s = open_front(tmp_path, "- {primitive: plane, size: [6, 0, 6], color: [0.2, 0.6, 1.0], shader: Stripes_MRT}",
-                   camera="position: [0, 5, 0.001], target: [0, 0, 0], fov: 60", plugins=[shaders])
+    s = front(tmp_path, "- {primitive: plane, size: [6, 0, 6], color: [0.2, 0.6, 1.0], shader: Stripes_MRT}",
+              camera="position: [0, 5, 0.001], target: [0, 0, 0], fov: 60", plugins=[shaders])
     out = s.render()
     view = look_at([0, 5, 0.001], [0, 0, 0])
     pw = out["position"][..., :3].astype(np.float64) @ np.linalg.inv(view)[:3, :3].T + np.linalg.inv(view)[:3, 3]
@@ -376,35 +389,35 @@ def test_user_mrt_shader_without_python(tmp_path, gpu):
     assert np.all(out["color"][off][:, :3] == 0)
 
 
-def test_light_kind_mismatch_is_an_error(tmp_path, gpu):
-    s = open_front(tmp_path, "- {primitive: box}", shader="PhongPoint_MRT",
-                   light="sun: {type: DirectionalLight}", extra_links="  - sun.light -> front.light")
+def test_light_kind_mismatch_is_an_error(front, tmp_path, gpu):
+    s = front(tmp_path, "- {primitive: box}", shader="PhongPoint_MRT",
+              light="sun: {type: DirectionalLight}", extra_links="  - sun.light -> front.light")
     with pytest.raises(NodeError, match="needs a point light, got a directional light"):
         s.render()
 
 
-def test_unwanted_buffers_are_not_allocated(tmp_path, gpu):
-    s = open_front(tmp_path, "- {primitive: box}")
+def test_unwanted_buffers_are_not_allocated(front, tmp_path, gpu):
+    s = front(tmp_path, "- {primitive: box}")
     s.render("color")
     assert s.stats.texture_bytes["live"] == W * H * 8  # colour only; position, normal, depth not kept
 
 
 @pytest.mark.parametrize("suffix", ["obj", "ply", "stl", "off", "glb"])
-def test_mesh_file_formats_draw_like_the_primitive(tmp_path, gpu, suffix):
+def test_mesh_file_formats_draw_like_the_primitive(front, tmp_path, gpu, suffix):
     import trimesh
 
     box = trimesh.creation.box(extents=(1.0, 0.6, 0.8))
     box.apply_translation([0.2, 0.3, -0.1])
     box.export(tmp_path / f"box.{suffix}")
-    from_file = open_front(tmp_path, f"- {{file: box.{suffix}}}").render()
-    primitive = open_front(tmp_path, "- {primitive: box, size: [1, 0.6, 0.8], translate: [0.2, 0.3, -0.1]}").render()
+    from_file = front(tmp_path, f"- {{file: box.{suffix}}}").render()
+    primitive = front(tmp_path, "- {primitive: box, size: [1, 0.6, 0.8], translate: [0.2, 0.3, -0.1]}").render()
     a, b = from_file["position"], primitive["position"]
     assert (a[..., 3] == 1).sum() > 150
     np.testing.assert_array_equal(a[..., 3], b[..., 3])
     np.testing.assert_allclose(a, b, atol=1e-5)
 
 
-def test_gltf_camera(tmp_path, gpu):
+def test_gltf_camera(front, tmp_path, gpu):
     import trimesh
 
     scene = trimesh.Scene(trimesh.creation.box())
@@ -412,7 +425,7 @@ def test_gltf_camera(tmp_path, gpu):
     world = np.linalg.inv(look_at([0, 0, 5], [0, 0, 0]))
     scene.graph[scene.camera.name] = world
     scene.export(tmp_path / "cam.glb")
-    s = open_front(tmp_path, "- {primitive: box}", camera="file: cam.glb")
+    s = front(tmp_path, "- {primitive: box}", camera="file: cam.glb")
     s.render()
     cam = s.value("cam.camera")[0]
     np.testing.assert_allclose(cam.view, look_at([0, 0, 5], [0, 0, 0]), atol=1e-6)

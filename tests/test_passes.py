@@ -37,7 +37,8 @@ def test_auto_pass_mode_rules():
 def test_auto_picks_fragment_on_llvmpipe(gpu):
     if "llvmpipe" not in gpu.renderer:
         pytest.skip("not running on Mesa llvmpipe")
-    assert Session.from_text("mre: 1\nnodes: {v: {type: Value}}\noutputs: {x: v.output}\n").pass_mode == "fragment"
+    with Session.from_text("mre: 1\nnodes: {v: {type: Value}}\noutputs: {x: v.output}\n") as s:
+        assert s.pass_mode == "fragment"
 
 
 @pytest.mark.parametrize("size", SIZES)

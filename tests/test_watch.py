@@ -388,10 +388,17 @@ def _server(buffers):
 
 
 def _get(server, path: str, host: str | None = None, read: bool = True):
+    """GET ``path``: (response, body, connection). With ``read`` the body is read and the connection
+    closed (status and headers stay readable); without it the caller closes the connection."""
     connection = http.client.HTTPConnection("127.0.0.1", server.port, timeout=30)
-    connection.request("GET", path, headers={"Host": host} if host else {})
-    response = connection.getresponse()
-    return response, (response.read() if read else None), connection
+    with contextlib.ExitStack() as opened:
+        opened.callback(connection.close)
+        connection.request("GET", path, headers={"Host": host} if host else {})
+        response = connection.getresponse()
+        if not read:
+            opened.pop_all()  # left open for the caller (a stream it reads)
+            return response, None, connection
+        return response, response.read(), connection
 
 
 def test_server_serves_only_the_snapshot_buffers():
