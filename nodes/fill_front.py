@@ -8,6 +8,7 @@ from mre_graph.render import VisibilityMaterial, draw_scene, front_uniforms, mat
     rasterise_scene
 
 WHITE = np.full((1, 1, 4), 255, np.uint8)
+MAPS = ("texMetalRough", "texOcclusion", "texEmissive")  # a material's maps beside tex0 (white without)
 
 LIGHT_UNIFORMS = {"lDir": "directional", "lPos": "point"}
 
@@ -23,7 +24,10 @@ class FillFront(Node):
     alpha = the object's GI flag; (0, 0, 0, 0) on the background. depth: the
     depth buffer (DEPTH32F, window depth in [0, 1], 1 on the background).
     Objects use their material's shader, else ``shader``: any ``NAME.glsl`` on
-    the shader path that follows the contract in ``shaders/front.glsl``.
+    the shader path that follows the contract in ``shaders/front.glsl``. Objects whose
+    material is metallic-roughness (glTF files' materials, or ``metallic``/``roughness`` set)
+    use the PBR counterpart of a Phong ``shader`` instead (PhongDirectional_MRT_VSM ->
+    PBRDirectional_MRT_VSM; see ``shaders/pbr.glsl``).
     ``*_MRT_VSM`` shaders read the ``shadow`` map (a blurred VSMShadowMap); when
     no object's shader does, the shadow map is not rendered at all. Draws are
     camera-relative (model-view composed in float64): material shaders see world space
@@ -75,7 +79,7 @@ class FillFront(Node):
     def needs(self, ctx, inputs):
         """The shadow map only when some object's shader samples it."""
         default = inputs["shader"][0]
-        names = {name or default for scene in inputs["scene"] for name in scene.material_shaders}
+        names = {_shader_name(ctx, kind, default) for scene in inputs["scene"] for kind in scene.material_shaders}
         defines = self._defines(ctx, inputs["position_format"][0])[1]
         return {"shadow"} if any("shadowMap" in self._program(ctx, n, defines) for n in names) else set()
 
@@ -110,19 +114,25 @@ class FillFront(Node):
         def uniforms_for(obj):
             return dict(common, **material_uniforms(obj.material))
 
-        def textures_for(obj):
-            texture = obj.material.texture
-            tex0 = Sample(texture, "mipmap", "repeat") if texture is not None else Sample(white, "nearest", "repeat")
-            return {"tex0": tex0, **shadow_sample}
+        plain = Sample(white, "nearest", "repeat")
 
-        shaders = list(dict.fromkeys(name or shader for name in scene.material_shaders))
+        def textures_for(obj):
+            m = obj.material
+            maps = {name: Sample(m.maps[name], "mipmap", "repeat") if name in m.maps else plain for name in MAPS}
+            tex0 = Sample(m.texture, "mipmap", "repeat") if m.texture is not None else plain
+            return {"tex0": tex0, **maps, **shadow_sample}
+
+        def shader_of(obj):
+            return _shader_name(ctx, (obj.material.shader, obj.material.pbr), shader)
+
+        shaders = list(dict.fromkeys(_shader_name(ctx, kind, shader) for kind in scene.material_shaders))
         resolve_defines = dict(defines, MRE_RESOLVE=1, MRE_FRAGMENT=1, MRE_POSITION_FORMAT=position_format)
         mode = raster_mode(ctx, raster, visibility, shaders, resolve_defines, objects=len(scene.objects))
         if mode is not None:
             for name in shaders:
                 self._check_inputs(ctx, self._program(ctx, name, defines), name, light, shadow)
             outputs = rasterise_scene(ctx, scene, camera, targets, common["tV"], common["tP"], background, mode,
-                                      lambda obj: VisibilityMaterial(f"{obj.material.shader or shader}.glsl",
+                                      lambda obj: VisibilityMaterial(f"{shader_of(obj)}.glsl",
                                                                      resolve_defines, uniforms_for(obj),
                                                                      textures_for(obj)))
             return self._finish(ctx, outputs, scene, common, camera, position_format)
@@ -132,7 +142,7 @@ class FillFront(Node):
         target.clear((0.0, 0.0, 0.0, 0.0), depth=1.0)  # position, normal: 0 where nothing is drawn
         if "color" in outputs:
             target.clear(background, only=outputs["color"])
-        draw_scene(ctx, target, scene, program_for, common, shader_of=lambda obj: obj.material.shader or shader,
+        draw_scene(ctx, target, scene, program_for, common, shader_of=shader_of,
                    textures_for=textures_for, origin=camera.position, clip=common["tP"] @ common["tV"],
                    plan_key=(shader, tuple(defines)))
         if ctx.wants("depth"):
@@ -195,3 +205,14 @@ class FillFront(Node):
                 raise ctx.error("light", f"shader {name} needs a {kind} light, got {got}")
         if "shadowMap" in program and shadow is None:
             raise ctx.error("shadow", f"shader {name} samples a shadow map: link one into 'shadow'")
+
+
+def _shader_name(ctx, kind: tuple, default: str) -> str:
+    """The shader of a material's (shader, pbr): its own, else the default, where pbr the default's
+    metallic-roughness counterpart (Phong... -> PBR...) when there is one."""
+    name, pbr = kind
+    if name:
+        return name
+    if pbr and default.startswith("Phong") and ctx.has_shader(f"PBR{default[5:]}.glsl"):
+        return f"PBR{default[5:]}"
+    return default

@@ -75,6 +75,13 @@ class Mesh(Node):
     tex_rotate = Input("float", 0.0, doc="texture coordinate rotation in degrees (tTex)")
     cull = Input("enum", "back", choices=("back", "front", "none"), doc="faces not drawn")
     double_sided = Input("bool", False, doc="light back faces with the flipped normal")
+    metallic = Input("float", None, min=0.0, max=1.0,
+                     doc="metallic-roughness shading: 0 non-metal .. 1 metal (empty: the file's, else 0); "
+                         "a file's material or either of these pins draws the object with the PBR shaders")
+    roughness = Input("float", None, min=0.0, max=1.0, doc="metallic-roughness shading: 0 mirror .. 1 matte "
+                                                           "(empty: the file's, else 0.5)")
+    emissive = Input("color", None, doc="light the surface gives off, linear, added by the PBR shaders "
+                                        "(empty: the file's, else none)")
     scene = Output("scene")
 
     def evaluate(self, ctx, **pins):
@@ -417,9 +424,28 @@ def build_objects(ctx, pins: dict, name: str, pin: str | None = None) -> list[Sc
         material = Material(shader, tuple(color), tuple(pins["specular"]), pins["power"],
                             pins["gi"], own_texture,
                             tex_matrix(pins["tex_scale"], pins["tex_offset"], pins["tex_rotate"]),
-                            cull, pins["double_sided"] or data.double_sided)
+                            cull, pins["double_sided"] or data.double_sided, **_pbr(ctx, pins, data, (key, index)))
         objects.append(SceneObject(gpu_mesh, transforms, material, name or data.name, normal_matrices=normals))
     return objects
+
+
+def _pbr(ctx, pins: dict, data, key) -> dict:
+    """The metallic-roughness part of an object's material: its pins, else its file's, else the
+    defaults; maps uploaded once per file mesh (linear, but the emissive map sRGB)."""
+    pbr = data.pbr
+    given = pins["metallic"] is not None or pins["roughness"] is not None
+    out = {"pbr": pbr is not None or given,
+           "metallic": pins["metallic"] if pins["metallic"] is not None else (pbr.metallic if pbr else 0.0),
+           "roughness": pins["roughness"] if pins["roughness"] is not None else (pbr.roughness if pbr else 0.5),
+           "emissive": tuple(pins["emissive"][:3]) if pins["emissive"] is not None else
+           (pbr.emissive if pbr else (0.0, 0.0, 0.0))}
+    if pbr is not None:
+        out["occlusion"] = pbr.occlusion_strength
+        out["maps"] = {uniform: ctx.cached(("map", key, uniform), lambda p=pixels, s=srgb: ctx.image_texture(p, srgb=s))
+                       for uniform, pixels, srgb in (("texMetalRough", pbr.metal_rough_map, False),
+                                                     ("texOcclusion", pbr.occlusion_map, False),
+                                                     ("texEmissive", pbr.emissive_map, True)) if pixels is not None}
+    return out
 
 
 def _texture(ctx, file, pin: str):

@@ -25,8 +25,8 @@
 // custom vertex stages) do not compile there: such a material is drawn by the hardware raster.
 //
 // Batched draws (MRE_BATCHED: many objects in one indirect multi-draw) read the material per
-// instance instead of from uniforms: cAmb, cSpc, lPower, GI, doubleSided (and tTex in the vertex
-// stage) are then names for vertex attributes and flat varyings, used as before. A material that
+// instance instead of from uniforms: cAmb, cSpc, lPower, GI, doubleSided, cPbr, cEmi (and tTex in
+// the vertex stage) are then names for vertex attributes and flat varyings, used as before. A material that
 // declares uniforms of its own per object, or reads tTex in its fragment stage, does not compile
 // batched and is drawn object by object.
 
@@ -42,6 +42,8 @@ uniform vec4 cSpc;      // specular colour
 uniform float lPower;   // Phong exponent
 uniform float GI;       // 0 switches SSAO and cube-map illumination off
 uniform int doubleSided;
+uniform vec4 cPbr;      // metallic-roughness shading (pbr.glsl): metallic, roughness, occlusion strength, 0
+uniform vec3 cEmi;      // emitted light, linear (pbr.glsl adds it)
 #endif
 uniform sampler2D tex0; // material texture (1x1 white when the material has none)
 
@@ -76,20 +78,26 @@ out vec3 NormWV;
 out vec2 TexCd;
 
 #ifdef MRE_BATCHED
-// per instance: the material (cAmb, cSpc, (lPower, GI, doubleSided), tTex's first two rows)
+// per instance: the material (cAmb, cSpc, (lPower, GI, doubleSided, metallic), (tTex's first
+// row, roughness), (its second row, occlusion strength), (cEmi, 0)): attributes 10 to 15
 layout(location = 10) in vec4 mre_iAmb;
 layout(location = 11) in vec4 mre_iSpc;
-layout(location = 12) in vec3 mre_iParams;
-layout(location = 13) in vec3 mre_iTex0;
-layout(location = 14) in vec3 mre_iTex1;
+layout(location = 12) in vec4 mre_iParams;
+layout(location = 13) in vec4 mre_iTex0;
+layout(location = 14) in vec4 mre_iTex1;
+layout(location = 15) in vec4 mre_iEmi;
 flat out vec4 mre_mAmb;
 flat out vec4 mre_mSpc;
 flat out vec3 mre_mParams;
+flat out vec4 mre_mPbr;
+flat out vec3 mre_mEmi;
 #define cAmb mre_iAmb
 #define cSpc mre_iSpc
 #define lPower mre_iParams.x
 #define GI mre_iParams.y
 #define doubleSided int(mre_iParams.z)
+#define cPbr vec4(mre_iParams.w, mre_iTex0.w, mre_iTex1.w, 0.0)
+#define cEmi mre_iEmi.xyz
 #define tTex mat3(vec3(mre_iTex0.x, mre_iTex1.x, 0.0), vec3(mre_iTex0.y, mre_iTex1.y, 0.0), vec3(mre_iTex0.z, mre_iTex1.z, 1.0))
 #endif
 
@@ -103,7 +111,9 @@ void mre_front_vertex(vec3 pos, vec3 normal) {
 #ifdef MRE_BATCHED
     mre_mAmb = mre_iAmb;
     mre_mSpc = mre_iSpc;
-    mre_mParams = mre_iParams;
+    mre_mParams = mre_iParams.xyz;
+    mre_mPbr = cPbr;
+    mre_mEmi = cEmi;
 #endif
     gl_Position = tP * view;
 }
@@ -121,11 +131,15 @@ in vec2 TexCd;
 flat in vec4 mre_mAmb;
 flat in vec4 mre_mSpc;
 flat in vec3 mre_mParams;
+flat in vec4 mre_mPbr;
+flat in vec3 mre_mEmi;
 #define cAmb mre_mAmb
 #define cSpc mre_mSpc
 #define lPower mre_mParams.x
 #define GI mre_mParams.y
 #define doubleSided int(mre_mParams.z)
+#define cPbr mre_mPbr
+#define cEmi mre_mEmi
 #endif
 
 #ifdef MRE_LOC_COLOR
@@ -163,12 +177,15 @@ float mre_facing() { return (doubleSided == 1 && !mre_front_facing()) ? -1.0 : 1
 // unit world-space normal (flipped on back faces of double-sided materials)
 vec3 mre_normal_world() { return mre_safe_normalize(NormW) * mre_facing(); }
 
-// the material texture at TexCd (white without one)
+// a material texture at TexCd, filtered alike by both rasters
 #ifdef MRE_RESOLVE
-vec4 mre_texture() { return textureGrad(tex0, TexCd, mre_dTexCd_dx, mre_dTexCd_dy); }
+vec4 mre_sample(sampler2D map) { return textureGrad(map, TexCd, mre_dTexCd_dx, mre_dTexCd_dy); }
 #else
-vec4 mre_texture() { return texture(tex0, TexCd); }
+vec4 mre_sample(sampler2D map) { return texture(map, TexCd); }
 #endif
+
+// the material texture at TexCd (white without one)
+vec4 mre_texture() { return mre_sample(tex0); }
 
 #include "finite.glsl"
 

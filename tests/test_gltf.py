@@ -224,8 +224,9 @@ def test_ignored_features_are_one_note_per_file(tmp_path, mre):
     assert res.returncode == 0, res.stderr
     notes = [line for line in res.stderr.splitlines() if line.startswith("mre: note:")]
     assert len(notes) == 1, res.stderr
-    for feature in ("alphaMode MASK", "emissive", "COLOR_0", "wrap modes", "KHR_materials_clearcoat"):
+    for feature in ("alphaMode MASK", "COLOR_0", "wrap modes", "KHR_materials_clearcoat"):
         assert notes[0].count(feature) == 1, notes
+    assert "emissive" not in notes[0]  # drawn
     assert "model.gltf" in notes[0]
     assert mre("render", "p.yaml", "-o", "out.png", "-q").stderr == ""  # quiet: not even the note
     plain = write_gltf(tmp_path, gltf_document(), "plain.gltf")
@@ -255,8 +256,8 @@ def test_double_sided_draws_the_back_of_that_primitive_only(tmp_path, gpu, doubl
 
 
 def test_a_file_from_another_exporter(tmp_path, mre):
-    """A GLB written by trimesh's exporter (not by these tests): it renders, its texture is drawn,
-    and its metallic-roughness is the one note."""
+    """A GLB written by trimesh's exporter (not by these tests): it renders, its texture is drawn
+    through its metallic-roughness material, and nothing is noted as ignored."""
     import trimesh
     from PIL import Image
     from trimesh.visual import TextureVisuals
@@ -272,9 +273,9 @@ def test_a_file_from_another_exporter(tmp_path, mre):
                                                                         "[2, 1.5, 2.5], target: [0, 0, 0]"))
     res = mre("render", "p.yaml", "-o", "out.png")
     assert res.returncode == 0, res.stderr
-    assert "mre: note: exported.glb: ignored: metallic-roughness (shaded as Phong)" in res.stderr
+    assert "ignored" not in res.stderr, res.stderr
     centre = np.asarray(Image.open(tmp_path / "out.png"))[24, 32, :3].astype(int)
-    assert centre[0] > 150 and centre[1] < 60 and centre[2] < 60, centre  # the red texture, shaded by Constant
+    assert centre[0] > 150 and centre[1] < 60 and centre[2] < 60, centre  # the red texture
 
 
 def test_an_unlit_material_draws_its_base_colour_as_it_is(tmp_path, gpu):

@@ -72,12 +72,20 @@ def assert_same(got: list[MeshData], want: list[MeshData]) -> None:
         assert (a.texture is None) == (b.texture is None)
         if a.texture is not None:
             assert a.texture.dtype == b.texture.dtype and np.array_equal(a.texture, b.texture)
+        assert (a.pbr is None) == (b.pbr is None)
+        if a.pbr is not None:
+            assert np.array_equal(a.pbr.factors, b.pbr.factors)
+            for name in a.pbr.MAPS:
+                x, y = getattr(a.pbr, name), getattr(b.pbr, name)
+                assert (x is None) == (y is None) and (x is None or np.array_equal(x, y)), name
 
 
 def textured_sphere() -> trimesh.Trimesh:
     sphere = trimesh.creation.icosphere(subdivisions=2)
     image = PIL.Image.fromarray((rng(0).random((8, 8, 4)) * 255).astype(np.uint8))
-    material = trimesh.visual.material.PBRMaterial(baseColorFactor=[0.5, 0.25, 1.0, 1.0], baseColorTexture=image)
+    material = trimesh.visual.material.PBRMaterial(baseColorFactor=[0.5, 0.25, 1.0, 1.0], baseColorTexture=image,
+                                                   metallicFactor=0.25, roughnessFactor=0.75,
+                                                   metallicRoughnessTexture=image, emissiveFactor=[0.1, 0.2, 0.3])
     sphere.visual = trimesh.visual.TextureVisuals(uv=rng(1).random((len(sphere.vertices), 2)), material=material)
     return sphere
 

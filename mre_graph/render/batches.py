@@ -1,7 +1,7 @@
 """Batched drawing: a scene in one indirect multi-draw per program, face culling and texture.
 
 A :class:`Plan`, made once per scene value and drawing node, groups the objects by what has to
-change between draw calls: the program, the face culling and the material texture. The meshes of
+change between draw calls: the program, the face culling and the material's textures. The meshes of
 a group share one vertex and one index buffer (copied together on the GPU; a group of one mesh
 draws from that mesh's own buffers) and each object is one command of the group's multi-draw.
 
@@ -32,8 +32,8 @@ if TYPE_CHECKING:
 VERTEX_LAYOUT = ("3f 3f 2f", "PosO", "NormO", "TexCdO")
 VERTEX_BYTES = 8 * 4
 ROW_FLOATS = INSTANCE_FLOATS + MATERIAL_FLOATS
-ROW_LAYOUT = ("4f 4f 4f 4f 3f 3f 3f 4f 4f 3f 3f 3f/i", "tW0", "tW1", "tW2", "tW3", "tN0", "tN1", "tN2",
-              "mre_iAmb", "mre_iSpc", "mre_iParams", "mre_iTex0", "mre_iTex1")
+ROW_LAYOUT = ("4f 4f 4f 4f 3f 3f 3f 4f 4f 4f 4f 4f 4f/i", "tW0", "tW1", "tW2", "tW3", "tN0", "tN1", "tN2",
+              "mre_iAmb", "mre_iSpc", "mre_iParams", "mre_iTex0", "mre_iTex1", "mre_iEmi")
 COMMAND_WORDS = 5  # index count, instance count, first index, base vertex, base instance
 
 ProgramFor = Callable[[Hashable, bool], "Program"]  # (shader key, batched) -> program
@@ -46,7 +46,7 @@ class Group:
 
     shader: Hashable  # the key ``program_for`` compiles
     cull: str
-    sample: "SceneObject"  # its material texture stands for the group's
+    sample: "SceneObject"  # its material's textures stand for the group's
     vbo: Any
     ibo: Any
     start: int
@@ -71,8 +71,9 @@ def make_plan(ctx: "EvalContext", scene: "Scene", program_for: ProgramFor,
     """Group a scene's objects (in their order of first appearance) and lay out their geometry."""
     members: dict[tuple, list[int]] = {}
     for index, obj in enumerate(scene.objects):
-        texture = id(obj.material.texture) if textured and obj.material.texture is not None else None
-        members.setdefault((shader_of(obj), cull or obj.material.cull, texture), []).append(index)
+        m = obj.material
+        textures = (id(m.texture), *(id(t) for t in m.maps.values())) if textured else None
+        members.setdefault((shader_of(obj), cull or m.cull, textures), []).append(index)
     arrays = scene.arrays
     groups, commands, order, command_of, loose = [], [], [], [], []
     drawn = 0  # instances laid out so far

@@ -59,7 +59,7 @@ def relative_view(view: np.ndarray, origin) -> np.ndarray:
 def material_uniforms(m: "Material") -> dict[str, Any]:
     """A material as the uniforms of the front-pass contract (``shaders/front.glsl``)."""
     return dict(tTex=m.tex_transform, cAmb=m.color, cSpc=m.specular, lPower=m.power, GI=m.gi,
-                doubleSided=int(m.double_sided))
+                doubleSided=int(m.double_sided), cPbr=(m.metallic, m.roughness, m.occlusion, 0.0), cEmi=m.emissive)
 
 
 def batching(ctx: "EvalContext") -> bool:

@@ -29,6 +29,7 @@ class MeshData:
     texture: np.ndarray | None = None  # (h, w, 4) uint8 sRGB, top row first, from the file's material
     double_sided: bool = False  # the file's material draws both faces (glTF doubleSided)
     unlit: bool = False  # the file's material is unlit (KHR_materials_unlit): its colour as it is
+    pbr: "PbrParams | None" = None  # the file's metallic-roughness material (glTF); None: not authored
 
     @property
     def bounds(self) -> np.ndarray:
@@ -36,6 +37,34 @@ class MeshData:
 
     def triangles(self) -> np.ndarray:
         return self.positions[self.faces]
+
+
+@dataclass
+class PbrParams:
+    """A file's metallic-roughness material beside the base colour (glTF's, the spec's defaults):
+    factors, and the maps as (h, w, 4) uint8 pixels, top row first. The metallic-roughness map
+    holds roughness in G and metallic in B, the occlusion map occlusion in R (both linear); the
+    emissive map is sRGB. The maps read the base-colour texture's coordinates."""
+
+    metallic: float = 1.0
+    roughness: float = 1.0
+    occlusion_strength: float = 1.0
+    emissive: tuple[float, float, float] = (0.0, 0.0, 0.0)  # linear, emissive strength applied
+    metal_rough_map: np.ndarray | None = None
+    occlusion_map: np.ndarray | None = None
+    emissive_map: np.ndarray | None = None
+
+    MAPS = ("metal_rough_map", "occlusion_map", "emissive_map")
+
+    @property
+    def factors(self) -> np.ndarray:
+        """(metallic, roughness, occlusion strength, emissive r, g, b) as float64 (what the cache stores)."""
+        return np.array([self.metallic, self.roughness, self.occlusion_strength, *self.emissive], np.float64)
+
+    @classmethod
+    def of_factors(cls, factors, **maps) -> "PbrParams":
+        f = [float(v) for v in factors]
+        return cls(f[0], f[1], f[2], (f[3], f[4], f[5]), **maps)
 
 
 def face_normals(positions: np.ndarray, faces: np.ndarray) -> tuple[np.ndarray, np.ndarray]:

@@ -18,7 +18,8 @@ from urllib.parse import unquote
 from .geometry import MeshFileError
 
 GLTF_SUFFIXES = (".gltf", ".glb")
-DRAWN_EXTENSIONS = ("KHR_texture_transform", "KHR_mesh_quantization", "KHR_materials_unlit")  # may be required
+DRAWN_EXTENSIONS = ("KHR_texture_transform", "KHR_mesh_quantization", "KHR_materials_unlit",
+                    "KHR_materials_emissive_strength")  # may be required
 REPEAT = 10497  # the sampler wrap mode the engine draws every texture with
 
 
@@ -108,22 +109,31 @@ def _texture_slots(material: dict) -> list[dict]:
     return [s for s in slots if isinstance(s, dict)]
 
 
+def _own_coordinates(material: dict) -> bool:
+    """Whether a metallic-roughness, occlusion or emissive map reads other coordinates (its
+    TEXCOORD set or KHR_texture_transform) than the base colour texture: the engine draws every
+    map of a primitive with one set, the base colour's."""
+    pbr = material.get("pbrMetallicRoughness") if isinstance(material.get("pbrMetallicRoughness"), dict) else {}
+
+    def coordinates(slot):
+        ext = (slot.get("extensions") or {}).get("KHR_texture_transform") if isinstance(slot, dict) else None
+        return (slot.get("texCoord", 0), json.dumps(ext, sort_keys=True)) if isinstance(slot, dict) else None
+    base = coordinates(pbr.get("baseColorTexture")) or (0, "null")
+    maps = [pbr.get("metallicRoughnessTexture"), material.get("occlusionTexture"), material.get("emissiveTexture")]
+    return any(coordinates(m) not in (None, base) for m in maps)
+
+
 def _ignored(doc: dict, required: list[str]) -> list[str]:
     """Short names of what the file uses and the engine does not draw, in a fixed order."""
     materials = [m for m in _list(doc.get("materials")) if isinstance(m, dict)]
-    pbr = [m.get("pbrMetallicRoughness") for m in materials if isinstance(m.get("pbrMetallicRoughness"), dict)]
     found = []
     modes = sorted({m.get("alphaMode") for m in materials if m.get("alphaMode") in ("MASK", "BLEND")})
     if modes:
         found.append(f"alphaMode {' and '.join(modes)} (drawn opaque)")
-    if any(m.get("emissiveTexture") or any(_list(m.get("emissiveFactor"))) for m in materials):
-        found.append("emissive colour")
     if any(m.get("normalTexture") for m in materials):
         found.append("normal maps")
-    if any(m.get("occlusionTexture") for m in materials):
-        found.append("occlusion textures")
-    if any("metallicFactor" in p or "roughnessFactor" in p or "metallicRoughnessTexture" in p for p in pbr):
-        found.append("metallic-roughness (shaded as Phong)")
+    if any(_own_coordinates(m) for m in materials):
+        found.append("maps with texture coordinates of their own (drawn with the base colour's)")
     primitives = [p for mesh in _list(doc.get("meshes")) if isinstance(mesh, dict)
                   for p in _list(mesh.get("primitives")) if isinstance(p, dict)]
     if any("COLOR_0" in (p.get("attributes") or {}) for p in primitives):

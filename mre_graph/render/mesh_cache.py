@@ -23,9 +23,9 @@ import numpy as np
 
 from ..files import remove_stale_temps, temp_path
 from . import geometry
-from .geometry import MeshData
+from .geometry import MeshData, PbrParams
 
-FORMAT_VERSION = 3  # bump when the stored layout or the preparation of meshes changes
+FORMAT_VERSION = 4  # bump when the stored layout or the preparation of meshes changes
 DEFAULT_MAX_BYTES = 4 << 30
 CHUNK = 1 << 20
 _OFF = {"", "off", "0", "none"}
@@ -202,6 +202,18 @@ def _mesh(data, i: int) -> MeshData:
         mesh.texture = texture
     mesh.double_sided = bool(data[f"m{i}_double_sided"]) if f"m{i}_double_sided" in data else False
     mesh.unlit = bool(data[f"m{i}_unlit"]) if f"m{i}_unlit" in data else False
+    if f"m{i}_pbr" in data:
+        factors = data[f"m{i}_pbr"]
+        if factors.shape != (6,):
+            raise ValueError("bad material factors")
+        maps = {}
+        for name in PbrParams.MAPS:
+            if f"m{i}_{name}" in data:
+                pixels = data[f"m{i}_{name}"]
+                if pixels.ndim != 3 or pixels.shape[2] != 4 or pixels.dtype != np.uint8:
+                    raise ValueError("bad material map")
+                maps[name] = pixels
+        mesh.pbr = PbrParams.of_factors(factors, **maps)
     return mesh
 
 
@@ -220,6 +232,11 @@ def _store(entry: Path, meshes: list[MeshData]) -> None:
             arrays[f"m{i}_double_sided"] = np.array(True)
         if m.unlit:
             arrays[f"m{i}_unlit"] = np.array(True)
+        if m.pbr is not None:
+            arrays[f"m{i}_pbr"] = m.pbr.factors
+            for name in PbrParams.MAPS:
+                if getattr(m.pbr, name) is not None:
+                    arrays[f"m{i}_{name}"] = getattr(m.pbr, name)
     tmp = None
     try:
         entry.parent.mkdir(parents=True, exist_ok=True)

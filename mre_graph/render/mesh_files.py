@@ -7,8 +7,8 @@ from pathlib import Path
 
 import numpy as np
 
-from .geometry import (CREASE_DEGREES, MeshData, MeshFileError, check_triangle_count, usable_normals, box_uvs,
-                       check_mesh_claims, crease_normals, read_mesh_file)
+from .geometry import (CREASE_DEGREES, MeshData, MeshFileError, PbrParams, check_triangle_count, usable_normals,
+                       box_uvs, check_mesh_claims, crease_normals, read_mesh_file)
 from .gltf import DEFAULT_MATERIAL, GltfPrimitive, read_gltf
 from .gltf_info import GLTF_SUFFIXES, check_gltf
 from .mesh_cache import cached_meshes
@@ -33,7 +33,8 @@ def load_mesh_file(path: str | Path, crease: float = CREASE_DEGREES) -> list[Mes
 def read_gltf_meshes(path: Path, crease: float = CREASE_DEGREES) -> list[MeshData]:
     """The primitives of a glTF file as meshes (no cache): positions and normals in world space,
     the uvs the base-colour texture reads (its TEXCOORD set, its KHR_texture_transform applied,
-    turned to the engine's bottom-up v), base colour factor and texture, doubleSided, unlit."""
+    turned to the engine's bottom-up v), base colour factor and texture, doubleSided, unlit, and the
+    metallic-roughness part (factors, maps, emissive)."""
     primitives = [p for p in read_gltf(path).primitives if len(p.faces)]
     if not primitives:
         raise MeshFileError(f"no triangles in {path}")
@@ -59,7 +60,18 @@ def _mesh(p: GltfPrimitive, crease: float) -> MeshData:
     data.texture = texture.image if texture is not None else None
     data.double_sided = material.double_sided
     data.unlit = material.unlit
+    if material is not DEFAULT_MATERIAL and not material.unlit:
+        data.pbr = _pbr(material)
     return data
+
+
+def _pbr(material) -> PbrParams:
+    """A glTF material's metallic-roughness part (its maps read the base-colour texture's uvs)."""
+    def pixels(ref):
+        return ref.image if ref is not None else None
+    return PbrParams(material.metallic, material.roughness, material.occlusion_strength,
+                     tuple(float(c) for c in material.emissive), pixels(material.metallic_roughness_texture),
+                     pixels(material.occlusion_texture), pixels(material.emissive_texture))
 
 
 def _texture_uvs(p: GltfPrimitive, texture) -> np.ndarray | None:

@@ -73,6 +73,13 @@ class Material:
     tex_transform: np.ndarray = field(default_factory=lambda: np.eye(3))  # tTex, applied to (u, v, 1)
     cull: str = "back"  # back | front | none
     double_sided: bool = False  # light back faces with the flipped normal
+    # metallic-roughness shading (the PBR shaders; Phong ones ignore it): cPbr, cEmi, the maps
+    metallic: float = 0.0
+    roughness: float = 0.5
+    occlusion: float = 1.0  # how much the occlusion map darkens the ambient light (glTF's strength)
+    emissive: tuple[float, float, float] = (0.0, 0.0, 0.0)  # linear light the surface gives off
+    maps: dict = field(default_factory=dict)  # texMetalRough, texOcclusion, texEmissive: OwnedTextures
+    pbr: bool = False  # authored as metallic-roughness (a glTF material): drawn by the PBR shaders
 
 
 @dataclass(eq=False)
@@ -111,13 +118,16 @@ class GPUMesh:
 
 
 INSTANCE_FLOATS = 16 + 9  # tW (column-major mat4) + normal matrix (column-major mat3)
-MATERIAL_FLOATS = 4 + 4 + 3 + 6  # cAmb, cSpc, (lPower, GI, doubleSided), tTex's first two rows
+# cAmb, cSpc, (lPower, GI, doubleSided, metallic), tTex's first row + roughness, its second row +
+# occlusion, (cEmi, 0): sixteen vertex attributes in all, the most every OpenGL device has
+MATERIAL_FLOATS = 4 + 4 + 4 + 4 + 4 + 4
 
 
 def material_row(m: Material) -> np.ndarray:
     """A material's uniforms as the per-instance floats batched draws read (see front.glsl)."""
-    return np.concatenate([m.color, m.specular, (m.power, m.gi, float(m.double_sided)),
-                           np.asarray(m.tex_transform, np.float64)[:2].ravel()]).astype("f4")
+    tex = np.asarray(m.tex_transform, np.float64)
+    return np.concatenate([m.color, m.specular, (m.power, m.gi, float(m.double_sided), m.metallic),
+                           tex[0], (m.roughness,), tex[1], (m.occlusion,), m.emissive, (0.0,)]).astype("f4")
 
 
 @dataclass(eq=False)
@@ -261,10 +271,10 @@ class Scene:
     serial: int = field(default_factory=lambda: next(_serials))
 
     @functools.cached_property
-    def material_shaders(self) -> tuple[str | None, ...]:
-        """The distinct shaders the objects' materials name, in order of first use (None: the
-        drawing node's default)."""
-        return tuple(dict.fromkeys(o.material.shader for o in self.objects))
+    def material_shaders(self) -> tuple[tuple[str | None, bool], ...]:
+        """The distinct (shader, pbr) of the objects' materials, in order of first use (shader
+        None: the drawing node's default, or its metallic-roughness counterpart where pbr)."""
+        return tuple(dict.fromkeys((o.material.shader, o.material.pbr) for o in self.objects))
 
     @functools.cached_property
     def arrays(self) -> InstanceArrays:

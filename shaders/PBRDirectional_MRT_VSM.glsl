@@ -1,0 +1,3 @@
+// PBRDirectional (MRT) with variance shadow map lookup (see vsm.glsl).
+#define MRE_SHADOW 1
+#include "PBRDirectional_MRT.glsl"

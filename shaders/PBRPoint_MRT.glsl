@@ -1,0 +1,17 @@
+// PBRPoint (MRT): metallic-roughness shading (pbr.glsl) lit by a point light with attenuation.
+#include "front.glsl"
+#include "pbr.glsl"
+
+#ifdef MRE_FRAGMENT
+void main() {
+    vec3 N = mre_normal_world();
+    vec3 toLight = lPos - PosW;
+    float d = length(toLight);
+    vec3 L = d > 0.0 ? toLight / d : N;
+    vec3 V = mre_safe_normalize(camPos - PosW);
+    MrePbr m = mre_pbr_material();
+    vec3 light = lCol * mre_attenuation(d) * mre_direct();
+    vec3 c = mre_pbr_direct(m, N, V, L, light) + mre_pbr_ambient(m, N, V) + m.emitted;
+    mre_write(vec4(c, 1.0));
+}
+#endif

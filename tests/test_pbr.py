@@ -1,0 +1,288 @@
+"""Metallic-roughness shading (shaders/pbr.glsl) against a float64 NumPy reference of the glTF
+2.0 BRDF, its energy, its maps, and which objects the PBR shaders draw."""
+from __future__ import annotations
+
+import json
+
+import numpy as np
+import pytest
+
+from mre_graph.imageio import srgb_to_linear
+
+SIZE = (72, 56)
+SUN = np.array([-0.45, -0.55, -0.7])
+SUN = SUN / np.linalg.norm(SUN)
+
+
+def patch(objects: str, light: str = "", shader: str = "PhongDirectional_MRT", size=SIZE,
+          camera: str = "position: [0, 0, 3.2], target: [0, 0, 0], fov: 40", raster: str = "hardware") -> str:
+    light = light or (f"{{type: DirectionalLight, intensity: 1, direction: {SUN.tolist()}, color: [1.3, 1.2, 1.1], "
+                      "ambient: [0.2, 0.25, 0.3]}")
+    return f"""
+mre: 1
+settings: {{size: [{size[0]}, {size[1]}]}}
+nodes:
+  cam: {{type: Camera, {camera}}}
+  sun: {light}
+  scene:
+    type: Scene
+    objects:
+{objects}
+  front: {{type: FillFront, shader: {shader}, raster: {raster}, background: [0, 0, 0, 1]}}
+links: [scene.scene -> front.scene, cam.camera -> front.camera, sun.light -> front.light]
+outputs: {{color: front.color, position: front.position, normal: front.normal}}
+"""
+
+
+# -- the reference: glTF 2.0 Appendix B in float64, lights in Phong's units (see pbr.glsl) -------
+def reference(base, metallic, roughness, n, v, l, light, ambient, emitted=0.0, occlusion=1.0):
+    """Outgoing colour per pixel; n, v, l unit (..., 3) arrays (l towards the light)."""
+    base = np.asarray(base, np.float64)[:3]
+    roughness = np.clip(roughness, 0.045, 1.0)
+    alpha = roughness ** 2
+    a2 = alpha ** 2
+    diffuse = base * (1 - metallic)
+    f0 = 0.04 * (1 - metallic) + base * metallic
+    dot = lambda a, b: np.sum(a * b, axis=-1, keepdims=True)  # noqa: E731
+    nl, nv = dot(n, l), np.maximum(dot(n, v), 1e-4)
+    h = l + v
+    h = h / np.linalg.norm(h, axis=-1, keepdims=True)
+    nh, vh = np.maximum(dot(n, h), 0), np.maximum(dot(v, h), 0)
+    fresnel = f0 + (1 - f0) * (1 - vh) ** 5
+    d = a2 / (np.pi * (nh ** 2 * (a2 - 1) + 1) ** 2)
+    nlp = np.maximum(nl, 0)
+    vis = 0.5 / (nlp * np.sqrt(nv ** 2 * (1 - a2) + a2) + nv * np.sqrt(nlp ** 2 * (1 - a2) + a2))
+    brdf = (1 - fresnel) * diffuse / np.pi + fresnel * d * vis
+    direct = np.where(nl > 0, np.pi * brdf * np.asarray(light) * nlp, 0.0)
+    # ambient: the environment BRDF fit (scale, bias) at (roughness, n.v), as the shader takes it
+    nv0 = np.maximum(dot(n, v), 0)
+    r = roughness * np.array([-1.0, -0.0275, -0.572, 0.022]) + np.array([1.0, 0.0425, 1.04, -0.04])
+    a004 = np.minimum(r[0] ** 2, 2.0 ** (-9.28 * nv0)) * r[0] + r[1]
+    scale, bias = -1.04 * a004 + r[2], 1.04 * a004 + r[3]
+    specular = np.clip(f0 * scale + bias, 0, 1)
+    amb = np.asarray(ambient) * (diffuse * (1 - specular) + specular) * occlusion
+    return direct + amb + emitted
+
+
+def shading_frame(s, out):
+    """(mask, n, v, l) in view space from the G-buffer (covered pixels away from silhouettes)."""
+    view = np.asarray(s.value("cam.camera")[0].view, np.float64)
+    pos, nrm = out["position"].astype(np.float64), out["normal"].astype(np.float64)
+    covered = pos[..., 3] == 1.0
+    inner = covered.copy()
+    inner[1:] &= covered[:-1]
+    inner[:-1] &= covered[1:]
+    inner[:, 1:] &= covered[:, :-1]
+    inner[:, :-1] &= covered[:, 1:]
+    n = nrm[..., :3] / np.linalg.norm(nrm[..., :3], axis=-1, keepdims=True).clip(1e-12)
+    v = -pos[..., :3] / np.linalg.norm(pos[..., :3], axis=-1, keepdims=True).clip(1e-12)
+    l = np.broadcast_to(view[:3, :3] @ -SUN, n.shape)
+    return inner, n, v, l
+
+
+@pytest.mark.parametrize("metallic, roughness", [(0.0, 0.25), (0.0, 0.6), (0.0, 1.0), (1.0, 0.3), (1.0, 0.8),
+                                                 (0.5, 0.5), (0.0, 0.0)])
+def test_the_brdf_is_the_float64_reference(sessions, metallic, roughness):
+    base = (0.85, 0.45, 0.25)
+    s = sessions.text(patch(f"      - {{primitive: sphere, radius: 1, segments: 96, color: {list(base)}, "
+                            f"metallic: {metallic}, roughness: {roughness}}}"))
+    out = s.render()
+    mask, n, v, l = shading_frame(s, out)
+    shade = lambda normal: reference(base, metallic, roughness, normal, v, l, (1.3, 1.2, 1.1), (0.2, 0.25, 0.3))  # noqa: E731
+    want = shade(n)
+    got = out["color"][..., :3].astype(np.float64)
+    # the colour is stored as half floats (2^-11 relative), and so is the normal the reference
+    # reads: the tolerance is the storage step plus how far the reference moves when the normal
+    # moves by half-float steps (the shader shades the unrounded one), which near a sharp
+    # highlight is many steps of colour
+    moved = np.zeros_like(want)
+    for axis in range(3):
+        for sign in (-1.0, 1.0):
+            tilted = n.copy()
+            tilted[..., axis] += sign * 1.5 * 2.0 ** -11
+            tilted /= np.linalg.norm(tilted, axis=-1, keepdims=True)
+            moved = np.maximum(moved, np.abs(shade(tilted) - want))
+    allowed = 2.0 ** -10 * np.abs(want) + moved + 1e-4
+    assert mask.sum() > 1500
+    bad = (np.abs(got - want) > allowed)[mask]
+    assert bad.mean() <= 1e-3, (bad.mean(), (np.abs(got - want) / allowed)[mask].max())
+
+
+def test_a_white_rough_non_metal_reflects_at_most_the_light_it_gets(sessions):
+    """A white furnace: a white, rough, non-metal plane facing the camera, lit from every direction
+    of the hemisphere in turn; the BRDF times cos integrated over the hemisphere stays <= 1 (and near
+    it: the diffuse part loses only what Fresnel reflects)."""
+    s = sessions.text(patch("      - {primitive: plane, size: [4, 1, 4], rotate: [90, 0, 0], color: [1, 1, 1], "
+                            "metallic: 0, roughness: 1}",
+                            light="{type: DirectionalLight, intensity: 1, direction: [0, 0, -1], color: [1, 1, 1], ambient: [0, 0, 0]}",
+                            size=(8, 8)))
+    total, steps_t, steps_p = 0.0, 24, 24
+    for i in range(steps_t):
+        theta = (i + 0.5) * (np.pi / 2) / steps_t
+        for j in range(steps_p):
+            phi = (j + 0.5) * 2 * np.pi / steps_p
+            to_light = np.array([np.sin(theta) * np.cos(phi), np.sin(theta) * np.sin(phi), np.cos(theta)])
+            s.set("sun.direction", (-to_light).tolist())
+            pixel = float(s.render("color")[4, 4, 0])  # = pi * f * cos(theta) (lights in Phong's units)
+            total += pixel / np.pi * np.sin(theta) * (np.pi / 2 / steps_t) * (2 * np.pi / steps_p)
+    assert 0.9 < total <= 1.0 + 2e-3, total
+
+
+def test_uniform_ambient_light_on_a_white_non_metal_comes_back_whole(sessions):
+    s = sessions.text(patch("      - {primitive: sphere, radius: 1, segments: 64, color: [1, 1, 1], metallic: 0, "
+                            "roughness: 0.7}",
+                            light="{type: DirectionalLight, intensity: 1, direction: [0, 0, -1], color: [0, 0, 0], "
+                                  "ambient: [0.6, 0.6, 0.6]}"))
+    out = s.render()
+    covered = out["position"][..., 3] == 1.0
+    np.testing.assert_allclose(out["color"][covered][:, :3], 0.6, atol=2e-3)
+
+
+def test_emissive_and_the_ambient_only_part_of_occlusion(sessions):
+    s = sessions.text(patch("      - {primitive: sphere, radius: 1, color: [0.5, 0.5, 0.5], metallic: 0, roughness: 0.5, "
+                            "emissive: [0.25, 0.5, 2.0]}",
+                            light="{type: DirectionalLight, intensity: 1, direction: [0, 0, -1], color: [0, 0, 0], ambient: [0, 0, 0]}"))
+    out = s.render()
+    covered = out["position"][..., 3] == 1.0
+    np.testing.assert_allclose(out["color"][covered][:, :3], np.broadcast_to([0.25, 0.5, 2.0], (covered.sum(), 3)),
+                               rtol=2 ** -10)
+
+
+# -- glTF files of the tests' own: factors, maps, the default shader ------------------------------
+def _png(pixels: np.ndarray) -> bytes:
+    import io
+
+    from PIL import Image
+    buf = io.BytesIO()
+    Image.fromarray(pixels).save(buf, "PNG")
+    return buf.getvalue()
+
+
+def write_quad_gltf(path, material: dict, images: dict[str, np.ndarray] | None = None):
+    """A 2x2 quad in the xy plane facing +z, uv (0,0) at the top left as glTF has it, with one material;
+    ``images``: material slot path ("pbrMetallicRoughness.baseColorTexture", "emissiveTexture", ...) ->
+    RGBA uint8 pixels, embedded as PNG data."""
+    positions = np.array([[-1, -1, 0], [1, -1, 0], [1, 1, 0], [-1, 1, 0]], np.float32)
+    normals = np.tile(np.array([0, 0, 1], np.float32), (4, 1))
+    uvs = np.array([[0, 1], [1, 1], [1, 0], [0, 0]], np.float32)
+    indices = np.array([0, 1, 2, 0, 2, 3], np.uint16)
+    blob = positions.tobytes() + normals.tobytes() + uvs.tobytes() + indices.tobytes()
+    doc = {"asset": {"version": "2.0"}, "scenes": [{"nodes": [0]}], "scene": 0, "nodes": [{"mesh": 0}],
+           "meshes": [{"primitives": [{"attributes": {"POSITION": 0, "NORMAL": 1, "TEXCOORD_0": 2}, "indices": 3,
+                                       "material": 0}]}],
+           "buffers": [{"byteLength": len(blob)}],
+           "bufferViews": [{"buffer": 0, "byteOffset": 0, "byteLength": 48}, {"buffer": 0, "byteOffset": 48, "byteLength": 48},
+                           {"buffer": 0, "byteOffset": 96, "byteLength": 32}, {"buffer": 0, "byteOffset": 128, "byteLength": 12}],
+           "accessors": [{"bufferView": 0, "componentType": 5126, "count": 4, "type": "VEC3", "min": [-1, -1, 0], "max": [1, 1, 0]},
+                         {"bufferView": 1, "componentType": 5126, "count": 4, "type": "VEC3"},
+                         {"bufferView": 2, "componentType": 5126, "count": 4, "type": "VEC2"},
+                         {"bufferView": 3, "componentType": 5123, "count": 6, "type": "SCALAR"}],
+           "materials": [material]}
+    import base64
+    doc["buffers"][0]["uri"] = "data:application/octet-stream;base64," + base64.b64encode(blob).decode()
+    for k, (slot, pixels) in enumerate((images or {}).items()):
+        doc.setdefault("images", []).append({"uri": "data:image/png;base64," + base64.b64encode(_png(pixels)).decode()})
+        doc.setdefault("textures", []).append({"source": k})
+        where = material
+        *parents, last = slot.split(".")
+        for part in parents:
+            where = where.setdefault(part, {})
+        where[last] = {"index": k}
+    path.write_text(json.dumps(doc))
+    return path
+
+
+FACING = "position: [0, 0, 2.2], target: [0, 0, 0], fov: 60"
+
+
+def test_a_gltf_material_is_drawn_as_authored_metallic_map_and_emissive_map(sessions, tmp_path):
+    # metallic from the map's B channel: 0 on the left half, 1 on the right; roughness G = 0.5 * factor
+    mr = np.zeros((4, 4, 4), np.uint8)
+    mr[..., 1] = 255
+    mr[:, 2:, 2] = 255
+    mr[..., 3] = 255
+    emissive = np.zeros((4, 4, 4), np.uint8)
+    emissive[2:, :] = (255, 128, 0, 255)  # bottom rows glow (sRGB 128: linear 0.216)
+    write_quad_gltf(tmp_path / "q.gltf", {"pbrMetallicRoughness": {"baseColorFactor": [0.9, 0.6, 0.3, 1],
+                                                                   "metallicFactor": 1.0, "roughnessFactor": 0.5},
+                                          "emissiveFactor": [1.0, 1.0, 1.0]},
+                    {"pbrMetallicRoughness.metallicRoughnessTexture": mr, "emissiveTexture": emissive})
+    s = sessions.text(patch("      - {file: q.gltf}", camera=FACING,
+                            light="{type: DirectionalLight, intensity: 1, direction: [0, 0, -1], color: [1, 1, 1], ambient: [0, 0, 0]}"),
+                      base_dir=tmp_path)
+    out = s.render()
+    assert s.stats.notes["front"]["raster"] == "hardware"
+    mask, n, view, _ = shading_frame(s, out)
+    l = np.broadcast_to([0.0, 0.0, 1.0], n.shape)  # the light travels along -z, the camera looks along it
+    got = out["color"][..., :3].astype(np.float64)
+    glow = srgb_to_linear(np.array([1.0, 128 / 255, 0.0]))
+    # where the 4x4 maps' texels are not blended with a neighbour of the other value (bilinear,
+    # repeating): the middle of each texel pair, in the quad's own uv
+    rows, cols = np.nonzero(out["position"][..., 3] == 1.0)
+    u = (np.arange(mask.shape[1]) - cols.min() + 0.5) / (cols.max() - cols.min() + 1)
+    v = (np.arange(mask.shape[0]) - rows.min() + 0.5) / (rows.max() - rows.min() + 1)
+    pure = lambda t, lo: (t > lo + 0.03) & (t < lo + 0.22)  # noqa: E731
+    for u0, metallic in ((0.125, 0.0), (0.625, 1.0)):
+        for v0, emitted in ((0.125, 0.0), (0.625, glow)):
+            part = mask & pure(v, v0)[:, None] & pure(u, u0)[None, :]
+            want = reference((0.9, 0.6, 0.3), metallic, 0.5, n, view, l, (1, 1, 1), (0, 0, 0), emitted=emitted)
+            assert part.sum() > 20
+            np.testing.assert_allclose(got[part], want[part], rtol=3e-3, atol=2e-3,
+                                       err_msg=f"metallic {metallic}, emitted {emitted}")
+
+
+def test_a_gltf_file_takes_the_pbr_counterpart_of_the_default_shader(sessions, tmp_path):
+    write_quad_gltf(tmp_path / "q.gltf", {"pbrMetallicRoughness": {"baseColorFactor": [0.5, 0.5, 0.5, 1],
+                                                                   "metallicFactor": 0.0, "roughnessFactor": 1.0}})
+    lit = "{type: DirectionalLight, intensity: 1, direction: [0, 0, -1], color: [1, 1, 1], ambient: [0, 0, 0]}"
+    pbr = sessions.text(patch("      - {file: q.gltf}", camera=FACING, light=lit), base_dir=tmp_path).render()
+    phong = sessions.text(patch("      - {file: q.gltf, shader: PhongDirectional_MRT}", camera=FACING, light=lit),
+                          base_dir=tmp_path).render()
+    c = pbr["color"][28, 36, :3]
+    # facing the light at normal incidence: (1 - F0) * diffuse + F0 * D * V * pi, vs Phong's albedo + specular
+    want = reference((0.5, 0.5, 0.5), 0.0, 1.0, np.array([0, 0, 1.0]), np.array([0, 0, 1.0]), np.array([0, 0, 1.0]),
+                     (1, 1, 1), (0, 0, 0))
+    np.testing.assert_allclose(c, want, rtol=0.01)
+    assert abs(float(phong["color"][28, 36, 0]) - float(c[0])) > 0.05  # another model drew it
+
+
+def test_the_compute_raster_and_batches_shade_pbr_alike(sessions, monkeypatch):
+    objects = "\n".join(f"      - {{primitive: sphere, radius: 0.35, translate: [{x}, {y}, 0], color: [0.7, 0.5, 0.3], "
+                        f"metallic: {m}, roughness: {r}, emissive: [{e}, 0, 0]}}"
+                        for x, y, m, r, e in [(-0.6, 0.4, 0, 0.3, 0), (0.6, 0.4, 1, 0.4, 0.1), (-0.6, -0.4, 0.5, 0.9, 0),
+                                              (0.6, -0.4, 0, 0.6, 0.3)])
+    images = {}
+    for raster in ("hardware", "compute"):
+        for batching in ("1", "0"):
+            monkeypatch.setenv("MRE_BATCHING", batching)
+            images[raster, batching] = sessions.text(patch(objects, raster=raster)).render()
+    ref = images["hardware", "1"]
+    covered = ref["position"][..., 3] == 1.0
+    for key, out in images.items():
+        assert np.array_equal(out["position"][..., 3] == 1.0, covered) or key[0] == "compute"
+        same = (out["position"][..., 3] == 1.0) & covered
+        np.testing.assert_allclose(out["color"][same], ref["color"][same], atol=2e-3, err_msg=str(key))
+
+
+def test_pbr_pins_are_checked_like_the_others(mre, write_patch):
+    path = write_patch(patch("      - {primitive: sphere, metallic: 1.5}"))
+    res = mre("validate", str(path))
+    assert res.returncode == 1 and "metallic" in res.stderr and "\n" not in res.stderr.strip()
+
+
+
+def test_what_a_pbr_file_brings_is_no_note_and_maps_on_their_own_coordinates_are(tmp_path, mre):
+    emissive = np.full((2, 2, 4), 255, np.uint8)
+    write_quad_gltf(tmp_path / "plain.gltf", {"pbrMetallicRoughness": {"metallicFactor": 0.3},
+                                              "emissiveFactor": [0.5, 0.5, 0.5],
+                                              "extensions": {"KHR_materials_emissive_strength": {"emissiveStrength": 4}}},
+                    {"emissiveTexture": emissive, "occlusionTexture": emissive})
+    own = write_quad_gltf(tmp_path / "own.gltf", {"emissiveFactor": [1, 1, 1]}, {"emissiveTexture": emissive})
+    doc = json.loads(own.read_text())
+    doc["materials"][0]["emissiveTexture"]["extensions"] = {"KHR_texture_transform": {"scale": [2, 2]}}
+    own.write_text(json.dumps(doc))
+    for name, note in (("plain", None), ("own", "maps with texture coordinates of their own")):
+        (tmp_path / f"{name}.yaml").write_text(patch(f"      - {{file: {name}.gltf}}", camera=FACING))
+        res = mre("render", f"{name}.yaml", "-o", f"{name}.png")
+        assert res.returncode == 0, res.stderr
+        assert (note in res.stderr) if note else ("ignored" not in res.stderr), res.stderr
