@@ -118,9 +118,13 @@ class FillFront(Node):
 
         def textures_for(obj):
             m = obj.material
-            maps = {name: Sample(m.maps[name], "mipmap", "repeat") if name in m.maps else plain for name in MAPS}
-            tex0 = Sample(m.texture, "mipmap", "repeat") if m.texture is not None else plain
-            return {"tex0": tex0, **maps, **shadow_sample}
+
+            def sample(name, texture):  # as the file samples it, else mip-mapped and repeating
+                if texture is None:
+                    return plain
+                filter, wrap_s, wrap_t = m.samplers.get(name, ("mipmap", "repeat", "repeat"))
+                return Sample(texture, filter, (wrap_s, wrap_t) if wrap_s != wrap_t else wrap_s)
+            return {"tex0": sample("tex0", m.texture), **{n: sample(n, m.maps.get(n)) for n in MAPS}, **shadow_sample}
 
         def shader_of(obj):
             return _shader_name(ctx, (obj.material.shader, obj.material.pbr), shader)

@@ -424,7 +424,8 @@ def build_objects(ctx, pins: dict, name: str, pin: str | None = None) -> list[Sc
         material = Material(shader, tuple(color), tuple(pins["specular"]), pins["power"],
                             pins["gi"], own_texture,
                             tex_matrix(pins["tex_scale"], pins["tex_offset"], pins["tex_rotate"]),
-                            cull, pins["double_sided"] or data.double_sided, **_pbr(ctx, pins, data, (key, index)))
+                            cull, pins["double_sided"] or data.double_sided, **_pbr(ctx, pins, data, (key, index)),
+                            samplers={k: v for k, v in data.samplers.items() if k != "tex0" or texture is None})
         objects.append(SceneObject(gpu_mesh, transforms, material, name or data.name, normal_matrices=normals))
     return objects
 

@@ -224,9 +224,9 @@ def test_ignored_features_are_one_note_per_file(tmp_path, mre):
     assert res.returncode == 0, res.stderr
     notes = [line for line in res.stderr.splitlines() if line.startswith("mre: note:")]
     assert len(notes) == 1, res.stderr
-    for feature in ("alphaMode MASK", "COLOR_0", "wrap modes", "KHR_materials_clearcoat"):
+    for feature in ("alphaMode MASK", "COLOR_0", "KHR_materials_clearcoat"):
         assert notes[0].count(feature) == 1, notes
-    assert "emissive" not in notes[0]  # drawn
+    assert "emissive" not in notes[0] and "wrap" not in notes[0]  # drawn
     assert "model.gltf" in notes[0]
     assert mre("render", "p.yaml", "-o", "out.png", "-q").stderr == ""  # quiet: not even the note
     plain = write_gltf(tmp_path, gltf_document(), "plain.gltf")

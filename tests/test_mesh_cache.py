@@ -72,6 +72,7 @@ def assert_same(got: list[MeshData], want: list[MeshData]) -> None:
         assert (a.texture is None) == (b.texture is None)
         if a.texture is not None:
             assert a.texture.dtype == b.texture.dtype and np.array_equal(a.texture, b.texture)
+        assert a.samplers == b.samplers
         assert (a.pbr is None) == (b.pbr is None)
         if a.pbr is not None:
             assert np.array_equal(a.pbr.factors, b.pbr.factors)

@@ -158,13 +158,16 @@ def _png(pixels: np.ndarray) -> bytes:
     return buf.getvalue()
 
 
-def write_quad_gltf(path, material: dict, images: dict[str, np.ndarray] | None = None):
-    """A 2x2 quad in the xy plane facing +z, uv (0,0) at the top left as glTF has it, with one material;
-    ``images``: material slot path ("pbrMetallicRoughness.baseColorTexture", "emissiveTexture", ...) ->
-    RGBA uint8 pixels, embedded as PNG data."""
+def write_quad_gltf(path, material: dict, images: dict[str, np.ndarray] | None = None, uv_range=(0.0, 1.0),
+                    sampler: dict | None = None):
+    """A 2x2 quad in the xy plane facing +z, uv (lo, lo) at the top left as glTF has it, (hi, hi) at
+    the bottom right, with one material; ``images``: material slot path
+    ("pbrMetallicRoughness.baseColorTexture", "emissiveTexture", ...) -> RGBA uint8 pixels, embedded
+    as PNG data, each read through ``sampler`` where one is given."""
     positions = np.array([[-1, -1, 0], [1, -1, 0], [1, 1, 0], [-1, 1, 0]], np.float32)
     normals = np.tile(np.array([0, 0, 1], np.float32), (4, 1))
-    uvs = np.array([[0, 1], [1, 1], [1, 0], [0, 0]], np.float32)
+    lo, hi = uv_range
+    uvs = np.array([[lo, hi], [hi, hi], [hi, lo], [lo, lo]], np.float32)
     indices = np.array([0, 1, 2, 0, 2, 3], np.uint16)
     blob = positions.tobytes() + normals.tobytes() + uvs.tobytes() + indices.tobytes()
     doc = {"asset": {"version": "2.0"}, "scenes": [{"nodes": [0]}], "scene": 0, "nodes": [{"mesh": 0}],
@@ -182,12 +185,14 @@ def write_quad_gltf(path, material: dict, images: dict[str, np.ndarray] | None =
     doc["buffers"][0]["uri"] = "data:application/octet-stream;base64," + base64.b64encode(blob).decode()
     for k, (slot, pixels) in enumerate((images or {}).items()):
         doc.setdefault("images", []).append({"uri": "data:image/png;base64," + base64.b64encode(_png(pixels)).decode()})
-        doc.setdefault("textures", []).append({"source": k})
+        doc.setdefault("textures", []).append({"source": k, **({"sampler": 0} if sampler else {})})
         where = material
         *parents, last = slot.split(".")
         for part in parents:
             where = where.setdefault(part, {})
         where[last] = {"index": k}
+    if sampler:
+        doc["samplers"] = [sampler]
     path.write_text(json.dumps(doc))
     return path
 
@@ -286,3 +291,43 @@ def test_what_a_pbr_file_brings_is_no_note_and_maps_on_their_own_coordinates_are
         res = mre("render", f"{name}.yaml", "-o", f"{name}.png")
         assert res.returncode == 0, res.stderr
         assert (note in res.stderr) if note else ("ignored" not in res.stderr), res.stderr
+
+
+REPEAT, CLAMP, MIRROR, NEAREST = 10497, 33071, 33648, 9728
+
+
+def _wrapped(t: np.ndarray, mode: int) -> np.ndarray:
+    """Texture coordinates wrapped as the glTF (OpenGL) wrap mode does."""
+    if mode == REPEAT:
+        return t - np.floor(t)
+    if mode == CLAMP:
+        return np.clip(t, 0.0, 1.0 - 1e-9)
+    m = np.mod(t, 2.0)
+    return np.where(m < 1.0, m, 2.0 - m)
+
+
+@pytest.mark.parametrize("wrap_s, wrap_t", [(REPEAT, CLAMP), (CLAMP, MIRROR), (MIRROR, REPEAT)])
+def test_sampler_wrap_modes_per_axis_at_known_uv(sessions, tmp_path, wrap_s, wrap_t):
+    """uv from -1 to 2 across a quad, a 4x4 texture whose red counts columns and green rows, read
+    with the nearest texel: each of 12 bands per axis shows the texel the wrap mode picks."""
+    levels = np.array([0, 85, 170, 255], np.uint8)
+    texture = np.zeros((4, 4, 4), np.uint8)
+    texture[..., 0] = levels[None, :]
+    texture[..., 1] = levels[:, None]
+    texture[..., 3] = 255
+    write_quad_gltf(tmp_path / "q.gltf", {"pbrMetallicRoughness": {}},
+                    {"pbrMetallicRoughness.baseColorTexture": texture}, uv_range=(-1.0, 2.0),
+                    sampler={"magFilter": NEAREST, "minFilter": NEAREST, "wrapS": wrap_s, "wrapT": wrap_t})
+    s = sessions.text(patch("      - {file: q.gltf}", shader="Constant_MRT", size=(120, 120),
+                            camera="position: [0, 0, 2.0], target: [0, 0, 0], fov: 60"), base_dir=tmp_path)
+    out = s.render()
+    rows, cols = np.nonzero(out["position"][..., 3] == 1.0)
+    (r0, r1), (c0, c1) = (rows.min(), rows.max()), (cols.min(), cols.max())
+    centres = -1.0 + (np.arange(12) + 0.5) * 0.25  # the bands' middles in uv
+    x = np.rint(c0 + (centres + 1.0) / 3.0 * (c1 - c0 + 1) - 0.5).astype(int)
+    y = np.rint(r0 + (centres + 1.0) / 3.0 * (r1 - r0 + 1) - 0.5).astype(int)
+    decoded = srgb_to_linear(levels / 255.0)
+    want_red = decoded[np.minimum((_wrapped(centres, wrap_s) * 4).astype(int), 3)]
+    want_green = decoded[np.minimum((_wrapped(centres, wrap_t) * 4).astype(int), 3)]
+    np.testing.assert_allclose(out["color"][(r0 + r1) // 2, x, 0], want_red, atol=2e-3)
+    np.testing.assert_allclose(out["color"][y, (c0 + c1) // 2, 1], want_green, atol=2e-3)

@@ -6,6 +6,8 @@ per-session state.
 """
 from __future__ import annotations
 
+import ctypes
+import functools
 import itertools
 import math
 from dataclasses import dataclass, field
@@ -17,6 +19,7 @@ import numpy as np
 
 from ..errors import Code, Diagnostic, MreError, ShaderError
 from .context import create_context, is_datacentre, is_software
+from .entry import function
 from .passes import (FULLSCREEN_VS, LOCAL_SIZE, compute_source, compute_stage_source, draw_stage_source, encode_source,
                      fragment_source)
 from .sample import Sample
@@ -33,6 +36,7 @@ _serials = itertools.count(1)
 SRGB8_ALPHA8 = 0x8C43
 HALF_MAX = 65504.0
 GL_CLIP_DISTANCE0 = 0x3000
+GL_TEXTURE_WRAP_S, GL_TEXTURE_WRAP_T, GL_MIRRORED_REPEAT = 0x2802, 0x2803, 0x8370
 
 
 @dataclass(eq=False)
@@ -250,18 +254,27 @@ class GPU:
         return program
 
     # -- samplers and binding ---------------------------------------------------------------
-    def sampler(self, filter: str = "linear", wrap: str = "clamp") -> moderngl.Sampler:
+    def sampler(self, filter: str = "linear", wrap: str | tuple[str, str] = "clamp") -> moderngl.Sampler:
+        """A sampler object, made once per (filter, wrap); ``wrap`` is one mode or one per axis (s, t)."""
         key = (filter, wrap)
         sampler = self._samplers.get(key)
         if sampler is None:
             if filter not in _FILTERS:
                 raise ValueError(f"unknown filter '{filter}'")
-            repeat = wrap == "repeat"
-            sampler = self.ctx.sampler(filter=_FILTERS[filter], repeat_x=repeat, repeat_y=repeat)
-            if wrap == "border":
+            wrap_s, wrap_t = (wrap, wrap) if isinstance(wrap, str) else wrap
+            sampler = self.ctx.sampler(filter=_FILTERS[filter], repeat_x=wrap_s == "repeat",
+                                       repeat_y=wrap_t == "repeat")
+            if "border" in (wrap_s, wrap_t):
                 sampler.border_color = (0.0, 0.0, 0.0, 0.0)
+            for axis, mode in ((GL_TEXTURE_WRAP_S, wrap_s), (GL_TEXTURE_WRAP_T, wrap_t)):
+                if mode == "mirror":  # moderngl's samplers repeat or clamp: mirroring is set through GL
+                    self._sampler_parameter(sampler._glo, axis, GL_MIRRORED_REPEAT)
             self._samplers[key] = sampler
         return sampler
+
+    @functools.cached_property
+    def _sampler_parameter(self):
+        return function("glSamplerParameteri", None, ctypes.c_uint, ctypes.c_uint, ctypes.c_int)
 
     def bind(self, program: Program, textures: Mapping[str, Any]) -> None:
         """Bind textures (Texture, OwnedTexture or Sample) to units and point samplers at them."""

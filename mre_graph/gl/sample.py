@@ -17,4 +17,4 @@ class Sample:
 
     texture: "Texture"
     filter: Filter = "linear"
-    wrap: Wrap = "clamp"
+    wrap: Wrap | tuple[Wrap, Wrap] = "clamp"  # one mode, or (s, t): across and up the texture

@@ -12,8 +12,9 @@ The entry points come from the current EGL (or GLX) context's loader; without on
 from __future__ import annotations
 
 import ctypes
-import ctypes.util
 from functools import lru_cache
+
+from .entry import function, loader
 
 SYNC_GPU_COMMANDS_COMPLETE = 0x9117
 SYNC_FLUSH_COMMANDS_BIT = 0x00000001
@@ -24,13 +25,7 @@ TIMEOUT_NS = 60 * 10 ** 9  # one minute: a GPU that takes longer has hung
 class Fences:
     """glFenceSync / glClientWaitSync / glDeleteSync of the current context."""
 
-    def __init__(self, get_proc_address):
-        def function(name: str, restype, *argtypes):
-            address = get_proc_address(name.encode())
-            if not address:
-                raise OSError(f"no GL entry point {name}")
-            return ctypes.CFUNCTYPE(restype, *argtypes)(address)
-
+    def __init__(self):
         self._fence = function("glFenceSync", ctypes.c_void_p, ctypes.c_uint, ctypes.c_uint)
         self._wait = function("glClientWaitSync", ctypes.c_uint, ctypes.c_void_p, ctypes.c_uint, ctypes.c_uint64)
         self._delete = function("glDeleteSync", None, ctypes.c_void_p)
@@ -53,35 +48,12 @@ class Fences:
             self._delete(fence)
 
 
-def _loader():
-    """eglGetProcAddress while an EGL context is current, else glXGetProcAddressARB."""
-    for library, current, get in (("EGL", "eglGetCurrentContext", "eglGetProcAddress"),
-                                  ("GL", "glXGetCurrentContext", "glXGetProcAddressARB")):
-        name = ctypes.util.find_library(library)
-        if not name:
-            continue
-        try:
-            lib = ctypes.CDLL(name)
-            is_current = getattr(lib, current)
-            is_current.restype = ctypes.c_void_p
-            if not is_current():
-                continue
-            get_proc = getattr(lib, get)
-        except (OSError, AttributeError):
-            continue
-        get_proc.restype = ctypes.c_void_p
-        get_proc.argtypes = [ctypes.c_char_p]
-        return get_proc
-    return None
-
-
 @lru_cache(maxsize=None)
 def _fences_for(_context_id: int) -> Fences | None:
-    loader = _loader()
-    if loader is None:
+    if loader() is None:
         return None
     try:
-        return Fences(loader)
+        return Fences()
     except OSError:
         return None
 

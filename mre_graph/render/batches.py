@@ -72,7 +72,8 @@ def make_plan(ctx: "EvalContext", scene: "Scene", program_for: ProgramFor,
     members: dict[tuple, list[int]] = {}
     for index, obj in enumerate(scene.objects):
         m = obj.material
-        textures = (id(m.texture), *(id(t) for t in m.maps.values())) if textured else None
+        textures = (id(m.texture), *(id(t) for t in m.maps.values()), *sorted(m.samplers.items())) if textured \
+            else None
         members.setdefault((shader_of(obj), cull or m.cull, textures), []).append(index)
     arrays = scene.arrays
     groups, commands, order, command_of, loose = [], [], [], [], []

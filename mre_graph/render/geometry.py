@@ -7,7 +7,7 @@ from __future__ import annotations
 
 import math
 import re
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
@@ -30,6 +30,9 @@ class MeshData:
     double_sided: bool = False  # the file's material draws both faces (glTF doubleSided)
     unlit: bool = False  # the file's material is unlit (KHR_materials_unlit): its colour as it is
     pbr: "PbrParams | None" = None  # the file's metallic-roughness material (glTF); None: not authored
+    # how the file samples each texture, by the uniform that reads it (tex0, texMetalRough, ...):
+    # (filter, wrap across, wrap up) as Sample takes them; a texture not named repeats, mip-mapped
+    samplers: dict[str, tuple[str, str, str]] = field(default_factory=dict)
 
     @property
     def bounds(self) -> np.ndarray:

@@ -20,7 +20,6 @@ from .geometry import MeshFileError
 GLTF_SUFFIXES = (".gltf", ".glb")
 DRAWN_EXTENSIONS = ("KHR_texture_transform", "KHR_mesh_quantization", "KHR_materials_unlit",
                     "KHR_materials_emissive_strength")  # may be required
-REPEAT = 10497  # the sampler wrap mode the engine draws every texture with
 
 
 @dataclass
@@ -138,9 +137,6 @@ def _ignored(doc: dict, required: list[str]) -> list[str]:
                   for p in _list(mesh.get("primitives")) if isinstance(p, dict)]
     if any("COLOR_0" in (p.get("attributes") or {}) for p in primitives):
         found.append("vertex colours (COLOR_0)")
-    samplers = [s for s in _list(doc.get("samplers")) if isinstance(s, dict)]
-    if any(s.get(k, REPEAT) != REPEAT for s in samplers for k in ("wrapS", "wrapT")):
-        found.append("sampler wrap modes (drawn as repeat)")
     if _list(doc.get("animations")):
         found.append("animations (drawn in the rest pose)")
     if _list(doc.get("skins")):

@@ -214,6 +214,11 @@ def _mesh(data, i: int) -> MeshData:
                     raise ValueError("bad material map")
                 maps[name] = pixels
         mesh.pbr = PbrParams.of_factors(factors, **maps)
+    if f"m{i}_samplers" in data:
+        samplers = json.loads(str(data[f"m{i}_samplers"]))
+        if not isinstance(samplers, dict) or not all(isinstance(v, list) and len(v) == 3 for v in samplers.values()):
+            raise ValueError("bad samplers")
+        mesh.samplers = {k: tuple(str(x) for x in v) for k, v in samplers.items()}
     return mesh
 
 
@@ -232,6 +237,8 @@ def _store(entry: Path, meshes: list[MeshData]) -> None:
             arrays[f"m{i}_double_sided"] = np.array(True)
         if m.unlit:
             arrays[f"m{i}_unlit"] = np.array(True)
+        if m.samplers:
+            arrays[f"m{i}_samplers"] = np.array(json.dumps(m.samplers))
         if m.pbr is not None:
             arrays[f"m{i}_pbr"] = m.pbr.factors
             for name in PbrParams.MAPS:

@@ -9,7 +9,7 @@ import numpy as np
 
 from .geometry import (CREASE_DEGREES, MeshData, MeshFileError, PbrParams, check_triangle_count, usable_normals,
                        box_uvs, check_mesh_claims, crease_normals, read_mesh_file)
-from .gltf import DEFAULT_MATERIAL, GltfPrimitive, read_gltf
+from .gltf import CLAMP_TO_EDGE, DEFAULT_MATERIAL, MIRRORED_REPEAT, REPEAT, GltfPrimitive, read_gltf
 from .gltf_info import GLTF_SUFFIXES, check_gltf
 from .mesh_cache import cached_meshes
 
@@ -62,7 +62,26 @@ def _mesh(p: GltfPrimitive, crease: float) -> MeshData:
     data.unlit = material.unlit
     if material is not DEFAULT_MATERIAL and not material.unlit:
         data.pbr = _pbr(material)
+    slots = {"tex0": texture, "texMetalRough": material.metallic_roughness_texture,
+             "texOcclusion": material.occlusion_texture, "texEmissive": material.emissive_texture}
+    data.samplers = {name: _sampler(ref) for name, ref in slots.items() if ref is not None}
     return data
+
+
+WRAPS = {REPEAT: "repeat", CLAMP_TO_EDGE: "clamp", MIRRORED_REPEAT: "mirror"}
+NEAREST, NEAREST_MIPMAP_NEAREST, NEAREST_MIPMAP_LINEAR, LINEAR = 9728, 9984, 9986, 9729
+
+
+def _sampler(ref) -> tuple[str, str, str]:
+    """A glTF sampler as (filter, wrap s, wrap t): nearest where both filters pick the nearest
+    texel (pixel art), linear where minification does not use mipmaps, else mip-mapped."""
+    if ref.mag_filter == NEAREST and ref.min_filter in (NEAREST, NEAREST_MIPMAP_NEAREST, NEAREST_MIPMAP_LINEAR):
+        filter = "nearest"
+    elif ref.min_filter in (NEAREST, LINEAR):
+        filter = "linear"
+    else:
+        filter = "mipmap"
+    return filter, WRAPS[ref.wrap_s], WRAPS[ref.wrap_t]
 
 
 def _pbr(material) -> PbrParams:

@@ -80,6 +80,7 @@ class Material:
     emissive: tuple[float, float, float] = (0.0, 0.0, 0.0)  # linear light the surface gives off
     maps: dict = field(default_factory=dict)  # texMetalRough, texOcclusion, texEmissive: OwnedTextures
     pbr: bool = False  # authored as metallic-roughness (a glTF material): drawn by the PBR shaders
+    samplers: dict = field(default_factory=dict)  # uniform -> (filter, wrap s, wrap t); else mip-mapped, repeating
 
 
 @dataclass(eq=False)
