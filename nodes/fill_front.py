@@ -4,11 +4,9 @@ from __future__ import annotations
 import numpy as np
 
 from mre_graph import Input, Node, Output, Sample, check_shader, unknown_shader_message
-from mre_graph.render import VisibilityMaterial, draw_scene, front_uniforms, material_uniforms, raster_mode, \
-    rasterise_scene
+from mre_graph.render import VisibilityMaterial, draw_scene, front_uniforms, material_textures, material_uniforms, \
+    raster_mode, rasterise_scene
 
-WHITE = np.full((1, 1, 4), 255, np.uint8)
-MAPS = ("texMetalRough", "texOcclusion", "texEmissive")  # a material's maps beside tex0 (white without)
 
 LIGHT_UNIFORMS = {"lDir": "directional", "lPos": "point"}
 
@@ -104,34 +102,28 @@ class FillFront(Node):
         common.update(vsmMinVariance=min_variance, vsmBleed=bleed_reduction, shadowStrength=shadow_strength,
                       shadowColor=tuple(shadow_color[:3]))
         shadow_sample = {"shadowMap": Sample(shadow, "linear")} if shadow is not None else {}
-        white = ctx.cached("white", lambda: ctx.image_texture(WHITE, srgb=False, mipmaps=False))
 
-        def program_for(name, batched=False):
-            program = self._program(ctx, name, dict(defines, MRE_BATCHED=1) if batched else defines)
+        def program_for(key, batched=False):  # key: (shader name, alpha-masked)
+            name, masked = key
+            program = self._program(ctx, name, _variant(defines, batched, masked))
             self._check_inputs(ctx, program, name, light, shadow)
             return program
 
         def uniforms_for(obj):
             return dict(common, **material_uniforms(obj.material))
 
-        plain = Sample(white, "nearest", "repeat")
-
         def textures_for(obj):
-            m = obj.material
-
-            def sample(name, texture):  # as the file samples it, else mip-mapped and repeating
-                if texture is None:
-                    return plain
-                filter, wrap_s, wrap_t = m.samplers.get(name, ("mipmap", "repeat", "repeat"))
-                return Sample(texture, filter, (wrap_s, wrap_t) if wrap_s != wrap_t else wrap_s)
-            return {"tex0": sample("tex0", m.texture), **{n: sample(n, m.maps.get(n)) for n in MAPS}, **shadow_sample}
+            return {**material_textures(ctx, obj.material), **shadow_sample}
 
         def shader_of(obj):
-            return _shader_name(ctx, (obj.material.shader, obj.material.pbr), shader)
+            m = obj.material
+            return _shader_name(ctx, (m.shader, m.pbr, m.masked), shader)
 
-        shaders = list(dict.fromkeys(_shader_name(ctx, kind, shader) for kind in scene.material_shaders))
+        kinds = scene.material_shaders
+        shaders = list(dict.fromkeys(_shader_name(ctx, kind, shader) for kind in kinds))
         resolve_defines = dict(defines, MRE_RESOLVE=1, MRE_FRAGMENT=1, MRE_POSITION_FORMAT=position_format)
-        mode = raster_mode(ctx, raster, visibility, shaders, resolve_defines, objects=len(scene.objects))
+        mode = raster_mode(ctx, raster, visibility, shaders, resolve_defines, objects=len(scene.objects),
+                           cutouts=any(masked for _, _, masked in kinds))
         if mode is not None:
             for name in shaders:
                 self._check_inputs(ctx, self._program(ctx, name, defines), name, light, shadow)
@@ -139,28 +131,28 @@ class FillFront(Node):
                                       lambda obj: VisibilityMaterial(f"{shader_of(obj)}.glsl",
                                                                      resolve_defines, uniforms_for(obj),
                                                                      textures_for(obj)))
-            return self._finish(ctx, outputs, scene, common, camera, position_format)
+            return self._finish(ctx, outputs, scene, common, camera, position_format, textures_for)
         outputs = {name: ctx.texture((w, h), fmt, encoding) for name, (fmt, encoding) in targets.items()}
         depth = ctx.texture((w, h), "depth32f", "data")
         target = ctx.render_target(list(outputs.values()), depth)
         target.clear((0.0, 0.0, 0.0, 0.0), depth=1.0)  # position, normal: 0 where nothing is drawn
         if "color" in outputs:
             target.clear(background, only=outputs["color"])
-        draw_scene(ctx, target, scene, program_for, common, shader_of=shader_of,
+        draw_scene(ctx, target, scene, program_for, common, shader_of=lambda obj: (shader_of(obj), obj.material.masked),
                    textures_for=textures_for, origin=camera.position, clip=common["tP"] @ common["tV"],
                    plan_key=(shader, tuple(defines)))
         if ctx.wants("depth"):
             outputs["depth"] = depth
         else:
             depth.release()
-        return self._finish(ctx, outputs, scene, common, camera, position_format)
+        return self._finish(ctx, outputs, scene, common, camera, position_format, textures_for)
 
-    def _finish(self, ctx, outputs: dict, scene, common: dict, camera, position_format: str) -> dict:
+    def _finish(self, ctx, outputs: dict, scene, common: dict, camera, position_format: str, textures_for) -> dict:
         """Both rasters' outputs, with ``back`` where it is wanted, each carrying the camera
         (``meta['camera']``: view and projection matrices) and depth its projection, so that
         writers can say where the buffers were seen from and turn window depth into distance."""
         if ctx.wants("back"):
-            outputs = dict(outputs, back=self._back_faces(ctx, scene, common, camera, position_format))
+            outputs = dict(outputs, back=self._back_faces(ctx, scene, common, camera, position_format, textures_for))
         view = {"view": np.asarray(camera.view, np.float64).tolist(),
                 "projection": np.asarray(common["tP"], np.float64).tolist()}
         for texture in outputs.values():
@@ -175,7 +167,7 @@ class FillFront(Node):
             outputs["depth"].meta["projection"] = view["projection"]
         return outputs
 
-    def _back_faces(self, ctx, scene, common: dict, camera, position_format: str):
+    def _back_faces(self, ctx, scene, common: dict, camera, position_format: str, textures_for):
         """The nearest back face's view-space position per pixel: every object drawn with its front
         faces culled (a depth-tested position-only pass, by the hardware raster whichever raster
         drew the front)."""
@@ -186,8 +178,9 @@ class FillFront(Node):
             target = ctx.render_target([back], depth)
             target.clear((0.0, 0.0, 0.0, 0.0), depth=1.0)
             defines = {"MRE_LOC_POSITION": 0}
-            draw_scene(ctx, target, scene, lambda name, batched=False: self._program(
-                ctx, "Constant_MRT", dict(defines, MRE_BATCHED=1) if batched else defines), common,
+            draw_scene(ctx, target, scene, lambda masked, batched=False: self._program(
+                ctx, "Constant_MRT", _variant(defines, batched, masked)), common,
+                shader_of=lambda obj: obj.material.masked, textures_for=textures_for,
                 cull="front", origin=camera.position, clip=common["tP"] @ common["tV"], plan_key=("back",),
                 slot="back")
         finally:
@@ -211,10 +204,15 @@ class FillFront(Node):
             raise ctx.error("shadow", f"shader {name} samples a shadow map: link one into 'shadow'")
 
 
+def _variant(defines: dict, batched: bool, masked: bool) -> dict:
+    """A material program's defines for batched draws and for alpha-masked materials."""
+    return dict(defines, **({"MRE_BATCHED": 1} if batched else {}), **({"MRE_ALPHA_MASK": 1} if masked else {}))
+
+
 def _shader_name(ctx, kind: tuple, default: str) -> str:
-    """The shader of a material's (shader, pbr): its own, else the default, where pbr the default's
-    metallic-roughness counterpart (Phong... -> PBR...) when there is one."""
-    name, pbr = kind
+    """The shader of a material's (shader, pbr, masked): its own, else the default, where pbr the
+    default's metallic-roughness counterpart (Phong... -> PBR...) when there is one."""
+    name, pbr, _ = kind
     if name:
         return name
     if pbr and default.startswith("Phong") and ctx.has_shader(f"PBR{default[5:]}.glsl"):

@@ -82,6 +82,9 @@ class Mesh(Node):
                                                            "(empty: the file's, else 0.5)")
     emissive = Input("color", None, doc="light the surface gives off, linear, added by the PBR shaders "
                                         "(empty: the file's, else none)")
+    alpha_cutoff = Input("float", None, min=0.0, max=1.0,
+                         doc="cut out where the base colour's alpha (colour times texture) is below this, in "
+                             "the front pass and the shadow maps, as glTF's MASK (empty: the file's, else opaque)")
     scene = Output("scene")
 
     def evaluate(self, ctx, **pins):
@@ -425,7 +428,8 @@ def build_objects(ctx, pins: dict, name: str, pin: str | None = None) -> list[Sc
                             pins["gi"], own_texture,
                             tex_matrix(pins["tex_scale"], pins["tex_offset"], pins["tex_rotate"]),
                             cull, pins["double_sided"] or data.double_sided, **_pbr(ctx, pins, data, (key, index)),
-                            samplers={k: v for k, v in data.samplers.items() if k != "tex0" or texture is None})
+                            samplers={k: v for k, v in data.samplers.items() if k != "tex0" or texture is None},
+                            alpha_cutoff=pins["alpha_cutoff"] if pins["alpha_cutoff"] is not None else data.alpha_cutoff)
         objects.append(SceneObject(gpu_mesh, transforms, material, name or data.name, normal_matrices=normals))
     return objects
 

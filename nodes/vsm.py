@@ -4,7 +4,7 @@ from __future__ import annotations
 import numpy as np
 
 from mre_graph import Input, Node, Output, TextureSpec
-from mre_graph.render import (CUBE_COLUMNS, draw_scene, fit_cube, fit_directional,
+from mre_graph.render import (CUBE_COLUMNS, draw_scene, material_textures, fit_cube, fit_directional,
                               fit_point, frustum_holds, relative_view)
 
 MAX_ATLAS = 16384  # texels: a cube atlas is 3 x 2 faces (and their guard bands)
@@ -88,13 +88,16 @@ class VSMShadowMap(Node):
         culling what lies outside the view's frustum."""
         uniforms = dict(space.uniforms(), tV=relative_view(view, space.origin), tP=space.projection,
                         depthBias=bias)
-        draw_scene(ctx, target, scene, lambda key, batched: VSMShadowMap._moments(ctx, batched), uniforms,
-                   cull="none", origin=space.origin, clip=space.projection @ uniforms["tV"], slot=slot)
+        cutouts = any(masked for _, _, masked in scene.material_shaders)
+        draw_scene(ctx, target, scene, lambda masked, batched: VSMShadowMap._moments(ctx, batched, masked), uniforms,
+                   shader_of=lambda obj: obj.material.masked, cull="none",
+                   textures_for=(lambda obj: material_textures(ctx, obj.material, ("tex0",))) if cutouts else None,
+                   origin=space.origin, clip=space.projection @ uniforms["tV"], slot=slot)
 
     @staticmethod
-    def _moments(ctx, batched: bool):
+    def _moments(ctx, batched: bool, masked: bool):
         return ctx.program(vertex="vsm_moments.glsl", fragment="vsm_moments.glsl",
-                           defines={"MRE_BATCHED": 1} if batched else {})
+                           defines={**({"MRE_BATCHED": 1} if batched else {}), **({"MRE_ALPHA_MASK": 1} if masked else {})})
 
     def _render_single(self, ctx, scene, space, size, fmt, bias):
         out = ctx.texture((size, size), fmt, "data")

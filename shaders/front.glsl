@@ -44,6 +44,7 @@ uniform float GI;       // 0 switches SSAO and cube-map illumination off
 uniform int doubleSided;
 uniform vec4 cPbr;      // metallic-roughness shading (pbr.glsl): metallic, roughness, occlusion strength, 0
 uniform vec3 cEmi;      // emitted light, linear (pbr.glsl adds it)
+uniform float alphaCutoff; // programs compiled with MRE_ALPHA_MASK cut out where cAmb.a * tex0.a is below it
 #endif
 uniform sampler2D tex0; // material texture (1x1 white when the material has none)
 
@@ -79,7 +80,7 @@ out vec2 TexCd;
 
 #ifdef MRE_BATCHED
 // per instance: the material (cAmb, cSpc, (lPower, GI, doubleSided, metallic), (tTex's first
-// row, roughness), (its second row, occlusion strength), (cEmi, 0)): attributes 10 to 15
+// row, roughness), (its second row, occlusion strength), (cEmi, alphaCutoff)): attributes 10 to 15
 layout(location = 10) in vec4 mre_iAmb;
 layout(location = 11) in vec4 mre_iSpc;
 layout(location = 12) in vec4 mre_iParams;
@@ -90,7 +91,7 @@ flat out vec4 mre_mAmb;
 flat out vec4 mre_mSpc;
 flat out vec3 mre_mParams;
 flat out vec4 mre_mPbr;
-flat out vec3 mre_mEmi;
+flat out vec4 mre_mEmi;
 #define cAmb mre_iAmb
 #define cSpc mre_iSpc
 #define lPower mre_iParams.x
@@ -98,6 +99,7 @@ flat out vec3 mre_mEmi;
 #define doubleSided int(mre_iParams.z)
 #define cPbr vec4(mre_iParams.w, mre_iTex0.w, mre_iTex1.w, 0.0)
 #define cEmi mre_iEmi.xyz
+#define alphaCutoff mre_iEmi.w
 #define tTex mat3(vec3(mre_iTex0.x, mre_iTex1.x, 0.0), vec3(mre_iTex0.y, mre_iTex1.y, 0.0), vec3(mre_iTex0.z, mre_iTex1.z, 1.0))
 #endif
 
@@ -113,7 +115,7 @@ void mre_front_vertex(vec3 pos, vec3 normal) {
     mre_mSpc = mre_iSpc;
     mre_mParams = mre_iParams.xyz;
     mre_mPbr = cPbr;
-    mre_mEmi = cEmi;
+    mre_mEmi = mre_iEmi;
 #endif
     gl_Position = tP * view;
 }
@@ -132,14 +134,15 @@ flat in vec4 mre_mAmb;
 flat in vec4 mre_mSpc;
 flat in vec3 mre_mParams;
 flat in vec4 mre_mPbr;
-flat in vec3 mre_mEmi;
+flat in vec4 mre_mEmi;
 #define cAmb mre_mAmb
 #define cSpc mre_mSpc
 #define lPower mre_mParams.x
 #define GI mre_mParams.y
 #define doubleSided int(mre_mParams.z)
 #define cPbr mre_mPbr
-#define cEmi mre_mEmi
+#define cEmi mre_mEmi.xyz
+#define alphaCutoff mre_mEmi.w
 #endif
 
 #ifdef MRE_LOC_COLOR
@@ -197,7 +200,20 @@ vec3 mre_storable(vec3 c) {
     return clamp(mix(vec3(0.0), c, number), -65504.0, 65504.0);
 }
 
+// alpha masking (glTF MASK): programs compiled with MRE_ALPHA_MASK, for the objects whose material
+// has a cutoff, discard where the base colour's alpha is below it; mre_write calls it, other
+// fragment shaders drawing such objects (shadow maps) call it themselves. The compute resolve
+// cannot discard: masked objects are drawn by the hardware raster.
+void mre_alpha_test() {
+#if defined(MRE_ALPHA_MASK) && !defined(MRE_RESOLVE)
+    if (cAmb.a * mre_texture().a < alphaCutoff) {
+        discard;
+    }
+#endif
+}
+
 void mre_write(vec4 color) {
+    mre_alpha_test();
 #ifdef MRE_RESOLVE
     mre_resolve_write(mre_storable(color.rgb), PosWV, mre_safe_normalize(NormWV) * mre_facing(), GI);
 #else

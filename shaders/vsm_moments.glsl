@@ -13,6 +13,7 @@ uniform float depthBias; // added to the depth, in world units
 layout(location = 0) out vec4 moments;
 
 void main() {
+    mre_alpha_test();  // cut-out leaves cast cut-out shadows
     float z = lightKind == 0 ? -PosWV.z : length(PosWV);
     float d = (z + depthBias - depthNear) / (depthFar - depthNear);
     float dx = dFdx(d);

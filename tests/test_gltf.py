@@ -209,7 +209,7 @@ def test_indices_past_the_vertices_are_a_one_line_error(tmp_path, mre):
 
 def test_ignored_features_are_one_note_per_file(tmp_path, mre):
     """Three primitives using the same ignored features give one line naming each feature once."""
-    doc = gltf_document(primitives=3, material={"alphaMode": "MASK", "alphaCutoff": 0.5,
+    doc = gltf_document(primitives=3, material={"alphaMode": "BLEND", "alphaCutoff": 0.5,
                                                 "emissiveFactor": [1, 0.5, 0],
                                                 "extensions": {"KHR_materials_clearcoat": {}}},
                         attributes={"COLOR_0": 3},
@@ -224,7 +224,7 @@ def test_ignored_features_are_one_note_per_file(tmp_path, mre):
     assert res.returncode == 0, res.stderr
     notes = [line for line in res.stderr.splitlines() if line.startswith("mre: note:")]
     assert len(notes) == 1, res.stderr
-    for feature in ("alphaMode MASK", "COLOR_0", "KHR_materials_clearcoat"):
+    for feature in ("alphaMode BLEND", "COLOR_0", "KHR_materials_clearcoat"):
         assert notes[0].count(feature) == 1, notes
     assert "emissive" not in notes[0] and "wrap" not in notes[0]  # drawn
     assert "model.gltf" in notes[0]

@@ -331,3 +331,65 @@ def test_sampler_wrap_modes_per_axis_at_known_uv(sessions, tmp_path, wrap_s, wra
     want_green = decoded[np.minimum((_wrapped(centres, wrap_t) * 4).astype(int), 3)]
     np.testing.assert_allclose(out["color"][(r0 + r1) // 2, x, 0], want_red, atol=2e-3)
     np.testing.assert_allclose(out["color"][y, (c0 + c1) // 2, 1], want_green, atol=2e-3)
+
+
+# -- alpha masking (glTF MASK; BLEND drawn as MASK) -------------------------------------------------
+def _half_transparent() -> np.ndarray:
+    """4x4 white texels, the left two columns with alpha 0.2, the right two opaque."""
+    pixels = np.full((4, 4, 4), 255, np.uint8)
+    pixels[:, :2, 3] = 51
+    return pixels
+
+
+@pytest.mark.parametrize("mode, cutoff, cut", [("OPAQUE", None, False), ("MASK", 0.5, True), ("MASK", 0.1, False),
+                                               ("BLEND", None, True)])
+@pytest.mark.parametrize("batching", ["1", "0"])
+def test_masked_parts_are_cut_out_of_the_front_pass(sessions, tmp_path, monkeypatch, mode, cutoff, cut, batching):
+    monkeypatch.setenv("MRE_BATCHING", batching)
+    material = {"pbrMetallicRoughness": {}, "alphaMode": mode, **({"alphaCutoff": cutoff} if cutoff else {})}
+    write_quad_gltf(tmp_path / "q.gltf", material, {"pbrMetallicRoughness.baseColorTexture": _half_transparent()},
+                    sampler={"magFilter": NEAREST, "minFilter": NEAREST})
+    out = sessions.text(patch("      - {file: q.gltf}\n      - {primitive: sphere, radius: 0.3, translate: [0, 0, -2]}",
+                              camera=FACING), base_dir=tmp_path).render()
+    covered = out["position"][..., 3] == 1.0
+    rows, cols = np.nonzero(covered)
+    middle = (rows.min() + rows.max()) // 2
+    w = covered.shape[1]
+    left, right = covered[middle, w // 4: w // 2 - 3], covered[middle, w // 2 + 3: 3 * w // 4]
+    assert right.all()
+    assert (not left.any()) if cut else left.all()
+
+
+def test_an_objects_alpha_cutoff_pin_cuts_it_and_the_compute_raster_refuses_it(sessions, mre, write_patch):
+    objects = "      - {primitive: sphere, radius: 0.6, color: [1, 0, 0, 0.4], alpha_cutoff: 0.5}"
+    out = sessions.text(patch(objects)).render()
+    assert not (out["position"][..., 3] == 1.0).any()  # alpha 0.4 < 0.5: cut out everywhere
+    kept = sessions.text(patch(objects.replace("0.4]", "0.6]"))).render()
+    assert (kept["position"][..., 3] == 1.0).sum() > 300
+    res = mre("render", str(write_patch(patch(objects, raster="compute"))), "-o", "x.png")
+    assert res.returncode == 1 and "alpha-masked" in res.stderr and "'raster'" in res.stderr, res.stderr
+    assert "\n" not in res.stderr.strip()
+
+
+def test_cut_out_leaves_cast_cut_out_shadows(sessions, tmp_path):
+    """The shadow map of a quad whose left half is cut out holds about half the texels the opaque
+    quad's does (same geometry, same fit)."""
+    counts = {}
+    for mode in ("OPAQUE", "MASK"):
+        write_quad_gltf(tmp_path / f"{mode}.gltf", {"pbrMetallicRoughness": {}, "alphaMode": mode},
+                        {"pbrMetallicRoughness.baseColorTexture": _half_transparent()},
+                        sampler={"magFilter": NEAREST, "minFilter": NEAREST})
+        text = f"""
+mre: 1
+settings: {{size: [32, 32]}}
+nodes:
+  sun: {{type: DirectionalLight, direction: [0, 0, -1]}}
+  scene: {{type: Scene, objects: [{{file: {mode}.gltf}}]}}
+  shadow: {{type: VSMShadowMap, size: 128}}
+links: [scene.scene -> shadow.scene, sun.light -> shadow.light]
+outputs: {{moments: shadow.moments}}
+"""
+        moments = sessions.text(text, base_dir=tmp_path).render("moments")
+        counts[mode] = int((moments[..., 0] < 0.999).sum())
+    assert counts["OPAQUE"] > 2000
+    assert 0.4 < counts["MASK"] / counts["OPAQUE"] < 0.6, counts

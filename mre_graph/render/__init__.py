@@ -4,7 +4,8 @@ shadow spaces, the compute raster. Nodes import it as ``from mre_graph.render im
 the modules behind it may change.
 """
 from ..imageio import ImageError, linear_to_srgb, read_image, srgb_to_linear
-from .drawing import batching, draw_scene, front_uniforms, instance_buffer, material_uniforms, relative_view
+from .drawing import (batching, draw_scene, front_uniforms, instance_buffer, material_textures, material_uniforms,
+                      relative_view)
 from .environment import Environment, face_directions, sample_equirect
 from .geometry import CREASE_DEGREES, PRIMITIVES, DegeneratePrimitive, MeshData, MeshFileError, primitive
 from .gltf_info import GLTF_SUFFIXES, inspect_gltf
@@ -20,7 +21,7 @@ __all__ = [
     "ImageError", "Light", "Material", "MeshData", "MeshFileError", "PRIMITIVES", "Scene", "SceneObject",
     "VisibilityMaterial", "batching", "cube_face_rotation", "draw_scene", "face_directions", "fit_cube",
     "fit_directional", "fit_point", "front_uniforms", "frustum_holds", "inspect_gltf", "instance_buffer", "linear_to_srgb",
-    "load_mesh_file", "look_at", "material_uniforms", "normal_matrices", "primitive", "raster_mode",
+    "load_mesh_file", "look_at", "material_textures", "material_uniforms", "normal_matrices", "primitive", "raster_mode",
     "rasterise_scene", "read_image", "relative_view", "rotations_euler", "sample_equirect", "srgb_to_linear",
     "trs_many",
 ]

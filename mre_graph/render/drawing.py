@@ -13,6 +13,7 @@ from typing import TYPE_CHECKING, Any, Callable, Hashable, Mapping
 
 import numpy as np
 
+from ..gl.sample import Sample
 from .batches import VERTEX_LAYOUT, ProgramFor, draw_batched, make_plan
 from .scene import INSTANCE_FLOATS
 from .transforms import translate
@@ -24,6 +25,8 @@ if TYPE_CHECKING:
     from .scene import Material, Scene, SceneObject
 
 INSTANCE_LAYOUT = ("4f 4f 4f 4f 3f 3f 3f/i", "tW0", "tW1", "tW2", "tW3", "tN0", "tN1", "tN2")
+WHITE = np.full((1, 1, 4), 255, np.uint8)
+MATERIAL_MAPS = ("texMetalRough", "texOcclusion", "texEmissive")  # beside tex0 (see shaders/pbr.glsl)
 
 
 class InstanceBuffer:
@@ -59,7 +62,23 @@ def relative_view(view: np.ndarray, origin) -> np.ndarray:
 def material_uniforms(m: "Material") -> dict[str, Any]:
     """A material as the uniforms of the front-pass contract (``shaders/front.glsl``)."""
     return dict(tTex=m.tex_transform, cAmb=m.color, cSpc=m.specular, lPower=m.power, GI=m.gi,
-                doubleSided=int(m.double_sided), cPbr=(m.metallic, m.roughness, m.occlusion, 0.0), cEmi=m.emissive)
+                doubleSided=int(m.double_sided), cPbr=(m.metallic, m.roughness, m.occlusion, 0.0), cEmi=m.emissive,
+                alphaCutoff=-1.0 if m.alpha_cutoff is None else m.alpha_cutoff)
+
+
+def material_textures(ctx: "EvalContext", m: "Material", names=("tex0", *MATERIAL_MAPS)) -> dict[str, Sample]:
+    """A material's textures by uniform, sampled as its file says (else mip-mapped and repeating);
+    a white texel where it has none (the drawing node keeps one)."""
+    white = ctx.cached("white", lambda: ctx.image_texture(WHITE, srgb=False, mipmaps=False))
+    out = {}
+    for name in names:
+        texture = m.texture if name == "tex0" else m.maps.get(name)
+        if texture is None:
+            out[name] = Sample(white, "nearest", "repeat")
+            continue
+        filter, wrap_s, wrap_t = m.samplers.get(name, ("mipmap", "repeat", "repeat"))
+        out[name] = Sample(texture, filter, (wrap_s, wrap_t) if wrap_s != wrap_t else wrap_s)
+    return out
 
 
 def batching(ctx: "EvalContext") -> bool:

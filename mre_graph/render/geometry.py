@@ -30,6 +30,7 @@ class MeshData:
     double_sided: bool = False  # the file's material draws both faces (glTF doubleSided)
     unlit: bool = False  # the file's material is unlit (KHR_materials_unlit): its colour as it is
     pbr: "PbrParams | None" = None  # the file's metallic-roughness material (glTF); None: not authored
+    alpha_cutoff: float | None = None  # glTF alphaMode MASK (and BLEND, drawn as MASK): cut out below it
     # how the file samples each texture, by the uniform that reads it (tex0, texMetalRough, ...):
     # (filter, wrap across, wrap up) as Sample takes them; a texture not named repeats, mip-mapped
     samplers: dict[str, tuple[str, str, str]] = field(default_factory=dict)

@@ -126,9 +126,8 @@ def _ignored(doc: dict, required: list[str]) -> list[str]:
     """Short names of what the file uses and the engine does not draw, in a fixed order."""
     materials = [m for m in _list(doc.get("materials")) if isinstance(m, dict)]
     found = []
-    modes = sorted({m.get("alphaMode") for m in materials if m.get("alphaMode") in ("MASK", "BLEND")})
-    if modes:
-        found.append(f"alphaMode {' and '.join(modes)} (drawn opaque)")
+    if any(m.get("alphaMode") == "BLEND" for m in materials):
+        found.append("alphaMode BLEND (drawn as MASK at its alphaCutoff: no sorted transparency)")
     if any(m.get("normalTexture") for m in materials):
         found.append("normal maps")
     if any(_own_coordinates(m) for m in materials):

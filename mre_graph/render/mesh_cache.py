@@ -214,6 +214,8 @@ def _mesh(data, i: int) -> MeshData:
                     raise ValueError("bad material map")
                 maps[name] = pixels
         mesh.pbr = PbrParams.of_factors(factors, **maps)
+    if f"m{i}_alpha_cutoff" in data:
+        mesh.alpha_cutoff = float(data[f"m{i}_alpha_cutoff"])
     if f"m{i}_samplers" in data:
         samplers = json.loads(str(data[f"m{i}_samplers"]))
         if not isinstance(samplers, dict) or not all(isinstance(v, list) and len(v) == 3 for v in samplers.values()):
@@ -239,6 +241,8 @@ def _store(entry: Path, meshes: list[MeshData]) -> None:
             arrays[f"m{i}_unlit"] = np.array(True)
         if m.samplers:
             arrays[f"m{i}_samplers"] = np.array(json.dumps(m.samplers))
+        if m.alpha_cutoff is not None:
+            arrays[f"m{i}_alpha_cutoff"] = np.array(m.alpha_cutoff, np.float64)
         if m.pbr is not None:
             arrays[f"m{i}_pbr"] = m.pbr.factors
             for name in PbrParams.MAPS:

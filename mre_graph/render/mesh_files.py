@@ -62,6 +62,8 @@ def _mesh(p: GltfPrimitive, crease: float) -> MeshData:
     data.unlit = material.unlit
     if material is not DEFAULT_MATERIAL and not material.unlit:
         data.pbr = _pbr(material)
+    if material.alpha_mode != "OPAQUE":  # BLEND is drawn as MASK at its cutoff (no sorted transparency)
+        data.alpha_cutoff = float(material.alpha_cutoff)
     slots = {"tex0": texture, "texMetalRough": material.metallic_roughness_texture,
              "texOcclusion": material.occlusion_texture, "texEmissive": material.emissive_texture}
     data.samplers = {name: _sampler(ref) for name, ref in slots.items() if ref is not None}

@@ -81,6 +81,11 @@ class Material:
     maps: dict = field(default_factory=dict)  # texMetalRough, texOcclusion, texEmissive: OwnedTextures
     pbr: bool = False  # authored as metallic-roughness (a glTF material): drawn by the PBR shaders
     samplers: dict = field(default_factory=dict)  # uniform -> (filter, wrap s, wrap t); else mip-mapped, repeating
+    alpha_cutoff: float | None = None  # cut out where cAmb.a * tex0.a is below it (glTF MASK); None: opaque
+
+    @property
+    def masked(self) -> bool:
+        return self.alpha_cutoff is not None
 
 
 @dataclass(eq=False)
@@ -120,7 +125,7 @@ class GPUMesh:
 
 INSTANCE_FLOATS = 16 + 9  # tW (column-major mat4) + normal matrix (column-major mat3)
 # cAmb, cSpc, (lPower, GI, doubleSided, metallic), tTex's first row + roughness, its second row +
-# occlusion, (cEmi, 0): sixteen vertex attributes in all, the most every OpenGL device has
+# occlusion, (cEmi, alphaCutoff): sixteen vertex attributes in all, the most every OpenGL device has
 MATERIAL_FLOATS = 4 + 4 + 4 + 4 + 4 + 4
 
 
@@ -128,7 +133,8 @@ def material_row(m: Material) -> np.ndarray:
     """A material's uniforms as the per-instance floats batched draws read (see front.glsl)."""
     tex = np.asarray(m.tex_transform, np.float64)
     return np.concatenate([m.color, m.specular, (m.power, m.gi, float(m.double_sided), m.metallic),
-                           tex[0], (m.roughness,), tex[1], (m.occlusion,), m.emissive, (0.0,)]).astype("f4")
+                           tex[0], (m.roughness,), tex[1], (m.occlusion,), m.emissive,
+                           (-1.0 if m.alpha_cutoff is None else m.alpha_cutoff,)]).astype("f4")
 
 
 @dataclass(eq=False)
@@ -272,10 +278,10 @@ class Scene:
     serial: int = field(default_factory=lambda: next(_serials))
 
     @functools.cached_property
-    def material_shaders(self) -> tuple[tuple[str | None, bool], ...]:
-        """The distinct (shader, pbr) of the objects' materials, in order of first use (shader
-        None: the drawing node's default, or its metallic-roughness counterpart where pbr)."""
-        return tuple(dict.fromkeys((o.material.shader, o.material.pbr) for o in self.objects))
+    def material_shaders(self) -> tuple[tuple[str | None, bool, bool], ...]:
+        """The distinct (shader, pbr, masked) of the objects' materials, in order of first use
+        (shader None: the drawing node's default, or its metallic-roughness counterpart where pbr)."""
+        return tuple(dict.fromkeys((o.material.shader, o.material.pbr, o.material.masked) for o in self.objects))
 
     @functools.cached_property
     def arrays(self) -> InstanceArrays:
