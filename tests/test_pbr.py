@@ -393,3 +393,30 @@ outputs: {{moments: shadow.moments}}
         counts[mode] = int((moments[..., 0] < 0.999).sum())
     assert counts["OPAQUE"] > 2000
     assert 0.4 < counts["MASK"] / counts["OPAQUE"] < 0.6, counts
+
+
+def test_the_shipped_pbr_example_is_trimeshs_file_drawn_without_a_note(tmp_path, mre):
+    """examples/material_study.py (trimesh's exporter) writes what patches/pbr.yaml draws: metals and
+    non-metals sweeping roughness, a metallic-roughness map, an emissive strength, a masked
+    double-sided panel; the shipped file is that script's, and the patch renders it with nothing
+    ignored."""
+    import subprocess
+    import sys
+    from pathlib import Path
+
+    from mre_graph.render.gltf import read_gltf
+    from mre_graph.resources import resource_dir
+    script = Path(__file__).resolve().parents[1] / "examples" / "material_study.py"
+    out = tmp_path / "study.glb"
+    subprocess.run([sys.executable, str(script), str(out)], check=True, capture_output=True, timeout=120)
+    shipped = resource_dir("patches") / "material_study.glb"
+    assert out.read_bytes() == shipped.read_bytes()  # regenerate it: python examples/material_study.py
+    materials = [p.material for p in read_gltf(shipped).primitives]
+    metals = sorted(m.roughness for m in materials if m.metallic == 1.0 and m.metallic_roughness_texture is None)
+    plastics = sorted(m.roughness for m in materials if m.metallic == 0.0 and not any(m.emissive))
+    assert len(metals) == 5 and metals[0] < 0.1 and metals[-1] > 0.85 and len(plastics) >= 5
+    assert sum(m.metallic_roughness_texture is not None for m in materials) == 1  # the floor
+    assert [m.emissive[0] for m in materials if any(m.emissive)] == [pytest.approx(6.0)]
+    assert [(m.alpha_mode, m.double_sided) for m in materials if m.alpha_mode != "OPAQUE"] == [("MASK", True)]
+    res = mre("render", str(resource_dir("patches") / "pbr.yaml"), "-o", "x.png", "--size", "96x54")
+    assert res.returncode == 0 and "note" not in res.stderr, res.stderr
