@@ -9,6 +9,11 @@ Each sample is timed inside the page, from the control's change event to the `lo
 the new render produced (write into the patch file, reload, the dirty subgraph re-run, encode,
 push, fetch and decode included). Goal: <= 150 ms at 640x360 on the 2-core CPU machine, within one
 60 Hz frame (16.7 ms) on a GPU machine.
+
+A second table prices the graph's previews in the same process as the render: after each knob
+change (and once with every node dirty), the time to make the thumbnails of the buffers that
+changed, against the frame's own time (its render and read-back). Goal: thumbnails <= 10 % of
+the frame.
 """
 from __future__ import annotations
 
@@ -124,10 +129,48 @@ def main() -> None:
     table.notes.append("of which the render: the median of the server's own report of each update (reload, "
                        "the dirty nodes, the output file written), the rest is the file watch, the push and the "
                        "page's fetch and decode")
-    table.notes.append("headless Chromium on the same machine as the server; no graph thumbnails yet")
+    table.notes.append("headless Chromium on the same machine as the server; the page also fetches the graph's "
+                       "thumbnails of the buffers that changed")
     from mre_graph.session import get_gpu
     info = machine_info(get_gpu())
-    write_report(f"live-edit-{machine_tag(info)}", [table], info, args.out)
+    write_report(f"live-edit-{machine_tag(info)}", [table, thumbnail_cost(args.size, args.repeats)], info, args.out)
+
+
+def thumbnail_cost(size: str, repeats: int) -> Table:
+    """The previews' price: thumbnails of the buffers a frame changed against that frame's render
+    and read-back, in one process (as the live loop makes them)."""
+    from mre_graph.live.buffers import BufferCollector
+    from mre_graph.session import Session
+    w, h = (int(v) for v in size.lower().split("x"))
+    table = Table(f"Graph previews: thumbnails against the frame, {size}, median of {repeats}",
+                  ["frame", "buffers", "frame ms (render + read-back)", "thumbnails ms", "share", "goal"])
+    with Session.open(resource_dir("patches") / "mre.yaml", size=(w, h)) as session:
+        collector = BufferCollector()
+        session.scheduler.observer = collector
+
+        def frame() -> tuple[float, float, int]:
+            t0 = time.perf_counter()
+            session.images(["image"])
+            buffers = [b for found in collector.take().values() for b in found]
+            collector.take_values()
+            t1 = time.perf_counter()
+            for b in buffers:
+                b.thumb_png
+            return (t1 - t0) * 1e3, (time.perf_counter() - t1) * 1e3, len(buffers)
+
+        for label, change in (("every node dirty", lambda i: session.invalidate()),
+                              ("tone-map knob", lambda i: session.set("exposure.value", 0.25 * (i % 2)))):
+            frames, thumbs = Samples(), Samples()
+            for i in range(repeats + 1):
+                change(i)
+                f, t, count = frame()
+                if i:
+                    frames.values.append(f)
+                    thumbs.values.append(t)
+            table.add(label, count, frames.median, thumbs.median, thumbs.median / frames.median, "<= 0.1")
+    table.notes.append("a thumbnail: the buffer's display view (already read back for the page) shrunk to at most "
+                       "96 pixels a side by a box filter, then PNG-encoded; made once per new buffer")
+    return table
 
 
 if __name__ == "__main__":

@@ -286,3 +286,110 @@ def test_two_pages_stay_in_step_and_an_outside_save_reaches_both(live, page, gpu
     process.render()
     for tab in (page, other):
         tab.wait_for_function("() => document.getElementById('pin-bright-stops').value === '-0.5'")
+
+
+PREVIEW_PATCH = """
+mre: 1
+settings: {size: [60, 30]}
+nodes:
+  gain: {type: Value, value: 0.5}
+  checker: {type: Pattern, kind: checker, cells: 4}
+  bright: {type: Exposure}
+links:
+  - checker.output -> bright.input
+  - gain.output -> bright.stops
+outputs:
+  image: bright.output
+"""
+
+
+def test_the_graph_previews_each_texture_and_value_and_a_click_shows_it(tmp_path, page, gpu):
+    """Each texture output of the graph shows a live thumbnail (a PNG of at most 96 pixels a side,
+    the buffer's display view shrunk), each value output its value; clicking a thumbnail shows that
+    buffer in the main view; an edit of the file brings the new value and a new thumbnail."""
+    (tmp_path / "patch.yaml").write_text(textwrap.dedent(PREVIEW_PATCH).lstrip())
+    process = WatchProcess(["patch.yaml", "--serve", "127.0.0.1:0", "-o", "out.png"], tmp_path)
+    try:
+        url = process.until(r"^mre: serving (http://127\.0\.0\.1:\d+/\S*?):? ").group(1)
+        assert not process.render().failed
+        page.goto(url)
+        page.wait_for_function("() => document.querySelectorAll('#graph image.thumb').length === 2")
+        thumbs = page.locator("#graph image.thumb").evaluate_all("(xs) => xs.map((x) => x.dataset.buffer)")
+        assert thumbs == ["checker.output", "bright.output"]
+        size = page.evaluate("""async () => {
+            const href = document.querySelector('#graph image.thumb[data-buffer="checker.output"]').getAttribute('href');
+            const res = await fetch(href);
+            const bitmap = await createImageBitmap(await res.blob());
+            return [res.status, res.headers.get('content-type'), bitmap.width, bitmap.height];
+        }""")
+        assert size == [200, "image/png", 60, 30]  # small buffers are not shrunk
+        value = page.locator('#graph g.node[data-id="gain"] text.value')
+        assert value.text_content() == "output = 0.5"
+        page.locator('#graph image.thumb[data-buffer="checker.output"]').click()
+        page.wait_for_function(SHOWN, arg=["checker.output", None])
+        assert page.locator("#buffer").input_value() == "checker.output"
+        before = page.locator('#graph image.thumb[data-buffer="bright.output"]').get_attribute("href")
+        edit(tmp_path / "patch.yaml", "value: 0.5", "value: -1.25")
+        process.render()
+        page.wait_for_function("""() => {
+            const t = document.querySelector('#graph g.node[data-id="gain"] text.value');
+            return t && t.textContent === 'output = -1.25';
+        }""")
+        after = page.locator('#graph image.thumb[data-buffer="bright.output"]').get_attribute("href")
+        assert after != before  # a new render's buffer, fetched anew
+    finally:
+        process.kill()
+
+
+
+TIME_PATCH = """
+mre: 1
+settings: {size: [32, 16], fps: 10}
+nodes:
+  lfo: {type: LFO, period: 10}
+  checker: {type: Pattern, kind: checker, cells: 4}
+  bright: {type: Exposure}
+links:
+  - checker.output -> bright.input
+  - lfo.output -> bright.stops
+outputs:
+  image: bright.output
+"""
+
+
+def test_the_time_controls_scrub_play_and_pause_a_time_based_patch(tmp_path, page, gpu):
+    """A patch that changes with time shows the Time panel: setting the frame renders that frame
+    (the LFO's preview reads frame / fps / period), play advances frame after frame at most at the
+    patch's rate, pause stops it; a patch that does not change with time shows no panel."""
+    (tmp_path / "patch.yaml").write_text(textwrap.dedent(TIME_PATCH).lstrip())
+    process = WatchProcess(["patch.yaml", "--serve", "127.0.0.1:0", "-o", "out.png"], tmp_path)
+    try:
+        url = process.until(r"^mre: serving (http://127\.0\.0\.1:\d+/\S*?):? ").group(1)
+        assert not process.render().failed
+        page.goto(url)
+        page.wait_for_function("() => !document.getElementById('time-panel').hidden")
+        frame = page.locator("#frame-number")
+        frame.fill("25")
+        frame.dispatch_event("change")
+        page.wait_for_function("() => document.getElementById('time-panel').dataset.frame === '25'")
+        assert page.locator("#frame-time").text_content() == "t = 2.50 s"
+        page.wait_for_function("""() => {
+            const t = document.querySelector('#graph g.node[data-id="lfo"] text.value');
+            return t && t.textContent === 'output = 0.25';
+        }""")  # 2.5 s of a 10 s ramp
+        page.locator("#play").click()
+        page.wait_for_function("() => Number(document.getElementById('time-panel').dataset.frame) >= 28")
+        page.locator("#play").click()  # pause
+        assert page.locator("#play").text_content() == "play"
+        stopped = int(page.locator("#time-panel").get_attribute("data-frame"))
+        page.wait_for_timeout(600)  # six frames' time at 10 fps: nothing more is asked for
+        assert int(page.locator("#time-panel").get_attribute("data-frame")) <= stopped + 1
+    finally:
+        process.kill()
+
+
+def test_a_patch_without_time_shows_no_time_panel(live, page, gpu):
+    _, url, _ = live
+    page.goto(url)
+    page.wait_for_function(SHOWN, arg=["mix.output", None])
+    assert page.locator("#time-panel").is_hidden()

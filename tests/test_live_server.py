@@ -173,14 +173,14 @@ def editing(tmp_path, monkeypatch):
     server.stop()
 
 
-def post(server, body: bytes, token: str | None, origin: str | None = "own") -> tuple[int, dict]:
+def post(server, body: bytes, token: str | None, origin: str | None = "own", path: str = "/api/pin") -> tuple[int, dict]:
     import json
 
     headers = {"Content-Type": "application/json"}
     if origin is not None:
         headers["Origin"] = f"http://127.0.0.1:{server.port}" if origin == "own" else origin
     with contextlib.closing(http.client.HTTPConnection("127.0.0.1", server.port, timeout=10)) as connection:
-        connection.request("POST", "/api/pin" + (f"?token={token}" if token else ""), body=body, headers=headers)
+        connection.request("POST", path + (f"?token={token}" if token else ""), body=body, headers=headers)
         response = connection.getresponse()
         return response.status, json.loads(response.read() or b"null")
 
@@ -235,3 +235,33 @@ def test_writes_are_rate_limited(editing, monkeypatch):
     statuses = [edit(server, server.editor.token, value=0.25 * k)[0] for k in range(5)]
     assert statuses == [200, 200, 200, 429, 429]
     assert "stops: 0.5" in path.read_text()
+
+
+def test_a_thumbnail_is_the_display_view_shrunk_by_whole_pixel_blocks():
+    from mre_graph.live.buffers import thumbnail
+    rng = np.random.default_rng(3)
+    big = rng.integers(0, 256, (300, 500, 3), dtype=np.uint8)
+    small = thumbnail(big)
+    assert small.shape == (300 // 6, 500 // 6, 3)  # the longer side at most 96: blocks of 6
+    np.testing.assert_array_equal(small[7, 11], np.rint(big[42:48, 66:72].reshape(-1, 3).mean(axis=0)))
+    assert thumbnail(big[:90, :96]).shape == (90, 96, 3)  # small enough: as it is
+
+
+def test_value_previews_are_short_texts_of_plain_values():
+    from mre_graph.live.buffers import value_text
+    assert [value_text(v) for v in (0.123456, 3, True, (1, 2.5, 3), "a" * 30, object(), [1] * 5)] == \
+        ["0.1235", "3", "true", "(1, 2.5, 3)", "a" * 23 + "\u2026", None, None]
+
+
+def test_a_frame_request_needs_the_token_and_origin_and_reaches_the_loop(editing):
+    server, _ = editing
+    token, frames = server.editor.token, server.hub.frames
+    assert post(server, b'{"frame": 12}', None, path="/api/frame")[0] == 403
+    assert post(server, b'{"frame": 12}', token, origin="http://evil.example", path="/api/frame")[0] == 403
+    assert frames.take() is None and not frames.wake.is_set()
+    for body in (b'{"frame": -1}', b'{"frame": 1.5}', b'{"frame": true}', b'{"frame": "3"}', b"[]", b"{"):
+        status, result = post(server, body, token, path="/api/frame")
+        assert status == 400 and "whole number" in result["error"], body
+    assert post(server, b'{"frame": 12}', token, path="/api/frame") == (202, {"ok": True, "frame": 12})
+    assert post(server, b'{"frame": 30}', token, path="/api/frame")[0] == 202
+    assert frames.wake.is_set() and frames.take() == 30 and not frames.wake.is_set()  # the latest wins

@@ -106,7 +106,7 @@ def run(args) -> int:
         except OSError as exc:
             raise MreError(f"--serve {host}:{port}: cannot listen there: {exc.strerror or exc}",
                            code=Code.BAD_ARGUMENT) from None
-    live = LivePatch(options, registry, publish=hub.publish if server else None)
+    live = LivePatch(options, registry, publish=hub.publish if server else None, frames=hub.frames if server else None)
     previous = _on_signals(stop)
     try:
         if server:

@@ -1,4 +1,5 @@
-"""Every texture a frame computed, read back once and kept as an immutable buffer."""
+"""Every texture a frame computed, read back once and kept as an immutable buffer, and a short
+text of every plain value a node output (the page's previews)."""
 from __future__ import annotations
 
 import itertools
@@ -13,6 +14,33 @@ from ..gl.textures import Texture
 from ..view import display_view, png_bytes
 
 _serials = itertools.count(1)
+THUMB_PIXELS = 96  # a preview's longer side
+
+
+def thumbnail(rgb: np.ndarray, longest: int = THUMB_PIXELS) -> np.ndarray:
+    """A uint8 image shrunk so that its longer side is at most ``longest``: the mean of each
+    block of whole pixels (what a box filter on the GPU would give), or the image as it is."""
+    h, w = rgb.shape[:2]
+    step = -(-max(h, w) // longest)
+    if step <= 1:
+        return rgb
+    hh, ww = h // step * step, w // step * step
+    blocks = rgb[:hh, :ww].reshape(hh // step, step, ww // step, step, -1).astype(np.float32)
+    return np.rint(blocks.mean(axis=(1, 3))).astype(np.uint8)
+
+
+def value_text(value) -> str | None:
+    """A plain value as the page shows it beside its pin (None: not a plain value)."""
+    if isinstance(value, bool):
+        return "true" if value else "false"
+    if isinstance(value, (int, float, np.integer, np.floating)):
+        return f"{float(value):.4g}" if isinstance(value, (float, np.floating)) else str(int(value))
+    if isinstance(value, str):
+        return value if len(value) <= 24 else value[:23] + "\u2026"
+    if isinstance(value, (tuple, list)) and 0 < len(value) <= 4 and all(
+            isinstance(v, (int, float, np.integer, np.floating)) and not isinstance(v, bool) for v in value):
+        return "(" + ", ".join(f"{float(v):.3g}" for v in value) + ")"
+    return None
 
 
 @dataclass(eq=False)
@@ -54,6 +82,12 @@ class Buffer:
             return png_bytes(display_view(self.pixels, self.encoding))
 
     @cached_property
+    def thumb_png(self) -> bytes:
+        """The display view shrunk to at most THUMB_PIXELS a side, as PNG (the graph's preview)."""
+        with self._lock:
+            return png_bytes(thumbnail(display_view(self.pixels, self.encoding)))
+
+    @cached_property
     def raw_bytes(self) -> bytes:
         """:meth:`raw`, made once: every client downloading this buffer shares the one copy."""
         with self._lock:
@@ -75,12 +109,16 @@ class BufferCollector:
 
     def __init__(self) -> None:
         self._pending: list[tuple[str, str, int, int, Texture]] = []
+        self.values: dict[str, dict[str, str]] = {}  # node -> {node.pin[i]: text} of its plain values
 
     def __call__(self, node_id: str, outputs: dict[str, list]) -> None:
+        texts = self.values.setdefault(node_id, {})
         for pin, spread in outputs.items():
             for i, value in enumerate(spread):
                 if isinstance(value, Texture):
                     self._pending.append((node_id, pin, i, len(spread), value.retain()))
+                elif (text := value_text(value)) is not None:
+                    texts[buffer_name(node_id, pin, i, len(spread))] = text
 
     def take(self) -> dict[str, list[Buffer]]:
         """node id -> its buffers, read back now; the textures are handed back."""
@@ -93,7 +131,12 @@ class BufferCollector:
             self.discard()
         return found
 
+    def take_values(self) -> dict[str, dict[str, str]]:
+        values, self.values = self.values, {}
+        return values
+
     def discard(self) -> None:
+        self.values = {}
         pending, self._pending = self._pending, []
         for *_, tex in pending:
             tex.release()
@@ -104,21 +147,31 @@ class BufferStore:
 
     def __init__(self) -> None:
         self._by_node: dict[str, list[Buffer]] = {}
+        self._values: dict[str, dict[str, str]] = {}
         self._order: tuple[str, ...] = ()
 
-    def update(self, collected: dict[str, list[Buffer]], ran: Iterable[str], order: Iterable[str]) -> None:
-        """Nodes that ran replace their buffers with what they output now (none: none); nodes no
-        longer needed drop theirs."""
+    def update(self, collected: dict[str, list[Buffer]], ran: Iterable[str], order: Iterable[str],
+               values: dict[str, dict[str, str]] | None = None) -> None:
+        """Nodes that ran replace their buffers and values with what they output now (none: none);
+        nodes no longer needed drop theirs."""
         self._order = tuple(order)
         needed = set(self._order)
         self._by_node = {n: b for n, b in self._by_node.items() if n in needed}
-        for node in set(ran) | set(collected):
+        self._values = {n: v for n, v in self._values.items() if n in needed}
+        values = values or {}
+        for node in set(ran) | set(collected) | set(values):
             if node in needed:
                 self._by_node[node] = collected.get(node, [])
+                self._values[node] = values.get(node, {})
 
-    def merge(self, collected: dict[str, list[Buffer]]) -> None:
+    def merge(self, collected: dict[str, list[Buffer]], values: dict[str, dict[str, str]] | None = None) -> None:
         """New buffers of nodes that ran in a frame that then failed (nothing is dropped)."""
         self._by_node.update(collected)
+        self._values.update(values or {})
+
+    def values(self) -> dict[str, str]:
+        """Every plain value output's text, by node.pin, in evaluation order."""
+        return {k: v for n in self._order for k, v in self._values.get(n, {}).items()}
 
     def ordered(self) -> list[Buffer]:
         """All buffers in evaluation order."""

@@ -21,6 +21,7 @@ from ..errors import Code, Diagnostic, Location, MreError
 MAX_BODY_BYTES = 16 * 1024
 WRITES_PER_SECOND = 20.0
 BURST = 40
+FRAMES_PER_SECOND = 240.0  # time-control requests (a scrub sends one per move; the loop renders the latest)
 
 
 @dataclass
@@ -33,6 +34,8 @@ class Editor:
     _lock: threading.Lock = field(default_factory=threading.Lock, repr=False)
     _allowance: float = BURST
     _checked: float = field(default_factory=time.monotonic)
+    _frame_allowance: float = FRAMES_PER_SECOND
+    _frame_checked: float = field(default_factory=time.monotonic)
     _registry: Any = None
 
     @property
@@ -54,6 +57,18 @@ class Editor:
             if self._allowance < 1.0:
                 return False
             self._allowance -= 1.0
+            return True
+
+    def take_frame(self) -> bool:
+        """The time controls' rate limit: FRAMES_PER_SECOND, bursts of as many."""
+        with self._lock:
+            now = time.monotonic()
+            self._frame_allowance = min(FRAMES_PER_SECOND,
+                                        self._frame_allowance + (now - self._frame_checked) * FRAMES_PER_SECOND)
+            self._frame_checked = now
+            if self._frame_allowance < 1.0:
+                return False
+            self._frame_allowance -= 1.0
             return True
 
     def source(self) -> dict:
@@ -94,9 +109,10 @@ class Editor:
 
 
     def graph(self) -> dict:
-        """The patch file's nodes (with their pins and ``at``), its links, and each node's layer for
-        an automatic layout (the longest chain of links leading to it)."""
+        """The patch file's nodes (with their pins, which outputs are textures, and ``at``), its links,
+        and each node's layer for an automatic layout (the longest chain of links leading to it)."""
         from ..patch import load_patch_text
+        from ..pins import holds_gpu_value
 
         text = self.path.read_text(encoding="utf-8")
         spec = load_patch_text(text, str(self.path), base_dir=self.path.parent)
@@ -116,8 +132,10 @@ class Editor:
             cls = self.registry.get(node.type)
             inputs = list(cls.pins.inputs) if cls else sorted({l["dst_pin"] for l in links if l["dst"] == node_id})
             outputs = list(cls.pins.outputs) if cls else sorted({l["src_pin"] for l in links if l["src"] == node_id})
+            textures = [name for name, out in cls.pins.outputs.items() if holds_gpu_value(out.type.name)] if cls else []
             nodes.append({"id": node_id, "type": node.type, "module": cls is None, "layer": layer[node_id],
-                          "at": list(node.at) if node.at else None, "inputs": inputs, "outputs": outputs})
+                          "at": list(node.at) if node.at else None, "inputs": inputs, "outputs": outputs,
+                          "textures": textures})
         return {"sha256": text_digest(text), "nodes": nodes, "links": links}
 
 

@@ -1,5 +1,6 @@
 """What the render loop publishes and the web server reads: immutable snapshots, handed
-from the render thread to any number of listeners on the server's event loop."""
+from the render thread to any number of listeners on the server's event loop; and the other
+way, the frames the page's time controls ask for."""
 from __future__ import annotations
 
 import asyncio
@@ -31,6 +32,10 @@ class Snapshot:
     total_ms: float = 0.0
     error: tuple[str, ...] = ()  # the current problems, one line each (empty: none)
     source: str = ""  # the patch file's digest as this update read it (pages refetch its pins when it changes)
+    values: dict = field(default_factory=dict)  # node.pin -> the text of a plain value output (previews)
+    frame: int = 0  # the frame rendered
+    fps: float = 30.0
+    animated: bool = False  # some node the outputs need changes with time (the page's time controls)
     _index: dict = field(default_factory=dict, compare=False, repr=False)
 
     def __post_init__(self) -> None:
@@ -45,7 +50,30 @@ class Snapshot:
                 "buffers": [b.describe() for b in self.buffers],
                 "nodes": [{"id": n.id, "ran": n.ran, "ms": None if n.ms is None else round(n.ms, 3)}
                           for n in self.nodes],
-                "total_ms": round(self.total_ms, 3), "error": list(self.error), "source": self.source}
+                "total_ms": round(self.total_ms, 3), "error": list(self.error), "source": self.source,
+                "values": dict(self.values), "frame": self.frame, "fps": self.fps, "animated": self.animated}
+
+
+class FrameRequests:
+    """The frame the page's time controls ask the render loop for: the latest request wins (a
+    scrub sends many), and ``wake`` rouses the loop's wait."""
+
+    def __init__(self) -> None:
+        self.wake = threading.Event()
+        self._lock = threading.Lock()
+        self._frame: int | None = None
+
+    def ask(self, frame: int) -> None:
+        with self._lock:
+            self._frame = frame
+        self.wake.set()
+
+    def take(self) -> int | None:
+        """The frame asked for since the last take (None: none), clearing the wake-up."""
+        with self._lock:
+            frame, self._frame = self._frame, None
+            self.wake.clear()
+        return frame
 
 
 class Hub:
@@ -56,6 +84,7 @@ class Hub:
         self._snapshot: Snapshot | None = None
         self._listeners: set[tuple[asyncio.AbstractEventLoop, asyncio.Queue]] = set()
         self.closed = False
+        self.frames = FrameRequests()
 
     @property
     def snapshot(self) -> Snapshot | None:

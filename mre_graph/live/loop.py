@@ -24,7 +24,7 @@ from ..registry import Registry
 from ..session import Session
 from .buffers import Buffer, BufferCollector, BufferStore
 from .dumpdir import DumpFolder
-from .hub import NodeTime, Snapshot
+from .hub import FrameRequests, NodeTime, Snapshot
 
 
 @dataclass
@@ -46,13 +46,16 @@ class LivePatch:
 
     def __init__(self, options: WatchOptions, registry: Registry,
                  publish: Callable[[Snapshot], None] | None = None,
-                 echo: Callable[[str], None] | None = None, report: Callable[[str], None] | None = None):
+                 echo: Callable[[str], None] | None = None, report: Callable[[str], None] | None = None,
+                 frames: FrameRequests | None = None):
         self.options = options
         self.registry = registry
         self.publish = publish
         self.echo = echo or (lambda line: print(line, flush=True))
         self.report = report or (lambda line: print(line, file=sys.stderr, flush=True))
         self.session: Session | None = None
+        self.frames = frames  # what the page's time controls ask for (None: no page)
+        self._animated = False
         self.store = BufferStore()
         self.dump = DumpFolder(options.dump) if options.dump else None
         self.collect = publish is not None or self.dump is not None  # read back every buffer
@@ -129,6 +132,13 @@ class LivePatch:
         return [p for p in self._watched if file_stamp(p) != self.stamps.get(p)]
 
     # -- updating -------------------------------------------------------------------------------
+    def on_frame(self) -> None:
+        """Render the frame the page asked for (the latest), when it is another than the current."""
+        frame = self.frames.take() if self.frames is not None else None
+        if frame is not None and frame != self.options.frame:
+            self.options.frame = frame
+            self.update(reload=self.failed)
+
     def on_change(self, woken: bool = True) -> None:
         """Check the watched files (``woken``: a relevant change was reported; else a periodic
         check) and update when one changed, or, while a problem stands, when a file appeared."""
@@ -182,7 +192,8 @@ class LivePatch:
             elapsed = (time.perf_counter() - start) * 1e3
             stats = self.session.stats
             plan = self.session.scheduler.plan(tuple(wanted))
-            self.store.update(collector.take(), stats.ran, plan.order)
+            self._animated = bool(plan.volatile)
+            self.store.update(collector.take(), stats.ran, plan.order, collector.take_values())
             if self.dump and stats.ran:
                 self.dump.write(self.store.ordered())
         except MreError as exc:
@@ -217,7 +228,7 @@ class LivePatch:
         """Nodes that ran before a failure keep their new outputs in the cache: so must the store
         (they will not run again once the failure is fixed)."""
         try:
-            self.store.merge(collector.take())
+            self.store.merge(collector.take(), collector.take_values())
         except Exception:  # a read-back failing too: the next good render brings them
             collector.discard()
 
@@ -246,8 +257,10 @@ class LivePatch:
         buffers = tuple(self.store.ordered() if buffers is None else buffers)
         if image is not None and not any(b.name == image for b in buffers):
             image = next((b.name for b in buffers if b.name.startswith(image + "[")), image)
+        fps = float(self.session.graph.spec.settings.fps) if self.session is not None else 30.0
         return Snapshot(self.version, self.renders, sanitize(self.options.patch.name, 200), image, buffers,
-                        tuple(nodes), total_ms, error, self._source_digest())
+                        tuple(nodes), total_ms, error, self._source_digest(), self.store.values(),
+                        self.options.frame, fps, self._animated)
 
     def _source_digest(self) -> str:
         """The patch file's digest now (as the editor's), "" where it cannot be read."""

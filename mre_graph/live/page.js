@@ -39,6 +39,8 @@
     showError(s.error);
     showBuffer();
     showNodes(s);
+    showTime(s);
+    if (graph) drawGraph();  // the previews follow the render
   }
 
   function fillPicker(s) {
@@ -347,7 +349,7 @@
 
   // -- the graph: nodes as boxes (modules dashed), links between their pins, dragged to place ---
   const SVG = "http://www.w3.org/2000/svg";
-  const BOX_W = 150, ROW = 13, HEAD = 20, GAP_X = 190, GAP_Y = 24;
+  const BOX_W = 150, ROW = 13, HEAD = 20, GAP_X = 190, GAP_Y = 24, THUMB_H = 60;
   let graph = null;  // GET /api/graph
   let places = {};   // node id -> {x, y}: the file's `at`, else the automatic layout
 
@@ -358,7 +360,11 @@
     return el;
   }
 
-  const boxHeight = (n) => HEAD + ROW * Math.max(1, n.inputs.length, n.outputs.length) + 4;
+  const pinsHeight = (n) => HEAD + ROW * Math.max(1, n.inputs.length, n.outputs.length) + 4;
+  const boxHeight = (n) => pinsHeight(n) + THUMB_H * (n.textures || []).length;
+  // a texture output's buffer in the current render (a spread shows its first slice)
+  const bufferOf = (n, pin) => state && state.buffers.find((b) => b.name === `${n.id}.${pin}` || b.name === `${n.id}.${pin}[0]`);
+  const valueOf = (n, pin) => state && state.values && (state.values[`${n.id}.${pin}`] ?? state.values[`${n.id}.${pin}[0]`]);
   const port = (n, side, pin) => {
     const list = side === "in" ? n.inputs : n.outputs, p = places[n.id];
     return {x: p.x + (side === "in" ? 0 : BOX_W), y: p.y + HEAD + ROW * Math.max(0, list.indexOf(pin)) + ROW / 2};
@@ -395,9 +401,14 @@
                svg("text", {x: 6, y: 14}, n.id));
       n.inputs.forEach((pin, k) => g.append(svg("circle", {cx: 0, cy: HEAD + ROW * k + ROW / 2, r: 2.5}),
                                            svg("text", {class: "pin", x: 6, y: HEAD + ROW * k + ROW / 2 + 3}, pin)));
-      n.outputs.forEach((pin, k) => g.append(svg("circle", {cx: BOX_W, cy: HEAD + ROW * k + ROW / 2, r: 2.5}),
-                                            svg("text", {class: "pin", x: BOX_W - 6, y: HEAD + ROW * k + ROW / 2 + 3,
-                                                         "text-anchor": "end"}, pin)));
+      n.outputs.forEach((pin, k) => {
+        const value = valueOf(n, pin);  // a value output shows its value beside its name
+        g.append(svg("circle", {cx: BOX_W, cy: HEAD + ROW * k + ROW / 2, r: 2.5}),
+                 svg("text", {class: value === undefined ? "pin" : "pin value", x: BOX_W - 6,
+                              y: HEAD + ROW * k + ROW / 2 + 3, "text-anchor": "end"},
+                     value === undefined ? pin : `${pin} = ${value}`));
+      });
+      (n.textures || []).forEach((pin, k) => g.append(preview(n, pin, pinsHeight(n) + THUMB_H * k)));
       g.addEventListener("pointerdown", (e) => drag(e, n));
       return g;
     });
@@ -408,6 +419,24 @@
     root.setAttribute("preserveAspectRatio", "xMinYMin meet");
     root.style.height = `${Math.round(h * Math.min(1, root.clientWidth / w))}px`;  // no empty band
     root.style.maxWidth = `${w}px`;
+  }
+
+  // a texture output's live thumbnail (GET /api/thumb.png); a click shows the buffer in the main
+  // view with the inspector (Enter or Space from the keyboard)
+  function preview(n, pin, y) {
+    const b = bufferOf(n, pin);
+    if (!b) return svg("text", {class: "pin", x: 6, y: y + THUMB_H / 2}, `${pin}: not computed`);
+    const scale = Math.min((BOX_W - 8) / b.width, (THUMB_H - 6) / b.height);
+    const w = Math.max(1, Math.round(b.width * scale)), h = Math.max(1, Math.round(b.height * scale));
+    const img = svg("image", {class: "thumb", "data-buffer": b.name, href: `/api/thumb.png?name=${encodeURIComponent(b.name)}&v=${b.serial}`,
+                              x: (BOX_W - w) / 2, y: y + 2, width: w, height: h, tabindex: "0", role: "button",
+                              "aria-label": `show ${b.name}`, preserveAspectRatio: "none"});
+    img.append(svg("title", {}, `${b.name}: ${b.width}\u00d7${b.height} ${b.format} (click to show)`));
+    const pick = () => { picker.value = b.name; raw = null; showBuffer(); };
+    img.addEventListener("pointerdown", (e) => e.stopPropagation());  // not a drag of the node
+    img.addEventListener("click", pick);
+    img.addEventListener("keydown", (e) => { if (e.key === "Enter" || e.key === " ") { e.preventDefault(); pick(); } });
+    return img;
   }
 
   function drag(event, n) {
@@ -432,6 +461,48 @@
     window.addEventListener("pointermove", move);
     window.addEventListener("pointerup", up);
   }
+
+  // -- time: play, pause and scrub the frame of a patch that changes with time (POST /api/frame) --
+  let playing = false, asked = null, askedAt = 0;
+
+  async function askFrame(frame) {
+    if (!token || !(frame >= 0)) return;
+    asked = frame;
+    askedAt = performance.now();
+    const response = await fetch(`/api/frame?token=${encodeURIComponent(token)}`, {
+      method: "POST", headers: {"Content-Type": "application/json"}, body: JSON.stringify({frame})});
+    if (!response.ok) setPlaying(false);
+  }
+
+  function setPlaying(on) {
+    playing = on && Boolean(token);
+    $("play").textContent = playing ? "pause" : "play";
+    $("play").setAttribute("aria-pressed", String(playing));
+    if (playing && state) askFrame(state.frame + 1);
+  }
+
+  function showTime(s) {
+    $("time-panel").hidden = !s.animated;
+    for (const id of ["play", "frame-number", "scrub"]) $(id).disabled = !token;  // read-only without the token
+    if (!s.animated) return;
+    const scrub = $("scrub"), fps = s.fps || 30;
+    scrub.max = String(Math.max(Number(scrub.max), s.frame + Math.round(fps)));  // room to play on
+    if (document.activeElement !== scrub) scrub.value = String(s.frame);
+    if (document.activeElement !== $("frame-number")) $("frame-number").value = String(s.frame);
+    $("frame-time").textContent = `t = ${(s.frame / fps).toFixed(2)} s`;
+    $("time-panel").dataset.frame = String(s.frame);
+    if (playing && s.frame === asked) {  // the frame asked for is shown: the next, at the patch's rate
+      const wait = Math.max(0, 1000 / fps - (performance.now() - askedAt));
+      setTimeout(() => { if (playing) askFrame(s.frame + 1); }, wait);
+    }
+  }
+
+  $("play").addEventListener("click", () => setPlaying(!playing));
+  $("scrub").addEventListener("input", () => { setPlaying(false); askFrame(Number($("scrub").value)); });
+  $("frame-number").addEventListener("change", () => {
+    setPlaying(false);
+    askFrame(Math.max(0, Math.round(Number($("frame-number").value))));
+  });
 
   nodePicker.addEventListener("change", () => { showPins(); if (graph) drawGraph(); });
   form.addEventListener("submit", (e) => e.preventDefault());

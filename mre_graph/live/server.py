@@ -2,7 +2,8 @@
 
 It serves the page (three files of package data, by fixed names), the latest
 snapshot as JSON, server-sent events announcing each new one, and each buffer of the
-snapshot as a PNG view or as raw float32 (one copy per buffer, shared by every client).
+snapshot as a PNG view, a thumbnail (the graph's previews) or raw float32 (one copy per buffer,
+shared by every client).
 A buffer is found by name in the snapshot (a dictionary look-up): nothing from a request
 ever names a file. With an editor (:mod:`.editor`) it also gives the patch's source and
 takes pin edits, which are written into the patch file in place; both need the run's token
@@ -43,6 +44,7 @@ IDLE_TIMEOUT_S = 5.0  # a kept-alive connection with no request
 MAX_CONNECTIONS = 256  # well under the usual 1024 open files
 MAX_HEAD_BYTES = 16 * 1024
 SHUTDOWN_S = 0.3
+MAX_FRAME = 10_000_000  # as the command line's frame ranges
 PAGE_FILES = {"/": ("page.html", "text/html; charset=utf-8"),
               "/page.js": ("page.js", "text/javascript; charset=utf-8"),
               "/page.css": ("page.css", "text/css; charset=utf-8"),
@@ -178,6 +180,13 @@ def make_app(hub: Hub, loopback_only: bool = True, allow_hosts: frozenset[str] =
         body = await asyncio.to_thread(lambda: buffer.view_png)
         return Response(body, media_type="image/png", headers=HEADERS)
 
+    async def thumb(request: Request) -> Response:
+        buffer, missing = _buffer(request)
+        if missing:
+            return missing
+        body = await asyncio.to_thread(lambda: buffer.thumb_png)
+        return Response(body, media_type="image/png", headers=HEADERS)
+
     async def raw(request: Request) -> Response:
         buffer, missing = _buffer(request)
         if missing:
@@ -231,6 +240,27 @@ def make_app(hub: Hub, loopback_only: bool = True, allow_hosts: frozenset[str] =
                 return JSONResponse({"error": str(exc)}, 409, headers=HEADERS)
         return read
 
+    async def set_frame(request: Request) -> Response:
+        """The time controls: render frame N next ({"frame": N}); behind the token and Origin, as edits."""
+        denied = _authorised(request)
+        if denied:
+            return denied
+        if not _origin_is_own(request):
+            return refused(403, "a frame request must come from this server's own page (Origin)")
+        length = request.headers.get("content-length")
+        if length is None or not length.isdigit() or int(length) > 256:
+            return refused(413, "a frame request is a small JSON body")
+        if not editor.take_frame():
+            return refused(429, "too many frame requests: slow down")
+        try:
+            frame = json.loads(await request.body())["frame"]
+        except (ValueError, KeyError, TypeError):
+            frame = None
+        if type(frame) is not int or not 0 <= frame <= MAX_FRAME:
+            return refused(400, f'a frame request is {{"frame": N}}, N a whole number from 0 to {MAX_FRAME}')
+        hub.frames.ask(frame)
+        return JSONResponse({"ok": True, "frame": frame}, 202, headers=HEADERS)
+
     async def set_pin(request: Request) -> Response:
         denied = _authorised(request)
         if denied:
@@ -259,8 +289,9 @@ def make_app(hub: Hub, loopback_only: bool = True, allow_hosts: frozenset[str] =
 
     routes = [Route(path, page) for path in PAGE_FILES]
     routes += [Route(f"/api/{name}", reader(name)) for name in ("source", "pins", "graph")]
-    routes += [Route("/api/pin", set_pin, methods=["POST"])]
-    routes += [Route("/api/state", state), Route("/api/buffer.png", view), Route("/api/buffer.f32", raw),
+    routes += [Route("/api/pin", set_pin, methods=["POST"]), Route("/api/frame", set_frame, methods=["POST"])]
+    routes += [Route("/api/state", state), Route("/api/buffer.png", view), Route("/api/thumb.png", thumb),
+               Route("/api/buffer.f32", raw),
                Route("/events", events)]
     app = Starlette(routes=routes)
     return HostAllowList(app, public=not loopback_only, names=frozenset() if loopback_only else own_names() | allow_hosts)

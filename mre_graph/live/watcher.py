@@ -1,7 +1,9 @@
 """Waking the render loop: the folders of the watched files, watched with watchfiles (inotify,
 FSEvents, ReadDirectoryChangesW through Rust's notify), plus a periodic look at their stamps.
 Without watchfiles (the default install: it comes with the ``serve`` extra) the stamps alone
-are polled (:class:`StampPoller`)."""
+are polled (:class:`StampPoller`). A frame the page's time controls ask for wakes the loop too
+(``live.frames.wake``): the watch ends its wait within one step, the frame renders, the watch
+is armed again."""
 from __future__ import annotations
 
 import os
@@ -29,6 +31,16 @@ def watch_loop(live: LivePatch, stop: threading.Event, step_ms: int = 20, check_
         _notify_loop(live, stop, step_ms, check_ms)
 
 
+class _Either:
+    """Set when either event is: what watchfiles polls to end its wait (a stop, or a frame asked for)."""
+
+    def __init__(self, *events) -> None:
+        self.events = [e for e in events if e is not None]
+
+    def is_set(self) -> bool:
+        return any(e.is_set() for e in self.events)
+
+
 def _notify_loop(live: LivePatch, stop: threading.Event, step_ms: int, check_ms: int) -> None:
     """The watched folders follow the patch (a new module or image folder); every ``check_ms``
     the stamps of the watched files are compared too, which catches what changed while the
@@ -36,6 +48,7 @@ def _notify_loop(live: LivePatch, stop: threading.Event, step_ms: int, check_ms:
     import watchfiles
 
     default = watchfiles.DefaultFilter()
+    wake = live.frames.wake if live.frames is not None else None
 
     def keep(change, path: str) -> bool:
         return default(change, path) and live.relevant(path, created=change == watchfiles.Change.added)
@@ -46,7 +59,7 @@ def _notify_loop(live: LivePatch, stop: threading.Event, step_ms: int, check_ms:
             stop.wait(check_ms / 1e3)
             live.on_change(woken=False)
             continue
-        for changes in watchfiles.watch(*dirs, watch_filter=keep, stop_event=stop, step=step_ms,
+        for changes in watchfiles.watch(*dirs, watch_filter=keep, stop_event=_Either(stop, wake), step=step_ms,
                                         rust_timeout=check_ms, yield_on_timeout=True, recursive=False,
                                         raise_interrupt=False):
             if stop.is_set():
@@ -54,8 +67,11 @@ def _notify_loop(live: LivePatch, stop: threading.Event, step_ms: int, check_ms:
             live.on_change(woken=bool(changes))
             if sorted(d for d in live.watched_dirs() if d.is_dir()) != dirs:
                 break  # re-arm on the new folders
-        else:
+        if stop.is_set():
             return
+        if wake is not None and wake.is_set():  # the watch ended for a frame: render it, then re-arm
+            live.on_frame()
+            live.on_change(woken=False)  # and whatever changed while the watch was down
 
 
 class StampPoller:
@@ -70,10 +86,16 @@ class StampPoller:
         self._listed: dict[Path, frozenset[str]] = self._listing()
 
     def run(self, stop: threading.Event) -> None:
-        """Look every ``interval_s`` until ``stop`` is set."""
+        """Look every ``interval_s`` until ``stop`` is set (a frame asked for renders at once)."""
         pending: dict[Path, Stamp] | None = None
         since = 0.0
-        while not stop.wait(self.interval_s):
+        wake = self.live.frames.wake if self.live.frames is not None else stop
+        while not stop.is_set():
+            if wake.wait(self.interval_s) and wake is not stop:
+                self.live.on_frame()
+                continue
+            if stop.is_set():
+                return
             seen = self.look()
             if not seen:
                 pending = None
