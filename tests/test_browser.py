@@ -244,6 +244,7 @@ def test_the_graph_is_drawn_and_a_dragged_node_keeps_its_place_in_the_patch(live
     x = lambda node: page.locator(f'#graph g.node[data-id="{node}"]').bounding_box()["x"]  # noqa: E731
     assert x("checker") < x("bright") < x("mix")  # layered by the links
 
+    page.locator('#graph g.node[data-id="ramp"]').scroll_into_view_if_needed()  # below the fold with previews
     box = page.locator('#graph g.node[data-id="ramp"]').bounding_box()
     page.mouse.move(box["x"] + 20, box["y"] + 8)
     page.mouse.down()

@@ -136,7 +136,6 @@ class BufferCollector:
         return values
 
     def discard(self) -> None:
-        self.values = {}
         pending, self._pending = self._pending, []
         for *_, tex in pending:
             tex.release()
