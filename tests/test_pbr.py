@@ -266,7 +266,11 @@ def test_the_compute_raster_and_batches_shade_pbr_alike(sessions, monkeypatch):
     for key, out in images.items():
         assert np.array_equal(out["position"][..., 3] == 1.0, covered) or key[0] == "compute"
         same = (out["position"][..., 3] == 1.0) & covered
-        np.testing.assert_allclose(out["color"][same], ref["color"][same], atol=2e-3, err_msg=str(key))
+        # the rasters run the same shading in different stages (fragment, compute: the compiler fuses
+        # multiply-adds differently): on the H100 bright highlights differed by 3 half-float steps
+        # (2.6e-3 relative), on llvmpipe by under one
+        np.testing.assert_allclose(out["color"][same], ref["color"][same], rtol=4 * 2.0 ** -10, atol=2e-3,
+                                   err_msg=str(key))
 
 
 def test_pbr_pins_are_checked_like_the_others(mre, write_patch):

@@ -228,12 +228,15 @@ def _render(tmp_path, name, **kwargs):
 
 
 @pytest.mark.parametrize("workers", [1, 2])
-def test_exact_mode_equals_the_serial_run_bit_for_bit(local_ray, serial, tmp_path, workers):
+def test_exact_mode_equals_the_serial_run_bit_for_bit(local_ray, serial, tmp_path, workers, gpu):
     folder, report = _render(tmp_path, "ray", cluster=Cluster(workers=workers))
     assert files(folder) == files(serial[0])
     assert report.written == list(FRAMES) and report.mismatched == [] and len(report.workers) == workers
     assert [report.solved[f][ADAPT][0] for f in FRAMES] == serial[2]
-    assert all(w["device"] is None and "llvmpipe" in w["renderer"] for w in report.workers)
+    # each worker's session runs on this machine's renderer: llvmpipe here (no EGL device picked),
+    # the GPU's own where Ray found one (the worker takes the EGL device of its share)
+    gpus = local_ray.cluster_resources().get("GPU", 0)
+    assert all(w["renderer"] == gpu.renderer and (w["device"] is None) == (gpus == 0) for w in report.workers)
 
 
 def test_preroll_mode_stays_within_its_bound(local_ray, serial, tmp_path):
