@@ -28,7 +28,8 @@ want() { [ -z "${MRE_GPU_CHECK_ONLY:-}" ] || [[ " $MRE_GPU_CHECK_ONLY " == *" $1
 start=$(date +%s)
 elapsed() { echo $(( $(date +%s) - start )); }
 
-export MRE_COMMIT=${MRE_COMMIT:-$(git rev-parse --short=12 HEAD 2>/dev/null || echo unknown)}
+# Pass MRE_COMMIT: a tree copied to the device may carry a stale .git, whose HEAD is not the tree's.
+export MRE_COMMIT=${MRE_COMMIT:-$(git rev-parse --short=12 HEAD 2>/dev/null || echo unknown)-unchecked}
 export PYTHONUNBUFFERED=1
 say "gpu_check: commit $MRE_COMMIT, $(date -u +%Y-%m-%dT%H:%M:%SZ)"
 
