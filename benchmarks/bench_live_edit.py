@@ -168,8 +168,9 @@ def thumbnail_cost(size: str, repeats: int) -> Table:
                     frames.values.append(f)
                     thumbs.values.append(t)
             table.add(label, count, frames.median, thumbs.median, thumbs.median / frames.median, "<= 0.1")
-    table.notes.append("a thumbnail: the buffer's display view (already read back for the page) shrunk to at most "
-                       "96 pixels a side by a box filter, then PNG-encoded; made once per new buffer")
+    table.notes.append("a thumbnail: the buffer (already read back for the page) shrunk to at most 96 pixels a side "
+                       "by a box filter, its display view, PNG-encoded; made once per new buffer, when a page asks, "
+                       "on the server's thread (timed here one after the other, after the frame)")
     return table
 
 

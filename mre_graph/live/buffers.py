@@ -17,16 +17,18 @@ _serials = itertools.count(1)
 THUMB_PIXELS = 96  # a preview's longer side
 
 
-def thumbnail(rgb: np.ndarray, longest: int = THUMB_PIXELS) -> np.ndarray:
-    """A uint8 image shrunk so that its longer side is at most ``longest``: the mean of each
-    block of whole pixels (what a box filter on the GPU would give), or the image as it is."""
-    h, w = rgb.shape[:2]
+def thumbnail(pixels: np.ndarray, longest: int = THUMB_PIXELS) -> np.ndarray:
+    """An image shrunk so that its longer side is at most ``longest``: the mean of each block of
+    whole pixels (a box filter; uint8 in, uint8 out, rounded), or the image as it is."""
+    h, w = pixels.shape[:2]
     step = -(-max(h, w) // longest)
     if step <= 1:
-        return rgb
+        return pixels
     hh, ww = h // step * step, w // step * step
-    blocks = rgb[:hh, :ww].reshape(hh // step, step, ww // step, step, -1).astype(np.float32)
-    return np.rint(blocks.mean(axis=(1, 3))).astype(np.uint8)
+    whole = pixels[:hh, :ww].astype(np.float32, copy=False)
+    rows = whole.reshape(hh // step, step, ww, -1).sum(axis=1)  # block rows first: contiguous sums
+    mean = rows.reshape(hh // step, ww // step, step, -1).sum(axis=2) / (step * step)
+    return np.rint(mean).astype(np.uint8) if pixels.dtype == np.uint8 else mean
 
 
 def value_text(value) -> str | None:
@@ -83,9 +85,10 @@ class Buffer:
 
     @cached_property
     def thumb_png(self) -> bytes:
-        """The display view shrunk to at most THUMB_PIXELS a side, as PNG (the graph's preview)."""
+        """The buffer shrunk to at most THUMB_PIXELS a side (a box filter over its values: linear light
+        averages as light does), then its display view, as PNG (the graph's preview)."""
         with self._lock:
-            return png_bytes(thumbnail(display_view(self.pixels, self.encoding)))
+            return png_bytes(display_view(thumbnail(self.pixels), self.encoding))
 
     @cached_property
     def raw_bytes(self) -> bytes:
