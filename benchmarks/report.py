@@ -68,16 +68,24 @@ def load(results: Path) -> list[dict]:
 # video), not inside it. Only the benchmarks that run them measure them.
 FRONT_ENDS = ["mre_graph/cli", "mre_graph/live", "mre_graph/distributed", "mre_graph/output", "mre_graph/video",
               "mre_graph/help.py", "mre_graph/dot.py", "mre_graph/schema.py", "mre_graph/view.py"]
-RUNS_FRONT_ENDS = {"bench_throughput.py", "bench_scale.py", "bench_startup.py", "bench_ray.py", "bench_validate.py",
-                   "bench_live_edit.py"}
+_COMMAND_LINE = ["mre_graph/cli", "mre_graph/output", "mre_graph/view.py"]  # what `mre render` runs
+RUNS_FRONT_ENDS = {  # the benchmarks that run front ends, and which (the others cannot change their figures)
+    "bench_throughput.py": [*_COMMAND_LINE, "mre_graph/video"],
+    "bench_scale.py": _COMMAND_LINE,
+    "bench_startup.py": _COMMAND_LINE,
+    "bench_validate.py": _COMMAND_LINE,
+    "bench_ray.py": [*_COMMAND_LINE, "mre_graph/distributed"],
+    "bench_live_edit.py": [*_COMMAND_LINE, "mre_graph/live"],
+}
 
 
 def measured_files(result: dict) -> list[str]:
     """The files a result measures, as git pathspecs: its script (from the recorded command) and
-    the engine, without the front ends unless the script runs them (:data:`RUNS_FRONT_ENDS`)."""
+    the engine, without the front ends the script does not run (:data:`RUNS_FRONT_ENDS`)."""
     command = str(result["machine"].get("command", ""))
     script = next((w for w in command.split() if w.endswith(".py")), None)
-    spared = [] if script and Path(script).name in RUNS_FRONT_ENDS else [f":(exclude){f}" for f in FRONT_ENDS]
+    runs = RUNS_FRONT_ENDS.get(Path(script).name, []) if script else []
+    spared = [f":(exclude){f}" for f in FRONT_ENDS if f not in runs]
     return [*([script] if script else []), *ENGINE, "pyproject.toml", *spared]
 
 

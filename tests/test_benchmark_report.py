@@ -196,11 +196,14 @@ def test_a_report_printed_in_a_log_comes_back_as_the_same_files(tmp_path):
 @needs_git
 def test_a_render_benchmark_does_not_measure_the_front_ends():
     """A change to the CLI, the live page, Ray or the file writers stales the benchmarks that run
-    them, not those that time a render; git reads the exclusions as it reads paths."""
+    them, not those that time a render, nor those that run other front ends; git reads the
+    exclusions as it reads paths."""
     report = _report()
     fog = report.measured_files(_result("x"))
     throughput = report.measured_files(_result("x", "python benchmarks/bench_throughput.py --frames 4"))
+    live = report.measured_files(_result("x", "python benchmarks/bench_live_edit.py"))
     assert "benchmarks/bench_fog.py" in fog and ":(exclude)mre_graph/output" in fog and "mre_graph" in fog
-    assert not any(p.startswith(":(exclude)") for p in throughput)
+    assert ":(exclude)mre_graph/output" not in throughput and ":(exclude)mre_graph/video" not in throughput
+    assert ":(exclude)mre_graph/live" in throughput and ":(exclude)mre_graph/live" not in live
     listed = _git("ls-files", "--", *fog).splitlines()
     assert "mre_graph/scheduler.py" in listed and not any(p.startswith("mre_graph/cli/") for p in listed)
