@@ -42,7 +42,7 @@ vendor=/usr/local/nvidia/share/glvnd/egl_vendor.d/10_nvidia.json
 [ -f "$vendor" ] && export __EGL_VENDOR_LIBRARY_FILENAMES=$vendor
 wheels=${MRE_WHEELS:-.whl}
 # A wheel larger than one run can bring (Ray) comes in parts (split -d): the parts an earlier
-# run on the same warm machine copied to /tmp/parts, and the rest here in $wheels, joined in name order.
+# run on the same machine copied to /tmp/parts, and the rest here in $wheels, joined in name order.
 joined=()
 for part in "$wheels"/*.whl.part-*; do
     [ -e "$part" ] || continue
