@@ -296,6 +296,7 @@ nodes:
   gain: {type: Value, value: 0.5}
   checker: {type: Pattern, kind: checker, cells: 4}
   bright: {type: Exposure}
+  cube: {type: Mesh}
 links:
   - checker.output -> bright.input
   - gain.output -> bright.stops
@@ -307,7 +308,8 @@ outputs:
 def test_the_graph_previews_each_texture_and_value_and_a_click_shows_it(tmp_path, page, gpu):
     """Each texture output of the graph shows a live thumbnail (a PNG of at most 96 pixels a side,
     the buffer's display view shrunk), each value output its value; clicking a thumbnail shows that
-    buffer in the main view; an edit of the file brings the new value and a new thumbnail."""
+    buffer in the main view; an edit of the file brings the new value and a new thumbnail; spread
+    pins are marked as such."""
     (tmp_path / "patch.yaml").write_text(textwrap.dedent(PREVIEW_PATCH).lstrip())
     process = WatchProcess(["patch.yaml", "--serve", "127.0.0.1:0", "-o", "out.png"], tmp_path)
     try:
@@ -326,6 +328,10 @@ def test_the_graph_previews_each_texture_and_value_and_a_click_shows_it(tmp_path
         assert size == [200, "image/png", 60, 30]  # small buffers are not shrunk
         value = page.locator('#graph g.node[data-id="gain"] text.value')
         assert value.text_content() == "output = 0.5"
+        spreads = page.locator('#graph g.node[data-id="cube"] rect.spread').evaluate_all(
+            "(rs) => rs.map((r) => r.dataset.pin)")
+        assert spreads == ["translate", "rotate", "scale", "matrix"]  # a Mesh's spread pins, marked
+        assert page.locator('#graph g.node[data-id="gain"] rect.spread').count() == 0
         page.locator('#graph image.thumb[data-buffer="checker.output"]').click()
         page.wait_for_function(SHOWN, arg=["checker.output", None])
         assert page.locator("#buffer").input_value() == "checker.output"

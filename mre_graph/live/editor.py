@@ -109,8 +109,9 @@ class Editor:
 
 
     def graph(self) -> dict:
-        """The patch file's nodes (with their pins, which outputs are textures, and ``at``), its links,
-        and each node's layer for an automatic layout (the longest chain of links leading to it)."""
+        """The patch file's nodes (with their pins, which outputs are textures, which pins are spreads,
+        and ``at``), its links, and each node's layer for an automatic layout (the longest chain of
+        links leading to it)."""
         from ..patch import load_patch_text
         from ..pins import holds_gpu_value
 
@@ -133,9 +134,11 @@ class Editor:
             inputs = list(cls.pins.inputs) if cls else sorted({l["dst_pin"] for l in links if l["dst"] == node_id})
             outputs = list(cls.pins.outputs) if cls else sorted({l["src_pin"] for l in links if l["src"] == node_id})
             textures = [name for name, out in cls.pins.outputs.items() if holds_gpu_value(out.type.name)] if cls else []
+            spreads = [name for name, d in [*cls.pins.inputs.items(), *cls.pins.outputs.items()] if d.spread] \
+                if cls else []
             nodes.append({"id": node_id, "type": node.type, "module": cls is None, "layer": layer[node_id],
                           "at": list(node.at) if node.at else None, "inputs": inputs, "outputs": outputs,
-                          "textures": textures})
+                          "textures": textures, "spreads": spreads})
         return {"sha256": text_digest(text), "nodes": nodes, "links": links}
 
 

@@ -399,11 +399,11 @@
                                            "data-id": n.id, transform: `translate(${p.x},${p.y})`, tabindex: "0"});
       g.append(svg("title", {}, `${n.id}: ${n.type}`), svg("rect", {width: BOX_W, height: boxHeight(n)}),
                svg("text", {x: 6, y: 14}, n.id));
-      n.inputs.forEach((pin, k) => g.append(svg("circle", {cx: 0, cy: HEAD + ROW * k + ROW / 2, r: 2.5}),
+      n.inputs.forEach((pin, k) => g.append(marker(n, pin, 0, HEAD + ROW * k + ROW / 2),
                                            svg("text", {class: "pin", x: 6, y: HEAD + ROW * k + ROW / 2 + 3}, pin)));
       n.outputs.forEach((pin, k) => {
         const value = valueOf(n, pin);  // a value output shows its value beside its name
-        g.append(svg("circle", {cx: BOX_W, cy: HEAD + ROW * k + ROW / 2, r: 2.5}),
+        g.append(marker(n, pin, BOX_W, HEAD + ROW * k + ROW / 2),
                  svg("text", {class: value === undefined ? "pin" : "pin value", x: BOX_W - 6,
                               y: HEAD + ROW * k + ROW / 2 + 3, "text-anchor": "end"},
                      value === undefined ? pin : `${pin} = ${value}`));
@@ -419,6 +419,14 @@
     root.setAttribute("preserveAspectRatio", "xMinYMin meet");
     root.style.height = `${Math.round(h * Math.min(1, root.clientWidth / w))}px`;  // no empty band
     root.style.maxWidth = `${w}px`;
+  }
+
+  // a pin's mark on the box's edge: a dot, or a square for a spread (a list of values, one a slice)
+  function marker(n, pin, x, y) {
+    if (!(n.spreads || []).includes(pin)) return svg("circle", {cx: x, cy: y, r: 2.5});
+    const mark = svg("rect", {class: "spread", x: x - 3, y: y - 3, width: 6, height: 6, "data-pin": pin});
+    mark.append(svg("title", {}, `${pin}: a spread (one value a slice)`));
+    return mark;
   }
 
   // a texture output's live thumbnail (GET /api/thumb.png); a click shows the buffer in the main
