@@ -400,3 +400,49 @@ def test_a_patch_without_time_shows_no_time_panel(live, page, gpu):
     page.goto(url)
     page.wait_for_function(SHOWN, arg=["mix.output", None])
     assert page.locator("#time-panel").is_hidden()
+
+
+MODULE_PATCH = """
+mre: 1
+settings: {size: [32, 16]}
+nodes:
+  checker: {type: Pattern, kind: checker, cells: 4}
+  tm: {type: ToneMapping}
+links:
+  - checker.output -> tm.input
+outputs:
+  image: tm.output
+"""
+
+
+def test_a_module_box_opens_into_its_inner_patch_read_only(tmp_path, page, gpu):
+    """Double-clicking a module's box shows its inner patch, with the previews of its inner nodes
+    (named as the render names them, module/inner.pin) and a path back; dragging there writes
+    nothing."""
+    (tmp_path / "patch.yaml").write_text(textwrap.dedent(MODULE_PATCH).lstrip())
+    process = WatchProcess(["patch.yaml", "--serve", "127.0.0.1:0", "-o", "out.png"], tmp_path)
+    try:
+        url = process.until(r"^mre: serving (http://127\.0\.0\.1:\d+/\S*?):? ").group(1)
+        assert not process.render().failed
+        page.goto(url)
+        page.wait_for_function("() => document.querySelector('#graph g.node.module[data-id=\"tm\"]') !== null")
+        assert page.locator("#graph-path").is_hidden()
+        page.locator('#graph g.node[data-id="tm"] rect').first.dblclick()
+        page.wait_for_function("() => document.querySelector('#graph g.node[data-id=\"tone\"]') !== null")
+        ids = page.locator("#graph g.node").evaluate_all("(gs) => gs.map((g) => g.dataset.id)")
+        assert ids == ["average", "pipet", "split", "adapt", "last", "tone"]
+        crumbs = page.locator("#graph-path button").all_inner_texts()
+        assert crumbs == ["patch.yaml", "tm (ToneMapping.yaml, read-only)"]
+        page.wait_for_function("() => document.querySelector('#graph image.thumb[data-buffer=\"tm/tone.output\"]')")
+        before = (tmp_path / "patch.yaml").read_text()
+        box = page.locator('#graph g.node[data-id="tone"]').bounding_box()
+        page.mouse.move(box["x"] + 20, box["y"] + 8)
+        page.mouse.down()
+        page.mouse.move(box["x"] + 70, box["y"] + 40, steps=4)
+        page.mouse.up()
+        page.locator("#graph-path button", has_text="patch.yaml").click()
+        page.wait_for_function("() => document.querySelector('#graph g.node[data-id=\"checker\"]') !== null")
+        assert page.locator("#graph-path").is_hidden()
+        assert (tmp_path / "patch.yaml").read_text() == before  # the inner patch is shown, never written
+    finally:
+        process.kill()

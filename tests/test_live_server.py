@@ -265,3 +265,26 @@ def test_a_frame_request_needs_the_token_and_origin_and_reaches_the_loop(editing
     assert post(server, b'{"frame": 12}', token, path="/api/frame") == (202, {"ok": True, "frame": 12})
     assert post(server, b'{"frame": 30}', token, path="/api/frame")[0] == 202
     assert frames.wake.is_set() and frames.take() == 30 and not frames.wake.is_set()  # the latest wins
+
+
+def test_the_graph_of_a_module_node_is_its_inner_patch(tmp_path):
+    import json
+
+    from mre_graph.live.editor import Editor
+    path = tmp_path / "p.yaml"
+    path.write_text("mre: 1\nnodes:\n  pat: {type: Pattern}\n  tm: {type: ToneMapping}\n"
+                    "links: [pat.output -> tm.input]\noutputs: {image: tm.output}\n")
+    server = started(server_module.LiveServer(Hub(), "127.0.0.1", 0, editor=Editor(path)))
+    try:
+        token = server.editor.token
+        status, body = get(server, f"/api/graph?token={token}&module=tm")
+        inner = json.loads(body)
+        assert status == 200 and inner["module"] == "tm" and inner["file"] == "ToneMapping.yaml"
+        assert [n["id"] for n in inner["nodes"]] == ["average", "pipet", "split", "adapt", "last", "tone"]
+        top = json.loads(get(server, f"/api/graph?token={token}")[1])
+        assert inner["sha256"] == top["sha256"] and [n["module"] for n in top["nodes"]] == [False, True]
+        status, body = get(server, f"/api/graph?token={token}&module=pat")
+        assert status == 409 and "not a module node" in json.loads(body)["error"]
+        assert get(server, "/api/graph?module=tm")[0] == 403  # the token, as for every read of the file
+    finally:
+        server.stop()

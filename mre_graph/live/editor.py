@@ -108,15 +108,39 @@ class Editor:
         return {"sha256": text_digest(text), "nodes": nodes}
 
 
-    def graph(self) -> dict:
+    def graph(self, module: str | None = None) -> dict:
         """The patch file's nodes (with their pins, which outputs are textures, which pins are spreads,
         and ``at``), its links, and each node's layer for an automatic layout (the longest chain of
-        links leading to it)."""
+        links leading to it). ``module``: the inner patch of that module node instead (``a/b`` for a
+        module inside a module), read-only, with the file it comes from."""
         from ..patch import load_patch_text
-        from ..pins import holds_gpu_value
 
         text = self.path.read_text(encoding="utf-8")
         spec = load_patch_text(text, str(self.path), base_dir=self.path.parent)
+        if not module:
+            return dict(self._graph_of(spec), sha256=text_digest(text))
+        for step in module.split("/"):
+            node = spec.nodes.get(step)
+            path = self._module_file(node.type, Path(spec.file).parent) if node is not None else None
+            if path is None:
+                raise MreError(Diagnostic(f"'{module}': '{step}' is not a module node of this patch",
+                                          Location(str(self.path)), code=Code.BAD_ARGUMENT))
+            spec = load_patch_text(path.read_text(encoding="utf-8"), str(path), base_dir=path.parent)
+        return dict(self._graph_of(spec), sha256=text_digest(text), module=module, file=Path(spec.file).name)
+
+    def _module_file(self, type_name: str, base_dir: Path) -> Path | None:
+        """The patch file a module node's type names (a path beside its patch, or one by name)."""
+        from ..graph import is_module_path
+        if self.registry.get(type_name) is not None:
+            return None
+        if is_module_path(type_name):
+            candidate = base_dir / type_name
+            return candidate if candidate.is_file() else None
+        return self.registry.find_module(type_name)
+
+    def _graph_of(self, spec) -> dict:
+        from ..pins import holds_gpu_value
+
         links = [{"src": link.src, "src_pin": link.src_pin, "dst": link.dst, "dst_pin": link.dst_pin}
                  for link in spec.links if link.src in spec.nodes and link.dst in spec.nodes]
         layer = {node_id: 0 for node_id in spec.nodes}
@@ -139,7 +163,7 @@ class Editor:
             nodes.append({"id": node_id, "type": node.type, "module": cls is None, "layer": layer[node_id],
                           "at": list(node.at) if node.at else None, "inputs": inputs, "outputs": outputs,
                           "textures": textures, "spreads": spreads})
-        return {"sha256": text_digest(text), "nodes": nodes, "links": links}
+        return {"nodes": nodes, "links": links}
 
 
 def _jsonable(value: Any) -> Any:

@@ -195,9 +195,9 @@
 
   // The patch as the editor reads it (GET /api/pins or /api/graph), or null where there is no token,
   // the request fails, or the file is unchanged since `known` (same digest).
-  async function readPatch(what, known) {
+  async function readPatch(what, known, query = "") {
     if (!token) return null;
-    const response = await fetch(`/api/${what}?token=${encodeURIComponent(token)}`, {cache: "no-store"});
+    const response = await fetch(`/api/${what}?token=${encodeURIComponent(token)}${query}`, {cache: "no-store"});
     if (!response.ok) return null;
     const next = await response.json();
     return known && next.sha256 === known.sha256 ? null : next;
@@ -352,6 +352,9 @@
   const BOX_W = 150, ROW = 13, HEAD = 20, GAP_X = 190, GAP_Y = 24, THUMB_H = 60;
   let graph = null;  // GET /api/graph
   let places = {};   // node id -> {x, y}: the file's `at`, else the automatic layout
+  let graphPath = [];  // the module nodes opened, outermost first (empty: the patch itself)
+  const inModule = () => graphPath.length > 0;
+  const flatId = (id) => [...graphPath, id].join("/");  // a node's id in the render (its buffers' names)
 
   function svg(tag, attrs, text) {
     const el = document.createElementNS(SVG, tag);
@@ -363,15 +366,16 @@
   const pinsHeight = (n) => HEAD + ROW * Math.max(1, n.inputs.length, n.outputs.length) + 4;
   const boxHeight = (n) => pinsHeight(n) + THUMB_H * (n.textures || []).length;
   // a texture output's buffer in the current render (a spread shows its first slice)
-  const bufferOf = (n, pin) => state && state.buffers.find((b) => b.name === `${n.id}.${pin}` || b.name === `${n.id}.${pin}[0]`);
-  const valueOf = (n, pin) => state && state.values && (state.values[`${n.id}.${pin}`] ?? state.values[`${n.id}.${pin}[0]`]);
+  const bufferOf = (n, pin) => state && state.buffers.find((b) => b.name === `${flatId(n.id)}.${pin}` || b.name === `${flatId(n.id)}.${pin}[0]`);
+  const valueOf = (n, pin) => state && state.values && (state.values[`${flatId(n.id)}.${pin}`] ?? state.values[`${flatId(n.id)}.${pin}[0]`]);
   const port = (n, side, pin) => {
     const list = side === "in" ? n.inputs : n.outputs, p = places[n.id];
     return {x: p.x + (side === "in" ? 0 : BOX_W), y: p.y + HEAD + ROW * Math.max(0, list.indexOf(pin)) + ROW / 2};
   };
 
-  async function loadGraph() {
-    const next = await readPatch("graph", graph);
+  async function loadGraph(force = false) {
+    const query = inModule() ? `&module=${encodeURIComponent(graphPath.join("/"))}` : "";
+    const next = await readPatch("graph", force ? null : graph, query);
     if (!next) return;
     graph = next;
     const rows = {};
@@ -382,7 +386,29 @@
       rows[n.layer] = y + boxHeight(n) + GAP_Y;
     }
     $("graph-panel").hidden = false;
+    showGraphPath(next);
     drawGraph();
+  }
+
+  // the breadcrumb above the graph: the patch, then each module opened (a click goes back there)
+  function showGraphPath(g) {
+    const nav = $("graph-path");
+    const crumb = (label, depth) => {
+      const b = document.createElement("button");
+      b.type = "button";
+      b.textContent = label;
+      b.disabled = depth === graphPath.length;
+      b.addEventListener("click", () => { graphPath = graphPath.slice(0, depth); loadGraph(true); });
+      return b;
+    };
+    nav.replaceChildren(crumb(state ? state.patch : "patch", 0),
+                        ...graphPath.map((id, k) => crumb(k === graphPath.length - 1 && g.file ? `${id} (${g.file}, read-only)` : id, k + 1)));
+    nav.hidden = !inModule();
+  }
+
+  function openModule(n) {
+    graphPath = [...graphPath, n.id];
+    loadGraph(true);
   }
 
   function drawGraph() {
@@ -397,7 +423,8 @@
     const boxes = graph.nodes.map((n) => {
       const p = places[n.id], g = svg("g", {class: `node${n.module ? " module" : ""}${n.id === nodePicker.value ? " selected" : ""}`,
                                            "data-id": n.id, transform: `translate(${p.x},${p.y})`, tabindex: "0"});
-      g.append(svg("title", {}, `${n.id}: ${n.type}`), svg("rect", {width: BOX_W, height: boxHeight(n)}),
+      g.append(svg("title", {}, `${n.id}: ${n.type}${n.module ? " (a module: double-click or Enter opens it)" : ""}`),
+               svg("rect", {width: BOX_W, height: boxHeight(n)}),
                svg("text", {x: 6, y: 14}, n.id));
       n.inputs.forEach((pin, k) => g.append(marker(n, pin, 0, HEAD + ROW * k + ROW / 2),
                                            svg("text", {class: "pin", x: 6, y: HEAD + ROW * k + ROW / 2 + 3}, pin)));
@@ -410,6 +437,10 @@
       });
       (n.textures || []).forEach((pin, k) => g.append(preview(n, pin, pinsHeight(n) + THUMB_H * k)));
       g.addEventListener("pointerdown", (e) => drag(e, n));
+      if (n.module) {
+        g.addEventListener("dblclick", () => openModule(n));
+        g.addEventListener("keydown", (e) => { if (e.key === "Enter") openModule(n); });
+      }
       return g;
     });
     root.replaceChildren(...links, ...boxes);
@@ -460,9 +491,10 @@
       window.removeEventListener("pointermove", move);
       window.removeEventListener("pointerup", up);
       if (!moved) {  // a click picks the node in the Pins panel
-        if (source && source.nodes.some((s) => s.id === n.id)) { nodePicker.value = n.id; showPins(); drawGraph(); }
+        if (!inModule() && source && source.nodes.some((s) => s.id === n.id)) { nodePicker.value = n.id; showPins(); drawGraph(); }
         return;
       }
+      if (inModule()) return;  // a module's inner patch is shown read-only: its file is not written
       const p = places[n.id];
       await setPin(n.id, "at", [p.x, p.y], false);  // the layout is kept in the patch (no undo entry)
     };

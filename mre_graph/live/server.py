@@ -234,9 +234,13 @@ def make_app(hub: Hub, loopback_only: bool = True, allow_hosts: frozenset[str] =
             denied = _authorised(request)
             if denied:
                 return denied
+            module = request.query_params.get("module") if method == "graph" else None
+            if module is not None and len(module) > 512:
+                return refused(400, "a module path is at most 512 characters")
+            call = (lambda: editor.graph(module)) if module else getattr(editor, method)
             try:
-                return JSONResponse(await asyncio.to_thread(getattr(editor, method)), headers=HEADERS)
-            except MreError as exc:  # the file does not parse now: the page shows the render's error
+                return JSONResponse(await asyncio.to_thread(call), headers=HEADERS)
+            except MreError as exc:  # the file does not parse now (or names no module): the page says so
                 return JSONResponse({"error": str(exc)}, 409, headers=HEADERS)
         return read
 
