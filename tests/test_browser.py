@@ -4,6 +4,7 @@ the buffer picker shows any buffer, the pixel inspector reads the same float val
 ``Session.render``, and a broken save shows the error above the last good image, dimmed."""
 from __future__ import annotations
 
+import contextlib
 import os
 import textwrap
 from pathlib import Path
@@ -58,15 +59,24 @@ SHOWN = """([name, serial]) => {
 
 
 @pytest.fixture
-def live(tmp_path):
-    (tmp_path / "patch.yaml").write_text(textwrap.dedent(PATCH).lstrip())
-    process = WatchProcess(["patch.yaml", "--serve", "127.0.0.1:0", "-o", "out.png"], tmp_path)
-    try:
-        url = process.until(r"^mre: serving (http://127\.0\.0\.1:\d+/\S*?):? ").group(1)
-        assert not process.render().failed
-        yield process, url, tmp_path
-    finally:
-        process.kill()
+def serve(tmp_path):
+    """``serve(TEXT)``: `mre watch --serve` on TEXT as tmp_path/patch.yaml, its first render done;
+    returns (process, page URL). The processes are killed when the test ends."""
+    with contextlib.ExitStack() as running:
+        def start(text: str):
+            (tmp_path / "patch.yaml").write_text(textwrap.dedent(text).lstrip())
+            process = WatchProcess(["patch.yaml", "--serve", "127.0.0.1:0", "-o", "out.png"], tmp_path)
+            running.callback(process.kill)
+            url = process.until(r"^mre: serving (http://127\.0\.0\.1:\d+/\S*?):? ").group(1)
+            assert not process.render().failed
+            return process, url
+        yield start
+
+
+@pytest.fixture
+def live(serve, tmp_path):
+    process, url = serve(PATCH)
+    return process, url, tmp_path
 
 
 @pytest.fixture
@@ -305,47 +315,45 @@ outputs:
 """
 
 
-def test_the_graph_previews_each_texture_and_value_and_a_click_shows_it(tmp_path, page, gpu):
+def test_the_graph_previews_each_texture_and_value_and_a_click_shows_it(serve, tmp_path, page, gpu):
     """Each texture output of the graph shows a live thumbnail (a PNG of at most 96 pixels a side,
     the buffer's display view shrunk), each value output its value; clicking a thumbnail shows that
     buffer in the main view; an edit of the file brings the new value and a new thumbnail; spread
     pins are marked as such."""
-    (tmp_path / "patch.yaml").write_text(textwrap.dedent(PREVIEW_PATCH).lstrip())
-    process = WatchProcess(["patch.yaml", "--serve", "127.0.0.1:0", "-o", "out.png"], tmp_path)
-    try:
-        url = process.until(r"^mre: serving (http://127\.0\.0\.1:\d+/\S*?):? ").group(1)
-        assert not process.render().failed
-        page.goto(url)
-        page.wait_for_function("() => document.querySelectorAll('#graph image.thumb').length === 2")
-        thumbs = page.locator("#graph image.thumb").evaluate_all("(xs) => xs.map((x) => x.dataset.buffer)")
-        assert thumbs == ["checker.output", "bright.output"]
-        size = page.evaluate("""async () => {
-            const href = document.querySelector('#graph image.thumb[data-buffer="checker.output"]').getAttribute('href');
-            const res = await fetch(href);
-            const bitmap = await createImageBitmap(await res.blob());
-            return [res.status, res.headers.get('content-type'), bitmap.width, bitmap.height];
-        }""")
-        assert size == [200, "image/png", 60, 30]  # small buffers are not shrunk
-        value = page.locator('#graph g.node[data-id="gain"] text.value')
-        assert value.text_content() == "output = 0.5"
-        spreads = page.locator('#graph g.node[data-id="cube"] rect.spread').evaluate_all(
-            "(rs) => rs.map((r) => r.dataset.pin)")
-        assert spreads == ["translate", "rotate", "scale", "matrix"]  # a Mesh's spread pins, marked
-        assert page.locator('#graph g.node[data-id="gain"] rect.spread').count() == 0
-        page.locator('#graph image.thumb[data-buffer="checker.output"]').click()
-        page.wait_for_function(SHOWN, arg=["checker.output", None])
-        assert page.locator("#buffer").input_value() == "checker.output"
-        before = page.locator('#graph image.thumb[data-buffer="bright.output"]').get_attribute("href")
-        edit(tmp_path / "patch.yaml", "value: 0.5", "value: -1.25")
-        process.render()
-        page.wait_for_function("""() => {
-            const t = document.querySelector('#graph g.node[data-id="gain"] text.value');
-            return t && t.textContent === 'output = -1.25';
-        }""")
-        after = page.locator('#graph image.thumb[data-buffer="bright.output"]').get_attribute("href")
-        assert after != before  # a new render's buffer, fetched anew
-    finally:
-        process.kill()
+    process, url = serve(PREVIEW_PATCH)
+    page.goto(url)
+    page.wait_for_function("() => document.querySelectorAll('#graph image.thumb').length === 2")
+    thumbs = page.locator("#graph image.thumb").evaluate_all("(xs) => xs.map((x) => x.dataset.buffer)")
+    assert thumbs == ["checker.output", "bright.output"]
+    size = page.evaluate("""async () => {
+        const href = document.querySelector('#graph image.thumb[data-buffer="checker.output"]').getAttribute('href');
+        const res = await fetch(href);
+        const bitmap = await createImageBitmap(await res.blob());
+        return [res.status, res.headers.get('content-type'), bitmap.width, bitmap.height];
+    }""")
+    assert size == [200, "image/png", 60, 30]  # small buffers are not shrunk
+    value = page.locator('#graph g.node[data-id="gain"] text.value')
+    assert value.text_content() == "output = 0.5"
+    spreads = page.locator('#graph g.node[data-id="cube"] rect.spread').evaluate_all(
+        "(rs) => rs.map((r) => r.dataset.pin)")
+    assert spreads == ["translate", "rotate", "scale", "matrix"]  # a Mesh's spread pins, marked
+    assert page.locator('#graph g.node[data-id="gain"] rect.spread').count() == 0
+    page.locator('#graph image.thumb[data-buffer="checker.output"]').click()
+    page.wait_for_function(SHOWN, arg=["checker.output", None])
+    assert page.locator("#buffer").input_value() == "checker.output"
+    before = page.locator('#graph image.thumb[data-buffer="bright.output"]').get_attribute("href")
+    page.evaluate("""() => { document.querySelector('#graph image.thumb[data-buffer="checker.output"]')
+                                 .dataset.kept = 'yes'; }""")
+    edit(tmp_path / "patch.yaml", "value: 0.5", "value: -1.25")
+    process.render()
+    page.wait_for_function("""() => {
+        const t = document.querySelector('#graph g.node[data-id="gain"] text.value');
+        return t && t.textContent === 'output = -1.25';
+    }""")
+    after = page.locator('#graph image.thumb[data-buffer="bright.output"]').get_attribute("href")
+    assert after != before  # a new render's buffer, fetched anew
+    # the checker did not re-run: its thumbnail is the same element, its image not fetched again
+    assert page.locator('#graph image.thumb[data-buffer="checker.output"]').get_attribute("data-kept") == "yes"
 
 
 
@@ -364,35 +372,29 @@ outputs:
 """
 
 
-def test_the_time_controls_scrub_play_and_pause_a_time_based_patch(tmp_path, page, gpu):
+def test_the_time_controls_scrub_play_and_pause_a_time_based_patch(serve, page, gpu):
     """A patch that changes with time shows the Time panel: setting the frame renders that frame
     (the LFO's preview reads frame / fps / period), play advances frame after frame at most at the
     patch's rate, pause stops it; a patch that does not change with time shows no panel."""
-    (tmp_path / "patch.yaml").write_text(textwrap.dedent(TIME_PATCH).lstrip())
-    process = WatchProcess(["patch.yaml", "--serve", "127.0.0.1:0", "-o", "out.png"], tmp_path)
-    try:
-        url = process.until(r"^mre: serving (http://127\.0\.0\.1:\d+/\S*?):? ").group(1)
-        assert not process.render().failed
-        page.goto(url)
-        page.wait_for_function("() => !document.getElementById('time-panel').hidden")
-        frame = page.locator("#frame-number")
-        frame.fill("25")
-        frame.dispatch_event("change")
-        page.wait_for_function("() => document.getElementById('time-panel').dataset.frame === '25'")
-        assert page.locator("#frame-time").text_content() == "t = 2.50 s"
-        page.wait_for_function("""() => {
-            const t = document.querySelector('#graph g.node[data-id="lfo"] text.value');
-            return t && t.textContent === 'output = 0.25';
-        }""")  # 2.5 s of a 10 s ramp
-        page.locator("#play").click()
-        page.wait_for_function("() => Number(document.getElementById('time-panel').dataset.frame) >= 28")
-        page.locator("#play").click()  # pause
-        assert page.locator("#play").text_content() == "play"
-        stopped = int(page.locator("#time-panel").get_attribute("data-frame"))
-        page.wait_for_timeout(600)  # six frames' time at 10 fps: nothing more is asked for
-        assert int(page.locator("#time-panel").get_attribute("data-frame")) <= stopped + 1
-    finally:
-        process.kill()
+    process, url = serve(TIME_PATCH)
+    page.goto(url)
+    page.wait_for_function("() => !document.getElementById('time-panel').hidden")
+    frame = page.locator("#frame-number")
+    frame.fill("25")
+    frame.dispatch_event("change")
+    page.wait_for_function("() => document.getElementById('time-panel').dataset.frame === '25'")
+    assert page.locator("#frame-time").text_content() == "t = 2.50 s"
+    page.wait_for_function("""() => {
+        const t = document.querySelector('#graph g.node[data-id="lfo"] text.value');
+        return t && t.textContent === 'output = 0.25';
+    }""")  # 2.5 s of a 10 s ramp
+    page.locator("#play").click()
+    page.wait_for_function("() => Number(document.getElementById('time-panel').dataset.frame) >= 28")
+    page.locator("#play").click()  # pause
+    assert page.locator("#play").text_content() == "play"
+    stopped = int(page.locator("#time-panel").get_attribute("data-frame"))
+    page.wait_for_timeout(600)  # six frames' time at 10 fps: nothing more is asked for
+    assert int(page.locator("#time-panel").get_attribute("data-frame")) <= stopped + 1
 
 
 def test_a_patch_without_time_shows_no_time_panel(live, page, gpu):
@@ -415,34 +417,28 @@ outputs:
 """
 
 
-def test_a_module_box_opens_into_its_inner_patch_read_only(tmp_path, page, gpu):
+def test_a_module_box_opens_into_its_inner_patch_read_only(serve, tmp_path, page, gpu):
     """Double-clicking a module's box shows its inner patch, with the previews of its inner nodes
     (named as the render names them, module/inner.pin) and a path back; dragging there writes
     nothing."""
-    (tmp_path / "patch.yaml").write_text(textwrap.dedent(MODULE_PATCH).lstrip())
-    process = WatchProcess(["patch.yaml", "--serve", "127.0.0.1:0", "-o", "out.png"], tmp_path)
-    try:
-        url = process.until(r"^mre: serving (http://127\.0\.0\.1:\d+/\S*?):? ").group(1)
-        assert not process.render().failed
-        page.goto(url)
-        page.wait_for_function("() => document.querySelector('#graph g.node.module[data-id=\"tm\"]') !== null")
-        assert page.locator("#graph-path").is_hidden()
-        page.locator('#graph g.node[data-id="tm"] rect').first.dblclick()
-        page.wait_for_function("() => document.querySelector('#graph g.node[data-id=\"tone\"]') !== null")
-        ids = page.locator("#graph g.node").evaluate_all("(gs) => gs.map((g) => g.dataset.id)")
-        assert ids == ["average", "pipet", "split", "adapt", "last", "tone"]
-        crumbs = page.locator("#graph-path button").all_inner_texts()
-        assert crumbs == ["patch.yaml", "tm (ToneMapping.yaml, read-only)"]
-        page.wait_for_function("() => document.querySelector('#graph image.thumb[data-buffer=\"tm/tone.output\"]')")
-        before = (tmp_path / "patch.yaml").read_text()
-        box = page.locator('#graph g.node[data-id="tone"]').bounding_box()
-        page.mouse.move(box["x"] + 20, box["y"] + 8)
-        page.mouse.down()
-        page.mouse.move(box["x"] + 70, box["y"] + 40, steps=4)
-        page.mouse.up()
-        page.locator("#graph-path button", has_text="patch.yaml").click()
-        page.wait_for_function("() => document.querySelector('#graph g.node[data-id=\"checker\"]') !== null")
-        assert page.locator("#graph-path").is_hidden()
-        assert (tmp_path / "patch.yaml").read_text() == before  # the inner patch is shown, never written
-    finally:
-        process.kill()
+    process, url = serve(MODULE_PATCH)
+    page.goto(url)
+    page.wait_for_function("() => document.querySelector('#graph g.node.module[data-id=\"tm\"]') !== null")
+    assert page.locator("#graph-path").is_hidden()
+    page.locator('#graph g.node[data-id="tm"] rect').first.dblclick()
+    page.wait_for_function("() => document.querySelector('#graph g.node[data-id=\"tone\"]') !== null")
+    ids = page.locator("#graph g.node").evaluate_all("(gs) => gs.map((g) => g.dataset.id)")
+    assert ids == ["average", "pipet", "split", "adapt", "last", "tone"]
+    crumbs = page.locator("#graph-path button").all_inner_texts()
+    assert crumbs == ["patch.yaml", "tm (ToneMapping.yaml, read-only)"]
+    page.wait_for_function("() => document.querySelector('#graph image.thumb[data-buffer=\"tm/tone.output\"]')")
+    before = (tmp_path / "patch.yaml").read_text()
+    box = page.locator('#graph g.node[data-id="tone"]').bounding_box()
+    page.mouse.move(box["x"] + 20, box["y"] + 8)
+    page.mouse.down()
+    page.mouse.move(box["x"] + 70, box["y"] + 40, steps=4)
+    page.mouse.up()
+    page.locator("#graph-path button", has_text="patch.yaml").click()
+    page.wait_for_function("() => document.querySelector('#graph g.node[data-id=\"checker\"]') !== null")
+    assert page.locator("#graph-path").is_hidden()
+    assert (tmp_path / "patch.yaml").read_text() == before  # the inner patch is shown, never written

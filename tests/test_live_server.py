@@ -226,12 +226,11 @@ def test_writes_need_the_token_and_the_servers_own_origin(editing):
     assert path.read_text() == EDITABLE
 
 
-def test_writes_are_rate_limited(editing, monkeypatch):
+def test_writes_are_rate_limited(editing):
     from mre_graph.live import editor as editor_module
 
     server, path = editing
-    server.editor._allowance = 3.0
-    monkeypatch.setattr(editor_module, "WRITES_PER_SECOND", 0.001)
+    server.editor.writes = editor_module.RateLimit(0.001, 3.0)
     statuses = [edit(server, server.editor.token, value=0.25 * k)[0] for k in range(5)]
     assert statuses == [200, 200, 200, 429, 429]
     assert "stops: 0.5" in path.read_text()

@@ -25,6 +25,31 @@ FRAMES_PER_SECOND = 240.0  # time-control requests (a scrub sends one per move; 
 
 
 @dataclass
+class RateLimit:
+    """A token bucket: ``rate`` takes a second, bursts of ``burst``."""
+
+    rate: float
+    burst: float
+    allowance: float = -1.0  # starts full
+    checked: float = field(default_factory=time.monotonic)
+    _lock: threading.Lock = field(default_factory=threading.Lock, repr=False)
+
+    def __post_init__(self) -> None:
+        if self.allowance < 0:
+            self.allowance = self.burst
+
+    def take(self) -> bool:
+        with self._lock:
+            now = time.monotonic()
+            self.allowance = min(self.burst, self.allowance + (now - self.checked) * self.rate)
+            self.checked = now
+            if self.allowance < 1.0:
+                return False
+            self.allowance -= 1.0
+            return True
+
+
+@dataclass
 class Editor:
     """Writes pin edits into one patch file (``plugins``: the run's plugin folders, for checking)."""
 
@@ -32,10 +57,8 @@ class Editor:
     plugins: list = field(default_factory=list)
     token: str = field(default_factory=lambda: secrets.token_urlsafe(18))
     _lock: threading.Lock = field(default_factory=threading.Lock, repr=False)
-    _allowance: float = BURST
-    _checked: float = field(default_factory=time.monotonic)
-    _frame_allowance: float = FRAMES_PER_SECOND
-    _frame_checked: float = field(default_factory=time.monotonic)
+    writes: RateLimit = field(default_factory=lambda: RateLimit(WRITES_PER_SECOND, BURST))
+    frames: RateLimit = field(default_factory=lambda: RateLimit(FRAMES_PER_SECOND, FRAMES_PER_SECOND))
     _registry: Any = None
 
     @property
@@ -47,29 +70,6 @@ class Editor:
 
     def authorised(self, token: str | None) -> bool:
         return token is not None and secrets.compare_digest(token.encode(), self.token.encode())
-
-    def take_write(self) -> bool:
-        """A token-bucket rate limit: WRITES_PER_SECOND, bursts of BURST."""
-        with self._lock:
-            now = time.monotonic()
-            self._allowance = min(BURST, self._allowance + (now - self._checked) * WRITES_PER_SECOND)
-            self._checked = now
-            if self._allowance < 1.0:
-                return False
-            self._allowance -= 1.0
-            return True
-
-    def take_frame(self) -> bool:
-        """The time controls' rate limit: FRAMES_PER_SECOND, bursts of as many."""
-        with self._lock:
-            now = time.monotonic()
-            self._frame_allowance = min(FRAMES_PER_SECOND,
-                                        self._frame_allowance + (now - self._frame_checked) * FRAMES_PER_SECOND)
-            self._frame_checked = now
-            if self._frame_allowance < 1.0:
-                return False
-            self._frame_allowance -= 1.0
-            return True
 
     def source(self) -> dict:
         text = self.path.read_text(encoding="utf-8")

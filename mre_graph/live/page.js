@@ -444,6 +444,7 @@
       return g;
     });
     root.replaceChildren(...links, ...boxes);
+    [thumbs, drawnThumbs] = [drawnThumbs, new Map()];
     const xs = graph.nodes.map((n) => places[n.id].x + BOX_W), ys = graph.nodes.map((n) => places[n.id].y + boxHeight(n));
     const w = Math.max(200, ...xs) + 20, h = Math.max(100, ...ys) + 20;
     root.setAttribute("viewBox", `-10 -10 ${w} ${h}`);
@@ -462,14 +463,26 @@
 
   // a texture output's live thumbnail (GET /api/thumb.png); a click shows the buffer in the main
   // view with the inspector (Enter or Space from the keyboard)
+  // The graph is drawn anew on every render: a thumbnail whose buffer did not change keeps its
+  // element (and its image), so only the buffers a render made are fetched again.
+  let thumbs = new Map(), drawnThumbs = new Map();  // href -> element: kept from the last drawing, this one's
+
   function preview(n, pin, y) {
     const b = bufferOf(n, pin);
     if (!b) return svg("text", {class: "pin", x: 6, y: y + THUMB_H / 2}, `${pin}: not computed`);
+    const href = `/api/thumb.png?name=${encodeURIComponent(b.name)}&v=${b.serial}`;
     const scale = Math.min((BOX_W - 8) / b.width, (THUMB_H - 6) / b.height);
     const w = Math.max(1, Math.round(b.width * scale)), h = Math.max(1, Math.round(b.height * scale));
-    const img = svg("image", {class: "thumb", "data-buffer": b.name, href: `/api/thumb.png?name=${encodeURIComponent(b.name)}&v=${b.serial}`,
+    const kept = thumbs.get(href);
+    if (kept) {
+      kept.setAttribute("y", y + 2);
+      drawnThumbs.set(href, kept);
+      return kept;
+    }
+    const img = svg("image", {class: "thumb", "data-buffer": b.name, href,
                               x: (BOX_W - w) / 2, y: y + 2, width: w, height: h, tabindex: "0", role: "button",
                               "aria-label": `show ${b.name}`, preserveAspectRatio: "none"});
+    drawnThumbs.set(href, img);
     img.append(svg("title", {}, `${b.name}: ${b.width}\u00d7${b.height} ${b.format} (click to show)`));
     const pick = () => { picker.value = b.name; raw = null; showBuffer(); };
     img.addEventListener("pointerdown", (e) => e.stopPropagation());  // not a drag of the node

@@ -244,18 +244,26 @@ def make_app(hub: Hub, loopback_only: bool = True, allow_hosts: frozenset[str] =
                 return JSONResponse({"error": str(exc)}, 409, headers=HEADERS)
         return read
 
-    async def set_frame(request: Request) -> Response:
-        """The time controls: render frame N next ({"frame": N}); behind the token and Origin, as edits."""
+    def _write_refused(request: Request, what: str, max_bytes: int, limit) -> Response | None:
+        """Why a request that changes something is refused (None: it is not): the token, an Origin
+        of this server, a small body, the rate limit."""
         denied = _authorised(request)
         if denied:
             return denied
         if not _origin_is_own(request):
-            return refused(403, "a frame request must come from this server's own page (Origin)")
+            return refused(403, f"{what} must come from this server's own page (Origin)")
         length = request.headers.get("content-length")
-        if length is None or not length.isdigit() or int(length) > 256:
-            return refused(413, "a frame request is a small JSON body")
-        if not editor.take_frame():
-            return refused(429, "too many frame requests: slow down")
+        if length is None or not length.isdigit() or int(length) > max_bytes:
+            return refused(413, f"{what} is a JSON body of at most {max_bytes} bytes")
+        if not limit.take():
+            return refused(429, f"too many: {what} at most {limit.rate:g} a second; slow down")
+        return None
+
+    async def set_frame(request: Request) -> Response:
+        """The time controls: render frame N next ({"frame": N}); behind the token and Origin, as edits."""
+        denied = _write_refused(request, "a frame request", 256, editor.frames) if editor else _authorised(request)
+        if denied:
+            return denied
         try:
             frame = json.loads(await request.body())["frame"]
         except (ValueError, KeyError, TypeError):
@@ -266,16 +274,9 @@ def make_app(hub: Hub, loopback_only: bool = True, allow_hosts: frozenset[str] =
         return JSONResponse({"ok": True, "frame": frame}, 202, headers=HEADERS)
 
     async def set_pin(request: Request) -> Response:
-        denied = _authorised(request)
+        denied = _write_refused(request, "an edit", MAX_EDIT_BYTES, editor.writes) if editor else _authorised(request)
         if denied:
             return denied
-        if not _origin_is_own(request):
-            return refused(403, "a write must come from this server's own page (Origin)")
-        length = request.headers.get("content-length")
-        if length is None or not length.isdigit() or int(length) > MAX_EDIT_BYTES:
-            return refused(413, f"an edit is a JSON body of at most {MAX_EDIT_BYTES} bytes")
-        if not editor.take_write():
-            return refused(429, "too many writes: slow down")
         try:
             body = json.loads(await request.body())
             node, pin, value, base = body["node"], body["pin"], body["value"], body.get("base")
