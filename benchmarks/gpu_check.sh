@@ -5,13 +5,14 @@
 #   2. install the checkout (no network, no build isolation);
 #   3. run the GL-facing test suite in parallel (pytest-xdist);
 #   4. run the short GPU benchmark profile (compute raster vs draws, the whole frame,
+#      where a camera-only frame's issue time goes,
 #      framework overhead, the SSAO fronts, scale, the front pass
 #      against its floor and pyrender, sequence throughput, peers) into benchmarks/results/;
 #   5. write one log and pack the results, stamped with the commit, into DIR.
 #
 #   MRE_COMMIT=<hash> benchmarks/gpu_check.sh [DIR]      (DIR default: gpu-check-out)
 #
-# MRE_GPU_CHECK_ONLY="shaders tests visbuffer pipeline overhead ssao scale fill_front encode_fold throughput peers ray"
+# MRE_GPU_CHECK_ONLY="shaders tests visbuffer pipeline issue overhead ssao scale fill_front encode_fold throughput peers ray"
 # picks steps;
 # MRE_GPU_CHECK_TESTS="tests/test_visbuffer.py ..." narrows the test step.
 # MRE_WHEELS=DIR installs the wheels of DIR instead of .whl (a second set, e.g. with PyAV or Ray,
@@ -112,6 +113,7 @@ bench() {
 }
 bench visbuffer 100 --sizes 1920x1080 --scenes demo,100k,1m,objects8,objects32,objects128 --repeats 10 --no-accuracy
 bench pipeline 90 --sizes 512x512,1920x1080,3840x2160 --repeats 10
+bench issue 60 --size 1920x1080 --frames 60
 bench overhead 60 --sizes 512x512,1920x1080,3840x2160 --repeats 3 --blocks 2
 bench ssao 120 --repeats 10 --rays 256 --highq-sizes 1920x1080
 bench scale 120 --objects 100,1000,4000,10000 --instances 10000,100000 --triangles 1300000 --size 1920x1080 --repeats 5

@@ -15,7 +15,7 @@ import math
 import re
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any
+from typing import Any, Callable
 
 import yaml
 
@@ -26,33 +26,35 @@ _RESERVED = {"true", "false", "yes", "no", "on", "off", "null", "y", "n", "~"}
 
 
 @dataclass
-class _Span:
+class Span:
     """A value's place in the text: [start, end) character offsets, and for a mapping its entries."""
 
     start: int
     end: int
     kind: str  # scalar | alias | seq | map
     flow: bool = False
-    entries: list[tuple[str, "_Span", "_Span"]] = field(default_factory=list)  # (key, key span, value span)
+    entries: list[tuple[str, "Span", "Span"]] = field(default_factory=list)  # (key, key span, value span)
+    items: list["Span"] = field(default_factory=list)  # a sequence's items
+    value: str | None = None  # a scalar's value (quotes and escapes resolved)
 
-    def entry(self, key: str) -> "tuple[_Span, _Span] | None":
+    def entry(self, key: str) -> "tuple[Span, Span] | None":
         for name, key_span, value in self.entries:
             if name == key:
                 return key_span, value
         return None
 
 
-def _tree(text: str) -> _Span:
+def span_tree(text: str) -> Span:
     events = iter(yaml.parse(text, Loader=yaml.SafeLoader))
 
-    def node(event) -> _Span:
+    def node(event) -> Span:
         if isinstance(event, yaml.ScalarEvent):
-            return _Span(event.start_mark.index, event.end_mark.index, "scalar")
+            return Span(event.start_mark.index, event.end_mark.index, "scalar", value=event.value)
         if isinstance(event, yaml.AliasEvent):
-            return _Span(event.start_mark.index, event.end_mark.index, "alias")
+            return Span(event.start_mark.index, event.end_mark.index, "alias")
         if isinstance(event, (yaml.SequenceStartEvent, yaml.MappingStartEvent)):
             mapping = isinstance(event, yaml.MappingStartEvent)
-            span = _Span(event.start_mark.index, 0, "map" if mapping else "seq", bool(event.flow_style))
+            span = Span(event.start_mark.index, 0, "map" if mapping else "seq", bool(event.flow_style))
             for child in events:
                 if isinstance(child, (yaml.SequenceEndEvent, yaml.MappingEndEvent)):
                     span.end = child.end_mark.index
@@ -62,6 +64,8 @@ def _tree(text: str) -> _Span:
                     value = node(next(events))
                     name = text[item.start:item.end].strip("'\"") if item.kind == "scalar" else ""
                     span.entries.append((name, item, value))
+                else:
+                    span.items.append(item)
         raise ValueError(f"unexpected YAML event {event}")
 
     for event in events:
@@ -124,7 +128,7 @@ def set_pin_text(text: str, node: str, pin: str, value: Any, file: str | None = 
                                    code=Code.BAD_ARGUMENT))
 
     try:
-        root = _tree(text)
+        root = span_tree(text)
     except (yaml.YAMLError, ValueError) as exc:
         raise refuse(f"the patch does not parse: {exc}") from None
     nodes = root.entry("nodes") if root.kind == "map" else None
@@ -183,11 +187,19 @@ def text_digest(text: str) -> str:
 
 def write_pin(path: str | Path, node: str, pin: str, value: Any, base: str | None = None,
               registry=None) -> str:
-    """Set a pin in a patch file in place, after checking the result as ``mre validate`` does;
-    returns the new text. ``base``: the :func:`text_digest` of the text the edit was made
-    against; where the file holds something else now (a save from an editor meanwhile), the edit
-    is refused (``edit-conflict``) and neither side is lost. The file is replaced atomically.
-    ``registry``: the node types to check against (default: the installed ones)."""
+    """Set a pin in a patch file in place (see :func:`write_edit`); returns the new text."""
+    return write_edit(path, lambda text: set_pin_text(text, node, pin, value, str(path)), base, registry,
+                      node=node, pin=pin)
+
+
+def write_edit(path: str | Path, change: Callable[[str], str], base: str | None = None, registry=None,
+               node: str | None = None, pin: str | None = None) -> str:
+    """Apply ``change`` (text -> text) to a patch file, after checking the result as
+    ``mre validate`` does; returns the new text. ``base``: the :func:`text_digest` of the text
+    the edit was made against; where the file holds something else now (a save from an editor
+    meanwhile), the edit is refused (``edit-conflict``) and neither side is lost. The file is
+    replaced atomically. ``registry``: the node types to check against (default: the installed
+    ones); ``node`` and ``pin`` name what a refusal is about."""
     from .files import atomic_path
     from .registry import build_registry
 
@@ -196,7 +208,7 @@ def write_pin(path: str | Path, node: str, pin: str, value: Any, base: str | Non
     if base is not None and text_digest(text) != base:
         raise MreError(Diagnostic(f"{path.name} changed since this edit was made: reload and edit again",
                                   Location(str(path)), node=node, pin=pin, code=Code.EDIT_CONFLICT))
-    new = set_pin_text(text, node, pin, value, str(path))
+    new = change(text)
     checked_patch_text(new, path, registry if registry is not None else build_registry())
     with atomic_path(path) as temp:
         temp.write_text(new, encoding="utf-8")

@@ -78,12 +78,14 @@ class FrameStats:
     texture_bytes: dict[str, int]
     notes: dict[str, dict[str, Any]] = field(default_factory=dict)  # what nodes that ran noted (ctx.note)
     cpu_ms: dict[str, float] = field(default_factory=dict)  # profiled: each node's issuing time (wall, no waits)
+    waited_ms: float = 0.0  # of total_ms: waiting for the GPU in read-backs (Pipet, percentile luminance)
 
     def to_dict(self) -> dict:
         out = {"frame": self.frame, "ran": self.ran, "cached": self.cached,
                "times_ms": {k: round(v, 4) for k, v in self.times_ms.items()},
                "cpu_ms": {k: round(v, 4) for k, v in self.cpu_ms.items()},
-               "timing": self.timing, "total_ms": round(self.total_ms, 4), "texture_bytes": self.texture_bytes}
+               "timing": self.timing, "total_ms": round(self.total_ms, 4), "waited_ms": round(self.waited_ms, 4),
+               "texture_bytes": self.texture_bytes}
         if self.notes:
             out["notes"] = self.notes
         return out
@@ -104,6 +106,7 @@ class Scheduler:
         self.states: dict[str, NodeState] = {}
         self._plans: dict[tuple[str, ...], Plan] = {}
         self._pending: _Frame | None = None
+        self._ran_last: frozenset[str] = frozenset()  # the nodes the last finished frame ran
         self.stats: FrameStats | None = None
         self.observer = None  # called as observer(node_id, outputs) after each node runs
         self._adopt(graph, {})
@@ -264,7 +267,7 @@ class Scheduler:
         start = _time.perf_counter()
         self.shaders.begin_frame(f.stamps)
         pool = self.pool
-        allocated_before = pool.allocated_bytes
+        allocated_before, waited_before = pool.allocated_bytes, pool.waited_ms
         pool.reset_peak()
         for nid, _ in plan.requested.values():
             self._pull(nid, f)
@@ -278,7 +281,8 @@ class Scheduler:
                                 self.gpu.timer_kind if self.profile else "cpu-submit",
                                 (_time.perf_counter() - start) * 1e3,
                                 {"live": pool.live_bytes, "pooled": pool.allocated_bytes, "peak": pool.peak_bytes,
-                                 "new": max(0, pool.allocated_bytes - allocated_before)}, f.notes, f.cpu)
+                                 "new": max(0, pool.allocated_bytes - allocated_before)}, f.notes, f.cpu,
+                                pool.waited_ms - waited_before)
         return results
 
     def _pull(self, root: str, f: _Frame) -> None:
@@ -362,6 +366,7 @@ class Scheduler:
         if f is None:
             return
         self._pending = None
+        self._ran_last = frozenset(f.ran)
         plan = f.plan
         for nid in plan.order:
             late = plan.delayed[nid]
@@ -416,7 +421,9 @@ class Scheduler:
                 record.files.update(g.cls.pins.inputs[pin].watched_files(args[pin]))
         # The scratch textures of a node that does not re-run every frame are freed, not pooled:
         # its next run is an edit away (its outputs were released above, kept for it to reuse).
-        self.pool.discarding = g.id not in f.plan.volatile
+        # A node that ran in the last frame too is being edited frame after frame (a camera
+        # orbited, a knob dragged): its scratch stays pooled, the pool ages it out once idle.
+        self.pool.discarding = g.id not in f.plan.volatile and g.id not in self._ran_last
         try:
             if self.profile:
                 with gpu_timer(self.gpu) as timing:

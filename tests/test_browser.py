@@ -79,11 +79,19 @@ def live(serve, tmp_path):
     return process, url, tmp_path
 
 
-@pytest.fixture
-def page():
+@pytest.fixture(scope="module")
+def browser():
+    """One headless Chromium for the module (its start is most of a page's cost)."""
     with sync_api.sync_playwright() as p, \
-            p.chromium.launch(executable_path=str(CHROMIUM), headless=True, args=FLAGS) as browser:
-        tab = browser.new_page(viewport={"width": 1200, "height": 800})
+            p.chromium.launch(executable_path=str(CHROMIUM), headless=True, args=FLAGS) as running:
+        yield running
+
+
+@pytest.fixture
+def page(browser):
+    """A fresh page in a context of its own (no storage shared with other tests), closed after."""
+    with contextlib.closing(browser.new_context(viewport={"width": 1200, "height": 800})) as context:
+        tab = context.new_page()
         tab.set_default_timeout(60_000)
         yield tab
 
@@ -281,8 +289,13 @@ def test_two_pages_stay_in_step_and_an_outside_save_reaches_both(live, page, gpu
     """An edit from one page shows in the other's controls once it renders; a save from an editor
     outside reaches both pages' controls too."""
     process, url, folder = live
-    other = page.context.browser.new_page()
-    other.set_default_timeout(60_000)
+    with contextlib.closing(page.context.browser.new_context()) as elsewhere:  # another window: focus of its own
+        other = elsewhere.new_page()
+        other.set_default_timeout(60_000)
+        _two_pages_in_step(page, other, process, url, folder)
+
+
+def _two_pages_in_step(page, other, process, url, folder):
     for tab in (page, other):
         tab.goto(url)
         tab.wait_for_function("() => !document.getElementById('pins-panel').hidden")
@@ -442,3 +455,117 @@ def test_a_module_box_opens_into_its_inner_patch_read_only(serve, tmp_path, page
     page.wait_for_function("() => document.querySelector('#graph g.node[data-id=\"checker\"]') !== null")
     assert page.locator("#graph-path").is_hidden()
     assert (tmp_path / "patch.yaml").read_text() == before  # the inner patch is shown, never written
+
+
+def test_patching_writes_each_edit_alone_and_the_engine_checks_it(live, page, gpu, mre_here):
+    """From the page: a node added from the list of types (a Blur, its input linked on the way),
+    links dragged from an output onto an input (one replacing the link that drove that input),
+    a node renamed, a link and a node removed. Each edit writes exactly its own change into the
+    file, which `mre validate` accepts, and the graph follows; an edit the engine refuses (a
+    link a required input needs, removed) shows the engine's message and leaves the file as it was."""
+    import difflib
+    import hashlib
+    import time
+
+    process, url, folder = live
+    path = folder / "patch.yaml"
+
+    def changed(before: str, timeout: float = 30) -> tuple[list[str], list[str]]:
+        """(lines removed, lines added) once the file differs from ``before`` and the page's graph
+        shows it; the file validates."""
+        deadline = time.monotonic() + timeout
+        while path.read_text() == before and time.monotonic() < deadline:
+            time.sleep(0.05)
+        after = path.read_text()
+        assert after != before, f"the edit was not written: {page.text_content('#edit-message')!r}"
+        page.wait_for_function("(sha) => document.getElementById('graph').dataset.sha256 === sha",
+                               arg=hashlib.sha256(after.encode()).hexdigest())
+        res = mre_here("validate", "patch.yaml", cwd=folder)
+        assert res.returncode == 0, res.stderr
+        diff = list(difflib.ndiff(before.splitlines(), after.splitlines()))
+        return [d[2:] for d in diff if d.startswith("- ")], [d[2:] for d in diff if d.startswith("+ ")]
+
+    def drag(src: str, src_pin: str, dst: str, dst_pin: str) -> None:
+        ends = [f'#graph [data-node="{node}"][data-side="{side}"][data-pin="{pin}"]'
+                for node, side, pin in ((src, "out", src_pin), (dst, "in", dst_pin))]
+        for end in ends:
+            page.wait_for_selector(end)
+        (ax, ay), (bx, by) = page.evaluate("""(ends) => ends.map((s) => {  // both at once: the graph redraws
+            const r = document.querySelector(s).getBoundingClientRect(); return [r.x + r.width / 2, r.y + r.height / 2]; })""",
+                                           ends)
+        page.mouse.move(ax, ay)
+        page.mouse.down()
+        page.mouse.move(bx, by, steps=8)
+        page.mouse.up()
+
+    page.set_viewport_size({"width": 1200, "height": 1800})  # both ends of a drag in view
+    page.goto(url)
+    page.wait_for_function("() => !document.getElementById('patching').hidden"
+                           " && document.getElementById('node-types').options.length > 20")
+    listed = page.locator("#node-types option").evaluate_all("(os) => os.map((o) => [o.value, o.label])")
+    assert {"Blur", "Fog", "Value", "ToneMapping"} <= {v for v, _ in listed}  # node types and modules
+    assert all(label for _, label in listed)  # each with its category and help
+
+    # add: a Blur needs its input linked, so the form asks from where (texture outputs only)
+    text = path.read_text()
+    page.fill("#add-type", "Blur")
+    page.wait_for_selector("#add-link-input")
+    assert page.input_value("#add-id") == "blur1"
+    assert "Blur:" in page.text_content("#type-help")
+    choices = page.locator("#add-link-input option").evaluate_all("(os) => os.map((o) => o.value)")
+    assert set(choices) == {"checker.output", "ramp.output", "bright.output", "mix.output"}
+    page.select_option("#add-link-input", "bright.output")
+    page.press("#add-id", "Enter")  # the form from the keyboard (a click can go to the type list's popup)
+    removed, added = changed(text)
+    assert removed == [] and len(added) == 2 and added[1] == "  - bright.output -> blur1.input", added
+    assert added[0].startswith("  blur1: {type: Blur, at: [0.0, "), added
+    page.wait_for_selector('#graph path.link[data-link="bright.output->blur1.input"]', state="attached")
+    assert page.input_value("#pin-node") == "blur1"  # the new node is the one selected
+
+    # link by dragging: into mix.b, which ramp drove: that link is replaced in its place
+    text = path.read_text()
+    drag("blur1", "output", "mix", "b")
+    assert changed(text) == (["  - ramp.output -> mix.b"], ["  - blur1.output -> mix.b"])
+    page.wait_for_selector('#graph path.link[data-link="blur1.output->mix.b"]', state="attached")
+
+    # a Value (no input needs a link), dragged onto a float pin that also holds a value
+    text = path.read_text()
+    page.fill("#add-type", "Value")
+    page.press("#add-id", "Enter")  # the form from the keyboard (a click can go to the type list's popup)
+    removed, added = changed(text)
+    assert removed == [] and len(added) == 1 and added[0].startswith("  value1: {type: Value, at: ["), added
+    page.wait_for_selector('#graph g.node[data-id="value1"]')
+    page.wait_for_function("() => document.getElementById('add-type').value === ''")  # the form is reset
+    text = path.read_text()
+    drag("value1", "output", "bright", "stops")
+    assert changed(text) == ([], ["  - value1.output -> bright.stops"])
+
+    # rename: the key and every link that names the node, nothing else
+    text = path.read_text()
+    page.select_option("#pin-node", "bright")
+    page.fill("#rename-id", "lift")
+    page.click("#rename-node")
+    changed(text)
+    assert path.read_text() == text.replace("bright", "lift")
+    page.wait_for_selector('#graph g.node[data-id="lift"]')
+
+    # remove a link: selected by a click, removed by the button
+    text = path.read_text()
+    page.click('#graph path.link[data-link="value1.output->lift.stops"]')
+    page.click("#remove-link")
+    assert changed(text) == (["  - value1.output -> lift.stops"], [])
+
+    # refused: mix.a needs its link (Delete on the focused link); the engine's message, the file kept
+    text = path.read_text()
+    page.locator('#graph path.link[data-link="lift.output->mix.a"]').evaluate("(p) => p.focus()")  # a flat path: no box to click
+    page.keyboard.press("Delete")
+    page.wait_for_function("() => document.getElementById('edit-message').dataset.status === '400'")
+    assert "required input has no value and no link" in page.text_content("#edit-message")
+    assert path.read_text() == text
+
+    # remove a node: its line goes (it has no links left)
+    page.select_option("#pin-node", "value1")
+    page.click("#remove-node")
+    removed, added = changed(text)
+    assert added == [] and len(removed) == 1 and removed[0].startswith("  value1: {type: Value"), removed
+    page.wait_for_function("() => !document.querySelector('#graph g.node[data-id=\"value1\"]')")

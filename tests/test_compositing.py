@@ -11,6 +11,13 @@ from mre_graph.session import Session
 oiio = pytest.importorskip("OpenImageIO", reason="the compositing checks read files with OpenImageIO (test extra)")
 
 
+@pytest.fixture
+def mre(mre_here):
+    """This module's commands run in-process (tests/helpers.run_cli_here): the files are the
+    CLI's own, what is under test is how a reader nobody here wrote sees them."""
+    return mre_here
+
+
 @contextlib.contextmanager
 def image_input(path, config=None):
     """An OpenImageIO ``ImageInput`` on ``path`` (opened with ``config`` if given), closed on leaving."""

@@ -287,3 +287,41 @@ def test_the_graph_of_a_module_node_is_its_inner_patch(tmp_path):
         assert get(server, "/api/graph?module=tm")[0] == 403  # the token, as for every read of the file
     finally:
         server.stop()
+
+
+def patch_edit(server, token, origin="own", **fields):
+    import json
+
+    return post(server, json.dumps(fields).encode(), token, origin, path="/api/edit")
+
+
+def test_patching_edits_are_checked_written_in_place_and_guarded(editing):
+    """POST /api/edit adds, links, renames and removes; each is the engine's to check before the
+    file is written (a link of the wrong type refused with its message); writes need the token
+    and Origin as pin edits do; /api/types lists what can be added, plugins' types marked."""
+    import json
+
+    server, path = editing
+    token = server.editor.token
+    status, result = patch_edit(server, token, op="add_node", node="v", type="Value", at=[10, 20])
+    assert status == 200 and path.read_text() == EDITABLE.replace(
+        "  gain: {type: Exposure, stops: 0.5}\n", "  gain: {type: Exposure, stops: 0.5}\n  v: {type: Value, at: [10.0, 20.0]}\n")
+    status, result = patch_edit(server, token, op="add_link", src="v", src_pin="output", dst="gain", dst_pin="input")
+    assert status == 400 and "type mismatch" in result["error"] and "v: {type: Value" in path.read_text()
+    assert "v.output -> gain.input" not in path.read_text()  # refused: the file as it was
+    status, _ = patch_edit(server, token, op="add_link", src="v", src_pin="output", dst="gain", dst_pin="stops")
+    assert status == 200 and "links: [tex.output -> gain.input, v.output -> gain.stops]\n" in path.read_text()
+    status, _ = patch_edit(server, token, op="rename_node", node="v", name="knob")
+    assert status == 200 and "knob.output -> gain.stops" in path.read_text() and "v." not in path.read_text()
+    status, _ = patch_edit(server, token, op="remove_node", node="knob")
+    assert status == 200 and path.read_text() == EDITABLE
+    assert patch_edit(server, token, op="explode")[0] == 400
+    assert patch_edit(server, None, op="remove_node", node="gain")[0] == 403
+    assert patch_edit(server, token, origin="http://evil.example", op="remove_node", node="gain")[0] == 403
+    stale = patch_edit(server, token, op="remove_node", node="gain", base="0" * 64)
+    assert stale[0] == 409 and path.read_text() == EDITABLE
+    status, body = get(server, f"/api/types?token={token}")
+    types = {t["type"]: t for t in json.loads(body)["types"]}
+    assert status == 200 and {"Blur", "Value", "Exposure"} <= set(types) and types["Blur"]["doc"]
+    assert any(t["plugin"] for t in types.values()) == ("Vignette" in types)  # an installed plugin's, marked
+    assert "texture" in json.loads(body)["accepts"]["texture"]

@@ -1,6 +1,7 @@
 """Texture formats, pooled reference-counted textures, node-owned textures, and the pool."""
 from __future__ import annotations
 
+import time
 from collections import defaultdict
 from dataclasses import dataclass
 from typing import Literal
@@ -122,7 +123,11 @@ class Texture:
     def read(self, native: bool = False) -> np.ndarray:
         """Pixels, shape (height, width, components), top row first: float32, or with
         ``native`` the storage type itself (float16 for half textures, no float32 round trip)."""
-        return self.decode(self.gl.read(alignment=1), native)
+        gl = self.gl  # a deferred pass into it is issued first, not counted as waiting
+        start = time.perf_counter()
+        raw = gl.read(alignment=1)  # waits for the GPU to finish what it was given so far
+        self._pool.waited_ms += (time.perf_counter() - start) * 1e3
+        return self.decode(raw, native)
 
     def read_into(self, buffer: moderngl.Buffer, offset: int = 0) -> None:
         """Queue a copy of the pixels into a GPU buffer (a pixel-pack buffer: the call returns at
@@ -218,6 +223,7 @@ class TexturePool:
         self.live_bytes = 0
         self.allocated_bytes = 0
         self.peak_bytes = 0
+        self.waited_ms = 0.0  # in synchronous read-backs of this pool's textures (waits for the GPU)
         self.created = 0
         self.reused = 0
         self.discarding = False  # textures released now are destroyed, not kept (set by the scheduler)

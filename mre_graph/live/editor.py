@@ -15,7 +15,8 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
-from ..edits import text_digest, write_pin
+from ..edits import text_digest, write_edit, write_pin
+from ..patch_edits import EDITS
 from ..errors import Code, Diagnostic, Location, MreError
 
 MAX_BODY_BYTES = 16 * 1024
@@ -83,6 +84,37 @@ class Editor:
         with self._lock:  # one write at a time: each edit is checked against what the last one wrote
             new = write_pin(self.path, node, pin, value, base=base, registry=self.registry)
         return {"ok": True, "sha256": text_digest(new)}
+
+    def edit(self, op: str, fields: dict, base: str | None) -> dict:
+        """Patch the file: ``op`` one of :data:`..patch_edits.EDITS` with its ``fields`` (add,
+        remove or rename a node, add or remove a link); checked as ``mre validate`` checks a
+        patch before anything is written (MreError: refused, the file untouched)."""
+        entry = EDITS.get(op) if isinstance(op, str) else None
+        if entry is None or not isinstance(fields, dict):
+            raise MreError(Diagnostic(f"an edit's op is one of {', '.join(EDITS)}", Location(str(self.path)),
+                                      code=Code.BAD_ARGUMENT))
+        change, names = entry
+        args = [fields.get(name) for name in names]
+        about = fields.get("node") or fields.get("dst")
+        with self._lock:
+            new = write_edit(self.path, lambda text: change(text, *args, file=str(self.path)), base, self.registry,
+                             node=about if isinstance(about, str) else None)
+        return {"ok": True, "sha256": text_digest(new)}
+
+    def types(self) -> dict:
+        """The node types an edit may add (plugins' included, marked), with their help and pins,
+        the modules by name, and which output types each input type takes (the engine's rule)."""
+        from ..help import module_info, node_info
+
+        registry = self.registry
+        types = [node_info(registry.types[name], registry) for name in registry.names()]
+        modules = [dict(module_info(name, path, registry), type=name, category="Modules")
+                   for name, path in registry.modules().items()]
+        from ..pins import TYPES
+
+        accepts = {name: [other for other, t in TYPES.items() if pin_type.accepts(t)] for name, pin_type in TYPES.items()}
+        return {"types": [{k: info.get(k) for k in ("type", "category", "doc", "plugin", "inputs", "outputs")}
+                          for info in types + modules], "accepts": accepts}
 
     def pins(self) -> dict:
         """The patch's own nodes with their input pins as controls need them: type, value (the
@@ -162,7 +194,8 @@ class Editor:
                 if cls else []
             nodes.append({"id": node_id, "type": node.type, "module": cls is None, "layer": layer[node_id],
                           "at": list(node.at) if node.at else None, "inputs": inputs, "outputs": outputs,
-                          "textures": textures, "spreads": spreads})
+                          "textures": textures, "spreads": spreads,
+                          "output_types": {name: out.type.name for name, out in cls.pins.outputs.items()} if cls else {}})
         return {"nodes": nodes, "links": links}
 
 

@@ -1,7 +1,8 @@
 // The live page of `mre watch --serve`: follows the render loop over server-sent events,
 // shows the picked buffer and reads its float values under the pointer. With the run's token
 // in the URL, the Pins panel edits the patch: each control writes its pin into the file in
-// place (POST /api/pin), undo and redo write the values back.
+// place (POST /api/pin), undo and redo write the values back; the graph patches it: nodes
+// added, removed and renamed, links dragged from an output to an input or removed (POST /api/edit).
 "use strict";
 (() => {
   const $ = (id) => document.getElementById(id);
@@ -203,9 +204,12 @@
     return known && next.sha256 === known.sha256 ? null : next;
   }
 
+  let pinReads = 0, graphReads = 0;  // only the newest read is shown (an older answer may come last)
+
   async function loadPins() {
+    const mine = ++pinReads;
     const next = await readPatch("pins", source);
-    if (!next) return;
+    if (!next || mine !== pinReads) return;
     source = next;
     $("pins-panel").hidden = false;
     const keep = nodePicker.value;
@@ -216,7 +220,9 @@
       return option;
     }));
     const ids = source.nodes.map((n) => n.id);
-    nodePicker.value = ids.includes(keep) ? keep : (ids[0] || "");
+    const pick = wanted && ids.includes(wanted) ? wanted : keep;
+    wanted = null;
+    nodePicker.value = ids.includes(pick) ? pick : (ids[0] || "");
     showPins();
   }
 
@@ -375,8 +381,9 @@
 
   async function loadGraph(force = false) {
     const query = inModule() ? `&module=${encodeURIComponent(graphPath.join("/"))}` : "";
+    const mine = ++graphReads;
     const next = await readPatch("graph", force ? null : graph, query);
-    if (!next) return;
+    if (!next || mine !== graphReads) return;
     graph = next;
     const rows = {};
     places = {};
@@ -417,8 +424,17 @@
     const links = graph.links.map((l) => {
       const a = port(byId[l.src], "out", l.src_pin), b = port(byId[l.dst], "in", l.dst_pin);
       const bend = Math.max(30, Math.abs(b.x - a.x) / 2);
-      return svg("path", {class: "link", "data-link": `${l.src}.${l.src_pin}->${l.dst}.${l.dst_pin}`,
-                          d: `M${a.x},${a.y} C${a.x + bend},${a.y} ${b.x - bend},${b.y} ${b.x},${b.y}`});
+      const key = `${l.src}.${l.src_pin}->${l.dst}.${l.dst_pin}`;
+      const path = svg("path", {class: `link${key === selectedLink ? " selected" : ""}`, "data-link": key,
+                                d: `M${a.x},${a.y} C${a.x + bend},${a.y} ${b.x - bend},${b.y} ${b.x},${b.y}`,
+                                tabindex: inModule() ? "-1" : "0", role: "button",
+                                "aria-label": `link ${l.src}.${l.src_pin} to ${l.dst}.${l.dst_pin}`});
+      path.append(svg("title", {}, `${l.src}.${l.src_pin} \u2192 ${l.dst}.${l.dst_pin} (click to select, Delete removes)`));
+      if (!inModule()) {
+        path.addEventListener("click", () => selectLink(key));
+        path.addEventListener("focus", () => selectLink(key));
+      }
+      return path;
     });
     const boxes = graph.nodes.map((n) => {
       const p = places[n.id], g = svg("g", {class: `node${n.module ? " module" : ""}${n.id === nodePicker.value ? " selected" : ""}`,
@@ -426,11 +442,11 @@
       g.append(svg("title", {}, `${n.id}: ${n.type}${n.module ? " (a module: double-click or Enter opens it)" : ""}`),
                svg("rect", {width: BOX_W, height: boxHeight(n)}),
                svg("text", {x: 6, y: 14}, n.id));
-      n.inputs.forEach((pin, k) => g.append(marker(n, pin, 0, HEAD + ROW * k + ROW / 2),
+      n.inputs.forEach((pin, k) => g.append(marker(n, pin, 0, HEAD + ROW * k + ROW / 2, "in"),
                                            svg("text", {class: "pin", x: 6, y: HEAD + ROW * k + ROW / 2 + 3}, pin)));
       n.outputs.forEach((pin, k) => {
         const value = valueOf(n, pin);  // a value output shows its value beside its name
-        g.append(marker(n, pin, BOX_W, HEAD + ROW * k + ROW / 2),
+        g.append(marker(n, pin, BOX_W, HEAD + ROW * k + ROW / 2, "out"),
                  svg("text", {class: value === undefined ? "pin" : "pin value", x: BOX_W - 6,
                               y: HEAD + ROW * k + ROW / 2 + 3, "text-anchor": "end"},
                      value === undefined ? pin : `${pin} = ${value}`));
@@ -443,7 +459,13 @@
       }
       return g;
     });
+    const focused = document.activeElement, had = root.contains(focused) && focused !== root;
+    const same = had && (focused.dataset.link ? `.link[data-link="${focused.dataset.link}"]`
+      : focused.dataset.id ? `.node[data-id="${focused.dataset.id}"]` : null);
     root.replaceChildren(...links, ...boxes);
+    root.dataset.sha256 = graph.sha256;  // the file this drawing shows
+    if (same) { const again = root.querySelector(same); if (again) again.focus({preventScroll: true}); }  // keyboard focus survives a redraw
+    showSelection();
     [thumbs, drawnThumbs] = [drawnThumbs, new Map()];
     const xs = graph.nodes.map((n) => places[n.id].x + BOX_W), ys = graph.nodes.map((n) => places[n.id].y + boxHeight(n));
     const w = Math.max(200, ...xs) + 20, h = Math.max(100, ...ys) + 20;
@@ -454,10 +476,17 @@
   }
 
   // a pin's mark on the box's edge: a dot, or a square for a spread (a list of values, one a slice)
-  function marker(n, pin, x, y) {
-    if (!(n.spreads || []).includes(pin)) return svg("circle", {cx: x, cy: y, r: 2.5});
-    const mark = svg("rect", {class: "spread", x: x - 3, y: y - 3, width: 6, height: 6, "data-pin": pin});
-    mark.append(svg("title", {}, `${pin}: a spread (one value a slice)`));
+  // (data-node, data-pin, data-side: an output's mark starts a link, dragged onto an input's)
+  function marker(n, pin, x, y, side) {
+    const attrs = {"data-node": n.id, "data-pin": pin, "data-side": side};
+    let mark;
+    if (!(n.spreads || []).includes(pin)) {
+      mark = svg("circle", {cx: x, cy: y, r: 3.5, class: `port ${side}`, ...attrs});
+    } else {
+      mark = svg("rect", {class: `spread port ${side}`, x: x - 3.5, y: y - 3.5, width: 7, height: 7, ...attrs});
+      mark.append(svg("title", {}, `${pin}: a spread (one value a slice)`));
+    }
+    if (side === "out" && !inModule() && token) mark.addEventListener("pointerdown", (e) => wire(e, n, pin));
     return mark;
   }
 
@@ -515,6 +544,164 @@
     window.addEventListener("pointerup", up);
   }
 
+  // -- patching: add, remove and rename nodes, link and unlink pins (POST /api/edit) -----------
+  // Each edit is checked by the engine before the file is written (a refusal shows its message,
+  // the file untouched); the graph and the controls then follow the file.
+  let types = null;          // GET /api/types: {types: [{type, category, doc, plugin, inputs, outputs}], accepts}
+  let selectedLink = null;   // "src.pin->dst.pin"
+  let wanted = null;         // the node to select once the file is read again (after add or rename)
+
+  async function loadTypes() {
+    if (!token || types) return;
+    const response = await fetch(`/api/types?token=${encodeURIComponent(token)}`, {cache: "no-store"});
+    if (!response.ok) return;
+    types = await response.json();
+    $("node-types").replaceChildren(...types.types.map((t) => {
+      const option = document.createElement("option");
+      option.value = t.type;
+      option.label = `${t.category}${t.plugin ? ` [plugin ${t.plugin}]` : ""}: ${firstSentence(t.doc)}`;
+      return option;
+    }));
+  }
+
+  const firstSentence = (doc) => (doc || "").split(/\n\s*\n/)[0].replace(/\s+/g, " ").split(/(?<=\.)\s/)[0];
+  const typeInfo = (name) => types && types.types.find((t) => t.type === name);
+
+  // the outputs of the graph that an input of type `type` takes, as "node.pin"
+  function sourcesFor(type) {
+    const ok = (types && types.accepts[type]) || null;
+    return graph.nodes.flatMap((n) => n.outputs.filter((pin) => {
+      const given = (n.output_types || {})[pin];
+      return !ok || given === undefined || ok.includes(given);
+    }).map((pin) => `${n.id}.${pin}`));
+  }
+
+  function freeId(type) {
+    const stem = type.replace(/^.*\//, "").replace(/\.ya?ml$/, "").replace(/[^A-Za-z0-9_-]/g, "_").toLowerCase() || "node";
+    const taken = new Set(graph.nodes.map((n) => n.id));
+    for (let k = 1; ; k++) if (!taken.has(`${stem}${k}`)) return `${stem}${k}`;
+  }
+
+  // the type picked: its help, an id, and a choice of source for each input that needs a link
+  function showAddType() {
+    const t = typeInfo($("add-type").value.trim()), links = $("add-links");
+    links.replaceChildren();
+    $("type-help").textContent = t ? `${t.type}: ${firstSentence(t.doc)}` : "";
+    if (!t || !graph) return;
+    if (!$("add-id").value || $("add-id").dataset.auto === "1") {
+      $("add-id").value = freeId(t.type);
+      $("add-id").dataset.auto = "1";
+    }
+    for (const pin of t.inputs.filter((p) => p.required)) {
+      const select = document.createElement("select");
+      select.dataset.pin = pin.name;
+      select.id = `add-link-${pin.name}`;
+      select.append(...sourcesFor(pin.type).map((ref) => Object.assign(document.createElement("option"), {value: ref, textContent: ref})));
+      const label = document.createElement("label");
+      label.append(`${pin.name} \u2190 `, select);
+      label.title = `${pin.name} (${pin.type}) needs a link: from which output`;
+      links.append(label);
+    }
+  }
+
+  async function edit(body) {
+    const response = await fetch(`/api/edit?token=${encodeURIComponent(token)}`, {
+      method: "POST", headers: {"Content-Type": "application/json"},
+      body: JSON.stringify({...body, base: graph ? graph.sha256 : undefined})});
+    const answer = await response.json().catch(() => ({error: `HTTP ${response.status}`}));
+    const message = $("edit-message");
+    message.dataset.status = String(response.status);
+    message.textContent = response.ok ? "" : answer.error;  // refused: the file is untouched
+    if (response.ok) {
+      source = null;
+      selectedLink = null;
+      if (graph) graph.sha256 = answer.sha256;  // the next edit's base at once, before the file is read again
+    }
+    await loadPins();
+    await loadGraph(true);
+    return response.ok;
+  }
+
+  async function addNode() {
+    const t = typeInfo($("add-type").value.trim());
+    if (!t) { $("edit-message").textContent = `no node type '${$("add-type").value.trim()}' (pick one from the list)`; return; }
+    const id = $("add-id").value.trim(), links = {};
+    for (const select of $("add-links").querySelectorAll("select")) if (select.value) links[select.dataset.pin] = select.value;
+    const bottom = Math.max(0, ...graph.nodes.map((n) => places[n.id].y + boxHeight(n)));
+    wanted = id;
+    if (await edit({op: "add_node", node: id, type: t.type, at: [0, bottom + GAP_Y], links})) {
+      $("add-type").value = "";
+      $("add-id").value = "";
+      showAddType();
+    }
+  }
+
+  function selectLink(key) {
+    selectedLink = key;
+    for (const path of $("graph").querySelectorAll(".link")) path.classList.toggle("selected", path.dataset.link === key);
+    showSelection();
+  }
+
+  function showSelection() {
+    const editable = Boolean(token) && !inModule() && graph;
+    $("patching").hidden = !editable;
+    const node = editable && graph.nodes.find((n) => n.id === nodePicker.value);
+    $("selection").hidden = !editable;
+    $("rename-node").disabled = $("remove-node").disabled = !node;
+    if (node && document.activeElement !== $("rename-id")) $("rename-id").value = node.id;
+    $("remove-link").disabled = !(editable && selectedLink);
+  }
+
+  function linkFields(key) {
+    const [from, to] = key.split("->"), [src, src_pin] = from.split("."), [dst, dst_pin] = to.split(".");
+    return {src, src_pin, dst, dst_pin};
+  }
+
+  // a link dragged from an output's mark onto an input's
+  function wire(event, n, pin) {
+    event.stopPropagation();  // not a drag of the node
+    event.preventDefault();
+    const root = $("graph"), start = port(n, "out", pin), scale = root.viewBox.baseVal.width / root.clientWidth;
+    const box = root.getBoundingClientRect(), origin = root.viewBox.baseVal;
+    const line = svg("path", {class: "wire"});
+    root.append(line);
+    const move = (e) => {
+      const x = origin.x + (e.clientX - box.left) * scale, y = origin.y + (e.clientY - box.top) * scale;
+      line.setAttribute("d", `M${start.x},${start.y} L${x},${y}`);
+    };
+    const up = async (e) => {
+      window.removeEventListener("pointermove", move);
+      window.removeEventListener("pointerup", up);
+      line.remove();
+      const target = document.elementFromPoint(e.clientX, e.clientY);
+      if (target && target.dataset && target.dataset.side === "in") {
+        await edit({op: "add_link", src: n.id, src_pin: pin, dst: target.dataset.node, dst_pin: target.dataset.pin});
+      }
+    };
+    window.addEventListener("pointermove", move);
+    window.addEventListener("pointerup", up);
+  }
+
+  $("add-type").addEventListener("input", showAddType);
+  $("add-id").addEventListener("input", () => { $("add-id").dataset.auto = "0"; });
+  $("patching").addEventListener("submit", (e) => { e.preventDefault(); addNode(); });
+  $("rename-node").addEventListener("click", () => {
+    const name = $("rename-id").value.trim();
+    wanted = name;
+    edit({op: "rename_node", node: nodePicker.value, name});
+  });
+  $("remove-node").addEventListener("click", () => edit({op: "remove_node", node: nodePicker.value}));
+  $("remove-link").addEventListener("click", () => selectedLink && edit({op: "remove_link", ...linkFields(selectedLink)}));
+  document.addEventListener("keydown", (e) => {
+    if (e.key !== "Delete" || !token || inModule() || ["INPUT", "SELECT", "TEXTAREA"].includes(document.activeElement.tagName)) return;
+    const focused = document.activeElement;
+    if (focused && focused.classList && focused.classList.contains("link")) {
+      edit({op: "remove_link", ...linkFields(focused.dataset.link)});
+    } else if (focused && focused.classList && focused.classList.contains("node")) {
+      edit({op: "remove_node", node: focused.dataset.id});
+    }
+  });
+
   // -- time: play, pause and scrub the frame of a patch that changes with time (POST /api/frame) --
   let playing = false, asked = null, askedAt = 0;
 
@@ -569,4 +756,5 @@
   connect();
   loadPins();
   loadGraph();
+  loadTypes();
 })();

@@ -282,8 +282,26 @@ def make_app(hub: Hub, loopback_only: bool = True, allow_hosts: frozenset[str] =
             node, pin, value, base = body["node"], body["pin"], body["value"], body.get("base")
         except (ValueError, KeyError, TypeError):
             return refused(400, 'an edit is {"node": ..., "pin": ..., "value": ..., "base": sha256}')
+        return await _written(lambda: editor.set_pin(node, pin, value, base))
+
+    async def edit(request: Request) -> Response:
+        """Patching: {"op": add_node | remove_node | rename_node | add_link | remove_link, its
+        fields, "base": sha256}; refused as a pin edit is (token, Origin, size, rate, validation)."""
+        denied = _write_refused(request, "an edit", MAX_EDIT_BYTES, editor.writes) if editor else _authorised(request)
+        if denied:
+            return denied
         try:
-            result = await asyncio.to_thread(editor.set_pin, node, pin, value, base)
+            body = json.loads(await request.body())
+            op, base = body["op"], body.get("base")
+            fields = {k: v for k, v in body.items() if k not in ("op", "base")}
+        except (ValueError, KeyError, TypeError, AttributeError):
+            return refused(400, 'an edit is {"op": ..., its fields..., "base": sha256}')
+        return await _written(lambda: editor.edit(op, fields, base))
+
+    async def _written(call) -> Response:
+        """The answer to a write: its result, or the engine's refusal (409 for a conflict)."""
+        try:
+            result = await asyncio.to_thread(call)
         except MreError as exc:
             status = 409 if exc.diagnostics[0].code == Code.EDIT_CONFLICT else 400
             return JSONResponse({"error": str(exc), "problems": [d.to_dict() for d in exc.diagnostics]}, status,
@@ -293,8 +311,9 @@ def make_app(hub: Hub, loopback_only: bool = True, allow_hosts: frozenset[str] =
         return JSONResponse(result, headers=HEADERS)
 
     routes = [Route(path, page) for path in PAGE_FILES]
-    routes += [Route(f"/api/{name}", reader(name)) for name in ("source", "pins", "graph")]
-    routes += [Route("/api/pin", set_pin, methods=["POST"]), Route("/api/frame", set_frame, methods=["POST"])]
+    routes += [Route(f"/api/{name}", reader(name)) for name in ("source", "pins", "graph", "types")]
+    routes += [Route("/api/pin", set_pin, methods=["POST"]), Route("/api/frame", set_frame, methods=["POST"]),
+               Route("/api/edit", edit, methods=["POST"])]
     routes += [Route("/api/state", state), Route("/api/buffer.png", view), Route("/api/thumb.png", thumb),
                Route("/api/buffer.f32", raw),
                Route("/events", events)]
