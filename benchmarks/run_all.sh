@@ -22,7 +22,7 @@ fi
 if [ "$software" = 1 ]; then
     runs=(
         "scheduler" "startup --repeats 3" "pass_mode --repeats 5 --sizes 512x512,1920x1080"
-        "pipeline --sizes 512x512,1920x1080,3840x2160 --repeats 3"
+        "pipeline --sizes 512x512,1920x1080,3840x2160 --repeats 3" "issue --size 640x360 --frames 30"
         "overhead --sizes 512x512,1920x1080 --repeats 3 --blocks 2"
         "fill_front --repeats 5 --sizes 512x512,1920x1080"
         "vsm --sizes 256,512,1024,2048 --radii 0,2,4 --repeats 2 --face-sizes 256,512"
@@ -35,7 +35,7 @@ if [ "$software" = 1 ]; then
     limit=240
 else
     runs=(
-        "scheduler" "startup" "pass_mode" "pipeline" "overhead --sizes 512x512,1920x1080,3840x2160"
+        "scheduler" "startup" "pass_mode" "pipeline" "issue" "overhead --sizes 512x512,1920x1080,3840x2160"
         "fill_front" "vsm" "ssao --highq-sizes 1280x720,1920x1080" "dof" "glare" "luminance" "fxaa" "fog"
         "tonemap" "encode_fold" "peers" "throughput" "visbuffer" "ray"
     )

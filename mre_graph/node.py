@@ -1,4 +1,4 @@
-"""The node API (version 1): a node type is a small class with typed pins and ``evaluate``.
+"""The node API (version 2, :data:`API_VERSION`): a node type is a small class with typed pins and ``evaluate``.
 
     class Exposure(Node):
         '''Scale an HDR image by 2**stops.'''

@@ -5,9 +5,8 @@
 #ifdef MRE_FRAGMENT
 void main() {
     vec3 N = mre_normal_world();
-    vec3 toLight = lPos - PosW;
-    float d = length(toLight);
-    vec3 L = d > 0.0 ? toLight / d : N;
+    float d;
+    vec3 L = mre_point_light(N, d);
     vec3 V = mre_safe_normalize(camPos - PosW);
     vec3 albedo = (cAmb * mre_texture()).rgb;
     mre_write(vec4(mre_phong(albedo, N, L, V, mre_attenuation(d), mre_direct()), 1.0));

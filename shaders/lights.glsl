@@ -10,6 +10,14 @@ float mre_attenuation(float d) {
 }
 
 #ifdef MRE_FRAGMENT
+// The point light from this fragment: the unit direction towards it (the normal N where the
+// fragment sits at the light) and, in d, its distance.
+vec3 mre_point_light(vec3 N, out float d) {
+    vec3 toLight = lPos - PosW;
+    d = length(toLight);
+    return d > 0.0 ? toLight / d : N;
+}
+
 // what the light's colour is scaled by at this fragment: 1, or the shadow factor
 vec3 mre_direct() {
 #ifdef MRE_SHADOW
