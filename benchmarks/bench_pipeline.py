@@ -36,6 +36,7 @@ class FrameTimes:
 
     def __init__(self) -> None:
         self.wall, self.gpu, self.issue, self.cpu = Samples(), Samples(), Samples(), Samples()
+        self.waited = Samples()  # of the issue time: waiting for the GPU in read-backs (the luminance Pipet)
 
     @property
     def median(self) -> float:
@@ -67,6 +68,7 @@ def frame_ms(session: Session, times: FrameTimes, before=None) -> None:
     gpu.finish()
     times.wall.values.append((time.perf_counter() - t0) * 1e3)
     times.issue.values.append((t1 - t0) * 1e3)
+    times.waited.values.append(session.stats.waited_ms)
     times.cpu.values.append((c1 - c0) * 1e3)
     if query is not None:
         times.gpu.values.append(query.elapsed / 1e6)
@@ -173,8 +175,10 @@ def main() -> None:
                    ["size", "all dirty median", "all dirty min", "all dirty max", "camera only median",
                     "camera only min", "camera only max", "camera / all"])
     split = Table("Whole pipeline, patches/mre.yaml: GPU time (one timer query over the frame) and CPU issue "
-                  "time (wall until the scheduler returns; process CPU time beside it), medians (ms)",
-                  ["size", "frame", "wall to glFinish", "GPU", "CPU issue", "process CPU", "goal (GPU)"])
+                  "time (wall until the scheduler returns; of it, the waits for the GPU in read-backs; process CPU "
+                  "time beside it), medians (ms)",
+                  ["size", "frame", "wall to glFinish", "GPU", "CPU issue", "of it waiting in read-backs",
+                   "issuing (less the waits)", "process CPU", "goal (GPU)"])
     per_node_tables, dirty, memory = [], [], Table(
         "Memory: peak pooled texture bytes against the minimal live set, per pool policy",
         ["size", "policy", "peak pooled MB", "minimal live MB", "ratio", "all-dirty frame ms",
@@ -193,7 +197,8 @@ def main() -> None:
         goal = {(1920, 1080): "< 2 ms", (3840, 2160): "< 6 ms"}.get((w, h), "-")
         for name, t in (("all dirty", all_dirty), ("camera only", camera)):
             split.add(f"{w}x{h}", name, t.wall.median, t.gpu.median if t.gpu.values else "n/a (no timer queries)",
-                      t.issue.median, t.cpu.median, goal)
+                      t.issue.median, t.waited.median,
+                      statistics.median(i - w for i, w in zip(t.issue.values, t.waited.values)), t.cpu.median, goal)
         per, cpu = node_times(session, reps)
         t = Table(f"Per node at {w}x{h}, every node dirty, timing: {session.gpu.timer_kind} (median of {reps})",
                   ["node", "type", "median ms", "min ms", "max ms", "share of the sum", "CPU issue ms"])
@@ -243,7 +248,10 @@ def main() -> None:
                         "format (OpenGL textures of other sizes or formats cannot share memory); lean frees them "
                         "when the last frame asked for that shape no more")
     session.close()
-    split.notes.append("goal for the camera-only frame's CPU issue on the GPU machine: < 2 ms")
+    split.notes.append("goal for the camera-only frame's CPU issue on the GPU machine: < 2 ms (the issuing, less the "
+                       "waits: the luminance Pipet reads the frame's average back mid-frame, and that read waits for "
+                       "the GPU to finish what came before it; a driver that waits by spinning counts it as process "
+                       "CPU too)")
     write_report(f"pipeline-{machine_tag(info)}", [totals, split, *per_node_tables, *dirty, memory, fill_front], info,
                  args.out)
 

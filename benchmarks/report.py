@@ -20,8 +20,9 @@ ROOT = HERE.parent
 ENGINE = ["mre_graph", "nodes", "shaders", "patches"]  # what every benchmark measures, besides its script
 
 SECTIONS = [  # (title, result-name prefixes, what the section answers)
-    ("1. Whole pipeline", ["pipeline"], "patches/mre.yaml at three sizes, per node and in total, with every node "
-                                        "dirty and with only the camera moving."),
+    ("1. Whole pipeline", ["pipeline", "issue"], "patches/mre.yaml at three sizes, per node and in total, with every "
+                                                 "node dirty and with only the camera moving; where a camera-only "
+                                                 "frame's CPU issue time goes."),
     ("2. Distance from the limit, per pass", ["overhead"], "Each node's GL work replayed alone, against the bytes "
                                                             "it must move over the copy bandwidth measured in the "
                                                             "same run; draws against a trivial program."),
@@ -41,7 +42,7 @@ SECTIONS = [  # (title, result-name prefixes, what the section answers)
                  "visbuffer", "mre-bench"], "The other benchmarks."),
 ]
 TABLE_FILTER = {  # which tables of a result belong to a section (by title words); None: all
-    "1. Whole pipeline": ("Whole pipeline", "Per node"),
+    "1. Whole pipeline": ("Whole pipeline", "Per node", "camera-only frames", "cProfile"),
     "2. Distance from the limit, per pass": ("replayed alone", "Draws"),
     "3. Framework overhead": ("Framework overhead",),
     "4. Dirty re-evaluation": ("Re-evaluation",),
@@ -207,9 +208,12 @@ def goals(results: list[dict]) -> str:
                          f"{machine_name(m)} | {row['GPU']:.3g} ms (CPU issue {row['CPU issue']:.3g} ms) | "
                          f"{verdict(row['GPU'], limit)} |")
         if row["frame"] == "camera only" and row["size"] == "1920x1080":
+            issuing = row.get("issuing (less the waits)", row["CPU issue"])  # results before the waits were counted
+            waits = (f", of which {row['of it waiting in read-backs']:.3g} ms waiting for the GPU in read-backs"
+                     if "of it waiting in read-backs" in row else "")
             lines.append(f"| a camera-only frame of patches/mre.yaml issued in < 2 ms of CPU (1080p) | "
-                         f"{machine_name(m)} | {row['CPU issue']:.3g} ms (process CPU {row['process CPU']:.3g} ms) | "
-                         f"{verdict(row['CPU issue'], 2.0)} |")
+                         f"{machine_name(m)} | {issuing:.3g} ms issuing (wall {row['CPU issue']:.3g} ms{waits}; "
+                         f"process CPU {row['process CPU']:.3g} ms) | {verdict(issuing, 2.0)} |")
     for m, row in rows(results, "pipeline", "Memory"):
         if row.get("policy") in ("reuse", "lean"):
             lines.append(f"| peak pooled <= 1.25x minimal live set ({row['size']}, {row['policy']}) | {machine_name(m)} | "
