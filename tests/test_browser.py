@@ -569,3 +569,61 @@ def test_patching_writes_each_edit_alone_and_the_engine_checks_it(live, page, gp
     removed, added = changed(text)
     assert added == [] and len(removed) == 1 and removed[0].startswith("  value1: {type: Value"), removed
     page.wait_for_function("() => !document.querySelector('#graph g.node[data-id=\"value1\"]')")
+
+
+ORBIT_PATCH = """
+mre: 1
+settings: {size: [48, 32], fps: 30}
+nodes:
+  t: {type: Time}
+  cam: {type: Camera, position: [3, 2, 4], target: [0, 0.5, 0], fov: 50}   # the view's camera
+  scene: {type: Scene, objects: [{primitive: box, size: [1, 1, 2]}, {primitive: plane, size: [6, 0, 6]}]}
+  front: {type: FillFront, shader: Constant_MRT}
+  e: {type: Exposure}
+links: [t.seconds -> e.stops, scene.scene -> front.scene, cam.camera -> front.camera, front.color -> e.input]
+outputs: {image: e.output}
+"""
+
+
+def test_realtime_plays_on_its_own_and_a_drag_in_the_view_orbits_the_camera(serve, tmp_path, page, gpu):
+    """Realtime: frames follow one another without the page asking for each, the rate shown;
+    stopped, the frame stays. Dragging in the view orbits the camera: the image changes while
+    the pointer moves and the file does not; on release the camera's position (that value
+    alone) is written into the patch."""
+    import re
+    import time
+
+    process, url = serve(ORBIT_PATCH)
+    folder = tmp_path
+    page.goto(url)
+    page.wait_for_function("() => !document.getElementById('time-panel').hidden && !document.getElementById('realtime').disabled")
+    page.click("#realtime")
+    page.wait_for_function("() => Number(document.getElementById('time-panel').dataset.frame) >= 3"
+                           " && Number(document.getElementById('rate').dataset.rate) > 0")
+    assert "frames/s rendered" in page.text_content("#rate")
+    page.click("#realtime")
+    page.wait_for_function("() => document.getElementById('realtime').getAttribute('aria-pressed') === 'false'")
+    stopped = int(page.get_attribute("#time-panel", "data-frame"))
+    time.sleep(0.5)
+    assert int(page.get_attribute("#time-panel", "data-frame")) == stopped  # it stays where it stopped
+
+    text = (folder / "patch.yaml").read_text()
+    page.wait_for_function(SHOWN, arg=["e.output", None])
+    serial = page.get_attribute("#view", "data-serial")
+    box = page.locator("#view").bounding_box()
+    page.mouse.move(box["x"] + box["width"] * 0.3, box["y"] + box["height"] * 0.5)
+    page.mouse.down()
+    page.mouse.move(box["x"] + box["width"] * 0.7, box["y"] + box["height"] * 0.4, steps=6)
+    page.wait_for_function(SHOWN, arg=["e.output", serial])  # a new image while the pointer is held
+    assert (folder / "patch.yaml").read_text() == text  # nothing written during the drag
+    page.mouse.up()
+    deadline = time.monotonic() + 30
+    while (folder / "patch.yaml").read_text() == text and time.monotonic() < deadline:
+        time.sleep(0.05)
+    after = (folder / "patch.yaml").read_text()
+    match = re.search(r"cam: \{type: Camera, position: \[(-?[\d.]+), (-?[\d.]+), (-?[\d.]+)\], target: \[0, 0.5, 0\]", after)
+    assert match, after
+    moved = np.array([float(v) for v in match.groups()])
+    assert np.linalg.norm(moved - [0, 0.5, 0]) == pytest.approx(np.linalg.norm(np.array([3, 2, 4]) - [0, 0.5, 0]), rel=1e-3)
+    assert not np.allclose(moved, [3, 2, 4])  # orbited around the target at the same distance
+    assert re.sub(r"position: \[[^\]]*\]", "position: [3, 2, 4]", after, count=1) == text  # that value alone

@@ -303,11 +303,15 @@ def test_patching_edits_are_checked_written_in_place_and_guarded(editing):
 
     server, path = editing
     token = server.editor.token
+    assert not server.hub.frames.wake.is_set()
     status, result = patch_edit(server, token, op="add_node", node="v", type="Value", at=[10, 20])
+    assert server.hub.frames.wake.is_set()  # the loop is roused to look at the file now, not when the watcher says
+    server.hub.frames.take()
     assert status == 200 and path.read_text() == EDITABLE.replace(
         "  gain: {type: Exposure, stops: 0.5}\n", "  gain: {type: Exposure, stops: 0.5}\n  v: {type: Value, at: [10.0, 20.0]}\n")
     status, result = patch_edit(server, token, op="add_link", src="v", src_pin="output", dst="gain", dst_pin="input")
     assert status == 400 and "type mismatch" in result["error"] and "v: {type: Value" in path.read_text()
+    assert not server.hub.frames.wake.is_set()  # nothing written, nothing to look at
     assert "v.output -> gain.input" not in path.read_text()  # refused: the file as it was
     status, _ = patch_edit(server, token, op="add_link", src="v", src_pin="output", dst="gain", dst_pin="stops")
     assert status == 200 and "links: [tex.output -> gain.input, v.output -> gain.stops]\n" in path.read_text()
@@ -325,3 +329,19 @@ def test_patching_edits_are_checked_written_in_place_and_guarded(editing):
     assert status == 200 and {"Blur", "Value", "Exposure"} <= set(types) and types["Blur"]["doc"]
     assert any(t["plugin"] for t in types.values()) == ("Vignette" in types)  # an installed plugin's, marked
     assert "texture" in json.loads(body)["accepts"]["texture"]
+
+
+def test_play_and_held_values_need_the_token_and_reach_the_loop(editing):
+    import json
+
+    server, path = editing
+    token, frames = server.editor.token, server.hub.frames
+    assert post(server, json.dumps({"on": True}).encode(), token, path="/api/play")[0] == 202 and frames.realtime
+    assert post(server, json.dumps({"on": "yes"}).encode(), token, path="/api/play")[0] == 400
+    assert post(server, json.dumps({"on": False}).encode(), None, path="/api/play")[0] == 403 and frames.realtime
+    assert post(server, json.dumps({"on": False}).encode(), token, origin="http://evil.example", path="/api/play")[0] == 403
+    status, _ = post(server, json.dumps({"node": "gain", "pin": "stops", "value": 2}).encode(), token, path="/api/hold")
+    assert status == 202 and frames.take_held() == {("gain", "stops"): 2}
+    assert post(server, json.dumps({"node": "gain"}).encode(), token, path="/api/hold")[0] == 400
+    assert post(server, b"[1, 2]", token, path="/api/hold")[0] == 400
+    assert path.read_text() == EDITABLE  # held values never reach the file

@@ -480,3 +480,53 @@ def test_server_sent_events_announce_each_snapshot():
             server.stop()  # with the stream still open: stopping ends it (closing the client first would
             # block until the next keep-alive, 15 s, in http.client's reader)
     assert not server.thread.is_alive()
+
+
+REALTIME = """\
+mre: 1
+settings: {size: [16, 8], fps: 30}
+nodes:
+  t: {type: Time}
+  cam: {type: Camera, position: [3, 2, 4], target: [0, 0, 0]}
+  scene: {type: Scene, objects: [{primitive: box}]}
+  front: {type: FillFront, shader: Constant_MRT}
+  e: {type: Exposure}
+links: [t.seconds -> e.stops, scene.scene -> front.scene, cam.camera -> front.camera, front.color -> e.input]
+outputs: {image: e.output}
+"""
+
+
+def test_realtime_play_renders_frame_after_frame_and_writes_where_it_stops(tmp_path, gpu):
+    """Realtime play renders the next frame each time the loop comes round, without being asked
+    frame by frame; it writes no output while it plays and writes the frame it stops on; a value
+    held for the render (a camera being orbited) renders without touching the patch file."""
+    from mre_graph.live.hub import Hub
+    from mre_graph.live.loop import LivePatch, WatchOptions
+
+    (tmp_path / "patch.yaml").write_text(REALTIME)
+    hub, lines = Hub(), []
+    out = tmp_path / "out.png"
+    with contextlib.closing(LivePatch(WatchOptions(tmp_path / "patch.yaml", [], out), build_registry([]),
+                                      publish=hub.publish, echo=lines.append, report=lines.append,
+                                      frames=hub.frames)) as live:
+        assert live.update(reload=False) and hub.snapshot.animated and not hub.snapshot.realtime
+        written = out.stat().st_mtime_ns
+        hub.frames.play(True)
+        for expected in (1, 2, 3, 4):
+            assert hub.frames.wake.is_set()  # the loop is asked round again at once
+            live.on_frame()
+            assert hub.snapshot.frame == expected and hub.snapshot.realtime
+        assert hub.snapshot.rate > 0 and out.stat().st_mtime_ns == written  # nothing written while playing
+        hub.frames.play(False)
+        live.on_frame()
+        assert not hub.snapshot.realtime and not hub.frames.wake.is_set()
+        assert out.stat().st_mtime_ns != written  # the frame play stopped on is written
+        text = (tmp_path / "patch.yaml").read_text()
+        image = lambda: {b.name: b for b in hub.snapshot.buffers}["front.color"].pixels  # noqa: E731
+        old = image().copy()
+        hub.frames.hold("cam", "position", [0.5, 4.0, 0.5])
+        live.on_frame()
+        assert not np.array_equal(image(), old) and (tmp_path / "patch.yaml").read_text() == text
+        hub.frames.hold("cam", "position", "far away")  # a bad value from a page: said, the render kept
+        live.on_frame()
+        assert any("cam" in line and "position" in line for line in lines[-2:]), lines[-2:]

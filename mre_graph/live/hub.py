@@ -36,6 +36,8 @@ class Snapshot:
     frame: int = 0  # the frame rendered
     fps: float = 30.0
     animated: bool = False  # some node the outputs need changes with time (the page's time controls)
+    realtime: bool = False  # frames follow one another as fast as the loop renders them
+    rate: float = 0.0  # frames rendered a second over the last second (realtime), 0 otherwise
     _index: dict = field(default_factory=dict, compare=False, repr=False)
 
     def __post_init__(self) -> None:
@@ -51,21 +53,46 @@ class Snapshot:
                 "nodes": [{"id": n.id, "ran": n.ran, "ms": None if n.ms is None else round(n.ms, 3)}
                           for n in self.nodes],
                 "total_ms": round(self.total_ms, 3), "error": list(self.error), "source": self.source,
-                "values": dict(self.values), "frame": self.frame, "fps": self.fps, "animated": self.animated}
+                "values": dict(self.values), "frame": self.frame, "fps": self.fps, "animated": self.animated,
+                "realtime": self.realtime, "rate": round(self.rate, 2)}
 
 
 class FrameRequests:
-    """The frame the page's time controls ask the render loop for: the latest request wins (a
-    scrub sends many), and ``wake`` rouses the loop's wait."""
+    """What the page asks the render loop for: a frame (the latest request wins: a scrub sends
+    many), realtime play (frame after frame as fast as the loop renders), and pin values held
+    for the render only (a camera orbited in the view: the file is written on release); ``wake``
+    rouses the loop's wait."""
 
     def __init__(self) -> None:
         self.wake = threading.Event()
         self._lock = threading.Lock()
         self._frame: int | None = None
+        self.realtime = False
+        self._held: dict[tuple[str, str], object] = {}
+
+    def play(self, on: bool) -> None:
+        self.realtime = bool(on)
+        self.wake.set()
+
+    def hold(self, node: str, pin: str, value) -> None:
+        """Render with ``node.pin`` = ``value`` (not written into the patch; the latest wins)."""
+        with self._lock:
+            self._held[(node, pin)] = value
+        self.wake.set()
+
+    def take_held(self) -> dict[tuple[str, str], object]:
+        with self._lock:
+            held, self._held = self._held, {}
+        return held
 
     def ask(self, frame: int) -> None:
         with self._lock:
             self._frame = frame
+        self.wake.set()
+
+    def look_now(self) -> None:
+        """Rouse the loop without a frame: the page's own edit was written (atomically), so the loop
+        looks at the files at once rather than when the watcher reports the save."""
         self.wake.set()
 
     def take(self) -> int | None:

@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import sys
 import time
+from collections import deque
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Callable, Iterable
@@ -60,6 +61,8 @@ class LivePatch:
         self.dump = DumpFolder(options.dump) if options.dump else None
         self.collect = publish is not None or self.dump is not None  # read back every buffer
         self.renders = 0
+        self._rendered: deque[float] = deque(maxlen=240)  # when the last renders began (the realtime rate)
+        self._playing = False
         self.version = 0
         self.errors: list[Diagnostic] = []
         self._reported: tuple[str, ...] = ()  # the problems the last failure printed
@@ -133,11 +136,35 @@ class LivePatch:
 
     # -- updating -------------------------------------------------------------------------------
     def on_frame(self) -> None:
-        """Render the frame the page asked for (the latest), when it is another than the current."""
-        frame = self.frames.take() if self.frames is not None else None
-        if frame is not None and frame != self.options.frame:
+        """Render what the page asked for: the frame (the latest), when it is another than the
+        current; in realtime play the next frame, at once again after it (the outputs are written
+        when play stops, not every frame); with pin values held for the render (an orbit)."""
+        if self.frames is None:
+            return
+        frame, held, live = self.frames.take(), self.frames.take_held(), self.frames.realtime
+        if live and frame is None:
+            frame = self.options.frame + 1
+        moved = frame is not None and frame != self.options.frame
+        if moved:
             self.options.frame = frame
-            self.update(reload=self.failed)
+        stopped = self._playing and not live
+        self._playing = live
+        if moved or self._hold(held) or stopped:
+            self.update(reload=self.failed, write=not live)
+        if live:
+            self.frames.wake.set()  # the next frame as soon as this one is out
+
+    def _hold(self, held: dict) -> bool:
+        """Set the held pin values for the render (not in the file); whether one changed."""
+        if self.session is None:
+            return False
+        changed = False
+        for (node, pin), value in held.items():
+            try:
+                changed = self.session.set(f"{node}.{pin}", value) or changed
+            except MreError as exc:  # a page's bad value: said once, the render goes on without it
+                self.report(f"mre: error: {exc}")
+        return changed
 
     def on_change(self, woken: bool = True) -> None:
         """Check the watched files (``woken``: a relevant change was reported; else a periodic
@@ -148,10 +175,12 @@ class LivePatch:
         elif woken and self.failed:
             self.update(reload=True)
 
-    def update(self, reload: bool = True) -> bool:
+    def update(self, reload: bool = True, write: bool = True) -> bool:
         """Reload (if asked) and render; print one line; returns whether it succeeded. The line
-        comes once the watched files' stamps are taken: a save after it is always seen."""
+        comes once the watched files' stamps are taken: a save after it is always seen.
+        ``write``: write the outputs (realtime play leaves them to the frame it stops on)."""
         self.renders += 1
+        self._rendered.append(time.monotonic())
         before = {p: file_stamp(p) for p in self._watched}  # before anything is read
         collector = BufferCollector()
         try:
@@ -170,6 +199,9 @@ class LivePatch:
         self.good = self._snapshot(self.session.graph.outputs[wanted[0]], nodes, elapsed, ())
         if self.publish:
             self.publish(self.good)  # the page first: writing the files takes longer than the render
+        if not write:
+            self._unwritten = self._unwritten or bool(stats.ran)
+            return True  # realtime: one line a frame would flood the terminal
         if (stats.ran or first or self._unwritten) and not self._write_files(wanted, images):
             return False
         ran = ", ".join(stats.ran) if stats.ran else None
@@ -260,7 +292,15 @@ class LivePatch:
         fps = float(self.session.graph.spec.settings.fps) if self.session is not None else 30.0
         return Snapshot(self.version, self.renders, sanitize(self.options.patch.name, 200), image, buffers,
                         tuple(nodes), total_ms, error, self._source_digest(), self.store.values(),
-                        self.options.frame, fps, self._animated)
+                        self.options.frame, fps, self._animated, self._playing, self._rate())
+
+    def _rate(self) -> float:
+        """Renders a second over the last second, while realtime play is on."""
+        if not self._playing or len(self._rendered) < 2:
+            return 0.0
+        now = self._rendered[-1]
+        recent = [t for t in self._rendered if now - t <= 1.0]
+        return (len(recent) - 1) / (now - recent[0]) if len(recent) > 1 and now > recent[0] else 0.0
 
     def _source_digest(self) -> str:
         """The patch file's digest now (as the editor's), "" where it cannot be read."""

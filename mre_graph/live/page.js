@@ -13,6 +13,7 @@
   let raw = null;      // {name, serial, width, height, channels, data: DataView} of the picked buffer
   let loading = null;  // "name#serial" being fetched
   let hover = null;    // {x, y}: the pixel under the pointer
+  let drawnAt = 0;     // when the graph was last drawn
 
   const bufferUrl = (kind, b) => `/api/buffer.${kind}?name=${encodeURIComponent(b.name)}&v=${b.serial}`;
 
@@ -41,7 +42,9 @@
     showBuffer();
     showNodes(s);
     showTime(s);
-    if (graph) drawGraph();  // the previews follow the render
+    // the previews follow the render (in realtime play a few times a second: their fetches would
+    // otherwise compete with the view's)
+    if (graph && (!s.realtime || performance.now() - drawnAt > 250)) { drawnAt = performance.now(); drawGraph(); }
   }
 
   function fillPicker(s) {
@@ -702,6 +705,104 @@
     }
   });
 
+  async function post(what, body) {
+    const response = await fetch(`/api/${what}?token=${encodeURIComponent(token)}`, {
+      method: "POST", headers: {"Content-Type": "application/json"}, body: JSON.stringify(body)});
+    return response.ok;
+  }
+
+  // -- the camera, orbited (drag), panned (Shift+drag) and zoomed (wheel) in the view ----------
+  // While the pointer moves the values are held for the render only (POST /api/hold): the file
+  // is written once, on release, through the Pins panel's own path (one undo step).
+  const sub = (a, b) => a.map((v, i) => v - b[i]), add = (a, b) => a.map((v, i) => v + b[i]);
+  const scale3 = (a, k) => a.map((v) => v * k), len3 = (a) => Math.hypot(...a);
+  const cross = (a, b) => [a[1] * b[2] - a[2] * b[1], a[2] * b[0] - a[0] * b[2], a[0] * b[1] - a[1] * b[0]];
+  const norm3 = (a) => scale3(a, 1 / (len3(a) || 1));
+  const tidy = (v) => v.map((x) => Math.round(x * 1e4) / 1e4);
+
+  // the patch's camera the view moves: a Camera node whose position and target are its own values
+  function viewCamera() {
+    if (!token || !source) return null;
+    for (const n of source.nodes) {
+      if (n.type !== "Camera") continue;
+      const pin = (name) => n.pins.find((p) => p.name === name);
+      const position = pin("position"), target = pin("target");
+      if (position && target && !position.linked && !target.linked && !(pin("matrix") || {}).value && !(pin("file") || {}).value) {
+        return {id: n.id, position: position.value.slice(), target: target.value.slice()};
+      }
+    }
+    return null;
+  }
+
+  let held = null, holding = false, wheelTimer = null;  // the values being held, one request in flight
+
+  function holdCamera(cam) {
+    held = cam;
+    if (holding) return;
+    holding = true;
+    const sent = held;
+    Promise.all([post("hold", {node: sent.id, pin: "position", value: tidy(sent.position)}),
+                 post("hold", {node: sent.id, pin: "target", value: tidy(sent.target)})])
+      .finally(() => { holding = false; if (held !== sent && held) holdCamera(held); });
+  }
+
+  async function writeCamera(start, cam) {
+    if (String(tidy(start.position)) !== String(tidy(cam.position))) await setPin(cam.id, "position", tidy(cam.position));
+    if (String(tidy(start.target)) !== String(tidy(cam.target))) await setPin(cam.id, "target", tidy(cam.target));
+  }
+
+  function orbit(cam, dx, dy) {
+    const offset = sub(cam.position, cam.target), r = len3(offset) || 1;
+    const yaw = Math.atan2(offset[0], offset[2]) - dx * 0.01;
+    const pitch = Math.max(-1.55, Math.min(1.55, Math.asin(Math.max(-1, Math.min(1, offset[1] / r))) + dy * 0.01));
+    return {...cam, position: add(cam.target, [r * Math.cos(pitch) * Math.sin(yaw), r * Math.sin(pitch), r * Math.cos(pitch) * Math.cos(yaw)])};
+  }
+
+  function pan(cam, dx, dy) {
+    const forward = norm3(sub(cam.target, cam.position)), right = norm3(cross(forward, [0, 1, 0])), up = cross(right, forward);
+    const step = len3(sub(cam.position, cam.target)) * 0.002;
+    const move = add(scale3(right, -dx * step), scale3(up, dy * step));
+    return {...cam, position: add(cam.position, move), target: add(cam.target, move)};
+  }
+
+  view.addEventListener("pointerdown", (e) => {
+    const start = viewCamera();
+    if (!start || e.button !== 0) return;
+    e.preventDefault();
+    const x0 = e.clientX, y0 = e.clientY, panning = e.shiftKey;
+    let cam = start;
+    const move = (m) => {
+      cam = (panning ? pan : orbit)(start, m.clientX - x0, m.clientY - y0);
+      holdCamera(cam);
+    };
+    const up = () => {
+      window.removeEventListener("pointermove", move);
+      window.removeEventListener("pointerup", up);
+      held = null;
+      writeCamera(start, cam);
+    };
+    window.addEventListener("pointermove", move);
+    window.addEventListener("pointerup", up);
+  });
+
+  let wheelStart = null, wheelCam = null;
+  view.addEventListener("wheel", (e) => {
+    const cam = wheelCam || viewCamera();
+    if (!cam) return;
+    e.preventDefault();
+    wheelStart = wheelStart || cam;
+    const offset = sub(cam.position, cam.target);
+    wheelCam = {...cam, position: add(cam.target, scale3(offset, Math.exp(e.deltaY * 0.001)))};
+    holdCamera(wheelCam);
+    clearTimeout(wheelTimer);
+    wheelTimer = setTimeout(() => {  // written once the wheel rests
+      const [from, to] = [wheelStart, wheelCam];
+      wheelStart = wheelCam = null;
+      held = null;
+      writeCamera(from, to);
+    }, 400);
+  }, {passive: false});
+
   // -- time: play, pause and scrub the frame of a patch that changes with time (POST /api/frame) --
   let playing = false, asked = null, askedAt = 0;
 
@@ -721,9 +822,18 @@
     if (playing && state) askFrame(state.frame + 1);
   }
 
+  let shownTimes = [];  // when the page showed each of the last frames (the rate it keeps up with)
+
   function showTime(s) {
     $("time-panel").hidden = !s.animated;
-    for (const id of ["play", "frame-number", "scrub"]) $(id).disabled = !token;  // read-only without the token
+    for (const id of ["play", "realtime", "frame-number", "scrub"]) $(id).disabled = !token;  // read-only without the token
+    $("realtime").setAttribute("aria-pressed", String(Boolean(s.realtime)));
+    $("realtime").textContent = s.realtime ? "stop realtime" : "realtime";
+    $("play").disabled = !token || s.realtime;
+    const now = performance.now();
+    shownTimes = [...shownTimes.filter((t) => now - t <= 1000), now];
+    $("rate").textContent = s.realtime ? `${s.rate.toFixed(1)} frames/s rendered, ${Math.max(0, shownTimes.length - 1)} shown` : "";
+    $("rate").dataset.rate = String(s.rate || 0);
     if (!s.animated) return;
     const scrub = $("scrub"), fps = s.fps || 30;
     scrub.max = String(Math.max(Number(scrub.max), s.frame + Math.round(fps)));  // room to play on
@@ -738,6 +848,10 @@
   }
 
   $("play").addEventListener("click", () => setPlaying(!playing));
+  $("realtime").addEventListener("click", () => {
+    setPlaying(false);
+    post("play", {on: !(state && state.realtime)});
+  });
   $("scrub").addEventListener("input", () => { setPlaying(false); askFrame(Number($("scrub").value)); });
   $("frame-number").addEventListener("change", () => {
     setPlaying(false);

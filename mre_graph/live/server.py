@@ -273,6 +273,38 @@ def make_app(hub: Hub, loopback_only: bool = True, allow_hosts: frozenset[str] =
         hub.frames.ask(frame)
         return JSONResponse({"ok": True, "frame": frame}, 202, headers=HEADERS)
 
+    async def _json_body(request: Request, what: str, max_bytes: int) -> tuple[dict | None, Response | None]:
+        denied = _write_refused(request, what, max_bytes, editor.frames) if editor else _authorised(request)
+        if denied:
+            return None, denied
+        try:
+            body = json.loads(await request.body())
+        except ValueError:
+            body = None
+        return (body, None) if isinstance(body, dict) else (None, refused(400, f"{what} is a JSON object"))
+
+    async def play(request: Request) -> Response:
+        """Realtime play on or off ({"on": true}): frame after frame as fast as the loop renders."""
+        body, denied = await _json_body(request, "a play request", 256)
+        if denied:
+            return denied
+        if type(body.get("on")) is not bool:
+            return refused(400, 'a play request is {"on": true} or {"on": false}')
+        hub.frames.play(body["on"])
+        return JSONResponse({"ok": True, "on": body["on"]}, 202, headers=HEADERS)
+
+    async def hold(request: Request) -> Response:
+        """A pin value for the render only ({"node", "pin", "value"}: a camera orbited in the view),
+        not written into the patch (the page writes it with /api/pin on release)."""
+        body, denied = await _json_body(request, "a held value", MAX_EDIT_BYTES)
+        if denied:
+            return denied
+        node, pin = body.get("node"), body.get("pin")
+        if not isinstance(node, str) or not isinstance(pin, str) or "value" not in body:
+            return refused(400, 'a held value is {"node": ..., "pin": ..., "value": ...}')
+        hub.frames.hold(node, pin, body["value"])
+        return JSONResponse({"ok": True}, 202, headers=HEADERS)
+
     async def set_pin(request: Request) -> Response:
         denied = _write_refused(request, "an edit", MAX_EDIT_BYTES, editor.writes) if editor else _authorised(request)
         if denied:
@@ -308,12 +340,14 @@ def make_app(hub: Hub, loopback_only: bool = True, allow_hosts: frozenset[str] =
                                 headers=HEADERS)
         except OSError as exc:
             return refused(500, f"cannot write the patch: {exc.strerror or exc}")
+        hub.frames.look_now()  # the render loop picks the edit up now, not when the watcher reports it
         return JSONResponse(result, headers=HEADERS)
 
     routes = [Route(path, page) for path in PAGE_FILES]
     routes += [Route(f"/api/{name}", reader(name)) for name in ("source", "pins", "graph", "types")]
     routes += [Route("/api/pin", set_pin, methods=["POST"]), Route("/api/frame", set_frame, methods=["POST"]),
-               Route("/api/edit", edit, methods=["POST"])]
+               Route("/api/edit", edit, methods=["POST"]), Route("/api/play", play, methods=["POST"]),
+               Route("/api/hold", hold, methods=["POST"])]
     routes += [Route("/api/state", state), Route("/api/buffer.png", view), Route("/api/thumb.png", thumb),
                Route("/api/buffer.f32", raw),
                Route("/events", events)]

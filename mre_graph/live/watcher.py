@@ -3,7 +3,8 @@ FSEvents, ReadDirectoryChangesW through Rust's notify), plus a periodic look at 
 Without watchfiles (the default install: it comes with the ``serve`` extra) the stamps alone
 are polled (:class:`StampPoller`). A frame the page's time controls ask for wakes the loop too
 (``live.frames.wake``): the watch ends its wait within one step, the frame renders, the watch
-is armed again."""
+is armed again; so does a page's own edit, once written (``look_now``), so that the loop
+renders it without waiting for the watcher to report the save."""
 from __future__ import annotations
 
 import os
@@ -93,6 +94,7 @@ class StampPoller:
         while not stop.is_set():
             if wake.wait(self.interval_s) and wake is not stop:
                 self.live.on_frame()
+                self.live.on_change(woken=False)  # a page's own edit, written whole: no need to let it settle
                 continue
             if stop.is_set():
                 return
