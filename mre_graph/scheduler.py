@@ -106,7 +106,6 @@ class Scheduler:
         self.states: dict[str, NodeState] = {}
         self._plans: dict[tuple[str, ...], Plan] = {}
         self._pending: _Frame | None = None
-        self._ran_last: frozenset[str] = frozenset()  # the nodes the last finished frame ran
         self.stats: FrameStats | None = None
         self.observer = None  # called as observer(node_id, outputs) after each node runs
         self._adopt(graph, {})
@@ -366,7 +365,6 @@ class Scheduler:
         if f is None:
             return
         self._pending = None
-        self._ran_last = frozenset(f.ran)
         plan = f.plan
         for nid in plan.order:
             late = plan.delayed[nid]
@@ -421,9 +419,7 @@ class Scheduler:
                 record.files.update(g.cls.pins.inputs[pin].watched_files(args[pin]))
         # The scratch textures of a node that does not re-run every frame are freed, not pooled:
         # its next run is an edit away (its outputs were released above, kept for it to reuse).
-        # A node that ran in the last frame too is being edited frame after frame (a camera
-        # orbited, a knob dragged): its scratch stays pooled, the pool ages it out once idle.
-        self.pool.discarding = g.id not in f.plan.volatile and g.id not in self._ran_last
+        self.pool.discarding = g.id not in f.plan.volatile
         try:
             if self.profile:
                 with gpu_timer(self.gpu) as timing:

@@ -143,34 +143,3 @@ outputs: {x: still.output, y: moving.output}
     assert pool.created == created + 2  # the edit allocates the still blur's scratch again (and its new kernel)
     assert not pool._free.get(((64, 64), "rgba16f"))
 
-
-def test_a_node_edited_frame_after_frame_keeps_its_scratch_pooled(open_text, gpu):
-    """An orbit or a dragged knob edits a node on every frame: from its second frame running in a
-    row, what runs keeps its scratch pooled, so such frames allocate nothing; once the edits stop,
-    a run after a pause frees the scratch again as before."""
-    s = open_text("""
-mre: 1
-settings: {size: [64, 64]}
-nodes:
-  a: {type: Pattern, kind: noise, width: 64, height: 64}
-  e: {type: Exposure}
-  still: {type: Blur, radius: 2}
-links: [a.output -> e.input, e.output -> still.input]
-outputs: {x: still.output}
-""")
-    pool = s.scheduler.pool
-    s.render("x")
-    s.set("e.stops", 0.5)
-    s.render("x")  # run in a row: the blur's scratch is kept from here on
-    created = pool.created
-    for k in range(5):
-        s.set("e.stops", 0.1 * k)
-        s.render("x")
-        assert s.stats.ran == ["e", "still"]
-    assert pool.created == created  # five edited frames, no texture made
-    for _ in range(pool.keep_idle + 2):  # idle: the pool ages the kept scratch out
-        s.render("x")
-    assert not pool._free.get(((64, 64), "rgba16f"))
-    s.set("e.stops", 1.0)
-    s.render("x")  # after a pause: the scratch is made, and freed at once again
-    assert pool.created > created and not pool._free.get(((64, 64), "rgba16f"))
