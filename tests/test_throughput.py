@@ -255,6 +255,29 @@ def test_a_failing_frame_keeps_the_frames_before_it_and_nothing_after(tmp_path):
     assert names == sorted([f"a_{f:03d}.png" for f in range(9)] + [f"b_{f:03d}.png" for f in range(9)])
 
 
+def test_a_report_cut_short_by_a_signal_still_counts_every_committed_frame(tmp_path):
+    """Ctrl-C or SIGTERM lands in the submitting thread, possibly inside a report, after it took the
+    committed frames and before it reported them: settling after the stop reports them still, so
+    the frames named as kept are exactly the files on disk."""
+    reported, cut = [], [True]
+
+    def on_written(frame: int, ms: float) -> None:
+        if cut[0]:
+            cut[0] = False
+            raise KeyboardInterrupt  # as a signal handler's exception would, mid-report
+        reported.append(frame)
+
+    writer = FrameWriter(workers=2, png_level=1, on_written=on_written)
+    with pytest.raises(KeyboardInterrupt):
+        for f in range(6):
+            writer.submit(f, {tmp_path / f"a_{f:03d}.png": _image(f)})
+        writer.wait()
+    writer.abort()
+    writer.settle()
+    on_disk = sorted(int(p.stem.split("_")[1]) for p in tmp_path.glob("a_*.png"))
+    assert on_disk and sorted(writer.written) == on_disk and sorted(reported) == on_disk, (writer.written, on_disk)
+
+
 def test_writing_in_the_loop_reports_failures_at_once(tmp_path):
     writer = FrameWriter(workers=0)
     writer.submit(0, {tmp_path / "a.png": _image(0)})

@@ -73,6 +73,7 @@ class SequenceRender:
         self.resume = resume
         self.progress = progress
         self.written: list[int] = []  # frames on disk: written by this run, or kept by --resume
+        self._on_disk: set[int] = set()  # the same, to look up
         self.encoded = 0  # frames this run wrote
         self.totals = {"render_ms": 0.0, "readback_ms": 0.0, "encode_ms": 0.0}
         self._results: dict[int, FrameResult] = {}
@@ -221,12 +222,19 @@ class SequenceRender:
 
     def _kept(self, frame: int) -> None:
         self.written.append(frame)
+        self._on_disk.add(frame)
         self._step()
 
     def _on_written(self, frame: int, encode_ms: float) -> None:
+        if frame in self._on_disk:  # reported again after a signal cut the first report short
+            return
         self.written.append(frame)
+        self._on_disk.add(frame)
         self.encoded += 1
-        result = self._results.pop(frame)
+        result = self._results.pop(frame, None)
+        if result is None:  # the report a signal cut short had taken it: the frame is on disk
+            self._step()
+            return
         if result.stats is not None:
             self.warnings.update(dict.fromkeys(w for notes in result.stats.notes.values()
                                                for w in notes.get("warnings", ())))

@@ -108,6 +108,7 @@ class FrameWriter:
         self.dither = dither
         self.on_written = on_written
         self.written: list[int] = []
+        self.committed: list[int] = []  # every frame committed, recorded under the lock as it is
         self.failed_frame: int | None = None
         self.encode_ms = 0.0  # summed over the frames committed
         self.peak_pending = 0
@@ -176,6 +177,14 @@ class FrameWriter:
             if thread is not threading.current_thread():
                 thread.join(timeout=timeout)
         self._report()
+        # a signal can stop the submitting thread inside a report, between taking committed frames
+        # and reporting them: what was committed is on disk, and reported here
+        with self._cv:
+            missed = [frame for frame in self.committed if frame not in set(self.written)]
+        for frame in missed:
+            self.written.append(frame)
+            if self.on_written:
+                self.on_written(frame, 0.0)
 
     def __enter__(self) -> "FrameWriter":
         return self
@@ -217,11 +226,11 @@ class FrameWriter:
     def _report(self) -> None:
         with self._cv:
             jobs, self._committed = self._committed, []
-        for job in jobs:
-            self.written.append(job.frame)
-            self.encode_ms += job.encode_ms
+        for job in jobs:  # the callback first: cut short by a signal, settle() reports the frame again
             if self.on_written:
                 self.on_written(job.frame, job.encode_ms)
+            self.written.append(job.frame)
+            self.encode_ms += job.encode_ms
 
     def _raise_failure(self) -> None:
         with self._cv:
@@ -274,6 +283,7 @@ class FrameWriter:
                 self._failure = MreError(f"{target}: cannot write: {exc.strerror or exc}", code=Code.WRITE_FAILED)
                 self.failed_frame = head.frame
                 continue
+            self.committed.append(head.frame)
             self._committed.append(head)
         if self._failure is not None:  # what still waits for a worker will not be written
             for queued in self._queue:
