@@ -14,6 +14,13 @@ SUN = np.array([-0.45, -0.55, -0.7])
 SUN = SUN / np.linalg.norm(SUN)
 
 
+@pytest.fixture
+def mre(mre_here):
+    """This module's commands run in-process (tests/helpers.run_cli_here): the shipped example and
+    the notes a file brings."""
+    return mre_here
+
+
 def patch(objects: str, light: str = "", shader: str = "PhongDirectional_MRT", size=SIZE,
           camera: str = "position: [0, 0, 3.2], target: [0, 0, 0], fov: 40", raster: str = "hardware") -> str:
     light = light or (f"{{type: DirectionalLight, intensity: 1, direction: {SUN.tolist()}, color: [1.3, 1.2, 1.1], "

@@ -58,6 +58,13 @@ KINDS = {".mp4": ("h264", "yuv420p", 40.0), ".webm": ("vp9", "yuv420p", 40.0), "
 FRAMES = "3:14"  # 12 frames, not from 0: the video's first frame is the range's first
 
 
+@pytest.fixture
+def mre(mre_here):
+    """This module's commands run in-process (tests/helpers.run_cli_here): option errors and
+    failures mid-video; signals and killed writers use real processes."""
+    return mre_here
+
+
 def run(args: list, cwd: Path) -> subprocess.CompletedProcess:
     """`mre ARGS` by the CLI's main in this process (signals and killed writers: real processes below)."""
     return run_cli_here(*args, cwd=cwd)
