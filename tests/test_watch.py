@@ -514,8 +514,12 @@ def test_realtime_play_renders_frame_after_frame_and_writes_where_it_stops(tmp_p
         hub.frames.play(True)
         for expected in (1, 2, 3, 4):
             assert hub.frames.wake.is_set()  # the loop is asked round again at once
+            if expected == 3:  # a camera orbited while it plays: held for the frames from here on
+                hub.frames.hold("cam", "position", [4.0, 2.0, -3.0])
             live.on_frame()
             assert hub.snapshot.frame == expected and hub.snapshot.realtime
+        held = live.session.scheduler.states["cam"].g.values["position"]
+        assert [list(v) for v in held] == [[4.0, 2.0, -3.0]], held
         assert hub.snapshot.rate > 0 and out.stat().st_mtime_ns == written  # nothing written while playing
         hub.frames.play(False)
         live.on_frame()

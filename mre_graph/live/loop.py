@@ -149,7 +149,8 @@ class LivePatch:
             self.options.frame = frame
         stopped = self._playing and not live
         self._playing = live
-        if moved or self._hold(held) or stopped:
+        changed = self._hold(held)  # applied whether or not the frame moved (an orbit during play)
+        if moved or changed or stopped:
             self.update(reload=self.failed, write=not live)
         if live:
             self.frames.wake.set()  # the next frame as soon as this one is out
