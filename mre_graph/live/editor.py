@@ -105,13 +105,12 @@ class Editor:
         """The node types an edit may add (plugins' included, marked), with their help and pins,
         the modules by name, and which output types each input type takes (the engine's rule)."""
         from ..help import module_info, node_info
+        from ..pins import TYPES
 
         registry = self.registry
         types = [node_info(registry.types[name], registry) for name in registry.names()]
         modules = [dict(module_info(name, path, registry), type=name, category="Modules")
                    for name, path in registry.modules().items()]
-        from ..pins import TYPES
-
         accepts = {name: [other for other, t in TYPES.items() if pin_type.accepts(t)] for name, pin_type in TYPES.items()}
         return {"types": [{k: info.get(k) for k in ("type", "category", "doc", "plugin", "inputs", "outputs")}
                           for info in types + modules], "accepts": accepts}

@@ -297,11 +297,11 @@ class LivePatch:
 
     def _rate(self) -> float:
         """Renders a second over the last second, while realtime play is on."""
-        if not self._playing or len(self._rendered) < 2:
+        if not self._playing or not self._rendered:
             return 0.0
         now = self._rendered[-1]
         recent = [t for t in self._rendered if now - t <= 1.0]
-        return (len(recent) - 1) / (now - recent[0]) if len(recent) > 1 and now > recent[0] else 0.0
+        return (len(recent) - 1) / (now - recent[0]) if now > recent[0] else 0.0
 
     def _source_digest(self) -> str:
         """The patch file's digest now (as the editor's), "" where it cannot be read."""

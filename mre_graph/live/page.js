@@ -207,6 +207,10 @@
     return known && next.sha256 === known.sha256 ? null : next;
   }
 
+  // a write of the page's (an edit, a frame, play, a held value): POST /api/WHAT with the token
+  const post = (what, body) => fetch(`/api/${what}?token=${encodeURIComponent(token)}`, {
+    method: "POST", headers: {"Content-Type": "application/json"}, body: JSON.stringify(body)});
+
   let pinReads = 0, graphReads = 0;  // only the newest read is shown (an older answer may come last)
 
   async function loadPins() {
@@ -318,9 +322,7 @@
   async function setPin(node, pin, value, record = true) {
     const entry = source && (source.nodes.find((n) => n.id === node) || {pins: []}).pins.find((p) => p.name === pin);
     const old = entry ? entry.value : null;
-    const response = await fetch(`/api/pin?token=${encodeURIComponent(token)}`, {
-      method: "POST", headers: {"Content-Type": "application/json"},
-      body: JSON.stringify({node, pin, value, base: source ? source.sha256 : undefined})});
+    const response = await post("pin", {node, pin, value, base: source ? source.sha256 : undefined});
     const body = await response.json().catch(() => ({error: `HTTP ${response.status}`}));
     $("pin-message").dataset.status = String(response.status);
     if (response.ok) {
@@ -608,9 +610,7 @@
   }
 
   async function edit(body) {
-    const response = await fetch(`/api/edit?token=${encodeURIComponent(token)}`, {
-      method: "POST", headers: {"Content-Type": "application/json"},
-      body: JSON.stringify({...body, base: graph ? graph.sha256 : undefined})});
+    const response = await post("edit", {...body, base: graph ? graph.sha256 : undefined});
     const answer = await response.json().catch(() => ({error: `HTTP ${response.status}`}));
     const message = $("edit-message");
     message.dataset.status = String(response.status);
@@ -704,12 +704,6 @@
       edit({op: "remove_node", node: focused.dataset.id});
     }
   });
-
-  async function post(what, body) {
-    const response = await fetch(`/api/${what}?token=${encodeURIComponent(token)}`, {
-      method: "POST", headers: {"Content-Type": "application/json"}, body: JSON.stringify(body)});
-    return response.ok;
-  }
 
   // -- the camera, orbited (drag), panned (Shift+drag) and zoomed (wheel) in the view ----------
   // While the pointer moves the values are held for the render only (POST /api/hold): the file
@@ -810,8 +804,7 @@
     if (!token || !(frame >= 0)) return;
     asked = frame;
     askedAt = performance.now();
-    const response = await fetch(`/api/frame?token=${encodeURIComponent(token)}`, {
-      method: "POST", headers: {"Content-Type": "application/json"}, body: JSON.stringify({frame})});
+    const response = await post("frame", {frame});
     if (!response.ok) setPlaying(false);
   }
 

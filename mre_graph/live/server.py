@@ -173,19 +173,17 @@ def make_app(hub: Hub, loopback_only: bool = True, allow_hosts: frozenset[str] =
             return None, JSONResponse({"error": "no such buffer in the current render"}, 404, headers=HEADERS)
         return buffer, None
 
-    async def view(request: Request) -> Response:
-        buffer, missing = _buffer(request)
-        if missing:
-            return missing
-        body = await asyncio.to_thread(lambda: buffer.view_png)
-        return Response(body, media_type="image/png", headers=HEADERS)
+    def png(made: str):
+        """A handler serving one PNG a buffer makes (``view_png``, ``thumb_png``), made off the loop."""
+        async def serve(request: Request) -> Response:
+            buffer, missing = _buffer(request)
+            if missing:
+                return missing
+            body = await asyncio.to_thread(getattr, buffer, made)
+            return Response(body, media_type="image/png", headers=HEADERS)
+        return serve
 
-    async def thumb(request: Request) -> Response:
-        buffer, missing = _buffer(request)
-        if missing:
-            return missing
-        body = await asyncio.to_thread(lambda: buffer.thumb_png)
-        return Response(body, media_type="image/png", headers=HEADERS)
+    view, thumb = png("view_png"), png("thumb_png")
 
     async def raw(request: Request) -> Response:
         buffer, missing = _buffer(request)
