@@ -67,24 +67,40 @@ def main() -> None:
     args = ap.parse_args()
     size = tuple(int(v) for v in args.size.split("x"))
     session = Session.open(PATCH, size=size)
+    rules = {"small scratch kept in a steady stream (default)": True, "scratch freed after each run": False}
+    measured = {rule: (Samples(), Samples(), []) for rule in rules}
     try:
+        scheduler, pool = session.scheduler, session.scheduler.pool
         for i in range(5):  # warm: programs compiled, pool filled
             camera_frame(session, i)
-        pool = session.scheduler.pool
-        created = pool.created
-        issue, waited = issue_times(session, args.frames)
-        issuing = Samples([w - r for w, r in zip(issue.values, waited.values)])
-        created = (pool.created - created) / args.frames
+        blocks = 6
+        for block in range(blocks):  # the two scratch rules in alternating blocks of frames
+            rule = list(rules)[block % 2]
+            scheduler.steady_scratch = rules[rule]
+            for i in range(4):  # the stream settles under this rule
+                camera_frame(session, i)
+            created = pool.created
+            wall, waited = issue_times(session, max(1, args.frames // (blocks // 2)))
+            measured[rule][0].values.extend(wall.values)
+            measured[rule][1].values.extend(waited.values)
+            measured[rule][2].append((pool.created - created) / len(wall.values))
+        scheduler.steady_scratch = True
         ran = list(session.stats.ran)
         top, total = profiled(session, args.frames, args.top)
         info = machine_info(session.gpu)
     finally:
         session.close()
-    summary = Table(f"patches/mre.yaml at {args.size}, camera-only frames: CPU issue time (ms, {args.frames} frames)",
-                    ["wall median", "of it waiting in read-backs", "issuing (wall less waits) median", "min", "max",
-                     "textures created / frame", "nodes run", "goal (issuing, GPU machine)"])
-    summary.add(issue.median, waited.median, issuing.median, issuing.min, issuing.max, created, len(ran), "< 2 ms")
+    summary = Table(f"patches/mre.yaml at {args.size}, camera-only frames: CPU issue time (ms, {args.frames} frames "
+                    "a rule, in alternating blocks)",
+                    ["scratch rule", "wall median", "of it waiting in read-backs", "issuing (wall less waits) median",
+                     "min", "max", "textures created / frame", "nodes run", "goal (issuing, GPU machine)"])
+    for rule, (wall, waited, made) in measured.items():
+        issuing = Samples([w - r for w, r in zip(wall.values, waited.values)])
+        summary.add(rule, wall.median, waited.median, issuing.median, issuing.min, issuing.max,
+                    sum(made) / len(made), len(ran), "< 2 ms")
     summary.notes.append("nodes run: " + ", ".join(ran))
+    summary.notes.append("scratch rule: what becomes of the textures a re-run node makes for itself and releases "
+                         "(mre_graph/scheduler.py, _scratch_rule); the profile below runs the default")
     functions = Table(f"The same frames under cProfile: the {args.top} functions with the most own time "
                       f"(ms per frame; the profiler's own cost inflates Python, total {total:.2f} ms)",
                       ["function", "calls / frame", "own ms / frame", "share"])

@@ -100,13 +100,20 @@ def node_times(session: Session, repeats: int) -> tuple[dict[str, Samples], dict
     return per, cpu
 
 
-def live_set(session: Session) -> tuple[int, int, str]:
-    """(peak pooled bytes, minimal live bytes, what sits idle at the peak) of one all-dirty frame.
+def live_set(session: Session, edit=None, lead: int = 5) -> tuple[int, int, str, float]:
+    """(peak pooled bytes, minimal live bytes, what sits idle at the peak, textures made) of one
+    frame after ``edit`` (default: every node dirty), the last of ``lead`` + 1 such frames in a row.
     The minimal live set is the largest, over the nodes in evaluation order, of what must exist
     while a node runs: the outputs produced so far that a later node still reads, that the frame
     returns, or that the cache keeps for the next frame (outputs of nodes that do not depend on
-    time), plus the node's own scratch textures at their peak."""
+    time), the outputs of the nodes the frame does not re-run, plus the node's own scratch
+    textures at their peak."""
+    edit = edit or (lambda i: session.invalidate())
     scheduler, pool = session.scheduler, session.scheduler.pool
+    for i in range(lead):
+        edit(i)
+        scheduler.evaluate(("image",), 0)
+        scheduler.finish_frame()
     plan = scheduler.plan(("image",))
     last_reader = {n: i for i, n in enumerate(plan.order)}
     for i, nid in enumerate(plan.order):
@@ -146,19 +153,22 @@ def live_set(session: Session) -> tuple[int, int, str]:
         scratch[st.g.id] = max(0, live["peak"] - made)
         return out
     pool.acquire, pool.release, scheduler._evaluate = tracked_acquire, tracked_release, per_node
+    created = pool.created
     try:
-        session.invalidate()
+        edit(lead)
         scheduler.evaluate(("image",), 0)
         peak = session.stats.texture_bytes["peak"]
         scheduler.finish_frame()
     finally:
         del pool.acquire, pool.release, scheduler._evaluate
     order = [n for n in plan.order if n in output_bytes]
+    cached = sum(v.nbytes for nid in plan.order if nid not in output_bytes
+                 for spread in scheduler.states[nid].outputs.values() for v in spread if isinstance(v, Texture))
     minimal = 0
     for i, nid in enumerate(order):
         alive = sum(output_bytes[m] for j, m in enumerate(order[:i + 1]) if last_reader[m] >= plan.order.index(nid))
-        minimal = max(minimal, alive + scratch[nid])
-    return peak, minimal, live["idle"]
+        minimal = max(minimal, cached + alive + scratch[nid])
+    return peak, minimal, live["idle"], pool.created - created
 
 
 def main() -> None:
@@ -180,8 +190,8 @@ def main() -> None:
                   ["size", "frame", "wall to glFinish", "GPU", "CPU issue", "of it waiting in read-backs",
                    "issuing (less the waits)", "process CPU", "goal (GPU)"])
     per_node_tables, dirty, memory = [], [], Table(
-        "Memory: peak pooled texture bytes against the minimal live set, per pool policy",
-        ["size", "policy", "peak pooled MB", "minimal live MB", "ratio", "all-dirty frame ms",
+        "Memory: peak pooled texture bytes against the minimal live set, per pool policy and kind of frame",
+        ["size", "policy", "frames", "peak pooled MB", "minimal live MB", "ratio", "frame ms", "textures made",
          "idle in the pool at the peak (largest)"])
     fill_front = Table("FillFront's spread, all-dirty frames (ms)", ["size", "first frame", "min", "median", "p90",
                                                                      "max", "samples"])
@@ -228,14 +238,14 @@ def main() -> None:
                 d.add(name, s.median, s.median / all_dirty.median, ", ".join(session.stats.ran) or "-")
             d.add("everything", all_dirty.median, 1.0, f"all {len(session.graph.nodes)} nodes")
             dirty.append(d)
-        peak, minimal, idle = live_set(session)
-        memory.add(f"{w}x{h}", "reuse", peak / 2 ** 20, minimal / 2 ** 20, peak / minimal, all_dirty.median, idle)
         lean = Session.open(PATCH, size=(w, h), pass_mode=session.pass_mode, memory="lean")
         lean.render("image")
-        lean.render("image")
         lean_frames = frames(lean, reps, lambda i: lean.invalidate())
-        peak, minimal, idle = live_set(lean)
-        memory.add(f"{w}x{h}", "lean", peak / 2 ** 20, minimal / 2 ** 20, peak / minimal, lean_frames.median, idle)
+        for policy, s, ms in (("reuse", session, all_dirty.median), ("lean", lean, lean_frames.median)):
+            for kind, edit in (("all dirty", None), ("camera only", lambda i, s=s: s.set(cam[0], cam[1](i)))):
+                peak, minimal, idle, made = live_set(s, edit)
+                memory.add(f"{w}x{h}", policy, kind, peak / 2 ** 20, minimal / 2 ** 20, peak / minimal,
+                           ms if kind == "all dirty" else camera.median if s is session else "-", made, idle)
         lean.close()
         first, later = spread(w, h, session.pass_mode, 60 if w * h <= 1920 * 1080 else 15)
         fill_front.add(f"{w}x{h}", first, min(later), statistics.median(later),
@@ -244,9 +254,11 @@ def main() -> None:
                             "glFinish on llvmpipe); 'first frame' includes allocating its targets and compiling")
     memory.notes.append("minimal live set: for each node in order, the outputs still to be read (or returned, or "
                         "cached for the next frame) plus the node's own scratch textures at their peak; the goal: "
-                        "peak <= 1.25 x minimal. reuse keeps released textures for later requests of their size and "
-                        "format (OpenGL textures of other sizes or formats cannot share memory); lean frees them "
-                        "when the last frame asked for that shape no more")
+                        "peak <= 1.25 x minimal. Each row is the last of six such frames in a row. reuse keeps "
+                        "released textures for later requests of their size and format (OpenGL textures of other "
+                        "sizes or formats cannot share memory) and, in a steady stream of edits, the re-run nodes' "
+                        "small scratch for their next run; lean frees them when the last frame asked for that shape "
+                        "no more. textures made: in that frame (a steady stream should make few)")
     session.close()
     split.notes.append("goal for the camera-only frame's CPU issue on the GPU machine: < 2 ms (the issuing, less the "
                        "waits: the luminance Pipet reads the frame's average back mid-frame, and that read waits for "

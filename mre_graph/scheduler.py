@@ -63,6 +63,7 @@ class _Frame:
     notes: dict[str, dict[str, Any]] = field(default_factory=dict)
     pinned: dict[str, Mapping[str, list]] = field(default_factory=dict)  # node -> outputs given for this frame
     fold: frozenset[str] = frozenset()  # nodes whose last pass may be folded into the 8-bit encode
+    steady: bool = True  # every node run so far also ran in the frame before (see _scratch_rule)
 
 
 @dataclass
@@ -100,6 +101,8 @@ class Scheduler:
         self.shaders = shaders or ShaderLibrary([resource_dir("shaders")])  # this session's shader path
         self.pass_mode = pass_mode
         self.pool = TexturePool(gpu.ctx, policy=memory)  # this session's textures (its stats count only these)
+        self._ran_before: frozenset[str] = frozenset()  # the nodes the last frame ran
+        self.steady_scratch = True  # keep small scratch in steady streams (see _scratch_rule)
         self.size = tuple(size or graph.spec.settings.size)
         self.profile = profile
         self.graph = graph
@@ -276,6 +279,7 @@ class Scheduler:
                     self._pull(src, f)
         results = {name: self.states[nid].outputs[pin] for name, (nid, pin) in plan.requested.items()}
         self._pending = f
+        self._ran_before = frozenset(f.ran)
         self.stats = FrameStats(frame, f.ran, len(plan.order) - len(f.ran), f.times,
                                 self.gpu.timer_kind if self.profile else "cpu-submit",
                                 (_time.perf_counter() - start) * 1e3,
@@ -417,9 +421,7 @@ class Scheduler:
         for pin in _watching(g.cls):
             if pin in args:
                 record.files.update(g.cls.pins.inputs[pin].watched_files(args[pin]))
-        # The scratch textures of a node that does not re-run every frame are freed, not pooled:
-        # its next run is an edit away (its outputs were released above, kept for it to reuse).
-        self.pool.discarding = g.id not in f.plan.volatile
+        self._scratch_rule(g.id, f)
         try:
             if self.profile:
                 with gpu_timer(self.gpu) as timing:
@@ -433,7 +435,7 @@ class Scheduler:
             raise _located(exc, g) from exc
         finally:
             _release_transient(record)
-            self.pool.discarding = False
+            self.pool.end_node()
         resources.held = record.held
         if record.notes:
             f.notes[g.id] = dict(record.notes)
@@ -443,6 +445,28 @@ class Scheduler:
         st.outputs = outputs
         st.edited = False
         return not outputs_unchanged(previous, outputs)
+
+    def _scratch_rule(self, nid: str, f: _Frame) -> None:
+        """What becomes of the scratch textures the node is about to release (its outputs were
+        released already, kept for it to reuse).
+
+        A node that re-runs every frame (time-dependent) pools them, as the pool does anything.
+        Otherwise the next run is usually an edit away and keeping them only holds memory, so they
+        are freed when its run ends (its own later requests reuse them until then). In a steady
+        stream of edits (a camera orbit), where the same nodes run frame after frame, making and
+        freeing the same small textures every frame costs more than they hold: while every node
+        run so far also ran in the frame before, a node's scratch of at most one byte per pixel
+        of the frame (an eighth of an RGBA16F target: reduction chains, blur levels) is kept for
+        its next run. The first node of a frame that did not run in the frame before ends the
+        stream: what was kept is freed before that node runs."""
+        pool = self.pool
+        if nid in f.plan.volatile:
+            return
+        if f.steady and nid not in self._ran_before:
+            f.steady = False
+            pool.drop_kept()
+        pool.scratch = "steady" if f.steady and self.steady_scratch else "node"
+        pool.small_bytes = self.size[0] * self.size[1]
 
     def _evaluate(self, st: NodeState, ctx: EvalContext, args: dict[str, list]) -> dict[str, list]:
         cls, node = st.g.cls, st.node

@@ -143,3 +143,92 @@ outputs: {x: still.output, y: moving.output}
     assert pool.created == created + 2  # the edit allocates the still blur's scratch again (and its new kernel)
     assert not pool._free.get(((64, 64), "rgba16f"))
 
+
+
+def test_a_nodes_released_scratch_serves_its_own_later_requests_then_is_freed(gpu):
+    """Scratch released while a static node runs goes back to the GPU when its run ends, not at
+    once: a request of the same shape later in the same run takes it again (no second texture)."""
+    from mre_graph.gl.textures import TexturePool
+    pool = TexturePool(gpu.ctx)
+    pool.scratch = "node"
+    a = pool.acquire((8, 8), "depth32f")
+    a.release()
+    b = pool.acquire((8, 8), "depth32f")
+    assert b is a and pool.created == 1
+    b.release()
+    c = pool.acquire((4, 4), "rgba16f")
+    c.release()
+    pool.end_node()
+    assert pool.allocated_bytes == 0 and pool.scratch == "pool"
+    assert not any(pool._free.values())
+
+
+def test_small_scratch_is_kept_in_a_steady_stream_and_dropped_when_it_ends(gpu):
+    """In steady mode a released texture of at most small_bytes is kept for the node's next run and
+    a larger one freed at the run's end; drop_kept frees what was kept."""
+    from mre_graph.gl.textures import TexturePool
+    pool = TexturePool(gpu.ctx)
+    pool.scratch, pool.small_bytes = "steady", 16 * 16
+    small, large = pool.acquire((4, 4), "rgba16f"), pool.acquire((16, 16), "rgba16f")
+    small.release()
+    large.release()
+    pool.end_node()
+    assert pool.allocated_bytes == small.nbytes and small.kept
+    pool.end_frame()
+    assert pool.acquire((4, 4), "rgba16f") is small and not small.kept
+    small.release()  # released in "pool" mode: an ordinary free texture, not kept
+    pool.scratch = "steady"
+    pool.acquire((4, 4), "rgba16f").release()
+    pool.end_node()
+    pool.drop_kept()
+    assert pool.allocated_bytes == 0
+
+
+def _camera_stream(session, frames: int, start: int = 0) -> tuple[list, list]:
+    """Camera-only frames of an orbit: the images, and the textures each frame made."""
+    images, made = [], []
+    for i in range(start, start + frames):
+        session.set("camera.position", [7.0 + 0.05 * i, 4.5, 9.0])
+        created = session.scheduler.pool.created
+        images.append(session.render("image"))
+        made.append(session.scheduler.pool.created - created)
+    return images, made
+
+
+def test_a_steady_orbit_makes_only_its_large_scratch_and_renders_the_same(gpu):
+    """mre.yaml orbited: once the stream is steady, a frame makes only the scratch larger than one
+    byte a pixel, a third or less of what freeing all scratch makes, and the images are the same
+    bit for bit (a reused texture's old contents never show); the memory stays near the live set."""
+    from mre_graph.resources import resource_dir
+    from mre_graph.session import Session
+    images, made, peaks = {}, {}, {}
+    for keep in (True, False):
+        with Session.open(resource_dir("patches") / "mre.yaml", size=(96, 54)) as s:
+            s.scheduler.steady_scratch = keep
+            s.render("image")
+            images[keep], made[keep] = _camera_stream(s, 8)
+            peaks[keep] = s.stats.texture_bytes["peak"]
+    for a, b in zip(images[True], images[False]):
+        np.testing.assert_array_equal(a, b)
+    assert made[False][-1] > 0 and made[True][-1] <= made[False][-1] / 3, made
+    assert made[True][-1] == made[True][-2]  # steady
+    assert peaks[True] <= 1.1 * peaks[False]
+
+
+def test_an_edit_that_re_runs_more_drops_the_kept_scratch_first(gpu):
+    """After a steady orbit, moving the light re-runs the shadow map first: what the orbit kept is
+    freed before it runs, so that frame's peak is no higher than with nothing ever kept."""
+    from mre_graph.resources import resource_dir
+    from mre_graph.session import Session
+    peaks = {}
+    for keep in (True, False):
+        with Session.open(resource_dir("patches") / "mre.yaml", size=(96, 54)) as s:
+            s.scheduler.steady_scratch = keep
+            s.render("image")
+            _camera_stream(s, 6)
+            kept = sum(t.nbytes for free in s.scheduler.pool._free.values() for t in free if t.kept)
+            assert (kept > 0) == keep
+            s.invalidate()
+            s.render("image")
+            peaks[keep] = s.stats.texture_bytes["peak"]
+    assert peaks[True] <= peaks[False]

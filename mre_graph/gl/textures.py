@@ -60,7 +60,7 @@ class Texture:
     Rows are stored bottom-up (OpenGL); :meth:`read` returns them top row first.
     """
 
-    __slots__ = ("_gl", "pending", "size", "format", "encoding", "meta", "refs", "_pool", "_fbo", "idle")
+    __slots__ = ("_gl", "pending", "size", "format", "encoding", "meta", "refs", "_pool", "_fbo", "idle", "kept", "doomed")
 
     def __init__(self, gl: moderngl.Texture, size: tuple[int, int], fmt: Format, pool: "TexturePool"):
         self._gl = gl
@@ -73,6 +73,8 @@ class Texture:
         self._pool = pool
         self._fbo: moderngl.Framebuffer | None = None
         self.idle = 0
+        self.kept = False  # free, kept for the next run of the node that released it
+        self.doomed = False  # free until the node that released it ends its run, then destroyed
 
     @property
     def gl(self) -> moderngl.Texture:
@@ -205,8 +207,10 @@ class TexturePool:
     formats cannot share memory in OpenGL, so what a frame released earlier sits idle while
     later passes allocate their own. What the scheduler marks ``discarding`` (the scratch
     textures of a node that does not re-run every frame: its next run is an edit away, so
-    keeping them only holds memory) is destroyed on release instead; steady frames, which
-    run only nodes that re-run every frame, still allocate nothing. Policy ``lean`` also
+    keeping them only holds memory) is destroyed when that node's run ends (:meth:`end_node`;
+    until then the node's own later requests reuse it); in ``steady`` mode (such a node in a
+    steady stream of edits, the same nodes running frame after frame) its small scratch, at most
+    ``small_bytes`` each, is kept for the next run until :meth:`drop_kept`. Policy ``lean`` also
     destroys a released texture when the last frame asked for its size and format no more
     after this point, trading an allocation per frame for a peak near the live set.
     """
@@ -226,7 +230,12 @@ class TexturePool:
         self.waited_ms = 0.0  # in synchronous read-backs of this pool's textures (waits for the GPU)
         self.created = 0
         self.reused = 0
-        self.discarding = False  # textures released now are destroyed, not kept (set by the scheduler)
+        # What becomes of a texture released now (set by the scheduler for each node's run): "pool"
+        # keeps it for any request; "node" destroys it when the node's run ends; "steady" keeps it
+        # for the node's next run if it is at most small_bytes, else as "node".
+        self.scratch: Literal["pool", "node", "steady"] = "pool"
+        self.small_bytes = 0
+        self._doomed: list[Texture] = []
         self.hold: list | None = None  # while a list, destroyed textures' GL objects go there, alive
 
     def acquire(self, size: tuple[int, int], fmt: str | Format, encoding: Encoding = "linear") -> Texture:
@@ -241,6 +250,7 @@ class TexturePool:
             tex = free.pop()
             tex.refs = 1
             tex.idle = 0
+            tex.kept = tex.doomed = False
             self.reused += 1
         else:
             self.limits.check(size, fmt)
@@ -267,12 +277,34 @@ class TexturePool:
             tex.drop_pending()
             self.live_bytes -= tex.nbytes
             key = (tex.size, tex.format.name)
-            if self.discarding:
-                self._destroy(tex)  # a scratch texture of a node that does not run every frame
+            if self.scratch == "steady" and self.policy == "reuse" and tex.nbytes <= self.small_bytes:
+                tex.kept = True  # small scratch of a node in a steady stream: kept for its next run
+            elif self.scratch != "pool":
+                tex.doomed = True  # a node's scratch: its own later requests may reuse it
+                self._doomed.append(tex)
             elif self.policy == "lean" and self._this_frame[key] >= self._last_frame.get(key, 0):
                 self._destroy(tex)  # nothing later in the frame wants this shape: free its memory now
-            else:
-                self._free[key].append(tex)
+                return
+            self._free[key].append(tex)
+
+    def end_node(self) -> None:
+        """Destroy the scratch the node that just ran released and did not take again."""
+        doomed, self._doomed = self._doomed, []
+        self.scratch = "pool"
+        for tex in doomed:
+            if tex.doomed:
+                tex.doomed = False
+                self._free[(tex.size, tex.format.name)].remove(tex)
+                self._destroy(tex)
+
+    def drop_kept(self) -> None:
+        """Destroy the free textures kept for the next run of the nodes that released them."""
+        for free in self._free.values():
+            if any(tex.kept for tex in free):
+                for tex in free:
+                    if tex.kept:
+                        self._destroy(tex)
+                free[:] = [tex for tex in free if not tex.kept]
 
     def end_frame(self) -> None:
         """Age free textures and destroy those idle for longer than ``keep_idle`` frames."""
