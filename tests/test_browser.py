@@ -558,8 +558,11 @@ def test_patching_writes_each_edit_alone_and_the_engine_checks_it(live, page, gp
     # refused: mix.a needs its link (Delete on the focused link); the engine's message, the file kept
     text = path.read_text()
     page.locator('#graph path.link[data-link="lift.output->mix.a"]').evaluate("(p) => p.focus()")  # a flat path: no box to click
+    page.wait_for_function("() => (document.activeElement.dataset || {}).link === 'lift.output->mix.a'")
     page.keyboard.press("Delete")
-    page.wait_for_function("() => document.getElementById('edit-message').dataset.status === '400'")
+    page.wait_for_function("() => document.getElementById('edit-message').dataset.status !== '200'")
+    status = page.get_attribute("#edit-message", "data-status")
+    assert status == "400", (status, page.text_content("#edit-message"))
     assert "required input has no value and no link" in page.text_content("#edit-message")
     assert path.read_text() == text
 
