@@ -497,13 +497,15 @@ class Scheduler:
             self._release_outputs(st)
 
     def _release_outputs(self, st: NodeState) -> None:
-        if st.outputs is None:
+        # Forgotten before released: a signal (Ctrl-C) that lands in the middle leaves the rest
+        # unreleased, never released twice when the session closes.
+        outputs, st.outputs = st.outputs, None
+        if outputs is None:
             return
-        for spread in st.outputs.values():
+        for spread in outputs.values():
             for value in spread:
                 if isinstance(value, Texture):
                     value.release()
-        st.outputs = None
 
     def close(self) -> None:
         for st in self.states.values():

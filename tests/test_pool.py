@@ -232,3 +232,35 @@ def test_an_edit_that_re_runs_more_drops_the_kept_scratch_first(gpu):
             s.render("image")
             peaks[keep] = s.stats.texture_bytes["peak"]
     assert peaks[True] <= peaks[False]
+
+
+def test_a_signal_in_the_middle_of_releasing_outputs_never_releases_a_texture_twice(open_text, gpu):
+    """Ctrl-C can land between two releases of a node's outputs (an interrupted sequence does):
+    closing the session afterwards must not release the first one again."""
+    import pytest
+
+    s = open_text("""
+        mre: 1
+        settings: {size: [8, 8]}
+        nodes:
+          p: {type: Pattern, kind: solid, color_a: [[1, 0, 0], [0, 1, 0]]}
+          e: {type: Exposure, stops: 1}
+        links: [p.output -> e.input]
+        outputs: {x: e.output}
+        """)
+    s.render()
+    pool = s.scheduler.pool
+    release, calls = pool.release, []
+
+    def interrupted(tex):
+        release(tex)
+        calls.append(tex)
+        if len(calls) == 1:
+            raise KeyboardInterrupt
+
+    pool.release = interrupted
+    with pytest.raises(KeyboardInterrupt):
+        s.close()
+    del pool.release
+    s.close()  # the rest is released, nothing twice
+    assert s.closed
