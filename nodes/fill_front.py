@@ -103,9 +103,9 @@ class FillFront(Node):
                       shadowColor=tuple(shadow_color[:3]))
         shadow_sample = {"shadowMap": Sample(shadow, "linear")} if shadow is not None else {}
 
-        def program_for(key, batched=False):  # key: (shader name, alpha-masked)
-            name, masked = key
-            program = self._program(ctx, name, _variant(defines, batched, masked))
+        def program_for(key, batched=False):  # key: (shader name, alpha-masked, vertex-coloured)
+            name, masked, colored = key
+            program = self._program(ctx, name, _variant(defines, batched, masked, colored))
             self._check_inputs(ctx, program, name, light, shadow)
             return program
 
@@ -123,7 +123,8 @@ class FillFront(Node):
         shaders = list(dict.fromkeys(_shader_name(ctx, kind, shader) for kind in kinds))
         resolve_defines = dict(defines, MRE_RESOLVE=1, MRE_FRAGMENT=1, MRE_POSITION_FORMAT=position_format)
         mode = raster_mode(ctx, raster, visibility, shaders, resolve_defines, objects=len(scene.objects),
-                           cutouts=any(masked for _, _, masked in kinds))
+                           cutouts=any(masked for _, _, masked in kinds),
+                           vertex_colors=any(obj.mesh.cbo is not None for obj in scene.objects))
         if mode is not None:
             for name in shaders:
                 self._check_inputs(ctx, self._program(ctx, name, defines), name, light, shadow)
@@ -138,9 +139,10 @@ class FillFront(Node):
         target.clear((0.0, 0.0, 0.0, 0.0), depth=1.0)  # position, normal: 0 where nothing is drawn
         if "color" in outputs:
             target.clear(background, only=outputs["color"])
-        draw_scene(ctx, target, scene, program_for, common, shader_of=lambda obj: (shader_of(obj), obj.material.masked),
+        draw_scene(ctx, target, scene, program_for, common,
+                   shader_of=lambda obj: (shader_of(obj), obj.material.masked, obj.mesh.cbo is not None),
                    textures_for=textures_for, origin=camera.position, clip=common["tP"] @ common["tV"],
-                   plan_key=(shader, tuple(defines)))
+                   plan_key=(shader, tuple(defines)), batchable=lambda obj: obj.mesh.cbo is None)
         if ctx.wants("depth"):
             outputs["depth"] = depth
         else:
@@ -204,9 +206,11 @@ class FillFront(Node):
             raise ctx.error("shadow", f"shader {name} samples a shadow map: link one into 'shadow'")
 
 
-def _variant(defines: dict, batched: bool, masked: bool) -> dict:
-    """A material program's defines for batched draws and for alpha-masked materials."""
-    return dict(defines, **({"MRE_BATCHED": 1} if batched else {}), **({"MRE_ALPHA_MASK": 1} if masked else {}))
+def _variant(defines: dict, batched: bool, masked: bool, colored: bool = False) -> dict:
+    """A material program's defines for batched draws, alpha-masked materials and meshes with
+    vertex colours."""
+    return dict(defines, **({"MRE_BATCHED": 1} if batched else {}), **({"MRE_ALPHA_MASK": 1} if masked else {}),
+                **({"MRE_VERTEX_COLOR": 1} if colored else {}))
 
 
 def _shader_name(ctx, kind: tuple, default: str) -> str:

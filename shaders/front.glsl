@@ -24,6 +24,9 @@
 // once per covered pixel. Fragment-only features (gl_FrontFacing, gl_FragCoord, dFdx, discard,
 // custom vertex stages) do not compile there: such a material is drawn by the hardware raster.
 //
+// Meshes with vertex colours (glTF COLOR_0) are drawn with MRE_VERTEX_COLOR, object by object and by
+// the hardware raster: mre_texture() then includes the interpolated colour.
+//
 // Batched draws (MRE_BATCHED: many objects in one indirect multi-draw) read the material per
 // instance instead of from uniforms: cAmb, cSpc, lPower, GI, doubleSided, cPbr, cEmi (and tTex in
 // the vertex stage) are then names for vertex attributes and flat varyings, used as before. A material that
@@ -78,6 +81,16 @@ out vec3 PosWV;
 out vec3 NormWV;
 out vec2 TexCd;
 
+#ifdef MRE_VERTEX_COLOR
+// per vertex: the mesh's colours (glTF COLOR_0, linear RGBA), drawn object by object: batched
+// draws give attributes 10 to 15 to the material
+#ifdef MRE_BATCHED
+#error "vertex colours are drawn object by object, not batched"
+#endif
+layout(location = 10) in vec4 ColO;
+out vec4 mre_vColor;
+#endif
+
 #ifdef MRE_BATCHED
 // per instance: the material (cAmb, cSpc, (lPower, GI, doubleSided, metallic), (tTex's first
 // row, roughness), (its second row, occlusion strength), (cEmi, alphaCutoff)): attributes 10 to 15
@@ -110,6 +123,9 @@ void mre_front_vertex(vec3 pos, vec3 normal) {
     PosWV = view.xyz;
     NormWV = mat3(tV) * (mat3(tN0, tN1, tN2) * normal);
     TexCd = (tTex * vec3(TexCdO, 1.0)).xy;
+#ifdef MRE_VERTEX_COLOR
+    mre_vColor = ColO;
+#endif
 #ifdef MRE_BATCHED
     mre_mAmb = mre_iAmb;
     mre_mSpc = mre_iSpc;
@@ -129,6 +145,9 @@ void main() { mre_front_vertex(PosO, NormO); }
 in vec3 PosWV;
 in vec3 NormWV;
 in vec2 TexCd;
+#ifdef MRE_VERTEX_COLOR
+in vec4 mre_vColor;
+#endif
 #ifdef MRE_BATCHED
 flat in vec4 mre_mAmb;
 flat in vec4 mre_mSpc;
@@ -187,8 +206,16 @@ vec4 mre_sample(sampler2D map) { return textureGrad(map, TexCd, mre_dTexCd_dx, m
 vec4 mre_sample(sampler2D map) { return texture(map, TexCd); }
 #endif
 
-// the material texture at TexCd (white without one)
-vec4 mre_texture() { return mre_sample(tex0); }
+// the mesh's colour at this pixel (glTF COLOR_0, interpolated; white where the mesh has none)
+#if defined(MRE_VERTEX_COLOR) && !defined(MRE_RESOLVE)
+vec4 mre_vertex_color() { return mre_vColor; }
+#else
+vec4 mre_vertex_color() { return vec4(1.0); }
+#endif
+
+// the material texture at TexCd (white without one) times the mesh's vertex colour: what a
+// material multiplies its colour by (cAmb * mre_texture() is glTF's base colour)
+vec4 mre_texture() { return mre_sample(tex0) * mre_vertex_color(); }
 
 #include "finite.glsl"
 

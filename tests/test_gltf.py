@@ -208,7 +208,8 @@ def test_indices_past_the_vertices_are_a_one_line_error(tmp_path, mre):
 
 
 def test_ignored_features_are_one_note_per_file(tmp_path, mre):
-    """Three primitives using the same ignored features give one line naming each feature once."""
+    """Three primitives using the same ignored features give one line naming each feature once;
+    what is drawn (emissive, wrap modes, vertex colours) is not named."""
     doc = gltf_document(primitives=3, material={"alphaMode": "BLEND", "alphaCutoff": 0.5,
                                                 "emissiveFactor": [1, 0.5, 0],
                                                 "extensions": {"KHR_materials_clearcoat": {}}},
@@ -224,9 +225,9 @@ def test_ignored_features_are_one_note_per_file(tmp_path, mre):
     assert res.returncode == 0, res.stderr
     notes = [line for line in res.stderr.splitlines() if line.startswith("mre: note:")]
     assert len(notes) == 1, res.stderr
-    for feature in ("alphaMode BLEND", "COLOR_0", "KHR_materials_clearcoat"):
+    for feature in ("alphaMode BLEND", "KHR_materials_clearcoat"):
         assert notes[0].count(feature) == 1, notes
-    assert "emissive" not in notes[0] and "wrap" not in notes[0]  # drawn
+    assert "emissive" not in notes[0] and "wrap" not in notes[0] and "COLOR_0" not in notes[0]  # drawn
     assert "model.gltf" in notes[0]
     assert mre("render", "p.yaml", "-o", "out.png", "-q").stderr == ""  # quiet: not even the note
     plain = write_gltf(tmp_path, gltf_document(), "plain.gltf")
@@ -301,3 +302,137 @@ def test_an_unlit_material_draws_its_base_colour_as_it_is(tmp_path, gpu):
     np.testing.assert_allclose(colours["unlit"], np.broadcast_to([0.2, 0.6, 0.9], colours["unlit"].shape), atol=2e-3)
     assert np.abs(colours["lit"] - [0.2, 0.6, 0.9]).max() > 0.1
     assert inspect_gltf(tmp_path / "unlit.gltf").ignored == [] and inspect_gltf(tmp_path / "unlit.gltf").errors == []
+
+
+# four vertex colours of the quad (red, green, blue, white with a falling alpha), as floats and
+# as the normalised unsigned bytes exporters often write
+QUAD_COLORS = np.array([[1, 0, 0, 1], [0, 1, 0, 0.75], [0, 0, 1, 0.5], [1, 1, 1, 0.25]], np.float64)
+
+
+def _with_vertex_colors(doc: dict, stored: str) -> dict:
+    """The document's quads with COLOR_0: ``float3`` (alpha 1), ``float4`` or ``ubyte4`` (normalised)."""
+    if stored == "ubyte4":
+        data, ctype, kind = np.round(QUAD_COLORS * 255).astype(np.uint8).tobytes(), 5121, "VEC4"
+    elif stored == "float4":
+        data, ctype, kind = QUAD_COLORS.astype(np.float32).tobytes(), 5126, "VEC4"
+    else:
+        data, ctype, kind = QUAD_COLORS[:, :3].astype(np.float32).tobytes(), 5126, "VEC3"
+    at = _with_blob(doc, data)
+    doc["bufferViews"].append({"buffer": 0, "byteOffset": at, "byteLength": len(data)})
+    doc["accessors"].append(dict({"bufferView": len(doc["bufferViews"]) - 1, "componentType": ctype, "count": 4,
+                                  "type": kind}, **({"normalized": True} if ctype != 5126 else {})))
+    for mesh in doc["meshes"]:
+        mesh["primitives"][0]["attributes"]["COLOR_0"] = len(doc["accessors"]) - 1
+    return doc
+
+
+def _interpolated(position: np.ndarray, colors: np.ndarray, camera_x: float = 1.25) -> np.ndarray:
+    """Per-vertex ``colors`` of the quad at the origin interpolated at each pixel's world point, in
+    the triangle it lies in (float64, from the view-space position the front pass wrote; the
+    camera looks down -z from x = camera_x, y = 0)."""
+    corners = QUAD_POSITIONS[:, :2].astype(np.float64)
+    x, y = position[..., 0].astype(np.float64) + camera_x, position[..., 1].astype(np.float64)
+    lower = y <= x  # the triangle (0, 1, 2) of the quad's two, (0, 2, 3) above the diagonal
+    out = np.zeros(position.shape[:2] + (colors.shape[1],))
+    for tri, mask in (((0, 1, 2), lower), ((0, 2, 3), ~lower)):
+        a, b, c = corners[list(tri)]
+        det = (b[0] - a[0]) * (c[1] - a[1]) - (c[0] - a[0]) * (b[1] - a[1])
+        wb = ((x - a[0]) * (c[1] - a[1]) - (c[0] - a[0]) * (y - a[1])) / det
+        wc = ((b[0] - a[0]) * (y - a[1]) - (x - a[0]) * (b[1] - a[1])) / det
+        mixed = (1.0 - wb - wc)[..., None] * colors[tri[0]] + wb[..., None] * colors[tri[1]] \
+            + wc[..., None] * colors[tri[2]]
+        out[mask] = mixed[mask]
+    return out
+
+
+def _expected_vertex_colors(position: np.ndarray, stored: str) -> np.ndarray:
+    """glTF's base colour at each pixel of the quad: the factor times COLOR_0 as stored, interpolated."""
+    colors = QUAD_COLORS.copy()
+    if stored == "ubyte4":
+        colors = np.round(colors * 255) / 255
+    elif stored == "float3":
+        colors[:, 3] = 1.0
+    return _interpolated(position, colors) * np.array([0.2, 0.6, 0.9, 1.0])
+
+
+@pytest.mark.parametrize("stored", ["float3", "float4", "ubyte4"])
+def test_vertex_colours_multiply_the_base_colour_as_interpolated(tmp_path, gpu, stored):
+    """COLOR_0 (vec3 floats, vec4 floats, normalised bytes): every covered pixel of a Constant
+    quad is the base colour factor times the vertex colours interpolated at its point (a float64
+    reference from the position buffer, within half-float storage), and no note is given."""
+    write_gltf(tmp_path, _with_vertex_colors(gltf_document(), stored))
+    with Session.from_text(patch_for("model.gltf", camera_z=3.0), base_dir=tmp_path) as session:
+        out = session.render(["image", "position"])
+    covered = out["position"][..., 3] == 1
+    assert covered.sum() > 500
+    want = _expected_vertex_colors(out["position"], stored)
+    got = out["image"][covered][:, :3].astype(np.float64)
+    np.testing.assert_allclose(got, want[covered][:, :3], atol=2e-3, rtol=2 ** -10)
+    assert got[:, 0].max() - got[:, 0].min() > 0.15 and got[:, 2].max() - got[:, 2].min() > 0.5  # it varies
+    assert inspect_gltf(tmp_path / "model.gltf").ignored == []
+
+
+def test_vertex_colour_alpha_cuts_out_with_the_mask(tmp_path, gpu):
+    """alphaMode MASK reads the base colour's alpha, COLOR_0's included: with a cutoff of 0.6 the
+    quad is cut where the interpolated alpha (1, 0.75, 0.5, 0.25 at the corners) is below it."""
+    write_gltf(tmp_path, _with_vertex_colors(gltf_document(material={"alphaMode": "MASK", "alphaCutoff": 0.6}),
+                                             "float4"))
+    with Session.from_text(patch_for("model.gltf", camera_z=3.0), base_dir=tmp_path) as session:
+        position = session.render("position")
+    covered = position[..., 3] == 1
+    alpha = _expected_vertex_colors(position, "float4")[..., 3]
+    # away from the cut (where half-float positions decide the side), coverage is the alpha test
+    clear = covered & (np.abs(alpha - 0.6) > 0.02)
+    assert clear.sum() > 200 and np.all(alpha[clear] >= 0.6)
+    assert covered.sum() < 0.8 * (_coverage_without_mask(tmp_path)).sum()
+
+
+def _coverage_without_mask(tmp_path) -> np.ndarray:
+    write_gltf(tmp_path, _with_vertex_colors(gltf_document(), "float4"), "opaque.gltf")
+    with Session.from_text(patch_for("opaque.gltf", camera_z=3.0), base_dir=tmp_path) as session:
+        return _coverage(session)
+
+
+def test_vertex_coloured_objects_are_drawn_one_by_one_beside_batches(tmp_path, gpu, mre):
+    """A scene of plain boxes and one vertex-coloured file: the boxes stay batched, the file is
+    drawn on its own with its colours (the same pixels as alone); the compute raster, which does
+    not read COLOR_0, is a one-line error, and auto draws with the hardware."""
+    write_gltf(tmp_path, _with_vertex_colors(gltf_document(), "float4"))
+    boxes = "\n".join(f"      - {{primitive: box, size: [0.2, 0.2, 0.2], translate: [{x}, 1.6, -1]}}"
+                      for x in (-1.0, 0.0, 1.0, 2.0, 3.0))
+    alone = patch_for("model.gltf", camera_z=3.0)
+    mixed = alone.replace("      - {file: model.gltf}", f"      - {{file: model.gltf}}\n{boxes}")
+    with Session.from_text(alone, base_dir=tmp_path) as session:
+        single = session.render(["image", "position"])
+    with Session.from_text(mixed, base_dir=tmp_path) as session:
+        both = session.render(["image", "position"])
+        draws = session.stats.notes["front"]["draws"]
+    quad = single["position"][..., 3] == 1
+    assert quad.sum() > 500
+    np.testing.assert_array_equal(both["image"][quad], single["image"][quad])
+    if draws != "per object":  # where the device batches (indirect multi-draws)
+        assert draws == "batched, 1 object(s) one by one", draws
+    forced = mixed.replace("front: {type: FillFront, shader: Constant_MRT}",
+                           "front: {type: FillFront, shader: Constant_MRT, raster: compute}")
+    (tmp_path / "p.yaml").write_text(forced)
+    if gpu.version_code >= 430:
+        assert_one_line_error(mre("render", "p.yaml", "-o", "x.png"), "vertex colours", "raster")
+
+
+def test_a_ply_with_vertex_colours_is_drawn_with_them(tmp_path, gpu):
+    """A PLY quad with 8-bit sRGB vertex colours (trimesh's exporter writes them, as scanners
+    do): drawn under Constant_MRT each pixel is the colours decoded to linear and interpolated
+    (read as linear, the mid values would be off by up to 0.29)."""
+    import trimesh
+
+    from mre_graph.imageio import srgb_to_linear
+    stored = np.array([[255, 128, 0, 255], [0, 255, 64, 255], [64, 0, 255, 255], [128, 128, 128, 255]], np.uint8)
+    quad = trimesh.Trimesh(QUAD_POSITIONS, QUAD_INDICES.reshape(-1, 3), vertex_colors=stored, process=False)
+    (tmp_path / "quad.ply").write_bytes(trimesh.exchange.ply.export_ply(quad, vertex_normal=True))
+    text = patch_for("quad.ply", camera_z=3.0).replace("- {file: quad.ply}", "- {file: quad.ply, color: [1, 1, 1, 1]}")
+    with Session.from_text(text, base_dir=tmp_path) as session:
+        out = session.render(["image", "position"])
+    covered = out["position"][..., 3] == 1
+    assert covered.sum() > 500
+    expect = _interpolated(out["position"], srgb_to_linear(stored[:, :3] / 255.0))
+    np.testing.assert_allclose(out["image"][covered][:, :3], expect[covered], atol=2e-3, rtol=2 ** -10)

@@ -69,6 +69,7 @@ def assert_same(got: list[MeshData], want: list[MeshData]) -> None:
             x, y = getattr(a, field), getattr(b, field)
             assert x.dtype == y.dtype and x.shape == y.shape and np.array_equal(x, y), field
         assert a.name == b.name and a.color == b.color
+        assert (a.colors is None) == (b.colors is None) and (a.colors is None or np.array_equal(a.colors, b.colors))
         assert (a.texture is None) == (b.texture is None)
         if a.texture is not None:
             assert a.texture.dtype == b.texture.dtype and np.array_equal(a.texture, b.texture)
@@ -125,6 +126,22 @@ def test_a_hit_equals_a_fresh_load(tmp_path, cache):
     assert_same(first, want)
     assert_same(hit, want)
     assert_same(load_mesh_file(glb), want)
+
+
+def test_vertex_colours_come_back_from_the_cache(tmp_path, cache):
+    """A GLB with COLOR_0 (trimesh's exporter writes normalised bytes): the hit holds the same
+    per-vertex colours as a fresh load, one RGBA row a vertex."""
+    sphere = trimesh.creation.icosphere(subdivisions=1)
+    sphere.visual = trimesh.visual.ColorVisuals(sphere, vertex_colors=np.c_[
+        np.linspace(0, 255, len(sphere.vertices)), np.full(len(sphere.vertices), 128),
+        np.full(len(sphere.vertices), 40), np.full(len(sphere.vertices), 255)].astype(np.uint8))
+    glb = tmp_path / "coloured.glb"
+    glb.write_bytes(trimesh.exchange.gltf.export_glb(trimesh.Scene(sphere)))
+    want = fresh(glb)
+    assert want[0].colors is not None and want[0].colors.shape == (len(want[0].positions), 4)
+    assert want[0].colors[:, 0].max() - want[0].colors[:, 0].min() > 0.5
+    load_mesh_file(glb)
+    assert_same(cached_meshes(glb, CREASE_DEGREES, refuse), want)
 
 
 @pytest.mark.parametrize("suffix", [".glb", ".stl", ".ply", ".obj"])

@@ -96,6 +96,8 @@ def test_readme_python_runs(workspace, index, monkeypatch):
     if code.startswith("# my_nodes/"):
         pytest.skip("a plugin file: loaded as a plugin by test_plugin_example")
     monkeypatch.chdir(workspace)
+    if "moderngl_window" in code:  # the host-application example: the test extra installs it
+        pytest.importorskip("moderngl_window", reason="moderngl-window is not installed (pip install moderngl-window)")
     try:
         exec(compile(code, f"README python block {index}", "exec"), {"__name__": "readme"})
     finally:  # a block that opens a context of its own (the host-application example) leaves it current

@@ -67,16 +67,22 @@ class Plan:
 
 
 def make_plan(ctx: "EvalContext", scene: "Scene", program_for: ProgramFor,
-              shader_of: Callable[["SceneObject"], Hashable], textured: bool, cull: str | None) -> Plan:
-    """Group a scene's objects (in their order of first appearance) and lay out their geometry."""
+              shader_of: Callable[["SceneObject"], Hashable], textured: bool, cull: str | None,
+              batchable: Callable[["SceneObject"], bool] | None = None) -> Plan:
+    """Group a scene's objects (in their order of first appearance) and lay out their geometry;
+    the objects ``batchable`` refuses are left loose."""
     members: dict[tuple, list[int]] = {}
+    refused: list["SceneObject"] = []
     for index, obj in enumerate(scene.objects):
+        if batchable is not None and not batchable(obj):
+            refused.append(obj)
+            continue
         m = obj.material
         textures = (id(m.texture), *(id(t) for t in m.maps.values()), *sorted(m.samplers.items())) if textured \
             else None
         members.setdefault((shader_of(obj), cull or m.cull, textures), []).append(index)
     arrays = scene.arrays
-    groups, commands, order, command_of, loose = [], [], [], [], []
+    groups, commands, order, command_of, loose = [], [], [], [], refused
     drawn = 0  # instances laid out so far
     for (shader, face_cull, _), indices in members.items():
         objects = [scene.objects[i] for i in indices]

@@ -91,7 +91,8 @@ def draw_scene(ctx: "EvalContext", target: "RenderTarget", scene: "Scene", progr
                uniforms: Mapping[str, Any], *, shader_of: Callable[["SceneObject"], Hashable] = lambda obj: None,
                textures_for: Callable[["SceneObject"], Mapping[str, Any]] | None = None,
                cull: "Cull | None" = None, origin=(0.0, 0.0, 0.0), clip: np.ndarray | None = None,
-               plan_key: Hashable = None, slot: Hashable = "scene", clip_planes: int = 0) -> None:
+               plan_key: Hashable = None, slot: Hashable = "scene", clip_planes: int = 0,
+               batchable: Callable[["SceneObject"], bool] | None = None) -> None:
     """Draw every object of ``scene`` into ``target``.
 
     ``program_for(key, batched)`` gives the program for the objects whose ``shader_of`` is ``key``
@@ -100,12 +101,14 @@ def draw_scene(ctx: "EvalContext", target: "RenderTarget", scene: "Scene", progr
     every face); ``clip`` (world minus ``origin`` -> clip space) culls instances outside its
     frustum. ``plan_key`` names what else decides the programs (the batches are planned again
     when it or the scene changes); ``slot`` keeps the instance data of several passes of one node
-    apart. Draws are batched where :func:`batching` holds, else one instanced draw per object."""
+    apart. Draws are batched where :func:`batching` holds, else one instanced draw per object;
+    objects ``batchable`` refuses (meshes with vertex colours in the front pass) are drawn one by one."""
     origin = np.asarray(origin, np.float64)
     loose = scene.objects
     if batching(ctx):
         plan = ctx.cached(("batch-plan", scene.serial, cull, textures_for is not None, plan_key),
-                          lambda: make_plan(ctx, scene, program_for, shader_of, textures_for is not None, cull))
+                          lambda: make_plan(ctx, scene, program_for, shader_of, textures_for is not None, cull,
+                                            batchable))
         draw_batched(ctx, target, scene, plan, program_for, uniforms, textures_for, origin, clip, slot, clip_planes)
         loose = plan.loose
         ctx.note("draws", "batched" if not loose else f"batched, {len(loose)} object(s) one by one")
@@ -128,8 +131,9 @@ def draw_objects(ctx: "EvalContext", target: "RenderTarget", objects, program_fo
         place = places[k] if places is not None else k
         program = program_for(obj)
         instances = instance_buffer(ctx, obj, origin, place)
+        colors = [(obj.mesh.cbo, "4f", "ColO")] if obj.mesh.cbo is not None and "ColO" in program else []
         vao = ctx.cached(("vao", program.serial, obj.mesh.serial, place, obj.count), lambda: ctx.vertex_array(
-            program, [(obj.mesh.vbo, *VERTEX_LAYOUT), (instances.buffer, *INSTANCE_LAYOUT)], obj.mesh.ibo))
+            program, [(obj.mesh.vbo, *VERTEX_LAYOUT), (instances.buffer, *INSTANCE_LAYOUT), *colors], obj.mesh.ibo))
         ctx.draw(target, program, vao, dict(uniforms, **material_uniforms(obj.material)),
                  textures_for(obj) if textures_for else None, instances=obj.count, cull=cull or obj.material.cull)
 

@@ -12,6 +12,8 @@ from pathlib import Path
 
 import numpy as np
 
+from ..imageio import srgb_to_linear
+
 PRIMITIVES = ("plane", "box", "sphere", "cylinder", "torus", "capsule")
 CREASE_DEGREES = 30.0
 
@@ -34,6 +36,7 @@ class MeshData:
     # how the file samples each texture, by the uniform that reads it (tex0, texMetalRough, ...):
     # (filter, wrap across, wrap up) as Sample takes them; a texture not named repeats, mip-mapped
     samplers: dict[str, tuple[str, str, str]] = field(default_factory=dict)
+    colors: np.ndarray | None = None  # (n, 4) float64 linear RGBA per vertex (glTF COLOR_0); None: white
 
     @property
     def bounds(self) -> np.ndarray:
@@ -353,6 +356,7 @@ def _from_trimesh(mesh, matrix: np.ndarray, name: str, crease: float) -> MeshDat
     normals = file_normals(mesh)
     uv = getattr(mesh.visual, "uv", None)
     uv = np.asarray(uv, np.float64) if uv is not None and len(uv) == len(positions) else None
+    colors = vertex_colors(mesh)
     # the node transform, applied here in float64 (normals by the inverse transpose)
     positions = positions @ matrix[:3, :3].T + matrix[:3, 3]
     if np.linalg.det(matrix[:3, :3]) < 0:  # a mirroring transform turns the winding over
@@ -360,10 +364,12 @@ def _from_trimesh(mesh, matrix: np.ndarray, name: str, crease: float) -> MeshDat
     if normals is not None:
         normals = usable_normals(normals @ np.linalg.inv(matrix[:3, :3]), positions, faces)
         data = MeshData(positions, normals, uv if uv is not None else box_uvs(positions, normals), faces, name)
+        data.colors = colors
     else:
         source, normals, split_faces = crease_normals(positions, faces, crease)
         uvs = uv[source] if uv is not None else box_uvs(positions[source], normals)
         data = MeshData(positions[source], normals, uvs, split_faces, name)
+        data.colors = colors[source] if colors is not None else None
     material = getattr(mesh.visual, "material", None)
     if material is not None:
         factor = getattr(material, "baseColorFactor", None)
@@ -374,6 +380,20 @@ def _from_trimesh(mesh, matrix: np.ndarray, name: str, crease: float) -> MeshDat
             data.texture = np.asarray(image.convert("RGBA"), dtype=np.uint8)
         data.double_sided = bool(getattr(material, "doubleSided", False))
     return data
+
+
+def vertex_colors(mesh) -> np.ndarray | None:
+    """A PLY's or OBJ's per-vertex colours as linear RGBA (n, 4), or None: files store them as
+    8-bit sRGB (as viewers show them); the alpha is linear."""
+    visual = mesh.visual
+    if getattr(visual, "kind", None) != "vertex":
+        return None
+    stored = np.asarray(visual.vertex_colors)
+    if stored.shape != (len(mesh.vertices), 4):
+        return None
+    rgba = stored.astype(np.float64) / 255.0
+    rgba[:, :3] = srgb_to_linear(rgba[:, :3])
+    return rgba
 
 
 def usable_normals(normals: np.ndarray, positions: np.ndarray, faces: np.ndarray) -> np.ndarray:

@@ -132,10 +132,6 @@ def _ignored(doc: dict, required: list[str]) -> list[str]:
         found.append("normal maps")
     if any(_own_coordinates(m) for m in materials):
         found.append("maps with texture coordinates of their own (drawn with the base colour's)")
-    primitives = [p for mesh in _list(doc.get("meshes")) if isinstance(mesh, dict)
-                  for p in _list(mesh.get("primitives")) if isinstance(p, dict)]
-    if any("COLOR_0" in (p.get("attributes") or {}) for p in primitives):
-        found.append("vertex colours (COLOR_0)")
     if _list(doc.get("animations")):
         found.append("animations (drawn in the rest pose)")
     if _list(doc.get("skins")):

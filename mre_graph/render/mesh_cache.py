@@ -25,7 +25,7 @@ from ..files import remove_stale_temps, temp_path
 from . import geometry
 from .geometry import MeshData, PbrParams
 
-FORMAT_VERSION = 4  # bump when the stored layout or the preparation of meshes changes
+FORMAT_VERSION = 5  # bump when the stored layout or the preparation of meshes changes
 DEFAULT_MAX_BYTES = 4 << 30
 CHUNK = 1 << 20
 _OFF = {"", "off", "0", "none"}
@@ -214,6 +214,11 @@ def _mesh(data, i: int) -> MeshData:
                     raise ValueError("bad material map")
                 maps[name] = pixels
         mesh.pbr = PbrParams.of_factors(factors, **maps)
+    if f"m{i}_colors" in data:
+        colors = data[f"m{i}_colors"]
+        if colors.shape != (n, 4):
+            raise ValueError("bad vertex colours")
+        mesh.colors = colors
     if f"m{i}_alpha_cutoff" in data:
         mesh.alpha_cutoff = float(data[f"m{i}_alpha_cutoff"])
     if f"m{i}_samplers" in data:
@@ -241,6 +246,8 @@ def _store(entry: Path, meshes: list[MeshData]) -> None:
             arrays[f"m{i}_unlit"] = np.array(True)
         if m.samplers:
             arrays[f"m{i}_samplers"] = np.array(json.dumps(m.samplers))
+        if m.colors is not None:
+            arrays[f"m{i}_colors"] = np.asarray(m.colors, np.float64)
         if m.alpha_cutoff is not None:
             arrays[f"m{i}_alpha_cutoff"] = np.array(m.alpha_cutoff, np.float64)
         if m.pbr is not None:

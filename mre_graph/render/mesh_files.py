@@ -51,10 +51,12 @@ def _mesh(p: GltfPrimitive, crease: float) -> MeshData:
     if p.normals is not None:
         normals = usable_normals(p.normals, p.positions, p.faces)
         data = MeshData(p.positions, normals, uv if uv is not None else box_uvs(p.positions, normals), p.faces, p.name)
+        data.colors = p.colors
     else:  # the spec asks for flat normals; the engine's crease split gives them at edges sharper than crease
         source, normals, faces = crease_normals(p.positions, p.faces, crease)
         uvs = uv[source] if uv is not None else box_uvs(p.positions[source], normals)
         data = MeshData(p.positions[source], normals, uvs, faces, p.name)
+        data.colors = p.colors[source] if p.colors is not None else None
     # a primitive without a material takes the object's colour, as files without materials do
     data.color = None if material is DEFAULT_MATERIAL else tuple(float(c) for c in material.base_color)
     data.texture = texture.image if texture is not None else None

@@ -31,21 +31,27 @@ COMPUTE_MAX_OBJECTS = 16
 
 
 def raster_mode(ctx: "EvalContext", raster: str, visibility: str, shaders: Iterable[str],
-                resolve_defines: dict, objects: int = 1, cutouts: bool = False) -> str | None:
+                resolve_defines: dict, objects: int = 1, cutouts: bool = False,
+                vertex_colors: bool = False) -> str | None:
     """The compute raster's visibility path (``atomic64`` or ``two_pass``) when the pass runs in
     compute shaders, None for the hardware draws; notes ``raster`` (and ``visibility`` or
     ``raster_fallback``) in the stats. Under ``raster: auto`` a scene of more than
     ``COMPUTE_MAX_OBJECTS`` objects, or a material or raster stage that does not compile, falls
     back to the draws; under ``raster: compute`` a compile failure is an error. Alpha-masked
     materials (``cutouts``) are cut out by the hardware raster only (a compute resolve cannot
-    discard): ``auto`` draws them, ``compute`` is an error."""
+    discard): ``auto`` draws them, ``compute`` is an error; so are meshes with vertex colours
+    (``vertex_colors``: the resolve reads positions, normals and uvs only)."""
     chosen = pick_raster(ctx, raster)
-    if chosen == "compute" and cutouts:
-        if raster == "compute":
-            raise ctx.error("raster", "the compute raster cannot cut out alpha-masked materials (glTF alphaMode "
-                                      "MASK or BLEND, alpha_cutoff): use raster: hardware or auto")
-        ctx.note("raster_fallback", "alpha-masked materials: the hardware draws cut them out")
-        chosen = "hardware"
+    for needed, error, note in (
+            (cutouts, "cannot cut out alpha-masked materials (glTF alphaMode MASK or BLEND, alpha_cutoff)",
+             "alpha-masked materials: the hardware draws cut them out"),
+            (vertex_colors, "does not draw vertex colours (glTF COLOR_0)",
+             "vertex colours: the hardware draws them")):
+        if chosen == "compute" and needed:
+            if raster == "compute":
+                raise ctx.error("raster", f"the compute raster {error}: use raster: hardware or auto")
+            ctx.note("raster_fallback", note)
+            chosen = "hardware"
     if chosen == "compute" and raster == "auto" and objects > COMPUTE_MAX_OBJECTS:
         ctx.note("raster_fallback", f"{objects} objects: the hardware draws batch them (compute raster: at most "
                                     f"{COMPUTE_MAX_OBJECTS} under auto)")

@@ -90,7 +90,8 @@ class Material:
 
 @dataclass(eq=False)
 class GPUMesh:
-    """Vertex and index buffers of one MeshData (interleaved position, normal, uv as float32);
+    """Vertex and index buffers of one MeshData (interleaved position, normal, uv as float32; its
+    vertex colours, where it has them, in a buffer of their own);
     the buffers belong to the node that uploaded them. Positions are stored relative to the
     mesh's bounds centre ``offset`` (float64, object space), so that a mesh modelled far from
     its origin keeps float32 precision on the GPU."""
@@ -99,6 +100,7 @@ class GPUMesh:
     vbo: Any  # moderngl.Buffer
     ibo: Any
     offset: np.ndarray = field(default_factory=lambda: np.zeros(3))
+    cbo: Any = None  # the vertex colours (RGBA float32) where the data has them
     serial: int = field(default_factory=lambda: next(_serials))  # drawers key vertex arrays by it
 
     @functools.cached_property
@@ -120,7 +122,8 @@ class GPUMesh:
     def upload(cls, ctx: "EvalContext", data: MeshData) -> "GPUMesh":
         offset = data.bounds.mean(axis=0) if len(data.positions) else np.zeros(3)
         interleaved = np.hstack([data.positions - offset, data.normals, data.uvs]).astype("f4")
-        return cls(data, ctx.buffer(interleaved), ctx.buffer(data.faces.astype("u4")), offset)
+        colors = ctx.buffer(np.asarray(data.colors, "f4")) if data.colors is not None else None
+        return cls(data, ctx.buffer(interleaved), ctx.buffer(data.faces.astype("u4")), offset, colors)
 
 
 INSTANCE_FLOATS = 16 + 9  # tW (column-major mat4) + normal matrix (column-major mat3)
