@@ -103,9 +103,9 @@ class FillFront(Node):
                       shadowColor=tuple(shadow_color[:3]))
         shadow_sample = {"shadowMap": Sample(shadow, "linear")} if shadow is not None else {}
 
-        def program_for(key, batched=False):  # key: (shader name, alpha-masked, vertex-coloured)
-            name, masked, colored = key
-            program = self._program(ctx, name, _variant(defines, batched, masked, colored))
+        def program_for(key, batched=False):  # key: (shader name, alpha-masked, vertex-coloured, normal-mapped)
+            name, masked, colored, mapped = key
+            program = self._program(ctx, name, _variant(defines, batched, masked, colored, mapped))
             self._check_inputs(ctx, program, name, light, shadow)
             return program
 
@@ -124,7 +124,8 @@ class FillFront(Node):
         resolve_defines = dict(defines, MRE_RESOLVE=1, MRE_FRAGMENT=1, MRE_POSITION_FORMAT=position_format)
         mode = raster_mode(ctx, raster, visibility, shaders, resolve_defines, objects=len(scene.objects),
                            cutouts=any(masked for _, _, masked in kinds),
-                           vertex_colors=any(obj.mesh.cbo is not None for obj in scene.objects))
+                           vertex_colors=any(obj.mesh.cbo is not None for obj in scene.objects),
+                           normal_maps=any(_normal_mapped(obj) for obj in scene.objects))
         if mode is not None:
             for name in shaders:
                 self._check_inputs(ctx, self._program(ctx, name, defines), name, light, shadow)
@@ -140,9 +141,11 @@ class FillFront(Node):
         if "color" in outputs:
             target.clear(background, only=outputs["color"])
         draw_scene(ctx, target, scene, program_for, common,
-                   shader_of=lambda obj: (shader_of(obj), obj.material.masked, obj.mesh.cbo is not None),
+                   shader_of=lambda obj: (shader_of(obj), obj.material.masked, obj.mesh.cbo is not None,
+                                          _normal_mapped(obj)),
                    textures_for=textures_for, origin=camera.position, clip=common["tP"] @ common["tV"],
-                   plan_key=(shader, tuple(defines)), batchable=lambda obj: obj.mesh.cbo is None)
+                   plan_key=(shader, tuple(defines)),
+                   batchable=lambda obj: obj.mesh.cbo is None and not _normal_mapped(obj))
         if ctx.wants("depth"):
             outputs["depth"] = depth
         else:
@@ -206,11 +209,16 @@ class FillFront(Node):
             raise ctx.error("shadow", f"shader {name} samples a shadow map: link one into 'shadow'")
 
 
-def _variant(defines: dict, batched: bool, masked: bool, colored: bool = False) -> dict:
-    """A material program's defines for batched draws, alpha-masked materials and meshes with
-    vertex colours."""
-    return dict(defines, **({"MRE_BATCHED": 1} if batched else {}), **({"MRE_ALPHA_MASK": 1} if masked else {}),
-                **({"MRE_VERTEX_COLOR": 1} if colored else {}))
+def _variant(defines: dict, batched: bool, masked: bool, colored: bool = False, mapped: bool = False) -> dict:
+    """A material program's defines for batched draws, alpha-masked materials, meshes with
+    vertex colours and normal-mapped ones."""
+    flags = {"MRE_BATCHED": batched, "MRE_ALPHA_MASK": masked, "MRE_VERTEX_COLOR": colored, "MRE_NORMAL_MAP": mapped}
+    return dict(defines, **{name: 1 for name, on in flags.items() if on})
+
+
+def _normal_mapped(obj) -> bool:
+    """Whether the object is drawn with its material's normal map (it needs the mesh's tangents)."""
+    return obj.material.normal_mapped and obj.mesh.tbo is not None
 
 
 def _shader_name(ctx, kind: tuple, default: str) -> str:

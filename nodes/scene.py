@@ -446,10 +446,12 @@ def _pbr(ctx, pins: dict, data, key) -> dict:
            (pbr.emissive if pbr else (0.0, 0.0, 0.0))}
     if pbr is not None:
         out["occlusion"] = pbr.occlusion_strength
+        out["normal_scale"] = pbr.normal_scale
         out["maps"] = {uniform: ctx.cached(("map", key, uniform), lambda p=pixels, s=srgb: ctx.image_texture(p, srgb=s))
                        for uniform, pixels, srgb in (("texMetalRough", pbr.metal_rough_map, False),
                                                      ("texOcclusion", pbr.occlusion_map, False),
-                                                     ("texEmissive", pbr.emissive_map, True)) if pixels is not None}
+                                                     ("texEmissive", pbr.emissive_map, True),
+                                                     ("texNormal", pbr.normal_map, False)) if pixels is not None}
     return out
 
 

@@ -8,7 +8,7 @@
 void main() {
     vec4 color = cAmb * mre_texture();
 #ifdef MRE_SHADOW
-    color.rgb *= mre_shadow_factor(PosW, mre_normal_world());
+    color.rgb *= mre_shadow_factor(PosW, mre_geometric_normal_world());
 #endif
     mre_write(color);
 }

@@ -24,8 +24,9 @@
 // once per covered pixel. Fragment-only features (gl_FrontFacing, gl_FragCoord, dFdx, discard,
 // custom vertex stages) do not compile there: such a material is drawn by the hardware raster.
 //
-// Meshes with vertex colours (glTF COLOR_0) are drawn with MRE_VERTEX_COLOR, object by object and by
-// the hardware raster: mre_texture() then includes the interpolated colour.
+// Meshes with vertex colours (glTF COLOR_0) are drawn with MRE_VERTEX_COLOR, and normal-mapped ones
+// with MRE_NORMAL_MAP, object by object and by the hardware raster: mre_texture() then includes the
+// interpolated colour, and mre_normal_view() / mre_normal_world() the normal map.
 //
 // Batched draws (MRE_BATCHED: many objects in one indirect multi-draw) read the material per
 // instance instead of from uniforms: cAmb, cSpc, lPower, GI, doubleSided, cPbr, cEmi (and tTex in
@@ -48,8 +49,10 @@ uniform int doubleSided;
 uniform vec4 cPbr;      // metallic-roughness shading (pbr.glsl): metallic, roughness, occlusion strength, 0
 uniform vec3 cEmi;      // emitted light, linear (pbr.glsl adds it)
 uniform float alphaCutoff; // programs compiled with MRE_ALPHA_MASK cut out where cAmb.a * tex0.a is below it
+uniform float normalScale; // programs compiled with MRE_NORMAL_MAP: the normal map's x and y scale
 #endif
 uniform sampler2D tex0; // material texture (1x1 white when the material has none)
+uniform sampler2D texNormal; // MRE_NORMAL_MAP: tangent-space normals (linear; x along +u, y up the image)
 
 // the light (FillFront's light pin)
 uniform vec3 lDir;      // directional: unit direction the light travels, world space
@@ -91,6 +94,16 @@ layout(location = 10) in vec4 ColO;
 out vec4 mre_vColor;
 #endif
 
+#ifdef MRE_NORMAL_MAP
+// per vertex: the tangent frame a normal map needs (xyz along +u, w the bitangent's sign),
+// drawn object by object as vertex colours are
+#ifdef MRE_BATCHED
+#error "normal-mapped meshes are drawn object by object, not batched"
+#endif
+layout(location = 11) in vec4 TanO;
+out vec4 mre_vTangent;  // view space; w turned over where tW mirrors
+#endif
+
 #ifdef MRE_BATCHED
 // per instance: the material (cAmb, cSpc, (lPower, GI, doubleSided, metallic), (tTex's first
 // row, roughness), (its second row, occlusion strength), (cEmi, alphaCutoff)): attributes 10 to 15
@@ -126,6 +139,10 @@ void mre_front_vertex(vec3 pos, vec3 normal) {
 #ifdef MRE_VERTEX_COLOR
     mre_vColor = ColO;
 #endif
+#ifdef MRE_NORMAL_MAP
+    mat3 linear = mat3(tW);
+    mre_vTangent = vec4(mat3(tV) * (linear * TanO.xyz), determinant(linear) < 0.0 ? -TanO.w : TanO.w);
+#endif
 #ifdef MRE_BATCHED
     mre_mAmb = mre_iAmb;
     mre_mSpc = mre_iSpc;
@@ -147,6 +164,9 @@ in vec3 NormWV;
 in vec2 TexCd;
 #ifdef MRE_VERTEX_COLOR
 in vec4 mre_vColor;
+#endif
+#ifdef MRE_NORMAL_MAP
+in vec4 mre_vTangent;
 #endif
 #ifdef MRE_BATCHED
 flat in vec4 mre_mAmb;
@@ -196,15 +216,34 @@ bool mre_front_facing() { return gl_FrontFacing; }
 
 float mre_facing() { return (doubleSided == 1 && !mre_front_facing()) ? -1.0 : 1.0; }
 
-// unit world-space normal (flipped on back faces of double-sided materials)
-vec3 mre_normal_world() { return mre_safe_normalize(NormW) * mre_facing(); }
-
 // a material texture at TexCd, filtered alike by both rasters
 #ifdef MRE_RESOLVE
 vec4 mre_sample(sampler2D map) { return textureGrad(map, TexCd, mre_dTexCd_dx, mre_dTexCd_dy); }
 #else
 vec4 mre_sample(sampler2D map) { return texture(map, TexCd); }
 #endif
+
+// the unit view-space normal the surface shows: the interpolated one, turned by the normal map
+// where the program draws one (n' = T x + B y + N z of the map's (x, y, z), x and y scaled)
+vec3 mre_normal_view() {
+    vec3 n = mre_safe_normalize(NormWV);
+#if defined(MRE_NORMAL_MAP) && !defined(MRE_RESOLVE)
+    vec3 t = mre_vTangent.xyz - n * dot(n, mre_vTangent.xyz);
+    if (dot(t, t) > 1e-20) {
+        t = normalize(t);
+        vec3 b = cross(n, t) * (mre_vTangent.w < 0.0 ? -1.0 : 1.0);
+        vec3 m = mre_sample(texNormal).xyz * 2.0 - 1.0;
+        n = mre_safe_normalize(t * (m.x * normalScale) + b * (m.y * normalScale) + n * m.z);
+    }
+#endif
+    return n;
+}
+
+// unit world-space normal (normal-mapped where drawn so; flipped on back faces of double-sided materials)
+vec3 mre_normal_world() { return mat3(tVI) * mre_normal_view() * mre_facing(); }
+
+// the same without the normal map: the surface's own (what shadow-map offsets follow)
+vec3 mre_geometric_normal_world() { return mre_safe_normalize(NormW) * mre_facing(); }
 
 // the mesh's colour at this pixel (glTF COLOR_0, interpolated; white where the mesh has none)
 #if defined(MRE_VERTEX_COLOR) && !defined(MRE_RESOLVE)
@@ -242,7 +281,7 @@ void mre_alpha_test() {
 void mre_write(vec4 color) {
     mre_alpha_test();
 #ifdef MRE_RESOLVE
-    mre_resolve_write(mre_storable(color.rgb), PosWV, mre_safe_normalize(NormWV) * mre_facing(), GI);
+    mre_resolve_write(mre_storable(color.rgb), PosWV, mre_normal_view() * mre_facing(), GI);
 #else
 #ifdef MRE_LOC_COLOR
     mre_out_color = vec4(mre_storable(color.rgb), 1.0);
@@ -251,7 +290,7 @@ void mre_write(vec4 color) {
     mre_out_position = vec4(PosWV, 1.0);
 #endif
 #ifdef MRE_LOC_NORMAL
-    mre_out_normal = vec4(mre_safe_normalize(NormWV) * mre_facing(), GI);
+    mre_out_normal = vec4(mre_normal_view() * mre_facing(), GI);
 #endif
 #endif
 }

@@ -21,7 +21,7 @@ vec3 mre_point_light(vec3 N, out float d) {
 // what the light's colour is scaled by at this fragment: 1, or the shadow factor
 vec3 mre_direct() {
 #ifdef MRE_SHADOW
-    return mre_shadow_factor(PosW, mre_normal_world());
+    return mre_shadow_factor(PosW, mre_geometric_normal_world());
 #else
     return vec3(1.0);
 #endif

@@ -7,7 +7,7 @@ import math
 import numpy as np
 import pytest
 
-from mre_graph.render.geometry import crease_normals, primitive
+from mre_graph.render.geometry import crease_normals, primitive, uv_tangents
 
 
 def reference_fans(positions, faces, crease):
@@ -100,3 +100,34 @@ def test_crease_normals_do_not_depend_on_the_order_of_faces_or_vertices():
     inverse_v = np.argsort(perm_v)
     _, normals2, split2 = crease_normals(positions[perm_v], inverse_v[faces[perm_f]], 25.0)
     np.testing.assert_allclose(normals2[split2], normals[split][perm_f], atol=1e-12)
+
+
+@pytest.mark.parametrize("angle, mirrored", [(0.0, False), (0.7, False), (2.0, True)])
+def test_uv_tangents_follow_the_texture_mapping(angle, mirrored):
+    """A planar grid textured by a rotated (and maybe mirrored) mapping: every tangent is dP/du of
+    the mapping, unit and in the plane, and w says whether +v runs along normal x tangent (+1) or
+    against it (-1, the mirrored mapping)."""
+    xs, ys = np.meshgrid(np.linspace(-1, 1, 5), np.linspace(-1, 1, 4))
+    positions = np.c_[xs.ravel(), ys.ravel(), np.zeros(xs.size)]
+    c, s = np.cos(angle), np.sin(angle)
+    uv = positions[:, :2] @ np.array([[c, -s], [s, c]])  # u = c x + s y, v = -s x + c y
+    if mirrored:
+        uv[:, 1] *= -1
+    faces = []
+    for j in range(3):
+        for i in range(4):
+            a = j * 5 + i
+            faces += [(a, a + 1, a + 6), (a, a + 6, a + 5)]
+    normals = np.tile([0.0, 0.0, 1.0], (len(positions), 1))
+    frames = uv_tangents(positions, normals, uv, np.array(faces))
+    np.testing.assert_allclose(frames[:, :3], np.tile([c, s, 0.0], (len(positions), 1)), atol=1e-12)
+    np.testing.assert_array_equal(frames[:, 3], -1.0 if mirrored else 1.0)
+
+
+def test_uv_tangents_are_unit_and_orthogonal_to_the_normals_on_a_sphere():
+    sphere = primitive("sphere")
+    frames = uv_tangents(sphere.positions, sphere.normals, sphere.uvs, sphere.faces)
+    assert np.all(np.isfinite(frames))
+    np.testing.assert_allclose(np.linalg.norm(frames[:, :3], axis=1), 1.0, atol=1e-9)
+    assert np.abs(np.einsum("ij,ij->i", frames[:, :3], sphere.normals)).max() < 1e-9
+    assert set(np.unique(frames[:, 3])) <= {-1.0, 1.0}

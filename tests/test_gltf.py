@@ -436,3 +436,79 @@ def test_a_ply_with_vertex_colours_is_drawn_with_them(tmp_path, gpu):
     assert covered.sum() > 500
     expect = _interpolated(out["position"], srgb_to_linear(stored[:, :3] / 255.0))
     np.testing.assert_allclose(out["image"][covered][:, :3], expect[covered], atol=2e-3, rtol=2 ** -10)
+
+
+def _normal_mapped(tmp_path, texel, scale: float = 1.0, tangent=None, name: str = "mapped.gltf") -> Path:
+    """The quad with a normal map of one tangent-space normal ``texel`` (x, y, z in -1..1, stored as
+    8-bit), its ``scale``; ``tangent`` (x, y, z, w) as the file's TANGENT of every vertex (with NORMAL
+    +z), else neither."""
+    from PIL import Image
+    stored = np.round((np.asarray(texel) * 0.5 + 0.5) * 255).astype(np.uint8)
+    Image.fromarray(np.broadcast_to(stored, (4, 4, 3)).copy()).save(tmp_path / "normal.png")
+    doc = gltf_document(material={"normalTexture": {"index": 0, "scale": scale}},
+                        extra={"textures": [{"source": 0}], "images": [{"uri": "normal.png"}]})
+    if tangent is not None:  # with normals: a file's tangents go with its normals (the spec ignores them without)
+        for attribute, value, kind in (("NORMAL", (0, 0, 1), "VEC3"), ("TANGENT", tangent, "VEC4")):
+            data = np.tile(np.asarray(value, np.float32), (4, 1)).tobytes()
+            at = _with_blob(doc, data)
+            doc["bufferViews"].append({"buffer": 0, "byteOffset": at, "byteLength": len(data)})
+            doc["accessors"].append({"bufferView": len(doc["bufferViews"]) - 1, "componentType": 5126, "count": 4,
+                                     "type": kind})
+            doc["meshes"][0]["primitives"][0]["attributes"][attribute] = len(doc["accessors"]) - 1
+    return write_gltf(tmp_path, doc, name)
+
+
+@pytest.mark.parametrize("tangent, scale", [(None, 1.0), ((1, 0, 0, 1), 1.0), ((1, 0, 0, -1), 1.0), (None, 0.5)])
+def test_a_normal_map_turns_the_normal_in_its_tangent_frame(tmp_path, gpu, tangent, scale):
+    """A quad facing +z, u along +x and the image's up along +y, with a normal map of one texel
+    (0.3, 0.5, 0.8): the normal buffer (view space: this camera only translates) holds
+    normalize(T x s + B y s + N z), the frame built from the uvs or read from TANGENT, whose w
+    turns B over; ``scale`` s scales x and y. Without the map the normal is +z."""
+    texel = np.array([0.3, 0.5, 0.8]) / np.linalg.norm([0.3, 0.5, 0.8])
+    model = _normal_mapped(tmp_path, texel, scale, tangent)
+    with Session.from_text(patch_for(model.name, camera_z=3.0), base_dir=tmp_path) as session:
+        out = session.render(["normal", "position"])
+    covered = out["position"][..., 3] == 1
+    assert covered.sum() > 500
+    decoded = np.round((texel * 0.5 + 0.5) * 255) / 255 * 2 - 1  # what the 8-bit map holds
+    w = -1.0 if tangent is not None and tangent[3] < 0 else 1.0
+    want = np.array([decoded[0] * scale, w * decoded[1] * scale, decoded[2]])
+    want /= np.linalg.norm(want)
+    np.testing.assert_allclose(out["normal"][covered][:, :3], np.broadcast_to(want, (covered.sum(), 3)), atol=3e-3)
+    assert inspect_gltf(model).ignored == []
+    write_gltf(tmp_path, gltf_document(), "plain.gltf")
+    with Session.from_text(patch_for("plain.gltf", camera_z=3.0), base_dir=tmp_path) as session:
+        plain = session.render(["normal", "position"])
+    flat = plain["normal"][plain["position"][..., 3] == 1][:, :3]
+    np.testing.assert_allclose(flat, np.broadcast_to([0.0, 0.0, 1.0], flat.shape), atol=1e-3)
+
+
+def test_normal_maps_light_the_surface_and_leave_the_batches_and_the_compute_raster_as_said(tmp_path, gpu, mre):
+    """Under a directional light from +x the map's normal tilted towards +x lights the quad more
+    than the flat one; normal-mapped objects are drawn one by one beside batched boxes; the compute
+    raster refuses them in one line."""
+    tilted = np.array([0.5, 0.0, 0.8]) / np.linalg.norm([0.5, 0.0, 0.8])
+    _normal_mapped(tmp_path, tilted)
+    write_gltf(tmp_path, gltf_document(), "plain.gltf")
+    boxes = "\n".join(f"      - {{primitive: box, size: [0.2, 0.2, 0.2], translate: [{x}, 1.6, -1]}}"
+                      for x in (-1.0, 0.0, 1.0))
+    lit = {}
+    for name in ("mapped", "plain"):
+        text = patch_for(f"{name}.gltf", camera_z=3.0).replace(
+            f"      - {{file: {name}.gltf}}", f"      - {{file: {name}.gltf}}\n{boxes}").replace(
+            "front: {type: FillFront, shader: Constant_MRT}",
+            "sun: {type: DirectionalLight, direction: [-1, 0, -1], intensity: 1, ambient: [0, 0, 0]}\n"
+            "  front: {type: FillFront, shader: PhongDirectional_MRT}").replace(
+            "  - cam.camera -> front.camera", "  - cam.camera -> front.camera\n  - sun.light -> front.light")
+        with Session.from_text(text, base_dir=tmp_path) as session:
+            out = session.render(["image", "position"])
+            draws = session.stats.notes["front"]["draws"]
+        quad = (out["position"][..., 3] == 1) & (out["position"][..., 2] > -3.5)  # the quad, not the boxes
+        lit[name] = float(out["image"][quad][:, :3].mean())
+        if name == "mapped" and draws != "per object":
+            assert draws == "batched, 1 object(s) one by one", draws
+        (tmp_path / f"{name}.yaml").write_text(text.replace("shader: PhongDirectional_MRT",
+                                                            "shader: PhongDirectional_MRT, raster: compute"))
+    assert lit["mapped"] > 1.1 * lit["plain"], lit
+    if gpu.version_code >= 430:
+        assert_one_line_error(mre("render", "mapped.yaml", "-o", "x.png"), "normal maps", "raster")

@@ -69,7 +69,9 @@ def assert_same(got: list[MeshData], want: list[MeshData]) -> None:
             x, y = getattr(a, field), getattr(b, field)
             assert x.dtype == y.dtype and x.shape == y.shape and np.array_equal(x, y), field
         assert a.name == b.name and a.color == b.color
-        assert (a.colors is None) == (b.colors is None) and (a.colors is None or np.array_equal(a.colors, b.colors))
+        for field in ("colors", "tangents"):
+            x, y = getattr(a, field), getattr(b, field)
+            assert (x is None) == (y is None) and (x is None or np.array_equal(x, y)), field
         assert (a.texture is None) == (b.texture is None)
         if a.texture is not None:
             assert a.texture.dtype == b.texture.dtype and np.array_equal(a.texture, b.texture)
@@ -87,7 +89,8 @@ def textured_sphere() -> trimesh.Trimesh:
     image = PIL.Image.fromarray((rng(0).random((8, 8, 4)) * 255).astype(np.uint8))
     material = trimesh.visual.material.PBRMaterial(baseColorFactor=[0.5, 0.25, 1.0, 1.0], baseColorTexture=image,
                                                    metallicFactor=0.25, roughnessFactor=0.75,
-                                                   metallicRoughnessTexture=image, emissiveFactor=[0.1, 0.2, 0.3])
+                                                   metallicRoughnessTexture=image, emissiveFactor=[0.1, 0.2, 0.3],
+                                                   normalTexture=image)
     sphere.visual = trimesh.visual.TextureVisuals(uv=rng(1).random((len(sphere.vertices), 2)), material=material)
     return sphere
 
@@ -123,6 +126,8 @@ def test_a_hit_equals_a_fresh_load(tmp_path, cache):
     want = fresh(glb)
     assert len(want) == 3 and {m.texture is not None for m in want} == {True, False}
     assert {m.color for m in want} >= {None, (1.0, 0.0, 0.0, 1.0)}
+    mapped = [m for m in want if m.pbr is not None and m.pbr.normal_map is not None]
+    assert len(mapped) == 1 and mapped[0].tangents.shape == (len(mapped[0].positions), 4)  # made from the uvs
     assert_same(first, want)
     assert_same(hit, want)
     assert_same(load_mesh_file(glb), want)

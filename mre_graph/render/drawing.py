@@ -26,7 +26,7 @@ if TYPE_CHECKING:
 
 INSTANCE_LAYOUT = ("4f 4f 4f 4f 3f 3f 3f/i", "tW0", "tW1", "tW2", "tW3", "tN0", "tN1", "tN2")
 WHITE = np.full((1, 1, 4), 255, np.uint8)
-MATERIAL_MAPS = ("texMetalRough", "texOcclusion", "texEmissive")  # beside tex0 (see shaders/pbr.glsl)
+MATERIAL_MAPS = ("texMetalRough", "texOcclusion", "texEmissive", "texNormal")  # beside tex0 (shaders/pbr.glsl, front.glsl)
 
 
 class InstanceBuffer:
@@ -63,7 +63,7 @@ def material_uniforms(m: "Material") -> dict[str, Any]:
     """A material as the uniforms of the front-pass contract (``shaders/front.glsl``)."""
     return dict(tTex=m.tex_transform, cAmb=m.color, cSpc=m.specular, lPower=m.power, GI=m.gi,
                 doubleSided=int(m.double_sided), cPbr=(m.metallic, m.roughness, m.occlusion, 0.0), cEmi=m.emissive,
-                alphaCutoff=-1.0 if m.alpha_cutoff is None else m.alpha_cutoff)
+                alphaCutoff=-1.0 if m.alpha_cutoff is None else m.alpha_cutoff, normalScale=m.normal_scale)
 
 
 def material_textures(ctx: "EvalContext", m: "Material", names=("tex0", *MATERIAL_MAPS)) -> dict[str, Sample]:
@@ -131,9 +131,10 @@ def draw_objects(ctx: "EvalContext", target: "RenderTarget", objects, program_fo
         place = places[k] if places is not None else k
         program = program_for(obj)
         instances = instance_buffer(ctx, obj, origin, place)
-        colors = [(obj.mesh.cbo, "4f", "ColO")] if obj.mesh.cbo is not None and "ColO" in program else []
+        extra = [(buffer, "4f", name) for buffer, name in ((obj.mesh.cbo, "ColO"), (obj.mesh.tbo, "TanO"))
+                 if buffer is not None and name in program]  # vertex colours, tangents: where the program reads them
         vao = ctx.cached(("vao", program.serial, obj.mesh.serial, place, obj.count), lambda: ctx.vertex_array(
-            program, [(obj.mesh.vbo, *VERTEX_LAYOUT), (instances.buffer, *INSTANCE_LAYOUT), *colors], obj.mesh.ibo))
+            program, [(obj.mesh.vbo, *VERTEX_LAYOUT), (instances.buffer, *INSTANCE_LAYOUT), *extra], obj.mesh.ibo))
         ctx.draw(target, program, vao, dict(uniforms, **material_uniforms(obj.material)),
                  textures_for(obj) if textures_for else None, instances=obj.count, cull=cull or obj.material.cull)
 

@@ -37,6 +37,9 @@ class MeshData:
     # (filter, wrap across, wrap up) as Sample takes them; a texture not named repeats, mip-mapped
     samplers: dict[str, tuple[str, str, str]] = field(default_factory=dict)
     colors: np.ndarray | None = None  # (n, 4) float64 linear RGBA per vertex (glTF COLOR_0); None: white
+    # (n, 4) float64: unit tangent along +u and the bitangent's sign w (bitangent = w * normal x
+    # tangent, along +v of the engine's uvs, up the image); where a normal map is drawn, else None
+    tangents: np.ndarray | None = None
 
     @property
     def bounds(self) -> np.ndarray:
@@ -51,7 +54,9 @@ class PbrParams:
     """A file's metallic-roughness material beside the base colour (glTF's, the spec's defaults):
     factors, and the maps as (h, w, 4) uint8 pixels, top row first. The metallic-roughness map
     holds roughness in G and metallic in B, the occlusion map occlusion in R (both linear); the
-    emissive map is sRGB. The maps read the base-colour texture's coordinates."""
+    emissive map is sRGB; the normal map holds tangent-space normals (linear, x right, y up the
+    image), its x and y scaled by ``normal_scale``. The maps read the base-colour texture's
+    coordinates."""
 
     metallic: float = 1.0
     roughness: float = 1.0
@@ -60,18 +65,22 @@ class PbrParams:
     metal_rough_map: np.ndarray | None = None
     occlusion_map: np.ndarray | None = None
     emissive_map: np.ndarray | None = None
+    normal_map: np.ndarray | None = None
+    normal_scale: float = 1.0
 
-    MAPS = ("metal_rough_map", "occlusion_map", "emissive_map")
+    MAPS = ("metal_rough_map", "occlusion_map", "emissive_map", "normal_map")
 
     @property
     def factors(self) -> np.ndarray:
-        """(metallic, roughness, occlusion strength, emissive r, g, b) as float64 (what the cache stores)."""
-        return np.array([self.metallic, self.roughness, self.occlusion_strength, *self.emissive], np.float64)
+        """(metallic, roughness, occlusion strength, emissive r, g, b, normal scale) as float64
+        (what the cache stores)."""
+        return np.array([self.metallic, self.roughness, self.occlusion_strength, *self.emissive, self.normal_scale],
+                        np.float64)
 
     @classmethod
     def of_factors(cls, factors, **maps) -> "PbrParams":
         f = [float(v) for v in factors]
-        return cls(f[0], f[1], f[2], (f[3], f[4], f[5]), **maps)
+        return cls(f[0], f[1], f[2], (f[3], f[4], f[5]), normal_scale=f[6], **maps)
 
 
 def face_normals(positions: np.ndarray, faces: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
@@ -380,6 +389,37 @@ def _from_trimesh(mesh, matrix: np.ndarray, name: str, crease: float) -> MeshDat
             data.texture = np.asarray(image.convert("RGBA"), dtype=np.uint8)
         data.double_sided = bool(getattr(material, "doubleSided", False))
     return data
+
+
+def uv_tangents(positions: np.ndarray, normals: np.ndarray, uvs: np.ndarray, faces: np.ndarray) -> np.ndarray:
+    """Per-vertex tangent frames from the texture coordinates, where a file gives none (as
+    MikkTSpace builds them, less its splits): each face's direction of +u and of +v, summed at its
+    corners weighted by the corner angle, made orthogonal to the vertex normal; w is the sign that
+    makes ``w * normal x tangent`` point along +v. A vertex without a usable +u (degenerate uvs)
+    gets any direction orthogonal to its normal."""
+    p, uv = np.asarray(positions, np.float64), np.asarray(uvs, np.float64)
+    a, b, c = (faces[:, k] for k in range(3))
+    e1, e2 = p[b] - p[a], p[c] - p[a]
+    d1, d2 = uv[b] - uv[a], uv[c] - uv[a]
+    det = d1[:, 0] * d2[:, 1] - d2[:, 0] * d1[:, 1]
+    inv = np.where(np.abs(det) > 1e-20, 1.0 / np.where(det == 0, 1.0, det), 0.0)[:, None]
+    du = (e1 * d2[:, 1:2] - e2 * d1[:, 1:2]) * inv  # dP/du of the face
+    dv = (e2 * d1[:, 0:1] - e1 * d2[:, 0:1]) * inv  # dP/dv
+    tangent, bitangent = np.zeros_like(p), np.zeros_like(p)
+    for k, (corner, x, y) in enumerate(((a, b, c), (b, c, a), (c, a, b))):
+        u, v = p[x] - p[corner], p[y] - p[corner]
+        cos = np.einsum("ij,ij->i", u, v) / np.maximum(np.linalg.norm(u, axis=1) * np.linalg.norm(v, axis=1), 1e-300)
+        angle = np.arccos(np.clip(cos, -1.0, 1.0))[:, None]
+        np.add.at(tangent, corner, du * angle)
+        np.add.at(bitangent, corner, dv * angle)
+    n = np.asarray(normals, np.float64)
+    t = tangent - n * np.einsum("ij,ij->i", tangent, n)[:, None]
+    length = np.linalg.norm(t, axis=1)
+    fallback = np.cross(n, np.where(np.abs(n[:, :1]) < 0.9, [[1.0, 0.0, 0.0]], [[0.0, 1.0, 0.0]]))
+    t = np.where((length > 1e-12)[:, None], t / np.maximum(length, 1e-300)[:, None], fallback)
+    t /= np.maximum(np.linalg.norm(t, axis=1), 1e-300)[:, None]
+    w = np.where(np.einsum("ij,ij->i", np.cross(n, t), bitangent) < 0.0, -1.0, 1.0)
+    return np.c_[t, w]
 
 
 def vertex_colors(mesh) -> np.ndarray | None:

@@ -109,7 +109,7 @@ def _texture_slots(material: dict) -> list[dict]:
 
 
 def _own_coordinates(material: dict) -> bool:
-    """Whether a metallic-roughness, occlusion or emissive map reads other coordinates (its
+    """Whether a metallic-roughness, occlusion, emissive or normal map reads other coordinates (its
     TEXCOORD set or KHR_texture_transform) than the base colour texture: the engine draws every
     map of a primitive with one set, the base colour's."""
     pbr = material.get("pbrMetallicRoughness") if isinstance(material.get("pbrMetallicRoughness"), dict) else {}
@@ -118,7 +118,8 @@ def _own_coordinates(material: dict) -> bool:
         ext = (slot.get("extensions") or {}).get("KHR_texture_transform") if isinstance(slot, dict) else None
         return (slot.get("texCoord", 0), json.dumps(ext, sort_keys=True)) if isinstance(slot, dict) else None
     base = coordinates(pbr.get("baseColorTexture")) or (0, "null")
-    maps = [pbr.get("metallicRoughnessTexture"), material.get("occlusionTexture"), material.get("emissiveTexture")]
+    maps = [pbr.get("metallicRoughnessTexture"), material.get("occlusionTexture"), material.get("emissiveTexture"),
+            material.get("normalTexture")]
     return any(coordinates(m) not in (None, base) for m in maps)
 
 
@@ -128,8 +129,6 @@ def _ignored(doc: dict, required: list[str]) -> list[str]:
     found = []
     if any(m.get("alphaMode") == "BLEND" for m in materials):
         found.append("alphaMode BLEND (drawn as MASK at its alphaCutoff: no sorted transparency)")
-    if any(m.get("normalTexture") for m in materials):
-        found.append("normal maps")
     if any(_own_coordinates(m) for m in materials):
         found.append("maps with texture coordinates of their own (drawn with the base colour's)")
     if _list(doc.get("animations")):

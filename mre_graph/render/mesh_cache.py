@@ -204,7 +204,7 @@ def _mesh(data, i: int) -> MeshData:
     mesh.unlit = bool(data[f"m{i}_unlit"]) if f"m{i}_unlit" in data else False
     if f"m{i}_pbr" in data:
         factors = data[f"m{i}_pbr"]
-        if factors.shape != (6,):
+        if factors.shape != (7,):
             raise ValueError("bad material factors")
         maps = {}
         for name in PbrParams.MAPS:
@@ -214,6 +214,11 @@ def _mesh(data, i: int) -> MeshData:
                     raise ValueError("bad material map")
                 maps[name] = pixels
         mesh.pbr = PbrParams.of_factors(factors, **maps)
+    if f"m{i}_tangents" in data:
+        tangents = data[f"m{i}_tangents"]
+        if tangents.shape != (n, 4):
+            raise ValueError("bad tangents")
+        mesh.tangents = tangents
     if f"m{i}_colors" in data:
         colors = data[f"m{i}_colors"]
         if colors.shape != (n, 4):
@@ -246,6 +251,8 @@ def _store(entry: Path, meshes: list[MeshData]) -> None:
             arrays[f"m{i}_unlit"] = np.array(True)
         if m.samplers:
             arrays[f"m{i}_samplers"] = np.array(json.dumps(m.samplers))
+        if m.tangents is not None:
+            arrays[f"m{i}_tangents"] = np.asarray(m.tangents, np.float64)
         if m.colors is not None:
             arrays[f"m{i}_colors"] = np.asarray(m.colors, np.float64)
         if m.alpha_cutoff is not None:

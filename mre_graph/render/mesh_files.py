@@ -7,8 +7,8 @@ from pathlib import Path
 
 import numpy as np
 
-from .geometry import (CREASE_DEGREES, MeshData, MeshFileError, PbrParams, check_triangle_count, usable_normals,
-                       box_uvs, check_mesh_claims, crease_normals, read_mesh_file)
+from .geometry import (CREASE_DEGREES, MeshData, MeshFileError, PbrParams, box_uvs, check_mesh_claims,
+                       check_triangle_count, crease_normals, read_mesh_file, usable_normals, uv_tangents)
 from .gltf import CLAMP_TO_EDGE, DEFAULT_MATERIAL, MIRRORED_REPEAT, REPEAT, GltfPrimitive, read_gltf
 from .gltf_info import GLTF_SUFFIXES, check_gltf
 from .mesh_cache import cached_meshes
@@ -51,12 +51,13 @@ def _mesh(p: GltfPrimitive, crease: float) -> MeshData:
     if p.normals is not None:
         normals = usable_normals(p.normals, p.positions, p.faces)
         data = MeshData(p.positions, normals, uv if uv is not None else box_uvs(p.positions, normals), p.faces, p.name)
-        data.colors = p.colors
+        data.colors, tangents = p.colors, p.tangents
     else:  # the spec asks for flat normals; the engine's crease split gives them at edges sharper than crease
         source, normals, faces = crease_normals(p.positions, p.faces, crease)
         uvs = uv[source] if uv is not None else box_uvs(p.positions[source], normals)
         data = MeshData(p.positions[source], normals, uvs, faces, p.name)
         data.colors = p.colors[source] if p.colors is not None else None
+        tangents = None  # the file's, if any, belong to its own (smooth) normals: made anew below
     # a primitive without a material takes the object's colour, as files without materials do
     data.color = None if material is DEFAULT_MATERIAL else tuple(float(c) for c in material.base_color)
     data.texture = texture.image if texture is not None else None
@@ -64,10 +65,14 @@ def _mesh(p: GltfPrimitive, crease: float) -> MeshData:
     data.unlit = material.unlit
     if material is not DEFAULT_MATERIAL and not material.unlit:
         data.pbr = _pbr(material)
+        if data.pbr.normal_map is not None:  # the file's tangents, else frames from the uvs
+            data.tangents = tangents if tangents is not None else uv_tangents(data.positions, data.normals,
+                                                                              data.uvs, data.faces)
     if material.alpha_mode != "OPAQUE":  # BLEND is drawn as MASK at its cutoff (no sorted transparency)
         data.alpha_cutoff = float(material.alpha_cutoff)
     slots = {"tex0": texture, "texMetalRough": material.metallic_roughness_texture,
-             "texOcclusion": material.occlusion_texture, "texEmissive": material.emissive_texture}
+             "texOcclusion": material.occlusion_texture, "texEmissive": material.emissive_texture,
+             "texNormal": material.normal_texture}
     data.samplers = {name: _sampler(ref) for name, ref in slots.items() if ref is not None}
     return data
 
@@ -94,7 +99,8 @@ def _pbr(material) -> PbrParams:
         return ref.image if ref is not None else None
     return PbrParams(material.metallic, material.roughness, material.occlusion_strength,
                      tuple(float(c) for c in material.emissive), pixels(material.metallic_roughness_texture),
-                     pixels(material.occlusion_texture), pixels(material.emissive_texture))
+                     pixels(material.occlusion_texture), pixels(material.emissive_texture),
+                     pixels(material.normal_texture), float(material.normal_scale))
 
 
 def _texture_uvs(p: GltfPrimitive, texture) -> np.ndarray | None:

@@ -78,7 +78,8 @@ class Material:
     roughness: float = 0.5
     occlusion: float = 1.0  # how much the occlusion map darkens the ambient light (glTF's strength)
     emissive: tuple[float, float, float] = (0.0, 0.0, 0.0)  # linear light the surface gives off
-    maps: dict = field(default_factory=dict)  # texMetalRough, texOcclusion, texEmissive: OwnedTextures
+    maps: dict = field(default_factory=dict)  # texMetalRough, texOcclusion, texEmissive, texNormal: OwnedTextures
+    normal_scale: float = 1.0  # the normal map's x and y scale (glTF normalTexture.scale)
     pbr: bool = False  # authored as metallic-roughness (a glTF material): drawn by the PBR shaders
     samplers: dict = field(default_factory=dict)  # uniform -> (filter, wrap s, wrap t); else mip-mapped, repeating
     alpha_cutoff: float | None = None  # cut out where cAmb.a * tex0.a is below it (glTF MASK); None: opaque
@@ -87,11 +88,15 @@ class Material:
     def masked(self) -> bool:
         return self.alpha_cutoff is not None
 
+    @property
+    def normal_mapped(self) -> bool:
+        return "texNormal" in self.maps
+
 
 @dataclass(eq=False)
 class GPUMesh:
     """Vertex and index buffers of one MeshData (interleaved position, normal, uv as float32; its
-    vertex colours, where it has them, in a buffer of their own);
+    vertex colours and tangent frames, where it has them, in buffers of their own);
     the buffers belong to the node that uploaded them. Positions are stored relative to the
     mesh's bounds centre ``offset`` (float64, object space), so that a mesh modelled far from
     its origin keeps float32 precision on the GPU."""
@@ -101,6 +106,7 @@ class GPUMesh:
     ibo: Any
     offset: np.ndarray = field(default_factory=lambda: np.zeros(3))
     cbo: Any = None  # the vertex colours (RGBA float32) where the data has them
+    tbo: Any = None  # the tangent frames (xyz, w: float32) where the data has them (normal maps)
     serial: int = field(default_factory=lambda: next(_serials))  # drawers key vertex arrays by it
 
     @functools.cached_property
@@ -123,7 +129,8 @@ class GPUMesh:
         offset = data.bounds.mean(axis=0) if len(data.positions) else np.zeros(3)
         interleaved = np.hstack([data.positions - offset, data.normals, data.uvs]).astype("f4")
         colors = ctx.buffer(np.asarray(data.colors, "f4")) if data.colors is not None else None
-        return cls(data, ctx.buffer(interleaved), ctx.buffer(data.faces.astype("u4")), offset, colors)
+        tangents = ctx.buffer(np.asarray(data.tangents, "f4")) if data.tangents is not None else None
+        return cls(data, ctx.buffer(interleaved), ctx.buffer(data.faces.astype("u4")), offset, colors, tangents)
 
 
 INSTANCE_FLOATS = 16 + 9  # tW (column-major mat4) + normal matrix (column-major mat3)
