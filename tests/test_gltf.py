@@ -89,6 +89,14 @@ outputs: {{image: front.color, position: front.position, normal: front.normal}}
 """
 
 
+def under_sun(patch: str, sun: str) -> str:
+    """A patch_for patch drawn by PhongDirectional_MRT under a DirectionalLight of the pins ``sun``."""
+    return patch.replace("front: {type: FillFront, shader: Constant_MRT}",
+                         f"sun: {{type: DirectionalLight, {sun}}}\n"
+                         "  front: {type: FillFront, shader: PhongDirectional_MRT}").replace(
+        "  - cam.camera -> front.camera", "  - cam.camera -> front.camera\n  - sun.light -> front.light")
+
+
 @pytest.mark.parametrize("writer", [write_gltf, write_glb])
 def test_a_required_extension_stops_the_file_in_validate_and_render(tmp_path, mre, writer):
     doc = gltf_document(extra={"extensionsUsed": ["KHR_draco_mesh_compression"],
@@ -290,11 +298,7 @@ def test_an_unlit_material_draws_its_base_colour_as_it_is(tmp_path, gpu):
     colours = {}
     for name, doc in (("lit", lit), ("unlit", unlit)):
         write_gltf(tmp_path, doc, f"{name}.gltf")
-        text = patch_for(f"{name}.gltf", camera_z=3.0).replace(
-            "front: {type: FillFront, shader: Constant_MRT}",
-            "sun: {type: DirectionalLight, direction: [1, 0, -0.2], intensity: 0.3}\n"
-            "  front: {type: FillFront, shader: PhongDirectional_MRT}").replace(
-            "  - cam.camera -> front.camera", "  - cam.camera -> front.camera\n  - sun.light -> front.light")
+        text = under_sun(patch_for(f"{name}.gltf", camera_z=3.0), "direction: [1, 0, -0.2], intensity: 0.3")
         with Session.from_text(text, base_dir=tmp_path) as session:
             out = session.render(["image", "position"])
         colours[name] = out["image"][out["position"][..., 3] == 1][:, :3]
@@ -494,12 +498,9 @@ def test_normal_maps_light_the_surface_and_leave_the_batches_and_the_compute_ras
                       for x in (-1.0, 0.0, 1.0))
     lit = {}
     for name in ("mapped", "plain"):
-        text = patch_for(f"{name}.gltf", camera_z=3.0).replace(
-            f"      - {{file: {name}.gltf}}", f"      - {{file: {name}.gltf}}\n{boxes}").replace(
-            "front: {type: FillFront, shader: Constant_MRT}",
-            "sun: {type: DirectionalLight, direction: [-1, 0, -1], intensity: 1, ambient: [0, 0, 0]}\n"
-            "  front: {type: FillFront, shader: PhongDirectional_MRT}").replace(
-            "  - cam.camera -> front.camera", "  - cam.camera -> front.camera\n  - sun.light -> front.light")
+        text = under_sun(patch_for(f"{name}.gltf", camera_z=3.0).replace(
+            f"      - {{file: {name}.gltf}}", f"      - {{file: {name}.gltf}}\n{boxes}"),
+            "direction: [-1, 0, -1], intensity: 1, ambient: [0, 0, 0]")
         with Session.from_text(text, base_dir=tmp_path) as session:
             out = session.render(["image", "position"])
             draws = session.stats.notes["front"]["draws"]
