@@ -503,11 +503,13 @@ def test_normal_maps_light_the_surface_and_leave_the_batches_and_the_compute_ras
             "direction: [-1, 0, -1], intensity: 1, ambient: [0, 0, 0]")
         with Session.from_text(text, base_dir=tmp_path) as session:
             out = session.render(["image", "position"])
-            draws = session.stats.notes["front"]["draws"]
+            notes = session.stats.notes["front"]
         quad = (out["position"][..., 3] == 1) & (out["position"][..., 2] > -3.5)  # the quad, not the boxes
         lit[name] = float(out["image"][quad][:, :3].mean())
-        if name == "mapped" and draws != "per object":
-            assert draws == "batched, 1 object(s) one by one", draws
+        if name == "mapped":  # the hardware draws it (the plain scene may take the compute raster: no draws)
+            assert notes["raster"] == "hardware", notes
+            if notes["draws"] != "per object":
+                assert notes["draws"] == "batched, 1 object(s) one by one", notes
         (tmp_path / f"{name}.yaml").write_text(text.replace("shader: PhongDirectional_MRT",
                                                             "shader: PhongDirectional_MRT, raster: compute"))
     assert lit["mapped"] > 1.1 * lit["plain"], lit

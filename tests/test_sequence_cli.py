@@ -123,3 +123,42 @@ def test_interrupted_sequence_exits_128_plus_signal_and_names_the_frames_kept(wr
     assert files == [f"f_{i:04d}.png" for i in range(kept)], (files[-3:], lines[0])
     assert all(is_readable_image(tmp_path / name) for name in files)
     assert not [p.name for p in tmp_path.iterdir() if ".tmp" in p.name]  # no temporary is left
+
+
+def test_an_interrupt_landing_as_the_main_thread_takes_a_writer_lock_leaves_it_free(monkeypatch):
+    """A signal's exception can land just after the main thread acquired a writer's lock, before
+    the with block that gives it back: held back until the lock is given back, it still comes,
+    and the lock is free for the writer threads (else closing would wait on them forever)."""
+    import threading
+
+    from mre_graph.output import interrupts, writers
+
+    class LandsInside(interrupts.ShieldedCondition):
+        armed = False
+
+        def __enter__(self):
+            entered = super().__enter__()
+            if self.armed and threading.current_thread() is threading.main_thread():
+                self.armed = False
+                interrupts.interrupt(KeyboardInterrupt())  # what the CLI's handler does, at the worst moment
+            return entered
+
+    monkeypatch.setattr(writers, "ShieldedCondition", LandsInside)
+    writer = writers.FrameWriter(workers=2)
+    writer._cv.armed = True
+    with pytest.raises(KeyboardInterrupt):
+        _ = writer.pending  # takes the lock
+    taken = []
+
+    def take():
+        taken.append(writer._cv.acquire(timeout=5))
+        if taken[-1]:
+            writer._cv.release()
+    other = threading.Thread(target=take)
+    other.start()
+    other.join()
+    assert taken == [True]  # the writer threads can take it
+    writer.close()  # and the threads stop
+    assert not any(t.is_alive() for t in writer._threads)
+    with pytest.raises(KeyboardInterrupt):  # outside a shielded section it comes at once
+        interrupts.interrupt(KeyboardInterrupt())

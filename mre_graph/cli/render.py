@@ -12,6 +12,7 @@ from ..files import remove_stale_temps
 from ..imageio import EXR_SUFFIXES, PNG_SUFFIXES, WRITABLE
 from ..video import VIDEO_SUFFIXES, is_video
 from ..distributed.cli import add_options as add_ray_options, render_on_ray, wants_ray
+from ..output.interrupts import interrupt
 from ..output.naming import frame_digits, frame_path, output_path, sequence_pattern, wanted_outputs
 from ..output.progress import Progress
 from ..output.sequence import SequenceRender, WriteOptions
@@ -151,11 +152,11 @@ def _terminate_as_interrupt():
 
     def terminate(signum, frame):
         state.first = signal.SIGTERM if state.first is None else state.first
-        raise Terminated
+        interrupt(Terminated())  # now, or as the writer's lock is given back
 
     def ctrl_c(signum, frame):
         state.first = signal.SIGINT if state.first is None else state.first
-        raise KeyboardInterrupt
+        interrupt(KeyboardInterrupt())
 
     previous = signal.signal(signal.SIGTERM, terminate)
     previous_int = signal.getsignal(signal.SIGINT)

@@ -25,6 +25,7 @@ from pathlib import Path
 from typing import Callable, Mapping, Sequence
 
 from ..errors import Code, Diagnostic, Location, MreError
+from .interrupts import ShieldedCondition
 from ..files import AtomicGroup
 from ..image import Image
 from ..imageio import (EXR_SUFFIXES, ImageError, exr_attributes, is_colour, write_exr_channels, write_exr_parts,
@@ -112,7 +113,7 @@ class FrameWriter:
         self.failed_frame: int | None = None
         self.encode_ms = 0.0  # summed over the frames committed
         self.peak_pending = 0
-        self._cv = threading.Condition()
+        self._cv = ShieldedCondition()  # Ctrl-C never leaves it held
         self._jobs: deque[_Job] = deque()  # submitted, not committed or discarded, in order
         self._queue: deque[_Job] = deque()  # waiting for a worker
         self._committed: list[_Job] = []  # committed, not yet reported

@@ -24,6 +24,7 @@ from typing import TYPE_CHECKING, Callable, Mapping, Sequence
 from ..errors import Code, MreError
 from ..files import AtomicGroup
 from ..imageio import png_pixels
+from ..output.interrupts import ShieldedCondition
 from .codecs import VideoSpec, container_of, require_av
 from .stream import VideoFile
 
@@ -50,7 +51,7 @@ class VideoWriter:
         self.sizes: dict[Path, tuple[int, int]] = {}  # each video's frame size (odd sides padded)
         self._files: dict[Path, VideoFile] = {}
         self._group = AtomicGroup()
-        self._cv = threading.Condition()
+        self._cv = ShieldedCondition()  # Ctrl-C never leaves it held
         self._queue: deque[tuple[int, dict]] = deque()
         self._busy = False
         self._done: list[tuple[int, float]] = []  # encoded, not yet reported
