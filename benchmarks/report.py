@@ -10,6 +10,7 @@ explains it). Run by benchmarks/run_all.sh after the scripts.
 from __future__ import annotations
 
 import argparse
+import ast
 import json
 import re
 import subprocess
@@ -90,10 +91,39 @@ def measured_files(result: dict) -> list[str]:
     return [*([script] if script else []), *ENGINE, "pyproject.toml", *spared]
 
 
+def code_of(source: str) -> str | None:
+    """A Python source's code without its comments and docstrings (its syntax tree, dumped), or
+    None where it does not parse: two sources with the same code run the same."""
+    try:
+        tree = ast.parse(source)
+    except SyntaxError:
+        return None
+    for node in ast.walk(tree):
+        body = getattr(node, "body", None)
+        if isinstance(node, (ast.Module, ast.ClassDef, ast.FunctionDef, ast.AsyncFunctionDef)) and body \
+                and isinstance(body[0], ast.Expr) and isinstance(body[0].value, ast.Constant) \
+                and isinstance(body[0].value.value, str):
+            node.body = body[1:] or [ast.Pass()]
+    return ast.dump(tree)
+
+
+def _only_words_changed(commit: str, path: str) -> bool:
+    """Whether a Python file differs from its version at ``commit`` in comments and docstrings
+    only (such a change cannot move a figure)."""
+    if not path.endswith(".py") or not (ROOT / path).is_file():
+        return False
+    old = subprocess.run(["git", "show", f"{commit}:{path}"], cwd=ROOT, capture_output=True, text=True, timeout=30)
+    if old.returncode != 0:
+        return False
+    before, after = code_of(old.stdout), code_of((ROOT / path).read_text())
+    return before is not None and before == after
+
+
 def staleness(result: dict) -> str | None:
     """Why a result no longer describes the code (None: it does): no commit recorded, a commit
     this checkout does not know, or a change since that commit to a file it measures (local
-    uncommitted changes included)."""
+    uncommitted changes included; a change to a Python file's comments and docstrings alone
+    does not count)."""
     commit = str(result["machine"].get("commit", "")).removesuffix("+dirty")
     if not commit or commit == "unknown":
         return "no commit recorded"
@@ -106,6 +136,7 @@ def staleness(result: dict) -> str | None:
             return f"commit {commit} is not in this checkout"
         changed = subprocess.run(["git", "diff", "--name-only", commit, "--", *measured_files(result)], cwd=ROOT,
                                  capture_output=True, text=True, timeout=30).stdout.split()
+        changed = [path for path in changed if not _only_words_changed(commit, path)]
     except (OSError, subprocess.SubprocessError):
         return None  # no git here: staleness cannot be told
     if changed:

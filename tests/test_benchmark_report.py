@@ -38,6 +38,20 @@ def _result(commit: str | None, command: str = "python benchmarks/bench_fog.py")
     return {"name": "fog-gpu-h100", "machine": machine, "tables": []}
 
 
+def test_comments_and_docstrings_alone_leave_the_code_the_same():
+    """Staleness ignores a change to a Python file's comments and docstrings, and nothing else: a
+    changed constant, name, default, or a docstring turned into a statement is new code."""
+    code_of = _report().code_of
+    before = 'def f(x=1):\n    """Double."""\n    return 2 * x  # twice\n\n\nclass A:\n    "a"\n    y = 3\n'
+    reworded = '"""Module."""\n# a comment\ndef f(x=1):\n    """Twice x, reworded."""\n    return 2 * x\n\n\n' \
+               'class A:\n    """a, longer"""\n    y = 3\n'
+    assert code_of(before) == code_of(reworded)
+    for changed in (before.replace("2 * x", "3 * x"), before.replace("x=1", "x=2"), before.replace("y = 3", "z = 3"),
+                    before.replace('    """Double."""\n', '    print("Double.")\n')):
+        assert code_of(changed) != code_of(before), changed
+    assert code_of("def (") is None
+
+
 def test_a_result_without_a_commit_is_stale():
     assert _report().staleness(_result(None)) == "no commit recorded"
     assert _report().staleness(_result("unknown")) == "no commit recorded"

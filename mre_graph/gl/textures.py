@@ -205,11 +205,11 @@ class TexturePool:
     Policy ``reuse`` (the default) keeps every released texture for the next request of its
     size and format, so steady frames allocate nothing; but textures of different sizes or
     formats cannot share memory in OpenGL, so what a frame released earlier sits idle while
-    later passes allocate their own. What the scheduler marks ``discarding`` (the scratch
-    textures of a node that does not re-run every frame: its next run is an edit away, so
-    keeping them only holds memory) is destroyed when that node's run ends (:meth:`end_node`;
-    until then the node's own later requests reuse it); in ``steady`` mode (such a node in a
-    steady stream of edits, the same nodes running frame after frame) its small scratch, at most
+    later passes allocate their own. The scratch textures of a node that does not re-run every
+    frame (``scratch`` "node", set by the scheduler: its next run is an edit away, so keeping
+    them only holds memory) are destroyed when that node's run ends (:meth:`end_node`; until
+    then the node's own later requests reuse them); in ``steady`` mode (such a node in a steady
+    stream of edits, the same nodes running frame after frame) its small scratch, at most
     ``small_bytes`` each, is kept for the next run until :meth:`drop_kept`. Policy ``lean`` also
     destroys a released texture when the last frame asked for its size and format no more
     after this point, trading an allocation per frame for a peak near the live set.
