@@ -265,7 +265,9 @@ def test_a_killed_worker_is_retried_and_nothing_is_lost(local_ray, serial, tmp_p
     folder, report = _render(tmp_path, "ray", cluster=Cluster(workers=2, chunk=4),
                              fault=Fault(frame=9, marker=str(marker)))
     assert marker.exists()  # the worker did die, mid-frame, its temporary file written
-    assert len(set(report.writers.values())) == 3  # two workers and the one restarted
+    # two workers and the one restarted took part (the one killed may have written nothing: a
+    # worker slow to start finds the first chunks taken)
+    assert len(report.processes) == 3, report.processes
     assert files(folder) == files(serial[0])  # every frame, no temporary left, as the serial run
 
 
