@@ -60,7 +60,8 @@ class Texture:
     Rows are stored bottom-up (OpenGL); :meth:`read` returns them top row first.
     """
 
-    __slots__ = ("_gl", "pending", "size", "format", "encoding", "meta", "refs", "_pool", "_fbo", "idle", "kept", "doomed")
+    __slots__ = ("_gl", "pending", "size", "format", "encoding", "meta", "refs", "_pool", "_fbo", "idle", "kept",
+                 "doomed")
 
     def __init__(self, gl: moderngl.Texture, size: tuple[int, int], fmt: Format, pool: "TexturePool"):
         self._gl = gl

@@ -26,7 +26,8 @@ if TYPE_CHECKING:
 
 INSTANCE_LAYOUT = ("4f 4f 4f 4f 3f 3f 3f/i", "tW0", "tW1", "tW2", "tW3", "tN0", "tN1", "tN2")
 WHITE = np.full((1, 1, 4), 255, np.uint8)
-MATERIAL_MAPS = ("texMetalRough", "texOcclusion", "texEmissive", "texNormal")  # beside tex0 (shaders/pbr.glsl, front.glsl)
+# beside tex0 (shaders/pbr.glsl; the normal map: shaders/front.glsl)
+MATERIAL_MAPS = ("texMetalRough", "texOcclusion", "texEmissive", "texNormal")
 
 
 class InstanceBuffer:
