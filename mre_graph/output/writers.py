@@ -25,11 +25,11 @@ from pathlib import Path
 from typing import Callable, Mapping, Sequence
 
 from ..errors import Code, Diagnostic, Location, MreError
-from .interrupts import ShieldedCondition
 from ..files import AtomicGroup
 from ..image import Image
 from ..imageio import (EXR_SUFFIXES, ImageError, exr_attributes, is_colour, write_exr_channels, write_exr_parts,
                       write_image, write_png8)
+from .interrupts import ShieldedCondition
 from .layers import Layers, exr_channels, layered_attributes, layered_parts, pass_name
 
 
@@ -181,7 +181,8 @@ class FrameWriter:
         # a signal can stop the submitting thread inside a report, between taking committed frames
         # and reporting them: what was committed is on disk, and reported here
         with self._cv:
-            missed = [frame for frame in self.committed if frame not in set(self.written)]
+            reported = set(self.written)
+            missed = [frame for frame in self.committed if frame not in reported]
         for frame in missed:
             self.written.append(frame)
             if self.on_written:
