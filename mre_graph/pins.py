@@ -271,38 +271,44 @@ def _srgb_to_linear(c: float) -> float:
     return c / 12.92 if c <= 0.04045 else ((c + 0.055) / 1.055) ** 2.4
 
 
-class Mat4Type(PinType):
-    """A 4x4 matrix, row-major as written, column-vector convention (translation in the last column)."""
-
-    name = "mat4"
-
-    def is_single(self, value):
-        return (_numbers(value) and len(value) == 16) or (
-            len(value) == 4 and all(isinstance(r, list) and len(r) == 4 and _numbers(r) for r in value))
-
-    def adapter(self, pin):
-        num = Annotated[float, _FINITE, Field(ge=-FLOAT_MAX, le=FLOAT_MAX)]
-        row = tuple[num, num, num, num]
-        return TypeAdapter(tuple[row, row, row, row] | tuple[(num,) * 16])
+class MatrixType(PinType):
+    """An n x n matrix, row-major as written, column-vector convention (a mat4's translation in
+    the last column)."""
 
     checks_links = True
 
+    def __init__(self, n: int):
+        self.n = n
+        self.name = f"mat{n}"
+
+    def is_single(self, value):
+        n = self.n
+        return (_numbers(value) and len(value) == n * n) or (
+            len(value) == n and all(isinstance(r, list) and len(r) == n and _numbers(r) for r in value))
+
+    def adapter(self, pin):
+        num = Annotated[float, _FINITE, Field(ge=-FLOAT_MAX, le=FLOAT_MAX)]
+        row = tuple[(num,) * self.n]
+        return TypeAdapter(tuple[(row,) * self.n] | tuple[(num,) * (self.n * self.n)])
+
     def convert(self, value, pin):
-        return np.asarray(value, dtype=np.float64).reshape(4, 4)
+        return np.asarray(value, dtype=np.float64).reshape(self.n, self.n)
 
     def check_link(self, value, pin):
-        matrix = np.asarray(value, dtype=np.float64).reshape(4, 4)
+        matrix = np.asarray(value, dtype=np.float64).reshape(self.n, self.n)
         if not np.all(np.isfinite(matrix)):
             raise ValueError("the matrix has non-finite entries")
         return matrix
 
     def describe(self, pin):
-        return "a 4x4 matrix (4 rows of 4 numbers, or 16 numbers row by row)"
+        n = self.n
+        return f"a {n}x{n} matrix ({n} rows of {n} numbers, or {n * n} numbers row by row)"
 
     def schema(self, pin):
-        row = {"type": "array", "items": {"type": "number"}, "minItems": 4, "maxItems": 4}
-        return {"anyOf": [{"type": "array", "items": row, "minItems": 4, "maxItems": 4},
-                          {"type": "array", "items": {"type": "number"}, "minItems": 16, "maxItems": 16}]}
+        n = self.n
+        row = {"type": "array", "items": {"type": "number"}, "minItems": n, "maxItems": n}
+        return {"anyOf": [{"type": "array", "items": row, "minItems": n, "maxItems": n},
+                          {"type": "array", "items": {"type": "number"}, "minItems": n * n, "maxItems": n * n}]}
 
 
 class EnumType(PinType):
@@ -431,7 +437,9 @@ VEC2 = register_type(VectorType(2))
 VEC3 = register_type(VectorType(3))
 VEC4 = register_type(VectorType(4))
 COLOR = register_type(ColorType())
-MAT4 = register_type(Mat4Type())
+MAT2 = register_type(MatrixType(2))
+MAT3 = register_type(MatrixType(3))
+MAT4 = register_type(MatrixType(4))
 ENUM = register_type(EnumType())
 STRING = register_type(StringType())
 PATH = register_type(PathType())
@@ -441,6 +449,7 @@ CUBEMAP = register_type(ObjectType("cubemap", "a GPU cube map", on_gpu=True))
 SCENE = register_type(ObjectType("scene", "objects to draw"))
 CAMERA = register_type(ObjectType("camera", "a view and projection"))
 LIGHT = register_type(ObjectType("light", "a light source"))
+MATERIAL = register_type(ObjectType("material", "a material shader with its parameters set"))
 
 
 def pin_type(spec: PinType | str) -> PinType:

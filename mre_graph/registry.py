@@ -95,6 +95,7 @@ class Registry:
         for sub in (folder / "modules", folder):
             if sub.is_dir() and sub not in self.module_dirs:
                 self.module_dirs.append(sub)
+        self._load_materials(folder)
         tag = hashlib.sha1(str(folder).encode()).hexdigest()[:10]
         for path in sorted(folder.glob("*.py")):
             if path.name.startswith("_"):
@@ -103,6 +104,16 @@ class Registry:
             _check_api(module, str(path))
             for cls in _classes_from(module):
                 self.register(cls, f"plugin file {path}", f"{folder.name}/")
+
+    def _load_materials(self, folder: Path) -> None:
+        """A node type for each material shader of the folder that declares parameters (unless
+        a folder earlier on the shader path has a shader of that name: that one is drawn)."""
+        from .gl.shaders import ShaderLibrary
+        from .materials import material_node_types
+        own = [d for d in (folder, folder / "shaders") if d in self.shader_dirs]
+        earlier = {p.stem for d in self.shader_dirs if d not in own for p in d.glob("*.glsl")}
+        for cls, path in material_node_types(own, ShaderLibrary(self.shader_dirs), skip=earlier):
+            self.register(cls, f"material shader {path}", f"{folder.name}/")
 
     def modules(self) -> dict[str, Path]:
         """Module patches usable by name (a patch that exposes inputs or outputs), first found wins."""

@@ -145,7 +145,7 @@ class FillFront(Node):
                                           _normal_mapped(obj)),
                    textures_for=textures_for, origin=camera.position, clip=common["tP"] @ common["tV"],
                    plan_key=(shader, tuple(defines)),
-                   batchable=lambda obj: obj.mesh.cbo is None and not _normal_mapped(obj))
+                   batchable=lambda obj: obj.mesh.cbo is None and not _normal_mapped(obj) and not _own_parameters(obj))
         if ctx.wants("depth"):
             outputs["depth"] = depth
         else:
@@ -214,6 +214,11 @@ def _variant(defines: dict, batched: bool, masked: bool, colored: bool = False, 
     vertex colours and normal-mapped ones."""
     flags = {"MRE_BATCHED": batched, "MRE_ALPHA_MASK": masked, "MRE_VERTEX_COLOR": colored, "MRE_NORMAL_MAP": mapped}
     return dict(defines, **{name: 1 for name, on in flags.items() if on})
+
+
+def _own_parameters(obj) -> bool:
+    """Whether the object's material node sets its shader's own uniforms or textures (drawn one by one)."""
+    return bool(obj.material.params or obj.material.param_textures)
 
 
 def _normal_mapped(obj) -> bool:

@@ -10,8 +10,8 @@ import numpy as np
 from mre_graph import Code, Finding, Input, Node, Output, PathType, PinType, PinValueError, check_shader, file_stamp, \
     register_type
 from mre_graph.render import (CREASE_DEGREES, GLTF_SUFFIXES, PRIMITIVES, Camera as CameraValue, DegeneratePrimitive,
-                              GPUMesh, ImageError, Light, Material, MeshFileError, Scene as SceneValue, SceneObject,
-                              inspect_gltf, linear_to_srgb, load_mesh_file, look_at, normal_matrices, primitive, read_image,
+                              GPUMesh, Light, Material, MeshFileError, Scene as SceneValue, SceneObject,
+                              inspect_gltf, load_mesh_file, load_texture_file, look_at, normal_matrices, primitive,
                               rotations_euler, trs_many)
 
 
@@ -65,6 +65,8 @@ class Mesh(Node):
     scale = Input("vec3", (1.0, 1.0, 1.0), spread=True, doc="scale(s) per axis (non-uniform allowed)")
     matrix = Input("mat4", None, spread=True, doc="object -> world matrices; replace translate/rotate/scale")
     shader = Input("string", "", doc="MRT shader name (empty: the FillFront's default)")
+    material = Input("material", None, doc="a material shader's node (its own uniforms as pins, e.g. Toon_MRT): "
+                                           "replaces shader; mre nodes lists them under Material")
     color = Input("color", None, doc="albedo cAmb (empty: the file's base colour, else 0.8 grey)")
     specular = Input("color", (0.35, 0.35, 0.35, 1.0), doc="specular colour cSpc")
     power = Input("float", 25.0, min=0.01, max=10000.0, doc="Phong exponent")
@@ -412,7 +414,8 @@ def build_objects(ctx, pins: dict, name: str, pin: str | None = None) -> list[Sc
         raise ctx.error(pin or ("matrix" if by_matrix else "scale"),
                         f"instance {flat}'s transform squashes the object flat (its 3x3 part is not invertible: "
                         "a zero scale or a singular matrix); normals cannot be transformed")
-    texture = _texture(ctx, pins.get("texture"), pin or "texture")
+    texture = load_texture_file(ctx, pins["texture"], pin or "texture") if pins.get("texture") else None
+    custom = pins.get("material")
     objects = []
     for index, gpu_mesh in enumerate(meshes):
         data = gpu_mesh.data
@@ -423,13 +426,15 @@ def build_objects(ctx, pins: dict, name: str, pin: str | None = None) -> list[Sc
         # a file's double-sided material draws both faces, lit from the side seen
         cull = "none" if data.double_sided else pins["cull"]
         # an unlit file material (KHR_materials_unlit) draws its colour as it is, as Constant_MRT does
-        shader = pins["shader"] or ("Constant_MRT" if data.unlit else None)
+        shader = custom.shader if custom is not None else pins["shader"] or ("Constant_MRT" if data.unlit else None)
         material = Material(shader, tuple(color), tuple(pins["specular"]), pins["power"],
                             pins["gi"], own_texture,
                             tex_matrix(pins["tex_scale"], pins["tex_offset"], pins["tex_rotate"]),
                             cull, pins["double_sided"] or data.double_sided, **_pbr(ctx, pins, data, (key, index)),
                             samplers={k: v for k, v in data.samplers.items() if k != "tex0" or texture is None},
-                            alpha_cutoff=pins["alpha_cutoff"] if pins["alpha_cutoff"] is not None else data.alpha_cutoff)
+                            alpha_cutoff=pins["alpha_cutoff"] if pins["alpha_cutoff"] is not None else data.alpha_cutoff,
+                            params=custom.uniforms if custom is not None else {},
+                            param_textures=custom.textures if custom is not None else {})
         objects.append(SceneObject(gpu_mesh, transforms, material, name or data.name, normal_matrices=normals))
     return objects
 
@@ -453,28 +458,3 @@ def _pbr(ctx, pins: dict, data, key) -> dict:
                                                      ("texEmissive", pbr.emissive_map, True),
                                                      ("texNormal", pbr.normal_map, False)) if pixels is not None}
     return out
-
-
-def _texture(ctx, file, pin: str):
-    if not file:
-        return None
-    path = ctx.path(file)
-    key = ("texture", str(path), file_stamp(path))
-    if key[2][1] < 0:
-        raise ctx.error(pin, f"texture file not found: {path}")
-
-    def load():
-        try:
-            pixels, encoding = read_image(path)
-        except ImageError as exc:
-            raise ctx.error(pin, str(exc)) from None
-        if encoding == "linear":  # HDR textures: store sRGB-encoded 8-bit like the others
-            pixels = pixels.copy()
-            pixels[..., :3] = linear_to_srgb(pixels[..., :3])
-        rgba = np.ones(pixels.shape[:2] + (4,), np.float32)
-        rgba[..., :min(3, pixels.shape[2])] = pixels[..., :3] if pixels.shape[2] >= 3 else pixels[..., :1]
-        if pixels.shape[2] == 4:
-            rgba[..., 3] = pixels[..., 3]
-        return ctx.image_texture(np.clip(np.rint(rgba * 255), 0, 255).astype(np.uint8))
-    return ctx.cached(key, load)
-

@@ -16,7 +16,7 @@ LAYERS: list[tuple[str, tuple[str, ...]]] = [
     ("base", ("errors", "yamlsrc", "cache", "files", "png", "imageio", "version", "checkout", "resources", "checks")),
     ("gl", ("gl",)),
     ("images", ("dump", "view", "image")),
-    ("model", ("patch", "pins", "declared", "node", "context", "registry", "graph", "plan", "spreads", "validation", "edits", "patch_edits", "help",
+    ("model", ("patch", "pins", "declared", "node", "context", "registry", "graph", "plan", "spreads", "validation", "edits", "patch_edits", "help", "materials",
                "schema", "dot")),
     ("render toolkit", ("render",)),
     ("engine", ("scheduler", "frames", "session", "benchmark")),

@@ -146,3 +146,29 @@ links: [scene.scene -> front.scene, cam.camera -> front.camera, sun.light -> fro
 outputs: {color: front.color}
 """, base_dir=tmp_path, plugins=[folder])
     np.testing.assert_allclose(s.render("color")[..., :3], 0.5, rtol=1e-3)  # lit band: albedo * 1
+
+
+def test_material_parameters_example(sessions, tmp_path, gpu):
+    folder = tmp_path / "shaders"
+    folder.mkdir()
+    (folder / "Bands_MRT.glsl").write_text(block_starting("glsl", "// Bands_MRT.glsl"))
+    text = """
+mre: 1
+settings: {size: [32, 32]}
+nodes:
+  cam: {type: Camera, position: [0, 3, 0.001], target: [0, 0, 0]}
+  sun: {type: DirectionalLight, direction: [0.8660254, -0.5, 0], intensity: 1, ambient: [0, 0, 0]}
+  bands: {type: Bands_MRT, bands: 2}
+  scene: {type: Mesh, primitive: plane, size: [9, 0, 9], color: [0.5, 0.5, 0.5]}
+  front: {type: FillFront}
+links: [bands.material -> scene.material, scene.scene -> front.scene, cam.camera -> front.camera,
+        sun.light -> front.light]
+outputs: {color: front.color}
+"""
+    s = sessions.text(text, base_dir=tmp_path, plugins=[folder])
+    # the light at 60 degrees from the normal: 0.5, in 2 bands a tone of 0.5; in 3, 2/3
+    np.testing.assert_allclose(s.render("color")[16, 16, :3], 0.5 * 0.5, rtol=2e-3)
+    s.set("bands.bands", 3)
+    np.testing.assert_allclose(s.render("color")[16, 16, :3], 0.5 * 2 / 3, rtol=2e-3)
+    s.set("bands.rimWidth", 1.0)  # every pixel in the rim: its colour added
+    np.testing.assert_allclose(s.render("color")[16, 16, :3], 0.5 * 2 / 3 + np.array([1.0, 0.8, 0.5]), rtol=2e-3)

@@ -4,6 +4,7 @@ shadow spaces, the compute raster. Nodes import it as ``from mre_graph.render im
 the modules behind it may change.
 """
 from ..imageio import ImageError, linear_to_srgb, read_image, srgb_to_linear
+from ..materials import MaterialShader, load_texture_file
 from .drawing import (batching, draw_scene, front_uniforms, instance_buffer, material_textures, material_uniforms,
                       relative_view)
 from .environment import Environment, face_directions, sample_equirect
@@ -21,7 +22,7 @@ __all__ = [
     "ImageError", "Light", "Material", "MeshData", "MeshFileError", "PRIMITIVES", "Scene", "SceneObject",
     "VisibilityMaterial", "batching", "cube_face_rotation", "draw_scene", "face_directions", "fit_cube",
     "fit_directional", "fit_point", "front_uniforms", "frustum_holds", "inspect_gltf", "instance_buffer", "linear_to_srgb",
-    "load_mesh_file", "look_at", "material_textures", "material_uniforms", "normal_matrices", "primitive", "raster_mode",
+    "MaterialShader", "load_mesh_file", "load_texture_file", "look_at", "material_textures", "material_uniforms", "normal_matrices", "primitive", "raster_mode",
     "rasterise_scene", "read_image", "relative_view", "rotations_euler", "sample_equirect", "srgb_to_linear",
     "trs_many",
 ]

@@ -61,19 +61,23 @@ def relative_view(view: np.ndarray, origin) -> np.ndarray:
 
 
 def material_uniforms(m: "Material") -> dict[str, Any]:
-    """A material as the uniforms of the front-pass contract (``shaders/front.glsl``)."""
+    """A material as the uniforms of the front-pass contract (``shaders/front.glsl``), and its
+    material node's values of the shader's own uniforms."""
     return dict(tTex=m.tex_transform, cAmb=m.color, cSpc=m.specular, lPower=m.power, GI=m.gi,
                 doubleSided=int(m.double_sided), cPbr=(m.metallic, m.roughness, m.occlusion, 0.0), cEmi=m.emissive,
-                alphaCutoff=-1.0 if m.alpha_cutoff is None else m.alpha_cutoff, normalScale=m.normal_scale)
+                alphaCutoff=-1.0 if m.alpha_cutoff is None else m.alpha_cutoff, normalScale=m.normal_scale,
+                **m.params)
 
 
-def material_textures(ctx: "EvalContext", m: "Material", names=("tex0", *MATERIAL_MAPS)) -> dict[str, Sample]:
-    """A material's textures by uniform, sampled as its file says (else mip-mapped and repeating);
-    a white texel where it has none (the drawing node keeps one)."""
+def material_textures(ctx: "EvalContext", m: "Material", names: tuple[str, ...] | None = None) -> dict[str, Sample]:
+    """A material's textures by uniform (``names``, default all: its maps and its material node's),
+    sampled as its file says (else mip-mapped and repeating); a white texel where it has none (the
+    drawing node keeps one)."""
     white = ctx.cached("white", lambda: ctx.image_texture(WHITE, srgb=False, mipmaps=False))
     out = {}
-    for name in names:
-        texture = m.texture if name == "tex0" else m.maps.get(name)
+    for name in names or ("tex0", *MATERIAL_MAPS, *m.param_textures):
+        texture = m.texture if name == "tex0" else m.param_textures[name] if name in m.param_textures \
+            else m.maps.get(name)
         if texture is None:
             out[name] = Sample(white, "nearest", "repeat")
             continue

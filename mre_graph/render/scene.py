@@ -83,6 +83,10 @@ class Material:
     pbr: bool = False  # authored as metallic-roughness (a glTF material): drawn by the PBR shaders
     samplers: dict = field(default_factory=dict)  # uniform -> (filter, wrap s, wrap t); else mip-mapped, repeating
     alpha_cutoff: float | None = None  # cut out where cAmb.a * tex0.a is below it (glTF MASK); None: opaque
+    # a material node's values (its shader's own uniforms): uniform -> value, and its textures ->
+    # an OwnedTexture or None (white); objects with them are drawn one by one
+    params: dict = field(default_factory=dict)
+    param_textures: dict = field(default_factory=dict)
 
     @property
     def masked(self) -> bool:
