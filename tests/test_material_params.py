@@ -191,3 +191,21 @@ def test_mre_nodes_lists_the_parameters(plugin, mre):
     assert pins["tint"]["type"] == "color" and "swaps red and blue" in pins["flip"]["doc"]
     listing = mre("nodes", "--plugins", plugin)
     assert "Material:" in listing.stdout and "[plugin materials/] Param (MRT)" in listing.stdout
+
+
+def test_the_live_editor_offers_and_writes_the_parameters(plugin, tmp_path):
+    from mre_graph.live.editor import Editor
+
+    path = tmp_path / "patch.yaml"
+    path.write_text(_patch("hardware"))
+    editor = Editor(path, plugins=[plugin])
+    offered = {t["type"]: t for t in editor.types()["types"]}
+    assert "material" in {o["type"] for o in offered["Param_MRT"]["outputs"]}
+    controls = {p["name"]: p for n in editor.pins()["nodes"] if n["id"] == "matA" for p in n["pins"]}
+    assert (controls["gain"]["value"], controls["gain"]["min"], controls["gain"]["max"]) == (1.5, 0.0, 4.0)
+    before = path.read_text()
+    editor.set_pin("matA", "gain", 2.25, base=None)
+    assert path.read_text() == before.replace("gain: 1.5", "gain: 2.25")  # that value's text alone
+    with pytest.raises(MreError, match=r"in \[0.0, 4.0\]"):
+        editor.set_pin("matA", "gain", 7, base=None)
+    assert path.read_text() == before.replace("gain: 1.5", "gain: 2.25")  # refused: the file untouched
