@@ -12,8 +12,8 @@ push, fetch and decode included). Goal: <= 150 ms at 640x360 on the 2-core CPU m
 
 A second table prices the graph's previews in the same process as the render: after each knob
 change (and once with every node dirty), the time to make the thumbnails of the buffers that
-changed, against the frame's own time (its render and read-back). Goal: thumbnails <= 10 % of
-the frame.
+changed (shrunk on the GPU as the live loop does, then encoded), against the frame's own time (its
+render and read-back). Goal: thumbnails <= 10 % of the frame.
 """
 from __future__ import annotations
 
@@ -139,16 +139,28 @@ def main() -> None:
 def thumbnail_cost(size: str, repeats: int) -> Table:
     """The previews' price: thumbnails of the buffers a frame changed against that frame's render
     and read-back, in one process (as the live loop makes them)."""
-    from mre_graph.live.buffers import BufferCollector
+    from mre_graph.gl.shrink import shrink
+    from mre_graph.live.buffers import THUMB_PIXELS, BufferCollector
     from mre_graph.session import Session
     w, h = (int(v) for v in size.lower().split("x"))
     table = Table(f"Graph previews: thumbnails against the frame, {size}, median of {repeats}",
                   ["frame", "buffers", "frame ms (render + read-back)", "thumbnails ms", "share", "goal"])
     with Session.open(resource_dir("patches") / "mre.yaml", size=(w, h)) as session:
-        collector = BufferCollector()
+        shrinking = [0.0]  # the GPU's part of the previews, inside the collector's read-back
+
+        def timed_shrink(texture):  # as the live loop shrinks each buffer
+            start = time.perf_counter()
+            try:
+                return shrink(session.gpu, session.scheduler.pool, session.scheduler.shaders, texture, THUMB_PIXELS,
+                              session.pass_mode)
+            finally:
+                shrinking[0] += (time.perf_counter() - start) * 1e3
+
+        collector = BufferCollector(None if session.gpu.software else timed_shrink)  # as the live loop does
         session.scheduler.observer = collector
 
         def frame() -> tuple[float, float, int]:
+            shrinking[0] = 0.0
             t0 = time.perf_counter()
             session.images(["image"])
             buffers = [b for found in collector.take().values() for b in found]
@@ -156,7 +168,8 @@ def thumbnail_cost(size: str, repeats: int) -> Table:
             t1 = time.perf_counter()
             for b in buffers:
                 b.thumb_png
-            return (t1 - t0) * 1e3, (time.perf_counter() - t1) * 1e3, len(buffers)
+            gpu_part = shrinking[0]
+            return (t1 - t0) * 1e3 - gpu_part, (time.perf_counter() - t1) * 1e3 + gpu_part, len(buffers)
 
         for label, change in (("every node dirty", lambda i: session.invalidate()),
                               ("tone-map knob", lambda i: session.set("exposure.value", 0.25 * (i % 2)))):
@@ -168,9 +181,11 @@ def thumbnail_cost(size: str, repeats: int) -> Table:
                     frames.values.append(f)
                     thumbs.values.append(t)
             table.add(label, count, frames.median, thumbs.median, thumbs.median / frames.median, "<= 0.1")
-    table.notes.append("a thumbnail: the buffer (already read back for the page) shrunk to at most 96 pixels a side "
-                       "by a box filter, its display view, PNG-encoded; made once per new buffer, when a page asks, "
-                       "on the server's thread (timed here one after the other, after the frame)")
+    table.notes.append("a thumbnail: the buffer shrunk to at most 96 pixels a side by a box filter (on a GPU as it "
+                       "is read back for the page, a pass and a read-back of the small image; on a software "
+                       "rasteriser by the CPU from the read-back, which costs less there), then its display "
+                       "view, PNG-encoded, once per new buffer when a page asks, on the server's thread (timed here "
+                       "one after the other, after the frame); the GPU part is taken out of the frame's time")
     return table
 
 

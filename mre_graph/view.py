@@ -18,6 +18,7 @@ import numpy as np
 
 from .dump import preview
 from .imageio import to_8bit
+from .png import write_png_stream
 
 KNEE = 0.8  # linear values up to here are shown exactly as a PNG of the image would be
 NON_FINITE = np.array([255, 0, 255], np.uint8)
@@ -53,8 +54,6 @@ def display_view(pixels: np.ndarray, encoding: str) -> np.ndarray:
 
 def png_bytes(rgb: np.ndarray) -> bytes:
     """A PNG file of uint8 HxWx3 pixels (fast compression: it is sent over loopback)."""
-    from PIL import Image
-
     out = io.BytesIO()
-    Image.fromarray(rgb).save(out, format="PNG", compress_level=1)
+    write_png_stream(out, rgb, level=1)
     return out.getvalue()

@@ -246,6 +246,41 @@ def test_a_thumbnail_is_the_display_view_shrunk_by_whole_pixel_blocks():
     assert thumbnail(big[:90, :96]).shape == (90, 96, 3)  # small enough: as it is
 
 
+@pytest.mark.parametrize("fmt, size", [("rgba16f", (500, 300)), ("rgba8", (97, 301)), ("r32f", (640, 360)),
+                                       ("rg16f", (193, 95)), ("depth32f", (250, 130))])
+def test_previews_shrunk_on_the_gpu_are_the_cpu_box_filter(gpu, fmt, size):
+    """Every format, odd sizes (a remainder left out at the right and bottom, as on the CPU): the
+    GPU's block means against float64 means of the texture's own values."""
+    from mre_graph.gl.shrink import shrink
+    from mre_graph.gl.shaders import ShaderLibrary
+    from mre_graph.gl.textures import TexturePool
+    from mre_graph.live.buffers import THUMB_PIXELS, thumbnail
+    from mre_graph.resources import resource_dir
+
+    pool = TexturePool(gpu.ctx)
+    tex = pool.acquire(size, fmt, "data")
+    try:
+        rng = np.random.default_rng(7)
+        if tex.format.depth:  # a depth texture takes no uploads: cleared to a depth, read through a sampler
+            from mre_graph.gl.targets import RenderTarget
+            target = RenderTarget(gpu.ctx, [], tex)
+            target.clear((0.0, 0.0, 0.0, 0.0), depth=float(rng.uniform(0.2, 0.9)))
+            target.release()
+        else:
+            tex.write(rng.uniform(-2.0, 3.0, (size[1], size[0], tex.format.components)) if fmt != "rgba8"
+                      else rng.uniform(0.0, 1.0, (size[1], size[0], 4)))
+        values = tex.read().astype(np.float64)
+        small = shrink(gpu, pool, ShaderLibrary([resource_dir("shaders")]), tex, THUMB_PIXELS)
+        step = -(-max(size) // THUMB_PIXELS)
+        assert small.shape == (size[1] // step, size[0] // step, tex.format.components)
+        # float32 sums in another order than float64's: within 1e-6 of values of a few units
+        np.testing.assert_allclose(small, thumbnail(values), rtol=1e-5, atol=1e-6)
+        assert shrink(gpu, pool, ShaderLibrary([resource_dir("shaders")]),
+                      pool.acquire((96, 40), fmt, "data"), THUMB_PIXELS) is None  # small enough already
+    finally:
+        tex.release()
+
+
 def test_value_previews_are_short_texts_of_plain_values():
     from mre_graph.live.buffers import value_text
     assert [value_text(v) for v in (0.123456, 3, True, (1, 2.5, 3), "a" * 30, object(), [1] * 5)] == \

@@ -6,12 +6,14 @@ import itertools
 import threading
 from dataclasses import dataclass, field
 from functools import cached_property
-from typing import Iterable
+from typing import Callable, Iterable
 
 import numpy as np
 
 from ..gl.textures import Texture
 from ..view import display_view, png_bytes
+
+Shrink = Callable[[Texture], "np.ndarray | None"]  # a texture's preview pixels, made on the GPU
 
 _serials = itertools.count(1)
 THUMB_PIXELS = 96  # a preview's longer side
@@ -25,9 +27,15 @@ def thumbnail(pixels: np.ndarray, longest: int = THUMB_PIXELS) -> np.ndarray:
     if step <= 1:
         return pixels
     hh, ww = h // step * step, w // step * step
-    whole = pixels[:hh, :ww].astype(np.float32, copy=False)
-    rows = whole.reshape(hh // step, step, ww, -1).sum(axis=1)  # block rows first: contiguous sums
-    mean = rows.reshape(hh // step, ww // step, step, -1).sum(axis=2) / (step * step)
+    blocks = pixels[:hh, :ww].astype(np.float32, copy=False).reshape(hh // step, step, ww, -1)
+    rows = blocks[:, 0].copy()
+    for k in range(1, step):  # whole rows added as slices: faster than a reduction over a strided axis
+        rows += blocks[:, k]
+    columns = rows.reshape(hh // step, ww // step, step, -1)
+    mean = columns[:, :, 0].copy()
+    for k in range(1, step):
+        mean += columns[:, :, k]
+    mean /= step * step
     return np.rint(mean).astype(np.uint8) if pixels.dtype == np.uint8 else mean
 
 
@@ -55,6 +63,7 @@ class Buffer:
     pixels: np.ndarray
     encoding: str  # linear | display | data
     format: str
+    thumb: np.ndarray | None = None  # the preview's pixels where the GPU shrank it (else shrunk here)
     serial: int = field(default_factory=lambda: next(_serials))  # new for every read-back
     _lock: threading.Lock = field(default_factory=threading.Lock, repr=False)
 
@@ -86,9 +95,11 @@ class Buffer:
     @cached_property
     def thumb_png(self) -> bytes:
         """The buffer shrunk to at most THUMB_PIXELS a side (a box filter over its values: linear light
-        averages as light does), then its display view, as PNG (the graph's preview)."""
+        averages as light does; on the GPU where the collector could), then its display view, as
+        PNG (the graph's preview)."""
         with self._lock:
-            return png_bytes(display_view(thumbnail(self.pixels), self.encoding))
+            small = self.thumb if self.thumb is not None else thumbnail(self.pixels)
+            return png_bytes(display_view(small, self.encoding))
 
     @cached_property
     def raw_bytes(self) -> bytes:
@@ -108,9 +119,10 @@ def buffer_name(node: str, pin: str, index: int, count: int) -> str:
 class BufferCollector:
     """A scheduler observer: keeps each texture a node outputs alive until the frame is done,
     then reads them all back (reading inside the observer would add a GPU sync to every
-    node's measured time)."""
+    node's measured time). ``shrink`` makes each buffer's preview on the GPU as it is read."""
 
-    def __init__(self) -> None:
+    def __init__(self, shrink: Shrink | None = None) -> None:
+        self.shrink = shrink
         self._pending: list[tuple[str, str, int, int, Texture]] = []
         self.values: dict[str, dict[str, str]] = {}  # node -> {node.pin[i]: text} of its plain values
 
@@ -128,8 +140,10 @@ class BufferCollector:
         found: dict[str, list[Buffer]] = {}
         try:
             for node, pin, i, count, tex in self._pending:
-                found.setdefault(node, []).append(Buffer(buffer_name(node, pin, i, count), node, pin, tex.read(),
-                                                         tex.encoding, tex.format.name))
+                pixels = tex.read()
+                small = self.shrink(tex) if self.shrink is not None else None
+                found.setdefault(node, []).append(Buffer(buffer_name(node, pin, i, count), node, pin, pixels,
+                                                         tex.encoding, tex.format.name, small))
         finally:
             self.discard()
         return found
