@@ -1,6 +1,6 @@
 """The patch editor's speed: from a control change in the live page to the new image shown in it.
 
-    python benchmarks/bench_live_edit.py [--size 640x360] [--repeats 15]
+    python benchmarks/bench_live_edit.py [--size 640x360] [--repeats 15] [--previews-only]
 
 Runs `mre watch patches/mre.yaml --serve` on a copy of the default patch at the given size, opens
 its page in headless Chromium (the OS package, driven by Playwright) with the editing token, and
@@ -89,7 +89,14 @@ def main() -> None:
     ap.add_argument("--size", default="640x360")
     ap.add_argument("--repeats", type=int, default=15)
     ap.add_argument("--out", default=str(HERE / "results"))
+    ap.add_argument("--previews-only", action="store_true",
+                    help="only the previews' table (no browser: for machines without Chromium)")
     args = ap.parse_args()
+    from mre_graph.session import get_gpu
+    info = machine_info(get_gpu())
+    if args.previews_only:
+        write_report(f"live-edit-{machine_tag(info)}", [thumbnail_cost(args.size, args.repeats)], info, args.out)
+        return
     from playwright.sync_api import sync_playwright
     if not CHROMIUM.exists():
         raise SystemExit(f"no Chromium at {CHROMIUM}: apt-get install chromium (or set MRE_CHROMIUM)")
@@ -131,8 +138,6 @@ def main() -> None:
                        "page's fetch and decode")
     table.notes.append("headless Chromium on the same machine as the server; the page also fetches the graph's "
                        "thumbnails of the buffers that changed")
-    from mre_graph.session import get_gpu
-    info = machine_info(get_gpu())
     write_report(f"live-edit-{machine_tag(info)}", [table, thumbnail_cost(args.size, args.repeats)], info, args.out)
 
 

@@ -12,7 +12,7 @@
 #
 #   MRE_COMMIT=<hash> benchmarks/gpu_check.sh [DIR]      (DIR default: gpu-check-out)
 #
-# MRE_GPU_CHECK_ONLY="shaders tests visbuffer pipeline issue overhead ssao scale fill_front encode_fold throughput peers ray"
+# MRE_GPU_CHECK_ONLY="shaders tests visbuffer pipeline issue overhead ssao scale fill_front encode_fold live_edit throughput peers ray"
 # picks steps;
 # MRE_GPU_CHECK_TESTS="tests/test_visbuffer.py ..." narrows the test step.
 # MRE_WHEELS=DIR installs the wheels of DIR instead of .whl (a second set, e.g. with PyAV or Ray,
@@ -119,6 +119,7 @@ bench ssao 120 --repeats 10 --rays 256 --highq-sizes 1920x1080
 bench scale 120 --objects 100,1000,4000,10000 --instances 10000,100000 --triangles 1300000 --size 1920x1080 --repeats 5
 bench fill_front 90 --sizes 1920x1080 --repeats 15
 bench encode_fold 60 --sizes 1920x1080,3840x2160 --repeats 20
+bench live_edit 60 --size 640x360 --repeats 15 --previews-only  # no Chromium there: the previews' share only
 # the long ones last (a second run can take them: MRE_GPU_CHECK_ONLY="throughput peers")
 bench throughput 200 --frames 12 --repeats 1 --cases orbit,gbuffer
 bench peers 200 --timing-sizes 1920x1080 --repeats 5

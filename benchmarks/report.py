@@ -40,7 +40,7 @@ SECTIONS = [  # (title, result-name prefixes, what the section answers)
     ("9. Scene scale", ["scale"], "Cost against distinct objects (with and without sun and point shadows, beside a "
                                   "plain per-object moderngl loop), instances and triangles (benchmarks/bench_scale.py)."),
     ("10. More", ["fog", "tonemap", "encode-fold", "scheduler", "startup", "validate", "pass-mode", "throughput", "ray",
-                 "visbuffer", "mre-bench"], "The other benchmarks."),
+                 "visbuffer", "mre-bench", "live-edit"], "The other benchmarks."),
 ]
 TABLE_FILTER = {  # which tables of a result belong to a section (by title words); None: all
     "1. Whole pipeline": ("Whole pipeline", "Per node", "camera-only frames", "cProfile"),
@@ -316,6 +316,14 @@ def goals(results: list[dict]) -> str:
         if row["raster"] == "compute" and "llvmpipe" not in str(m.get("gl_renderer", "")):
             lines.append(f"| patches/mre.yaml frame < 2 ms at {row['size']} (compute raster) | {machine_name(m)} | "
                          f"{row['frame ms (sum of nodes)']:.3g} ms | {verdict(row['frame ms (sum of nodes)'], 2.0)} |")
+    for m, row in rows(results, "live-edit", "Live page"):
+        limit = 16.7 if is_gpu(m) else 150.0
+        lines.append(f"| live page: a tone-map control to the new image <= {limit:g} ms ({row['size']}) | "
+                     f"{machine_name(m)} | {row['median ms']:.3g} ms | {verdict(row['median ms'], limit)} |")
+    for m, row in rows(results, "live-edit", "Graph previews"):
+        lines.append(f"| live page: thumbnails <= 0.1 of the frame ({row['frame']}) | {machine_name(m)} | "
+                     f"{row['share']:.3g} ({row['thumbnails ms']:.3g} of {row['frame ms (render + read-back)']:.3g} ms) | "
+                     f"{verdict(row['share'], 0.1)} |")
     lines += scale_goals(results, verdict)
     return "\n".join(lines) + "\n"
 
