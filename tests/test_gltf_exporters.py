@@ -92,8 +92,11 @@ def render(model: str, cam=(0.0, 0.0, 3.0), size=(64, 64), fov: float = 60, **kw
     x = cam[0] + ((np.arange(w) + 0.5) / w * 2 - 1) * half * w / h
     y = cam[1] + (1 - (np.arange(h) + 0.5) / h * 2) * half  # the first row is the top
     out["plane"] = np.stack(np.broadcast_arrays(x[None, :], y[:, None]), axis=-1)
+    # vertices snap to the rasteriser's subpixel grid: 8 bits on NVIDIA (1/256 of a pixel; measured
+    # 1.8e-4 world units on an H100 with 0.054-unit pixels), finer on llvmpipe
+    snap = 2 * half / h / 256
     np.testing.assert_allclose(out["world"][out["covered"]], np.c_[out["plane"][out["covered"]], np.zeros(
-        out["covered"].sum())], atol=1e-4)
+        out["covered"].sum())], atol=1e-4 + snap)
     return out
 
 

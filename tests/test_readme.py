@@ -157,7 +157,7 @@ mre: 1
 settings: {size: [32, 32]}
 nodes:
   cam: {type: Camera, position: [0, 3, 0.001], target: [0, 0, 0]}
-  sun: {type: DirectionalLight, direction: [0.8660254, -0.5, 0], intensity: 1, ambient: [0, 0, 0]}
+  sun: {type: DirectionalLight, direction: [0.8, -0.6, 0], intensity: 1, ambient: [0, 0, 0]}
   bands: {type: Bands_MRT, bands: 2}
   scene: {type: Mesh, primitive: plane, size: [9, 0, 9], color: [0.5, 0.5, 0.5]}
   front: {type: FillFront}
@@ -166,7 +166,8 @@ links: [bands.material -> scene.material, scene.scene -> front.scene, cam.camera
 outputs: {color: front.color}
 """
     s = sessions.text(text, base_dir=tmp_path, plugins=[folder])
-    # the light at 60 degrees from the normal: 0.5, in 2 bands a tone of 0.5; in 3, 2/3
+    # the light's cosine on the plane is 0.6: in 2 bands a tone of 0.5, in 3 of 2/3 (both away from
+    # a band's edge, where the last bit of a driver's arithmetic would pick the band)
     np.testing.assert_allclose(s.render("color")[16, 16, :3], 0.5 * 0.5, rtol=2e-3)
     s.set("bands.bands", 3)
     np.testing.assert_allclose(s.render("color")[16, 16, :3], 0.5 * 2 / 3, rtol=2e-3)
