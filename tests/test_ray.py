@@ -220,6 +220,13 @@ def local_ray():
     ray.shutdown()
 
 
+@pytest.fixture
+def ray_address(local_ray) -> str:
+    """The module's own Ray instance, for the command line to join by address: ``--ray auto`` joins
+    whichever instance the machine started last, which another process may stop while it runs."""
+    return local_ray.get_runtime_context().gcs_address
+
+
 def _render(tmp_path, name, **kwargs):
     folder = tmp_path / name
     folder.mkdir()
@@ -288,7 +295,7 @@ def test_resume_after_a_kill_finishes_the_set(local_ray, serial, tmp_path):
     assert files(folder) == files(serial[0])
 
 
-def test_cli_resume_renders_missing_and_broken_frames(local_ray, serial, tmp_path, mre):
+def test_cli_resume_renders_missing_and_broken_frames(ray_address, serial, tmp_path, mre):
     """`mre render --ray auto --resume` on a folder with frames missing and one cut short: the
     command joins the running Ray, writes what is missing or unreadable, and the folder is the
     serial run's."""
@@ -300,7 +307,7 @@ def test_cli_resume_renders_missing_and_broken_frames(local_ray, serial, tmp_pat
         (folder / f"f_{f:04d}.png").unlink()
     (folder / "f_0011.png").write_bytes(files(serial[0])["f_0011.png"][:100])
     result = mre("render", ORBIT, "--size", "48x27", "--frames", "24", "-o", folder / "f.png", "--pass-mode",
-                 "compute", "--resume", "--workers", "2", "--ray", "auto")
+                 "compute", "--resume", "--workers", "2", "--ray", ray_address)
     assert result.returncode == 0, result.stderr
     assert "wrote 5 frames of 1 output(s) on Ray" in result.stderr and "19 already there" in result.stderr
     assert files(folder) == files(serial[0])
@@ -313,7 +320,7 @@ def test_cli_ray_options_need_ray(mre):
 
 
 @pytest.mark.parametrize("suffix", [".mov", ".mp4"])
-def test_cli_video_on_ray_is_the_serial_file_byte_for_byte(local_ray, tmp_path, mre, suffix):
+def test_cli_video_on_ray_is_the_serial_file_byte_for_byte(ray_address, tmp_path, mre, suffix):
     """`--ray` to a video: the workers send each frame's pixels back, the driver re-orders them
     (chunks of 3 on 2 workers finish out of order) and encodes them: the serial run's file,
     bit for bit, for the intra codec (ProRes) and for H.264."""
@@ -321,7 +328,7 @@ def test_cli_video_on_ray_is_the_serial_file_byte_for_byte(local_ray, tmp_path, 
     common = [ORBIT, "--size", "48x28", "--frames", "12", "--pass-mode", "compute"]
     serial = mre("render", *common, "-o", f"serial{suffix}")
     assert serial.returncode == 0, serial.stderr
-    ray = mre("render", *common, "-o", f"ray{suffix}", "--workers", "2", "--chunk", "3", "--ray", "auto")
+    ray = mre("render", *common, "-o", f"ray{suffix}", "--workers", "2", "--chunk", "3", "--ray", ray_address)
     assert ray.returncode == 0, ray.stderr
     assert f"wrote ray{suffix} (12 frames, 48x28 at 30 fps" in ray.stderr and "on Ray (2 worker(s)" in ray.stderr
     assert (tmp_path / f"ray{suffix}").read_bytes() == (tmp_path / f"serial{suffix}").read_bytes()
