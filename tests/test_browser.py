@@ -557,8 +557,13 @@ def test_patching_writes_each_edit_alone_and_the_engine_checks_it(live, page, gp
 
     # refused: mix.a needs its link (Delete on the focused link); the engine's message, the file kept
     text = path.read_text()
-    page.locator('#graph path.link[data-link="lift.output->mix.a"]').evaluate("(p) => p.focus()")  # a flat path: no box to click
-    page.wait_for_function("() => (document.activeElement.dataset || {}).link === 'lift.output->mix.a'")
+    # a flat path: no box to click. Focused from inside the wait, which looks again until the focus
+    # holds: a redraw between finding the path and focusing it (a render's previews arriving)
+    # would leave a detached element focused otherwise
+    page.wait_for_function("""(key) => {
+        const p = document.querySelector(`#graph path.link[data-link="${key}"]`);
+        if (p && document.activeElement !== p) p.focus();
+        return (document.activeElement.dataset || {}).link === key; }""", arg="lift.output->mix.a")
     page.keyboard.press("Delete")
     page.wait_for_function("() => document.getElementById('edit-message').dataset.status !== '200'")
     status = page.get_attribute("#edit-message", "data-status")

@@ -534,3 +534,23 @@ def test_realtime_play_renders_frame_after_frame_and_writes_where_it_stops(tmp_p
         hub.frames.hold("cam", "position", "far away")  # a bad value from a page: said, the render kept
         live.on_frame()
         assert any("cam" in line and "position" in line for line in lines[-2:]), lines[-2:]
+
+
+def test_a_save_within_the_stamps_tick_is_seen(project, gpu):
+    """A save of the same size landing within the modification time's tick of the last one (its
+    stamp the same: mtime and size) is still seen, by its content; a file untouched is not."""
+    from mre_graph.live.hub import Hub
+    from mre_graph.live.loop import LivePatch, WatchOptions
+
+    path = project / "patch.yaml"
+    hub, lines = Hub(), []
+    with contextlib.closing(LivePatch(WatchOptions(path, [], None), build_registry([project / "plug"]),
+                                      publish=hub.publish, echo=lines.append, report=lines.append)) as live:
+        assert live.update(reload=False) and live.changed() == []
+        stat = path.stat()
+        edit(path, "stops: 1", "stops: 2")  # the same size, and the same mtime as the tick gives it
+        os.utime(path, ns=(stat.st_atime_ns, stat.st_mtime_ns))
+        assert path.stat().st_size == stat.st_size and live.changed() == [path.resolve()]
+        live.on_change()
+        assert lines[-1].startswith("render 2: ran"), lines
+        assert live.changed() == []  # seen once: the new content is what the update read

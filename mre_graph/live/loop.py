@@ -7,6 +7,7 @@ problems and keeps the last good output on disk and on the page.
 """
 from __future__ import annotations
 
+import hashlib
 import sys
 import time
 from collections import deque
@@ -29,6 +30,27 @@ from .buffers import THUMB_PIXELS, Buffer, BufferCollector, BufferStore
 from .dumpdir import DumpFolder
 from .hub import FrameRequests, NodeTime, Snapshot
 
+
+
+# A file written again within its stamp's tick (mtime's granularity, a few ms on most file systems;
+# more on some) and to the same size keeps its stamp: git calls such files "racy". For the files
+# written this recently before an update, their content's digest is kept and compared as well
+# (files up to RACY_BYTES: patches, modules, shaders; larger ones by their stamp alone).
+RACY_NS = 2_000_000_000
+RACY_BYTES = 4 << 20
+
+
+def racy_digests(stamps: dict[Path, Stamp]) -> dict[Path, str | None]:
+    """The digests of the files among ``stamps`` modified within RACY_NS of now."""
+    now = time.time_ns()
+    return {p: _digest(p) for p, (mtime, size) in stamps.items() if 0 <= size <= RACY_BYTES and now - mtime < RACY_NS}
+
+
+def _digest(path: Path) -> str | None:
+    try:
+        return hashlib.blake2b(path.read_bytes(), digest_size=16).hexdigest()
+    except OSError:
+        return None
 
 @dataclass
 class WatchOptions:
@@ -71,6 +93,7 @@ class LivePatch:
         self.good: Snapshot | None = None  # the last successful render's snapshot
         self._unwritten = False  # the outputs on disk are behind the last good render (a failure since)
         self.stamps: dict[Path, Stamp] = {}  # the watched files as the last update saw them
+        self._racy: dict[Path, str | None] = {}  # of those, the ones written just before: their digest
         self._watched: frozenset[Path] = frozenset()
         self._sources: frozenset[Path] = frozenset()  # the patch and its modules
         self._ours = {p.resolve() for p in self._written_paths()}
@@ -133,8 +156,20 @@ class LivePatch:
         return found
 
     def changed(self) -> list[Path]:
-        """Watched files whose stamp differs from what the last update saw."""
-        return [p for p in self._watched if file_stamp(p) != self.stamps.get(p)]
+        """Watched files whose stamp differs from what the last update saw, or whose content does
+        where the stamp cannot tell (:func:`racy_digests`)."""
+        now = time.time_ns()
+        found = []
+        for p in self._watched:
+            stamp = file_stamp(p)
+            if stamp != self.stamps.get(p):
+                found.append(p)
+            elif p in self._racy:
+                if _digest(p) != self._racy[p]:
+                    found.append(p)
+                elif now - stamp[0] >= RACY_NS:  # past the stamp's tick: a later write changes the stamp
+                    del self._racy[p]
+        return found
 
     # -- updating -------------------------------------------------------------------------------
     def on_frame(self) -> None:
@@ -185,6 +220,7 @@ class LivePatch:
         self.renders += 1
         self._rendered.append(time.monotonic())
         before = {p: file_stamp(p) for p in self._watched}  # before anything is read
+        racy = racy_digests(before)
         collector = BufferCollector(self._shrink)
         try:
             done = self._attempt(reload, collector)
@@ -193,6 +229,7 @@ class LivePatch:
             self._compute_watched()
             recorded = self._recorded_stamps()
             self.stamps = {p: before.get(p) or recorded.get(p) or file_stamp(p) for p in self._watched}
+            self._racy = {p: d for p, d in racy.items() if p in self.stamps}
         if done is None:
             self._report_failure()
             return False
