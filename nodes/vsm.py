@@ -3,7 +3,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from mre_graph import Input, Node, Output, TextureSpec
+from mre_graph import Input, Node, Output, PinError, TextureSpec
 from mre_graph.render import (CUBE_COLUMNS, draw_scene, material_textures, fit_cube, fit_directional,
                               fit_point, frustum_holds, relative_view)
 
@@ -47,16 +47,12 @@ class VSMShadowMap(Node):
     moments = Output("texture", doc="RG: E[d], E[d^2]; meta['shadow'] holds the light-space transform")
 
     def declare(self, env, scene, light, size, format, projection, fov, target, guard, near, far, **pins):
+        _check(light, size, projection, guard, near, far)
         space, cube = self._space(scene, light, size, projection, fov, target, guard, near, far)
         return {"moments": TextureSpec(space.atlas_size if cube else (size, size), format, "data")}
 
     def evaluate(self, ctx, scene, light, size, format, bias, projection, fov, target, guard, near, far):
-        if (near or far) and not far - near > 1e-6 * max(far, 1.0):
-            raise ctx.error("far", f"far ({far:g}) must lie beyond near ({near:g}) by more than 1e-6 of it "
-                                   "(a thinner depth range resolves nothing)")
-        if light.kind != "directional" and projection != "frustum" and CUBE_COLUMNS * (size + 2 * guard) > MAX_ATLAS:
-            raise ctx.error("size", f"a cube map of {size} texels a face (+{guard} guard) needs an atlas wider "
-                                    f"than {MAX_ATLAS} texels: use size <= {MAX_ATLAS // CUBE_COLUMNS - 2 * guard}")
+        _check(light, size, projection, guard, near, far)
         space, cube = self._space(scene, light, size, projection, fov, target, guard, near, far)
         if cube:
             return self._render_cube(ctx, scene, space, format, bias)
@@ -129,3 +125,13 @@ class VSMShadowMap(Node):
         finally:
             depth.release()
         return out
+
+
+def _check(light, size: int, projection: str, guard: int, near: float, far: float) -> None:
+    """The pins that no light space can be fitted with (declare meets them first, before evaluate)."""
+    if (near or far) and not far - near > 1e-6 * max(far, 1.0):
+        raise PinError("far", f"far ({far:g}) must lie beyond near ({near:g}) by more than 1e-6 of it "
+                              "(a thinner depth range resolves nothing)")
+    if light.kind != "directional" and projection != "frustum" and CUBE_COLUMNS * (size + 2 * guard) > MAX_ATLAS:
+        raise PinError("size", f"a cube map of {size} texels a face (+{guard} guard) needs an atlas wider "
+                               f"than {MAX_ATLAS} texels: use size <= {MAX_ATLAS // CUBE_COLUMNS - 2 * guard}")

@@ -493,3 +493,20 @@ def test_inside_corners_and_back_faces_at_the_default_map_size(tmp_path, gpu, sc
     wrong, counted, shadowed, vis = visibility_errors(tmp_path, patch, frustum=frustum, **where)
     assert counted > 6000 and shadowed > 200, (counted, shadowed)
     assert wrong < 1e-4, (wrong * counted, counted)
+
+
+@pytest.mark.filterwarnings("error::RuntimeWarning")  # as the fuzz runs: a division by zero is a fault
+@pytest.mark.parametrize("near, far", [(0.0, 1e-38), (2.0, 2.0), (5.0, 1.0)])
+def test_a_depth_range_too_thin_is_a_pin_error_before_anything_is_fitted(sessions, tmp_path, gpu, near, far):
+    """A depth range no light space can be fitted to (a fuzz found far = 1e-38 dividing by zero in
+    the fit, which the node's declaration runs before evaluate): the one-line error about 'far'."""
+    from mre_graph.errors import MreError, NodeBug
+
+    patch = shadow_patch(size=64, image=(32, 24)).replace(
+        "type: VSMShadowMap, size: 64,", f"type: VSMShadowMap, near: {near}, far: {far}, size: 64,")
+    s = sessions.text(patch, base_dir=tmp_path)
+    with pytest.raises(MreError) as info:
+        s.render()
+    assert not isinstance(info.value, NodeBug)
+    d = info.value.diagnostics[0]
+    assert d.node == "shadowmap" and d.pin == "far" and "must lie beyond near" in d.message
