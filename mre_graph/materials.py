@@ -182,8 +182,8 @@ def _param(name: str, glsl_type: str, init: str | None, comment: str) -> ShaderP
         lo, hi = (None if lo is None else int(np.ceil(lo))), (None if hi is None else int(np.floor(hi)))
         if glsl_type == "uint":
             lo = max(lo or 0, 0)
-    if lo is not None and default is not None and not isinstance(default, (list, tuple)):
-        default = min(max(default, lo), hi)
+    if isinstance(default, (int, float)) and not isinstance(default, bool):  # into the range, where it has ends
+        default = min(max(default, -np.inf if lo is None else lo), np.inf if hi is None else hi)
     return ShaderParam(name, glsl_type, default, doc.strip(), lo, hi, colour, srgb)
 
 

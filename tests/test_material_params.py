@@ -79,6 +79,15 @@ def test_declarations_become_typed_pins():
                              contract_uniforms()).params
 
 
+def test_unsigned_integers_start_at_zero_and_defaults_lie_in_the_range():
+    found = {p.name: p for p in shader_params(["uniform uint n = 3;", "uniform uint m;",
+                                               "uniform float g = 9.0; // 0..4: clamped into its range"],
+                                              frozenset()).params}
+    assert (found["n"].default, found["n"].min, found["n"].max) == (3, 0, None)
+    assert (found["m"].default, found["m"].min) == (0, 0)
+    assert (found["g"].default, found["g"].min, found["g"].max) == (4.0, 0.0, 4.0)
+
+
 def test_matrix_initialisers_are_read_column_by_column():
     found = shader_params(["uniform mat2 m = mat2(1.0, 2.0, 3.0, 4.0);"], frozenset())
     assert found.params[0].default == [[1.0, 3.0], [2.0, 4.0]]  # GLSL's columns are the written rows' columns
