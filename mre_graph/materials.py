@@ -26,6 +26,7 @@ from typing import TYPE_CHECKING, Any, ClassVar, Iterable
 import numpy as np
 
 from .cache import file_stamp
+from .errors import ShaderError
 from .gl.shaders import ShaderLibrary, declared_uniforms
 from .imageio import ImageError, linear_to_srgb, read_image
 from .node import Node
@@ -260,7 +261,7 @@ def material_node_types(shader_dirs: Iterable[Path], library: ShaderLibrary,
             seen.add(path.stem)
             try:
                 source = library.load(path)
-            except Exception:  # a broken shader is reported when something draws with it
+            except ShaderError:  # a broken shader is reported when something draws with it
                 continue
             if front not in [f.resolve() for f in source.files]:
                 continue

@@ -10,6 +10,7 @@ from typing import Callable, Iterable
 
 import numpy as np
 
+from ..gl.shrink import shrink
 from ..gl.textures import Texture
 from ..view import display_view, png_bytes
 
@@ -37,6 +38,16 @@ def thumbnail(pixels: np.ndarray, longest: int = THUMB_PIXELS) -> np.ndarray:
         mean += columns[:, :, k]
     mean /= step * step
     return np.rint(mean).astype(np.uint8) if pixels.dtype == np.uint8 else mean
+
+
+def gpu_preview(session, texture: Texture) -> np.ndarray | None:
+    """A buffer's preview shrunk on the session's GPU (only its few pixels are read back for it);
+    None on software rasterisers, where the pass costs more than :func:`thumbnail` on the CPU
+    (1.3 against 0.6 ms for a 640x360 buffer on llvmpipe, benchmarks/bench_live_edit.py)."""
+    if session.gpu.software:
+        return None
+    scheduler = session.scheduler
+    return shrink(session.gpu, scheduler.pool, scheduler.shaders, texture, THUMB_PIXELS, session.pass_mode)
 
 
 def value_text(value) -> str | None:

@@ -19,14 +19,12 @@ from ..cache import Stamp, file_stamp
 from ..edits import text_digest
 from ..errors import Code, Diagnostic, MreError, sanitize
 from ..files import atomic_group, is_temp, remove_stale_temps
-from ..gl.shrink import shrink
-from ..gl.textures import Texture
 from ..imageio import EXR_SUFFIXES
 from ..output.naming import output_path, wanted_outputs
 from ..output.writers import frame_files, write_files
 from ..registry import Registry
 from ..session import Session
-from .buffers import THUMB_PIXELS, Buffer, BufferCollector, BufferStore
+from .buffers import Buffer, BufferCollector, BufferStore, gpu_preview
 from .dumpdir import DumpFolder
 from .hub import FrameRequests, NodeTime, Snapshot
 
@@ -221,7 +219,7 @@ class LivePatch:
         self._rendered.append(time.monotonic())
         before = {p: file_stamp(p) for p in self._watched}  # before anything is read
         racy = racy_digests(before)
-        collector = BufferCollector(self._shrink)
+        collector = BufferCollector(lambda texture: gpu_preview(self.session, texture))
         try:
             done = self._attempt(reload, collector)
         finally:
@@ -247,16 +245,6 @@ class LivePatch:
         ran = ", ".join(stats.ran) if stats.ran else None
         self.echo(f"render {self.renders}: " + (f"ran {ran}" if ran else "nothing to re-run") + f" ({elapsed:.1f} ms)")
         return True
-
-    def _shrink(self, texture: Texture):
-        """A buffer's preview, shrunk on the GPU (only its few pixels are read back for it). Not on
-        software rasterisers, where the pass costs more than the CPU's box filter (1.3 against
-        0.6 ms for a 640x360 buffer on llvmpipe, measured by benchmarks/bench_live_edit.py)."""
-        if self.session.gpu.software:
-            return None
-        scheduler = self.session.scheduler
-        return shrink(self.session.gpu, scheduler.pool, scheduler.shaders, texture, THUMB_PIXELS,
-                      self.session.pass_mode)
 
     def _attempt(self, reload: bool, collector: BufferCollector) -> tuple | None:
         """Reload, render, fill the buffer store and the dump folder: (wanted outputs, plan, stats, ms,

@@ -76,8 +76,7 @@ def material_textures(ctx: "EvalContext", m: "Material", names: tuple[str, ...] 
     white = ctx.cached("white", lambda: ctx.image_texture(WHITE, srgb=False, mipmaps=False))
     out = {}
     for name in names or ("tex0", *MATERIAL_MAPS, *m.param_textures):
-        texture = m.texture if name == "tex0" else m.param_textures[name] if name in m.param_textures \
-            else m.maps.get(name)
+        texture = m.texture if name == "tex0" else m.param_textures.get(name, m.maps.get(name))
         if texture is None:
             out[name] = Sample(white, "nearest", "repeat")
             continue
