@@ -124,8 +124,7 @@ class FillFront(Node):
         resolve_defines = dict(defines, MRE_RESOLVE=1, MRE_FRAGMENT=1, MRE_POSITION_FORMAT=position_format)
         mode = raster_mode(ctx, raster, visibility, shaders, resolve_defines, objects=len(scene.objects),
                            cutouts=any(masked for _, _, masked in kinds),
-                           vertex_colors=any(obj.mesh.cbo is not None for obj in scene.objects),
-                           normal_maps=any(_normal_mapped(obj) for obj in scene.objects))
+                           vertex_colors=scene.vertex_colored, normal_maps=scene.normal_mapped)
         if mode is not None:
             for name in shaders:
                 self._check_inputs(ctx, self._program(ctx, name, defines), name, light, shadow)

@@ -298,6 +298,16 @@ class Scene:
         return tuple(dict.fromkeys((o.material.shader, o.material.pbr, o.material.masked) for o in self.objects))
 
     @functools.cached_property
+    def vertex_colored(self) -> bool:
+        """Whether any object's mesh has vertex colours (known once per scene value)."""
+        return any(o.mesh.cbo is not None for o in self.objects)
+
+    @functools.cached_property
+    def normal_mapped(self) -> bool:
+        """Whether any object is drawn with a normal map (its material has one, its mesh tangents)."""
+        return any(o.material.normal_mapped and o.mesh.tbo is not None for o in self.objects)
+
+    @functools.cached_property
     def arrays(self) -> InstanceArrays:
         """The instances of every object as arrays (built once per scene value)."""
         return InstanceArrays.of(self.objects)
