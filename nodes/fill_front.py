@@ -26,6 +26,12 @@ class FillFront(Node):
     material is metallic-roughness (glTF files' materials, or ``metallic``/``roughness`` set)
     use the PBR counterpart of a Phong ``shader`` instead (PhongDirectional_MRT_VSM ->
     PBRDirectional_MRT_VSM; see ``shaders/pbr.glsl``).
+    ambient: the ambient light the materials that keep it apart (the PBR shaders) reflect, linear
+    RGBA16F, alpha 1 where a material wrote it: bound only where some node reads it (link it into
+    CubemapIllumination's ``ambient``, which occludes it by the AO), else that light is in ``color``.
+    With an ``environment`` (a Cubemap), PBR materials reflect it as image-based light (diffuse from
+    its irradiance, specular from the mip level their roughness picks, see ``shaders/pbr.glsl``)
+    instead of the light's uniform ambient.
     ``*_MRT_VSM`` shaders read the ``shadow`` map (a blurred VSMShadowMap); when
     no object's shader does, the shadow map is not rendered at all. Draws are
     camera-relative (model-view composed in float64): material shaders see world space
@@ -44,6 +50,7 @@ class FillFront(Node):
     camera = Input("camera", doc="the view; projection aspect = render size")
     light = Input("light", None, doc="the light Phong shaders use")
     shadow = Input("texture", None, lazy=True, doc="VSM moments (a VSMShadowMap, blurred) for *_VSM shaders")
+    environment = Input("cubemap", None, doc="image-based light for PBR materials (none: the light's uniform ambient)")
     shader = Input("string", "PhongDirectional_MRT", doc="MRT shader for objects whose material names none")
     background = Input("color", (0.0, 0.0, 0.0, 1.0), doc="colour where nothing is drawn; its alpha is the coverage there (0: transparent)")
     position_format = Input("enum", "rgba32f", choices=("rgba32f", "rgba16f"),
@@ -68,6 +75,8 @@ class FillFront(Node):
     back = Output("texture", doc="view-space position of the nearest back face (w = 1 where there is one): with "
                                  "the position buffer it tells how thick the visible solid is (SSAO's thickness)",
                   unbounded=True)
+    ambient = Output("texture", doc="the ambient light PBR materials reflect (alpha 1 where one did), "
+                                    "apart from color: for CubemapIllumination to occlude")
 
     @classmethod
     def check(cls, values, env):
@@ -78,30 +87,38 @@ class FillFront(Node):
         """The shadow map only when some object's shader samples it."""
         default = inputs["shader"][0]
         names = {_shader_name(ctx, kind, default) for scene in inputs["scene"] for kind in scene.material_shaders}
-        defines = self._defines(ctx, inputs["position_format"][0])[1]
+        defines = self._defines(ctx, inputs["position_format"][0], inputs["environment"][0])[1]
         return {"shadow"} if any("shadowMap" in self._program(ctx, n, defines) for n in names) else set()
 
     def declare(self, env, position_format, **pins):
         return {"color": env.render("rgba16f"), "position": env.render(position_format, "data"),
                 "normal": env.render("rgba16f", "data"), "depth": env.render("depth32f", "data"),
-                "back": env.render(position_format, "data")}
+                "back": env.render(position_format, "data"), "ambient": env.render("rgba16f")}
 
     @staticmethod
-    def _defines(ctx, position_format: str) -> tuple[dict, dict]:
-        """The wanted colour targets {name: (format, encoding)} and their location defines."""
+    def _defines(ctx, position_format: str, environment=None) -> tuple[dict, dict]:
+        """The wanted colour targets {name: (format, encoding)} and the programs' defines (their
+        locations; MRE_ENVIRONMENT with an environment)."""
         targets = {"color": ("rgba16f", "linear"), "position": (position_format, "data"),
-                   "normal": ("rgba16f", "data")}
+                   "normal": ("rgba16f", "data"), "ambient": ("rgba16f", "linear")}
         wanted = {k: v for k, v in targets.items() if ctx.wants(k)}
-        return wanted, {f"MRE_LOC_{name.upper()}": i for i, name in enumerate(wanted)}
+        defines = {f"MRE_LOC_{name.upper()}": i for i, name in enumerate(wanted)}
+        if environment is not None:
+            defines["MRE_ENVIRONMENT"] = 1
+        return wanted, defines
 
-    def evaluate(self, ctx, scene, camera, light, shadow, shader, background, position_format,
+    def evaluate(self, ctx, scene, camera, light, shadow, environment, shader, background, position_format,
                  min_variance, bleed_reduction, shadow_strength, shadow_color, raster, visibility):
         w, h = ctx.size
-        targets, defines = self._defines(ctx, position_format)
+        targets, defines = self._defines(ctx, position_format, environment)
         common = front_uniforms(ctx, camera, light, shadow, w / h)
         common.update(vsmMinVariance=min_variance, vsmBleed=bleed_reduction, shadowStrength=shadow_strength,
                       shadowColor=tuple(shadow_color[:3]))
         shadow_sample = {"shadowMap": Sample(shadow, "linear")} if shadow is not None else {}
+        if environment is not None:
+            common["envLod"] = float(np.log2(max(environment.size, 1)))
+            shadow_sample.update(environment=Sample(environment.texture, "mipmap"),
+                                 shTable=Sample(environment.sh_texture, "nearest"))
 
         def program_for(key, batched=False):  # key: (shader name, alpha-masked, vertex-coloured, normal-mapped)
             name, masked, colored, mapped = key

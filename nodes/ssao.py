@@ -113,6 +113,11 @@ class CubemapIllumination(Node):
     (``roughness`` picks a blurrier mip level). The front pass stores lit colour, not
     albedo, so ``diffuse`` plays the albedo's part. Background and GI = 0 pixels keep
     their colour.
+
+    With FillFront's ``ambient`` linked, pixels whose material kept its ambient light apart
+    (PBR materials: their environment, or the light's uniform ambient, weighted by metallic,
+    roughness and occlusion) take that light instead of the formula's, occluded by ao alone:
+    out = color * mix(1, ao, ao_strength) + ao * ambient (GI = 0: color + ambient).
     """
 
     category = "Lighting"
@@ -122,6 +127,7 @@ class CubemapIllumination(Node):
     cubemap = Input("cubemap", doc="the environment")
     camera = Input("camera", doc="the camera FillFront used (normals back to world space)")
     ao = Input("texture", None, doc="SSAO output (none: no occlusion)")
+    ambient = Input("texture", None, doc="FillFront's ambient: the materials' own ambient light, to occlude")
     diffuse = Input("color", (0.5, 0.5, 0.5, 1.0), doc="irradiance multiplier (the albedo's part)")
     specular = Input("float", 0.0, min=0.0, doc="mirror reflection strength")
     roughness = Input("float", 0.0, min=0.0, max=1.0, doc="0 sharp .. 1 the coarsest mip level")
@@ -131,7 +137,7 @@ class CubemapIllumination(Node):
     def declare(self, env, color, **pins):
         return {"output": env.like(color)}
 
-    def evaluate(self, ctx, color, position, normal, cubemap, camera, ao, diffuse, specular, roughness,
+    def evaluate(self, ctx, color, position, normal, cubemap, camera, ao, ambient, diffuse, specular, roughness,
                  ao_strength):
         out = ctx.texture(color.size, color.format, color.encoding)
         lod = roughness * math.log2(max(cubemap.size, 1))
@@ -140,7 +146,9 @@ class CubemapIllumination(Node):
                   "shTable": Sample(cubemap.sh_texture, "nearest")}
         if ao is not None:
             inputs["aos"] = Sample(ao, "nearest")
-        uniforms = {"tVI": camera.world, "hasAO": int(ao is not None),
+        if ambient is not None:
+            inputs["ambients"] = Sample(ambient, "nearest")
+        uniforms = {"tVI": camera.world, "hasAO": int(ao is not None), "hasAmbient": int(ambient is not None),
                     "diffuse": tuple(diffuse[:3]), "specular": specular, "lod": lod, "aoStrength": ao_strength}
         ctx.run_pass("cubemap_illumination.glsl", out, inputs=inputs, uniforms=uniforms)
         return out

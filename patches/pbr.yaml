@@ -6,8 +6,10 @@ description: >
   gives way to its PBR counterpart (PBRDirectional_MRT_VSM) for them: gold and plastic spheres
   sweep roughness, the floor's metallic-roughness map alternates polished and matte tiles, the
   glowing sphere's emissive light blooms through Glare, and the panel's alpha-masked holes are
-  cut out of it and of its shadow. VSM shadows, SSAO with cube-map light, glare, tone mapping
-  and FXAA as in mre.yaml.
+  cut out of it and of its shadow. The sky lights them as image-based light (FillFront's
+  environment): diffuse from its irradiance, reflections blurred by roughness, kept apart in
+  FillFront's ambient for the SSAO to occlude. VSM shadows, SSAO with cube-map light, glare,
+  tone mapping and FXAA as in mre.yaml.
 settings: {size: [640, 360], fps: 30}
 nodes:
   scene: {type: Scene, objects: [{file: material_study.glb}]}
@@ -28,6 +30,8 @@ links:
   - camera.camera -> front.camera
   - sun.light -> front.light
   - shadow.shadow -> front.shadow
+  - sky.cubemap -> front.environment
+  - front.ambient -> gi.ambient
   - front.color -> gi.color
   - front.position -> gi.position
   - front.normal -> gi.normal

@@ -10,7 +10,7 @@ void main() {
     vec3 V = mre_safe_normalize(camPos - PosW);
     MrePbr m = mre_pbr_material();
     vec3 light = lCol * mre_attenuation(d) * mre_direct();
-    vec3 c = mre_pbr_direct(m, N, V, L, light) + mre_pbr_ambient(m, N, V) + m.emitted;
-    mre_write(vec4(c, 1.0));
+    vec3 c = mre_pbr_direct(m, N, V, L, light) + m.emitted;
+    mre_write_lit(vec4(c, 1.0), mre_pbr_ambient(m, N, V));
 }
 #endif

@@ -3,7 +3,11 @@
 //   color    (location MRE_LOC_COLOR)    linear HDR colour, alpha 1
 //   position (location MRE_LOC_POSITION) view-space xyz, w = 1 on geometry
 //   normal   (location MRE_LOC_NORMAL)   view-space unit normal, alpha = GI flag
-// Only the targets some node reads are bound; mre_write skips the others.
+//   ambient  (location MRE_LOC_AMBIENT)  the ambient light a material reflects, kept apart from
+//            colour for CubemapIllumination to occlude: alpha 1 where the material wrote it
+// Only the targets some node reads are bound; mre_write skips the others. A material that knows
+// which part of its light is ambient (pbr.glsl) calls mre_write_lit(color, ambient) instead: the
+// ambient part goes to the ambient target where one is bound, else it is added to colour.
 // Uniform names follow vvvv: tW (per instance), tV, tP, tTex, cAmb, GI.
 // The vertex stage hands on PosWV, NormWV (view space) and TexCd; in the fragment
 // stage PosW and NormW (world space) are expressions rebuilt from them (two fewer
@@ -193,6 +197,9 @@ layout(location = MRE_LOC_POSITION) out vec4 mre_out_position;
 #ifdef MRE_LOC_NORMAL
 layout(location = MRE_LOC_NORMAL) out vec4 mre_out_normal;
 #endif
+#ifdef MRE_LOC_AMBIENT
+layout(location = MRE_LOC_AMBIENT) out vec4 mre_out_ambient;
+#endif
 #endif
 
 #ifdef MRE_RESOLVE
@@ -278,10 +285,12 @@ void mre_alpha_test() {
 #endif
 }
 
-void mre_write(vec4 color) {
+// the targets' values; ambient: the ambient target's (alpha 0 where the material keeps none apart)
+void mre_write_targets(vec4 color, vec4 ambient) {
     mre_alpha_test();
 #ifdef MRE_RESOLVE
-    mre_resolve_write(mre_storable(color.rgb), PosWV, mre_normal_view() * mre_facing(), GI);
+    mre_resolve_write(mre_storable(color.rgb), PosWV, mre_normal_view() * mre_facing(), GI,
+                      vec4(mre_storable(ambient.rgb), ambient.a));
 #else
 #ifdef MRE_LOC_COLOR
     mre_out_color = vec4(mre_storable(color.rgb), 1.0);
@@ -292,6 +301,20 @@ void mre_write(vec4 color) {
 #ifdef MRE_LOC_NORMAL
     mre_out_normal = vec4(mre_normal_view() * mre_facing(), GI);
 #endif
+#ifdef MRE_LOC_AMBIENT
+    mre_out_ambient = vec4(mre_storable(ambient.rgb), ambient.a);
+#endif
+#endif
+}
+
+void mre_write(vec4 color) { mre_write_targets(color, vec4(0.0)); }
+
+// colour whose ambient part is ``ambient``: apart in the ambient target where one is bound
+void mre_write_lit(vec4 color, vec3 ambient) {
+#ifdef MRE_LOC_AMBIENT
+    mre_write_targets(color, vec4(ambient, 1.0));
+#else
+    mre_write_targets(vec4(color.rgb + ambient, color.a), vec4(0.0));
 #endif
 }
 #endif

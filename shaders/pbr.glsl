@@ -4,12 +4,21 @@
 //   roughness = cPbr.y * texMetalRough.g,      occlusion = 1 + cPbr.z * (texOcclusion.r - 1),
 //   emitted = cEmi * texEmissive.
 // Light units as Phong's: lCol is what a white Lambert surface facing the light shows, so the
-// BRDF is scaled by pi (the spec's irradiance pi * lCol). The ambient light lAmb is uniform from
-// every direction: the Lambert part plus the specular part's hemisphere average (an analytic fit
-// of the split-sum environment BRDF), so a white non-metal reflects lAmb exactly; the occlusion
-// map darkens only it. Roughness is kept at least 0.045 (below that GGX's peak exceeds what the
-// half-float colour target holds).
+// BRDF is scaled by pi (the spec's irradiance pi * lCol). Ambient light is the light's uniform
+// lAmb or, compiled with MRE_ENVIRONMENT (FillFront's environment pin), the environment as
+// image-based light: the Lambert part from its irradiance E(N) / pi (order-2 spherical harmonics),
+// the specular part from its radiance around the mirror direction, from a mip level that
+// roughness picks (0 sharp .. 1 the coarsest, as CubemapIllumination's roughness), both weighted
+// by an analytic fit of the split-sum environment BRDF, so a white non-metal under a uniform
+// environment (or lAmb) reflects it exactly; the occlusion map darkens only ambient light.
+// Roughness is kept at least 0.045 (below that GGX's peak exceeds what the half-float colour
+// target holds).
 #include "lights.glsl"
+#ifdef MRE_ENVIRONMENT
+#include "sh_irradiance.glsl"
+uniform samplerCube environment;  // radiance, mip-mapped (Cubemap)
+uniform float envLod;             // the environment's coarsest mip level
+#endif
 
 uniform sampler2D texMetalRough;  // G: roughness, B: metallic (linear; white without one)
 uniform sampler2D texOcclusion;   // R: occlusion (linear; white without one)
@@ -62,13 +71,25 @@ vec3 mre_pbr_direct(MrePbr m, vec3 N, vec3 V, vec3 L, vec3 light) {
     return MRE_PI * brdf * light * nl;
 }
 
-// reflected uniform ambient light lAmb, occluded
-vec3 mre_pbr_ambient(MrePbr m, vec3 N, vec3 V) {
+// the share of ambient light the specular lobe reflects at (roughness, N.V): the environment BRDF's
+// scale and bias (Karis's fit for mobile shading) applied to f0
+vec3 mre_pbr_specular_share(MrePbr m, vec3 N, vec3 V) {
     float nv = max(dot(N, V), 0.0);
-    // the environment BRDF's scale and bias at (roughness, N.V): Karis's fit for mobile shading
     vec4 r = m.roughness * vec4(-1.0, -0.0275, -0.572, 0.022) + vec4(1.0, 0.0425, 1.04, -0.04);
     float a004 = min(r.x * r.x, exp2(-9.28 * nv)) * r.x + r.y;
     vec2 ab = vec2(-1.04, 1.04) * a004 + r.zw;
-    vec3 specular = clamp(m.f0 * ab.x + ab.y, 0.0, 1.0);
-    return lAmb * (m.diffuse * (1.0 - specular) + specular) * m.occlusion;
+    return clamp(m.f0 * ab.x + ab.y, 0.0, 1.0);
+}
+
+// reflected ambient light (lAmb, or the environment with MRE_ENVIRONMENT), occluded
+vec3 mre_pbr_ambient(MrePbr m, vec3 N, vec3 V) {
+    vec3 specular = mre_pbr_specular_share(m, N, V);
+#ifdef MRE_ENVIRONMENT
+    vec3 diffuse_light = max(mre_irradiance_over_pi(N), vec3(0.0));
+    vec3 specular_light = textureLod(environment, reflect(-V, N), m.roughness * envLod).rgb;
+#else
+    vec3 diffuse_light = lAmb;
+    vec3 specular_light = lAmb;
+#endif
+    return (diffuse_light * m.diffuse * (1.0 - specular) + specular_light * specular) * m.occlusion;
 }

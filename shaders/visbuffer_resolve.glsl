@@ -31,6 +31,9 @@ layout(MRE_POSITION_FORMAT, binding = MRE_LOC_POSITION) uniform writeonly image2
 #ifdef MRE_LOC_NORMAL
 layout(rgba16f, binding = MRE_LOC_NORMAL) uniform writeonly image2D mre_image_normal;
 #endif
+#ifdef MRE_LOC_AMBIENT
+layout(rgba16f, binding = MRE_LOC_AMBIENT) uniform writeonly image2D mre_image_ambient;
+#endif
 
 uniform ivec2 mre_size;
 uniform uint mre_object;          // this dispatch's object
@@ -47,7 +50,7 @@ vec2 mre_dTexCd_dy;
 bool mre_resolve_front;
 ivec2 mre_resolve_pixel;
 
-void mre_resolve_write(vec3 color, vec3 position, vec3 normal, float gi) {
+void mre_resolve_write(vec3 color, vec3 position, vec3 normal, float gi, vec4 ambient) {
 #ifdef MRE_LOC_COLOR
     imageStore(mre_image_color, mre_resolve_pixel, vec4(color, 1.0));
 #endif
@@ -56,6 +59,9 @@ void mre_resolve_write(vec3 color, vec3 position, vec3 normal, float gi) {
 #endif
 #ifdef MRE_LOC_NORMAL
     imageStore(mre_image_normal, mre_resolve_pixel, vec4(normal, gi));
+#endif
+#ifdef MRE_LOC_AMBIENT
+    imageStore(mre_image_ambient, mre_resolve_pixel, ambient);
 #endif
 }
 

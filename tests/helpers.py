@@ -89,3 +89,13 @@ def reclaim_current_context() -> None:
     current (a host application's window), or destroyed it, would leave later GL calls going there."""
     from mre_graph.session import get_gpu
     get_gpu().ctx.__enter__()  # moderngl's enter makes it current; nothing is restored later
+
+
+def write_equirect(path: Path, fn, w: int = 256, h: int = 128) -> None:
+    """Write a latitude-longitude EXR of the radiance ``fn(direction)`` (the Cubemap node's layout:
+    the centre column looks down -z, the top row straight up)."""
+    from mre_graph.imageio import write_exr
+    v, u = (np.arange(h) + 0.5) / h, (np.arange(w) + 0.5) / w
+    theta, phi = np.meshgrid(v * np.pi, (u - 0.5) * 2 * np.pi, indexing="ij")
+    d = np.stack([np.sin(theta) * np.sin(phi), np.cos(theta), -np.sin(theta) * np.cos(phi)], -1)
+    write_exr(path, fn(d).astype(np.float32), half=False)

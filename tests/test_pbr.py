@@ -22,9 +22,22 @@ def mre(mre_here):
 
 
 def patch(objects: str, light: str = "", shader: str = "PhongDirectional_MRT", size=SIZE,
-          camera: str = "position: [0, 0, 3.2], target: [0, 0, 0], fov: 40", raster: str = "hardware") -> str:
+          camera: str = "position: [0, 0, 3.2], target: [0, 0, 0], fov: 40", raster: str = "hardware",
+          environment: str = "", ambient: bool = False) -> str:
+    """A camera, a light and the objects drawn by FillFront; ``environment``: a Cubemap node's
+    mapping linked into its environment; ``ambient``: its ambient target among the outputs."""
     light = light or (f"{{type: DirectionalLight, intensity: 1, direction: {SUN.tolist()}, color: [1.3, 1.2, 1.1], "
                       "ambient: [0.2, 0.25, 0.3]}")
+    text = _patch_text(objects, light, shader, size, camera, raster)
+    if environment:
+        text = text.replace("  front: {", f"  env: {environment}\n  front: {{")
+        text = text.replace("sun.light -> front.light]", "sun.light -> front.light, env.cubemap -> front.environment]")
+    if ambient:
+        text = text.replace("normal: front.normal}", "normal: front.normal, ambient: front.ambient}")
+    return text
+
+
+def _patch_text(objects: str, light: str, shader: str, size, camera: str, raster: str) -> str:
     return f"""
 mre: 1
 settings: {{size: [{size[0]}, {size[1]}]}}
@@ -62,13 +75,18 @@ def reference(base, metallic, roughness, n, v, l, light, ambient, emitted=0.0, o
     brdf = (1 - fresnel) * diffuse / np.pi + fresnel * d * vis
     direct = np.where(nl > 0, np.pi * brdf * np.asarray(light) * nlp, 0.0)
     # ambient: the environment BRDF fit (scale, bias) at (roughness, n.v), as the shader takes it
-    nv0 = np.maximum(dot(n, v), 0)
-    r = roughness * np.array([-1.0, -0.0275, -0.572, 0.022]) + np.array([1.0, 0.0425, 1.04, -0.04])
-    a004 = np.minimum(r[0] ** 2, 2.0 ** (-9.28 * nv0)) * r[0] + r[1]
-    scale, bias = -1.04 * a004 + r[2], 1.04 * a004 + r[3]
-    specular = np.clip(f0 * scale + bias, 0, 1)
+    specular = specular_share(f0, roughness, np.maximum(dot(n, v), 0))
     amb = np.asarray(ambient) * (diffuse * (1 - specular) + specular) * occlusion
     return direct + amb + emitted
+
+
+def specular_share(f0, roughness, nv):
+    """The share of ambient light the specular lobe reflects: the environment BRDF fit's (scale,
+    bias) at (roughness, n.v) applied to f0, as pbr.glsl takes it."""
+    r = roughness * np.array([-1.0, -0.0275, -0.572, 0.022]) + np.array([1.0, 0.0425, 1.04, -0.04])
+    a004 = np.minimum(r[0] ** 2, 2.0 ** (-9.28 * nv)) * r[0] + r[1]
+    scale, bias = -1.04 * a004 + r[2], 1.04 * a004 + r[3]
+    return np.clip(f0 * scale + bias, 0, 1)
 
 
 def shading_frame(s, out):
@@ -97,11 +115,18 @@ def test_the_brdf_is_the_float64_reference(sessions, metallic, roughness):
     mask, n, v, l = shading_frame(s, out)
     shade = lambda normal: reference(base, metallic, roughness, normal, v, l, (1.3, 1.2, 1.1), (0.2, 0.25, 0.3))  # noqa: E731
     want = shade(n)
+    allowed = storage_tolerance(shade, n, want)
     got = out["color"][..., :3].astype(np.float64)
-    # the colour is stored as half floats (2^-11 relative), and so is the normal the reference
-    # reads: the tolerance is the storage step plus how far the reference moves when the normal
-    # moves by half-float steps (the shader shades the unrounded one), which near a sharp
-    # highlight is many steps of colour
+    assert mask.sum() > 1500
+    bad = (np.abs(got - want) > allowed)[mask]
+    assert bad.mean() <= 1e-3, (bad.mean(), (np.abs(got - want) / allowed)[mask].max())
+
+
+def storage_tolerance(shade, n: np.ndarray, want: np.ndarray) -> np.ndarray:
+    """What a half-float G-buffer allows: the colour is stored as half floats (2^-11 relative), and
+    so is the normal the reference reads, so the tolerance is the storage step plus how far the
+    reference moves when the normal moves by half-float steps (the shader shades the unrounded
+    one), which near a sharp highlight is many steps of colour."""
     moved = np.zeros_like(want)
     for axis in range(3):
         for sign in (-1.0, 1.0):
@@ -109,10 +134,7 @@ def test_the_brdf_is_the_float64_reference(sessions, metallic, roughness):
             tilted[..., axis] += sign * 1.5 * 2.0 ** -11
             tilted /= np.linalg.norm(tilted, axis=-1, keepdims=True)
             moved = np.maximum(moved, np.abs(shade(tilted) - want))
-    allowed = 2.0 ** -10 * np.abs(want) + moved + 1e-4
-    assert mask.sum() > 1500
-    bad = (np.abs(got - want) > allowed)[mask]
-    assert bad.mean() <= 1e-3, (bad.mean(), (np.abs(got - want) / allowed)[mask].max())
+    return 2.0 ** -10 * np.abs(want) + moved + 1e-4
 
 
 def test_a_white_rough_non_metal_reflects_at_most_the_light_it_gets(sessions):
@@ -264,10 +286,14 @@ def test_the_compute_raster_and_batches_shade_pbr_alike(sessions, monkeypatch):
                         for x, y, m, r, e in [(-0.6, 0.4, 0, 0.3, 0), (0.6, 0.4, 1, 0.4, 0.1), (-0.6, -0.4, 0.5, 0.9, 0),
                                               (0.6, -0.4, 0, 0.6, 0.3)])
     images = {}
+    sky = "{type: Cubemap, source: sky, size: 32}"
     for raster in ("hardware", "compute"):
         for batching in ("1", "0"):
             monkeypatch.setenv("MRE_BATCHING", batching)
             images[raster, batching] = sessions.text(patch(objects, raster=raster)).render()
+            lit = sessions.text(patch(objects, raster=raster, environment=sky, ambient=True)).render()
+            images[raster, batching] = {**images[raster, batching], "env_color": lit["color"],
+                                        "ambient": lit["ambient"]}
     ref = images["hardware", "1"]
     covered = ref["position"][..., 3] == 1.0
     for key, out in images.items():
@@ -276,8 +302,10 @@ def test_the_compute_raster_and_batches_shade_pbr_alike(sessions, monkeypatch):
         # the rasters run the same shading in different stages (fragment, compute: the compiler fuses
         # multiply-adds differently): on the H100 bright highlights differed by 3 half-float steps
         # (2.6e-3 relative), on llvmpipe by under one
-        np.testing.assert_allclose(out["color"][same], ref["color"][same], rtol=4 * 2.0 ** -10, atol=2e-3,
-                                   err_msg=str(key))
+        for name in ("color", "env_color", "ambient"):
+            np.testing.assert_allclose(out[name][same], ref[name][same], rtol=4 * 2.0 ** -10, atol=2e-3,
+                                       err_msg=f"{key} {name}")
+    assert np.all(ref["ambient"][covered][:, 3] == 1.0) and np.all(ref["ambient"][~covered] == 0)
 
 
 def test_pbr_pins_are_checked_like_the_others(mre, write_patch):
@@ -431,3 +459,148 @@ def test_the_shipped_pbr_example_is_trimeshs_file_drawn_without_a_note(tmp_path,
     assert [(m.alpha_mode, m.double_sided) for m in materials if m.alpha_mode != "OPAQUE"] == [("MASK", True)]
     res = mre("render", str(resource_dir("patches") / "pbr.yaml"), "-o", "x.png", "--size", "96x54")
     assert res.returncode == 0 and "note" not in res.stderr, res.stderr
+
+
+# -- image-based light: FillFront's environment, and the ambient kept apart for the AO -------------
+def uniform_sky(c) -> str:
+    return (f"{{type: Cubemap, source: sky, size: 16, zenith: {list(c)}, horizon: {list(c)}, ground: {list(c)}, "
+            "sun_intensity: 0}")
+
+
+DARK_SUN = "{type: DirectionalLight, intensity: 1, direction: [0, 0, -1], color: [0, 0, 0], ambient: [5, 5, 5]}"
+
+
+@pytest.mark.parametrize("metallic, roughness", [(0.0, 0.3), (0.0, 1.0), (1.0, 0.2), (1.0, 0.9), (0.5, 0.5)])
+def test_a_uniform_environment_is_reflected_as_uniform_ambient_light(sessions, metallic, roughness):
+    """Under a uniform environment every mip level and the irradiance are the environment itself:
+    the image-based light is then the float64 reference's uniform ambient term, and the light's own
+    ambient (5 here) is not added."""
+    base, sky = (0.85, 0.45, 0.25), (0.6, 0.5, 0.4)
+    s = sessions.text(patch(f"      - {{primitive: sphere, radius: 1, segments: 96, color: {list(base)}, "
+                            f"metallic: {metallic}, roughness: {roughness}}}", light=DARK_SUN,
+                            environment=uniform_sky(sky)))
+    out = s.render()
+    mask, n, v, l = shading_frame(s, out)
+    stored = stored_uniform(s)
+    np.testing.assert_allclose(stored, sky, rtol=2.0 ** -10)
+    shade = lambda normal: reference(base, metallic, roughness, normal, v, l, (0, 0, 0), stored)  # noqa: E731
+    want = shade(n)
+    got = out["color"][..., :3].astype(np.float64)
+    assert mask.sum() > 1500
+    bad = (np.abs(got - want) > storage_tolerance(shade, n, want))[mask]
+    assert bad.mean() <= 1e-3, bad.mean()
+
+
+def test_a_white_non_metal_in_a_uniform_environment_reflects_it_whole_and_no_more(sessions):
+    s = sessions.text(patch("      - {primitive: sphere, radius: 1, segments: 64, color: [1, 1, 1], metallic: 0, "
+                            "roughness: 0.7}", light=DARK_SUN, environment=uniform_sky((0.6, 0.6, 0.6))))
+    out = s.render()
+    covered = out["position"][..., 3] == 1.0
+    got = out["color"][covered][:, :3]
+    stored = stored_uniform(s)
+    np.testing.assert_allclose(got, np.broadcast_to(stored, got.shape), rtol=2.0 ** -10)
+    assert got.max() <= stored.max() * (1 + 2.0 ** -11)  # at most the storage step above
+
+
+def stored_uniform(s) -> np.ndarray:
+    """The radiance the uniform cube map holds (half floats, as the device rounded them)."""
+    faces = s.value("env.cubemap")[0].faces.reshape(-1, 3).astype(np.float64)
+    assert np.all(faces == faces[0])
+    return faces[0]
+
+
+def _world(s, vectors: np.ndarray) -> np.ndarray:
+    view = np.asarray(s.value("cam.camera")[0].view, np.float64)
+    return vectors @ view[:3, :3]  # view -> world: the rotation's transpose
+
+
+@pytest.mark.parametrize("raster", ["hardware", "compute"])
+def test_a_direction_dependent_environment_mirror_metal_and_rough_dielectric(sessions, tmp_path, raster):
+    """L(d) = 0.5 + 0.4 d (each axis its own channel): a white mirror-like metal shows
+    share * L(r) around the mirror direction r; a white rough dielectric the exact diffuse part
+    (1 - share) * (0.5 + 0.4 * 2/3 n), its specular part bounded by the environment's range."""
+    from helpers import write_equirect
+    fn = lambda d: 0.5 + 0.4 * d  # noqa: E731
+    write_equirect(tmp_path / "env.exr", fn)
+    env = f"{{type: Cubemap, source: equirect, file: {tmp_path / 'env.exr'}, size: 64}}"
+    objects = ("      - {primitive: sphere, radius: 0.55, segments: 96, translate: [-0.6, 0, 0], color: [1, 1, 1], "
+               "metallic: 1, roughness: 0}\n"
+               "      - {primitive: sphere, radius: 0.55, segments: 96, translate: [0.6, 0, 0], color: [1, 1, 1], "
+               "metallic: 0, roughness: 1}")
+    s = sessions.text(patch(objects, light=DARK_SUN, environment=env, raster=raster, size=(112, 64)))
+    out = s.render()
+    mask, n, v, _ = shading_frame(s, out)
+    nv = np.sum(n * v, axis=-1, keepdims=True)
+    r = _world(s, 2 * nv * n - v)
+    got = out["color"][..., :3].astype(np.float64)
+    left = mask & (np.arange(112)[None, :] < 56)
+    right = mask & (np.arange(112)[None, :] >= 56)
+    assert left.sum() > 600 and right.sum() > 600
+    metal = specular_share(np.ones(3), 0.045, np.maximum(nv, 0)) * fn(r)
+    # texels of a 64-texel face interpolate the environment, and roughness 0.045 blends in a
+    # quarter of the next mip level: a texel's worth of the gradient
+    np.testing.assert_allclose(got[left], metal[left], atol=0.02)
+    share = specular_share(np.full(3, 0.04), 1.0, np.maximum(nv, 0))
+    diffuse = (1 - share) * (0.5 + 0.4 * (2.0 / 3.0) * _world(s, n))
+    # the specular part is the coarsest mip's average of L, somewhere in L's range 0.1 .. 0.9
+    assert np.all(got[right] >= diffuse[right] + share[right] * 0.1 - 3e-3)
+    assert np.all(got[right] <= diffuse[right] + share[right] * 0.9 + 3e-3)
+    # and the diffuse part follows the normal: the top of the sphere is bluer... greener (+y)
+    assert np.corrcoef(got[right][:, 1], _world(s, n)[right][:, 1])[0, 1] > 0.95
+
+
+AO_PATCH = """
+mre: 1
+settings: {{size: [96, 64]}}
+nodes:
+  cam: {{type: Camera, position: [0, 1.2, 3.4], target: [0, 0.1, 0], fov: 45}}
+  sun: {{type: DirectionalLight, direction: [-0.4, -1, -0.5], ambient: [0.2, 0.2, 0.2]}}
+  env: {sky}
+  scene:
+    type: Scene
+    objects:
+      - {{primitive: sphere, radius: 0.5, segments: 48, translate: [-0.6, 0.5, 0], color: [0.8, 0.6, 0.4], metallic: 1, roughness: 0.4}}
+      - {{primitive: sphere, radius: 0.5, segments: 48, translate: [0.6, 0.5, 0], color: [0.5, 0.7, 0.3]}}
+      - {{primitive: box, size: [3, 0.1, 2], translate: [0, -0.05, 0], color: [0.7, 0.7, 0.7], metallic: 0, roughness: 0.8}}
+  front: {{type: FillFront, shader: PhongDirectional_MRT}}
+  ssao: {{type: SSAO, radius: 0.6}}
+  light: {{type: CubemapIllumination, diffuse: [0.4, 0.4, 0.4], specular: 0.1, ao_strength: 0.5}}
+links:
+  - scene.scene -> front.scene
+  - cam.camera -> front.camera
+  - sun.light -> front.light
+  - env.cubemap -> front.environment
+  - front.position -> ssao.position
+  - front.normal -> ssao.normal
+  - cam.camera -> ssao.camera
+  - front.color -> light.color
+  - front.position -> light.position
+  - front.normal -> light.normal
+  - cam.camera -> light.camera
+  - env.cubemap -> light.cubemap
+  - ssao.ao -> light.ao
+{ambient_link}
+outputs: {{image: light.output, color: front.color, normal: front.normal, ao: ssao.ao{ambient_out}}}
+"""
+
+
+def test_the_ambient_kept_apart_is_occluded_by_the_ao_and_the_rest_is_as_before(sessions):
+    """FillFront's ambient (PBR pixels, alpha 1) holds their environment light apart from colour;
+    CubemapIllumination occludes it: out = color * mix(1, ao, s) + ao * ambient there, while Phong
+    pixels (alpha 0) are lit by its formula exactly as without the link; without the ambient target
+    the same light is in colour."""
+    sky = "{type: Cubemap, source: sky, size: 32, sun_intensity: 0}"
+    apart = sessions.text(AO_PATCH.format(sky=sky, ambient_link="  - front.ambient -> light.ambient",
+                                          ambient_out=", ambient: front.ambient")).render()
+    together = sessions.text(AO_PATCH.format(sky=sky, ambient_link="", ambient_out="")).render()
+    own = apart["ambient"][..., 3] == 1.0
+    phong = (apart["normal"][..., 3] > 0) & ~own
+    assert own.sum() > 800 and phong.sum() > 300
+    assert np.all(apart["ambient"][~own] == 0)
+    c, a, ao = (apart[k].astype(np.float64) for k in ("color", "ambient", "ao"))
+    want = c[..., :3] * (1 - 0.5 + 0.5 * ao[..., :1]) + ao[..., :1] * a[..., :3]
+    np.testing.assert_allclose(apart["image"][own][:, :3], want[own], rtol=2.0 ** -10, atol=1e-3)
+    assert np.abs(a[own][:, :3]).max() > 0.05 and (ao[own][:, 0] < 0.9).sum() > 20  # light there, and AO on it
+    np.testing.assert_array_equal(apart["image"][phong], together["image"][phong])
+    # the front pass's colour without the target is colour plus the ambient kept apart
+    np.testing.assert_allclose(together["color"][own][:, :3], (c + a)[own][:, :3], rtol=2.0 ** -10, atol=1e-3)

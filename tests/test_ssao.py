@@ -8,6 +8,7 @@ import numpy as np
 import pytest
 
 from mre_graph.session import Session
+from helpers import write_equirect
 from raycast import RayCaster, ambient_occlusion, world_normals, world_points
 from scanned import write_scanned
 
@@ -335,15 +336,6 @@ outputs: {{ao: ssao.ao}}
 
 # -- cube-map illumination ---------------------------------------------------------------------------
 
-def _equirect(path, fn, w=256, h=128):
-    """Write a latitude-longitude EXR of the radiance fn(direction) (the Cubemap node's layout)."""
-    from mre_graph.imageio import write_exr
-    v, u = (np.arange(h) + 0.5) / h, (np.arange(w) + 0.5) / w
-    theta, phi = np.meshgrid(v * np.pi, (u - 0.5) * 2 * np.pi, indexing="ij")
-    d = np.stack([np.sin(theta) * np.sin(phi), np.cos(theta), -np.sin(theta) * np.cos(phi)], -1)
-    write_exr(path, fn(d).astype(np.float32), half=False)
-
-
 ILLUM = """
 mre: 1
 settings: {{size: [96, 72]}}
@@ -370,7 +362,7 @@ outputs: {{color: light.output, position: front.position, normal: front.normal}}
 
 
 def _illuminate(tmp_path, fn, specular=0.0, diffuse=True):
-    _equirect(tmp_path / "env.exr", fn)
+    write_equirect(tmp_path / "env.exr", fn)
     text = ILLUM.format(specular=specular)
     if not diffuse:
         text = text.replace("diffuse: [1, 1, 1]", "diffuse: [0, 0, 0]")
@@ -433,7 +425,7 @@ def test_six_faces_and_equirect_sources_agree(sessions, tmp_path, gpu):
     faces = fn(face_directions(32))
     for name, face in zip(("px", "nx", "py", "ny", "pz", "nz"), faces):
         write_exr(tmp_path / f"{name}.exr", face.astype(np.float32), half=False)
-    _equirect(tmp_path / "env.exr", fn, 512, 256)
+    write_equirect(tmp_path / "env.exr", fn, 512, 256)
     s = sessions.text("""
 mre: 1
 nodes:

@@ -4,7 +4,9 @@ description: >
   The seed's "SSAO and Cubemap Illumination" module: ambient occlusion from the
   position and normal buffers (and FillFront's back faces, linked into back, for how
   thick occluders are), then ambient light from a cube map by the normal,
-  scaled by the occlusion. Pixels whose GI flag is 0 are left alone.
+  scaled by the occlusion. Pixels whose GI flag is 0 are left alone. Link
+  FillFront's ambient into ambient and its PBR materials' own ambient light
+  (their environment, weighted as authored) is occluded in place of the formula's.
 nodes:
   ssao: {type: SSAO}
   light: {type: CubemapIllumination}
@@ -17,6 +19,7 @@ inputs:
   camera: [ssao.camera, light.camera]
   back: ssao.back
   cubemap: light.cubemap
+  ambient: light.ambient
   technique: ssao.technique
   radius: ssao.radius
   directions: ssao.directions
