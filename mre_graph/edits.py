@@ -20,6 +20,7 @@ from typing import Any, Callable
 import yaml
 
 from .errors import Code, Diagnostic, Location, MreError
+from .yamlsrc import EVENT_LOADER
 
 _PLAIN = re.compile(r"[A-Za-z_][A-Za-z0-9_.\-]*")
 _RESERVED = {"true", "false", "yes", "no", "on", "off", "null", "y", "n", "~"}
@@ -45,7 +46,9 @@ class Span:
 
 
 def span_tree(text: str) -> Span:
-    events = iter(yaml.parse(text, Loader=yaml.SafeLoader))
+    """The text's values and where each one stands (libyaml's parser where PyYAML has it: the same
+    events and marks, character offsets, as PyYAML's own, several times faster)."""
+    events = iter(yaml.parse(text, Loader=EVENT_LOADER))
 
     def node(event) -> Span:
         if isinstance(event, yaml.ScalarEvent):

@@ -44,12 +44,24 @@ def display_view(pixels: np.ndarray, encoding: str) -> np.ndarray:
             colour = np.concatenate([colour, np.zeros_like(colour[..., :1])], axis=2)
         safe = np.where(np.isfinite(colour), colour, 0.0)
         rgb = to_8bit(shoulder(safe.astype(np.float64)), "linear", dither=False)
+    elif encoding == "display" and pixels.shape[2] >= 3:
+        rgb = _display_bytes(colour)
     else:
         safe = np.where(np.isfinite(pixels), pixels, np.nan)  # the range ignores non-finite pixels
         rgb = preview(safe, encoding)
     rgb = np.ascontiguousarray(rgb[..., :3])
     rgb[bad] = NON_FINITE
     return rgb
+
+
+def _display_bytes(colour: np.ndarray) -> np.ndarray:
+    """Display colour (float32) as uint8: clipped, rounded half to even, in float32 (exact for
+    half-float buffers: their values times 255 fit its mantissa), a few times faster than the
+    float64 file path for the frames the live page shows."""
+    unit = np.nan_to_num(colour, nan=0.0, posinf=1.0, neginf=0.0)
+    np.clip(unit, 0.0, 1.0, out=unit)
+    unit *= 255.0
+    return np.rint(unit, out=unit).astype(np.uint8)
 
 
 def png_bytes(rgb: np.ndarray) -> bytes:

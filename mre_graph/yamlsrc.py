@@ -50,7 +50,7 @@ class Resolver(yaml.resolver.Resolver):
 Resolver.add_implicit_resolver("tag:yaml.org,2002:float", re.compile(r"^[-+]?[0-9][0-9_]*[eE][-+]?[0-9]+$"),
                                list("-+0123456789"))
 # libyaml's event parser when PyYAML has it (about 10x faster than PyYAML's own), else PyYAML's
-_PARSER = getattr(yaml, "CSafeLoader", yaml.SafeLoader)
+EVENT_LOADER = getattr(yaml, "CSafeLoader", yaml.SafeLoader)
 
 
 @dataclass(slots=True)
@@ -390,7 +390,7 @@ def load_yaml_text(text: str, file: str | None = None) -> SourceDoc:
     loader = None
     try:
         with collector_paused():
-            loader = _PARSER(text)
+            loader = EVENT_LOADER(text)
             builder.feed_all(loader.get_event)
     except LimitError as exc:
         raise PatchError(Diagnostic(f"YAML too large: {exc.message}", _loc(file, exc.mark), code=Code.YAML_LIMIT)) from None
@@ -403,7 +403,7 @@ def load_yaml_text(text: str, file: str | None = None) -> SourceDoc:
         problem = exc.problem or exc.context or "invalid YAML"
         raise PatchError(Diagnostic(f"YAML syntax error: {problem}", _loc(file, mark), code=Code.YAML_SYNTAX)) from None
     except yaml.reader.ReaderError as exc:  # a character YAML refuses; its place is an offset, not a mark
-        line, col = _line_col(text.encode("utf-8") if _PARSER is not yaml.SafeLoader else text, exc.position)
+        line, col = _line_col(text.encode("utf-8") if EVENT_LOADER is not yaml.SafeLoader else text, exc.position)
         what = f"#x{exc.character:04x}" if isinstance(exc.character, int) else repr(exc.character)
         raise PatchError(Diagnostic(f"YAML error: unacceptable character {what}: {exc.reason}",
                                     Location(file, line, col), code=Code.YAML_SYNTAX)) from None

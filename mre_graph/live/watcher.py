@@ -19,9 +19,11 @@ POLL_S = 0.2  # how often the poller looks at the stamps
 SETTLE_LIMIT_S = 1.6  # a file that keeps changing wakes the loop at least this often (as watchfiles)
 
 
-def watch_loop(live: LivePatch, stop: threading.Event, step_ms: int = 20, check_ms: int = 500) -> None:
+def watch_loop(live: LivePatch, stop: threading.Event, step_ms: int = 5, check_ms: int = 500) -> None:
     """Update on every relevant change until ``stop`` is set: with watchfiles when it is
-    installed (:func:`_notify_loop`), else by polling the watched files' stamps."""
+    installed (:func:`_notify_loop`), else by polling the watched files' stamps. ``step_ms``:
+    how often watchfiles looks at its stop event, which a page's edit sets (the wake-up's
+    latency, 2.5 ms on average at 5 ms)."""
     try:
         import watchfiles
     except ImportError:  # absent (the default install), or installed but broken
