@@ -287,7 +287,9 @@ def test_the_compute_raster_and_batches_shade_pbr_alike(sessions, monkeypatch):
                                               (0.6, -0.4, 0, 0.6, 0.3)])
     images = {}
     # no sun disc: its sharp edge, seen in a reflection, turns the rasters' sub-step difference in
-    # the normal into 1 % of colour (7 of 3648 values on the H100 with the default sun)
+    # the normal into 1 % of colour (7 of 3648 values on the H100 with the default sun); the sky's
+    # horizon is such an edge too, reflected at grazing angles on the rims (one rim pixel, 4 %, on
+    # the H100): the environment's light is compared away from the silhouettes
     sky = "{type: Cubemap, source: sky, size: 32, sun_intensity: 0}"
     for raster in ("hardware", "compute"):
         for batching in ("1", "0"):
@@ -304,8 +306,13 @@ def test_the_compute_raster_and_batches_shade_pbr_alike(sessions, monkeypatch):
         # the rasters run the same shading in different stages (fragment, compute: the compiler fuses
         # multiply-adds differently): on the H100 bright highlights differed by 3 half-float steps
         # (2.6e-3 relative), on llvmpipe by under one
-        for name in ("color", "env_color", "ambient"):
-            np.testing.assert_allclose(out[name][same], ref[name][same], rtol=4 * 2.0 ** -10, atol=2e-3,
+        inner = same.copy()
+        inner[1:] &= same[:-1]
+        inner[:-1] &= same[1:]
+        inner[:, 1:] &= same[:, :-1]
+        inner[:, :-1] &= same[:, 1:]
+        for name, where in (("color", same), ("env_color", inner), ("ambient", inner)):
+            np.testing.assert_allclose(out[name][where], ref[name][where], rtol=4 * 2.0 ** -10, atol=2e-3,
                                        err_msg=f"{key} {name}")
     assert np.all(ref["ambient"][covered][:, 3] == 1.0) and np.all(ref["ambient"][~covered] == 0)
 
