@@ -107,23 +107,32 @@ def code_of(source: str) -> str | None:
     return ast.dump(tree)
 
 
+def glsl_code_of(source: str) -> str:
+    """A GLSL source without its comments, blank lines and indentation: its lines stay apart (the
+    preprocessor reads lines), so joining or splitting a directive's line is new code."""
+    source = re.sub(r"/\*.*?\*/", " ", source, flags=re.S)
+    lines = (re.sub(r"//.*", "", line).strip() for line in source.splitlines())
+    return "\n".join(line for line in lines if line)
+
+
 def _only_words_changed(commit: str, path: str) -> bool:
-    """Whether a Python file differs from its version at ``commit`` in comments and docstrings
-    only (such a change cannot move a figure)."""
-    if not path.endswith(".py") or not (ROOT / path).is_file():
+    """Whether a Python or GLSL file differs from its version at ``commit`` in comments (and
+    docstrings) only (such a change cannot move a figure)."""
+    reader = {".py": code_of, ".glsl": glsl_code_of}.get(Path(path).suffix)
+    if reader is None or not (ROOT / path).is_file():
         return False
     old = subprocess.run(["git", "show", f"{commit}:{path}"], cwd=ROOT, capture_output=True, text=True, timeout=30)
     if old.returncode != 0:
         return False
-    before, after = code_of(old.stdout), code_of((ROOT / path).read_text())
+    before, after = reader(old.stdout), reader((ROOT / path).read_text())
     return before is not None and before == after
 
 
 def staleness(result: dict) -> str | None:
     """Why a result no longer describes the code (None: it does): no commit recorded, a commit
     this checkout does not know, or a change since that commit to a file it measures (local
-    uncommitted changes included; a change to a Python file's comments and docstrings alone
-    does not count)."""
+    uncommitted changes included; a change to a Python file's comments and docstrings alone, or
+    to a shader's comments alone, does not count)."""
     commit = str(result["machine"].get("commit", "")).removesuffix("+dirty")
     if not commit or commit == "unknown":
         return "no commit recorded"

@@ -52,6 +52,16 @@ def test_comments_and_docstrings_alone_leave_the_code_the_same():
     assert code_of("def (") is None
 
 
+def test_a_shaders_comments_alone_leave_its_code_the_same():
+    code_of = _report().glsl_code_of
+    before = "#define K 2 // two\nuniform float a;\n/* a block\n   comment */\nfloat f() { return K * a; }\n"
+    reworded = "// header\n#define K 2\n\n    uniform float a;  /* reworded */\nfloat f() { return K * a; } // f\n"
+    assert code_of(before) == code_of(reworded)
+    for changed in (before.replace("K * a", "K + a"), before.replace("#define K 2 // two\nuniform", "#define K 2 uniform"),
+                    before.replace("// two", "two")):
+        assert code_of(changed) != code_of(before), changed
+
+
 def test_a_result_without_a_commit_is_stale():
     assert _report().staleness(_result(None)) == "no commit recorded"
     assert _report().staleness(_result("unknown")) == "no commit recorded"
