@@ -89,16 +89,21 @@ def specular_share(f0, roughness, nv):
     return np.clip(f0 * scale + bias, 0, 1)
 
 
+def interior(mask: np.ndarray) -> np.ndarray:
+    """The pixels of ``mask`` whose four neighbours are in it too (silhouettes left out)."""
+    inner = mask.copy()
+    inner[1:] &= mask[:-1]
+    inner[:-1] &= mask[1:]
+    inner[:, 1:] &= mask[:, :-1]
+    inner[:, :-1] &= mask[:, 1:]
+    return inner
+
+
 def shading_frame(s, out):
     """(mask, n, v, l) in view space from the G-buffer (covered pixels away from silhouettes)."""
     view = np.asarray(s.value("cam.camera")[0].view, np.float64)
     pos, nrm = out["position"].astype(np.float64), out["normal"].astype(np.float64)
-    covered = pos[..., 3] == 1.0
-    inner = covered.copy()
-    inner[1:] &= covered[:-1]
-    inner[:-1] &= covered[1:]
-    inner[:, 1:] &= covered[:, :-1]
-    inner[:, :-1] &= covered[:, 1:]
+    inner = interior(pos[..., 3] == 1.0)
     n = nrm[..., :3] / np.linalg.norm(nrm[..., :3], axis=-1, keepdims=True).clip(1e-12)
     v = -pos[..., :3] / np.linalg.norm(pos[..., :3], axis=-1, keepdims=True).clip(1e-12)
     l = np.broadcast_to(view[:3, :3] @ -SUN, n.shape)
@@ -306,11 +311,7 @@ def test_the_compute_raster_and_batches_shade_pbr_alike(sessions, monkeypatch):
         # the rasters run the same shading in different stages (fragment, compute: the compiler fuses
         # multiply-adds differently): on the H100 bright highlights differed by 3 half-float steps
         # (2.6e-3 relative), on llvmpipe by under one
-        inner = same.copy()
-        inner[1:] &= same[:-1]
-        inner[:-1] &= same[1:]
-        inner[:, 1:] &= same[:, :-1]
-        inner[:, :-1] &= same[:, 1:]
+        inner = interior(same)
         for name, where in (("color", same), ("env_color", inner), ("ambient", inner)):
             np.testing.assert_allclose(out[name][where], ref[name][where], rtol=4 * 2.0 ** -10, atol=2e-3,
                                        err_msg=f"{key} {name}")
