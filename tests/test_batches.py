@@ -99,6 +99,28 @@ def test_batched_draws_equal_per_object_draws(tmp_path, gpu, monkeypatch, seed):
     assert (batched["position"][..., 3] == 1).mean() > 0.3  # the scene fills the view
 
 
+def test_objects_that_share_a_mesh_are_one_command(tmp_path, gpu, monkeypatch):
+    """Sixty objects of three meshes, each its own transform, colour and material, under two
+    shaders: one instanced command per shader and mesh (six), and the same pixels as one draw
+    per object in scene order (no two objects meet at exactly equal depth)."""
+    rng = np.random.default_rng(11)
+    kinds = [{"primitive": "box", "size": [0.5, 0.5, 0.5]}, {"primitive": "sphere", "radius": 0.3, "segments": 10},
+             {"primitive": "torus", "segments": 12}]
+    objects = [{"primitive": "plane", "size": [14, 0, 14], "color": [0.7, 0.7, 0.7]}]
+    for k in range(60):
+        spec = dict(kinds[k % 3], shader=SHADERS[(k // 3) % 2], color=rng.uniform(0.1, 1, 3).round(3).tolist(),
+                    power=round(float(rng.uniform(2, 80)), 2),
+                    translate=[rng.uniform(-5, 5, 3).round(3).tolist() for _ in range(int(rng.integers(1, 3)))],
+                    rotate=rng.uniform(-180, 180, 3).round(1).tolist())
+        spec["translate"] = [[x, abs(y) * 0.4 + 0.5, z] for x, y, z in spec["translate"]]
+        objects.append(spec)
+    batched, single, notes = render_both(tmp_path, monkeypatch, patch_text(objects, shadow=False))
+    assert notes["front"]["draws"] == "batched"
+    assert notes["front"]["commands"] == 3 * 2 + 1  # the plane: its own mesh
+    for name in ("color", "position", "normal", "depth"):
+        assert np.array_equal(batched[name], single[name]), name
+
+
 def test_culling_keeps_every_visible_object(tmp_path, gpu, monkeypatch):
     """Small spheres scattered just inside and just outside each side of the view frustum, and
     around its near and far planes: the culled frame equals the frame drawn without culling, and

@@ -3,7 +3,11 @@
 A :class:`Plan`, made once per scene value and drawing node, groups the objects by what has to
 change between draw calls: the program, the face culling and the material's textures. The meshes of
 a group share one vertex and one index buffer (copied together on the GPU; a group of one mesh
-draws from that mesh's own buffers) and each object is one command of the group's multi-draw.
+draws from that mesh's own buffers) and each mesh is one instanced command of the group's
+multi-draw, its instances those of every object of the group that uses it (a thousand objects
+that share eight meshes are eight commands: a GPU's front end pays per command). Within a group,
+objects are so drawn mesh by mesh, not in scene order: only fragments at exactly equal depth
+could tell.
 
 Each pass then culls the instances against its view (NumPy over bounding spheres), writes the
 visible ones' rows (transform relative to the pass's origin, normal matrix, material: see
@@ -102,12 +106,16 @@ def make_plan(ctx: "EvalContext", scene: "Scene", program_for: ProgramFor,
             indices_at = np.cumsum([0] + [m.indices for m in meshes.values()])
             places = {s: (int(indices_at[k]), int(vertices[k])) for k, s in enumerate(meshes)}
         start = len(commands)
+        sharing: dict[int, list[int]] = {}  # mesh -> its objects, in scene order
         for i, obj in zip(indices, objects):
-            first_index, base_vertex = places[obj.mesh.serial]
-            command_of.append(np.full(obj.count, len(commands)))
-            order.append(np.arange(arrays.first[i], arrays.first[i] + obj.count))
-            commands.append((obj.mesh.indices, obj.count, first_index, base_vertex, drawn))
-            drawn += obj.count
+            sharing.setdefault(obj.mesh.serial, []).append(i)
+        for serial, users in sharing.items():  # one instanced command per mesh: its objects' instances
+            first_index, base_vertex = places[serial]
+            count = sum(scene.objects[i].count for i in users)
+            command_of.append(np.full(count, len(commands)))
+            order += [np.arange(arrays.first[i], arrays.first[i] + scene.objects[i].count) for i in users]
+            commands.append((meshes[serial].indices, count, first_index, base_vertex, drawn))
+            drawn += count
         groups.append(Group(shader, face_cull, objects[0], vbo, ibo, start, len(commands)))
     flat = (lambda parts: np.concatenate(parts).astype(np.int64) if parts else np.zeros(0, np.int64))
     return Plan(groups, np.array(commands, np.uint32).reshape(-1, COMMAND_WORDS), flat(order), flat(command_of),
@@ -191,6 +199,7 @@ def draw_batched(ctx: "EvalContext", target: "RenderTarget", scene: "Scene", pla
     stream.update(arrays, plan, origin, chosen)
     if chosen is not None:
         ctx.note("culled", int(len(arrays) - chosen.sum()))
+    ctx.note("commands", len(plan.commands))
     for group in plan.groups:
         program = program_for(group.shader, True)
         vao = ctx.cached(("batch-vao", program.serial, plan.serial, group.start, stream.rows.glo),
