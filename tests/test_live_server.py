@@ -127,6 +127,37 @@ def test_every_client_downloads_the_one_copy_of_a_buffer(live):
     np.testing.assert_array_equal(np.frombuffer(bodies[0], "<f4").reshape(buffer.pixels.shape), buffer.pixels)
 
 
+def test_a_buffer_encodes_each_form_once_and_a_slow_one_holds_up_no_other():
+    """Threads asking for one buffer's view at once share one encoding; while its thumbnail is
+    being made (held here), the view and the raw values are still served."""
+    import threading
+
+    buffer = Buffer("a.output", "a", "output", np.random.default_rng(3).random((40, 300, 4), np.float32),
+                    "linear", "RGBA16F")
+    views: list[bytes] = []
+    askers = [threading.Thread(target=lambda: views.append(buffer.view_png)) for _ in range(8)]
+    for t in askers:
+        t.start()
+    for t in askers:
+        t.join()
+    assert len(views) == 8 and all(v is views[0] for v in views)
+    assert views[0].startswith(b"\x89PNG")
+
+    other = Buffer("b.output", "b", "output", buffer.pixels.copy(), "linear", "RGBA16F")
+    held, release = threading.Event(), threading.Event()
+    made = []
+    slow = threading.Thread(target=lambda: made.append(other._once("thumb", lambda: held.set() or release.wait(10)
+                                                                   and b"thumb")))
+    slow.start()
+    assert held.wait(5)
+    try:
+        assert other.view_png == views[0] and other.raw_bytes == buffer.raw()  # not waiting for the thumbnail
+    finally:
+        release.set()
+        slow.join()
+    assert made == [b"thumb"] and other._once("thumb", lambda: b"again") == b"thumb"
+
+
 def test_a_public_bind_answers_only_to_its_own_names():
     """Bound to another address: IP literals, this machine's names and --allow-host names pass; any
     other name (a DNS-rebinding page's) gets 421. Bound to loopback: loopback only."""

@@ -5,7 +5,6 @@ from __future__ import annotations
 import itertools
 import threading
 from dataclasses import dataclass, field
-from functools import cached_property
 from typing import Callable, Iterable
 
 import numpy as np
@@ -76,7 +75,7 @@ class Buffer:
     format: str
     thumb: np.ndarray | None = None  # the preview's pixels where the GPU shrank it (else shrunk here)
     serial: int = field(default_factory=lambda: next(_serials))  # new for every read-back
-    _lock: threading.Lock = field(default_factory=threading.Lock, repr=False)
+    _made: dict[str, tuple[threading.Lock, list]] = field(default_factory=dict, repr=False)
 
     def __post_init__(self) -> None:
         self.pixels.setflags(write=False)
@@ -97,26 +96,35 @@ class Buffer:
         return {"name": self.name, "node": self.node, "pin": self.pin, "width": self.width, "height": self.height,
                 "channels": self.channels, "format": self.format, "encoding": self.encoding, "serial": self.serial}
 
-    @cached_property
-    def view_png(self) -> bytes:
-        """The display view as PNG (made on first request, by whichever thread asks)."""
-        with self._lock:
-            return png_bytes(display_view(self.pixels, self.encoding))
+    def _once(self, key: str, make: Callable[[], bytes]) -> bytes:
+        """``make()`` the first time ``key`` is asked for, by whichever thread asks; each key has a
+        lock of its own (a thumbnail being made never holds up the view), and a thread that asks
+        while it is being made waits for that one."""
+        lock, made = self._made.setdefault(key, (threading.Lock(), []))  # setdefault: atomic
+        with lock:
+            if not made:
+                made.append(make())
+            return made[0]
 
-    @cached_property
+    @property
+    def view_png(self) -> bytes:
+        """The display view as PNG."""
+        return self._once("view", lambda: png_bytes(display_view(self.pixels, self.encoding)))
+
+    @property
     def thumb_png(self) -> bytes:
         """The buffer shrunk to at most THUMB_PIXELS a side (a box filter over its values: linear light
         averages as light does; on the GPU where the collector could), then its display view, as
         PNG (the graph's preview)."""
-        with self._lock:
+        def make() -> bytes:
             small = self.thumb if self.thumb is not None else thumbnail(self.pixels)
             return png_bytes(display_view(small, self.encoding))
+        return self._once("thumb", make)
 
-    @cached_property
+    @property
     def raw_bytes(self) -> bytes:
         """:meth:`raw`, made once: every client downloading this buffer shares the one copy."""
-        with self._lock:
-            return self.raw()
+        return self._once("raw", self.raw)
 
     def raw(self) -> bytes:
         """The linear values: little-endian float32, rows top first, channels interleaved."""

@@ -118,12 +118,16 @@ class Hub:
         return self._snapshot
 
     def publish(self, snapshot: Snapshot) -> None:
-        """Called by the render loop (any thread)."""
+        """Called by the render loop (any thread). With a page listening, the output's display view
+        is encoded here too, as the pages learn of the render (the view is what they fetch next)."""
         with self._lock:
             self._snapshot = snapshot
             listeners = list(self._listeners)
         for loop, queue in listeners:
             _notify(loop, queue, snapshot.version)
+        shown = snapshot.buffer(snapshot.image) if listeners and snapshot.image and not snapshot.realtime else None
+        if shown is not None:
+            shown.view_png  # encoded now, while the pages take in the news: their fetch finds it made
 
     def close(self) -> None:
         """Ends every listener's stream."""

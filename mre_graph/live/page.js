@@ -43,8 +43,8 @@
     showNodes(s);
     showTime(s);
     // the previews follow the render (in realtime play a few times a second: their fetches would
-    // otherwise compete with the view's)
-    if (graph && (!s.realtime || performance.now() - drawnAt > 250)) { drawnAt = performance.now(); drawGraph(); }
+    // otherwise compete with the view's), once the view's new image is in (or failed)
+    if (graph && (!s.realtime || performance.now() - drawnAt > 250)) { drawnAt = performance.now(); afterView(drawGraph); }
   }
 
   function fillPicker(s) {
@@ -181,11 +181,24 @@
     }));
   }
 
+  // what waits for the view's image: run once it has loaded or failed (at once when none is coming)
+  let waitingForView = null;
+  function afterView(then) {
+    if (view.complete || !view.getAttribute("src")) { waitingForView = null; setTimeout(then); }
+    else waitingForView = then;  // the newest wins: an older drawing would be redrawn anyway
+  }
+  function viewSettled() {
+    const then = waitingForView;
+    waitingForView = null;
+    if (then) then();
+  }
   view.addEventListener("load", () => {
     const url = new URL(view.src);
     view.dataset.name = url.searchParams.get("name");
     view.dataset.serial = url.searchParams.get("v");
+    viewSettled();
   });
+  view.addEventListener("error", viewSettled);
   view.addEventListener("mousemove", (e) => { if (current) { hover = pixelAt(e); inspect(); } });
   view.addEventListener("mouseleave", () => { hover = null; inspect(); });
   picker.addEventListener("change", () => { raw = null; showBuffer(); });
