@@ -373,6 +373,33 @@ def test_display_view_of_hdr_colour_data_and_grey():
         assert tuple(v[0, 0]) != (255, 0, 255)
 
 
+def test_the_linear_view_by_table_equals_the_float64_formula_for_every_kind_of_float32():
+    """The view of linear colour is read from a table over float32 bit patterns; on random values
+    of every magnitude, negatives, subnormals, the float32 extremes and each step's first value
+    with its neighbours one ulp either side, it equals the formula evaluated in float64."""
+    from mre_graph.view import _linear_table
+
+    def formula(x):
+        u = np.clip(shoulder(x.astype(np.float64)), 0.0, 1.0)
+        return np.rint(255.0 * np.where(u <= 0.0031308, 12.92 * u, 1.055 * u ** (1 / 2.4) - 0.055)).astype(np.uint8)
+
+    rng = np.random.default_rng(11)
+    table = _linear_table()
+    assert table is not None  # every bucket spans at most one step: the fast path is the one taken
+    steps = np.unique(table[1][np.isfinite(table[1])])
+    assert len(steps) == 255
+    x = np.concatenate([
+        rng.random(200_000) * 2, rng.random(50_000) * 1e4, -rng.random(10_000) * 10, rng.random(50_000) ** 12,
+        steps, np.nextafter(steps, np.float32(-1)), np.nextafter(steps, np.float32(np.inf)),
+        [0.0, -0.0, 1e-45, -1e-45, KNEE, 1.0, np.finfo(np.float32).max, -np.finfo(np.float32).max],
+    ]).astype(np.float32)
+    pixels = np.zeros((1, len(x), 3), np.float32)
+    pixels[0, :, 0], pixels[0, :, 1], pixels[0, :, 2] = x, x[::-1], np.roll(x, 7)
+    shown = display_view(pixels, "linear")
+    for c in range(3):
+        np.testing.assert_array_equal(shown[0, :, c], formula(pixels[0, :, c]))
+
+
 # -- the web server -------------------------------------------------------------------------------
 def _server(buffers):
     pytest.importorskip("starlette", reason="mre watch --serve needs the serve extra")
