@@ -522,6 +522,8 @@ class Input:
         """Validate a literal: one value or a spread (list) of values. Returns the spread."""
         if not self.type.literal:
             raise ValueError(f"{self.type.name} pins take links only, not literal values")
+        if value is None and self.default is None:  # an optional pin (a file, a texture) set back to unset
+            return [None]
         if isinstance(value, list) and not self.type.is_single(value):
             out = []
             for i, v in enumerate(value):
@@ -553,8 +555,10 @@ class Input:
         one = self.type.schema(self)
         if self.doc:
             one = dict(one, description=self.doc)
-        return {"anyOf": [one, {"type": "array", "items": one,
-                                "description": "a spread: one value per slice"}]}
+        forms = [one, {"type": "array", "items": one, "description": "a spread: one value per slice"}]
+        if self.default is None:
+            forms.append({"type": "null", "description": "unset (the default)"})
+        return {"anyOf": forms}
 
 
 @dataclass(eq=False)

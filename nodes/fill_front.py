@@ -158,10 +158,10 @@ class FillFront(Node):
             target.clear(background, only=outputs["color"])
         draw_scene(ctx, target, scene, program_for, common,
                    shader_of=lambda obj: (shader_of(obj), obj.material.masked, obj.mesh.cbo is not None,
-                                          _normal_mapped(obj)),
+                                          obj.normal_mapped),
                    textures_for=textures_for, origin=camera.position, clip=common["tP"] @ common["tV"],
                    plan_key=(shader, tuple(defines)),
-                   batchable=lambda obj: obj.mesh.cbo is None and not _normal_mapped(obj) and not _own_parameters(obj))
+                   batchable=lambda obj: obj.mesh.cbo is None and not obj.normal_mapped and not _own_parameters(obj))
         if ctx.wants("depth"):
             outputs["depth"] = depth
         else:
@@ -235,11 +235,6 @@ def _variant(defines: dict, batched: bool, masked: bool, colored: bool = False, 
 def _own_parameters(obj) -> bool:
     """Whether the object's material node sets its shader's own uniforms or textures (drawn one by one)."""
     return bool(obj.material.params or obj.material.param_textures)
-
-
-def _normal_mapped(obj) -> bool:
-    """Whether the object is drawn with its material's normal map (it needs the mesh's tangents)."""
-    return obj.material.normal_mapped and obj.mesh.tbo is not None
 
 
 def _shader_name(ctx, kind: tuple, default: str) -> str:

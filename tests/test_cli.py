@@ -171,6 +171,12 @@ def test_schema_accepts_shipped_patches_and_rejects_bad_ones(mre, simple):
     bad = yaml.safe_load(SIMPLE.replace("stops: 1", "stops: loud"))
     with pytest.raises(jsonschema.ValidationError):
         validator.validate(bad)
+    unset = yaml.safe_load(SIMPLE)
+    unset["nodes"]["m"] = {"type": "Mesh", "file": None}  # null: an optional pin left unset, as validate takes it
+    validator.validate(unset)
+    unset["nodes"]["m"] = {"type": "Mesh", "primitive": None}  # a pin whose default is a value: refused
+    with pytest.raises(jsonschema.ValidationError):
+        validator.validate(unset)
 
 
 @pytest.mark.skipif(shutil.which("dot") is None, reason="Graphviz is not installed")

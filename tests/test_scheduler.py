@@ -86,6 +86,36 @@ def test_set_validates_values(open_text):
         s.set("e1.input", 1)
 
 
+
+def test_an_optional_pin_set_back_to_none_is_unset_again(open_text, tmp_path):
+    """A mesh file set on a Mesh node and cleared again (None, YAML's null) draws the node's
+    primitive as before; a pin whose default is a value still refuses None."""
+    import trimesh
+
+    trimesh.creation.icosphere(subdivisions=1, radius=0.4).export(tmp_path / "ball.glb")
+    s = open_text("""
+        mre: 1
+        settings: {size: [48, 32]}
+        nodes:
+          cam: {type: Camera, position: [0, 0, 3]}
+          box: {type: Mesh, primitive: box}
+          sun: {type: DirectionalLight}
+          front: {type: FillFront}
+        links: [box.scene -> front.scene, cam.camera -> front.camera, sun.light -> front.light]
+        outputs: {color: front.color}
+    """)
+    primitive = s.render()["color"]
+    assert s.set("box.file", "ball.glb") is True
+    ball = s.render()["color"]
+    assert np.abs(ball - primitive).max() > 0.1  # the sphere, not the box
+    assert s.set("box.file", None) is True and s.set("box.file", None) is False
+    np.testing.assert_array_equal(s.render()["color"], primitive)
+    s.set_from_text("box.file=ball.glb")
+    s.set_from_text("box.file=null")
+    np.testing.assert_array_equal(s.render()["color"], primitive)
+    with pytest.raises(MreError, match="box.*primitive|primitive"):
+        s.set("box.primitive", None)
+
 TIMED = """
 mre: 1
 settings: {size: [8, 8], fps: 10}

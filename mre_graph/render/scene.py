@@ -183,6 +183,11 @@ class SceneObject:
     def count(self) -> int:
         return len(self.transforms)
 
+    @property
+    def normal_mapped(self) -> bool:
+        """Whether it is drawn with its material's normal map (that needs the mesh's tangents)."""
+        return self.material.normal_mapped and self.mesh.tbo is not None
+
     def buffer_transforms(self) -> np.ndarray:
         """(n, 4, 4) float64: the vertex buffer's coordinates (relative to the mesh's offset) -> world."""
         model = self.transforms.copy()
@@ -305,7 +310,7 @@ class Scene:
     @functools.cached_property
     def normal_mapped(self) -> bool:
         """Whether any object is drawn with a normal map (its material has one, its mesh tangents)."""
-        return any(o.material.normal_mapped and o.mesh.tbo is not None for o in self.objects)
+        return any(o.normal_mapped for o in self.objects)
 
     @functools.cached_property
     def arrays(self) -> InstanceArrays:
