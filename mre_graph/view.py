@@ -115,8 +115,9 @@ def _display_bytes(colour: np.ndarray) -> np.ndarray:
     return np.rint(unit, out=unit).astype(np.uint8)
 
 
-def png_bytes(rgb: np.ndarray) -> bytes:
-    """A PNG file of uint8 HxWx3 pixels (fast compression: it is sent over loopback)."""
+def png_bytes(rgb: np.ndarray, level: int = 1) -> bytes:
+    """A PNG file of uint8 HxWx3 pixels (fast compression: it is sent over loopback; level 0
+    stores them uncompressed)."""
     out = io.BytesIO()
-    write_png_stream(out, rgb, level=1)
+    write_png_stream(out, rgb, level=level)
     return out.getvalue()

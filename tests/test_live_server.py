@@ -158,6 +158,26 @@ def test_a_buffer_encodes_each_form_once_and_a_slow_one_holds_up_no_other():
     assert made == [b"thumb"] and other._once("thumb", lambda: b"again") == b"thumb"
 
 
+def test_a_thumbnail_png_read_by_openimageio_is_the_shrunk_display_view(tmp_path):
+    """Thumbnails are stored PNGs (no compression: made in microseconds); a reader nobody here
+    wrote gets the display view of the box-filtered buffer back exactly."""
+    oiio = pytest.importorskip("OpenImageIO", reason="reading with OpenImageIO (test extra)")
+    from mre_graph.live.buffers import thumbnail
+    from mre_graph.view import display_view
+
+    pixels = np.random.default_rng(5).random((180, 400, 4), np.float32) * 3
+    buffer = Buffer("a.output", "a", "output", pixels, "linear", "RGBA16F")
+    path = tmp_path / "thumb.png"
+    path.write_bytes(buffer.thumb_png)
+    image = oiio.ImageInput.open(str(path))
+    try:
+        read = image.read_image(format="uint8")
+    finally:
+        image.close()
+    np.testing.assert_array_equal(read, display_view(thumbnail(pixels), "linear"))
+    assert read.shape == (180 // 5, 400 // 5, 3)
+
+
 def test_a_public_bind_answers_only_to_its_own_names():
     """Bound to another address: IP literals, this machine's names and --allow-host names pass; any
     other name (a DNS-rebinding page's) gets 421. Bound to loopback: loopback only."""

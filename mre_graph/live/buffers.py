@@ -118,7 +118,9 @@ class Buffer:
         PNG (the graph's preview)."""
         def make() -> bytes:
             small = self.thumb if self.thumb is not None else thumbnail(self.pixels)
-            return png_bytes(display_view(small, self.encoding))
+            # stored, not compressed: zlib would take up to 0.2 ms of a thumbnail's 15 kB on noisy
+            # pixels, more than sending them whole costs a page on this machine or its network
+            return png_bytes(display_view(small, self.encoding), level=0)
         return self._once("thumb", make)
 
     @property
