@@ -2,7 +2,7 @@
 # Regenerate benchmarks/BENCHMARKS.md: every benchmark on this machine (results into DIR,
 # default benchmarks/results), then the report from all the results there (the other
 # machines' included). On a software rasteriser (Mesa llvmpipe) the scripts run a lighter
-# profile (26 minutes on 2 cores at dd84ba6, the whole pipeline at 4K the longest); on a GPU the full one.
+# profile (about 26 minutes on 2 cores, the whole pipeline at 4K the longest); on a GPU the full one.
 #   benchmarks/run_all.sh [DIR]
 # MRE_BENCH_TESTS=1 runs the GL tests first; MRE_BENCH_ONLY="fog dof" runs only those
 # benchmarks; MRE_BENCH_LIMIT sets each one's time limit in seconds.
