@@ -5,9 +5,9 @@ change between draw calls: the program, the face culling and the material's text
 a group share one vertex and one index buffer (copied together on the GPU; a group of one mesh
 draws from that mesh's own buffers) and each mesh is one instanced command of the group's
 multi-draw, its instances those of every object of the group that uses it (a thousand objects
-that share eight meshes are eight commands: a GPU's front end pays per command). Within a group,
-objects are so drawn mesh by mesh, not in scene order: only fragments at exactly equal depth
-could tell.
+that share eight meshes are eight commands: a GPU's front end pays per command). Within a group
+the objects are thus drawn mesh by mesh, not in scene order, which only fragments at exactly
+equal depth could tell.
 
 Each pass then culls the instances against its view (NumPy over bounding spheres), writes the
 visible ones' rows (transform relative to the pass's origin, normal matrix, material: see
