@@ -144,7 +144,7 @@ def main() -> None:
 def thumbnail_cost(size: str, repeats: int) -> Table:
     """The previews' price: thumbnails of the buffers a frame changed against that frame's render
     and read-back, in one process (as the live loop makes them)."""
-    from mre_graph.live.buffers import BufferCollector, gpu_preview
+    from mre_graph.live.buffers import BufferCollector, gpu_previews
     from mre_graph.session import Session
     w, h = (int(v) for v in size.lower().split("x"))
     table = Table(f"Graph previews: thumbnails against the frame, {size}, median of {repeats}",
@@ -152,14 +152,14 @@ def thumbnail_cost(size: str, repeats: int) -> Table:
     with Session.open(resource_dir("patches") / "mre.yaml", size=(w, h)) as session:
         shrinking = [0.0]  # the GPU's part of the previews, inside the collector's read-back
 
-        def timed_preview(texture):  # as the live loop shrinks each buffer
+        def timed_previews(textures):  # as the live loop shrinks the buffers
             start = time.perf_counter()
             try:
-                return gpu_preview(session, texture)
+                return gpu_previews(session, textures)
             finally:
                 shrinking[0] += (time.perf_counter() - start) * 1e3
 
-        collector = BufferCollector(timed_preview)
+        collector = BufferCollector(timed_previews)
         session.scheduler.observer = collector
 
         def frame() -> tuple[float, float, int]:

@@ -37,13 +37,16 @@ def display_view(pixels: np.ndarray, encoding: str) -> np.ndarray:
     """uint8 HxWx3 view of float pixels (HxWxC, C = 1..4) as described in the module."""
     pixels = np.asarray(pixels, np.float32)
     colour = pixels[..., : min(pixels.shape[2], 3)]
-    bad = ~np.all(np.isfinite(colour), axis=2)
+    finite = np.isfinite(colour)
+    bad = ~finite[..., 0]  # a pixel with any non-finite channel; channel by channel, not a reduction
+    for k in range(1, colour.shape[2]):  # over the short last axis (a few times slower on small images)
+        bad |= ~finite[..., k]
     if encoding == "linear":
+        rgb = _linear_bytes(np.where(finite, colour, np.float32(0.0)))
         if pixels.shape[2] == 1:
-            colour = np.repeat(colour, 3, axis=2)
+            rgb = np.repeat(rgb, 3, axis=2)
         elif pixels.shape[2] == 2:
-            colour = np.concatenate([colour, np.zeros_like(colour[..., :1])], axis=2)
-        rgb = _linear_bytes(np.where(np.isfinite(colour), colour, np.float32(0.0)))
+            rgb = np.concatenate([rgb, np.zeros_like(rgb[..., :1])], axis=2)
     elif encoding == "display" and pixels.shape[2] >= 3:
         rgb = _display_bytes(colour)
     else:

@@ -241,6 +241,20 @@ def test_pin_controls_write_the_patch_file_in_place(live, page, gpu):
     assert status == 403 and (folder / "patch.yaml").read_text() == original.replace("amount: 0.3", "amount: 0.8")
 
 
+def _node_box(page, node: str) -> dict:
+    """A graph box's place on the page. The graph is drawn anew after each render (the box
+    replaced by an equal one), and a box caught between the two has none for a moment: ask again."""
+    import time
+
+    box, deadline = None, time.monotonic() + 30
+    while box is None and time.monotonic() < deadline:
+        box = page.locator(f'#graph g.node[data-id="{node}"]').bounding_box()
+        if box is None:
+            time.sleep(0.05)
+    assert box is not None, f"the graph shows no box for {node}"
+    return box
+
+
 def test_the_graph_is_drawn_and_a_dragged_node_keeps_its_place_in_the_patch(live, page, gpu):
     """The Graph panel draws a box per node (its name as text) and a path per link, laid out by
     the links; dragging a box writes `at: [x, y]` into that node's entry (nothing else changes),
@@ -259,11 +273,11 @@ def test_the_graph_is_drawn_and_a_dragged_node_keeps_its_place_in_the_patch(live
     assert page.locator("#graph g.node text").first.text_content() == "checker"
     links = page.locator("#graph path.link").evaluate_all("(ps) => ps.map((p) => p.dataset.link)")
     assert links == ["checker.output->bright.input", "bright.output->mix.a", "ramp.output->mix.b"]
-    x = lambda node: page.locator(f'#graph g.node[data-id="{node}"]').bounding_box()["x"]  # noqa: E731
+    x = lambda node: _node_box(page, node)["x"]  # noqa: E731
     assert x("checker") < x("bright") < x("mix")  # layered by the links
 
     page.locator('#graph g.node[data-id="ramp"]').scroll_into_view_if_needed()  # below the fold with previews
-    box = page.locator('#graph g.node[data-id="ramp"]').bounding_box()
+    box = _node_box(page, "ramp")
     page.mouse.move(box["x"] + 20, box["y"] + 8)
     page.mouse.down()
     page.mouse.move(box["x"] + 80, box["y"] + 60, steps=5)

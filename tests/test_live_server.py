@@ -332,6 +332,34 @@ def test_previews_shrunk_on_the_gpu_are_the_cpu_box_filter(gpu, fmt, size):
         tex.release()
 
 
+def test_previews_shrunk_together_are_those_shrunk_one_by_one(gpu):
+    """The live loop shrinks a frame's buffers together (every pass issued, then every read):
+    each result is that texture's own shrink, in order, None where one is small enough already."""
+    from mre_graph.gl.shaders import ShaderLibrary
+    from mre_graph.gl.shrink import shrink, shrink_all
+    from mre_graph.gl.textures import TexturePool
+    from mre_graph.live.buffers import THUMB_PIXELS
+    from mre_graph.resources import resource_dir
+
+    pool, library = TexturePool(gpu.ctx), ShaderLibrary([resource_dir("shaders")])
+    rng = np.random.default_rng(11)
+    textures = [pool.acquire(size, fmt, "data") for size, fmt in
+                (((500, 300), "rgba16f"), ((90, 40), "rgba16f"), ((301, 97), "r32f"), ((640, 360), "rgba16f"))]
+    try:
+        for tex in textures:
+            tex.write(rng.uniform(-1.0, 4.0, (tex.height, tex.width, tex.format.components)))
+        together = shrink_all(gpu, pool, library, textures, THUMB_PIXELS)
+        alone = [shrink(gpu, pool, library, tex, THUMB_PIXELS) for tex in textures]
+        assert [t is None for t in together] == [False, True, False, False]
+        for a, b in zip(together, alone):
+            if b is not None:
+                np.testing.assert_array_equal(a, b)
+        assert pool.live_bytes == sum(t.nbytes for t in textures)  # every small target handed back
+    finally:
+        for tex in textures:
+            tex.release()
+
+
 def test_value_previews_are_short_texts_of_plain_values():
     from mre_graph.live.buffers import value_text
     assert [value_text(v) for v in (0.123456, 3, True, (1, 2.5, 3), "a" * 30, object(), [1] * 5)] == \

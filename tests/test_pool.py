@@ -264,3 +264,39 @@ def test_a_signal_in_the_middle_of_releasing_outputs_never_releases_a_texture_tw
     del pool.release
     s.close()  # the rest is released, nothing twice
     assert s.closed
+
+
+def test_render_targets_over_pooled_textures_share_one_framebuffer_until_one_is_destroyed(gpu):
+    """A pass drawing into the same pooled textures frame after frame makes one framebuffer; the
+    viewport a draw narrowed is reset for the next user; destroying any attachment releases it
+    (a kept framebuffer would keep the texture's memory alive); textures outside the pool get a
+    framebuffer of their own, released with the target."""
+    from mre_graph.gl.targets import RenderTarget
+    from mre_graph.gl.textures import TexturePool
+
+    pool = TexturePool(gpu.ctx)
+    colour, normal, depth = (pool.acquire((40, 30), f) for f in ("rgba16f", "rgba16f", "depth32f"))
+    first = RenderTarget(gpu.ctx, [colour, normal], depth)
+    first.viewport = (0, 0, 10, 10)
+    first.release()
+    again = RenderTarget(gpu.ctx, [colour, normal], depth)
+    assert again.fbo is first.fbo and again.viewport == (0, 0, 40, 30)
+    again.clear((0.25, 0.5, 0.75, 1.0))
+    np.testing.assert_array_equal(normal.read()[0, 0], [0.25, 0.5, 0.75, 1.0])
+    assert RenderTarget(gpu.ctx, [normal, colour], depth).fbo is not first.fbo  # attachment order counts
+    assert RenderTarget(gpu.ctx, [colour, normal]).fbo is not first.fbo
+    normal.release()
+    pool.clear()  # the free normal texture destroyed: every framebuffer it was in goes with it
+    assert type(first.fbo.mglo).__name__ == "InvalidObject"  # released
+    assert all(normal.serial not in key for key in pool._framebuffers)
+    other = pool.acquire((40, 30), "rgba16f")
+    assert RenderTarget(gpu.ctx, [colour, other], depth).fbo is not first.fbo
+    assert not RenderTarget(gpu.ctx, [], depth).owned  # a single pooled attachment is shared too
+    image = gpu.image_texture(np.zeros((8, 8, 4), np.uint8), mipmaps=False)  # not the pool's
+    own = RenderTarget(gpu.ctx, [image])
+    assert own.owned
+    own.release()
+    assert type(own.fbo.mglo).__name__ == "InvalidObject"
+    image.release()
+    for tex in (colour, other, depth):
+        tex.release()

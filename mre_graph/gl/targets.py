@@ -11,19 +11,26 @@ from .textures import Texture
 
 
 class RenderTarget:
-    """A framebuffer over pooled textures. The textures stay the caller's; the framebuffer is
-    released with :meth:`release` (the evaluation context does it after the node ran)."""
+    """A framebuffer over textures. The textures stay the caller's. Over pooled textures the
+    framebuffer is the pool's, made once for those attachments and kept until one of them is
+    destroyed; over others it is this target's own, released with :meth:`release` (the
+    evaluation context does it after the node ran)."""
 
     def __init__(self, ctx: moderngl.Context, colors: Sequence[Texture], depth: Texture | None = None):
         self.colors = list(colors)
         self.depth = depth
+        first = (self.colors or [depth])[0]
         try:
-            self.fbo = ctx.framebuffer(color_attachments=[t.gl for t in self.colors],
-                                       depth_attachment=depth.gl if depth is not None else None)
+            pool = getattr(first, "_pool", None)
+            shared = pool.framebuffer(self.colors, depth) if pool is not None else None
+            self.fbo = shared if shared is not None else ctx.framebuffer(
+                color_attachments=[t.gl for t in self.colors], depth_attachment=depth.gl if depth is not None else None)
         except moderngl.Error as exc:
-            first = (self.colors or [depth])[0]
             raise MreError(f"the device cannot render into {first.size[0]}x{first.size[1]} "
                            f"{first.format.name} textures: {exc}", code=Code.DEVICE_LIMIT) from None
+        self.owned = shared is None
+        if not self.owned:  # a kept framebuffer: the last user's viewport undone
+            self.fbo.viewport = (0, 0, *first.size)
 
     @property
     def viewport(self) -> tuple[int, int, int, int]:
@@ -49,4 +56,5 @@ class RenderTarget:
             self.fbo.clear(*color, depth=depth)
 
     def release(self) -> None:
-        self.fbo.release()
+        if self.owned:
+            self.fbo.release()

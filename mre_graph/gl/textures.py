@@ -1,6 +1,7 @@
 """Texture formats, pooled reference-counted textures, node-owned textures, and the pool."""
 from __future__ import annotations
 
+import itertools
 import time
 from collections import defaultdict
 from dataclasses import dataclass
@@ -51,6 +52,9 @@ def get_format(name: str | Format) -> Format:
         raise ValueError(f"unknown texture format '{name}' (known: {', '.join(FORMATS)})") from None
 
 
+_texture_serials = itertools.count(1)
+
+
 class Texture:
     """A pooled GPU texture with a reference count.
 
@@ -61,7 +65,7 @@ class Texture:
     """
 
     __slots__ = ("_gl", "pending", "size", "format", "encoding", "meta", "refs", "_pool", "_fbo", "idle", "kept",
-                 "doomed")
+                 "doomed", "serial")
 
     def __init__(self, gl: moderngl.Texture, size: tuple[int, int], fmt: Format, pool: "TexturePool"):
         self._gl = gl
@@ -76,6 +80,7 @@ class Texture:
         self.idle = 0
         self.kept = False  # free, kept for the next run of the node that released it
         self.doomed = False  # free until the node that released it ends its run, then destroyed
+        self.serial = next(_texture_serials)  # never reused, unlike id() or a GL name
 
     @property
     def gl(self) -> moderngl.Texture:
@@ -238,6 +243,8 @@ class TexturePool:
         self.small_bytes = 0
         self._doomed: list[Texture] = []
         self.hold: list | None = None  # while a list, destroyed textures' GL objects go there, alive
+        self._framebuffers: dict[tuple[int, ...], moderngl.Framebuffer] = {}  # by attachments' serials
+        self._framebuffers_of: dict[int, list[tuple[int, ...]]] = defaultdict(list)  # texture serial -> keys
 
     def acquire(self, size: tuple[int, int], fmt: str | Format, encoding: Encoding = "linear") -> Texture:
         fmt = get_format(fmt)
@@ -320,8 +327,30 @@ class TexturePool:
                     keep.append(tex)
             free[:] = keep
 
+    def framebuffer(self, colors: "list[Texture]", depth: "Texture | None") -> moderngl.Framebuffer | None:
+        """A framebuffer over this pool's textures (colour attachments in order, then depth), made
+        the first time and kept until one of them is destroyed: a pass that draws into the same
+        targets frame after frame makes none (each costs a driver call and validation); None
+        where an attachment is not this pool's (the caller makes its own then)."""
+        attachments = [*colors, depth] if depth is not None else list(colors)
+        if not attachments or any(type(t) is not Texture or t._pool is not self for t in attachments):
+            return None
+        key = tuple(t.serial for t in colors) + ((0, depth.serial) if depth is not None else ())
+        fbo = self._framebuffers.get(key)
+        if fbo is None:
+            fbo = self.ctx.framebuffer(color_attachments=[t.gl for t in colors],
+                                       depth_attachment=depth.gl if depth is not None else None)
+            self._framebuffers[key] = fbo
+            for tex in attachments:
+                self._framebuffers_of[tex.serial].append(key)
+        return fbo
+
     def _destroy(self, tex: Texture) -> None:
         self.allocated_bytes -= tex.nbytes
+        for key in self._framebuffers_of.pop(tex.serial, ()):
+            fbo = self._framebuffers.pop(key, None)
+            if fbo is not None:
+                fbo.release()
         if self.hold is not None:  # a benchmark replays the frame's GL work afterwards
             self.hold.append(tex)
             return

@@ -9,11 +9,11 @@ from typing import Callable, Iterable
 
 import numpy as np
 
-from ..gl.shrink import shrink
+from ..gl.shrink import shrink_all
 from ..gl.textures import Texture
 from ..view import display_view, png_bytes
 
-Shrink = Callable[[Texture], "np.ndarray | None"]  # a texture's preview pixels, made on the GPU
+Shrink = Callable[[list[Texture]], "list[np.ndarray | None]"]  # the textures' preview pixels, made on the GPU
 
 _serials = itertools.count(1)
 THUMB_PIXELS = 96  # a preview's longer side
@@ -39,14 +39,15 @@ def thumbnail(pixels: np.ndarray, longest: int = THUMB_PIXELS) -> np.ndarray:
     return np.rint(mean).astype(np.uint8) if pixels.dtype == np.uint8 else mean
 
 
-def gpu_preview(session, texture: Texture) -> np.ndarray | None:
-    """A buffer's preview shrunk on the session's GPU (only its few pixels are read back for it);
-    None on software rasterisers, where the pass costs more than :func:`thumbnail` on the CPU
-    (1.3 against 0.6 ms for a 640x360 buffer on llvmpipe, benchmarks/bench_live_edit.py)."""
+def gpu_previews(session, textures: list[Texture]) -> list[np.ndarray | None]:
+    """The buffers' previews shrunk on the session's GPU (only their few pixels are read back for
+    them, after one wait for the GPU); None on software rasterisers, where the pass costs more than
+    :func:`thumbnail` on the CPU (1.3 against 0.6 ms for a 640x360 buffer on llvmpipe,
+    benchmarks/bench_live_edit.py)."""
     if session.gpu.software:
-        return None
+        return [None] * len(textures)
     scheduler = session.scheduler
-    return shrink(session.gpu, scheduler.pool, scheduler.shaders, texture, THUMB_PIXELS, session.pass_mode)
+    return shrink_all(session.gpu, scheduler.pool, scheduler.shaders, textures, THUMB_PIXELS, session.pass_mode)
 
 
 def value_text(value) -> str | None:
@@ -140,7 +141,7 @@ def buffer_name(node: str, pin: str, index: int, count: int) -> str:
 class BufferCollector:
     """A scheduler observer: keeps each texture a node outputs alive until the frame is done,
     then reads them all back (reading inside the observer would add a GPU sync to every
-    node's measured time). ``shrink`` makes each buffer's preview on the GPU as it is read."""
+    node's measured time). ``shrink`` makes the buffers' previews on the GPU as they are read."""
 
     def __init__(self, shrink: Shrink | None = None) -> None:
         self.shrink = shrink
@@ -160,9 +161,10 @@ class BufferCollector:
         """node id -> its buffers, read back now; the textures are handed back."""
         found: dict[str, list[Buffer]] = {}
         try:
-            for node, pin, i, count, tex in self._pending:
+            textures = [tex for *_, tex in self._pending]
+            smalls = self.shrink(textures) if self.shrink is not None else [None] * len(textures)
+            for (node, pin, i, count, tex), small in zip(self._pending, smalls):
                 pixels = tex.read()
-                small = self.shrink(tex) if self.shrink is not None else None
                 found.setdefault(node, []).append(Buffer(buffer_name(node, pin, i, count), node, pin, pixels,
                                                          tex.encoding, tex.format.name, small))
         finally:

@@ -24,7 +24,7 @@ from ..output.naming import output_path, wanted_outputs
 from ..output.writers import frame_files, write_files
 from ..registry import Registry
 from ..session import Session
-from .buffers import Buffer, BufferCollector, BufferStore, gpu_preview
+from .buffers import Buffer, BufferCollector, BufferStore, gpu_previews
 from .dumpdir import DumpFolder
 from .hub import FrameRequests, NodeTime, Snapshot
 
@@ -219,7 +219,7 @@ class LivePatch:
         self._rendered.append(time.monotonic())
         before = {p: file_stamp(p) for p in self._watched}  # before anything is read
         racy = racy_digests(before)
-        collector = BufferCollector(lambda texture: gpu_preview(self.session, texture))
+        collector = BufferCollector(lambda textures: gpu_previews(self.session, textures))
         try:
             done = self._attempt(reload, collector)
         finally:
