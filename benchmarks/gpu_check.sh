@@ -12,7 +12,8 @@
 #
 #   MRE_COMMIT=<hash> benchmarks/gpu_check.sh [DIR]      (DIR default: gpu-check-out)
 #
-# MRE_GPU_CHECK_ONLY="shaders tests visbuffer pipeline issue overhead ssao scale fill_front encode_fold live_edit throughput peers ray"
+# MRE_GPU_CHECK_ONLY="shaders tests visbuffer pipeline issue overhead ssao scale fill_front encode_fold live_edit
+#   scheduler startup pass_mode luminance fxaa throughput peers ray"
 # picks steps;
 # MRE_GPU_CHECK_TESTS="tests/test_visbuffer.py ..." narrows the test step.
 # MRE_WHEELS=DIR installs the wheels of DIR instead of .whl (a second set, e.g. with PyAV or Ray,
@@ -120,6 +121,12 @@ bench scale 120 --objects 100,1000,4000,10000 --instances 10000,100000 --triangl
 bench fill_front 90 --sizes 1920x1080 --repeats 15
 bench encode_fold 60 --sizes 1920x1080,3840x2160 --repeats 20
 bench live_edit 60 --size 640x360 --repeats 15 --previews-only  # no Chromium there: the previews' share only
+# the scheduler, start-up and single-pass benchmarks (each well under a minute)
+bench scheduler 60
+bench startup 90 --repeats 5
+bench pass_mode 90 --repeats 10
+bench luminance 90 --repeats 10
+bench fxaa 90 --repeats 5
 # the long ones last (a second run can take them: MRE_GPU_CHECK_ONLY="throughput peers")
 bench throughput 200 --frames 12 --repeats 1 --cases orbit,gbuffer
 bench peers 200 --timing-sizes 1920x1080 --repeats 5
