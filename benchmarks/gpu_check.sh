@@ -116,7 +116,7 @@ bench visbuffer 100 --sizes 1920x1080 --scenes demo,100k,1m,objects8,objects32,o
 bench pipeline 90 --sizes 512x512,1920x1080,3840x2160 --repeats 10
 bench issue 60 --size 1920x1080 --frames 60
 bench overhead 60 --sizes 512x512,1920x1080,3840x2160 --repeats 3 --blocks 2
-bench ssao 120 --repeats 10 --rays 256 --highq-sizes 1920x1080
+bench ssao 300 --repeats 10 --rays 256 --highq-sizes 1920x1080
 bench scale 120 --objects 100,1000,4000,10000 --instances 10000,100000 --triangles 1300000 --size 1920x1080 --repeats 5
 bench fill_front 90 --sizes 1920x1080 --repeats 15
 bench encode_fold 60 --sizes 1920x1080,3840x2160 --repeats 20
