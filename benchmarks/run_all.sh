@@ -26,7 +26,7 @@ if [ "$software" = 1 ]; then
         "overhead --sizes 512x512,1920x1080 --repeats 3 --blocks 2"
         "fill_front --repeats 5 --sizes 512x512,1920x1080"
         "vsm --sizes 256,512,1024,2048 --radii 0,2,4 --repeats 2 --face-sizes 256,512"
-        "ssao --repeats 2 --rays 256" "dof --repeats 2 --ref-samples 256" "glare --repeats 2"
+        "ssao --repeats 7 --rays 256" "dof --repeats 7 --ref-samples 256" "glare --repeats 7"
         "luminance --sizes 640x360,1920x1080 --repeats 5" "fxaa --repeats 2" "fog --repeats 5"
         "tonemap --repeats 5" "encode_fold --repeats 5" "peers" "throughput --frames 8 --repeats 2 --scene-frames 2 --scene-repeats 1" "ray --repeats 1" "visbuffer --sizes 1920x1080 --scenes demo,100k --repeats 2"
         "scale --triangles 10000,100000,1000000,1300000"
