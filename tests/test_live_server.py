@@ -337,7 +337,7 @@ def test_previews_shrunk_together_are_those_shrunk_one_by_one(gpu):
     each result is that texture's own shrink, in order, None where one is small enough already."""
     from mre_graph.gl.shaders import ShaderLibrary
     from mre_graph.gl.shrink import shrink, shrink_all
-    from mre_graph.gl.textures import TexturePool
+    from mre_graph.gl.textures import Texture, TexturePool
     from mre_graph.live.buffers import THUMB_PIXELS
     from mre_graph.resources import resource_dir
 
@@ -355,6 +355,16 @@ def test_previews_shrunk_together_are_those_shrunk_one_by_one(gpu):
             if b is not None:
                 np.testing.assert_array_equal(a, b)
         assert pool.live_bytes == sum(t.nbytes for t in textures)  # every small target handed back
+        calls = []  # the order of passes and read-backs: every pass before the first read (one wait)
+        run_pass, read = gpu.run_pass, Texture.read
+        gpu.run_pass = lambda *a, **k: (calls.append("pass"), run_pass(*a, **k))[1]
+        Texture.read = lambda self, *a, **k: (calls.append("read"), read(self, *a, **k))[1]
+        try:
+            shrink_all(gpu, pool, library, textures, THUMB_PIXELS)
+        finally:
+            del gpu.run_pass
+            Texture.read = read
+        assert calls == ["pass"] * 3 + ["read"] * 3
     finally:
         for tex in textures:
             tex.release()
