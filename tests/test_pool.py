@@ -300,3 +300,40 @@ def test_render_targets_over_pooled_textures_share_one_framebuffer_until_one_is_
     image.release()
     for tex in (colour, other, depth):
         tex.release()
+
+
+def test_a_steady_orbit_makes_its_framebuffers_once_and_closing_frees_them(gpu):
+    """Camera-only frames of the default patch, rasterised in compute shaders as on NVIDIA, resolve
+    into the same pooled MRT targets frame after frame: after the first frames a framebuffer is
+    made only with a texture made anew (the large scratch a re-run node frees each frame), and
+    closing the session leaves none behind."""
+    import moderngl
+
+    from mre_graph.resources import resource_dir
+    from mre_graph.session import Session
+
+    session = Session.open(resource_dir("patches") / "mre.yaml", size=(96, 54), context=gpu.ctx, pass_mode="compute")
+    session.set("front.raster", "compute")
+    pool = session.scheduler.pool
+    made = []
+    framebuffer = moderngl.Context.framebuffer
+
+    def counted(ctx, *args, **kwargs):
+        made.append(1)
+        return framebuffer(ctx, *args, **kwargs)
+    try:
+        for i in range(4):
+            session.set("camera.position", [7.0 + 0.1 * i, 4.5, 9.0])
+            session.render("image")
+        kept = len(pool._framebuffers)
+        moderngl.Context.framebuffer = counted
+        before = pool.created
+        for i in range(4):
+            session.set("camera.position", [7.5 + 0.1 * i, 4.5, 9.0])
+            session.render("image")
+        created = pool.created - before  # textures made anew (large scratch) bring framebuffers of their own
+        assert kept > 0 and len(made) <= created
+    finally:
+        moderngl.Context.framebuffer = framebuffer
+        session.close()
+    assert pool._framebuffers == {}
