@@ -29,7 +29,7 @@ if [ "$software" = 1 ]; then
         "ssao --repeats 7 --rays 256" "dof --repeats 7 --ref-samples 256" "glare --repeats 7"
         "luminance --sizes 640x360,1920x1080 --repeats 5" "fxaa --repeats 2" "fog --repeats 5"
         "tonemap --repeats 5" "encode_fold --repeats 5" "peers" "throughput --frames 8 --repeats 2 --scene-frames 2 --scene-repeats 1" "ray --repeats 1" "visbuffer --sizes 1920x1080 --scenes demo,100k --repeats 2"
-        "scale --triangles 10000,100000,1000000,1300000"
+        "scale --triangles 10000,100000,1000000,1300000,10000000"
         "validate" "live_edit"
     )
     limit=240
