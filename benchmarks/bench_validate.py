@@ -17,7 +17,7 @@ import sys
 import tempfile
 from pathlib import Path
 
-from mre_graph.benchmark import Table, machine_info, machine_tag, measure, write_report
+from mre_graph.benchmark import Samples, Table, machine_info, machine_tag, measure, write_report
 
 PRIMITIVES = ("box", "sphere", "cylinder", "torus", "capsule", "plane")
 
@@ -71,8 +71,49 @@ from mre_graph.session import Session, get_gpu
 gpu = get_gpu()
 t0 = time.perf_counter()
 Session.open(sys.argv[1]).close()
-print(time.perf_counter() - t0)
+print((time.perf_counter() - t0) * 1e3)
 """
+
+# Where `mre validate`'s time goes, phase by phase in one process as the command runs them
+# (mre_graph/cli/validate.py): the imports and the node registry, reading the YAML with its
+# source marks, building the graph (expansion and every pin's value checked), the GL-free checks.
+PHASES = r"""
+import sys, time
+t0 = time.perf_counter()
+from mre_graph.cli.validate import check_without_gl
+from mre_graph.graph import build_graph
+from mre_graph.patch import load_patch_file
+from mre_graph.registry import build_registry
+registry = build_registry([])
+t1 = time.perf_counter()
+patch = load_patch_file(sys.argv[1])
+t2 = time.perf_counter()
+graph = build_graph(patch, registry)
+t3 = time.perf_counter()
+check_without_gl(graph, registry)
+t4 = time.perf_counter()
+print(*((b - a) * 1e3 for a, b in ((t0, t1), (t1, t2), (t2, t3), (t3, t4))))
+"""
+PHASE_NAMES = ("imports and the node registry", "YAML read with source marks", "graph built, pin values checked",
+               "GL-free checks (files, shaders)")
+
+
+def child_ms(code: str, patch: Path, env: dict) -> list[float]:
+    """The milliseconds a child Python process running ``code`` on ``patch`` prints."""
+    out = subprocess.run([sys.executable, "-c", code, str(patch)], check=True, capture_output=True, text=True,
+                         env=env).stdout
+    return [float(x) for x in out.split()]
+
+
+def phases(patch: Path, repeats: int, env: dict) -> list[Samples]:
+    """Each phase's time over ``repeats`` runs (one warm-up run first, as :func:`measure` does)."""
+    found = [Samples() for _ in PHASE_NAMES]
+    runs: list[list[float]] = []
+    measure(lambda: runs.append(child_ms(PHASES, patch, env)), repeats=repeats, warmup=1)
+    for run in runs[1:]:
+        for samples, ms in zip(found, run):
+            samples.values.append(ms)
+    return found
 
 
 def main() -> None:
@@ -88,18 +129,25 @@ def main() -> None:
     command = [str(mre)] if mre.exists() else [sys.executable, "-m", "mre_graph.cli"]
     table = Table(f"Validating and loading a Scene of N objects, median of {args.repeats} runs",
                   ["objects", "patch lines", "`mre validate` s", "fastest validate s", "load into a Session s"])
+    counts = [int(x) for x in args.objects.split(",")]
+    largest = max(counts)
+    split = Table(f"Where `mre validate` spends its time, {largest} objects, one process, median of {args.repeats}",
+                  ["phase", "median s", "min s", "max s"])
     with tempfile.TemporaryDirectory() as tmp:
-        for n in (int(x) for x in args.objects.split(",")):
+        for n in counts:
             patch = Path(tmp) / f"scene{n}.yaml"
             text = large_patch(n)
             patch.write_text(text)
             validate = measure(lambda: subprocess.run(command + ["validate", str(patch)], check=True,
                                                       capture_output=True, env=env),
                                repeats=args.repeats, warmup=1)
-            loads = sorted(float(subprocess.run([sys.executable, "-c", LOAD, str(patch)], check=True,
-                                                capture_output=True, text=True, env=env).stdout.split()[-1])
-                           for _ in range(args.repeats))
-            table.add(n, text.count("\n"), validate.median / 1e3, validate.min / 1e3, loads[len(loads) // 2])
+            last: list[float] = []
+            load = measure(lambda: last.append(child_ms(LOAD, patch, env)[-1]), repeats=args.repeats, warmup=1,
+                           timer=lambda: last[-1])
+            table.add(n, text.count("\n"), validate.median / 1e3, validate.min / 1e3, load.median / 1e3)
+            if n == largest:
+                for name, samples in zip(PHASE_NAMES, phases(patch, args.repeats, env)):
+                    split.add(name, samples.median / 1e3, samples.min / 1e3, samples.max / 1e3)
     table.notes.append("fastest: the quickest of the runs (this shared machine's load moves the median by up to "
                        "a third between runs)")
     table.notes.append("`mre validate` includes process start and imports (Python's compiled-module cache "
@@ -107,7 +155,9 @@ def main() -> None:
                        "`Session.open` alone (parse, validate, build the graph; no rendering)")
     from mre_graph.session import get_gpu
     info = machine_info(get_gpu())
-    write_report(f"validate-{machine_tag(info)}", [table], info, args.out)
+    split.notes.append("the phases as `mre validate` runs them (mre_graph/cli/validate.py), timed inside one "
+                       "process; the rest of the command's time is Python's own start and printing")
+    write_report(f"validate-{machine_tag(info)}", [table, split], info, args.out)
 
 
 if __name__ == "__main__":
