@@ -292,7 +292,7 @@ def main() -> None:
         table.add(c["resolution"], c["levels"], c["streak_samples"], r[1], r[2], r[3], r[4], r[5], r[6],
                   "*" if on_front else "", "default" if default else "")
     table.notes.append(f"timing: {gpu.timer_kind}, configurations timed round-robin; the Pareto front is taken on "
-                       f"the min (the run least disturbed by other load on a shared machine) and the demo RMSE")
+                       f"the median of {args.repeats} runs and the demo RMSE")
     table.notes.append(f"other pins at their defaults ({DEFAULTS['streaks']} streaks); M reads: texels read by "
                        f"all passes, in millions (a device-independent cost)")
     speed = Table(f"Glare defaults at {w}x{h} against the bandwidth floor",
@@ -331,10 +331,10 @@ def plain_comparison(gpu, image: np.ndarray, tmp: Path, w: int, h: int, mode: st
 
 
 def plot(results, front, is_default, path: Path) -> None:
-    series = {res: [(r[3], r[5], "default" if d else "") for r, d in zip(results, is_default)
+    series = {res: [(r[4], r[5], "default" if d else "") for r, d in zip(results, is_default)
                     if r[0]["resolution"] == res] for res in GRID["resolution"]}
-    plot_tradeoff(series, path, "Glare time, min of the runs (ms)", "relative RMSE against the ideal glare (demo)",
-                  "Glare: speed against error", front=[(r[3], r[5]) for r, on in zip(results, front) if on])
+    plot_tradeoff(series, path, "Glare time, median of the runs (ms)", "relative RMSE against the ideal glare (demo)",
+                  "Glare: speed against error", front=[(r[4], r[5]) for r, on in zip(results, front) if on])
 
 
 if __name__ == "__main__":

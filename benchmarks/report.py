@@ -81,14 +81,20 @@ RUNS_FRONT_ENDS = {  # the benchmarks that run front ends, and which (the others
 }
 
 
+# What the benchmark scripts share (imported or read by several): every result measures them.
+HELPERS = ["benchmarks/replay.py", "benchmarks/plain_moderngl.py", "benchmarks/peers_*.py", "benchmarks/gpu_shaders.py",
+           "benchmarks/shaders"]
+
+
 def measured_files(result: dict) -> list[str]:
-    """The files a result measures, as git pathspecs: its script (from the recorded command) and
-    the engine, without the front ends the script does not run (:data:`RUNS_FRONT_ENDS`)."""
+    """The files a result measures, as git pathspecs: its script (from the recorded command),
+    the helpers the scripts share (:data:`HELPERS`) and the engine, without the front ends the
+    script does not run (:data:`RUNS_FRONT_ENDS`)."""
     command = str(result["machine"].get("command", ""))
     script = next((w for w in command.split() if w.endswith(".py")), None)
     runs = RUNS_FRONT_ENDS.get(Path(script).name, []) if script else []
     spared = [f":(exclude){f}" for f in FRONT_ENDS if f not in runs]
-    return [*([script] if script else []), *ENGINE, "pyproject.toml", *spared]
+    return [*([script] if script else []), *HELPERS, *ENGINE, "pyproject.toml", *spared]
 
 
 def code_of(source: str) -> str | None:

@@ -134,8 +134,14 @@ class Samples:
     def max(self) -> float:
         return max(self.values) if self.values else float("nan")
 
+    @property
+    def spread(self) -> float:
+        """(max - min) / median: how far apart the repeats fell (0: all alike)."""
+        return (self.max - self.min) / self.median if self.values and self.median else float("nan")
+
     def summary(self) -> dict[str, float]:
-        return {"median_ms": self.median, "min_ms": self.min, "max_ms": self.max, "n": len(self.values)}
+        return {"median_ms": self.median, "min_ms": self.min, "max_ms": self.max, "spread": self.spread,
+                "n": len(self.values)}
 
 
 def measure(fn: Callable[[], Any], repeats: int = 10, warmup: int = 2,

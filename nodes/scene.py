@@ -12,24 +12,25 @@ from mre_graph import Code, Finding, Input, Node, Output, PathType, PinType, Pin
 from mre_graph.render import (CREASE_DEGREES, GLTF_SUFFIXES, PRIMITIVES, Camera as CameraValue, DegeneratePrimitive,
                               GPUMesh, Light, Material, MeshFileError, Scene as SceneValue, SceneObject,
                               inspect_gltf, load_mesh_file, load_texture_file, look_at, normal_matrices, primitive,
-                              rotations_euler, trs_many)
+                              read_gltf_camera, rotations_euler, trs_many)
 
 
 class MeshPathType(PathType):
-    """A mesh file: a path that ``mre validate`` also reads as far as it can without GL (a glTF
-    file's required extensions, sparse accessors and the images its materials use)."""
+    """A mesh file: a path that ``mre validate`` also reads as the render does (every buffer,
+    accessor, index and image; the result is kept in the mesh cache, so the render after it does
+    not read the file again), so a file that cannot be drawn fails there too."""
 
     name = "mesh_path"
 
     def check(self, value, pin, env):
         found = super().check(value, pin, env)
-        if found or not value or Path(value).suffix.lower() not in GLTF_SUFFIXES:
+        if found or not value:
             return found
         try:
-            errors = inspect_gltf(Path(value)).errors
+            load_mesh_file(Path(value))
         except (MeshFileError, OSError) as exc:
-            errors = [str(exc)]
-        return found + [Finding(pin, e, code=Code.UNSUPPORTED_FILE) for e in errors]
+            return found + [Finding(pin, str(exc), code=Code.UNSUPPORTED_FILE)]
+        return found
 
     def describe(self, pin):
         return "a mesh file path (relative to the patch)"
@@ -243,7 +244,8 @@ class Camera(Node):
     near = Input("float", 0.1, min=1e-6, doc="near clipping distance")
     far = Input("float", 1000.0, min=1e-5, doc="far clipping distance")
     matrix = Input("mat4", None, doc="camera -> world matrix (overrides position/target/up)")
-    file = Input("path", None, doc="glTF file whose first camera to use (overrides the rest)")
+    file = Input("path", None, doc="glTF file whose first camera (in scene order, placed by its nodes) to use "
+                                     "(overrides the rest)")
     shift = Input("vec2", (0.0, 0.0), min=-10.0, max=10.0,
                   doc="lens shift in NDC units (1 = half the image): an off-axis frustum")
     camera = Output("camera")
@@ -267,40 +269,15 @@ class Camera(Node):
 
 
 def _gltf_camera(ctx, file) -> CameraValue:
-    import trimesh
-
-    path = ctx.path(file)
+    """The glTF file's first camera (:func:`~mre_graph.render.read_gltf_camera`); the aspect
+    ratio follows the render size, as every camera's does."""
     try:
-        scene = trimesh.load(str(path), force="scene")
-        if not getattr(scene, "has_camera", False) or scene.camera is None:
-            raise ctx.error("file", f"{path} has no camera")
-        cam = scene.camera
-        world = np.asarray(scene.camera_transform, np.float64)
-    except Exception as exc:
-        if hasattr(exc, "pin"):
-            raise
-        raise ctx.error("file", f"cannot read a camera from {path}: {exc}") from None
-    fov = float(cam.fov[1]) if cam.fov is not None else 40.0
-    clip = _gltf_clip_planes(path)  # trimesh does not read znear/zfar back
-    near, far = clip.get("znear", 0.1), clip.get("zfar", 1000.0)  # glTF: no zfar = infinite
-    return CameraValue(np.linalg.inv(world), fov, near, max(far, near * 1.0001))
-
-
-def _gltf_clip_planes(path: Path) -> dict:
-    import json
-    import struct
-
-    try:
-        blob = path.read_bytes()
-        if blob[:4] == b"glTF":
-            length = struct.unpack("<I", blob[12:16])[0]
-            doc = json.loads(blob[20:20 + length])
-        else:
-            doc = json.loads(blob)
-        perspective = doc["cameras"][0]["perspective"]
-        return {k: float(perspective[k]) for k in ("znear", "zfar") if k in perspective}
-    except (OSError, ValueError, KeyError, IndexError, struct.error):
-        return {}
+        camera = read_gltf_camera(ctx.path(file))
+    except (MeshFileError, OSError) as exc:
+        raise ctx.error("file", str(exc)) from None
+    # glTF: no zfar is an infinite far plane; a finite one keeps the depth buffer's precision
+    far = camera.zfar if camera.zfar is not None else max(1000.0, camera.znear * 1e4)
+    return CameraValue(np.linalg.inv(camera.world), camera.fov, camera.znear, far)
 
 
 class DirectionalLight(Node):

@@ -515,3 +515,103 @@ def test_normal_maps_light_the_surface_and_leave_the_batches_and_the_compute_ras
     assert lit["mapped"] > 1.1 * lit["plain"], lit
     if gpu.version_code >= 430:
         assert_one_line_error(mre("render", "mapped.yaml", "-o", "x.png"), "normal maps", "raster")
+
+
+def _broken(doc: dict, case: str, folder: Path) -> None:
+    """Damage the quad document the way ``case`` says (each a file `mre render` cannot draw)."""
+    if case == "undecodable image":
+        doc["materials"][0]["pbrMetallicRoughness"]["baseColorTexture"] = {"index": 0}
+        doc["textures"], doc["images"] = [{"source": 0}], [{"uri": "grain.png"}]
+        (folder / "grain.png").write_bytes(b"these bytes are no image at all")
+    elif case == "missing buffer":
+        doc["buffers"][0]["uri"] = "gone.bin"
+    elif case == "accessor past its buffer":
+        doc["accessors"][0]["count"] = 400
+    elif case == "index past the vertices":
+        at = _with_blob(doc, np.array([0, 1, 2, 0, 2, 7], np.uint16).tobytes())
+        doc["bufferViews"][2]["byteOffset"] = at
+
+
+@pytest.mark.parametrize("case, needle", [
+    ("undecodable image", "not an image format"),
+    ("missing buffer", "gone.bin"),
+    ("accessor past its buffer", "accessor 0"),
+    ("index past the vertices", "index 7 is past its 4 vertices"),
+])
+def test_validate_refuses_what_render_refuses_with_the_same_line(tmp_path, mre, case, needle):
+    """`mre validate` reads a mesh file as the render does, so what stops the render stops
+    validate first: one line, exit 1, the same message, no Python object in it."""
+    doc = gltf_document()
+    _broken(doc, case, tmp_path)
+    write_gltf(tmp_path, doc)
+    (tmp_path / "p.yaml").write_text(patch_for("model.gltf"))
+    validated = assert_one_line_error(mre("validate", "p.yaml"), "p.yaml:", "model.gltf", needle)
+    rendered = assert_one_line_error(mre("render", "p.yaml", "-o", "out.png"), "model.gltf", needle)
+    assert validated.split("model.gltf: ", 1)[1] == rendered.split("model.gltf: ", 1)[1]
+    assert " at 0x" not in validated and not (tmp_path / "out.png").exists()
+
+
+def test_validate_of_a_good_mesh_file_fills_the_cache_the_render_reads(tmp_path, mre, monkeypatch):
+    """The file validate read is not read again by the render after it: the mesh cache hit."""
+    monkeypatch.setenv("MRE_CACHE_DIR", str(tmp_path / "cache"))
+    write_gltf(tmp_path, gltf_document())
+    (tmp_path / "p.yaml").write_text(patch_for("model.gltf"))
+    assert mre("validate", "p.yaml").returncode == 0
+    entries = sorted((tmp_path / "cache").rglob("*.npz"))
+    assert len(entries) == 1
+    stored = entries[0].stat().st_ino  # an entry is written to a temporary file and renamed in
+    assert mre("render", "p.yaml", "-o", "out.png").returncode == 0
+    assert sorted((tmp_path / "cache").rglob("*.npz")) == entries and entries[0].stat().st_ino == stored
+
+
+def test_points_and_lines_primitives_are_named_in_the_note(tmp_path, mre):
+    """Points and lines beside a triangle primitive: the triangles are drawn, the rest named."""
+    doc = gltf_document()
+    quad = doc["meshes"][0]["primitives"][0]
+    doc["meshes"][0]["primitives"] += [dict(quad, mode=0), dict(quad, mode=1)]
+    write_gltf(tmp_path, doc)
+    (tmp_path / "p.yaml").write_text(patch_for("model.gltf"))
+    res = mre("render", "p.yaml", "-o", "out.png")
+    assert res.returncode == 0, res.stderr
+    notes = [line for line in res.stderr.splitlines() if line.startswith("mre: note:")]
+    assert len(notes) == 1 and "points and lines primitives (not drawn)" in notes[0], res.stderr
+
+
+@pytest.mark.parametrize("shader", ["Constant_MRT", "PBRDirectional_MRT"])
+def test_a_primitive_without_a_material_has_the_specs_default_material(tmp_path, gpu, shader):
+    """The specification's default material is an empty material: base colour white, metallic 1,
+    roughness 1. A primitive naming no material draws exactly as one naming ``{}``, and unlit its
+    colour is that white (not the engine's 0.8 grey for objects without a colour)."""
+    bare, empty = gltf_document(), gltf_document()
+    del bare["meshes"][0]["primitives"][0]["material"], bare["materials"]
+    empty["materials"] = [{}]
+    write_gltf(tmp_path, bare, "bare.gltf")
+    write_gltf(tmp_path, empty, "empty.gltf")
+    images = []
+    for name in ("bare", "empty"):
+        text = patch_for(f"{name}.gltf", camera_z=3.0)
+        if shader != "Constant_MRT":
+            text = under_sun(text, "direction: [0.3, -0.2, -1], intensity: 1").replace("PhongDirectional_MRT", shader)
+        with Session.from_text(text, base_dir=tmp_path) as session:
+            out = session.render(["image", "position"])
+            images.append(np.asarray(out["image"], np.float64))
+    covered = np.asarray(out["position"])[..., 3] == 1
+    assert covered.sum() > 500
+    np.testing.assert_array_equal(images[0], images[1])
+    if shader == "Constant_MRT":
+        np.testing.assert_array_equal(images[0][covered][:, :3], 1.0)
+
+
+def test_a_glb_whose_json_is_padded_with_zeros_is_read(tmp_path, mre):
+    """The spec pads a GLB's JSON chunk with spaces; some writers use zero bytes: read alike
+    (by validate's checks and by the reader)."""
+    path = write_glb(tmp_path, gltf_document())
+    data = bytearray(path.read_bytes())
+    length = struct.unpack_from("<I", data, 12)[0]
+    body = bytes(data[20:20 + length]).rstrip(b" ") + b"\0" * 8
+    body += b"\0" * (-len(body) % 4)
+    data = struct.pack("<III", 0x46546C67, 2, 20 + len(body)) + struct.pack("<II", len(body), 0x4E4F534A) + body
+    path.write_bytes(data)
+    (tmp_path / "p.yaml").write_text(patch_for("model.glb"))
+    assert mre("validate", "p.yaml").returncode == 0
+    assert mre("render", "p.yaml", "-o", "out.png").returncode == 0

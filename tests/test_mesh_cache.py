@@ -125,7 +125,7 @@ def test_a_hit_equals_a_fresh_load(tmp_path, cache):
     hit = cached_meshes(glb, CREASE_DEGREES, refuse)
     want = fresh(glb)
     assert len(want) == 3 and {m.texture is not None for m in want} == {True, False}
-    assert {m.color for m in want} >= {None, (1.0, 0.0, 0.0, 1.0)}
+    assert {m.color for m in want} >= {(1.0, 1.0, 1.0, 1.0), (1.0, 0.0, 0.0, 1.0)}  # no material: the spec's white
     mapped = [m for m in want if m.pbr is not None and m.pbr.normal_map is not None]
     assert len(mapped) == 1 and mapped[0].tangents.shape == (len(mapped[0].positions), 4)  # made from the uvs
     assert_same(first, want)
@@ -412,3 +412,27 @@ def test_bad_files_keep_their_errors(tmp_path, cache):
     with pytest.raises(MeshFileError, match="claims"):
         load_mesh_file(stl)
     assert not cache.exists()
+
+
+@pytest.mark.parametrize("module", ["geometry", "gltf", "mesh_files"])
+def test_a_change_to_a_loaders_source_changes_every_key(tmp_path, monkeypatch, module):
+    """Entries are prepared by the trimesh path, the glTF reader and what turns its primitives
+    into meshes: an edit to any of their sources (a new engine version) is a new key, so no
+    entry prepared by other code is read."""
+    from mre_graph.render import geometry
+
+    path = write_stl(tmp_path / "m.stl")
+    before = entry_key(path, CREASE_DEGREES)
+    copies = tmp_path / "render"
+    copies.mkdir()
+    for source in mesh_cache.LOADERS:  # the loaders' folder, copied, one of them edited
+        text = Path(geometry.__file__).with_name(source).read_bytes()
+        (copies / source).write_bytes(text + (b"\n# edited\n" if source == f"{module}.py" else b""))
+    monkeypatch.setattr(geometry, "__file__", str(copies / "geometry.py"))
+    mesh_cache._code_version.cache_clear()
+    try:
+        assert entry_key(path, CREASE_DEGREES) != before
+    finally:
+        monkeypatch.undo()
+        mesh_cache._code_version.cache_clear()
+    assert entry_key(path, CREASE_DEGREES) == before

@@ -382,6 +382,30 @@ def test_sampler_wrap_modes_per_axis_at_known_uv(sessions, tmp_path, wrap_s, wra
     np.testing.assert_allclose(out["color"][y, (c0 + c1) // 2, 1], want_green, atol=2e-3)
 
 
+@pytest.mark.parametrize("min_filter", [None, 9729, 9987])  # unset, LINEAR, LINEAR_MIPMAP_LINEAR
+@pytest.mark.parametrize("mag_filter", [NEAREST, 9729])
+def test_magnification_follows_mag_filter_whatever_the_minification(sessions, tmp_path, min_filter, mag_filter):
+    """A 4x4 texture across 100-odd pixels is magnified: with magFilter NEAREST every pixel shows
+    one texel (four levels a channel), whatever minFilter says; with LINEAR, blends between."""
+    levels = np.array([0, 85, 170, 255], np.uint8)
+    texture = np.zeros((4, 4, 4), np.uint8)
+    texture[..., 0] = levels[None, :]
+    texture[..., 1] = levels[:, None]
+    texture[..., 3] = 255
+    sampler = {"magFilter": mag_filter, **({"minFilter": min_filter} if min_filter else {})}
+    write_quad_gltf(tmp_path / "q.gltf", {"pbrMetallicRoughness": {}},
+                    {"pbrMetallicRoughness.baseColorTexture": texture}, sampler=sampler)
+    out = sessions.text(patch("      - {file: q.gltf}", shader="Constant_MRT", size=(120, 120),
+                              camera="position: [0, 0, 2.0], target: [0, 0, 0], fov: 60"), base_dir=tmp_path).render()
+    red = out["color"][out["position"][..., 3] == 1.0][:, 0].astype(np.float64)
+    assert len(red) > 5000
+    off = np.abs(red[:, None] - srgb_to_linear(levels / 255.0)[None, :]).min(axis=1)
+    if mag_filter == NEAREST:
+        assert off.max() < 2e-3, off.max()
+    else:
+        assert (off > 0.02).mean() > 0.3  # bilinear: most pixels between two texels' values
+
+
 # -- alpha masking (glTF MASK; BLEND drawn as MASK) -------------------------------------------------
 def _half_transparent() -> np.ndarray:
     """4x4 white texels, the left two columns with alpha 0.2, the right two opaque."""

@@ -52,14 +52,15 @@ def _bench(args, sizes, session) -> int:
                 per_node_cpu.setdefault(nid, Samples()).values.append(stats.cpu_ms.get(nid, float("nan")))
         w, h = session.size
         table = Table(f"{w}x{h}, {args.frames} frames after {args.warmup} warm-up, timing: {stats.timing}",
-                      ["node", "type", "median ms", "min ms", "max ms", "CPU issue ms"])
+                      ["node", "type", "median ms", "min ms", "max ms", "spread", "CPU issue ms"])
         for nid, samples in per_node.items():
             table.add(nid, session.graph.nodes[nid].cls.type_name, samples.median, samples.min, samples.max,
-                      per_node_cpu[nid].median)
-        table.add("frame", "(sum of nodes)", totals.median, totals.min, totals.max, totals_cpu.median)
+                      samples.spread, per_node_cpu[nid].median)
+        table.add("frame", "(sum of nodes)", totals.median, totals.min, totals.max, totals.spread, totals_cpu.median)
         table.notes.append(f"peak pooled texture bytes: {max(peaks)}")
         table.notes.append("median ms: each node's GPU time (timer queries; on software rasterisers wall clock to "
-                           "glFinish); CPU issue ms: the wall clock of its Python and GL calls before any wait")
+                           "glFinish); spread: (max - min) / median; CPU issue ms: the wall clock of its Python and "
+                           "GL calls before any wait")
         tables.append(table)
         report.append({"size": [w, h], "nodes": {k: v.summary() for k, v in per_node.items()},
                        "nodes_cpu": {k: v.summary() for k, v in per_node_cpu.items()},

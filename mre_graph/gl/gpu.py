@@ -31,7 +31,10 @@ Cull = Literal["back", "front", "none"]
 ImageAccess = Literal["read", "write", "read_write"]
 _IMAGE_ACCESS = {"read": (True, False), "write": (False, True), "read_write": (True, True)}
 _FILTERS = {"linear": (moderngl.LINEAR, moderngl.LINEAR), "nearest": (moderngl.NEAREST, moderngl.NEAREST),
-            "mipmap": (moderngl.LINEAR_MIPMAP_LINEAR, moderngl.LINEAR)}
+            "mipmap": (moderngl.LINEAR_MIPMAP_LINEAR, moderngl.LINEAR),
+            # (minification, magnification) where a glTF sampler magnifies with the nearest texel only
+            "linear-magnify-nearest": (moderngl.LINEAR, moderngl.NEAREST),
+            "mipmap-magnify-nearest": (moderngl.LINEAR_MIPMAP_LINEAR, moderngl.NEAREST)}
 _serials = itertools.count(1)
 SRGB8_ALPHA8 = 0x8C43
 HALF_MAX = 65504.0

@@ -7,7 +7,7 @@ from typing import TYPE_CHECKING, Literal
 if TYPE_CHECKING:
     from .textures import Texture
 
-Filter = Literal["linear", "nearest", "mipmap"]
+Filter = Literal["linear", "nearest", "mipmap", "linear-magnify-nearest", "mipmap-magnify-nearest"]
 Wrap = Literal["clamp", "repeat", "mirror", "border"]
 
 

@@ -9,6 +9,7 @@ from .drawing import (batching, draw_scene, front_uniforms, instance_buffer, mat
                       relative_view)
 from .environment import Environment, face_directions, sample_equirect
 from .geometry import CREASE_DEGREES, PRIMITIVES, DegeneratePrimitive, MeshData, MeshFileError, primitive
+from .gltf import read_gltf_camera
 from .gltf_info import GLTF_SUFFIXES, inspect_gltf
 from .mesh_files import load_mesh_file
 from .raster import raster_mode, rasterise_scene
@@ -23,6 +24,6 @@ __all__ = [
     "VisibilityMaterial", "batching", "cube_face_rotation", "draw_scene", "face_directions", "fit_cube",
     "fit_directional", "fit_point", "front_uniforms", "frustum_holds", "inspect_gltf", "instance_buffer", "linear_to_srgb",
     "MaterialShader", "load_mesh_file", "load_texture_file", "look_at", "material_textures", "material_uniforms", "normal_matrices", "primitive", "raster_mode",
-    "rasterise_scene", "read_image", "relative_view", "rotations_euler", "sample_equirect", "srgb_to_linear",
+    "rasterise_scene", "read_gltf_camera", "read_image", "relative_view", "rotations_euler", "sample_equirect", "srgb_to_linear",
     "trs_many",
 ]

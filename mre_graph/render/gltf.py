@@ -20,7 +20,7 @@ from typing import NoReturn
 from urllib.parse import unquote, unquote_to_bytes
 
 import numpy as np
-from PIL import Image
+from PIL import Image, UnidentifiedImageError
 
 from .geometry import MeshFileError
 
@@ -101,12 +101,36 @@ class GltfFile:
     notes: list[str]
 
 
+@dataclass
+class GltfCamera:
+    """A perspective camera of the file, placed: camera -> world (rotation and translation only,
+    any scale on its nodes taken out), the vertical field of view in degrees and the clip planes
+    (``zfar`` None: infinite)."""
+
+    world: np.ndarray
+    fov: float
+    znear: float
+    zfar: float | None
+
+
 def read_gltf(path: str | Path) -> GltfFile:
     """Read a .gltf or .glb file: the primitives of its scene, materials resolved, and notes."""
     path = Path(path)
     try:
         reader = _Reader(path)
         return GltfFile(reader.primitives(), reader.notes())
+    except (KeyError, TypeError, ValueError, IndexError, AttributeError) as exc:
+        message = f"{path.name}: malformed glTF ({type(exc).__name__}: {_one_line(exc)})"
+    raise MeshFileError(message)
+
+
+def read_gltf_camera(path: str | Path) -> GltfCamera:
+    """The file's first camera in scene order (depth first through its node hierarchy), with its
+    node's world transform; a one-line :class:`MeshFileError` where there is none, or where it
+    is orthographic (not drawn)."""
+    path = Path(path)
+    try:
+        return _Reader(path).camera()
     except (KeyError, TypeError, ValueError, IndexError, AttributeError) as exc:
         message = f"{path.name}: malformed glTF ({type(exc).__name__}: {_one_line(exc)})"
     raise MeshFileError(message)
@@ -306,6 +330,9 @@ class _Reader:
             try:
                 with Image.open(io.BytesIO(data)) as pil:
                     self.images[index] = (_rgba(pil), label)
+            except UnidentifiedImageError:
+                self.fail(f"{what} cannot be decoded: its bytes are not an image format Pillow reads "
+                          f"(PNG, JPEG, ...; {len(data)} bytes)")
             except Exception as exc:  # Pillow raises many kinds for undecodable data
                 self.fail(f"{what} cannot be decoded: {type(exc).__name__}: {exc}")
         return self.images[index]
@@ -389,6 +416,28 @@ class _Reader:
             out.append((node, world))
             stack += [(child, world) for child in reversed(_list(node.get("children")))]
         return out
+
+    def camera(self) -> GltfCamera:
+        """The first node of the scene that holds a camera, as :func:`read_gltf_camera` says."""
+        placed = next(((node, world) for node, world in self.placed() if "camera" in node), None)
+        if placed is None:
+            self.fail("no node of its scene holds a camera" if _list(self.doc.get("cameras"))
+                      else "the file has no camera")
+        node, world = placed
+        camera = self.item("cameras", node["camera"])
+        if camera.get("type") != "perspective" or not isinstance(camera.get("perspective"), dict):
+            self.fail(f"camera {node['camera']} is {camera.get('type')!r}: only perspective cameras are drawn")
+        lens = camera["perspective"]
+        yfov, znear = float(lens["yfov"]), float(lens["znear"])
+        zfar = float(lens["zfar"]) if lens.get("zfar") is not None else None
+        if not (0 < yfov < np.pi and znear > 0 and (zfar is None or zfar > znear)):
+            self.fail(f"camera {node['camera']}: yfov {yfov}, znear {znear}, zfar {zfar} do not make a frustum")
+        axes = np.linalg.norm(world[:3, :3], axis=0)
+        if not np.all(axes > 1e-12) or not np.all(np.isfinite(world)):
+            self.fail(f"camera {node['camera']}: its node's transform is degenerate")
+        rigid = world.copy()
+        rigid[:3, :3] /= axes  # the spec's camera nodes carry no scale; a scaled one keeps its axes
+        return GltfCamera(rigid, float(np.degrees(yfov)), znear, zfar)
 
     def primitives(self) -> list[GltfPrimitive]:
         """One primitive per triangle primitive of each mesh instance of the scene."""

@@ -43,7 +43,7 @@ def read_gltf_json(path: Path) -> dict:
         length, kind = struct.unpack_from("<II", data, 12)
         if kind != 0x4E4F534A or 20 + length > len(data):
             raise MeshFileError(f"{path.name}: binary glTF without a JSON chunk first")
-        data = data[20:20 + length]
+        data = data[20:20 + length].rstrip(b"\0")  # some writers pad with zeros, not spaces (as the reader)
     try:
         doc = json.loads(data.decode("utf-8"))
     except (UnicodeDecodeError, ValueError) as exc:
@@ -131,6 +131,10 @@ def _ignored(doc: dict, required: list[str]) -> list[str]:
         found.append("alphaMode BLEND (drawn as MASK at its alphaCutoff: no sorted transparency)")
     if any(_own_coordinates(m) for m in materials):
         found.append("maps with texture coordinates of their own (drawn with the base colour's)")
+    primitives = [p for mesh in _list(doc.get("meshes")) if isinstance(mesh, dict)
+                  for p in _list(mesh.get("primitives")) if isinstance(p, dict)]
+    if any(p.get("mode", 4) in (0, 1, 2, 3) for p in primitives):
+        found.append("points and lines primitives (not drawn)")
     if _list(doc.get("animations")):
         found.append("animations (drawn in the rest pose)")
     if _list(doc.get("skins")):

@@ -25,6 +25,7 @@ from ..files import remove_stale_temps, temp_path
 from . import geometry
 from .geometry import MeshData, PbrParams
 
+LOADERS = ("geometry.py", "gltf.py", "mesh_files.py")  # the sources that prepare an entry (in this folder)
 FORMAT_VERSION = 5  # bump when the stored layout or the preparation of meshes changes
 DEFAULT_MAX_BYTES = 4 << 30
 CHUNK = 1 << 20
@@ -96,18 +97,21 @@ def _key_or_none(path: Path, crease: float) -> str | None:
 
 @functools.cache
 def _code_version() -> str:
-    """trimesh's version and the loader's source: changing either invalidates every entry."""
+    """trimesh's version and the loaders' sources (the trimesh path, the glTF reader and what
+    turns its primitives into meshes): changing any invalidates every entry."""
     from importlib import metadata
 
     try:
         trimesh = metadata.version("trimesh")
     except metadata.PackageNotFoundError:
         trimesh = "?"
-    try:
-        source = hashlib.sha256(Path(geometry.__file__).read_bytes()).hexdigest()
-    except OSError:
-        source = "?"
-    return f"trimesh {trimesh} geometry {source}"
+    h = hashlib.sha256()
+    for source in LOADERS:  # read beside this module, not imported (mesh_files imports this one)
+        try:
+            h.update(Path(geometry.__file__).with_name(source).read_bytes())
+        except OSError:
+            h.update(b"?")
+    return f"trimesh {trimesh} loaders {h.hexdigest()}"
 
 
 def _hash_file(h, path: Path) -> None:

@@ -9,7 +9,7 @@ import numpy as np
 
 from .geometry import (CREASE_DEGREES, MeshData, MeshFileError, PbrParams, box_uvs, check_mesh_claims,
                        check_triangle_count, crease_normals, read_mesh_file, usable_normals, uv_tangents)
-from .gltf import CLAMP_TO_EDGE, DEFAULT_MATERIAL, MIRRORED_REPEAT, REPEAT, GltfPrimitive, read_gltf
+from .gltf import CLAMP_TO_EDGE, MIRRORED_REPEAT, REPEAT, GltfPrimitive, read_gltf
 from .gltf_info import GLTF_SUFFIXES, check_gltf
 from .mesh_cache import cached_meshes
 
@@ -58,12 +58,13 @@ def _mesh(p: GltfPrimitive, crease: float) -> MeshData:
         data = MeshData(p.positions[source], normals, uvs, faces, p.name)
         data.colors = p.colors[source] if p.colors is not None else None
         tangents = None  # the file's, if any, belong to its own (smooth) normals: made anew below
-    # a primitive without a material takes the object's colour, as files without materials do
-    data.color = None if material is DEFAULT_MATERIAL else tuple(float(c) for c in material.base_color)
+    # a primitive without a material has the spec's default one (white, metallic 1, roughness 1);
+    # the object's pins override either
+    data.color = tuple(float(c) for c in material.base_color)
     data.texture = texture.image if texture is not None else None
     data.double_sided = material.double_sided
     data.unlit = material.unlit
-    if material is not DEFAULT_MATERIAL and not material.unlit:
+    if not material.unlit:
         data.pbr = _pbr(material)
         if data.pbr.normal_map is not None:  # the file's tangents, else frames from the uvs
             data.tangents = tangents if tangents is not None else uv_tangents(data.positions, data.normals,
@@ -83,13 +84,13 @@ NEAREST, NEAREST_MIPMAP_NEAREST, NEAREST_MIPMAP_LINEAR, LINEAR = 9728, 9984, 998
 
 def _sampler(ref) -> tuple[str, str, str]:
     """A glTF sampler as (filter, wrap s, wrap t): nearest where both filters pick the nearest
-    texel (pixel art), linear where minification does not use mipmaps, else mip-mapped."""
+    texel (pixel art); else minification linear where it uses no mipmaps, mip-mapped otherwise,
+    and magnification by the nearest texel where magFilter says so."""
     if ref.mag_filter == NEAREST and ref.min_filter in (NEAREST, NEAREST_MIPMAP_NEAREST, NEAREST_MIPMAP_LINEAR):
-        filter = "nearest"
-    elif ref.min_filter in (NEAREST, LINEAR):
-        filter = "linear"
-    else:
-        filter = "mipmap"
+        return "nearest", WRAPS[ref.wrap_s], WRAPS[ref.wrap_t]
+    filter = "linear" if ref.min_filter in (NEAREST, LINEAR) else "mipmap"
+    if ref.mag_filter == NEAREST:
+        filter += "-magnify-nearest"
     return filter, WRAPS[ref.wrap_s], WRAPS[ref.wrap_t]
 
 
