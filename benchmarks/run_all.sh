@@ -2,7 +2,8 @@
 # Regenerate benchmarks/BENCHMARKS.md: every benchmark on this machine (results into DIR,
 # default benchmarks/results), then the report from all the results there (the other
 # machines' included). On a software rasteriser (Mesa llvmpipe) the scripts run a lighter
-# profile (about 26 minutes on 2 cores, the whole pipeline at 4K the longest); on a GPU the full one.
+# profile (about 35 minutes on 2 cores; the whole pipeline up to 4K and the SSAO fronts take 6 to 7
+# minutes each, hence the 480 s limit); on a GPU the full one.
 #   benchmarks/run_all.sh [DIR]
 # MRE_BENCH_TESTS=1 runs the GL tests first; MRE_BENCH_ONLY="fog dof" runs only those
 # benchmarks; MRE_BENCH_LIMIT sets each one's time limit in seconds.
@@ -32,7 +33,7 @@ if [ "$software" = 1 ]; then
         "scale --triangles 10000,100000,1000000,1300000,10000000"
         "validate" "live_edit"
     )
-    limit=240
+    limit=480
 else
     runs=(
         "scheduler" "startup" "pass_mode" "pipeline" "issue" "overhead --sizes 512x512,1920x1080,3840x2160"
