@@ -29,6 +29,16 @@ def rng(seed: int = 0) -> np.random.Generator:
     return np.random.default_rng(seed)
 
 
+def interior(mask: np.ndarray) -> np.ndarray:
+    """The pixels of ``mask`` whose four neighbours are in it too (silhouettes left out)."""
+    inner = mask.copy()
+    inner[1:] &= mask[:-1]
+    inner[:-1] &= mask[1:]
+    inner[:, 1:] &= mask[:, :-1]
+    inner[:, :-1] &= mask[:, 1:]
+    return inner
+
+
 SUBPIXEL = 2.0 ** -8  # GL rasterisers snap window coordinates to (at least) 8 sub-pixel bits
 
 

@@ -13,7 +13,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from helpers import assert_one_line_error, snapping_slack
+from helpers import assert_one_line_error, interior, snapping_slack
 from mre_graph.render.gltf_info import inspect_gltf
 from mre_graph.session import Session
 from test_gltf_exporters import gltf_json
@@ -79,16 +79,6 @@ def render(model: Path, shader: str, world: bool = False):
     return (*found, position[..., 0] + CAMERA[0]) if world else found
 
 
-def inside(covered: np.ndarray) -> np.ndarray:
-    """Covered pixels whose four neighbours are covered too (away from every silhouette)."""
-    kept = covered.copy()
-    kept[1:] &= covered[:-1]
-    kept[:-1] &= covered[1:]
-    kept[:, 1:] &= covered[:, :-1]
-    kept[:, :-1] &= covered[:, 1:]
-    return kept
-
-
 def assert_same(got: np.ndarray, want: np.ndarray, where: np.ndarray, rtol: float, atol: float, name: str):
     """``got`` equals ``want`` on ``where`` within ``atol + rtol * |want|`` plus the shift slack."""
     allowed = atol + rtol * np.abs(want) + snapping_slack(want, where, SHIFT_STEPS)[..., None]
@@ -116,8 +106,8 @@ def test_gltfpack_file_draws_as_the_exporters_original_unlit(name):
     want, want_covered = render(DATA / ORIGINALS[name], "Constant_MRT")
     got, covered = render(DATA / name, "Constant_MRT")
     assert want_covered.sum() > 500
-    assert not ((covered ^ want_covered) & (inside(covered) | inside(want_covered))).any(), name
-    both = inside(covered) & inside(want_covered)
+    assert not ((covered ^ want_covered) & (interior(covered) | interior(want_covered))).any(), name
+    both = interior(covered) & interior(want_covered)
     assert_same(got, want, both, 0.0, UNLIT_ATOL, name)
 
 
@@ -131,7 +121,7 @@ def test_gltfpack_file_draws_as_the_exporters_original_lit(name):
     metallic-roughness file is the next test.)"""
     want, want_covered = render(DATA / ORIGINALS[name], "PBRDirectional_MRT")
     got, covered = render(DATA / name, "PBRDirectional_MRT")
-    both = inside(covered) & inside(want_covered)
+    both = interior(covered) & interior(want_covered)
     assert both.sum() > 500
     assert_same(got, want, both, LIT_RTOL, 1e-6, name)
 
@@ -146,8 +136,8 @@ def test_a_map_whose_uv_transform_differs_from_the_base_colours_is_named_in_the_
     assert inspect_gltf(DATA / "blender_metal_rough.glb").ignored == []
     want, want_covered, x = render(DATA / "blender_metal_rough.glb", "PBRDirectional_MRT", world=True)
     got, covered = render(DATA / "gltfpack_metal_rough.glb", "PBRDirectional_MRT")
-    left = inside(covered) & inside(want_covered) & (x < -0.1)  # the quads: x in [-2.1, -0.1] and [0.1, 2.1]
-    assert left.sum() > 300 and (inside(want_covered) & (x > 0.1)).sum() > 300
+    left = interior(covered) & interior(want_covered) & (x < -0.1)  # the quads: x in [-2.1, -0.1] and [0.1, 2.1]
+    assert left.sum() > 300 and (interior(want_covered) & (x > 0.1)).sum() > 300
     assert_same(got, want, left, LIT_RTOL, 1e-6, "gltfpack_metal_rough.glb")
 
 

@@ -7,6 +7,7 @@ import json
 import numpy as np
 import pytest
 
+from helpers import interior
 from mre_graph.imageio import srgb_to_linear
 
 SIZE = (72, 56)
@@ -87,16 +88,6 @@ def specular_share(f0, roughness, nv):
     a004 = np.minimum(r[0] ** 2, 2.0 ** (-9.28 * nv)) * r[0] + r[1]
     scale, bias = -1.04 * a004 + r[2], 1.04 * a004 + r[3]
     return np.clip(f0 * scale + bias, 0, 1)
-
-
-def interior(mask: np.ndarray) -> np.ndarray:
-    """The pixels of ``mask`` whose four neighbours are in it too (silhouettes left out)."""
-    inner = mask.copy()
-    inner[1:] &= mask[:-1]
-    inner[:-1] &= mask[1:]
-    inner[:, 1:] &= mask[:, :-1]
-    inner[:, :-1] &= mask[:, 1:]
-    return inner
 
 
 def shading_frame(s, out):
