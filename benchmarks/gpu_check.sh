@@ -56,11 +56,14 @@ for part in "$wheels"/*.whl.part-*; do
     joined+=("/tmp/joined/$name")
     say "wheels: joined $name from its parts ($(stat -c %s "/tmp/joined/$name") bytes)"
 done
-if compgen -G "$wheels/*.whl" > /dev/null; then
-    python3 -m pip install -q --no-index --no-deps --no-compile --no-cache-dir --upgrade --target /tmp/site "$wheels"/*.whl "${joined[@]}" \
+mapfile -t found < <(compgen -G "$wheels/*.whl")
+if [ $(( ${#found[@]} + ${#joined[@]} )) -gt 0 ]; then
+    python3 -m pip install -q --no-index --no-deps --no-compile --no-cache-dir --upgrade --target /tmp/site "${found[@]}" "${joined[@]}" \
         >> "$log" 2>&1 || { say "gpu_check: wheel install failed"; exit 1; }
-    export PYTHONPATH=/tmp/site${PYTHONPATH:+:$PYTHONPATH}
 fi
+# what an earlier run on the same machine installed there stays usable (a second set of wheels
+# adds to the first)
+[ -d /tmp/site ] && export PYTHONPATH=/tmp/site${PYTHONPATH:+:$PYTHONPATH}
 
 # 2. The checkout, then the plugin example (its tests are part of the suite).
 # Where the build tools are missing (no network for build isolation), the checkout runs from its

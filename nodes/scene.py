@@ -4,6 +4,7 @@ from __future__ import annotations
 import itertools
 import math
 from pathlib import Path
+from typing import Callable
 
 import numpy as np
 
@@ -15,28 +16,30 @@ from mre_graph.render import (CREASE_DEGREES, GLTF_SUFFIXES, PRIMITIVES, Camera 
                               read_gltf_camera, rotations_euler, trs_many)
 
 
-class MeshPathType(PathType):
-    """A mesh file: a path that ``mre validate`` also reads as the render does (every buffer,
-    accessor, index and image; the result is kept in the mesh cache, so the render after it does
-    not read the file again), so a file that cannot be drawn fails there too."""
+class ReadPathType(PathType):
+    """A file the render reads: a path that ``mre validate`` also reads as the render does, so a
+    file that cannot be used fails there too (a mesh file's read lands in the mesh cache, so the
+    render after it does not read it again)."""
 
-    name = "mesh_path"
+    def __init__(self, name: str, read: Callable[[Path], object], what: str) -> None:
+        self.name, self.read, self.what = name, read, what
 
     def check(self, value, pin, env):
         found = super().check(value, pin, env)
         if found or not value:
             return found
         try:
-            load_mesh_file(Path(value))
+            self.read(Path(value))
         except (MeshFileError, OSError) as exc:
             return found + [Finding(pin, str(exc), code=Code.UNSUPPORTED_FILE)]
         return found
 
     def describe(self, pin):
-        return "a mesh file path (relative to the patch)"
+        return f"{self.what} path (relative to the patch)"
 
 
-register_type(MeshPathType())
+register_type(ReadPathType("mesh_path", load_mesh_file, "a mesh file"))  # every buffer, accessor, index, image
+register_type(ReadPathType("camera_path", read_gltf_camera, "a glTF file"))  # its first camera, placed by its nodes
 
 
 class Mesh(Node):
@@ -244,7 +247,7 @@ class Camera(Node):
     near = Input("float", 0.1, min=1e-6, doc="near clipping distance")
     far = Input("float", 1000.0, min=1e-5, doc="far clipping distance")
     matrix = Input("mat4", None, doc="camera -> world matrix (overrides position/target/up)")
-    file = Input("path", None, doc="glTF file whose first camera (in scene order, placed by its nodes) to use "
+    file = Input("camera_path", None, doc="glTF file whose first camera (in scene order, placed by its nodes) to use "
                                      "(overrides the rest)")
     shift = Input("vec2", (0.0, 0.0), min=-10.0, max=10.0,
                   doc="lens shift in NDC units (1 = half the image): an off-axis frustum")
@@ -409,6 +412,7 @@ def build_objects(ctx, pins: dict, name: str, pin: str | None = None) -> list[Sc
                             tex_matrix(pins["tex_scale"], pins["tex_offset"], pins["tex_rotate"]),
                             cull, pins["double_sided"] or data.double_sided, **_pbr(ctx, pins, data, (key, index)),
                             samplers={k: v for k, v in data.samplers.items() if k != "tex0" or texture is None},
+                            map_uvs=data.map_uvs,
                             alpha_cutoff=pins["alpha_cutoff"] if pins["alpha_cutoff"] is not None else data.alpha_cutoff,
                             params=custom.uniforms if custom is not None else {},
                             param_textures=custom.textures if custom is not None else {})

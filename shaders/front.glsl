@@ -57,6 +57,10 @@ uniform float normalScale; // programs compiled with MRE_NORMAL_MAP: the normal 
 #endif
 uniform sampler2D tex0; // material texture (1x1 white when the material has none)
 uniform sampler2D texNormal; // MRE_NORMAL_MAP: tangent-space normals (linear; x along +u, y up the image)
+// a map's own coordinates, where the file gives it a KHR_texture_transform of its own: an affine
+// on (TexCd, 1) (all zeros, as an unset uniform is: TexCd itself); also tTexMetalRough, tTexOcclusion
+// and tTexEmissive beside pbr.glsl's maps
+uniform mat3 tTexNormal;
 
 // the light (FillFront's light pin)
 uniform vec3 lDir;      // directional: unit direction the light travels, world space
@@ -230,6 +234,19 @@ vec4 mre_sample(sampler2D map) { return textureGrad(map, TexCd, mre_dTexCd_dx, m
 vec4 mre_sample(sampler2D map) { return texture(map, TexCd); }
 #endif
 
+// a map at its own coordinates ``t`` (tTexNormal, ...: TexCd itself where t is all zeros)
+vec4 mre_sample(sampler2D map, mat3 t) {
+    if (t[2][2] == 0.0) {
+        return mre_sample(map);
+    }
+    vec2 uv = (t * vec3(TexCd, 1.0)).xy;
+#ifdef MRE_RESOLVE
+    return textureGrad(map, uv, mat2(t) * mre_dTexCd_dx, mat2(t) * mre_dTexCd_dy);
+#else
+    return texture(map, uv);
+#endif
+}
+
 // the unit view-space normal the surface shows: the interpolated one, turned by the normal map
 // where the program draws one (n' = T x + B y + N z of the map's (x, y, z), x and y scaled)
 vec3 mre_normal_view() {
@@ -239,7 +256,7 @@ vec3 mre_normal_view() {
     if (dot(t, t) > 1e-20) {
         t = normalize(t);
         vec3 b = cross(n, t) * (mre_vTangent.w < 0.0 ? -1.0 : 1.0);
-        vec3 m = mre_sample(texNormal).xyz * 2.0 - 1.0;
+        vec3 m = mre_sample(texNormal, tTexNormal).xyz * 2.0 - 1.0;
         n = mre_safe_normalize(t * (m.x * normalScale) + b * (m.y * normalScale) + n * m.z);
     }
 #endif

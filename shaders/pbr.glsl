@@ -23,6 +23,9 @@ uniform float envLod;             // the environment's coarsest mip level
 uniform sampler2D texMetalRough;  // G: roughness, B: metallic (linear; white without one)
 uniform sampler2D texOcclusion;   // R: occlusion (linear; white without one)
 uniform sampler2D texEmissive;    // emitted colour (sRGB-decoded; white without one)
+uniform mat3 tTexMetalRough;      // each map's own coordinates, where it has them (see tTexNormal)
+uniform mat3 tTexOcclusion;
+uniform mat3 tTexEmissive;
 
 const float MRE_PI = 3.14159265358979;
 
@@ -38,7 +41,7 @@ struct MrePbr {
 #ifdef MRE_FRAGMENT
 MrePbr mre_pbr_material() {
     vec3 base = (cAmb * mre_texture()).rgb;
-    vec4 mr = mre_sample(texMetalRough);
+    vec4 mr = mre_sample(texMetalRough, tTexMetalRough);
     float metallic = clamp(cPbr.x * mr.b, 0.0, 1.0);
     float roughness = clamp(cPbr.y * mr.g, 0.045, 1.0);
     MrePbr m;
@@ -46,8 +49,8 @@ MrePbr mre_pbr_material() {
     m.f0 = mix(vec3(0.04), base, metallic);
     m.roughness = roughness;
     m.alpha = roughness * roughness;
-    m.occlusion = 1.0 + cPbr.z * (mre_sample(texOcclusion).r - 1.0);
-    m.emitted = cEmi * mre_sample(texEmissive).rgb;
+    m.occlusion = 1.0 + cPbr.z * (mre_sample(texOcclusion, tTexOcclusion).r - 1.0);
+    m.emitted = cEmi * mre_sample(texEmissive, tTexEmissive).rgb;
     return m;
 }
 #endif

@@ -136,7 +136,7 @@ def test_the_first_camera_in_scene_order_and_glb_alike(tmp_path):
     ("orthographic", "only perspective cameras are drawn"),
     ("flat", "do not make a frustum"),
 ])
-def test_a_file_without_a_usable_camera_is_a_one_line_error(tmp_path, mre, case, needle):
+def test_a_file_without_a_usable_camera_is_a_one_line_error_in_validate_and_render(tmp_path, mre, case, needle):
     cameras = {"none": [], "unplaced": [perspective(1.0, 0.1)],
                "orthographic": [{"type": "orthographic", "orthographic": {"xmag": 1, "ymag": 1, "znear": 0.1,
                                                                          "zfar": 10}}],
@@ -147,5 +147,6 @@ def test_a_file_without_a_usable_camera_is_a_one_line_error(tmp_path, mre, case,
         del doc["cameras"]
     write_gltf(tmp_path, doc, "quad.gltf")
     (tmp_path / "p.yaml").write_text(patch("file: quad.gltf"))
+    assert_one_line_error(mre("validate", "p.yaml"), "quad.gltf", needle, "'cam'", "'file'")
     assert_one_line_error(mre("render", "p.yaml", "-o", "out.png"), "quad.gltf", needle, "'cam'", "'file'")
     assert not (tmp_path / "out.png").exists()

@@ -46,8 +46,12 @@ LIT_RTOL = 2.0 ** -10 + 1e-5
 # filtering): half a 12-bit uv step is 0.0067 pixel here (a texture spans the 55-pixel quad),
 # half a 14-bit position step 0.0036 pixel, and a driver that snaps vertices to the sub-pixel
 # grid (NVIDIA) may put the two files' vertices a step apart (0.0039 pixel): 0.014, 3.6 steps.
-# Measured on llvmpipe without it: 4 fp16 units at a texel edge of the cut-out quad, lit.
-SHIFT_STEPS = 4.0
+# A GPU's texture unit also rounds the bilinear weights, to 8 fractional bits on NVIDIA (the
+# D3D minimum), so the two files' slightly different uvs can land a weight step (1/256 texel)
+# apart; a texel of the cut-out quad's 8x8 texture spans 4.6 pixels here, so that is 4.6 steps
+# (llvmpipe keeps more bits). Measured: 4 fp16 units at a texel edge of the cut-out quad, lit, on
+# llvmpipe without any of it; 0.0054 on 28 of its pixels on an H100 with only the first 4 steps.
+SHIFT_STEPS = 3.6 + 4.6
 
 CAMERA = (0.3, 0.2, 3.0)  # looking down -z without turning: world = view-space position + CAMERA
 
@@ -111,14 +115,14 @@ def test_gltfpack_file_draws_as_the_exporters_original_unlit(name):
     assert_same(got, want, both, 0.0, UNLIT_ATOL, name)
 
 
-LIT = sorted(set(ORIGINALS) - {"gltfpack_vertex_colours.glb", "gltfpack_metal_rough.glb"})
+LIT = sorted(set(ORIGINALS) - {"gltfpack_vertex_colours.glb"})
 
 
 @pytest.mark.parametrize("name", LIT)
 def test_gltfpack_file_draws_as_the_exporters_original_lit(name):
-    """The metallic-roughness shader under a sun (specular, normal map, emissive, hierarchy): the
-    same light on every inner pixel. (The vertex colours' 8-bit rounding is checked unlit; the
-    metallic-roughness file is the next test.)"""
+    """The metallic-roughness shader under a sun (specular, normal map, emissive, hierarchy,
+    metallic-roughness map): the same light on every inner pixel. (The vertex colours' 8-bit
+    rounding is checked unlit.)"""
     want, want_covered = render(DATA / ORIGINALS[name], "PBRDirectional_MRT")
     got, covered = render(DATA / name, "PBRDirectional_MRT")
     both = interior(covered) & interior(want_covered)
@@ -126,19 +130,20 @@ def test_gltfpack_file_draws_as_the_exporters_original_lit(name):
     assert_same(got, want, both, LIT_RTOL, 1e-6, name)
 
 
-def test_a_map_whose_uv_transform_differs_from_the_base_colours_is_named_in_the_note():
+def test_a_map_with_a_uv_transform_of_its_own_is_drawn_with_it():
     """gltfpack gives the metallic-roughness map (on a material without a base-colour texture)
-    the KHR_texture_transform that scales its 12-bit uvs back. The engine draws every map of a
-    primitive with the base colour's coordinates, so it says so in the file's note; the quad
-    without a map (left, x < 0) still draws as the original."""
-    info = inspect_gltf(DATA / "gltfpack_metal_rough.glb")
-    assert info.ignored == ["maps with texture coordinates of their own (drawn with the base colour's)"]
-    assert inspect_gltf(DATA / "blender_metal_rough.glb").ignored == []
+    the KHR_texture_transform that scales its 12-bit uvs back, and the quad beside it no texture:
+    the map reads its own transform, so no note, and the mapped quad (right, x > 0) draws as the
+    original (checked on every pixel by the test above)."""
+    assert inspect_gltf(DATA / "gltfpack_metal_rough.glb").ignored == []
+    doc = gltf_json(DATA / "gltfpack_metal_rough.glb")
+    slots = [m["pbrMetallicRoughness"].get("metallicRoughnessTexture") for m in doc["materials"]]
+    assert any(s and "KHR_texture_transform" in s.get("extensions", {}) for s in slots)
     want, want_covered, x = render(DATA / "blender_metal_rough.glb", "PBRDirectional_MRT", world=True)
     got, covered = render(DATA / "gltfpack_metal_rough.glb", "PBRDirectional_MRT")
-    left = interior(covered) & interior(want_covered) & (x < -0.1)  # the quads: x in [-2.1, -0.1] and [0.1, 2.1]
-    assert left.sum() > 300 and (interior(want_covered) & (x > 0.1)).sum() > 300
-    assert_same(got, want, left, LIT_RTOL, 1e-6, "gltfpack_metal_rough.glb")
+    right = interior(covered) & interior(want_covered) & (x > 0.1)  # the quads: x in [-2.1, -0.1] and [0.1, 2.1]
+    assert right.sum() > 300 and np.ptp(want[right], axis=0).max() > 0.05  # the map varies the shading there
+    assert_same(got, want, right, LIT_RTOL, 1e-6, "gltfpack_metal_rough.glb")
 
 
 @pytest.fixture

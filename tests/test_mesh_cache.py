@@ -75,7 +75,7 @@ def assert_same(got: list[MeshData], want: list[MeshData]) -> None:
         assert (a.texture is None) == (b.texture is None)
         if a.texture is not None:
             assert a.texture.dtype == b.texture.dtype and np.array_equal(a.texture, b.texture)
-        assert a.samplers == b.samplers
+        assert a.samplers == b.samplers and a.map_uvs == b.map_uvs
         assert (a.pbr is None) == (b.pbr is None)
         if a.pbr is not None:
             assert np.array_equal(a.pbr.factors, b.pbr.factors)
@@ -281,7 +281,8 @@ def test_a_broken_entry_is_rebuilt_and_replaced(tmp_path, cache, damage):
         bad = {"wrong shapes": dict(good, m0_uvs=np.zeros((n, 3))),
                "missing arrays": {k: v for k, v in good.items() if k != "m0_normals"},
                "other version": dict(good, version=np.array(mesh_cache.FORMAT_VERSION + 1)),
-               "pickled": dict(good, m0_name=np.array(["x"], dtype=object))}[damage]
+               "pickled": dict(good, m0_name=np.array(["x"], dtype=object)),
+               "bad map coordinates": dict(good, m0_map_uvs=np.array('{"texEmissive": [1, 0]}'))}[damage]
         with open(entry, "wb") as fh:
             np.savez(fh, **bad)
     assert_same(cached_meshes(stl, CREASE_DEGREES, build), want)

@@ -316,17 +316,23 @@ def test_pbr_pins_are_checked_like_the_others(mre, write_patch):
 
 
 
-def test_what_a_pbr_file_brings_is_no_note_and_maps_on_their_own_coordinates_are(tmp_path, mre):
+def test_what_a_pbr_file_brings_is_no_note_and_a_second_uv_set_is(tmp_path, mre):
+    """Maps with transforms of their own are drawn (no note); a material reading two TEXCOORD sets
+    is drawn with its first texture's and said so."""
     emissive = np.full((2, 2, 4), 255, np.uint8)
-    write_quad_gltf(tmp_path / "plain.gltf", {"pbrMetallicRoughness": {"metallicFactor": 0.3},
-                                              "emissiveFactor": [0.5, 0.5, 0.5],
-                                              "extensions": {"KHR_materials_emissive_strength": {"emissiveStrength": 4}}},
-                    {"emissiveTexture": emissive, "occlusionTexture": emissive})
-    own = write_quad_gltf(tmp_path / "own.gltf", {"emissiveFactor": [1, 1, 1]}, {"emissiveTexture": emissive})
-    doc = json.loads(own.read_text())
+    plain = write_quad_gltf(tmp_path / "plain.gltf", {"pbrMetallicRoughness": {"metallicFactor": 0.3},
+                                                      "emissiveFactor": [0.5, 0.5, 0.5],
+                                                      "extensions": {"KHR_materials_emissive_strength": {"emissiveStrength": 4}}},
+                            {"emissiveTexture": emissive, "occlusionTexture": emissive})
+    doc = json.loads(plain.read_text())
     doc["materials"][0]["emissiveTexture"]["extensions"] = {"KHR_texture_transform": {"scale": [2, 2]}}
+    plain.write_text(json.dumps(doc))
+    own = write_quad_gltf(tmp_path / "own.gltf", {"emissiveFactor": [1, 1, 1]},
+                          {"occlusionTexture": emissive, "emissiveTexture": emissive})
+    doc = json.loads(own.read_text())
+    doc["materials"][0]["emissiveTexture"]["texCoord"] = 1
     own.write_text(json.dumps(doc))
-    for name, note in (("plain", None), ("own", "maps with texture coordinates of their own")):
+    for name, note in (("plain", None), ("own", "textures on a second TEXCOORD set (drawn with the first texture's set)")):
         (tmp_path / f"{name}.yaml").write_text(patch(f"      - {{file: {name}.gltf}}", camera=FACING))
         res = mre("render", f"{name}.yaml", "-o", f"{name}.png")
         assert res.returncode == 0, res.stderr
@@ -371,6 +377,54 @@ def test_sampler_wrap_modes_per_axis_at_known_uv(sessions, tmp_path, wrap_s, wra
     want_green = decoded[np.minimum((_wrapped(centres, wrap_t) * 4).astype(int), 3)]
     np.testing.assert_allclose(out["color"][(r0 + r1) // 2, x, 0], want_red, atol=2e-3)
     np.testing.assert_allclose(out["color"][y, (c0 + c1) // 2, 1], want_green, atol=2e-3)
+
+
+def _gltf_transform(offset, rotation, scale) -> np.ndarray:
+    """KHR_texture_transform's matrix as the extension's text defines it (T * R * S, the rotation
+    written out here apart from the reader's)."""
+    c, s = np.cos(rotation), np.sin(rotation)
+    return np.array([[1, 0, offset[0]], [0, 1, offset[1]], [0, 0, 1]]) @ \
+        np.array([[c, s, 0], [-s, c, 0], [0, 0, 1]]) @ np.diag([scale[0], scale[1], 1.0])
+
+
+@pytest.mark.parametrize("raster, batching", [("hardware", "1"), ("hardware", "0"), ("compute", "1")])
+def test_a_map_with_its_own_texture_transform_reads_its_own_coordinates(sessions, tmp_path, monkeypatch,
+                                                                       raster, batching):
+    """The base colour tiles twice (a KHR_texture_transform of its own); the emissive map has
+    another (offset, rotation, scale; as gltfpack writes for quantized uvs). Lit by nothing, each
+    pixel shows the emissive texel that the map's own transform of the pixel's uv picks (nearest
+    filtering: one texel a pixel), whichever raster and draw path draws it."""
+    monkeypatch.setenv("MRE_BATCHING", batching)
+    levels = np.array([0, 85, 170, 255], np.uint8)
+    emissive = np.zeros((4, 4, 4), np.uint8)
+    emissive[..., 0], emissive[..., 1], emissive[..., 3] = levels[None, :], levels[:, None], 255
+    base = np.full((2, 2, 4), 200, np.uint8)
+    offset, rotation, scale = (0.25, 0.5), 0.3, (1.5, 0.75)
+    path = write_quad_gltf(tmp_path / "q.gltf", {"pbrMetallicRoughness": {}, "emissiveFactor": [1, 1, 1]},
+                           {"pbrMetallicRoughness.baseColorTexture": base, "emissiveTexture": emissive},
+                           sampler={"magFilter": NEAREST, "minFilter": NEAREST})
+    doc = json.loads(path.read_text())
+    material = doc["materials"][0]
+    material["pbrMetallicRoughness"]["baseColorTexture"]["extensions"] = {"KHR_texture_transform": {"scale": [2, 2]}}
+    material["emissiveTexture"]["extensions"] = {
+        "KHR_texture_transform": {"offset": list(offset), "rotation": rotation, "scale": list(scale)}}
+    path.write_text(json.dumps(doc))
+    dark = "{type: DirectionalLight, intensity: 0, direction: [0, 0, -1], color: [1, 1, 1], ambient: [0, 0, 0]}"
+    out = sessions.text(patch("      - {file: q.gltf}", light=dark, camera=FACING, size=(96, 96), raster=raster),
+                        base_dir=tmp_path).render()
+    position = out["position"].astype(np.float64)
+    covered = interior(position[..., 3] == 1.0)
+    # the camera looks down -z from (0, 0, 2.2): world x, y = view x, y; the quad's uv (0, 0) is its
+    # top left (x, y) = (-1, 1), (1, 1) its bottom right
+    u, v = (position[..., 0] + 1.0) / 2.0, (1.0 - position[..., 1]) / 2.0
+    t = _gltf_transform(offset, rotation, scale)
+    texel = np.stack([t[0, 0] * u + t[0, 1] * v + t[0, 2], t[1, 0] * u + t[1, 1] * v + t[1, 2]], -1) * 4.0
+    clear = covered & np.all(np.abs(texel - np.rint(texel)) > 0.05, axis=-1)  # not at a texel edge
+    assert clear.sum() > 2000
+    column, row = (np.floor(texel) % 4).astype(int).transpose(2, 0, 1)
+    decoded = srgb_to_linear(levels / 255.0)
+    want = np.stack([decoded[column], decoded[row]], -1)
+    np.testing.assert_allclose(out["color"][..., :2][clear], want[clear], atol=2e-3)
 
 
 @pytest.mark.parametrize("min_filter", [None, 9729, 9987])  # unset, LINEAR, LINEAR_MIPMAP_LINEAR

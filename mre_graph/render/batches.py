@@ -82,8 +82,8 @@ def make_plan(ctx: "EvalContext", scene: "Scene", program_for: ProgramFor,
             refused.append(obj)
             continue
         m = obj.material
-        textures = (id(m.texture), *(id(t) for t in m.maps.values()), *sorted(m.samplers.items())) if textured \
-            else None
+        textures = (id(m.texture), *(id(t) for t in m.maps.values()), *sorted(m.samplers.items()),
+                    *sorted(m.map_uvs.items())) if textured else None
         members.setdefault((shader_of(obj), cull or m.cull, textures), []).append(index)
     arrays = scene.arrays
     groups, commands, order, command_of, loose = [], [], [], [], refused
@@ -206,5 +206,8 @@ def draw_batched(ctx: "EvalContext", target: "RenderTarget", scene: "Scene", pla
                          lambda: ctx.vertex_array(program, [(group.vbo, *VERTEX_LAYOUT), (stream.rows, *ROW_LAYOUT)],
                                                   group.ibo))
         textures = textures_for(group.sample) if textures_for else None
-        ctx.draw_indirect(target, program, vao, uniforms, textures, stream.commands, group.start,
+        # the maps' coordinates are the group's (its key holds them); set for every group, as a
+        # program keeps the last group's values
+        own = {**uniforms, **group.sample.material.map_uniforms()} if textures_for else uniforms
+        ctx.draw_indirect(target, program, vao, own, textures, stream.commands, group.start,
                           group.stop - group.start, group.cull, clip_planes)

@@ -15,7 +15,7 @@ import numpy as np
 
 from ..gl.sample import Sample
 from .batches import VERTEX_LAYOUT, ProgramFor, draw_batched, make_plan
-from .scene import INSTANCE_FLOATS
+from .scene import INSTANCE_FLOATS, MAP_SAMPLERS
 from .transforms import translate
 
 if TYPE_CHECKING:
@@ -26,8 +26,6 @@ if TYPE_CHECKING:
 
 INSTANCE_LAYOUT = ("4f 4f 4f 4f 3f 3f 3f/i", "tW0", "tW1", "tW2", "tW3", "tN0", "tN1", "tN2")
 WHITE = np.full((1, 1, 4), 255, np.uint8)
-# beside tex0 (shaders/pbr.glsl; the normal map: shaders/front.glsl)
-MATERIAL_MAPS = ("texMetalRough", "texOcclusion", "texEmissive", "texNormal")
 
 
 class InstanceBuffer:
@@ -66,7 +64,7 @@ def material_uniforms(m: "Material") -> dict[str, Any]:
     return dict(tTex=m.tex_transform, cAmb=m.color, cSpc=m.specular, lPower=m.power, GI=m.gi,
                 doubleSided=int(m.double_sided), cPbr=(m.metallic, m.roughness, m.occlusion, 0.0), cEmi=m.emissive,
                 alphaCutoff=-1.0 if m.alpha_cutoff is None else m.alpha_cutoff, normalScale=m.normal_scale,
-                **m.params)
+                **m.map_uniforms(), **m.params)
 
 
 def material_textures(ctx: "EvalContext", m: "Material", names: tuple[str, ...] | None = None) -> dict[str, Sample]:
@@ -75,7 +73,7 @@ def material_textures(ctx: "EvalContext", m: "Material", names: tuple[str, ...] 
     drawing node keeps one)."""
     white = ctx.cached("white", lambda: ctx.image_texture(WHITE, srgb=False, mipmaps=False))
     out = {}
-    for name in names or ("tex0", *MATERIAL_MAPS, *m.param_textures):
+    for name in names or ("tex0", *MAP_SAMPLERS, *m.param_textures):
         texture = m.texture if name == "tex0" else m.param_textures.get(name, m.maps.get(name))
         if texture is None:
             out[name] = Sample(white, "nearest", "repeat")

@@ -36,6 +36,9 @@ class MeshData:
     # how the file samples each texture, by the uniform that reads it (tex0, texMetalRough, ...):
     # (filter, wrap across, wrap up) as Sample takes them; a texture not named repeats, mip-mapped
     samplers: dict[str, tuple[str, str, str]] = field(default_factory=dict)
+    # where a texture reads other coordinates than ``uvs`` (its own KHR_texture_transform), by its
+    # uniform: the 2x3 affine rows (row-major) that take ``uvs`` to its coordinates
+    map_uvs: dict[str, tuple[float, ...]] = field(default_factory=dict)
     colors: np.ndarray | None = None  # (n, 4) float64 linear RGBA per vertex (glTF COLOR_0); None: white
     # (n, 4) float64: unit tangent along +u and the bitangent's sign w (bitangent = w * normal x
     # tangent, along +v of the engine's uvs, up the image); where a normal map is drawn, else None

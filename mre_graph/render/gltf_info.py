@@ -109,18 +109,17 @@ def _texture_slots(material: dict) -> list[dict]:
 
 
 def _own_coordinates(material: dict) -> bool:
-    """Whether a metallic-roughness, occlusion, emissive or normal map reads other coordinates (its
-    TEXCOORD set or KHR_texture_transform) than the base colour texture: the engine draws every
-    map of a primitive with one set, the base colour's."""
+    """Whether a material's textures read more than one TEXCOORD set: the engine keeps one set per
+    mesh, its first texture's (base colour, metallic-roughness, occlusion, emissive, normal), and
+    draws the others with it (each texture's own KHR_texture_transform is drawn)."""
     pbr = material.get("pbrMetallicRoughness") if isinstance(material.get("pbrMetallicRoughness"), dict) else {}
+    slots = [pbr.get("baseColorTexture"), pbr.get("metallicRoughnessTexture"), material.get("occlusionTexture"),
+             material.get("emissiveTexture"), material.get("normalTexture")]
 
-    def coordinates(slot):
-        ext = (slot.get("extensions") or {}).get("KHR_texture_transform") if isinstance(slot, dict) else None
-        return (slot.get("texCoord", 0), json.dumps(ext, sort_keys=True)) if isinstance(slot, dict) else None
-    base = coordinates(pbr.get("baseColorTexture")) or (0, "null")
-    maps = [pbr.get("metallicRoughnessTexture"), material.get("occlusionTexture"), material.get("emissiveTexture"),
-            material.get("normalTexture")]
-    return any(coordinates(m) not in (None, base) for m in maps)
+    def uv_set(slot: dict):
+        ext = (slot.get("extensions") or {}).get("KHR_texture_transform")
+        return ext.get("texCoord", slot.get("texCoord", 0)) if isinstance(ext, dict) else slot.get("texCoord", 0)
+    return len({uv_set(slot) for slot in slots if isinstance(slot, dict)}) > 1
 
 
 def _ignored(doc: dict, required: list[str]) -> list[str]:
@@ -130,7 +129,7 @@ def _ignored(doc: dict, required: list[str]) -> list[str]:
     if any(m.get("alphaMode") == "BLEND" for m in materials):
         found.append("alphaMode BLEND (drawn as MASK at its alphaCutoff: no sorted transparency)")
     if any(_own_coordinates(m) for m in materials):
-        found.append("maps with texture coordinates of their own (drawn with the base colour's)")
+        found.append("textures on a second TEXCOORD set (drawn with the first texture's set)")
     primitives = [p for mesh in _list(doc.get("meshes")) if isinstance(mesh, dict)
                   for p in _list(mesh.get("primitives")) if isinstance(p, dict)]
     if any(p.get("mode", 4) in (0, 1, 2, 3) for p in primitives):

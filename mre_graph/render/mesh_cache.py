@@ -26,7 +26,7 @@ from . import geometry
 from .geometry import MeshData, PbrParams
 
 LOADERS = ("geometry.py", "gltf.py", "mesh_files.py")  # the sources that prepare an entry (in this folder)
-FORMAT_VERSION = 5  # bump when the stored layout or the preparation of meshes changes
+FORMAT_VERSION = 6  # bump when the stored layout or the preparation of meshes changes
 DEFAULT_MAX_BYTES = 4 << 30
 CHUNK = 1 << 20
 _OFF = {"", "off", "0", "none"}
@@ -235,6 +235,11 @@ def _mesh(data, i: int) -> MeshData:
         if not isinstance(samplers, dict) or not all(isinstance(v, list) and len(v) == 3 for v in samplers.values()):
             raise ValueError("bad samplers")
         mesh.samplers = {k: tuple(str(x) for x in v) for k, v in samplers.items()}
+    if f"m{i}_map_uvs" in data:
+        map_uvs = json.loads(str(data[f"m{i}_map_uvs"]))
+        if not isinstance(map_uvs, dict) or not all(isinstance(v, list) and len(v) == 6 for v in map_uvs.values()):
+            raise ValueError("bad map coordinates")
+        mesh.map_uvs = {k: tuple(float(x) for x in v) for k, v in map_uvs.items()}
     return mesh
 
 
@@ -255,6 +260,8 @@ def _store(entry: Path, meshes: list[MeshData]) -> None:
             arrays[f"m{i}_unlit"] = np.array(True)
         if m.samplers:
             arrays[f"m{i}_samplers"] = np.array(json.dumps(m.samplers))
+        if m.map_uvs:
+            arrays[f"m{i}_map_uvs"] = np.array(json.dumps(m.map_uvs))
         if m.tangents is not None:
             arrays[f"m{i}_tangents"] = np.asarray(m.tangents, np.float64)
         if m.colors is not None:

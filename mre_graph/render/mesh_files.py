@@ -32,8 +32,9 @@ def load_mesh_file(path: str | Path, crease: float = CREASE_DEGREES) -> list[Mes
 
 def read_gltf_meshes(path: Path, crease: float = CREASE_DEGREES) -> list[MeshData]:
     """The primitives of a glTF file as meshes (no cache): positions and normals in world space,
-    the uvs the base-colour texture reads (its TEXCOORD set, its KHR_texture_transform applied,
-    turned to the engine's bottom-up v), base colour factor and texture, doubleSided, unlit, and the
+    the uvs its first texture reads (the base colour's where it has one: its TEXCOORD set, its
+    KHR_texture_transform applied, turned to the engine's bottom-up v) and how each other map's
+    follow from them, base colour factor and texture, doubleSided, unlit, and the
     metallic-roughness part (factors, maps, emissive)."""
     primitives = [p for p in read_gltf(path).primitives if len(p.faces)]
     if not primitives:
@@ -46,8 +47,12 @@ def read_gltf_meshes(path: Path, crease: float = CREASE_DEGREES) -> list[MeshDat
 
 def _mesh(p: GltfPrimitive, crease: float) -> MeshData:
     material = p.material
-    texture = material.base_color_texture
-    uv = _texture_uvs(p, texture)
+    slots = {"tex0": material.base_color_texture, "texMetalRough": material.metallic_roughness_texture,
+             "texOcclusion": material.occlusion_texture, "texEmissive": material.emissive_texture,
+             "texNormal": material.normal_texture}
+    slots = {name: ref for name, ref in slots.items() if ref is not None}
+    lead = next(iter(slots.values()), None)  # the texture whose coordinates the mesh carries
+    uv = _texture_uvs(p, lead)
     if p.normals is not None:
         normals = usable_normals(p.normals, p.positions, p.faces)
         data = MeshData(p.positions, normals, uv if uv is not None else box_uvs(p.positions, normals), p.faces, p.name)
@@ -61,21 +66,45 @@ def _mesh(p: GltfPrimitive, crease: float) -> MeshData:
     # a primitive without a material has the spec's default one (white, metallic 1, roughness 1);
     # the object's pins override either
     data.color = tuple(float(c) for c in material.base_color)
+    texture = material.base_color_texture
     data.texture = texture.image if texture is not None else None
     data.double_sided = material.double_sided
     data.unlit = material.unlit
     if not material.unlit:
         data.pbr = _pbr(material)
-        if data.pbr.normal_map is not None:  # the file's tangents, else frames from the uvs
-            data.tangents = tangents if tangents is not None else uv_tangents(data.positions, data.normals,
-                                                                              data.uvs, data.faces)
+    if lead is not None and uv is not None:
+        data.map_uvs = {name: m for name, ref in slots.items() if (m := _map_uv(lead, ref)) is not None}
+    if not material.unlit and data.pbr.normal_map is not None:  # the file's tangents, else frames from its uvs
+        data.tangents = tangents if tangents is not None else uv_tangents(
+            data.positions, data.normals, _affine(data.map_uvs.get("texNormal"), data.uvs), data.faces)
     if material.alpha_mode != "OPAQUE":  # BLEND is drawn as MASK at its cutoff (no sorted transparency)
         data.alpha_cutoff = float(material.alpha_cutoff)
-    slots = {"tex0": texture, "texMetalRough": material.metallic_roughness_texture,
-             "texOcclusion": material.occlusion_texture, "texEmissive": material.emissive_texture,
-             "texNormal": material.normal_texture}
-    data.samplers = {name: _sampler(ref) for name, ref in slots.items() if ref is not None}
+    data.samplers = {name: _sampler(ref) for name, ref in slots.items()}
     return data
+
+
+FLIP_V = np.array([[1.0, 0.0, 0.0], [0.0, -1.0, 1.0], [0.0, 0.0, 1.0]])  # glTF's uv <-> the engine's (its own inverse)
+
+
+def _map_uv(lead, ref) -> tuple[float, ...] | None:
+    """How a texture's coordinates follow from the mesh's (the ``lead`` texture's, v up): the 2x3
+    affine rows of FLIP_V @ ref.transform @ lead.transform^-1 @ FLIP_V, or None where they are the
+    mesh's own. A texture on another TEXCOORD set than the lead's, or a lead whose transform
+    squashes the uvs flat, keeps the mesh's coordinates (the file's note says so)."""
+    if ref.tex_coord != lead.tex_coord or np.array_equal(ref.transform, lead.transform):
+        return None
+    if abs(np.linalg.det(lead.transform[:2, :2])) < 1e-12:
+        return None
+    m = FLIP_V @ ref.transform @ np.linalg.inv(lead.transform) @ FLIP_V
+    return tuple(float(v) for v in m[:2].ravel())
+
+
+def _affine(rows, uv: np.ndarray) -> np.ndarray:
+    """``uv`` (n, 2) through a 2x3 affine (row-major, as map_uvs holds it); None: unchanged."""
+    if rows is None:
+        return uv
+    m = np.asarray(rows, np.float64).reshape(2, 3)
+    return uv @ m[:, :2].T + m[:, 2]
 
 
 WRAPS = {REPEAT: "repeat", CLAMP_TO_EDGE: "clamp", MIRRORED_REPEAT: "mirror"}
@@ -95,7 +124,8 @@ def _sampler(ref) -> tuple[str, str, str]:
 
 
 def _pbr(material) -> PbrParams:
-    """A glTF material's metallic-roughness part (its maps read the base-colour texture's uvs)."""
+    """A glTF material's metallic-roughness part (where its maps' coordinates differ from the
+    mesh's, ``MeshData.map_uvs`` says how)."""
     def pixels(ref):
         return ref.image if ref is not None else None
     return PbrParams(material.metallic, material.roughness, material.occlusion_strength,
@@ -105,7 +135,8 @@ def _pbr(material) -> PbrParams:
 
 
 def _texture_uvs(p: GltfPrimitive, texture) -> np.ndarray | None:
-    """The base-colour texture's coordinates in the engine's convention (v up), or the first set."""
+    """A texture's coordinates (its set, its transform applied) in the engine's convention (v up),
+    or the first set without one."""
     index = texture.tex_coord if texture is not None else 0
     if index >= len(p.uvs):
         return None

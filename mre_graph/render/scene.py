@@ -60,6 +60,9 @@ class Light:
     attenuation: tuple[float, float, float] = (1.0, 0.0, 0.0)  # 1 / (a0 + a1 d + a2 d^2)
 
 
+MAP_SAMPLERS = ("texMetalRough", "texOcclusion", "texEmissive", "texNormal")  # beside tex0
+
+
 @dataclass(eq=False)
 class Material:
     """How an object is shaded (uniform names as in vvvv's shaders)."""
@@ -83,6 +86,9 @@ class Material:
     pbr: bool = False  # authored as metallic-roughness (a glTF material): drawn by the PBR shaders
     samplers: dict = field(default_factory=dict)  # uniform -> (filter, wrap s, wrap t); else mip-mapped, repeating
     alpha_cutoff: float | None = None  # cut out where cAmb.a * tex0.a is below it (glTF MASK); None: opaque
+    # a map that reads other coordinates than tex0 (its own KHR_texture_transform), by its sampler:
+    # the 2x3 affine rows taking TexCd to them (MeshData.map_uvs); the others read TexCd itself
+    map_uvs: dict = field(default_factory=dict)
     # a material node's values (its shader's own uniforms): uniform -> value, and its textures ->
     # an OwnedTexture or None (white); objects with them are drawn one by one
     params: dict = field(default_factory=dict)
@@ -95,6 +101,16 @@ class Material:
     @property
     def normal_mapped(self) -> bool:
         return "texNormal" in self.maps
+
+    def map_uniforms(self) -> dict[str, np.ndarray]:
+        """Each map's coordinates as its uniform (``tTexMetalRough``, ...: a 3x3 affine on (TexCd,
+        1)); all zeros where a map reads TexCd itself (what an unset uniform holds)."""
+        out = {}
+        for name in MAP_SAMPLERS:
+            rows = self.map_uvs.get(name)
+            out["tT" + name[1:]] = np.zeros((3, 3)) if rows is None else \
+                np.vstack([np.reshape(rows, (2, 3)), (0.0, 0.0, 1.0)])
+        return out
 
 
 @dataclass(eq=False)
