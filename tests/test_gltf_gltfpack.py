@@ -47,11 +47,12 @@ LIT_RTOL = 2.0 ** -10 + 1e-5
 # half a 14-bit position step 0.0036 pixel, and a driver that snaps vertices to the sub-pixel
 # grid (NVIDIA) may put the two files' vertices a step apart (0.0039 pixel): 0.014, 3.6 steps.
 # A GPU's texture unit also rounds the bilinear weights, to 8 fractional bits on NVIDIA (the
-# D3D minimum), so the two files' slightly different uvs can land a weight step (1/256 texel)
-# apart; a texel of the cut-out quad's 8x8 texture spans 4.6 pixels here, so that is 4.6 steps
-# (llvmpipe keeps more bits). Measured: 4 fp16 units at a texel edge of the cut-out quad, lit, on
-# llvmpipe without any of it; 0.0054 on 28 of its pixels on an H100 with only the first 4 steps.
-SHIFT_STEPS = 3.6 + 4.6
+# D3D minimum): the two files' slightly different uvs can land a weight step (1/256 texel) apart
+# in each of the two weights (across and up), and a texel of the cut-out quad's 8x8 texture spans
+# 4.6 pixels here, so that is 2 x 4.6 steps (llvmpipe keeps more bits). Measured: 4 fp16 units at
+# a texel edge of the cut-out quad, lit, on llvmpipe without any of it; on an H100 up to 8.3
+# steps along one pixel row of that quad, past what one weight's step and the vertex terms allow.
+SHIFT_STEPS = 3.6 + 2 * 4.6
 
 CAMERA = (0.3, 0.2, 3.0)  # looking down -z without turning: world = view-space position + CAMERA
 
