@@ -120,9 +120,9 @@ class FillFront(Node):
             shadow_sample.update(environment=Sample(environment.texture, "mipmap"),
                                  shTable=Sample(environment.sh_texture, "nearest"))
 
-        def program_for(key, batched=False):  # key: (shader name, alpha-masked, vertex-coloured, normal-mapped)
-            name, masked, colored, mapped = key
-            program = self._program(ctx, name, _variant(defines, batched, masked, colored, mapped))
+        def program_for(key, batched=False):  # key: (shader name, alpha-masked, vertex-coloured, normal-mapped, uvs1)
+            name, masked, colored, mapped, second = key
+            program = self._program(ctx, name, _variant(defines, batched, masked, colored, mapped, second))
             self._check_inputs(ctx, program, name, light, shadow)
             return program
 
@@ -141,7 +141,8 @@ class FillFront(Node):
         resolve_defines = dict(defines, MRE_RESOLVE=1, MRE_FRAGMENT=1, MRE_POSITION_FORMAT=position_format)
         mode = raster_mode(ctx, raster, visibility, shaders, resolve_defines, objects=len(scene.objects),
                            cutouts=any(masked for _, _, masked in kinds),
-                           vertex_colors=scene.vertex_colored, normal_maps=scene.normal_mapped)
+                           vertex_colors=scene.vertex_colored, normal_maps=scene.normal_mapped,
+                           second_uvs=scene.second_uvs)
         if mode is not None:
             for name in shaders:
                 self._check_inputs(ctx, self._program(ctx, name, defines), name, light, shadow)
@@ -158,10 +159,11 @@ class FillFront(Node):
             target.clear(background, only=outputs["color"])
         draw_scene(ctx, target, scene, program_for, common,
                    shader_of=lambda obj: (shader_of(obj), obj.material.masked, obj.mesh.cbo is not None,
-                                          obj.normal_mapped),
+                                          obj.normal_mapped, obj.second_uvs),
                    textures_for=textures_for, origin=camera.position, clip=common["tP"] @ common["tV"],
                    plan_key=(shader, tuple(defines)),
-                   batchable=lambda obj: obj.mesh.cbo is None and not obj.normal_mapped and not _own_parameters(obj))
+                   batchable=lambda obj: obj.mesh.cbo is None and not obj.normal_mapped and not obj.second_uvs
+                   and not _own_parameters(obj))
         if ctx.wants("depth"):
             outputs["depth"] = depth
         else:
@@ -225,10 +227,12 @@ class FillFront(Node):
             raise ctx.error("shadow", f"shader {name} samples a shadow map: link one into 'shadow'")
 
 
-def _variant(defines: dict, batched: bool, masked: bool, colored: bool = False, mapped: bool = False) -> dict:
+def _variant(defines: dict, batched: bool, masked: bool, colored: bool = False, mapped: bool = False,
+             second: bool = False) -> dict:
     """A material program's defines for batched draws, alpha-masked materials, meshes with
-    vertex colours and normal-mapped ones."""
-    flags = {"MRE_BATCHED": batched, "MRE_ALPHA_MASK": masked, "MRE_VERTEX_COLOR": colored, "MRE_NORMAL_MAP": mapped}
+    vertex colours, normal-mapped ones and ones whose maps read a second uv set."""
+    flags = {"MRE_BATCHED": batched, "MRE_ALPHA_MASK": masked, "MRE_VERTEX_COLOR": colored, "MRE_NORMAL_MAP": mapped,
+             "MRE_SECOND_UV": second}
     return dict(defines, **{name: 1 for name, on in flags.items() if on})
 
 

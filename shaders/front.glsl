@@ -57,9 +57,10 @@ uniform float normalScale; // programs compiled with MRE_NORMAL_MAP: the normal 
 #endif
 uniform sampler2D tex0; // material texture (1x1 white when the material has none)
 uniform sampler2D texNormal; // MRE_NORMAL_MAP: tangent-space normals (linear; x along +u, y up the image)
-// a map's own coordinates, where the file gives it a KHR_texture_transform of its own: an affine
-// on (TexCd, 1) (all zeros, as an unset uniform is: TexCd itself); also tTexMetalRough, tTexOcclusion
-// and tTexEmissive beside pbr.glsl's maps
+// a map's own coordinates, where the file gives it a KHR_texture_transform of its own or another
+// uv set: an affine on (TexCd, 1), its last entry 1, or on (TexCd1, 1), the second set (programs
+// compiled with MRE_SECOND_UV), its last entry 2; all zeros, as an unset uniform is: TexCd itself.
+// Also tTexMetalRough, tTexOcclusion and tTexEmissive beside pbr.glsl's maps
 uniform mat3 tTexNormal;
 
 // the light (FillFront's light pin)
@@ -112,6 +113,16 @@ layout(location = 11) in vec4 TanO;
 out vec4 mre_vTangent;  // view space; w turned over where tW mirrors
 #endif
 
+#ifdef MRE_SECOND_UV
+// per vertex: the second uv set the material's maps read (glTF textures on another TEXCOORD_n),
+// drawn object by object as vertex colours are
+#ifdef MRE_BATCHED
+#error "meshes with a second uv set are drawn object by object, not batched"
+#endif
+layout(location = 12) in vec2 TexCd1O;
+out vec2 TexCd1;
+#endif
+
 #ifdef MRE_BATCHED
 // per instance: the material (cAmb, cSpc, (lPower, GI, doubleSided, metallic), (tTex's first
 // row, roughness), (its second row, occlusion strength), (cEmi, alphaCutoff)): attributes 10 to 15
@@ -144,6 +155,9 @@ void mre_front_vertex(vec3 pos, vec3 normal) {
     PosWV = view.xyz;
     NormWV = mat3(tV) * (mat3(tN0, tN1, tN2) * normal);
     TexCd = (tTex * vec3(TexCdO, 1.0)).xy;
+#ifdef MRE_SECOND_UV
+    TexCd1 = (tTex * vec3(TexCd1O, 1.0)).xy;
+#endif
 #ifdef MRE_VERTEX_COLOR
     mre_vColor = ColO;
 #endif
@@ -170,6 +184,9 @@ void main() { mre_front_vertex(PosO, NormO); }
 in vec3 PosWV;
 in vec3 NormWV;
 in vec2 TexCd;
+#ifdef MRE_SECOND_UV
+in vec2 TexCd1;
+#endif
 #ifdef MRE_VERTEX_COLOR
 in vec4 mre_vColor;
 #endif
@@ -239,7 +256,13 @@ vec4 mre_sample(sampler2D map, mat3 t) {
     if (t[2][2] == 0.0) {
         return mre_sample(map);
     }
-    vec2 uv = (t * vec3(TexCd, 1.0)).xy;
+    vec2 from = TexCd;
+#if defined(MRE_SECOND_UV) && !defined(MRE_RESOLVE)
+    if (t[2][2] > 1.5) {
+        from = TexCd1;
+    }
+#endif
+    vec2 uv = (mat3(t[0], t[1], vec3(t[2].xy, 1.0)) * vec3(from, 1.0)).xy;
 #ifdef MRE_RESOLVE
     return textureGrad(map, uv, mat2(t) * mre_dTexCd_dx, mat2(t) * mre_dTexCd_dy);
 #else

@@ -2,6 +2,7 @@
 broken entries and unusable folders never fail a load, the folder stays under its bound."""
 from __future__ import annotations
 
+import json
 import os
 import subprocess
 import sys
@@ -69,7 +70,7 @@ def assert_same(got: list[MeshData], want: list[MeshData]) -> None:
             x, y = getattr(a, field), getattr(b, field)
             assert x.dtype == y.dtype and x.shape == y.shape and np.array_equal(x, y), field
         assert a.name == b.name and a.color == b.color
-        for field in ("colors", "tangents"):
+        for field in ("colors", "tangents", "uvs1"):
             x, y = getattr(a, field), getattr(b, field)
             assert (x is None) == (y is None) and (x is None or np.array_equal(x, y)), field
         assert (a.texture is None) == (b.texture is None)
@@ -147,6 +148,26 @@ def test_vertex_colours_come_back_from_the_cache(tmp_path, cache):
     assert want[0].colors[:, 0].max() - want[0].colors[:, 0].min() > 0.5
     load_mesh_file(glb)
     assert_same(cached_meshes(glb, CREASE_DEGREES, refuse), want)
+
+
+def test_a_second_uv_set_and_the_maps_coordinates_come_back_from_the_cache(tmp_path, cache):
+    """A glTF quad whose emissive map reads TEXCOORD_1 through a transform of its own and whose
+    occlusion map has another on TEXCOORD_0: the hit holds the second set and each map's
+    coordinates as a fresh load does."""
+    from test_pbr import write_quad_gltf
+    pixels = np.full((2, 2, 4), 255, np.uint8)
+    path = write_quad_gltf(tmp_path / "q.gltf", {"emissiveFactor": [1, 1, 1]},
+                           {"pbrMetallicRoughness.baseColorTexture": pixels, "emissiveTexture": pixels,
+                            "occlusionTexture": pixels}, second_uvs=[[0, 0], [1, 0], [1, 1], [0, 1]])
+    doc = json.loads(path.read_text())
+    doc["materials"][0]["emissiveTexture"].update(texCoord=1, extensions={"KHR_texture_transform": {"scale": [2, 3]}})
+    doc["materials"][0]["occlusionTexture"]["extensions"] = {"KHR_texture_transform": {"offset": [0.5, 0]}}
+    path.write_text(json.dumps(doc))
+    want = fresh(path)
+    assert want[0].uvs1 is not None and set(want[0].map_uvs) == {"texEmissive", "texOcclusion"}
+    assert want[0].map_uvs["texEmissive"][0] == 1 and want[0].map_uvs["texOcclusion"][0] == 0
+    load_mesh_file(path)
+    assert_same(cached_meshes(path, CREASE_DEGREES, refuse), want)
 
 
 @pytest.mark.parametrize("suffix", [".glb", ".stl", ".ply", ".obj"])

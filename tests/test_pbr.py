@@ -184,11 +184,12 @@ def _png(pixels: np.ndarray) -> bytes:
 
 
 def write_quad_gltf(path, material: dict, images: dict[str, np.ndarray] | None = None, uv_range=(0.0, 1.0),
-                    sampler: dict | None = None):
+                    sampler: dict | None = None, second_uvs: np.ndarray | None = None):
     """A 2x2 quad in the xy plane facing +z, uv (lo, lo) at the top left as glTF has it, (hi, hi) at
     the bottom right, with one material; ``images``: material slot path
     ("pbrMetallicRoughness.baseColorTexture", "emissiveTexture", ...) -> RGBA uint8 pixels, embedded
-    as PNG data, each read through ``sampler`` where one is given."""
+    as PNG data, each read through ``sampler`` where one is given; ``second_uvs``: the corners'
+    TEXCOORD_1 (4, 2) in the order bottom left, bottom right, top right, top left."""
     positions = np.array([[-1, -1, 0], [1, -1, 0], [1, 1, 0], [-1, 1, 0]], np.float32)
     normals = np.tile(np.array([0, 0, 1], np.float32), (4, 1))
     lo, hi = uv_range
@@ -218,6 +219,15 @@ def write_quad_gltf(path, material: dict, images: dict[str, np.ndarray] | None =
         where[last] = {"index": k}
     if sampler:
         doc["samplers"] = [sampler]
+    if second_uvs is not None:
+        extra = np.asarray(second_uvs, np.float32).tobytes()
+        doc["bufferViews"].append({"buffer": 0, "byteOffset": len(blob), "byteLength": len(extra)})
+        doc["accessors"].append({"bufferView": len(doc["bufferViews"]) - 1, "componentType": 5126, "count": 4,
+                                 "type": "VEC2"})
+        doc["meshes"][0]["primitives"][0]["attributes"]["TEXCOORD_1"] = len(doc["accessors"]) - 1
+        blob += extra
+        doc["buffers"] = [{"byteLength": len(blob),
+                           "uri": "data:application/octet-stream;base64," + base64.b64encode(blob).decode()}]
     path.write_text(json.dumps(doc))
     return path
 
@@ -316,9 +326,9 @@ def test_pbr_pins_are_checked_like_the_others(mre, write_patch):
 
 
 
-def test_what_a_pbr_file_brings_is_no_note_and_a_second_uv_set_is(tmp_path, mre):
-    """Maps with transforms of their own are drawn (no note); a material reading two TEXCOORD sets
-    is drawn with its first texture's and said so."""
+def test_what_a_pbr_file_brings_is_no_note_and_a_third_uv_set_is(tmp_path, mre):
+    """Maps with transforms of their own are drawn (no note); a material reading three TEXCOORD
+    sets is drawn with two of them and said so."""
     emissive = np.full((2, 2, 4), 255, np.uint8)
     plain = write_quad_gltf(tmp_path / "plain.gltf", {"pbrMetallicRoughness": {"metallicFactor": 0.3},
                                                       "emissiveFactor": [0.5, 0.5, 0.5],
@@ -328,11 +338,13 @@ def test_what_a_pbr_file_brings_is_no_note_and_a_second_uv_set_is(tmp_path, mre)
     doc["materials"][0]["emissiveTexture"]["extensions"] = {"KHR_texture_transform": {"scale": [2, 2]}}
     plain.write_text(json.dumps(doc))
     own = write_quad_gltf(tmp_path / "own.gltf", {"emissiveFactor": [1, 1, 1]},
-                          {"occlusionTexture": emissive, "emissiveTexture": emissive})
+                          {"occlusionTexture": emissive, "emissiveTexture": emissive,
+                           "pbrMetallicRoughness.metallicRoughnessTexture": emissive})
     doc = json.loads(own.read_text())
     doc["materials"][0]["emissiveTexture"]["texCoord"] = 1
+    doc["materials"][0]["pbrMetallicRoughness"]["metallicRoughnessTexture"]["texCoord"] = 2
     own.write_text(json.dumps(doc))
-    for name, note in (("plain", None), ("own", "textures on a second TEXCOORD set (drawn with the first texture's set)")):
+    for name, note in (("plain", None), ("own", "textures on a third TEXCOORD set (drawn with the first texture's set)")):
         (tmp_path / f"{name}.yaml").write_text(patch(f"      - {{file: {name}.gltf}}", camera=FACING))
         res = mre("render", f"{name}.yaml", "-o", f"{name}.png")
         assert res.returncode == 0, res.stderr
@@ -387,44 +399,78 @@ def _gltf_transform(offset, rotation, scale) -> np.ndarray:
         np.array([[c, s, 0], [-s, c, 0], [0, 0, 1]]) @ np.diag([scale[0], scale[1], 1.0])
 
 
-@pytest.mark.parametrize("raster, batching", [("hardware", "1"), ("hardware", "0"), ("compute", "1")])
-def test_a_map_with_its_own_texture_transform_reads_its_own_coordinates(sessions, tmp_path, monkeypatch,
-                                                                       raster, batching):
-    """The base colour tiles twice (a KHR_texture_transform of its own); the emissive map has
-    another (offset, rotation, scale; as gltfpack writes for quantized uvs). Lit by nothing, each
-    pixel shows the emissive texel that the map's own transform of the pixel's uv picks (nearest
-    filtering: one texel a pixel), whichever raster and draw path draws it."""
-    monkeypatch.setenv("MRE_BATCHING", batching)
-    levels = np.array([0, 85, 170, 255], np.uint8)
+EMISSIVE_LEVELS = np.array([0, 85, 170, 255], np.uint8)
+DARK = "{type: DirectionalLight, intensity: 0, direction: [0, 0, -1], color: [1, 1, 1], ambient: [0, 0, 0]}"
+
+
+def write_emissive_quad(path, transform: dict, tex_coord: int = 0, second_uvs=None):
+    """A quad whose base colour tiles twice (a KHR_texture_transform of its own) and whose 4x4
+    emissive map (red counting columns, green rows; read with the nearest texel) reads the set
+    ``tex_coord`` through ``transform`` (KHR_texture_transform's fields)."""
     emissive = np.zeros((4, 4, 4), np.uint8)
-    emissive[..., 0], emissive[..., 1], emissive[..., 3] = levels[None, :], levels[:, None], 255
-    base = np.full((2, 2, 4), 200, np.uint8)
-    offset, rotation, scale = (0.25, 0.5), 0.3, (1.5, 0.75)
-    path = write_quad_gltf(tmp_path / "q.gltf", {"pbrMetallicRoughness": {}, "emissiveFactor": [1, 1, 1]},
-                           {"pbrMetallicRoughness.baseColorTexture": base, "emissiveTexture": emissive},
-                           sampler={"magFilter": NEAREST, "minFilter": NEAREST})
+    emissive[..., 0], emissive[..., 1], emissive[..., 3] = EMISSIVE_LEVELS[None, :], EMISSIVE_LEVELS[:, None], 255
+    write_quad_gltf(path, {"pbrMetallicRoughness": {}, "emissiveFactor": [1, 1, 1]},
+                    {"pbrMetallicRoughness.baseColorTexture": np.full((2, 2, 4), 200, np.uint8),
+                     "emissiveTexture": emissive},
+                    sampler={"magFilter": NEAREST, "minFilter": NEAREST}, second_uvs=second_uvs)
     doc = json.loads(path.read_text())
     material = doc["materials"][0]
     material["pbrMetallicRoughness"]["baseColorTexture"]["extensions"] = {"KHR_texture_transform": {"scale": [2, 2]}}
-    material["emissiveTexture"]["extensions"] = {
-        "KHR_texture_transform": {"offset": list(offset), "rotation": rotation, "scale": list(scale)}}
+    material["emissiveTexture"].update(texCoord=tex_coord, extensions={"KHR_texture_transform": transform})
     path.write_text(json.dumps(doc))
-    dark = "{type: DirectionalLight, intensity: 0, direction: [0, 0, -1], color: [1, 1, 1], ambient: [0, 0, 0]}"
-    out = sessions.text(patch("      - {file: q.gltf}", light=dark, camera=FACING, size=(96, 96), raster=raster),
-                        base_dir=tmp_path).render()
+
+
+def assert_emissive_texels(out, uv_of, transform: dict):
+    """Lit by nothing, each inner pixel away from a texel edge shows the emissive texel that
+    ``transform`` picks at ``uv_of(x, y)``, the glTF uv its world position (x, y) reads."""
     position = out["position"].astype(np.float64)
     covered = interior(position[..., 3] == 1.0)
-    # the camera looks down -z from (0, 0, 2.2): world x, y = view x, y; the quad's uv (0, 0) is its
-    # top left (x, y) = (-1, 1), (1, 1) its bottom right
-    u, v = (position[..., 0] + 1.0) / 2.0, (1.0 - position[..., 1]) / 2.0
-    t = _gltf_transform(offset, rotation, scale)
+    u, v = uv_of(position[..., 0], position[..., 1])
+    t = _gltf_transform(transform.get("offset", (0, 0)), transform.get("rotation", 0.0), transform.get("scale", (1, 1)))
     texel = np.stack([t[0, 0] * u + t[0, 1] * v + t[0, 2], t[1, 0] * u + t[1, 1] * v + t[1, 2]], -1) * 4.0
     clear = covered & np.all(np.abs(texel - np.rint(texel)) > 0.05, axis=-1)  # not at a texel edge
     assert clear.sum() > 2000
     column, row = (np.floor(texel) % 4).astype(int).transpose(2, 0, 1)
-    decoded = srgb_to_linear(levels / 255.0)
+    decoded = srgb_to_linear(EMISSIVE_LEVELS / 255.0)
     want = np.stack([decoded[column], decoded[row]], -1)
     np.testing.assert_allclose(out["color"][..., :2][clear], want[clear], atol=2e-3)
+
+
+@pytest.mark.parametrize("raster, batching", [("hardware", "1"), ("hardware", "0"), ("compute", "1")])
+def test_a_map_with_its_own_texture_transform_reads_its_own_coordinates(sessions, tmp_path, monkeypatch,
+                                                                       raster, batching):
+    """The emissive map has a transform of its own (offset, rotation, scale; as gltfpack writes for
+    quantized uvs) beside the base colour's: each pixel shows the emissive texel that the map's
+    own transform of the pixel's uv picks, whichever raster and draw path draws it."""
+    monkeypatch.setenv("MRE_BATCHING", batching)
+    transform = {"offset": [0.25, 0.5], "rotation": 0.3, "scale": [1.5, 0.75]}
+    write_emissive_quad(tmp_path / "q.gltf", transform)
+    out = sessions.text(patch("      - {file: q.gltf}", light=DARK, camera=FACING, size=(96, 96), raster=raster),
+                        base_dir=tmp_path).render()
+    # the camera looks down -z from (0, 0, 2.2): world x, y = view x, y; the quad's uv (0, 0) is its
+    # top left (x, y) = (-1, 1), (1, 1) its bottom right
+    assert_emissive_texels(out, lambda x, y: ((x + 1.0) / 2.0, (1.0 - y) / 2.0), transform)
+
+
+@pytest.mark.parametrize("batching", ["1", "0"])
+def test_a_map_on_texcoord_1_reads_the_second_set_through_its_own_transform(sessions, tmp_path, monkeypatch,
+                                                                           batching):
+    """The emissive map reads TEXCOORD_1, which runs across the quad another way (u1 = 1 - y,
+    v1 = (x + 1) / 2: turned and stretched), through a transform of its own: each pixel shows the
+    emissive texel of its TEXCOORD_1 so transformed, drawn by the hardware raster under auto (the
+    compute raster reads one set: refused)."""
+    monkeypatch.setenv("MRE_BATCHING", batching)
+    transform = {"offset": [0.1, 0.2], "rotation": 0.4, "scale": [0.8, 1.3]}
+    corners = [[2.0, 0.0], [2.0, 1.0], [0.0, 1.0], [0.0, 0.0]]  # (1 - y, (x + 1) / 2) at BL, BR, TR, TL
+    write_emissive_quad(tmp_path / "q.gltf", transform, tex_coord=1, second_uvs=corners)
+    s = sessions.text(patch("      - {file: q.gltf}", light=DARK, camera=FACING, size=(96, 96), raster="auto"),
+                      base_dir=tmp_path)
+    out = s.render()
+    assert s.stats.notes["front"]["raster"] == "hardware"
+    assert_emissive_texels(out, lambda x, y: (1.0 - y, (x + 1.0) / 2.0), transform)
+    with pytest.raises(Exception, match="second uv set"):
+        sessions.text(patch("      - {file: q.gltf}", light=DARK, camera=FACING, size=(96, 96), raster="compute"),
+                      base_dir=tmp_path).render()
 
 
 @pytest.mark.parametrize("min_filter", [None, 9729, 9987])  # unset, LINEAR, LINEAR_MIPMAP_LINEAR

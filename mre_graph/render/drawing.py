@@ -133,8 +133,9 @@ def draw_objects(ctx: "EvalContext", target: "RenderTarget", objects, program_fo
         place = places[k] if places is not None else k
         program = program_for(obj)
         instances = instance_buffer(ctx, obj, origin, place)
-        extra = [(buffer, "4f", name) for buffer, name in ((obj.mesh.cbo, "ColO"), (obj.mesh.tbo, "TanO"))
-                 if buffer is not None and name in program]  # vertex colours, tangents: where the program reads them
+        extra = [(buffer, layout, name) for buffer, layout, name in ((obj.mesh.cbo, "4f", "ColO"), (obj.mesh.tbo, "4f", "TanO"),
+                                                                   (obj.mesh.ubo, "2f", "TexCd1O"))
+                 if buffer is not None and name in program]  # vertex colours, tangents, uvs1: where the program reads them
         vao = ctx.cached(("vao", program.serial, obj.mesh.serial, place, obj.count), lambda: ctx.vertex_array(
             program, [(obj.mesh.vbo, *VERTEX_LAYOUT), (instances.buffer, *INSTANCE_LAYOUT), *extra], obj.mesh.ibo))
         ctx.draw(target, program, vao, dict(uniforms, **material_uniforms(obj.material)),

@@ -36,9 +36,11 @@ class MeshData:
     # how the file samples each texture, by the uniform that reads it (tex0, texMetalRough, ...):
     # (filter, wrap across, wrap up) as Sample takes them; a texture not named repeats, mip-mapped
     samplers: dict[str, tuple[str, str, str]] = field(default_factory=dict)
-    # where a texture reads other coordinates than ``uvs`` (its own KHR_texture_transform), by its
-    # uniform: the 2x3 affine rows (row-major) that take ``uvs`` to its coordinates
+    # where a texture reads other coordinates than ``uvs`` (its own KHR_texture_transform, or the
+    # second set ``uvs1``), by its uniform: (set: 0 uvs, 1 uvs1; then the 2x3 affine rows, row-major,
+    # that take that set to its coordinates)
     map_uvs: dict[str, tuple[float, ...]] = field(default_factory=dict)
+    uvs1: np.ndarray | None = None  # (n, 2) float64: a second uv set some texture reads (glTF TEXCOORD_n), v up
     colors: np.ndarray | None = None  # (n, 4) float64 linear RGBA per vertex (glTF COLOR_0); None: white
     # (n, 4) float64: unit tangent along +u and the bitangent's sign w (bitangent = w * normal x
     # tangent, along +v of the engine's uvs, up the image); where a normal map is drawn, else None

@@ -109,9 +109,10 @@ def _texture_slots(material: dict) -> list[dict]:
 
 
 def _own_coordinates(material: dict) -> bool:
-    """Whether a material's textures read more than one TEXCOORD set: the engine keeps one set per
-    mesh, its first texture's (base colour, metallic-roughness, occlusion, emissive, normal), and
-    draws the others with it (each texture's own KHR_texture_transform is drawn)."""
+    """Whether a material's textures read more than two TEXCOORD sets: the engine keeps two per
+    mesh, its first texture's (base colour, metallic-roughness, occlusion, emissive, normal) and
+    the first other one, and draws a third with the first (each texture's own
+    KHR_texture_transform is drawn)."""
     pbr = material.get("pbrMetallicRoughness") if isinstance(material.get("pbrMetallicRoughness"), dict) else {}
     slots = [pbr.get("baseColorTexture"), pbr.get("metallicRoughnessTexture"), material.get("occlusionTexture"),
              material.get("emissiveTexture"), material.get("normalTexture")]
@@ -119,7 +120,7 @@ def _own_coordinates(material: dict) -> bool:
     def uv_set(slot: dict):
         ext = (slot.get("extensions") or {}).get("KHR_texture_transform")
         return ext.get("texCoord", slot.get("texCoord", 0)) if isinstance(ext, dict) else slot.get("texCoord", 0)
-    return len({uv_set(slot) for slot in slots if isinstance(slot, dict)}) > 1
+    return len({uv_set(slot) for slot in slots if isinstance(slot, dict)}) > 2
 
 
 def _ignored(doc: dict, required: list[str]) -> list[str]:
@@ -129,7 +130,7 @@ def _ignored(doc: dict, required: list[str]) -> list[str]:
     if any(m.get("alphaMode") == "BLEND" for m in materials):
         found.append("alphaMode BLEND (drawn as MASK at its alphaCutoff: no sorted transparency)")
     if any(_own_coordinates(m) for m in materials):
-        found.append("textures on a second TEXCOORD set (drawn with the first texture's set)")
+        found.append("textures on a third TEXCOORD set (drawn with the first texture's set)")
     primitives = [p for mesh in _list(doc.get("meshes")) if isinstance(mesh, dict)
                   for p in _list(mesh.get("primitives")) if isinstance(p, dict)]
     if any(p.get("mode", 4) in (0, 1, 2, 3) for p in primitives):

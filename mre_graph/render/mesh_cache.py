@@ -223,6 +223,11 @@ def _mesh(data, i: int) -> MeshData:
         if tangents.shape != (n, 4):
             raise ValueError("bad tangents")
         mesh.tangents = tangents
+    if f"m{i}_uvs1" in data:
+        uvs1 = data[f"m{i}_uvs1"]
+        if uvs1.shape != (n, 2):
+            raise ValueError("bad second uv set")
+        mesh.uvs1 = uvs1
     if f"m{i}_colors" in data:
         colors = data[f"m{i}_colors"]
         if colors.shape != (n, 4):
@@ -237,7 +242,7 @@ def _mesh(data, i: int) -> MeshData:
         mesh.samplers = {k: tuple(str(x) for x in v) for k, v in samplers.items()}
     if f"m{i}_map_uvs" in data:
         map_uvs = json.loads(str(data[f"m{i}_map_uvs"]))
-        if not isinstance(map_uvs, dict) or not all(isinstance(v, list) and len(v) == 6 for v in map_uvs.values()):
+        if not isinstance(map_uvs, dict) or not all(isinstance(v, list) and len(v) == 7 for v in map_uvs.values()):
             raise ValueError("bad map coordinates")
         mesh.map_uvs = {k: tuple(float(x) for x in v) for k, v in map_uvs.items()}
     return mesh
@@ -266,6 +271,8 @@ def _store(entry: Path, meshes: list[MeshData]) -> None:
             arrays[f"m{i}_tangents"] = np.asarray(m.tangents, np.float64)
         if m.colors is not None:
             arrays[f"m{i}_colors"] = np.asarray(m.colors, np.float64)
+        if m.uvs1 is not None:
+            arrays[f"m{i}_uvs1"] = np.asarray(m.uvs1, np.float64)
         if m.alpha_cutoff is not None:
             arrays[f"m{i}_alpha_cutoff"] = np.array(m.alpha_cutoff, np.float64)
         if m.pbr is not None:

@@ -51,17 +51,22 @@ def _mesh(p: GltfPrimitive, crease: float) -> MeshData:
              "texOcclusion": material.occlusion_texture, "texEmissive": material.emissive_texture,
              "texNormal": material.normal_texture}
     slots = {name: ref for name, ref in slots.items() if ref is not None}
-    lead = next(iter(slots.values()), None)  # the texture whose coordinates the mesh carries
+    lead = next(iter(slots.values()), None)  # the texture whose coordinates the mesh carries as uvs
     uv = _texture_uvs(p, lead)
+    # the first texture on another TEXCOORD set (the file has it): that set is the mesh's uvs1
+    second = next((ref for ref in slots.values() if uv is not None and ref.tex_coord != lead.tex_coord
+                   and ref.tex_coord < len(p.uvs)), None)
+    uv1 = p.uvs[second.tex_coord] @ FLIP_V[:2, :2].T + FLIP_V[:2, 2] if second is not None else None
     if p.normals is not None:
         normals = usable_normals(p.normals, p.positions, p.faces)
         data = MeshData(p.positions, normals, uv if uv is not None else box_uvs(p.positions, normals), p.faces, p.name)
-        data.colors, tangents = p.colors, p.tangents
+        data.colors, data.uvs1, tangents = p.colors, uv1, p.tangents
     else:  # the spec asks for flat normals; the engine's crease split gives them at edges sharper than crease
         source, normals, faces = crease_normals(p.positions, p.faces, crease)
         uvs = uv[source] if uv is not None else box_uvs(p.positions[source], normals)
         data = MeshData(p.positions[source], normals, uvs, faces, p.name)
         data.colors = p.colors[source] if p.colors is not None else None
+        data.uvs1 = uv1[source] if uv1 is not None else None
         tangents = None  # the file's, if any, belong to its own (smooth) normals: made anew below
     # a primitive without a material has the spec's default one (white, metallic 1, roughness 1);
     # the object's pins override either
@@ -73,38 +78,40 @@ def _mesh(p: GltfPrimitive, crease: float) -> MeshData:
     if not material.unlit:
         data.pbr = _pbr(material)
     if lead is not None and uv is not None:
-        data.map_uvs = {name: m for name, ref in slots.items() if (m := _map_uv(lead, ref)) is not None}
+        data.map_uvs = {name: m for name, ref in slots.items() if (m := _map_uv(lead, second, ref)) is not None}
     if not material.unlit and data.pbr.normal_map is not None:  # the file's tangents, else frames from its uvs
         data.tangents = tangents if tangents is not None else uv_tangents(
-            data.positions, data.normals, _affine(data.map_uvs.get("texNormal"), data.uvs), data.faces)
+            data.positions, data.normals, _map_coordinates(data, "texNormal"), data.faces)
     if material.alpha_mode != "OPAQUE":  # BLEND is drawn as MASK at its cutoff (no sorted transparency)
         data.alpha_cutoff = float(material.alpha_cutoff)
     data.samplers = {name: _sampler(ref) for name, ref in slots.items()}
     return data
 
 
-FLIP_V = np.array([[1.0, 0.0, 0.0], [0.0, -1.0, 1.0], [0.0, 0.0, 1.0]])  # glTF's uv <-> the engine's (its own inverse)
-
-
-def _map_uv(lead, ref) -> tuple[float, ...] | None:
-    """How a texture's coordinates follow from the mesh's (the ``lead`` texture's, v up): the 2x3
-    affine rows of FLIP_V @ ref.transform @ lead.transform^-1 @ FLIP_V, or None where they are the
-    mesh's own. A texture on another TEXCOORD set than the lead's, or a lead whose transform
-    squashes the uvs flat, keeps the mesh's coordinates (the file's note says so)."""
+def _map_uv(lead, second, ref) -> tuple[float, ...] | None:
+    """How a texture's coordinates follow from the mesh's: (set, the 2x3 affine rows), set 0 from
+    its uvs (the ``lead`` texture's: FLIP_V @ ref.transform @ lead.transform^-1 @ FLIP_V), set 1
+    from its uvs1 (the ``second`` texture's set as stored: FLIP_V @ ref.transform @ FLIP_V); None
+    where they are the uvs themselves. A texture on a third set, or beside a lead whose transform
+    squashes the uvs flat, keeps the uvs (the file's note names a third set)."""
+    if second is not None and ref.tex_coord == second.tex_coord:
+        m = FLIP_V @ ref.transform @ FLIP_V
+        return (1.0, *(float(v) for v in m[:2].ravel()))
     if ref.tex_coord != lead.tex_coord or np.array_equal(ref.transform, lead.transform):
         return None
     if abs(np.linalg.det(lead.transform[:2, :2])) < 1e-12:
         return None
     m = FLIP_V @ ref.transform @ np.linalg.inv(lead.transform) @ FLIP_V
-    return tuple(float(v) for v in m[:2].ravel())
+    return (0.0, *(float(v) for v in m[:2].ravel()))
 
 
-def _affine(rows, uv: np.ndarray) -> np.ndarray:
-    """``uv`` (n, 2) through a 2x3 affine (row-major, as map_uvs holds it); None: unchanged."""
-    if rows is None:
-        return uv
-    m = np.asarray(rows, np.float64).reshape(2, 3)
-    return uv @ m[:, :2].T + m[:, 2]
+def _map_coordinates(data: MeshData, name: str) -> np.ndarray:
+    """The (n, 2) coordinates a mesh's texture ``name`` reads (its map_uvs applied)."""
+    entry = data.map_uvs.get(name)
+    if entry is None:
+        return data.uvs
+    m = np.asarray(entry[1:], np.float64).reshape(2, 3)
+    return (data.uvs1 if entry[0] else data.uvs) @ m[:, :2].T + m[:, 2]
 
 
 WRAPS = {REPEAT: "repeat", CLAMP_TO_EDGE: "clamp", MIRRORED_REPEAT: "mirror"}
@@ -132,6 +139,9 @@ def _pbr(material) -> PbrParams:
                      tuple(float(c) for c in material.emissive), pixels(material.metallic_roughness_texture),
                      pixels(material.occlusion_texture), pixels(material.emissive_texture),
                      pixels(material.normal_texture), float(material.normal_scale))
+
+
+FLIP_V = np.array([[1.0, 0.0, 0.0], [0.0, -1.0, 1.0], [0.0, 0.0, 1.0]])  # glTF's uv <-> the engine's (its own inverse)
 
 
 def _texture_uvs(p: GltfPrimitive, texture) -> np.ndarray | None:

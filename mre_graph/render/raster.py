@@ -32,23 +32,25 @@ COMPUTE_MAX_OBJECTS = 16
 
 def raster_mode(ctx: "EvalContext", raster: str, visibility: str, shaders: Iterable[str],
                 resolve_defines: dict, objects: int = 1, cutouts: bool = False,
-                vertex_colors: bool = False, normal_maps: bool = False) -> str | None:
+                vertex_colors: bool = False, normal_maps: bool = False, second_uvs: bool = False) -> str | None:
     """The compute raster's visibility path (``atomic64`` or ``two_pass``) when the pass runs in
     compute shaders, None for the hardware draws; notes ``raster`` (and ``visibility`` or
     ``raster_fallback``) in the stats. Under ``raster: auto`` a scene of more than
     ``COMPUTE_MAX_OBJECTS`` objects, or a material or raster stage that does not compile, falls
     back to the draws; under ``raster: compute`` a compile failure is an error. Alpha-masked
     materials (``cutouts``) are cut out by the hardware raster only (a compute resolve cannot
-    discard): ``auto`` draws them, ``compute`` is an error; so are meshes with vertex colours and
-    normal-mapped ones (``vertex_colors``, ``normal_maps``: the resolve reads positions, normals
-    and uvs only)."""
+    discard): ``auto`` draws them, ``compute`` is an error; so are meshes with vertex colours,
+    normal-mapped ones and ones whose maps read a second uv set (``vertex_colors``,
+    ``normal_maps``, ``second_uvs``: the resolve reads positions, normals and one uv set only)."""
     chosen = pick_raster(ctx, raster)
     for needed, error, note in (
             (cutouts, "cannot cut out alpha-masked materials (glTF alphaMode MASK or BLEND, alpha_cutoff)",
              "alpha-masked materials: the hardware draws cut them out"),
             (vertex_colors, "does not draw vertex colours (glTF COLOR_0)",
              "vertex colours: the hardware draws them"),
-            (normal_maps, "does not draw normal maps", "normal maps: the hardware draws them")):
+            (normal_maps, "does not draw normal maps", "normal maps: the hardware draws them"),
+            (second_uvs, "does not draw a second uv set (glTF textures on another TEXCOORD_n)",
+             "a second uv set: the hardware draws it")):
         if chosen == "compute" and needed:
             if raster == "compute":
                 raise ctx.error("raster", f"the compute raster {error}: use raster: hardware or auto")

@@ -86,8 +86,9 @@ class Material:
     pbr: bool = False  # authored as metallic-roughness (a glTF material): drawn by the PBR shaders
     samplers: dict = field(default_factory=dict)  # uniform -> (filter, wrap s, wrap t); else mip-mapped, repeating
     alpha_cutoff: float | None = None  # cut out where cAmb.a * tex0.a is below it (glTF MASK); None: opaque
-    # a map that reads other coordinates than tex0 (its own KHR_texture_transform), by its sampler:
-    # the 2x3 affine rows taking TexCd to them (MeshData.map_uvs); the others read TexCd itself
+    # a map that reads other coordinates than tex0 (its own KHR_texture_transform, or the mesh's
+    # second set), by its sampler: (set, the 2x3 affine rows taking TexCd or TexCd1 to them;
+    # MeshData.map_uvs); the others read TexCd itself
     map_uvs: dict = field(default_factory=dict)
     # a material node's values (its shader's own uniforms): uniform -> value, and its textures ->
     # an OwnedTexture or None (white); objects with them are drawn one by one
@@ -104,12 +105,13 @@ class Material:
 
     def map_uniforms(self) -> dict[str, np.ndarray]:
         """Each map's coordinates as its uniform (``tTexMetalRough``, ...: a 3x3 affine on (TexCd,
-        1)); all zeros where a map reads TexCd itself (what an unset uniform holds)."""
+        1), its last entry 1, or on (TexCd1, 1), its last entry 2); all zeros where a map reads
+        TexCd itself (what an unset uniform holds)."""
         out = {}
         for name in MAP_SAMPLERS:
-            rows = self.map_uvs.get(name)
-            out["tT" + name[1:]] = np.zeros((3, 3)) if rows is None else \
-                np.vstack([np.reshape(rows, (2, 3)), (0.0, 0.0, 1.0)])
+            entry = self.map_uvs.get(name)
+            out["tT" + name[1:]] = np.zeros((3, 3)) if entry is None else \
+                np.vstack([np.reshape(entry[1:], (2, 3)), (0.0, 0.0, 1.0 + entry[0])])
         return out
 
 
@@ -127,6 +129,7 @@ class GPUMesh:
     offset: np.ndarray = field(default_factory=lambda: np.zeros(3))
     cbo: Any = None  # the vertex colours (RGBA float32) where the data has them
     tbo: Any = None  # the tangent frames (xyz, w: float32) where the data has them (normal maps)
+    ubo: Any = None  # the second uv set (float32 pairs) where the data has one
     serial: int = field(default_factory=lambda: next(_serials))  # drawers key vertex arrays by it
 
     @functools.cached_property
@@ -150,7 +153,8 @@ class GPUMesh:
         interleaved = np.hstack([data.positions - offset, data.normals, data.uvs]).astype("f4")
         colors = ctx.buffer(np.asarray(data.colors, "f4")) if data.colors is not None else None
         tangents = ctx.buffer(np.asarray(data.tangents, "f4")) if data.tangents is not None else None
-        return cls(data, ctx.buffer(interleaved), ctx.buffer(data.faces.astype("u4")), offset, colors, tangents)
+        uvs1 = ctx.buffer(np.asarray(data.uvs1, "f4")) if data.uvs1 is not None else None
+        return cls(data, ctx.buffer(interleaved), ctx.buffer(data.faces.astype("u4")), offset, colors, tangents, uvs1)
 
 
 INSTANCE_FLOATS = 16 + 9  # tW (column-major mat4) + normal matrix (column-major mat3)
@@ -203,6 +207,11 @@ class SceneObject:
     def normal_mapped(self) -> bool:
         """Whether it is drawn with its material's normal map (that needs the mesh's tangents)."""
         return self.material.normal_mapped and self.mesh.tbo is not None
+
+    @property
+    def second_uvs(self) -> bool:
+        """Whether its material reads the mesh's second uv set (a glTF texture on another TEXCOORD_n)."""
+        return self.mesh.ubo is not None and any(entry[0] for entry in self.material.map_uvs.values())
 
     def buffer_transforms(self) -> np.ndarray:
         """(n, 4, 4) float64: the vertex buffer's coordinates (relative to the mesh's offset) -> world."""
@@ -327,6 +336,11 @@ class Scene:
     def normal_mapped(self) -> bool:
         """Whether any object is drawn with a normal map (its material has one, its mesh tangents)."""
         return any(o.normal_mapped for o in self.objects)
+
+    @functools.cached_property
+    def second_uvs(self) -> bool:
+        """Whether any object's material reads its mesh's second uv set."""
+        return any(o.second_uvs for o in self.objects)
 
     @functools.cached_property
     def arrays(self) -> InstanceArrays:
