@@ -105,12 +105,12 @@ def child_ms(code: str, patch: Path, env: dict) -> list[float]:
     return [float(x) for x in out.split()]
 
 
-def phases(patch: Path, repeats: int, env: dict) -> list[Samples]:
-    """Each phase's time over ``repeats`` runs (one warm-up run first, as :func:`measure` does)."""
+def phases(patch: Path, repeats: int, env: dict, warmup: int = 1) -> list[Samples]:
+    """Each phase's time over ``repeats`` runs (after ``warmup`` runs, as :func:`measure` does)."""
     found = [Samples() for _ in PHASE_NAMES]
     runs: list[list[float]] = []
-    measure(lambda: runs.append(child_ms(PHASES, patch, env)), repeats=repeats, warmup=1)
-    for run in runs[1:]:
+    measure(lambda: runs.append(child_ms(PHASES, patch, env)), repeats=repeats, warmup=warmup)
+    for run in runs[warmup:]:
         for samples, ms in zip(found, run):
             samples.values.append(ms)
     return found

@@ -160,6 +160,7 @@ def test_meshopt_compressed_gltfpack_file_is_refused_in_validate_and_render(tmp_
     (tmp_path / model.name).write_bytes(model.read_bytes())
     (tmp_path / "p.yaml").write_text(patch(tmp_path / model.name, "Constant_MRT"))
     for command in (["validate", "p.yaml"], ["render", "p.yaml", "-o", "out.png"]):
-        err = assert_one_line_error(mre(*command), "p.yaml:6:", model.name, "EXT_meshopt_compression")
+        err = assert_one_line_error(mre(*command), "p.yaml:6:", model.name, "EXT_meshopt_compression",
+                                    "gltfpack without -c")
         assert len(err.splitlines()) == 1, err
     assert not (tmp_path / "out.png").exists()

@@ -115,22 +115,20 @@ class GltfCamera:
 
 def read_gltf(path: str | Path) -> GltfFile:
     """Read a .gltf or .glb file: the primitives of its scene, materials resolved, and notes."""
-    path = Path(path)
-    try:
-        reader = _Reader(path)
-        return GltfFile(reader.primitives(), reader.notes())
-    except (KeyError, TypeError, ValueError, IndexError, AttributeError) as exc:
-        message = f"{path.name}: malformed glTF ({type(exc).__name__}: {_one_line(exc)})"
-    raise MeshFileError(message)
+    return _read(Path(path), lambda reader: GltfFile(reader.primitives(), reader.notes()))
 
 
 def read_gltf_camera(path: str | Path) -> GltfCamera:
     """The file's first camera in scene order (depth first through its node hierarchy), with its
     node's world transform; a one-line :class:`MeshFileError` where there is none, or where it
     is orthographic (not drawn)."""
-    path = Path(path)
+    return _read(Path(path), lambda reader: reader.camera())
+
+
+def _read(path: Path, part):
+    """``part`` of the file's reader; a file the reader trips over is a one-line MeshFileError."""
     try:
-        return _Reader(path).camera()
+        return part(_Reader(path))
     except (KeyError, TypeError, ValueError, IndexError, AttributeError) as exc:
         message = f"{path.name}: malformed glTF ({type(exc).__name__}: {_one_line(exc)})"
     raise MeshFileError(message)

@@ -53,6 +53,12 @@ def read_gltf_json(path: Path) -> dict:
     return doc
 
 
+COMPRESSION_HINTS = {  # how to write a file without the extension
+    "KHR_draco_mesh_compression": " (compressed geometry: export without Draco)",
+    "EXT_meshopt_compression": " (compressed geometry: write it without meshopt compression, e.g. gltfpack without -c)",
+}
+
+
 def inspect_gltf(path: str | Path) -> GltfInfo:
     """What stops the file and what is ignored (see the module)."""
     path = Path(path)
@@ -60,7 +66,7 @@ def inspect_gltf(path: str | Path) -> GltfInfo:
     info = GltfInfo()
     required = [e for e in _list(doc.get("extensionsRequired")) if isinstance(e, str)]
     for ext in (e for e in required if e not in DRAWN_EXTENSIONS):
-        hint = " (compressed geometry: export without Draco)" if ext == "KHR_draco_mesh_compression" else ""
+        hint = COMPRESSION_HINTS.get(ext, "")
         info.errors.append(f"{path.name}: requires the glTF extension {ext}, which the engine does not read{hint}")
     info.errors += _missing_images(path, doc)
     info.ignored = _ignored(doc, required)
