@@ -3,7 +3,7 @@ assimp 5.2; tests/data/exporters/README.md says how each was made), drawn by the
 checked against what the glTF 2.0 specification says each file means: base colour factor times
 the sRGB-decoded texture, COLOR_0 interpolated, metallic-roughness factors and map, MASK and
 doubleSided coverage, emissive strength, normal maps in the file's tangent frame, node
-hierarchies, KHR_texture_transform. Colours are read as linear floats from FillFront's colour
+hierarchies, KHR_texture_transform, a second uv set. Colours are read as linear floats from FillFront's colour
 target (RGBA16F), not from tone-mapped PNGs.
 
 Every camera here looks down -z from (cam_x, 0, cam_z) without turning, so view space is world
@@ -285,6 +285,28 @@ def test_blender_mapping_node_as_khr_texture_transform():
     shows = {"bottom_left": "bottom_right", "bottom_right": "top_right", "top_right": "top_left",
              "top_left": "bottom_left"}
     out = render("blender_texture_transform.glb")
+    for place, image_part in shows.items():
+        pixels = out["image"][near(out, *QUADRANT_CENTRES[place])][:, :3]
+        assert len(pixels) > 20, place
+        want = [srgb_decode(c) for c in QUADRANTS[image_part]]
+        np.testing.assert_allclose(pixels, np.broadcast_to(want, pixels.shape), rtol=SRGB_RTOL, atol=2e-4,
+                                   err_msg=place)
+
+
+def test_blender_a_second_uv_map_read_through_its_own_mapping():
+    """Two uv maps: the base colour reads UVMap (upright), the emission the same image through
+    UVMap.001 (turned: Blender's (v, 1 - u)) and a Mapping node (location (0.5, 0)), which the
+    exporter writes as texCoord 1 with a KHR_texture_transform of its own (offset (0.5, 0)).
+    Under no light only the emission shows: at each quadrant of the quad the texel Blender's
+    nodes pick, (v + 0.5, 1 - u) wrapped, not the base colour's (u, v) nor the second set's
+    without its transform."""
+    doc = gltf_json(DATA / "blender_second_uv.glb")
+    emissive = doc["materials"][0]["emissiveTexture"]
+    assert emissive["texCoord"] == 1 and emissive["extensions"]["KHR_texture_transform"]["offset"] == [0.5, 0]
+    assert "TEXCOORD_1" in doc["meshes"][0]["primitives"][0]["attributes"]
+    shows = {"bottom_left": "top_right", "bottom_right": "bottom_right", "top_right": "bottom_left",
+             "top_left": "top_left"}
+    out = render("blender_second_uv.glb", shader="PBRDirectional_MRT", light="intensity: 0, ambient: [0, 0, 0]")
     for place, image_part in shows.items():
         pixels = out["image"][near(out, *QUADRANT_CENTRES[place])][:, :3]
         assert len(pixels) > 20, place

@@ -29,6 +29,7 @@ ORIGINALS = {  # gltfpack's file -> the exporter's file it was made from
     "gltfpack_hierarchy.glb": "blender_hierarchy.glb",
     "gltfpack_texture_transform.glb": "blender_texture_transform.glb",
     "gltfpack_assimp_two_quads.glb": "assimp_two_quads.glb",
+    "gltfpack_second_uv.glb": "blender_second_uv.glb",
 }
 
 # Tolerances.

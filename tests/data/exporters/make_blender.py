@@ -255,6 +255,34 @@ def texture_transform():
     export("blender_texture_transform")
 
 
+def second_uv_set():
+    """A quad with two uv maps: UVMap upright, read by the base colour (the quadrant texture), and
+    UVMap.001 turned 90 degrees (Blender's (u1, v1) = (v, 1 - u) of the upright ones), read by the
+    emission (the same image) through a Mapping node (point: location (0.5, 0)); the exporter
+    writes the emissive texture with texCoord 1 and a KHR_texture_transform of its own."""
+    clear()
+    material, tree, bsdf = principled("two sets")
+    image = png("quadrants", 8, 8, quadrant_texel)
+    tree.links.new(image_node(tree, image).outputs["Color"], bsdf.inputs["Base Color"])
+    second = tree.nodes.new("ShaderNodeUVMap")
+    second.uv_map = "UVMap.001"
+    mapping = tree.nodes.new("ShaderNodeMapping")
+    mapping.vector_type = "POINT"
+    mapping.inputs["Location"].default_value = (0.5, 0.0, 0.0)
+    tree.links.new(second.outputs["UV"], mapping.inputs["Vector"])
+    tree.links.new(image_node(tree, image, mapping).outputs["Color"], bsdf.inputs["Emission"])
+    bsdf.inputs["Emission Strength"].default_value = 1.0
+    bsdf.inputs["Metallic"].default_value = 0.0
+    obj = quad("two_sets", material=material)
+    turned = obj.data.uv_layers.new(name="UVMap.001")
+    upright = obj.data.uv_layers["UVMap"]
+    for loop in obj.data.loops:
+        u, v = upright.data[loop.index].uv
+        turned.data[loop.index].uv = (v, 1.0 - u)
+    obj.data.uv_layers.active = upright
+    export("blender_second_uv")
+
+
 for scene in (textured, vertex_colours, metal_rough, alpha_and_sides, emissive, normal_map, hierarchy,
-              texture_transform):
+              texture_transform, second_uv_set):
     scene()
