@@ -56,10 +56,10 @@ EVENT_LOADER = getattr(yaml, "CSafeLoader", yaml.SafeLoader)
 @dataclass(slots=True)
 class _Marks:
     """Where a collection starts, and where its items (and, for a mapping, its keys) are: an
-    item's entry is its mark (the parser's, 0-based line and column) or, for a collection, its
-    own _Marks."""
+    item's entry is its mark (the parser's, or a (line, column) pair from the block reader, both
+    0-based) or, for a collection, its own _Marks."""
 
-    mark: yaml.Mark
+    mark: yaml.Mark | tuple
     items: list | dict  # sequences: one entry per item; mappings: key -> entry
     keys: dict | None = None  # mappings: key -> mark of the key
 
@@ -96,9 +96,12 @@ class SourceDoc:
         return Location(self.file, 1, 1)
 
 
-def _loc(file: str | None, mark: yaml.Mark | None) -> Location:
+def _loc(file: str | None, mark: yaml.Mark | tuple[int, int] | None) -> Location:
+    """The 1-based location of a parser's mark or of a (line, column) pair, both 0-based."""
     if mark is None:
         return Location(file)
+    if type(mark) is tuple:
+        return Location(file, mark[0] + 1, mark[1] + 1)
     return Location(file, mark.line + 1, mark.column + 1)
 
 
@@ -385,6 +388,12 @@ def load_yaml_text(text: str, file: str | None = None) -> SourceDoc:
     if len(text) > MAX_FILE_BYTES:
         raise PatchError(Diagnostic(f"YAML too large: over {MAX_FILE_BYTES // 2**20} MiB", Location(file),
                                     code=Code.YAML_LIMIT))
+    from .yamlblock import read_block
+
+    with collector_paused():
+        plain = read_block(text, file)  # plain block YAML, read fast; None: anything else
+    if plain is not None:
+        return plain
     doc = SourceDoc(None, file)
     builder = _Builder(file, doc)
     loader = None

@@ -11,6 +11,7 @@ from __future__ import annotations
 
 import argparse
 import importlib
+import os
 import sys
 import traceback
 from types import ModuleType
@@ -21,6 +22,9 @@ from ..files import WriteError
 from .options import Parser, add_common, glue_negative_values
 
 COMMANDS = ("render", "validate", "nodes", "graph", "schema", "bench", "watch")  # modules of this package
+# Commands that only read and print: the console script leaves them without freeing what they
+# built (a 5000-object patch's values take 0.1 s to free, 8 % of its `mre validate`).
+LEAVE_WITHOUT_TEARDOWN = ("validate",)
 
 
 def _command(name: str) -> ModuleType:
@@ -88,6 +92,22 @@ def main(argv: Sequence[str] | None = None) -> int:
         print(sanitize(f"mre: internal error: {type(exc).__name__}: {exc} (rerun with --debug for the traceback)",
                        600), file=sys.stderr)
         return 2
+
+
+def entry() -> None:
+    """The ``mre`` console script: :func:`main`, then the process's exit. A command of
+    LEAVE_WITHOUT_TEARDOWN has written all it writes to stdout and stderr, which are flushed;
+    the process then ends at once, as the operating system frees its memory faster than
+    Python's object-by-object teardown."""
+    code = main()
+    if _given_command(sys.argv[1:]) in LEAVE_WITHOUT_TEARDOWN:
+        try:
+            sys.stdout.flush()
+            sys.stderr.flush()
+        except (OSError, ValueError):  # the reader went away: exit as main() would have
+            code = code or 1
+        os._exit(code)
+    sys.exit(code)
 
 
 def _silence_stdout() -> None:
