@@ -13,7 +13,7 @@ from mre_graph import Code, Finding, Input, Node, Output, PathType, PinType, Pin
 from mre_graph.render import (CREASE_DEGREES, GLTF_SUFFIXES, PRIMITIVES, Camera as CameraValue, DegeneratePrimitive,
                               GPUMesh, Light, Material, MeshFileError, Scene as SceneValue, SceneObject,
                               inspect_gltf, load_mesh_file, load_texture_file, look_at, normal_matrices, primitive,
-                              read_gltf_camera, rotations_euler, trs_many)
+                              read_gltf_camera, repeat_to, rotations_euler, trs_many)
 
 
 class ReadPathType(PathType):
@@ -341,8 +341,10 @@ def instance_transforms(translate_, rotate_, scale_, matrix_) -> tuple[np.ndarra
     flat = np.flatnonzero(~((size > 0) & (np.abs(sc.prod(axis=1)) > 1e-12 * size ** 3)))
     if len(flat):
         return np.zeros((0, 4, 4)), None, int(flat[0])
-    pick = (lambda a: a if len(a) == count else a[np.arange(count) % len(a)])
-    normals = pick(rotations_euler(r)) * pick(1.0 / sc)[:, None, :]
+    if len(r) == 1 and len(sc) == 1:  # one rotation and scale: one normal matrix for every instance
+        normals = np.repeat(rotations_euler(r) * (1.0 / sc)[:, None, :], count, axis=0)
+    else:
+        normals = repeat_to(rotations_euler(r), count) * repeat_to(1.0 / sc, count)[:, None, :]
     return trs_many(t, r, sc, count=count), normals, None
 
 

@@ -131,3 +131,25 @@ def test_uv_tangents_are_unit_and_orthogonal_to_the_normals_on_a_sphere():
     np.testing.assert_allclose(np.linalg.norm(frames[:, :3], axis=1), 1.0, atol=1e-9)
     assert np.abs(np.einsum("ij,ij->i", frames[:, :3], sphere.normals)).max() < 1e-9
     assert set(np.unique(frames[:, 3])) <= {-1.0, 1.0}
+
+
+@pytest.mark.parametrize("lengths", [(5, 1, 1), (1, 1, 1), (4, 2, 3), (1, 6, 1), (2, 1, 5), (7, 7, 7)])
+def test_instance_transforms_slice_spreads_as_vvvv_and_match_per_instance_matrices(lengths):
+    """Each instance i takes translate[i % k], rotate[i % k], scale[i % k] (negative scales
+    included); its matrix is T @ Rz @ Ry @ Rx @ S and its normal matrix the inverse transpose's
+    3x3 part, both against float64 products built one instance at a time."""
+    from mre_graph.render.transforms import rotate_euler, scale, translate
+    from mre_graph.nodes.scene import instance_transforms
+    rng = np.random.default_rng(sum(lengths))
+    t, r = (rng.uniform(-50, 50, (lengths[0], 3)), rng.uniform(-360, 360, (lengths[1], 3)))
+    s = rng.uniform(0.2, 3, (lengths[2], 3)) * rng.choice([-1.0, 1.0], (lengths[2], 3))
+    as_pin = (lambda a: [tuple(float(v) for v in row) for row in a])
+    matrices, normals, flat = instance_transforms(as_pin(t), as_pin(r), as_pin(s), None)
+    count = max(lengths)
+    assert flat is None and matrices.shape == (count, 4, 4) and normals.shape == (count, 3, 3)
+    for i in range(count):
+        expected = translate(t[i % len(t)]) @ rotate_euler(r[i % len(r)]) @ scale(s[i % len(s)])
+        np.testing.assert_allclose(matrices[i], expected, rtol=0, atol=1e-12 * 50)
+        inverse_transpose = np.linalg.inv(expected[:3, :3]).T
+        np.testing.assert_allclose(normals[i], inverse_transpose, rtol=1e-10, atol=1e-12)
+    assert normals.flags.writeable and matrices.flags.writeable  # arrays of their own, not views

@@ -79,6 +79,16 @@ def rotations_euler(degrees: np.ndarray) -> np.ndarray:
                      -sy, cy * sx, cy * cx], axis=1).reshape(-1, 3, 3)  # Rz @ Ry @ Rx written out
 
 
+def repeat_to(values: np.ndarray, count: int) -> np.ndarray:
+    """A spread of k values repeated to ``count`` (vvvv slicing: value i is ``values[i % k]``); one
+    value is a broadcast view, not ``count`` copies."""
+    if len(values) == count:
+        return values
+    if len(values) == 1:
+        return np.broadcast_to(values, (count,) + values.shape[1:])
+    return values[np.arange(count) % len(values)]
+
+
 def trs_many(translations: np.ndarray, rotations: np.ndarray, scales: np.ndarray, count: int | None = None
              ) -> np.ndarray:
     """:func:`trs` of ``count`` instances at once, (count, 4, 4) float64 (to within rounding). Each
@@ -86,14 +96,13 @@ def trs_many(translations: np.ndarray, rotations: np.ndarray, scales: np.ndarray
     however often it repeats."""
     t, r, s = (np.asarray(a, np.float64).reshape(-1, 3) for a in (translations, rotations, scales))
     count = max(len(t), len(r), len(s)) if count is None else count
-    pick = (lambda a: a if len(a) == count else a[np.arange(count) % len(a)])
     linear = rotations_euler(r)
     out = np.zeros((count, 4, 4))
     if len(r) == 1 and len(s) == 1:
         out[:, :3, :3] = linear[0] * s[0]
     else:
-        out[:, :3, :3] = pick(linear) * pick(s)[:, None, :]
-    out[:, :3, 3] = pick(t)
+        out[:, :3, :3] = repeat_to(linear, count) * repeat_to(s, count)[:, None, :]
+    out[:, :3, 3] = repeat_to(t, count)
     out[:, 3, 3] = 1.0
     return out
 
