@@ -26,7 +26,8 @@ from typing import Annotated, Any, Literal
 from pydantic import BaseModel, ConfigDict, Field, ValidationError
 
 from .errors import Code, Diagnostic, Location, PatchError
-from .yamlsrc import SourceDoc, load_yaml_file, load_yaml_text
+from .yamldoc import SourceDoc
+from .yamlsrc import load_yaml_file, load_yaml_text
 
 FORMAT_VERSION = 1
 ID_PATTERN = r"[A-Za-z_][A-Za-z0-9_\-]*"

@@ -6,7 +6,7 @@ written in a small part of YAML: block mappings and sequences, one value a line,
 simply quoted scalars, one-line flow lists of numbers and names, comments. This module reads
 exactly that part with one regular expression over the whole text and a loop over its lines,
 building the same data and the same source marks (0-based line and column, where libyaml puts
-them) as :func:`mre_graph.yamlsrc.load_yaml_text`'s event builder.
+them) as the event builder of :mod:`mre_graph.yamlsrc`.
 
 Anything outside that part (anchors, aliases, tags, block scalars, continued lines, flow
 mappings, escapes, tabs, non-ASCII text, duplicate keys, non-string keys, values YAML refuses,
@@ -18,7 +18,7 @@ from __future__ import annotations
 
 import re
 
-from .yamlsrc import _MERGE, _STR, MAX_DEPTH, MAX_VALUES, SourceDoc, _Marks, _scalar
+from .yamldoc import MAX_DEPTH, MAX_VALUES, MERGE_TAG, STR_TAG, Marks, SourceDoc, scalar
 
 # Characters outside printable ASCII and the newline: tabs, CRs, control and non-ASCII characters.
 _OUTSIDE = re.compile(r"[^\x20-\x7e\n]")
@@ -57,7 +57,7 @@ class _Frame:
 
     __slots__ = ("column", "value", "marks", "is_list")
 
-    def __init__(self, column: int, value, marks: _Marks, is_list: bool):
+    def __init__(self, column: int, value, marks: Marks, is_list: bool):
         self.column, self.value, self.marks, self.is_list = column, value, marks, is_list
 
 
@@ -90,7 +90,7 @@ class _Reader:
             if not stack:
                 if self.doc.marks is not None:
                     raise _Decline  # a second top-level value: libyaml says what is wrong
-                frame = _Frame(column, [] if dashes else {}, _Marks((line, column), [] if dashes else {},
+                frame = _Frame(column, [] if dashes else {}, Marks((line, column), [] if dashes else {},
                                                                    None if dashes else {}), bool(dashes))
                 self.doc.data, self.doc.marks = frame.value, frame.marks
                 stack.append(frame)
@@ -125,7 +125,7 @@ class _Reader:
                 raise _Decline
             if key:
                 keys = top.marks.keys
-                if key in keys or _scalar(key, None, _PLAIN)[0] != _STR:
+                if key in keys or scalar(key, None, _PLAIN)[0] != STR_TAG:
                     raise _Decline  # a duplicate, or a key that is not a string: libyaml's builder says so
                 keys[key] = (line, position)
                 if not rest:
@@ -140,7 +140,7 @@ class _Reader:
             if items is None:
                 mark = (line, position)
             else:
-                mark = _Marks((line, position), [(line, position + at) for at in items])
+                mark = Marks((line, position), [(line, position + at) for at in items])
                 value = list(value)
                 values += len(items)
             if top.is_list:  # put(), written out: this is the loop's hot path (a line in ten thousand is not)
@@ -160,7 +160,7 @@ class _Reader:
     def open(self, parent: _Frame, key, line: int, column: int, is_list: bool) -> _Frame:
         """A new block collection starting at (line, column) as the value of ``key`` (None: the next
         entry of a list)."""
-        frame = _Frame(column, [] if is_list else {}, _Marks((line, column), [] if is_list else {},
+        frame = _Frame(column, [] if is_list else {}, Marks((line, column), [] if is_list else {},
                                                             None if is_list else {}), is_list)
         self.put(parent, key, frame.value, frame.marks)
         return frame
@@ -192,8 +192,8 @@ class _Reader:
         plain = (text if comment < 0 else text[:comment]).rstrip(" ")
         if _NOT_PLAIN.search(plain):
             raise _Decline
-        tag, value, problem = _scalar(plain, None, _PLAIN)
-        if problem is not None or tag == _MERGE:
+        tag, value, problem = scalar(plain, None, _PLAIN)
+        if problem is not None or tag == MERGE_TAG:
             raise _Decline
         return value, None
 
@@ -210,8 +210,8 @@ def _flow(text: str) -> tuple:
         if word[0] == "'" or word[0] == '"':
             value = found.group(1) if word[0] == "'" else found.group(2)
         else:
-            tag, value, problem = _scalar(word, None, _PLAIN)
-            if problem is not None or tag == _MERGE or word in ("-", "+"):
+            tag, value, problem = scalar(word, None, _PLAIN)
+            if problem is not None or tag == MERGE_TAG or word in ("-", "+"):
                 raise _Decline
         items.append(value)
         columns.append(start + found.start())

@@ -10,7 +10,6 @@ is an error. Only regular files are read (no devices, no FIFOs).
 from __future__ import annotations
 
 import contextlib
-import functools
 import gc
 import os
 import re
@@ -22,16 +21,9 @@ from typing import Any
 import yaml
 
 from .errors import Code, Diagnostic, Location, PatchError
-
-KeyPath = tuple  # ("nodes", "cam", "fov") or ("links", 3)
-
-MAX_FILE_BYTES = 64 * 1024 * 1024
-MAX_DEPTH = 64
-MAX_ALIASES = 10_000
-MAX_VALUES = 2_000_000  # scalars and collections after alias expansion
-_CORE = "tag:yaml.org,2002:"
-_MERGE, _STR = _CORE + "merge", _CORE + "str"
-ALLOWED_TAGS = {_CORE + t for t in ("str", "int", "float", "bool", "null", "seq", "map", "merge")}
+from .yamlblock import read_block
+from .yamldoc import (CORE_TAG, MAX_ALIASES, MAX_DEPTH, MAX_FILE_BYTES, MAX_VALUES, MERGE_TAG, STR_TAG, Marks,
+                      SourceDoc, location, scalar, tag_name)
 
 
 class LimitError(Exception):
@@ -43,70 +35,13 @@ class LimitError(Exception):
         self.mark = mark
 
 
-class Resolver(yaml.resolver.Resolver):
-    """YAML 1.1 implicit tags, also reading YAML 1.2 floats without a dot (``1e-6``) as numbers."""
-
-
-Resolver.add_implicit_resolver("tag:yaml.org,2002:float", re.compile(r"^[-+]?[0-9][0-9_]*[eE][-+]?[0-9]+$"),
-                               list("-+0123456789"))
 # libyaml's event parser when PyYAML has it (about 10x faster than PyYAML's own), else PyYAML's
 EVENT_LOADER = getattr(yaml, "CSafeLoader", yaml.SafeLoader)
 
 
-@dataclass(slots=True)
-class _Marks:
-    """Where a collection starts, and where its items (and, for a mapping, its keys) are: an
-    item's entry is its mark (the parser's, or a (line, column) pair from the block reader, both
-    0-based) or, for a collection, its own _Marks."""
-
-    mark: yaml.Mark | tuple
-    items: list | dict  # sequences: one entry per item; mappings: key -> entry
-    keys: dict | None = None  # mappings: key -> mark of the key
 
 
-@dataclass
-class SourceDoc:
-    """Plain Python data from a YAML file plus the mark of each value and key, as a tree of _Marks
-    beside the data (``marks``: the document's, None for a scalar); :meth:`where` reads it."""
 
-    data: Any
-    file: str | None
-    marks: _Marks | None = None
-
-    def where(self, path: KeyPath, key: bool = False) -> Location:
-        """The location of a value (or its key), falling back to the nearest parent."""
-        found = [(self.marks, None)]  # (entry, key mark) of each part of the path that has one
-        entry = self.marks
-        for part in path:
-            if type(entry) is not _Marks:
-                break
-            if entry.keys is None:
-                child = entry.items[part] if type(part) is int and 0 <= part < len(entry.items) else None
-                key_mark = None
-            else:
-                child, key_mark = entry.items.get(part), entry.keys.get(part)
-            if child is None and key_mark is None:
-                break
-            found.append((child, key_mark))
-            entry = child
-        for entry, key_mark in reversed(found):
-            pos = key_mark if key and key_mark is not None else entry.mark if type(entry) is _Marks else entry
-            if pos is not None:
-                return _loc(self.file, pos)
-        return Location(self.file, 1, 1)
-
-
-def _loc(file: str | None, mark: yaml.Mark | tuple[int, int] | None) -> Location:
-    """The 1-based location of a parser's mark or of a (line, column) pair, both 0-based."""
-    if mark is None:
-        return Location(file)
-    if type(mark) is tuple:
-        return Location(file, mark[0] + 1, mark[1] + 1)
-    return Location(file, mark.line + 1, mark.column + 1)
-
-
-def _tag_name(tag: str) -> str:
-    return "!!" + tag[len(_CORE):] if tag.startswith(_CORE) else tag
 
 
 _NO_KEY = object()
@@ -117,7 +52,7 @@ class _Open:
     """A collection being built."""
 
     value: Any  # the dict or list
-    marks: _Marks  # its positions, and its items' (and keys') as they come
+    marks: Marks  # its positions, and its items' (and keys') as they come
     mark: yaml.Mark
     anchor: str | None
     count: int = 1  # values inside, aliases expanded
@@ -143,7 +78,7 @@ class _Builder:
         self.anchors: dict[str, tuple[Any, int]] = {}
 
     def error(self, message: str, mark: yaml.Mark | None, code: str) -> None:
-        self.errors.append(Diagnostic(message, _loc(self.file, mark), code=code))
+        self.errors.append(Diagnostic(message, location(self.file, mark), code=code))
 
     def feed_all(self, get_event) -> None:
         """Build from every event ``get_event()`` returns until None. The plain cases, nearly all
@@ -164,11 +99,11 @@ class _Builder:
                     if event.implicit[0]:
                         found = plain.get(event.value)
                         if found is None:
-                            found = plain[event.value] = _scalar(event.value, None, (True, False))
+                            found = plain[event.value] = scalar(event.value, None, (True, False))
                         tag, value, problem = found
                     else:  # quoted: a string
-                        tag, value, problem = _STR, event.value, None
-                    if problem is None and tag != _MERGE and (takes or (
+                        tag, value, problem = STR_TAG, event.value, None
+                    if problem is None and tag != MERGE_TAG and (takes or (
                             top.key is _NO_KEY and not top.is_list and type(value) is str
                             and value not in top.marks.keys)):
                         self.values += 1
@@ -189,7 +124,7 @@ class _Builder:
                         continue
                 elif kind in starts and takes and event.tag is None and len(stack) < MAX_DEPTH:
                     is_list = kind is seq_start
-                    marks = _Marks(event.start_mark, [] if is_list else {}, None if is_list else {})
+                    marks = Marks(event.start_mark, [] if is_list else {}, None if is_list else {})
                     if top.is_list:
                         top.marks.items.append(marks)
                     else:
@@ -227,18 +162,18 @@ class _Builder:
                 raise LimitError("a patch is one YAML document; this file holds several", event.start_mark)
 
     def _refuse_tag(self, tag: str, mark) -> None:
-        self.error(f"unsupported YAML tag '{_tag_name(tag)}' (patches hold plain values: strings, numbers, "
+        self.error(f"unsupported YAML tag '{tag_name(tag)}' (patches hold plain values: strings, numbers, "
                    "booleans, null, lists and mappings)", mark, "yaml-tag")
 
     def start(self, event) -> None:
         if len(self.stack) >= MAX_DEPTH:
             raise LimitError(f"values nested deeper than {MAX_DEPTH} levels", event.start_mark)
         mapping = type(event) is yaml.MappingStartEvent
-        expected = _CORE + ("map" if mapping else "seq")
+        expected = CORE_TAG + ("map" if mapping else "seq")
         skip = event.tag not in (None, "!", expected)
         if skip:
             self._refuse_tag(event.tag, event.start_mark)
-        marks = _Marks(event.start_mark, {} if mapping else [], {} if mapping else None)
+        marks = Marks(event.start_mark, {} if mapping else [], {} if mapping else None)
         if not self.stack:
             self.doc.marks = marks
         else:
@@ -262,12 +197,12 @@ class _Builder:
         self.deliver(value, done.count, done.mark, collection=True)
 
     def scalar(self, event: yaml.ScalarEvent) -> None:
-        tag, value, problem = _scalar(event.value, event.tag, event.implicit)
+        tag, value, problem = scalar(event.value, event.tag, event.implicit)
         if problem is not None:
             self.error(problem, event.start_mark, "yaml-tag" if problem.startswith("unsupported") else "bad-value")
         if event.anchor is not None:
             self.anchors[event.anchor] = (value, 1)
-        self.deliver(value, 1, event.start_mark, merge_key=tag == _MERGE)
+        self.deliver(value, 1, event.start_mark, merge_key=tag == MERGE_TAG)
 
     def alias(self, event: yaml.AliasEvent) -> None:
         self.aliases += 1
@@ -342,27 +277,7 @@ class _Builder:
                     top.value.setdefault(k, v)
 
 
-_RESOLVER = Resolver()
-_CONSTRUCTOR = yaml.constructor.SafeConstructor()
 
-
-@functools.lru_cache(maxsize=65536)
-def _scalar(text: str, tag: str | None, implicit: tuple[bool, bool]) -> tuple[str, Any, str | None]:
-    """(tag, value, problem) of a scalar; cached, since patches repeat their numbers and names and
-    scalar values are immutable."""
-    if tag is None:
-        tag = _RESOLVER.resolve(yaml.ScalarNode, text, implicit)
-    elif tag == "!":
-        tag = _CORE + "str"
-    if tag not in ALLOWED_TAGS or tag in (_CORE + "seq", _CORE + "map"):
-        return tag, None, (f"unsupported YAML tag '{_tag_name(tag)}' (patches hold plain values: strings, numbers, "
-                           "booleans, null, lists and mappings)")
-    if tag == _CORE + "merge":
-        return tag, None, None
-    try:
-        return tag, _CONSTRUCTOR.yaml_constructors[tag](_CONSTRUCTOR, yaml.ScalarNode(tag, text)), None
-    except Exception:  # PyYAML's core constructors fail in many ways on bad text (IndexError on '' ...)
-        return tag, None, f"bad value {text[:60]!r} for tag '{_tag_name(tag)}'"
 
 
 @contextlib.contextmanager
@@ -388,8 +303,6 @@ def load_yaml_text(text: str, file: str | None = None) -> SourceDoc:
     if len(text) > MAX_FILE_BYTES:
         raise PatchError(Diagnostic(f"YAML too large: over {MAX_FILE_BYTES // 2**20} MiB", Location(file),
                                     code=Code.YAML_LIMIT))
-    from .yamlblock import read_block
-
     with collector_paused():
         plain = read_block(text, file)  # plain block YAML, read fast; None: anything else
     if plain is not None:
@@ -402,7 +315,7 @@ def load_yaml_text(text: str, file: str | None = None) -> SourceDoc:
             loader = EVENT_LOADER(text)
             builder.feed_all(loader.get_event)
     except LimitError as exc:
-        raise PatchError(Diagnostic(f"YAML too large: {exc.message}", _loc(file, exc.mark), code=Code.YAML_LIMIT)) from None
+        raise PatchError(Diagnostic(f"YAML too large: {exc.message}", location(file, exc.mark), code=Code.YAML_LIMIT)) from None
     except yaml.MarkedYAMLError as exc:
         mark = exc.problem_mark or exc.context_mark
         tab = _indent_tab(text, mark, exc.problem or "")
@@ -410,7 +323,7 @@ def load_yaml_text(text: str, file: str | None = None) -> SourceDoc:
             raise PatchError(Diagnostic("a tab in the indentation: YAML indents with spaces",
                                         Location(file, *tab), code=Code.YAML_SYNTAX)) from None
         problem = exc.problem or exc.context or "invalid YAML"
-        raise PatchError(Diagnostic(f"YAML syntax error: {problem}", _loc(file, mark), code=Code.YAML_SYNTAX)) from None
+        raise PatchError(Diagnostic(f"YAML syntax error: {problem}", location(file, mark), code=Code.YAML_SYNTAX)) from None
     except yaml.reader.ReaderError as exc:  # a character YAML refuses; its place is an offset, not a mark
         line, col = _line_col(text.encode("utf-8") if EVENT_LOADER is not yaml.SafeLoader else text, exc.position)
         what = f"#x{exc.character:04x}" if isinstance(exc.character, int) else repr(exc.character)

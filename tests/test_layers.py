@@ -13,7 +13,7 @@ ROOT = Path(__file__).resolve().parents[1]
 
 # Bottom to top; a module may import its own layer and those below. docs/layout.md draws it.
 LAYERS: list[tuple[str, tuple[str, ...]]] = [
-    ("base", ("errors", "yamlsrc", "cache", "files", "png", "imageio", "version", "checkout", "resources", "checks")),
+    ("base", ("errors", "yamldoc", "yamlblock", "yamlsrc", "cache", "files", "png", "imageio", "version", "checkout", "resources", "checks")),
     ("gl", ("gl",)),
     ("images", ("dump", "view", "image")),
     ("model", ("patch", "pins", "declared", "node", "context", "registry", "graph", "plan", "spreads", "validation", "edits", "patch_edits", "help", "materials",

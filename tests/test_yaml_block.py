@@ -12,6 +12,7 @@ import pytest
 from mre_graph import yamlsrc
 from mre_graph.errors import PatchError
 from mre_graph.yamlblock import read_block
+from mre_graph.yamldoc import Marks
 
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT / "benchmarks"))
@@ -30,20 +31,20 @@ HOSTILE = ["a: b", "a:", "-", "- x", "?", "?a", ":a", "'open", '"e\\n"', "'a' b"
 
 def slow(text: str):
     """libyaml's reading of ``text``: (data, marks) or the PatchError it raises."""
-    original = sys.modules["mre_graph.yamlblock"].read_block
-    sys.modules["mre_graph.yamlblock"].read_block = lambda *a: None
+    original = yamlsrc.read_block
+    yamlsrc.read_block = lambda *a: None
     try:
         doc = yamlsrc.load_yaml_text(text, "t.yaml")
         return doc.data, _marks(doc.marks)
     except PatchError as exc:
         return exc
     finally:
-        sys.modules["mre_graph.yamlblock"].read_block = original
+        yamlsrc.read_block = original
 
 
 def _marks(m):
     """Marks as plain (line, column) tuples, collections as (mark, items, keys)."""
-    if isinstance(m, yamlsrc._Marks):
+    if isinstance(m, Marks):
         items = [_marks(x) for x in m.items] if isinstance(m.items, list) else {k: _marks(v) for k, v in m.items.items()}
         return _marks(m.mark), items, None if m.keys is None else {k: _marks(v) for k, v in m.keys.items()}
     return m if isinstance(m, tuple) or m is None else (m.line, m.column)
