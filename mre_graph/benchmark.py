@@ -37,14 +37,22 @@ def machine_info(gpu: Any = None) -> dict[str, Any]:
     return info
 
 
-def source_commit() -> str:
+# What the benchmarks measure, as git pathspecs from the repository's root (benchmarks/report.py
+# marks a result stale when one of the files it measures changed after its commit).
+MEASURED_PATHS = ("mre_graph", "nodes", "shaders", "patches", "benchmarks", "pyproject.toml",
+                  ":(exclude)benchmarks/results", ":(exclude)benchmarks/BENCHMARKS.md")
+
+
+def source_commit(root: Path | None = None) -> str:
     """The commit the figures were taken at: ``MRE_COMMIT`` (set where the tree travels
-    without its git folder), else the checkout's HEAD, with ``+dirty`` for local changes (the
-    benchmark outputs themselves, which a run rewrites as it goes, do not count)."""
+    without its git folder), else the checkout's HEAD, with ``+dirty`` for local changes to
+    what a benchmark measures (:data:`MEASURED_PATHS`: the engine, the built-in nodes, shaders
+    and patches, the benchmark scripts; not the outputs a run rewrites as it goes, nor the
+    docs and tests)."""
     if os.environ.get("MRE_COMMIT"):
         return os.environ["MRE_COMMIT"]
     import subprocess
-    here = Path(__file__).resolve().parent.parent
+    here = root or Path(__file__).resolve().parent.parent
     try:
         # the checkout around the package (an installed copy inside the checkout's virtual
         # environment too): its whole tree, not the package's folder, says whether it is dirty
@@ -52,9 +60,8 @@ def source_commit() -> str:
                               timeout=10).stdout.strip() or here
         head = subprocess.run(["git", "rev-parse", "--short=12", "HEAD"], cwd=root, capture_output=True,
                               text=True, timeout=10).stdout.strip()
-        dirty = subprocess.run(["git", "status", "--porcelain", "--untracked-files=no", "--", ".",
-                                ":(exclude)benchmarks/results", ":(exclude)benchmarks/BENCHMARKS.md"], cwd=root,
-                               capture_output=True, text=True, timeout=10).stdout.strip()
+        dirty = subprocess.run(["git", "status", "--porcelain", "--untracked-files=no", "--", *MEASURED_PATHS],
+                               cwd=root, capture_output=True, text=True, timeout=10).stdout.strip()
     except (OSError, subprocess.SubprocessError):
         return "unknown"
     return (head + ("+dirty" if dirty else "")) if head else "unknown"

@@ -183,11 +183,34 @@ def test_the_mp4_goal_is_judged_against_the_png_rate_of_the_same_run():
 @needs_git
 def test_a_clean_tree_records_a_clean_commit_while_results_are_rewritten(monkeypatch):
     monkeypatch.delenv("MRE_COMMIT", raising=False)
-    engine_dirty = _git("status", "--porcelain", "--untracked-files=no", "--", ".", ":(exclude)benchmarks/results",
-                        ":(exclude)benchmarks/BENCHMARKS.md")
+    engine_dirty = _git("status", "--porcelain", "--untracked-files=no", "--", *benchmark.MEASURED_PATHS)
     commit = benchmark.source_commit()
     assert commit.startswith(_git("rev-parse", "--short=12", "HEAD"))
     assert commit.endswith("+dirty") == bool(engine_dirty)
+
+
+@needs_git
+def test_only_changes_to_what_benchmarks_measure_make_a_commit_dirty(tmp_path, monkeypatch):
+    """A checkout whose docs, tests or benchmark outputs changed still records its commit clean
+    (the figures measure that commit's code); a changed engine file or script makes it dirty."""
+    monkeypatch.delenv("MRE_COMMIT", raising=False)
+    files = ["mre_graph/a.py", "benchmarks/bench_x.py", "benchmarks/results/x.json", "docs/x.md", "tests/t.py"]
+    for name in files:
+        (tmp_path / name).parent.mkdir(parents=True, exist_ok=True)
+        (tmp_path / name).write_text("1\n")
+    git = (lambda *args: subprocess.run(["git", "-c", "user.name=t", "-c", "user.email=t@t", *args], cwd=tmp_path,
+                                        capture_output=True, text=True, check=True).stdout.strip())
+    git("init", "-q")
+    git("add", ".")
+    git("commit", "-q", "-m", "x")
+    head = git("rev-parse", "--short=12", "HEAD")
+    for name in ("docs/x.md", "tests/t.py", "benchmarks/results/x.json"):
+        (tmp_path / name).write_text("2\n")
+    assert benchmark.source_commit(tmp_path) == head
+    for name in ("mre_graph/a.py", "benchmarks/bench_x.py"):
+        git("checkout", "-q", "--", ".")
+        (tmp_path / name).write_text("2\n")
+        assert benchmark.source_commit(tmp_path) == head + "+dirty", name
 
 
 def test_a_report_printed_in_a_log_comes_back_as_the_same_files(tmp_path):
