@@ -60,6 +60,12 @@ class _Frame:
     def __init__(self, column: int, value, marks: Marks, is_list: bool):
         self.column, self.value, self.marks, self.is_list = column, value, marks, is_list
 
+    @classmethod
+    def new(cls, line: int, column: int, is_list: bool) -> "_Frame":
+        """An empty list or mapping starting at (line, column)."""
+        return cls(column, [] if is_list else {}, Marks((line, column), [] if is_list else {},
+                                                       None if is_list else {}), is_list)
+
 
 class _Reader:
     def __init__(self, text: str, file: str | None):
@@ -90,8 +96,7 @@ class _Reader:
             if not stack:
                 if self.doc.marks is not None:
                     raise _Decline  # a second top-level value: libyaml says what is wrong
-                frame = _Frame(column, [] if dashes else {}, Marks((line, column), [] if dashes else {},
-                                                                   None if dashes else {}), bool(dashes))
+                frame = _Frame.new(line, column, bool(dashes))
                 self.doc.data, self.doc.marks = frame.value, frame.marks
                 stack.append(frame)
             top = stack[-1]
@@ -160,8 +165,7 @@ class _Reader:
     def open(self, parent: _Frame, key, line: int, column: int, is_list: bool) -> _Frame:
         """A new block collection starting at (line, column) as the value of ``key`` (None: the next
         entry of a list)."""
-        frame = _Frame(column, [] if is_list else {}, Marks((line, column), [] if is_list else {},
-                                                            None if is_list else {}), is_list)
+        frame = _Frame.new(line, column, is_list)
         self.put(parent, key, frame.value, frame.marks)
         return frame
 

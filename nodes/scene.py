@@ -341,10 +341,7 @@ def instance_transforms(translate_, rotate_, scale_, matrix_) -> tuple[np.ndarra
     flat = np.flatnonzero(~((size > 0) & (np.abs(sc.prod(axis=1)) > 1e-12 * size ** 3)))
     if len(flat):
         return np.zeros((0, 4, 4)), None, int(flat[0])
-    if len(r) == 1 and len(sc) == 1:  # one rotation and scale: one normal matrix for every instance
-        normals = np.repeat(rotations_euler(r) * (1.0 / sc)[:, None, :], count, axis=0)
-    else:
-        normals = repeat_to(rotations_euler(r), count) * repeat_to(1.0 / sc, count)[:, None, :]
+    normals = repeat_to(rotations_euler(r), count) * repeat_to(1.0 / sc, count)[:, None, :]
     return trs_many(t, r, sc, count=count), normals, None
 
 

@@ -274,6 +274,17 @@ def test_blender_hierarchy_places_the_child_in_the_parents_frame():
         assert mine.sum() * pixel ** 2 == pytest.approx((x1 - x0) * (y1 - y0), rel=0.15), name
 
 
+def assert_quadrants_show(out: dict, shows: dict[str, str]) -> None:
+    """At each quadrant centre of the quad (``shows``' keys), the colour of the image's quadrant
+    named beside it, sRGB-decoded."""
+    for place, image_part in shows.items():
+        pixels = out["image"][near(out, *QUADRANT_CENTRES[place])][:, :3]
+        assert len(pixels) > 20, place
+        want = [srgb_decode(c) for c in QUADRANTS[image_part]]
+        np.testing.assert_allclose(pixels, np.broadcast_to(want, pixels.shape), rtol=SRGB_RTOL, atol=2e-4,
+                                   err_msg=place)
+
+
 def test_blender_mapping_node_as_khr_texture_transform():
     """A Mapping node (rotation 90 degrees, location (1, 0)), written as KHR_texture_transform
     (rotation pi/2, offset (0, 1)): glTF's uv' = (v, 1 - u), so the quad's bottom-left shows the
@@ -285,12 +296,7 @@ def test_blender_mapping_node_as_khr_texture_transform():
     shows = {"bottom_left": "bottom_right", "bottom_right": "top_right", "top_right": "top_left",
              "top_left": "bottom_left"}
     out = render("blender_texture_transform.glb")
-    for place, image_part in shows.items():
-        pixels = out["image"][near(out, *QUADRANT_CENTRES[place])][:, :3]
-        assert len(pixels) > 20, place
-        want = [srgb_decode(c) for c in QUADRANTS[image_part]]
-        np.testing.assert_allclose(pixels, np.broadcast_to(want, pixels.shape), rtol=SRGB_RTOL, atol=2e-4,
-                                   err_msg=place)
+    assert_quadrants_show(out, shows)
 
 
 def test_blender_a_second_uv_map_read_through_its_own_mapping():
@@ -307,12 +313,7 @@ def test_blender_a_second_uv_map_read_through_its_own_mapping():
     shows = {"bottom_left": "top_right", "bottom_right": "bottom_right", "top_right": "bottom_left",
              "top_left": "top_left"}
     out = render("blender_second_uv.glb", shader="PBRDirectional_MRT", light="intensity: 0, ambient: [0, 0, 0]")
-    for place, image_part in shows.items():
-        pixels = out["image"][near(out, *QUADRANT_CENTRES[place])][:, :3]
-        assert len(pixels) > 20, place
-        want = [srgb_decode(c) for c in QUADRANTS[image_part]]
-        np.testing.assert_allclose(pixels, np.broadcast_to(want, pixels.shape), rtol=SRGB_RTOL, atol=2e-4,
-                                   err_msg=place)
+    assert_quadrants_show(out, shows)
 
 
 def test_assimp_obj_to_glb_keeps_positions_and_material_colours():

@@ -208,6 +208,6 @@ def draw_batched(ctx: "EvalContext", target: "RenderTarget", scene: "Scene", pla
         textures = textures_for(group.sample) if textures_for else None
         # the maps' coordinates are the group's (its key holds them); set for every group, as a
         # program keeps the last group's values
-        own = {**uniforms, **group.sample.material.map_uniforms()} if textures_for else uniforms
+        own = {**uniforms, **group.sample.material.map_uniforms} if textures_for else uniforms
         ctx.draw_indirect(target, program, vao, own, textures, stream.commands, group.start,
                           group.stop - group.start, group.cull, clip_planes)

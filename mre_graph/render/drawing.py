@@ -64,7 +64,7 @@ def material_uniforms(m: "Material") -> dict[str, Any]:
     return dict(tTex=m.tex_transform, cAmb=m.color, cSpc=m.specular, lPower=m.power, GI=m.gi,
                 doubleSided=int(m.double_sided), cPbr=(m.metallic, m.roughness, m.occlusion, 0.0), cEmi=m.emissive,
                 alphaCutoff=-1.0 if m.alpha_cutoff is None else m.alpha_cutoff, normalScale=m.normal_scale,
-                **m.map_uniforms(), **m.params)
+                **m.map_uniforms, **m.params)
 
 
 def material_textures(ctx: "EvalContext", m: "Material", names: tuple[str, ...] | None = None) -> dict[str, Sample]:

@@ -103,6 +103,7 @@ class Material:
     def normal_mapped(self) -> bool:
         return "texNormal" in self.maps
 
+    @functools.cached_property
     def map_uniforms(self) -> dict[str, np.ndarray]:
         """Each map's coordinates as its uniform (``tTexMetalRough``, ...: a 3x3 affine on (TexCd,
         1), its last entry 1, or on (TexCd1, 1), its last entry 2); all zeros where a map reads
