@@ -76,7 +76,11 @@ def main() -> None:
     ap.add_argument("--pass-mode", default="compute")
     ap.add_argument("--out", default=str(HERE / "results"))
     args = ap.parse_args()
-    import ray
+    try:
+        import ray
+    except ImportError:
+        print("bench_ray: skipped: Ray is not installed (pip install '.[ray]')")
+        return
 
     with Session.open(PATCH, size=(16, 16)) as probe:
         info = machine_info(probe.gpu)

@@ -4,7 +4,7 @@
 #      wheels brought along in .whl/*.whl (both optional: skipped where absent);
 #   2. install the checkout (no network, no build isolation);
 #   3. run the GL-facing test suite in parallel (pytest-xdist);
-#   4. run the short GPU benchmark profile (compute raster vs draws, the whole frame,
+#   4. run the short GPU benchmark profile (each command's GPU time, compute raster vs draws, the whole frame,
 #      where a camera-only frame's issue time goes,
 #      framework overhead, the SSAO fronts, scale, the front pass
 #      against its floor and pyrender, sequence throughput, peers) into benchmarks/results/;
@@ -12,7 +12,7 @@
 #
 #   MRE_COMMIT=<hash> benchmarks/gpu_check.sh [DIR]      (DIR default: gpu-check-out)
 #
-# MRE_GPU_CHECK_ONLY="shaders tests visbuffer pipeline issue overhead ssao scale fill_front encode_fold live_edit
+# MRE_GPU_CHECK_ONLY="shaders tests passes visbuffer pipeline issue overhead ssao scale fill_front encode_fold live_edit
 #   scheduler startup pass_mode luminance fxaa throughput peers ray"
 # picks steps;
 # MRE_GPU_CHECK_TESTS="tests/test_visbuffer.py ..." narrows the test step.
@@ -115,6 +115,7 @@ bench() {
     say "bench_$name: exit $rc in $(( $(date +%s) - t0 )) s"
     [ $rc -eq 0 ] || tail -15 "$out/bench_$name.log" | tee -a "$log"
 }
+bench passes 60 --size 1920x1080 --repeats 5
 bench visbuffer 100 --sizes 1920x1080 --scenes demo,100k,1m,objects8,objects32,objects128 --repeats 10 --no-accuracy
 bench pipeline 90 --sizes 512x512,1920x1080,3840x2160 --repeats 10
 bench issue 60 --size 1920x1080 --frames 60

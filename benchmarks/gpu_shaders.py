@@ -23,7 +23,7 @@ def programs(has_int64: bool):
     modes = ["two_pass", "count", "emulated64"] + (["atomic64"] if has_int64 else [])
     for mode in modes:
         for shader in visbuffer.RASTER_STAGES:
-            defines = {"MRE_VIS_MODE": visbuffer.VIS_MODES[mode]} if shader in visbuffer.MODE_STAGES else {}
+            defines = visbuffer.mode_defines(mode) if shader in visbuffer.MODE_STAGES else {}
             yield f"{shader} [{mode}]", shader, defines
     for name in MATERIALS:
         for fmt in ("rgba32f", "rgba16f"):

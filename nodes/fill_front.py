@@ -5,7 +5,7 @@ import numpy as np
 
 from mre_graph import Input, Node, Output, Sample, check_shader, unknown_shader_message
 from mre_graph.render import VisibilityMaterial, draw_scene, front_uniforms, material_textures, material_uniforms, \
-    raster_mode, rasterise_scene
+    raster_mode, rasterise_back, rasterise_scene
 
 
 LIGHT_UNIFORMS = {"lDir": "directional", "lPos": "point"}
@@ -150,6 +150,12 @@ class FillFront(Node):
                                       lambda obj: VisibilityMaterial(f"{shader_of(obj)}.glsl",
                                                                      resolve_defines, uniforms_for(obj),
                                                                      textures_for(obj)))
+            if ctx.wants("back"):  # by the same raster: a draw here would run on the few graphics units
+                back_defines = {"MRE_RESOLVE": 1, "MRE_FRAGMENT": 1, "MRE_POSITION_FORMAT": position_format,
+                                "MRE_LOC_POSITION": 0}
+                outputs["back"] = rasterise_back(
+                    ctx, scene, camera, common["tV"], common["tP"], mode, position_format,
+                    lambda obj: VisibilityMaterial("Constant_MRT.glsl", back_defines, uniforms_for(obj), {}))
             return self._finish(ctx, outputs, scene, common, camera, position_format, textures_for)
         outputs = {name: ctx.texture((w, h), fmt, encoding) for name, (fmt, encoding) in targets.items()}
         depth = ctx.texture((w, h), "depth32f", "data")
@@ -174,7 +180,7 @@ class FillFront(Node):
         """Both rasters' outputs, with ``back`` where it is wanted, each carrying the camera
         (``meta['camera']``: view and projection matrices) and depth its projection, so that
         writers can say where the buffers were seen from and turn window depth into distance."""
-        if ctx.wants("back"):
+        if ctx.wants("back") and "back" not in outputs:
             outputs = dict(outputs, back=self._back_faces(ctx, scene, common, camera, position_format, textures_for))
         view = {"view": np.asarray(camera.view, np.float64).tolist(),
                 "projection": np.asarray(common["tP"], np.float64).tolist()}
@@ -192,8 +198,8 @@ class FillFront(Node):
 
     def _back_faces(self, ctx, scene, common: dict, camera, position_format: str, textures_for):
         """The nearest back face's view-space position per pixel: every object drawn with its front
-        faces culled (a depth-tested position-only pass, by the hardware raster whichever raster
-        drew the front)."""
+        faces culled (a depth-tested position-only pass; the compute raster has its own,
+        :func:`rasterise_back`)."""
         w, h = ctx.size
         back = ctx.texture((w, h), position_format, "data")
         depth = ctx.texture((w, h), "depth32f", "data")

@@ -28,7 +28,7 @@ EDGE = 1 / 32  # px: a pixel whose centre lies nearer a projected edge than this
 # -- helpers -----------------------------------------------------------------------------------
 def front_patch(objects: str, raster: str, size=(160, 96), shader="PhongDirectional_MRT",
                 camera="position: [7, 4.5, 9], target: [0, 0.8, 0], fov: 38", light=None, extra_nodes="",
-                extra_links="", front_pins="") -> str:
+                extra_links="", front_pins="", extra_outputs="") -> str:
     scene = ("scene: {type: DemoScene}" if objects == "demo" else
              "scene:\n    type: Scene\n    objects:\n" + textwrap.indent(textwrap.dedent(objects).strip(), "      "))
     light = light or ("sun: {type: DirectionalLight, direction: [-0.9, -0.75, -0.25], intensity: 3.2, "
@@ -47,7 +47,7 @@ links:
   - cam.camera -> front.camera
   - {light.split(':')[0]}.light -> front.light
 {extra_links}
-outputs: {{color: front.color, position: front.position, normal: front.normal, depth: front.depth}}
+outputs: {{color: front.color, position: front.position, normal: front.normal, depth: front.depth{extra_outputs}}}
 """
 
 
@@ -319,6 +319,24 @@ def test_demo_scene_matches_the_hardware_raster(open_text):
     assert_same_gbuffer(hw, cp, scene, cam, size)
 
 
+def assert_same_back_faces(hw, cp, scene, camera, size):
+    """The nearest back faces agree as the front's positions do: the same coverage, positions
+    within 2e-5 relative plus what a sub-pixel's snapping moves them, except near an edge."""
+    cover_hw, cover_cp = hw["back"][..., 3] == 1, cp["back"][..., 3] == 1
+    on = cover_hw & cover_cp
+    pos_hw, pos_cp = hw["back"][..., :3].astype(np.float64), cp["back"][..., :3].astype(np.float64)
+    scale = np.maximum(np.linalg.norm(pos_hw, axis=-1), 1e-30)
+    rel = np.linalg.norm(pos_hw - pos_cp, axis=-1) / scale
+    bad = (cover_hw != cover_cp) | (on & (rel > 2e-5 + snapping_slack(pos_hw, cover_hw) / scale))
+    bad |= ~cover_hw & ~cover_cp & (np.abs(hw["back"] - cp["back"]).max(axis=-1) > 0)
+    assert on.sum() > 0.1 * on.size
+    flagged = np.argwhere(bad)
+    assert len(flagged) <= 0.01 * on.sum(), (len(flagged), on.sum())
+    if len(flagged):
+        distance = edge_distance(flagged, projected_edges(scene, camera, size), size)
+        assert np.all(distance <= EDGE), (flagged[distance > EDGE][:10], rel[tuple(flagged[distance > EDGE].T)])
+
+
 ROOM = """
 - {primitive: box, size: [8, 3, 10], translate: [0, 1.5, 0], cull: front, color: [0.7, 0.7, 0.65]}
 - {primitive: box, size: [1, 1, 1], translate: [1.2, 0.5, -2], rotate: [0, 30, 0], color: [0.3, 0.4, 0.8]}
@@ -335,6 +353,18 @@ def test_a_room_of_large_triangles_matches_the_hardware_raster(open_text):
     hw, cp, scene, cam = both(open_text, ROOM, size=size, shader="PhongPoint_MRT", light=light,
                               camera="position: [0, 1.6, 3.5], target: [0.5, 1.0, -2], fov: 75")
     assert_same_gbuffer(hw, cp, scene, cam, size)
+
+
+@pytest.mark.parametrize("objects", ["demo", ROOM])
+def test_back_faces_match_the_hardware_raster(open_text, objects):
+    """FillFront's ``back`` (SSAO's thickness) by the compute raster when the front is drawn
+    there: every object with its front faces culled, resolved to positions alone."""
+    size = (160, 120)
+    camera = ("position: [7, 4.5, 9], target: [0, 0.8, 0], fov: 38" if objects == "demo"
+              else "position: [0, 1.6, 3.5], target: [0.5, 1.0, -2], fov: 75")
+    hw, cp, scene, cam = both(open_text, objects, size=size, camera=camera, extra_outputs=", back: front.back")
+    assert_same_back_faces(hw, cp, scene, cam, size)
+    assert cp["back"][..., 3].sum() < (cp["position"][..., 3] == 1).sum() or objects != "demo"  # the ground has none
 
 
 # -- materials, instancing, textures, shadows --------------------------------------------------------

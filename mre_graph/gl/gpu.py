@@ -325,8 +325,9 @@ class GPU:
         size)), images at theirs with an access of ``read``, ``write`` or ``read_write``, sampled
         textures by uniform name. Every uniform and texture name must be declared by the source.
         ``barrier`` (default) makes what it wrote visible to every later GL command."""
-        undeclared = [n for n in (*textures, *uniforms) if n not in program.declared]
-        if undeclared:
+        declared = program.declared
+        if not (declared.issuperset(uniforms) and declared.issuperset(textures)):
+            undeclared = [n for n in (*textures, *uniforms) if n not in declared]
             raise MreError(Diagnostic(
                 f"{Path(shader).name or 'compute shader'} declares no uniform "
                 f"{', '.join(repr(n) for n in undeclared)}", code=Code.UNDECLARED_UNIFORM))
@@ -515,8 +516,9 @@ def check_declared(program: Program, textures: Mapping[str, Any], uniforms: Mapp
                    shader: str | Path = "") -> None:
     """Every texture and uniform name must be declared by the pass's source: a name it does not
     declare is a misspelling, and would otherwise vanish without a trace."""
-    undeclared = [n for n in (*textures, *uniforms) if n not in program.declared]
-    if undeclared:
+    declared = program.declared
+    if not (declared.issuperset(uniforms) and declared.issuperset(textures)):
+        undeclared = [n for n in (*textures, *uniforms) if n not in declared]
         raise MreError(Diagnostic(
             f"{Path(shader).name or 'pass'} declares no uniform {', '.join(repr(n) for n in undeclared)} "
             f"(declared: {', '.join(sorted(n for n in program.declared if not n.startswith('mre_'))) or 'none'})",
@@ -575,6 +577,13 @@ def set_uniforms(program: Program, uniforms: Mapping[str, Any]) -> None:
         member = members.get(name)
         if member is None:
             continue
+        kind = type(value)
+        if kind is float or kind is int or (kind is tuple and value and type(value[0]) in _NUMBERS):
+            # most of a frame's uniforms: sent as they are (bools, lists and nested ones below)
+            if written.get(name, _UNSENT) != value:
+                member.value = value
+                written[name] = value
+            continue
         if isinstance(value, np.ndarray):
             if value.shape == (4, 4) or value.shape == (3, 3):
                 value = value.T  # numpy is row-major, GLSL matrices column-major
@@ -594,3 +603,4 @@ def set_uniforms(program: Program, uniforms: Mapping[str, Any]) -> None:
 
 
 _UNSENT = object()
+_NUMBERS = (float, int)

@@ -12,7 +12,7 @@ from .geometry import CREASE_DEGREES, PRIMITIVES, DegeneratePrimitive, MeshData,
 from .gltf import read_gltf_camera
 from .gltf_info import GLTF_SUFFIXES, inspect_gltf
 from .mesh_files import load_mesh_file
-from .raster import raster_mode, rasterise_scene
+from .raster import raster_mode, rasterise_back, rasterise_scene
 from .scene import Camera, GPUMesh, Light, Material, Scene, SceneObject
 from .shadows import CUBE_COLUMNS, cube_face_rotation, fit_cube, fit_directional, fit_point, frustum_holds
 from .transforms import look_at, normal_matrices, repeat_to, rotations_euler, trs_many
@@ -24,6 +24,6 @@ __all__ = [
     "VisibilityMaterial", "batching", "cube_face_rotation", "draw_scene", "face_directions", "fit_cube",
     "fit_directional", "fit_point", "front_uniforms", "frustum_holds", "inspect_gltf", "instance_buffer", "linear_to_srgb",
     "MaterialShader", "load_mesh_file", "load_texture_file", "look_at", "material_textures", "material_uniforms", "normal_matrices", "primitive", "raster_mode",
-    "rasterise_scene", "read_gltf_camera", "read_image", "relative_view", "repeat_to", "rotations_euler", "sample_equirect", "srgb_to_linear",
+    "rasterise_back", "rasterise_scene", "read_gltf_camera", "read_image", "relative_view", "repeat_to", "rotations_euler", "sample_equirect", "srgb_to_linear",
     "trs_many",
 ]

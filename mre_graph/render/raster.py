@@ -153,6 +153,22 @@ def rasterise_scene(ctx: "EvalContext", scene, camera, targets: dict, view, proj
     return outputs
 
 
+def rasterise_back(ctx: "EvalContext", scene, camera, view, projection, mode: str, position_format: str,
+                   material_for) -> "Texture":
+    """The nearest back face's view-space position per pixel (0 where there is none), by the
+    compute raster: every object with its front faces culled, then a position-only resolve of
+    ``material_for(obj)`` (FillFront's ``back``, as its hardware path draws it)."""
+    w, h = ctx.size
+    origin = np.asarray(camera.position, np.float64)
+    buffers = {obj.serial: instance_buffer(ctx, obj, origin, place).buffer
+               for place, obj in enumerate(scene.objects)}
+    vis = rasterise(ctx, plan_draws(scene.objects, buffers, cull="front"), (w, h), view, projection, mode)
+    back = ctx.texture((w, h), position_format, "data")
+    ctx.render_target([back]).clear((0.0, 0.0, 0.0, 0.0))
+    resolve(ctx, vis, {0: back}, material_for)
+    return back
+
+
 def depth_texture(ctx: "EvalContext", vis) -> "Texture":
     """The visibility buffer's depth as a DEPTH32F texture (one compute pass, one draw)."""
     w, h = vis.size

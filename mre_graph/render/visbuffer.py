@@ -45,6 +45,7 @@ STATE_WORDS, STATE_TILES_ARGS = 16, 4
 RESOLVE_TILE = 8
 EMPTY = 0xFFFFFFFF
 GROUPS_X = 32768
+SMALL_PIXELS = 16  # triangles whose pixel box is under this on both sides are rasterised by the setup
 
 
 @dataclass(frozen=True)
@@ -84,10 +85,15 @@ RASTER_STAGES = ("visbuffer_clear.glsl", "visbuffer_setup.glsl", "visbuffer_scan
 MODE_STAGES = ("visbuffer_setup.glsl", "visbuffer_tiles.glsl")  # compiled per visibility path
 
 
+def mode_defines(mode: Visibility) -> dict[str, int]:
+    """The defines of the stages compiled per visibility path."""
+    return {"MRE_VIS_MODE": VIS_MODES[mode], "MRE_VIS_SMALL": SMALL_PIXELS}
+
+
 def compile_raster(ctx: "EvalContext", mode: Visibility) -> None:
     """Compile every raster stage for a visibility path (raises the first compile error)."""
     for shader in RASTER_STAGES:
-        ctx.compute_program(shader, {"MRE_VIS_MODE": VIS_MODES[mode]} if shader in MODE_STAGES else None)
+        ctx.compute_program(shader, mode_defines(mode) if shader in MODE_STAGES else None)
 
 
 def groups_for(count: int, local: int) -> tuple[int, int]:
@@ -129,7 +135,7 @@ def rasterise(ctx: "EvalContext", draws: list[Draw], size: tuple[int, int], view
     """Rasterise the draws into a visibility buffer (``count`` mode: coverage counts instead)."""
     w, h = size
     b = _buffers(ctx, size, sum(d.ids for d in draws))
-    defines = {"MRE_VIS_MODE": VIS_MODES[mode]}
+    defines = mode_defines(mode)
     overflow_words = b["overflow"].size // 4
     ctx.compute("visbuffer_clear.glsl", groups_for(max(w * h, overflow_words, STATE_WORDS), 256),
                 buffers={0: b["vis"], 1: b["state"], 9: b["overflow"]},
@@ -139,14 +145,15 @@ def rasterise(ctx: "EvalContext", draws: list[Draw], size: tuple[int, int], view
     common = {"tV": view, "tP": projection, "mre_size": (w, h), "mre_big_capacity": BIG_CAPACITY,
               "mre_guard": guard}
     passes = (0, 1) if mode == "two_pass" else (0,)
+    drawn = [d for d in draws if d.ids]
     for vis_pass in passes:
-        for draw in draws:
-            if draw.ids == 0:
-                continue
+        for k, draw in enumerate(drawn):
             uniforms = dict(common, mre_triangles=draw.triangles, mre_instance_count=draw.obj.count,
                             mre_id_base=draw.base, mre_cull=CULL[draw.cull], mre_vis_pass=vis_pass)
+            # the objects' setups only meet in atomics (a minimum, a counter), whose result does
+            # not depend on their order: they may overlap, and one barrier follows the last
             ctx.compute("visbuffer_setup.glsl", groups_for(draw.ids, 64), defines=defines,
-                        uniforms=uniforms,
+                        uniforms=uniforms, barrier=k == len(drawn) - 1,
                         buffers={0: b["vis"], 1: b["state"], 2: b["big"], 4: draw.obj.mesh.vbo,
                                  5: draw.obj.mesh.ibo, 6: draw.instances, 9: b["overflow"]})
         if vis_pass == 0:
@@ -201,8 +208,9 @@ def resolve(ctx: "EvalContext", vis: VisibilityBuffer, images: Mapping[int, "Tex
         uniforms.update(mre_size=(w, h), mre_object=index, mre_id_base=draw.base, mre_triangles=draw.triangles,
                         mre_instance_count=draw.obj.count)
         inputs = {k: v for k, v in material.inputs.items() if k in program.declared}
+        # each pixel is written by the one object visible there: the resolves may overlap
         ctx.compute(material.shader, Indirect(objects, 4 * (OBJECT_WORDS * index + 4)), defines=material.defines,
-                    buffers={0: vis.vis, 4: draw.obj.mesh.vbo, 5: draw.obj.mesh.ibo, 6: draw.instances,
+                    barrier=index == n - 1, buffers={0: vis.vis, 4: draw.obj.mesh.vbo, 5: draw.obj.mesh.ibo, 6: draw.instances,
                              7: objects, 8: object_tiles},
                     images=bound, inputs=inputs, uniforms=uniforms)
 
