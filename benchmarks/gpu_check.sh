@@ -31,7 +31,12 @@ start=$(date +%s)
 elapsed() { echo $(( $(date +%s) - start )); }
 
 # Pass MRE_COMMIT: a tree copied to the device may carry a stale .git, whose HEAD is not the tree's.
-export MRE_COMMIT=${MRE_COMMIT:-$(git rev-parse --short=12 HEAD 2>/dev/null || echo unknown)-unchecked}
+# Without it, HEAD counts only where the tracked files are HEAD's; else the stamp says -unchecked.
+if [ -z "${MRE_COMMIT:-}" ]; then
+    head=$(git rev-parse --short=12 HEAD 2>/dev/null || echo unknown)
+    if git diff --quiet HEAD -- 2>/dev/null; then MRE_COMMIT=$head; else MRE_COMMIT=$head-unchecked; fi
+fi
+export MRE_COMMIT
 export PYTHONUNBUFFERED=1
 say "gpu_check: commit $MRE_COMMIT, $(date -u +%Y-%m-%dT%H:%M:%SZ)"
 

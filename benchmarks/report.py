@@ -24,9 +24,11 @@ SECTIONS = [  # (title, result-name prefixes, what the section answers)
     ("1. Whole pipeline", ["pipeline", "issue"], "patches/mre.yaml at three sizes, per node and in total, with every "
                                                  "node dirty and with only the camera moving; where a camera-only "
                                                  "frame's CPU issue time goes."),
-    ("2. Distance from the limit, per pass", ["overhead"], "Each node's GL work replayed alone, against the bytes "
-                                                            "it must move over the copy bandwidth measured in the "
-                                                            "same run; draws against a trivial program."),
+    ("2. Distance from the limit, per pass", ["overhead", "passes"], "Each node's GL work replayed alone, against "
+                                                                      "the bytes it must move over the copy bandwidth "
+                                                                      "measured in the same run; draws against a "
+                                                                      "trivial program; each command of a frame "
+                                                                      "timed alone (benchmarks/bench_passes.py)."),
     ("3. Framework overhead", ["overhead"], "The engine's frame against the same frame replayed with plain "
                                             "moderngl (benchmarks/replay.py)."),
     ("4. Dirty re-evaluation", ["pipeline"], "Frame time after changing nothing, the camera, a fog pin, a tone-map "
@@ -44,7 +46,7 @@ SECTIONS = [  # (title, result-name prefixes, what the section answers)
 ]
 TABLE_FILTER = {  # which tables of a result belong to a section (by title words); None: all
     "1. Whole pipeline": ("Whole pipeline", "Per node", "camera-only frames", "cProfile"),
-    "2. Distance from the limit, per pass": ("replayed alone", "Draws"),
+    "2. Distance from the limit, per pass": ("replayed alone", "Draws", "GPU time per command"),
     "3. Framework overhead": ("Framework overhead",),
     "4. Dirty re-evaluation": ("Re-evaluation",),
     "5. Memory": ("Memory",),

@@ -24,7 +24,7 @@ if [ "$software" = 1 ]; then
     runs=(
         "scheduler" "startup --repeats 3" "pass_mode --repeats 5 --sizes 512x512,1920x1080"
         "pipeline --sizes 512x512,1920x1080,3840x2160 --repeats 3" "issue --size 640x360 --frames 30"
-        "overhead --sizes 512x512,1920x1080 --repeats 3 --blocks 2"
+        "overhead --sizes 512x512,1920x1080 --repeats 3 --blocks 2" "passes --size 640x360 --repeats 3"
         "fill_front --repeats 5 --sizes 512x512,1920x1080"
         "vsm --sizes 256,512,1024,2048 --radii 0,2,4 --repeats 5 --face-sizes 256,512"
         "ssao --repeats 7 --rays 256" "dof --repeats 7 --ref-samples 256" "glare --repeats 7"
@@ -36,7 +36,7 @@ if [ "$software" = 1 ]; then
     limit=480
 else
     runs=(
-        "scheduler" "startup" "pass_mode" "pipeline" "issue" "overhead --sizes 512x512,1920x1080,3840x2160"
+        "scheduler" "startup" "pass_mode" "pipeline" "issue" "overhead --sizes 512x512,1920x1080,3840x2160" "passes"
         "fill_front" "vsm" "ssao --highq-sizes 1280x720,1920x1080" "dof" "glare" "luminance" "fxaa" "fog"
         "tonemap" "encode_fold" "peers" "throughput" "visbuffer" "ray"
     )
