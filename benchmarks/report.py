@@ -264,7 +264,8 @@ def goals(results: list[dict]) -> str:
                          f"process CPU {row['process CPU']:.3g} ms) | {verdict(issuing, 2.0)} |")
     for m, row in rows(results, "pipeline", "Memory"):
         if row.get("policy") in ("reuse", "lean"):
-            lines.append(f"| peak pooled <= 1.25x minimal live set ({row['size']}, {row['policy']}) | {machine_name(m)} | "
+            frames = f", {row['frames']} frames" if row.get("frames") else ""
+            lines.append(f"| peak pooled <= 1.25x minimal live set ({row['size']}, {row['policy']}{frames}) | {machine_name(m)} | "
                          f"{row['ratio']:.3f}x | {verdict(row['ratio'], 1.25)} |")
     in_frame = {(machine_name(m), row["size"], row["type"]): row["median ms"]
                 for m, row in rows(results, "pipeline", "Per node") if is_gpu(m)}

@@ -167,6 +167,17 @@ def test_uniforms_equal_to_the_last_sent_are_not_sent(gpu):
     set_uniforms(program, {"a": [3.0, 4.0], "m": m * 2, "k": 0})
     assert gl["a"].value == (3.0, 4.0) and gl["k"].value == 0
     assert np.allclose(np.frombuffer(gl["m"].read(), np.float32), (m * 2).T.ravel())
+    # plain numbers and tuples of numbers are compared as they are, whichever path sent them first
+    gl["a"].value, gl["k"].value = (9.0, 9.0), 9
+    set_uniforms(program, {"a": (3.0, 4.0), "k": 0})  # equal to the list and the int sent above
+    assert gl["a"].value == (9.0, 9.0) and gl["k"].value == 9
+    set_uniforms(program, {"a": (5.0, 6.0), "k": 5})
+    assert gl["a"].value == (5.0, 6.0) and gl["k"].value == 5
+    set_uniforms(program, {"k": True})  # a bool is sent as the int it is
+    assert gl["k"].value == 1
+    gl["k"].value = 9
+    set_uniforms(program, {"k": 1})
+    assert gl["k"].value == 9
     gl.release()
 
 
