@@ -262,6 +262,18 @@ def goals(results: list[dict]) -> str:
             lines.append(f"| a camera-only frame of patches/mre.yaml issued in < 2 ms of CPU (1080p) | "
                          f"{machine_name(m)} | {issuing:.3g} ms issuing (wall {row['CPU issue']:.3g} ms{waits}; "
                          f"process CPU {row['process CPU']:.3g} ms) | {verdict(issuing, 2.0)} |")
+    for r in results:  # the GPU's own work: each command of the frame timed alone, summed
+        if not r["name"].startswith("passes") or r.get("stale") or not is_gpu(r["machine"]):
+            continue
+        for t in r["tables"]:
+            size = re.search(r"\b(\d+x\d+)\b", t["title"])
+            total = sum(row["ms / frame (sum of medians)"] for row in t["rows"])
+            if size and size.group(1) == "1920x1080" and t["rows"]:
+                frame = "every node dirty" if "every node dirty" in t["title"] else "camera only"
+                lines.append(f"| patches/mre.yaml at 1080p ({frame}): its GPU commands, each timed alone, sum to "
+                             f"< 2 ms | {machine_name(r['machine'])} | {total:.3g} ms | {verdict(total, 2.0)}: the "
+                             f"GPU's own work; the frame's GPU time above also holds the gaps while it waits "
+                             f"for commands |")
     for m, row in rows(results, "pipeline", "Memory"):
         if row.get("policy") in ("reuse", "lean"):
             frames = f", {row['frames']} frames" if row.get("frames") else ""

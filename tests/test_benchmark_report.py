@@ -191,6 +191,19 @@ def test_the_mp4_goal_is_judged_against_the_png_rate_of_the_same_run():
     assert "0.85x (1.1 frames/s)" in line and "missed by 6 %" in line
 
 
+def test_the_gpu_work_of_a_frame_is_judged_on_its_commands_timed_alone():
+    report = _report()
+    title = "patches/mre.yaml at 1920x1080, camera only: GPU time per command (timing: gpu-query)"
+    table = {"title": title, "rows": [{"node": "front", "ms / frame (sum of medians)": 1.25},
+                                      {"node": "fog", "ms / frame (sum of medians)": 0.5}]}
+    small = dict(table, title=title.replace("1920x1080", "640x360"))
+    result = {"name": "passes-gpu-h100", "machine": _result("x")["machine"], "tables": [table, small]}
+    lines = [line for line in report.goals([result]).splitlines() if "each timed alone" in line]
+    assert len(lines) == 1 and "(camera only)" in lines[0] and "| 1.75 ms | met" in lines[0]
+    cpu = dict(result, machine=dict(result["machine"], gl_renderer="llvmpipe (LLVM 15.0.6, 256 bits)"))
+    assert "each timed alone" not in report.goals([cpu])  # a software rasteriser's commands are not GPU work
+
+
 @needs_git
 def test_a_clean_tree_records_a_clean_commit_while_results_are_rewritten(monkeypatch):
     monkeypatch.delenv("MRE_COMMIT", raising=False)

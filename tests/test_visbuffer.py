@@ -382,13 +382,15 @@ def test_every_builtin_material_with_instances_and_shadows(open_text, kind):
     links = "  - scene.scene -> map.scene\n  - sun.light -> map.light\n  - map.moments -> front.shadow"
     size = (176, 112)
     texts = {r: front_patch(objects, r, size=size, light=light, extra_nodes="map: {type: VSMShadowMap, size: 256}",
-                            extra_links=links, camera="position: [3, 3.5, 5], target: [0, 0.3, 0], fov: 45")
+                            extra_links=links, camera="position: [3, 3.5, 5], target: [0, 0.3, 0], fov: 45",
+                            extra_outputs=", back: front.back")
              for r in ("hardware", "compute")}
     hw, _ = render(open_text, texts["hardware"])
     cp, c = render(open_text, texts["compute"])
     assert c.stats.notes["front"]["raster"] == "compute"
     scene, cam = c.value("scene.scene")[0], c.value("cam.camera")[0]
     assert_same_gbuffer(hw, cp, scene, cam, size)
+    assert_same_back_faces(hw, cp, scene, cam, size)  # instances included
     gi = cp["normal"][..., 3]
     assert set(np.unique(gi)) == {0.0, 1.0}  # the plane's GI flag 0 reached the normal buffer
 
