@@ -16,6 +16,8 @@
 #   scheduler startup pass_mode luminance fxaa throughput peers ray"
 # picks steps;
 # MRE_GPU_CHECK_TESTS="tests/test_visbuffer.py ..." narrows the test step.
+# MRE_GPU_CHECK_BUDGET=SECONDS (default 540) bounds the benchmarks: what does not fit is skipped and
+# named in the log; MRE_GPU_CHECK_NO_WARMUP=1 leaves out the warm-up a run without tests starts with.
 # MRE_WHEELS=DIR installs the wheels of DIR instead of .whl (a second set, e.g. with PyAV or Ray,
 # where all of them together are more than one run can bring along; a wheel in parts is joined).
 set -u
@@ -109,11 +111,49 @@ if want tests; then
     say "tests: exit $rc_tests at $(elapsed) s: $(tail -1 "$out/pytest.txt")"
 fi
 
-# 4. The short GPU benchmark profile.
+# 4. The short GPU benchmark profile, inside the run's budget (MRE_GPU_CHECK_BUDGET seconds from
+# the start, default 540: a command on the lent machines is stopped at 600 s, and what was cut off
+# would come back without its results): each benchmark's limit is cut to what is left, and one
+# that has no time left is skipped and named in the log, to be run by a second call.
 results=benchmarks/results
+budget=${MRE_GPU_CHECK_BUDGET:-540}
+clocks() {  # the GPU's clocks beside each figure: a GPU that idled runs its first work slowly
+    nvidia-smi --query-gpu=clocks.sm,clocks.mem,temperature.gpu,power.draw --format=csv,noheader 2>/dev/null \
+        | sed 's/^/clocks (sm, mem, temperature, power): /' >> "$log"
+}
+if ! want tests && [ -z "${MRE_GPU_CHECK_NO_WARMUP:-}" ]; then
+    # without the test step nothing has run on the GPU yet: ten seconds of compute work first, so
+    # that the first benchmark does not time a GPU coming out of idle
+    python3 - <<'WARM' >> "$log" 2>&1
+import time
+import moderngl
+ctx = moderngl.create_standalone_context(backend="egl", require=430)
+program = ctx.compute_shader("""#version 430
+layout(local_size_x = 256) in;
+layout(std430, binding = 0) buffer B { float v[]; };
+void main() { uint i = gl_GlobalInvocationID.x; float x = v[i]; for (int k = 0; k < 256; k++) x = x * 1.0001 + 0.5; v[i] = x; }""")
+buffer = ctx.buffer(reserve=4 * 256 * 65536)
+buffer.bind_to_storage_buffer(0)
+end = time.perf_counter() + 10.0
+while time.perf_counter() < end:
+    program.run(65536)
+    ctx.finish()
+print("warm-up: 10 s of compute work before the benchmarks")
+WARM
+fi
 bench() {
     local name=$1 limit=$2; shift 2
     want "$name" || return 0
+    local left=$(( budget - $(elapsed) ))
+    if [ "$left" -le 5 ]; then
+        say "bench_$name: skipped: the run's budget of $budget s is spent (run it in a second call)"
+        return 0
+    fi
+    if [ "$left" -lt "$limit" ]; then
+        say "bench_$name: its limit cut from $limit to $left s by the run's budget"
+        limit=$left
+    fi
+    clocks
     local t0; t0=$(date +%s)
     timeout "$limit" python3 "benchmarks/bench_$name.py" "$@" --out "$results" > "$out/bench_$name.log" 2>&1
     local rc=$?
