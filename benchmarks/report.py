@@ -170,11 +170,32 @@ def cell(v) -> str:
     return str(v).replace("|", "\\|")
 
 
+def front_separation(table: dict) -> str | None:
+    """For a speed-against-error table whose rows carry each point's time range (``Pareto``,
+    ``ms (median)``, ``ms (min)``, ``ms (max)``): how many steps along its Pareto front, from one
+    point to the next slower one, its repeats separate (the two points' min-max ranges apart).
+    None for other tables."""
+    cols = table.get("columns", [])
+    if not {"Pareto", "ms (median)", "ms (min)", "ms (max)"} <= set(cols):
+        return None
+    front = sorted((r for r in table["rows"] if r.get("Pareto") == "*"), key=lambda r: r["ms (median)"])
+    if len(front) < 2:
+        return None
+    apart = sum(a["ms (max)"] < b["ms (min)"] for a, b in zip(front, front[1:]))
+    repeats = re.search(r"median of (\d+)", table["title"])
+    ranges = f"{repeats.group(1)} repeats" if repeats else "the repeats"
+    steps = len(front) - 1
+    rest = "" if apart == steps else "; the order in time of the rest is within the timing noise"
+    return (f"front: {len(front)} points; the time ranges (min to max, {ranges}) separate {apart} of its {steps} "
+            f"steps from one point to the next slower{rest}")
+
+
 def table_md(table: dict) -> str:
     cols = table["columns"]
     lines = [f"#### {table['title']}", "", "| " + " | ".join(cols) + " |", "|" + "|".join("---" for _ in cols) + "|"]
     lines += ["| " + " | ".join(cell(row.get(c)) for c in cols) + " |" for row in table["rows"]]
-    lines += [""] + [f"- {n}" for n in table.get("notes", [])]
+    separation = front_separation(table)
+    lines += [""] + [f"- {n}" for n in [*table.get("notes", []), *([separation] if separation else [])]]
     return "\n".join(lines).rstrip() + "\n"
 
 

@@ -204,6 +204,23 @@ def test_the_gpu_work_of_a_frame_is_judged_on_its_commands_timed_alone():
     assert "each timed alone" not in report.goals([cpu])  # a software rasteriser's commands are not GPU work
 
 
+def test_a_front_says_how_many_of_its_steps_its_repeats_separate():
+    separation = _report().front_separation
+    cols = ["setting", "ms (median)", "ms (min)", "ms (max)", "RMSE", "Pareto"]
+
+    def row(name, median, low, high, pareto="*"):
+        return {"setting": name, "ms (median)": median, "ms (min)": low, "ms (max)": high, "Pareto": pareto}
+    rows = [row("c", 3.0, 2.9, 3.2), row("a", 1.0, 0.9, 1.1), row("b", 1.5, 1.05, 1.6), row("off", 0.5, 0.4, 0.6, "")]
+    table = {"title": "time and error, median of 7 repeats", "columns": cols, "rows": rows}
+    note = separation(table)
+    # a -> b overlap (1.1 > 1.05), b -> c apart; the point off the front does not count
+    assert note.startswith("front: 3 points;") and "7 repeats) separate 1 of its 2 steps" in note
+    assert "within the timing noise" in note
+    table["rows"][2] = row("b", 1.5, 1.2, 1.6)
+    assert "separate 2 of its 2 steps" in separation(table) and "noise" not in separation(table)
+    assert separation({"title": "t", "columns": ["ms", "Pareto"], "rows": rows}) is None  # no time ranges
+
+
 @needs_git
 def test_a_clean_tree_records_a_clean_commit_while_results_are_rewritten(monkeypatch):
     monkeypatch.delenv("MRE_COMMIT", raising=False)
