@@ -229,6 +229,34 @@ def section(title: str, prefixes: list[str], results: list[dict]) -> str:
     return "\n".join(out) if out else "_No results yet: run benchmarks/run_all.sh._\n"
 
 
+def in_frame_against_alone(results: list[dict]) -> str:
+    """Per node, on each GPU: its time in the frame (one timer query around the node,
+    bench_pipeline.py) against its commands each timed alone (bench_passes.py), at 1080p with
+    every node dirty. Where the first is well above the second, the GPU waited for the node's
+    commands: its issuing, not its GPU work, sets its time in the frame."""
+    out = []
+    for machine in dict.fromkeys(machine_name(r["machine"]) for r in results if is_gpu(r["machine"])):
+        in_frame = {row["node"]: row for m, row in rows(results, "pipeline", "Per node at 1920x1080")
+                    if machine_name(m) == machine}
+        alone: dict[str, float] = {}
+        for m, row in rows(results, "passes", "every node dirty"):
+            if machine_name(m) == machine and row["size"] == "1920x1080":
+                alone[row["node"]] = alone.get(row["node"], 0.0) + row["ms / frame (sum of medians)"]
+        nodes = sorted((n for n in alone if n in in_frame), key=lambda n: -in_frame[n]["median ms"])
+        if not nodes:
+            continue
+        out += [f"#### {machine}: each node in the frame against its commands alone (1920x1080, every node dirty)", "",
+                "| node | in the frame ms | its commands, each alone, ms | frame / alone | CPU issue ms |",
+                "|---|---|---|---|---|"]
+        for n in nodes:
+            row = in_frame[n]
+            out.append(f"| {n} | {cell(row['median ms'])} | {cell(alone[n])} | {cell(row['median ms'] / alone[n])} | "
+                       f"{cell(row.get('CPU issue ms', float('nan')))} |")
+        out += ["", "- a node whose time in the frame is well above its commands' own kept the GPU waiting for its "
+                    "commands: its issuing, not its GPU work, sets that time", ""]
+    return "\n".join(out)
+
+
 def rows(results: list[dict], name_prefix: str, title_word: str) -> list[tuple[dict, dict]]:
     """(machine, row) of every row of matching tables; a row without a size column gets the
     size its table's title names, as ``"size"``."""
@@ -429,6 +457,8 @@ def build(results_dir: Path) -> str:
     out += ["", "## Goals", "", goals(results)]
     for title, prefixes, what in SECTIONS:
         out += [f"## {title}", "", what, "", section(title, prefixes, results)]
+        if title.startswith("2. "):
+            out.append(in_frame_against_alone(results))
     return "\n".join(out).rstrip() + "\n"
 
 

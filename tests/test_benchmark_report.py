@@ -204,6 +204,21 @@ def test_the_gpu_work_of_a_frame_is_judged_on_its_commands_timed_alone():
     assert "each timed alone" not in report.goals([cpu])  # a software rasteriser's commands are not GPU work
 
 
+def test_each_node_in_the_frame_is_set_against_its_commands_alone():
+    report = _report()
+    machine = _result("x")["machine"]
+    pipeline = {"name": "pipeline-gpu-h100", "machine": machine, "tables": [
+        {"title": "Per node at 1920x1080, every node dirty, timing: gpu-query (median of 10)",
+         "rows": [{"node": "front", "median ms": 3.0, "CPU issue ms": 3.1}, {"node": "fog", "median ms": 0.03}]}]}
+    passes = {"name": "passes-gpu-h100", "machine": machine, "tables": [
+        {"title": "patches/mre.yaml at 1920x1080, every node dirty: GPU time per command (timing: gpu-query)",
+         "rows": [{"node": "front", "ms / frame (sum of medians)": 1.0}, {"node": "front", "ms / frame (sum of medians)": 0.5},
+                  {"node": "fog", "ms / frame (sum of medians)": 0.03}]}]}
+    text = report.in_frame_against_alone([pipeline, passes])
+    assert "| front | 3 | 1.5 | 2 | 3.1 |" in text and "| fog | 0.03 | 0.03 | 1 | - |" in text
+    assert report.in_frame_against_alone([pipeline]) == ""  # nothing to set it against
+
+
 def test_a_front_says_how_many_of_its_steps_its_repeats_separate():
     separation = _report().front_separation
     cols = ["setting", "ms (median)", "ms (min)", "ms (max)", "RMSE", "Pareto"]
