@@ -234,6 +234,11 @@ class EvalContext:
         """One GPU buffer holding ``parts`` back to back, copied on the GPU (owned by the node)."""
         return self._own(self.gpu.concat_buffers(parts))
 
+    def copy_buffer(self, dst: "moderngl.Buffer", src: "moderngl.Buffer", size: int = -1, read_offset: int = 0,
+                    write_offset: int = 0) -> None:
+        """Copy ``size`` bytes (all of ``src``: -1) of one GPU buffer into another, on the GPU."""
+        self.gpu.ctx.copy_buffer(dst, src, size, read_offset, write_offset)
+
     def storage_buffer(self, size: int) -> "moderngl.Buffer":
         """A zero-filled GPU buffer of ``size`` bytes for ``compute`` to read and write (owned by
         the node; wrap in ``cached`` to keep it across evaluations)."""

@@ -18,6 +18,7 @@
 #define MRE_OBJECT_BINDING 7     // per object: MRE_OBJECT_WORDS uints (visbuffer.py: OBJECT_*)
 #define MRE_OBJECT_TILE_BINDING 8  // per object, the 8x8 resolve tiles where it is visible
 #define MRE_OVERFLOW_BINDING 9   // two-pass scheme: one bit per triangle whose large parts did not fit
+#define MRE_TABLE_BINDING 10     // one setup dispatch for every object: per object MRE_TABLE_WORDS uints
 
 #define MRE_VIS_EMPTY 0xFFFFFFFFu
 #define MRE_BIG_WORDS 20u
@@ -35,6 +36,16 @@
 #define MRE_OBJECT_OFFSET 2u     // where its tiles start in the tile list
 #define MRE_OBJECT_CURSOR 3u     // filling the list
 #define MRE_OBJECT_ARGS 4u       // its resolve dispatch (x, y, z)
+
+// table words (one setup dispatch for every object)
+#define MRE_TABLE_WORDS 8u
+#define MRE_TABLE_BASE 0u        // first id
+#define MRE_TABLE_TRIANGLES 1u   // triangles of its mesh
+#define MRE_TABLE_INSTANCES 2u   // instances
+#define MRE_TABLE_CULL 3u        // 0 none, 1 back, 2 front
+#define MRE_TABLE_VERTEX 4u      // its mesh's first vertex in the shared vertices
+#define MRE_TABLE_INDEX 5u       // its mesh's first index in the shared indices
+#define MRE_TABLE_INSTANCE 6u    // its first instance in the shared instances
 
 #define MRE_RESOLVE_TILE 8       // resolve tiles are 8 x 8 pixels
 #define MRE_RASTER_TILE 16       // tile-stage work groups are 16 x 16 pixels

@@ -1,4 +1,4 @@
-// FillFront's compute raster, stage 1: one invocation per (instance, triangle) of an object.
+// FillFront's compute raster, stage 1: one invocation per (instance, triangle) of every object.
 // It transforms the triangle as front.glsl's vertex stage does, clips it in clip space against
 // the near and far planes and a guard band (only where it crosses them: a polygon of up to 9
 // vertices, fanned into triangles), culls by facing, and rasterises the small ones here; larger
@@ -26,15 +26,20 @@ layout(std430, binding = MRE_OVERFLOW_BINDING) buffer MreOverflow { uint mre_ove
 
 uniform mat4 tV;                  // camera-relative world -> view (as the draws)
 uniform mat4 tP;                  // view -> clip
-uniform uint mre_triangles;       // triangles of the mesh
-uniform uint mre_instance_count;
-uniform uint mre_id_base;         // the object's first id
 uniform uint mre_big_capacity;    // records the large-triangle buffer holds
-uniform int mre_cull;             // 0 none, 1 back, 2 front
 uniform vec2 mre_guard;           // the guard band: |x| <= guard.x w, |y| <= guard.y w
+// Every object in one dispatch: the meshes' vertices and indices and the objects' instances back
+// to back in shared buffers, and per object a row of MRE_TABLE_WORDS uints (visbuffer.py: TABLE_*)
+// in id order; an invocation finds its object by its id (the largest first id not above it).
+layout(std430, binding = MRE_TABLE_BINDING) readonly buffer MreTable { uint mre_table[]; };
+uniform uint mre_object_count;    // rows of the table
+uniform uint mre_total_ids;       // ids of every object together
+// the invocation's object (from its row)
+uint mre_triangles, mre_instance_count, mre_id_base, mre_vertex_first, mre_index_first, mre_instance_first;
+int mre_cull;                     // 0 none, 1 back, 2 front
 
 mat4 mre_instance(uint j) {
-    uint at = 25u * j;
+    uint at = 25u * (mre_instance_first + j);
     return mat4(mre_instances[at], mre_instances[at + 1u], mre_instances[at + 2u], mre_instances[at + 3u],
                 mre_instances[at + 4u], mre_instances[at + 5u], mre_instances[at + 6u], mre_instances[at + 7u],
                 mre_instances[at + 8u], mre_instances[at + 9u], mre_instances[at + 10u], mre_instances[at + 11u],
@@ -42,7 +47,7 @@ mat4 mre_instance(uint j) {
 }
 
 vec4 mre_clip_vertex(uint v, mat4 tW) {
-    uint at = 8u * v;
+    uint at = 8u * (mre_vertex_first + v);
     vec4 p = vec4(mre_vertices[at], mre_vertices[at + 1u], mre_vertices[at + 2u], 1.0);
     precise vec4 world = tW * p;
     precise vec4 view = tV * world;
@@ -150,14 +155,31 @@ void mre_clipped(vec4 c0, vec4 c1, vec4 c2, uint crossed, dvec3 depth, uint id) 
 
 void main() {
     uint local = (gl_WorkGroupID.y * gl_NumWorkGroups.x + gl_WorkGroupID.x) * 64u + gl_LocalInvocationID.x;
+    if (local >= mre_total_ids) return;
+    uint lo = 0u, hi = mre_object_count - 1u;
+    while (lo < hi) {
+        uint mid = (lo + hi + 1u) / 2u;
+        if (mre_table[mid * MRE_TABLE_WORDS + MRE_TABLE_BASE] <= local) lo = mid;
+        else hi = mid - 1u;
+    }
+    uint row = lo * MRE_TABLE_WORDS;
+    mre_id_base = mre_table[row + MRE_TABLE_BASE];
+    mre_triangles = mre_table[row + MRE_TABLE_TRIANGLES];
+    mre_instance_count = mre_table[row + MRE_TABLE_INSTANCES];
+    mre_cull = int(mre_table[row + MRE_TABLE_CULL]);
+    mre_vertex_first = mre_table[row + MRE_TABLE_VERTEX];
+    mre_index_first = mre_table[row + MRE_TABLE_INDEX];
+    mre_instance_first = mre_table[row + MRE_TABLE_INSTANCE];
+    local -= mre_id_base;
     if (local >= mre_triangles * mre_instance_count) return;
     uint instance = local / mre_triangles;
     uint tri = local - instance * mre_triangles;
     uint id = mre_id_base + local;
     mat4 tW = mre_instance(instance);
-    vec4 c0 = mre_clip_vertex(mre_indices[3u * tri], tW);
-    vec4 c1 = mre_clip_vertex(mre_indices[3u * tri + 1u], tW);
-    vec4 c2 = mre_clip_vertex(mre_indices[3u * tri + 2u], tW);
+    uint corner = mre_index_first + 3u * tri;
+    vec4 c0 = mre_clip_vertex(mre_indices[corner], tW);
+    vec4 c1 = mre_clip_vertex(mre_indices[corner + 1u], tW);
+    vec4 c2 = mre_clip_vertex(mre_indices[corner + 2u], tW);
     if (!mre_finite(c0) || !mre_finite(c1) || !mre_finite(c2)) return;
     uint o0 = mre_outcode(c0), o1 = mre_outcode(c1), o2 = mre_outcode(c2);
     if ((o0 & o1 & o2) != 0u) return;  // wholly outside one plane

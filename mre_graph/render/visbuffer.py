@@ -4,7 +4,7 @@ For devices whose graphics pipeline is the bottleneck (data-centre GPUs run it o
 and ROPs), FillFront can rasterise in compute shaders instead (``raster: compute``):
 
 1. ``visbuffer_clear``: every pixel empty (no id, depth 1), the counters 0;
-2. ``visbuffer_setup``, one dispatch per object, one invocation per (instance, triangle):
+2. ``visbuffer_setup``, one dispatch for every object, one invocation per (instance, triangle):
    transform, clip (near, far, guard band), cull, snap; small triangles are rasterised there,
    larger ones appended to a list;
 3. ``visbuffer_scan``: each large triangle's range of 16x16-pixel tiles (a prefix sum), and
@@ -29,6 +29,7 @@ from typing import TYPE_CHECKING, Any, Callable, Literal, Mapping
 import numpy as np
 
 from ..gl.gpu import Indirect
+from .scene import INSTANCE_FLOATS
 
 if TYPE_CHECKING:
     from ..context import EvalContext
@@ -40,7 +41,8 @@ VIS_MODES: dict[str, int] = {"atomic64": 0, "two_pass": 1, "count": 2, "emulated
 CULL = {"none": 0, "back": 1, "front": 2}
 GUARD_PIXELS = 4096  # the guard band beyond the viewport: snapped coordinates stay exact in doubles
 BIG_CAPACITY = 1 << 16  # large (sub-)triangles per frame before the setup stage rasterises them itself
-BIG_WORDS, OBJECT_WORDS = 20, 8
+BIG_WORDS, OBJECT_WORDS, TABLE_WORDS = 20, 8, 8
+VERTEX_FLOATS = 8  # a mesh vertex: position, normal, uv
 STATE_WORDS, STATE_TILES_ARGS = 16, 4
 RESOLVE_TILE = 8
 EMPTY = 0xFFFFFFFF
@@ -146,16 +148,14 @@ def rasterise(ctx: "EvalContext", draws: list[Draw], size: tuple[int, int], view
               "mre_guard": guard}
     passes = (0, 1) if mode == "two_pass" else (0,)
     drawn = [d for d in draws if d.ids]
+    shared = _shared(ctx, drawn) if drawn else None
     for vis_pass in passes:
-        for k, draw in enumerate(drawn):
-            uniforms = dict(common, mre_triangles=draw.triangles, mre_instance_count=draw.obj.count,
-                            mre_id_base=draw.base, mre_cull=CULL[draw.cull], mre_vis_pass=vis_pass)
-            # the objects' setups only meet in atomics (a minimum, a counter), whose result does
-            # not depend on their order: they may overlap, and one barrier follows the last
-            ctx.compute("visbuffer_setup.glsl", groups_for(draw.ids, 64), defines=defines,
-                        uniforms=uniforms, barrier=k == len(drawn) - 1,
-                        buffers={0: b["vis"], 1: b["state"], 2: b["big"], 4: draw.obj.mesh.vbo,
-                                 5: draw.obj.mesh.ibo, 6: draw.instances, 9: b["overflow"]})
+        if shared is not None:  # every object in one dispatch (visbuffer_setup.glsl's table)
+            total = drawn[-1].base + drawn[-1].ids
+            ctx.compute("visbuffer_setup.glsl", groups_for(total, 64), defines=defines,
+                        uniforms=dict(common, mre_object_count=len(drawn), mre_total_ids=total, mre_vis_pass=vis_pass),
+                        buffers={0: b["vis"], 1: b["state"], 2: b["big"], 4: shared["vertices"],
+                                 5: shared["indices"], 6: shared["instances"], 9: b["overflow"], 10: shared["table"]})
         if vis_pass == 0:
             ctx.compute("visbuffer_scan.glsl", (1,), buffers={1: b["state"], 2: b["big"], 3: b["prefix"]},
                         uniforms={"mre_big_capacity": BIG_CAPACITY})
@@ -163,6 +163,34 @@ def rasterise(ctx: "EvalContext", draws: list[Draw], size: tuple[int, int], view
         ctx.compute("visbuffer_tiles.glsl", Indirect(b["state"], 4 * STATE_TILES_ARGS), defines=defines,
                     buffers={0: b["vis"], 1: b["state"], 2: b["big"], 3: b["prefix"]}, uniforms=tile_uniforms)
     return VisibilityBuffer(size, b["vis"], b["state"], b["big"], b["prefix"], b["overflow"], draws)
+
+
+def _shared(ctx: "EvalContext", draws: list[Draw]) -> dict[str, Any]:
+    """The draws' meshes (vertices, indices) and instances back to back in shared buffers, and the
+    table of their rows (TABLE_*): what one setup dispatch for every object reads. The meshes'
+    buffers are copied once for a set of meshes, the instances (which move with the view's
+    origin) every frame, each on the GPU."""
+    meshes = list({id(d.obj.mesh): d.obj.mesh for d in draws}.values())
+    key = tuple(m.vbo.glo for m in meshes)
+    vertices = ctx.cached(("visbuffer-vertices", key), lambda: ctx.concat_buffers([m.vbo for m in meshes]))
+    indices = ctx.cached(("visbuffer-indices", key), lambda: ctx.concat_buffers([m.ibo for m in meshes]))
+    first_vertex, first_index, vertex, index = {}, {}, 0, 0
+    for m in meshes:
+        first_vertex[id(m)], first_index[id(m)] = vertex, index
+        vertex += m.vbo.size // (4 * VERTEX_FLOATS)
+        index += m.ibo.size // 4
+    total = sum(d.instances.size for d in draws)
+    instances = ctx.cached(("visbuffer-instances", total), lambda: ctx.storage_buffer(total))
+    table = np.zeros((len(draws), TABLE_WORDS), np.uint32)
+    offset = 0
+    for row, d in zip(table, draws):
+        ctx.copy_buffer(instances, d.instances, d.instances.size, 0, offset)
+        row[:7] = (d.base, d.triangles, d.obj.count, CULL[d.cull], first_vertex[id(d.obj.mesh)],
+                   first_index[id(d.obj.mesh)], offset // (4 * INSTANCE_FLOATS))
+        offset += d.instances.size
+    rows = ctx.cached(("visbuffer-table", len(draws)), lambda: ctx.storage_buffer(table.nbytes))
+    rows.write(table.tobytes())
+    return {"vertices": vertices, "indices": indices, "instances": instances, "table": rows}
 
 
 @dataclass(frozen=True)
