@@ -43,7 +43,19 @@ uniform mat4 tP;        // view -> clip
 uniform mat4 tVI;       // view -> camera-relative world
 uniform vec3 camPos;    // camera position, camera-relative world space: (0, 0, 0)
 uniform vec3 worldOrigin; // world position of the camera-relative origin (the camera)
-#ifndef MRE_BATCHED
+#ifdef MRE_RESOLVE
+// the compute resolve reads these per object (visbuffer_resolve.glsl sets them per pixel)
+mat3 tTex;
+vec4 cAmb;
+vec4 cSpc;
+float lPower;
+float GI;
+int doubleSided;
+vec4 cPbr;
+vec3 cEmi;
+float alphaCutoff;
+float normalScale;
+#elif !defined(MRE_BATCHED)
 uniform mat3 tTex;      // texture transform, applied to (u, v, 1)
 uniform vec4 cAmb;      // material colour (albedo; Constant: the colour)
 uniform vec4 cSpc;      // specular colour

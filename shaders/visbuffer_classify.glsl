@@ -1,7 +1,8 @@
-// FillFront's resolve, step 1: which objects each 8 x 8 tile shows. Run twice: mre_fill 0 counts
-// the tiles of every object, 1 (after visbuffer_objects.glsl placed each object's list) writes
-// the tile into its objects' lists. Every object a tile shows is named once, by the first of the
-// tile's invocations that sees it.
+// FillFront's resolve, step 1: which resolve groups each 8 x 8 tile shows (a group: the objects
+// one dispatch resolves, counted in its first object's row). Run twice: mre_fill 0 counts the
+// tiles of every group, 1 (after visbuffer_objects.glsl placed each group's list) writes the tile
+// into its groups' lists. Every group a tile shows is named once, by the first of the tile's
+// invocations that sees it.
 #include "visbuffer_common.glsl"
 
 layout(local_size_x = MRE_RESOLVE_TILE, local_size_y = MRE_RESOLVE_TILE) in;
@@ -31,7 +32,7 @@ void main() {
     if (all(lessThan(pixel, mre_size))) {
         uint id = mre_vis[2u * (uint(pixel.y) * uint(mre_size.x) + uint(pixel.x))];
         uint end = mre_objects[mre_object_count * MRE_OBJECT_WORDS + MRE_OBJECT_BASE];
-        if (id < end) object = mre_object_of(id);
+        if (id < end) object = mre_objects[mre_object_of(id) * MRE_OBJECT_WORDS + MRE_OBJECT_GROUP];
     }
     mre_here[lane] = object;
     barrier();

@@ -19,6 +19,7 @@
 #define MRE_OBJECT_TILE_BINDING 8  // per object, the 8x8 resolve tiles where it is visible
 #define MRE_OVERFLOW_BINDING 9   // two-pass scheme: one bit per triangle whose large parts did not fit
 #define MRE_TABLE_BINDING 10     // one setup dispatch for every object: per object MRE_TABLE_WORDS uints
+#define MRE_MATERIAL_BINDING 11  // the resolve: per object its material, MRE_MATERIAL_FLOATS floats
 
 #define MRE_VIS_EMPTY 0xFFFFFFFFu
 #define MRE_BIG_WORDS 20u
@@ -36,6 +37,13 @@
 #define MRE_OBJECT_OFFSET 2u     // where its tiles start in the tile list
 #define MRE_OBJECT_CURSOR 3u     // filling the list
 #define MRE_OBJECT_ARGS 4u       // its resolve dispatch (x, y, z)
+#define MRE_OBJECT_GROUP 7u      // the first object of its resolve group: whose row counts, lists
+                                 // and dispatches the group's tiles (objects of one material program,
+                                 // textures and uniforms resolve in one dispatch)
+
+// material floats (the resolve's per-object uniforms): cAmb, cSpc, (lPower, GI, doubleSided,
+// alphaCutoff), cPbr, (cEmi, normalScale), then tTex's three columns, each padded to a vec4
+#define MRE_MATERIAL_FLOATS 32u
 
 // table words (one setup dispatch for every object)
 #define MRE_TABLE_WORDS 8u

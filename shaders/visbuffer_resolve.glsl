@@ -1,7 +1,9 @@
 // FillFront's resolve (raster: compute): front.glsl includes this when MRE_RESOLVE is defined, and
 // the material's main() becomes mre_material_main, called here once per pixel where the object
-// is visible. One dispatch per object runs over the 8 x 8 tiles that show it
-// (visbuffer_classify.glsl); each invocation rebuilds what the vertex stage would have handed on
+// is visible. One dispatch per resolve group (the objects of one material program, textures and
+// uniforms) runs over the 8 x 8 tiles that show the group (visbuffer_classify.glsl); each
+// invocation finds the object its pixel shows, loads that object's material (the uniforms
+// cAmb ... tTex of front.glsl, from the material table) and rebuilds what the vertex stage would have handed on
 // from the visible triangle's id: PosWV, NormWV and TexCd interpolated with perspective-correct
 // barycentrics, and the TexCd derivatives of the pixel's 2x2 quad (as a fragment shader's
 // implicit derivatives: the quad's corner pixel and its right and upper neighbours, on the
@@ -18,6 +20,8 @@ layout(std430, binding = MRE_INDEX_BINDING) readonly buffer MreIndices { uint mr
 layout(std430, binding = MRE_INSTANCE_BINDING) readonly buffer MreInstances { float mre_instances[]; };
 layout(std430, binding = MRE_OBJECT_BINDING) readonly buffer MreObjects { uint mre_objects[]; };
 layout(std430, binding = MRE_OBJECT_TILE_BINDING) readonly buffer MreObjectTiles { uint mre_object_tiles[]; };
+layout(std430, binding = MRE_TABLE_BINDING) readonly buffer MreTable { uint mre_table[]; };
+layout(std430, binding = MRE_MATERIAL_BINDING) readonly buffer MreMaterials { float mre_materials[]; };
 
 #ifndef MRE_POSITION_FORMAT
 #define MRE_POSITION_FORMAT rgba32f
@@ -36,10 +40,8 @@ layout(rgba16f, binding = MRE_LOC_AMBIENT) uniform writeonly image2D mre_image_a
 #endif
 
 uniform ivec2 mre_size;
-uniform uint mre_object;          // this dispatch's object
-uniform uint mre_id_base;         // its first id
-uniform uint mre_triangles;       // triangles of its mesh
-uniform uint mre_instance_count;
+uniform uint mre_object;          // this dispatch's group: its first object
+uniform uint mre_object_count;    // objects of the scene (rows of the tables)
 
 // what the fragment stage's inputs would hold at this pixel
 vec3 PosWV;
@@ -65,7 +67,39 @@ void mre_resolve_write(vec3 color, vec3 position, vec3 normal, float gi, vec4 am
 #endif
 }
 
-float mre_instance_float(uint instance, uint k) { return mre_instances[25u * instance + k]; }
+uint mre_instance_first;
+float mre_instance_float(uint instance, uint k) { return mre_instances[25u * (mre_instance_first + instance) + k]; }
+
+// the object showing an id: the last whose first id is not above it
+uint mre_object_of(uint id) {
+    uint lo = 0u, hi = mre_object_count;
+    while (hi - lo > 1u) {
+        uint mid = (lo + hi) / 2u;
+        if (mre_objects[mid * MRE_OBJECT_WORDS + MRE_OBJECT_BASE] <= id) lo = mid; else hi = mid;
+    }
+    return lo;
+}
+
+vec4 mre_material_vec4(uint at) {
+    return vec4(mre_materials[at], mre_materials[at + 1u], mre_materials[at + 2u], mre_materials[at + 3u]);
+}
+
+// the object's material, as the uniforms the material shader reads
+void mre_load_material(uint object) {
+    uint at = object * MRE_MATERIAL_FLOATS;
+    cAmb = mre_material_vec4(at);
+    cSpc = mre_material_vec4(at + 4u);
+    vec4 params = mre_material_vec4(at + 8u);
+    lPower = params.x;
+    GI = params.y;
+    doubleSided = int(params.z);
+    alphaCutoff = params.w;
+    cPbr = mre_material_vec4(at + 12u);
+    vec4 emission = mre_material_vec4(at + 16u);
+    cEmi = emission.xyz;
+    normalScale = emission.w;
+    tTex = mat3(mre_material_vec4(at + 20u).xyz, mre_material_vec4(at + 24u).xyz, mre_material_vec4(at + 28u).xyz);
+}
 
 // Perspective-correct barycentrics at a point of the window (pixels): the clip-space (x, y, w)
 // of the three vertices as columns, inverted once per pixel.
@@ -85,10 +119,18 @@ void main() {
     ivec2 pixel = ivec2(tile % across, tile / across) * MRE_RESOLVE_TILE + ivec2(gl_LocalInvocationID.xy);
     if (any(greaterThanEqual(pixel, mre_size))) return;
     uint id = mre_vis[2u * (uint(pixel.y) * uint(mre_size.x) + uint(pixel.x))];
-    if (id == MRE_VIS_EMPTY || id < mre_id_base || id - mre_id_base >= mre_triangles * mre_instance_count) return;
-    uint local = id - mre_id_base;
-    uint instance = local / mre_triangles;
-    uint tri = local - instance * mre_triangles;
+    if (id == MRE_VIS_EMPTY || id >= mre_objects[mre_object_count * MRE_OBJECT_WORDS + MRE_OBJECT_BASE]) return;
+    uint object = mre_object_of(id);
+    if (mre_objects[object * MRE_OBJECT_WORDS + MRE_OBJECT_GROUP] != mre_object) return;  // another group's
+    uint row = object * MRE_TABLE_WORDS;
+    uint triangles = mre_table[row + MRE_TABLE_TRIANGLES];
+    uint vertex_first = mre_table[row + MRE_TABLE_VERTEX];
+    uint index_first = mre_table[row + MRE_TABLE_INDEX];
+    mre_instance_first = mre_table[row + MRE_TABLE_INSTANCE];
+    uint local = id - mre_table[row + MRE_TABLE_BASE];
+    uint instance = local / triangles;
+    uint tri = local - instance * triangles;
+    mre_load_material(object);
     mat4 tW;
     for (uint c = 0u; c < 4u; c++) {
         tW[c] = vec4(mre_instance_float(instance, 4u * c), mre_instance_float(instance, 4u * c + 1u),
@@ -104,7 +146,7 @@ void main() {
     vec2 uv[3];
     mat3 clip;
     for (int k = 0; k < 3; k++) {
-        uint v = 8u * mre_indices[3u * tri + uint(k)];
+        uint v = 8u * (vertex_first + mre_indices[index_first + 3u * tri + uint(k)]);
         vec4 p = tV * (tW * vec4(mre_vertices[v], mre_vertices[v + 1u], mre_vertices[v + 2u], 1.0));
         view[k] = p.xyz;
         normal[k] = mat3(tV) * (tN * vec3(mre_vertices[v + 3u], mre_vertices[v + 4u], mre_vertices[v + 5u]));

@@ -367,6 +367,23 @@ def test_back_faces_match_the_hardware_raster(open_text, objects):
     assert cp["back"][..., 3].sum() < (cp["position"][..., 3] == 1).sum() or objects != "demo"  # the ground has none
 
 
+def test_resolve_groups_share_a_dispatch_only_where_nothing_but_the_material_table_differs():
+    from mre_graph.render.visbuffer import Material, material_row, resolve_groups
+    from mre_graph.gl.sample import Sample
+    white, other = object(), object()
+    common = {"tV": np.eye(4), "lDir": (0.0, -1.0, 0.0)}
+
+    def material(shader="PhongDirectional_MRT.glsl", texture=white, **uniforms):
+        return Material(shader, {"MRE_RESOLVE": 1}, dict(common, **uniforms), {"tex0": Sample(texture)})
+    materials = [material(cAmb=(1.0, 0.0, 0.0, 1.0)), material(cAmb=(0.0, 1.0, 0.0, 1.0), lPower=80.0, tTex=np.eye(3) * 2),
+                 material(texture=other), material(shader="Constant_MRT.glsl"), material(bumps=3.0),
+                 material(cSpc=(1.0, 1.0, 1.0, 1.0))]
+    assert resolve_groups(materials) == [0, 0, 2, 3, 4, 0]  # colours, powers, texture transforms: one table
+    row = material_row(dict(cAmb=(0.1, 0.2, 0.3, 0.4), lPower=80.0, GI=1.0, doubleSided=1, tTex=np.arange(9.0).reshape(3, 3)))
+    assert np.allclose(row[0:4], [0.1, 0.2, 0.3, 0.4]) and np.allclose(row[8:12], [80, 1, 1, -1])
+    assert np.allclose(row[20:23], [0, 3, 6]) and np.allclose(row[24:27], [1, 4, 7])  # tTex by columns
+
+
 # -- materials, instancing, textures, shadows --------------------------------------------------------
 @pytest.mark.parametrize("kind", ["Directional", "Point"])
 def test_every_builtin_material_with_instances_and_shadows(open_text, kind):

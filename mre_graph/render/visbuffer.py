@@ -24,11 +24,12 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
-from typing import TYPE_CHECKING, Any, Callable, Literal, Mapping
+from typing import TYPE_CHECKING, Any, Callable, Hashable, Literal, Mapping
 
 import numpy as np
 
 from ..gl.gpu import Indirect
+from ..gl.sample import Sample
 from .scene import INSTANCE_FLOATS
 
 if TYPE_CHECKING:
@@ -80,6 +81,7 @@ class VisibilityBuffer:
     prefix: Any
     overflow: Any
     draws: list[Draw]
+    shared: dict[str, Any] | None = None  # the draws' meshes, instances and table (see _shared)
 
 
 RASTER_STAGES = ("visbuffer_clear.glsl", "visbuffer_setup.glsl", "visbuffer_scan.glsl", "visbuffer_tiles.glsl",
@@ -162,7 +164,7 @@ def rasterise(ctx: "EvalContext", draws: list[Draw], size: tuple[int, int], view
         tile_uniforms = {"mre_size": (w, h), "mre_big_capacity": BIG_CAPACITY, "mre_vis_pass": vis_pass}
         ctx.compute("visbuffer_tiles.glsl", Indirect(b["state"], 4 * STATE_TILES_ARGS), defines=defines,
                     buffers={0: b["vis"], 1: b["state"], 2: b["big"], 3: b["prefix"]}, uniforms=tile_uniforms)
-    return VisibilityBuffer(size, b["vis"], b["state"], b["big"], b["prefix"], b["overflow"], draws)
+    return VisibilityBuffer(size, b["vis"], b["state"], b["big"], b["prefix"], b["overflow"], draws, shared)
 
 
 def _shared(ctx: "EvalContext", draws: list[Draw]) -> dict[str, Any]:
@@ -204,22 +206,76 @@ class Material:
     inputs: Mapping[str, Any]
 
 
+# the uniforms of front.glsl the resolve reads per object from the material table (MRE_MATERIAL_FLOATS)
+MATERIAL_UNIFORMS = ("cAmb", "cSpc", "lPower", "GI", "doubleSided", "alphaCutoff", "cPbr", "cEmi", "normalScale", "tTex")
+MATERIAL_FLOATS = 32
+
+
+def material_row(uniforms: Mapping[str, Any]) -> np.ndarray:
+    """An object's material uniforms as its row of the resolve's material table."""
+    row = np.zeros(MATERIAL_FLOATS, np.float32)
+    get = lambda name, size: np.resize(np.asarray(uniforms.get(name, 0.0), np.float32).ravel(), size)  # noqa: E731
+    row[0:4], row[4:8] = get("cAmb", 4), get("cSpc", 4)
+    row[8:12] = (float(uniforms.get("lPower", 0.0)), float(uniforms.get("GI", 0.0)),
+                 float(uniforms.get("doubleSided", 0)), float(uniforms.get("alphaCutoff", -1.0)))
+    row[12:16] = get("cPbr", 4)
+    row[16:19], row[19] = get("cEmi", 3), float(uniforms.get("normalScale", 1.0))
+    tex = np.asarray(uniforms.get("tTex", np.eye(3)), np.float32).reshape(3, 3)
+    for c in range(3):  # columns, each padded to a vec4
+        row[20 + 4 * c:23 + 4 * c] = tex[:, c]
+    return row
+
+
+def _frozen(value: Any) -> Hashable:
+    """A uniform's or texture's value as a key part: equal values, equal keys."""
+    if isinstance(value, np.ndarray):
+        return (value.dtype.str, value.shape, value.tobytes())
+    if isinstance(value, (list, tuple)):
+        return tuple(_frozen(v) for v in value)
+    if isinstance(value, (int, float, str, bool)) or value is None:
+        return value
+    if isinstance(value, Sample):
+        return ("sample", id(value.texture), _frozen(value.filter), _frozen(value.wrap))
+    return id(value)  # a texture: the same object
+
+
+def resolve_groups(materials: list[Material]) -> list[int]:
+    """For each object, the first object of its resolve group: the objects whose material program,
+    textures and uniforms (but those of the material table) are the same, in one dispatch."""
+    first: dict[Hashable, int] = {}
+    leaders = []
+    for index, m in enumerate(materials):
+        key = (m.shader, _frozen(tuple(sorted(m.defines.items()))),
+               tuple(sorted((k, _frozen(v)) for k, v in m.uniforms.items() if k not in MATERIAL_UNIFORMS)),
+               tuple(sorted((k, _frozen(v)) for k, v in m.inputs.items())))
+        leaders.append(first.setdefault(key, index))
+    return leaders
+
+
 def resolve(ctx: "EvalContext", vis: VisibilityBuffer, images: Mapping[int, "Texture"],
             material_for: Callable[["SceneObject"], Material]) -> None:
     """Run every object's material over the pixels where it is visible, writing ``images``
-    ({binding: texture}: the MRE_LOC_* bindings of front.glsl)."""
+    ({binding: texture}: the MRE_LOC_* bindings of front.glsl): one dispatch per resolve group
+    (:func:`resolve_groups`), each object's own material uniforms from a table."""
     draws = [d for d in vis.draws if d.ids]
     if not draws:
         return
     w, h = vis.size
     tiles = math.ceil(w / RESOLVE_TILE) * math.ceil(h / RESOLVE_TILE)
     n = len(draws)
+    materials = [material_for(d.obj) for d in draws]
+    leaders = resolve_groups(materials)
+    groups = sorted(set(leaders))
     table = np.zeros((n + 1, OBJECT_WORDS), np.uint32)
     table[:n, 0] = [d.base for d in draws]
     table[n, 0] = draws[-1].base + draws[-1].ids
+    table[:n, 7] = leaders
     objects = ctx.cached(("visbuffer-objects", n), lambda: ctx.storage_buffer(table.nbytes))
     objects.write(table.tobytes())
-    capacity = tiles * min(RESOLVE_TILE * RESOLVE_TILE, n)
+    rows = np.stack([material_row(m.uniforms) for m in materials])
+    material_table = ctx.cached(("visbuffer-materials", n), lambda: ctx.storage_buffer(rows.nbytes))
+    material_table.write(rows.tobytes())
+    capacity = tiles * min(RESOLVE_TILE * RESOLVE_TILE, len(groups))
     object_tiles = ctx.cached(("visbuffer-object-tiles", capacity), lambda: ctx.storage_buffer(4 * capacity))
     grid = (math.ceil(w / RESOLVE_TILE), math.ceil(h / RESOLVE_TILE))
     classify = {0: vis.vis, 7: objects, 8: object_tiles}
@@ -229,17 +285,18 @@ def resolve(ctx: "EvalContext", vis: VisibilityBuffer, images: Mapping[int, "Tex
         if fill == 0:
             ctx.compute("visbuffer_objects.glsl", (1,), buffers={7: objects}, uniforms={"mre_object_count": n})
     bound = {binding: (texture, "write") for binding, texture in images.items()}
-    for index, draw in enumerate(draws):
-        material = material_for(draw.obj)
+    shared = vis.shared
+    for k, leader in enumerate(groups):
+        material = materials[leader]
         program = ctx.compute_program(material.shader, material.defines)
         uniforms = {k: v for k, v in material.uniforms.items() if k in program.declared}
-        uniforms.update(mre_size=(w, h), mre_object=index, mre_id_base=draw.base, mre_triangles=draw.triangles,
-                        mre_instance_count=draw.obj.count)
+        uniforms.update(mre_size=(w, h), mre_object=leader, mre_object_count=n)
         inputs = {k: v for k, v in material.inputs.items() if k in program.declared}
-        # each pixel is written by the one object visible there: the resolves may overlap
-        ctx.compute(material.shader, Indirect(objects, 4 * (OBJECT_WORDS * index + 4)), defines=material.defines,
-                    barrier=index == n - 1, buffers={0: vis.vis, 4: draw.obj.mesh.vbo, 5: draw.obj.mesh.ibo, 6: draw.instances,
-                             7: objects, 8: object_tiles},
+        # each pixel is written by the one object visible there: the groups' resolves may overlap
+        ctx.compute(material.shader, Indirect(objects, 4 * (OBJECT_WORDS * leader + 4)), defines=material.defines,
+                    barrier=k == len(groups) - 1,
+                    buffers={0: vis.vis, 4: shared["vertices"], 5: shared["indices"], 6: shared["instances"],
+                             7: objects, 8: object_tiles, 10: shared["table"], 11: material_table},
                     images=bound, inputs=inputs, uniforms=uniforms)
 
 
