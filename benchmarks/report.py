@@ -236,16 +236,21 @@ def in_frame_against_alone(results: list[dict]) -> str:
     commands: its issuing, not its GPU work, sets its time in the frame."""
     out = []
     for machine in dict.fromkeys(machine_name(r["machine"]) for r in results if is_gpu(r["machine"])):
-        in_frame = {row["node"]: row for m, row in rows(results, "pipeline", "Per node at 1920x1080")
+        in_frame = {row["node"]: row for m, row in rows(results, "pipeline", "Per node at 1920x1080", stale=True)
                     if machine_name(m) == machine}
         alone: dict[str, float] = {}
-        for m, row in rows(results, "passes", "every node dirty"):
+        for m, row in rows(results, "passes", "every node dirty", stale=True):
             if machine_name(m) == machine and row["size"] == "1920x1080":
                 alone[row["node"]] = alone.get(row["node"], 0.0) + row["ms / frame (sum of medians)"]
         nodes = sorted((n for n in alone if n in in_frame), key=lambda n: -in_frame[n]["median ms"])
         if not nodes:
             continue
-        out += [f"#### {machine}: each node in the frame against its commands alone (1920x1080, every node dirty)", "",
+        used = [r for r in results if machine_name(r["machine"]) == machine and r["name"].split("-")[0] in
+                ("pipeline", "passes")]
+        commits = sorted({str(r["machine"].get("commit", "?"))[:7] for r in used})
+        stale = " (stale: the engine changed since; not counted anywhere)" if any(r.get("stale") for r in used) else ""
+        out += [f"#### {machine}: each node in the frame against its commands alone (1920x1080, every node dirty; "
+                f"commit {', '.join(commits)}){stale}", "",
                 "| node | in the frame ms | its commands, each alone, ms | frame / alone | CPU issue ms |",
                 "|---|---|---|---|---|"]
         for n in nodes:
@@ -257,12 +262,12 @@ def in_frame_against_alone(results: list[dict]) -> str:
     return "\n".join(out)
 
 
-def rows(results: list[dict], name_prefix: str, title_word: str) -> list[tuple[dict, dict]]:
-    """(machine, row) of every row of matching tables; a row without a size column gets the
-    size its table's title names, as ``"size"``."""
+def rows(results: list[dict], name_prefix: str, title_word: str, stale: bool = False) -> list[tuple[dict, dict]]:
+    """(machine, row) of every row of matching tables (of stale results too where ``stale``); a
+    row without a size column gets the size its table's title names, as ``"size"``."""
     out = []
     for r in results:
-        if r["name"].startswith(name_prefix) and not r.get("stale"):
+        if r["name"].startswith(name_prefix) and (stale or not r.get("stale")):
             for t in r["tables"]:
                 if title_word in t["title"]:
                     size = re.search(r"\b(\d+x\d+)\b", t["title"])
