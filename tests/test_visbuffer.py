@@ -412,6 +412,27 @@ def test_every_builtin_material_with_instances_and_shadows(open_text, kind):
     assert set(np.unique(gi)) == {0.0, 1.0}  # the plane's GI flag 0 reached the normal buffer
 
 
+def test_a_resolve_group_keeps_each_objects_own_material(open_text, tmp_path):
+    """Objects of one material program and texture resolve in one dispatch, side by side in the
+    same tiles: each keeps its own colour, specular colour, power, GI flag and texture transform,
+    as the draws give them."""
+    from PIL import Image
+    rng = np.random.default_rng(5)
+    Image.fromarray((rng.random((32, 32, 3)) * 255).astype(np.uint8)).save(tmp_path / "noise.png")
+    objects = """
+        - {primitive: plane, size: [4, 0, 4], color: [0.7, 0.7, 0.6], power: 30, texture: noise.png, tex_scale: [4, 4]}
+        - {primitive: box, size: [0.6, 0.6, 0.6], translate: [-0.65, 0.3, 0], color: [0.9, 0.2, 0.1], power: 10, texture: noise.png}
+        - {primitive: box, size: [0.6, 0.6, 0.6], translate: [0, 0.3, 0], color: [0.1, 0.8, 0.3], power: 90, gi: 0, texture: noise.png, tex_scale: [3, 2]}
+        - {primitive: box, size: [0.6, 0.6, 0.6], translate: [0.65, 0.3, 0], color: [0.2, 0.3, 0.9], specular: [0.2, 0.2, 0.2], texture: noise.png, tex_offset: [0.5, 0.25]}
+        """
+    size = (192, 96)
+    hw, cp, scene, cam = both(open_text, objects, size=size,
+                              camera="position: [0, 1.2, 2.6], target: [0, 0.3, 0], fov: 45")
+    assert_same_gbuffer(hw, cp, scene, cam, size, colour_rel=2e-3)
+    gi = cp["normal"][..., 3][cp["position"][..., 3] == 1]
+    assert set(np.unique(gi)) == {0.0, 1.0}  # the middle box's GI flag 0 came through its row
+
+
 @pytest.mark.parametrize("tex", [dict(scale=(1, 1), offset=(0, 0)), dict(scale=(3, 2), offset=(0.25, 0.5))])
 def test_textured_materials_match(open_text, tmp_path, tex):
     """mre_texture() with textureGrad and the quad's derivatives: the same texels and mip levels
