@@ -28,7 +28,7 @@ if TYPE_CHECKING:
     from .context import EvalContext
     from .declared import DeclareEnv
 
-API_VERSION = "2.0"  # 2: nodes declare their texture outputs (declare)
+API_VERSION = "2.1"  # 2: nodes declare their texture outputs (declare); 2.1: EvalContext.copy_buffer
 
 
 class Node:

@@ -144,4 +144,4 @@ def test_a_plugin_written_for_node_api_1_is_told_to_declare(tmp_path):
     with pytest.raises(MreError) as err:
         build_registry([tmp_path])
     message = str(err.value)
-    assert "plugin needs node API 1, this engine has 2.0" in message and "add declare()" in message
+    assert "plugin needs node API 1, this engine has 2.1" in message and "add declare()" in message

@@ -172,13 +172,13 @@ def _shared(ctx: "EvalContext", draws: list[Draw]) -> dict[str, Any]:
     table of their rows (TABLE_*): what one setup dispatch for every object reads. The meshes'
     buffers are copied once for a set of meshes, the instances (which move with the view's
     origin) every frame, each on the GPU."""
-    meshes = list({id(d.obj.mesh): d.obj.mesh for d in draws}.values())
-    key = tuple(m.vbo.glo for m in meshes)
+    meshes = list({d.obj.mesh.serial: d.obj.mesh for d in draws}.values())
+    key = tuple(m.serial for m in meshes)  # serials are never reused (GL names are, once freed)
     vertices = ctx.cached(("visbuffer-vertices", key), lambda: ctx.concat_buffers([m.vbo for m in meshes]))
     indices = ctx.cached(("visbuffer-indices", key), lambda: ctx.concat_buffers([m.ibo for m in meshes]))
     first_vertex, first_index, vertex, index = {}, {}, 0, 0
-    for m in meshes:
-        first_vertex[id(m)], first_index[id(m)] = vertex, index
+    for m in meshes:  # by the buffers' sizes, as they were copied
+        first_vertex[m.serial], first_index[m.serial] = vertex, index
         vertex += m.vbo.size // (4 * VERTEX_FLOATS)
         index += m.ibo.size // 4
     total = sum(d.instances.size for d in draws)
@@ -187,8 +187,8 @@ def _shared(ctx: "EvalContext", draws: list[Draw]) -> dict[str, Any]:
     offset = 0
     for row, d in zip(table, draws):
         ctx.copy_buffer(instances, d.instances, d.instances.size, 0, offset)
-        row[:7] = (d.base, d.triangles, d.obj.count, CULL[d.cull], first_vertex[id(d.obj.mesh)],
-                   first_index[id(d.obj.mesh)], offset // (4 * INSTANCE_FLOATS))
+        row[:7] = (d.base, d.triangles, d.obj.count, CULL[d.cull], first_vertex[d.obj.mesh.serial],
+                   first_index[d.obj.mesh.serial], offset // (4 * INSTANCE_FLOATS))
         offset += d.instances.size
     rows = ctx.cached(("visbuffer-table", len(draws)), lambda: ctx.storage_buffer(table.nbytes))
     rows.write(table.tobytes())
