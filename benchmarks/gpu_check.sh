@@ -104,7 +104,8 @@ if want tests; then
     per_test=""  # one hung test must not take the whole step's time
     python3 -c "import pytest_timeout" 2>/dev/null && per_test="--timeout=100"
     # shellcheck disable=SC2086
-    timeout "${MRE_GPU_CHECK_TEST_LIMIT:-180}" python3 -m pytest -q -p no:cacheprovider -n "$workers" $per_test --tb=short -rfE \
+    # -p no:benchmark: a pytest-benchmark plugin installed there warns once per worker under xdist
+    timeout "${MRE_GPU_CHECK_TEST_LIMIT:-180}" python3 -m pytest -q -p no:cacheprovider -p no:benchmark -n "$workers" $per_test --tb=short -rfE \
         --junitxml="$out/junit.xml" ${MRE_GPU_CHECK_TESTS:-$suites} > "$out/pytest.txt" 2>&1
     rc_tests=$?
     tail -40 "$out/pytest.txt" >> "$log"
@@ -186,6 +187,11 @@ bench ray 420 --size 1280x720 --frames 240 --workers 1,2,4 --repeats 1
 # Only what this run wrote (newer than its log, made at the start).
 # The benchmark logs travel inside the archive too (few files come back from a run).
 mkdir -p "$out/logs" && mv "$out"/bench_*.log "$out/logs/" 2>/dev/null
+# the logs name files relative to the checkout and the interpreter, not by that machine's paths
+prefix=$(python3 -c 'import sys; print(sys.prefix)')
+for f in "$log" "$out"/pytest.txt "$out"/logs/*.log; do
+    [ -f "$f" ] && sed -i -e "s|$PWD/||g" -e "s|$prefix/|<python>/|g" "$f"
+done
 (cd "$results" && find . -maxdepth 1 -type f -newer "$stamp" -name '*gpu-*' -print0 \
     | tar czf "$out/results.tar.gz" --null -T - -C "$out" logs) 2>> "$log"
 rm -rf "$out/logs"
