@@ -24,7 +24,8 @@ if TYPE_CHECKING:
 
 # ``raster: auto`` rasterises in compute only for scenes of at most this many objects, as measured
 # when the compute raster still issued a setup and a resolve dispatch per object (now: one setup
-# for every object, one resolve per material group; the limit waits for a GPU to measure it again). FillFront at 1080p on the H100 (commit d06e53b), compute (atomic64) over hardware:
+# for every object, one resolve per material group; the limit waits for a GPU to measure it
+# again). FillFront at 1080p on the H100 (commit d06e53b), compute (atomic64) over hardware:
 # 1 mesh of 1M triangles 0.34x, the demo scene 0.77x, 8 boxes 0.87x, 32 boxes 1.19x, 128 boxes
 # 2.6x (a linear fit crosses 1.0 near 20 objects).
 COMPUTE_MAX_OBJECTS = 16
